@@ -1,0 +1,7 @@
+//! Embeds an rpath to the `MuJoCo` library folder so binaries and tests run without `LD_LIBRARY_PATH`.
+fn main() {
+    println!("cargo::rerun-if-env-changed=MUJOCO_DYNAMIC_LINK_DIR");
+    if let Ok(dir) = std::env::var("MUJOCO_DYNAMIC_LINK_DIR") {
+        println!("cargo::rustc-link-arg=-Wl,-rpath,{dir}");
+    }
+}

@@ -1,0 +1,55 @@
+//! The workbench's views, one file each; the shell picks one with the tabs of the top bar.
+
+mod annotate;
+mod data;
+mod inspect;
+mod steer;
+mod train;
+
+use serde::{Deserialize, Serialize};
+
+/// The views of the workbench, in tab order.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum View {
+    Annotate,
+    Inspect,
+    Steer,
+    Train,
+    Data,
+}
+
+impl View {
+    /// Every view in tab order.
+    pub const ALL: [Self; 5] = [Self::Annotate, Self::Inspect, Self::Steer, Self::Train, Self::Data];
+
+    /// The tab label.
+    pub fn label(self) -> &'static str {
+        match self {
+            Self::Annotate => "Annotate",
+            Self::Inspect => "Inspect",
+            Self::Steer => "Steer",
+            Self::Train => "Train",
+            Self::Data => "Data",
+        }
+    }
+}
+
+/// Draws the chosen view into the central panel.
+pub fn view_ui(view: View, ui: &mut egui::Ui) {
+    match view {
+        View::Annotate => annotate::annotate_ui(ui),
+        View::Inspect => inspect::inspect_ui(ui),
+        View::Steer => steer::steer_ui(ui),
+        View::Train => train::train_ui(ui),
+        View::Data => data::data_ui(ui),
+    }
+}
+
+/// The empty state every view shows before a project is open.
+fn empty_state_ui(ui: &mut egui::Ui, title: &str, hint: &str) {
+    ui.vertical_centered(|ui| {
+        ui.add_space(ui.available_height() * 0.35);
+        ui.heading(title);
+        ui.weak(hint);
+    });
+}
