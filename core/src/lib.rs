@@ -6,8 +6,10 @@
 //! `mujoco`, `rerun` and `encoder` features.
 
 pub mod axes;
+pub mod data;
 pub mod error;
 pub mod paths;
+pub mod rng;
 #[cfg(all(feature = "rerun", not(target_arch = "wasm32")))]
 pub mod record;
 #[cfg(all(feature = "mujoco", not(target_arch = "wasm32")))]

@@ -1,0 +1,229 @@
+//! Episode records: what one rollout or demonstration is, independent of how it is stored.
+
+use std::collections::BTreeMap;
+use std::fmt;
+
+use serde::{Deserialize, Serialize};
+
+use crate::{Error, Result};
+
+/// The simulated tasks. The inverted square shares the square's scene and data; only its success differs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TaskKind {
+    BimodalSquare,
+    BimodalSquareInverted,
+    ObjectRearrangement,
+}
+
+impl TaskKind {
+    /// Every task, in CLI order.
+    pub const ALL: [Self; 3] = [Self::BimodalSquare, Self::BimodalSquareInverted, Self::ObjectRearrangement];
+
+    /// The name used on the command line and in files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::BimodalSquare => "bimodal-square",
+            Self::BimodalSquareInverted => "bimodal-square-inverted",
+            Self::ObjectRearrangement => "object-rearrangement",
+        }
+    }
+
+    /// Parses a CLI name; the error lists the known tasks.
+    pub fn parse(name: &str) -> Result<Self> {
+        Self::ALL.into_iter().find(|t| t.name() == name).ok_or_else(|| {
+            let known: Vec<_> = Self::ALL.iter().map(|t| t.name()).collect();
+            Error::Invalid(format!("unknown task '{name}' (known: {})", known.join(", ")))
+        })
+    }
+
+    /// The task whose data this task uses (the inverted square evaluates on square data).
+    pub fn data_task(self) -> Self {
+        match self {
+            Self::BimodalSquareInverted => Self::BimodalSquare,
+            other => other,
+        }
+    }
+}
+
+impl fmt::Display for TaskKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Where an episode came from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Source {
+    Demo,
+    Rollout,
+}
+
+/// What happened at one step, read off the simulator state.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EventKind {
+    /// The gripper closed on the object and holds it.
+    Grasped,
+    /// The gripper let go of the object (`height_m` = gripper height above the support surface).
+    Released,
+    /// The nut came to be on a peg (`object` = "left" or "right").
+    OnPeg,
+    /// The object entered its target compartment.
+    EnteredTarget,
+}
+
+/// One event: at observation index `step`, `kind` happened to `object`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Event {
+    pub step: usize,
+    pub kind: EventKind,
+    pub object: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub height_m: Option<f32>,
+}
+
+impl fmt::Display for Event {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.kind {
+            EventKind::Grasped => write!(f, "grasped {}", self.object),
+            EventKind::Released => match self.height_m {
+                Some(h) => write!(f, "released {} at {:.0} mm", self.object, h * 1000.0),
+                None => write!(f, "released {}", self.object),
+            },
+            EventKind::OnPeg => write!(f, "nut on {} peg", self.object),
+            EventKind::EnteredTarget => write!(f, "{} placed", self.object),
+        }
+    }
+}
+
+/// Which peg the nut is on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Peg {
+    Left,
+    Right,
+    None,
+}
+
+impl Peg {
+    /// "left", "right" or "none".
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Left => "left",
+            Self::Right => "right",
+            Self::None => "none",
+        }
+    }
+}
+
+/// The per-axis facts of a rearrangement episode's final state.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RearrangeOutcome {
+    pub bread_placed: bool,
+    pub can_placed: bool,
+    /// +1 bread placed before can (or only bread), -1 can first, 0 nothing placed.
+    pub order: i8,
+    /// +1 placed carefully, -1 released from above the drop height, 0 never placed.
+    pub bread_drop: i8,
+    pub can_drop: i8,
+}
+
+impl RearrangeOutcome {
+    /// Both objects placed, bread first, neither dropped.
+    pub fn strict_success(&self) -> bool {
+        self.bread_placed && self.can_placed && self.order > 0 && self.bread_drop > 0 && self.can_drop > 0
+    }
+}
+
+/// The task-specific outcome of an episode's final state.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "task", rename_all = "snake_case")]
+pub enum Outcome {
+    Square { peg: Peg },
+    Rearrangement(RearrangeOutcome),
+}
+
+/// Everything about an episode except its arrays; this is what the project index holds.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeMeta {
+    pub id: String,
+    pub task: TaskKind,
+    pub source: Source,
+    /// The seed that fixed the initial state (and the expert's choices for demos).
+    pub seed: u64,
+    /// Number of control steps (actions); there are `len + 1` observations and pose frames.
+    pub len: usize,
+    pub obs_dim: usize,
+    pub action_dim: usize,
+    pub n_bodies: usize,
+    pub success: bool,
+    pub outcome: Outcome,
+    /// Step of the first success, if any.
+    #[serde(default)]
+    pub first_success_step: Option<usize>,
+    #[serde(default)]
+    pub events: Vec<Event>,
+    #[serde(default)]
+    pub policy_id: Option<String>,
+    #[serde(default)]
+    pub iteration: Option<u32>,
+    /// Conditioning targets (sigma units per policy axis) the policy ran with.
+    #[serde(default)]
+    pub targets: Option<BTreeMap<String, f32>>,
+    /// Expert parameters for demos (speed factor, intended mode, ...).
+    #[serde(default)]
+    pub expert: Option<serde_json::Value>,
+    /// A short description of the mode (e.g. "left", "bread>can x2") for filters and summaries.
+    #[serde(default)]
+    pub mode: String,
+}
+
+/// A whole episode: metadata plus row-major arrays.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Episode {
+    pub meta: EpisodeMeta,
+    /// `(len + 1) x obs_dim`.
+    pub observations: Vec<f32>,
+    /// `len x action_dim`.
+    pub actions: Vec<f32>,
+    /// `(len + 1) x n_bodies x 7`: position (3) and quaternion (w, x, y, z) of every body.
+    pub poses: Vec<f32>,
+}
+
+impl Episode {
+    /// Observation row `t` (0..=len).
+    pub fn obs(&self, t: usize) -> &[f32] {
+        let d = self.meta.obs_dim;
+        &self.observations[t * d..(t + 1) * d]
+    }
+
+    /// Action row `t` (0..len).
+    pub fn action(&self, t: usize) -> &[f32] {
+        let a = self.meta.action_dim;
+        &self.actions[t * a..(t + 1) * a]
+    }
+
+    /// Pose (pos, quat wxyz) of `body` at frame `t`.
+    pub fn pose(&self, t: usize, body: usize) -> &[f32] {
+        let off = (t * self.meta.n_bodies + body) * 7;
+        &self.poses[off..off + 7]
+    }
+
+    /// Checks that the arrays have the sizes the metadata promises.
+    pub fn check_shapes(&self) -> std::result::Result<(), String> {
+        let m = &self.meta;
+        let want = [
+            ("observations", self.observations.len(), (m.len + 1) * m.obs_dim),
+            ("actions", self.actions.len(), m.len * m.action_dim),
+            ("poses", self.poses.len(), (m.len + 1) * m.n_bodies * 7),
+        ];
+        for (name, got, expected) in want {
+            if got != expected {
+                return Err(format!("{name} has {got} values, metadata implies {expected}"));
+            }
+        }
+        Ok(())
+    }
+}

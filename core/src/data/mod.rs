@@ -1,0 +1,14 @@
+//! Data: episodes (observations, actions, body poses, events, metadata) in safetensors files, the
+//! project folder that holds them, and the scene description the renderer draws. Wasm-safe.
+
+mod episode;
+mod episode_io;
+mod fsutil;
+mod project;
+mod scene;
+
+pub use episode::{Episode, EpisodeMeta, Event, EventKind, Outcome, Peg, RearrangeOutcome, Source, TaskKind};
+pub use episode_io::{decode_episode, encode_episode};
+pub use fsutil::write_atomic;
+pub use project::{Project, ProjectConfig, PROJECT_FILE, SCHEMA_VERSION};
+pub use scene::{GeomDesc, GeomShape, SceneDesc};

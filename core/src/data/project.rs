@@ -1,0 +1,179 @@
+//! The project folder: `fpl.toml`, `scene.json`, and `episodes/` with one safetensors file per
+//! episode plus `index.json` (the metadata of all of them, rewritten atomically).
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use super::{Episode, EpisodeMeta, SceneDesc, TaskKind, decode_episode, encode_episode, write_atomic};
+use crate::{Error, Result};
+
+/// File name of the project settings.
+pub const PROJECT_FILE: &str = "fpl.toml";
+/// Schema version written into `fpl.toml`; newer files are refused.
+pub const SCHEMA_VERSION: u32 = 1;
+
+/// The settings in `fpl.toml`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ProjectConfig {
+    pub schema_version: u32,
+    /// The task whose episodes the project holds (never the inverted variant: it shares the data).
+    pub task: TaskKind,
+    pub created_by: String,
+}
+
+/// An open project folder.
+#[derive(Debug)]
+pub struct Project {
+    root: PathBuf,
+    config: ProjectConfig,
+    episodes: Vec<EpisodeMeta>,
+}
+
+impl Project {
+    /// Creates a new project for `task` in `root` (the folder may exist but must not hold a project).
+    pub fn create(root: &Path, task: TaskKind) -> Result<Self> {
+        let file = root.join(PROJECT_FILE);
+        if file.exists() {
+            return Err(Error::bad_file(&file, "a project already exists here"));
+        }
+        std::fs::create_dir_all(root.join("episodes")).map_err(|e| Error::io(root.join("episodes"), e))?;
+        let config =
+            ProjectConfig { schema_version: SCHEMA_VERSION, task: task.data_task(), created_by: format!("fpl {}", crate::VERSION) };
+        let text = toml::to_string(&config).map_err(|e| Error::Invalid(format!("{}: {e}", file.display())))?;
+        write_atomic(&file, text.as_bytes())?;
+        Ok(Self { root: root.to_path_buf(), config, episodes: Vec::new() })
+    }
+
+    /// Opens the project in `root`; the error names the file and what is wrong with it.
+    pub fn open(root: &Path) -> Result<Self> {
+        let file = root.join(PROJECT_FILE);
+        if !file.is_file() {
+            return Err(Error::bad_file(root, format!("not an FPL project (no {PROJECT_FILE})")));
+        }
+        let text = std::fs::read_to_string(&file).map_err(|e| Error::io(&file, e))?;
+        let config: ProjectConfig = toml::from_str(&text).map_err(|e| Error::bad_file(&file, e.to_string()))?;
+        if config.schema_version > SCHEMA_VERSION {
+            return Err(Error::bad_file(
+                &file,
+                format!("schema version {} is newer than this fpl understands ({SCHEMA_VERSION})", config.schema_version),
+            ));
+        }
+        let index = root.join("episodes").join("index.json");
+        let episodes = if index.is_file() {
+            let text = std::fs::read_to_string(&index).map_err(|e| Error::io(&index, e))?;
+            serde_json::from_str(&text).map_err(|e| Error::bad_file(&index, format!("bad episode index: {e}")))?
+        } else {
+            Vec::new()
+        };
+        Ok(Self { root: root.to_path_buf(), config, episodes })
+    }
+
+    /// Opens the project in `root`, or creates one for `task` if there is none. A project of
+    /// another task is an error.
+    pub fn open_or_create(root: &Path, task: TaskKind) -> Result<Self> {
+        if root.join(PROJECT_FILE).is_file() {
+            let p = Self::open(root)?;
+            if p.config.task != task.data_task() {
+                return Err(Error::bad_file(
+                    root.join(PROJECT_FILE),
+                    format!("this project holds {} episodes, not {}", p.config.task, task.data_task()),
+                ));
+            }
+            Ok(p)
+        } else {
+            Self::create(root, task)
+        }
+    }
+
+    /// The project folder.
+    pub fn root(&self) -> &Path {
+        &self.root
+    }
+
+    /// The settings from `fpl.toml`.
+    pub fn config(&self) -> &ProjectConfig {
+        &self.config
+    }
+
+    /// The project's task.
+    pub fn task(&self) -> TaskKind {
+        self.config.task
+    }
+
+    /// Metadata of every episode, in index order.
+    pub fn episodes(&self) -> &[EpisodeMeta] {
+        &self.episodes
+    }
+
+    /// Metadata of one episode.
+    pub fn episode_meta(&self, id: &str) -> Option<&EpisodeMeta> {
+        self.episodes.iter().find(|m| m.id == id)
+    }
+
+    fn episode_path(&self, id: &str) -> PathBuf {
+        self.root.join("episodes").join(format!("{id}.safetensors"))
+    }
+
+    /// Loads one episode's arrays from disk.
+    pub fn load_episode(&self, id: &str) -> Result<Episode> {
+        if self.episode_meta(id).is_none() {
+            return Err(Error::Invalid(format!("{}: no episode '{id}' in this project", self.root.display())));
+        }
+        let path = self.episode_path(id);
+        let bytes = std::fs::read(&path).map_err(|e| Error::io(&path, e))?;
+        decode_episode(&bytes, &path)
+    }
+
+    /// Writes the episodes' files, then adds them to the index (atomically). Ids must be new.
+    pub fn add_episodes(&mut self, episodes: &[Episode]) -> Result<()> {
+        for ep in episodes {
+            if self.episode_meta(&ep.meta.id).is_some() {
+                return Err(Error::Invalid(format!("episode '{}' already exists in {}", ep.meta.id, self.root.display())));
+            }
+            if ep.meta.task.data_task() != self.config.task {
+                return Err(Error::Invalid(format!(
+                    "episode '{}' is a {} episode; this project holds {}",
+                    ep.meta.id, ep.meta.task, self.config.task
+                )));
+            }
+        }
+        for ep in episodes {
+            write_atomic(&self.episode_path(&ep.meta.id), &encode_episode(ep)?)?;
+        }
+        self.episodes.extend(episodes.iter().map(|e| e.meta.clone()));
+        self.write_index()
+    }
+
+    /// Removes every episode for which `remove` is true: first from the index, then its file.
+    pub fn remove_episodes(&mut self, remove: impl Fn(&EpisodeMeta) -> bool) -> Result<usize> {
+        let (gone, kept): (Vec<_>, Vec<_>) = self.episodes.drain(..).partition(|m| remove(m));
+        self.episodes = kept;
+        self.write_index()?;
+        for m in &gone {
+            let path = self.episode_path(&m.id);
+            std::fs::remove_file(&path).map_err(|e| Error::io(&path, e))?;
+        }
+        Ok(gone.len())
+    }
+
+    fn write_index(&self) -> Result<()> {
+        let index = self.root.join("episodes").join("index.json");
+        let text = serde_json::to_vec(&self.episodes).map_err(|e| Error::Invalid(format!("{}: {e}", index.display())))?;
+        write_atomic(&index, &text)
+    }
+
+    /// Saves the drawable scene of the project's task.
+    pub fn save_scene(&self, scene: &SceneDesc) -> Result<()> {
+        let path = self.root.join("scene.json");
+        let text = serde_json::to_vec_pretty(scene).map_err(|e| Error::Invalid(format!("{}: {e}", path.display())))?;
+        write_atomic(&path, &text)
+    }
+
+    /// Loads the drawable scene.
+    pub fn scene(&self) -> Result<SceneDesc> {
+        let path = self.root.join("scene.json");
+        let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
+        serde_json::from_str(&text).map_err(|e| Error::bad_file(&path, format!("bad scene description: {e}")))
+    }
+}

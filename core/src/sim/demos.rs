@@ -1,0 +1,144 @@
+//! Generating the offline demo datasets with the scripted experts (two worker threads).
+
+use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use super::expert::{Expert, RearrangeExpert, RearrangePlan, SquareExpert, SquarePlan};
+use super::{make_task, run_episode};
+use crate::data::{Episode, Outcome, Peg, Source, TaskKind};
+use crate::rng::Rng;
+use crate::{Error, Result};
+
+/// Longest demo (control steps) per task.
+fn max_demo_steps(kind: TaskKind) -> usize {
+    match kind {
+        TaskKind::ObjectRearrangement => 900,
+        _ => 600,
+    }
+}
+
+/// The seed of demo `index` in a dataset generated with `seed`.
+pub fn demo_seed(seed: u64, index: usize) -> u64 {
+    Rng::derive(seed, 0xDE30_0000 + index as u64).next_u64()
+}
+
+/// Runs the expert for one demo of `kind` with episode seed `ep_seed`.
+pub fn one_demo(task: &mut dyn super::Task, ep_seed: u64, id: String) -> Episode {
+    let kind = task.kind();
+    let mut plan_rng = Rng::derive(ep_seed, 1);
+    let path_rng = Rng::derive(ep_seed, 2);
+    let (mut expert, plan_json, mode): (Box<dyn Expert>, serde_json::Value, String) = match kind {
+        TaskKind::ObjectRearrangement => {
+            let plan = RearrangePlan::sample(&mut plan_rng);
+            let mode = plan.mode();
+            let json = serde_json::to_value(&plan).unwrap_or_default();
+            (Box::new(RearrangeExpert::new(plan, path_rng)), json, mode)
+        }
+        _ => {
+            let plan = SquarePlan::sample(&mut plan_rng);
+            let json = serde_json::to_value(plan).unwrap_or_default();
+            (Box::new(SquareExpert::new(plan, path_rng)), json, plan.peg.name().to_owned())
+        }
+    };
+    let rec = run_episode(task, ep_seed, max_demo_steps(kind), |t, _| expert.act(t));
+    let mut ep = rec.finish(task, id, Source::Demo, ep_seed);
+    ep.meta.expert = Some(plan_json);
+    ep.meta.mode = mode;
+    ep
+}
+
+/// Generates `n` demos of `kind` from `seed`, calling `progress(done)` as they finish.
+/// Demo `i` has id `demo-{i:05}` and is the same for the same (seed, i) whatever `n` is.
+pub fn generate_demos(kind: TaskKind, n: usize, seed: u64, progress: &(dyn Fn(usize) + Sync)) -> Result<Vec<Episode>> {
+    if n == 0 {
+        return Err(Error::Invalid("--n must be at least 1".into()));
+    }
+    let kind = kind.data_task();
+    let done = AtomicUsize::new(0);
+    let workers = 2.min(n);
+    let results: Vec<Result<Vec<(usize, Episode)>>> = std::thread::scope(|s| {
+        let handles: Vec<_> = (0..workers)
+            .map(|w| {
+                let done = &done;
+                std::thread::Builder::new().name(format!("fpl-demos-{w}")).spawn_scoped(s, move || {
+                    let mut task = make_task(kind)?;
+                    let mut out = Vec::new();
+                    for i in (w..n).step_by(workers) {
+                        out.push((i, one_demo(task.as_mut(), demo_seed(seed, i), format!("demo-{i:05}"))));
+                        progress(done.fetch_add(1, Ordering::Relaxed) + 1);
+                    }
+                    Ok(out)
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| match h {
+                Ok(h) => h.join().unwrap_or_else(|_| Err(Error::Sim("a demo worker thread panicked".into()))),
+                Err(e) => Err(Error::Sim(format!("cannot start a demo worker thread: {e}"))),
+            })
+            .collect()
+    });
+    let mut all = Vec::with_capacity(n);
+    for r in results {
+        all.extend(r?);
+    }
+    all.sort_by_key(|(i, _)| *i);
+    Ok(all.into_iter().map(|(_, e)| e).collect())
+}
+
+/// Per-mode statistics of a demo set.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ModeSummary {
+    pub mode: String,
+    pub count: usize,
+    /// Episodes that did what their mode intended (nut on the intended peg; every planned object placed).
+    pub intended_ok: usize,
+    /// Episodes that are a success of the task itself (right peg; strict rearrangement success).
+    pub task_success: usize,
+    pub len_min: usize,
+    pub len_median: usize,
+    pub len_max: usize,
+}
+
+/// Statistics of a demo set, per mode and overall.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DemoSummary {
+    pub modes: Vec<ModeSummary>,
+    pub total: ModeSummary,
+}
+
+fn intended(ep: &Episode) -> bool {
+    match ep.meta.outcome {
+        Outcome::Square { peg } => peg != Peg::None && peg.name() == ep.meta.mode,
+        Outcome::Rearrangement(o) => {
+            let n = ep.meta.expert.as_ref().and_then(|v| v.get("n_objects")).and_then(serde_json::Value::as_u64).unwrap_or(2);
+            usize::from(o.bread_placed) + usize::from(o.can_placed) >= n as usize
+        }
+    }
+}
+
+fn summarize_group(mode: String, eps: &[&Episode]) -> ModeSummary {
+    let mut lens: Vec<usize> = eps.iter().map(|e| e.meta.len).collect();
+    lens.sort_unstable();
+    ModeSummary {
+        mode,
+        count: eps.len(),
+        intended_ok: eps.iter().filter(|e| intended(e)).count(),
+        task_success: eps.iter().filter(|e| e.meta.success).count(),
+        len_min: lens.first().copied().unwrap_or(0),
+        len_median: lens.get(lens.len() / 2).copied().unwrap_or(0),
+        len_max: lens.last().copied().unwrap_or(0),
+    }
+}
+
+/// Summarises demos per mode.
+pub fn summarize(episodes: &[Episode]) -> DemoSummary {
+    let mut groups: BTreeMap<&str, Vec<&Episode>> = BTreeMap::new();
+    for e in episodes {
+        groups.entry(e.meta.mode.as_str()).or_default().push(e);
+    }
+    let modes = groups.into_iter().map(|(m, eps)| summarize_group(m.to_owned(), &eps)).collect();
+    let all: Vec<&Episode> = episodes.iter().collect();
+    DemoSummary { modes, total: summarize_group("all".into(), &all) }
+}

@@ -1,0 +1,17 @@
+//! Scripted experts that produce the paper's offline data (numbers from the facts file).
+
+mod path;
+mod rearrange;
+mod square;
+
+pub use path::Path;
+pub use rearrange::{RearrangeExpert, RearrangePlan};
+pub use square::{SquareExpert, SquarePlan};
+
+use super::{ACTION_DIM, Task};
+
+/// A controller that knows the task's ground truth.
+pub trait Expert {
+    /// The next action, or `None` when the expert is done.
+    fn act(&mut self, task: &dyn Task) -> Option<[f32; ACTION_DIM]>;
+}

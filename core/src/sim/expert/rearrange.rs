@@ -1,0 +1,181 @@
+//! The Object Rearrangement expert: per object APPROACH 20, DESCEND 20, CLOSE 12, LIFT 26,
+//! a grasp check (REGRASP up to 3 attempts), TRANSIT 25, LOWER 15, RELEASE 6, RETREAT 10;
+//! order, object count, release height and missed grasps are drawn per demo.
+
+use serde::{Deserialize, Serialize};
+
+use super::path::{Path, to_action};
+use super::Expert;
+use crate::rng::Rng;
+use crate::sim::rearrange::{BIN_FLOOR_Z, OBJECTS};
+use crate::sim::{ACTION_DIM, Task};
+
+const OPEN: f64 = -1.0;
+const CLOSE: f64 = 1.0;
+const CARRY_Z: f64 = 1.05;
+const ABOVE_Z: f64 = 1.0;
+const MAX_ATTEMPTS: usize = 3;
+/// Steps the expert idles after its last object.
+const STEPS_AFTER: usize = 5;
+
+/// What one demo does.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RearrangePlan {
+    /// Object indices (0 = bread, 1 = can) in the order they are moved; only the first
+    /// `n_objects` are moved.
+    pub order: [usize; 2],
+    pub n_objects: usize,
+    /// Grip-point height above the bin floor at release, per object index.
+    pub release_h_m: [f64; 2],
+    /// Whether the first grasp of each object misses (forcing a regrasp).
+    pub miss_first_grasp: [bool; 2],
+    /// Where in its compartment each object goes (x, y).
+    pub target_xy: [[f64; 2]; 2],
+    pub jitter_m: f64,
+}
+
+impl RearrangePlan {
+    /// The paper's demo mix: order canonical or reversed 50/50, one or two objects, release height
+    /// ~ U(0.04, 0.20) m (a drop when >= 0.15, about 31%), a missed first grasp 10% of the time.
+    pub fn sample(rng: &mut Rng) -> Self {
+        let order = if rng.chance(0.5) { [0, 1] } else { [1, 0] };
+        let n_objects = if rng.chance(0.5) { 1 } else { 2 };
+        let release_h_m = [rng.uniform(0.04, 0.20), rng.uniform(0.04, 0.20)];
+        let miss_first_grasp = [rng.chance(0.1), rng.chance(0.1)];
+        let target_xy = [
+            [0.2 + rng.uniform(-0.02, 0.02), 0.16 + rng.uniform(-0.02, 0.02)],
+            [0.2 + rng.uniform(-0.02, 0.02), 0.40 + rng.uniform(-0.02, 0.02)],
+        ];
+        Self { order, n_objects, release_h_m, miss_first_grasp, target_xy, jitter_m: rng.uniform(0.0, 0.05) }
+    }
+
+    /// A careful canonical two-object plan (bread then can, low releases), for tests.
+    pub fn careful_canonical() -> Self {
+        Self {
+            order: [0, 1],
+            n_objects: 2,
+            release_h_m: [0.06, 0.07],
+            miss_first_grasp: [false, false],
+            target_xy: [[0.2, 0.16], [0.2, 0.40]],
+            jitter_m: 0.0,
+        }
+    }
+
+    /// "bread>can x2"-style label.
+    pub fn mode(&self) -> String {
+        let names: Vec<_> = self.order.iter().take(self.n_objects).map(|&i| OBJECTS[i]).collect();
+        format!("{} x{}", names.join(">"), self.n_objects)
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Phase {
+    Start,
+    Approach,
+    Descend,
+    Close,
+    Lift,
+    Transit,
+    Lower,
+    Release,
+    Retreat,
+    Finished,
+}
+
+/// Follows a [`RearrangePlan`], reacting to missed grasps.
+pub struct RearrangeExpert {
+    plan: RearrangePlan,
+    rng: Rng,
+    path: Path,
+    phase: Phase,
+    /// Position in `plan.order`.
+    k: usize,
+    attempt: usize,
+    idle: usize,
+}
+
+impl RearrangeExpert {
+    /// An expert for `plan`; `rng` draws the path jitter.
+    pub fn new(plan: RearrangePlan, rng: Rng) -> Self {
+        Self { plan, rng, path: Path::default(), phase: Phase::Start, k: 0, attempt: 0, idle: 0 }
+    }
+
+    fn object(&self) -> usize {
+        self.plan.order[self.k]
+    }
+
+    /// Builds the segment of the next phase from the current state.
+    fn advance(&mut self, task: &dyn Task) {
+        let hand = task.hand_pos();
+        let obj = self.object();
+        let name = OBJECTS[obj];
+        let obj_pos = task.object_pos(name).unwrap_or(hand);
+        let j = self.plan.jitter_m;
+        let target = self.plan.target_xy[obj];
+        let (next, grip, to, n) = match self.phase {
+            Phase::Start | Phase::Retreat => {
+                let next_k = if self.phase == Phase::Start { 0 } else { self.k + 1 };
+                if next_k >= self.plan.n_objects {
+                    self.phase = Phase::Finished;
+                    return;
+                }
+                self.k = next_k;
+                self.attempt = 0;
+                let p = task.object_pos(OBJECTS[self.object()]).unwrap_or(hand);
+                (Phase::Approach, OPEN, [p[0], p[1], ABOVE_Z], 20)
+            }
+            Phase::Approach => {
+                let mut g = obj_pos;
+                if self.attempt == 0 && self.plan.miss_first_grasp[obj] {
+                    g[0] += 0.035;
+                }
+                (Phase::Descend, OPEN, g, 20)
+            }
+            Phase::Descend => (Phase::Close, CLOSE, hand, 12),
+            Phase::Close => (Phase::Lift, CLOSE, [hand[0], hand[1], CARRY_Z], 26),
+            Phase::Lift => {
+                if task.held_object() == Some(name) {
+                    (Phase::Transit, CLOSE, [target[0], target[1], CARRY_Z], 25)
+                } else {
+                    self.attempt += 1;
+                    if self.attempt >= MAX_ATTEMPTS {
+                        // Give up on this object: pretend it was delivered and move on.
+                        self.phase = Phase::Retreat;
+                        self.path.wait(hand, OPEN, 1);
+                        return;
+                    }
+                    self.path.wait(hand, OPEN, 4);
+                    (Phase::Approach, OPEN, [obj_pos[0], obj_pos[1], ABOVE_Z], 20)
+                }
+            }
+            Phase::Transit => (Phase::Lower, CLOSE, [hand[0], hand[1], BIN_FLOOR_Z + self.plan.release_h_m[obj]], 15),
+            Phase::Lower => (Phase::Release, OPEN, hand, 6),
+            Phase::Release => (Phase::Retreat, OPEN, [hand[0], hand[1], CARRY_Z], 10),
+            Phase::Finished => return,
+        };
+        let from = self.path.last(hand);
+        match next {
+            Phase::Approach | Phase::Transit => self.path.bezier(from, to, grip, n, j, &mut self.rng),
+            _ => self.path.line(from, to, grip, n),
+        }
+        self.path.wait(to, grip, 1);
+        self.phase = next;
+    }
+}
+
+impl Expert for RearrangeExpert {
+    fn act(&mut self, task: &dyn Task) -> Option<[f32; ACTION_DIM]> {
+        while self.path.remaining() == 0 && self.phase != Phase::Finished {
+            self.advance(task);
+        }
+        if let Some(s) = self.path.next_step() {
+            return Some(to_action(s));
+        }
+        self.idle += 1;
+        if self.idle > STEPS_AFTER {
+            return None;
+        }
+        let h = task.hand_pos();
+        Some([h[0] as f32, h[1] as f32, h[2] as f32, OPEN as f32])
+    }
+}
