@@ -1,6 +1,7 @@
 //! `fpl-app`: the FPL Workbench (egui/eframe on wgpu) and the pieces of the `fpl` command line.
 
 pub mod app;
+pub mod cli;
 pub mod views;
 
 pub use app::WorkbenchApp;

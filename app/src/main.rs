@@ -2,8 +2,11 @@
 //! head-less path (demos, annotation, training, evaluation, experiments, export).
 #![allow(clippy::print_stdout, reason = "a command-line tool reports on stdout")]
 
+use std::path::PathBuf;
+
 use anyhow::Context as _;
 use clap::{Parser, Subcommand};
+use fpl_app::cli;
 
 #[derive(Parser)]
 #[command(name = "fpl", version, about = "Freeform Preference Learning workbench")]
@@ -18,19 +21,93 @@ enum Command {
     Gui,
     /// Print the fpl version and the MuJoCo library version linked at run time.
     Version,
+    /// Generate a task's scripted demo dataset into a project folder.
+    Demos {
+        /// bimodal-square or object-rearrangement.
+        #[arg(long)]
+        task: String,
+        /// Number of demos (the paper: 200 for bimodal-square, 300 for object-rearrangement).
+        #[arg(long)]
+        n: usize,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// The project folder (created if absent).
+        #[arg(long)]
+        project: PathBuf,
+        /// Replace the demos already in the project.
+        #[arg(long)]
+        force: bool,
+    },
+    /// Facts about the simulated tasks.
+    Sim {
+        #[command(subcommand)]
+        command: SimCommand,
+    },
+    /// Benchmarks (numbers for BENCHMARKS.md).
+    Bench {
+        #[command(subcommand)]
+        command: BenchCommand,
+    },
 }
 
-fn main() -> anyhow::Result<()> {
+#[derive(Subcommand)]
+enum SimCommand {
+    /// Dimensions, horizon and oracle axes of a task.
+    Info {
+        #[arg(long)]
+        task: String,
+    },
+}
+
+#[derive(Subcommand)]
+enum BenchCommand {
+    /// Env steps/s vs a bare `mj_step` loop on the same model, and demo generation time.
+    Sim {
+        #[arg(long, default_value = "bimodal-square")]
+        task: String,
+        #[arg(long, default_value_t = 4000)]
+        steps: usize,
+        /// Demos to generate for the wall-time figure (0 skips it).
+        #[arg(long, default_value_t = 200)]
+        demos: usize,
+        #[arg(long, default_value_t = 5)]
+        repeats: usize,
+    },
+}
+
+fn main() -> std::process::ExitCode {
     tracing_subscriber::fmt()
         .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into()))
         .with_writer(std::io::stderr)
         .init();
-    let cli = Cli::parse();
+    match run(Cli::parse()) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            // One line per cause, no backtrace: these are messages for the user.
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command.unwrap_or(Command::Gui) {
         Command::Gui => run_workbench(),
         Command::Version => {
             println!("fpl {}", fpl_core::VERSION);
             println!("MuJoCo {}", fpl_core::sim::mujoco_version());
+            Ok(())
+        }
+        Command::Demos { task, n, seed, project, force } => {
+            print!("{}", cli::demos::run(&task, n, seed, &project, force)?);
+            Ok(())
+        }
+        Command::Sim { command: SimCommand::Info { task } } => {
+            print!("{}", cli::sim_info::run(&task)?);
+            Ok(())
+        }
+        Command::Bench { command: BenchCommand::Sim { task, steps, demos, repeats } } => {
+            print!("{}", cli::bench::sim(&task, steps, demos, repeats)?);
             Ok(())
         }
     }

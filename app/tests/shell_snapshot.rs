@@ -1,4 +1,5 @@
 //! The workbench shell rendered headless with wgpu (lavapipe) and compared against screenshots/.
+#![allow(clippy::unwrap_used, reason = "test helpers outside #[test] functions")]
 
 use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable as _;

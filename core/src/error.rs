@@ -6,12 +6,8 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
     /// Reading or writing a file failed.
-    #[error("{path}: {source}")]
-    Io {
-        path: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
+    #[error("{path}: {err}")]
+    Io { path: PathBuf, err: std::io::Error },
     /// A file exists but its content is not what it should be.
     #[error("{path}: {problem}")]
     BadFile { path: PathBuf, problem: String },
@@ -20,7 +16,7 @@ pub enum Error {
     MissingAsset { what: &'static str, path: PathBuf },
     /// A tensor operation failed.
     #[error("tensor: {0}")]
-    Candle(#[from] candle_core::Error),
+    Candle(candle_core::Error),
     /// The simulator rejected a model or a call.
     #[error("simulator: {0}")]
     Sim(String),
@@ -38,11 +34,18 @@ pub type Result<T, E = Error> = std::result::Result<T, E>;
 impl Error {
     /// Wraps an I/O error with the path it concerns.
     pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
-        Self::Io { path: path.into(), source }
+        Self::Io { path: path.into(), err: source }
     }
 
     /// A file whose content is wrong, with a readable reason.
     pub fn bad_file(path: impl Into<PathBuf>, problem: impl Into<String>) -> Self {
         Self::BadFile { path: path.into(), problem: problem.into() }
+    }
+}
+
+// Not `#[from]`: that would also make it the `source`, and error chains would print it twice.
+impl From<candle_core::Error> for Error {
+    fn from(e: candle_core::Error) -> Self {
+        Self::Candle(e)
     }
 }

@@ -9,9 +9,9 @@ pub mod axes;
 pub mod data;
 pub mod error;
 pub mod paths;
-pub mod rng;
 #[cfg(all(feature = "rerun", not(target_arch = "wasm32")))]
 pub mod record;
+pub mod rng;
 #[cfg(all(feature = "mujoco", not(target_arch = "wasm32")))]
 pub mod sim;
 

@@ -1,4 +1,4 @@
-//! A small deterministic random number generator (xoshiro256** seeded through SplitMix64).
+//! A small deterministic random number generator (`xoshiro256**` seeded through `SplitMix64`).
 //!
 //! Every random choice of the simulator, the experts and the oracles draws from this, so a seed
 //! fixes the result on every platform (wasm included) and across dependency upgrades.

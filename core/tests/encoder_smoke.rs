@@ -1,5 +1,6 @@
 //! The real all-MiniLM-L6-v2 weights embed axis texts through candle.
 #![cfg(feature = "encoder")]
+#![allow(clippy::unwrap_used, reason = "test helpers outside #[test] functions")]
 
 use fpl_core::axes::{TextEncoder, cosine};
 

@@ -1,5 +1,6 @@
 //! MuJoCo is really linked: a box dropped on a plane comes to rest at its half-height.
 #![cfg(feature = "mujoco")]
+#![allow(clippy::unwrap_used, reason = "test helpers outside #[test] functions")]
 
 use fpl_core::sim::{MjData, load_mjcf, mujoco_version};
 

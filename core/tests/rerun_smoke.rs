@@ -1,5 +1,6 @@
 //! Rerun: entities logged to an .rrd file are read back by the SDK's own decoder.
 #![cfg(feature = "rerun")]
+#![allow(clippy::unwrap_used, reason = "test helpers outside #[test] functions")]
 
 use fpl_core::record::{Recorder, read_rrd};
 

@@ -10,5 +10,5 @@ mod scene;
 pub use episode::{Episode, EpisodeMeta, Event, EventKind, Outcome, Peg, RearrangeOutcome, Source, TaskKind};
 pub use episode_io::{decode_episode, encode_episode};
 pub use fsutil::write_atomic;
-pub use project::{Project, ProjectConfig, PROJECT_FILE, SCHEMA_VERSION};
+pub use project::{PROJECT_FILE, Project, ProjectConfig, SCHEMA_VERSION};
 pub use scene::{GeomDesc, GeomShape, SceneDesc};

@@ -38,8 +38,11 @@ impl Project {
             return Err(Error::bad_file(&file, "a project already exists here"));
         }
         std::fs::create_dir_all(root.join("episodes")).map_err(|e| Error::io(root.join("episodes"), e))?;
-        let config =
-            ProjectConfig { schema_version: SCHEMA_VERSION, task: task.data_task(), created_by: format!("fpl {}", crate::VERSION) };
+        let config = ProjectConfig {
+            schema_version: SCHEMA_VERSION,
+            task: task.data_task(),
+            created_by: format!("fpl {}", crate::VERSION),
+        };
         let text = toml::to_string(&config).map_err(|e| Error::Invalid(format!("{}: {e}", file.display())))?;
         write_atomic(&file, text.as_bytes())?;
         Ok(Self { root: root.to_path_buf(), config, episodes: Vec::new() })
@@ -56,7 +59,10 @@ impl Project {
         if config.schema_version > SCHEMA_VERSION {
             return Err(Error::bad_file(
                 &file,
-                format!("schema version {} is newer than this fpl understands ({SCHEMA_VERSION})", config.schema_version),
+                format!(
+                    "schema version {} is newer than this fpl understands ({SCHEMA_VERSION})",
+                    config.schema_version
+                ),
             ));
         }
         let index = root.join("episodes").join("index.json");
@@ -129,7 +135,11 @@ impl Project {
     pub fn add_episodes(&mut self, episodes: &[Episode]) -> Result<()> {
         for ep in episodes {
             if self.episode_meta(&ep.meta.id).is_some() {
-                return Err(Error::Invalid(format!("episode '{}' already exists in {}", ep.meta.id, self.root.display())));
+                return Err(Error::Invalid(format!(
+                    "episode '{}' already exists in {}",
+                    ep.meta.id,
+                    self.root.display()
+                )));
             }
             if ep.meta.task.data_task() != self.config.task {
                 return Err(Error::Invalid(format!(
@@ -159,7 +169,8 @@ impl Project {
 
     fn write_index(&self) -> Result<()> {
         let index = self.root.join("episodes").join("index.json");
-        let text = serde_json::to_vec(&self.episodes).map_err(|e| Error::Invalid(format!("{}: {e}", index.display())))?;
+        let text =
+            serde_json::to_vec(&self.episodes).map_err(|e| Error::Invalid(format!("{}: {e}", index.display())))?;
         write_atomic(&index, &text)
     }
 

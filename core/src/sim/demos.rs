@@ -27,19 +27,17 @@ pub fn one_demo(task: &mut dyn super::Task, ep_seed: u64, id: String) -> Episode
     let kind = task.kind();
     let mut plan_rng = Rng::derive(ep_seed, 1);
     let path_rng = Rng::derive(ep_seed, 2);
-    let (mut expert, plan_json, mode): (Box<dyn Expert>, serde_json::Value, String) = match kind {
-        TaskKind::ObjectRearrangement => {
+    let (mut expert, plan_json, mode): (Box<dyn Expert>, serde_json::Value, String) =
+        if kind == TaskKind::ObjectRearrangement {
             let plan = RearrangePlan::sample(&mut plan_rng);
             let mode = plan.mode();
             let json = serde_json::to_value(&plan).unwrap_or_default();
             (Box::new(RearrangeExpert::new(plan, path_rng)), json, mode)
-        }
-        _ => {
+        } else {
             let plan = SquarePlan::sample(&mut plan_rng);
             let json = serde_json::to_value(plan).unwrap_or_default();
             (Box::new(SquareExpert::new(plan, path_rng)), json, plan.peg.name().to_owned())
-        }
-    };
+        };
     let rec = run_episode(task, ep_seed, max_demo_steps(kind), |t, _| expert.act(t));
     let mut ep = rec.finish(task, id, Source::Demo, ep_seed);
     ep.meta.expert = Some(plan_json);
@@ -112,7 +110,13 @@ fn intended(ep: &Episode) -> bool {
     match ep.meta.outcome {
         Outcome::Square { peg } => peg != Peg::None && peg.name() == ep.meta.mode,
         Outcome::Rearrangement(o) => {
-            let n = ep.meta.expert.as_ref().and_then(|v| v.get("n_objects")).and_then(serde_json::Value::as_u64).unwrap_or(2);
+            let n = ep
+                .meta
+                .expert
+                .as_ref()
+                .and_then(|v| v.get("n_objects"))
+                .and_then(serde_json::Value::as_u64)
+                .unwrap_or(2);
             usize::from(o.bread_placed) + usize::from(o.can_placed) >= n as usize
         }
     }

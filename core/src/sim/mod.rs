@@ -14,7 +14,7 @@ pub mod world;
 
 use std::path::Path;
 
-pub use demos::{DemoSummary, ModeSummary, generate_demos, summarize};
+pub use demos::{DemoSummary, ModeSummary, demo_seed, generate_demos, one_demo, summarize};
 pub use episode_loop::{EpisodeRecorder, run_episode};
 pub use mujoco_rs::prelude::{MjData, MjModel};
 pub use rearrange::{DROP_HEIGHT_M, ObjectRearrangement};

@@ -3,9 +3,9 @@
 
 use super::world::{GraspableSpec, World, with_gripper};
 use super::{StepResult, Task, push_f32};
+use crate::Result;
 use crate::data::{Event, EventKind, Outcome, RearrangeOutcome, SceneDesc, TaskKind};
 use crate::rng::Rng;
-use crate::Result;
 
 /// Bin floor height (both bins).
 pub const BIN_FLOOR_Z: f64 = 0.8;
@@ -63,7 +63,7 @@ impl ObjectRearrangement {
         world.support_height_m = BIN_FLOOR_Z;
         world.bounds = [[-0.15, 0.35], [-0.55, 0.6], [0.8, 1.25]];
         for (name, half_width) in [("bread", 0.025), ("can", 0.03)] {
-            world.add_graspable(GraspableSpec {
+            world.add_graspable(&GraspableSpec {
                 name,
                 body: name,
                 weld: if name == "bread" { "grasp_bread" } else { "grasp_can" },
@@ -120,7 +120,11 @@ impl ObjectRearrangement {
             (Some(_), None) => 1,
             (None, Some(_)) => -1,
             (Some(b), Some(c)) => {
-                if b <= c { 1 } else { -1 }
+                if b <= c {
+                    1
+                } else {
+                    -1
+                }
             }
         };
         let drop = |i: usize| -> i8 {
@@ -132,7 +136,13 @@ impl ObjectRearrangement {
                 1
             }
         };
-        RearrangeOutcome { bread_placed: placed[0], can_placed: placed[1], order, bread_drop: drop(0), can_drop: drop(1) }
+        RearrangeOutcome {
+            bread_placed: placed[0],
+            can_placed: placed[1],
+            order,
+            bread_drop: drop(0),
+            can_drop: drop(1),
+        }
     }
 }
 
@@ -185,7 +195,12 @@ impl Task for ObjectRearrangement {
                 (true, None) => {
                     self.placed_step[i] = Some(self.t);
                     self.placed_release_h[i] = self.last_release_h[i];
-                    events.push(Event { step: self.t, kind: EventKind::EnteredTarget, object: (*name).into(), height_m: None });
+                    events.push(Event {
+                        step: self.t,
+                        kind: EventKind::EnteredTarget,
+                        object: (*name).into(),
+                        height_m: None,
+                    });
                 }
                 (false, Some(_)) => self.placed_step[i] = None,
                 _ => {}

@@ -2,9 +2,9 @@
 
 use super::world::{GraspableSpec, World, with_gripper};
 use super::{StepResult, Task, push_f32};
+use crate::Result;
 use crate::data::{Event, EventKind, Outcome, Peg, SceneDesc, TaskKind};
 use crate::rng::Rng;
-use crate::Result;
 
 /// Peg centres (x, y). Left is +y, the robot's left when it faces +x.
 pub const PEG_LEFT_XY: [f64; 2] = [0.23, 0.10];
@@ -58,7 +58,7 @@ impl BimodalSquare {
         let xml = with_gripper(MJCF);
         let mut world = World::new(&xml)?;
         world.support_height_m = TABLE_TOP_Z;
-        world.add_graspable(GraspableSpec {
+        world.add_graspable(&GraspableSpec {
             name: "nut",
             body: "nut",
             weld: "grasp_nut",
@@ -87,7 +87,9 @@ impl BimodalSquare {
             return Peg::None;
         }
         let p = self.world.body_pos(self.nut);
-        let on = |peg: [f64; 2]| (p[0] - peg[0]).abs() < ON_PEG_XY_M && (p[1] - peg[1]).abs() < ON_PEG_XY_M && p[2] < ON_PEG_MAX_Z;
+        let on = |peg: [f64; 2]| {
+            (p[0] - peg[0]).abs() < ON_PEG_XY_M && (p[1] - peg[1]).abs() < ON_PEG_XY_M && p[2] < ON_PEG_MAX_Z
+        };
         if on(PEG_RIGHT_XY) {
             Peg::Right
         } else if on(PEG_LEFT_XY) {

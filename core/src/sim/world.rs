@@ -85,7 +85,7 @@ impl World {
     }
 
     /// Registers an object the gripper can hold through the weld named `weld`.
-    pub fn add_graspable(&mut self, g: GraspableSpec) -> Result<()> {
+    pub fn add_graspable(&mut self, g: &GraspableSpec) -> Result<()> {
         let body = body_id(self.model(), g.body)?;
         let weld = self
             .model()
@@ -160,7 +160,12 @@ impl World {
             (true, None) => {
                 if let Some(i) = self.graspable_in_reach() {
                     self.attach(i);
-                    events.push(Event { step: step_index, kind: EventKind::Grasped, object: self.graspables[i].name.into(), height_m: None });
+                    events.push(Event {
+                        step: step_index,
+                        kind: EventKind::Grasped,
+                        object: self.graspables[i].name.into(),
+                        height_m: None,
+                    });
                 }
             }
             (false, Some(i)) => {
@@ -185,8 +190,11 @@ impl World {
         self.data.ctrl_mut().fill(finger);
         for k in 1..=SUBSTEPS {
             let a = k as f64 / SUBSTEPS as f64;
-            self.data.mocap_pos_mut()[self.hand_mocap] =
-                [start[0] + a * (goal[0] - start[0]), start[1] + a * (goal[1] - start[1]), start[2] + a * (goal[2] - start[2])];
+            self.data.mocap_pos_mut()[self.hand_mocap] = [
+                start[0] + a * (goal[0] - start[0]),
+                start[1] + a * (goal[1] - start[1]),
+                start[2] + a * (goal[2] - start[2]),
+            ];
             self.data.step();
         }
         events
@@ -318,6 +326,7 @@ impl World {
 }
 
 /// How a task declares a graspable object.
+#[derive(Clone, Copy, Debug)]
 pub struct GraspableSpec {
     pub name: &'static str,
     pub body: &'static str,

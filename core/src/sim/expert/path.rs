@@ -32,7 +32,7 @@ impl Path {
     /// Moves along a quadratic Bezier from `from` to `to` in `n` steps, with the control point at
     /// the midpoint shifted by U(+/-`jitter_m`) in x and y.
     pub fn bezier(&mut self, from: [f64; 3], to: [f64; 3], grip: f64, n: usize, jitter_m: f64, rng: &mut Rng) {
-        let mut c = [(from[0] + to[0]) / 2.0, (from[1] + to[1]) / 2.0, (from[2] + to[2]) / 2.0];
+        let mut c = [f64::midpoint(from[0], to[0]), f64::midpoint(from[1], to[1]), f64::midpoint(from[2], to[2])];
         c[0] += rng.uniform(-jitter_m, jitter_m);
         c[1] += rng.uniform(-jitter_m, jitter_m);
         for k in 1..=n {

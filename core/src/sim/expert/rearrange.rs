@@ -4,8 +4,8 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::path::{Path, to_action};
 use super::Expert;
+use super::path::{Path, to_action};
 use crate::rng::Rng;
 use crate::sim::rearrange::{BIN_FLOOR_Z, OBJECTS};
 use crate::sim::{ACTION_DIM, Task};

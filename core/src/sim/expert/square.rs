@@ -4,8 +4,8 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::path::{Path, to_action};
 use super::Expert;
+use super::path::{Path, to_action};
 use crate::data::{Outcome, Peg};
 use crate::rng::Rng;
 use crate::sim::square::{HANDLE_LOCAL, PEG_LEFT_XY, PEG_RIGHT_XY};

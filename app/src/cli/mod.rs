@@ -1,0 +1,18 @@
+//! The head-less `fpl` subcommands, one file each.
+
+pub mod bench;
+pub mod demos;
+pub mod sim_info;
+
+use indicatif::{ProgressBar, ProgressStyle};
+
+/// A progress bar on stderr with the workbench's style.
+pub fn progress_bar(len: u64, what: &str) -> ProgressBar {
+    let bar = ProgressBar::new(len);
+    let style = ProgressStyle::with_template("{msg:>12} [{bar:40}] {pos}/{len} {elapsed_precise} (eta {eta})")
+        .unwrap_or_else(|_| ProgressStyle::default_bar())
+        .progress_chars("=> ");
+    bar.set_style(style);
+    bar.set_message(what.to_owned());
+    bar
+}
