@@ -4,11 +4,15 @@
 mod episode;
 mod episode_io;
 mod fsutil;
+mod prefs;
+mod prefs_store;
 mod project;
 mod scene;
 
 pub use episode::{Episode, EpisodeMeta, Event, EventKind, Outcome, Peg, RearrangeOutcome, Source, TaskKind};
 pub use episode_io::{decode_episode, encode_episode};
 pub use fsutil::write_atomic;
+pub use prefs::{AxisLabel, PREFS_SCHEMA, PairRecord, StoreEntry, Verdict, now_unix_ms};
+pub use prefs_store::{LineProblem, PreferenceStore, parse_store, validate_pair};
 pub use project::{PROJECT_FILE, Project, ProjectConfig, SCHEMA_VERSION};
 pub use scene::{GeomDesc, GeomShape, SceneDesc};

@@ -1,0 +1,107 @@
+//! Preference records: a pair of episodes, who judged it, when, and a verdict per typed axis.
+
+use serde::{Deserialize, Serialize};
+
+/// Version written into every store line; lines of a newer version are refused.
+pub const PREFS_SCHEMA: u32 = 1;
+
+/// Which episode is better along one axis.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum Verdict {
+    A,
+    B,
+    Equal,
+}
+
+impl Verdict {
+    /// Parses "A", "B" or "Equal" (the FPL reference layout's spelling).
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "A" => Some(Self::A),
+            "B" => Some(Self::B),
+            "Equal" => Some(Self::Equal),
+            _ => None,
+        }
+    }
+
+    /// "A", "B" or "Equal".
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::A => "A",
+            Self::B => "B",
+            Self::Equal => "Equal",
+        }
+    }
+
+    /// The verdict with A and B swapped.
+    pub fn flipped(self) -> Self {
+        match self {
+            Self::A => Self::B,
+            Self::B => Self::A,
+            Self::Equal => Self::Equal,
+        }
+    }
+}
+
+/// One axis of one pair: the text as typed, the verdict, and the seconds it took to decide.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AxisLabel {
+    pub axis: String,
+    pub verdict: Verdict,
+    pub seconds: f32,
+}
+
+/// A submitted pair.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PairRecord {
+    /// Unique within the store ("p-000017"), assigned when appended.
+    pub id: String,
+    pub annotator: String,
+    /// Episode ids.
+    pub a: String,
+    pub b: String,
+    /// Wall-clock start and end, Unix milliseconds.
+    pub started_unix_ms: u64,
+    pub ended_unix_ms: u64,
+    pub labels: Vec<AxisLabel>,
+}
+
+/// One line of the store.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case")]
+pub enum StoreEntry {
+    /// A submitted pair.
+    Pair(PairRecord),
+    /// Undo: the pair `retracts` no longer counts.
+    Retract { id: String, retracts: String, annotator: String, at_unix_ms: u64 },
+}
+
+impl StoreEntry {
+    /// The entry's own id.
+    pub fn id(&self) -> &str {
+        match self {
+            Self::Pair(p) => &p.id,
+            Self::Retract { id, .. } => id,
+        }
+    }
+}
+
+/// The line as stored: the schema version next to the entry.
+#[derive(Serialize, Deserialize)]
+pub(crate) struct StoreLine {
+    pub schema: u32,
+    #[serde(flatten)]
+    pub entry: StoreEntry,
+}
+
+/// Current wall-clock time in Unix milliseconds (0 if the clock is before 1970).
+pub fn now_unix_ms() -> u64 {
+    #[cfg(not(target_arch = "wasm32"))]
+    {
+        std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_millis() as u64)
+    }
+    #[cfg(target_arch = "wasm32")]
+    {
+        0
+    }
+}

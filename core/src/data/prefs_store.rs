@@ -1,0 +1,289 @@
+//! The preference store: append-only JSONL, one line per submitted pair or retraction.
+//!
+//! Every append takes an exclusive lock on the file, first reads what other writers appended since
+//! (so ids stay unique and the in-memory view stays whole), writes the line with one `write`, and
+//! fsyncs before returning. On open, a torn last line (a crash mid-write) is reported with its byte
+//! offset and skipped; before the next append it is moved to `<store>.torn` and cut off, so it is
+//! never merged with a new record and never silently lost. Bad lines are reported with their line
+//! number; every good line still loads.
+
+use std::collections::HashSet;
+use std::io::{Read as _, Seek as _, SeekFrom, Write as _};
+use std::path::{Path, PathBuf};
+
+use super::prefs::{PREFS_SCHEMA, PairRecord, StoreEntry, StoreLine, now_unix_ms};
+use crate::{Error, Result};
+
+/// A line of the store that did not load.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LineProblem {
+    /// 1-based line number.
+    pub line: usize,
+    /// Byte offset of the line's start.
+    pub offset: u64,
+    pub message: String,
+    /// The line is the unterminated tail of the file (a crash mid-write).
+    pub torn: bool,
+}
+
+impl std::fmt::Display for LineProblem {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.torn {
+            write!(f, "line {} (byte {}): torn last line skipped: {}", self.line, self.offset, self.message)
+        } else {
+            write!(f, "line {} (byte {}): {}", self.line, self.offset, self.message)
+        }
+    }
+}
+
+/// Parses store bytes. `first_line` and `base_offset` say where `bytes` start in the file.
+pub fn parse_store(bytes: &[u8], first_line: usize, base_offset: u64) -> (Vec<StoreEntry>, Vec<LineProblem>) {
+    let mut entries = Vec::new();
+    let mut problems = Vec::new();
+    let mut start = 0usize;
+    let mut line_no = first_line;
+    while start < bytes.len() {
+        let (end, terminated) = match bytes[start..].iter().position(|&b| b == b'\n') {
+            Some(i) => (start + i, true),
+            None => (bytes.len(), false),
+        };
+        let raw = &bytes[start..end];
+        let offset = base_offset + start as u64;
+        if !raw.iter().all(u8::is_ascii_whitespace) {
+            match parse_line(raw) {
+                Ok(entry) => entries.push(entry),
+                Err(message) => problems.push(LineProblem { line: line_no, offset, message, torn: !terminated }),
+            }
+        }
+        start = end + 1;
+        line_no += 1;
+    }
+    (entries, problems)
+}
+
+fn parse_line(raw: &[u8]) -> std::result::Result<StoreEntry, String> {
+    let value: serde_json::Value = serde_json::from_slice(raw).map_err(|e| format!("not JSON: {e}"))?;
+    let schema = value.get("schema").and_then(serde_json::Value::as_u64).ok_or("no schema version")?;
+    if schema > u64::from(PREFS_SCHEMA) {
+        return Err(format!("schema version {schema} is newer than this fpl understands ({PREFS_SCHEMA})"));
+    }
+    let line: StoreLine = serde_json::from_value(value).map_err(|e| format!("bad record: {e}"))?;
+    if let StoreEntry::Pair(p) = &line.entry {
+        validate_pair(p)?;
+    }
+    Ok(line.entry)
+}
+
+/// Checks what a pair must satisfy before it is stored.
+pub fn validate_pair(p: &PairRecord) -> std::result::Result<(), String> {
+    if p.a.trim().is_empty() || p.b.trim().is_empty() {
+        return Err("a pair must name two episodes".into());
+    }
+    if p.labels.is_empty() {
+        return Err(format!("pair {} has no axis labels", p.id));
+    }
+    for l in &p.labels {
+        if l.axis.trim().is_empty() {
+            return Err(format!("pair {}: an axis text is empty", p.id));
+        }
+        if !l.seconds.is_finite() || l.seconds < 0.0 {
+            return Err(format!("pair {}: axis '{}' has a bad time {}", p.id, l.axis, l.seconds));
+        }
+    }
+    Ok(())
+}
+
+/// An open preference store.
+#[derive(Debug)]
+pub struct PreferenceStore {
+    path: PathBuf,
+    entries: Vec<StoreEntry>,
+    problems: Vec<LineProblem>,
+    /// Bytes of the file already reflected in `entries` (always at a line boundary).
+    known_len: u64,
+    lines: usize,
+}
+
+impl PreferenceStore {
+    /// Opens (or starts, if absent) the store at `path`. Problems are collected, not fatal.
+    pub fn open(path: &Path) -> Result<Self> {
+        let mut store =
+            Self { path: path.to_path_buf(), entries: Vec::new(), problems: Vec::new(), known_len: 0, lines: 0 };
+        if path.exists() {
+            let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+            store.ingest(&bytes, 0);
+        }
+        Ok(store)
+    }
+
+    fn ingest(&mut self, bytes: &[u8], base: u64) {
+        // Only whole lines are taken; an unterminated tail stays outside `known_len`.
+        let whole = bytes.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
+        let (entries, problems) = parse_store(bytes, self.lines + 1, base);
+        #[allow(clippy::naive_bytecount, reason = "stores are small; not worth a dependency")]
+        let newlines = bytes[..whole].iter().filter(|&&b| b == b'\n').count();
+        self.lines += newlines;
+        self.entries.extend(entries);
+        self.problems.extend(problems);
+        self.known_len = base + whole as u64;
+    }
+
+    /// The store file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Every entry that loaded, in file order.
+    pub fn entries(&self) -> &[StoreEntry] {
+        &self.entries
+    }
+
+    /// Lines that did not load (with line numbers and byte offsets).
+    pub fn problems(&self) -> &[LineProblem] {
+        &self.problems
+    }
+
+    /// Pairs that count: submitted and not retracted.
+    pub fn active_pairs(&self) -> Vec<&PairRecord> {
+        let retracted: HashSet<&str> = self
+            .entries
+            .iter()
+            .filter_map(|e| match e {
+                StoreEntry::Retract { retracts, .. } => Some(retracts.as_str()),
+                StoreEntry::Pair(_) => None,
+            })
+            .collect();
+        self.entries
+            .iter()
+            .filter_map(|e| match e {
+                StoreEntry::Pair(p) if !retracted.contains(p.id.as_str()) => Some(p),
+                _ => None,
+            })
+            .collect()
+    }
+
+    /// Pairs whose episodes are not all in `episode_ids`, as problems naming the pair.
+    pub fn unknown_episodes(&self, episode_ids: &HashSet<&str>) -> Vec<String> {
+        self.active_pairs()
+            .into_iter()
+            .filter(|p| !episode_ids.contains(p.a.as_str()) || !episode_ids.contains(p.b.as_str()))
+            .map(|p| {
+                format!(
+                    "{}: pair {} names an episode that is not in the project ({} / {})",
+                    self.path.display(),
+                    p.id,
+                    p.a,
+                    p.b
+                )
+            })
+            .collect()
+    }
+
+    /// Appends a pair (its id is assigned here) and returns it once it is on disk.
+    pub fn append_pair(&mut self, mut pair: PairRecord) -> Result<PairRecord> {
+        validate_pair(&pair).map_err(|m| Error::Invalid(format!("{}: {m}", self.path.display())))?;
+        let stored = self.append_with(|n| {
+            pair.id = format!("p-{n:06}");
+            StoreEntry::Pair(pair.clone())
+        })?;
+        match stored {
+            StoreEntry::Pair(p) => Ok(p),
+            StoreEntry::Retract { .. } => Err(Error::Invalid("internal: appended the wrong entry kind".into())),
+        }
+    }
+
+    /// Appends a retraction of `pair_id` (undo).
+    pub fn retract(&mut self, pair_id: &str, annotator: &str) -> Result<()> {
+        if !self.active_pairs().iter().any(|p| p.id == pair_id) {
+            return Err(Error::Invalid(format!("{}: no active pair '{pair_id}' to undo", self.path.display())));
+        }
+        self.append_with(|n| StoreEntry::Retract {
+            id: format!("r-{n:06}"),
+            retracts: pair_id.to_owned(),
+            annotator: annotator.to_owned(),
+            at_unix_ms: now_unix_ms(),
+        })?;
+        Ok(())
+    }
+
+    /// Retracts the newest active pair of `annotator`; returns its id.
+    pub fn retract_last(&mut self, annotator: &str) -> Result<Option<String>> {
+        let Some(id) = self.active_pairs().iter().rev().find(|p| p.annotator == annotator).map(|p| p.id.clone()) else {
+            return Ok(None);
+        };
+        self.retract(&id, annotator)?;
+        Ok(Some(id))
+    }
+
+    /// Locks the file, catches up with other writers, repairs a torn tail, writes one line, fsyncs.
+    fn append_with(&mut self, make: impl FnOnce(usize) -> StoreEntry) -> Result<StoreEntry> {
+        let path = self.path.clone();
+        let io = |e| Error::io(&path, e);
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+        }
+        let mut file = std::fs::OpenOptions::new().read(true).append(true).create(true).open(&path).map_err(io)?;
+        file.lock().map_err(io)?;
+        let len = file.metadata().map_err(io)?.len();
+        if len < self.known_len {
+            // Someone repaired or replaced the file: start over from its current content.
+            *self = Self::open(&path)?;
+        }
+        if len > self.known_len {
+            let mut tail = Vec::new();
+            file.seek(SeekFrom::Start(self.known_len)).map_err(io)?;
+            file.read_to_end(&mut tail).map_err(io)?;
+            let base = self.known_len;
+            // Problems of lines other writers appended are reported like those found at open.
+            self.ingest(&tail, base);
+            if self.known_len < len {
+                self.cut_torn_tail(&mut file, len)?;
+            }
+        }
+        let entry = make(self.entries.len() + 1);
+        let mut line = serde_json::to_vec(&StoreLine { schema: PREFS_SCHEMA, entry: entry.clone() })
+            .map_err(|e| Error::Invalid(format!("{}: {e}", path.display())))?;
+        line.push(b'\n');
+        file.write_all(&line).map_err(io)?;
+        file.sync_data().map_err(io)?;
+        self.known_len += line.len() as u64;
+        self.lines += 1;
+        self.entries.push(entry.clone());
+        file.unlock().map_err(io)?;
+        Ok(entry)
+    }
+
+    /// Moves the unterminated tail `known_len..len` to `<store>.torn` and truncates it away.
+    fn cut_torn_tail(&mut self, file: &mut std::fs::File, len: u64) -> Result<()> {
+        let io = |e| Error::io(&self.path, e);
+        let mut fragment = Vec::new();
+        file.seek(SeekFrom::Start(self.known_len)).map_err(io)?;
+        file.read_to_end(&mut fragment).map_err(io)?;
+        let torn_path = self.path.with_extension("jsonl.torn");
+        let mut torn = std::fs::OpenOptions::new()
+            .append(true)
+            .create(true)
+            .open(&torn_path)
+            .map_err(|e| Error::io(&torn_path, e))?;
+        let header = format!(
+            "# torn tail of {} at byte {} ({} bytes), cut before an append\n",
+            self.path.display(),
+            self.known_len,
+            len - self.known_len
+        );
+        torn.write_all(header.as_bytes())
+            .and_then(|()| torn.write_all(&fragment))
+            .and_then(|()| torn.write_all(b"\n"))
+            .map_err(|e| Error::io(&torn_path, e))?;
+        torn.sync_data().map_err(|e| Error::io(&torn_path, e))?;
+        file.set_len(self.known_len).map_err(io)?;
+        file.sync_data().map_err(io)?;
+        tracing::warn!(
+            "{}: moved a torn last line (byte {}) to {}",
+            self.path.display(),
+            self.known_len,
+            torn_path.display()
+        );
+        Ok(())
+    }
+}

@@ -1,0 +1,89 @@
+//! The preference store's behaviour on torn tails, bad lines and undo.
+#![allow(clippy::unwrap_used, reason = "test helpers outside #[test] functions")]
+
+use std::collections::HashSet;
+
+use fpl_core::data::{AxisLabel, PairRecord, PreferenceStore, Verdict};
+
+fn pair(a: &str, b: &str, axis: &str, v: Verdict) -> PairRecord {
+    PairRecord {
+        id: String::new(),
+        annotator: "ann".into(),
+        a: a.into(),
+        b: b.into(),
+        started_unix_ms: 1,
+        ended_unix_ms: 2,
+        labels: vec![AxisLabel { axis: axis.into(), verdict: v, seconds: 1.0 }],
+    }
+}
+
+#[test]
+fn torn_tail_is_reported_skipped_and_kept_aside_before_the_next_append() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("prefs.jsonl");
+    let mut s = PreferenceStore::open(&path).unwrap();
+    for i in 0..3 {
+        s.append_pair(pair(&format!("e{i}"), "e9", "speed", Verdict::A)).unwrap();
+    }
+    // A crash in the middle of writing the third line leaves half of it.
+    let bytes = std::fs::read(&path).unwrap();
+    let third = bytes.iter().enumerate().filter(|(_, b)| **b == b'\n').nth(1).unwrap().0 + 1;
+    std::fs::write(&path, &bytes[..third + 20]).unwrap();
+
+    let mut s = PreferenceStore::open(&path).unwrap();
+    assert_eq!(s.active_pairs().len(), 2, "earlier good lines load");
+    assert_eq!(s.problems().len(), 1);
+    let p = &s.problems()[0];
+    assert!(p.torn && p.line == 3 && p.offset == third as u64, "{p}");
+
+    let new = s.append_pair(pair("e5", "e6", "careful", Verdict::B)).unwrap();
+    let reopened = PreferenceStore::open(&path).unwrap();
+    assert!(reopened.problems().is_empty(), "the torn fragment was cut before appending: {:?}", reopened.problems());
+    let ids: Vec<&str> = reopened.active_pairs().iter().map(|p| p.id.as_str()).collect();
+    assert_eq!(ids.len(), 3);
+    assert!(ids.contains(&new.id.as_str()));
+    let torn = std::fs::read_to_string(dir.path().join("prefs.jsonl.torn")).unwrap();
+    assert!(torn.contains(&format!("at byte {third}")), "{torn}");
+    assert!(torn.contains(&String::from_utf8_lossy(&bytes[third..third + 20]).to_string()), "the fragment is kept");
+}
+
+#[test]
+fn bad_lines_are_named_and_the_rest_loads() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("prefs.jsonl");
+    let good = r#"{"schema":1,"type":"pair","id":"p-000001","annotator":"x","a":"e1","b":"e2","started_unix_ms":0,"ended_unix_ms":0,"labels":[{"axis":"speed","verdict":"A","seconds":1.0}]}"#;
+    let newer = good.replace("\"schema\":1", "\"schema\":7");
+    let bad_verdict = good.replace("\"verdict\":\"A\"", "\"verdict\":\"C\"").replace("p-000001", "p-000002");
+    let blank_axis = good.replace("\"axis\":\"speed\"", "\"axis\":\"   \"").replace("p-000001", "p-000003");
+    let later = good.replace("p-000001", "p-000004").replace("\"e2\"", "\"e404\"");
+    std::fs::write(&path, format!("{good}\n{newer}\n{bad_verdict}\n{blank_axis}\n{later}\n")).unwrap();
+    let s = PreferenceStore::open(&path).unwrap();
+    assert_eq!(s.active_pairs().len(), 2);
+    let msgs: Vec<String> = s.problems().iter().map(ToString::to_string).collect();
+    assert_eq!(msgs.len(), 3, "{msgs:?}");
+    assert!(msgs[0].starts_with("line 2") && msgs[0].contains("newer"), "{msgs:?}");
+    assert!(msgs[1].starts_with("line 3") && msgs[1].contains("unknown variant"), "{msgs:?}");
+    assert!(msgs[2].starts_with("line 4") && msgs[2].contains("empty"), "{msgs:?}");
+    let known: HashSet<&str> = ["e1", "e2"].into_iter().collect();
+    let unknown = s.unknown_episodes(&known);
+    assert_eq!(unknown.len(), 1);
+    assert!(unknown[0].contains("prefs.jsonl") && unknown[0].contains("e404"), "{unknown:?}");
+}
+
+#[test]
+fn undo_appends_a_retraction() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("prefs.jsonl");
+    let mut s = PreferenceStore::open(&path).unwrap();
+    let first = s.append_pair(pair("e1", "e2", "speed", Verdict::A)).unwrap();
+    let second = s.append_pair(pair("e3", "e4", "speed", Verdict::B)).unwrap();
+    let lines_before = std::fs::read_to_string(&path).unwrap().lines().count();
+    assert_eq!(s.retract_last("ann").unwrap(), Some(second.id.clone()));
+    let text = std::fs::read_to_string(&path).unwrap();
+    assert_eq!(text.lines().count(), lines_before + 1, "undo appends, never edits");
+    let s = PreferenceStore::open(&path).unwrap();
+    let ids: Vec<&str> = s.active_pairs().iter().map(|p| p.id.as_str()).collect();
+    assert_eq!(ids, vec![first.id.as_str()]);
+    let err = PreferenceStore::open(&path).unwrap().append_pair(pair("e1", "e2", "", Verdict::A)).unwrap_err();
+    assert!(err.to_string().contains("empty"), "{err}");
+}
