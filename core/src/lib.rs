@@ -8,6 +8,7 @@
 pub mod axes;
 pub mod data;
 pub mod error;
+pub mod oracle;
 pub mod paths;
 #[cfg(all(feature = "rerun", not(target_arch = "wasm32")))]
 pub mod record;

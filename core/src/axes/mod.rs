@@ -3,9 +3,13 @@
 
 #[cfg(feature = "encoder")]
 mod encoder;
+mod group;
+mod vocab;
 
 #[cfg(feature = "encoder")]
 pub use encoder::TextEncoder;
+pub use group::{DEFAULT_THRESHOLD, Group, guard_conflict, suggest_groups, words};
+pub use vocab::{EmbeddingCache, PolicyAxes, normalize, vocabulary};
 
 /// Cosine similarity of two vectors of the same length (0 when either is all zeros).
 pub fn cosine(a: &[f32], b: &[f32]) -> f32 {

@@ -174,6 +174,11 @@ impl Project {
         write_atomic(&index, &text)
     }
 
+    /// The project's preference store file.
+    pub fn prefs_path(&self) -> PathBuf {
+        self.root.join("preferences.jsonl")
+    }
+
     /// Saves the drawable scene of the project's task.
     pub fn save_scene(&self, scene: &SceneDesc) -> Result<()> {
         let path = self.root.join("scene.json");

@@ -1,0 +1,147 @@
+//! Simulated annotators: per-axis verdicts from simulator ground truth, with an Equal band, an
+//! optional mistake rate, and freeform wording drawn from a synonym list per axis.
+
+mod sampler;
+
+pub use sampler::{PairSampler, UncertaintySampler, UniformSampler};
+
+use crate::data::{AxisLabel, EpisodeMeta, EventKind, Outcome, Peg, TaskKind, Verdict};
+use crate::rng::Rng;
+
+/// Normalising horizon of the speed axis (the longest demo).
+pub const SPEED_T_MAX: f64 = 600.0;
+
+/// One ground-truth axis: its canonical name, how people phrase it, and its Equal band.
+#[derive(Clone, Copy, Debug)]
+pub struct OracleAxis {
+    pub name: &'static str,
+    /// Wordings the oracle types (the first is the canonical one). "quickness" is kept out on
+    /// purpose: the reward tests use it as a phrasing never seen in training.
+    pub phrasings: &'static [&'static str],
+    /// |value(A) - value(B)| at or below this is Equal.
+    pub equal_band: f64,
+}
+
+const SQUARE_AXES: &[OracleAxis] = &[
+    OracleAxis { name: "speed", phrasings: &["speed", "fast", "how quickly it finishes", "faster completion"], equal_band: 0.015 },
+    OracleAxis { name: "right peg", phrasings: &["right peg", "nut on the right peg", "on the right peg"], equal_band: 0.5 },
+];
+
+const REARRANGE_AXES: &[OracleAxis] = &[
+    OracleAxis { name: "order", phrasings: &["order", "correct order", "order of the objects"], equal_band: 0.5 },
+    OracleAxis { name: "bread placed", phrasings: &["bread placed", "bread placed in its bin", "placed the bread"], equal_band: 0.5 },
+    OracleAxis { name: "can placed", phrasings: &["can placed", "can placed in its bin", "placed the can"], equal_band: 0.5 },
+    OracleAxis { name: "bread dropped", phrasings: &["bread dropped", "dropped the bread", "bread drop"], equal_band: 0.5 },
+    OracleAxis { name: "can dropped", phrasings: &["can dropped", "dropped the can", "can drop"], equal_band: 0.5 },
+];
+
+/// The single-preference axis.
+pub const OVERALL: OracleAxis =
+    OracleAxis { name: "overall quality", phrasings: &["overall quality", "overall", "which is better overall"], equal_band: 0.01 };
+
+/// The ground-truth axes of a task.
+pub fn task_axes(task: TaskKind) -> &'static [OracleAxis] {
+    match task.data_task() {
+        TaskKind::ObjectRearrangement => REARRANGE_AXES,
+        _ => SQUARE_AXES,
+    }
+}
+
+/// Ground-truth value of each of the task's axes for an episode (higher is better), in
+/// [`task_axes`] order.
+pub fn axis_values(meta: &EpisodeMeta) -> Vec<f64> {
+    match meta.outcome {
+        Outcome::Square { peg } => {
+            // Speed counts the first time the nut is on either peg (the settled-nut-aware test).
+            let on_peg = meta.events.iter().find(|e| e.kind == EventKind::OnPeg).map(|e| e.step);
+            let speed = on_peg.map_or(0.0, |s| 1.0 - 0.9 * s as f64 / SPEED_T_MAX);
+            let peg = match peg {
+                Peg::Right => 1.0,
+                Peg::Left => -1.0,
+                Peg::None => 0.0,
+            };
+            vec![speed, peg]
+        }
+        Outcome::Rearrangement(o) => vec![
+            f64::from(o.order),
+            f64::from(u8::from(o.bread_placed)),
+            f64::from(u8::from(o.can_placed)),
+            f64::from(o.bread_drop),
+            f64::from(o.can_drop),
+        ],
+    }
+}
+
+/// The single "overall quality" value: the mean of the task's axis values (as the reference).
+pub fn overall_value(meta: &EpisodeMeta) -> f64 {
+    let v = axis_values(meta);
+    v.iter().sum::<f64>() / v.len().max(1) as f64
+}
+
+/// Settings of a simulated annotator.
+#[derive(Clone, Debug)]
+pub struct OracleConfig {
+    /// One "overall quality" verdict instead of one per axis.
+    pub single: bool,
+    /// Probability that a non-Equal verdict is flipped.
+    pub mistake_rate: f64,
+    pub seed: u64,
+}
+
+/// A simulated annotator.
+pub struct Oracle {
+    task: TaskKind,
+    config: OracleConfig,
+    rng: Rng,
+}
+
+impl Oracle {
+    /// An oracle for `task`.
+    pub fn new(task: TaskKind, config: OracleConfig) -> Self {
+        let rng = Rng::derive(config.seed, 0x0AC1_E000);
+        Self { task, config, rng }
+    }
+
+    /// The annotator id written into the store.
+    pub fn annotator_id(&self) -> String {
+        let kind = if self.config.single { "oracle-single" } else { "oracle" };
+        format!("{kind}-s{}", self.config.seed)
+    }
+
+    fn verdict(&mut self, va: f64, vb: f64, band: f64) -> Verdict {
+        let v = if (va - vb).abs() <= band {
+            Verdict::Equal
+        } else if va > vb {
+            Verdict::A
+        } else {
+            Verdict::B
+        };
+        if v != Verdict::Equal && self.config.mistake_rate > 0.0 && self.rng.chance(self.config.mistake_rate) { v.flipped() } else { v }
+    }
+
+    fn phrase(&mut self, axis: &OracleAxis) -> String {
+        axis.phrasings[self.rng.below(axis.phrasings.len())].to_owned()
+    }
+
+    /// Labels a pair: one label per axis (or one overall label), worded freely.
+    pub fn label(&mut self, a: &EpisodeMeta, b: &EpisodeMeta) -> Vec<AxisLabel> {
+        let started = now_secs();
+        if self.config.single {
+            let v = self.verdict(overall_value(a), overall_value(b), OVERALL.equal_band);
+            let axis = self.phrase(&OVERALL);
+            return vec![AxisLabel { axis, verdict: v, seconds: (now_secs() - started) as f32 }];
+        }
+        let (va, vb) = (axis_values(a), axis_values(b));
+        let mut out = Vec::new();
+        for (i, axis) in task_axes(self.task).iter().enumerate() {
+            let verdict = self.verdict(va[i], vb[i], axis.equal_band);
+            let text = self.phrase(axis);
+            out.push(AxisLabel { axis: text, verdict, seconds: (now_secs() - started) as f32 });
+        }
+        out
+    }
+}
+
+fn now_secs() -> f64 {
+    crate::data::now_unix_ms() as f64 / 1000.0
+}
