@@ -38,6 +38,41 @@ enum Command {
         #[arg(long)]
         force: bool,
     },
+    /// Label pairs with a simulated annotator (interactive annotation is in the workbench).
+    Annotate {
+        /// Use the simulated annotator (required on the command line).
+        #[arg(long)]
+        oracle: bool,
+        /// Number of pairs to label.
+        #[arg(long)]
+        pairs: usize,
+        #[arg(long)]
+        project: PathBuf,
+        /// One "overall quality" verdict per pair instead of one per axis.
+        #[arg(long)]
+        single: bool,
+        /// Probability that a verdict is flipped.
+        #[arg(long, default_value_t = 0.0)]
+        mistake_rate: f64,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
+    /// The axis vocabulary, suggested synonym groups and the policy axes.
+    Axes {
+        #[arg(long)]
+        project: PathBuf,
+        /// Save the suggested groups as the project's policy axes.
+        #[arg(long)]
+        confirm: bool,
+        /// Similarity threshold for suggestions.
+        #[arg(long)]
+        threshold: Option<f32>,
+    },
+    /// Export or import preferences.
+    Prefs {
+        #[command(subcommand)]
+        command: PrefsCommand,
+    },
     /// Facts about the simulated tasks.
     Sim {
         #[command(subcommand)]
@@ -47,6 +82,26 @@ enum Command {
     Bench {
         #[command(subcommand)]
         command: BenchCommand,
+    },
+}
+
+#[derive(Subcommand)]
+enum PrefsCommand {
+    /// Write the active pairs as the FPL reference layout (a folder per pair) or CSV.
+    Export {
+        #[arg(long)]
+        project: PathBuf,
+        /// fpl or csv.
+        #[arg(long)]
+        format: String,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Merge pairs from an FPL-layout folder or a JSONL preference file into the project.
+    Import {
+        #[arg(long)]
+        project: PathBuf,
+        from: PathBuf,
     },
 }
 
@@ -100,6 +155,28 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Demos { task, n, seed, project, force } => {
             print!("{}", cli::demos::run(&task, n, seed, &project, force)?);
+            Ok(())
+        }
+        Command::Annotate { oracle, pairs, project, single, mistake_rate, seed } => {
+            if !oracle {
+                anyhow::bail!(
+                    "interactive annotation happens in the workbench (run `fpl`); pass --oracle to label with the simulated annotator"
+                );
+            }
+            let args = cli::annotate::AnnotateArgs { project: &project, pairs, single, mistake_rate, seed };
+            print!("{}", cli::annotate::run(&args)?);
+            Ok(())
+        }
+        Command::Axes { project, confirm, threshold } => {
+            print!("{}", cli::axes::run(&project, confirm, threshold)?);
+            Ok(())
+        }
+        Command::Prefs { command: PrefsCommand::Export { project, format, out } } => {
+            print!("{}", cli::prefs::export(&project, &format, &out)?);
+            Ok(())
+        }
+        Command::Prefs { command: PrefsCommand::Import { project, from } } => {
+            print!("{}", cli::prefs::import(&project, &from)?);
             Ok(())
         }
         Command::Sim { command: SimCommand::Info { task } } => {

@@ -23,7 +23,8 @@ fn same_group(groups: &[Group], a: &str, b: &str) -> bool {
 
 #[test]
 fn synonyms_group_and_opposites_and_objects_do_not() {
-    let g = groups_for(&["speed", "fast", "how quickly it finishes", "left peg", "right peg", "carefulness", "slowness"]);
+    let g =
+        groups_for(&["speed", "fast", "how quickly it finishes", "left peg", "right peg", "carefulness", "slowness"]);
     assert!(same_group(&g, "speed", "fast"), "{g:?}");
     assert!(same_group(&g, "speed", "how quickly it finishes"), "{g:?}");
     assert!(!same_group(&g, "left peg", "right peg"), "{g:?}");
@@ -40,7 +41,11 @@ fn every_oracle_phrasing_lands_in_its_own_axis_group() {
         assert_eq!(g.len(), axes.len(), "{task}: {g:#?}");
         for a in axes {
             for p in a.phrasings {
-                assert!(same_group(&g, a.phrasings[0], p), "{task}: '{p}' should group with '{}': {g:#?}", a.phrasings[0]);
+                assert!(
+                    same_group(&g, a.phrasings[0], p),
+                    "{task}: '{p}' should group with '{}': {g:#?}",
+                    a.phrasings[0]
+                );
             }
         }
     }

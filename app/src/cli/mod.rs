@@ -1,7 +1,10 @@
 //! The head-less `fpl` subcommands, one file each.
 
+pub mod annotate;
+pub mod axes;
 pub mod bench;
 pub mod demos;
+pub mod prefs;
 pub mod sim_info;
 
 use indicatif::{ProgressBar, ProgressStyle};

@@ -20,11 +20,33 @@ pub const DEFAULT_THRESHOLD: f32 = 0.38;
 const CLASSES: &[&[&[&str]]] = &[
     // objects of the tasks and common household objects
     &[
-        &["bread"], &["can"], &["nut"], &["cup", "cups"], &["plate", "plates"], &["bowl", "bowls"], &["cube"],
-        &["toast"], &["shorts"], &["cutlery"], &["spatula"], &["milk"], &["cereal"],
+        &["bread"],
+        &["can"],
+        &["nut"],
+        &["cup", "cups"],
+        &["plate", "plates"],
+        &["bowl", "bowls"],
+        &["cube"],
+        &["toast"],
+        &["shorts"],
+        &["cutlery"],
+        &["spatula"],
+        &["milk"],
+        &["cereal"],
     ],
     // sides and directions
-    &[&["left"], &["right"], &["front"], &["back"], &["top"], &["bottom"], &["up"], &["down"], &["inside"], &["outside"]],
+    &[
+        &["left"],
+        &["right"],
+        &["front"],
+        &["back"],
+        &["top"],
+        &["bottom"],
+        &["up"],
+        &["down"],
+        &["inside"],
+        &["outside"],
+    ],
     // events
     &[
         &["placed", "place", "placing", "placement"],
@@ -40,9 +62,29 @@ const CLASSES: &[&[&[&str]]] = &[
 
 /// Opposite poles of a quality: a phrasing with a word from one pole never joins the other pole.
 const POLES: &[(&[&str], &[&str])] = &[
-    (&["fast", "faster", "quick", "quickly", "quickness", "speed", "speedy", "rapid", "rapidly", "hurry"], &["slow", "slower", "slowly", "slowness", "sluggish"]),
-    (&["careful", "carefully", "carefulness", "gentle", "gently", "soft", "softly", "smooth", "smoothly", "smoothness"], &["careless", "carelessly", "rough", "roughly", "jerky", "abrupt", "violent"]),
-    (&["correct", "right", "good", "better", "success", "successful"], &["wrong", "incorrect", "bad", "worse", "failure", "failed"]),
+    (
+        &["fast", "faster", "quick", "quickly", "quickness", "speed", "speedy", "rapid", "rapidly", "hurry"],
+        &["slow", "slower", "slowly", "slowness", "sluggish"],
+    ),
+    (
+        &[
+            "careful",
+            "carefully",
+            "carefulness",
+            "gentle",
+            "gently",
+            "soft",
+            "softly",
+            "smooth",
+            "smoothly",
+            "smoothness",
+        ],
+        &["careless", "carelessly", "rough", "roughly", "jerky", "abrupt", "violent"],
+    ),
+    (
+        &["correct", "right", "good", "better", "success", "successful"],
+        &["wrong", "incorrect", "bad", "worse", "failure", "failed"],
+    ),
     (&["more", "high", "higher", "most"], &["less", "low", "lower", "least", "fewer"]),
 ];
 
@@ -97,7 +139,11 @@ pub struct Group {
 
 /// Suggests groups for `texts` (phrasing, count), most frequent first, using `embed` vectors.
 /// Phrasings without an embedding stay alone.
-pub fn suggest_groups(texts: &[(String, usize)], embed: &HashMap<String, Vec<f32>>, threshold: f32) -> Vec<Group> {
+pub fn suggest_groups<S: std::hash::BuildHasher>(
+    texts: &[(String, usize)],
+    embed: &HashMap<String, Vec<f32>, S>,
+    threshold: f32,
+) -> Vec<Group> {
     let mut order: Vec<&(String, usize)> = texts.iter().collect();
     order.sort_by(|x, y| y.1.cmp(&x.1).then_with(|| x.0.len().cmp(&y.0.len())).then_with(|| x.0.cmp(&y.0)));
     let mut groups: Vec<Vec<&str>> = Vec::new();

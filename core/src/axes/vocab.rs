@@ -47,7 +47,8 @@ impl PolicyAxes {
             return Ok(None);
         }
         let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
-        let axes: Self = serde_json::from_str(&text).map_err(|e| Error::bad_file(&path, format!("bad policy axes: {e}")))?;
+        let axes: Self =
+            serde_json::from_str(&text).map_err(|e| Error::bad_file(&path, format!("bad policy axes: {e}")))?;
         Ok(Some(axes))
     }
 
@@ -63,7 +64,7 @@ impl PolicyAxes {
     /// Index of the policy axis a phrasing belongs to.
     pub fn axis_of(&self, text: &str) -> Option<usize> {
         let t = normalize(text);
-        self.axes.iter().position(|g| g.phrasings.iter().any(|p| *p == t))
+        self.axes.iter().position(|g| g.phrasings.contains(&t))
     }
 
     /// The axis names, in order.
@@ -106,7 +107,8 @@ impl EmbeddingCache {
     /// Embeds every text not yet cached.
     #[cfg(feature = "encoder")]
     pub fn ensure(&mut self, texts: &[&str], encoder: &super::TextEncoder) -> Result<()> {
-        let mut missing: Vec<String> = texts.iter().map(|t| normalize(t)).filter(|t| !self.map.contains_key(t)).collect();
+        let mut missing: Vec<String> =
+            texts.iter().map(|t| normalize(t)).filter(|t| !self.map.contains_key(t)).collect();
         missing.sort();
         missing.dedup();
         if missing.is_empty() {

@@ -5,6 +5,7 @@ mod episode;
 mod episode_io;
 mod fsutil;
 mod prefs;
+mod prefs_io;
 mod prefs_store;
 mod project;
 mod scene;
@@ -13,6 +14,7 @@ pub use episode::{Episode, EpisodeMeta, Event, EventKind, Outcome, Peg, Rearrang
 pub use episode_io::{decode_episode, encode_episode};
 pub use fsutil::write_atomic;
 pub use prefs::{AxisLabel, PREFS_SCHEMA, PairRecord, StoreEntry, Verdict, now_unix_ms};
+pub use prefs_io::{export_csv, export_fpl_layout, import_fpl_layout, same_judgement};
 pub use prefs_store::{LineProblem, PreferenceStore, parse_store, validate_pair};
 pub use project::{PROJECT_FILE, Project, ProjectConfig, SCHEMA_VERSION};
 pub use scene::{GeomDesc, GeomShape, SceneDesc};

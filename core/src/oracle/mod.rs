@@ -3,7 +3,7 @@
 
 mod sampler;
 
-pub use sampler::{PairSampler, UncertaintySampler, UniformSampler};
+pub use sampler::{PairSampler, UncertaintySampler, UniformSampler, pair_key as sampler_key};
 
 use crate::data::{AxisLabel, EpisodeMeta, EventKind, Outcome, Peg, TaskKind, Verdict};
 use crate::rng::Rng;
@@ -23,21 +23,44 @@ pub struct OracleAxis {
 }
 
 const SQUARE_AXES: &[OracleAxis] = &[
-    OracleAxis { name: "speed", phrasings: &["speed", "fast", "how quickly it finishes", "faster completion"], equal_band: 0.015 },
-    OracleAxis { name: "right peg", phrasings: &["right peg", "nut on the right peg", "on the right peg"], equal_band: 0.5 },
+    OracleAxis {
+        name: "speed",
+        phrasings: &["speed", "fast", "how quickly it finishes", "faster completion"],
+        equal_band: 0.015,
+    },
+    OracleAxis {
+        name: "right peg",
+        phrasings: &["right peg", "nut on the right peg", "on the right peg"],
+        equal_band: 0.5,
+    },
 ];
 
 const REARRANGE_AXES: &[OracleAxis] = &[
     OracleAxis { name: "order", phrasings: &["order", "correct order", "order of the objects"], equal_band: 0.5 },
-    OracleAxis { name: "bread placed", phrasings: &["bread placed", "bread placed in its bin", "placed the bread"], equal_band: 0.5 },
-    OracleAxis { name: "can placed", phrasings: &["can placed", "can placed in its bin", "placed the can"], equal_band: 0.5 },
-    OracleAxis { name: "bread dropped", phrasings: &["bread dropped", "dropped the bread", "bread drop"], equal_band: 0.5 },
+    OracleAxis {
+        name: "bread placed",
+        phrasings: &["bread placed", "bread placed in its bin", "placed the bread"],
+        equal_band: 0.5,
+    },
+    OracleAxis {
+        name: "can placed",
+        phrasings: &["can placed", "can placed in its bin", "placed the can"],
+        equal_band: 0.5,
+    },
+    OracleAxis {
+        name: "bread dropped",
+        phrasings: &["bread dropped", "dropped the bread", "bread drop"],
+        equal_band: 0.5,
+    },
     OracleAxis { name: "can dropped", phrasings: &["can dropped", "dropped the can", "can drop"], equal_band: 0.5 },
 ];
 
 /// The single-preference axis.
-pub const OVERALL: OracleAxis =
-    OracleAxis { name: "overall quality", phrasings: &["overall quality", "overall", "which is better overall"], equal_band: 0.01 };
+pub const OVERALL: OracleAxis = OracleAxis {
+    name: "overall quality",
+    phrasings: &["overall quality", "overall", "which is better overall"],
+    equal_band: 0.01,
+};
 
 /// The ground-truth axes of a task.
 pub fn task_axes(task: TaskKind) -> &'static [OracleAxis] {
@@ -116,7 +139,11 @@ impl Oracle {
         } else {
             Verdict::B
         };
-        if v != Verdict::Equal && self.config.mistake_rate > 0.0 && self.rng.chance(self.config.mistake_rate) { v.flipped() } else { v }
+        if v != Verdict::Equal && self.config.mistake_rate > 0.0 && self.rng.chance(self.config.mistake_rate) {
+            v.flipped()
+        } else {
+            v
+        }
     }
 
     fn phrase(&mut self, axis: &OracleAxis) -> String {

@@ -1,0 +1,133 @@
+//! Preference import and export: the FPL reference layout (a folder per pair holding
+//! `preference.json` = {axis: "A" | "B" | "Equal"}; we add `pair.json` naming the episodes so the
+//! layout round-trips) and a flat CSV.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use super::prefs::{AxisLabel, PairRecord, Verdict};
+use super::write_atomic;
+use crate::{Error, Result};
+
+/// What `pair.json` holds next to `preference.json`.
+#[derive(Serialize, Deserialize)]
+struct PairInfo {
+    a: String,
+    b: String,
+    annotator: String,
+    #[serde(default)]
+    started_unix_ms: u64,
+    #[serde(default)]
+    ended_unix_ms: u64,
+    /// Seconds to decide, per axis.
+    #[serde(default)]
+    seconds: BTreeMap<String, f32>,
+}
+
+/// Writes one folder per pair under `out`.
+pub fn export_fpl_layout(pairs: &[&PairRecord], out: &Path) -> Result<usize> {
+    for p in pairs {
+        let dir = out.join(&p.id);
+        std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+        let prefs: BTreeMap<&str, &str> = p.labels.iter().map(|l| (l.axis.as_str(), l.verdict.as_str())).collect();
+        let info = PairInfo {
+            a: p.a.clone(),
+            b: p.b.clone(),
+            annotator: p.annotator.clone(),
+            started_unix_ms: p.started_unix_ms,
+            ended_unix_ms: p.ended_unix_ms,
+            seconds: p.labels.iter().map(|l| (l.axis.clone(), l.seconds)).collect(),
+        };
+        write_atomic(&dir.join("preference.json"), &pretty(&prefs)?)?;
+        write_atomic(&dir.join("pair.json"), &pretty(&info)?)?;
+    }
+    Ok(pairs.len())
+}
+
+fn pretty<T: Serialize>(v: &T) -> Result<Vec<u8>> {
+    serde_json::to_vec_pretty(v).map_err(|e| Error::Invalid(e.to_string()))
+}
+
+/// Reads every pair folder under `dir` (sorted by folder name).
+pub fn import_fpl_layout(dir: &Path) -> Result<Vec<PairRecord>> {
+    let mut folders: Vec<_> = std::fs::read_dir(dir)
+        .map_err(|e| Error::io(dir, e))?
+        .filter_map(std::result::Result::ok)
+        .map(|e| e.path())
+        .filter(|p| p.join("preference.json").is_file())
+        .collect();
+    folders.sort();
+    if folders.is_empty() {
+        return Err(Error::bad_file(dir, "no pair folders with a preference.json"));
+    }
+    let mut out = Vec::new();
+    for f in folders {
+        let pref_path = f.join("preference.json");
+        let info_path = f.join("pair.json");
+        let text = std::fs::read_to_string(&pref_path).map_err(|e| Error::io(&pref_path, e))?;
+        let prefs: BTreeMap<String, String> = serde_json::from_str(&text)
+            .map_err(|e| Error::bad_file(&pref_path, format!("expected {{axis: \"A\"|\"B\"|\"Equal\"}}: {e}")))?;
+        let text = std::fs::read_to_string(&info_path).map_err(|e| Error::io(&info_path, e))?;
+        let info: PairInfo = serde_json::from_str(&text)
+            .map_err(|e| Error::bad_file(&info_path, format!("bad pair description: {e}")))?;
+        let mut labels = Vec::new();
+        for (axis, v) in prefs {
+            let verdict = Verdict::parse(&v).ok_or_else(|| {
+                Error::bad_file(&pref_path, format!("axis '{axis}': verdict '{v}' is not A, B or Equal"))
+            })?;
+            if axis.trim().is_empty() {
+                return Err(Error::bad_file(&pref_path, "an axis text is empty"));
+            }
+            let seconds = info.seconds.get(&axis).copied().unwrap_or(0.0);
+            labels.push(AxisLabel { axis, verdict, seconds });
+        }
+        out.push(PairRecord {
+            id: f.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
+            annotator: info.annotator,
+            a: info.a,
+            b: info.b,
+            started_unix_ms: info.started_unix_ms,
+            ended_unix_ms: info.ended_unix_ms,
+            labels,
+        });
+    }
+    Ok(out)
+}
+
+fn csv_field(s: &str) -> String {
+    if s.contains([',', '"', '\n', '\r']) { format!("\"{}\"", s.replace('"', "\"\"")) } else { s.to_owned() }
+}
+
+/// One CSV row per label: pair, a, b, axis, verdict, annotator, seconds.
+pub fn export_csv(pairs: &[&PairRecord]) -> String {
+    let mut out = String::from("pair,a,b,axis,verdict,annotator,seconds\n");
+    for p in pairs {
+        for l in &p.labels {
+            out += &[
+                csv_field(&p.id),
+                csv_field(&p.a),
+                csv_field(&p.b),
+                csv_field(&l.axis),
+                l.verdict.as_str().to_owned(),
+                csv_field(&p.annotator),
+                format!("{:.3}", l.seconds),
+            ]
+            .join(",");
+            out.push('\n');
+        }
+    }
+    out
+}
+
+/// True if `a` and `b` record the same judgement (ids and label order aside): used to skip
+/// duplicates on import.
+pub fn same_judgement(a: &PairRecord, b: &PairRecord) -> bool {
+    fn key(p: &PairRecord) -> Vec<(&str, &str)> {
+        let mut l: Vec<(&str, &str)> = p.labels.iter().map(|l| (l.axis.as_str(), l.verdict.as_str())).collect();
+        l.sort_unstable();
+        l
+    }
+    a.annotator == b.annotator && a.a == b.a && a.b == b.b && a.started_unix_ms == b.started_unix_ms && key(a) == key(b)
+}
