@@ -73,6 +73,11 @@ enum Command {
         #[command(subcommand)]
         command: PrefsCommand,
     },
+    /// Train the reward model, score episodes, print reward curves.
+    Reward {
+        #[command(subcommand)]
+        command: RewardCommand,
+    },
     /// Facts about the simulated tasks.
     Sim {
         #[command(subcommand)]
@@ -102,6 +107,56 @@ enum PrefsCommand {
         #[arg(long)]
         project: PathBuf,
         from: PathBuf,
+    },
+}
+
+#[derive(Subcommand)]
+enum RewardCommand {
+    /// Train on the project's labels (multi-axis Bradley-Terry) and score every episode.
+    Train {
+        #[arg(long)]
+        project: PathBuf,
+        /// text (axis text embedding) or heads (one learned head per policy axis).
+        #[arg(long, default_value = "text")]
+        mode: String,
+        #[arg(long, default_value_t = 60)]
+        epochs: usize,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// AdamW learning rate.
+        #[arg(long, default_value_t = 2e-3)]
+        lr: f64,
+        /// Comparisons per batch.
+        #[arg(long, default_value_t = 16)]
+        batch: usize,
+        /// Observation stride (every n-th step is a token).
+        #[arg(long, default_value_t = 4)]
+        stride: usize,
+        /// Attention window in tokens (default: the whole prefix).
+        #[arg(long)]
+        window: Option<usize>,
+        /// Transformer width.
+        #[arg(long, default_value_t = 64)]
+        d_model: usize,
+    },
+    /// Per-axis summaries of the current model's scores, or of one typed axis.
+    Score {
+        #[arg(long)]
+        project: PathBuf,
+        #[arg(long)]
+        axis: Option<String>,
+    },
+    /// The per-step reward curve of an episode along an axis, as CSV.
+    Curve {
+        #[arg(long)]
+        project: PathBuf,
+        #[arg(long)]
+        episode: String,
+        #[arg(long)]
+        axis: String,
+        /// Write the CSV here instead of printing it.
+        #[arg(long)]
+        out: Option<PathBuf>,
     },
 }
 
@@ -177,6 +232,37 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Prefs { command: PrefsCommand::Import { project, from } } => {
             print!("{}", cli::prefs::import(&project, &from)?);
+            Ok(())
+        }
+        Command::Reward {
+            command: RewardCommand::Train { project, mode, epochs, seed, lr, batch, stride, window, d_model },
+        } => {
+            let opts = fpl_core::reward::RewardOptions {
+                epochs,
+                seed,
+                lr,
+                batch,
+                stride,
+                window,
+                d_model,
+                ..Default::default()
+            };
+            print!("{}", cli::reward::train(&project, &mode, &opts)?);
+            Ok(())
+        }
+        Command::Reward { command: RewardCommand::Score { project, axis } } => {
+            print!("{}", cli::reward::score(&project, axis.as_deref())?);
+            Ok(())
+        }
+        Command::Reward { command: RewardCommand::Curve { project, episode, axis, out } } => {
+            let csv = cli::reward::curve(&project, &episode, &axis)?;
+            match out {
+                Some(path) => {
+                    std::fs::write(&path, csv).with_context(|| format!("cannot write {}", path.display()))?;
+                    println!("wrote {}", path.display());
+                }
+                None => print!("{csv}"),
+            }
             Ok(())
         }
         Command::Sim { command: SimCommand::Info { task } } => {

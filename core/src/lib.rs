@@ -12,6 +12,7 @@ pub mod oracle;
 pub mod paths;
 #[cfg(all(feature = "rerun", not(target_arch = "wasm32")))]
 pub mod record;
+pub mod reward;
 pub mod rng;
 #[cfg(all(feature = "mujoco", not(target_arch = "wasm32")))]
 pub mod sim;

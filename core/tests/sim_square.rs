@@ -137,10 +137,11 @@ fn demo_distribution_has_the_compositionality_gap() {
         slowest_fast > fast_quartile,
         "every right-peg demo ({slowest_fast}+ steps) is slower than the fastest quarter of left-peg demos (<= {fast_quartile})"
     );
-    // Length about 90 * sf + 120 (reference collector).
+    // Length 90 * sf + 118 to the first step on the peg (the reference collector's schedule), plus
+    // the 20 steps the expert then holds so the settled nut is seen.
     for e in &demos {
         let sf = e.meta.expert.as_ref().and_then(|v| v["speed_factor"].as_f64()).unwrap();
-        let expected = 90.0 * sf + 120.0;
-        assert!((e.meta.len as f64 - expected).abs() < 25.0, "length {} vs 90*sf+120 = {expected:.0}", e.meta.len);
+        let expected = 90.0 * sf + 138.0;
+        assert!((e.meta.len as f64 - expected).abs() < 10.0, "length {} vs 90*sf+138 = {expected:.0}", e.meta.len);
     }
 }

@@ -5,6 +5,7 @@ pub mod axes;
 pub mod bench;
 pub mod demos;
 pub mod prefs;
+pub mod reward;
 pub mod sim_info;
 
 use indicatif::{ProgressBar, ProgressStyle};

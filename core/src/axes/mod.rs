@@ -11,6 +11,9 @@ pub use encoder::TextEncoder;
 pub use group::{DEFAULT_THRESHOLD, Group, guard_conflict, suggest_groups, words};
 pub use vocab::{EmbeddingCache, PolicyAxes, normalize, vocabulary};
 
+/// Size of the sentence embeddings (all-MiniLM-L6-v2).
+pub const EMBED_DIM: usize = 384;
+
 /// Cosine similarity of two vectors of the same length (0 when either is all zeros).
 pub fn cosine(a: &[f32], b: &[f32]) -> f32 {
     let dot: f32 = a.iter().zip(b).map(|(x, y)| x * y).sum();

@@ -13,8 +13,9 @@ use crate::sim::{ACTION_DIM, Task};
 
 const OPEN: f64 = -1.0;
 const CLOSE: f64 = 1.0;
-/// Steps the expert keeps going after the nut is on a peg, so it settles.
-const STEPS_AFTER_PEG: usize = 5;
+/// Steps the expert keeps going after the nut is on a peg, so it settles and an annotator (or
+/// the reward model) sees it resting there.
+const STEPS_AFTER_PEG: usize = 20;
 
 /// What one demo does: which peg, how slowly, how wobbly.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]

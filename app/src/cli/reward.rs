@@ -1,0 +1,147 @@
+//! `fpl reward train|score|curve`: train the axis-conditioned reward model, print per-axis score
+//! summaries, and print or write an episode's per-step reward curve.
+
+use std::path::Path;
+
+use anyhow::{Context as _, bail};
+use fpl_core::axes::{EmbeddingCache, PolicyAxes, TextEncoder, normalize};
+use fpl_core::data::Project;
+use fpl_core::reward::{self, CondKey, Conditioning, RewardOptions, Sequences};
+
+/// Makes sure every text the model needs is embedded (cached in the project).
+fn embeddings(project: &Project, extra: &[&str]) -> anyhow::Result<EmbeddingCache> {
+    let mut cache = EmbeddingCache::load(project.root())?;
+    let mut texts = reward::needed_texts(project)?;
+    texts.extend(extra.iter().map(|t| normalize(t)));
+    let refs: Vec<&str> = texts.iter().map(String::as_str).collect();
+    if refs.iter().any(|t| cache.get(t).is_none()) {
+        cache.ensure(&refs, &TextEncoder::load_default()?)?;
+        cache.save()?;
+    }
+    Ok(cache)
+}
+
+/// Trains and saves a model; returns the report.
+pub fn train(project_dir: &Path, mode: &str, opts: &RewardOptions) -> anyhow::Result<String> {
+    let conditioning = match mode {
+        "text" => Conditioning::Text,
+        "heads" => Conditioning::Heads,
+        other => bail!("unknown --mode '{other}' (text or heads)"),
+    };
+    let epochs = opts.epochs;
+    if epochs == 0 {
+        bail!("--epochs must be at least 1");
+    }
+    let project = Project::open(project_dir)?;
+    let cache = embeddings(&project, &[])?;
+    let opts = RewardOptions { conditioning, ..opts.clone() };
+    let bar = super::progress_bar(epochs as u64, "reward");
+    let axes = PolicyAxes::load(project.root())?
+        .map(|l| l.names().iter().map(|s| (*s).to_owned()).collect::<Vec<_>>())
+        .unwrap_or_default();
+    let trained = reward::train_project(&project, &opts, cache.map(), &mut |r| {
+        let accs: Vec<String> = r
+            .val_acc
+            .iter()
+            .zip(&axes)
+            .map(|(a, n)| format!("{n} {}", a.map_or("-".into(), |a| format!("{a:.2}"))))
+            .collect();
+        bar.set_message(format!("loss {:.3} | {}", r.train_loss, accs.join(" | ")));
+        bar.inc(1);
+    })?;
+    bar.finish_and_clear();
+    let mut out = format!(
+        "trained {} ({} mode) on {} comparisons from {} pairs, validated on {} comparisons from {} pairs\n",
+        trained.name,
+        mode,
+        trained.labels_train,
+        trained.stats.n_train_pairs,
+        trained.labels_val,
+        trained.stats.n_val_pairs
+    );
+    out += &format!(
+        "best epoch {} of {}; validation accuracy per axis:\n",
+        trained.outcome.best_epoch,
+        trained.outcome.reports.len()
+    );
+    for (n, a) in trained.stats.axes.iter().zip(&trained.stats.val_acc) {
+        out += &format!("  {n:<28} {}\n", a.map_or("no validation labels".into(), |a| format!("{a:.3}")));
+    }
+    if let Some(s) = &trained.outcome.stopped {
+        out += &format!("warning: {s}\n");
+    }
+    out += &format!("saved to {}\n", trained.dir.display());
+    Ok(out)
+}
+
+/// Per-axis summaries of the current model's scores (or of one typed axis, text mode).
+pub fn score(project_dir: &Path, axis: Option<&str>) -> anyhow::Result<String> {
+    let project = Project::open(project_dir)?;
+    let loaded = reward::load(&project, None)?;
+    let mut out = format!("model {} ({}), {} episodes\n", loaded.name, loaded.stats.mode, loaded.scores.returns.len());
+    out += &format!("{:<28} {:>10} {:>10} {:>10} {:>10}\n", "axis", "mu", "sigma", "min", "max");
+    let mut rows: Vec<(String, Vec<f32>)> = Vec::new();
+    for (i, n) in loaded.stats.axes.iter().enumerate() {
+        rows.push((n.clone(), loaded.scores.returns.values().map(|r| r[i]).collect()));
+    }
+    if let Some(text) = axis {
+        let cond = cond_for(&project, &loaded, text)?;
+        let cache = embeddings(&project, &[text])?;
+        let table = reward::folder::text_table(cache.map());
+        let seqs = Sequences::load(
+            &project,
+            loaded.model.config.stride,
+            Some((loaded.model.config.obs_mean.clone(), loaded.model.config.obs_std.clone())),
+        )?;
+        let ids: Vec<&str> = seqs.tokens.keys().map(String::as_str).collect();
+        let rs = loaded.model.curves(&seqs, &ids, &cond, &table)?.into_iter().map(|(_, r)| r).collect();
+        rows = vec![(format!("'{text}'"), rs)];
+    }
+    for (n, rs) in rows {
+        let mu = rs.iter().sum::<f32>() / rs.len().max(1) as f32;
+        let sd = (rs.iter().map(|r| (r - mu).powi(2)).sum::<f32>() / rs.len().max(1) as f32).sqrt();
+        let (lo, hi) = rs.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &r| (a.min(r), b.max(r)));
+        out += &format!("{n:<28} {mu:>10.3} {sd:>10.3} {lo:>10.3} {hi:>10.3}\n");
+    }
+    Ok(out)
+}
+
+fn cond_for(project: &Project, loaded: &reward::LoadedReward, text: &str) -> anyhow::Result<CondKey> {
+    if let Some(i) = loaded.stats.axes.iter().position(|a| normalize(a) == normalize(text)) {
+        return Ok(CondKey::Axis(i));
+    }
+    match loaded.model.config.net.conditioning {
+        Conditioning::Text => Ok(CondKey::Text(normalize(text))),
+        Conditioning::Heads => {
+            let l = PolicyAxes::load(project.root())?.context("no policy axes")?;
+            l.axis_of(text).map(CondKey::Axis).with_context(|| {
+                format!(
+                    "a heads-mode model scores only its policy axes ({}); '{text}' is none of their phrasings",
+                    loaded.stats.axes.join(", ")
+                )
+            })
+        }
+    }
+}
+
+/// The per-step curve of one episode along `axis` as CSV (step, g, cumulative).
+pub fn curve(project_dir: &Path, episode: &str, axis: &str) -> anyhow::Result<String> {
+    let project = Project::open(project_dir)?;
+    if project.episode_meta(episode).is_none() {
+        bail!("{}: no episode '{episode}'", project_dir.display());
+    }
+    let loaded = reward::load(&project, None)?;
+    let cond = cond_for(&project, &loaded, axis)?;
+    let cache = embeddings(&project, &[axis])?;
+    let table = reward::folder::text_table(cache.map());
+    let cfg = &loaded.model.config;
+    let seqs = Sequences::load(&project, cfg.stride, Some((cfg.obs_mean.clone(), cfg.obs_std.clone())))?;
+    let (g, r) = loaded.model.curves(&seqs, &[episode], &cond, &table)?.pop().context("no curve")?;
+    let mut out = format!("# episode {episode}, axis '{axis}', model {}, r = {r:.4}\nstep,g,cumulative\n", loaded.name);
+    let mut acc = 0.0;
+    for (i, v) in g.iter().enumerate() {
+        acc += v;
+        out += &format!("{},{v:.6},{acc:.6}\n", i * cfg.stride);
+    }
+    Ok(out)
+}

@@ -1,0 +1,34 @@
+//! `fpl reward train|score|curve` end to end on a small real project.
+
+use fpl_app::cli::{annotate, axes, demos, reward};
+use fpl_core::reward::RewardOptions;
+
+#[test]
+fn reward_commands_train_score_and_print_curves() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("proj");
+    demos::run("bimodal-square", 10, 5, &root, false).unwrap();
+    annotate::run(&annotate::AnnotateArgs { project: &root, pairs: 12, single: false, mistake_rate: 0.0, seed: 1 })
+        .unwrap();
+    let err =
+        reward::train(&root, "text", &RewardOptions { epochs: 2, ..RewardOptions::default() }).unwrap_err().to_string();
+    assert!(err.contains("fpl axes --confirm"), "{err}");
+    axes::run(&root, true, None).unwrap();
+    let out =
+        reward::train(&root, "text", &RewardOptions { epochs: 3, stride: 16, ..RewardOptions::default() }).unwrap();
+    assert!(out.contains("validation accuracy per axis"), "{out}");
+    let out = reward::score(&root, None).unwrap();
+    assert_eq!(out.lines().count(), 4, "header lines + two axes: {out}");
+    let out = reward::score(&root, Some("quickness")).unwrap();
+    assert!(out.contains("'quickness'"), "{out}");
+    let csv = reward::curve(&root, "demo-00003", "speed").unwrap();
+    let rows: Vec<&str> = csv.lines().skip(2).collect();
+    assert!(rows.len() > 10, "{csv}");
+    let last: Vec<f64> = rows.last().unwrap().split(',').map(|v| v.parse().unwrap()).collect();
+    let r: f64 = csv.lines().next().unwrap().rsplit("r = ").next().unwrap().parse().unwrap();
+    assert!((last[2] - r).abs() < 1e-3, "the cumulative curve ends at r: {} vs {r}", last[2]);
+    let err = reward::curve(&root, "demo-99999", "speed").unwrap_err().to_string();
+    assert!(err.contains("demo-99999"), "{err}");
+    let err = reward::train(&root, "bogus", &RewardOptions::default()).unwrap_err().to_string();
+    assert!(err.contains("text or heads"), "{err}");
+}

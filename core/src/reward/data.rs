@@ -1,0 +1,246 @@
+//! Training data for the reward model: strided, normalised observation sequences per episode and
+//! the (pair, axis) Bradley-Terry labels, split into train and validation by pair.
+
+use std::collections::{BTreeMap, HashMap};
+
+use candle_core::{Device, Tensor};
+
+use crate::axes::{PolicyAxes, normalize};
+use crate::data::{PairRecord, Project, Verdict};
+use crate::rng::Rng;
+use crate::{Error, Result};
+
+/// Time feature: every token carries (step - S/2) / (S/4) with S = this, about unit scale.
+pub const TIME_SCALE_STEPS: f32 = 500.0;
+
+/// Strided observation tokens of every episode, normalised with dataset statistics. Each token
+/// is an observation plus its scaled step index (see [`TIME_SCALE_STEPS`]); the last observation is always a
+/// token, so the final token carries the episode's exact length.
+pub struct Sequences {
+    pub stride: usize,
+    /// Observation size of the episodes; tokens are `obs_dim + 1` wide.
+    pub obs_dim: usize,
+    pub mean: Vec<f32>,
+    pub std: Vec<f32>,
+    /// Episode id -> (n_tokens x obs_dim) normalised values.
+    pub tokens: BTreeMap<String, Vec<f32>>,
+}
+
+impl Sequences {
+    /// Loads every episode of the project; `mean`/`std` are computed unless given (a saved model's).
+    pub fn load(project: &Project, stride: usize, stats: Option<(Vec<f32>, Vec<f32>)>) -> Result<Self> {
+        let stride = stride.max(1);
+        let mut raw: BTreeMap<String, Vec<f32>> = BTreeMap::new();
+        let mut obs_dim = 0;
+        for m in project.episodes() {
+            let ep = project.load_episode(&m.id)?;
+            obs_dim = m.obs_dim;
+            let mut t = Vec::new();
+            let mut steps: Vec<usize> = (0..=m.len).step_by(stride).collect();
+            if steps.last() != Some(&m.len) {
+                steps.push(m.len);
+            }
+            for i in steps {
+                t.extend_from_slice(ep.obs(i));
+                t.push(i as f32);
+            }
+            raw.insert(m.id.clone(), t);
+        }
+        if raw.is_empty() {
+            return Err(Error::Invalid(format!("{}: the project has no episodes", project.root().display())));
+        }
+        let (mean, std) = match stats {
+            Some((mu, sd)) => {
+                if mu.len() != obs_dim {
+                    return Err(Error::Invalid(format!(
+                        "the model expects {}-D observations, the project's episodes have {obs_dim}",
+                        mu.len()
+                    )));
+                }
+                (mu, sd)
+            }
+            None => moments(raw.values(), obs_dim),
+        };
+        let w = obs_dim + 1;
+        let tokens = raw
+            .into_iter()
+            .map(|(id, mut v)| {
+                for (k, x) in v.iter_mut().enumerate() {
+                    let c = k % w;
+                    *x = if c == obs_dim {
+                        (*x - TIME_SCALE_STEPS / 2.0) / (TIME_SCALE_STEPS / 4.0)
+                    } else {
+                        (*x - mean[c]) / std[c]
+                    };
+                }
+                (id, v)
+            })
+            .collect();
+        Ok(Self { stride, obs_dim, mean, std, tokens })
+    }
+
+    /// Width of a token (observation plus the time feature).
+    pub fn width(&self) -> usize {
+        self.obs_dim + 1
+    }
+
+    /// Number of tokens of an episode.
+    pub fn len_of(&self, id: &str) -> usize {
+        self.tokens.get(id).map_or(0, |v| v.len() / self.width())
+    }
+
+    /// The episode step each token of an episode shows.
+    pub fn token_steps(&self, len: usize) -> Vec<usize> {
+        let mut steps: Vec<usize> = (0..=len).step_by(self.stride).collect();
+        if steps.last() != Some(&len) {
+            steps.push(len);
+        }
+        steps
+    }
+
+    /// A padded batch: (N, T_max, D) observations and a (N, T_max) validity mask.
+    pub fn batch(&self, ids: &[&str], dev: &Device) -> Result<(Tensor, Tensor)> {
+        let t_max = ids.iter().map(|id| self.len_of(id)).max().unwrap_or(1).max(1);
+        let d = self.width();
+        let mut obs = vec![0f32; ids.len() * t_max * d];
+        let mut mask = vec![0f32; ids.len() * t_max];
+        for (i, id) in ids.iter().enumerate() {
+            let v =
+                self.tokens.get(*id).ok_or_else(|| Error::Invalid(format!("episode '{id}' is not in the project")))?;
+            let n = v.len() / d;
+            obs[i * t_max * d..i * t_max * d + v.len()].copy_from_slice(v);
+            mask[i * t_max..i * t_max + n].fill(1.0);
+        }
+        Ok((Tensor::from_vec(obs, (ids.len(), t_max, d), dev)?, Tensor::from_vec(mask, (ids.len(), t_max), dev)?))
+    }
+}
+
+/// Per-dimension mean and std of the observation part of raw tokens (`d` observation values
+/// followed by the step index).
+fn moments<'a>(seqs: impl Iterator<Item = &'a Vec<f32>> + Clone, d: usize) -> (Vec<f32>, Vec<f32>) {
+    let mut sum = vec![0f64; d];
+    let mut sq = vec![0f64; d];
+    let mut n = 0f64;
+    for s in seqs {
+        for row in s.chunks_exact(d + 1) {
+            for (k, &x) in row[..d].iter().enumerate() {
+                sum[k] += f64::from(x);
+                sq[k] += f64::from(x) * f64::from(x);
+            }
+            n += 1.0;
+        }
+    }
+    let mean: Vec<f32> = sum.iter().map(|s| (s / n.max(1.0)) as f32).collect();
+    let std = sq
+        .iter()
+        .zip(&mean)
+        .map(|(q, &m)| ((q / n.max(1.0) - f64::from(m).powi(2)).max(0.0).sqrt() as f32).max(1e-3))
+        .collect();
+    (mean, std)
+}
+
+/// Which axis a label is about, as the model sees it.
+#[derive(Clone, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum CondKey {
+    /// Normalised axis text (text mode).
+    Text(String),
+    /// Policy-axis index (heads mode).
+    Axis(usize),
+}
+
+/// One Bradley-Terry comparison: `winner` beat `loser` along `cond`.
+#[derive(Clone, Debug)]
+pub struct Comparison {
+    pub pair: usize,
+    pub winner: String,
+    pub loser: String,
+    pub cond: CondKey,
+    /// The policy axis of the phrasing, for per-axis accuracy.
+    pub axis: Option<usize>,
+}
+
+/// Labels of a project split by pair.
+pub struct LabelSet {
+    pub train: Vec<Comparison>,
+    pub val: Vec<Comparison>,
+    pub n_train_pairs: usize,
+    pub n_val_pairs: usize,
+    /// Labels whose phrasing belongs to no policy axis (dropped in heads mode).
+    pub unmapped: usize,
+    pub equal: usize,
+}
+
+/// Validation pairs for P labelled pairs, after the reference code: min(max(P/10, min(100, P)), P/2).
+pub fn n_validation(p: usize) -> usize {
+    (p / 10).max(p.min(100)).min(p / 2)
+}
+
+/// Builds the comparisons; Equal verdicts are dropped (paper). `heads` maps phrasings to axes.
+pub fn build_labels(pairs: &[&PairRecord], axes: &PolicyAxes, heads: bool, seed: u64) -> Result<LabelSet> {
+    if pairs.is_empty() {
+        return Err(Error::Invalid("no labelled pairs: annotate some first (fpl annotate, or the workbench)".into()));
+    }
+    let mut order: Vec<usize> = (0..pairs.len()).collect();
+    let mut rng = Rng::derive(seed, 0x5711_7000);
+    for i in (1..order.len()).rev() {
+        order.swap(i, rng.below(i + 1));
+    }
+    let n_val = n_validation(pairs.len());
+    let val_set: std::collections::HashSet<usize> = order[..n_val].iter().copied().collect();
+    let (mut train, mut val, mut unmapped, mut equal) = (Vec::new(), Vec::new(), 0, 0);
+    for (pi, p) in pairs.iter().enumerate() {
+        for l in &p.labels {
+            let axis = axes.axis_of(&l.axis);
+            let (winner, loser) = match l.verdict {
+                Verdict::A => (&p.a, &p.b),
+                Verdict::B => (&p.b, &p.a),
+                Verdict::Equal => {
+                    equal += 1;
+                    continue;
+                }
+            };
+            let cond = if heads {
+                let Some(a) = axis else {
+                    unmapped += 1;
+                    continue;
+                };
+                CondKey::Axis(a)
+            } else {
+                CondKey::Text(normalize(&l.axis))
+            };
+            let c = Comparison { pair: pi, winner: winner.clone(), loser: loser.clone(), cond, axis };
+            if val_set.contains(&pi) { val.push(c) } else { train.push(c) }
+        }
+    }
+    if train.is_empty() {
+        return Err(Error::Invalid(format!(
+            "no usable training comparisons ({} pairs, {equal} Equal verdicts, {unmapped} phrasings outside the policy axes)",
+            pairs.len()
+        )));
+    }
+    Ok(LabelSet { train, val, n_train_pairs: pairs.len() - n_val, n_val_pairs: n_val, unmapped, equal })
+}
+
+/// A stable hash of the labelled data (FNV-1a over pair ids, episodes and verdicts).
+pub fn data_hash(pairs: &[&PairRecord]) -> String {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut eat = |s: &str| {
+        for b in s.bytes().chain(std::iter::once(0)) {
+            h ^= u64::from(b);
+            h = h.wrapping_mul(0x0100_0000_01b3);
+        }
+    };
+    for p in pairs {
+        eat(&p.id);
+        eat(&p.a);
+        eat(&p.b);
+        for l in &p.labels {
+            eat(&l.axis);
+            eat(l.verdict.as_str());
+        }
+    }
+    format!("{h:016x}")
+}
+
+/// Text embeddings of conditioning texts, as a lookup for batches.
+pub type TextTable = HashMap<String, Vec<f32>>;

@@ -1,0 +1,209 @@
+//! The model folder in a project: `models/<name>/` with `config.json`, `model.safetensors`,
+//! `stats.json` (mu, sigma, axes, training-data hash, validation accuracy) and the scores of the
+//! project's episodes (`scores.json`, per-step curves in `curves.safetensors`).
+
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use super::data::{CondKey, Sequences, TextTable};
+use super::model::{RewardConfig, RewardModel};
+use crate::axes::PolicyAxes;
+use crate::data::{Project, write_atomic};
+use crate::{Error, Result};
+
+/// `stats.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RewardStats {
+    pub axes: Vec<String>,
+    /// Mean and standard deviation of r(tau | l) over the project's episodes, per axis.
+    pub mu: Vec<f32>,
+    pub sigma: Vec<f32>,
+    pub data_hash: String,
+    pub mode: String,
+    pub best_epoch: usize,
+    pub val_acc: Vec<Option<f32>>,
+    pub n_train_pairs: usize,
+    pub n_val_pairs: usize,
+    pub trained_unix_ms: u64,
+}
+
+/// Returns (raw) per episode and axis; standardised on request.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Scores {
+    pub returns: BTreeMap<String, Vec<f32>>,
+}
+
+/// Where reward models live in a project.
+pub fn models_dir(project: &Path) -> PathBuf {
+    project.join("models")
+}
+
+/// The folder of the model called `name`.
+pub fn model_dir(project: &Path, name: &str) -> PathBuf {
+    models_dir(project).join(name)
+}
+
+/// The name of the project's current reward model, if one was trained.
+pub fn current_model(project: &Path) -> Option<String> {
+    std::fs::read_to_string(models_dir(project).join("current_reward.txt"))
+        .ok()
+        .map(|s| s.trim().to_owned())
+        .filter(|s| !s.is_empty())
+}
+
+fn json<T: Serialize>(path: &Path, v: &T) -> Result<()> {
+    let bytes = serde_json::to_vec_pretty(v).map_err(|e| Error::Invalid(format!("{}: {e}", path.display())))?;
+    write_atomic(path, &bytes)
+}
+
+fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    serde_json::from_str(&text).map_err(|e| Error::bad_file(path, e.to_string()))
+}
+
+/// Per-step curves: episode id -> one curve per policy axis.
+pub type Curves = BTreeMap<String, Vec<Vec<f32>>>;
+
+/// Scores every episode on every policy axis: the returns, [mu, sigma] per axis, and the curves.
+pub fn score_all(model: &RewardModel, seqs: &Sequences, text: &TextTable) -> Result<(Scores, Vec<Vec<f32>>, Curves)> {
+    let ids: Vec<&str> = seqs.tokens.keys().map(String::as_str).collect();
+    let k = model.config.axes.len();
+    let mut returns: BTreeMap<String, Vec<f32>> = ids.iter().map(|id| ((*id).to_owned(), vec![0.0; k])).collect();
+    let mut curves: Curves = ids.iter().map(|id| ((*id).to_owned(), vec![Vec::new(); k])).collect();
+    let mut stats = vec![Vec::new(); 2];
+    for a in 0..k {
+        let cond = CondKey::Axis(a);
+        let out = model.curves(seqs, &ids, &cond, text)?;
+        let rs: Vec<f64> = out.iter().map(|(_, r)| f64::from(*r)).collect();
+        let mu = rs.iter().sum::<f64>() / rs.len().max(1) as f64;
+        let var = rs.iter().map(|r| (r - mu).powi(2)).sum::<f64>() / rs.len().max(1) as f64;
+        stats[0].push(mu as f32);
+        stats[1].push((var.sqrt() as f32).max(1e-6));
+        for (id, (g, r)) in ids.iter().zip(out) {
+            if let Some(v) = returns.get_mut(*id) {
+                v[a] = r;
+            }
+            if let Some(c) = curves.get_mut(*id) {
+                c[a] = g;
+            }
+        }
+    }
+    Ok((Scores { returns }, stats, curves))
+}
+
+/// Saves the model, its statistics and the project's scores under `models/<name>/` and makes it
+/// the project's current reward model.
+pub fn save(
+    project: &Path,
+    name: &str,
+    model: &RewardModel,
+    stats: &RewardStats,
+    scores: &Scores,
+    curves: &Curves,
+) -> Result<PathBuf> {
+    let dir = model_dir(project, name);
+    std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+    json(&dir.join("config.json"), &model.config)?;
+    let weights = dir.join("model.safetensors");
+    let tmp = dir.join(".model.safetensors.tmp");
+    model.varmap.save(&tmp).map_err(|e| Error::Invalid(format!("{}: {e}", tmp.display())))?;
+    std::fs::rename(&tmp, &weights).map_err(|e| Error::io(&weights, e))?;
+    json(&dir.join("stats.json"), stats)?;
+    json(&dir.join("scores.json"), scores)?;
+    let mut tensors: Vec<(String, Vec<u8>, Vec<usize>)> = Vec::new();
+    for (id, per_axis) in curves {
+        let t = per_axis.first().map_or(0, Vec::len);
+        let bytes: Vec<u8> = per_axis.iter().flatten().flat_map(|x| x.to_le_bytes()).collect();
+        tensors.push((id.clone(), bytes, vec![per_axis.len(), t]));
+    }
+    let views: Vec<(String, safetensors::tensor::TensorView<'_>)> = tensors
+        .iter()
+        .map(|(id, b, shape)| {
+            safetensors::tensor::TensorView::new(safetensors::Dtype::F32, shape.clone(), b).map(|v| (id.clone(), v))
+        })
+        .collect::<std::result::Result<_, _>>()
+        .map_err(|e| Error::Invalid(format!("curves: {e}")))?;
+    let bytes = safetensors::serialize(views, None).map_err(|e| Error::Invalid(format!("curves: {e}")))?;
+    write_atomic(&dir.join("curves.safetensors"), &bytes)?;
+    write_atomic(&models_dir(project).join("current_reward.txt"), name.as_bytes())?;
+    Ok(dir)
+}
+
+/// A loaded model folder.
+pub struct LoadedReward {
+    pub name: String,
+    pub model: RewardModel,
+    pub stats: RewardStats,
+    pub scores: Scores,
+}
+
+impl LoadedReward {
+    /// Standardised scores (r - mu) / sigma of an episode, per axis.
+    pub fn standardized(&self, episode: &str) -> Option<Vec<f32>> {
+        self.scores
+            .returns
+            .get(episode)
+            .map(|r| r.iter().enumerate().map(|(i, v)| (v - self.stats.mu[i]) / self.stats.sigma[i]).collect())
+    }
+}
+
+/// Loads model `name` (or the current one) of the project and checks that it fits the project.
+pub fn load(project: &Project, name: Option<&str>) -> Result<LoadedReward> {
+    let name = match name {
+        Some(n) => n.to_owned(),
+        None => current_model(project.root()).ok_or_else(|| {
+            Error::Invalid(format!("{}: no reward model trained yet (fpl reward train)", project.root().display()))
+        })?,
+    };
+    let dir = model_dir(project.root(), &name);
+    let config: RewardConfig = read_json(&dir.join("config.json"))?;
+    let stats: RewardStats = read_json(&dir.join("stats.json"))?;
+    let scores: Scores = read_json(&dir.join("scores.json"))?;
+    if let Some(ep) = project.episodes().first()
+        && (ep.obs_dim != config.obs_mean.len() || config.net.obs_dim != ep.obs_dim + 1)
+    {
+        return Err(Error::bad_file(
+            dir.join("config.json"),
+            format!(
+                "the model reads {}-D observations but the project's episodes have {}",
+                config.obs_mean.len(),
+                ep.obs_dim
+            ),
+        ));
+    }
+    if let Some(l) = PolicyAxes::load(project.root())?
+        && l.names() != config.axes.iter().map(String::as_str).collect::<Vec<_>>()
+    {
+        return Err(Error::bad_file(
+            dir.join("config.json"),
+            format!(
+                "the model's axes [{}] are not the project's policy axes [{}]",
+                config.axes.join(", "),
+                l.names().join(", ")
+            ),
+        ));
+    }
+    if config.axes.len() != stats.mu.len() || config.axes.len() != stats.sigma.len() {
+        return Err(Error::bad_file(dir.join("stats.json"), "mu/sigma do not match the model's axes"));
+    }
+    let model = RewardModel::load(config, &dir.join("model.safetensors"))?;
+    Ok(LoadedReward { name, model, stats, scores })
+}
+
+/// Reads the per-step curves of one episode: (axes x tokens).
+pub fn load_curves(project: &Path, name: &str, episode: &str) -> Result<Vec<Vec<f32>>> {
+    let path = model_dir(project, name).join("curves.safetensors");
+    let bytes = std::fs::read(&path).map_err(|e| Error::io(&path, e))?;
+    let st = safetensors::SafeTensors::deserialize(&bytes).map_err(|e| Error::bad_file(&path, e.to_string()))?;
+    let t = st.tensor(episode).map_err(|e| Error::bad_file(&path, format!("episode '{episode}': {e}")))?;
+    let shape = t.shape().to_vec();
+    let vals: Vec<f32> = t.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
+    Ok(vals.chunks(shape.get(1).copied().unwrap_or(0).max(1)).map(<[f32]>::to_vec).collect())
+}
+
+/// Embeddings needed by text mode, as a lookup.
+pub fn text_table<S: std::hash::BuildHasher>(map: &HashMap<String, Vec<f32>, S>) -> TextTable {
+    map.iter().map(|(k, v)| (k.clone(), v.clone())).collect()
+}

@@ -1,0 +1,156 @@
+//! The reward model (paper Eq. 3): r(tau | l) = sum_i g(o_1..i, l), a causal transformer over the
+//! strided observation history conditioned on the axis, trained with multi-axis Bradley-Terry on
+//! every labelled (pair, axis); scores are standardised per axis over the project's episodes.
+
+mod data;
+pub mod folder;
+mod model;
+mod net;
+mod train;
+
+pub use data::{Comparison, CondKey, LabelSet, Sequences, TextTable, build_labels, data_hash, n_validation};
+pub use folder::{LoadedReward, RewardStats, Scores, current_model, load, load_curves, model_dir};
+pub use model::{RewardConfig, RewardModel};
+pub use net::{Conditioning, NetConfig};
+pub use train::{EpochReport, TrainOutcome, TrainSettings, accuracy, bt_loss, train};
+
+use std::collections::HashMap;
+
+use crate::axes::{PolicyAxes, normalize};
+use crate::data::{PreferenceStore, Project, now_unix_ms};
+use crate::{Error, Result};
+
+/// Everything `fpl reward train` can set.
+#[derive(Clone, Debug)]
+pub struct RewardOptions {
+    pub conditioning: Conditioning,
+    pub epochs: usize,
+    pub batch: usize,
+    pub lr: f64,
+    pub seed: u64,
+    pub stride: usize,
+    pub d_model: usize,
+    pub n_layers: usize,
+    /// Attention window in tokens (None: the whole prefix).
+    pub window: Option<usize>,
+    /// AdamW weight decay.
+    pub weight_decay: f64,
+}
+
+impl Default for RewardOptions {
+    fn default() -> Self {
+        Self {
+            conditioning: Conditioning::Text,
+            epochs: 60,
+            batch: 16,
+            lr: 2e-3,
+            seed: 0,
+            stride: 4,
+            d_model: 64,
+            n_layers: 2,
+            window: None,
+            weight_decay: 0.1,
+        }
+    }
+}
+
+/// A trained and saved reward model with its training history.
+pub struct TrainedReward {
+    pub name: String,
+    pub dir: std::path::PathBuf,
+    pub outcome: TrainOutcome,
+    pub stats: RewardStats,
+    pub labels_train: usize,
+    pub labels_val: usize,
+}
+
+/// The texts a text-mode model needs embeddings for: every label phrasing and every axis name.
+pub fn needed_texts(project: &Project) -> Result<Vec<String>> {
+    let store = PreferenceStore::open(&project.prefs_path())?;
+    let mut t: Vec<String> =
+        store.active_pairs().iter().flat_map(|p| p.labels.iter().map(|l| normalize(&l.axis))).collect();
+    if let Some(l) = PolicyAxes::load(project.root())? {
+        t.extend(l.names().into_iter().map(normalize));
+    }
+    t.sort();
+    t.dedup();
+    Ok(t)
+}
+
+/// Trains a reward model on the project's labels and saves it as the current model.
+/// `embeddings` must hold every text of [`needed_texts`] in text mode.
+pub fn train_project<S: std::hash::BuildHasher>(
+    project: &Project,
+    opts: &RewardOptions,
+    embeddings: &HashMap<String, Vec<f32>, S>,
+    progress: &mut dyn FnMut(&EpochReport),
+) -> Result<TrainedReward> {
+    let axes = PolicyAxes::load(project.root())?.ok_or_else(|| {
+        Error::Invalid(format!("{}: no policy axes confirmed yet (fpl axes --confirm)", project.root().display()))
+    })?;
+    let store = PreferenceStore::open(&project.prefs_path())?;
+    let pairs = store.active_pairs();
+    let known: std::collections::HashSet<&str> = project.episodes().iter().map(|m| m.id.as_str()).collect();
+    if let Some(problem) = store.unknown_episodes(&known).first() {
+        return Err(Error::Invalid(problem.clone()));
+    }
+    let heads = opts.conditioning == Conditioning::Heads;
+    let labels = build_labels(&pairs, &axes, heads, opts.seed)?;
+    let seqs = Sequences::load(project, opts.stride, None)?;
+    let text = folder::text_table(embeddings);
+    let axis_embeddings = if heads {
+        Vec::new()
+    } else {
+        axes.names()
+            .iter()
+            .map(|n| {
+                text.get(&normalize(n)).cloned().ok_or_else(|| Error::Invalid(format!("no embedding for axis '{n}'")))
+            })
+            .collect::<Result<Vec<_>>>()?
+    };
+    let config = RewardConfig {
+        net: NetConfig {
+            obs_dim: seqs.width(),
+            d_model: opts.d_model,
+            n_layers: opts.n_layers,
+            n_heads: 4,
+            d_ff: opts.d_model * 2,
+            conditioning: opts.conditioning,
+            n_axes: axes.axes.len(),
+            text_dim: crate::axes::EMBED_DIM,
+            window: opts.window,
+        },
+        stride: seqs.stride,
+        axes: axes.names().iter().map(|s| (*s).to_owned()).collect(),
+        obs_mean: seqs.mean.clone(),
+        obs_std: seqs.std.clone(),
+        axis_embeddings,
+    };
+    let model = RewardModel::new(config, opts.seed)?;
+    let settings = TrainSettings {
+        epochs: opts.epochs,
+        batch: opts.batch,
+        lr: opts.lr,
+        weight_decay: opts.weight_decay,
+        seed: opts.seed,
+    };
+    let outcome = train(&model, &seqs, &labels, &text, &settings, progress)?;
+    let (scores, mu_sigma, curves) = folder::score_all(&model, &seqs, &text)?;
+    let best = outcome.reports.iter().find(|r| r.epoch == outcome.best_epoch);
+    let mode = if heads { "heads" } else { "text" };
+    let stats = RewardStats {
+        axes: model.config.axes.clone(),
+        mu: mu_sigma[0].clone(),
+        sigma: mu_sigma[1].clone(),
+        data_hash: data_hash(&pairs),
+        mode: mode.into(),
+        best_epoch: outcome.best_epoch,
+        val_acc: best.map(|r| r.val_acc.clone()).unwrap_or_default(),
+        n_train_pairs: labels.n_train_pairs,
+        n_val_pairs: labels.n_val_pairs,
+        trained_unix_ms: now_unix_ms(),
+    };
+    let name = format!("reward-{mode}-s{}", opts.seed);
+    let dir = folder::save(project.root(), &name, &model, &stats, &scores, &curves)?;
+    Ok(TrainedReward { name, dir, outcome, stats, labels_train: labels.train.len(), labels_val: labels.val.len() })
+}
