@@ -62,20 +62,31 @@ pub trait Task: Send {
     /// The task-specific outcome of the current state.
     fn outcome(&self) -> Outcome;
     /// Poses of all bodies (`n_bodies x 7`: pos, quat wxyz).
-    fn body_poses(&self) -> Vec<f32>;
+    fn body_poses(&self) -> Vec<f32> {
+        self.world().body_poses()
+    }
     /// Number of bodies in `body_poses`.
-    fn n_bodies(&self) -> usize;
+    fn n_bodies(&self) -> usize {
+        self.world().n_bodies()
+    }
     /// The drawable scene.
     fn scene(&self) -> SceneDesc;
     /// The MJCF the task compiled.
     fn mjcf(&self) -> &str;
     /// Where the grip point is now.
-    fn hand_pos(&self) -> [f64; 3];
+    fn hand_pos(&self) -> [f64; 3] {
+        self.world().hand_pos()
+    }
     /// Name of the object held now.
-    fn held_object(&self) -> Option<&'static str>;
+    fn held_object(&self) -> Option<&'static str> {
+        let w = self.world();
+        w.held.map(|i| w.graspables[i].name)
+    }
     /// World position of a named object (e.g. "nut", "bread", "can").
     fn object_pos(&self, name: &str) -> Option<[f64; 3]>;
-    /// Access to the shared MuJoCo plumbing (benchmarks, renderers).
+    /// The shared MuJoCo plumbing.
+    fn world(&self) -> &world::World;
+    /// Mutable access to it (benchmarks, tests placing bodies).
     fn world_mut(&mut self) -> &mut world::World;
 }
 

@@ -178,10 +178,8 @@ impl Task for ObjectRearrangement {
     }
 
     fn step(&mut self, action: &[f32]) -> StepResult {
-        let target = [f64::from(action[0]), f64::from(action[1]), f64::from(action[2])];
-        let close = action.get(3).is_some_and(|&g| g > 0.0);
         self.t += 1;
-        let mut events = self.world.control_step(target, close, self.t);
+        let mut events = self.world.apply_action(action, self.t);
         for e in &events {
             if e.kind == EventKind::Released
                 && let Some(i) = OBJECTS.iter().position(|&o| o == e.object)
@@ -244,14 +242,6 @@ impl Task for ObjectRearrangement {
         Outcome::Rearrangement(self.rearrange_outcome())
     }
 
-    fn body_poses(&self) -> Vec<f32> {
-        self.world.body_poses()
-    }
-
-    fn n_bodies(&self) -> usize {
-        self.world.n_bodies()
-    }
-
     fn scene(&self) -> SceneDesc {
         self.world.scene(TaskKind::ObjectRearrangement)
     }
@@ -260,16 +250,12 @@ impl Task for ObjectRearrangement {
         &self.xml
     }
 
-    fn hand_pos(&self) -> [f64; 3] {
-        self.world.hand_pos()
-    }
-
-    fn held_object(&self) -> Option<&'static str> {
-        self.world.held.map(|i| self.world.graspables[i].name)
-    }
-
     fn object_pos(&self, name: &str) -> Option<[f64; 3]> {
         OBJECTS.iter().position(|&o| o == name).map(|i| self.world.body_pos(self.bodies[i]))
+    }
+
+    fn world(&self) -> &World {
+        &self.world
     }
 
     fn world_mut(&mut self) -> &mut World {

@@ -132,10 +132,8 @@ impl Task for BimodalSquare {
     }
 
     fn step(&mut self, action: &[f32]) -> StepResult {
-        let target = [f64::from(action[0]), f64::from(action[1]), f64::from(action[2])];
-        let close = action.get(3).is_some_and(|&g| g > 0.0);
         self.t += 1;
-        let mut events = self.world.control_step(target, close, self.t);
+        let mut events = self.world.apply_action(action, self.t);
         let peg = self.peg_now();
         if peg != Peg::None && peg != self.peg_seen {
             events.push(Event { step: self.t, kind: EventKind::OnPeg, object: peg.name().into(), height_m: None });
@@ -179,14 +177,6 @@ impl Task for BimodalSquare {
         Outcome::Square { peg: self.peg_now() }
     }
 
-    fn body_poses(&self) -> Vec<f32> {
-        self.world.body_poses()
-    }
-
-    fn n_bodies(&self) -> usize {
-        self.world.n_bodies()
-    }
-
     fn scene(&self) -> SceneDesc {
         self.world.scene(self.kind.data_task())
     }
@@ -195,16 +185,12 @@ impl Task for BimodalSquare {
         &self.xml
     }
 
-    fn hand_pos(&self) -> [f64; 3] {
-        self.world.hand_pos()
-    }
-
-    fn held_object(&self) -> Option<&'static str> {
-        self.world.held.map(|i| self.world.graspables[i].name)
-    }
-
     fn object_pos(&self, name: &str) -> Option<[f64; 3]> {
         (name == "nut").then(|| self.world.body_pos(self.nut))
+    }
+
+    fn world(&self) -> &World {
+        &self.world
     }
 
     fn world_mut(&mut self) -> &mut World {

@@ -140,6 +140,20 @@ impl World {
         }
     }
 
+    /// Applies an action `[x, y, z, grip]` (see the module docs of `sim`) for one control step.
+    /// Missing or non-finite coordinates keep the hand where it is; a missing grip opens.
+    pub fn apply_action(&mut self, action: &[f32], step_index: usize) -> Vec<Event> {
+        let hand = self.hand_pos();
+        let mut target = hand;
+        for (i, t) in target.iter_mut().enumerate() {
+            if let Some(v) = action.get(i).filter(|v| v.is_finite()) {
+                *t = f64::from(*v);
+            }
+        }
+        let close = action.get(3).is_some_and(|&g| g > 0.0);
+        self.control_step(target, close, step_index)
+    }
+
     /// Advances one control step: moves the hand toward `target` (clamped to the workspace and to
     /// [`MAX_STEP_M`]), grasps or releases on `close`, and steps physics [`SUBSTEPS`] times.
     /// Returns the grasp and release events of this step (with `step` = `step_index`).
