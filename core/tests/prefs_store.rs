@@ -67,7 +67,7 @@ fn bad_lines_are_named_and_the_rest_loads() {
     let known: HashSet<&str> = ["e1", "e2"].into_iter().collect();
     let unknown = s.unknown_episodes(&known);
     assert_eq!(unknown.len(), 1);
-    assert!(unknown[0].contains("prefs.jsonl") && unknown[0].contains("e404"), "{unknown:?}");
+    assert!(unknown[0].contains("prefs.jsonl: line 5") && unknown[0].contains("e404"), "{unknown:?}");
 }
 
 #[test]

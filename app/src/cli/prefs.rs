@@ -39,11 +39,13 @@ pub fn import(project_dir: &Path, from: &Path) -> anyhow::Result<String> {
         }
         let retracted: std::collections::HashSet<String> = entries
             .iter()
-            .filter_map(|e| if let StoreEntry::Retract { retracts, .. } = e { Some(retracts.clone()) } else { None })
+            .filter_map(
+                |(_, e)| if let StoreEntry::Retract { retracts, .. } = e { Some(retracts.clone()) } else { None },
+            )
             .collect();
         entries
             .into_iter()
-            .filter_map(|e| if let StoreEntry::Pair(p) = e { Some(p) } else { None })
+            .filter_map(|(_, e)| if let StoreEntry::Pair(p) = e { Some(p) } else { None })
             .filter(|p| !retracted.contains(&p.id))
             .collect()
     };

@@ -36,8 +36,9 @@ impl std::fmt::Display for LineProblem {
     }
 }
 
-/// Parses store bytes. `first_line` and `base_offset` say where `bytes` start in the file.
-pub fn parse_store(bytes: &[u8], first_line: usize, base_offset: u64) -> (Vec<StoreEntry>, Vec<LineProblem>) {
+/// Parses store bytes into (1-based line, entry) pairs and problems. `first_line` and
+/// `base_offset` say where `bytes` start in the file.
+pub fn parse_store(bytes: &[u8], first_line: usize, base_offset: u64) -> (Vec<(usize, StoreEntry)>, Vec<LineProblem>) {
     let mut entries = Vec::new();
     let mut problems = Vec::new();
     let mut start = 0usize;
@@ -51,7 +52,7 @@ pub fn parse_store(bytes: &[u8], first_line: usize, base_offset: u64) -> (Vec<St
         let offset = base_offset + start as u64;
         if !raw.iter().all(u8::is_ascii_whitespace) {
             match parse_line(raw) {
-                Ok(entry) => entries.push(entry),
+                Ok(entry) => entries.push((line_no, entry)),
                 Err(message) => problems.push(LineProblem { line: line_no, offset, message, torn: !terminated }),
             }
         }
@@ -98,6 +99,8 @@ pub fn validate_pair(p: &PairRecord) -> std::result::Result<(), String> {
 pub struct PreferenceStore {
     path: PathBuf,
     entries: Vec<StoreEntry>,
+    /// Line number of each entry.
+    entry_lines: Vec<usize>,
     problems: Vec<LineProblem>,
     /// Bytes of the file already reflected in `entries` (always at a line boundary).
     known_len: u64,
@@ -107,8 +110,14 @@ pub struct PreferenceStore {
 impl PreferenceStore {
     /// Opens (or starts, if absent) the store at `path`. Problems are collected, not fatal.
     pub fn open(path: &Path) -> Result<Self> {
-        let mut store =
-            Self { path: path.to_path_buf(), entries: Vec::new(), problems: Vec::new(), known_len: 0, lines: 0 };
+        let mut store = Self {
+            path: path.to_path_buf(),
+            entries: Vec::new(),
+            entry_lines: Vec::new(),
+            problems: Vec::new(),
+            known_len: 0,
+            lines: 0,
+        };
         if path.exists() {
             let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
             store.ingest(&bytes, 0);
@@ -123,7 +132,10 @@ impl PreferenceStore {
         #[allow(clippy::naive_bytecount, reason = "stores are small; not worth a dependency")]
         let newlines = bytes[..whole].iter().filter(|&&b| b == b'\n').count();
         self.lines += newlines;
-        self.entries.extend(entries);
+        for (line, entry) in entries {
+            self.entry_lines.push(line);
+            self.entries.push(entry);
+        }
         self.problems.extend(problems);
         self.known_len = base + whole as u64;
     }
@@ -162,14 +174,20 @@ impl PreferenceStore {
             .collect()
     }
 
-    /// Pairs whose episodes are not all in `episode_ids`, as problems naming the pair.
+    /// Pairs whose episodes are not all in `episode_ids`, as messages naming file, line and pair.
     pub fn unknown_episodes(&self, episode_ids: &HashSet<&str>) -> Vec<String> {
-        self.active_pairs()
-            .into_iter()
-            .filter(|p| !episode_ids.contains(p.a.as_str()) || !episode_ids.contains(p.b.as_str()))
-            .map(|p| {
+        let active: HashSet<&str> = self.active_pairs().iter().map(|p| p.id.as_str()).collect();
+        self.entries
+            .iter()
+            .zip(&self.entry_lines)
+            .filter_map(|(e, line)| match e {
+                StoreEntry::Pair(p) if active.contains(p.id.as_str()) => Some((p, line)),
+                _ => None,
+            })
+            .filter(|(p, _)| !episode_ids.contains(p.a.as_str()) || !episode_ids.contains(p.b.as_str()))
+            .map(|(p, line)| {
                 format!(
-                    "{}: pair {} names an episode that is not in the project ({} / {})",
+                    "{}: line {line}: pair {} names an episode that is not in the project ({} / {})",
                     self.path.display(),
                     p.id,
                     p.a,
@@ -248,6 +266,7 @@ impl PreferenceStore {
         file.sync_data().map_err(io)?;
         self.known_len += line.len() as u64;
         self.lines += 1;
+        self.entry_lines.push(self.lines);
         self.entries.push(entry.clone());
         file.unlock().map_err(io)?;
         Ok(entry)
