@@ -23,6 +23,10 @@ out=BENCHMARKS.md
   echo
   "$FPL" bench sim --task object-rearrangement --steps 4000 --demos 300 --repeats 5
   echo
+  echo "Command: \`fpl bench reward --epochs 20\`"
+  echo
+  "$FPL" bench reward --epochs 20
+  echo
   echo "The env figure is \`Task::step\` (gripper interpolation over 25 substeps, grasp logic, events,"
   echo "observation) on the task's model; the bare figure is 25 \`mj_step\` calls per control step on"
   echo "the same compiled model after the same reset, without any of our code. Goal: env/bare >= 0.9."

@@ -183,6 +183,11 @@ enum BenchCommand {
         #[arg(long, default_value_t = 5)]
         repeats: usize,
     },
+    /// Reward-model training steps/s and episodes scored/s on a generated project.
+    Reward {
+        #[arg(long, default_value_t = 20)]
+        epochs: usize,
+    },
 }
 
 fn main() -> std::process::ExitCode {
@@ -271,6 +276,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Bench { command: BenchCommand::Sim { task, steps, demos, repeats } } => {
             print!("{}", cli::bench::sim(&task, steps, demos, repeats)?);
+            Ok(())
+        }
+        Command::Bench { command: BenchCommand::Reward { epochs } } => {
+            print!("{}", cli::bench::reward(epochs)?);
             Ok(())
         }
     }
