@@ -119,7 +119,7 @@ enum RewardCommand {
         /// text (axis text embedding) or heads (one learned head per policy axis).
         #[arg(long, default_value = "text")]
         mode: String,
-        #[arg(long, default_value_t = 60)]
+        #[arg(long, default_value_t = 80)]
         epochs: usize,
         #[arg(long, default_value_t = 0)]
         seed: u64,

@@ -110,17 +110,13 @@ fn square_reward_ranks_held_out_pairs_in_text_and_heads_mode() {
     }
 }
 
-/// Known shortfall (see the issue note): the two drop axes reach about 0.62-0.65 held-out
-/// accuracy, so the five-axis mean is 0.83-0.89 depending on the configuration, around the 0.85
-/// target. Run with `cargo test -p fpl-tests --test reward_model -- --ignored`.
 #[test]
-#[ignore = "drop axes fall short of the 0.85 mean target; tracked in the reward issue"]
 fn rearrangement_reward_ranks_held_out_pairs_on_five_axes() {
     let dir = tempfile::tempdir().unwrap();
     let (project, cache) = labelled_project(dir.path(), TaskKind::ObjectRearrangement, 300, 70);
     let l = PolicyAxes::load(project.root()).unwrap().unwrap();
     assert_eq!(l.axes.len(), 5, "{l:?}");
-    let opts = RewardOptions { epochs: 50, ..RewardOptions::default() };
+    let opts = RewardOptions { epochs: 80, ..RewardOptions::default() };
     let trained = reward::train_project(&project, &opts, cache.map(), &mut |_| {}).unwrap();
     let accs: Vec<f32> = trained.stats.val_acc.iter().map(|a| a.unwrap()).collect();
     let mean = accs.iter().sum::<f32>() / accs.len() as f32;

@@ -10,6 +10,14 @@ use crate::data::{PairRecord, Project, Verdict};
 use crate::rng::Rng;
 use crate::{Error, Result};
 
+/// Token width for `obs_dim`-D observations: observation, time feature, change since the last token.
+pub fn token_width(obs_dim: usize) -> usize {
+    2 * obs_dim + 1
+}
+
+/// Scale of the change features (changes between tokens are small next to unit-scale values).
+const DELTA_GAIN: f32 = 4.0;
+
 /// Time feature: every token carries (step - S/2) / (S/4) with S = this, about unit scale.
 pub const TIME_SCALE_STEPS: f32 = 500.0;
 
@@ -73,7 +81,21 @@ impl Sequences {
                         (*x - mean[c]) / std[c]
                     };
                 }
-                (id, v)
+                // Append each token's change since the previous token (zero for the first), so
+                // fast motion such as a fall is visible at the step it happens.
+                let mut out = Vec::with_capacity(v.len() / w * token_width(obs_dim));
+                let mut prev: Option<&[f32]> = None;
+                for row in v.chunks_exact(w) {
+                    out.extend_from_slice(row);
+                    match prev {
+                        Some(p) => {
+                            out.extend(row[..obs_dim].iter().zip(&p[..obs_dim]).map(|(a, b)| (a - b) * DELTA_GAIN))
+                        }
+                        None => out.extend(std::iter::repeat_n(0.0, obs_dim)),
+                    }
+                    prev = Some(row);
+                }
+                (id, out)
             })
             .collect();
         Ok(Self { stride, obs_dim, mean, std, tokens })
@@ -81,7 +103,7 @@ impl Sequences {
 
     /// Width of a token (observation plus the time feature).
     pub fn width(&self) -> usize {
-        self.obs_dim + 1
+        token_width(self.obs_dim)
     }
 
     /// Number of tokens of an episode.

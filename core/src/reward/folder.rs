@@ -162,7 +162,7 @@ pub fn load(project: &Project, name: Option<&str>) -> Result<LoadedReward> {
     let stats: RewardStats = read_json(&dir.join("stats.json"))?;
     let scores: Scores = read_json(&dir.join("scores.json"))?;
     if let Some(ep) = project.episodes().first()
-        && (ep.obs_dim != config.obs_mean.len() || config.net.obs_dim != ep.obs_dim + 1)
+        && (ep.obs_dim != config.obs_mean.len() || config.net.obs_dim != super::data::token_width(ep.obs_dim))
     {
         return Err(Error::bad_file(
             dir.join("config.json"),
