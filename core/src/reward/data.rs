@@ -89,7 +89,7 @@ impl Sequences {
                     out.extend_from_slice(row);
                     match prev {
                         Some(p) => {
-                            out.extend(row[..obs_dim].iter().zip(&p[..obs_dim]).map(|(a, b)| (a - b) * DELTA_GAIN))
+                            out.extend(row[..obs_dim].iter().zip(&p[..obs_dim]).map(|(a, b)| (a - b) * DELTA_GAIN));
                         }
                         None => out.extend(std::iter::repeat_n(0.0, obs_dim)),
                     }
