@@ -135,13 +135,19 @@ pub fn curve(project_dir: &Path, episode: &str, axis: &str) -> anyhow::Result<St
     let cache = embeddings(&project, &[axis])?;
     let table = reward::folder::text_table(cache.map());
     let cfg = &loaded.model.config;
-    let seqs = Sequences::load(&project, cfg.stride, Some((cfg.obs_mean.clone(), cfg.obs_std.clone())))?;
+    let seqs = Sequences::load_only(
+        &project,
+        Some(&[episode]),
+        cfg.stride,
+        Some((cfg.obs_mean.clone(), cfg.obs_std.clone())),
+    )?;
     let (g, r) = loaded.model.curves(&seqs, &[episode], &cond, &table)?.pop().context("no curve")?;
     let mut out = format!("# episode {episode}, axis '{axis}', model {}, r = {r:.4}\nstep,g,cumulative\n", loaded.name);
+    let len = project.episode_meta(episode).map_or(0, |m| m.len);
     let mut acc = 0.0;
-    for (i, v) in g.iter().enumerate() {
+    for (step, v) in seqs.token_steps(len).into_iter().zip(&g) {
         acc += v;
-        out += &format!("{},{v:.6},{acc:.6}\n", i * cfg.stride);
+        out += &format!("{step},{v:.6},{acc:.6}\n");
     }
     Ok(out)
 }

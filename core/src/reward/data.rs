@@ -37,10 +37,24 @@ pub struct Sequences {
 impl Sequences {
     /// Loads every episode of the project; `mean`/`std` are computed unless given (a saved model's).
     pub fn load(project: &Project, stride: usize, stats: Option<(Vec<f32>, Vec<f32>)>) -> Result<Self> {
+        Self::load_only(project, None, stride, stats)
+    }
+
+    /// Like [`Self::load`], but reads only the episodes in `only` (when given; the statistics of a
+    /// subset would be wrong, so a trained model's `stats` are needed then).
+    pub fn load_only(
+        project: &Project,
+        only: Option<&[&str]>,
+        stride: usize,
+        stats: Option<(Vec<f32>, Vec<f32>)>,
+    ) -> Result<Self> {
+        if only.is_some() && stats.is_none() {
+            return Err(Error::Invalid("loading a subset of episodes needs the model's normalisation".into()));
+        }
         let stride = stride.max(1);
         let mut raw: BTreeMap<String, Vec<f32>> = BTreeMap::new();
         let mut obs_dim = 0;
-        for m in project.episodes() {
+        for m in project.episodes().iter().filter(|m| only.is_none_or(|ids| ids.contains(&m.id.as_str()))) {
             let ep = project.load_episode(&m.id)?;
             obs_dim = m.obs_dim;
             let mut t = Vec::new();
