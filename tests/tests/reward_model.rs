@@ -83,9 +83,9 @@ fn square_reward_ranks_held_out_pairs_in_text_and_heads_mode() {
         // Save/load round trip: the reloaded weights give the saved scores.
         let cfg = &loaded.model.config;
         let seqs = Sequences::load(&project, cfg.stride, Some((cfg.obs_mean.clone(), cfg.obs_std.clone()))).unwrap();
-        let table = reward::folder::text_table(cache.map());
+        let table = cache.map();
         let id = project.episodes()[7].id.clone();
-        let (_, r) = loaded.model.curves(&seqs, &[id.as_str()], &CondKey::Axis(0), &table).unwrap().pop().unwrap();
+        let (_, r) = loaded.model.curves(&seqs, &[id.as_str()], &CondKey::Axis(0), table).unwrap().pop().unwrap();
         assert!((r - loaded.scores.returns[&id][0]).abs() < 1e-5, "{r} vs saved {}", loaded.scores.returns[&id][0]);
 
         if mode == Conditioning::Text {
@@ -103,8 +103,8 @@ fn square_reward_ranks_held_out_pairs_in_text_and_heads_mode() {
                 })
                 .collect();
             let k = loaded.stats.axes.len();
-            let acc_trained = accuracy(&loaded.model, &seqs, &trained_texts, k, &table).unwrap()[speed].unwrap();
-            let acc_new = accuracy(&loaded.model, &seqs, &as_quickness, k, &table).unwrap()[speed].unwrap();
+            let acc_trained = accuracy(&loaded.model, &seqs, &trained_texts, k, table).unwrap()[speed].unwrap();
+            let acc_new = accuracy(&loaded.model, &seqs, &as_quickness, k, table).unwrap()[speed].unwrap();
             assert!(acc_new >= acc_trained - 0.10, "'quickness' {acc_new:.3} vs trained phrasings {acc_trained:.3}");
         }
     }
@@ -155,7 +155,6 @@ fn bad_models_and_label_sets_are_refused_with_reasons() {
     let empty = tempfile::tempdir().unwrap();
     let p = Project::create(empty.path(), TaskKind::BimodalSquare).unwrap();
     PolicyAxes::default().save(empty.path()).unwrap();
-    let err =
-        reward::train_project(&p, &opts, &HashMap::<String, Vec<f32>>::new(), &mut |_| {}).err().unwrap().to_string();
+    let err = reward::train_project(&p, &opts, &HashMap::new(), &mut |_| {}).err().unwrap().to_string();
     assert!(err.contains("no labelled pairs"), "{err}");
 }

@@ -96,10 +96,10 @@ pub fn reward(epochs: usize) -> anyhow::Result<String> {
     let cfg = &loaded.model.config;
     let seqs = Sequences::load(&project, cfg.stride, Some((cfg.obs_mean.clone(), cfg.obs_std.clone())))?;
     let ids: Vec<&str> = seqs.tokens.keys().map(String::as_str).collect();
-    let table = fpl_core::reward::folder::text_table(cache.map());
+    let table = cache.map();
     let t1 = Instant::now();
     for a in 0..cfg.axes.len() {
-        loaded.model.curves(&seqs, &ids, &fpl_core::reward::CondKey::Axis(a), &table)?;
+        loaded.model.curves(&seqs, &ids, &fpl_core::reward::CondKey::Axis(a), table)?;
     }
     let score_secs = t1.elapsed().as_secs_f64();
     let steps_per_epoch = trained.labels_train.div_ceil(opts.batch);

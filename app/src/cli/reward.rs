@@ -87,14 +87,14 @@ pub fn score(project_dir: &Path, axis: Option<&str>) -> anyhow::Result<String> {
     if let Some(text) = axis {
         let cond = cond_for(&project, &loaded, text)?;
         let cache = embeddings(&project, &[text])?;
-        let table = reward::folder::text_table(cache.map());
+        let table = cache.map();
         let seqs = Sequences::load(
             &project,
             loaded.model.config.stride,
             Some((loaded.model.config.obs_mean.clone(), loaded.model.config.obs_std.clone())),
         )?;
         let ids: Vec<&str> = seqs.tokens.keys().map(String::as_str).collect();
-        let rs = loaded.model.curves(&seqs, &ids, &cond, &table)?.into_iter().map(|(_, r)| r).collect();
+        let rs = loaded.model.curves(&seqs, &ids, &cond, table)?.into_iter().map(|(_, r)| r).collect();
         rows = vec![(format!("'{text}'"), rs)];
     }
     for (n, rs) in rows {
@@ -133,7 +133,7 @@ pub fn curve(project_dir: &Path, episode: &str, axis: &str) -> anyhow::Result<St
     let loaded = reward::load(&project, None)?;
     let cond = cond_for(&project, &loaded, axis)?;
     let cache = embeddings(&project, &[axis])?;
-    let table = reward::folder::text_table(cache.map());
+    let table = cache.map();
     let cfg = &loaded.model.config;
     let seqs = Sequences::load_only(
         &project,
@@ -141,7 +141,7 @@ pub fn curve(project_dir: &Path, episode: &str, axis: &str) -> anyhow::Result<St
         cfg.stride,
         Some((cfg.obs_mean.clone(), cfg.obs_std.clone())),
     )?;
-    let (g, r) = loaded.model.curves(&seqs, &[episode], &cond, &table)?.pop().context("no curve")?;
+    let (g, r) = loaded.model.curves(&seqs, &[episode], &cond, table)?.pop().context("no curve")?;
     let mut out = format!("# episode {episode}, axis '{axis}', model {}, r = {r:.4}\nstep,g,cumulative\n", loaded.name);
     let len = project.episode_meta(episode).map_or(0, |m| m.len);
     let mut acc = 0.0;

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use super::group::Group;
-use crate::data::{PairRecord, write_atomic};
+use crate::data::{PairRecord, read_json, write_atomic, write_json};
 use crate::{Error, Result};
 
 /// The canonical form of a typed axis: trimmed, inner whitespace collapsed, lower case.
@@ -46,10 +46,7 @@ impl PolicyAxes {
         if !path.exists() {
             return Ok(None);
         }
-        let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
-        let axes: Self =
-            serde_json::from_str(&text).map_err(|e| Error::bad_file(&path, format!("bad policy axes: {e}")))?;
-        Ok(Some(axes))
+        Ok(Some(read_json(&path, "policy axes")?))
     }
 
     /// Saves them into the project.
@@ -57,8 +54,7 @@ impl PolicyAxes {
         let path = Self::path(project_root);
         let dir = project_root.join("axes");
         std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
-        let text = serde_json::to_vec_pretty(self).map_err(|e| Error::Invalid(format!("{}: {e}", path.display())))?;
-        write_atomic(&path, &text)
+        write_json(&path, self)
     }
 
     /// Index of the policy axis a phrasing belongs to.
@@ -85,12 +81,7 @@ impl EmbeddingCache {
     /// Loads the cache of a project (empty if absent).
     pub fn load(project_root: &Path) -> Result<Self> {
         let path = project_root.join("axes").join("embeddings.json");
-        let map = if path.exists() {
-            let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
-            serde_json::from_str(&text).map_err(|e| Error::bad_file(&path, format!("bad embedding cache: {e}")))?
-        } else {
-            HashMap::new()
-        };
+        let map = if path.exists() { read_json(&path, "embedding cache")? } else { HashMap::new() };
         Ok(Self { path: Some(path), map, dirty: false })
     }
 

@@ -8,7 +8,7 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use super::prefs::{AxisLabel, PairRecord, Verdict};
-use super::write_atomic;
+use super::write_json;
 use crate::{Error, Result};
 
 /// What `pair.json` holds next to `preference.json`.
@@ -40,14 +40,10 @@ pub fn export_fpl_layout(pairs: &[&PairRecord], out: &Path) -> Result<usize> {
             ended_unix_ms: p.ended_unix_ms,
             seconds: p.labels.iter().map(|l| (l.axis.clone(), l.seconds)).collect(),
         };
-        write_atomic(&dir.join("preference.json"), &pretty(&prefs)?)?;
-        write_atomic(&dir.join("pair.json"), &pretty(&info)?)?;
+        write_json(&dir.join("preference.json"), &prefs)?;
+        write_json(&dir.join("pair.json"), &info)?;
     }
     Ok(pairs.len())
-}
-
-fn pretty<T: Serialize>(v: &T) -> Result<Vec<u8>> {
-    serde_json::to_vec_pretty(v).map_err(|e| Error::Invalid(e.to_string()))
 }
 
 /// Reads every pair folder under `dir` (sorted by folder name).

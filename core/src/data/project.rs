@@ -5,7 +5,9 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use super::{Episode, EpisodeMeta, SceneDesc, TaskKind, decode_episode, encode_episode, write_atomic};
+use super::{
+    Episode, EpisodeMeta, SceneDesc, TaskKind, decode_episode, encode_episode, read_json, write_atomic, write_json,
+};
 use crate::{Error, Result};
 
 /// File name of the project settings.
@@ -66,12 +68,7 @@ impl Project {
             ));
         }
         let index = root.join("episodes").join("index.json");
-        let episodes = if index.is_file() {
-            let text = std::fs::read_to_string(&index).map_err(|e| Error::io(&index, e))?;
-            serde_json::from_str(&text).map_err(|e| Error::bad_file(&index, format!("bad episode index: {e}")))?
-        } else {
-            Vec::new()
-        };
+        let episodes = if index.is_file() { read_json(&index, "episode index")? } else { Vec::new() };
         Ok(Self { root: root.to_path_buf(), config, episodes })
     }
 
@@ -181,15 +178,11 @@ impl Project {
 
     /// Saves the drawable scene of the project's task.
     pub fn save_scene(&self, scene: &SceneDesc) -> Result<()> {
-        let path = self.root.join("scene.json");
-        let text = serde_json::to_vec_pretty(scene).map_err(|e| Error::Invalid(format!("{}: {e}", path.display())))?;
-        write_atomic(&path, &text)
+        write_json(&self.root.join("scene.json"), scene)
     }
 
     /// Loads the drawable scene.
     pub fn scene(&self) -> Result<SceneDesc> {
-        let path = self.root.join("scene.json");
-        let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
-        serde_json::from_str(&text).map_err(|e| Error::bad_file(&path, format!("bad scene description: {e}")))
+        read_json(&self.root.join("scene.json"), "scene description")
     }
 }

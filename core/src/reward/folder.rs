@@ -2,7 +2,7 @@
 //! `stats.json` (mu, sigma, axes, training-data hash, validation accuracy) and the scores of the
 //! project's episodes (`scores.json`, per-step curves in `curves.safetensors`).
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 use super::data::{CondKey, Sequences, TextTable};
 use super::model::{RewardConfig, RewardModel};
 use crate::axes::PolicyAxes;
-use crate::data::{Project, write_atomic};
+use crate::data::{Project, read_json, write_atomic, write_json};
 use crate::{Error, Result};
 
 /// `stats.json`.
@@ -51,16 +51,6 @@ pub fn current_model(project: &Path) -> Option<String> {
         .ok()
         .map(|s| s.trim().to_owned())
         .filter(|s| !s.is_empty())
-}
-
-fn json<T: Serialize>(path: &Path, v: &T) -> Result<()> {
-    let bytes = serde_json::to_vec_pretty(v).map_err(|e| Error::Invalid(format!("{}: {e}", path.display())))?;
-    write_atomic(path, &bytes)
-}
-
-fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-    serde_json::from_str(&text).map_err(|e| Error::bad_file(path, e.to_string()))
 }
 
 /// Per-step curves: episode id -> one curve per policy axis.
@@ -105,13 +95,13 @@ pub fn save(
 ) -> Result<PathBuf> {
     let dir = model_dir(project, name);
     std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
-    json(&dir.join("config.json"), &model.config)?;
+    write_json(&dir.join("config.json"), &model.config)?;
     let weights = dir.join("model.safetensors");
     let tmp = dir.join(".model.safetensors.tmp");
     model.varmap.save(&tmp).map_err(|e| Error::Invalid(format!("{}: {e}", tmp.display())))?;
     std::fs::rename(&tmp, &weights).map_err(|e| Error::io(&weights, e))?;
-    json(&dir.join("stats.json"), stats)?;
-    json(&dir.join("scores.json"), scores)?;
+    write_json(&dir.join("stats.json"), stats)?;
+    write_json(&dir.join("scores.json"), scores)?;
     let mut tensors: Vec<(String, Vec<u8>, Vec<usize>)> = Vec::new();
     for (id, per_axis) in curves {
         let t = per_axis.first().map_or(0, Vec::len);
@@ -158,9 +148,9 @@ pub fn load(project: &Project, name: Option<&str>) -> Result<LoadedReward> {
         })?,
     };
     let dir = model_dir(project.root(), &name);
-    let config: RewardConfig = read_json(&dir.join("config.json"))?;
-    let stats: RewardStats = read_json(&dir.join("stats.json"))?;
-    let scores: Scores = read_json(&dir.join("scores.json"))?;
+    let config: RewardConfig = read_json(&dir.join("config.json"), "model configuration")?;
+    let stats: RewardStats = read_json(&dir.join("stats.json"), "model statistics")?;
+    let scores: Scores = read_json(&dir.join("scores.json"), "scores")?;
     if let Some(ep) = project.episodes().first()
         && (ep.obs_dim != config.obs_mean.len() || config.net.obs_dim != super::data::token_width(ep.obs_dim))
     {
@@ -201,9 +191,4 @@ pub fn load_curves(project: &Path, name: &str, episode: &str) -> Result<Vec<Vec<
     let shape = t.shape().to_vec();
     let vals: Vec<f32> = t.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
     Ok(vals.chunks(shape.get(1).copied().unwrap_or(0).max(1)).map(<[f32]>::to_vec).collect())
-}
-
-/// Embeddings needed by text mode, as a lookup.
-pub fn text_table<S: std::hash::BuildHasher>(map: &HashMap<String, Vec<f32>, S>) -> TextTable {
-    map.iter().map(|(k, v)| (k.clone(), v.clone())).collect()
 }

@@ -14,8 +14,6 @@ pub use model::{RewardConfig, RewardModel};
 pub use net::{Conditioning, NetConfig};
 pub use train::{EpochReport, TrainOutcome, TrainSettings, accuracy, bt_loss, train};
 
-use std::collections::HashMap;
-
 use crate::axes::{PolicyAxes, normalize};
 use crate::data::{PreferenceStore, Project, now_unix_ms};
 use crate::{Error, Result};
@@ -79,10 +77,10 @@ pub fn needed_texts(project: &Project) -> Result<Vec<String>> {
 
 /// Trains a reward model on the project's labels and saves it as the current model.
 /// `embeddings` must hold every text of [`needed_texts`] in text mode.
-pub fn train_project<S: std::hash::BuildHasher>(
+pub fn train_project(
     project: &Project,
     opts: &RewardOptions,
-    embeddings: &HashMap<String, Vec<f32>, S>,
+    text: &TextTable,
     progress: &mut dyn FnMut(&EpochReport),
 ) -> Result<TrainedReward> {
     let axes = PolicyAxes::load(project.root())?.ok_or_else(|| {
@@ -97,7 +95,6 @@ pub fn train_project<S: std::hash::BuildHasher>(
     let heads = opts.conditioning == Conditioning::Heads;
     let labels = build_labels(&pairs, &axes, heads, opts.seed)?;
     let seqs = Sequences::load(project, opts.stride, None)?;
-    let text = folder::text_table(embeddings);
     let axis_embeddings = if heads {
         Vec::new()
     } else {
@@ -134,8 +131,8 @@ pub fn train_project<S: std::hash::BuildHasher>(
         weight_decay: opts.weight_decay,
         seed: opts.seed,
     };
-    let outcome = train(&model, &seqs, &labels, &text, &settings, progress)?;
-    let (scores, mu_sigma, curves) = folder::score_all(&model, &seqs, &text)?;
+    let outcome = train(&model, &seqs, &labels, text, &settings, progress)?;
+    let (scores, mu_sigma, curves) = folder::score_all(&model, &seqs, text)?;
     let best = outcome.reports.iter().find(|r| r.epoch == outcome.best_epoch);
     let mode = if heads { "heads" } else { "text" };
     let stats = RewardStats {

@@ -145,11 +145,6 @@ pub fn load_mjcf(path: &Path) -> Result<MjModel> {
     MjModel::from_xml(path).map_err(|e| Error::bad_file(path, format!("MuJoCo could not load the MJCF: {e}")))
 }
 
-/// Compiles an MJCF document held in memory.
-pub fn load_mjcf_str(xml: &str) -> Result<MjModel> {
-    MjModel::from_xml_string(xml).map_err(|e| Error::Sim(format!("MuJoCo could not load the MJCF: {e}")))
-}
-
 /// f64 array to f32 values appended to `out`.
 pub(crate) fn push_f32(out: &mut Vec<f32>, v: &[f64]) {
     out.extend(v.iter().map(|&x| x as f32));

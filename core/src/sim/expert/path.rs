@@ -68,11 +68,6 @@ impl Path {
     pub fn is_empty(&self) -> bool {
         self.steps.is_empty()
     }
-
-    /// Drops everything not yet taken.
-    pub fn clear_remaining(&mut self) {
-        self.steps.truncate(self.cursor.min(self.steps.len()));
-    }
 }
 
 fn lerp(a: f64, b: f64, t: f64) -> f64 {
