@@ -73,6 +73,33 @@ enum Command {
         #[command(subcommand)]
         command: PrefsCommand,
     },
+    /// Train a reward-conditioned flow-matching policy.
+    Policy {
+        #[command(subcommand)]
+        command: PolicyCommand,
+    },
+    /// Evaluate a policy in the simulator at a target and print the paper's metrics.
+    Eval {
+        #[arg(long)]
+        project: PathBuf,
+        /// The policy id (a folder under policies/).
+        #[arg(long)]
+        policy: String,
+        /// bimodal-square, bimodal-square-inverted or object-rearrangement.
+        #[arg(long)]
+        task: String,
+        #[arg(long, default_value_t = 50)]
+        episodes: usize,
+        /// Per-axis target in sigma units, e.g. "speed=1.5,right peg=1.5" (unnamed axes: 0).
+        #[arg(long, conflicts_with = "auto_target")]
+        target: Option<String>,
+        /// Per axis, the 90th percentile of the dataset's standardised scores.
+        #[arg(long)]
+        auto_target: bool,
+        /// Add the rollouts to the project (source = rollout) so they can be annotated.
+        #[arg(long)]
+        record: bool,
+    },
     /// Train the reward model, score episodes, print reward curves.
     Reward {
         #[command(subcommand)]
@@ -107,6 +134,29 @@ enum PrefsCommand {
         #[arg(long)]
         project: PathBuf,
         from: PathBuf,
+    },
+}
+
+#[derive(Subcommand)]
+enum PolicyCommand {
+    /// Train a policy on the project's episodes and save it under policies/.
+    Train {
+        #[arg(long)]
+        project: PathBuf,
+        /// fpl (every episode, conditioned on the reward model's scores) or bc (demos only).
+        #[arg(long, default_value = "fpl")]
+        method: String,
+        #[arg(long, default_value_t = 4000)]
+        steps: usize,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        #[arg(long, default_value_t = 256)]
+        batch: usize,
+        #[arg(long, default_value_t = 1e-3)]
+        lr: f64,
+        /// The policy id (default: <method>-s<seed>).
+        #[arg(long)]
+        id: Option<String>,
     },
 }
 
@@ -183,6 +233,13 @@ enum BenchCommand {
         #[arg(long, default_value_t = 5)]
         repeats: usize,
     },
+    /// Policy training steps/s, chunk inference latency and evaluation episodes/s.
+    Policy {
+        #[arg(long, default_value_t = 500)]
+        steps: usize,
+        #[arg(long, default_value_t = 10)]
+        episodes: usize,
+    },
     /// Reward-model training steps/s and episodes scored/s on a generated project.
     Reward {
         #[arg(long, default_value_t = 20)]
@@ -255,6 +312,19 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             print!("{}", cli::reward::train(&project, &mode, &opts)?);
             Ok(())
         }
+        Command::Policy { command: PolicyCommand::Train { project, method, steps, seed, batch, lr, id } } => {
+            let mut opts = fpl_core::policy::PolicyOptions { id, ..Default::default() };
+            opts.train.steps = steps;
+            opts.train.seed = seed;
+            opts.train.batch = batch;
+            opts.train.lr = lr;
+            print!("{}", cli::policy::train(&project, &method, &opts)?);
+            Ok(())
+        }
+        Command::Eval { project, policy, task, episodes, target, auto_target, record } => {
+            print!("{}", cli::policy::eval(&project, &policy, &task, episodes, target.as_deref(), auto_target, record)?);
+            Ok(())
+        }
         Command::Reward { command: RewardCommand::Score { project, axis } } => {
             print!("{}", cli::reward::score(&project, axis.as_deref())?);
             Ok(())
@@ -276,6 +346,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Bench { command: BenchCommand::Sim { task, steps, demos, repeats } } => {
             print!("{}", cli::bench::sim(&task, steps, demos, repeats)?);
+            Ok(())
+        }
+        Command::Bench { command: BenchCommand::Policy { steps, episodes } } => {
+            print!("{}", cli::bench::policy(steps, episodes)?);
             Ok(())
         }
         Command::Bench { command: BenchCommand::Reward { epochs } } => {

@@ -8,8 +8,12 @@
 pub mod axes;
 pub mod data;
 pub mod error;
+#[cfg(all(feature = "mujoco", not(target_arch = "wasm32")))]
+pub mod eval;
+mod nnutil;
 pub mod oracle;
 pub mod paths;
+pub mod policy;
 #[cfg(all(feature = "rerun", not(target_arch = "wasm32")))]
 pub mod record;
 pub mod reward;

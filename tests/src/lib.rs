@@ -1,1 +1,58 @@
 //! Shared helpers for the workspace-level end-to-end tests.
+
+use std::path::Path;
+
+use fpl_core::axes::{DEFAULT_THRESHOLD, EmbeddingCache, PolicyAxes, TextEncoder, suggest_groups, vocabulary};
+use fpl_core::data::{PairRecord, PreferenceStore, Project, TaskKind};
+use fpl_core::oracle::{Oracle, OracleConfig, PairSampler, UniformSampler, sampler_key};
+use fpl_core::sim::generate_demos;
+use fpl_core::{Error, Result, reward};
+
+/// A project with `n_demos` demos and `n_pairs` oracle pairs (uniformly sampled, no mistakes),
+/// the suggested policy axes confirmed and every needed text embedded. `extra_texts` are embedded
+/// too (phrasings a test scores later).
+pub fn labelled_project(
+    dir: &Path,
+    task: TaskKind,
+    n_demos: usize,
+    n_pairs: usize,
+    extra_texts: &[&str],
+) -> Result<(Project, EmbeddingCache)> {
+    let mut p = Project::create(dir, task)?;
+    p.add_episodes(&generate_demos(task, n_demos, 0, &|_| {})?)?;
+    let mut store = PreferenceStore::open(&p.prefs_path())?;
+    let mut oracle = Oracle::new(task, OracleConfig { single: false, mistake_rate: 0.0, seed: 0 });
+    let pool: Vec<String> = p.episodes().iter().map(|m| m.id.clone()).collect();
+    let mut sampler = UniformSampler::new(0);
+    let mut done = std::collections::HashSet::new();
+    for _ in 0..n_pairs {
+        let (a, b) = sampler.next_pair(&pool, &done).ok_or_else(|| Error::Invalid("no pair left".into()))?;
+        done.insert(sampler_key(&a, &b));
+        let (Some(ma), Some(mb)) = (p.episode_meta(&a), p.episode_meta(&b)) else {
+            return Err(Error::Invalid("sampled an unknown episode".into()));
+        };
+        let labels = oracle.label(ma, mb);
+        let record = PairRecord {
+            id: String::new(),
+            annotator: oracle.annotator_id(),
+            a,
+            b,
+            started_unix_ms: 0,
+            ended_unix_ms: 0,
+            labels,
+        };
+        store.append_pair(record)?;
+    }
+    let enc = TextEncoder::load_default()?;
+    let mut cache = EmbeddingCache::load(dir)?;
+    let vocab = vocabulary(store.active_pairs());
+    let mut texts: Vec<&str> = vocab.iter().map(|(t, _)| t.as_str()).collect();
+    texts.extend(extra_texts);
+    cache.ensure(&texts, &enc)?;
+    let groups = suggest_groups(&vocab, cache.map(), DEFAULT_THRESHOLD);
+    PolicyAxes { axes: groups }.save(dir)?;
+    let needed = reward::needed_texts(&p)?;
+    let refs: Vec<&str> = needed.iter().map(String::as_str).collect();
+    cache.ensure(&refs, &enc)?;
+    Ok((p, cache))
+}

@@ -11,43 +11,8 @@ use fpl_core::oracle::{Oracle, OracleConfig, PairSampler, UniformSampler, sample
 use fpl_core::reward::{self, CondKey, Conditioning, RewardOptions, Sequences, accuracy, build_labels};
 use fpl_core::sim::generate_demos;
 
-/// A project with `n_demos` demos and `n_pairs` oracle pairs, policy axes confirmed, embeddings cached.
 fn labelled_project(dir: &Path, task: TaskKind, n_demos: usize, n_pairs: usize) -> (Project, EmbeddingCache) {
-    let mut p = Project::create(dir, task).unwrap();
-    p.add_episodes(&generate_demos(task, n_demos, 0, &|_| {}).unwrap()).unwrap();
-    let mut store = PreferenceStore::open(&p.prefs_path()).unwrap();
-    let mut oracle = Oracle::new(task, OracleConfig { single: false, mistake_rate: 0.0, seed: 0 });
-    let pool: Vec<String> = p.episodes().iter().map(|m| m.id.clone()).collect();
-    let mut sampler = UniformSampler::new(0);
-    let mut done = std::collections::HashSet::new();
-    for _ in 0..n_pairs {
-        let (a, b) = sampler.next_pair(&pool, &done).unwrap();
-        done.insert(sampler_key(&a, &b));
-        let labels = oracle.label(p.episode_meta(&a).unwrap(), p.episode_meta(&b).unwrap());
-        store
-            .append_pair(fpl_core::data::PairRecord {
-                id: String::new(),
-                annotator: oracle.annotator_id(),
-                a,
-                b,
-                started_unix_ms: 0,
-                ended_unix_ms: 0,
-                labels,
-            })
-            .unwrap();
-    }
-    let enc = TextEncoder::load_default().unwrap();
-    let mut cache = EmbeddingCache::load(dir).unwrap();
-    let vocab = vocabulary(store.active_pairs());
-    let mut texts: Vec<&str> = vocab.iter().map(|(t, _)| t.as_str()).collect();
-    texts.extend(["quickness", "speed"]);
-    cache.ensure(&texts, &enc).unwrap();
-    let groups = suggest_groups(&vocab, cache.map(), DEFAULT_THRESHOLD);
-    PolicyAxes { axes: groups }.save(dir).unwrap();
-    let needed = reward::needed_texts(&p).unwrap();
-    let refs: Vec<&str> = needed.iter().map(String::as_str).collect();
-    cache.ensure(&refs, &enc).unwrap();
-    (p, cache)
+    fpl_tests::labelled_project(dir, task, n_demos, n_pairs, &["quickness", "speed"]).unwrap()
 }
 
 fn axis_index(stats: &fpl_core::reward::RewardStats, l: &PolicyAxes, phrasing: &str) -> usize {

@@ -129,3 +129,84 @@ fn tempfile_dir() -> anyhow::Result<std::path::PathBuf> {
     std::fs::create_dir_all(&dir)?;
     Ok(dir)
 }
+
+/// `fpl bench policy`: policy training steps/s, chunk inference latency and evaluation
+/// episodes/s on a generated Bimodal Square project (200 demos), with the default policy size,
+/// conditioned on the oracle's two axes (so no reward model is needed).
+pub fn policy(steps: usize, episodes: usize) -> anyhow::Result<String> {
+    use fpl_core::policy::{self, PolicyOptions, Target};
+    let dir = tempfile_dir()?;
+    let root = dir.join("bench-policy");
+    super::demos::run("bimodal-square", 200, 0, &root, true)?;
+    let project = fpl_core::data::Project::open(&root)?;
+    let recipe = policy::oracle_recipe(&project)?;
+    let mut opts = PolicyOptions::default();
+    opts.train.steps = steps;
+    let mut stamps = Vec::new();
+    let t0 = Instant::now();
+    let trained = policy::train_on(&project, recipe, &opts, &mut |r| {
+        stamps.push((r.step, t0.elapsed().as_secs_f64()));
+        true
+    })?;
+    let total = t0.elapsed().as_secs_f64();
+    let mut rates: Vec<f64> = stamps
+        .windows(2)
+        .map(|w| (w[1].0 - w[0].0) as f64 / (w[1].1 - w[0].1).max(1e-9))
+        .collect();
+    let (rate, (rlo, rhi)) = median_spread(&mut rates);
+    let pol = &trained.policy;
+    let params: usize = pol.varmap.all_vars().iter().map(|v| v.elem_count()).sum();
+    let ep = project.load_episode(&project.episodes()[0].id)?;
+    let target = Target { values: vec![1.0; pol.config.axes.len()] };
+    let mut rng = fpl_core::rng::Rng::new(0);
+    let mut lat = Vec::new();
+    for t in 0..300 {
+        let t = t % ep.meta.len;
+        let t0 = Instant::now();
+        pol.sample_chunk(&[ep.obs(t.saturating_sub(1)), ep.obs(t)], &target.values, &mut rng)?;
+        lat.push(t0.elapsed().as_secs_f64() * 1e3);
+    }
+    let (lat_med, (lat_lo, lat_hi)) = median_spread(&mut lat[50..].to_vec());
+    let t1 = Instant::now();
+    let eps = fpl_core::eval::evaluate(
+        pol,
+        &trained.id,
+        fpl_core::data::TaskKind::BimodalSquare,
+        episodes,
+        &target,
+        0,
+        "bench",
+        &mut |_, _| {},
+    )?;
+    let eval_secs = t1.elapsed().as_secs_f64();
+    let eval_steps: usize = eps.iter().map(|e| e.meta.len).sum();
+    let c = &pol.config.net;
+    let mut out = String::from("### Policy: bimodal-square, 200 demos\n\n");
+    out += &format!(
+        "Model: flow-matching residual MLP with FiLM, width {}, {} blocks, context {}, {params} parameters; \
+         {} obs frames, chunk {} x {} ({} executed), {} conditioning axes; batch {}, {} samples.\n\n",
+        c.width,
+        c.n_blocks,
+        c.ctx_width,
+        c.n_obs,
+        c.horizon,
+        c.action_dim,
+        pol.config.n_exec,
+        c.cond_dim,
+        opts.train.batch,
+        trained.training.n_samples
+    );
+    out += "| figure | median | spread (min..max) |\n|---|---|---|\n";
+    out += &format!("| training steps/s (batch {}, incl. EMA update) | {rate:.1} | {rlo:.1}..{rhi:.1} |\n", opts.train.batch);
+    out += &format!("| whole training, {steps} steps + save, s | {total:.1} | |\n");
+    out += &format!(
+        "| chunk inference ({} Euler steps), ms | {lat_med:.2} | {lat_lo:.2}..{lat_hi:.2} |\n",
+        fpl_core::policy::EULER_STEPS
+    );
+    out += &format!(
+        "| evaluation episodes/s (policy + MuJoCo, {episodes} episodes, {eval_steps} control steps) | {:.2} | |\n",
+        episodes as f64 / eval_secs
+    );
+    std::fs::remove_dir_all(&dir).ok();
+    Ok(out)
+}

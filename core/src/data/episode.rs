@@ -44,6 +44,15 @@ impl TaskKind {
             other => other,
         }
     }
+
+    /// Where the grip point's world position (3 values) sits in this task's observation (the
+    /// simulator's observation layouts; a test in the simulation suite keeps the two in step).
+    pub fn grip_obs_offset(self) -> usize {
+        match self {
+            Self::BimodalSquare | Self::BimodalSquareInverted => 14,
+            Self::ObjectRearrangement => 20,
+        }
+    }
 }
 
 impl fmt::Display for TaskKind {

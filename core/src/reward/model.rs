@@ -45,29 +45,8 @@ impl RewardModel {
         Ok(m)
     }
 
-    /// Re-draws every weight from our seeded generator (candle's CPU generator cannot be seeded):
-    /// matrices U(+/-1/sqrt(fan_in)), biases zero, norms left at (1, 0).
     fn seeded_init(&self, seed: u64) -> Result<()> {
-        let mut rng = crate::rng::Rng::derive(seed, 0x1417_0000);
-        let data = self.varmap.data().lock().map_err(|_| Error::Invalid("weights lock poisoned".into()))?;
-        let mut names: Vec<&String> = data.keys().collect();
-        names.sort();
-        for name in names {
-            let var = &data[name];
-            let dims = var.dims().to_vec();
-            if name.contains("ln") {
-                continue;
-            }
-            let n: usize = dims.iter().product();
-            let vals: Vec<f32> = if dims.len() == 2 && !name.ends_with("bias") {
-                let bound = 1.0 / (dims[1] as f64).sqrt();
-                (0..n).map(|_| rng.uniform(-bound, bound) as f32).collect()
-            } else {
-                vec![0.0; n]
-            };
-            var.set(&Tensor::from_vec(vals, dims, &self.device)?)?;
-        }
-        Ok(())
+        crate::nnutil::seeded_init(&self.varmap, seed, 0x1417_0000, &self.device)
     }
 
     /// Rebuilds a model and loads weights saved with [`VarMap::save`].
@@ -148,18 +127,11 @@ impl RewardModel {
 
     /// Snapshot of every weight (for keeping the best checkpoint).
     pub fn snapshot(&self) -> Result<BTreeMap<String, Tensor>> {
-        let data = self.varmap.data().lock().map_err(|_| Error::Invalid("weights lock poisoned".into()))?;
-        data.iter().map(|(k, v)| Ok((k.clone(), v.as_tensor().copy()?))).collect()
+        crate::nnutil::snapshot(&self.varmap)
     }
 
     /// Restores a snapshot.
     pub fn restore(&self, snap: &BTreeMap<String, Tensor>) -> Result<()> {
-        let data = self.varmap.data().lock().map_err(|_| Error::Invalid("weights lock poisoned".into()))?;
-        for (k, v) in data.iter() {
-            if let Some(t) = snap.get(k) {
-                v.set(t)?;
-            }
-        }
-        Ok(())
+        crate::nnutil::restore(&self.varmap, snap)
     }
 }

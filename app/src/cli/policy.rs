@@ -1,0 +1,135 @@
+//! `fpl policy train` and `fpl eval`: train a reward-conditioned flow policy on a project, and
+//! evaluate a policy in the simulator at a target, printing the paper's metrics.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use anyhow::bail;
+use fpl_core::axes::PolicyAxes;
+use fpl_core::data::{Project, TaskKind};
+use fpl_core::eval::{self, Metrics};
+use fpl_core::policy::{self, FlowPolicy, PolicyOptions, Target, folder};
+
+/// Trains a policy with `method` and saves it; returns the report.
+pub fn train(project_dir: &Path, method: &str, opts: &PolicyOptions) -> anyhow::Result<String> {
+    if opts.train.steps == 0 {
+        bail!("--steps must be at least 1");
+    }
+    let project = Project::open(project_dir)?;
+    let recipe = policy::recipe(&project, method)?;
+    let (n_eps, axes) = (recipe.episodes.len(), recipe.axes.clone());
+    let bar = super::progress_bar(opts.train.steps as u64, "policy");
+    let trained = policy::train_on(&project, recipe, opts, &mut |r| {
+        bar.set_position(r.step as u64);
+        bar.set_message(format!("loss {:.4}", r.loss));
+        true
+    })?;
+    bar.finish_and_clear();
+    let t = &trained.training;
+    let mut out = format!(
+        "trained policy {} ({method}) on {n_eps} episodes, {} samples, {} steps in {:.0} s\n",
+        trained.id, t.n_samples, t.steps, t.seconds
+    );
+    if axes.is_empty() {
+        out += "unconditioned\n";
+    } else {
+        let _ = writeln!(out, "conditioned on: {}", axes.join(", "));
+    }
+    if let Some((s, l)) = t.losses.last() {
+        let _ = writeln!(out, "final loss {l:.4} (step {s})");
+    }
+    if let Some(s) = &t.stopped {
+        let _ = writeln!(out, "warning: {s}");
+    }
+    let _ = writeln!(out, "saved to {}", trained.dir.display());
+    Ok(out)
+}
+
+/// The target of `fpl eval`: parsed from `--target`, the automatic one, or all zeros.
+pub fn resolve_target(project: &Project, policy: &FlowPolicy, text: Option<&str>, auto: bool) -> anyhow::Result<Target> {
+    let axes = &policy.config.axes;
+    if auto {
+        if axes.is_empty() {
+            bail!("--auto-target: policy is unconditioned; it has no axes to target");
+        }
+        let name = policy.config.reward_model.as_deref();
+        let reward = fpl_core::reward::load(project, name)?;
+        let scores: Vec<Vec<f32>> =
+            project.episodes().iter().filter_map(|m| reward.standardized(&m.id)).collect();
+        return Ok(Target::auto(&scores, axes.len()));
+    }
+    let Some(text) = text else { return Ok(Target::zero(axes.len())) };
+    if axes.is_empty() {
+        bail!("--target: policy is unconditioned; it takes no target");
+    }
+    let groups = PolicyAxes::load(project.root())?;
+    let resolve = |s: &str| {
+        let g = groups.as_ref()?;
+        let i = g.axis_of(s)?;
+        let name = g.names().get(i).copied()?;
+        axes.iter().position(|a| a == name)
+    };
+    Ok(Target::parse(text, axes, &resolve)?)
+}
+
+/// Runs `episodes` evaluation rollouts; optionally records them into the project.
+pub fn eval(
+    project_dir: &Path,
+    policy_id: &str,
+    task: &str,
+    episodes: usize,
+    target: Option<&str>,
+    auto_target: bool,
+    record: bool,
+) -> anyhow::Result<String> {
+    if episodes == 0 {
+        bail!("--episodes must be at least 1");
+    }
+    let kind = TaskKind::parse(task)?;
+    let mut project = Project::open(project_dir)?;
+    if kind.data_task() != project.task() {
+        bail!("{}: this project holds {} episodes; cannot evaluate on {kind}", project_dir.display(), project.task());
+    }
+    let policy = folder::load(project.root(), policy_id)?;
+    let target = resolve_target(&project, &policy, target, auto_target)?;
+    let prior = project.episodes().iter().filter(|m| m.policy_id.as_deref() == Some(policy_id)).count();
+    let prefix = format!("{policy_id}-{}-r{prior:04}", kind.name());
+    let bar = super::progress_bar(episodes as u64, "eval");
+    let started = std::time::Instant::now();
+    let eps = eval::evaluate(&policy, policy_id, kind, episodes, &target, 0, &prefix, &mut |_, _| bar.inc(1))?;
+    bar.finish_and_clear();
+    let secs = started.elapsed().as_secs_f64();
+    let metas: Vec<_> = eps.iter().map(|e| e.meta.clone()).collect();
+    let m = eval::metrics(&metas);
+    let mut out = format!("policy {policy_id} on {kind}, {episodes} episodes, target [{}]\n", target.describe(&policy.config.axes));
+    out += &metrics_table(kind, &m);
+    let _ = writeln!(out, "{:.1} s ({:.2} episodes/s)", secs, episodes as f64 / secs.max(1e-9));
+    if record {
+        project.add_episodes(&eps)?;
+        let _ = writeln!(out, "recorded {} rollouts into {} ({prefix}-*)", eps.len(), project_dir.display());
+    }
+    Ok(out)
+}
+
+/// The metrics as a small table.
+pub fn metrics_table(kind: TaskKind, m: &Metrics) -> String {
+    let mut out = String::new();
+    let t1s = m.t1s.map_or("-".to_owned(), |t| format!("{t:.1}"));
+    let _ = writeln!(out, "  success      {:.3}", m.success);
+    let _ = writeln!(out, "  T1S          {t1s}");
+    let _ = writeln!(out, "  throughput   {:.3}", m.throughput);
+    match kind {
+        TaskKind::ObjectRearrangement => {
+            let _ = writeln!(out, "  partial      {:.3}", m.partial);
+            let _ = writeln!(out, "  full         {:.3}", m.full);
+            let _ = writeln!(out, "  strict       {:.3}", m.strict);
+        }
+        _ => {
+            let f = |t: Option<f64>| t.map_or("-".to_owned(), |t| format!("{t:.1}"));
+            let _ = writeln!(out, "  nut on left  {} (mean step {})", m.peg_left, f(m.t_on_left));
+            let _ = writeln!(out, "  nut on right {} (mean step {})", m.peg_right, f(m.t_on_right));
+            let _ = writeln!(out, "  on no peg    {}", m.peg_none);
+        }
+    }
+    out
+}

@@ -1,0 +1,176 @@
+//! Seeded policy rollouts recorded as episodes.
+
+use std::collections::{BTreeMap, VecDeque};
+
+use crate::data::{Episode, Outcome, Peg, Source, TaskKind};
+use crate::policy::{FlowPolicy, Target};
+use crate::rng::Rng;
+use crate::sim::{ACTION_DIM, EpisodeRecorder, Task, make_task};
+use crate::{Error, Result};
+
+/// Steps a rollout goes on after the task is settled (as the demos do), then it stops.
+pub fn settle_steps() -> usize {
+    20
+}
+
+/// The seed of evaluation episode `index` (its own stream; never a demo seed).
+pub fn eval_seed(base: u64, index: usize) -> u64 {
+    Rng::derive(base, 0xE7A1_0000 + index as u64).next_u64()
+}
+
+/// Drives a task with a policy: plans a chunk, executes `n_exec` of its actions, plans again.
+/// A new target set with [`Self::set_target`] is used from the next plan on.
+pub struct PolicyController<'a> {
+    policy: &'a FlowPolicy,
+    target: Vec<f32>,
+    queue: VecDeque<[f32; ACTION_DIM]>,
+    prev_obs: Option<Vec<f32>>,
+    rng: Rng,
+    /// Chunks planned so far.
+    pub chunks: usize,
+}
+
+impl<'a> PolicyController<'a> {
+    /// A controller for one episode; `seed` fixes the sampling noise.
+    pub fn new(policy: &'a FlowPolicy, target: &Target, seed: u64) -> Result<Self> {
+        let k = policy.config.axes.len();
+        if target.values.len() != k {
+            return Err(Error::Invalid(format!("the target has {} values; the policy has {k} axes", target.values.len())));
+        }
+        Ok(Self {
+            policy,
+            target: target.values.clone(),
+            queue: VecDeque::new(),
+            prev_obs: None,
+            rng: Rng::derive(seed, 0x901C_0000),
+            chunks: 0,
+        })
+    }
+
+    /// Replaces the target; it applies at the next chunk boundary.
+    pub fn set_target(&mut self, target: &Target) {
+        if target.values.len() == self.target.len() {
+            self.target.clone_from(&target.values);
+        }
+    }
+
+    /// The target the next chunk will be planned with.
+    pub fn target(&self) -> &[f32] {
+        &self.target
+    }
+
+    /// Actions left in the current chunk.
+    pub fn queued(&self) -> usize {
+        self.queue.len()
+    }
+
+    /// The action for the latest observation.
+    pub fn act(&mut self, obs: &[f32]) -> Result<[f32; ACTION_DIM]> {
+        let prev = self.prev_obs.take().unwrap_or_else(|| obs.to_vec());
+        if self.queue.is_empty() {
+            let frames: Vec<&[f32]> = if self.policy.config.net.n_obs == 1 { vec![obs] } else { vec![&prev, obs] };
+            let chunk = self.policy.sample_chunk(&frames, &self.target, &mut self.rng)?;
+            self.queue.extend(chunk.into_iter().take(self.policy.config.n_exec));
+            self.chunks += 1;
+        }
+        self.prev_obs = Some(obs.to_vec());
+        self.queue.pop_front().ok_or_else(|| Error::Invalid("the policy planned an empty chunk".into()))
+    }
+}
+
+/// Whether the task has reached a state nothing more happens in (nut on a peg; both objects placed).
+fn settled(outcome: &Outcome) -> bool {
+    match outcome {
+        Outcome::Square { peg } => *peg != Peg::None,
+        Outcome::Rearrangement(r) => r.bread_placed && r.can_placed,
+    }
+}
+
+/// What a rollout records besides its seed.
+pub struct RolloutOptions<'a> {
+    pub id: String,
+    pub policy_id: &'a str,
+    /// Axis names for the recorded targets.
+    pub axes: &'a [String],
+}
+
+/// Runs one seeded rollout until the horizon or [`settle_steps`] after the task settles.
+/// `schedule(step, task)` may return a new target, applied at the next chunk boundary.
+pub fn run_rollout(
+    task: &mut dyn Task,
+    policy: &FlowPolicy,
+    seed: u64,
+    target: &Target,
+    schedule: &mut dyn FnMut(usize, &dyn Task) -> Option<Target>,
+    opts: &RolloutOptions<'_>,
+) -> Result<Episode> {
+    check_fits(policy, task)?;
+    let mut ctrl = PolicyController::new(policy, target, seed)?;
+    let mut obs = task.reset(seed);
+    let mut rec = EpisodeRecorder::start(task, &obs);
+    let mut changes: Vec<(usize, Vec<f32>)> = Vec::new();
+    let mut settled_for = 0;
+    while rec.len() < task.horizon() && settled_for < settle_steps() {
+        if let Some(t) = schedule(rec.len(), task) {
+            ctrl.set_target(&t);
+            changes.push((rec.len(), t.values.clone()));
+        }
+        let action = ctrl.act(&obs)?;
+        let step = task.step(&action);
+        rec.record(task, &action, &step);
+        obs = step.obs;
+        settled_for = if settled(&task.outcome()) { settled_for + 1 } else { 0 };
+    }
+    let mut ep = rec.finish(task, opts.id.clone(), Source::Rollout, seed);
+    ep.meta.policy_id = Some(opts.policy_id.to_owned());
+    ep.meta.targets = Some(named(opts.axes, &target.values));
+    ep.meta.mode = task.kind().name().to_owned();
+    if !changes.is_empty() {
+        let log: Vec<serde_json::Value> =
+            changes.iter().map(|(s, v)| serde_json::json!({ "step": s, "targets": named(opts.axes, v) })).collect();
+        ep.meta.expert = Some(serde_json::json!({ "target_changes": log }));
+    }
+    Ok(ep)
+}
+
+fn named(axes: &[String], values: &[f32]) -> BTreeMap<String, f32> {
+    axes.iter().cloned().zip(values.iter().copied()).collect()
+}
+
+fn check_fits(policy: &FlowPolicy, task: &dyn Task) -> Result<()> {
+    let cfg = &policy.config;
+    if cfg.task != task.kind().data_task() || cfg.net.obs_dim != task.obs_dim() {
+        return Err(Error::Invalid(format!(
+            "the policy was trained on {} ({}-D observations); the task {} has {}-D observations",
+            cfg.task,
+            cfg.net.obs_dim,
+            task.kind(),
+            task.obs_dim()
+        )));
+    }
+    Ok(())
+}
+
+/// Runs `n` rollouts of `policy` on `kind` at `target`, on evaluation seeds from `seed_base`.
+/// Episode ids are `<prefix>-<index>`.
+pub fn evaluate(
+    policy: &FlowPolicy,
+    policy_id: &str,
+    kind: TaskKind,
+    n: usize,
+    target: &Target,
+    seed_base: u64,
+    prefix: &str,
+    progress: &mut dyn FnMut(usize, &Episode),
+) -> Result<Vec<Episode>> {
+    let mut task = make_task(kind)?;
+    let axes = policy.config.axes.clone();
+    let mut out = Vec::with_capacity(n);
+    for i in 0..n {
+        let opts = RolloutOptions { id: format!("{prefix}-{i:03}"), policy_id, axes: &axes };
+        let ep = run_rollout(task.as_mut(), policy, eval_seed(seed_base, i), target, &mut |_, _| None, &opts)?;
+        progress(i, &ep);
+        out.push(ep);
+    }
+    Ok(out)
+}

@@ -1,0 +1,51 @@
+//! Helpers shared by the candle networks: seeded initialisation and weight snapshots.
+
+use std::collections::BTreeMap;
+
+use candle_core::{Device, Tensor};
+use candle_nn::VarMap;
+
+use crate::{Error, Result};
+
+/// Re-draws every weight of `varmap` from our seeded generator (candle's CPU generator cannot be
+/// seeded): matrices U(+/-1/sqrt(fan_in)), vectors zero; layer norms (names containing "ln") are
+/// left at (1, 0).
+pub fn seeded_init(varmap: &VarMap, seed: u64, stream: u64, device: &Device) -> Result<()> {
+    let mut rng = crate::rng::Rng::derive(seed, stream);
+    let data = varmap.data().lock().map_err(|_| Error::Invalid("weights lock poisoned".into()))?;
+    let mut names: Vec<&String> = data.keys().collect();
+    names.sort();
+    for name in names {
+        let var = &data[name];
+        let dims = var.dims().to_vec();
+        if name.contains("ln") {
+            continue;
+        }
+        let n: usize = dims.iter().product();
+        let vals: Vec<f32> = if dims.len() == 2 && !name.ends_with("bias") {
+            let bound = 1.0 / (dims[1] as f64).sqrt();
+            (0..n).map(|_| rng.uniform(-bound, bound) as f32).collect()
+        } else {
+            vec![0.0; n]
+        };
+        var.set(&Tensor::from_vec(vals, dims, device)?)?;
+    }
+    Ok(())
+}
+
+/// A copy of every weight.
+pub fn snapshot(varmap: &VarMap) -> Result<BTreeMap<String, Tensor>> {
+    let data = varmap.data().lock().map_err(|_| Error::Invalid("weights lock poisoned".into()))?;
+    data.iter().map(|(k, v)| Ok((k.clone(), v.as_tensor().detach().copy()?))).collect()
+}
+
+/// Sets the weights named in `snap`.
+pub fn restore(varmap: &VarMap, snap: &BTreeMap<String, Tensor>) -> Result<()> {
+    let data = varmap.data().lock().map_err(|_| Error::Invalid("weights lock poisoned".into()))?;
+    for (k, v) in data.iter() {
+        if let Some(t) = snap.get(k) {
+            v.set(t)?;
+        }
+    }
+    Ok(())
+}

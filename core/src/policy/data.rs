@@ -1,0 +1,176 @@
+//! Training samples for the policy: for every step t of every episode, the observation frames
+//! (t - n_obs + 1 .. t, the first frame repeated before the start), the next `horizon` actions
+//! (the last action repeated past the end), a conditioning vector and a weight.
+//!
+//! Positions in the chunk are taken relative to the grip point at t, so the network predicts
+//! where the hand goes next rather than absolute coordinates; every (chunk step, action dim) is
+//! standardised with statistics from the data, saved with the model.
+
+use serde::{Deserialize, Serialize};
+
+use crate::data::{Episode, TaskKind};
+use crate::{Error, Result};
+
+/// Normalisation of observations and action chunks, computed from the training data.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Normalizer {
+    pub obs_mean: Vec<f32>,
+    pub obs_std: Vec<f32>,
+    /// Per (chunk step, action dim), row-major.
+    pub act_mean: Vec<f32>,
+    pub act_std: Vec<f32>,
+    /// Where the grip point sits in the observation.
+    pub grip_offset: usize,
+}
+
+impl Normalizer {
+    /// The network's view of the observation frames (oldest first): each frame standardised,
+    /// concatenated. (Frame differences standardised to unit scale were tried: the policy then
+    /// copies the previous velocity instead of reading where the nut is, and drifts off.)
+    pub fn obs_input(&self, frames: &[&[f32]]) -> Vec<f32> {
+        let mut out = Vec::with_capacity(frames.len() * self.obs_mean.len());
+        for f in frames {
+            out.extend(f.iter().zip(&self.obs_mean).zip(&self.obs_std).map(|((x, m), s)| (x - m) / s));
+        }
+        out
+    }
+
+    /// A normalised chunk back to absolute actions, given the latest observation.
+    pub fn chunk_to_actions(&self, x: &[f32], obs: &[f32], action_dim: usize) -> Vec<[f32; 4]> {
+        let g = self.grip_offset;
+        x.chunks(action_dim)
+            .enumerate()
+            .map(|(j, a)| {
+                let mut out = [0f32; 4];
+                for d in 0..action_dim.min(4) {
+                    let i = j * action_dim + d;
+                    out[d] = a[d] * self.act_std[i] + self.act_mean[i];
+                    if d < 3 {
+                        out[d] += obs[g + d];
+                    }
+                }
+                out
+            })
+            .collect()
+    }
+}
+
+/// Flattened samples ready for batching.
+pub struct PolicyData {
+    /// (N, n_obs * obs_dim), normalised.
+    pub obs: Vec<f32>,
+    /// (N, horizon * action_dim), normalised.
+    pub chunks: Vec<f32>,
+    /// (N, cond_dim).
+    pub cond: Vec<f32>,
+    /// (N,) sample weights (1 unless a method weights samples).
+    pub weights: Vec<f32>,
+    pub norm: Normalizer,
+    pub n: usize,
+    pub obs_width: usize,
+    pub chunk_width: usize,
+    pub cond_dim: usize,
+}
+
+/// What the conditioning and weight of the samples of one episode are.
+pub struct EpisodeCond {
+    /// One vector for the whole episode, or one per step (len rows of cond_dim).
+    pub per_step: Vec<Vec<f32>>,
+    pub weight: f32,
+}
+
+impl PolicyData {
+    /// Builds the samples of `episodes` with `cond[i]` for episode i.
+    pub fn build(
+        episodes: &[Episode],
+        cond: &[EpisodeCond],
+        task: TaskKind,
+        n_obs: usize,
+        horizon: usize,
+        cond_dim: usize,
+    ) -> Result<Self> {
+        let first = episodes.first().ok_or_else(|| Error::Invalid("no episodes to train the policy on".into()))?;
+        let (obs_dim, act_dim) = (first.meta.obs_dim, first.meta.action_dim);
+        let grip_offset = task.grip_obs_offset();
+        if grip_offset + 3 > obs_dim {
+            return Err(Error::Invalid(format!("{task}: {obs_dim}-D observations have no grip point")));
+        }
+        for (e, c) in episodes.iter().zip(cond) {
+            if e.meta.obs_dim != obs_dim || e.meta.action_dim != act_dim {
+                return Err(Error::Invalid(format!(
+                    "episode {}: {}-D observations / {}-D actions, the others have {obs_dim} / {act_dim}",
+                    e.meta.id, e.meta.obs_dim, e.meta.action_dim
+                )));
+            }
+            if c.per_step.iter().any(|v| v.len() != cond_dim) || c.per_step.is_empty() {
+                return Err(Error::Invalid(format!("episode {}: conditioning is not {cond_dim}-D", e.meta.id)));
+            }
+        }
+        let obs_width = n_obs * obs_dim;
+        let chunk_width = horizon * act_dim;
+        let (obs_mean, obs_std) = obs_stats(episodes, obs_dim);
+        let mut norm = Normalizer { obs_mean, obs_std, act_mean: Vec::new(), act_std: Vec::new(), grip_offset };
+        let (mut obs, mut chunks, mut conds, mut weights) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        for (e, c) in episodes.iter().zip(cond) {
+            let len = e.meta.len;
+            if len == 0 {
+                continue;
+            }
+            for t in 0..len {
+                let frames: Vec<&[f32]> = (0..n_obs).map(|k| e.obs((t + k + 1).saturating_sub(n_obs))).collect();
+                obs.extend(norm.obs_input(&frames));
+                let grip = &e.obs(t)[grip_offset..grip_offset + 3];
+                for j in 0..horizon {
+                    let a = e.action((t + j).min(len - 1));
+                    for (d, v) in a.iter().enumerate() {
+                        chunks.push(if d < 3 { v - grip[d] } else { *v });
+                    }
+                }
+                let z = if c.per_step.len() == 1 { &c.per_step[0] } else { &c.per_step[t.min(c.per_step.len() - 1)] };
+                conds.extend_from_slice(z);
+                weights.push(c.weight);
+            }
+        }
+        let n = weights.len();
+        let (act_mean, act_std) = column_stats(&chunks, chunk_width, 1e-3);
+        norm.act_mean = act_mean;
+        norm.act_std = act_std;
+        for row in chunks.chunks_mut(chunk_width) {
+            for ((x, m), s) in row.iter_mut().zip(&norm.act_mean).zip(&norm.act_std) {
+                *x = (*x - m) / s;
+            }
+        }
+        Ok(Self { obs, chunks, cond: conds, weights, norm, n, obs_width, chunk_width, cond_dim })
+    }
+}
+
+/// Per observation value: mean and spread over every frame.
+fn obs_stats(episodes: &[Episode], obs_dim: usize) -> (Vec<f32>, Vec<f32>) {
+    let mut frames = Vec::new();
+    for e in episodes {
+        for t in 0..=e.meta.len {
+            frames.extend_from_slice(e.obs(t));
+        }
+    }
+    column_stats(&frames, obs_dim, 1e-3)
+}
+
+/// Mean and standard deviation (at least `floor`) of each of `width` columns.
+fn column_stats(rows: &[f32], width: usize, floor: f32) -> (Vec<f32>, Vec<f32>) {
+    let n = (rows.len() / width.max(1)).max(1) as f64;
+    let mut mean = vec![0f64; width];
+    for row in rows.chunks(width) {
+        for (m, x) in mean.iter_mut().zip(row) {
+            *m += f64::from(*x);
+        }
+    }
+    mean.iter_mut().for_each(|m| *m /= n);
+    let mut var = vec![0f64; width];
+    for row in rows.chunks(width) {
+        for ((v, m), x) in var.iter_mut().zip(&mean).zip(row) {
+            *v += (f64::from(*x) - m).powi(2);
+        }
+    }
+    let std = var.iter().map(|v| ((v / n).sqrt() as f32).max(floor)).collect();
+    (mean.iter().map(|m| *m as f32).collect(), std)
+}

@@ -1,0 +1,83 @@
+//! The policy folder in a project: `policies/<id>/` with `config.json`, `model.safetensors` (the
+//! EMA weights) and `training.json` (settings, data summary, loss history).
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use super::model::{FlowPolicy, PolicyConfig};
+use crate::data::{read_json, write_json};
+use crate::{Error, Result};
+
+/// `training.json`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct PolicyTraining {
+    pub steps: usize,
+    pub batch: usize,
+    pub lr: f64,
+    pub seed: u64,
+    pub cond_noise: f32,
+    pub n_episodes: usize,
+    pub n_samples: usize,
+    /// (step, mean loss).
+    pub losses: Vec<(usize, f32)>,
+    pub stopped: Option<String>,
+    pub seconds: f64,
+    pub trained_unix_ms: u64,
+}
+
+/// Where policies live in a project.
+pub fn policies_dir(project: &Path) -> PathBuf {
+    project.join("policies")
+}
+
+/// The folder of policy `id`.
+pub fn policy_dir(project: &Path, id: &str) -> PathBuf {
+    policies_dir(project).join(id)
+}
+
+/// Ids of the project's saved policies, sorted.
+pub fn list(project: &Path) -> Vec<String> {
+    let mut ids: Vec<String> = std::fs::read_dir(policies_dir(project))
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter(|e| e.path().join("config.json").is_file())
+        .filter_map(|e| e.file_name().to_str().map(str::to_owned))
+        .collect();
+    ids.sort();
+    ids
+}
+
+/// Saves a trained policy as `policies/<id>/`.
+pub fn save(project: &Path, id: &str, policy: &FlowPolicy, training: &PolicyTraining) -> Result<PathBuf> {
+    let dir = policy_dir(project, id);
+    std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+    write_json(&dir.join("config.json"), &policy.config)?;
+    let weights = dir.join("model.safetensors");
+    let tmp = dir.join(".model.safetensors.tmp");
+    policy.varmap.save(&tmp).map_err(|e| Error::Invalid(format!("{}: {e}", tmp.display())))?;
+    std::fs::rename(&tmp, &weights).map_err(|e| Error::io(&weights, e))?;
+    write_json(&dir.join("training.json"), training)?;
+    Ok(dir)
+}
+
+/// Loads policy `id` of the project; the error lists the policies that exist.
+pub fn load(project: &Path, id: &str) -> Result<FlowPolicy> {
+    let dir = policy_dir(project, id);
+    if !dir.join("config.json").is_file() {
+        let known = list(project);
+        return Err(Error::Invalid(format!(
+            "{}: no policy '{id}' (policies here: {})",
+            project.display(),
+            if known.is_empty() { "none; train one with fpl policy train".to_owned() } else { known.join(", ") }
+        )));
+    }
+    let config: PolicyConfig = read_json(&dir.join("config.json"), "policy configuration")?;
+    FlowPolicy::load(config, &dir.join("model.safetensors"))
+}
+
+/// Reads `training.json` of policy `id`.
+pub fn training(project: &Path, id: &str) -> Result<PolicyTraining> {
+    read_json(&policy_dir(project, id).join("training.json"), "policy training record")
+}

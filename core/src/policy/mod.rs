@@ -1,0 +1,187 @@
+//! The reward-conditioned flow-matching policy (paper Eq. 4 and appendix "Policy Learning"):
+//! 2 observation frames in, a chunk of 16 actions out (8 executed), conditioned on the episode's
+//! standardised per-axis rewards with U(+/-0.2) noise in training, 10 Euler steps at inference.
+//!
+//! FPL policy extraction trains it on every episode of the project (demos and rollouts, no
+//! filtering) conditioned on the current reward model's scores for the policy axes.
+
+mod data;
+pub mod folder;
+mod model;
+mod net;
+mod target;
+mod train;
+
+pub use data::{EpisodeCond, Normalizer, PolicyData};
+pub use folder::{PolicyTraining, policies_dir, policy_dir};
+pub use model::{EULER_STEPS, FlowPolicy, PolicyConfig};
+pub use net::{FlowNetConfig, Prediction};
+pub use target::{AUTO_QUANTILE, MAX_SIGMA, Target};
+pub use train::{PolicyTrainOutcome, PolicyTrainSettings, REPORT_EVERY, StepReport, sample_time, train};
+
+use crate::data::{Episode, Project, now_unix_ms};
+use crate::{Error, Result};
+
+/// Observation frames the policy sees.
+pub const N_OBS: usize = 2;
+/// Actions predicted per chunk.
+pub const HORIZON: usize = 16;
+/// Actions executed per chunk.
+pub const N_EXEC: usize = 8;
+
+/// Sizes and optimiser settings of a policy run.
+#[derive(Clone, Debug)]
+pub struct PolicyOptions {
+    pub train: PolicyTrainSettings,
+    pub width: usize,
+    pub ctx_width: usize,
+    pub n_blocks: usize,
+    /// The policy id (folder name); default `<method>-s<seed>`.
+    pub id: Option<String>,
+    pub predict: Prediction,
+}
+
+impl Default for PolicyOptions {
+    fn default() -> Self {
+        Self { train: PolicyTrainSettings::default(), width: 256, ctx_width: 128, n_blocks: 3, id: None, predict: Prediction::Action }
+    }
+}
+
+/// A trained and saved policy.
+pub struct TrainedPolicy {
+    pub id: String,
+    pub dir: std::path::PathBuf,
+    pub policy: FlowPolicy,
+    pub training: PolicyTraining,
+}
+
+/// What a recipe hands to [`train_on`]: episodes, their conditioning and the axes it names.
+pub struct Recipe {
+    pub method: String,
+    pub episodes: Vec<Episode>,
+    pub cond: Vec<EpisodeCond>,
+    /// Names of the conditioning dimensions (empty: unconditioned).
+    pub axes: Vec<String>,
+    pub reward_model: Option<String>,
+}
+
+/// Loads every episode of the project.
+pub fn load_all(project: &Project) -> Result<Vec<Episode>> {
+    project.episodes().iter().map(|m| project.load_episode(&m.id)).collect()
+}
+
+/// The FPL recipe: every episode, conditioned on the current reward model's standardised scores
+/// (clipped to +/-[`MAX_SIGMA`]).
+pub fn fpl_recipe(project: &Project) -> Result<Recipe> {
+    let reward = crate::reward::load(project, None)?;
+    let episodes = load_all(project)?;
+    let cond = episodes
+        .iter()
+        .map(|e| {
+            let z = reward.standardized(&e.meta.id).ok_or_else(|| {
+                Error::Invalid(format!(
+                    "episode {} has no score from reward model '{}' (retrain it: fpl reward train)",
+                    e.meta.id, reward.name
+                ))
+            })?;
+            let z = z.into_iter().map(|v| v.clamp(-MAX_SIGMA, MAX_SIGMA)).collect();
+            Ok(EpisodeCond { per_step: vec![z], weight: 1.0 })
+        })
+        .collect::<Result<Vec<_>>>()?;
+    Ok(Recipe { method: "fpl".into(), episodes, cond, axes: reward.stats.axes.clone(), reward_model: Some(reward.name) })
+}
+
+/// Plain behaviour cloning on the demos, unconditioned.
+pub fn bc_recipe(project: &Project) -> Result<Recipe> {
+    let episodes: Vec<Episode> =
+        load_all(project)?.into_iter().filter(|e| e.meta.source == crate::data::Source::Demo).collect();
+    let cond = episodes.iter().map(|_| EpisodeCond { per_step: vec![Vec::new()], weight: 1.0 }).collect();
+    Ok(Recipe { method: "bc".into(), episodes, cond, axes: Vec::new(), reward_model: None })
+}
+
+/// FPL with a perfect reward model: every episode conditioned on the simulated annotator's true
+/// axis values, standardised over the project. An upper bound for FPL, and what the benchmark
+/// trains (it needs no reward model).
+pub fn oracle_recipe(project: &Project) -> Result<Recipe> {
+    let episodes = load_all(project)?;
+    let axes: Vec<String> = crate::oracle::task_axes(project.task()).iter().map(|a| a.name.to_owned()).collect();
+    let values: Vec<Vec<f64>> = episodes.iter().map(|e| crate::oracle::axis_values(&e.meta)).collect();
+    let k = axes.len();
+    let n = values.len().max(1) as f64;
+    let mean: Vec<f64> = (0..k).map(|a| values.iter().map(|v| v[a]).sum::<f64>() / n).collect();
+    let sd: Vec<f64> = (0..k)
+        .map(|a| (values.iter().map(|v| (v[a] - mean[a]).powi(2)).sum::<f64>() / n).sqrt().max(1e-6))
+        .collect();
+    let cond = values
+        .iter()
+        .map(|v| {
+            let z = (0..k).map(|a| (((v[a] - mean[a]) / sd[a]) as f32).clamp(-MAX_SIGMA, MAX_SIGMA)).collect();
+            EpisodeCond { per_step: vec![z], weight: 1.0 }
+        })
+        .collect();
+    Ok(Recipe { method: "oracle".into(), episodes, cond, axes, reward_model: None })
+}
+
+/// The recipe of a method name (`fpl`, `oracle`, `bc`).
+pub fn recipe(project: &Project, method: &str) -> Result<Recipe> {
+    match method {
+        "fpl" => fpl_recipe(project),
+        "oracle" => oracle_recipe(project),
+        "bc" => bc_recipe(project),
+        other => Err(Error::Invalid(format!("unknown policy method '{other}' (known: fpl, oracle, bc)"))),
+    }
+}
+
+/// Trains a policy on a recipe and saves it under `policies/<id>/`.
+pub fn train_on(
+    project: &Project,
+    recipe: Recipe,
+    opts: &PolicyOptions,
+    progress: &mut dyn FnMut(&StepReport) -> bool,
+) -> Result<TrainedPolicy> {
+    let started = std::time::Instant::now();
+    let cond_dim = recipe.axes.len();
+    let task = project.task();
+    let n_obs: usize = std::env::var("FPL_NOBS").ok().and_then(|v| v.parse().ok()).unwrap_or(N_OBS);
+    let data = PolicyData::build(&recipe.episodes, &recipe.cond, task, n_obs, HORIZON, cond_dim)?;
+    let first = &recipe.episodes[0].meta;
+    let config = PolicyConfig {
+        net: FlowNetConfig {
+            obs_dim: first.obs_dim,
+            n_obs,
+            action_dim: first.action_dim,
+            horizon: HORIZON,
+            cond_dim,
+            width: opts.width,
+            ctx_width: opts.ctx_width,
+            n_blocks: opts.n_blocks,
+            time_dim: 32,
+            predict: opts.predict,
+        },
+        norm: data.norm.clone(),
+        n_exec: N_EXEC,
+        task: task.data_task(),
+        method: recipe.method.clone(),
+        axes: recipe.axes.clone(),
+        reward_model: recipe.reward_model.clone(),
+    };
+    let policy = FlowPolicy::new(config, opts.train.seed)?;
+    let outcome = train(&policy, &data, &opts.train, progress)?;
+    let s = &opts.train;
+    let training = PolicyTraining {
+        steps: s.steps,
+        batch: s.batch,
+        lr: s.lr,
+        seed: s.seed,
+        cond_noise: s.cond_noise,
+        n_episodes: recipe.episodes.len(),
+        n_samples: data.n,
+        losses: outcome.losses,
+        stopped: outcome.stopped,
+        seconds: started.elapsed().as_secs_f64(),
+        trained_unix_ms: now_unix_ms(),
+    };
+    let id = opts.id.clone().unwrap_or_else(|| format!("{}-s{}", recipe.method, s.seed));
+    let dir = folder::save(project.root(), &id, &policy, &training)?;
+    Ok(TrainedPolicy { id, dir, policy, training })
+}

@@ -1,0 +1,111 @@
+//! A flow-matching policy: network, weights (the EMA copy), normalisation and the sampler that
+//! turns observations and a conditioning target into an action chunk (10 Euler steps from noise).
+
+use candle_core::{DType, Device, Tensor};
+use candle_nn::{VarBuilder, VarMap};
+use serde::{Deserialize, Serialize};
+
+use super::data::Normalizer;
+use super::net::{FlowNet, FlowNetConfig, Prediction};
+use crate::data::TaskKind;
+use crate::rng::Rng;
+use crate::{Error, Result};
+
+/// Euler steps from t = 1 (noise) to t = 0 (action) at inference.
+pub const EULER_STEPS: usize = 10;
+
+/// Everything needed to rebuild and run a policy (saved as `config.json`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PolicyConfig {
+    pub net: FlowNetConfig,
+    pub norm: Normalizer,
+    /// Actions executed per chunk before the policy is asked again.
+    pub n_exec: usize,
+    /// The task the policy was trained on (its data task).
+    pub task: TaskKind,
+    /// The method that produced it ("fpl", "bc", ...).
+    pub method: String,
+    /// Names of the conditioning axes, in order (empty: unconditioned).
+    pub axes: Vec<String>,
+    /// The reward model the conditioning came from, if any.
+    #[serde(default)]
+    pub reward_model: Option<String>,
+}
+
+/// Network plus weights.
+pub struct FlowPolicy {
+    pub config: PolicyConfig,
+    pub varmap: VarMap,
+    net: FlowNet,
+    device: Device,
+}
+
+impl FlowPolicy {
+    /// A freshly initialised policy.
+    pub fn new(config: PolicyConfig, seed: u64) -> Result<Self> {
+        let device = Device::Cpu;
+        let varmap = VarMap::new();
+        let vb = VarBuilder::from_varmap(&varmap, DType::F32, &device);
+        let net = FlowNet::new(&config.net, &vb)?;
+        crate::nnutil::seeded_init(&varmap, seed, 0xF10F_0000, &device)?;
+        Ok(Self { config, varmap, net, device })
+    }
+
+    /// Rebuilds a policy and loads weights saved with [`VarMap::save`].
+    pub fn load(config: PolicyConfig, weights: &std::path::Path) -> Result<Self> {
+        let mut p = Self::new(config, 0)?;
+        p.varmap.load(weights).map_err(|e| Error::bad_file(weights, format!("cannot load policy weights: {e}")))?;
+        Ok(p)
+    }
+
+    /// The device tensors live on.
+    pub fn device(&self) -> &Device {
+        &self.device
+    }
+
+    /// The network's raw output (an action chunk or a velocity, see [`Prediction`]).
+    pub fn output(&self, x: &Tensor, t: &Tensor, obs: &Tensor, z: Option<&Tensor>) -> Result<Tensor> {
+        self.net.forward(x, t, obs, z)
+    }
+
+    /// The flow's velocity at (x, t): the network's output, or (x - a-hat) / t.
+    pub fn velocity(&self, x: &Tensor, t: &Tensor, obs: &Tensor, z: Option<&Tensor>) -> Result<Tensor> {
+        let out = self.net.forward(x, t, obs, z)?;
+        Ok(match self.config.net.predict {
+            Prediction::Velocity => out,
+            Prediction::Action => (x - out)?.broadcast_div(t)?,
+        })
+    }
+
+    /// Samples one action chunk for the latest observation frames (oldest first) and the
+    /// conditioning `z` (ignored by an unconditioned policy); `rng` draws the starting noise.
+    pub fn sample_chunk(&self, frames: &[&[f32]], z: &[f32], rng: &mut Rng) -> Result<Vec<[f32; 4]>> {
+        let cfg = &self.config.net;
+        if frames.len() != cfg.n_obs || frames.iter().any(|f| f.len() != cfg.obs_dim) {
+            return Err(Error::Invalid(format!(
+                "the policy reads {} frames of {}-D observations, got {} of {}",
+                cfg.n_obs,
+                cfg.obs_dim,
+                frames.len(),
+                frames.first().map_or(0, |f| f.len())
+            )));
+        }
+        if cfg.cond_dim > 0 && z.len() != cfg.cond_dim {
+            return Err(Error::Invalid(format!("the policy takes {} conditioning values, got {}", cfg.cond_dim, z.len())));
+        }
+        let dev = &self.device;
+        let obs = Tensor::from_vec(self.config.norm.obs_input(frames), (1, cfg.n_obs * cfg.obs_dim), dev)?;
+        let zt = if cfg.cond_dim > 0 { Some(Tensor::from_vec(z.to_vec(), (1, cfg.cond_dim), dev)?) } else { None };
+        let noise: Vec<f32> = (0..cfg.chunk_dim()).map(|_| rng.normal() as f32).collect();
+        let mut x = Tensor::from_vec(noise, (1, cfg.chunk_dim()), dev)?;
+        let dt = 1.0 / EULER_STEPS as f64;
+        for k in 0..EULER_STEPS {
+            let t = Tensor::from_vec(vec![(1.0 - k as f64 * dt) as f32], (1, 1), dev)?;
+            let v = self.velocity(&x, &t, &obs, zt.as_ref())?;
+            x = (x - (v * dt)?)?;
+        }
+        let x = x.flatten_all()?.to_vec1::<f32>()?;
+        let latest = frames[frames.len() - 1];
+        Ok(self.config.norm.chunk_to_actions(&x, latest, cfg.action_dim))
+    }
+}

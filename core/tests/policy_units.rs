@@ -1,0 +1,125 @@
+//! The policy's building blocks against hand-worked values: the flow-time distribution, the
+//! chunk layout and normalisation round trip, the evaluation metrics, and the grip-point offset
+//! each task's observation layout puts where the policy expects it.
+#![cfg(feature = "mujoco")]
+#![allow(clippy::unwrap_used, reason = "test helpers outside #[test] functions")]
+
+use fpl_core::data::{EpisodeMeta, Outcome, Peg, Source, TaskKind};
+use fpl_core::eval::metrics;
+use fpl_core::policy::{EpisodeCond, PolicyData, sample_time};
+use fpl_core::rng::Rng;
+use fpl_core::sim::{generate_demos, task_info};
+
+#[test]
+fn flow_time_follows_the_scaled_beta() {
+    // t = 0.999 * Beta(1.5, 1) + 0.001: mean 0.999 * 1.5 / 2.5 + 0.001 = 0.6004;
+    // P(t < 0.5) = ((0.5 - 0.001) / 0.999)^1.5 = 0.3531.
+    let mut rng = Rng::new(3);
+    let ts: Vec<f64> = (0..200_000).map(|_| f64::from(sample_time(&mut rng))).collect();
+    let mean = ts.iter().sum::<f64>() / ts.len() as f64;
+    let below = ts.iter().filter(|t| **t < 0.5).count() as f64 / ts.len() as f64;
+    assert!((mean - 0.6004).abs() < 0.003, "mean {mean}");
+    assert!((below - 0.3531).abs() < 0.004, "P(t<0.5) {below}");
+    assert!(ts.iter().all(|t| (0.001..=1.0).contains(t)));
+}
+
+#[test]
+fn grip_offset_matches_every_observation_layout() {
+    for kind in [TaskKind::BimodalSquare, TaskKind::ObjectRearrangement] {
+        let info = task_info(kind).unwrap();
+        let mut at = 0;
+        let mut found = None;
+        for (name, n) in info.obs_layout {
+            if *name == "grip point position" {
+                found = Some(at);
+            }
+            at += n;
+        }
+        assert_eq!(found, Some(kind.grip_obs_offset()), "{kind}");
+    }
+}
+
+#[test]
+fn chunks_are_relative_to_the_grip_point_and_round_trip() {
+    let eps = generate_demos(TaskKind::BimodalSquare, 2, 5, &|_| {}).unwrap();
+    let cond: Vec<EpisodeCond> = (0..2).map(|i| EpisodeCond { per_step: vec![vec![i as f32]], weight: 1.0 }).collect();
+    let data = PolicyData::build(&eps, &cond, TaskKind::BimodalSquare, 2, 16, 1).unwrap();
+    assert_eq!(data.n, eps[0].meta.len + eps[1].meta.len);
+    assert_eq!((data.obs_width, data.chunk_width), (46, 64));
+    // Sample t of episode 0: un-normalising its chunk with obs(t) gives back actions t..t+15,
+    // the last action repeated past the end.
+    let e = &eps[0];
+    let len = e.meta.len;
+    for t in [0, 7, len - 3] {
+        let x = &data.chunks[t * 64..(t + 1) * 64];
+        let acts = data.norm.chunk_to_actions(x, e.obs(t), 4);
+        for (j, a) in acts.iter().enumerate() {
+            let want = e.action((t + j).min(len - 1));
+            for d in 0..4 {
+                assert!((a[d] - want[d]).abs() < 1e-4, "t {t} j {j} d {d}: {} vs {}", a[d], want[d]);
+            }
+        }
+        // The input is obs(t-1) then obs(t), standardised (the first frame repeated before the start).
+        let o = &data.obs[t * 46..(t + 1) * 46];
+        let n = &data.norm;
+        for d in 0..23 {
+            assert!((o[d] * n.obs_std[d] + n.obs_mean[d] - e.obs(t.saturating_sub(1))[d]).abs() < 1e-4);
+            assert!((o[23 + d] * n.obs_std[d] + n.obs_mean[d] - e.obs(t)[d]).abs() < 1e-4);
+        }
+    }
+    assert_eq!(data.cond[len], 1.0, "episode 1's conditioning starts after episode 0's samples");
+    let bad = PolicyData::build(&eps, &cond, TaskKind::BimodalSquare, 2, 16, 2);
+    assert!(bad.unwrap_err().to_string().contains("not 2-D"));
+}
+
+fn meta(first: Option<usize>, outcome: Outcome, on: Option<(usize, &str)>) -> EpisodeMeta {
+    let events = on
+        .map(|(step, peg)| fpl_core::data::Event {
+            step,
+            kind: fpl_core::data::EventKind::OnPeg,
+            object: peg.into(),
+            height_m: None,
+        })
+        .into_iter()
+        .collect();
+    EpisodeMeta {
+        id: "e".into(),
+        task: TaskKind::BimodalSquare,
+        source: Source::Rollout,
+        seed: 0,
+        len: 500,
+        obs_dim: 23,
+        action_dim: 4,
+        n_bodies: 1,
+        success: first.is_some(),
+        outcome,
+        first_success_step: first,
+        events,
+        policy_id: None,
+        iteration: None,
+        targets: None,
+        expert: None,
+        mode: String::new(),
+    }
+}
+
+#[test]
+fn metrics_follow_the_paper_definitions() {
+    let right = Outcome::Square { peg: Peg::Right };
+    let left = Outcome::Square { peg: Peg::Left };
+    let eps = [
+        meta(Some(100), right, Some((100, "right"))),
+        meta(Some(150), right, Some((150, "right"))),
+        meta(None, left, Some((300, "left"))),
+        meta(None, Outcome::Square { peg: Peg::None }, None),
+    ];
+    let m = metrics(&eps);
+    assert!((m.success - 0.5).abs() < 1e-12);
+    assert_eq!(m.t1s, Some(125.0));
+    // Mean over all rollouts of 300 / first-success step: (3 + 2 + 0 + 0) / 4.
+    assert!((m.throughput - 1.25).abs() < 1e-12, "{}", m.throughput);
+    assert_eq!((m.peg_left, m.peg_right, m.peg_none), (1, 2, 1));
+    assert_eq!((m.t_on_left, m.t_on_right), (Some(300.0), Some(125.0)));
+    let none = metrics(&eps[3..]);
+    assert_eq!((none.success, none.t1s, none.throughput.to_bits()), (0.0, None, 0f64.to_bits()));
+}

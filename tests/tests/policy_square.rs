@@ -1,0 +1,90 @@
+//! The FPL policy on Bimodal Square (paper section 5): 200 demos, 100 oracle pairs, a reward
+//! model, and a reward-conditioned flow policy trained on every episode. Asserts success with
+//! "fast + right peg" (a combination no demo shows), steering to the left peg, a target switched
+//! mid-episode, and bit-identical reruns.
+#![allow(clippy::unwrap_used, reason = "test helpers outside #[test] functions")]
+
+use fpl_core::axes::PolicyAxes;
+use fpl_core::data::{Peg, Source, TaskKind};
+use fpl_core::eval::{RolloutOptions, evaluate, metrics, run_rollout};
+use fpl_core::policy::{self, PolicyOptions, Target};
+use fpl_core::reward::{self, RewardOptions};
+use fpl_core::sim::make_task;
+
+const EVAL_EPISODES: usize = 50;
+
+fn target(l: &PolicyAxes, speed: f32, right: f32) -> Target {
+    let mut values = vec![0.0; l.axes.len()];
+    values[l.axis_of("speed").unwrap()] = speed;
+    values[l.axis_of("right peg").unwrap()] = right;
+    Target { values }
+}
+
+#[test]
+fn fpl_policy_composes_and_steers_on_bimodal_square() {
+    let dir = tempfile::tempdir().unwrap();
+    let (project, cache) = fpl_tests::labelled_project(dir.path(), TaskKind::BimodalSquare, 200, 100, &[]).unwrap();
+    let ropts = RewardOptions { epochs: 50, stride: 8, ..RewardOptions::default() };
+    reward::train_project(&project, &ropts, cache.map(), &mut |_| {}).unwrap();
+    let l = PolicyAxes::load(project.root()).unwrap().unwrap();
+    let recipe = policy::fpl_recipe(&project).unwrap();
+    assert_eq!(recipe.episodes.len(), 200);
+    let opts = PolicyOptions::default();
+    let trained = policy::train_on(&project, recipe, &opts, &mut |_| true).unwrap();
+    let pol = &trained.policy;
+    // Reloading gives the same policy.
+    let pol2 = policy::folder::load(project.root(), &trained.id).unwrap();
+
+    let right_demo_len: Vec<f64> = project
+        .episodes()
+        .iter()
+        .filter(|m| m.source == Source::Demo && m.first_success_step.is_some())
+        .filter_map(|m| m.first_success_step)
+        .map(|s| s as f64)
+        .collect();
+    let mean_right_demo = right_demo_len.iter().sum::<f64>() / right_demo_len.len() as f64;
+
+    let fast_right = target(&l, 1.5, 1.5);
+    let eps = evaluate(pol, &trained.id, TaskKind::BimodalSquare, EVAL_EPISODES, &fast_right, 0, "fr", &mut |_, _| {})
+        .unwrap();
+    let m = metrics(&eps.iter().map(|e| e.meta.clone()).collect::<Vec<_>>());
+    println!("fast + right: {m:?}; right-peg demos reach the peg at step {mean_right_demo:.1} on average");
+    assert!(m.success >= 0.9, "success {:.2} with target fast + right", m.success);
+    let t1s = m.t1s.unwrap();
+    assert!(t1s < mean_right_demo, "T1S {t1s:.1} is not below the right-peg demos' {mean_right_demo:.1}");
+
+    let fast_left = target(&l, 1.5, -1.5);
+    let eps = evaluate(pol, &trained.id, TaskKind::BimodalSquare, EVAL_EPISODES, &fast_left, 0, "fl", &mut |_, _| {})
+        .unwrap();
+    let m = metrics(&eps.iter().map(|e| e.meta.clone()).collect::<Vec<_>>());
+    println!("fast + left: {m:?}");
+    let left_share = m.peg_left as f64 / EVAL_EPISODES as f64;
+    assert!(left_share >= 0.8, "only {left_share:.2} of the episodes put the nut on the left peg");
+
+    // Start toward the left peg, switch to the right once the nut is held: it ends on the right.
+    let mut task = make_task(TaskKind::BimodalSquare).unwrap();
+    let axes = pol.config.axes.clone();
+    let opts = RolloutOptions { id: "switch".into(), policy_id: &trained.id, axes: &axes };
+    let mut switched_at = None;
+    let mut switched = 0;
+    for seed in 0..5u64 {
+        let mut schedule = |step: usize, t: &dyn fpl_core::sim::Task| {
+            (switched_at.is_none() && t.held_object().is_some()).then(|| {
+                switched_at = Some(step);
+                fast_right.clone()
+            })
+        };
+        let ep = run_rollout(task.as_mut(), pol, 7_000 + seed, &fast_left, &mut schedule, &opts).unwrap();
+        if switched_at.is_some() && matches!(ep.meta.outcome, fpl_core::data::Outcome::Square { peg: Peg::Right }) {
+            switched += 1;
+        }
+        switched_at = None;
+    }
+    assert!(switched >= 4, "only {switched} of 5 switched rollouts ended on the right peg");
+
+    // Determinism: same seed, same policy, same target -> identical rollout (also after reload).
+    let a = run_rollout(task.as_mut(), pol, 42, &fast_right, &mut |_, _| None, &opts).unwrap();
+    let b = run_rollout(task.as_mut(), &pol2, 42, &fast_right, &mut |_, _| None, &opts).unwrap();
+    assert_eq!(a.actions, b.actions);
+    assert_eq!(a.observations, b.observations);
+}
