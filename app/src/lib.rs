@@ -2,6 +2,7 @@
 
 pub mod app;
 pub mod cli;
+pub mod render;
 pub mod views;
 
 pub use app::WorkbenchApp;

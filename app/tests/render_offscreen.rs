@@ -1,0 +1,48 @@
+//! The off-screen renderer draws the scene: the nut's colour appears where the nut projects.
+#![allow(clippy::unwrap_used, reason = "tests")]
+
+mod common;
+
+use fpl_app::render::math::transform;
+use fpl_app::render::{OrbitCamera, SceneRenderer, episode_frame, headless_device, render_to_image};
+
+#[test]
+fn the_nut_is_drawn_where_it_projects() {
+    let dir = tempfile::tempdir().unwrap();
+    let project = common::small_project(dir.path(), 1);
+    let scene = project.scene().unwrap();
+    let id = project.episodes()[0].id.clone();
+    let episode = project.load_episode(&id).unwrap();
+    let (device, queue) = headless_device().unwrap();
+    let renderer = SceneRenderer::new(&device);
+    let camera = OrbitCamera::default();
+    let (w, h) = (320u32, 240u32);
+    let image =
+        render_to_image(&device, &queue, &renderer, &episode_frame(&scene, &episode, 0), &camera, [w, h]).unwrap();
+    image.save("../screenshots/render_offscreen_nut.png").unwrap();
+
+    // Where the nut body (index 1) projects at frame 0.
+    let nut = episode.pose(0, 1);
+    let clip = transform(&camera.view_proj(w as f32 / h as f32), [nut[0], nut[1], nut[2]]);
+    let (px, py) =
+        (((clip[0] / clip[3] * 0.5 + 0.5) * w as f32) as i64, ((0.5 - clip[1] / clip[3] * 0.5) * h as f32) as i64);
+    assert!((0..i64::from(w)).contains(&px) && (0..i64::from(h)).contains(&py), "nut off screen at {px},{py}");
+    // The nut is orange (0.86, 0.62, 0.18): red over green over blue, clearly.
+    let is_nut = |p: &image::Rgba<u8>| {
+        let [r, g, b, _] = p.0.map(i32::from);
+        r > g + 15 && g > b + 40 && r > 120
+    };
+    let near = (-12i64..=12)
+        .flat_map(|dy| (-12i64..=12).map(move |dx| (px + dx, py + dy)))
+        .filter(|&(x, y)| x >= 0 && y >= 0 && x < i64::from(w) && y < i64::from(h))
+        .filter(|&(x, y)| is_nut(image.get_pixel(x as u32, y as u32)))
+        .count();
+    assert!(near > 10, "only {near} nut-coloured pixels near ({px}, {py})");
+    // Far from the nut (the image corners show the sky), there is no nut colour.
+    for (x, y) in [(0, 0), (w - 1, 0)] {
+        assert!(!is_nut(image.get_pixel(x, y)), "corner ({x}, {y}) is nut-coloured");
+    }
+    // The table (brown, 0.55 0.47 0.38) covers the centre-bottom of the image.
+    let centre_bottom = image.get_pixel(w / 2, h * 3 / 4).0;
+    assert!(centre_bottom != image.get_pixel(0, 0).0, "nothing drawn below the centre");
+}
