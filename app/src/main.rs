@@ -17,8 +17,13 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Open the workbench window (the default when no subcommand is given).
-    Gui,
+    /// Open the workbench window (the default when no subcommand is given): the last project,
+    /// or on first run the default Bimodal Square project (its demos are generated if absent).
+    Gui {
+        /// Open this project folder instead.
+        #[arg(long)]
+        project: Option<PathBuf>,
+    },
     /// Print the fpl version and the MuJoCo library version linked at run time.
     Version,
     /// Generate a task's scripted demo dataset into a project folder.
@@ -188,6 +193,14 @@ enum BenchCommand {
         #[arg(long, default_value_t = 20)]
         epochs: usize,
     },
+    /// CPU time of an Annotate frame with two 500-step episodes playing, and project-open time.
+    Gui {
+        #[arg(long, default_value_t = 600)]
+        frames: usize,
+        /// Episodes in the project whose opening is timed.
+        #[arg(long, default_value_t = 300)]
+        episodes: usize,
+    },
 }
 
 fn main() -> std::process::ExitCode {
@@ -206,8 +219,8 @@ fn main() -> std::process::ExitCode {
 }
 
 fn run(cli: Cli) -> anyhow::Result<()> {
-    match cli.command.unwrap_or(Command::Gui) {
-        Command::Gui => run_workbench(),
+    match cli.command.unwrap_or(Command::Gui { project: None }) {
+        Command::Gui { project } => run_workbench(project),
         Command::Version => {
             println!("fpl {}", fpl_core::VERSION);
             println!("MuJoCo {}", fpl_core::sim::mujoco_version());
@@ -282,16 +295,31 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             print!("{}", cli::bench::reward(epochs)?);
             Ok(())
         }
+        Command::Bench { command: BenchCommand::Gui { frames, episodes } } => {
+            print!("{}", fpl_app::bench_gui::run(frames, episodes)?);
+            Ok(())
+        }
     }
 }
 
-fn run_workbench() -> anyhow::Result<()> {
+fn run_workbench(project: Option<PathBuf>) -> anyhow::Result<()> {
+    let startup = project.map_or(fpl_app::Startup::LastOrDefault, fpl_app::Startup::Open);
     let options = eframe::NativeOptions {
-        viewport: egui::ViewportBuilder::default().with_inner_size([1280.0, 800.0]).with_title(fpl_app::APP_NAME),
+        viewport: egui::ViewportBuilder::default()
+            .with_inner_size([1280.0, 800.0])
+            .with_title(fpl_app::APP_NAME)
+            .with_drag_and_drop(true),
         renderer: eframe::Renderer::Wgpu,
+        // The 3D views copy their image into egui's pass, which must stay single-sampled, no depth.
+        multisampling: 0,
+        depth_buffer: 0,
         ..Default::default()
     };
-    eframe::run_native(fpl_app::APP_NAME, options, Box::new(|cc| Ok(Box::new(fpl_app::WorkbenchApp::new(cc)))))
+    eframe::run_native(
+        fpl_app::APP_NAME,
+        options,
+        Box::new(move |cc| Ok(Box::new(fpl_app::WorkbenchApp::new(cc, startup)))),
+    )
         .map_err(|e| anyhow::anyhow!("{e}"))
         .context("the workbench window could not be opened (is a display available? try xvfb-run)")
 }

@@ -26,6 +26,12 @@ fn gpu_flag() -> egui::Id {
     egui::Id::unique("fpl_scene_gpu_ready")
 }
 
+/// Makes the views emit their paint callbacks as if a renderer were installed (benchmarks on a
+/// bare egui context: the callbacks are built, their GPU work never runs).
+pub fn assume_renderer(ctx: &egui::Context) {
+    ctx.data_mut(|d| d.insert_temp(gpu_flag(), true));
+}
+
 /// Installs the renderer into eframe's wgpu state; views draw placeholders until this ran.
 pub fn install(ctx: &egui::Context, render_state: &egui_wgpu::RenderState) {
     let res = SceneResources::new(&render_state.device, render_state.target_format);

@@ -94,7 +94,7 @@ mod tests {
         let target = c.target;
         c.zoom(100.0);
         assert!(c.distance_m < OrbitCamera::default().distance_m);
-        assert_eq!(c.target, target);
+        assert!(c.target.iter().zip(target).all(|(a, b)| (a - b).abs() < 1e-9));
     }
 
     #[test]

@@ -130,8 +130,10 @@ mod tests {
         let (x, y, z) = (clip[0] / clip[3], clip[1] / clip[3], clip[2] / clip[3]);
         assert!(x.abs() < 1e-6 && y.abs() < 1e-6);
         assert!(z > 0.0 && z < 1.0);
-        // A point to the camera's left (+y when looking along -x) lands on the left of the image.
-        let left = transform(&mat_mul(&proj, &view), [0.0, 0.5, 1.0]);
-        assert!(left[0] / left[3] < 0.0);
+        // Looking along -x with z up, +y is to the camera's right (y, z, x is right-handed).
+        let right = transform(&mat_mul(&proj, &view), [0.0, 0.5, 1.0]);
+        assert!(right[0] / right[3] > 0.0);
+        let up = transform(&mat_mul(&proj, &view), [0.0, 0.0, 1.5]);
+        assert!(up[1] / up[3] > 0.0);
     }
 }

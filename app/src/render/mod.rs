@@ -10,7 +10,7 @@ pub mod math;
 pub mod mesh;
 mod offscreen;
 
-pub use callback::{SceneResources, install, scene_view_ui};
+pub use callback::{SceneResources, assume_renderer, install, scene_view_ui};
 pub use camera::OrbitCamera;
 pub use frame::{FrameInstances, episode_frame, frame_instances};
 pub use gpu::{COLOR_FORMAT, RenderTarget, SceneRenderer, ViewBuffers};

@@ -1,10 +1,13 @@
 //! The workbench's views, one file each; the shell picks one with the tabs of the top bar.
 
-mod annotate;
-mod data;
+pub mod annotate;
+pub mod data;
 mod inspect;
 mod steer;
 mod train;
+
+pub use annotate::AnnotateView;
+pub use data::DataView;
 
 use serde::{Deserialize, Serialize};
 
@@ -34,19 +37,18 @@ impl View {
     }
 }
 
-/// Draws the chosen view into the central panel.
-pub fn view_ui(view: View, ui: &mut egui::Ui) {
+/// Draws a view that has no state yet (Inspect, Steer, Train).
+pub fn placeholder_view_ui(view: View, ui: &mut egui::Ui) {
     match view {
-        View::Annotate => annotate::annotate_ui(ui),
         View::Inspect => inspect::inspect_ui(ui),
         View::Steer => steer::steer_ui(ui),
         View::Train => train::train_ui(ui),
-        View::Data => data::data_ui(ui),
+        View::Annotate | View::Data => {}
     }
 }
 
 /// The empty state every view shows before a project is open.
-fn empty_state_ui(ui: &mut egui::Ui, title: &str, hint: &str) {
+pub fn empty_state_ui(ui: &mut egui::Ui, title: &str, hint: &str) {
     ui.vertical_centered(|ui| {
         ui.add_space(ui.available_height() * 0.35);
         ui.heading(title);

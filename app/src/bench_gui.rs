@@ -1,0 +1,126 @@
+//! `fpl bench gui`: CPU time of an Annotate frame (UI build + tessellation) with two 500-step
+//! episodes playing, on a bare egui context without a window, and the time to open a
+//! 300-episode project.
+
+use std::path::Path;
+use std::time::Instant;
+
+use anyhow::Context as _;
+use fpl_core::data::{Episode, Project, TaskKind};
+
+use crate::WorkbenchApp;
+
+/// Pads `ep` to `len` steps by holding its last frame (observations, actions, poses).
+fn hold_to_len(mut ep: Episode, len: usize) -> Episode {
+    let m = &ep.meta;
+    let (d, a, b) = (m.obs_dim, m.action_dim, m.n_bodies * 7);
+    while ep.meta.len < len {
+        let last_obs = ep.observations[ep.observations.len() - d..].to_vec();
+        let last_act = ep.actions[ep.actions.len() - a..].to_vec();
+        let last_pose = ep.poses[ep.poses.len() - b..].to_vec();
+        ep.observations.extend(last_obs);
+        ep.actions.extend(last_act);
+        ep.poses.extend(last_pose);
+        ep.meta.len += 1;
+    }
+    ep
+}
+
+/// Builds a project of `n` episodes of `len` steps in `dir` (two scripted demos, copied).
+pub fn build_project(dir: &Path, n: usize, len: usize) -> anyhow::Result<()> {
+    let kind = TaskKind::BimodalSquare;
+    let mut project = Project::create(dir, kind)?;
+    let demos = fpl_core::sim::generate_demos(kind, 2, 11, &|_| {})?;
+    let demos: Vec<Episode> = demos.into_iter().map(|e| hold_to_len(e, len)).collect();
+    let episodes: Vec<Episode> = (0..n)
+        .map(|i| {
+            let mut e = demos[i % demos.len()].clone();
+            e.meta.id = format!("ep-{i:05}");
+            e
+        })
+        .collect();
+    project.add_episodes(&episodes)?;
+    project.save_scene(&fpl_core::sim::make_task(kind)?.scene())?;
+    Ok(())
+}
+
+fn raw_input(t: f64) -> egui::RawInput {
+    egui::RawInput {
+        screen_rect: Some(egui::Rect::from_min_size(egui::Pos2::ZERO, egui::vec2(1600.0, 900.0))),
+        time: Some(t),
+        predicted_dt: 1.0 / 60.0,
+        ..Default::default()
+    }
+}
+
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    sorted[((sorted.len() - 1) as f64 * p).round() as usize]
+}
+
+/// Runs the benchmark and returns the report.
+pub fn run(frames: usize, episodes: usize) -> anyhow::Result<String> {
+    let dir = tempfile_dir()?;
+    let start = Instant::now();
+    build_project(&dir, episodes.max(2), 500).context("cannot build the benchmark project")?;
+    let build_secs = start.elapsed().as_secs_f64();
+
+    let t0 = Instant::now();
+    let loaded = crate::workspace::load_project(&dir).map_err(anyhow::Error::msg)?;
+    let open_secs = t0.elapsed().as_secs_f64();
+    drop(loaded);
+
+    let ctx = egui::Context::default();
+    crate::render::assume_renderer(&ctx);
+    let mut app = WorkbenchApp::headless(&ctx);
+    app.open_project_now(&dir, &ctx);
+    let mut t = 0.0;
+    let frame = |app: &mut WorkbenchApp, t: &mut f64| {
+        *t += 1.0 / 60.0;
+        let mut out = ctx.run_ui(raw_input(*t), |ui| app.shell_ui(ui));
+        // No GPU here: the font atlas uploads are dropped on purpose.
+        out.textures_delta.clear();
+        let prims = ctx.tessellate(out.shapes, out.pixels_per_point);
+        std::hint::black_box(prims.len());
+    };
+    let wait = Instant::now();
+    while app.busy() || app.annotate.episodes().is_none() {
+        frame(&mut app, &mut t);
+        std::thread::sleep(std::time::Duration::from_millis(5));
+        anyhow::ensure!(wait.elapsed().as_secs() < 30, "the pair did not load: {:?}", app.annotate.message);
+    }
+    let (len_a, len_b) = app.annotate.episodes().map_or((0, 0), |(a, b)| (a.meta.len, b.meta.len));
+    app.annotate.timeline.playing = true;
+    app.annotate.timeline.looping = true;
+    for _ in 0..30 {
+        frame(&mut app, &mut t);
+    }
+    let mut ms = Vec::with_capacity(frames);
+    for _ in 0..frames {
+        let s = Instant::now();
+        frame(&mut app, &mut t);
+        ms.push(s.elapsed().as_secs_f64() * 1000.0);
+    }
+    let moved = app.annotate.timeline.step();
+    ms.sort_by(f64::total_cmp);
+    let mean = ms.iter().sum::<f64>() / ms.len().max(1) as f64;
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(format!(
+        "Annotate frame (1600x900 points, episodes of {len_a} and {len_b} steps playing at 1x, UI build + tessellation, \
+         {frames} frames after 30 warm-up; playback at step {moved}):\n  \
+         mean {mean:.2} ms, median {:.2} ms, p95 {:.2} ms, max {:.2} ms (goal <= 8 ms)\n\
+         Open a project of {} episodes (index, scene, store, file check): {:.3} s (goal < 1 s); building it took {build_secs:.1} s\n",
+        percentile(&ms, 0.5),
+        percentile(&ms, 0.95),
+        ms.last().copied().unwrap_or(0.0),
+        episodes.max(2),
+        open_secs,
+    ))
+}
+
+fn tempfile_dir() -> anyhow::Result<std::path::PathBuf> {
+    let dir = std::env::temp_dir().join(format!("fpl-bench-gui-{}", std::process::id()));
+    if dir.exists() {
+        std::fs::remove_dir_all(&dir).with_context(|| format!("cannot clear {}", dir.display()))?;
+    }
+    Ok(dir)
+}

@@ -1,0 +1,129 @@
+//! The preference store on its own thread (`fpl-store`): the UI sends appends and undos and
+//! never waits for the file lock or the fsync; replies come back in order.
+
+use std::sync::mpsc::{Receiver, Sender, channel};
+
+use fpl_core::data::{PairRecord, PreferenceStore};
+
+enum Command {
+    Append(PairRecord),
+    RetractLast { annotator: String },
+    Reload,
+}
+
+/// What the store did.
+#[derive(Debug)]
+pub enum StoreEvent {
+    /// A pair was stored (with its id), or why not.
+    Appended(Result<PairRecord, String>),
+    /// The last pair of the annotator was retracted (the pair as it was), nothing to undo, or an error.
+    Retracted(Result<Option<PairRecord>, String>),
+    /// The store was re-read from disk (after an import); the warnings of bad lines.
+    Reloaded(Result<Vec<String>, String>),
+}
+
+/// A reply: the event and the active pairs after it.
+#[derive(Debug)]
+pub struct StoreReply {
+    pub event: StoreEvent,
+    pub active: Vec<PairRecord>,
+}
+
+/// Handle to the store thread.
+pub struct StoreWorker {
+    commands: Option<Sender<Command>>,
+    replies: Receiver<StoreReply>,
+    pending: usize,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl StoreWorker {
+    /// Moves `store` to a new thread; `ctx` is woken when a reply arrives.
+    pub fn spawn(mut store: PreferenceStore, ctx: egui::Context) -> Self {
+        let (tx, rx) = channel::<Command>();
+        let (reply_tx, replies) = channel();
+        let thread = std::thread::Builder::new()
+            .name("fpl-store".into())
+            .spawn(move || {
+                for cmd in rx {
+                    let event = match cmd {
+                        Command::Append(pair) => StoreEvent::Appended(store.append_pair(pair).map_err(|e| e.to_string())),
+                        Command::RetractLast { annotator } => {
+                            let last = store.active_pairs().iter().rev().find(|p| p.annotator == annotator).map(|p| (*p).clone());
+                            StoreEvent::Retracted(match last {
+                                None => Ok(None),
+                                Some(p) => store.retract(&p.id, &annotator).map(|()| Some(p)).map_err(|e| e.to_string()),
+                            })
+                        }
+                        Command::Reload => StoreEvent::Reloaded(match PreferenceStore::open(store.path()) {
+                            Ok(s) => {
+                                store = s;
+                                Ok(store.problems().iter().map(|p| format!("{}: {p}", store.path().display())).collect())
+                            }
+                            Err(e) => Err(e.to_string()),
+                        }),
+                    };
+                    let active = store.active_pairs().into_iter().cloned().collect();
+                    if reply_tx.send(StoreReply { event, active }).is_err() {
+                        break;
+                    }
+                    ctx.request_repaint();
+                }
+            })
+            .ok();
+        Self { commands: Some(tx), replies, pending: 0, thread }
+    }
+
+    fn send(&mut self, cmd: Command) -> Result<(), String> {
+        let Some(tx) = &self.commands else { return Err("the preference store is closed".into()) };
+        tx.send(cmd).map_err(|_| "the preference store thread stopped; reopen the project".to_owned())?;
+        self.pending += 1;
+        Ok(())
+    }
+
+    /// Queues a pair to append.
+    pub fn append(&mut self, pair: PairRecord) -> Result<(), String> {
+        self.send(Command::Append(pair))
+    }
+
+    /// Queues an undo of `annotator`'s last pair.
+    pub fn retract_last(&mut self, annotator: &str) -> Result<(), String> {
+        self.send(Command::RetractLast { annotator: annotator.to_owned() })
+    }
+
+    /// Queues a re-read of the store file.
+    pub fn reload(&mut self) -> Result<(), String> {
+        self.send(Command::Reload)
+    }
+
+    /// The replies that arrived since the last call.
+    pub fn poll(&mut self) -> Vec<StoreReply> {
+        let replies: Vec<_> = self.replies.try_iter().collect();
+        self.pending = self.pending.saturating_sub(replies.len());
+        replies
+    }
+
+    /// Commands sent but not answered yet.
+    pub fn pending(&self) -> usize {
+        self.pending
+    }
+
+    /// Waits until every queued command is done (used when the window closes).
+    pub fn flush(&mut self) -> Vec<StoreReply> {
+        self.commands = None;
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+        self.poll()
+    }
+}
+
+impl Drop for StoreWorker {
+    fn drop(&mut self) {
+        // Closing the channel ends the thread after the queued writes; wait so none is lost.
+        self.commands = None;
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}

@@ -1,0 +1,139 @@
+//! The open project as the workbench holds it: the project index, the drawable scene, what the
+//! preference store says, and the reward scores for the most-uncertain queue. Opened off the UI thread.
+
+use std::collections::{BTreeMap, HashSet};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use fpl_core::axes::vocabulary;
+use fpl_core::data::{PairRecord, PreferenceStore, Project, SceneDesc, read_json};
+use fpl_core::oracle::sampler_key;
+use fpl_core::reward::folder::{RewardStats, Scores, current_model, model_dir};
+
+use crate::store_worker::StoreWorker;
+
+/// Everything read when a project is opened (built on a worker thread, then handed to the UI).
+pub struct LoadedProject {
+    pub project: Arc<Project>,
+    pub scene: Result<SceneDesc, String>,
+    pub store: PreferenceStore,
+    /// Problems that do not stop the project from opening (bad store lines, missing episode files).
+    pub warnings: Vec<String>,
+    /// Standardised per-axis scores of the current reward model, if one was trained.
+    pub scores: Option<BTreeMap<String, Vec<f32>>>,
+    /// Seconds it took to open.
+    pub open_secs: f64,
+}
+
+/// Opens the project in `root`; the error is a readable sentence naming the file at fault.
+pub fn load_project(root: &Path) -> Result<LoadedProject, String> {
+    let start = std::time::Instant::now();
+    let project = Project::open(root).map_err(|e| format!("cannot open {}: {e}", root.display()))?;
+    let scene = project.scene().map_err(|e| format!("the 3D view has no scene: {e}"));
+    let store = PreferenceStore::open(&project.prefs_path()).map_err(|e| format!("preferences: {e}"))?;
+    let mut warnings: Vec<String> = store.problems().iter().map(|p| format!("{}: {p}", store.path().display())).collect();
+    let episodes_dir = project.root().join("episodes");
+    let missing: Vec<&str> = project
+        .episodes()
+        .iter()
+        .filter(|m| !episodes_dir.join(format!("{}.safetensors", m.id)).is_file())
+        .map(|m| m.id.as_str())
+        .collect();
+    if !missing.is_empty() {
+        warnings.push(format!(
+            "{}: {} episode files are missing (first: {}.safetensors)",
+            episodes_dir.display(),
+            missing.len(),
+            missing[0]
+        ));
+    }
+    let scores = load_scores(project.root()).unwrap_or_else(|e| {
+        warnings.push(e);
+        None
+    });
+    Ok(LoadedProject {
+        project: Arc::new(project),
+        scene,
+        store,
+        warnings,
+        scores,
+        open_secs: start.elapsed().as_secs_f64(),
+    })
+}
+
+/// Standardised scores (r - mu) / sigma of the current reward model, without loading its network.
+fn load_scores(root: &Path) -> Result<Option<BTreeMap<String, Vec<f32>>>, String> {
+    let Some(name) = current_model(root) else { return Ok(None) };
+    let dir = model_dir(root, &name);
+    let stats: RewardStats = read_json(&dir.join("stats.json"), "model statistics").map_err(|e| e.to_string())?;
+    let scores: Scores = read_json(&dir.join("scores.json"), "scores").map_err(|e| e.to_string())?;
+    let z = scores
+        .returns
+        .into_iter()
+        .map(|(id, r)| {
+            let z = r
+                .iter()
+                .enumerate()
+                .map(|(i, v)| {
+                    let (mu, sigma) = (stats.mu.get(i).copied().unwrap_or(0.0), stats.sigma.get(i).copied().unwrap_or(1.0));
+                    (v - mu) / if sigma > 0.0 { sigma } else { 1.0 }
+                })
+                .collect();
+            (id, z)
+        })
+        .collect();
+    Ok(Some(z))
+}
+
+/// The open project on the UI thread.
+pub struct Workspace {
+    pub project: Arc<Project>,
+    pub scene: Result<Arc<SceneDesc>, String>,
+    pub store: StoreWorker,
+    /// Active pairs of the store (kept current by the store worker's replies).
+    pub active_pairs: Vec<PairRecord>,
+    pub warnings: Vec<String>,
+    pub scores: Option<Arc<BTreeMap<String, Vec<f32>>>>,
+    pub open_secs: f64,
+}
+
+impl Workspace {
+    /// Takes over a loaded project; the store moves to its worker thread.
+    pub fn new(loaded: LoadedProject, ctx: &egui::Context) -> Self {
+        let active_pairs = loaded.store.active_pairs().into_iter().cloned().collect();
+        Self {
+            project: loaded.project,
+            scene: loaded.scene.map(Arc::new),
+            store: StoreWorker::spawn(loaded.store, ctx.clone()),
+            active_pairs,
+            warnings: loaded.warnings,
+            scores: loaded.scores.map(Arc::new),
+            open_secs: loaded.open_secs,
+        }
+    }
+
+    /// The project folder.
+    pub fn root(&self) -> &Path {
+        self.project.root()
+    }
+
+    /// The project folder, owned.
+    pub fn root_buf(&self) -> PathBuf {
+        self.project.root().to_path_buf()
+    }
+
+    /// Unordered pairs `annotator` has labelled (active ones).
+    pub fn done_pairs(&self, annotator: &str) -> HashSet<(String, String)> {
+        self.active_pairs.iter().filter(|p| p.annotator == annotator).map(|p| sampler_key(&p.a, &p.b)).collect()
+    }
+
+    /// The axis vocabulary (normalised phrasing, count), most used first.
+    pub fn vocabulary(&self) -> Vec<(String, usize)> {
+        vocabulary(self.active_pairs.iter())
+    }
+
+    /// Number of labels over all active pairs.
+    pub fn label_count(&self) -> usize {
+        self.active_pairs.iter().map(|p| p.labels.len()).sum()
+    }
+}
