@@ -31,9 +31,9 @@ pub fn default_project_dir() -> PathBuf {
     if let Some(p) = std::env::var_os("FPL_DEFAULT_PROJECT") {
         return PathBuf::from(p);
     }
-    let data = std::env::var_os("XDG_DATA_HOME").map(PathBuf::from).or_else(|| {
-        std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".local").join("share"))
-    });
+    let data = std::env::var_os("XDG_DATA_HOME")
+        .map(PathBuf::from)
+        .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".local").join("share")));
     data.unwrap_or_else(std::env::temp_dir).join("fpl").join("bimodal-square")
 }
 
@@ -261,7 +261,9 @@ impl WorkbenchApp {
 
     fn dropped_ui(&mut self, ui: &egui::Ui) {
         let ctx = ui.ctx().clone();
-        let dropped: Vec<PathBuf> = ctx.input(|i| i.raw.dropped_files.iter().map(|f| f.path().to_path_buf()).filter(|p| !p.as_os_str().is_empty()).collect());
+        let dropped: Vec<PathBuf> = ctx.input(|i| {
+            i.raw.dropped_files.iter().map(|f| f.path().to_path_buf()).filter(|p| !p.as_os_str().is_empty()).collect()
+        });
         if let Some(path) = dropped.into_iter().next() {
             let dir = if path.is_file() { path.parent().map(Path::to_path_buf).unwrap_or(path) } else { path };
             self.open_project(&dir, &ctx);
@@ -342,20 +344,27 @@ impl WorkbenchApp {
     fn central_ui(&mut self, ui: &mut egui::Ui) {
         let ctx = ui.ctx().clone();
         if let Some(e) = self.error.clone() {
-            egui::Frame::new().fill(ui.visuals().error_fg_color.gamma_multiply(0.15)).inner_margin(6.0).show(ui, |ui| {
-                ui.horizontal_wrapped(|ui| {
-                    ui.colored_label(ui.visuals().error_fg_color, e);
-                    if ui.small_button("Dismiss").clicked() {
-                        self.error = None;
-                    }
-                });
-            });
+            egui::Frame::new().fill(ui.visuals().error_fg_color.gamma_multiply(0.15)).inner_margin(6.0).show(
+                ui,
+                |ui| {
+                    ui.horizontal_wrapped(|ui| {
+                        ui.colored_label(ui.visuals().error_fg_color, e);
+                        if ui.small_button("Dismiss").clicked() {
+                            self.error = None;
+                        }
+                    });
+                },
+            );
         }
         match self.view {
             View::Annotate => match &mut self.workspace {
                 Some(ws) => self.annotate.ui(ui, ws),
                 None if self.jobs.busy() => {
-                    views::empty_state_ui(ui, "Opening...", "The project opens in the background (see the status bar).");
+                    views::empty_state_ui(
+                        ui,
+                        "Opening...",
+                        "The project opens in the background (see the status bar).",
+                    );
                 }
                 None => views::empty_state_ui(
                     ui,

@@ -320,6 +320,6 @@ fn run_workbench(project: Option<PathBuf>) -> anyhow::Result<()> {
         options,
         Box::new(move |cc| Ok(Box::new(fpl_app::WorkbenchApp::new(cc, startup)))),
     )
-        .map_err(|e| anyhow::anyhow!("{e}"))
-        .context("the workbench window could not be opened (is a display available? try xvfb-run)")
+    .map_err(|e| anyhow::anyhow!("{e}"))
+    .context("the workbench window could not be opened (is a display available? try xvfb-run)")
 }

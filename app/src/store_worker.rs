@@ -47,18 +47,31 @@ impl StoreWorker {
             .spawn(move || {
                 for cmd in rx {
                     let event = match cmd {
-                        Command::Append(pair) => StoreEvent::Appended(store.append_pair(pair).map_err(|e| e.to_string())),
+                        Command::Append(pair) => {
+                            StoreEvent::Appended(store.append_pair(pair).map_err(|e| e.to_string()))
+                        }
                         Command::RetractLast { annotator } => {
-                            let last = store.active_pairs().iter().rev().find(|p| p.annotator == annotator).map(|p| (*p).clone());
+                            let last = store
+                                .active_pairs()
+                                .iter()
+                                .rev()
+                                .find(|p| p.annotator == annotator)
+                                .map(|p| (*p).clone());
                             StoreEvent::Retracted(match last {
                                 None => Ok(None),
-                                Some(p) => store.retract(&p.id, &annotator).map(|()| Some(p)).map_err(|e| e.to_string()),
+                                Some(p) => {
+                                    store.retract(&p.id, &annotator).map(|()| Some(p)).map_err(|e| e.to_string())
+                                }
                             })
                         }
                         Command::Reload => StoreEvent::Reloaded(match PreferenceStore::open(store.path()) {
                             Ok(s) => {
                                 store = s;
-                                Ok(store.problems().iter().map(|p| format!("{}: {p}", store.path().display())).collect())
+                                Ok(store
+                                    .problems()
+                                    .iter()
+                                    .map(|p| format!("{}: {p}", store.path().display()))
+                                    .collect())
                             }
                             Err(e) => Err(e.to_string()),
                         }),

@@ -69,13 +69,14 @@ fn answer(
         return Ok(Suggestion { typed: req.typed.clone(), known: None });
     }
     if encoder.is_none() {
-        *encoder = Some(
-            TextEncoder::load_default().map_err(|e| format!("synonym suggestions are off: {e}"))?,
-        );
+        *encoder = Some(TextEncoder::load_default().map_err(|e| format!("synonym suggestions are off: {e}"))?);
     }
     let Some(enc) = encoder.as_ref() else { return Err("synonym suggestions are off".into()) };
-    let missing: Vec<&str> =
-        std::iter::once(&typed).chain(candidates.iter().copied()).filter(|t| !cache.contains_key(*t)).map(String::as_str).collect();
+    let missing: Vec<&str> = std::iter::once(&typed)
+        .chain(candidates.iter().copied())
+        .filter(|t| !cache.contains_key(*t))
+        .map(String::as_str)
+        .collect();
     if !missing.is_empty() {
         let vecs = enc.embed(&missing).map_err(|e| format!("synonym suggestions: {e}"))?;
         for (t, v) in missing.iter().zip(vecs) {

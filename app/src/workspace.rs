@@ -31,7 +31,8 @@ pub fn load_project(root: &Path) -> Result<LoadedProject, String> {
     let project = Project::open(root).map_err(|e| format!("cannot open {}: {e}", root.display()))?;
     let scene = project.scene().map_err(|e| format!("the 3D view has no scene: {e}"));
     let store = PreferenceStore::open(&project.prefs_path()).map_err(|e| format!("preferences: {e}"))?;
-    let mut warnings: Vec<String> = store.problems().iter().map(|p| format!("{}: {p}", store.path().display())).collect();
+    let mut warnings: Vec<String> =
+        store.problems().iter().map(|p| format!("{}: {p}", store.path().display())).collect();
     let episodes_dir = project.root().join("episodes");
     let missing: Vec<&str> = project
         .episodes()
@@ -75,7 +76,8 @@ fn load_scores(root: &Path) -> Result<Option<BTreeMap<String, Vec<f32>>>, String
                 .iter()
                 .enumerate()
                 .map(|(i, v)| {
-                    let (mu, sigma) = (stats.mu.get(i).copied().unwrap_or(0.0), stats.sigma.get(i).copied().unwrap_or(1.0));
+                    let (mu, sigma) =
+                        (stats.mu.get(i).copied().unwrap_or(0.0), stats.sigma.get(i).copied().unwrap_or(1.0));
                     (v - mu) / if sigma > 0.0 { sigma } else { 1.0 }
                 })
                 .collect();

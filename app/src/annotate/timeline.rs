@@ -90,14 +90,14 @@ impl Timeline {
                 self.playing = false;
             }
             ui.monospace(format!("{:>4}/{len} {:>5.1} s", self.step(), self.step() as f64 / STEPS_PER_SEC));
-            egui::ComboBox::from_id_salt("fpl_speed")
-                .width(60.0)
-                .selected_text(format!("{}x", self.speed))
-                .show_ui(ui, |ui| {
+            egui::ComboBox::from_id_salt("fpl_speed").width(60.0).selected_text(format!("{}x", self.speed)).show_ui(
+                ui,
+                |ui| {
                     for s in SPEEDS {
                         ui.selectable_value(&mut self.speed, s, format!("{s}x"));
                     }
-                });
+                },
+            );
             ui.checkbox(&mut self.looping, "Loop");
         });
     }

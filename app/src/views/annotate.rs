@@ -421,15 +421,18 @@ impl AnnotateView {
         let mut committed = None;
         let mut remove = None;
         let focus = self.focus_row.take();
+        let n_rows = self.session.rows.len();
         for (i, row) in self.session.rows.iter_mut().enumerate() {
             ui.horizontal(|ui| {
                 let selected = i == self.session.selected;
-                ui.monospace(if selected { ">" } else { " " });
+                let number = format!("{}.", i + 1);
+                let label =
+                    if selected { ui.strong(format!("> {number}")) } else { ui.monospace(format!("  {number}")) };
                 let edit = egui::TextEdit::singleline(&mut row.text)
                     .id(row_id(i))
-                    .hint_text(format!("axis {}", i + 1))
+                    .hint_text(if row.verdict.is_none() && i + 1 == n_rows { "type an axis" } else { "" })
                     .desired_width(150.0);
-                let r = ui.add(edit);
+                let r = ui.add(edit).labelled_by(label.id);
                 if focus == Some(i) {
                     r.request_focus();
                 }
@@ -476,18 +479,12 @@ impl AnnotateView {
                 self.undo(ws);
             }
         });
-        if let Some((err, msg)) = &self.message {
-            if *err {
-                ui.colored_label(ui.visuals().error_fg_color, msg);
-            } else {
-                ui.label(msg);
-            }
+        // Errors show above the episodes; notes here.
+        if let Some((false, msg)) = &self.message {
+            ui.label(msg);
         }
         ui.separator();
-        ui.label(format!(
-            "{} pairs, {} labels this session",
-            self.session.pairs_done, self.session.labels_done
-        ));
+        ui.label(format!("{} pairs, {} labels this session", self.session.pairs_done, self.session.labels_done));
         if ws.store.pending() > 0 {
             ui.weak(format!("saving {}...", ws.store.pending()));
         }

@@ -156,9 +156,12 @@ impl DataView {
             ui.add(egui::TextEdit::singleline(&mut f.mode).hint_text("mode contains").desired_width(90.0));
             ui.label("Length");
             ui.add(egui::DragValue::new(&mut f.min_len).range(0..=100_000).prefix(">= "));
-            ui.add(egui::DragValue::new(&mut f.max_len).range(0..=100_000).prefix("<= ").custom_formatter(|v, _| {
-                if v == 0.0 { "any".to_owned() } else { format!("{v}") }
-            }));
+            ui.add(
+                egui::DragValue::new(&mut f.max_len)
+                    .range(0..=100_000)
+                    .prefix("<= ")
+                    .custom_formatter(|v, _| if v == 0.0 { "any".to_owned() } else { format!("{v}") }),
+            );
         });
     }
 

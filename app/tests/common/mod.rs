@@ -14,3 +14,29 @@ pub fn small_project(dir: &Path, n: usize) -> Project {
     project.save_scene(&make_task(TaskKind::BimodalSquare).unwrap().scene()).unwrap();
     project
 }
+
+/// Steps the harness until the app has no background work left (project open, pair load, store
+/// writes), then a few frames more. Fails after 60 s.
+pub fn settle(harness: &mut egui_kittest::Harness<'_, fpl_app::WorkbenchApp>) {
+    let start = std::time::Instant::now();
+    loop {
+        harness.step();
+        if !harness.state().busy() {
+            break;
+        }
+        assert!(start.elapsed().as_secs() < 60, "the app stayed busy for a minute");
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    harness.run_steps(3);
+}
+
+/// A harness on the whole workbench (no GPU: 3D views draw placeholders) with `dir` open.
+pub fn workbench_with_project(dir: &Path) -> egui_kittest::Harness<'static, fpl_app::WorkbenchApp> {
+    let mut harness = egui_kittest::Harness::builder()
+        .with_size(egui::vec2(1280.0, 800.0))
+        .build_eframe(|cc| fpl_app::WorkbenchApp::fresh(cc));
+    let ctx = harness.ctx.clone();
+    harness.state_mut().open_project(dir, &ctx);
+    settle(&mut harness);
+    harness
+}

@@ -1,0 +1,168 @@
+//! The Annotate view driven by keys and clicks, checked against what the preference store holds.
+#![allow(clippy::unwrap_used, reason = "tests")]
+
+mod common;
+
+use egui_kittest::kittest::Queryable as _;
+use fpl_core::data::{PreferenceStore, StoreEntry, Verdict};
+
+fn current_pair(h: &egui_kittest::Harness<'_, fpl_app::WorkbenchApp>) -> (String, String) {
+    let p = h.state().annotate.session.pair.clone().expect("a pair is on screen");
+    (p.a, p.b)
+}
+
+fn type_axis(h: &mut egui_kittest::Harness<'_, fpl_app::WorkbenchApp>, row: usize, text: &str) {
+    let name = if h.state().annotate.session.selected + 1 == row { format!("> {row}.") } else { format!("  {row}.") };
+    h.get_by_role_and_label(egui::accesskit::Role::TextInput, &name).click();
+    h.run_steps(2);
+    h.get_by_role_and_label(egui::accesskit::Role::TextInput, &format!("> {row}.")).type_text(text);
+    h.run_steps(2);
+}
+
+#[test]
+fn type_an_axis_press_3_press_enter_stores_verdict_b() {
+    let dir = tempfile::tempdir().unwrap();
+    let project = common::small_project(dir.path(), 4);
+    let mut h = common::workbench_with_project(dir.path());
+    let (a, b) = current_pair(&h);
+    assert!(h.state().annotate.episodes().is_some(), "{:?}", h.state().annotate.message);
+
+    type_axis(&mut h, 1, "speed");
+    h.key_press(egui::Key::Enter); // leaves the text field
+    h.run_steps(2);
+    h.key_press(egui::Key::Num3);
+    h.run_steps(2);
+    assert_eq!(h.state().annotate.session.rows[0].verdict, Some(Verdict::B));
+    h.key_press(egui::Key::Enter); // submits the pair
+    common::settle(&mut h);
+
+    let store = PreferenceStore::open(&project.prefs_path()).unwrap();
+    let pairs = store.active_pairs();
+    assert_eq!(pairs.len(), 1, "{:?}", store.entries());
+    let p = pairs[0];
+    assert_eq!((p.a.as_str(), p.b.as_str()), (a.as_str(), b.as_str()));
+    assert_eq!(p.labels.len(), 1);
+    assert_eq!(p.labels[0].axis, "speed");
+    assert_eq!(p.labels[0].verdict, Verdict::B);
+    assert!(p.labels[0].seconds >= 0.0 && p.labels[0].seconds.is_finite());
+    assert!(p.ended_unix_ms >= p.started_unix_ms);
+    assert_eq!(p.annotator, h.state().annotate.annotator);
+
+    // The next pair is another one, with the axis pre-filled and no verdict.
+    let next = current_pair(&h);
+    assert_ne!(fpl_core::oracle::sampler_key(&next.0, &next.1), fpl_core::oracle::sampler_key(&a, &b));
+    let rows = &h.state().annotate.session.rows;
+    assert_eq!(rows[0].text, "speed");
+    assert_eq!(rows[0].verdict, None);
+    h.get_by_label("1 pairs, 1 labels this session");
+}
+
+#[test]
+fn clicks_give_verdicts_and_submit_and_ctrl_z_retracts() {
+    let dir = tempfile::tempdir().unwrap();
+    let project = common::small_project(dir.path(), 3);
+    let mut h = common::workbench_with_project(dir.path());
+    let first = current_pair(&h);
+
+    type_axis(&mut h, 1, "gentle");
+    type_axis(&mut h, 2, "right peg");
+    // Row 1: click its "A"; row 2: click its "=".
+    h.query_all_by_label("A").next().unwrap().click();
+    h.run_steps(2);
+    h.query_all_by_label("=").nth(1).unwrap().click();
+    h.run_steps(2);
+    h.get_by_label("Submit (Enter)").click();
+    common::settle(&mut h);
+
+    let store = PreferenceStore::open(&project.prefs_path()).unwrap();
+    let labels: Vec<(String, Verdict)> =
+        store.active_pairs()[0].labels.iter().map(|l| (l.axis.clone(), l.verdict)).collect();
+    assert_eq!(labels, [("gentle".to_owned(), Verdict::A), ("right peg".to_owned(), Verdict::Equal)]);
+
+    // Ctrl+Z: the store gets a retraction, the pair comes back with its verdicts.
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
+    common::settle(&mut h);
+    let store = PreferenceStore::open(&project.prefs_path()).unwrap();
+    assert!(store.active_pairs().is_empty());
+    assert!(matches!(store.entries().last(), Some(StoreEntry::Retract { .. })));
+    assert_eq!(current_pair(&h), first);
+    assert_eq!(h.state().annotate.session.rows[0].verdict, Some(Verdict::A));
+    assert_eq!(h.state().annotate.session.pairs_done, 0);
+}
+
+#[test]
+fn arrows_move_between_rows_and_n_skips_without_storing() {
+    let dir = tempfile::tempdir().unwrap();
+    let project = common::small_project(dir.path(), 3);
+    let mut h = common::workbench_with_project(dir.path());
+    type_axis(&mut h, 1, "speed");
+    type_axis(&mut h, 2, "smooth");
+    h.key_press(egui::Key::Escape);
+    h.run_steps(2);
+    h.key_press(egui::Key::ArrowUp);
+    h.run_steps(1);
+    h.key_press(egui::Key::Num1);
+    h.run_steps(1);
+    h.key_press(egui::Key::ArrowDown);
+    h.run_steps(1);
+    h.key_press(egui::Key::Num2);
+    h.run_steps(1);
+    let rows = &h.state().annotate.session.rows;
+    assert_eq!((rows[0].verdict, rows[1].verdict), (Some(Verdict::A), Some(Verdict::Equal)), "{rows:?}");
+
+    let before = current_pair(&h);
+    h.key_press(egui::Key::N);
+    common::settle(&mut h);
+    assert_ne!(current_pair(&h), before);
+    assert!(
+        !project.prefs_path().exists() || PreferenceStore::open(&project.prefs_path()).unwrap().entries().is_empty()
+    );
+}
+
+#[test]
+fn an_unsubmitted_pair_survives_closing_the_window() {
+    let dir = tempfile::tempdir().unwrap();
+    common::small_project(dir.path(), 3);
+    let mut h = common::workbench_with_project(dir.path());
+    let pair = current_pair(&h);
+    type_axis(&mut h, 1, "speed");
+    h.key_press(egui::Key::Enter);
+    h.run_steps(2);
+    h.key_press(egui::Key::Num1);
+    h.run_steps(2);
+    h.state_mut().prepare_to_close();
+    // What eframe would store, restored by the next start.
+    let saved = serde_json::to_string(h.state()).unwrap();
+    drop(h);
+    let restored: fpl_app::WorkbenchApp = serde_json::from_str(&saved).unwrap();
+    let mut h = egui_kittest::Harness::builder().with_size(egui::vec2(1280.0, 800.0)).build_eframe(move |_| restored);
+    let ctx = h.ctx.clone();
+    h.state_mut().open_project(dir.path(), &ctx);
+    common::settle(&mut h);
+    assert_eq!(current_pair(&h), pair);
+    let rows = &h.state().annotate.session.rows;
+    assert_eq!((rows[0].text.as_str(), rows[0].verdict), ("speed", Some(Verdict::A)));
+    h.get_by_label("Restored the unsubmitted pair of the last session");
+}
+
+#[test]
+fn a_folder_that_is_not_a_project_shows_a_readable_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let h = common::workbench_with_project(dir.path());
+    assert!(h.state().workspace.is_none());
+    h.get_by_label_contains("not an FPL project (no fpl.toml)");
+}
+
+#[test]
+fn corrupt_episode_files_are_named_in_the_view() {
+    let dir = tempfile::tempdir().unwrap();
+    let project = common::small_project(dir.path(), 2);
+    for m in project.episodes() {
+        std::fs::write(dir.path().join("episodes").join(format!("{}.safetensors", m.id)), b"not safetensors").unwrap();
+    }
+    let h = common::workbench_with_project(dir.path());
+    let msg = h.state().annotate.message.clone().unwrap();
+    assert!(msg.0, "not shown as an error: {msg:?}");
+    assert!(msg.1.contains(".safetensors") && msg.1.contains("cannot show this pair"), "{}", msg.1);
+    h.get_by_label_contains("cannot show this pair");
+}
