@@ -25,5 +25,5 @@ fn clicking_a_tab_switches_the_view() {
     harness.get_by_label("Data").click();
     harness.run();
     assert_eq!(harness.state().view, fpl_app::views::View::Data);
-    harness.get_by_label("Open a project folder to list its episodes.");
+    harness.get_by_label_contains("Open a project folder to list its episodes");
 }

@@ -83,21 +83,24 @@ impl Timeline {
             }
             let mut s = self.step();
             let slider = egui::Slider::new(&mut s, 0..=len.max(1)).show_value(false);
-            let width = (ui.available_width() - 260.0).max(80.0);
+            let width = (ui.available_width() - 330.0).max(80.0);
             ui.spacing_mut().slider_width = width;
             if ui.add(slider).on_hover_text("Scrub").changed() {
                 self.t_steps = s as f64;
                 self.playing = false;
             }
             ui.monospace(format!("{:>4}/{len} {:>5.1} s", self.step(), self.step() as f64 / STEPS_PER_SEC));
-            egui::ComboBox::from_id_salt("fpl_speed").width(60.0).selected_text(format!("{}x", self.speed)).show_ui(
-                ui,
-                |ui| {
+            let label = ui.label("Speed");
+            egui::ComboBox::from_id_salt("fpl_speed")
+                .width(60.0)
+                .selected_text(format!("{}x", self.speed))
+                .show_ui(ui, |ui| {
                     for s in SPEEDS {
                         ui.selectable_value(&mut self.speed, s, format!("{s}x"));
                     }
-                },
-            );
+                })
+                .response
+                .labelled_by(label.id);
             ui.checkbox(&mut self.looping, "Loop");
         });
     }

@@ -17,7 +17,7 @@ pub struct OrbitCamera {
 impl Default for OrbitCamera {
     /// Looks at the table from behind the robot (its left is the image's left), slightly above.
     fn default() -> Self {
-        Self { target: [0.12, 0.0, 0.84], yaw_rad: 2.8, pitch_rad: 0.7, distance_m: 0.95, fov_y_rad: 0.75 }
+        Self { target: [0.14, 0.0, 0.86], yaw_rad: 2.8, pitch_rad: 0.7, distance_m: 0.8, fov_y_rad: 0.75 }
     }
 }
 
@@ -33,7 +33,14 @@ impl OrbitCamera {
     pub fn view_proj(&self, aspect: f32) -> Mat4 {
         let view = math::look_at(self.eye(), self.target, [0.0, 0.0, 1.0]);
         let near = (self.distance_m * 0.02).max(0.005);
-        let proj = math::perspective(self.fov_y_rad, aspect.max(1e-3), near, self.distance_m * 20.0 + 5.0);
+        // In a view narrower than 4:3, widen the vertical angle so the horizontal one stays.
+        let aspect = aspect.max(1e-3);
+        let fov_y = if aspect < 4.0 / 3.0 {
+            2.0 * ((self.fov_y_rad / 2.0).tan() * (4.0 / 3.0) / aspect).atan()
+        } else {
+            self.fov_y_rad
+        };
+        let proj = math::perspective(fov_y, aspect, near, self.distance_m * 20.0 + 5.0);
         math::mat_mul(&proj, &view)
     }
 

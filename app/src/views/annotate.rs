@@ -329,7 +329,7 @@ impl AnnotateView {
     /// Draws the view.
     pub fn ui(&mut self, ui: &mut egui::Ui, ws: &mut Workspace) {
         self.poll(ui, ws);
-        egui::Panel::right("fpl_annotate_side").default_size(360.0).resizable(true).show(ui, |ui| {
+        egui::Panel::right("fpl_annotate_side").default_size(360.0).min_size(320.0).resizable(true).show(ui, |ui| {
             egui::ScrollArea::vertical().show(ui, |ui| self.side_ui(ui, ws));
         });
         egui::CentralPanel::default().show(ui, |ui| self.pair_ui(ui, ws));
@@ -382,7 +382,8 @@ impl AnnotateView {
         let (meta_a, meta_b) = metas.unwrap_or((None, None));
         let gap = ui.spacing().item_spacing.x;
         let w = ((ui.available_width() - gap) / 2.0).max(50.0);
-        let h = (ui.available_height() - 64.0).max(80.0);
+        // Views about as tall as wide, at most.
+        let h = (ui.available_height() - 64.0).min(w * 0.9).max(80.0);
         ui.horizontal(|ui| {
             for (side, meta, idx) in [("A", meta_a, 0usize), ("B", meta_b, 1)] {
                 ui.vertical(|ui| {
@@ -490,8 +491,8 @@ impl AnnotateView {
         }
         ui.separator();
         ui.horizontal(|ui| {
-            ui.label("Annotator");
-            ui.add(egui::TextEdit::singleline(&mut self.annotator).desired_width(140.0));
+            let label = ui.label("Annotator");
+            ui.add(egui::TextEdit::singleline(&mut self.annotator).desired_width(140.0)).labelled_by(label.id);
         });
         ui.horizontal(|ui| {
             ui.label("Queue");

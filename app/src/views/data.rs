@@ -11,6 +11,9 @@ use crate::jobs::PickPurpose;
 use crate::render::{OrbitCamera, episode_frame, scene_view_ui};
 use crate::workspace::Workspace;
 
+/// Width of the episode list's columns (header and rows are two grids that must line up).
+const COL_W: f32 = 96.0;
+
 /// Filters of the episode list.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
@@ -118,7 +121,7 @@ impl DataView {
                 Err(p) => self.loading = Some(p),
             }
         }
-        egui::Panel::right("fpl_data_preview").default_size(480.0).resizable(true).show(ui, |ui| {
+        egui::Panel::right("fpl_data_preview").default_size(480.0).min_size(420.0).resizable(true).show(ui, |ui| {
             self.preview_ui(ui, ws);
         });
         egui::CentralPanel::default().show(ui, |ui| self.list_ui(ui, ws));
@@ -128,7 +131,7 @@ impl DataView {
     fn filters_ui(&mut self, ui: &mut egui::Ui) {
         let f = &mut self.filters;
         ui.horizontal_wrapped(|ui| {
-            ui.label("Source");
+            let label = ui.label("Source");
             egui::ComboBox::from_id_salt("fpl_filter_source")
                 .selected_text(match f.source {
                     None => "any",
@@ -139,8 +142,10 @@ impl DataView {
                     ui.selectable_value(&mut f.source, None, "any");
                     ui.selectable_value(&mut f.source, Some(Source::Demo), "demo");
                     ui.selectable_value(&mut f.source, Some(Source::Rollout), "rollout");
-                });
-            ui.label("Success");
+                })
+                .response
+                .labelled_by(label.id);
+            let label = ui.label("Success");
             egui::ComboBox::from_id_salt("fpl_filter_success")
                 .selected_text(match f.success {
                     None => "any",
@@ -151,7 +156,9 @@ impl DataView {
                     ui.selectable_value(&mut f.success, None, "any");
                     ui.selectable_value(&mut f.success, Some(true), "yes");
                     ui.selectable_value(&mut f.success, Some(false), "no");
-                });
+                })
+                .response
+                .labelled_by(label.id);
             ui.label("Mode");
             ui.add(egui::TextEdit::singleline(&mut f.mode).hint_text("mode contains").desired_width(90.0));
             ui.label("Length");
@@ -171,27 +178,32 @@ impl DataView {
         ui.weak(format!("{} of {} episodes", kept.len(), ws.project.episodes().len()));
         let mut clicked = None;
         let row_h = ui.text_style_height(&egui::TextStyle::Body) + 4.0;
-        egui::Grid::new("fpl_episode_header").num_columns(6).min_col_width(70.0).show(ui, |ui| {
+        egui::Grid::new("fpl_episode_header").num_columns(6).min_col_width(COL_W).max_col_width(COL_W).show(ui, |ui| {
             for h in ["episode", "source", "mode", "length", "success", "events"] {
                 ui.strong(h);
             }
             ui.end_row();
         });
         egui::ScrollArea::vertical().auto_shrink([false, false]).show_rows(ui, row_h, kept.len(), |ui, range| {
-            egui::Grid::new("fpl_episode_rows").num_columns(6).min_col_width(70.0).striped(true).show(ui, |ui| {
-                for m in &kept[range] {
-                    let selected = self.selected.as_deref() == Some(m.id.as_str());
-                    if ui.selectable_label(selected, &m.id).clicked() {
-                        clicked = Some(m.id.clone());
+            egui::Grid::new("fpl_episode_rows")
+                .num_columns(6)
+                .min_col_width(COL_W)
+                .max_col_width(COL_W)
+                .striped(true)
+                .show(ui, |ui| {
+                    for m in &kept[range] {
+                        let selected = self.selected.as_deref() == Some(m.id.as_str());
+                        if ui.selectable_label(selected, &m.id).clicked() {
+                            clicked = Some(m.id.clone());
+                        }
+                        ui.label(format!("{:?}", m.source).to_lowercase());
+                        ui.label(&m.mode);
+                        ui.label(m.len.to_string());
+                        ui.label(if m.success { "yes" } else { "no" });
+                        ui.label(m.events.len().to_string());
+                        ui.end_row();
                     }
-                    ui.label(format!("{:?}", m.source).to_lowercase());
-                    ui.label(&m.mode);
-                    ui.label(m.len.to_string());
-                    ui.label(if m.success { "yes" } else { "no" });
-                    ui.label(m.events.len().to_string());
-                    ui.end_row();
-                }
-            });
+                });
         });
         if let Some(id) = clicked {
             let ctx = ui.ctx().clone();
