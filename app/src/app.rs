@@ -133,9 +133,13 @@ impl WorkbenchApp {
     /// (with progress) if they are absent.
     pub fn open_default_project(&mut self, dir: &Path, ctx: &egui::Context) {
         let dir = dir.to_path_buf();
-        self.jobs.spawn("Preparing the default project: demos", ctx, move |progress| {
-            JobOutput::Opened(Box::new(prepare_default(&dir, progress).and_then(|()| load_project(&dir))))
-        });
+        self.jobs.spawn(
+            format!("Generating the demos of the default Bimodal Square project in {}", dir.display()),
+            ctx,
+            move |progress| {
+                JobOutput::Opened(Box::new(prepare_default(&dir, progress).and_then(|()| load_project(&dir))))
+            },
+        );
     }
 
     /// Opens a project read on this thread (benchmarks and tests that need it at once).
@@ -359,13 +363,7 @@ impl WorkbenchApp {
         match self.view {
             View::Annotate => match &mut self.workspace {
                 Some(ws) => self.annotate.ui(ui, ws),
-                None if self.jobs.busy() => {
-                    views::empty_state_ui(
-                        ui,
-                        "Opening...",
-                        "The project opens in the background (see the status bar).",
-                    );
-                }
+                None if self.jobs.busy() => self.jobs.overview_ui(ui),
                 None => views::empty_state_ui(
                     ui,
                     "Annotate",

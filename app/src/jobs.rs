@@ -104,6 +104,27 @@ impl Jobs {
         self.running.is_empty()
     }
 
+    /// The jobs with full-width progress bars (the central panel while a project is prepared).
+    pub fn overview_ui(&self, ui: &mut egui::Ui) {
+        ui.vertical_centered(|ui| {
+            ui.add_space(ui.available_height() * 0.35);
+            for job in &self.running {
+                ui.heading(&job.label);
+                let (done, total) = job.progress.get();
+                if total > 0 {
+                    ui.add(
+                        egui::ProgressBar::new(done as f32 / total as f32)
+                            .desired_width(420.0)
+                            .text(format!("{done} / {total}")),
+                    );
+                } else {
+                    ui.spinner();
+                }
+            }
+        });
+        ui.ctx().request_repaint_after(std::time::Duration::from_millis(100));
+    }
+
     /// The jobs with their progress, for the status bar.
     pub fn status_ui(&self, ui: &mut egui::Ui) {
         if self.running.is_empty() {
@@ -113,14 +134,13 @@ impl Jobs {
         for job in &self.running {
             ui.spinner();
             let (done, total) = job.progress.get();
+            ui.label(&job.label);
             if total > 0 {
                 ui.add(
                     egui::ProgressBar::new(done as f32 / total as f32)
                         .desired_width(120.0)
-                        .text(format!("{} {done}/{total}", job.label)),
+                        .text(format!("{done}/{total}")),
                 );
-            } else {
-                ui.label(&job.label);
             }
         }
         // Keep the spinner and the progress moving.
