@@ -27,6 +27,12 @@ out=BENCHMARKS.md
   echo
   "$FPL" bench reward --epochs 20
   echo
+  echo "Command: \`fpl bench gui --frames 600 --episodes 300\`"
+  echo
+  echo '```'
+  "$FPL" bench gui --frames 600 --episodes 300
+  echo '```'
+  echo
   echo "The env figure is \`Task::step\` (gripper interpolation over 25 substeps, grasp logic, events,"
   echo "observation) on the task's model; the bare figure is 25 \`mj_step\` calls per control step on"
   echo "the same compiled model after the same reset, without any of our code. Goal: env/bare >= 0.9."
