@@ -6,8 +6,9 @@ use std::sync::mpsc::{Receiver, Sender, channel};
 
 use fpl_core::axes::{TextEncoder, cosine, guard_conflict, normalize};
 
-/// Similarity from which a known axis is suggested instead of a new phrasing.
-pub const SUGGEST_THRESHOLD: f32 = 0.6;
+/// Similarity from which a known axis is suggested instead of a new phrasing (MiniLM puts
+/// "quickness"/"speed" at 0.55, "placed it softly"/"gentle placement" at 0.67, unrelated axes below 0.35).
+pub const SUGGEST_THRESHOLD: f32 = 0.5;
 
 /// The answer for one typed text.
 #[derive(Clone, Debug, PartialEq)]

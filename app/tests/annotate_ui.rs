@@ -166,3 +166,50 @@ fn corrupt_episode_files_are_named_in_the_view() {
     assert!(msg.1.contains(".safetensors") && msg.1.contains("cannot show this pair"), "{}", msg.1);
     h.get_by_label_contains("cannot show this pair");
 }
+
+fn project_with_speed_label(dir: &std::path::Path) -> fpl_core::data::Project {
+    let project = common::small_project(dir, 3);
+    let ids: Vec<String> = project.episodes().iter().map(|m| m.id.clone()).collect();
+    let mut store = PreferenceStore::open(&project.prefs_path()).unwrap();
+    store
+        .append_pair(fpl_core::data::PairRecord {
+            id: String::new(),
+            annotator: "someone-else".into(),
+            a: ids[0].clone(),
+            b: ids[1].clone(),
+            started_unix_ms: 1,
+            ended_unix_ms: 2,
+            labels: vec![fpl_core::data::AxisLabel { axis: "speed".into(), verdict: Verdict::A, seconds: 1.0 }],
+        })
+        .unwrap();
+    project
+}
+
+#[test]
+fn typing_offers_known_axes_and_clicking_one_fills_the_row() {
+    let dir = tempfile::tempdir().unwrap();
+    project_with_speed_label(dir.path());
+    let mut h = common::workbench_with_project(dir.path());
+    type_axis(&mut h, 1, "sp");
+    h.get_by_label("speed (1)").click();
+    h.run_steps(2);
+    assert_eq!(h.state().annotate.session.rows[0].text, "speed");
+}
+
+#[test]
+fn a_phrasing_like_a_known_axis_gets_the_synonym_question() {
+    let dir = tempfile::tempdir().unwrap();
+    project_with_speed_label(dir.path());
+    let mut h = common::workbench_with_project(dir.path());
+    type_axis(&mut h, 1, "fast");
+    h.key_press(egui::Key::Enter);
+    let start = std::time::Instant::now();
+    while h.query_by_label_contains("looks like your axis 'speed'").is_none() {
+        assert!(start.elapsed().as_secs() < 120, "no synonym question: {:?}", h.state().annotate.message);
+        h.step();
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    h.get_by_label("Use 'speed'").click();
+    h.run_steps(2);
+    assert_eq!(h.state().annotate.session.rows[0].text, "speed");
+}
