@@ -1,5 +1,5 @@
 //! The Annotate view driven by keys and clicks, checked against what the preference store holds.
-#![allow(clippy::unwrap_used, reason = "tests")]
+#![allow(clippy::unwrap_used, clippy::expect_used, reason = "tests")]
 
 mod common;
 
