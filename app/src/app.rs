@@ -198,7 +198,9 @@ impl WorkbenchApp {
         });
     }
 
-    fn on_picked(&mut self, purpose: PickPurpose, path: Option<PathBuf>, ctx: &egui::Context) {
+    /// Does what a file dialog was opened for with the chosen `path` (open, import, export) on a
+    /// worker thread; `None` means the dialog was cancelled.
+    pub fn on_picked(&mut self, purpose: PickPurpose, path: Option<PathBuf>, ctx: &egui::Context) {
         let Some(path) = path else {
             self.notice = Some("No file chosen (cancelled, or no file dialog is available here)".into());
             return;
@@ -247,7 +249,7 @@ impl WorkbenchApp {
         }
         let Some(ws) = &mut self.workspace else { return };
         for reply in ws.store.poll() {
-            ws.active_pairs.clone_from(&reply.active);
+            ws.set_active_pairs(reply.active.clone());
             if let StoreEvent::Reloaded(Err(e)) = &reply.event {
                 self.error = Some(format!("cannot re-read the preferences: {e}"));
             }

@@ -97,13 +97,17 @@ pub struct Workspace {
     pub warnings: Vec<String>,
     pub scores: Option<Arc<BTreeMap<String, Vec<f32>>>>,
     pub open_secs: f64,
+    /// The axis vocabulary of the active pairs (phrasing, count), most used first.
+    vocab: Vec<(String, usize)>,
 }
 
 impl Workspace {
     /// Takes over a loaded project; the store moves to its worker thread.
     pub fn new(loaded: LoadedProject, ctx: &egui::Context) -> Self {
-        let active_pairs = loaded.store.active_pairs().into_iter().cloned().collect();
+        let active_pairs: Vec<PairRecord> = loaded.store.active_pairs().into_iter().cloned().collect();
+        let vocab = vocabulary(active_pairs.iter());
         Self {
+            vocab,
             project: loaded.project,
             scene: loaded.scene.map(Arc::new),
             store: StoreWorker::spawn(loaded.store, ctx.clone()),
@@ -130,8 +134,14 @@ impl Workspace {
     }
 
     /// The axis vocabulary (normalised phrasing, count), most used first.
-    pub fn vocabulary(&self) -> Vec<(String, usize)> {
-        vocabulary(self.active_pairs.iter())
+    pub fn vocabulary(&self) -> &[(String, usize)] {
+        &self.vocab
+    }
+
+    /// Takes the store's active pairs after a write or a reload.
+    pub fn set_active_pairs(&mut self, pairs: Vec<PairRecord>) {
+        self.vocab = vocabulary(pairs.iter());
+        self.active_pairs = pairs;
     }
 
     /// Number of labels over all active pairs.

@@ -24,6 +24,8 @@ pub struct AnnotateView {
     pub blind: bool,
     pub queue_mode: QueueMode,
     pub link_cameras: bool,
+    /// Offer pairs this annotator already labelled again (for re-labelling studies).
+    pub allow_repeats: bool,
     pub camera_a: OrbitCamera,
     pub camera_b: OrbitCamera,
     pub timeline: Timeline,
@@ -60,6 +62,7 @@ impl Default for AnnotateView {
             blind: true,
             queue_mode: QueueMode::Random,
             link_cameras: true,
+            allow_repeats: false,
             camera_a: OrbitCamera::default(),
             camera_b: OrbitCamera::default(),
             timeline: Timeline::default(),
@@ -115,7 +118,7 @@ impl AnnotateView {
 
     fn next_pair(&mut self, ws: &Workspace, ctx: &egui::Context, rows: Vec<AxisRow>) {
         let pool: Vec<String> = ws.project.episodes().iter().map(|m| m.id.clone()).collect();
-        let done = ws.done_pairs(&self.annotator);
+        let done = if self.allow_repeats { HashSet::new() } else { ws.done_pairs(&self.annotator) };
         let scores = ws.scores.as_deref();
         if let Some((a, b)) = self.session.next_pair(&pool, &done, self.queue_mode, scores) {
             self.session.start_pair(a, b, rows);
@@ -319,7 +322,7 @@ impl AnnotateView {
         if t.is_empty() || !self.asked.insert(t.clone()) {
             return;
         }
-        let vocab: Vec<String> = ws.vocabulary().into_iter().map(|(v, _)| v).collect();
+        let vocab: Vec<String> = ws.vocabulary().iter().map(|(v, _)| v.clone()).collect();
         if vocab.contains(&t) || vocab.is_empty() {
             return;
         }
@@ -506,6 +509,7 @@ impl AnnotateView {
             }
             r.on_disabled_hover_text("Needs a trained reward model (fpl reward train)");
         });
+        ui.checkbox(&mut self.allow_repeats, "Offer pairs I already labelled");
         ui.separator();
         ui.weak(
             "Keys: 1 = A, 2 = Equal, 3 = B for the selected row; Up/Down or Tab: row; E: edit the row; \

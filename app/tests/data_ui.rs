@@ -1,0 +1,80 @@
+//! The Data view: filters, preview, and the file actions behind its dialogs (export, import).
+#![allow(clippy::unwrap_used, reason = "tests")]
+
+mod common;
+
+use egui_kittest::kittest::Queryable as _;
+use fpl_app::jobs::PickPurpose;
+use fpl_core::data::{AxisLabel, PairRecord, PreferenceStore, Verdict};
+
+fn pair(a: &str, b: &str, who: &str, axis: &str) -> PairRecord {
+    PairRecord {
+        id: String::new(),
+        annotator: who.into(),
+        a: a.into(),
+        b: b.into(),
+        started_unix_ms: 1,
+        ended_unix_ms: 2,
+        labels: vec![AxisLabel { axis: axis.into(), verdict: Verdict::B, seconds: 0.5 }],
+    }
+}
+
+#[test]
+fn filters_hide_episodes_and_a_click_previews_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let project = common::small_project(dir.path(), 3);
+    let failed = project.episodes().iter().find(|m| !m.success).unwrap().id.clone();
+    let mut h = common::workbench_with_project(dir.path());
+    h.get_by_label("Data").click();
+    h.run_steps(2);
+    h.get_by_label(&failed);
+    h.state_mut().data.filters.success = Some(true);
+    h.run_steps(2);
+    assert!(h.query_by_label(&failed).is_none(), "a failed episode is listed under success = yes");
+    h.get_by_label("2 of 3 episodes");
+    h.state_mut().data.filters.success = None;
+    h.run_steps(2);
+    h.get_by_label(&failed).click();
+    common::settle(&mut h);
+    assert_eq!(h.state().data.selected.as_deref(), Some(failed.as_str()));
+    // The preview's metadata grid shows the episode's length.
+    let len = project.episode_meta(&failed).unwrap().len;
+    h.get_by_label(&format!("{len} steps ({:.1} s)", len as f64 / 20.0));
+}
+
+#[test]
+fn export_csv_and_fpl_layout_then_import_a_jsonl_store() {
+    let dir = tempfile::tempdir().unwrap();
+    let project = common::small_project(dir.path(), 3);
+    let ids: Vec<String> = project.episodes().iter().map(|m| m.id.clone()).collect();
+    PreferenceStore::open(&project.prefs_path()).unwrap().append_pair(pair(&ids[0], &ids[1], "me", "speed")).unwrap();
+    let mut h = common::workbench_with_project(dir.path());
+    let ctx = h.ctx.clone();
+    let out = tempfile::tempdir().unwrap();
+
+    let csv = out.path().join("prefs.csv");
+    h.state_mut().on_picked(PickPurpose::ExportCsv, Some(csv.clone()), &ctx);
+    common::settle(&mut h);
+    let text = std::fs::read_to_string(&csv).unwrap();
+    assert!(text.contains("speed") && text.contains(&ids[0]), "{text}");
+
+    let layout = out.path().join("fpl");
+    std::fs::create_dir_all(&layout).unwrap();
+    h.state_mut().on_picked(PickPurpose::ExportFplFolder, Some(layout.clone()), &ctx);
+    common::settle(&mut h);
+    assert!(std::fs::read_dir(&layout).unwrap().count() >= 1, "nothing exported into {}", layout.display());
+
+    // Another annotator's store file, imported: the workbench re-reads the store.
+    let other = out.path().join("other.jsonl");
+    PreferenceStore::open(&other).unwrap().append_pair(pair(&ids[1], &ids[2], "you", "gentle")).unwrap();
+    h.state_mut().on_picked(PickPurpose::ImportJsonl, Some(other), &ctx);
+    common::settle(&mut h);
+    assert_eq!(h.state().workspace.as_ref().unwrap().active_pairs.len(), 2, "{:?}", h.state().error);
+    assert!(h.state().workspace.as_ref().unwrap().vocabulary().iter().any(|(v, _)| v == "gentle"));
+    assert_eq!(PreferenceStore::open(&project.prefs_path()).unwrap().active_pairs().len(), 2);
+
+    // A cancelled dialog is a notice, not an error.
+    h.state_mut().on_picked(PickPurpose::ImportJsonl, None, &ctx);
+    h.run_steps(1);
+    assert!(h.state().error.is_none());
+}
