@@ -19,6 +19,7 @@ type PairLoad = Promise<Result<(Episode, Episode), String>>;
 /// State of the Annotate view; the settings part is restored between runs.
 #[derive(Serialize, Deserialize)]
 #[serde(default)]
+#[allow(clippy::struct_excessive_bools, reason = "independent checkboxes and flags of the view")]
 pub struct AnnotateView {
     pub annotator: String,
     pub blind: bool,
