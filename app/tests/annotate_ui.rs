@@ -88,6 +88,14 @@ fn clicks_give_verdicts_and_submit_and_ctrl_z_retracts() {
     assert_eq!(current_pair(&h), first);
     assert_eq!(h.state().annotate.session.rows[0].verdict, Some(Verdict::A));
     assert_eq!(h.state().annotate.session.pairs_done, 0);
+
+    // After clicks (a button may hold the focus) the keys still work: 3 on the selected row.
+    h.query_all_by_label("A").next().unwrap().click();
+    h.run_steps(2);
+    h.key_press(egui::Key::Num3);
+    h.run_steps(2);
+    let selected = h.state().annotate.session.selected;
+    assert_eq!(h.state().annotate.session.rows[selected].verdict, Some(Verdict::B));
 }
 
 #[test]
@@ -96,6 +104,10 @@ fn arrows_move_between_rows_and_n_skips_without_storing() {
     let project = common::small_project(dir.path(), 3);
     let mut h = common::workbench_with_project(dir.path());
     type_axis(&mut h, 1, "speed");
+    // Tab leaves the field for the next row, whose field is then clicked.
+    h.key_press(egui::Key::Tab);
+    h.run_steps(2);
+    assert_eq!(h.state().annotate.session.selected, 1);
     type_axis(&mut h, 2, "smooth");
     h.key_press(egui::Key::Escape);
     h.run_steps(2);

@@ -227,7 +227,23 @@ impl AnnotateView {
     /// arrows move between axis rows instead of between widgets.
     pub fn keys(&mut self, ctx: &egui::Context, ws: &mut Workspace) {
         use egui::{Key, Modifiers};
-        if ctx.egui_wants_keyboard_input() {
+        if ctx.text_edit_focused() {
+            // Tab in an axis field: leave it for the next row (Enter or Escape just leave it).
+            let focused = ctx.memory(egui::Memory::focused);
+            let row = (0..self.session.rows.len()).find(|&i| Some(row_id(i)) == focused);
+            if let Some(i) = row {
+                let (next, prev) = ctx.input_mut(|inp| {
+                    (inp.consume_key(Modifiers::NONE, Key::Tab), inp.consume_key(Modifiers::SHIFT, Key::Tab))
+                });
+                if next || prev {
+                    ctx.memory_mut(|m| {
+                        m.move_focus(egui::FocusDirection::None);
+                        m.surrender_focus(row_id(i));
+                    });
+                    let n = self.session.rows.len();
+                    self.session.selected = if next { (i + 1) % n } else { (i + n - 1) % n };
+                }
+            }
             return;
         }
         let now = ctx.input(|i| i.time);
