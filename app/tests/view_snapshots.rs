@@ -7,6 +7,15 @@ mod common;
 use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable as _;
 
+/// A fixed folder per test: the status bar shows the path, so it must not vary between runs.
+fn fixed_dir(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(name);
+    if dir.exists() {
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+    dir
+}
+
 fn gpu_workbench(dir: &std::path::Path) -> Harness<'static, fpl_app::WorkbenchApp> {
     let mut h = Harness::builder()
         .with_size(egui::vec2(1280.0, 800.0))
@@ -18,7 +27,7 @@ fn gpu_workbench(dir: &std::path::Path) -> Harness<'static, fpl_app::WorkbenchAp
     h
 }
 
-/// The status bar shows the temp folder and the open time: mask nothing, but fix the notice.
+/// The notice shows the open time and the annotator the user name: fix both.
 fn fix_volatile(h: &mut Harness<'static, fpl_app::WorkbenchApp>) {
     h.state_mut().notice = Some("Opened the test project".into());
     h.state_mut().annotate.annotator = "human:test".into();
@@ -26,11 +35,14 @@ fn fix_volatile(h: &mut Harness<'static, fpl_app::WorkbenchApp>) {
 
 #[test]
 fn annotate_view_snapshot() {
-    let dir = tempfile::tempdir().unwrap();
-    common::small_project(dir.path(), 3);
-    let mut h = gpu_workbench(dir.path());
+    let dir = fixed_dir("fpl-snapshot-annotate");
+    common::small_project(&dir, 3);
+    let mut h = gpu_workbench(&dir);
     fix_volatile(&mut h);
     h.state_mut().annotate.timeline.t_steps = 150.0;
+    // The pair timer counts from "now": it shows 0 s whatever the loading took.
+    let now = h.ctx.input(|i| i.time);
+    h.state_mut().annotate.session.pair.as_mut().unwrap().shown_at = Some(now);
     {
         use fpl_app::annotate::AxisRow;
         let session = &mut h.state_mut().annotate.session;
@@ -42,17 +54,14 @@ fn annotate_view_snapshot() {
     }
     h.run_steps(3);
     h.get_by_label("Submit (Enter)");
-    let path_label = format!("Project: {}", dir.path().display());
-    let rect = h.get_by_label(&path_label).rect();
-    h.mask(rect);
     h.snapshot("annotate_view");
 }
 
 #[test]
 fn data_view_snapshot() {
-    let dir = tempfile::tempdir().unwrap();
-    let project = common::small_project(dir.path(), 3);
-    let mut h = gpu_workbench(dir.path());
+    let dir = fixed_dir("fpl-snapshot-data");
+    let project = common::small_project(&dir, 3);
+    let mut h = gpu_workbench(&dir);
     fix_volatile(&mut h);
     h.get_by_label("Data").click();
     h.run_steps(2);
@@ -60,8 +69,5 @@ fn data_view_snapshot() {
     h.get_by_label(&id).click();
     common::settle(&mut h);
     h.get_by_label("Events");
-    let path_label = format!("Project: {}", dir.path().display());
-    let rect = h.get_by_label(&path_label).rect();
-    h.mask(rect);
     h.snapshot("data_view");
 }

@@ -438,6 +438,10 @@ impl AnnotateView {
             None => ui.weak("no pair"),
         };
         let now = ui.input(|i| i.time);
+        if let Some(shown) = self.session.pair.as_ref().and_then(|p| p.shown_at) {
+            ui.weak(format!("on screen for {:.0} s (each verdict's time is recorded)", (now - shown).max(0.0)));
+            ui.ctx().request_repaint_after(std::time::Duration::from_secs(1));
+        }
         let mut verdicts = Vec::new();
         let mut committed = None;
         let mut remove = None;
@@ -447,8 +451,8 @@ impl AnnotateView {
             ui.horizontal(|ui| {
                 let selected = i == self.session.selected;
                 let number = format!("{}.", i + 1);
-                let label =
-                    if selected { ui.strong(format!("> {number}")) } else { ui.monospace(format!("  {number}")) };
+                let marker = if selected { format!("> {number}") } else { format!("  {number}") };
+                let label = ui.label(egui::RichText::new(marker).monospace().strong());
                 let edit = egui::TextEdit::singleline(&mut row.text)
                     .id(row_id(i))
                     .hint_text(if row.verdict.is_none() && i + 1 == n_rows { "type an axis" } else { "" })
