@@ -1,5 +1,5 @@
 //! The Data view: filters, preview, and the file actions behind its dialogs (export, import).
-#![allow(clippy::unwrap_used, reason = "tests")]
+#![allow(clippy::unwrap_used, clippy::expect_used, reason = "tests")]
 
 mod common;
 
@@ -77,4 +77,34 @@ fn export_csv_and_fpl_layout_then_import_a_jsonl_store() {
     h.state_mut().on_picked(PickPurpose::ImportJsonl, None, &ctx);
     h.run_steps(1);
     assert!(h.state().error.is_none());
+}
+
+#[derive(Debug)]
+struct Dropped(std::path::PathBuf);
+
+impl egui::DroppedFile for Dropped {
+    fn path(&self) -> &std::path::Path {
+        &self.0
+    }
+
+    fn bytes(&self) -> Result<Vec<u8>, String> {
+        Err("a folder has no bytes".into())
+    }
+}
+
+#[test]
+fn dropping_a_project_folder_opens_it() {
+    let dir = tempfile::tempdir().unwrap();
+    common::small_project(dir.path(), 2);
+    let mut h = egui_kittest::Harness::builder()
+        .with_size(egui::vec2(1280.0, 800.0))
+        .build_eframe(|cc| fpl_app::WorkbenchApp::fresh(cc));
+    h.run_steps(2);
+    assert!(h.state().workspace.is_none());
+    // Its fpl.toml works as well as the folder.
+    h.input_mut().dropped_files.push(std::sync::Arc::new(Dropped(dir.path().join("fpl.toml"))));
+    common::settle(&mut h);
+    let ws = h.state().workspace.as_ref().expect("the dropped project is open");
+    assert_eq!(ws.root(), dir.path());
+    assert_eq!(ws.project.episodes().len(), 2);
 }
