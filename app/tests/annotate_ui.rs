@@ -225,3 +225,35 @@ fn a_phrasing_like_a_known_axis_gets_the_synonym_question() {
     h.run_steps(2);
     assert_eq!(h.state().annotate.session.rows[0].text, "speed");
 }
+
+#[test]
+fn most_uncertain_queue_shows_the_pair_the_model_is_least_sure_about() {
+    let dir = tempfile::tempdir().unwrap();
+    let project = common::small_project(dir.path(), 4);
+    let ids: Vec<String> = project.episodes().iter().map(|m| m.id.clone()).collect();
+    // A reward model's files as `fpl reward train` leaves them (only what the queue reads).
+    let model = dir.path().join("models").join("m1");
+    std::fs::create_dir_all(&model).unwrap();
+    std::fs::write(dir.path().join("models").join("current_reward.txt"), "m1").unwrap();
+    let stats = serde_json::json!({
+        "axes": ["speed"], "mu": [0.0], "sigma": [1.0], "data_hash": "x", "mode": "text", "best_epoch": 1,
+        "val_acc": [null], "n_train_pairs": 1, "n_val_pairs": 0, "trained_unix_ms": 0
+    });
+    std::fs::write(model.join("stats.json"), stats.to_string()).unwrap();
+    // ids[1] and ids[3] score the same: the only uncertain pair.
+    let scores = serde_json::json!({ "returns": {
+        ids[0].clone(): [-6.0], ids[1].clone(): [0.0], ids[2].clone(): [6.0], ids[3].clone(): [0.05]
+    }});
+    std::fs::write(model.join("scores.json"), scores.to_string()).unwrap();
+
+    let mut h = egui_kittest::Harness::builder()
+        .with_size(egui::vec2(1280.0, 800.0))
+        .build_eframe(|cc| fpl_app::WorkbenchApp::fresh(cc));
+    h.state_mut().annotate.queue_mode = fpl_app::annotate::QueueMode::MostUncertain;
+    let ctx = h.ctx.clone();
+    h.state_mut().open_project(dir.path(), &ctx);
+    common::settle(&mut h);
+    assert!(h.state().workspace.as_ref().unwrap().scores.is_some());
+    let (a, b) = current_pair(&h);
+    assert_eq!(fpl_core::oracle::sampler_key(&a, &b), fpl_core::oracle::sampler_key(&ids[1], &ids[3]));
+}
