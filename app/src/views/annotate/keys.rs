@@ -1,0 +1,93 @@
+//! The Annotate view's keys: verdicts, rows, submit, undo, skip and playback.
+
+use fpl_core::data::Verdict;
+
+use super::{AnnotateView, row_id};
+use crate::workspace::Workspace;
+
+impl AnnotateView {
+    /// Handles the view's keys; call before any widget of the frame is drawn, so Tab and the
+    /// arrows move between axis rows instead of between widgets.
+    pub fn keys(&mut self, ctx: &egui::Context, ws: &mut Workspace) {
+        use egui::{Key, Modifiers};
+        if ctx.text_edit_focused() {
+            // Tab in an axis field: leave it for the next row (Enter or Escape just leave it).
+            let focused = ctx.memory(egui::Memory::focused);
+            let row = (0..self.session.rows.len()).find(|&i| Some(row_id(i)) == focused);
+            if let Some(i) = row {
+                let (next, prev) = ctx.input_mut(|inp| {
+                    (inp.consume_key(Modifiers::NONE, Key::Tab), inp.consume_key(Modifiers::SHIFT, Key::Tab))
+                });
+                if next || prev {
+                    ctx.memory_mut(|m| {
+                        m.move_focus(egui::FocusDirection::None);
+                        m.surrender_focus(row_id(i));
+                    });
+                    let n = self.session.rows.len();
+                    self.session.selected = if next { (i + 1) % n } else { (i + n - 1) % n };
+                }
+            }
+            return;
+        }
+        let now = ctx.input(|i| i.time);
+        let (mut verdict, mut moved, mut submit, mut skip, mut undo, mut play, mut step, mut edit) =
+            (None, 0i64, false, false, false, false, 0i64, false);
+        ctx.input_mut(|i| {
+            for (key, v) in [(Key::Num1, Verdict::A), (Key::Num2, Verdict::Equal), (Key::Num3, Verdict::B)] {
+                if i.consume_key(Modifiers::NONE, key) {
+                    verdict = Some(v);
+                }
+            }
+            if i.consume_key(Modifiers::COMMAND, Key::Z) {
+                undo = true;
+            }
+            for (m, key, d) in [
+                (Modifiers::NONE, Key::ArrowDown, 1),
+                (Modifiers::NONE, Key::ArrowUp, -1),
+                (Modifiers::NONE, Key::Tab, 1),
+                (Modifiers::SHIFT, Key::Tab, -1),
+            ] {
+                if i.consume_key(m, key) {
+                    moved += d;
+                }
+            }
+            submit = i.consume_key(Modifiers::NONE, Key::Enter);
+            skip = i.consume_key(Modifiers::NONE, Key::N);
+            play = i.consume_key(Modifiers::NONE, Key::Space);
+            edit = i.consume_key(Modifiers::NONE, Key::E) || i.consume_key(Modifiers::NONE, Key::F2);
+            if i.consume_key(Modifiers::NONE, Key::Comma) {
+                step -= 1;
+            }
+            if i.consume_key(Modifiers::NONE, Key::Period) {
+                step += 1;
+            }
+        });
+        if moved != 0 {
+            // The keys are ours: egui must not move the widget focus as well.
+            ctx.memory_mut(|m| m.move_focus(egui::FocusDirection::None));
+            let n = self.session.rows.len() as i64;
+            self.session.selected = (self.session.selected as i64 + moved).rem_euclid(n.max(1)) as usize;
+        }
+        if let Some(v) = verdict {
+            let row = self.session.selected;
+            self.session.set_verdict(row, v, now);
+        }
+        let len = self.pair_len();
+        if play {
+            self.timeline.toggle(len);
+        }
+        if step != 0 {
+            self.timeline.step_by(step, len);
+        }
+        if edit {
+            self.focus_row = Some(self.session.selected);
+        }
+        if undo {
+            self.undo(ws);
+        } else if submit {
+            self.submit(ws, ctx);
+        } else if skip {
+            self.skip(ws, ctx);
+        }
+    }
+}

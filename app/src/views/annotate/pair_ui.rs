@@ -1,0 +1,89 @@
+//! The Annotate view's centre: episodes A and B in 3D side by side, their headers and the timeline.
+
+use std::sync::Arc;
+
+use fpl_core::data::EpisodeMeta;
+
+use super::AnnotateView;
+use crate::render::{episode_frame, scene_view_ui};
+use crate::workspace::Workspace;
+
+impl AnnotateView {
+    fn header_ui(&self, ui: &mut egui::Ui, side: &str, meta: Option<&EpisodeMeta>) {
+        ui.horizontal(|ui| {
+            ui.strong(side);
+            let Some(m) = meta else {
+                ui.weak("loading...");
+                return;
+            };
+            ui.label(format!("{} steps", m.len));
+            if self.blind {
+                ui.weak("(blind: outcome hidden)");
+            } else {
+                ui.label(&m.id);
+                ui.label(format!("{:?}", m.source).to_lowercase());
+                ui.label(if m.success { "success" } else { "no success" });
+                if !m.mode.is_empty() {
+                    ui.label(format!("mode {}", m.mode));
+                }
+            }
+        });
+    }
+
+    pub(super) fn pair_ui(&mut self, ui: &mut egui::Ui, ws: &Workspace) {
+        if let Some((true, msg)) = &self.message {
+            ui.colored_label(ui.visuals().error_fg_color, msg);
+        }
+        if self.queue_empty {
+            crate::views::empty_state_ui(
+                ui,
+                "No pairs left",
+                "Every pair of this project is labelled by this annotator.",
+            );
+            return;
+        }
+        let scene = match &ws.scene {
+            Ok(s) => Arc::clone(s),
+            Err(e) => {
+                ui.colored_label(ui.visuals().error_fg_color, e);
+                return;
+            }
+        };
+        let len = self.pair_len();
+        let dt = f64::from(ui.input(|i| i.stable_dt).min(0.1));
+        self.timeline.advance(dt, len);
+        if self.timeline.playing {
+            ui.ctx().request_repaint();
+        }
+        let t = self.timeline.step();
+        let metas = self.session.pair.as_ref().map(|p| (ws.project.episode_meta(&p.a), ws.project.episode_meta(&p.b)));
+        let (meta_a, meta_b) = metas.unwrap_or((None, None));
+        let gap = ui.spacing().item_spacing.x;
+        let w = ((ui.available_width() - gap) / 2.0).max(50.0);
+        // Views about as tall as wide, at most.
+        let h = (ui.available_height() - 64.0).min(w * 0.9).max(80.0);
+        ui.horizontal(|ui| {
+            for (side, meta, idx) in [("A", meta_a, 0usize), ("B", meta_b, 1)] {
+                ui.vertical(|ui| {
+                    ui.set_width(w);
+                    self.header_ui(ui, side, meta);
+                    let frame = self
+                        .episodes
+                        .as_ref()
+                        .map(|(a, b)| episode_frame(&scene, if idx == 0 { a } else { b }, t))
+                        .unwrap_or_default();
+                    let camera = if idx == 0 || self.link_cameras { &mut self.camera_a } else { &mut self.camera_b };
+                    scene_view_ui(ui, 1 + idx as u64, frame, camera, egui::vec2(w, h));
+                });
+            }
+        });
+        self.timeline.ui(ui, len);
+        ui.horizontal(|ui| {
+            if ui.checkbox(&mut self.link_cameras, "Link cameras").changed() && self.link_cameras {
+                self.camera_b = self.camera_a;
+            }
+            ui.checkbox(&mut self.blind, "Blind (hide outcome)");
+            ui.weak("drag: orbit, right-drag: pan, scroll: zoom, double-click: reset");
+        });
+    }
+}
