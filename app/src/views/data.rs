@@ -7,6 +7,7 @@ use fpl_core::data::{Episode, EpisodeMeta, Source};
 use poll_promise::Promise;
 use serde::{Deserialize, Serialize};
 
+use crate::annotate::Timeline;
 use crate::jobs::PickPurpose;
 use crate::render::{OrbitCamera, episode_frame, scene_view_ui};
 use crate::workspace::Workspace;
@@ -51,7 +52,7 @@ pub struct DataView {
     #[serde(skip)]
     loading: Option<Promise<Result<Episode, String>>>,
     #[serde(skip)]
-    preview_step: usize,
+    timeline: Timeline,
     #[serde(skip)]
     pub error: Option<String>,
 }
@@ -67,7 +68,7 @@ impl DataView {
         self.selected = Some(id.to_owned());
         self.preview = None;
         self.error = None;
-        self.preview_step = 0;
+        self.timeline = Timeline { speed: self.timeline.speed, looping: self.timeline.looping, ..Timeline::default() };
         let (project, id, ctx) = (Arc::clone(&ws.project), id.to_owned(), ctx.clone());
         self.loading = Some(Promise::spawn_thread("fpl-load-preview", move || {
             let out = project.load_episode(&id).map_err(|e| format!("episode {id}: {e}"));
@@ -228,14 +229,19 @@ impl DataView {
         match &ws.scene {
             Ok(scene) => {
                 let w = ui.available_width();
-                let frame = episode_frame(scene, ep, self.preview_step);
+                let dt = f64::from(ui.input(|i| i.stable_dt).min(0.1));
+                self.timeline.advance(dt, ep.meta.len);
+                if self.timeline.playing {
+                    ui.ctx().request_repaint();
+                }
+                let frame = episode_frame(scene, ep, self.timeline.step());
                 scene_view_ui(ui, 3, frame, &mut self.camera, egui::vec2(w, (w * 0.7).min(360.0)));
             }
             Err(e) => {
                 ui.colored_label(ui.visuals().error_fg_color, e);
             }
         }
-        ui.add(egui::Slider::new(&mut self.preview_step, 0..=ep.meta.len).text("step"));
+        self.timeline.ui(ui, ep.meta.len);
         let m = &ep.meta;
         egui::Grid::new("fpl_preview_meta").num_columns(2).show(ui, |ui| {
             let rows = [

@@ -112,7 +112,12 @@ impl AnnotateView {
             }
         };
         match draft {
-            Some(d) if ws.project.episode_meta(&d.a).is_some() && ws.project.episode_meta(&d.b).is_some() => {
+            // A draft of a pair that was submitted after the draft was written is not shown again.
+            Some(d)
+                if ws.project.episode_meta(&d.a).is_some()
+                    && ws.project.episode_meta(&d.b).is_some()
+                    && !ws.done_pairs(&self.annotator).contains(&fpl_core::oracle::sampler_key(&d.a, &d.b)) =>
+            {
                 self.session.start_pair(d.a, d.b, d.rows);
                 self.message = Some((false, "Restored the unsubmitted pair of the last session".into()));
                 self.load_current(ws, ctx);
