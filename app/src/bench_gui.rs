@@ -1,4 +1,4 @@
-//! `fpl bench gui`: CPU time of an Annotate frame (UI build + tessellation) with two 500-step
+//! `fpl bench gui`: time of an Annotate frame on the UI thread (UI build + tessellation) with two 500-step
 //! episodes playing, on a bare egui context without a window, and the time to open a
 //! 300-episode project.
 
