@@ -257,3 +257,15 @@ fn most_uncertain_queue_shows_the_pair_the_model_is_least_sure_about() {
     let (a, b) = current_pair(&h);
     assert_eq!(fpl_core::oracle::sampler_key(&a, &b), fpl_core::oracle::sampler_key(&ids[1], &ids[3]));
 }
+
+#[test]
+fn a_corrupt_episode_index_is_named_in_the_error() {
+    let dir = tempfile::tempdir().unwrap();
+    common::small_project(dir.path(), 2);
+    std::fs::write(dir.path().join("episodes").join("index.json"), b"{ not json").unwrap();
+    let h = common::workbench_with_project(dir.path());
+    assert!(h.state().workspace.is_none());
+    let err = h.state().error.clone().unwrap();
+    assert!(err.contains("index.json"), "{err}");
+    h.get_by_label_contains("index.json");
+}
