@@ -101,6 +101,20 @@ pub fn run(frames: usize, episodes: usize) -> anyhow::Result<String> {
         ms.push(s.elapsed().as_secs_f64() * 1000.0);
     }
     let moved = app.annotate.timeline.step();
+    let gpu = match (app.workspace.as_ref().and_then(|w| w.scene.as_ref().ok()), app.annotate.episodes()) {
+        (Some(scene), Some((a, b))) => renderer_cpu(scene, a, b, frames),
+        _ => Err(anyhow::anyhow!("no scene or episodes")),
+    };
+    let gpu = match gpu {
+        Ok(ms) => {
+            let mean = ms.iter().sum::<f64>() / ms.len().max(1) as f64;
+            format!(
+                "Renderer CPU side of the same frame (instances of both views, upload, scene passes encoded and submitted; GPU work not waited for): mean {mean:.2} ms, p95 {:.2} ms\n",
+                percentile(&ms, 0.95)
+            )
+        }
+        Err(e) => format!("Renderer CPU side: not measured ({e})\n"),
+    };
     ms.sort_by(f64::total_cmp);
     let mean = ms.iter().sum::<f64>() / ms.len().max(1) as f64;
     let _ = std::fs::remove_dir_all(&dir);
@@ -114,7 +128,43 @@ pub fn run(frames: usize, episodes: usize) -> anyhow::Result<String> {
         ms.last().copied().unwrap_or(0.0),
         episodes.max(2),
         open_secs,
-    ))
+    ) + &gpu)
+}
+
+/// CPU time per frame of what the two 3D views' paint callbacks do in `prepare`, on a headless
+/// device: build the instances, upload them, encode and submit both scene passes (sorted ms).
+fn renderer_cpu(
+    scene: &fpl_core::data::SceneDesc,
+    a: &Episode,
+    b: &Episode,
+    frames: usize,
+) -> anyhow::Result<Vec<f64>> {
+    use crate::render::{OrbitCamera, RenderTarget, SceneRenderer, episode_frame};
+    let (device, queue) = crate::render::headless_device()?;
+    let renderer = SceneRenderer::new(&device);
+    let size = [700, 560];
+    let targets = [RenderTarget::new(&device, size), RenderTarget::new(&device, size)];
+    let mut buffers = [renderer.view_buffers(&device), renderer.view_buffers(&device)];
+    let camera = OrbitCamera::default();
+    let mut ms = Vec::with_capacity(frames);
+    for f in 0..frames {
+        let t = f % (a.meta.len.max(b.meta.len) + 1);
+        let s = Instant::now();
+        let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("bench") });
+        for (i, ep) in [a, b].into_iter().enumerate() {
+            let frame = episode_frame(scene, ep, t);
+            renderer.upload(&device, &queue, &mut buffers[i], &frame, &camera, 1.25);
+            renderer.encode(&mut encoder, &targets[i], &buffers[i]);
+        }
+        queue.submit(std::iter::once(encoder.finish()));
+        ms.push(s.elapsed().as_secs_f64() * 1000.0);
+        // Let the software rasteriser finish outside the timed part.
+        device
+            .poll(wgpu::PollType::Wait { submission_index: None, timeout: Some(std::time::Duration::from_secs(10)) })
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+    }
+    ms.sort_by(f64::total_cmp);
+    Ok(ms)
 }
 
 fn tempfile_dir() -> anyhow::Result<std::path::PathBuf> {

@@ -9,7 +9,10 @@ const WAIT: std::time::Duration = std::time::Duration::from_secs(20);
 /// A device of its own for rendering without a window: the first adapter wgpu offers
 /// (on a machine without a GPU, Mesa's lavapipe).
 pub fn headless_device() -> anyhow::Result<(wgpu::Device, wgpu::Queue)> {
-    let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle());
+    // Vulkan, Metal or DX12 only: the GL backend would need a display and only adds noise here.
+    let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
+    desc.backends = wgpu::Backends::PRIMARY;
+    let instance = wgpu::Instance::new(desc);
     let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions::default()))
         .map_err(|e| anyhow::anyhow!("no wgpu adapter for off-screen rendering: {e}"))?;
     let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor::default()))
