@@ -176,8 +176,7 @@ impl AnnotateView {
                 self.message = Some((true, format!("not saved: {e}")));
             }
             StoreEvent::Retracted(Ok(Some(p))) => {
-                // Keep the unsubmitted pair on screen as a draft next time? The undone pair wins:
-                // the annotator asked for it back.
+                // The undone pair replaces the one on screen (which goes back to the queue).
                 self.session.restore(p);
                 self.message = Some((false, format!("Undid {}: fix the verdicts and press Enter", p.id)));
                 self.load_current(ws, ctx);
@@ -236,7 +235,7 @@ impl AnnotateView {
         self.episodes.as_ref().map_or(0, |(a, b)| a.meta.len.max(b.meta.len))
     }
 
-    fn poll(&mut self, ui: &egui::Ui, ws: &Workspace) {
+    fn poll(&mut self, ui: &egui::Ui) {
         if let Some(p) = self.loading.take() {
             match p.try_take() {
                 Ok(Ok(eps)) => {
@@ -255,7 +254,6 @@ impl AnnotateView {
                 }
             }
         }
-        let _ = ws;
     }
 
     fn ask_synonym(&mut self, ctx: &egui::Context, ws: &Workspace, text: &str) {
@@ -272,7 +270,7 @@ impl AnnotateView {
 
     /// Draws the view.
     pub fn ui(&mut self, ui: &mut egui::Ui, ws: &mut Workspace) {
-        self.poll(ui, ws);
+        self.poll(ui);
         egui::Panel::right("fpl_annotate_side").default_size(360.0).min_size(320.0).resizable(true).show(ui, |ui| {
             egui::ScrollArea::vertical().show(ui, |ui| self.side_ui(ui, ws));
         });
