@@ -14,8 +14,8 @@ enum Command {
 /// What the store did.
 #[derive(Debug)]
 pub enum StoreEvent {
-    /// A pair was stored (with its id), or why not.
-    Appended(Result<PairRecord, String>),
+    /// A pair was stored (with its id), or why not (with the pair, so it is not lost).
+    Appended(Result<PairRecord, (PairRecord, String)>),
     /// The last pair of the annotator was retracted (the pair as it was), nothing to undo, or an error.
     Retracted(Result<Option<PairRecord>, String>),
     /// The store was re-read from disk (after an import); the warnings of bad lines.
@@ -48,7 +48,7 @@ impl StoreWorker {
                 for cmd in rx {
                     let event = match cmd {
                         Command::Append(pair) => {
-                            StoreEvent::Appended(store.append_pair(pair).map_err(|e| e.to_string()))
+                            StoreEvent::Appended(store.append_pair(pair.clone()).map_err(|e| (pair, e.to_string())))
                         }
                         Command::RetractLast { annotator } => {
                             let last = store

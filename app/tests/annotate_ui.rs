@@ -269,3 +269,25 @@ fn a_corrupt_episode_index_is_named_in_the_error() {
     assert!(err.contains("index.json"), "{err}");
     h.get_by_label_contains("index.json");
 }
+
+#[test]
+fn a_failed_write_brings_the_pair_back_with_its_verdicts() {
+    let dir = tempfile::tempdir().unwrap();
+    let project = common::small_project(dir.path(), 3);
+    let mut h = common::workbench_with_project(dir.path());
+    let pair = current_pair(&h);
+    // The store file cannot be written: a folder sits where it should be.
+    std::fs::create_dir_all(project.prefs_path()).unwrap();
+    type_axis(&mut h, 1, "speed");
+    h.key_press(egui::Key::Enter);
+    h.run_steps(2);
+    h.key_press(egui::Key::Num1);
+    h.run_steps(2);
+    h.key_press(egui::Key::Enter);
+    common::settle(&mut h);
+    assert_eq!(current_pair(&h), pair);
+    let rows = &h.state().annotate.session.rows;
+    assert_eq!((rows[0].text.as_str(), rows[0].verdict), ("speed", Some(Verdict::A)));
+    assert_eq!(h.state().annotate.session.pairs_done, 0);
+    h.get_by_label_contains("not saved");
+}

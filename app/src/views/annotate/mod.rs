@@ -172,8 +172,12 @@ impl AnnotateView {
             StoreEvent::Appended(Ok(p)) => {
                 self.message = Some((false, format!("Saved {} ({} labels)", p.id, p.labels.len())));
             }
-            StoreEvent::Appended(Err(e)) => {
-                self.message = Some((true, format!("not saved: {e}")));
+            StoreEvent::Appended(Err((pair, e))) => {
+                // Nothing typed is lost: the pair comes back with its verdicts.
+                self.session.restore(pair);
+                self.message =
+                    Some((true, format!("not saved: {e}. The pair is back on screen; press Enter to retry.")));
+                self.load_current(ws, ctx);
             }
             StoreEvent::Retracted(Ok(Some(p))) => {
                 // The undone pair replaces the one on screen (which goes back to the queue).
