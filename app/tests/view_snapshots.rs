@@ -1,0 +1,73 @@
+//! Annotate and Data views of a small generated project, rendered by wgpu (lavapipe) at a fixed
+//! time and camera and compared against screenshots/.
+#![allow(clippy::unwrap_used, reason = "tests")]
+
+mod common;
+
+use egui_kittest::Harness;
+use egui_kittest::kittest::Queryable as _;
+
+/// A fixed folder per test: the status bar shows the path, so it must not vary between runs.
+fn fixed_dir(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(name);
+    if dir.exists() {
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+    dir
+}
+
+fn gpu_workbench(dir: &std::path::Path) -> Harness<'static, fpl_app::WorkbenchApp> {
+    let mut h = Harness::builder()
+        .with_size(egui::vec2(1280.0, 800.0))
+        .wgpu()
+        .build_eframe(|cc| fpl_app::WorkbenchApp::fresh(cc));
+    let ctx = h.ctx.clone();
+    h.state_mut().open_project(dir, &ctx);
+    common::settle(&mut h);
+    h
+}
+
+/// The notice shows the open time and the annotator the user name: fix both.
+fn fix_volatile(h: &mut Harness<'static, fpl_app::WorkbenchApp>) {
+    h.state_mut().notice = Some("Opened the test project".into());
+    h.state_mut().annotate.annotator = "human:test".into();
+}
+
+#[test]
+fn annotate_view_snapshot() {
+    let dir = fixed_dir("fpl-snapshot-annotate");
+    common::small_project(&dir, 3);
+    let mut h = gpu_workbench(&dir);
+    fix_volatile(&mut h);
+    h.state_mut().annotate.timeline.t_steps = 150.0;
+    // The pair timer counts from "now": it shows 0 s whatever the loading took.
+    let now = h.ctx.input(|i| i.time);
+    h.state_mut().annotate.session.pair.as_mut().unwrap().shown_at = Some(now);
+    {
+        use fpl_app::annotate::AxisRow;
+        let session = &mut h.state_mut().annotate.session;
+        session.rows = vec![
+            AxisRow { text: "speed".into(), verdict: Some(fpl_core::data::Verdict::B), seconds: 1.0 },
+            AxisRow { text: "right peg".into(), verdict: None, seconds: 0.0 },
+        ];
+        session.tidy_rows();
+    }
+    h.run_steps(3);
+    h.get_by_label("Submit (Enter)");
+    h.snapshot("annotate_view");
+}
+
+#[test]
+fn data_view_snapshot() {
+    let dir = fixed_dir("fpl-snapshot-data");
+    let project = common::small_project(&dir, 3);
+    let mut h = gpu_workbench(&dir);
+    fix_volatile(&mut h);
+    h.get_by_label("Data").click();
+    h.run_steps(2);
+    let id = project.episodes()[1].id.clone();
+    h.get_by_label(&id).click();
+    common::settle(&mut h);
+    h.get_by_label("Events");
+    h.snapshot("data_view");
+}
