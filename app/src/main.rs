@@ -335,7 +335,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             Ok(())
         }
         Command::Eval { project, policy, task, episodes, target, auto_target, record } => {
-            print!("{}", cli::policy::eval(&project, &policy, &task, episodes, target.as_deref(), auto_target, record)?);
+            print!(
+                "{}",
+                cli::policy::eval(&project, &policy, &task, episodes, target.as_deref(), auto_target, record)?
+            );
             Ok(())
         }
         Command::Reward { command: RewardCommand::Score { project, axis } } => {

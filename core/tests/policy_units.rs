@@ -69,7 +69,8 @@ fn chunks_are_relative_to_the_grip_point_and_round_trip() {
     }
     assert_eq!(data.cond[len], 1.0, "episode 1's conditioning starts after episode 0's samples");
     let bad = PolicyData::build(&eps, &cond, TaskKind::BimodalSquare, 2, 16, 2);
-    assert!(bad.unwrap_err().to_string().contains("not 2-D"));
+    let Err(err) = bad else { panic!("a 1-D conditioning passed as 2-D was accepted") };
+    assert!(err.to_string().contains("not 2-D"), "{err}");
 }
 
 fn meta(first: Option<usize>, outcome: Outcome, on: Option<(usize, &str)>) -> EpisodeMeta {

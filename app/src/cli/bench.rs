@@ -149,10 +149,8 @@ pub fn policy(steps: usize, episodes: usize) -> anyhow::Result<String> {
         true
     })?;
     let total = t0.elapsed().as_secs_f64();
-    let mut rates: Vec<f64> = stamps
-        .windows(2)
-        .map(|w| (w[1].0 - w[0].0) as f64 / (w[1].1 - w[0].1).max(1e-9))
-        .collect();
+    let mut rates: Vec<f64> =
+        stamps.windows(2).map(|w| (w[1].0 - w[0].0) as f64 / (w[1].1 - w[0].1).max(1e-9)).collect();
     let (rate, (rlo, rhi)) = median_spread(&mut rates);
     let pol = &trained.policy;
     let params: usize = pol.varmap.all_vars().iter().map(|v| v.elem_count()).sum();
@@ -197,7 +195,10 @@ pub fn policy(steps: usize, episodes: usize) -> anyhow::Result<String> {
         trained.training.n_samples
     );
     out += "| figure | median | spread (min..max) |\n|---|---|---|\n";
-    out += &format!("| training steps/s (batch {}, incl. EMA update) | {rate:.1} | {rlo:.1}..{rhi:.1} |\n", opts.train.batch);
+    out += &format!(
+        "| training steps/s (batch {}, incl. EMA update) | {rate:.1} | {rlo:.1}..{rhi:.1} |\n",
+        opts.train.batch
+    );
     out += &format!("| whole training, {steps} steps + save, s | {total:.1} | |\n");
     out += &format!(
         "| chunk inference ({} Euler steps), ms | {lat_med:.2} | {lat_lo:.2}..{lat_hi:.2} |\n",

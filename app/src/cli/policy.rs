@@ -46,7 +46,12 @@ pub fn train(project_dir: &Path, method: &str, opts: &PolicyOptions) -> anyhow::
 }
 
 /// The target of `fpl eval`: parsed from `--target`, the automatic one, or all zeros.
-pub fn resolve_target(project: &Project, policy: &FlowPolicy, text: Option<&str>, auto: bool) -> anyhow::Result<Target> {
+pub fn resolve_target(
+    project: &Project,
+    policy: &FlowPolicy,
+    text: Option<&str>,
+    auto: bool,
+) -> anyhow::Result<Target> {
     let axes = &policy.config.axes;
     if auto {
         if axes.is_empty() {
@@ -54,8 +59,7 @@ pub fn resolve_target(project: &Project, policy: &FlowPolicy, text: Option<&str>
         }
         let name = policy.config.reward_model.as_deref();
         let reward = fpl_core::reward::load(project, name)?;
-        let scores: Vec<Vec<f32>> =
-            project.episodes().iter().filter_map(|m| reward.standardized(&m.id)).collect();
+        let scores: Vec<Vec<f32>> = project.episodes().iter().filter_map(|m| reward.standardized(&m.id)).collect();
         return Ok(Target::auto(&scores, axes.len()));
     }
     let Some(text) = text else { return Ok(Target::zero(axes.len())) };
@@ -101,7 +105,10 @@ pub fn eval(
     let secs = started.elapsed().as_secs_f64();
     let metas: Vec<_> = eps.iter().map(|e| e.meta.clone()).collect();
     let m = eval::metrics(&metas);
-    let mut out = format!("policy {policy_id} on {kind}, {episodes} episodes, target [{}]\n", target.describe(&policy.config.axes));
+    let mut out = format!(
+        "policy {policy_id} on {kind}, {episodes} episodes, target [{}]\n",
+        target.describe(&policy.config.axes)
+    );
     out += &metrics_table(kind, &m);
     let _ = writeln!(out, "{:.1} s ({:.2} episodes/s)", secs, episodes as f64 / secs.max(1e-9));
     if record {

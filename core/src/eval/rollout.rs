@@ -24,7 +24,8 @@ pub struct PolicyController<'a> {
     policy: &'a FlowPolicy,
     target: Vec<f32>,
     queue: VecDeque<[f32; ACTION_DIM]>,
-    prev_obs: Option<Vec<f32>>,
+    /// The latest observations, oldest first (the first one repeated before the start).
+    history: VecDeque<Vec<f32>>,
     rng: Rng,
     /// Chunks planned so far.
     pub chunks: usize,
@@ -35,13 +36,16 @@ impl<'a> PolicyController<'a> {
     pub fn new(policy: &'a FlowPolicy, target: &Target, seed: u64) -> Result<Self> {
         let k = policy.config.axes.len();
         if target.values.len() != k {
-            return Err(Error::Invalid(format!("the target has {} values; the policy has {k} axes", target.values.len())));
+            return Err(Error::Invalid(format!(
+                "the target has {} values; the policy has {k} axes",
+                target.values.len()
+            )));
         }
         Ok(Self {
             policy,
             target: target.values.clone(),
             queue: VecDeque::new(),
-            prev_obs: None,
+            history: VecDeque::new(),
             rng: Rng::derive(seed, 0x901C_0000),
             chunks: 0,
         })
@@ -66,14 +70,20 @@ impl<'a> PolicyController<'a> {
 
     /// The action for the latest observation.
     pub fn act(&mut self, obs: &[f32]) -> Result<[f32; ACTION_DIM]> {
-        let prev = self.prev_obs.take().unwrap_or_else(|| obs.to_vec());
+        let n_obs = self.policy.config.net.n_obs.max(1);
+        while self.history.len() < n_obs {
+            self.history.push_back(obs.to_vec());
+        }
+        self.history.push_back(obs.to_vec());
+        while self.history.len() > n_obs {
+            self.history.pop_front();
+        }
         if self.queue.is_empty() {
-            let frames: Vec<&[f32]> = if self.policy.config.net.n_obs == 1 { vec![obs] } else { vec![&prev, obs] };
+            let frames: Vec<&[f32]> = self.history.iter().map(Vec::as_slice).collect();
             let chunk = self.policy.sample_chunk(&frames, &self.target, &mut self.rng)?;
             self.queue.extend(chunk.into_iter().take(self.policy.config.n_exec));
             self.chunks += 1;
         }
-        self.prev_obs = Some(obs.to_vec());
         self.queue.pop_front().ok_or_else(|| Error::Invalid("the policy planned an empty chunk".into()))
     }
 }

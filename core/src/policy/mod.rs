@@ -43,7 +43,14 @@ pub struct PolicyOptions {
 
 impl Default for PolicyOptions {
     fn default() -> Self {
-        Self { train: PolicyTrainSettings::default(), width: 256, ctx_width: 128, n_blocks: 3, id: None, predict: Prediction::Action }
+        Self {
+            train: PolicyTrainSettings::default(),
+            width: 256,
+            ctx_width: 128,
+            n_blocks: 3,
+            id: None,
+            predict: Prediction::Action,
+        }
     }
 }
 
@@ -88,7 +95,13 @@ pub fn fpl_recipe(project: &Project) -> Result<Recipe> {
             Ok(EpisodeCond { per_step: vec![z], weight: 1.0 })
         })
         .collect::<Result<Vec<_>>>()?;
-    Ok(Recipe { method: "fpl".into(), episodes, cond, axes: reward.stats.axes.clone(), reward_model: Some(reward.name) })
+    Ok(Recipe {
+        method: "fpl".into(),
+        episodes,
+        cond,
+        axes: reward.stats.axes.clone(),
+        reward_model: Some(reward.name),
+    })
 }
 
 /// Plain behaviour cloning on the demos, unconditioned.
@@ -109,9 +122,8 @@ pub fn oracle_recipe(project: &Project) -> Result<Recipe> {
     let k = axes.len();
     let n = values.len().max(1) as f64;
     let mean: Vec<f64> = (0..k).map(|a| values.iter().map(|v| v[a]).sum::<f64>() / n).collect();
-    let sd: Vec<f64> = (0..k)
-        .map(|a| (values.iter().map(|v| (v[a] - mean[a]).powi(2)).sum::<f64>() / n).sqrt().max(1e-6))
-        .collect();
+    let sd: Vec<f64> =
+        (0..k).map(|a| (values.iter().map(|v| (v[a] - mean[a]).powi(2)).sum::<f64>() / n).sqrt().max(1e-6)).collect();
     let cond = values
         .iter()
         .map(|v| {
@@ -142,13 +154,12 @@ pub fn train_on(
     let started = std::time::Instant::now();
     let cond_dim = recipe.axes.len();
     let task = project.task();
-    let n_obs: usize = std::env::var("FPL_NOBS").ok().and_then(|v| v.parse().ok()).unwrap_or(N_OBS);
-    let data = PolicyData::build(&recipe.episodes, &recipe.cond, task, n_obs, HORIZON, cond_dim)?;
+    let data = PolicyData::build(&recipe.episodes, &recipe.cond, task, N_OBS, HORIZON, cond_dim)?;
     let first = &recipe.episodes[0].meta;
     let config = PolicyConfig {
         net: FlowNetConfig {
             obs_dim: first.obs_dim,
-            n_obs,
+            n_obs: N_OBS,
             action_dim: first.action_dim,
             horizon: HORIZON,
             cond_dim,

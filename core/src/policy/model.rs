@@ -91,7 +91,11 @@ impl FlowPolicy {
             )));
         }
         if cfg.cond_dim > 0 && z.len() != cfg.cond_dim {
-            return Err(Error::Invalid(format!("the policy takes {} conditioning values, got {}", cfg.cond_dim, z.len())));
+            return Err(Error::Invalid(format!(
+                "the policy takes {} conditioning values, got {}",
+                cfg.cond_dim,
+                z.len()
+            )));
         }
         let dev = &self.device;
         let obs = Tensor::from_vec(self.config.norm.obs_input(frames), (1, cfg.n_obs * cfg.obs_dim), dev)?;

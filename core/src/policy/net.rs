@@ -117,8 +117,7 @@ impl FlowNet {
 /// [sin(t * f_k), cos(t * f_k)] with frequencies from 1 to 1000 (t in [0, 1]).
 fn time_embedding(t: &Tensor, dim: usize) -> Result<Tensor> {
     let half = dim / 2;
-    let freqs: Vec<f32> =
-        (0..half).map(|k| (1000f32.ln() * k as f32 / (half.max(2) - 1) as f32).exp()).collect();
+    let freqs: Vec<f32> = (0..half).map(|k| (1000f32.ln() * k as f32 / (half.max(2) - 1) as f32).exp()).collect();
     let f = Tensor::from_vec(freqs, (1, half), t.device())?;
     let arg = t.broadcast_mul(&f)?;
     Ok(Tensor::cat(&[arg.sin()?, arg.cos()?], D::Minus1)?)
