@@ -27,6 +27,12 @@ out=BENCHMARKS.md
   echo
   "$FPL" bench reward --epochs 20
   echo
+  echo "Command: \`fpl bench policy --steps 500 --episodes 10\` (2 threads), then the same with \`RAYON_NUM_THREADS=1 --steps 100\` for one core"
+  echo
+  "$FPL" bench policy --steps 500 --episodes 10
+  echo
+  RAYON_NUM_THREADS=1 "$FPL" bench policy --steps 100 --episodes 5 | sed 's/^### Policy/### Policy, one thread/'
+  echo
   echo "Command: \`fpl bench gui --frames 600 --episodes 300\`"
   echo
   echo '```'

@@ -162,6 +162,9 @@ enum PolicyCommand {
         /// The policy id (default: <method>-s<seed>).
         #[arg(long)]
         id: Option<String>,
+        /// Also give the network the episode's control step (the episode clock).
+        #[arg(long)]
+        clock: bool,
     },
 }
 
@@ -325,8 +328,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             print!("{}", cli::reward::train(&project, &mode, &opts)?);
             Ok(())
         }
-        Command::Policy { command: PolicyCommand::Train { project, method, steps, seed, batch, lr, id } } => {
-            let mut opts = fpl_core::policy::PolicyOptions { id, ..Default::default() };
+        Command::Policy { command: PolicyCommand::Train { project, method, steps, seed, batch, lr, id, clock } } => {
+            let mut opts = fpl_core::policy::PolicyOptions { id, clock, ..Default::default() };
             opts.train.steps = steps;
             opts.train.seed = seed;
             opts.train.batch = batch;

@@ -6,7 +6,7 @@
 #![allow(clippy::unwrap_used, reason = "test helpers outside #[test] functions")]
 
 use fpl_core::data::{Project, Source, TaskKind};
-use fpl_core::eval::{PolicyController, RolloutOptions, evaluate, run_rollout};
+use fpl_core::eval::{EvalSpec, PolicyController, RolloutOptions, evaluate, run_rollout};
 use fpl_core::policy::{self, FlowPolicy, PolicyOptions, Target, folder};
 use fpl_core::sim::{generate_demos, make_task};
 
@@ -19,7 +19,7 @@ fn small_policy(dir: &std::path::Path, steps: usize) -> (Project, policy::Traine
     opts.train.steps = steps;
     opts.train.batch = 64;
     opts.train.warmup = 10;
-    let trained = policy::train_on(&p, recipe, &opts, &mut |_| true).unwrap();
+    let trained = policy::train_on(&p, &recipe, &opts, &mut |_| true).unwrap();
     (p, trained)
 }
 
@@ -39,7 +39,7 @@ fn a_new_target_applies_at_the_next_chunk_boundary() {
         if step == 3 {
             switched.set_target(&t1);
         }
-        let (a, b) = (same.act(&obs).unwrap(), switched.act(&obs).unwrap());
+        let (a, b) = (same.act(&obs).unwrap().map(f32::to_bits), switched.act(&obs).unwrap().map(f32::to_bits));
         if step < n_exec {
             assert_eq!(a, b, "step {step}: the chunk planned before the switch must run to its end");
         } else if step == n_exec {
@@ -66,12 +66,12 @@ fn a_seed_fixes_the_rollout_and_rollouts_are_recorded_with_provenance() {
     assert_eq!(a.observations, b.observations);
     assert_ne!(a.actions, c.actions, "another seed gives another rollout");
 
-    let eps =
-        evaluate(&trained.policy, &trained.id, TaskKind::BimodalSquare, 2, &target, 0, "ev", &mut |_, _| {}).unwrap();
+    let spec = EvalSpec { kind: TaskKind::BimodalSquare, episodes: 2, target: &target, seed_base: 0, prefix: "ev" };
+    let eps = evaluate(&trained.policy, &trained.id, &spec, &mut |_, _| {}).unwrap();
     let m = &eps[0].meta;
     assert_eq!(m.source, Source::Rollout);
     assert_eq!(m.policy_id.as_deref(), Some(trained.id.as_str()));
-    assert_eq!(m.targets.as_ref().unwrap()[&axes[0]], 1.0);
+    assert!((m.targets.as_ref().unwrap()[&axes[0]] - 1.0).abs() < 1e-6);
     assert_ne!(eps[0].meta.seed, eps[1].meta.seed);
     assert!(!project.episodes().iter().any(|d| d.seed == m.seed), "evaluation seeds are not demo seeds");
     project.add_episodes(&eps).unwrap();

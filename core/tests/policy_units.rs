@@ -43,7 +43,7 @@ fn grip_offset_matches_every_observation_layout() {
 fn chunks_are_relative_to_the_grip_point_and_round_trip() {
     let eps = generate_demos(TaskKind::BimodalSquare, 2, 5, &|_| {}).unwrap();
     let cond: Vec<EpisodeCond> = (0..2).map(|i| EpisodeCond { per_step: vec![vec![i as f32]], weight: 1.0 }).collect();
-    let data = PolicyData::build(&eps, &cond, TaskKind::BimodalSquare, 2, 16, 1).unwrap();
+    let data = PolicyData::build(&eps, &cond, TaskKind::BimodalSquare, 2, 16, 1, false).unwrap();
     assert_eq!(data.n, eps[0].meta.len + eps[1].meta.len);
     assert_eq!((data.obs_width, data.chunk_width), (46, 64));
     // Sample t of episode 0: un-normalising its chunk with obs(t) gives back actions t..t+15,
@@ -67,8 +67,8 @@ fn chunks_are_relative_to_the_grip_point_and_round_trip() {
             assert!((o[23 + d] * n.obs_std[d] + n.obs_mean[d] - e.obs(t)[d]).abs() < 1e-4);
         }
     }
-    assert_eq!(data.cond[len], 1.0, "episode 1's conditioning starts after episode 0's samples");
-    let bad = PolicyData::build(&eps, &cond, TaskKind::BimodalSquare, 2, 16, 2);
+    assert!((data.cond[len] - 1.0).abs() < 1e-6, "episode 1's conditioning starts after episode 0's samples");
+    let bad = PolicyData::build(&eps, &cond, TaskKind::BimodalSquare, 2, 16, 2, false);
     let Err(err) = bad else { panic!("a 1-D conditioning passed as 2-D was accepted") };
     assert!(err.to_string().contains("not 2-D"), "{err}");
 }

@@ -5,11 +5,9 @@
 use std::collections::HashMap;
 use std::path::Path;
 
-use fpl_core::axes::{DEFAULT_THRESHOLD, EmbeddingCache, PolicyAxes, TextEncoder, suggest_groups, vocabulary};
+use fpl_core::axes::{EmbeddingCache, PolicyAxes};
 use fpl_core::data::{PreferenceStore, Project, TaskKind};
-use fpl_core::oracle::{Oracle, OracleConfig, PairSampler, UniformSampler, sampler_key};
 use fpl_core::reward::{self, CondKey, Conditioning, RewardOptions, Sequences, accuracy, build_labels};
-use fpl_core::sim::generate_demos;
 
 fn labelled_project(dir: &Path, task: TaskKind, n_demos: usize, n_pairs: usize) -> (Project, EmbeddingCache) {
     fpl_tests::labelled_project(dir, task, n_demos, n_pairs, &["quickness", "speed"]).unwrap()

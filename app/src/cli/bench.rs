@@ -144,7 +144,7 @@ pub fn policy(steps: usize, episodes: usize) -> anyhow::Result<String> {
     opts.train.steps = steps;
     let mut stamps = Vec::new();
     let t0 = Instant::now();
-    let trained = policy::train_on(&project, recipe, &opts, &mut |r| {
+    let trained = policy::train_on(&project, &recipe, &opts, &mut |r| {
         stamps.push((r.step, t0.elapsed().as_secs_f64()));
         true
     })?;
@@ -161,21 +161,19 @@ pub fn policy(steps: usize, episodes: usize) -> anyhow::Result<String> {
     for t in 0..300 {
         let t = t % ep.meta.len;
         let t0 = Instant::now();
-        pol.sample_chunk(&[ep.obs(t.saturating_sub(1)), ep.obs(t)], &target.values, &mut rng)?;
+        pol.sample_chunk(&[ep.obs(t.saturating_sub(1)), ep.obs(t)], t, &target.values, &mut rng)?;
         lat.push(t0.elapsed().as_secs_f64() * 1e3);
     }
     let (lat_med, (lat_lo, lat_hi)) = median_spread(&mut lat[50..].to_vec());
     let t1 = Instant::now();
-    let eps = fpl_core::eval::evaluate(
-        pol,
-        &trained.id,
-        fpl_core::data::TaskKind::BimodalSquare,
+    let spec = fpl_core::eval::EvalSpec {
+        kind: fpl_core::data::TaskKind::BimodalSquare,
         episodes,
-        &target,
-        0,
-        "bench",
-        &mut |_, _| {},
-    )?;
+        target: &target,
+        seed_base: 0,
+        prefix: "bench",
+    };
+    let eps = fpl_core::eval::evaluate(pol, &trained.id, &spec, &mut |_, _| {})?;
     let eval_secs = t1.elapsed().as_secs_f64();
     let eval_steps: usize = eps.iter().map(|e| e.meta.len).sum();
     let c = &pol.config.net;

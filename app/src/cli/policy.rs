@@ -19,7 +19,7 @@ pub fn train(project_dir: &Path, method: &str, opts: &PolicyOptions) -> anyhow::
     let recipe = policy::recipe(&project, method)?;
     let (n_eps, axes) = (recipe.episodes.len(), recipe.axes.clone());
     let bar = super::progress_bar(opts.train.steps as u64, "policy");
-    let trained = policy::train_on(&project, recipe, opts, &mut |r| {
+    let trained = policy::train_on(&project, &recipe, opts, &mut |r| {
         bar.set_position(r.step as u64);
         bar.set_message(format!("loss {:.4}", r.loss));
         true
@@ -100,7 +100,8 @@ pub fn eval(
     let prefix = format!("{policy_id}-{}-r{prior:04}", kind.name());
     let bar = super::progress_bar(episodes as u64, "eval");
     let started = std::time::Instant::now();
-    let eps = eval::evaluate(&policy, policy_id, kind, episodes, &target, 0, &prefix, &mut |_, _| bar.inc(1))?;
+    let spec = eval::EvalSpec { kind, episodes, target: &target, seed_base: 0, prefix: &prefix };
+    let eps = eval::evaluate(&policy, policy_id, &spec, &mut |_, _| bar.inc(1))?;
     bar.finish_and_clear();
     let secs = started.elapsed().as_secs_f64();
     let metas: Vec<_> = eps.iter().map(|e| e.meta.clone()).collect();
@@ -125,18 +126,15 @@ pub fn metrics_table(kind: TaskKind, m: &Metrics) -> String {
     let _ = writeln!(out, "  success      {:.3}", m.success);
     let _ = writeln!(out, "  T1S          {t1s}");
     let _ = writeln!(out, "  throughput   {:.3}", m.throughput);
-    match kind {
-        TaskKind::ObjectRearrangement => {
-            let _ = writeln!(out, "  partial      {:.3}", m.partial);
-            let _ = writeln!(out, "  full         {:.3}", m.full);
-            let _ = writeln!(out, "  strict       {:.3}", m.strict);
-        }
-        _ => {
-            let f = |t: Option<f64>| t.map_or("-".to_owned(), |t| format!("{t:.1}"));
-            let _ = writeln!(out, "  nut on left  {} (mean step {})", m.peg_left, f(m.t_on_left));
-            let _ = writeln!(out, "  nut on right {} (mean step {})", m.peg_right, f(m.t_on_right));
-            let _ = writeln!(out, "  on no peg    {}", m.peg_none);
-        }
+    if kind == TaskKind::ObjectRearrangement {
+        let _ = writeln!(out, "  partial      {:.3}", m.partial);
+        let _ = writeln!(out, "  full         {:.3}", m.full);
+        let _ = writeln!(out, "  strict       {:.3}", m.strict);
+    } else {
+        let f = |t: Option<f64>| t.map_or("-".to_owned(), |t| format!("{t:.1}"));
+        let _ = writeln!(out, "  nut on left  {} (mean step {})", m.peg_left, f(m.t_on_left));
+        let _ = writeln!(out, "  nut on right {} (mean step {})", m.peg_right, f(m.t_on_right));
+        let _ = writeln!(out, "  on no peg    {}", m.peg_none);
     }
     out
 }

@@ -9,4 +9,4 @@ mod metrics;
 mod rollout;
 
 pub use metrics::{Metrics, metrics};
-pub use rollout::{PolicyController, RolloutOptions, eval_seed, evaluate, run_rollout, settle_steps};
+pub use rollout::{EvalSpec, PolicyController, RolloutOptions, eval_seed, evaluate, run_rollout, settle_steps};

@@ -29,6 +29,8 @@ pub struct PolicyController<'a> {
     rng: Rng,
     /// Chunks planned so far.
     pub chunks: usize,
+    /// Actions returned so far (the episode's control step).
+    steps: usize,
 }
 
 impl<'a> PolicyController<'a> {
@@ -48,6 +50,7 @@ impl<'a> PolicyController<'a> {
             history: VecDeque::new(),
             rng: Rng::derive(seed, 0x901C_0000),
             chunks: 0,
+            steps: 0,
         })
     }
 
@@ -80,18 +83,19 @@ impl<'a> PolicyController<'a> {
         }
         if self.queue.is_empty() {
             let frames: Vec<&[f32]> = self.history.iter().map(Vec::as_slice).collect();
-            let chunk = self.policy.sample_chunk(&frames, &self.target, &mut self.rng)?;
+            let chunk = self.policy.sample_chunk(&frames, self.steps, &self.target, &mut self.rng)?;
             self.queue.extend(chunk.into_iter().take(self.policy.config.n_exec));
             self.chunks += 1;
         }
+        self.steps += 1;
         self.queue.pop_front().ok_or_else(|| Error::Invalid("the policy planned an empty chunk".into()))
     }
 }
 
 /// Whether the task has reached a state nothing more happens in (nut on a peg; both objects placed).
-fn settled(outcome: &Outcome) -> bool {
+fn settled(outcome: Outcome) -> bool {
     match outcome {
-        Outcome::Square { peg } => *peg != Peg::None,
+        Outcome::Square { peg } => peg != Peg::None,
         Outcome::Rearrangement(r) => r.bread_placed && r.can_placed,
     }
 }
@@ -129,12 +133,12 @@ pub fn run_rollout(
         let step = task.step(&action);
         rec.record(task, &action, &step);
         obs = step.obs;
-        settled_for = if settled(&task.outcome()) { settled_for + 1 } else { 0 };
+        settled_for = if settled(task.outcome()) { settled_for + 1 } else { 0 };
     }
     let mut ep = rec.finish(task, opts.id.clone(), Source::Rollout, seed);
     ep.meta.policy_id = Some(opts.policy_id.to_owned());
     ep.meta.targets = Some(named(opts.axes, &target.values));
-    ep.meta.mode = task.kind().name().to_owned();
+    task.kind().name().clone_into(&mut ep.meta.mode);
     if !changes.is_empty() {
         let log: Vec<serde_json::Value> =
             changes.iter().map(|(s, v)| serde_json::json!({ "step": s, "targets": named(opts.axes, v) })).collect();
@@ -161,19 +165,26 @@ fn check_fits(policy: &FlowPolicy, task: &dyn Task) -> Result<()> {
     Ok(())
 }
 
-/// Runs `n` rollouts of `policy` on `kind` at `target`, on evaluation seeds from `seed_base`.
-/// Episode ids are `<prefix>-<index>`.
+/// What [`evaluate`] runs.
+pub struct EvalSpec<'a> {
+    pub kind: TaskKind,
+    pub episodes: usize,
+    pub target: &'a Target,
+    /// Evaluation seeds are [`eval_seed`]`(seed_base, i)`.
+    pub seed_base: u64,
+    /// Episode ids are `<prefix>-<index>`.
+    pub prefix: &'a str,
+}
+
+/// Runs the rollouts of `spec` with `policy`.
 pub fn evaluate(
     policy: &FlowPolicy,
     policy_id: &str,
-    kind: TaskKind,
-    n: usize,
-    target: &Target,
-    seed_base: u64,
-    prefix: &str,
+    spec: &EvalSpec<'_>,
     progress: &mut dyn FnMut(usize, &Episode),
 ) -> Result<Vec<Episode>> {
-    let mut task = make_task(kind)?;
+    let (n, target, seed_base, prefix) = (spec.episodes, spec.target, spec.seed_base, spec.prefix);
+    let mut task = make_task(spec.kind)?;
     let axes = policy.config.axes.clone();
     let mut out = Vec::with_capacity(n);
     for i in 0..n {

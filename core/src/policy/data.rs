@@ -11,6 +11,9 @@ use serde::{Deserialize, Serialize};
 use crate::data::{Episode, TaskKind};
 use crate::{Error, Result};
 
+/// Control steps per unit of the episode-clock input.
+pub const CLOCK_SCALE: f32 = 250.0;
+
 /// Normalisation of observations and action chunks, computed from the training data.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Normalizer {
@@ -27,10 +30,14 @@ impl Normalizer {
     /// The network's view of the observation frames (oldest first): each frame standardised,
     /// concatenated. (Frame differences standardised to unit scale were tried: the policy then
     /// copies the previous velocity instead of reading where the nut is, and drifts off.)
-    pub fn obs_input(&self, frames: &[&[f32]]) -> Vec<f32> {
-        let mut out = Vec::with_capacity(frames.len() * self.obs_mean.len());
+    /// With `step`, the episode's control step divided by [`CLOCK_SCALE`] is appended.
+    pub fn obs_input(&self, frames: &[&[f32]], step: Option<usize>) -> Vec<f32> {
+        let mut out = Vec::with_capacity(frames.len() * self.obs_mean.len() + 1);
         for f in frames {
             out.extend(f.iter().zip(&self.obs_mean).zip(&self.obs_std).map(|((x, m), s)| (x - m) / s));
+        }
+        if let Some(t) = step {
+            out.push(t as f32 / CLOCK_SCALE);
         }
         out
     }
@@ -88,6 +95,7 @@ impl PolicyData {
         n_obs: usize,
         horizon: usize,
         cond_dim: usize,
+        clock: bool,
     ) -> Result<Self> {
         let first = episodes.first().ok_or_else(|| Error::Invalid("no episodes to train the policy on".into()))?;
         let (obs_dim, act_dim) = (first.meta.obs_dim, first.meta.action_dim);
@@ -106,7 +114,7 @@ impl PolicyData {
                 return Err(Error::Invalid(format!("episode {}: conditioning is not {cond_dim}-D", e.meta.id)));
             }
         }
-        let obs_width = n_obs * obs_dim;
+        let obs_width = n_obs * obs_dim + usize::from(clock);
         let chunk_width = horizon * act_dim;
         let (obs_mean, obs_std) = obs_stats(episodes, obs_dim);
         let mut norm = Normalizer { obs_mean, obs_std, act_mean: Vec::new(), act_std: Vec::new(), grip_offset };
@@ -118,7 +126,7 @@ impl PolicyData {
             }
             for t in 0..len {
                 let frames: Vec<&[f32]> = (0..n_obs).map(|k| e.obs((t + k + 1).saturating_sub(n_obs))).collect();
-                obs.extend(norm.obs_input(&frames));
+                obs.extend(norm.obs_input(&frames, clock.then_some(t)));
                 let grip = &e.obs(t)[grip_offset..grip_offset + 3];
                 for j in 0..horizon {
                     let a = e.action((t + j).min(len - 1));
@@ -164,7 +172,9 @@ fn column_stats(rows: &[f32], width: usize, floor: f32) -> (Vec<f32>, Vec<f32>) 
             *m += f64::from(*x);
         }
     }
-    mean.iter_mut().for_each(|m| *m /= n);
+    for m in &mut mean {
+        *m /= n;
+    }
     let mut var = vec![0f64; width];
     for row in rows.chunks(width) {
         for ((v, m), x) in var.iter_mut().zip(&mean).zip(row) {

@@ -39,6 +39,8 @@ pub struct PolicyOptions {
     /// The policy id (folder name); default `<method>-s<seed>`.
     pub id: Option<String>,
     pub predict: Prediction,
+    /// Give the network the episode's control step.
+    pub clock: bool,
 }
 
 impl Default for PolicyOptions {
@@ -50,6 +52,7 @@ impl Default for PolicyOptions {
             n_blocks: 3,
             id: None,
             predict: Prediction::Action,
+            clock: false,
         }
     }
 }
@@ -147,14 +150,14 @@ pub fn recipe(project: &Project, method: &str) -> Result<Recipe> {
 /// Trains a policy on a recipe and saves it under `policies/<id>/`.
 pub fn train_on(
     project: &Project,
-    recipe: Recipe,
+    recipe: &Recipe,
     opts: &PolicyOptions,
     progress: &mut dyn FnMut(&StepReport) -> bool,
 ) -> Result<TrainedPolicy> {
     let started = std::time::Instant::now();
     let cond_dim = recipe.axes.len();
     let task = project.task();
-    let data = PolicyData::build(&recipe.episodes, &recipe.cond, task, N_OBS, HORIZON, cond_dim)?;
+    let data = PolicyData::build(&recipe.episodes, &recipe.cond, task, N_OBS, HORIZON, cond_dim, opts.clock)?;
     let first = &recipe.episodes[0].meta;
     let config = PolicyConfig {
         net: FlowNetConfig {
@@ -168,6 +171,7 @@ pub fn train_on(
             n_blocks: opts.n_blocks,
             time_dim: 32,
             predict: opts.predict,
+            clock: opts.clock,
         },
         norm: data.norm.clone(),
         n_exec: N_EXEC,

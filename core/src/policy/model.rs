@@ -78,8 +78,9 @@ impl FlowPolicy {
     }
 
     /// Samples one action chunk for the latest observation frames (oldest first) and the
-    /// conditioning `z` (ignored by an unconditioned policy); `rng` draws the starting noise.
-    pub fn sample_chunk(&self, frames: &[&[f32]], z: &[f32], rng: &mut Rng) -> Result<Vec<[f32; 4]>> {
+    /// conditioning `z` (ignored by an unconditioned policy) at control step `step` of the
+    /// episode; `rng` draws the starting noise.
+    pub fn sample_chunk(&self, frames: &[&[f32]], step: usize, z: &[f32], rng: &mut Rng) -> Result<Vec<[f32; 4]>> {
         let cfg = &self.config.net;
         if frames.len() != cfg.n_obs || frames.iter().any(|f| f.len() != cfg.obs_dim) {
             return Err(Error::Invalid(format!(
@@ -98,7 +99,8 @@ impl FlowPolicy {
             )));
         }
         let dev = &self.device;
-        let obs = Tensor::from_vec(self.config.norm.obs_input(frames), (1, cfg.n_obs * cfg.obs_dim), dev)?;
+        let obs_in = self.config.norm.obs_input(frames, cfg.clock.then_some(step));
+        let obs = Tensor::from_vec(obs_in, (1, cfg.obs_width()), dev)?;
         let zt = if cfg.cond_dim > 0 { Some(Tensor::from_vec(z.to_vec(), (1, cfg.cond_dim), dev)?) } else { None };
         let noise: Vec<f32> = (0..cfg.chunk_dim()).map(|_| rng.normal() as f32).collect();
         let mut x = Tensor::from_vec(noise, (1, cfg.chunk_dim()), dev)?;

@@ -28,6 +28,9 @@ pub struct FlowNetConfig {
     pub n_blocks: usize,
     /// Size of the sinusoidal embedding of t.
     pub time_dim: usize,
+    /// Whether the episode's control step is an input (the episode clock).
+    #[serde(default)]
+    pub clock: bool,
     /// What the network outputs; the velocity follows from it.
     #[serde(default)]
     pub predict: Prediction,
@@ -46,6 +49,11 @@ pub enum Prediction {
 }
 
 impl FlowNetConfig {
+    /// Width of the observation input (frames plus the clock).
+    pub fn obs_width(&self) -> usize {
+        self.obs_dim * self.n_obs + usize::from(self.clock)
+    }
+
     /// Width of the flattened action chunk.
     pub fn chunk_dim(&self) -> usize {
         self.horizon * self.action_dim
@@ -73,7 +81,7 @@ pub struct FlowNet {
 impl FlowNet {
     /// Builds the layers under `vb`.
     pub fn new(cfg: &FlowNetConfig, vb: &VarBuilder<'_>) -> Result<Self> {
-        let ctx_in = cfg.obs_dim * cfg.n_obs + cfg.time_dim + cfg.cond_dim;
+        let ctx_in = cfg.obs_width() + cfg.time_dim + cfg.cond_dim;
         let ctx1 = linear(ctx_in, cfg.ctx_width, vb.pp("ctx1"))?;
         let ctx2 = linear(cfg.ctx_width, cfg.ctx_width, vb.pp("ctx2"))?;
         let film = linear(cfg.ctx_width, 2 * cfg.width * cfg.n_blocks, vb.pp("film"))?;

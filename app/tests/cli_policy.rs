@@ -1,0 +1,61 @@
+//! `fpl policy train` and `fpl eval` end to end on a small real project: the FPL recipe on a
+//! trained reward model, evaluation with named, synonym and automatic targets, recording the
+//! rollouts, and the errors a user gets for bad targets, tasks and policies.
+
+use fpl_app::cli::{annotate, axes, demos, policy, reward};
+use fpl_core::policy::PolicyOptions;
+use fpl_core::reward::RewardOptions;
+
+fn small_opts(steps: usize) -> PolicyOptions {
+    let mut o = PolicyOptions { width: 64, ctx_width: 32, n_blocks: 1, ..PolicyOptions::default() };
+    o.train.steps = steps;
+    o.train.batch = 32;
+    o.train.warmup = 5;
+    o
+}
+
+#[test]
+fn policy_train_and_eval_commands() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("proj");
+    demos::run("bimodal-square", 8, 5, &root, false).unwrap();
+    let err = policy::train(&root, "fpl", &small_opts(5)).unwrap_err().to_string();
+    assert!(err.contains("no reward model"), "{err}");
+    annotate::run(&annotate::AnnotateArgs { project: &root, pairs: 10, single: false, mistake_rate: 0.0, seed: 1 })
+        .unwrap();
+    axes::run(&root, true, None).unwrap();
+    reward::train(&root, "text", &RewardOptions { epochs: 2, stride: 16, ..RewardOptions::default() }).unwrap();
+    let out = policy::train(&root, "fpl", &small_opts(20)).unwrap();
+    assert!(out.contains("trained policy fpl-s0 (fpl) on 8 episodes"), "{out}");
+    assert!(out.contains("conditioned on: "), "{out}");
+
+    // The policy axes are the confirmed groups; find their names for the targets.
+    let groups = fpl_core::axes::PolicyAxes::load(&root).unwrap().unwrap();
+    let names = groups.names();
+    let speed = names[groups.axis_of("speed").unwrap()].to_owned();
+    let out = policy::eval(&root, "fpl-s0", "bimodal-square", 2, Some(&format!("{speed}=1.5")), false, true).unwrap();
+    assert!(out.contains("success") && out.contains("throughput") && out.contains("nut on left"), "{out}");
+    assert!(out.contains("recorded 2 rollouts"), "{out}");
+    let project = fpl_core::data::Project::open(&root).unwrap();
+    let rollouts: Vec<_> = project.episodes().iter().filter(|m| m.source == fpl_core::data::Source::Rollout).collect();
+    assert_eq!(rollouts.len(), 2);
+    assert!((rollouts[0].targets.as_ref().unwrap()[&speed] - 1.5).abs() < 1e-6);
+    // A phrasing of the group works as a target name; the automatic target needs no values.
+    policy::eval(&root, "fpl-s0", "bimodal-square-inverted", 1, Some("fast=1"), false, false).unwrap();
+    let out = policy::eval(&root, "fpl-s0", "bimodal-square", 1, None, true, false).unwrap();
+    assert!(out.contains("target ["), "{out}");
+
+    let err = policy::eval(&root, "fpl-s0", "bimodal-square", 1, Some("gentleness=1"), false, false).unwrap_err();
+    let err = format!("{err:#}");
+    assert!(err.contains("gentleness") && err.contains(&speed), "{err}");
+    let err =
+        format!("{:#}", policy::eval(&root, "fpl-s0", "bimodal-square", 1, Some("speed=9"), false, false).unwrap_err());
+    assert!(err.contains("outside [-5, 5]"), "{err}");
+    let err =
+        format!("{:#}", policy::eval(&root, "fpl-s0", "object-rearrangement", 1, None, false, false).unwrap_err());
+    assert!(err.contains("bimodal-square"), "{err}");
+    let err = format!("{:#}", policy::eval(&root, "missing", "bimodal-square", 1, None, false, false).unwrap_err());
+    assert!(err.contains("no policy 'missing'") && err.contains("fpl-s0"), "{err}");
+    let err = policy::train(&root, "magic", &small_opts(5)).unwrap_err().to_string();
+    assert!(err.contains("known: fpl"), "{err}");
+}
