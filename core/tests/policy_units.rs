@@ -29,13 +29,18 @@ fn grip_offset_matches_every_observation_layout() {
         let info = task_info(kind).unwrap();
         let mut at = 0;
         let mut found = None;
+        let mut relative = Vec::new();
         for (name, n) in info.obs_layout {
             if *name == "grip point position" {
                 found = Some(at);
             }
+            if name.ends_with("position relative to the grip point") {
+                relative.push(at);
+            }
             at += n;
         }
         assert_eq!(found, Some(kind.grip_obs_offset()), "{kind}");
+        assert_eq!(relative, kind.grip_relative_obs_offsets(), "{kind}");
     }
 }
 
@@ -123,4 +128,34 @@ fn metrics_follow_the_paper_definitions() {
     assert_eq!((m.t_on_left, m.t_on_right), (Some(300.0), Some(125.0)));
     let none = metrics(&eps[3..]);
     assert_eq!((none.success, none.t1s, none.throughput.to_bits()), (0.0, None, 0f64.to_bits()));
+}
+
+#[test]
+fn a_perturbed_hand_keeps_the_demo_targets_and_the_objects_in_place() {
+    let eps = generate_demos(TaskKind::BimodalSquare, 1, 5, &|_| {}).unwrap();
+    let cond = vec![EpisodeCond { per_step: vec![vec![]], weight: 1.0 }];
+    let data = PolicyData::build(&eps, &cond, TaskKind::BimodalSquare, 2, 16, 0, false).unwrap();
+    let n = &data.norm;
+    let t = 40;
+    let mut o = data.obs[t * 46..(t + 1) * 46].to_vec();
+    let mut c = data.chunks[t * 64..(t + 1) * 64].to_vec();
+    let delta = [0.02, -0.01, 0.005];
+    fpl_core::policy::perturb_hand(n, &mut o, &mut c, 4, delta);
+    let un = |v: &[f32], d: usize| v[23 + d] * n.obs_std[d] + n.obs_mean[d];
+    let e = &eps[0];
+    for d in 0..3 {
+        // The hand moved by delta; the nut did not (absolute position unchanged, relative moved).
+        assert!((un(&o, 14 + d) - (e.obs(t)[14 + d] + delta[d])).abs() < 1e-5);
+        assert!((un(&o, d) - e.obs(t)[d]).abs() < 1e-5);
+        assert!((un(&o, 7 + d) - (e.obs(t)[7 + d] - delta[d])).abs() < 1e-5);
+    }
+    // Un-normalising the chunk against the perturbed observation gives the demo's own targets.
+    let frame: Vec<f32> = (0..23).map(|d| un(&o, d)).collect();
+    let acts = n.chunk_to_actions(&c, &frame, 4);
+    for (j, a) in acts.iter().enumerate() {
+        let want = e.action((t + j).min(e.meta.len - 1));
+        for d in 0..4 {
+            assert!((a[d] - want[d]).abs() < 1e-4, "j {j} d {d}");
+        }
+    }
 }

@@ -45,6 +45,15 @@ impl TaskKind {
         }
     }
 
+    /// Where each object's position relative to the grip point (object - grip, 3 values) sits
+    /// in this task's observation.
+    pub fn grip_relative_obs_offsets(self) -> &'static [usize] {
+        match self {
+            Self::BimodalSquare | Self::BimodalSquareInverted => &[7],
+            Self::ObjectRearrangement => &[7, 17],
+        }
+    }
+
     /// Where the grip point's world position (3 values) sits in this task's observation (the
     /// simulator's observation layouts; a test in the simulation suite keeps the two in step).
     pub fn grip_obs_offset(self) -> usize {

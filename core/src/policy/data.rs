@@ -24,6 +24,9 @@ pub struct Normalizer {
     pub act_std: Vec<f32>,
     /// Where the grip point sits in the observation.
     pub grip_offset: usize,
+    /// Where object positions relative to the grip point sit (moved with a perturbed hand).
+    #[serde(default)]
+    pub relative_offsets: Vec<usize>,
 }
 
 impl Normalizer {
@@ -117,7 +120,14 @@ impl PolicyData {
         let obs_width = n_obs * obs_dim + usize::from(clock);
         let chunk_width = horizon * act_dim;
         let (obs_mean, obs_std) = obs_stats(episodes, obs_dim);
-        let mut norm = Normalizer { obs_mean, obs_std, act_mean: Vec::new(), act_std: Vec::new(), grip_offset };
+        let mut norm = Normalizer {
+            obs_mean,
+            obs_std,
+            act_mean: Vec::new(),
+            act_std: Vec::new(),
+            grip_offset,
+            relative_offsets: task.grip_relative_obs_offsets().to_vec(),
+        };
         let (mut obs, mut chunks, mut conds, mut weights) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         for (e, c) in episodes.iter().zip(cond) {
             let len = e.meta.len;

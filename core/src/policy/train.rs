@@ -25,11 +25,25 @@ pub struct PolicyTrainSettings {
     pub seed: u64,
     /// Half-width of the uniform noise added to every conditioning value (paper: 0.2).
     pub cond_noise: f32,
+    /// Standard deviation (m) of the hand-position perturbation of each training sample: the
+    /// hand in the input frames (and the object positions relative to it) is moved by the same
+    /// offset, and the chunk's targets stay where the demo went, so the policy learns to steer
+    /// back onto the demonstrated path from where its own imprecision leaves it (0: off).
+    pub hand_noise_m: f32,
 }
 
 impl Default for PolicyTrainSettings {
     fn default() -> Self {
-        Self { steps: 4000, batch: 256, lr: 1e-3, weight_decay: 1e-3, warmup: 200, seed: 0, cond_noise: 0.2 }
+        Self {
+            steps: 4000,
+            batch: 256,
+            lr: 1e-3,
+            weight_decay: 1e-3,
+            warmup: 200,
+            seed: 0,
+            cond_noise: 0.2,
+            hand_noise_m: 0.01,
+        }
     }
 }
 
@@ -97,10 +111,16 @@ pub fn train(
         );
         for _ in 0..b {
             let i = rng.below(data.n);
-            obs.extend_from_slice(&data.obs[i * ow..(i + 1) * ow]);
+            let mut o = data.obs[i * ow..(i + 1) * ow].to_vec();
+            let mut chunk = data.chunks[i * cw..(i + 1) * cw].to_vec();
+            if s.hand_noise_m > 0.0 {
+                let delta: [f32; 3] = std::array::from_fn(|_| s.hand_noise_m * rng.normal() as f32);
+                perturb_hand(&data.norm, &mut o, &mut chunk, policy.config.net.action_dim, delta);
+            }
+            obs.extend_from_slice(&o);
             let t = sample_time(&mut rng);
             ts.push(t);
-            for &a in &data.chunks[i * cw..(i + 1) * cw] {
+            for a in chunk {
                 let e = rng.normal() as f32;
                 xt.push(t * e + (1.0 - t) * a);
                 target.push(e - a);
@@ -153,4 +173,31 @@ pub fn train(
     }
     crate::nnutil::restore(&policy.varmap, &ema)?;
     Ok(PolicyTrainOutcome { losses, stopped })
+}
+
+/// Moves the hand of one normalised sample by `delta` (m): the grip point of every frame by
+/// +delta, object positions relative to it by -delta, and the chunk's targets (relative to the
+/// grip point) by -delta, so they still point where the demo went.
+pub fn perturb_hand(
+    norm: &super::data::Normalizer,
+    obs: &mut [f32],
+    chunk: &mut [f32],
+    action_dim: usize,
+    delta: [f32; 3],
+) {
+    let dim = norm.obs_mean.len();
+    for frame in obs.chunks_exact_mut(dim) {
+        for (d, dv) in delta.iter().enumerate() {
+            let g = norm.grip_offset + d;
+            frame[g] += dv / norm.obs_std[g];
+            for &r in &norm.relative_offsets {
+                frame[r + d] -= dv / norm.obs_std[r + d];
+            }
+        }
+    }
+    for (j, step) in chunk.chunks_exact_mut(action_dim.max(3)).enumerate() {
+        for (d, dv) in delta.iter().enumerate() {
+            step[d] -= dv / norm.act_std[j * action_dim + d];
+        }
+    }
 }
