@@ -106,3 +106,33 @@ fn training_lowers_the_flow_matching_loss() {
     assert!(trained.training.stopped.is_none());
     let _: &FlowPolicy = &trained.policy;
 }
+
+#[test]
+fn the_plain_rust_forward_matches_candle() {
+    let dir = tempfile::tempdir().unwrap();
+    let (_, trained) = small_policy(dir.path(), 30);
+    let pol = &trained.policy;
+    let c = &pol.config.net;
+    let mut rng = fpl_core::rng::Rng::new(4);
+    let dev = candle_core::Device::Cpu;
+    for t in [1.0f32, 0.55, 0.1] {
+        let x: Vec<f32> = (0..c.chunk_dim()).map(|_| rng.normal() as f32).collect();
+        let obs: Vec<f32> = (0..c.obs_width()).map(|_| rng.normal() as f32).collect();
+        let z: Vec<f32> = (0..c.cond_dim).map(|_| rng.normal() as f32).collect();
+        let fast = pol.output_fast(&x, t, &obs, &z).unwrap();
+        let slow = pol
+            .output(
+                &candle_core::Tensor::from_vec(x.clone(), (1, c.chunk_dim()), &dev).unwrap(),
+                &candle_core::Tensor::from_vec(vec![t], (1, 1), &dev).unwrap(),
+                &candle_core::Tensor::from_vec(obs, (1, c.obs_width()), &dev).unwrap(),
+                Some(&candle_core::Tensor::from_vec(z, (1, c.cond_dim), &dev).unwrap()),
+            )
+            .unwrap()
+            .flatten_all()
+            .unwrap()
+            .to_vec1::<f32>()
+            .unwrap();
+        let worst = fast.iter().zip(&slow).map(|(a, b)| (a - b).abs()).fold(0f32, f32::max);
+        assert!(worst < 1e-4, "t {t}: largest difference {worst}");
+    }
+}

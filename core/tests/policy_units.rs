@@ -143,11 +143,11 @@ fn a_perturbed_hand_keeps_the_demo_targets_and_the_objects_in_place() {
     fpl_core::policy::perturb_hand(n, &mut o, &mut c, 4, delta);
     let un = |v: &[f32], d: usize| v[23 + d] * n.obs_std[d] + n.obs_mean[d];
     let e = &eps[0];
-    for d in 0..3 {
+    for (d, dv) in delta.iter().enumerate() {
         // The hand moved by delta; the nut did not (absolute position unchanged, relative moved).
-        assert!((un(&o, 14 + d) - (e.obs(t)[14 + d] + delta[d])).abs() < 1e-5);
+        assert!((un(&o, 14 + d) - (e.obs(t)[14 + d] + dv)).abs() < 1e-5);
         assert!((un(&o, d) - e.obs(t)[d]).abs() < 1e-5);
-        assert!((un(&o, 7 + d) - (e.obs(t)[7 + d] - delta[d])).abs() < 1e-5);
+        assert!((un(&o, 7 + d) - (e.obs(t)[7 + d] - dv)).abs() < 1e-5);
     }
     // Un-normalising the chunk against the perturbed observation gives the demo's own targets.
     let frame: Vec<f32> = (0..23).map(|d| un(&o, d)).collect();

@@ -6,6 +6,7 @@
 //! filtering) conditioned on the current reward model's scores for the policy axes.
 
 mod data;
+mod fast;
 pub mod folder;
 mod model;
 mod net;

@@ -6,6 +6,7 @@ use candle_nn::{VarBuilder, VarMap};
 use serde::{Deserialize, Serialize};
 
 use super::data::Normalizer;
+use super::fast::FastNet;
 use super::net::{FlowNet, FlowNetConfig, Prediction};
 use crate::data::TaskKind;
 use crate::rng::Rng;
@@ -38,6 +39,7 @@ pub struct FlowPolicy {
     pub varmap: VarMap,
     net: FlowNet,
     device: Device,
+    fast: std::sync::Mutex<Option<std::sync::Arc<FastNet>>>,
 }
 
 impl FlowPolicy {
@@ -48,19 +50,39 @@ impl FlowPolicy {
         let vb = VarBuilder::from_varmap(&varmap, DType::F32, &device);
         let net = FlowNet::new(&config.net, &vb)?;
         crate::nnutil::seeded_init(&varmap, seed, 0xF10F_0000, &device)?;
-        Ok(Self { config, varmap, net, device })
+        Ok(Self { config, varmap, net, device, fast: std::sync::Mutex::new(None) })
     }
 
     /// Rebuilds a policy and loads weights saved with [`VarMap::save`].
     pub fn load(config: PolicyConfig, weights: &std::path::Path) -> Result<Self> {
         let mut p = Self::new(config, 0)?;
         p.varmap.load(weights).map_err(|e| Error::bad_file(weights, format!("cannot load policy weights: {e}")))?;
+        p.weights_changed();
         Ok(p)
     }
 
     /// The device tensors live on.
     pub fn device(&self) -> &Device {
         &self.device
+    }
+
+    /// The network's raw output for one sample, computed by the plain-Rust copy of the weights
+    /// (made at the first call after training or loading).
+    pub fn output_fast(&self, x: &[f32], t: f32, obs: &[f32], z: &[f32]) -> Result<Vec<f32>> {
+        let mut slot = self.fast.lock().map_err(|_| Error::Invalid("policy lock poisoned".into()))?;
+        if slot.is_none() {
+            *slot = Some(std::sync::Arc::new(FastNet::new(&self.config.net, &self.varmap)?));
+        }
+        let net = slot.clone().ok_or_else(|| Error::Invalid("policy network missing".into()))?;
+        drop(slot);
+        Ok(net.forward(x, t, obs, z))
+    }
+
+    /// Drops the plain-Rust copy of the weights (after they changed).
+    pub fn weights_changed(&self) {
+        if let Ok(mut slot) = self.fast.lock() {
+            *slot = None;
+        }
     }
 
     /// The network's raw output (an action chunk or a velocity, see [`Prediction`]).
@@ -98,19 +120,20 @@ impl FlowPolicy {
                 z.len()
             )));
         }
-        let dev = &self.device;
-        let obs_in = self.config.norm.obs_input(frames, cfg.clock.then_some(step));
-        let obs = Tensor::from_vec(obs_in, (1, cfg.obs_width()), dev)?;
-        let zt = if cfg.cond_dim > 0 { Some(Tensor::from_vec(z.to_vec(), (1, cfg.cond_dim), dev)?) } else { None };
-        let noise: Vec<f32> = (0..cfg.chunk_dim()).map(|_| rng.normal() as f32).collect();
-        let mut x = Tensor::from_vec(noise, (1, cfg.chunk_dim()), dev)?;
-        let dt = 1.0 / EULER_STEPS as f64;
+        let obs = self.config.norm.obs_input(frames, cfg.clock.then_some(step));
+        let mut x: Vec<f32> = (0..cfg.chunk_dim()).map(|_| rng.normal() as f32).collect();
+        let dt = 1.0 / EULER_STEPS as f32;
         for k in 0..EULER_STEPS {
-            let t = Tensor::from_vec(vec![(1.0 - k as f64 * dt) as f32], (1, 1), dev)?;
-            let v = self.velocity(&x, &t, &obs, zt.as_ref())?;
-            x = (x - (v * dt)?)?;
+            let t = 1.0 - k as f32 * dt;
+            let out = self.output_fast(&x, t, &obs, z)?;
+            for (xi, oi) in x.iter_mut().zip(out) {
+                let v = match cfg.predict {
+                    Prediction::Velocity => oi,
+                    Prediction::Action => (*xi - oi) / t,
+                };
+                *xi -= dt * v;
+            }
         }
-        let x = x.flatten_all()?.to_vec1::<f32>()?;
         let latest = frames[frames.len() - 1];
         Ok(self.config.norm.chunk_to_actions(&x, latest, cfg.action_dim))
     }

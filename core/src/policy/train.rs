@@ -172,6 +172,7 @@ pub fn train(
         }
     }
     crate::nnutil::restore(&policy.varmap, &ema)?;
+    policy.weights_changed();
     Ok(PolicyTrainOutcome { losses, stopped })
 }
 
