@@ -165,6 +165,12 @@ enum PolicyCommand {
         /// Also give the network the episode's control step (the episode clock).
         #[arg(long)]
         clock: bool,
+        /// Width of the residual MLP.
+        #[arg(long, default_value_t = 256)]
+        width: usize,
+        /// Number of residual blocks.
+        #[arg(long, default_value_t = 3)]
+        blocks: usize,
     },
 }
 
@@ -328,8 +334,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             print!("{}", cli::reward::train(&project, &mode, &opts)?);
             Ok(())
         }
-        Command::Policy { command: PolicyCommand::Train { project, method, steps, seed, batch, lr, id, clock } } => {
-            let mut opts = fpl_core::policy::PolicyOptions { id, clock, ..Default::default() };
+        Command::Policy {
+            command: PolicyCommand::Train { project, method, steps, seed, batch, lr, id, clock, width, blocks },
+        } => {
+            let mut opts = fpl_core::policy::PolicyOptions { id, clock, width, n_blocks: blocks, ..Default::default() };
             opts.train.steps = steps;
             opts.train.seed = seed;
             opts.train.batch = batch;
