@@ -49,3 +49,10 @@ pub fn restore(varmap: &VarMap, snap: &BTreeMap<String, Tensor>) -> Result<()> {
     }
     Ok(())
 }
+
+/// Saves `varmap` as safetensors at `path`, through a temporary file renamed into place.
+pub fn save_varmap(varmap: &VarMap, path: &std::path::Path) -> Result<()> {
+    let tmp = path.with_extension("safetensors.tmp");
+    varmap.save(&tmp).map_err(|e| Error::Invalid(format!("{}: {e}", tmp.display())))?;
+    std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
+}

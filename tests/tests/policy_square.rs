@@ -20,6 +20,13 @@ fn target(l: &PolicyAxes, speed: f32, right: f32) -> Target {
     Target { values }
 }
 
+/// The paper's metrics of `EVAL_EPISODES` held-out rollouts at `target`.
+fn eval_at(pol: &policy::FlowPolicy, id: &str, target: &Target, prefix: &str) -> fpl_core::eval::Metrics {
+    let spec = EvalSpec { kind: TaskKind::BimodalSquare, episodes: EVAL_EPISODES, target, seed_base: 0, prefix };
+    let eps = evaluate(pol, id, &spec, &mut |_, _| {}).unwrap();
+    metrics(&eps.iter().map(|e| e.meta.clone()).collect::<Vec<_>>())
+}
+
 #[test]
 #[ignore = "issue 6 acceptance: fails today (success 0.0, the flow policy hovers above the nut); run with --ignored"]
 fn fpl_policy_composes_and_steers_on_bimodal_square() {
@@ -46,30 +53,14 @@ fn fpl_policy_composes_and_steers_on_bimodal_square() {
     let mean_right_demo = right_demo_len.iter().sum::<f64>() / right_demo_len.len() as f64;
 
     let fast_right = target(&l, 1.5, 1.5);
-    let spec = EvalSpec {
-        kind: TaskKind::BimodalSquare,
-        episodes: EVAL_EPISODES,
-        target: &fast_right,
-        seed_base: 0,
-        prefix: "fr",
-    };
-    let eps = evaluate(pol, &trained.id, &spec, &mut |_, _| {}).unwrap();
-    let m = metrics(&eps.iter().map(|e| e.meta.clone()).collect::<Vec<_>>());
+    let m = eval_at(pol, &trained.id, &fast_right, "fr");
     println!("fast + right: {m:?}; right-peg demos reach the peg at step {mean_right_demo:.1} on average");
     assert!(m.success >= 0.9, "success {:.2} with target fast + right", m.success);
     let t1s = m.t1s.unwrap();
     assert!(t1s < mean_right_demo, "T1S {t1s:.1} is not below the right-peg demos' {mean_right_demo:.1}");
 
     let fast_left = target(&l, 1.5, -1.5);
-    let spec = EvalSpec {
-        kind: TaskKind::BimodalSquare,
-        episodes: EVAL_EPISODES,
-        target: &fast_left,
-        seed_base: 0,
-        prefix: "fl",
-    };
-    let eps = evaluate(pol, &trained.id, &spec, &mut |_, _| {}).unwrap();
-    let m = metrics(&eps.iter().map(|e| e.meta.clone()).collect::<Vec<_>>());
+    let m = eval_at(pol, &trained.id, &fast_left, "fl");
     println!("fast + left: {m:?}");
     let left_share = m.peg_left as f64 / EVAL_EPISODES as f64;
     assert!(left_share >= 0.8, "only {left_share:.2} of the episodes put the nut on the left peg");

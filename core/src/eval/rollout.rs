@@ -66,11 +66,6 @@ impl<'a> PolicyController<'a> {
         &self.target
     }
 
-    /// Actions left in the current chunk.
-    pub fn queued(&self) -> usize {
-        self.queue.len()
-    }
-
     /// The action for the latest observation.
     pub fn act(&mut self, obs: &[f32]) -> Result<[f32; ACTION_DIM]> {
         let n_obs = self.policy.config.net.n_obs.max(1);

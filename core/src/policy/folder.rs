@@ -54,10 +54,7 @@ pub fn save(project: &Path, id: &str, policy: &FlowPolicy, training: &PolicyTrai
     let dir = policy_dir(project, id);
     std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
     write_json(&dir.join("config.json"), &policy.config)?;
-    let weights = dir.join("model.safetensors");
-    let tmp = dir.join(".model.safetensors.tmp");
-    policy.varmap.save(&tmp).map_err(|e| Error::Invalid(format!("{}: {e}", tmp.display())))?;
-    std::fs::rename(&tmp, &weights).map_err(|e| Error::io(&weights, e))?;
+    crate::nnutil::save_varmap(&policy.varmap, &dir.join("model.safetensors"))?;
     write_json(&dir.join("training.json"), training)?;
     Ok(dir)
 }
@@ -75,9 +72,4 @@ pub fn load(project: &Path, id: &str) -> Result<FlowPolicy> {
     }
     let config: PolicyConfig = read_json(&dir.join("config.json"), "policy configuration")?;
     FlowPolicy::load(config, &dir.join("model.safetensors"))
-}
-
-/// Reads `training.json` of policy `id`.
-pub fn training(project: &Path, id: &str) -> Result<PolicyTraining> {
-    read_json(&policy_dir(project, id).join("training.json"), "policy training record")
 }

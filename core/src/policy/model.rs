@@ -90,15 +90,6 @@ impl FlowPolicy {
         self.net.forward(x, t, obs, z)
     }
 
-    /// The flow's velocity at (x, t): the network's output, or (x - a-hat) / t.
-    pub fn velocity(&self, x: &Tensor, t: &Tensor, obs: &Tensor, z: Option<&Tensor>) -> Result<Tensor> {
-        let out = self.net.forward(x, t, obs, z)?;
-        Ok(match self.config.net.predict {
-            Prediction::Velocity => out,
-            Prediction::Action => (x - out)?.broadcast_div(t)?,
-        })
-    }
-
     /// Samples one action chunk for the latest observation frames (oldest first) and the
     /// conditioning `z` (ignored by an unconditioned policy) at control step `step` of the
     /// episode; `rng` draws the starting noise.

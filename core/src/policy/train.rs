@@ -100,7 +100,6 @@ pub fn train(
             s.lr * 0.5 * (1.0 + (std::f64::consts::PI * p).cos()).max(0.02)
         };
         opt.set_learning_rate(lr);
-        let mut clean = Vec::with_capacity(b * cw);
         let (mut obs, mut xt, mut target, mut ts, mut z, mut w) = (
             Vec::with_capacity(b * ow),
             Vec::with_capacity(b * cw),
@@ -123,8 +122,10 @@ pub fn train(
             for a in chunk {
                 let e = rng.normal() as f32;
                 xt.push(t * e + (1.0 - t) * a);
-                target.push(e - a);
-                clean.push(a);
+                match policy.config.net.predict {
+                    Prediction::Velocity => target.push(e - a),
+                    Prediction::Action => target.push(a),
+                }
             }
             for &c in &data.cond[i * kd..(i + 1) * kd] {
                 z.push(c + s.cond_noise * (2.0 * rng.unit() as f32 - 1.0));
@@ -139,10 +140,9 @@ pub fn train(
         let wsum: f32 = w.iter().sum();
         let wt = Tensor::from_vec(w, b, &dev)?;
         let out = policy.output(&xt, &tt, &obs, zt.as_ref())?;
-        let per_sample = match policy.config.net.predict {
-            Prediction::Velocity => (out - target)?.sqr()?.mean(1)?,
-            Prediction::Action => (out - Tensor::from_vec(clean, (b, cw), &dev)?)?.sqr()?.mean(1)?,
-        };
+        // Velocity output: MSE to noise - a. Action output: MSE to a, which is the velocity
+        // MSE weighted by t^2 (see `Prediction`).
+        let per_sample = (out - target)?.sqr()?.mean(1)?;
         let loss = ((per_sample * wt)?.sum_all()? / f64::from(wsum.max(1e-12)))?;
         let lv = loss.to_scalar::<f32>()?;
         if !lv.is_finite() {
