@@ -165,12 +165,15 @@ enum PolicyCommand {
         /// Also give the network the episode's control step (the episode clock).
         #[arg(long)]
         clock: bool,
-        /// Width of the residual MLP.
+        /// Width of the MLP.
         #[arg(long, default_value_t = 256)]
         width: usize,
-        /// Number of residual blocks.
+        /// Number of hidden layers.
         #[arg(long, default_value_t = 3)]
         blocks: usize,
+        /// Standard deviation (mm) of the hand-position perturbation of training samples.
+        #[arg(long, default_value_t = 0.0)]
+        hand_noise_mm: f32,
     },
 }
 
@@ -335,13 +338,15 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             Ok(())
         }
         Command::Policy {
-            command: PolicyCommand::Train { project, method, steps, seed, batch, lr, id, clock, width, blocks },
+            command:
+                PolicyCommand::Train { project, method, steps, seed, batch, lr, id, clock, width, blocks, hand_noise_mm },
         } => {
             let mut opts = fpl_core::policy::PolicyOptions { id, clock, width, n_blocks: blocks, ..Default::default() };
             opts.train.steps = steps;
             opts.train.seed = seed;
             opts.train.batch = batch;
             opts.train.lr = lr;
+            opts.train.hand_noise_m = hand_noise_mm / 1000.0;
             print!("{}", cli::policy::train(&project, &method, &opts)?);
             Ok(())
         }

@@ -13,6 +13,12 @@ use crate::{Error, Result};
 
 /// Control steps per unit of the episode-clock input.
 pub const CLOCK_SCALE: f32 = 250.0;
+/// Smallest spread an observation value is scaled by (metres, quaternion units): values that
+/// hardly vary in the data (the nut's tilt) are not blown up by a near-zero spread.
+pub const OBS_STD_FLOOR: f32 = 0.01;
+/// Normalised observation values are clipped to +/- this, so a state far outside the data
+/// cannot drive the network to extreme outputs.
+pub const OBS_CLIP: f32 = 10.0;
 
 /// Normalisation of observations and action chunks, computed from the training data.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -37,7 +43,12 @@ impl Normalizer {
     pub fn obs_input(&self, frames: &[&[f32]], step: Option<usize>) -> Vec<f32> {
         let mut out = Vec::with_capacity(frames.len() * self.obs_mean.len() + 1);
         for f in frames {
-            out.extend(f.iter().zip(&self.obs_mean).zip(&self.obs_std).map(|((x, m), s)| (x - m) / s));
+            out.extend(
+                f.iter()
+                    .zip(&self.obs_mean)
+                    .zip(&self.obs_std)
+                    .map(|((x, m), s)| ((x - m) / s).clamp(-OBS_CLIP, OBS_CLIP)),
+            );
         }
         if let Some(t) = step {
             out.push(t as f32 / CLOCK_SCALE);
@@ -170,7 +181,7 @@ fn obs_stats(episodes: &[Episode], obs_dim: usize) -> (Vec<f32>, Vec<f32>) {
             frames.extend_from_slice(e.obs(t));
         }
     }
-    column_stats(&frames, obs_dim, 1e-3)
+    column_stats(&frames, obs_dim, OBS_STD_FLOOR)
 }
 
 /// Mean and standard deviation (at least `floor`) of each of `width` columns.

@@ -34,22 +34,6 @@ fn dot(a: &[f32], b: &[f32]) -> f32 {
     acc.iter().sum::<f32>() + tail
 }
 
-struct Norm {
-    w: Vec<f32>,
-    b: Vec<f32>,
-}
-
-impl Norm {
-    fn apply(&self, x: &[f32], out: &mut Vec<f32>) {
-        let n = x.len() as f32;
-        let mean = x.iter().sum::<f32>() / n;
-        let var = x.iter().map(|v| (v - mean) * (v - mean)).sum::<f32>() / n;
-        let inv = 1.0 / (var + 1e-5).sqrt();
-        out.clear();
-        out.extend(x.iter().zip(&self.w).zip(&self.b).map(|((v, w), b)| (v - mean) * inv * w + b));
-    }
-}
-
 /// GELU, tanh form (candle's `gelu`).
 fn gelu(x: f32) -> f32 {
     0.5 * x * (1.0 + (0.797_884_6 * (x + 0.044_715 * x * x * x)).tanh())
@@ -68,8 +52,7 @@ pub struct FastNet {
     ctx2: Dense,
     film: Dense,
     input: Dense,
-    blocks: Vec<(Norm, Dense, Dense)>,
-    ln_out: Norm,
+    blocks: Vec<Dense>,
     out: Dense,
     freqs: Vec<f32>,
 }
@@ -85,19 +68,8 @@ impl FastNet {
         let dense = |name: &str, n_in: usize| -> Result<Dense> {
             Ok(Dense { w: get(&format!("{name}.weight"))?, b: get(&format!("{name}.bias"))?, n_in })
         };
-        let norm = |name: &str| -> Result<Norm> {
-            Ok(Norm { w: get(&format!("{name}.weight"))?, b: get(&format!("{name}.bias"))? })
-        };
         let ctx_in = cfg.obs_width() + cfg.time_dim + cfg.cond_dim;
-        let blocks = (0..cfg.n_blocks)
-            .map(|k| {
-                Ok((
-                    norm(&format!("block{k}.ln"))?,
-                    dense(&format!("block{k}.w1"), cfg.width)?,
-                    dense(&format!("block{k}.w2"), 2 * cfg.width)?,
-                ))
-            })
-            .collect::<Result<Vec<_>>>()?;
+        let blocks = (0..cfg.n_blocks).map(|k| dense(&format!("block{k}"), cfg.width)).collect::<Result<Vec<_>>>()?;
         let half = cfg.time_dim / 2;
         let freqs = (0..half).map(|k| (1000f32.ln() * k as f32 / (half.max(2) - 1) as f32).exp()).collect();
         Ok(Self {
@@ -107,7 +79,6 @@ impl FastNet {
             film: dense("film", cfg.ctx_width)?,
             input: dense("input", cfg.chunk_dim() + ctx_in)?,
             blocks,
-            ln_out: norm("ln_out")?,
             out: dense("out", cfg.width)?,
             freqs,
         })
@@ -134,25 +105,20 @@ impl FastNet {
         input.extend_from_slice(&ctx_in);
         let mut h = Vec::new();
         self.input.apply(&input, &mut h);
+        gelu_all(&mut h);
         let w = self.cfg.width;
-        let (mut u, mut v, mut r) = (Vec::new(), Vec::new(), Vec::new());
-        for (k, (ln, w1, w2)) in self.blocks.iter().enumerate() {
-            ln.apply(&h, &mut u);
+        let mut u = Vec::new();
+        for (k, layer) in self.blocks.iter().enumerate() {
+            layer.apply(&h, &mut u);
             let gamma = &film[2 * k * w..(2 * k + 1) * w];
             let beta = &film[(2 * k + 1) * w..(2 * k + 2) * w];
             for ((ui, g), be) in u.iter_mut().zip(gamma).zip(beta) {
-                *ui = *ui * (g + 1.0) + be;
+                *ui = gelu(*ui * (g + 1.0) + be);
             }
-            w1.apply(&u, &mut v);
-            gelu_all(&mut v);
-            w2.apply(&v, &mut r);
-            for (hi, ri) in h.iter_mut().zip(&r) {
-                *hi += ri;
-            }
+            std::mem::swap(&mut h, &mut u);
         }
-        self.ln_out.apply(&h, &mut u);
         let mut out = Vec::new();
-        self.out.apply(&u, &mut out);
+        self.out.apply(&h, &mut out);
         out
     }
 }

@@ -42,6 +42,10 @@ pub struct FlowPolicy {
     fast: std::sync::Mutex<Option<std::sync::Arc<FastNet>>>,
 }
 
+/// Bound on normalised chunk values while sampling (the data's reach about 10): a network
+/// extrapolating off its data cannot send the hand to absurd targets.
+const CHUNK_CLIP: f32 = 15.0;
+
 impl FlowPolicy {
     /// A freshly initialised policy.
     pub fn new(config: PolicyConfig, seed: u64) -> Result<Self> {
@@ -120,9 +124,9 @@ impl FlowPolicy {
             for (xi, oi) in x.iter_mut().zip(out) {
                 let v = match cfg.predict {
                     Prediction::Velocity => oi,
-                    Prediction::Action => (*xi - oi) / t,
+                    Prediction::Action => (*xi - oi.clamp(-CHUNK_CLIP, CHUNK_CLIP)) / t,
                 };
-                *xi -= dt * v;
+                *xi = (*xi - dt * v).clamp(-CHUNK_CLIP, CHUNK_CLIP);
             }
         }
         let latest = frames[frames.len() - 1];

@@ -1,13 +1,18 @@
-//! The velocity field v(x_t, t | obs, z) of the flow-matching policy: a residual MLP with FiLM.
+//! The network of the flow-matching policy: an MLP with FiLM conditioning.
 //!
 //! Input: the noisy action chunk x_t (horizon x action_dim, normalised), the two observation
 //! frames (normalised), a sinusoidal embedding of t and the conditioning vector z (standardised
-//! per-axis rewards). A context encoder maps [obs, t, z] to a vector e; each residual block is
-//! `h + W2 gelu(W1 (LN(h) * (1 + gamma_k(e)) + beta_k(e)))`, so the conditioning scales and
-//! shifts every layer rather than being one more input column the network may learn to ignore.
+//! per-axis rewards). A context encoder maps [obs, t, z] to a vector e; the first layer reads
+//! [x_t, obs, t, z], and every hidden layer is `gelu(W_k h * (1 + gamma_k(e)) + beta_k(e))`, so
+//! the conditioning scales and shifts every layer rather than being one more input column the
+//! network may learn to ignore.
+//!
+//! There is no layer normalisation: with it (pre-norm residual blocks) the network could not
+//! even fit three demonstrations (the per-sample rescaling by a norm dominated by the noise
+//! half of the input scrambles the observation's signal); the plain layers fit them.
 
 use candle_core::{D, Tensor};
-use candle_nn::{LayerNorm, Linear, Module, VarBuilder, layer_norm, linear};
+use candle_nn::{Linear, Module, VarBuilder, linear};
 use serde::{Deserialize, Serialize};
 
 use crate::Result;
@@ -60,12 +65,6 @@ impl FlowNetConfig {
     }
 }
 
-struct Block {
-    ln: LayerNorm,
-    w1: Linear,
-    w2: Linear,
-}
-
 /// The network (weights live in the caller's `VarMap`).
 pub struct FlowNet {
     cfg: FlowNetConfig,
@@ -73,8 +72,7 @@ pub struct FlowNet {
     ctx2: Linear,
     film: Linear,
     input: Linear,
-    blocks: Vec<Block>,
-    ln_out: LayerNorm,
+    blocks: Vec<Linear>,
     out: Linear,
 }
 
@@ -87,18 +85,10 @@ impl FlowNet {
         let film = linear(cfg.ctx_width, 2 * cfg.width * cfg.n_blocks, vb.pp("film"))?;
         let input = linear(cfg.chunk_dim() + ctx_in, cfg.width, vb.pp("input"))?;
         let blocks = (0..cfg.n_blocks)
-            .map(|k| {
-                let vb = vb.pp(format!("block{k}"));
-                Ok(Block {
-                    ln: layer_norm(cfg.width, 1e-5, vb.pp("ln"))?,
-                    w1: linear(cfg.width, 2 * cfg.width, vb.pp("w1"))?,
-                    w2: linear(2 * cfg.width, cfg.width, vb.pp("w2"))?,
-                })
-            })
+            .map(|k| Ok(linear(cfg.width, cfg.width, vb.pp(format!("block{k}")))?))
             .collect::<Result<Vec<_>>>()?;
-        let ln_out = layer_norm(cfg.width, 1e-5, vb.pp("ln_out"))?;
         let out = linear(cfg.width, cfg.chunk_dim(), vb.pp("out"))?;
-        Ok(Self { cfg: cfg.clone(), ctx1, ctx2, film, input, blocks, ln_out, out })
+        Ok(Self { cfg: cfg.clone(), ctx1, ctx2, film, input, blocks, out })
     }
 
     /// Velocity for x (B, chunk), t (B, 1), obs (B, n_obs * obs_dim), z (B, cond_dim or 0).
@@ -110,15 +100,14 @@ impl FlowNet {
         };
         let e = self.ctx2.forward(&self.ctx1.forward(&ctx_in)?.gelu()?)?.gelu()?;
         let film = self.film.forward(&e)?;
-        let mut h = self.input.forward(&Tensor::cat(&[x, &ctx_in], 1)?)?;
+        let mut h = self.input.forward(&Tensor::cat(&[x, &ctx_in], 1)?)?.gelu()?;
         let w = self.cfg.width;
         for (k, b) in self.blocks.iter().enumerate() {
             let gamma = film.narrow(1, 2 * k * w, w)?;
             let beta = film.narrow(1, (2 * k + 1) * w, w)?;
-            let u = b.ln.forward(&h)?.broadcast_mul(&(gamma + 1.0)?)?.broadcast_add(&beta)?;
-            h = (h + b.w2.forward(&b.w1.forward(&u)?.gelu()?)?)?;
+            h = b.forward(&h)?.broadcast_mul(&(gamma + 1.0)?)?.broadcast_add(&beta)?.gelu()?;
         }
-        Ok(self.out.forward(&self.ln_out.forward(&h)?)?)
+        Ok(self.out.forward(&h)?)
     }
 }
 
