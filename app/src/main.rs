@@ -171,6 +171,9 @@ enum PolicyCommand {
         /// Number of hidden layers.
         #[arg(long, default_value_t = 3)]
         blocks: usize,
+        /// What the network outputs: the clean chunk (action) or the flow's velocity.
+        #[arg(long, default_value = "action")]
+        predict: String,
         /// Standard deviation (mm) of the hand-position perturbation of training samples.
         #[arg(long, default_value_t = 0.0)]
         hand_noise_mm: f32,
@@ -339,7 +342,20 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Policy {
             command:
-                PolicyCommand::Train { project, method, steps, seed, batch, lr, id, clock, width, blocks, hand_noise_mm },
+                PolicyCommand::Train {
+                    project,
+                    method,
+                    steps,
+                    seed,
+                    batch,
+                    lr,
+                    id,
+                    clock,
+                    width,
+                    blocks,
+                    predict,
+                    hand_noise_mm,
+                },
         } => {
             let mut opts = fpl_core::policy::PolicyOptions { id, clock, width, n_blocks: blocks, ..Default::default() };
             opts.train.steps = steps;
@@ -347,6 +363,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             opts.train.batch = batch;
             opts.train.lr = lr;
             opts.train.hand_noise_m = hand_noise_mm / 1000.0;
+            opts.predict = match predict.as_str() {
+                "action" => fpl_core::policy::Prediction::Action,
+                "velocity" => fpl_core::policy::Prediction::Velocity,
+                other => return Err(anyhow::anyhow!("--predict must be action or velocity, not '{other}'")),
+            };
             print!("{}", cli::policy::train(&project, &method, &opts)?);
             Ok(())
         }

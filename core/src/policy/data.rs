@@ -20,6 +20,35 @@ pub const OBS_STD_FLOOR: f32 = 0.01;
 /// cannot drive the network to extreme outputs.
 pub const OBS_CLIP: f32 = 10.0;
 
+/// A fixed place in the world the policy measures an object from (a peg, a target bin): the
+/// policy's input gains the object's (x, y) minus the place, so "how far is the nut from the
+/// right peg" is one input rather than a difference the network must learn to take between
+/// an absolute position and a constant it never sees.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Anchor {
+    /// Where the object's world position sits in the observation.
+    pub offset: usize,
+    pub xy: [f32; 2],
+}
+
+/// The anchors of a task: the nut from both pegs; bread and can from their target compartments.
+pub fn task_anchors(task: TaskKind) -> Vec<Anchor> {
+    let xy = |p: [f64; 2]| [p[0] as f32, p[1] as f32];
+    match task {
+        TaskKind::BimodalSquare | TaskKind::BimodalSquareInverted => vec![
+            Anchor { offset: 0, xy: xy(crate::sim::PEG_LEFT_XY) },
+            Anchor { offset: 0, xy: xy(crate::sim::PEG_RIGHT_XY) },
+        ],
+        TaskKind::ObjectRearrangement => {
+            let centre = |r: [[f64; 2]; 2]| [((r[0][0] + r[0][1]) / 2.0) as f32, ((r[1][0] + r[1][1]) / 2.0) as f32];
+            vec![
+                Anchor { offset: 0, xy: centre(crate::sim::rearrange::BREAD_REGION) },
+                Anchor { offset: 10, xy: centre(crate::sim::rearrange::CAN_REGION) },
+            ]
+        }
+    }
+}
+
 /// Normalisation of observations and action chunks, computed from the training data.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Normalizer {
@@ -33,6 +62,10 @@ pub struct Normalizer {
     /// Where object positions relative to the grip point sit (moved with a perturbed hand).
     #[serde(default)]
     pub relative_offsets: Vec<usize>,
+    /// Places objects are measured from; their (x, y) differences follow each frame's values
+    /// (`obs_mean` and `obs_std` cover both).
+    #[serde(default)]
+    pub anchors: Vec<Anchor>,
 }
 
 impl Normalizer {
@@ -43,6 +76,7 @@ impl Normalizer {
     pub fn obs_input(&self, frames: &[&[f32]], step: Option<usize>) -> Vec<f32> {
         let mut out = Vec::with_capacity(frames.len() * self.obs_mean.len() + 1);
         for f in frames {
+            let f = self.with_anchors(f);
             out.extend(
                 f.iter()
                     .zip(&self.obs_mean)
@@ -54,6 +88,11 @@ impl Normalizer {
             out.push(t as f32 / CLOCK_SCALE);
         }
         out
+    }
+
+    /// A raw frame followed by each anchor's (x, y) difference.
+    pub fn with_anchors(&self, frame: &[f32]) -> Vec<f32> {
+        with_anchors(&self.anchors, frame)
     }
 
     /// A normalised chunk back to absolute actions, given the latest observation.
@@ -128,9 +167,13 @@ impl PolicyData {
                 return Err(Error::Invalid(format!("episode {}: conditioning is not {cond_dim}-D", e.meta.id)));
             }
         }
-        let obs_width = n_obs * obs_dim + usize::from(clock);
+        let obs_width = n_obs * (obs_dim + 2 * task_anchors(task).len()) + usize::from(clock);
         let chunk_width = horizon * act_dim;
-        let (obs_mean, obs_std) = obs_stats(episodes, obs_dim);
+        let anchors = task_anchors(task);
+        if anchors.iter().any(|a| a.offset + 2 > obs_dim) {
+            return Err(Error::Invalid(format!("{task}: {obs_dim}-D observations lack the object positions")));
+        }
+        let (obs_mean, obs_std) = obs_stats(episodes, &anchors);
         let mut norm = Normalizer {
             obs_mean,
             obs_std,
@@ -138,6 +181,7 @@ impl PolicyData {
             act_std: Vec::new(),
             grip_offset,
             relative_offsets: task.grip_relative_obs_offsets().to_vec(),
+            anchors,
         };
         let (mut obs, mut chunks, mut conds, mut weights) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         for (e, c) in episodes.iter().zip(cond) {
@@ -173,15 +217,27 @@ impl PolicyData {
     }
 }
 
-/// Per observation value: mean and spread over every frame.
-fn obs_stats(episodes: &[Episode], obs_dim: usize) -> (Vec<f32>, Vec<f32>) {
+fn with_anchors(anchors: &[Anchor], frame: &[f32]) -> Vec<f32> {
+    let mut out = Vec::with_capacity(frame.len() + 2 * anchors.len());
+    out.extend_from_slice(frame);
+    for a in anchors {
+        out.extend([frame[a.offset] - a.xy[0], frame[a.offset + 1] - a.xy[1]]);
+    }
+    out
+}
+
+/// Per input value (observation and anchor differences): mean and spread over every frame.
+fn obs_stats(episodes: &[Episode], anchors: &[Anchor]) -> (Vec<f32>, Vec<f32>) {
     let mut frames = Vec::new();
+    let mut width = 0;
     for e in episodes {
         for t in 0..=e.meta.len {
-            frames.extend_from_slice(e.obs(t));
+            let f = with_anchors(anchors, e.obs(t));
+            width = f.len();
+            frames.extend(f);
         }
     }
-    column_stats(&frames, obs_dim, OBS_STD_FLOOR)
+    column_stats(&frames, width, OBS_STD_FLOOR)
 }
 
 /// Mean and standard deviation (at least `floor`) of each of `width` columns.

@@ -13,7 +13,7 @@ mod net;
 mod target;
 mod train;
 
-pub use data::{EpisodeCond, Normalizer, PolicyData};
+pub use data::{Anchor, EpisodeCond, Normalizer, PolicyData, task_anchors};
 pub use folder::{PolicyTraining, policies_dir, policy_dir};
 pub use model::{EULER_STEPS, FlowPolicy, PolicyConfig};
 pub use net::{FlowNetConfig, Prediction};
@@ -171,6 +171,7 @@ pub fn train_on(
             ctx_width: opts.ctx_width,
             n_blocks: opts.n_blocks,
             time_dim: 32,
+            extra_obs: data.norm.obs_mean.len() - first.obs_dim,
             predict: opts.predict,
             clock: opts.clock,
         },

@@ -33,6 +33,9 @@ pub struct FlowNetConfig {
     pub n_blocks: usize,
     /// Size of the sinusoidal embedding of t.
     pub time_dim: usize,
+    /// Values appended to each frame by the normaliser (anchor differences).
+    #[serde(default)]
+    pub extra_obs: usize,
     /// Whether the episode's control step is an input (the episode clock).
     #[serde(default)]
     pub clock: bool,
@@ -56,7 +59,7 @@ pub enum Prediction {
 impl FlowNetConfig {
     /// Width of the observation input (frames plus the clock).
     pub fn obs_width(&self) -> usize {
-        self.obs_dim * self.n_obs + usize::from(self.clock)
+        (self.obs_dim + self.extra_obs) * self.n_obs + usize::from(self.clock)
     }
 
     /// Width of the flattened action chunk.
