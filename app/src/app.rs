@@ -8,7 +8,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::jobs::{JobOutput, Jobs, PickPurpose};
 use crate::store_worker::StoreEvent;
-use crate::views::{self, AnnotateView, DataView, View};
+use crate::training::TrainJobs;
+use crate::views::{self, AnnotateView, DataView, InspectView, TrainView, View};
 use crate::workspace::{Workspace, load_project};
 
 /// Demos generated for the default project on first run.
@@ -49,11 +50,16 @@ pub struct WorkbenchApp {
     pub dark_mode: bool,
     pub annotate: AnnotateView,
     pub data: DataView,
+    pub inspect: InspectView,
+    pub train: TrainView,
     /// The open project.
     #[serde(skip)]
     pub workspace: Option<Workspace>,
     #[serde(skip)]
     pub jobs: Jobs,
+    /// Reward and policy training (kept here so they outlive view switches).
+    #[serde(skip)]
+    pub train_jobs: TrainJobs,
     /// The last notice shown in the status bar.
     #[serde(skip)]
     pub notice: Option<String>,
@@ -70,8 +76,11 @@ impl Default for WorkbenchApp {
             dark_mode: true,
             annotate: AnnotateView::default(),
             data: DataView::default(),
+            inspect: InspectView::default(),
+            train: TrainView::default(),
             workspace: None,
             jobs: Jobs::default(),
+            train_jobs: TrainJobs::default(),
             notice: None,
             error: None,
         }
@@ -165,6 +174,8 @@ impl WorkbenchApp {
                 self.last_project = Some(ws.root_buf());
                 self.annotate.on_opened(&ws, ctx);
                 self.data.reset();
+                self.inspect.on_opened(&ws, ctx);
+                self.train.refresh(&ws);
                 self.workspace = Some(ws);
                 self.notice = Some(notice);
                 self.error = None;
@@ -247,6 +258,7 @@ impl WorkbenchApp {
                 JobOutput::Message(Err(e)) => self.error = Some(e),
             }
         }
+        self.poll_training(ctx);
         let Some(ws) = &mut self.workspace else { return };
         for reply in ws.store.poll() {
             ws.set_active_pairs(reply.active.clone());
@@ -257,9 +269,31 @@ impl WorkbenchApp {
         }
     }
 
+    /// Takes ended training jobs: a new reward model refreshes the scores and the curves.
+    fn poll_training(&mut self, ctx: &egui::Context) {
+        for done in self.train_jobs.poll() {
+            let Some(ws) = &mut self.workspace else { continue };
+            match &done.result {
+                Ok(d) => {
+                    if let Some(name) = &d.reward_model {
+                        ws.scores = d.scores.clone().map(std::sync::Arc::new);
+                        self.inspect.reload_model(ws, ctx);
+                        self.notice = Some(format!("Reward model {name} trained; scores and curves refreshed"));
+                    } else {
+                        self.notice = Some(format!("{} finished", done.label));
+                    }
+                }
+                Err(e) => self.notice = Some(format!("{} failed: {e}", done.label)),
+            }
+            self.train.refresh(ws);
+        }
+    }
+
     /// True while a job runs, the store writes, or a view reads episodes (tests wait on this).
     pub fn busy(&self) -> bool {
         self.jobs.busy()
+            || !self.train_jobs.running.is_empty()
+            || self.inspect.is_loading()
             || self.annotate.is_loading()
             || self.data.is_loading()
             || self.workspace.as_ref().is_some_and(|w| w.store.pending() > 0)
@@ -339,7 +373,12 @@ impl WorkbenchApp {
                 }
             }
             ui.separator();
-            self.jobs.status_ui(ui);
+            if self.jobs.is_empty() && self.train_jobs.running.is_empty() {
+                ui.weak("No background jobs");
+            } else if !self.jobs.is_empty() {
+                self.jobs.status_ui(ui);
+            }
+            self.train_jobs.status_ui(ui);
             if let Some(notice) = &self.notice {
                 ui.separator();
                 ui.label(notice);
@@ -377,7 +416,18 @@ impl WorkbenchApp {
                     self.pick(purpose, &ctx);
                 }
             }
-            other => views::placeholder_view_ui(other, ui),
+            View::Inspect => match &self.workspace {
+                Some(ws) => {
+                    let pair = self.annotate.session.pair.as_ref().map(|p| (p.a.clone(), p.b.clone()));
+                    self.inspect.ui(ui, ws, pair);
+                }
+                None => views::empty_state_ui(ui, "Inspect", "Open a project to see its reward curves."),
+            },
+            View::Train => match &self.workspace {
+                Some(ws) => self.train.ui(ui, ws, &mut self.train_jobs),
+                None => views::empty_state_ui(ui, "Train", "Open a project to train its reward model and policy."),
+            },
+            View::Steer => views::placeholder_view_ui(View::Steer, ui),
         }
     }
 

@@ -4,10 +4,12 @@ pub mod annotate;
 pub mod app;
 pub mod bench_gui;
 pub mod cli;
+pub mod inspect;
 pub mod jobs;
 pub mod render;
 pub mod store_worker;
 pub mod synonyms;
+pub mod training;
 pub mod views;
 pub mod workspace;
 

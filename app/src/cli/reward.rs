@@ -8,8 +8,8 @@ use fpl_core::axes::{EmbeddingCache, PolicyAxes, TextEncoder, normalize};
 use fpl_core::data::Project;
 use fpl_core::reward::{self, CondKey, Conditioning, RewardOptions, Sequences};
 
-/// Makes sure every text the model needs is embedded (cached in the project).
-fn embeddings(project: &Project, extra: &[&str]) -> anyhow::Result<EmbeddingCache> {
+/// Makes sure every text the model needs (and `extra`) is embedded (cached in the project).
+pub fn embeddings(project: &Project, extra: &[&str]) -> anyhow::Result<EmbeddingCache> {
     let mut cache = EmbeddingCache::load(project.root())?;
     let mut texts = reward::needed_texts(project)?;
     texts.extend(extra.iter().map(|t| normalize(t)));
@@ -106,7 +106,8 @@ pub fn score(project_dir: &Path, axis: Option<&str>) -> anyhow::Result<String> {
     Ok(out)
 }
 
-fn cond_for(project: &Project, loaded: &reward::LoadedReward, text: &str) -> anyhow::Result<CondKey> {
+/// The condition that scores `text`: a policy axis it names, else the free text (text mode only).
+pub fn cond_for(project: &Project, loaded: &reward::LoadedReward, text: &str) -> anyhow::Result<CondKey> {
     if let Some(i) = loaded.stats.axes.iter().position(|a| normalize(a) == normalize(text)) {
         return Ok(CondKey::Axis(i));
     }

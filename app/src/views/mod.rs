@@ -2,12 +2,14 @@
 
 pub mod annotate;
 pub mod data;
-mod inspect;
+pub mod inspect;
 mod steer;
-mod train;
+pub mod train;
 
 pub use annotate::AnnotateView;
 pub use data::DataView;
+pub use inspect::InspectView;
+pub use train::TrainView;
 
 use serde::{Deserialize, Serialize};
 
@@ -37,13 +39,10 @@ impl View {
     }
 }
 
-/// Draws a view that has no state yet (Inspect, Steer, Train).
+/// Draws a view that has no state yet (Steer).
 pub fn placeholder_view_ui(view: View, ui: &mut egui::Ui) {
-    match view {
-        View::Inspect => inspect::inspect_ui(ui),
-        View::Steer => steer::steer_ui(ui),
-        View::Train => train::train_ui(ui),
-        View::Annotate | View::Data => {}
+    if view == View::Steer {
+        steer::steer_ui(ui);
     }
 }
 

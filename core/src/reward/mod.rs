@@ -83,6 +83,20 @@ pub fn train_project(
     text: &TextTable,
     progress: &mut dyn FnMut(&EpochReport),
 ) -> Result<TrainedReward> {
+    train_project_until(project, opts, text, &mut |r| {
+        progress(r);
+        true
+    })
+}
+
+/// Like [`train_project`], but `progress` returns false to cancel: then nothing is saved, the
+/// project's current model stays as it was, and the error says so.
+pub fn train_project_until(
+    project: &Project,
+    opts: &RewardOptions,
+    text: &TextTable,
+    progress: &mut dyn FnMut(&EpochReport) -> bool,
+) -> Result<TrainedReward> {
     let axes = PolicyAxes::load(project.root())?.ok_or_else(|| {
         Error::Invalid(format!("{}: no policy axes confirmed yet (fpl axes --confirm)", project.root().display()))
     })?;
@@ -132,6 +146,13 @@ pub fn train_project(
         seed: opts.seed,
     };
     let outcome = train(&model, &seqs, &labels, text, &settings, progress)?;
+    if outcome.cancelled {
+        return Err(Error::Invalid(format!(
+            "cancelled after epoch {} of {}; nothing was saved",
+            outcome.reports.len(),
+            opts.epochs
+        )));
+    }
     let (scores, mu_sigma, curves) = folder::score_all(&model, &seqs, text)?;
     let best = outcome.reports.iter().find(|r| r.epoch == outcome.best_epoch);
     let mode = if heads { "heads" } else { "text" };

@@ -37,6 +37,8 @@ pub struct TrainOutcome {
     pub best_epoch: usize,
     /// Set when training stopped early (non-finite loss); the best earlier checkpoint was kept.
     pub stopped: Option<String>,
+    /// True when `progress` asked to stop (the caller cancelled).
+    pub cancelled: bool,
 }
 
 /// BT loss: mean over comparisons of -log sigmoid(r_winner - r_loser), written stably as softplus.
@@ -92,15 +94,16 @@ pub fn accuracy(
     Ok(right.iter().zip(&total).map(|(&r, &t)| (t > 0).then(|| r as f32 / t as f32)).collect())
 }
 
-/// Trains `model` on `labels`; calls `progress` after each epoch; keeps the best checkpoint by
-/// mean validation accuracy (ties: the later epoch, which has seen more steps).
+/// Trains `model` on `labels`; calls `progress` after each epoch (returning false stops after that
+/// epoch: cancelled); keeps the best checkpoint by mean validation accuracy (ties: the later epoch,
+/// which has seen more steps).
 pub fn train(
     model: &RewardModel,
     seqs: &Sequences,
     labels: &LabelSet,
     text: &TextTable,
     s: &TrainSettings,
-    progress: &mut dyn FnMut(&EpochReport),
+    progress: &mut dyn FnMut(&EpochReport) -> bool,
 ) -> Result<TrainOutcome> {
     let n_axes = model.config.axes.len();
     let params = ParamsAdamW { lr: s.lr, weight_decay: s.weight_decay, ..ParamsAdamW::default() };
@@ -110,6 +113,7 @@ pub fn train(
     let mut reports = Vec::new();
     let mut best: Option<(f32, usize, BTreeMap<String, Tensor>)> = None;
     let mut stopped = None;
+    let mut cancelled = false;
     'epochs: for epoch in 1..=s.epochs {
         for i in (1..order.len()).rev() {
             order.swap(i, rng.below(i + 1));
@@ -133,17 +137,21 @@ pub fn train(
         let known: Vec<f32> = val_acc.iter().flatten().copied().collect();
         let mean = if known.is_empty() { 0.0 } else { known.iter().sum::<f32>() / known.len() as f32 };
         let report = EpochReport { epoch, train_loss: loss_sum / n.max(1) as f32, val_acc, mean_val_acc: mean };
-        progress(&report);
+        let go_on = progress(&report);
         if best.as_ref().is_none_or(|(b, _, _)| mean >= *b) {
             best = Some((mean, epoch, model.snapshot()?));
         }
         reports.push(report);
+        if !go_on {
+            cancelled = true;
+            break;
+        }
     }
     let Some((_, best_epoch, snap)) = best else {
         return Err(Error::Invalid(stopped.unwrap_or_else(|| "training ran no epoch".into())));
     };
     model.restore(&snap)?;
-    Ok(TrainOutcome { reports, best_epoch, stopped })
+    Ok(TrainOutcome { reports, best_epoch, stopped, cancelled })
 }
 
 #[cfg(test)]

@@ -1,0 +1,109 @@
+//! What the Inspect view shows, computed off the UI thread: a reward model with the per-step
+//! curves g_t of every episode of the project (read once from the model folder and kept in memory,
+//! so a new episode's curves are a lookup), the localization of each axis against the episode's
+//! events, and text probes scored live by the model.
+
+pub mod localization;
+pub mod probe;
+
+use std::collections::HashMap;
+
+use fpl_core::data::Project;
+use fpl_core::reward::folder::models_dir;
+use fpl_core::reward::{self, CondKey, LoadedReward, Sequences};
+
+pub use localization::{AxisLocalization, matching_event, peak_step};
+
+/// A reward model with the curves of the project's episodes.
+pub struct ModelCurves {
+    pub reward: LoadedReward,
+    /// Episode id -> one curve g per policy axis (one value per token).
+    pub curves: HashMap<String, Vec<Vec<f32>>>,
+    /// Per policy axis: how far the largest |g| lies from the axis's event, over the project.
+    pub localization: Vec<AxisLocalization>,
+}
+
+impl ModelCurves {
+    /// The model's name (folder under `models/`).
+    pub fn name(&self) -> &str {
+        &self.reward.name
+    }
+
+    /// The policy axes the model scores.
+    pub fn axes(&self) -> &[String] {
+        &self.reward.stats.axes
+    }
+
+    /// Observation steps between tokens.
+    pub fn stride(&self) -> usize {
+        self.reward.model.config.stride
+    }
+
+    /// True for a text-conditioned model (scores any phrasing).
+    pub fn is_text(&self) -> bool {
+        self.reward.model.config.net.conditioning == reward::Conditioning::Text
+    }
+}
+
+/// The episode step each token shows: every `stride`-th observation and the last one.
+pub fn token_steps(len: usize, stride: usize) -> Vec<usize> {
+    let mut steps: Vec<usize> = (0..=len).step_by(stride.max(1)).collect();
+    if steps.last() != Some(&len) {
+        steps.push(len);
+    }
+    steps
+}
+
+/// The reward models of a project (folders under `models/` with a `config.json`), sorted.
+pub fn list_models(root: &std::path::Path) -> Vec<String> {
+    let Ok(dir) = std::fs::read_dir(models_dir(root)) else { return Vec::new() };
+    let mut names: Vec<String> = dir
+        .flatten()
+        .filter(|e| e.path().join("config.json").is_file())
+        .filter_map(|e| e.file_name().to_str().map(str::to_owned))
+        .collect();
+    names.sort();
+    names
+}
+
+/// Loads model `name` (or the current one), refusing a model that does not fit the project, and
+/// its curves of every episode (recomputed when the folder has none).
+pub fn load_model(project: &Project, name: Option<&str>) -> Result<ModelCurves, String> {
+    let reward = reward::load(project, name).map_err(|e| format!("model refused: {e}"))?;
+    let path = models_dir(project.root()).join(&reward.name).join("curves.safetensors");
+    let curves = match read_curves(&path) {
+        Ok(c) if !c.is_empty() => c,
+        _ => recompute(project, &reward)?,
+    };
+    let localization =
+        localization::project_localization(project, &reward.stats.axes, &curves, reward.model.config.stride);
+    Ok(ModelCurves { reward, curves, localization })
+}
+
+fn read_curves(path: &std::path::Path) -> Result<HashMap<String, Vec<Vec<f32>>>, String> {
+    let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let st = safetensors::SafeTensors::deserialize(&bytes).map_err(|e| format!("{}: {e}", path.display()))?;
+    let mut out = HashMap::new();
+    for (id, t) in st.tensors() {
+        let width = t.shape().get(1).copied().unwrap_or(0).max(1);
+        let vals: Vec<f32> = t.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
+        out.insert(id, vals.chunks(width).map(<[f32]>::to_vec).collect());
+    }
+    Ok(out)
+}
+
+fn recompute(project: &Project, r: &LoadedReward) -> Result<HashMap<String, Vec<Vec<f32>>>, String> {
+    let cfg = &r.model.config;
+    let seqs = Sequences::load(project, cfg.stride, Some((cfg.obs_mean.clone(), cfg.obs_std.clone())))
+        .map_err(|e| e.to_string())?;
+    let ids: Vec<&str> = seqs.tokens.keys().map(String::as_str).collect();
+    let table = HashMap::new();
+    let mut out: HashMap<String, Vec<Vec<f32>>> = HashMap::new();
+    for a in 0..cfg.axes.len() {
+        let curves = r.model.curves(&seqs, &ids, &CondKey::Axis(a), &table).map_err(|e| e.to_string())?;
+        for (id, (g, _)) in ids.iter().zip(curves) {
+            out.entry((*id).to_owned()).or_default().push(g);
+        }
+    }
+    Ok(out)
+}

@@ -1,0 +1,84 @@
+//! The localization figure: per axis, the steps from its event to its largest |g_t| in episodes A
+//! and B, and the mean distance over the project.
+
+use egui_plot::{Bar, BarChart, Legend, Plot};
+
+use super::InspectView;
+use super::curves_ui::{COLOR_A, COLOR_B};
+use crate::inspect::localization::episode_offset;
+use crate::workspace::Workspace;
+
+/// Offset of episode `id` on axis `i` of the current model.
+fn offset(view: &InspectView, ws: &Workspace, id: Option<&String>, i: usize) -> Option<i64> {
+    let m = view.model.as_ref()?;
+    let id = id?;
+    let meta = ws.project.episode_meta(id)?;
+    let g = m.curves.get(id)?.get(i)?;
+    episode_offset(&m.axes()[i], meta, g, m.stride()).map(|(d, _)| d)
+}
+
+impl InspectView {
+    pub(super) fn localization_ui(&self, ui: &mut egui::Ui, ws: &Workspace) {
+        ui.heading("Localization");
+        let Some(m) = &self.model else {
+            ui.weak("no model");
+            return;
+        };
+        ui.weak("steps from the axis's event to its largest |g| (+ = after)");
+        let cell = |d: Option<i64>| d.map_or_else(|| "-".to_owned(), |d| format!("{d:+}"));
+        let mut bars = [Vec::new(), Vec::new(), Vec::new()];
+        egui::Grid::new("fpl_localization").striped(true).show(ui, |ui| {
+            ui.strong("axis");
+            ui.strong("event");
+            ui.strong("A");
+            ui.strong("B");
+            ui.strong("project |d|");
+            ui.end_row();
+            for (i, axis) in m.axes().iter().enumerate() {
+                let loc = &m.localization[i];
+                let (a, b) =
+                    (offset(self, ws, self.episode_a.as_ref(), i), offset(self, ws, self.episode_b.as_ref(), i));
+                ui.label(axis);
+                ui.label(loc.event.as_deref().unwrap_or("none"));
+                ui.label(cell(a));
+                ui.label(cell(b));
+                ui.label(if loc.n > 0 { format!("{:.1} (n={})", loc.mean_abs, loc.n) } else { "-".into() });
+                ui.end_row();
+                let x = i as f64;
+                if let Some(a) = a {
+                    bars[0].push(Bar::new(x - 0.25, a as f64).width(0.22).name(format!("A {axis}")));
+                }
+                if let Some(b) = b {
+                    bars[1].push(Bar::new(x, b as f64).width(0.22).name(format!("B {axis}")));
+                }
+                if loc.n > 0 {
+                    bars[2].push(Bar::new(x + 0.25, loc.mean_abs).width(0.22).name(format!("project {axis}")));
+                }
+            }
+        });
+        let axes: Vec<String> = m.axes().to_vec();
+        let [a, b, p] = bars;
+        let project_color = ui.visuals().weak_text_color();
+        Plot::new("fpl_localization_plot")
+            .height(140.0)
+            .legend(Legend::default())
+            .allow_drag(false)
+            .allow_zoom(false)
+            .allow_scroll(false)
+            .allow_boxed_zoom(false)
+            .x_axis_formatter(move |mark, _| {
+                let i = mark.value.round();
+                if (mark.value - i).abs() < 1e-6 && i >= 0.0 {
+                    axes.get(i as usize).cloned().unwrap_or_default()
+                } else {
+                    String::new()
+                }
+            })
+            .y_axis_label("steps")
+            .show(ui, |p_ui| {
+                p_ui.bar_chart(BarChart::new("A", a).color(COLOR_A));
+                p_ui.bar_chart(BarChart::new("B", b).color(COLOR_B));
+                p_ui.bar_chart(BarChart::new("project mean |d|", p).color(project_color));
+            });
+    }
+}
