@@ -260,6 +260,7 @@ impl WorkbenchApp {
         }
         self.poll_training(ctx);
         let Some(ws) = &mut self.workspace else { return };
+        self.inspect.poll(ws, ctx);
         for reply in ws.store.poll() {
             ws.set_active_pairs(reply.active.clone());
             if let StoreEvent::Reloaded(Err(e)) = &reply.event {

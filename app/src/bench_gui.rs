@@ -1,6 +1,6 @@
 //! `fpl bench gui`: time of an Annotate frame on the UI thread (UI build + tessellation) with two 500-step
-//! episodes playing, on a bare egui context without a window, and the time to open a
-//! 300-episode project.
+//! episodes playing, on a bare egui context without a window, the time to open a
+//! 300-episode project, and the Inspect figures (`bench_inspect`).
 
 use std::path::Path;
 use std::time::Instant;
@@ -115,6 +115,13 @@ pub fn run(frames: usize, episodes: usize) -> anyhow::Result<String> {
         }
         Err(e) => format!("Renderer CPU side: not measured ({e})\n"),
     };
+    let inspect_dir = dir.with_extension("inspect");
+    build_project(&inspect_dir, 20, 500).context("cannot build the Inspect benchmark project")?;
+    let mut inspect_app = WorkbenchApp::headless(&ctx);
+    inspect_app.open_project_now(&inspect_dir, &ctx);
+    let mut t_inspect = 0.0;
+    let inspect = crate::bench_inspect::run(&inspect_dir, &mut inspect_app, frames, &mut |a| frame(a, &mut t_inspect))?;
+    let _ = std::fs::remove_dir_all(&inspect_dir);
     ms.sort_by(f64::total_cmp);
     let mean = ms.iter().sum::<f64>() / ms.len().max(1) as f64;
     let _ = std::fs::remove_dir_all(&dir);
@@ -128,7 +135,8 @@ pub fn run(frames: usize, episodes: usize) -> anyhow::Result<String> {
         ms.last().copied().unwrap_or(0.0),
         episodes.max(2),
         open_secs,
-    ) + &gpu)
+    ) + &gpu
+        + &inspect)
 }
 
 /// CPU time per frame of what the two 3D views' paint callbacks do in `prepare`, on a headless

@@ -262,7 +262,8 @@ enum BenchCommand {
         #[arg(long, default_value_t = 20)]
         epochs: usize,
     },
-    /// CPU time of an Annotate frame with two 500-step episodes playing, and project-open time.
+    /// CPU time of an Annotate and an Inspect frame with two 500-step episodes playing, project-open
+    /// time, and the time until a new pair's curves are drawn.
     Gui {
         #[arg(long, default_value_t = 600)]
         frames: usize,

@@ -71,3 +71,45 @@ fn data_view_snapshot() {
     h.get_by_label("Events");
     h.snapshot("data_view");
 }
+
+#[test]
+fn inspect_view_snapshot() {
+    let dir = fixed_dir("fpl-snapshot-inspect");
+    common::labelled_project(&dir, true);
+    let mut h = gpu_workbench(&dir);
+    fix_volatile(&mut h);
+    h.get_by_label("Inspect").click();
+    common::settle(&mut h);
+    assert!(h.state().inspect.model().is_some(), "{:?}", h.state().inspect.message);
+    h.state_mut().inspect.timeline.t_steps = 150.0;
+    h.run_steps(3);
+    h.get_by_label("Localization");
+    h.snapshot("inspect_view");
+}
+
+#[test]
+fn train_view_snapshot() {
+    use fpl_app::training::{Live, TrainKind};
+    let dir = fixed_dir("fpl-snapshot-train");
+    common::small_project(&dir, 3);
+    let mut h = gpu_workbench(&dir);
+    fix_volatile(&mut h);
+    h.get_by_label("Train").click();
+    h.run_steps(2);
+    // A job in progress, its reports fixed: 8 of 20 epochs with a falling loss and rising accuracy.
+    let epochs = 1..=8;
+    let live = Live {
+        total: 20,
+        done: 8,
+        loss: epochs.clone().map(|e| [f64::from(e), 0.69 / (1.0 + 0.3 * f64::from(e))]).collect(),
+        axes: vec!["right peg".into(), "how quickly it finishes".into()],
+        val_acc: vec![
+            epochs.clone().map(|e| [f64::from(e), (0.5 + 0.06 * f64::from(e)).min(1.0)]).collect(),
+            epochs.map(|e| [f64::from(e), (0.45 + 0.05 * f64::from(e)).min(1.0)]).collect(),
+        ],
+    };
+    h.state_mut().train_jobs.add_stub(TrainKind::Reward, "Reward (text, 20 epochs)", live);
+    h.run_steps(3);
+    h.get_by_label("Cancel");
+    h.snapshot("train_view");
+}

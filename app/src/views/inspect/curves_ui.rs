@@ -62,6 +62,8 @@ pub struct Marker {
     pub color: Color32,
     /// The event the axis is matched to (drawn bold).
     pub matched: bool,
+    /// Label row from the top (so labels of close events do not overlap).
+    pub row: usize,
 }
 
 fn short(e: &fpl_core::data::Event) -> String {
@@ -121,13 +123,14 @@ impl InspectView {
             let Some(meta) = ws.project.episode_meta(id) else { continue };
             let color = if k == 0 { COLOR_A } else { COLOR_B };
             let matched = matching_event(axis, meta);
-            for e in &meta.events {
+            for (j, e) in meta.events.iter().enumerate() {
                 let is = matched.as_ref().is_some_and(|m| m.step == e.step && m.object == e.object);
-                out.push(Marker { step: e.step, label: short(e), color, matched: is });
+                out.push(Marker { step: e.step, label: short(e), color, matched: is, row: 2 * k + j % 2 });
             }
             if let Some(s) = meta.first_success_step {
                 let is = matched.as_ref().is_some_and(|m| m.kind == "success");
-                out.push(Marker { step: s, label: "success".into(), color, matched: is });
+                let row = 2 * k + meta.events.len() % 2;
+                out.push(Marker { step: s, label: "success".into(), color, matched: is, row });
             }
         }
         out
@@ -212,13 +215,17 @@ impl InspectView {
             .link_axis(egui::Id::unique("fpl_inspect_x"), [true, false])
             .y_axis_min_width(36.0)
             .show(ui, |p| {
-                let top = p.plot_bounds().max()[1];
+                let b = p.plot_bounds();
+                let (top, dy) = (b.max()[1], (b.max()[1] - b.min()[1]) * 0.1);
                 for mk in markers {
                     let (width, alpha) = if mk.matched { (2.5, 1.0) } else { (1.0, 0.55) };
                     let color = mk.color.gamma_multiply(alpha);
                     p.vline(VLine::new("", mk.step as f64).color(color).width(width).style(LineStyle::dashed_dense()));
                     let text = egui::RichText::new(&mk.label).size(10.0).color(color);
-                    p.text(Text::new("", PlotPoint::new(mk.step as f64, top), text).anchor(egui::Align2::LEFT_TOP));
+                    p.text(
+                        Text::new("", PlotPoint::new(mk.step as f64, top - dy * mk.row as f64), text)
+                            .anchor(egui::Align2::LEFT_TOP),
+                    );
                 }
                 for c in curves {
                     if let Some(s) = c.peak

@@ -181,7 +181,8 @@ impl InspectView {
         &self.plots
     }
 
-    fn poll(&mut self, ws: &Workspace, ctx: &egui::Context) {
+    /// Takes what the loaders finished (the shell calls this every frame, whatever view is shown).
+    pub fn poll(&mut self, ws: &Workspace, ctx: &egui::Context) {
         if let Some(out) = take(&mut self.model_load) {
             match out {
                 Ok(m) => {
@@ -220,8 +221,6 @@ impl InspectView {
 
     /// Draws the view; `pair` is the Annotate view's current pair, offered as a shortcut.
     pub fn ui(&mut self, ui: &mut egui::Ui, ws: &Workspace, pair: Option<(String, String)>) {
-        let ctx = ui.ctx().clone();
-        self.poll(ws, &ctx);
         egui::Panel::left("fpl_inspect_side").default_size(300.0).min_size(260.0).resizable(true).show(ui, |ui| {
             egui::ScrollArea::vertical().show(ui, |ui| self.side_ui(ui, ws, pair));
         });
