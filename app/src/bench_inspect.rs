@@ -76,6 +76,11 @@ pub fn run(
     let t0 = Instant::now();
     build_model(dir)?;
     let build_secs = t0.elapsed().as_secs_f64();
+    // The Annotate view takes its pair only while it is shown: let it finish first.
+    while app.busy() {
+        frame(app);
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
     app.view = View::Inspect;
     let ids: Vec<String> =
         app.workspace.as_ref().map(|w| w.project.episodes().iter().map(|m| m.id.clone()).collect()).unwrap_or_default();
@@ -88,7 +93,15 @@ pub fn run(
     while app.inspect.model().is_none() || app.busy() {
         frame(app);
         std::thread::sleep(std::time::Duration::from_millis(2));
-        anyhow::ensure!(t1.elapsed().as_secs() < 120, "the model did not load: {:?}", app.inspect.message);
+        anyhow::ensure!(
+            t1.elapsed().as_secs() < 120,
+            "the model did not load (loaded: {}, inspect loading: {}, annotate loading: {}, jobs: {}): {:?}",
+            app.inspect.model().is_some(),
+            app.inspect.is_loading(),
+            app.annotate.is_loading(),
+            app.jobs.busy(),
+            app.inspect.message
+        );
     }
     let load_secs = t1.elapsed().as_secs_f64();
     let points: usize = app
