@@ -111,5 +111,19 @@ fn train_view_snapshot() {
     h.state_mut().train_jobs.add_stub(TrainKind::Reward, "Reward (text, 20 epochs)", live);
     h.run_steps(3);
     h.get_by_label("Cancel");
+    // The spinners left of the job's name turn with the frame count: masked.
+    let spinners: Vec<egui::Rect> = h
+        .get_all_by_label("Reward (text, 20 epochs)")
+        .map(|n| {
+            let r = n.rect();
+            egui::Rect::from_min_max(
+                egui::pos2(r.left() - 26.0, r.top() - 2.0),
+                egui::pos2(r.left() - 2.0, r.bottom() + 2.0),
+            )
+        })
+        .collect();
+    for r in spinners {
+        h.mask(r);
+    }
     h.snapshot("train_view");
 }
