@@ -3,11 +3,14 @@
 pub mod annotate;
 pub mod app;
 pub mod bench_gui;
+pub mod bench_inspect;
 pub mod cli;
+pub mod inspect;
 pub mod jobs;
 pub mod render;
 pub mod store_worker;
 pub mod synonyms;
+pub mod training;
 pub mod views;
 pub mod workspace;
 
