@@ -50,7 +50,8 @@ fn chunks_are_relative_to_the_grip_point_and_round_trip() {
     let cond: Vec<EpisodeCond> = (0..2).map(|i| EpisodeCond { per_step: vec![vec![i as f32]], weight: 1.0 }).collect();
     let data = PolicyData::build(&eps, &cond, TaskKind::BimodalSquare, 2, 16, 1, false).unwrap();
     assert_eq!(data.n, eps[0].meta.len + eps[1].meta.len);
-    assert_eq!((data.obs_width, data.chunk_width), (46, 64));
+    // Each frame: 23 observation values, then the nut's (x, y) from the left and the right peg.
+    assert_eq!((data.obs_width, data.chunk_width), (54, 64));
     // Sample t of episode 0: un-normalising its chunk with obs(t) gives back actions t..t+15,
     // the last action repeated past the end.
     let e = &eps[0];
@@ -65,12 +66,15 @@ fn chunks_are_relative_to_the_grip_point_and_round_trip() {
             }
         }
         // The input is obs(t-1) then obs(t), standardised (the first frame repeated before the start).
-        let o = &data.obs[t * 46..(t + 1) * 46];
+        let o = &data.obs[t * 54..(t + 1) * 54];
         let n = &data.norm;
         for d in 0..23 {
             assert!((o[d] * n.obs_std[d] + n.obs_mean[d] - e.obs(t.saturating_sub(1))[d]).abs() < 1e-4);
-            assert!((o[23 + d] * n.obs_std[d] + n.obs_mean[d] - e.obs(t)[d]).abs() < 1e-4);
+            assert!((o[27 + d] * n.obs_std[d] + n.obs_mean[d] - e.obs(t)[d]).abs() < 1e-4);
         }
+        let right = 27 + 26;
+        let dy = o[right] * n.obs_std[26] + n.obs_mean[26];
+        assert!((dy - (e.obs(t)[1] - fpl_core::sim::PEG_RIGHT_XY[1] as f32)).abs() < 1e-4, "nut y from the right peg");
     }
     assert!((data.cond[len] - 1.0).abs() < 1e-6, "episode 1's conditioning starts after episode 0's samples");
     let bad = PolicyData::build(&eps, &cond, TaskKind::BimodalSquare, 2, 16, 2, false);
@@ -137,11 +141,13 @@ fn a_perturbed_hand_keeps_the_demo_targets_and_the_objects_in_place() {
     let data = PolicyData::build(&eps, &cond, TaskKind::BimodalSquare, 2, 16, 0, false).unwrap();
     let n = &data.norm;
     let t = 40;
-    let mut o = data.obs[t * 46..(t + 1) * 46].to_vec();
+    assert_eq!(data.held[t], None, "the nut is not yet held at step {t}");
+    let w = n.obs_mean.len();
+    let mut o = data.obs[t * 2 * w..(t + 1) * 2 * w].to_vec();
     let mut c = data.chunks[t * 64..(t + 1) * 64].to_vec();
     let delta = [0.02, -0.01, 0.005];
-    fpl_core::policy::perturb_hand(n, &mut o, &mut c, 4, delta);
-    let un = |v: &[f32], d: usize| v[23 + d] * n.obs_std[d] + n.obs_mean[d];
+    fpl_core::policy::perturb_hand(n, &mut o, &mut c, 4, delta, None);
+    let un = |v: &[f32], d: usize| v[w + d] * n.obs_std[d] + n.obs_mean[d];
     let e = &eps[0];
     for (d, dv) in delta.iter().enumerate() {
         // The hand moved by delta; the nut did not (absolute position unchanged, relative moved).
@@ -156,6 +162,39 @@ fn a_perturbed_hand_keeps_the_demo_targets_and_the_objects_in_place() {
         let want = e.action((t + j).min(e.meta.len - 1));
         for d in 0..4 {
             assert!((a[d] - want[d]).abs() < 1e-4, "j {j} d {d}");
+        }
+    }
+}
+
+#[test]
+fn a_perturbed_hand_carries_the_held_nut_and_its_peg_distances() {
+    let eps = generate_demos(TaskKind::BimodalSquare, 1, 5, &|_| {}).unwrap();
+    let cond = vec![EpisodeCond { per_step: vec![vec![]], weight: 1.0 }];
+    let data = PolicyData::build(&eps, &cond, TaskKind::BimodalSquare, 2, 16, 0, false).unwrap();
+    let n = &data.norm;
+    let e = &eps[0];
+    let grasp = e.meta.events.iter().find(|ev| ev.kind == fpl_core::data::EventKind::Grasped).unwrap().step;
+    let t = grasp + 5;
+    assert_eq!(data.held[t], Some(0), "the nut is held 5 steps after the grasp");
+    assert_eq!(data.held[grasp], None, "the frame of the grasp step is taken before it");
+    let w = n.obs_mean.len();
+    assert_eq!(w, 23 + 4, "two pegs, (x, y) each");
+    let mut o = data.obs[t * 2 * w..(t + 1) * 2 * w].to_vec();
+    let mut c = data.chunks[t * 64..(t + 1) * 64].to_vec();
+    let delta = [0.02, -0.01, 0.005];
+    fpl_core::policy::perturb_hand(n, &mut o, &mut c, 4, delta, data.held[t]);
+    let un = |v: &[f32], d: usize| v[w + d] * n.obs_std[d] + n.obs_mean[d];
+    let raw = n.with_anchors(e.obs(t));
+    for (d, dv) in delta.iter().enumerate() {
+        // Hand and nut moved together: absolute positions by delta, the relative one unchanged.
+        assert!((un(&o, 14 + d) - (raw[14 + d] + dv)).abs() < 1e-5);
+        assert!((un(&o, d) - (raw[d] + dv)).abs() < 1e-5);
+        assert!((un(&o, 7 + d) - raw[7 + d]).abs() < 1e-5);
+    }
+    for a in 0..2 {
+        for d in 0..2 {
+            let j = 23 + 2 * a + d;
+            assert!((un(&o, j) - (raw[j] + delta[d])).abs() < 1e-5, "anchor {a} dim {d}");
         }
     }
 }

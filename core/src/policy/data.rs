@@ -8,7 +8,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::data::{Episode, TaskKind};
+use crate::data::{Episode, EventKind, TaskKind};
 use crate::{Error, Result};
 
 /// Control steps per unit of the episode-clock input.
@@ -40,12 +40,22 @@ pub fn task_anchors(task: TaskKind) -> Vec<Anchor> {
             Anchor { offset: 0, xy: xy(crate::sim::PEG_RIGHT_XY) },
         ],
         TaskKind::ObjectRearrangement => {
-            let centre = |r: [[f64; 2]; 2]| [((r[0][0] + r[0][1]) / 2.0) as f32, ((r[1][0] + r[1][1]) / 2.0) as f32];
+            let centre =
+                |r: [[f64; 2]; 2]| [f64::midpoint(r[0][0], r[0][1]) as f32, f64::midpoint(r[1][0], r[1][1]) as f32];
             vec![
                 Anchor { offset: 0, xy: centre(crate::sim::rearrange::BREAD_REGION) },
                 Anchor { offset: 10, xy: centre(crate::sim::rearrange::CAN_REGION) },
             ]
         }
+    }
+}
+
+/// Where each graspable object's world position sits in the observation, with its name in the
+/// episode events (in the order of `TaskKind::grip_relative_obs_offsets`).
+pub fn task_objects(task: TaskKind) -> &'static [(usize, &'static str)] {
+    match task {
+        TaskKind::BimodalSquare | TaskKind::BimodalSquareInverted => &[(0, "nut")],
+        TaskKind::ObjectRearrangement => &[(0, "bread"), (10, "can")],
     }
 }
 
@@ -66,6 +76,9 @@ pub struct Normalizer {
     /// (`obs_mean` and `obs_std` cover both).
     #[serde(default)]
     pub anchors: Vec<Anchor>,
+    /// Where graspable objects' world positions sit (a perturbed hand carries the held one).
+    #[serde(default)]
+    pub object_offsets: Vec<usize>,
 }
 
 impl Normalizer {
@@ -125,6 +138,8 @@ pub struct PolicyData {
     pub cond: Vec<f32>,
     /// (N,) sample weights (1 unless a method weights samples).
     pub weights: Vec<f32>,
+    /// (N,) index into `task_objects` of the object held in the sample's latest frame.
+    pub held: Vec<Option<u8>>,
     pub norm: Normalizer,
     pub n: usize,
     pub obs_width: usize,
@@ -182,14 +197,18 @@ impl PolicyData {
             grip_offset,
             relative_offsets: task.grip_relative_obs_offsets().to_vec(),
             anchors,
+            object_offsets: task_objects(task).iter().map(|o| o.0).collect(),
         };
         let (mut obs, mut chunks, mut conds, mut weights) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        let mut held = Vec::new();
         for (e, c) in episodes.iter().zip(cond) {
             let len = e.meta.len;
             if len == 0 {
                 continue;
             }
+            let holding = held_per_step(e, task);
             for t in 0..len {
+                held.push(holding[t]);
                 let frames: Vec<&[f32]> = (0..n_obs).map(|k| e.obs((t + k + 1).saturating_sub(n_obs))).collect();
                 obs.extend(norm.obs_input(&frames, clock.then_some(t)));
                 let grip = &e.obs(t)[grip_offset..grip_offset + 3];
@@ -213,8 +232,34 @@ impl PolicyData {
                 *x = (*x - m) / s;
             }
         }
-        Ok(Self { obs, chunks, cond: conds, weights, norm, n, obs_width, chunk_width, cond_dim })
+        Ok(Self { obs, chunks, cond: conds, weights, held, norm, n, obs_width, chunk_width, cond_dim })
     }
+}
+
+/// For every observation index 0..=len: the object held then (grasped at an earlier step and not
+/// released since), from the episode's events.
+fn held_per_step(e: &Episode, task: TaskKind) -> Vec<Option<u8>> {
+    let objects = task_objects(task);
+    let mut out = vec![None; e.meta.len + 1];
+    let mut events: Vec<_> = e.meta.events.iter().collect();
+    events.sort_by_key(|ev| ev.step);
+    let mut now = None;
+    let mut next = 0;
+    for (t, slot) in out.iter_mut().enumerate() {
+        while next < events.len() && events[next].step < t {
+            let ev = events[next];
+            match ev.kind {
+                EventKind::Grasped => {
+                    now = objects.iter().position(|o| o.1 == ev.object).and_then(|i| u8::try_from(i).ok());
+                }
+                EventKind::Released => now = None,
+                _ => {}
+            }
+            next += 1;
+        }
+        *slot = now;
+    }
+    out
 }
 
 fn with_anchors(anchors: &[Anchor], frame: &[f32]) -> Vec<f32> {

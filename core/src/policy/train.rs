@@ -114,7 +114,7 @@ pub fn train(
             let mut chunk = data.chunks[i * cw..(i + 1) * cw].to_vec();
             if s.hand_noise_m > 0.0 {
                 let delta: [f32; 3] = std::array::from_fn(|_| s.hand_noise_m * rng.normal() as f32);
-                perturb_hand(&data.norm, &mut o, &mut chunk, policy.config.net.action_dim, delta);
+                perturb_hand(&data.norm, &mut o, &mut chunk, policy.config.net.action_dim, delta, data.held[i]);
             }
             obs.extend_from_slice(&o);
             let t = sample_time(&mut rng);
@@ -177,22 +177,43 @@ pub fn train(
 }
 
 /// Moves the hand of one normalised sample by `delta` (m): the grip point of every frame by
-/// +delta, object positions relative to it by -delta, and the chunk's targets (relative to the
-/// grip point) by -delta, so they still point where the demo went.
+/// +delta, and the chunk's targets (relative to the grip point) by -delta, so they still point
+/// where the demo went. Objects lying free stay put (their positions relative to the grip point
+/// move by -delta); the object held in the sample (`held`, an index into the task's objects)
+/// moves with the hand (its world position and its anchor differences by +delta), so a carried
+/// nut that is off course learns to be steered back onto the demo's path.
 pub fn perturb_hand(
     norm: &super::data::Normalizer,
     obs: &mut [f32],
     chunk: &mut [f32],
     action_dim: usize,
     delta: [f32; 3],
+    held: Option<u8>,
 ) {
     let dim = norm.obs_mean.len();
+    let raw_dim = dim - 2 * norm.anchors.len();
+    let held = held.map(usize::from);
     for frame in obs.chunks_exact_mut(dim) {
         for (d, dv) in delta.iter().enumerate() {
             let g = norm.grip_offset + d;
             frame[g] += dv / norm.obs_std[g];
-            for &r in &norm.relative_offsets {
-                frame[r + d] -= dv / norm.obs_std[r + d];
+            for (k, &r) in norm.relative_offsets.iter().enumerate() {
+                if held != Some(k) {
+                    frame[r + d] -= dv / norm.obs_std[r + d];
+                }
+            }
+        }
+        let Some(k) = held else { continue };
+        let Some(&off) = norm.object_offsets.get(k) else { continue };
+        for (d, dv) in delta.iter().enumerate() {
+            frame[off + d] += dv / norm.obs_std[off + d];
+        }
+        for (i, a) in norm.anchors.iter().enumerate() {
+            if a.offset == off {
+                for (d, dv) in delta.iter().take(2).enumerate() {
+                    let j = raw_dim + 2 * i + d;
+                    frame[j] += dv / norm.obs_std[j];
+                }
             }
         }
     }
