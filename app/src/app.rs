@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 use crate::jobs::{JobOutput, Jobs, PickPurpose};
 use crate::store_worker::StoreEvent;
 use crate::training::TrainJobs;
-use crate::views::{self, AnnotateView, DataView, InspectView, TrainView, View};
+use crate::views::{self, AnnotateView, DataView, InspectView, SteerAction, SteerView, TrainView, View};
 use crate::workspace::{Workspace, load_project};
 
 /// Demos generated for the default project on first run.
@@ -52,6 +52,7 @@ pub struct WorkbenchApp {
     pub data: DataView,
     pub inspect: InspectView,
     pub train: TrainView,
+    pub steer: SteerView,
     /// The open project.
     #[serde(skip)]
     pub workspace: Option<Workspace>,
@@ -78,6 +79,7 @@ impl Default for WorkbenchApp {
             data: DataView::default(),
             inspect: InspectView::default(),
             train: TrainView::default(),
+            steer: SteerView::default(),
             workspace: None,
             jobs: Jobs::default(),
             train_jobs: TrainJobs::default(),
@@ -176,6 +178,7 @@ impl WorkbenchApp {
                 self.data.reset();
                 self.inspect.on_opened(&ws, ctx);
                 self.train.refresh(&ws);
+                self.steer.on_opened(&ws);
                 self.workspace = Some(ws);
                 self.notice = Some(notice);
                 self.error = None;
@@ -287,6 +290,7 @@ impl WorkbenchApp {
                 Err(e) => self.notice = Some(format!("{} failed: {e}", done.label)),
             }
             self.train.refresh(ws);
+            self.steer.on_opened(ws);
         }
     }
 
@@ -297,6 +301,7 @@ impl WorkbenchApp {
             || self.inspect.is_loading()
             || self.annotate.is_loading()
             || self.data.is_loading()
+            || self.steer.is_loading()
             || self.workspace.as_ref().is_some_and(|w| w.store.pending() > 0)
     }
 
@@ -428,7 +433,17 @@ impl WorkbenchApp {
                 Some(ws) => self.train.ui(ui, ws, &mut self.train_jobs),
                 None => views::empty_state_ui(ui, "Train", "Open a project to train its reward model and policy."),
             },
-            View::Steer => views::placeholder_view_ui(View::Steer, ui),
+            View::Steer => match &self.workspace {
+                Some(ws) => match self.steer.ui(ui, ws) {
+                    Some(SteerAction::GoToTrain) => self.view = View::Train,
+                    Some(SteerAction::Reopen) => {
+                        let root = ws.root_buf();
+                        self.open_project(&root, &ctx);
+                    }
+                    None => {}
+                },
+                None => views::empty_state_ui(ui, "Steer", "Open a project, train a policy, then steer it here."),
+            },
         }
     }
 

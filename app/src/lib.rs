@@ -8,6 +8,7 @@ pub mod cli;
 pub mod inspect;
 pub mod jobs;
 pub mod render;
+pub mod steer;
 pub mod store_worker;
 pub mod synonyms;
 pub mod training;

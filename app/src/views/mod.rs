@@ -3,12 +3,13 @@
 pub mod annotate;
 pub mod data;
 pub mod inspect;
-mod steer;
+pub mod steer;
 pub mod train;
 
 pub use annotate::AnnotateView;
 pub use data::DataView;
 pub use inspect::InspectView;
+pub use steer::{SteerAction, SteerView};
 pub use train::TrainView;
 
 use serde::{Deserialize, Serialize};
@@ -36,13 +37,6 @@ impl View {
             Self::Train => "Train",
             Self::Data => "Data",
         }
-    }
-}
-
-/// Draws a view that has no state yet (Steer).
-pub fn placeholder_view_ui(view: View, ui: &mut egui::Ui) {
-    if view == View::Steer {
-        steer::steer_ui(ui);
     }
 }
 

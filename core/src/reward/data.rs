@@ -83,6 +83,36 @@ impl Sequences {
             }
             None => moments(raw.values(), obs_dim),
         };
+        Ok(Self::from_raw(stride, obs_dim, mean, std, raw))
+    }
+
+    /// The tokens of one episode in memory (a live run): `obs` holds `len + 1` observations of
+    /// `obs_dim` values, normalised with a trained model's `mean`/`std`.
+    pub fn from_observations(
+        id: &str,
+        obs: &[f32],
+        obs_dim: usize,
+        stride: usize,
+        mean: Vec<f32>,
+        std: Vec<f32>,
+    ) -> Self {
+        let stride = stride.max(1);
+        let len = (obs.len() / obs_dim.max(1)).saturating_sub(1);
+        let mut steps: Vec<usize> = (0..=len).step_by(stride).collect();
+        if steps.last() != Some(&len) {
+            steps.push(len);
+        }
+        let mut t = Vec::with_capacity(steps.len() * (obs_dim + 1));
+        for i in steps {
+            t.extend_from_slice(&obs[i * obs_dim..(i + 1) * obs_dim]);
+            t.push(i as f32);
+        }
+        let raw = BTreeMap::from([(id.to_owned(), t)]);
+        Self::from_raw(stride, obs_dim, mean, std, raw)
+    }
+
+    /// Normalises raw tokens (observation + step) and appends the change features.
+    fn from_raw(stride: usize, obs_dim: usize, mean: Vec<f32>, std: Vec<f32>, raw: BTreeMap<String, Vec<f32>>) -> Self {
         let w = obs_dim + 1;
         let tokens = raw
             .into_iter()
@@ -112,7 +142,7 @@ impl Sequences {
                 (id, out)
             })
             .collect();
-        Ok(Self { stride, obs_dim, mean, std, tokens })
+        Self { stride, obs_dim, mean, std, tokens }
     }
 
     /// Width of a token (observation plus the time feature).

@@ -1,0 +1,97 @@
+//! The Steer view's live panel: the episode in the embedded 3D view (our renderer fed with the
+//! simulator's body poses), the target per axis over the episode, and the per-axis reward curves.
+
+use egui_plot::{Legend, Line, Plot, PlotPoints, VLine};
+
+use super::SteerView;
+use crate::render::{FrameInstances, frame_instances, scene_view_ui};
+
+/// The colour of axis `i` in the timeline and the curves.
+fn axis_color(i: usize) -> egui::Color32 {
+    const COLORS: [egui::Color32; 6] = [
+        egui::Color32::from_rgb(90, 170, 255),
+        egui::Color32::from_rgb(255, 150, 60),
+        egui::Color32::from_rgb(110, 210, 120),
+        egui::Color32::from_rgb(230, 90, 110),
+        egui::Color32::from_rgb(190, 130, 230),
+        egui::Color32::from_rgb(220, 200, 80),
+    ];
+    COLORS[i % COLORS.len()]
+}
+
+fn small_plot(id: &str, height: f32, horizon: usize) -> Plot<'_> {
+    Plot::new(id)
+        .height(height)
+        .legend(Legend::default().position(egui_plot::Corner::LeftTop))
+        .allow_drag(false)
+        .allow_zoom(false)
+        .allow_scroll(false)
+        .allow_boxed_zoom(false)
+        .allow_double_click_reset(false)
+        .include_x(0.0)
+        .include_x(horizon as f64)
+}
+
+impl SteerView {
+    pub(super) fn live_ui(&mut self, ui: &mut egui::Ui) {
+        let Some(setup) = self.setup().cloned() else {
+            crate::views::empty_state_ui(ui, "Steer", "Loading the policy...");
+            return;
+        };
+        let live = &self.live;
+        let frame = if live.poses.is_empty() {
+            FrameInstances::default()
+        } else {
+            frame_instances(&setup.scene, |b| crate::steer::pose_of(&live.poses, b))
+        };
+        let w = ui.available_width();
+        let h = (ui.available_height() * 0.55).max(120.0);
+        scene_view_ui(ui, 20, frame, &mut self.camera, egui::vec2(w, h));
+        let live = &self.live;
+        let now = live.step as f64;
+        let horizon = setup.horizon;
+        let weak = ui.visuals().weak_text_color();
+        ui.label("Target per axis (σ)");
+        let axes = setup.axes().to_vec();
+        small_plot("fpl_steer_targets", 70.0, horizon).include_y(-3.0).include_y(3.0).show(ui, |p| {
+            for (i, axis) in axes.iter().enumerate() {
+                // A step line: each target holds until the next change, up to now.
+                let mut pts: Vec<[f64; 2]> = Vec::new();
+                for (k, (s, t)) in live.targets.iter().enumerate() {
+                    let v = f64::from(t.get(i).copied().unwrap_or(0.0));
+                    if k > 0
+                        && let Some(&[_, prev]) = pts.last()
+                    {
+                        pts.push([*s as f64, prev]);
+                    }
+                    pts.push([*s as f64, v]);
+                }
+                if let Some(&[_, v]) = pts.last() {
+                    pts.push([now, v]);
+                }
+                p.line(Line::new(axis.as_str(), PlotPoints::from(pts)).color(axis_color(i)).width(1.6));
+            }
+            p.vline(VLine::new("", now).color(weak).width(1.0));
+        });
+        match &setup.reward {
+            Some(model) => {
+                ui.label(format!("Reward g per axis ({})", model.name));
+                let plot_h = ui.available_height().max(80.0);
+                small_plot("fpl_steer_rewards", plot_h, horizon).show(ui, |p| {
+                    for (i, axis) in model.stats.axes.iter().enumerate() {
+                        let pts: Vec<[f64; 2]> = live
+                            .rewards
+                            .get(i)
+                            .map(|c| c.iter().map(|(s, g)| [*s as f64, f64::from(*g)]).collect())
+                            .unwrap_or_default();
+                        p.line(Line::new(axis.as_str(), PlotPoints::from(pts)).color(axis_color(i)).width(1.6));
+                    }
+                    p.vline(VLine::new("", now).color(weak).width(1.0));
+                });
+            }
+            None => {
+                ui.weak("Reward curves hidden: the project has no reward model (train one in the Train view).");
+            }
+        }
+    }
+}
