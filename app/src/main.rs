@@ -26,6 +26,20 @@ enum Command {
     },
     /// Print the fpl version and the MuJoCo library version linked at run time.
     Version,
+    /// Write recorded episodes (with the current reward model's curves) to a Rerun .rrd file.
+    ExportRrd {
+        #[arg(long)]
+        project: PathBuf,
+        /// The episode to export.
+        #[arg(long, conflicts_with = "all")]
+        episode: Option<String>,
+        /// Export every episode of the project (each under `episodes/<id>/`).
+        #[arg(long)]
+        all: bool,
+        /// The .rrd file (default: `<project>/recordings/<episode or all>.rrd`).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Generate a task's scripted demo dataset into a project folder.
     Demos {
         /// bimodal-square or object-rearrangement.
@@ -315,6 +329,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Axes { project, confirm, threshold } => {
             print!("{}", cli::axes::run(&project, confirm, threshold)?);
+            Ok(())
+        }
+        Command::ExportRrd { project, episode, all, out } => {
+            print!("{}", cli::export_rrd::run(&project, episode.as_deref(), all, out.as_deref())?);
             Ok(())
         }
         Command::Prefs { command: PrefsCommand::Export { project, format, out } } => {

@@ -4,6 +4,7 @@ pub mod annotate;
 pub mod axes;
 pub mod bench;
 pub mod demos;
+pub mod export_rrd;
 pub mod policy;
 pub mod prefs;
 pub mod reward;

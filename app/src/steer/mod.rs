@@ -74,6 +74,7 @@ pub struct LiveState {
 /// A running steering session: the worker thread and its shared state.
 pub struct LiveSession {
     tx: Sender<Command>,
+    handle: Option<std::thread::JoinHandle<()>>,
     state: Arc<Mutex<LiveState>>,
     pub setup: Arc<SteerSetup>,
 }
@@ -87,10 +88,23 @@ impl LiveSession {
         let spawned = std::thread::Builder::new()
             .name("fpl-steer".into())
             .spawn(move || worker::run(&s, &st, &rx, seed, target, ctx.as_ref()));
-        if let Err(e) = spawned {
-            lock(&state).error = Some(format!("cannot start the simulation thread: {e}"));
+        let handle = match spawned {
+            Ok(h) => Some(h),
+            Err(e) => {
+                lock(&state).error = Some(format!("cannot start the simulation thread: {e}"));
+                None
+            }
+        };
+        Self { tx, handle, state, setup }
+    }
+
+    /// Stops the worker and waits for it (its Rerun recording is flushed and closed).
+    pub fn stop(self) {
+        let Self { tx, handle, .. } = self;
+        drop(tx);
+        if let Some(h) = handle {
+            drop(h.join());
         }
-        Self { tx, state, setup }
     }
 
     /// Sends a command (ignored once the worker has stopped).

@@ -57,13 +57,17 @@ impl SteerView {
                 self.send(Command::Speed(self.speed));
             }
         });
-        ui.label(format!(
-            "step {} / {} · {:.1} steps/s (real time: {:.0})",
-            live.step,
-            self.setup().map_or(0, |s| s.horizon),
-            live.steps_per_sec,
-            fpl_core::sim::CONTROL_HZ * live.speed
-        ));
+        let horizon = self.setup().map_or(0, |s| s.horizon);
+        if live.running {
+            ui.label(format!(
+                "step {} / {horizon} · {:.1} steps/s (real time: {:.0})",
+                live.step,
+                live.steps_per_sec,
+                fpl_core::sim::CONTROL_HZ * live.speed
+            ));
+        } else {
+            ui.label(format!("step {} / {horizon}", live.step));
+        }
         if ui.checkbox(&mut self.rerun, "Stream to Rerun").changed() {
             self.send(Command::Rerun(self.rerun));
         }

@@ -1,0 +1,167 @@
+//! The Steer view on a real project, policy and reward model: the live loop runs N steps on its
+//! worker thread with the renderer off-screen and streams an .rrd that reads back; a slider moved
+//! during a running episode reaches the policy within one chunk; a snapshot mid-episode.
+#![allow(clippy::unwrap_used, reason = "tests")]
+
+mod common;
+
+use std::path::Path;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use egui_kittest::kittest::Queryable as _;
+use fpl_app::steer::{Command, LiveSession, LiveState, load_setup};
+
+/// A labelled project with a reward model and a small oracle-conditioned policy (200 steps).
+fn steer_project(dir: &Path) -> String {
+    common::labelled_project(dir, true);
+    let project = fpl_core::data::Project::open(dir).unwrap();
+    let mut opts = fpl_core::policy::PolicyOptions::default();
+    opts.train.steps = 200;
+    opts.width = 64;
+    opts.ctx_width = 32;
+    let recipe = fpl_core::policy::recipe(&project, "oracle").unwrap();
+    fpl_core::policy::train_on(&project, &recipe, &opts, &mut |_| true).unwrap().id
+}
+
+fn wait_for(what: &str, mut done: impl FnMut() -> bool) {
+    let start = Instant::now();
+    while !done() {
+        assert!(start.elapsed() < Duration::from_secs(90), "timed out waiting for {what}");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+#[test]
+fn live_loop_runs_steps_renders_offscreen_and_streams_an_rrd_that_reads_back() {
+    let dir = tempfile::tempdir().unwrap();
+    let id = steer_project(dir.path());
+    let setup = Arc::new(load_setup(dir.path(), &id).unwrap());
+    assert!(setup.reward.is_some(), "{:?}", setup.notes);
+    let axes = setup.axes().to_vec();
+    assert!(!axes.is_empty());
+    let session = LiveSession::start(Arc::clone(&setup), 3, setup.auto.values.clone(), None);
+    session.send(Command::Rerun(true));
+    session.send(Command::Speed(16.0));
+    session.send(Command::Run);
+    let n = 48;
+    wait_for("48 steps", || session.snapshot().step >= n);
+    session.send(Command::Pause);
+    wait_for("the pause", || !session.snapshot().running);
+    let s: LiveState = session.snapshot();
+    assert!(s.error.is_none(), "{:?}", s.error);
+    // A chunk of 8 actions is planned every 8 steps.
+    let planned: Vec<usize> = s.planned.iter().map(|p| p.0).collect();
+    assert_eq!(&planned[..6], &[0, 8, 16, 24, 32, 40], "{planned:?}");
+    // Live reward curves: one per reward axis, a token every `stride` steps so far.
+    let stride = setup.reward.as_ref().unwrap().model.config.stride;
+    assert!(s.rewards.iter().all(|c| c.len() >= s.step / stride), "{:?}", s.rewards);
+    // The live poses drive our renderer off-screen.
+    let frame = fpl_app::render::frame_instances(&setup.scene, |b| fpl_app::steer::pose_of(&s.poses, b));
+    let (device, queue) = fpl_app::render::headless_device().unwrap();
+    let renderer = fpl_app::render::SceneRenderer::new(&device);
+    let img = fpl_app::render::render_to_image(
+        &device,
+        &queue,
+        &renderer,
+        &frame,
+        &fpl_app::render::OrbitCamera::default(),
+        [160, 120],
+    )
+    .unwrap();
+    let first = img.get_pixel(0, 0);
+    assert!(img.pixels().any(|p| p != first), "the off-screen frame is blank");
+    let rerun = s.rerun.clone().unwrap();
+    session.stop();
+
+    // No viewer listens here and `rerun` is not on PATH: the recording fell back to a file.
+    let rec_dir = dir.path().join("recordings");
+    let file = std::fs::read_dir(&rec_dir).unwrap().flatten().map(|e| e.path()).next().unwrap();
+    assert!(rerun.contains(&file.display().to_string()), "{rerun}");
+    let summary = fpl_core::record::read_rrd(&file).unwrap();
+    let rows = &summary.rows_per_entity;
+    let steps = s.step;
+    assert_eq!(rows.get("/action/x"), Some(&steps), "{rows:?}");
+    assert_eq!(rows.get("/gripper/command"), Some(&steps), "{rows:?}");
+    assert_eq!(rows.get("/world/bodies/nut"), Some(&steps), "{rows:?}");
+    for a in &axes {
+        assert!(rows.get(&format!("/targets/{}", fpl_core::record::entity_name(a))).is_some(), "{rows:?}");
+    }
+    let reward_axes = &setup.reward.as_ref().unwrap().stats.axes;
+    for a in reward_axes {
+        let n = rows.get(&format!("/rewards/{}", fpl_core::record::entity_name(a))).copied().unwrap_or(0);
+        assert_eq!(n, steps / stride, "{a}: {rows:?}");
+    }
+    assert_eq!(rows.get("/camera/image"), Some(&steps.div_ceil(8)), "one image per chunk: {rows:?}");
+    assert!(summary.static_rows_per_entity.keys().any(|k| k.starts_with("/world/bodies/")), "{summary:?}");
+}
+
+#[test]
+fn a_slider_moved_while_running_reaches_the_policy_within_one_chunk_and_the_episode_is_added() {
+    let dir = tempfile::tempdir().unwrap();
+    steer_project(dir.path());
+    let mut h = common::workbench_with_project(dir.path());
+    h.get_by_label("Steer").click();
+    common::settle(&mut h);
+    assert!(h.state().steer.setup().is_some(), "{:?}", h.state().steer.message);
+    h.state_mut().steer.send(Command::Speed(4.0));
+    h.get_by_label("Run").click();
+    h.run_steps(2);
+    let start = Instant::now();
+    while h.state().steer.live.step < 12 {
+        h.step();
+        assert!(start.elapsed() < Duration::from_secs(60));
+    }
+    // Slider 0 is the speed; the target sliders follow, one per policy axis.
+    let sliders: Vec<_> = h.get_all_by_role(egui::accesskit::Role::Slider).collect();
+    let n_axes = h.state().steer.setup().unwrap().axes().len();
+    assert_eq!(sliders.len(), 1 + n_axes);
+    sliders[1].set_value_accesskit(-2.5);
+    h.run_steps(2);
+    let asked = h.state().steer.sliders.clone();
+    assert!((asked[0] + 2.5).abs() < 1e-6, "{asked:?}");
+    let start = Instant::now();
+    loop {
+        h.step();
+        let live = &h.state().steer.live;
+        if let Some((changed_at, _)) = live.targets.iter().rev().find(|(_, t)| t == &asked)
+            && let Some((planned_at, used)) = live.planned.iter().find(|(s, _)| s >= changed_at)
+        {
+            assert_eq!(used, &asked, "the next chunk after the change uses the new target");
+            assert!(planned_at - changed_at <= 8, "changed at {changed_at}, planned at {planned_at}");
+            break;
+        }
+        assert!(start.elapsed() < Duration::from_secs(60), "the new target never reached the policy");
+    }
+    // Run to the end, then add the episode to the project as a rollout with its targets.
+    h.state_mut().steer.send(Command::Speed(64.0));
+    let start = Instant::now();
+    while h.state().steer.live.episode.is_none() {
+        h.step();
+        std::thread::sleep(Duration::from_millis(5));
+        assert!(start.elapsed() < Duration::from_secs(120), "the episode did not end");
+    }
+    h.run_steps(2);
+    h.get_by_label("Add to project").click();
+    common::settle(&mut h);
+    let ws = h.state().workspace.as_ref().unwrap();
+    let added = ws.project.episodes().iter().find(|m| m.id.starts_with("steer-")).unwrap();
+    assert_eq!(added.source, fpl_core::data::Source::Rollout);
+    assert!(added.targets.is_some());
+    assert!(added.expert.as_ref().unwrap()["target_changes"].is_array());
+}
+
+#[test]
+fn a_corrupt_preset_file_is_named_and_no_policy_offers_training() {
+    let dir = tempfile::tempdir().unwrap();
+    common::small_project(dir.path(), 2);
+    std::fs::write(dir.path().join("steer_presets.json"), "{ not json").unwrap();
+    let mut h = common::workbench_with_project(dir.path());
+    h.get_by_label("Steer").click();
+    h.run_steps(2);
+    let msg = h.state().steer.message.clone().unwrap_or_default();
+    assert!(msg.contains("steer_presets.json"), "{msg}");
+    h.get_by_label("Train a policy...").click();
+    h.run_steps(2);
+    assert_eq!(h.state().view, fpl_app::views::View::Train);
+}
