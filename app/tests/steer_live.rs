@@ -143,7 +143,19 @@ fn a_slider_moved_while_running_reaches_the_policy_within_one_chunk_and_the_epis
     }
     h.run_steps(2);
     h.get_by_label("Add to project").click();
-    common::settle(&mut h);
+    let start = Instant::now();
+    while h.state().workspace.as_ref().unwrap().project.episodes().iter().all(|m| !m.id.starts_with("steer-")) {
+        h.step();
+        std::thread::sleep(Duration::from_millis(5));
+        let st = h.state();
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "the rollout was not added: {:?} / jobs busy {} / steer loading {}",
+            st.steer.message,
+            st.jobs.busy(),
+            st.steer.is_loading()
+        );
+    }
     let ws = h.state().workspace.as_ref().unwrap();
     let added = ws.project.episodes().iter().find(|m| m.id.starts_with("steer-")).unwrap();
     assert_eq!(added.source, fpl_core::data::Source::Rollout);
