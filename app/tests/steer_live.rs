@@ -110,7 +110,7 @@ fn a_slider_moved_while_running_reaches_the_policy_within_one_chunk_and_the_epis
     let start = Instant::now();
     while h.state().steer.live.step < 12 {
         h.step();
-        assert!(start.elapsed() < Duration::from_secs(60));
+        assert!(start.elapsed() < Duration::from_mins(1));
     }
     // Slider 0 is the speed; the target sliders follow, one per policy axis.
     let sliders: Vec<_> = h.get_all_by_role(egui::accesskit::Role::Slider).collect();
@@ -131,7 +131,7 @@ fn a_slider_moved_while_running_reaches_the_policy_within_one_chunk_and_the_epis
             assert!(planned_at - changed_at <= 8, "changed at {changed_at}, planned at {planned_at}");
             break;
         }
-        assert!(start.elapsed() < Duration::from_secs(60), "the new target never reached the policy");
+        assert!(start.elapsed() < Duration::from_mins(1), "the new target never reached the policy");
     }
     // Run to the end, then add the episode to the project as a rollout with its targets.
     h.state_mut().steer.send(Command::Speed(64.0));
@@ -139,7 +139,7 @@ fn a_slider_moved_while_running_reaches_the_policy_within_one_chunk_and_the_epis
     while h.state().steer.live.episode.is_none() {
         h.step();
         std::thread::sleep(Duration::from_millis(5));
-        assert!(start.elapsed() < Duration::from_secs(120), "the episode did not end");
+        assert!(start.elapsed() < Duration::from_mins(2), "the episode did not end");
     }
     h.run_steps(2);
     h.get_by_label("Add to project").click();
@@ -149,7 +149,7 @@ fn a_slider_moved_while_running_reaches_the_policy_within_one_chunk_and_the_epis
         std::thread::sleep(Duration::from_millis(5));
         let st = h.state();
         assert!(
-            start.elapsed() < Duration::from_secs(60),
+            start.elapsed() < Duration::from_mins(1),
             "the rollout was not added: {:?} / jobs busy {} / steer loading {}",
             st.steer.message,
             st.jobs.busy(),

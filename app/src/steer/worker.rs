@@ -268,7 +268,7 @@ impl Worker<'_> {
         ep.settled_for = if settled(task.outcome()) { ep.settled_for + 1 } else { 0 };
         ep.done = ep.step >= task.horizon() || ep.settled_for >= fpl_core::eval::settle_steps();
         let stride = self.setup.reward.as_ref().map_or(1, |r| r.model.config.stride.max(1));
-        let rewards = (ep.step % stride == 0 || ep.done).then(|| self.score(task, &ep.all_obs)).flatten();
+        let rewards = (ep.step.is_multiple_of(stride) || ep.done).then(|| self.score(task, &ep.all_obs)).flatten();
         let poses = task.body_poses();
         self.stream(ep.step, &poses, &action, planned.is_some(), rewards.as_ref());
         let end = ep.done.then(|| EpisodeEnd {
