@@ -192,9 +192,9 @@ fn a_perturbed_hand_carries_the_held_nut_and_its_peg_distances() {
         assert!((un(&o, 7 + d) - raw[7 + d]).abs() < 1e-5);
     }
     for a in 0..2 {
-        for d in 0..2 {
+        for (d, dv) in delta.iter().take(2).enumerate() {
             let j = 23 + 2 * a + d;
-            assert!((un(&o, j) - (raw[j] + delta[d])).abs() < 1e-5, "anchor {a} dim {d}");
+            assert!((un(&o, j) - (raw[j] + dv)).abs() < 1e-5, "anchor {a} dim {d}");
         }
     }
 }

@@ -207,8 +207,8 @@ impl PolicyData {
                 continue;
             }
             let holding = held_per_step(e, task);
-            for t in 0..len {
-                held.push(holding[t]);
+            for (t, &h) in holding.iter().take(len).enumerate() {
+                held.push(h);
                 let frames: Vec<&[f32]> = (0..n_obs).map(|k| e.obs((t + k + 1).saturating_sub(n_obs))).collect();
                 obs.extend(norm.obs_input(&frames, clock.then_some(t)));
                 let grip = &e.obs(t)[grip_offset..grip_offset + 3];
