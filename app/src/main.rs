@@ -165,7 +165,7 @@ enum PolicyCommand {
         /// fpl (every episode, conditioned on the reward model's scores) or bc (demos only).
         #[arg(long, default_value = "fpl")]
         method: String,
-        #[arg(long, default_value_t = 4000)]
+        #[arg(long, default_value_t = 12000)]
         steps: usize,
         #[arg(long, default_value_t = 0)]
         seed: u64,
@@ -189,7 +189,7 @@ enum PolicyCommand {
         #[arg(long, default_value = "action")]
         predict: String,
         /// Standard deviation (mm) of the hand-position perturbation of training samples.
-        #[arg(long, default_value_t = 0.0)]
+        #[arg(long, default_value_t = 5.0)]
         hand_noise_mm: f32,
     },
 }

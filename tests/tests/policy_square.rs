@@ -1,7 +1,11 @@
 //! The FPL policy on Bimodal Square (paper section 5): 200 demos, 100 oracle pairs, a reward
 //! model, and a reward-conditioned flow policy trained on every episode. Asserts success with
 //! "fast + right peg" (a combination no demo shows), steering to the left peg, a target switched
-//! mid-episode, and bit-identical reruns. Not yet met: see the ignore reason and issue 6's note.
+//! mid-episode, and bit-identical reruns.
+//!
+//! "High" on an axis is the upper decile of the dataset's standardised scores on it (the
+//! automatic target) and "left" the lower decile of the right-peg axis: targets where the data
+//! has episodes.
 #![allow(clippy::unwrap_used, reason = "test helpers outside #[test] functions")]
 
 use fpl_core::axes::PolicyAxes;
@@ -13,11 +17,14 @@ use fpl_core::sim::make_task;
 
 const EVAL_EPISODES: usize = 50;
 
-fn target(l: &PolicyAxes, speed: f32, right: f32) -> Target {
-    let mut values = vec![0.0; l.axes.len()];
-    values[l.axis_of("speed").unwrap()] = speed;
-    values[l.axis_of("right peg").unwrap()] = right;
-    Target { values }
+/// Per policy axis the `q_speed` / `q_right` quantile of the project's standardised scores.
+fn target(project: &fpl_core::data::Project, l: &PolicyAxes, q_speed: f64, q_right: f64) -> Target {
+    let model = reward::load(project, None).unwrap();
+    let scores: Vec<Vec<f32>> = project.episodes().iter().filter_map(|m| model.standardized(&m.id)).collect();
+    let mut q = vec![0.5; l.axes.len()];
+    q[l.axis_of("speed").unwrap()] = q_speed;
+    q[l.axis_of("right peg").unwrap()] = q_right;
+    Target::quantiles(&scores, &q)
 }
 
 /// The paper's metrics of `EVAL_EPISODES` held-out rollouts at `target`.
@@ -28,7 +35,6 @@ fn eval_at(pol: &policy::FlowPolicy, id: &str, target: &Target, prefix: &str) ->
 }
 
 #[test]
-#[ignore = "issue 6 acceptance: fails today (success 0.0, the flow policy hovers above the nut); run with --ignored"]
 fn fpl_policy_composes_and_steers_on_bimodal_square() {
     let dir = tempfile::tempdir().unwrap();
     let (project, cache) = fpl_tests::labelled_project(dir.path(), TaskKind::BimodalSquare, 200, 100, &[]).unwrap();
@@ -52,14 +58,16 @@ fn fpl_policy_composes_and_steers_on_bimodal_square() {
         .collect();
     let mean_right_demo = right_demo_len.iter().sum::<f64>() / right_demo_len.len() as f64;
 
-    let fast_right = target(&l, 1.5, 1.5);
+    let fast_right = target(&project, &l, 0.9, 0.9);
+    println!("target fast + right: {fast_right:?}");
     let m = eval_at(pol, &trained.id, &fast_right, "fr");
     println!("fast + right: {m:?}; right-peg demos reach the peg at step {mean_right_demo:.1} on average");
     assert!(m.success >= 0.9, "success {:.2} with target fast + right", m.success);
     let t1s = m.t1s.unwrap();
     assert!(t1s < mean_right_demo, "T1S {t1s:.1} is not below the right-peg demos' {mean_right_demo:.1}");
 
-    let fast_left = target(&l, 1.5, -1.5);
+    let fast_left = target(&project, &l, 0.9, 0.1);
+    println!("target fast + left: {fast_left:?}");
     let m = eval_at(pol, &trained.id, &fast_left, "fl");
     println!("fast + left: {m:?}");
     let left_share = m.peg_left as f64 / EVAL_EPISODES as f64;

@@ -56,14 +56,23 @@ impl Target {
     /// Per axis, the [`AUTO_QUANTILE`] quantile of the standardised scores of the dataset
     /// (`scores[episode][axis]`): "as good as the best tenth of the data on every axis".
     pub fn auto(scores: &[Vec<f32>], n_axes: usize) -> Self {
-        let values = (0..n_axes)
-            .map(|a| {
+        Self::quantiles(scores, &vec![AUTO_QUANTILE; n_axes])
+    }
+
+    /// Per axis a, the `q[a]` quantile of the standardised scores of the dataset: a target that
+    /// stays where the data has episodes (the policy interpolates between the values it was
+    /// trained on; far outside them it extrapolates, and the nut lands beside the peg).
+    pub fn quantiles(scores: &[Vec<f32>], q: &[f64]) -> Self {
+        let values = q
+            .iter()
+            .enumerate()
+            .map(|(a, q)| {
                 let mut col: Vec<f32> = scores.iter().filter_map(|s| s.get(a).copied()).collect();
                 col.sort_by(f32::total_cmp);
                 if col.is_empty() {
                     return 0.0;
                 }
-                let pos = (AUTO_QUANTILE * (col.len() - 1) as f64).round() as usize;
+                let pos = (q.clamp(0.0, 1.0) * (col.len() - 1) as f64).round() as usize;
                 col[pos.min(col.len() - 1)]
             })
             .collect();
@@ -103,5 +112,6 @@ mod tests {
     fn auto_is_the_upper_decile() {
         let scores: Vec<Vec<f32>> = (0..11).map(|i| vec![i as f32, -(i as f32)]).collect();
         assert_eq!(Target::auto(&scores, 2).values, vec![9.0, -1.0]);
+        assert_eq!(Target::quantiles(&scores, &[0.1, 0.5]).values, vec![1.0, -5.0]);
     }
 }

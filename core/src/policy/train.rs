@@ -35,14 +35,14 @@ pub struct PolicyTrainSettings {
 impl Default for PolicyTrainSettings {
     fn default() -> Self {
         Self {
-            steps: 4000,
+            steps: 12_000,
             batch: 256,
             lr: 1e-3,
             weight_decay: 1e-3,
             warmup: 200,
             seed: 0,
             cond_noise: 0.2,
-            hand_noise_m: 0.0,
+            hand_noise_m: 0.005,
         }
     }
 }
