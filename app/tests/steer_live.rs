@@ -12,18 +12,6 @@ use std::time::{Duration, Instant};
 use egui_kittest::kittest::Queryable as _;
 use fpl_app::steer::{Command, LiveSession, LiveState, load_setup};
 
-/// A labelled project with a reward model and a small oracle-conditioned policy (200 steps).
-fn steer_project(dir: &Path) -> String {
-    common::labelled_project(dir, true);
-    let project = fpl_core::data::Project::open(dir).unwrap();
-    let mut opts = fpl_core::policy::PolicyOptions::default();
-    opts.train.steps = 200;
-    opts.width = 64;
-    opts.ctx_width = 32;
-    let recipe = fpl_core::policy::recipe(&project, "oracle").unwrap();
-    fpl_core::policy::train_on(&project, &recipe, &opts, &mut |_| true).unwrap().id
-}
-
 fn wait_for(what: &str, mut done: impl FnMut() -> bool) {
     let start = Instant::now();
     while !done() {
@@ -35,7 +23,7 @@ fn wait_for(what: &str, mut done: impl FnMut() -> bool) {
 #[test]
 fn live_loop_runs_steps_renders_offscreen_and_streams_an_rrd_that_reads_back() {
     let dir = tempfile::tempdir().unwrap();
-    let id = steer_project(dir.path());
+    let id = common::steer_project(dir.path());
     let setup = Arc::new(load_setup(dir.path(), &id).unwrap());
     assert!(setup.reward.is_some(), "{:?}", setup.notes);
     let axes = setup.axes().to_vec();
@@ -99,7 +87,7 @@ fn live_loop_runs_steps_renders_offscreen_and_streams_an_rrd_that_reads_back() {
 #[test]
 fn a_slider_moved_while_running_reaches_the_policy_within_one_chunk_and_the_episode_is_added() {
     let dir = tempfile::tempdir().unwrap();
-    steer_project(dir.path());
+    common::steer_project(dir.path());
     let mut h = common::workbench_with_project(dir.path());
     h.get_by_label("Steer").click();
     common::settle(&mut h);
@@ -156,6 +144,10 @@ fn a_slider_moved_while_running_reaches_the_policy_within_one_chunk_and_the_epis
             st.steer.is_loading()
         );
     }
+    // The add reopens the project: the app settles again although the Annotate view (not shown)
+    // has not taken the pair it read (it used to count as busy until the view was shown).
+    common::settle(&mut h);
+    assert!(h.state().steer.setup().is_some(), "{:?}", h.state().steer.message);
     let ws = h.state().workspace.as_ref().unwrap();
     let added = ws.project.episodes().iter().find(|m| m.id.starts_with("steer-")).unwrap();
     assert_eq!(added.source, fpl_core::data::Source::Rollout);
@@ -176,4 +168,47 @@ fn a_corrupt_preset_file_is_named_and_no_policy_offers_training() {
     h.get_by_label("Train a policy...").click();
     h.run_steps(2);
     assert_eq!(h.state().view, fpl_app::views::View::Train);
+}
+
+/// Copies the files of policy `id` from the project in `from` into the project in `to`.
+fn copy_policy(from: &Path, to: &Path, id: &str) {
+    let (src, dst) = (fpl_core::policy::policy_dir(from, id), fpl_core::policy::policy_dir(to, id));
+    std::fs::create_dir_all(&dst).unwrap();
+    for e in std::fs::read_dir(&src).unwrap().flatten() {
+        assert!(e.path().is_file(), "{}", e.path().display());
+        std::fs::copy(e.path(), dst.join(e.file_name())).unwrap();
+    }
+}
+
+#[test]
+fn a_policy_of_another_task_is_refused_with_what_does_not_fit() {
+    let dir = tempfile::tempdir().unwrap();
+    let square = dir.path().join("square");
+    let project = common::small_project(&square, 3);
+    let mut opts = fpl_core::policy::PolicyOptions { width: 32, ctx_width: 16, n_blocks: 1, ..Default::default() };
+    opts.train.steps = 2;
+    opts.train.batch = 8;
+    opts.train.warmup = 1;
+    let recipe = fpl_core::policy::recipe(&project, "oracle").unwrap();
+    let id = fpl_core::policy::train_on(&project, &recipe, &opts, &mut |_| true).unwrap().id;
+    load_setup(&square, &id).unwrap();
+    // The same policy in an Object Rearrangement project.
+    let other = dir.path().join("rearrangement");
+    let mut project = fpl_core::data::Project::create(&other, fpl_core::data::TaskKind::ObjectRearrangement).unwrap();
+    let task = fpl_core::sim::make_task(fpl_core::data::TaskKind::ObjectRearrangement).unwrap();
+    project.add_episodes(&fpl_core::sim::generate_demos(project.task(), 1, 3, &|_| {}).unwrap()).unwrap();
+    project.save_scene(&task.scene()).unwrap();
+    copy_policy(&square, &other, &id);
+    let Err(err) = load_setup(&other, &id) else { panic!("a Bimodal Square policy was accepted") };
+    assert!(err.contains("does not fit this project"), "{err}");
+    assert!(err.contains(&fpl_core::policy::policy_dir(&other, &id).display().to_string()), "{err}");
+    assert!(err.contains(&format!("{}-D observations", task.obs_dim())), "{err}");
+    // The view says so instead of starting an episode.
+    let mut h = common::workbench_with_project(&other);
+    h.get_by_label("Steer").click();
+    common::settle(&mut h);
+    let steer = &h.state().steer;
+    assert!(steer.setup().is_none());
+    assert!(steer.message.as_deref().is_some_and(|m| m.contains("does not fit")), "{:?}", steer.message);
+    assert!(h.query_by_label("Run").is_none());
 }

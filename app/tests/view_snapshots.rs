@@ -127,3 +127,40 @@ fn train_view_snapshot() {
     }
     h.snapshot("train_view");
 }
+
+#[test]
+fn steer_view_snapshot() {
+    use fpl_app::steer::Command;
+    let dir = fixed_dir("fpl-snapshot-steer");
+    common::steer_project(&dir);
+    let mut h = gpu_workbench(&dir);
+    fix_volatile(&mut h);
+    h.get_by_label("Steer").click();
+    common::settle(&mut h);
+    assert!(h.state().steer.setup().is_some(), "{:?}", h.state().steer.message);
+    // The episode is stepped on command (paused), not in real time: 16 steps, a new target for
+    // the first axis, 24 steps more; each step waits for the worker to publish it.
+    let step_to = |h: &mut Harness<'static, fpl_app::WorkbenchApp>, n: usize| {
+        let start = std::time::Instant::now();
+        while h.state().steer.live.step < n {
+            let before = h.state().steer.live.step;
+            h.state_mut().steer.send(Command::Step);
+            while h.state().steer.live.step == before {
+                h.step();
+                assert!(start.elapsed().as_secs() < 60, "the episode did not step");
+                std::thread::sleep(std::time::Duration::from_millis(1));
+            }
+        }
+    };
+    step_to(&mut h, 16);
+    let sliders: Vec<_> = h.get_all_by_role(egui::accesskit::Role::Slider).collect();
+    sliders[1].set_value_accesskit(-2.0);
+    h.run_steps(2);
+    step_to(&mut h, 40);
+    let live = &h.state().steer.live;
+    assert_eq!(live.targets.len(), 2, "{:?}", live.targets);
+    assert!(live.rewards.iter().all(|c| !c.is_empty()), "{:?}", live.rewards);
+    h.run_steps(3);
+    h.get_by_label("Target per axis (σ)");
+    h.snapshot("steer_view");
+}

@@ -77,9 +77,9 @@ impl DataView {
         }));
     }
 
-    /// True while the preview episode is being read.
+    /// True while the preview episode is being read (one read but not yet taken by the view is not).
     pub fn is_loading(&self) -> bool {
-        self.loading.is_some()
+        self.loading.as_ref().is_some_and(|p| p.ready().is_none())
     }
 
     /// Draws the view; returns the file dialog the user asked for, if any.

@@ -54,3 +54,16 @@ pub fn labelled_project(dir: &Path, train: bool) {
         reward::train(dir, "text", &opts).unwrap();
     }
 }
+
+/// A labelled project with a reward model and a small oracle-conditioned policy (200 steps) in
+/// `dir`; returns the policy's id.
+pub fn steer_project(dir: &Path) -> String {
+    labelled_project(dir, true);
+    let project = Project::open(dir).unwrap();
+    let mut opts = fpl_core::policy::PolicyOptions::default();
+    opts.train.steps = 200;
+    opts.width = 64;
+    opts.ctx_width = 32;
+    let recipe = fpl_core::policy::recipe(&project, "oracle").unwrap();
+    fpl_core::policy::train_on(&project, &recipe, &opts, &mut |_| true).unwrap().id
+}

@@ -156,9 +156,10 @@ impl AnnotateView {
         }));
     }
 
-    /// True while the pair's episodes are being read.
+    /// True while the pair's episodes are being read. A pair that has been read but not yet taken
+    /// (the view takes it when it is next shown) is not loading: the app is not busy because of it.
     pub fn is_loading(&self) -> bool {
-        self.loading.is_some()
+        self.loading.as_ref().is_some_and(|p| p.ready().is_none())
     }
 
     /// The episodes on screen, once loaded.

@@ -29,8 +29,8 @@ impl SteerView {
             return;
         }
         ui.horizontal(|ui| {
-            ui.label("seed");
-            ui.add(egui::DragValue::new(&mut self.seed));
+            let label = ui.label("seed");
+            ui.add(egui::DragValue::new(&mut self.seed)).labelled_by(label.id);
         });
         let live = self.live.clone();
         ui.horizontal(|ui| {
@@ -51,8 +51,10 @@ impl SteerView {
             }
         });
         ui.horizontal(|ui| {
-            ui.label("speed");
-            let r = ui.add(egui::Slider::new(&mut self.speed, 0.25..=8.0).logarithmic(true).suffix("x"));
+            let label = ui.label("speed");
+            let r = ui
+                .add(egui::Slider::new(&mut self.speed, 0.25..=8.0).logarithmic(true).suffix("x"))
+                .labelled_by(label.id);
             if r.changed() {
                 self.send(Command::Speed(self.speed));
             }

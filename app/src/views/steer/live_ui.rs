@@ -22,7 +22,8 @@ fn axis_color(i: usize) -> egui::Color32 {
 fn small_plot(id: &str, height: f32, horizon: usize) -> Plot<'_> {
     Plot::new(id)
         .height(height)
-        .legend(Legend::default().position(egui_plot::Corner::LeftTop))
+        // The episode fills the plot from the left: the legend goes where it has not reached yet.
+        .legend(Legend::default().position(egui_plot::Corner::RightTop))
         .allow_drag(false)
         .allow_zoom(false)
         .allow_scroll(false)
@@ -30,6 +31,8 @@ fn small_plot(id: &str, height: f32, horizon: usize) -> Plot<'_> {
         .allow_double_click_reset(false)
         .include_x(0.0)
         .include_x(horizon as f64)
+        // Labels on closer grid lines than the default (these plots are short).
+        .custom_y_axes(vec![egui_plot::AxisHints::new_y().label_spacing(14.0..=22.0)])
 }
 
 impl SteerView {
@@ -53,26 +56,37 @@ impl SteerView {
         let weak = ui.visuals().weak_text_color();
         ui.label("Target per axis (σ)");
         let axes = setup.axes().to_vec();
-        small_plot("fpl_steer_targets", 70.0, horizon).include_y(-3.0).include_y(3.0).show(ui, |p| {
-            for (i, axis) in axes.iter().enumerate() {
-                // A step line: each target holds until the next change, up to now.
-                let mut pts: Vec<[f64; 2]> = Vec::new();
-                for (k, (s, t)) in live.targets.iter().enumerate() {
-                    let v = f64::from(t.get(i).copied().unwrap_or(0.0));
-                    if k > 0
-                        && let Some(&[_, prev]) = pts.last()
-                    {
-                        pts.push([*s as f64, prev]);
+        small_plot("fpl_steer_targets", 110.0, horizon)
+            .include_y(-3.0)
+            .include_y(3.0)
+            // Lines at every 0.5 and 1 σ, labels at -3, 0 and 3 (the default spacer labels only 0 here).
+            .y_grid_spacer(egui_plot::uniform_grid_spacer(|_| [0.5, 1.0, 3.0]))
+            .show(ui, |p| {
+                for (i, axis) in axes.iter().enumerate() {
+                    // A step line: each target holds until the next change, up to now.
+                    let mut pts: Vec<[f64; 2]> = Vec::new();
+                    for (k, (s, t)) in live.targets.iter().enumerate() {
+                        let v = f64::from(t.get(i).copied().unwrap_or(0.0));
+                        if k > 0
+                            && let Some(&[_, prev]) = pts.last()
+                        {
+                            pts.push([*s as f64, prev]);
+                        }
+                        pts.push([*s as f64, v]);
                     }
-                    pts.push([*s as f64, v]);
+                    if let Some(&[_, v]) = pts.last() {
+                        pts.push([now, v]);
+                    }
+                    // Not drawn as a band: the vertical steps share their x and a band would fill them.
+                    p.line(
+                        Line::new(axis.as_str(), PlotPoints::from(pts))
+                            .color(axis_color(i))
+                            .width(1.6)
+                            .allow_band(false),
+                    );
                 }
-                if let Some(&[_, v]) = pts.last() {
-                    pts.push([now, v]);
-                }
-                p.line(Line::new(axis.as_str(), PlotPoints::from(pts)).color(axis_color(i)).width(1.6));
-            }
-            p.vline(VLine::new("", now).color(weak).width(1.0));
-        });
+                p.vline(VLine::new("", now).color(weak).width(1.0));
+            });
         match &setup.reward {
             Some(model) => {
                 ui.label(format!("Reward g per axis ({})", model.name));

@@ -144,7 +144,7 @@ impl SteerView {
         if let Some(p) = self.setup_load.take() {
             match p.try_take() {
                 Ok(Ok(setup)) => {
-                    self.sliders = setup.auto.values.iter().map(|v| v.clamp(-3.0, 3.0)).collect();
+                    self.sliders = setup.auto.values.iter().copied().map(sliders_ui::snap).collect();
                     self.message = (!setup.notes.is_empty()).then(|| setup.notes.join("; "));
                     let session =
                         LiveSession::start(Arc::new(setup), self.seed, self.sliders.clone(), Some(ctx.clone()));

@@ -7,6 +7,15 @@ use crate::workspace::Workspace;
 
 /// Slider range, in sigma.
 pub const RANGE_SIGMA: f32 = 3.0;
+/// Slider step, in sigma.
+pub const STEP_SIGMA: f32 = 0.1;
+
+/// `v` clamped to the slider's range and rounded to its step. The slider rounds the value it is
+/// given when it is drawn (and reports a change): targets set from code go through this first,
+/// so drawing them sends no spurious change of target (the rounding error left is ignored).
+pub fn snap(v: f32) -> f32 {
+    ((v.clamp(-RANGE_SIGMA, RANGE_SIGMA) / STEP_SIGMA).round() * STEP_SIGMA).clamp(-RANGE_SIGMA, RANGE_SIGMA)
+}
 const BINS: usize = 30;
 
 /// Counts of `values` in [`BINS`] equal bins over -3..3 (values outside go to the end bins).
@@ -58,14 +67,19 @@ impl SteerView {
             let width = ui.available_width().min(260.0);
             ui.scope(|ui| {
                 ui.spacing_mut().slider_width = width - 60.0;
-                ui.label(axis);
-                changed |= ui.add(egui::Slider::new(v, -RANGE_SIGMA..=RANGE_SIGMA).step_by(0.1)).changed();
+                let label = ui.label(axis);
+                let before = *v;
+                let r = ui
+                    .add(egui::Slider::new(v, -RANGE_SIGMA..=RANGE_SIGMA).step_by(f64::from(STEP_SIGMA)))
+                    .labelled_by(label.id);
+                // The slider's own rounding of a snapped value (float error) is not a new target.
+                changed |= r.changed() && (*v - before).abs() > STEP_SIGMA / 100.0;
             });
             distribution_ui(ui, setup.distribution.get(i).map_or(&[], Vec::as_slice), width - 60.0);
         }
         ui.horizontal(|ui| {
             if ui.button("Auto").on_hover_text("Every axis at the dataset's upper decile").clicked() {
-                self.sliders = setup.auto.values.iter().map(|v| v.clamp(-RANGE_SIGMA, RANGE_SIGMA)).collect();
+                self.sliders = setup.auto.values.iter().copied().map(snap).collect();
                 changed = true;
             }
             if ui.button("Zero").on_hover_text("Every axis at the dataset's mean").clicked() {
@@ -98,7 +112,7 @@ impl SteerView {
             None => {}
         }
         if let Some(values) = load {
-            self.sliders = values.into_iter().map(|v| v.clamp(-RANGE_SIGMA, RANGE_SIGMA)).collect();
+            self.sliders = values.into_iter().map(snap).collect();
             self.send(Command::Target(self.sliders.clone()));
         }
         ui.horizontal(|ui| {
