@@ -1,6 +1,6 @@
 //! `fpl bench gui`: time of an Annotate frame on the UI thread (UI build + tessellation) with two 500-step
 //! episodes playing, on a bare egui context without a window, the time to open a
-//! 300-episode project, and the Inspect figures (`bench_inspect`).
+//! 300-episode project, the Inspect figures (`bench_inspect`) and the Steer figures (`bench_steer`).
 
 use std::path::Path;
 use std::time::Instant;
@@ -122,6 +122,13 @@ pub fn run(frames: usize, episodes: usize) -> anyhow::Result<String> {
     let mut t_inspect = 0.0;
     let inspect = crate::bench_inspect::run(&inspect_dir, &mut inspect_app, frames, &mut |a| frame(a, &mut t_inspect))?;
     let _ = std::fs::remove_dir_all(&inspect_dir);
+    let steer_dir = dir.with_extension("steer");
+    build_project(&steer_dir, 20, 500).context("cannot build the Steer benchmark project")?;
+    let mut steer_app = WorkbenchApp::headless(&ctx);
+    let mut t_steer = 0.0;
+    let steer = crate::bench_steer::run(&steer_dir, &mut steer_app, &ctx, frames, &mut |a| frame(a, &mut t_steer))?;
+    drop(steer_app);
+    let _ = std::fs::remove_dir_all(&steer_dir);
     ms.sort_by(f64::total_cmp);
     let mean = ms.iter().sum::<f64>() / ms.len().max(1) as f64;
     let _ = std::fs::remove_dir_all(&dir);
@@ -136,7 +143,8 @@ pub fn run(frames: usize, episodes: usize) -> anyhow::Result<String> {
         episodes.max(2),
         open_secs,
     ) + &gpu
-        + &inspect)
+        + &inspect
+        + &steer)
 }
 
 /// CPU time per frame of what the two 3D views' paint callbacks do in `prepare`, on a headless

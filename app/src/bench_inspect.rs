@@ -20,9 +20,15 @@ pub const AXES: usize = 10;
 
 /// Builds and saves the benchmark model (current model of the project in `dir`).
 pub fn build_model(dir: &Path) -> anyhow::Result<()> {
+    build_heads_model(dir, "bench-heads", AXES, 1)
+}
+
+/// Builds and saves an untrained heads-mode model `name` with `n_axes` axes scored every `stride`
+/// steps as the current model of the project in `dir`.
+pub fn build_heads_model(dir: &Path, name: &str, n_axes: usize, stride: usize) -> anyhow::Result<()> {
     let project = Project::open(dir)?;
-    let seqs = Sequences::load(&project, 1, None)?;
-    let axes: Vec<String> = (0..AXES).map(|i| format!("axis {i}")).collect();
+    let seqs = Sequences::load(&project, stride, None)?;
+    let axes: Vec<String> = (0..n_axes).map(|i| format!("axis {i}")).collect();
     let config = RewardConfig {
         net: NetConfig {
             obs_dim: seqs.width(),
@@ -31,11 +37,11 @@ pub fn build_model(dir: &Path) -> anyhow::Result<()> {
             n_heads: 4,
             d_ff: 64,
             conditioning: Conditioning::Heads,
-            n_axes: AXES,
+            n_axes,
             text_dim: fpl_core::axes::EMBED_DIM,
             window: Some(64),
         },
-        stride: 1,
+        stride,
         axes: axes.clone(),
         obs_mean: seqs.mean.clone(),
         obs_std: seqs.std.clone(),
@@ -50,12 +56,12 @@ pub fn build_model(dir: &Path) -> anyhow::Result<()> {
         data_hash: String::new(),
         mode: "heads".into(),
         best_epoch: 0,
-        val_acc: vec![None; AXES],
+        val_acc: vec![None; n_axes],
         n_train_pairs: 0,
         n_val_pairs: 0,
         trained_unix_ms: 0,
     };
-    save(dir, "bench-heads", &model, &stats, &scores, &curves)?;
+    save(dir, name, &model, &stats, &scores, &curves)?;
     Ok(())
 }
 

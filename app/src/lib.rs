@@ -4,6 +4,7 @@ pub mod annotate;
 pub mod app;
 pub mod bench_gui;
 pub mod bench_inspect;
+pub mod bench_steer;
 pub mod cli;
 pub mod inspect;
 pub mod jobs;
