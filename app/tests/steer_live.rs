@@ -1,6 +1,8 @@
 //! The Steer view on a real project, policy and reward model: the live loop runs N steps on its
 //! worker thread with the renderer off-screen and streams an .rrd that reads back; a slider moved
-//! during a running episode reaches the policy within one chunk; a snapshot mid-episode.
+//! during a running episode reaches the policy within one chunk, the episode is added and the app
+//! settles after the reopen; a policy of another task is refused. (The snapshot mid-episode is in
+//! view_snapshots.rs.)
 #![allow(clippy::unwrap_used, reason = "tests")]
 
 mod common;

@@ -132,3 +132,23 @@ impl SteerView {
         });
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::{RANGE_SIGMA, histogram, snap};
+
+    #[test]
+    fn snap_rounds_to_the_slider_step_inside_the_range() {
+        assert!((snap(1.466_661_5) - 1.5).abs() < 1e-6);
+        assert!((snap(-0.04) - 0.0).abs() < 1e-6);
+        assert!((snap(7.0) - RANGE_SIGMA).abs() < 1e-6);
+        assert!((snap(-9.0) + RANGE_SIGMA).abs() < 1e-6);
+    }
+
+    #[test]
+    fn histogram_puts_outliers_in_the_end_bins_and_skips_nan() {
+        let h = histogram(&[-10.0, -3.0, 0.0, 2.99, 10.0, f32::NAN]);
+        assert_eq!(h.iter().sum::<u32>(), 5);
+        assert_eq!((h[0], h[15], h[29]), (2, 1, 2));
+    }
+}
