@@ -117,8 +117,8 @@ fn train_view_snapshot() {
         .map(|n| {
             let r = n.rect();
             egui::Rect::from_min_max(
-                egui::pos2(r.left() - 26.0, r.top() - 2.0),
-                egui::pos2(r.left() - 2.0, r.bottom() + 2.0),
+                egui::pos2(r.left() - 34.0, r.top() - 5.0),
+                egui::pos2(r.left() - 1.0, r.bottom() + 5.0),
             )
         })
         .collect();
