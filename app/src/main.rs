@@ -176,7 +176,7 @@ enum PolicyCommand {
         /// The policy id (default: <method>-s<seed>).
         #[arg(long)]
         id: Option<String>,
-        /// Also give the network the dwell clock (steps the hand has stood still).
+        /// Also give the network the episode's control step (the episode clock).
         #[arg(long)]
         clock: bool,
         /// Width of the MLP.

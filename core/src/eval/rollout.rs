@@ -31,8 +31,6 @@ pub struct PolicyController<'a> {
     pub chunks: usize,
     /// Actions returned so far (the episode's control step).
     steps: usize,
-    /// Steps the grip point has stood still (see [`crate::policy::next_dwell`]).
-    dwell: usize,
 }
 
 impl<'a> PolicyController<'a> {
@@ -53,7 +51,6 @@ impl<'a> PolicyController<'a> {
             rng: Rng::derive(seed, 0x901C_0000),
             chunks: 0,
             steps: 0,
-            dwell: 0,
         })
     }
 
@@ -75,19 +72,13 @@ impl<'a> PolicyController<'a> {
         while self.history.len() < n_obs {
             self.history.push_back(obs.to_vec());
         }
-        if let Some(prev) = self.history.back() {
-            let g = self.policy.config.norm.grip_offset;
-            if self.steps > 0 && prev.len() >= g + 3 && obs.len() >= g + 3 {
-                self.dwell = crate::policy::next_dwell(self.dwell, &prev[g..g + 3], &obs[g..g + 3]);
-            }
-        }
         self.history.push_back(obs.to_vec());
         while self.history.len() > n_obs {
             self.history.pop_front();
         }
         if self.queue.is_empty() {
             let frames: Vec<&[f32]> = self.history.iter().map(Vec::as_slice).collect();
-            let chunk = self.policy.sample_chunk(&frames, self.dwell, &self.target, &mut self.rng)?;
+            let chunk = self.policy.sample_chunk(&frames, self.steps, &self.target, &mut self.rng)?;
             self.queue.extend(chunk.into_iter().take(self.policy.config.n_exec));
             self.chunks += 1;
         }

@@ -11,18 +11,8 @@ use serde::{Deserialize, Serialize};
 use crate::data::{Episode, EventKind, TaskKind};
 use crate::{Error, Result};
 
-/// Control steps per unit of the dwell-clock input.
-pub const CLOCK_SCALE: f32 = 20.0;
-/// The dwell clock counts steps in which the grip point moved less than this (m)...
-pub const DWELL_EPS_M: f32 = 0.0005;
-/// ...up to this many.
-pub const DWELL_CAP: usize = 100;
-
-/// The dwell clock after a step from `prev` to `now` (grip points), given its value before.
-pub fn next_dwell(dwell: usize, prev: &[f32], now: &[f32]) -> usize {
-    let moved = prev.iter().zip(now).map(|(a, b)| (a - b) * (a - b)).sum::<f32>().sqrt();
-    if moved > DWELL_EPS_M { 0 } else { (dwell + 1).min(DWELL_CAP) }
-}
+/// Control steps per unit of the episode-clock input.
+pub const CLOCK_SCALE: f32 = 250.0;
 /// Smallest spread an observation value is scaled by (metres, quaternion units): values that
 /// hardly vary in the data (the nut's tilt) are not blown up by a near-zero spread.
 pub const OBS_STD_FLOOR: f32 = 0.01;
@@ -95,9 +85,8 @@ impl Normalizer {
     /// The network's view of the observation frames (oldest first): each frame standardised,
     /// concatenated. (Frame differences standardised to unit scale were tried: the policy then
     /// copies the previous velocity instead of reading where the nut is, and drifts off.)
-    /// With `clock`, the dwell clock (steps the hand has stood still) divided by
-    /// [`CLOCK_SCALE`] is appended.
-    pub fn obs_input(&self, frames: &[&[f32]], clock: Option<usize>) -> Vec<f32> {
+    /// With `step`, the episode's control step divided by [`CLOCK_SCALE`] is appended.
+    pub fn obs_input(&self, frames: &[&[f32]], step: Option<usize>) -> Vec<f32> {
         let mut out = Vec::with_capacity(frames.len() * self.obs_mean.len() + 1);
         for f in frames {
             let f = self.with_anchors(f);
@@ -108,7 +97,7 @@ impl Normalizer {
                     .map(|((x, m), s)| ((x - m) / s).clamp(-OBS_CLIP, OBS_CLIP)),
             );
         }
-        if let Some(t) = clock {
+        if let Some(t) = step {
             out.push(t as f32 / CLOCK_SCALE);
         }
         out
@@ -218,15 +207,10 @@ impl PolicyData {
                 continue;
             }
             let holding = held_per_step(e, task);
-            let mut dwell = 0;
             for (t, &h) in holding.iter().take(len).enumerate() {
                 held.push(h);
-                if t > 0 {
-                    let g = grip_offset..grip_offset + 3;
-                    dwell = next_dwell(dwell, &e.obs(t - 1)[g.clone()], &e.obs(t)[g]);
-                }
                 let frames: Vec<&[f32]> = (0..n_obs).map(|k| e.obs((t + k + 1).saturating_sub(n_obs))).collect();
-                obs.extend(norm.obs_input(&frames, clock.then_some(dwell)));
+                obs.extend(norm.obs_input(&frames, clock.then_some(t)));
                 let grip = &e.obs(t)[grip_offset..grip_offset + 3];
                 for j in 0..horizon {
                     let a = e.action((t + j).min(len - 1));

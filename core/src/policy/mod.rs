@@ -13,7 +13,7 @@ mod net;
 mod target;
 mod train;
 
-pub use data::{Anchor, EpisodeCond, Normalizer, PolicyData, next_dwell, task_anchors};
+pub use data::{Anchor, EpisodeCond, Normalizer, PolicyData, task_anchors};
 pub use folder::{PolicyTraining, policies_dir, policy_dir};
 pub use model::{EULER_STEPS, FlowPolicy, PolicyConfig};
 pub use net::{FlowNetConfig, Prediction};
@@ -40,7 +40,7 @@ pub struct PolicyOptions {
     /// The policy id (folder name); default `<method>-s<seed>`.
     pub id: Option<String>,
     pub predict: Prediction,
-    /// Give the network the dwell clock (steps the hand has stood still).
+    /// Give the network the episode's control step.
     pub clock: bool,
 }
 

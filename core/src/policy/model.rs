@@ -95,9 +95,9 @@ impl FlowPolicy {
     }
 
     /// Samples one action chunk for the latest observation frames (oldest first) and the
-    /// conditioning `z` (ignored by an unconditioned policy), with `dwell` the steps the hand has
-    /// stood still (read by a policy with the dwell clock); `rng` draws the starting noise.
-    pub fn sample_chunk(&self, frames: &[&[f32]], dwell: usize, z: &[f32], rng: &mut Rng) -> Result<Vec<[f32; 4]>> {
+    /// conditioning `z` (ignored by an unconditioned policy) at control step `step` of the
+    /// episode; `rng` draws the starting noise.
+    pub fn sample_chunk(&self, frames: &[&[f32]], step: usize, z: &[f32], rng: &mut Rng) -> Result<Vec<[f32; 4]>> {
         let cfg = &self.config.net;
         if frames.len() != cfg.n_obs || frames.iter().any(|f| f.len() != cfg.obs_dim) {
             return Err(Error::Invalid(format!(
@@ -115,7 +115,7 @@ impl FlowPolicy {
                 z.len()
             )));
         }
-        let obs = self.config.norm.obs_input(frames, cfg.clock.then_some(dwell));
+        let obs = self.config.norm.obs_input(frames, cfg.clock.then_some(step));
         let mut x: Vec<f32> = (0..cfg.chunk_dim()).map(|_| rng.normal() as f32).collect();
         let dt = 1.0 / EULER_STEPS as f32;
         for k in 0..EULER_STEPS {

@@ -36,9 +36,7 @@ pub struct FlowNetConfig {
     /// Values appended to each frame by the normaliser (anchor differences).
     #[serde(default)]
     pub extra_obs: usize,
-    /// Whether the dwell clock (steps the hand has stood still) is an input: demos wait at
-    /// fixed poses for random lengths, which two frames cannot tell apart from standing still
-    /// for good.
+    /// Whether the episode's control step is an input (the episode clock).
     #[serde(default)]
     pub clock: bool,
     /// What the network outputs; the velocity follows from it.
@@ -59,7 +57,7 @@ pub enum Prediction {
 }
 
 impl FlowNetConfig {
-    /// Width of the observation input (frames plus the dwell clock).
+    /// Width of the observation input (frames plus the clock).
     pub fn obs_width(&self) -> usize {
         (self.obs_dim + self.extra_obs) * self.n_obs + usize::from(self.clock)
     }
