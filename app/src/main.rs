@@ -189,7 +189,7 @@ enum PolicyCommand {
         #[arg(long, default_value = "action")]
         predict: String,
         /// Standard deviation (mm) of the hand-position perturbation of training samples.
-        #[arg(long, default_value_t = 5.0)]
+        #[arg(long, default_value_t = 7.0)]
         hand_noise_mm: f32,
     },
 }

@@ -179,7 +179,7 @@ pub fn policy(steps: usize, episodes: usize) -> anyhow::Result<String> {
     let c = &pol.config.net;
     let mut out = String::from("### Policy: bimodal-square, 200 demos\n\n");
     out += &format!(
-        "Model: flow-matching residual MLP with FiLM, width {}, {} blocks, context {}, {params} parameters; \
+        "Model: flow-matching MLP with FiLM, width {}, {} hidden layers, context {}, {params} parameters; \
          {} obs frames, chunk {} x {} ({} executed), {} conditioning axes; batch {}, {} samples.\n\n",
         c.width,
         c.n_blocks,

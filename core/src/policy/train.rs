@@ -42,7 +42,7 @@ impl Default for PolicyTrainSettings {
             warmup: 200,
             seed: 0,
             cond_noise: 0.2,
-            hand_noise_m: 0.005,
+            hand_noise_m: 0.007,
         }
     }
 }
