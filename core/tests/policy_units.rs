@@ -198,3 +198,16 @@ fn a_perturbed_hand_carries_the_held_nut_and_its_peg_distances() {
         }
     }
 }
+
+#[test]
+fn the_policy_anchors_are_where_the_simulator_puts_pegs_and_compartments() {
+    use fpl_core::policy::data_consts as c;
+    use fpl_core::sim::rearrange::{BREAD_REGION, CAN_REGION};
+    let f = |p: [f64; 2]| [p[0] as f32, p[1] as f32];
+    let centre = |r: [[f64; 2]; 2]| [f64::midpoint(r[0][0], r[0][1]) as f32, f64::midpoint(r[1][0], r[1][1]) as f32];
+    let close = |a: [f32; 2], b: [f32; 2]| (a[0] - b[0]).abs() < 1e-6 && (a[1] - b[1]).abs() < 1e-6;
+    assert!(close(c::PEG_LEFT_XY, f(fpl_core::sim::PEG_LEFT_XY)));
+    assert!(close(c::PEG_RIGHT_XY, f(fpl_core::sim::PEG_RIGHT_XY)));
+    assert!(close(c::BREAD_TARGET_XY, centre(BREAD_REGION)));
+    assert!(close(c::CAN_TARGET_XY, centre(CAN_REGION)));
+}

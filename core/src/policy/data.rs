@@ -31,21 +31,21 @@ pub struct Anchor {
     pub xy: [f32; 2],
 }
 
+/// The pegs' (x, y) and the centres of the bread's and the can's target compartments, as the
+/// simulator places them (a test keeps the two in step; the policy also builds without it).
+pub const PEG_LEFT_XY: [f32; 2] = [0.23, 0.10];
+pub const PEG_RIGHT_XY: [f32; 2] = [0.23, -0.10];
+pub const BREAD_TARGET_XY: [f32; 2] = [0.1975, 0.1575];
+pub const CAN_TARGET_XY: [f32; 2] = [0.1975, 0.4025];
+
 /// The anchors of a task: the nut from both pegs; bread and can from their target compartments.
 pub fn task_anchors(task: TaskKind) -> Vec<Anchor> {
-    let xy = |p: [f64; 2]| [p[0] as f32, p[1] as f32];
     match task {
-        TaskKind::BimodalSquare | TaskKind::BimodalSquareInverted => vec![
-            Anchor { offset: 0, xy: xy(crate::sim::PEG_LEFT_XY) },
-            Anchor { offset: 0, xy: xy(crate::sim::PEG_RIGHT_XY) },
-        ],
+        TaskKind::BimodalSquare | TaskKind::BimodalSquareInverted => {
+            vec![Anchor { offset: 0, xy: PEG_LEFT_XY }, Anchor { offset: 0, xy: PEG_RIGHT_XY }]
+        }
         TaskKind::ObjectRearrangement => {
-            let centre =
-                |r: [[f64; 2]; 2]| [f64::midpoint(r[0][0], r[0][1]) as f32, f64::midpoint(r[1][0], r[1][1]) as f32];
-            vec![
-                Anchor { offset: 0, xy: centre(crate::sim::rearrange::BREAD_REGION) },
-                Anchor { offset: 10, xy: centre(crate::sim::rearrange::CAN_REGION) },
-            ]
+            vec![Anchor { offset: 0, xy: BREAD_TARGET_XY }, Anchor { offset: 10, xy: CAN_TARGET_XY }]
         }
     }
 }

@@ -14,6 +14,11 @@ mod target;
 mod train;
 
 pub use data::{Anchor, EpisodeCond, Normalizer, PolicyData, task_anchors};
+
+/// Where the policy's anchors are (pegs, target compartments).
+pub mod data_consts {
+    pub use super::data::{BREAD_TARGET_XY, CAN_TARGET_XY, PEG_LEFT_XY, PEG_RIGHT_XY};
+}
 pub use folder::{PolicyTraining, policies_dir, policy_dir};
 pub use model::{EULER_STEPS, FlowPolicy, PolicyConfig};
 pub use net::{FlowNetConfig, Prediction};
