@@ -10,7 +10,7 @@ pub mod data;
 pub mod error;
 #[cfg(all(feature = "mujoco", not(target_arch = "wasm32")))]
 pub mod eval;
-pub mod nnutil;
+mod nnutil;
 pub mod oracle;
 pub mod paths;
 pub mod policy;

@@ -48,3 +48,17 @@ pub fn empty_state_ui(ui: &mut egui::Ui, title: &str, hint: &str) {
         ui.weak(hint);
     });
 }
+
+/// The colour of policy axis `i` in every per-axis plot (Steer's timeline and curves, Train's
+/// validation accuracy).
+pub fn axis_color(i: usize) -> egui::Color32 {
+    const COLORS: [egui::Color32; 6] = [
+        egui::Color32::from_rgb(90, 170, 255),
+        egui::Color32::from_rgb(255, 150, 60),
+        egui::Color32::from_rgb(110, 210, 120),
+        egui::Color32::from_rgb(230, 90, 110),
+        egui::Color32::from_rgb(190, 130, 230),
+        egui::Color32::from_rgb(220, 200, 80),
+    ];
+    COLORS[i % COLORS.len()]
+}

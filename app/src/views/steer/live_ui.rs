@@ -5,19 +5,7 @@ use egui_plot::{Legend, Line, Plot, PlotPoints, VLine};
 
 use super::SteerView;
 use crate::render::{FrameInstances, frame_instances, scene_view_ui};
-
-/// The colour of axis `i` in the timeline and the curves.
-fn axis_color(i: usize) -> egui::Color32 {
-    const COLORS: [egui::Color32; 6] = [
-        egui::Color32::from_rgb(90, 170, 255),
-        egui::Color32::from_rgb(255, 150, 60),
-        egui::Color32::from_rgb(110, 210, 120),
-        egui::Color32::from_rgb(230, 90, 110),
-        egui::Color32::from_rgb(190, 130, 230),
-        egui::Color32::from_rgb(220, 200, 80),
-    ];
-    COLORS[i % COLORS.len()]
-}
+use crate::views::axis_color;
 
 fn small_plot(id: &str, height: f32, horizon: usize) -> Plot<'_> {
     Plot::new(id)

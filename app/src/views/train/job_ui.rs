@@ -5,15 +5,6 @@ use egui_plot::{Legend, Line, Plot};
 
 use crate::training::{Finished, Live, TrainJob, TrainKind};
 
-const AXIS_COLORS: [egui::Color32; 6] = [
-    egui::Color32::from_rgb(70, 150, 255),
-    egui::Color32::from_rgb(255, 140, 40),
-    egui::Color32::from_rgb(90, 200, 120),
-    egui::Color32::from_rgb(200, 110, 220),
-    egui::Color32::from_rgb(230, 80, 80),
-    egui::Color32::from_rgb(200, 200, 80),
-];
-
 fn plots_ui(ui: &mut egui::Ui, id: &str, kind: TrainKind, live: &Live) {
     let x_label = if kind == TrainKind::Reward { "epoch" } else { "step" };
     let w = if kind == TrainKind::Reward { (ui.available_width() - 8.0) / 2.0 } else { ui.available_width() };
@@ -47,7 +38,7 @@ fn plots_ui(ui: &mut egui::Ui, id: &str, kind: TrainKind, live: &Live) {
                     .allow_scroll(false)
                     .show(ui, |p| {
                         for (i, (axis, pts)) in live.axes.iter().zip(&live.val_acc).enumerate() {
-                            let color = AXIS_COLORS[i % AXIS_COLORS.len()];
+                            let color = crate::views::axis_color(i);
                             p.line(Line::new(axis, pts.clone()).color(color).width(1.8));
                         }
                     });
