@@ -182,7 +182,6 @@ impl PolicyData {
                 return Err(Error::Invalid(format!("episode {}: conditioning is not {cond_dim}-D", e.meta.id)));
             }
         }
-        let obs_width = n_obs * (obs_dim + 2 * task_anchors(task).len()) + usize::from(clock);
         let chunk_width = horizon * act_dim;
         let anchors = task_anchors(task);
         if anchors.iter().any(|a| a.offset + 2 > obs_dim) {
@@ -199,6 +198,7 @@ impl PolicyData {
             anchors,
             object_offsets: task_objects(task).iter().map(|o| o.0).collect(),
         };
+        let obs_width = n_obs * norm.obs_mean.len() + usize::from(clock);
         let (mut obs, mut chunks, mut conds, mut weights) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         let mut held = Vec::new();
         for (e, c) in episodes.iter().zip(cond) {
