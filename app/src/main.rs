@@ -119,6 +119,62 @@ enum Command {
         #[arg(long)]
         record: bool,
     },
+    /// Run every method from scratch per seed and write the paper's tables and plots (resumes a
+    /// killed run in the same --out).
+    Experiment {
+        /// bimodal-square, object-rearrangement or all.
+        #[arg(long, default_value = "all")]
+        task: String,
+        #[arg(long, default_value_t = 3)]
+        seeds: usize,
+        #[arg(long)]
+        out: PathBuf,
+        /// Comma-separated method names (default: all seven).
+        #[arg(long)]
+        methods: Option<String>,
+        /// Demos per seed (default: the paper's 200 / 300).
+        #[arg(long)]
+        demos: Option<usize>,
+        /// FPL's preference pairs (default: the paper's 100 / 70).
+        #[arg(long)]
+        pairs: Option<usize>,
+        /// Rollouts of the BC policy that Filtered BC draws its successes from.
+        #[arg(long, default_value_t = 100)]
+        rollouts: usize,
+        #[arg(long, default_value_t = 50)]
+        eval_episodes: usize,
+        #[arg(long, default_value_t = 12000)]
+        policy_steps: usize,
+        #[arg(long, default_value_t = 50)]
+        reward_epochs: usize,
+        /// Motion-history lags of the policies, as for `fpl policy train --history`.
+        #[arg(long, default_value = "none")]
+        history: String,
+        /// (task, seed) groups run in parallel (policy training uses one core well).
+        #[arg(long, default_value_t = 2)]
+        jobs: usize,
+    },
+    /// The paper's Algorithm 1 with the simulated annotator: label pairs, retrain the reward,
+    /// train the FPL policy, roll it out, add the rollouts to the pool; repeated.
+    Loop {
+        #[arg(long)]
+        project: PathBuf,
+        #[arg(long, default_value_t = 1)]
+        iterations: usize,
+        /// New pairs per iteration.
+        #[arg(long, default_value_t = 50)]
+        pairs: usize,
+        /// Rollouts added per iteration.
+        #[arg(long, default_value_t = 50)]
+        rollouts: usize,
+        /// Policy training steps per iteration.
+        #[arg(long, default_value_t = 12000)]
+        steps: usize,
+        #[arg(long, default_value_t = 50)]
+        reward_epochs: usize,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
     /// Train the reward model, score episodes, print reward curves.
     Reward {
         #[command(subcommand)]
@@ -191,6 +247,10 @@ enum PolicyCommand {
         /// Standard deviation (mm) of the hand-position perturbation of training samples.
         #[arg(long, default_value_t = 7.0)]
         hand_noise_mm: f32,
+        /// Motion-history lags in control steps, comma separated (e.g. 8,16,32,64): the network
+        /// also reads how far the hand was that many steps ago. "none" for no history.
+        #[arg(long, default_value = "none")]
+        history: String,
     },
 }
 
@@ -374,9 +434,12 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     blocks,
                     predict,
                     hand_noise_mm,
+                    history,
                 },
         } => {
-            let mut opts = fpl_core::policy::PolicyOptions { id, clock, width, n_blocks: blocks, ..Default::default() };
+            let history = cli::policy::parse_lags(&history)?;
+            let mut opts =
+                fpl_core::policy::PolicyOptions { id, clock, width, n_blocks: blocks, history, ..Default::default() };
             opts.train.steps = steps;
             opts.train.seed = seed;
             opts.train.batch = batch;
@@ -388,6 +451,57 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 other => return Err(anyhow::anyhow!("--predict must be action or velocity, not '{other}'")),
             };
             print!("{}", cli::policy::train(&project, &method, &opts)?);
+            Ok(())
+        }
+        Command::Experiment {
+            task,
+            seeds,
+            out,
+            methods,
+            demos,
+            pairs,
+            rollouts,
+            eval_episodes,
+            policy_steps,
+            reward_epochs,
+            history,
+            jobs,
+        } => {
+            let args = cli::experiment::ExperimentArgs {
+                task: &task,
+                seeds,
+                out: &out,
+                methods: methods.as_deref(),
+                demos,
+                pairs,
+                rollouts,
+                eval_episodes,
+                policy_steps,
+                reward_epochs,
+                history: cli::policy::parse_lags(&history)?,
+                jobs,
+            };
+            print!("{}", cli::experiment::run(&args)?);
+            Ok(())
+        }
+        Command::Loop { project, iterations, pairs, rollouts, steps, reward_epochs, seed } => {
+            let mut popts = fpl_core::policy::PolicyOptions::default();
+            popts.train.steps = steps;
+            popts.train.seed = seed;
+            let opts = fpl_core::eval::iterate::IterateOptions {
+                iterations,
+                pairs,
+                rollouts,
+                seed,
+                reward: fpl_core::reward::RewardOptions {
+                    epochs: reward_epochs,
+                    stride: 8,
+                    seed,
+                    ..Default::default()
+                },
+                policy: popts,
+            };
+            print!("{}", cli::iterate::run(&project, &opts)?);
             Ok(())
         }
         Command::Eval { project, policy, task, episodes, target, auto_target, record } => {

@@ -6,7 +6,7 @@
 
 use fpl_core::data::{EpisodeMeta, Outcome, Peg, Source, TaskKind};
 use fpl_core::eval::metrics;
-use fpl_core::policy::{EpisodeCond, PolicyData, sample_time};
+use fpl_core::policy::{EpisodeCond, Inputs, PolicyData, sample_time};
 use fpl_core::rng::Rng;
 use fpl_core::sim::{generate_demos, task_info};
 
@@ -48,7 +48,7 @@ fn grip_offset_matches_every_observation_layout() {
 fn chunks_are_relative_to_the_grip_point_and_round_trip() {
     let eps = generate_demos(TaskKind::BimodalSquare, 2, 5, &|_| {}).unwrap();
     let cond: Vec<EpisodeCond> = (0..2).map(|i| EpisodeCond { per_step: vec![vec![i as f32]], weight: 1.0 }).collect();
-    let data = PolicyData::build(&eps, &cond, TaskKind::BimodalSquare, 2, 16, 1, false).unwrap();
+    let data = PolicyData::build(&eps, &cond, TaskKind::BimodalSquare, 2, 16, 1, &Inputs::default()).unwrap();
     assert_eq!(data.n, eps[0].meta.len + eps[1].meta.len);
     // Each frame: 23 observation values, then the nut's (x, y) from the left and the right peg.
     assert_eq!((data.obs_width, data.chunk_width), (54, 64));
@@ -77,7 +77,7 @@ fn chunks_are_relative_to_the_grip_point_and_round_trip() {
         assert!((dy - (e.obs(t)[1] - fpl_core::sim::PEG_RIGHT_XY[1] as f32)).abs() < 1e-4, "nut y from the right peg");
     }
     assert!((data.cond[len] - 1.0).abs() < 1e-6, "episode 1's conditioning starts after episode 0's samples");
-    let bad = PolicyData::build(&eps, &cond, TaskKind::BimodalSquare, 2, 16, 2, false);
+    let bad = PolicyData::build(&eps, &cond, TaskKind::BimodalSquare, 2, 16, 2, &Inputs::default());
     let Err(err) = bad else { panic!("a 1-D conditioning passed as 2-D was accepted") };
     assert!(err.to_string().contains("not 2-D"), "{err}");
 }
@@ -138,7 +138,7 @@ fn metrics_follow_the_paper_definitions() {
 fn a_perturbed_hand_keeps_the_demo_targets_and_the_objects_in_place() {
     let eps = generate_demos(TaskKind::BimodalSquare, 1, 5, &|_| {}).unwrap();
     let cond = vec![EpisodeCond { per_step: vec![vec![]], weight: 1.0 }];
-    let data = PolicyData::build(&eps, &cond, TaskKind::BimodalSquare, 2, 16, 0, false).unwrap();
+    let data = PolicyData::build(&eps, &cond, TaskKind::BimodalSquare, 2, 16, 0, &Inputs::default()).unwrap();
     let n = &data.norm;
     let t = 40;
     assert_eq!(data.held[t], None, "the nut is not yet held at step {t}");
@@ -170,7 +170,7 @@ fn a_perturbed_hand_keeps_the_demo_targets_and_the_objects_in_place() {
 fn a_perturbed_hand_carries_the_held_nut_and_its_peg_distances() {
     let eps = generate_demos(TaskKind::BimodalSquare, 1, 5, &|_| {}).unwrap();
     let cond = vec![EpisodeCond { per_step: vec![vec![]], weight: 1.0 }];
-    let data = PolicyData::build(&eps, &cond, TaskKind::BimodalSquare, 2, 16, 0, false).unwrap();
+    let data = PolicyData::build(&eps, &cond, TaskKind::BimodalSquare, 2, 16, 0, &Inputs::default()).unwrap();
     let n = &data.norm;
     let e = &eps[0];
     let grasp = e.meta.events.iter().find(|ev| ev.kind == fpl_core::data::EventKind::Grasped).unwrap().step;

@@ -161,7 +161,9 @@ pub fn policy(steps: usize, episodes: usize) -> anyhow::Result<String> {
     for t in 0..300 {
         let t = t % ep.meta.len;
         let t0 = Instant::now();
-        pol.sample_chunk(&[ep.obs(t.saturating_sub(1)), ep.obs(t)], t, &target.values, &mut rng)?;
+        let n = pol.config.net.frames_needed();
+        let frames: Vec<&[f32]> = (0..n).map(|k| ep.obs((t + k + 1).saturating_sub(n))).collect();
+        pol.sample_chunk(&frames, t, &target.values, &mut rng)?;
         lat.push(t0.elapsed().as_secs_f64() * 1e3);
     }
     let (lat_med, (lat_lo, lat_hi)) = median_spread(&mut lat[50..].to_vec());

@@ -5,6 +5,8 @@
 //! Evaluation seeds come from their own stream ([`eval_seed`]), disjoint from the demo seeds; no
 //! checkpoint is chosen on them (training keeps the final EMA weights), so they are held out.
 
+pub mod experiment;
+pub mod iterate;
 mod metrics;
 mod rollout;
 

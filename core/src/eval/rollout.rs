@@ -68,7 +68,7 @@ impl<'a> PolicyController<'a> {
 
     /// The action for the latest observation.
     pub fn act(&mut self, obs: &[f32]) -> Result<[f32; ACTION_DIM]> {
-        let n_obs = self.policy.config.net.n_obs.max(1);
+        let n_obs = self.policy.config.net.frames_needed();
         while self.history.len() < n_obs {
             self.history.push_back(obs.to_vec());
         }

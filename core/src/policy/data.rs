@@ -19,6 +19,27 @@ pub const OBS_STD_FLOOR: f32 = 0.01;
 /// Normalised observation values are clipped to +/- this, so a state far outside the data
 /// cannot drive the network to extreme outputs.
 pub const OBS_CLIP: f32 = 10.0;
+/// Metres per unit of a motion-history input (how far the grip point was, some steps ago, from
+/// where it is now).
+pub const HISTORY_SCALE: f32 = 0.05;
+
+/// What the network reads besides the observation frames.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct Inputs {
+    /// The episode's control step (the episode clock).
+    pub clock: bool,
+    /// Motion history: for each lag L (control steps), the grip point at t - L minus the grip
+    /// point at t (3 values). Two frames cannot tell a pause that has just begun from one that
+    /// has lasted long; these can, up to the largest lag.
+    pub history: Vec<usize>,
+}
+
+impl Inputs {
+    /// Frames the policy needs to keep (oldest first, the latest last) with `n_obs` frames.
+    pub fn frames_needed(&self, n_obs: usize) -> usize {
+        n_obs.max(self.history.iter().max().map_or(0, |l| l + 1)).max(1)
+    }
+}
 
 /// A fixed place in the world the policy measures an object from (a peg, a target bin): the
 /// policy's input gains the object's (x, y) minus the place, so "how far is the nut from the
@@ -85,9 +106,11 @@ impl Normalizer {
     /// The network's view of the observation frames (oldest first): each frame standardised,
     /// concatenated. (Frame differences standardised to unit scale were tried: the policy then
     /// copies the previous velocity instead of reading where the nut is, and drifts off.)
-    /// With `step`, the episode's control step divided by [`CLOCK_SCALE`] is appended.
-    pub fn obs_input(&self, frames: &[&[f32]], step: Option<usize>) -> Vec<f32> {
-        let mut out = Vec::with_capacity(frames.len() * self.obs_mean.len() + 1);
+    /// Then, for each of `lagged` (frames some steps back, see [`Inputs::history`]), its grip
+    /// point minus the latest frame's, over [`HISTORY_SCALE`]; with `step`, the episode's control
+    /// step divided by [`CLOCK_SCALE`].
+    pub fn obs_input(&self, frames: &[&[f32]], lagged: &[&[f32]], step: Option<usize>) -> Vec<f32> {
+        let mut out = Vec::with_capacity(frames.len() * self.obs_mean.len() + 3 * lagged.len() + 1);
         for f in frames {
             let f = self.with_anchors(f);
             out.extend(
@@ -96,6 +119,14 @@ impl Normalizer {
                     .zip(&self.obs_std)
                     .map(|((x, m), s)| ((x - m) / s).clamp(-OBS_CLIP, OBS_CLIP)),
             );
+        }
+        if let Some(latest) = frames.last() {
+            let g = self.grip_offset;
+            for past in lagged {
+                for d in 0..3 {
+                    out.push(((past[g + d] - latest[g + d]) / HISTORY_SCALE).clamp(-OBS_CLIP, OBS_CLIP));
+                }
+            }
         }
         if let Some(t) = step {
             out.push(t as f32 / CLOCK_SCALE);
@@ -130,7 +161,8 @@ impl Normalizer {
 
 /// Flattened samples ready for batching.
 pub struct PolicyData {
-    /// (N, n_obs * obs_dim), normalised.
+    /// (N, obs_width): the normalised frames (the first `frames_width` values), then the
+    /// motion history and the clock (see [`Inputs`]).
     pub obs: Vec<f32>,
     /// (N, horizon * action_dim), normalised.
     pub chunks: Vec<f32>,
@@ -143,6 +175,7 @@ pub struct PolicyData {
     pub norm: Normalizer,
     pub n: usize,
     pub obs_width: usize,
+    pub frames_width: usize,
     pub chunk_width: usize,
     pub cond_dim: usize,
 }
@@ -163,7 +196,7 @@ impl PolicyData {
         n_obs: usize,
         horizon: usize,
         cond_dim: usize,
-        clock: bool,
+        inputs: &Inputs,
     ) -> Result<Self> {
         let first = episodes.first().ok_or_else(|| Error::Invalid("no episodes to train the policy on".into()))?;
         let (obs_dim, act_dim) = (first.meta.obs_dim, first.meta.action_dim);
@@ -198,7 +231,8 @@ impl PolicyData {
             anchors,
             object_offsets: task_objects(task).iter().map(|o| o.0).collect(),
         };
-        let obs_width = n_obs * norm.obs_mean.len() + usize::from(clock);
+        let frames_width = n_obs * norm.obs_mean.len();
+        let obs_width = frames_width + 3 * inputs.history.len() + usize::from(inputs.clock);
         let (mut obs, mut chunks, mut conds, mut weights) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         let mut held = Vec::new();
         for (e, c) in episodes.iter().zip(cond) {
@@ -210,7 +244,8 @@ impl PolicyData {
             for (t, &h) in holding.iter().take(len).enumerate() {
                 held.push(h);
                 let frames: Vec<&[f32]> = (0..n_obs).map(|k| e.obs((t + k + 1).saturating_sub(n_obs))).collect();
-                obs.extend(norm.obs_input(&frames, clock.then_some(t)));
+                let lagged: Vec<&[f32]> = inputs.history.iter().map(|l| e.obs(t.saturating_sub(*l))).collect();
+                obs.extend(norm.obs_input(&frames, &lagged, inputs.clock.then_some(t)));
                 let grip = &e.obs(t)[grip_offset..grip_offset + 3];
                 for j in 0..horizon {
                     let a = e.action((t + j).min(len - 1));
@@ -232,7 +267,7 @@ impl PolicyData {
                 *x = (*x - m) / s;
             }
         }
-        Ok(Self { obs, chunks, cond: conds, weights, held, norm, n, obs_width, chunk_width, cond_dim })
+        Ok(Self { obs, chunks, cond: conds, weights, held, norm, n, obs_width, frames_width, chunk_width, cond_dim })
     }
 }
 

@@ -13,7 +13,7 @@ mod net;
 mod target;
 mod train;
 
-pub use data::{Anchor, EpisodeCond, Normalizer, PolicyData, task_anchors};
+pub use data::{Anchor, EpisodeCond, Inputs, Normalizer, PolicyData, task_anchors};
 
 /// Where the policy's anchors are (pegs, target compartments).
 pub mod data_consts {
@@ -47,6 +47,8 @@ pub struct PolicyOptions {
     pub predict: Prediction,
     /// Give the network the episode's control step.
     pub clock: bool,
+    /// Lags of the motion-history inputs (`data::Inputs::history`); empty: none.
+    pub history: Vec<usize>,
 }
 
 impl Default for PolicyOptions {
@@ -59,6 +61,7 @@ impl Default for PolicyOptions {
             id: None,
             predict: Prediction::Action,
             clock: false,
+            history: Vec::new(),
         }
     }
 }
@@ -163,7 +166,8 @@ pub fn train_on(
     let started = std::time::Instant::now();
     let cond_dim = recipe.axes.len();
     let task = project.task();
-    let data = PolicyData::build(&recipe.episodes, &recipe.cond, task, N_OBS, HORIZON, cond_dim, opts.clock)?;
+    let inputs = data::Inputs { clock: opts.clock, history: opts.history.clone() };
+    let data = PolicyData::build(&recipe.episodes, &recipe.cond, task, N_OBS, HORIZON, cond_dim, &inputs)?;
     let first = &recipe.episodes[0].meta;
     let config = PolicyConfig {
         net: FlowNetConfig {
@@ -179,6 +183,7 @@ pub fn train_on(
             extra_obs: data.norm.obs_mean.len() - first.obs_dim,
             predict: opts.predict,
             clock: opts.clock,
+            history: opts.history.clone(),
         },
         norm: data.norm.clone(),
         n_exec: N_EXEC,

@@ -94,15 +94,17 @@ impl FlowPolicy {
         self.net.forward(x, t, obs, z)
     }
 
-    /// Samples one action chunk for the latest observation frames (oldest first) and the
+    /// Samples one action chunk for the latest `config.net.frames_needed()` observation frames
+    /// (oldest first; fewer at an episode's start are padded with the first) and the
     /// conditioning `z` (ignored by an unconditioned policy) at control step `step` of the
     /// episode; `rng` draws the starting noise.
     pub fn sample_chunk(&self, frames: &[&[f32]], step: usize, z: &[f32], rng: &mut Rng) -> Result<Vec<[f32; 4]>> {
         let cfg = &self.config.net;
-        if frames.len() != cfg.n_obs || frames.iter().any(|f| f.len() != cfg.obs_dim) {
+        let needed = cfg.frames_needed();
+        if frames.len() != needed || frames.iter().any(|f| f.len() != cfg.obs_dim) {
             return Err(Error::Invalid(format!(
                 "the policy reads {} frames of {}-D observations, got {} of {}",
-                cfg.n_obs,
+                needed,
                 cfg.obs_dim,
                 frames.len(),
                 frames.first().map_or(0, |f| f.len())
@@ -115,7 +117,9 @@ impl FlowPolicy {
                 z.len()
             )));
         }
-        let obs = self.config.norm.obs_input(frames, cfg.clock.then_some(step));
+        let latest_idx = frames.len() - 1;
+        let lagged: Vec<&[f32]> = cfg.history.iter().map(|l| frames[latest_idx.saturating_sub(*l)]).collect();
+        let obs = self.config.norm.obs_input(&frames[frames.len() - cfg.n_obs..], &lagged, cfg.clock.then_some(step));
         let mut x: Vec<f32> = (0..cfg.chunk_dim()).map(|_| rng.normal() as f32).collect();
         let dt = 1.0 / EULER_STEPS as f32;
         for k in 0..EULER_STEPS {

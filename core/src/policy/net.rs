@@ -39,6 +39,9 @@ pub struct FlowNetConfig {
     /// Whether the episode's control step is an input (the episode clock).
     #[serde(default)]
     pub clock: bool,
+    /// Lags of the motion-history inputs (see `data::Inputs`).
+    #[serde(default)]
+    pub history: Vec<usize>,
     /// What the network outputs; the velocity follows from it.
     #[serde(default)]
     pub predict: Prediction,
@@ -57,9 +60,19 @@ pub enum Prediction {
 }
 
 impl FlowNetConfig {
-    /// Width of the observation input (frames plus the clock).
+    /// Width of the observation input (frames, motion history, clock).
     pub fn obs_width(&self) -> usize {
-        (self.obs_dim + self.extra_obs) * self.n_obs + usize::from(self.clock)
+        (self.obs_dim + self.extra_obs) * self.n_obs + 3 * self.history.len() + usize::from(self.clock)
+    }
+
+    /// What the network reads besides the frames.
+    pub fn inputs(&self) -> super::data::Inputs {
+        super::data::Inputs { clock: self.clock, history: self.history.clone() }
+    }
+
+    /// Frames a caller keeps and hands to `FlowPolicy::sample_chunk` (oldest first).
+    pub fn frames_needed(&self) -> usize {
+        self.inputs().frames_needed(self.n_obs)
     }
 
     /// Width of the flattened action chunk.

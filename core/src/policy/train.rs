@@ -114,7 +114,14 @@ pub fn train(
             let mut chunk = data.chunks[i * cw..(i + 1) * cw].to_vec();
             if s.hand_noise_m > 0.0 {
                 let delta: [f32; 3] = std::array::from_fn(|_| s.hand_noise_m * rng.normal() as f32);
-                perturb_hand(&data.norm, &mut o, &mut chunk, policy.config.net.action_dim, delta, data.held[i]);
+                perturb_hand(
+                    &data.norm,
+                    &mut o[..data.frames_width],
+                    &mut chunk,
+                    policy.config.net.action_dim,
+                    delta,
+                    data.held[i],
+                );
             }
             obs.extend_from_slice(&o);
             let t = sample_time(&mut rng);

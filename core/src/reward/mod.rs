@@ -33,6 +33,8 @@ pub struct RewardOptions {
     pub window: Option<usize>,
     /// AdamW weight decay.
     pub weight_decay: f64,
+    /// The saved model's name (default `reward-<mode>-s<seed>`).
+    pub name: Option<String>,
 }
 
 impl Default for RewardOptions {
@@ -48,6 +50,7 @@ impl Default for RewardOptions {
             n_layers: 2,
             window: None,
             weight_decay: 0.1,
+            name: None,
         }
     }
 }
@@ -168,7 +171,7 @@ pub fn train_project_until(
         n_val_pairs: labels.n_val_pairs,
         trained_unix_ms: now_unix_ms(),
     };
-    let name = format!("reward-{mode}-s{}", opts.seed);
+    let name = opts.name.clone().unwrap_or_else(|| format!("reward-{mode}-s{}", opts.seed));
     let dir = folder::save(project.root(), &name, &model, &stats, &scores, &curves)?;
     Ok(TrainedReward { name, dir, outcome, stats, labels_train: labels.train.len(), labels_val: labels.val.len() })
 }

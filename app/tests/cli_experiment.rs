@@ -1,0 +1,138 @@
+//! `fpl experiment` end to end at small sizes: one seed, BC and FPL on Bimodal Square (demos,
+//! oracle labels, reward model, policies, normal and inverted evaluation), the output files and
+//! the table's format, resuming without recomputing, and the errors for bad settings.
+#![allow(clippy::unwrap_used, reason = "tests")]
+
+use std::path::Path;
+
+use fpl_app::cli::experiment::{ExperimentArgs, run};
+
+fn args<'a>(out: &'a Path, methods: &'a str, seeds: usize) -> ExperimentArgs<'a> {
+    ExperimentArgs {
+        task: "bimodal-square",
+        seeds,
+        out,
+        methods: Some(methods),
+        demos: Some(12),
+        pairs: Some(10),
+        rollouts: 2,
+        eval_episodes: 3,
+        policy_steps: 60,
+        reward_epochs: 2,
+        history: Vec::new(),
+        jobs: 2,
+    }
+}
+
+#[test]
+fn experiment_runs_resumes_and_reports() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("exp");
+    let report = run(&args(&out, "bc,fpl", 1)).unwrap();
+    assert!(report.contains("| BC |") && report.contains("| FPL |"), "{report}");
+
+    // The table: the main table plus the two Bimodal Square tables, mean ± s.e. cells.
+    let table = std::fs::read_to_string(out.join("table.md")).unwrap();
+    assert!(table.contains("| Method | Object rearrangement (success) | Bimodal square (throughput) |"), "{table}");
+    assert!(table.contains("Bimodal Square, inverted"), "{table}");
+    let fpl_row = table.lines().find(|l| l.starts_with("| FPL |")).unwrap();
+    assert_eq!(fpl_row.matches('±').count(), 2, "{fpl_row}");
+    assert!(fpl_row.contains('–'), "no rearrangement cell without that task: {fpl_row}");
+
+    // CSV: one row per (eval, method, metric); both methods, both evaluations.
+    let csv = std::fs::read_to_string(out.join("results.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(lines.next(), Some("task,eval,method,seed,metric,value"));
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    assert!(rows.iter().all(|r| r.len() == 6 && r[5].parse::<f64>().is_ok()), "{csv}");
+    for m in ["bc", "fpl"] {
+        for e in ["normal", "inverted"] {
+            assert!(rows.iter().any(|r| r[1] == e && r[2] == m && r[4] == "throughput"), "{m} {e}: {csv}");
+        }
+    }
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    let units = json.as_array().unwrap();
+    assert_eq!(units.len(), 2);
+    for u in units {
+        assert_eq!(u["evals"].as_array().unwrap().len(), 2);
+        assert_eq!(u["evals"][0]["episodes"].as_array().unwrap().len(), 3);
+    }
+    // FPL is conditioned on the reward model's axes and evaluated at two different targets.
+    let fpl = units.iter().find(|u| u["method"] == "fpl").unwrap();
+    assert_eq!(fpl["evals"][0]["axes"].as_array().unwrap().len(), 2);
+    assert_ne!(fpl["evals"][0]["target"], fpl["evals"][1]["target"]);
+    for png in ["throughput.png", "time_to_success.png", "steerability.png"] {
+        let img = image::open(out.join(png)).unwrap();
+        assert!(img.width() > 500 && img.height() > 300, "{png}");
+    }
+
+    // Resuming: nothing is recomputed, the results are the same.
+    let before = std::fs::read_to_string(out.join("results.json")).unwrap();
+    let t = std::time::Instant::now();
+    run(&args(&out, "bc,fpl", 1)).unwrap();
+    assert!(t.elapsed().as_secs_f64() < 5.0, "resume recomputed: {:?}", t.elapsed());
+    assert_eq!(std::fs::read_to_string(out.join("results.json")).unwrap(), before);
+
+    // Other settings in the same folder are refused, naming the setting.
+    let err = run(&args(&out, "bc,fpl", 2)).unwrap_err().to_string();
+    assert!(err.contains("other settings") && err.contains("seeds"), "{err}");
+}
+
+#[test]
+fn experiment_refuses_bad_settings() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("exp");
+    let err = run(&args(&out, "bc,dagger", 1)).unwrap_err().to_string();
+    assert!(err.contains("unknown method 'dagger'") && err.contains("filtered-bc"), "{err}");
+    let err = run(&args(&out, "bc", 0)).unwrap_err().to_string();
+    assert!(err.contains("--seeds must be at least 1"), "{err}");
+    let mut a = args(&out, "bc", 1);
+    a.task = "bimodal-cube";
+    let err = run(&a).unwrap_err().to_string();
+    assert!(err.contains("unknown task 'bimodal-cube'"), "{err}");
+    assert!(!out.exists(), "a refused run leaves no folder");
+}
+
+/// Algorithm 1: two iterations on a small project; every iteration's labels, reward model,
+/// policy and rollouts stay in the project with their provenance.
+#[test]
+fn loop_keeps_every_iteration() {
+    use fpl_core::data::{PreferenceStore, Project, Source, TaskKind};
+    use fpl_core::eval::iterate::{IterateOptions, iterate};
+
+    let dir = tempfile::tempdir().unwrap();
+    let mut project = Project::create(dir.path(), TaskKind::BimodalSquare).unwrap();
+    project.add_episodes(&fpl_core::sim::generate_demos(TaskKind::BimodalSquare, 10, 3, &|_| {}).unwrap()).unwrap();
+    let mut policy = fpl_core::policy::PolicyOptions { width: 64, ctx_width: 32, n_blocks: 1, ..Default::default() };
+    policy.train.steps = 20;
+    policy.train.batch = 32;
+    policy.train.warmup = 2;
+    let opts = IterateOptions {
+        iterations: 2,
+        pairs: 8,
+        rollouts: 2,
+        seed: 0,
+        reward: fpl_core::reward::RewardOptions { epochs: 2, stride: 16, ..Default::default() },
+        policy,
+    };
+    let mut lines = Vec::new();
+    let reports = iterate(&mut project, &opts, &mut |l| lines.push(l.to_owned())).unwrap();
+    assert_eq!(reports.iter().map(|r| r.iteration).collect::<Vec<_>>(), [1, 2]);
+    assert_eq!(reports.iter().map(|r| r.pairs_total).collect::<Vec<_>>(), [8, 16]);
+    let project = Project::open(dir.path()).unwrap();
+    for (i, r) in reports.iter().enumerate() {
+        let it = u32::try_from(i + 1).unwrap();
+        let rollouts: Vec<_> = project.episodes().iter().filter(|m| m.iteration == Some(it)).collect();
+        assert_eq!(rollouts.len(), 2, "iteration {it}");
+        assert!(rollouts.iter().all(|m| m.source == Source::Rollout && m.policy_id.as_deref() == Some(&r.policy_id)));
+        assert!(rollouts.iter().all(|m| m.targets.as_ref().is_some_and(|t| t.len() == r.axes.len())));
+        assert!(dir.path().join("policies").join(&r.policy_id).join("config.json").exists(), "{}", r.policy_id);
+        assert!(dir.path().join("models").join(&r.reward_model).join("stats.json").exists(), "{}", r.reward_model);
+    }
+    assert_ne!(reports[0].reward_model, reports[1].reward_model);
+    // The second iteration's pairs could include the first iteration's rollouts.
+    let store = PreferenceStore::open(&project.prefs_path()).unwrap();
+    assert_eq!(store.active_pairs().len(), 16);
+    assert!(lines.iter().any(|l| l.contains("pool of 12 episodes")), "{lines:?}");
+}

@@ -1,0 +1,147 @@
+//! The projects an experiment seed works in: the demos, and per label kind a copy of them with
+//! oracle labels, confirmed policy axes and a trained reward model. Each folder is finished
+//! with a stamp file; a folder without one (a killed run) is wiped and built again.
+
+use std::collections::HashSet;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::axes::{DEFAULT_THRESHOLD, EmbeddingCache, PolicyAxes, TextEncoder, suggest_groups, vocabulary};
+use crate::data::{Episode, PairRecord, PreferenceStore, Project, TaskKind};
+use crate::methods::Labels;
+use crate::oracle::{Oracle, OracleConfig, PairSampler, UniformSampler, sampler_key, task_axes};
+use crate::reward::{self, RewardOptions};
+use crate::{Error, Result};
+
+/// The file that marks a finished folder; it holds how long building it took.
+pub const STAMP: &str = "experiment-stage.json";
+
+/// What a finished stage records.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+pub struct StageStamp {
+    pub seconds: f64,
+    /// Per phase (demos, labels, reward, ...) seconds.
+    pub phases: Vec<(String, f64)>,
+}
+
+/// Reads a folder's stamp, if it was finished.
+pub fn finished(dir: &Path) -> Option<StageStamp> {
+    let text = std::fs::read_to_string(dir.join(STAMP)).ok()?;
+    serde_json::from_str(&text).ok()
+}
+
+/// Marks `dir` finished.
+pub fn stamp(dir: &Path, s: &StageStamp) -> Result<()> {
+    let text = serde_json::to_string_pretty(s).map_err(|e| Error::Invalid(format!("stamp: {e}")))?;
+    crate::data::write_atomic(&dir.join(STAMP), text.as_bytes())
+}
+
+/// Removes an unfinished folder so it can be built from scratch.
+pub fn clear_unfinished(dir: &Path) -> Result<()> {
+    if dir.exists() && finished(dir).is_none() {
+        std::fs::remove_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    }
+    Ok(())
+}
+
+/// Appends `n` pairs drawn uniformly (seeded) from `pool`, labelled by `oracle`; a pair the
+/// annotator already labelled is not drawn again. Returns the pairs added.
+pub fn annotate(project: &Project, pool: &[String], oracle: &mut Oracle, n: usize, seed: u64) -> Result<usize> {
+    let mut store = PreferenceStore::open(&project.prefs_path())?;
+    let annotator = oracle.annotator_id();
+    let mut done: HashSet<(String, String)> =
+        store.active_pairs().iter().filter(|p| p.annotator == annotator).map(|p| sampler_key(&p.a, &p.b)).collect();
+    let mut sampler = UniformSampler::new(seed);
+    let mut added = 0;
+    for _ in 0..n {
+        let Some((a, b)) = sampler.next_pair(pool, &done) else { break };
+        let (Some(ma), Some(mb)) = (project.episode_meta(&a), project.episode_meta(&b)) else {
+            return Err(Error::Invalid(format!("pair ({a}, {b}) names an episode the project lacks")));
+        };
+        let labels = oracle.label(ma, mb);
+        let record = PairRecord {
+            id: String::new(),
+            annotator: annotator.clone(),
+            a,
+            b,
+            started_unix_ms: 0,
+            ended_unix_ms: 0,
+            labels,
+        };
+        let stored = store.append_pair(record)?;
+        done.insert(sampler_key(&stored.a, &stored.b));
+        added += 1;
+    }
+    Ok(added)
+}
+
+/// Confirms the suggested policy axes of the project's labels and embeds every text the reward
+/// model needs.
+pub fn confirm_axes(project: &Project, encoder: &TextEncoder) -> Result<EmbeddingCache> {
+    let store = PreferenceStore::open(&project.prefs_path())?;
+    let mut cache = EmbeddingCache::load(project.root())?;
+    let vocab = vocabulary(store.active_pairs());
+    let texts: Vec<&str> = vocab.iter().map(|(t, _)| t.as_str()).collect();
+    cache.ensure(&texts, encoder)?;
+    let groups = suggest_groups(&vocab, cache.map(), DEFAULT_THRESHOLD);
+    PolicyAxes { axes: groups }.save(project.root())?;
+    let needed = reward::needed_texts(project)?;
+    let refs: Vec<&str> = needed.iter().map(String::as_str).collect();
+    cache.ensure(&refs, encoder)?;
+    Ok(cache)
+}
+
+/// The settings of the labelled projects of one seed.
+pub struct LabelSpec<'a> {
+    pub pairs: usize,
+    pub seed: u64,
+    pub reward: &'a RewardOptions,
+}
+
+/// Builds (or reuses) a project in `dir` holding `episodes`, labelled as `labels` asks with a
+/// reward model trained on them. Returns the project and, when it was built now, the stage's
+/// timings.
+pub fn labelled_project(
+    dir: &Path,
+    task: TaskKind,
+    episodes: &[Episode],
+    labels: Labels,
+    spec: &LabelSpec<'_>,
+    encoder: &dyn Fn() -> Result<TextEncoder>,
+) -> Result<(Project, Option<StageStamp>)> {
+    clear_unfinished(dir)?;
+    if finished(dir).is_some() {
+        return Ok((Project::open(dir)?, None));
+    }
+    let started = std::time::Instant::now();
+    let mut project = Project::create(dir, task)?;
+    project.add_episodes(episodes)?;
+    let mut phases = Vec::new();
+    if labels != Labels::None {
+        let t = std::time::Instant::now();
+        let k = task_axes(task).len();
+        let (single, n) = match labels {
+            Labels::Single { match_comparisons: true } => (true, spec.pairs * k),
+            Labels::Single { match_comparisons: false } => (true, spec.pairs),
+            _ => (false, spec.pairs),
+        };
+        let mut oracle = Oracle::new(task, OracleConfig { single, mistake_rate: 0.0, seed: spec.seed });
+        let pool: Vec<String> = episodes.iter().map(|e| e.meta.id.clone()).collect();
+        annotate(&project, &pool, &mut oracle, n, spec.seed)?;
+        let cache = confirm_axes(&project, &encoder()?)?;
+        phases.push(("labels".to_owned(), t.elapsed().as_secs_f64()));
+        let t = std::time::Instant::now();
+        let ropts = RewardOptions { seed: spec.seed, ..spec.reward.clone() };
+        reward::train_project(&project, &ropts, cache.map(), &mut |_| {})?;
+        phases.push(("reward".to_owned(), t.elapsed().as_secs_f64()));
+    }
+    let s = StageStamp { seconds: started.elapsed().as_secs_f64(), phases };
+    stamp(dir, &s)?;
+    Ok((project, Some(s)))
+}
+
+/// The folder of one (task, seed) under the experiment's work folder.
+pub fn seed_dir(out: &Path, task: TaskKind, seed: usize) -> PathBuf {
+    out.join("work").join(task.name()).join(format!("seed-{seed}"))
+}

@@ -1,0 +1,176 @@
+//! The experiment's reports: one CSV row per (task, evaluation, method, seed, metric), the units
+//! as JSON, and the paper's tables (mean +/- standard error over seeds) in Markdown.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::Path;
+
+use super::UnitResult;
+use crate::Result;
+use crate::data::TaskKind;
+use crate::methods::Method;
+
+/// One number of one unit.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Row {
+    pub task: TaskKind,
+    pub eval: String,
+    pub method: String,
+    pub seed: usize,
+    pub metric: String,
+    pub value: f64,
+}
+
+/// Every metric of every unit as rows (T1S only where a rollout succeeded).
+pub fn rows(results: &[UnitResult]) -> Vec<Row> {
+    let mut out = Vec::new();
+    for r in results {
+        for e in &r.evals {
+            let m = &e.metrics;
+            let mut push = |metric: &str, value: f64| {
+                out.push(Row {
+                    task: r.task,
+                    eval: e.name.clone(),
+                    method: r.method.clone(),
+                    seed: r.seed,
+                    metric: metric.to_owned(),
+                    value,
+                });
+            };
+            push("success", m.success);
+            push("throughput", m.throughput);
+            if let Some(t) = m.t1s {
+                push("t1s", t);
+            }
+            if r.task == TaskKind::BimodalSquare {
+                let n = m.episodes.max(1) as f64;
+                push("peg_left", m.peg_left as f64 / n);
+                push("peg_right", m.peg_right as f64 / n);
+            } else {
+                push("partial", m.partial);
+                push("full", m.full);
+                push("strict", m.strict);
+            }
+            for (axis, v) in &e.axis_means {
+                push(&format!("axis:{axis}"), *v);
+            }
+        }
+    }
+    out
+}
+
+/// Mean and standard error (sample standard deviation / sqrt(n); 0 for one seed).
+pub fn mean_se(v: &[f64]) -> Option<(f64, f64)> {
+    if v.is_empty() {
+        return None;
+    }
+    let n = v.len() as f64;
+    let mean = v.iter().sum::<f64>() / n;
+    if v.len() < 2 {
+        return Some((mean, 0.0));
+    }
+    let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0);
+    Some((mean, (var / n).sqrt()))
+}
+
+type Key = (TaskKind, String, String, String);
+
+fn grouped(rows: &[Row]) -> BTreeMap<Key, Vec<f64>> {
+    let mut g: BTreeMap<Key, Vec<f64>> = BTreeMap::new();
+    for r in rows {
+        g.entry((r.task, r.eval.clone(), r.method.clone(), r.metric.clone())).or_default().push(r.value);
+    }
+    g
+}
+
+fn cell(g: &BTreeMap<Key, Vec<f64>>, task: TaskKind, eval: &str, method: &str, metric: &str, digits: usize) -> String {
+    g.get(&(task, eval.to_owned(), method.to_owned(), metric.to_owned()))
+        .and_then(|v| mean_se(v))
+        .map_or_else(|| "–".to_owned(), |(m, se)| format!("{m:.digits$} ± {se:.digits$}"))
+}
+
+/// The paper's tables for the methods present in `results`.
+pub fn table_markdown(results: &[UnitResult]) -> String {
+    let g = grouped(&rows(results));
+    let present = |m: &Method| results.iter().any(|r| r.method == m.name());
+    let methods: Vec<Method> = Method::ALL.into_iter().filter(present).collect();
+    let seeds = |task: TaskKind, m: Method| results.iter().filter(|r| r.task == task && r.method == m.name()).count();
+    let (sq, re) = (TaskKind::BimodalSquare, TaskKind::ObjectRearrangement);
+    let mut s = String::from("Mean ± standard error over seeds (n = seeds per cell).\n\n");
+    s += "| Method | Object rearrangement (success) | Bimodal square (throughput) | Bimodal square inverted (throughput) |\n";
+    s += "|---|---|---|---|\n";
+    for m in &methods {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} |",
+            m.label(),
+            cell(&g, re, "normal", m.name(), "success", 2),
+            cell(&g, sq, "normal", m.name(), "throughput", 2),
+            cell(&g, sq, "inverted", m.name(), "throughput", 2)
+        );
+    }
+    for (eval, title) in [("normal", "Bimodal Square, standard direction"), ("inverted", "Bimodal Square, inverted")] {
+        if !results.iter().any(|r| r.task == sq) {
+            break;
+        }
+        let _ = write!(
+            s,
+            "\n{title}\n\n| Method | n | Success | T1S | Throughput | left peg | right peg |\n|---|---|---|---|---|---|---|\n"
+        );
+        for m in &methods {
+            let n = m.name();
+            let _ = writeln!(
+                s,
+                "| {} | {} | {} | {} | {} | {} | {} |",
+                m.label(),
+                seeds(sq, *m),
+                cell(&g, sq, eval, n, "success", 2),
+                cell(&g, sq, eval, n, "t1s", 1),
+                cell(&g, sq, eval, n, "throughput", 2),
+                cell(&g, sq, eval, n, "peg_left", 2),
+                cell(&g, sq, eval, n, "peg_right", 2)
+            );
+        }
+    }
+    if results.iter().any(|r| r.task == re) {
+        let axes: Vec<&str> = crate::oracle::task_axes(re).iter().map(|a| a.name).collect();
+        let _ = write!(
+            s,
+            "\nObject Rearrangement (success is strict: both placed, bread first, none dropped)\n\n| Method | n | Partial | Full | Strict |"
+        );
+        for a in &axes {
+            let _ = write!(s, " {a} |");
+        }
+        s += "\n|---|---|---|---|---|";
+        s += &"---|".repeat(axes.len());
+        s += "\n";
+        for m in &methods {
+            let n = m.name();
+            let _ = write!(
+                s,
+                "| {} | {} | {} | {} | {} |",
+                m.label(),
+                seeds(re, *m),
+                cell(&g, re, "normal", n, "partial", 2),
+                cell(&g, re, "normal", n, "full", 2),
+                cell(&g, re, "normal", n, "strict", 2)
+            );
+            for a in &axes {
+                let _ = write!(s, " {} |", cell(&g, re, "normal", n, &format!("axis:{a}"), 2));
+            }
+            s += "\n";
+        }
+    }
+    s
+}
+
+/// Writes results.csv, results.json and table.md into `out`.
+pub fn write_reports(out: &Path, results: &[UnitResult]) -> Result<()> {
+    let mut csv = String::from("task,eval,method,seed,metric,value\n");
+    for r in rows(results) {
+        let _ = writeln!(csv, "{},{},{},{},{},{}", r.task, r.eval, r.method, r.seed, r.metric, r.value);
+    }
+    crate::data::write_atomic(&out.join("results.csv"), csv.as_bytes())?;
+    crate::data::write_json(&out.join("results.json"), results)?;
+    crate::data::write_atomic(&out.join("table.md"), table_markdown(results).as_bytes())
+}

@@ -1,0 +1,349 @@
+//! One (task, seed, method) unit of an experiment: its project, its policy, its evaluations.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
+
+use super::ExperimentConfig;
+use super::prepare::{self, LabelSpec, StageStamp};
+use crate::axes::TextEncoder;
+use crate::data::{Episode, Outcome, Peg, Project, Source, TaskKind};
+use crate::eval::{EvalSpec, Metrics, evaluate, metrics};
+use crate::methods::{self, Ask, Labels, Method};
+use crate::policy::{self, FlowPolicy, PolicyOptions, Target};
+use crate::reward::RewardOptions;
+use crate::{Error, Result};
+
+/// Evaluation seeds of experiment seed s are `eval_seed(EVAL_SEED_BASE + s, i)`; the BC rollouts
+/// Filtered BC draws on use `ROLLOUT_SEED_BASE + s`. Demos use seed s itself.
+pub const EVAL_SEED_BASE: u64 = 100_000;
+pub const ROLLOUT_SEED_BASE: u64 = 50_000;
+
+/// What one evaluation episode ended as (for the plots).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeSummary {
+    /// Final (x, y) of the first object (the nut; the bread).
+    pub final_xy: [f32; 2],
+    /// Bimodal Square: the peg the nut ended on ("left", "right", "none").
+    pub peg: Option<String>,
+    /// First step the nut sat on a peg.
+    pub on_peg_step: Option<usize>,
+    pub first_success_step: Option<usize>,
+}
+
+/// One evaluation of a unit's policy.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EvalResult {
+    /// "normal" or "inverted".
+    pub name: String,
+    pub task: TaskKind,
+    pub axes: Vec<String>,
+    pub target: Vec<f32>,
+    pub metrics: Metrics,
+    /// Per oracle axis: its mean ground-truth value over the rollouts.
+    pub axis_means: Vec<(String, f64)>,
+    pub episodes: Vec<EpisodeSummary>,
+}
+
+/// A finished unit.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct UnitResult {
+    pub task: TaskKind,
+    pub seed: usize,
+    pub method: String,
+    pub label: String,
+    pub policy_id: String,
+    pub train_episodes: usize,
+    pub evals: Vec<EvalResult>,
+    /// Seconds per phase: demos, labels, reward, rollouts (shared stages, counted where they
+    /// were built), policy, eval.
+    pub phases: Vec<(String, f64)>,
+}
+
+impl UnitResult {
+    /// One line for the log.
+    pub fn summary(&self) -> String {
+        self.evals
+            .iter()
+            .map(|e| {
+                format!(
+                    "{}: success {:.2}, throughput {:.2}, T1S {}",
+                    e.name,
+                    e.metrics.success,
+                    e.metrics.throughput,
+                    e.metrics.t1s.map_or("-".into(), |t| format!("{t:.0}"))
+                )
+            })
+            .collect::<Vec<_>>()
+            .join("; ")
+    }
+
+    /// The evaluation named `name`.
+    pub fn eval(&self, name: &str) -> Option<&EvalResult> {
+        self.evals.iter().find(|e| e.name == name)
+    }
+}
+
+/// Where a unit's result goes.
+pub fn unit_path(out: &Path, task: TaskKind, seed: usize, method: Method) -> PathBuf {
+    out.join("runs").join(task.name()).join(format!("seed-{seed}")).join(format!("{}.json", method.name()))
+}
+
+/// A finished unit's result (None when missing or unreadable: the unit is redone).
+pub fn load(path: &Path) -> Option<UnitResult> {
+    crate::data::read_json(path, "experiment result").ok()
+}
+
+/// Every finished unit of the configured grid, in table order.
+pub fn load_all(out: &Path, config: &ExperimentConfig, methods: &[Method]) -> Vec<UnitResult> {
+    let mut v = Vec::new();
+    for &task in &config.tasks {
+        for &m in methods {
+            for seed in 0..config.seeds {
+                v.extend(load(&unit_path(out, task, seed, m)));
+            }
+        }
+    }
+    v
+}
+
+/// Runs one unit from whatever shared stages exist.
+pub fn run_unit(
+    out: &Path,
+    config: &ExperimentConfig,
+    task: TaskKind,
+    seed: usize,
+    method: Method,
+    log: &mut dyn FnMut(&str),
+) -> Result<UnitResult> {
+    let sd = prepare::seed_dir(out, task, seed);
+    let mut phases: Vec<(String, f64)> = Vec::new();
+    let (demos, s) = demos_project(&sd.join("demos"), task, config.demos_of(task), seed as u64)?;
+    add_fresh(&mut phases, s.as_ref());
+    let episodes = policy::load_all(&demos)?;
+    let reward = RewardOptions { epochs: config.reward_epochs, stride: 8, ..RewardOptions::default() };
+    let spec = LabelSpec { pairs: config.pairs_of(task), seed: seed as u64, reward: &reward };
+    let encoder = || TextEncoder::load_default();
+    let opts = policy_options(config, seed, method);
+    let project = match method {
+        Method::Bc | Method::AdvantageConditioning => demos,
+        Method::FilteredBc => {
+            let (p, s) = filtered_project(&sd, &demos, &episodes, config, seed, log)?;
+            add_fresh(&mut phases, s.as_ref());
+            p
+        }
+        m => {
+            let dir = match m.labels() {
+                Labels::Single { match_comparisons: false } => sd.join("single"),
+                Labels::Single { match_comparisons: true } => sd.join("single-k"),
+                _ => sd.join("multi"),
+            };
+            log(&format!("  labels and reward model in {}", dir.display()));
+            let (p, s) = prepare::labelled_project(&dir, task, &episodes, m.labels(), &spec, &encoder)?;
+            add_fresh(&mut phases, s.as_ref());
+            p
+        }
+    };
+    let t = Instant::now();
+    let recipe = methods::recipe(&project, method)?;
+    let train_episodes = recipe.episodes.len();
+    let cond_rows: Vec<Vec<f32>> = recipe.cond.iter().flat_map(|c| c.per_step.iter().cloned()).collect();
+    let peg_axis = peg_axis(&recipe);
+    let policy = if method == Method::Bc {
+        bc_policy(&project, &opts, log)?
+    } else {
+        log(&format!("  training the {} policy on {train_episodes} episodes", method.name()));
+        policy::train_on(&project, &recipe, &opts, &mut |_| true)?.policy
+    };
+    drop(recipe);
+    phases.push(("policy".into(), t.elapsed().as_secs_f64()));
+    let t = Instant::now();
+    let n_axes = policy.config.axes.len();
+    let target = |ask| {
+        if n_axes == 0 { Target::zero(0) } else { methods::eval_target(&cond_rows, n_axes, ask, peg_axis) }
+    };
+    let id = opts.id.clone().unwrap_or_default();
+    let mut evals = vec![eval_one(&policy, &id, "normal", task, &target(Ask::Best), config, seed)?];
+    if task == TaskKind::BimodalSquare {
+        let inv =
+            eval_one(&policy, &id, "inverted", TaskKind::BimodalSquareInverted, &target(Ask::Inverted), config, seed)?;
+        evals.push(inv);
+    }
+    phases.push(("eval".into(), t.elapsed().as_secs_f64()));
+    Ok(UnitResult {
+        task,
+        seed,
+        method: method.name().into(),
+        label: method.label().into(),
+        policy_id: id,
+        train_episodes,
+        evals,
+        phases,
+    })
+}
+
+fn add_fresh(phases: &mut Vec<(String, f64)>, s: Option<&StageStamp>) {
+    if let Some(s) = s {
+        phases.extend(s.phases.iter().cloned());
+    }
+}
+
+fn policy_options(config: &ExperimentConfig, seed: usize, method: Method) -> PolicyOptions {
+    let mut opts =
+        PolicyOptions { id: Some(method.name().into()), history: config.history.clone(), ..Default::default() };
+    opts.train.steps = config.policy_steps;
+    opts.train.seed = seed as u64;
+    opts
+}
+
+/// The demos of a seed (None as the stamp: built earlier, its time counted then).
+fn demos_project(dir: &Path, task: TaskKind, n: usize, seed: u64) -> Result<(Project, Option<StageStamp>)> {
+    prepare::clear_unfinished(dir)?;
+    if prepare::finished(dir).is_some() {
+        return Ok((Project::open(dir)?, None));
+    }
+    let t = Instant::now();
+    let mut p = Project::create(dir, task)?;
+    p.add_episodes(&crate::sim::generate_demos(task, n, seed, &|_| {})?)?;
+    let s =
+        StageStamp { seconds: t.elapsed().as_secs_f64(), phases: vec![("demos".into(), t.elapsed().as_secs_f64())] };
+    prepare::stamp(dir, &s)?;
+    Ok((p, Some(s)))
+}
+
+/// The BC policy of the demos project: trained once, reused by BC and by Filtered BC's rollouts.
+fn bc_policy(demos: &Project, opts: &PolicyOptions, log: &mut dyn FnMut(&str)) -> Result<FlowPolicy> {
+    let id = Method::Bc.name();
+    if let Ok(p) = policy::folder::load(demos.root(), id) {
+        return Ok(p);
+    }
+    log("  training the bc policy on the demos");
+    let recipe = methods::recipe(demos, Method::Bc)?;
+    let opts = PolicyOptions { id: Some(id.into()), ..opts.clone() };
+    Ok(policy::train_on(demos, &recipe, &opts, &mut |_| true)?.policy)
+}
+
+/// Demos plus `config.rollouts` rollouts of the BC policy (Filtered BC keeps the successful).
+fn filtered_project(
+    sd: &Path,
+    demos: &Project,
+    episodes: &[Episode],
+    config: &ExperimentConfig,
+    seed: usize,
+    log: &mut dyn FnMut(&str),
+) -> Result<(Project, Option<StageStamp>)> {
+    let dir = sd.join("filtered");
+    prepare::clear_unfinished(&dir)?;
+    if prepare::finished(&dir).is_some() {
+        return Ok((Project::open(&dir)?, None));
+    }
+    let mut opts = policy_options(config, seed, Method::Bc);
+    opts.id = Some(Method::Bc.name().into());
+    let t = Instant::now();
+    let bc = bc_policy(demos, &opts, log)?;
+    let trained = t.elapsed().as_secs_f64();
+    log(&format!("  {} rollouts of the bc policy", config.rollouts));
+    let t = Instant::now();
+    let kind = demos.task();
+    let spec = EvalSpec {
+        kind,
+        episodes: config.rollouts,
+        target: &Target::zero(0),
+        seed_base: ROLLOUT_SEED_BASE + seed as u64,
+        prefix: "bc-rollout",
+    };
+    let mut rollouts = evaluate(&bc, Method::Bc.name(), &spec, &mut |_, _| {})?;
+    for r in &mut rollouts {
+        r.meta.source = Source::Rollout;
+        r.meta.iteration = Some(1);
+    }
+    let mut p = Project::create(&dir, kind)?;
+    p.add_episodes(episodes)?;
+    p.add_episodes(&rollouts)?;
+    let s = StageStamp {
+        seconds: trained + t.elapsed().as_secs_f64(),
+        phases: vec![("policy".into(), trained), ("rollouts".into(), t.elapsed().as_secs_f64())],
+    };
+    prepare::stamp(&dir, &s)?;
+    Ok((p, Some(s)))
+}
+
+/// The conditioning axis that best tracks the right peg (Bimodal Square), by correlation of the
+/// episodes' conditioning with the oracle's peg value; None elsewhere.
+fn peg_axis(recipe: &policy::Recipe) -> Option<usize> {
+    let k = recipe.axes.len();
+    if k < 2 || recipe.episodes.first().is_none_or(|e| e.meta.task.data_task() != TaskKind::BimodalSquare) {
+        return None;
+    }
+    let peg: Vec<f64> = recipe.episodes.iter().map(|e| crate::oracle::axis_values(&e.meta)[1]).collect();
+    (0..k)
+        .map(|a| {
+            let z: Vec<f64> = recipe.cond.iter().map(|c| f64::from(c.per_step[0][a])).collect();
+            (a, correlation(&z, &peg))
+        })
+        .max_by(|x, y| x.1.total_cmp(&y.1))
+        .map(|(a, _)| a)
+}
+
+fn correlation(x: &[f64], y: &[f64]) -> f64 {
+    let n = x.len().max(1) as f64;
+    let (mx, my) = (x.iter().sum::<f64>() / n, y.iter().sum::<f64>() / n);
+    let cov: f64 = x.iter().zip(y).map(|(a, b)| (a - mx) * (b - my)).sum();
+    let vx: f64 = x.iter().map(|a| (a - mx).powi(2)).sum();
+    let vy: f64 = y.iter().map(|b| (b - my).powi(2)).sum();
+    cov / (vx * vy).sqrt().max(1e-12)
+}
+
+fn eval_one(
+    policy: &FlowPolicy,
+    id: &str,
+    name: &str,
+    kind: TaskKind,
+    target: &Target,
+    config: &ExperimentConfig,
+    seed: usize,
+) -> Result<EvalResult> {
+    let spec = EvalSpec {
+        kind,
+        episodes: config.eval_episodes,
+        target,
+        seed_base: EVAL_SEED_BASE + seed as u64,
+        prefix: name,
+    };
+    let eps = evaluate(policy, id, &spec, &mut |_, _| {})?;
+    let metas: Vec<_> = eps.iter().map(|e| e.meta.clone()).collect();
+    let axes = crate::oracle::task_axes(kind);
+    let values: Vec<Vec<f64>> = metas.iter().map(crate::oracle::axis_values).collect();
+    let n = values.len().max(1) as f64;
+    let axis_means = axes
+        .iter()
+        .enumerate()
+        .map(|(i, a)| (a.name.to_owned(), values.iter().map(|v| v[i]).sum::<f64>() / n))
+        .collect();
+    let episodes = eps.iter().map(summarise).collect::<Result<Vec<_>>>()?;
+    Ok(EvalResult {
+        name: name.into(),
+        task: kind,
+        axes: policy.config.axes.clone(),
+        target: target.values.clone(),
+        metrics: metrics(&metas),
+        axis_means,
+        episodes,
+    })
+}
+
+fn summarise(e: &Episode) -> Result<EpisodeSummary> {
+    let last = e.obs(e.meta.len);
+    if last.len() < 2 {
+        return Err(Error::Invalid(format!("episode {}: observation too short", e.meta.id)));
+    }
+    let (peg, on_peg_step) = match e.meta.outcome {
+        Outcome::Square { peg } => {
+            let on = e.meta.events.iter().find(|ev| ev.kind == crate::data::EventKind::OnPeg).map(|ev| ev.step);
+            (Some(if peg == Peg::None { "none".to_owned() } else { peg.name().to_owned() }), on)
+        }
+        Outcome::Rearrangement(_) => (None, None),
+    };
+    Ok(EpisodeSummary { final_xy: [last[0], last[1]], peg, on_peg_step, first_success_step: e.meta.first_success_step })
+}

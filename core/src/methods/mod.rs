@@ -1,0 +1,164 @@
+//! The paper's methods as recipes over one project's episodes and one policy class (paper
+//! section 5, appendix "Baselines"): what each trains on, how it conditions or weights the
+//! samples, and where it is evaluated.
+//!
+//! | method | episodes | conditioning / weight |
+//! |---|---|---|
+//! | BC | demos | none |
+//! | Filtered BC | demos + successful rollouts | none |
+//! | Weighted Regression | every episode | weight exp(mean standardised axis score), see [`awr`] |
+//! | Advantage Conditioning | every episode | per-step advantage from a success value function, see [`advantage`] |
+//! | Single Preference (matching pairs / comparisons) | every episode | one "overall quality" score |
+//! | FPL | every episode | the standardised score of every policy axis |
+//!
+//! The two Single Preference methods are the FPL recipe on a project whose labels came from the
+//! single-preference oracle; they differ only in how many pairs were labelled.
+
+pub mod advantage;
+pub mod awr;
+
+use crate::data::{Episode, Project, Source};
+use crate::policy::{self, EpisodeCond, Recipe, Target};
+use crate::{Error, Result};
+
+/// One of the compared methods.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum Method {
+    Bc,
+    FilteredBc,
+    WeightedRegression,
+    AdvantageConditioning,
+    SinglePrefPairs,
+    SinglePrefComparisons,
+    Fpl,
+}
+
+impl Method {
+    /// Every method, in the paper's table order.
+    pub const ALL: [Self; 7] = [
+        Self::Bc,
+        Self::FilteredBc,
+        Self::WeightedRegression,
+        Self::AdvantageConditioning,
+        Self::SinglePrefPairs,
+        Self::SinglePrefComparisons,
+        Self::Fpl,
+    ];
+
+    /// The command-line and file name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Bc => "bc",
+            Self::FilteredBc => "filtered-bc",
+            Self::WeightedRegression => "weighted-regression",
+            Self::AdvantageConditioning => "advantage-conditioning",
+            Self::SinglePrefPairs => "single-pref-pairs",
+            Self::SinglePrefComparisons => "single-pref-comparisons",
+            Self::Fpl => "fpl",
+        }
+    }
+
+    /// The name the paper's tables use.
+    pub fn label(self) -> &'static str {
+        match self {
+            Self::Bc => "BC",
+            Self::FilteredBc => "Filtered BC",
+            Self::WeightedRegression => "Weighted Regression",
+            Self::AdvantageConditioning => "Advantage Conditioning",
+            Self::SinglePrefPairs => "Single Preference (matching pairs)",
+            Self::SinglePrefComparisons => "Single Preference (matching comparisons)",
+            Self::Fpl => "FPL",
+        }
+    }
+
+    /// Parses a method name; the error lists the known ones.
+    pub fn parse(text: &str) -> Result<Self> {
+        let t = text.trim().to_lowercase();
+        Self::ALL.into_iter().find(|m| m.name() == t).ok_or_else(|| {
+            Error::Invalid(format!(
+                "unknown method '{}' (known: {})",
+                text.trim(),
+                Self::ALL.map(Self::name).join(", ")
+            ))
+        })
+    }
+
+    /// Whether the policy takes a conditioning vector.
+    pub fn conditioned(self) -> bool {
+        !matches!(self, Self::Bc | Self::FilteredBc | Self::WeightedRegression)
+    }
+
+    /// Whether the method's project needs a reward model (and which labels it is trained on).
+    pub fn labels(self) -> Labels {
+        match self {
+            Self::Bc | Self::FilteredBc | Self::AdvantageConditioning => Labels::None,
+            Self::WeightedRegression | Self::Fpl => Labels::MultiAxis,
+            Self::SinglePrefPairs => Labels::Single { match_comparisons: false },
+            Self::SinglePrefComparisons => Labels::Single { match_comparisons: true },
+        }
+    }
+}
+
+/// The preference labels a method's reward model learns from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Labels {
+    None,
+    /// One verdict per axis per pair (the FPL oracle).
+    MultiAxis,
+    /// One "overall quality" verdict per pair: as many pairs as FPL, or (`match_comparisons`)
+    /// as many comparisons as FPL has labels (K times the pairs).
+    Single {
+        match_comparisons: bool,
+    },
+}
+
+/// The recipe of `method` on `project` (whose labels and reward model fit the method).
+pub fn recipe(project: &Project, method: Method) -> Result<Recipe> {
+    let mut r = match method {
+        Method::Bc => policy::bc_recipe(project)?,
+        Method::FilteredBc => filtered_bc_recipe(project)?,
+        Method::WeightedRegression => awr::recipe(project)?,
+        Method::AdvantageConditioning => advantage::recipe(project, &advantage::ValueOptions::default())?,
+        Method::SinglePrefPairs | Method::SinglePrefComparisons | Method::Fpl => policy::fpl_recipe(project)?,
+    };
+    method.name().clone_into(&mut r.method);
+    Ok(r)
+}
+
+/// Filtered BC: the demos plus every rollout that reached the task's success, unconditioned.
+pub fn filtered_bc_recipe(project: &Project) -> Result<Recipe> {
+    let episodes: Vec<Episode> = policy::load_all(project)?
+        .into_iter()
+        .filter(|e| e.meta.source == Source::Demo || (e.meta.source == Source::Rollout && e.meta.success))
+        .collect();
+    let cond = episodes.iter().map(|_| EpisodeCond { per_step: vec![Vec::new()], weight: 1.0 }).collect();
+    Ok(Recipe { method: Method::FilteredBc.name().into(), episodes, cond, axes: Vec::new(), reward_model: None })
+}
+
+/// What a conditioned policy is asked for in an evaluation.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Ask {
+    /// High on every axis (the task's normal success: fast, right peg; every rearrangement axis).
+    Best,
+    /// Bimodal Square inverted: fast and the LEFT peg. A one-dimensional conditioning cannot name
+    /// the peg; such a method is asked for the low end of its one axis (the reference's z_neg).
+    Inverted,
+}
+
+/// Upper and lower quantiles used as "high" and "low" conditioning (targets inside the data).
+pub const HIGH_QUANTILE: f64 = 0.9;
+pub const LOW_QUANTILE: f64 = 0.1;
+
+/// The evaluation target of a conditioned policy: per axis a quantile of the conditioning values
+/// it was trained on (`train_cond`, one row per sample or episode). `peg_axis` is the index of
+/// the axis that measures "right peg", when the policy has one.
+pub fn eval_target(train_cond: &[Vec<f32>], n_axes: usize, ask: Ask, peg_axis: Option<usize>) -> Target {
+    let mut q = vec![HIGH_QUANTILE; n_axes];
+    if ask == Ask::Inverted {
+        match peg_axis {
+            Some(i) if n_axes > 1 => q[i] = LOW_QUANTILE,
+            _ => q.iter_mut().for_each(|v| *v = LOW_QUANTILE),
+        }
+    }
+    Target::quantiles(train_cond, &q)
+}
