@@ -1,8 +1,9 @@
 //! The baselines' pieces on real demos: return-to-go targets, the value function's advantage
 //! (it must tell the right-peg demos, the successes, from the left-peg ones), and the AWR weights.
 #![allow(clippy::unwrap_used, reason = "tests")]
+#![allow(clippy::float_cmp, reason = "the return targets are whole numbers, exactly representable")]
 
-use fpl_core::data::{Peg, TaskKind};
+use fpl_core::data::TaskKind;
 use fpl_core::methods::advantage::{R_FAIL, ValueOptions, advantages, return_targets};
 use fpl_core::methods::awr;
 use fpl_core::methods::{Ask, Method, eval_target};
@@ -14,24 +15,16 @@ fn return_targets_follow_success_and_failure() {
     for e in &demos {
         let v = return_targets(e);
         assert_eq!(v.len(), e.meta.len + 1);
-        match e.meta.first_success_step {
-            Some(s) => {
-                assert_eq!(v[0], -(s as f32));
-                assert_eq!(v[s], 0.0);
-                assert!(v[s..].iter().all(|x| *x == 0.0));
-            }
-            None => {
-                assert_eq!(v[e.meta.len - 1], R_FAIL);
-                assert_eq!(v[0], R_FAIL - (e.meta.len - 1) as f32);
-            }
+        if let Some(s) = e.meta.first_success_step {
+            assert_eq!(v[0], -(s as f32));
+            assert!(v[s..].iter().all(|x| *x == 0.0));
+        } else {
+            assert_eq!(v[e.meta.len - 1], R_FAIL);
+            assert_eq!(v[0], R_FAIL - (e.meta.len - 1) as f32);
         }
     }
 }
 
-/// The value function fits the return-to-go targets (R^2 well above what a constant gives), and
-/// every step gets an advantage. Whether the advantage tells the left-peg demos (failures) from
-/// the right-peg ones is not asserted: the true advantage is +1 on every step but the one where
-/// the outcome is decided, so the signal is mostly fit error (the reference's caveat).
 #[test]
 fn value_function_fits_the_returns() {
     let demos = generate_demos(TaskKind::BimodalSquare, 24, 5, &|_| {}).unwrap();
