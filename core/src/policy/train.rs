@@ -5,8 +5,7 @@
 
 use std::collections::BTreeMap;
 
-use candle_core::Tensor;
-use candle_nn::{AdamW, Optimizer, ParamsAdamW};
+use candle_core::{Device, Tensor};
 
 use super::data::PolicyData;
 use super::model::FlowPolicy;
@@ -83,10 +82,13 @@ pub fn train(
     if data.n == 0 {
         return Err(Error::Invalid("no training samples".into()));
     }
-    let dev = policy.device().clone();
-    let params = ParamsAdamW { lr: s.lr, beta1: 0.9, beta2: 0.95, eps: 1e-8, weight_decay: s.weight_decay };
-    let mut opt = AdamW::new(policy.varmap.all_vars(), params)?;
-    let mut ema: BTreeMap<String, Tensor> = crate::nnutil::snapshot(&policy.varmap)?;
+    // The step runs on plain vectors (`FastTrainer`): the same forward pass, loss, gradients,
+    // AdamW update and EMA as candle's autograd over `FlowNet` (a test compares them), without
+    // candle's per-operation allocations and its composite GELU backward, which took about 80% of
+    // a step; the matrix products still go through candle (gemm).
+    let mut net = FastTrainer::new(policy)?;
+    let adam = AdamSettings { beta1: 0.9, beta2: 0.95, eps: 1e-8, weight_decay: s.weight_decay };
+    let mut ema: Vec<Vec<f32>> = net.params().iter().map(|p| p.to_vec()).collect();
     let mut rng = Rng::derive(s.seed, 0xF10F_7A1E);
     let (b, ow, cw, kd) = (s.batch.max(1), data.obs_width, data.chunk_width, data.cond_dim);
     let mut losses = Vec::new();
@@ -99,15 +101,15 @@ pub fn train(
             let p = (step - s.warmup) as f64 / (s.steps - s.warmup).max(1) as f64;
             s.lr * 0.5 * (1.0 + (std::f64::consts::PI * p).cos()).max(0.02)
         };
-        opt.set_learning_rate(lr);
-        let (mut obs, mut xt, mut target, mut ts, mut z, mut w) = (
-            Vec::with_capacity(b * ow),
-            Vec::with_capacity(b * cw),
-            Vec::with_capacity(b * cw),
-            Vec::with_capacity(b),
-            Vec::with_capacity(b * kd),
-            Vec::with_capacity(b),
-        );
+        let mut batch = Batch {
+            rows: b,
+            obs: Vec::with_capacity(b * ow),
+            xt: Vec::with_capacity(b * cw),
+            target: Vec::with_capacity(b * cw),
+            t: Vec::with_capacity(b),
+            z: Vec::with_capacity(b * kd),
+            w: Vec::with_capacity(b),
+        };
         for _ in 0..b {
             let i = rng.below(data.n);
             let mut o = data.obs[i * ow..(i + 1) * ow].to_vec();
@@ -116,47 +118,35 @@ pub fn train(
                 let delta: [f32; 3] = std::array::from_fn(|_| s.hand_noise_m * rng.normal() as f32);
                 perturb_hand(&data.norm, &mut o, &mut chunk, policy.config.net.action_dim, delta, data.held[i]);
             }
-            obs.extend_from_slice(&o);
+            batch.obs.extend_from_slice(&o);
             let t = sample_time(&mut rng);
-            ts.push(t);
+            batch.t.push(t);
             for a in chunk {
                 let e = rng.normal() as f32;
-                xt.push(t * e + (1.0 - t) * a);
+                batch.xt.push(t * e + (1.0 - t) * a);
                 match policy.config.net.predict {
-                    Prediction::Velocity => target.push(e - a),
-                    Prediction::Action => target.push(a),
+                    Prediction::Velocity => batch.target.push(e - a),
+                    Prediction::Action => batch.target.push(a),
                 }
             }
             for &c in &data.cond[i * kd..(i + 1) * kd] {
-                z.push(c + s.cond_noise * (2.0 * rng.unit() as f32 - 1.0));
+                batch.z.push(c + s.cond_noise * (2.0 * rng.unit() as f32 - 1.0));
             }
-            w.push(data.weights[i]);
+            batch.w.push(data.weights[i]);
         }
-        let obs = Tensor::from_vec(obs, (b, ow), &dev)?;
-        let xt = Tensor::from_vec(xt, (b, cw), &dev)?;
-        let target = Tensor::from_vec(target, (b, cw), &dev)?;
-        let tt = Tensor::from_vec(ts, (b, 1), &dev)?;
-        let zt = if kd > 0 { Some(Tensor::from_vec(z, (b, kd), &dev)?) } else { None };
-        let wsum: f32 = w.iter().sum();
-        let wt = Tensor::from_vec(w, b, &dev)?;
-        let out = policy.output(&xt, &tt, &obs, zt.as_ref())?;
         // Velocity output: MSE to noise - a. Action output: MSE to a, which is the velocity
         // MSE weighted by t^2 (see `Prediction`).
-        let per_sample = (out - target)?.sqr()?.mean(1)?;
-        let loss = ((per_sample * wt)?.sum_all()? / f64::from(wsum.max(1e-12)))?;
-        let lv = loss.to_scalar::<f32>()?;
+        let (lv, grads) = net.loss_and_grads(&batch)?;
         if !lv.is_finite() {
             stopped = Some(format!("loss became {lv} at step {step}; kept the weights averaged so far"));
             break;
         }
-        opt.backward_step(&loss)?;
+        net.adamw_step(&grads, lr, &adam);
         let decay = (1.0 - (1.0 + step as f64).powf(-0.75)).min(0.9999);
-        {
-            let data = policy.varmap.data().lock().map_err(|_| Error::Invalid("weights lock poisoned".into()))?;
-            for (k, var) in data.iter() {
-                if let Some(e) = ema.get_mut(k) {
-                    *e = ((&*e * decay)? + (var.as_tensor().detach() * (1.0 - decay))?)?.detach();
-                }
+        let (keep, take) = (decay as f32, (1.0 - decay) as f32);
+        for (e, p) in ema.iter_mut().zip(net.params()) {
+            for (ei, pi) in e.iter_mut().zip(p) {
+                *ei = *ei * keep + *pi * take;
             }
         }
         acc += f64::from(lv);
@@ -171,6 +161,7 @@ pub fn train(
             }
         }
     }
+    let ema = net.named(&ema)?;
     crate::nnutil::restore(&policy.varmap, &ema)?;
     policy.weights_changed();
     Ok(PolicyTrainOutcome { losses, stopped })
@@ -220,6 +211,509 @@ pub fn perturb_hand(
     for (j, step) in chunk.chunks_exact_mut(action_dim.max(3)).enumerate() {
         for (d, dv) in delta.iter().enumerate() {
             step[d] -= dv / norm.act_std[j * action_dim + d];
+        }
+    }
+}
+
+/// One training batch, row-major: `rows` samples of observation frames, noisy chunk x_t,
+/// regression target, time t, conditioning z and sample weight.
+pub(crate) struct Batch {
+    pub rows: usize,
+    pub obs: Vec<f32>,
+    pub xt: Vec<f32>,
+    pub target: Vec<f32>,
+    pub t: Vec<f32>,
+    pub z: Vec<f32>,
+    pub w: Vec<f32>,
+}
+
+/// AdamW constants (the learning rate changes per step).
+pub(crate) struct AdamSettings {
+    pub beta1: f64,
+    pub beta2: f64,
+    pub eps: f64,
+    pub weight_decay: f64,
+}
+
+/// The tanh inside GELU's tanh form (candle's `gelu`): gelu(x) = 0.5 x (1 + gelu_tanh(x)); the
+/// backward pass reuses it.
+fn gelu_tanh(x: f32) -> f32 {
+    tanh(0.797_884_6 * x * (1.0 + 0.044_715 * x * x))
+}
+
+/// e^x for |x| <= 88 (Cephes' expf: 2^n times a degree-6 polynomial, within 2 ulp), in plain
+/// arithmetic the compiler can vectorise, unlike libm's.
+fn exp(x: f32) -> f32 {
+    let x = x.clamp(-87.0, 88.0);
+    let n = (x * std::f32::consts::LOG2_E).round();
+    let r = x - n * 0.693_359_4 - n * -2.121_944_4e-4;
+    let p = 1.987_569_1e-4_f32;
+    let p = p * r + 1.398_199_9e-3;
+    let p = p * r + 8.333_452e-3;
+    let p = p * r + 4.166_579_6e-2;
+    let p = p * r + 0.166_666_66;
+    let p = p * r + 0.5;
+    let e = p * r * r + r + 1.0;
+    e * f32::from_bits(((n as i32 + 127) as u32) << 23)
+}
+
+/// tanh(x) = 1 - 2 / (e^(2x) + 1), odd; within 1e-7 of libm's tanhf in absolute terms, which is
+/// all GELU needs (it only ever adds tanh to 1).
+fn tanh(x: f32) -> f32 {
+    let a = x.abs().min(9.0);
+    let t = 1.0 - 2.0 / (exp(2.0 * a) + 1.0);
+    t.copysign(x)
+}
+
+/// d gelu(x) / dx from x and the tanh of the forward pass (candle's GELU backward, in closed form).
+fn gelu_grad(x: f32, th: f32) -> f32 {
+    0.5 * (1.0 + th) + 0.5 * x * (1.0 - th * th) * 0.797_884_6 * (1.0 + 3.0 * 0.044_715 * x * x)
+}
+
+/// A linear layer's weights as plain vectors: `w` (n_out, n_in) row-major, as candle stores them.
+struct Dense {
+    name: String,
+    w: Vec<f32>,
+    b: Vec<f32>,
+    n_in: usize,
+    n_out: usize,
+}
+
+/// What the forward pass keeps for the backward pass.
+struct Cache {
+    ctx_in: Vec<f32>,
+    in0: Vec<f32>,
+    /// Pre-activations and tanh of ctx1, ctx2, input and every block (in that order).
+    pre: Vec<Vec<f32>>,
+    tanh: Vec<Vec<f32>>,
+    /// Activations after each GELU: ctx1, ctx2 (= e), input (= h0), blocks (h1..hN).
+    act: Vec<Vec<f32>>,
+    /// Each block's linear output before FiLM.
+    u: Vec<Vec<f32>>,
+    film: Vec<f32>,
+    out: Vec<f32>,
+}
+
+/// The policy network's training step on plain vectors: forward pass, weighted MSE, hand-written
+/// backward pass (matrix products through candle's gemm) and a fused AdamW update. The layer
+/// order is `FlowNet`'s: ctx1, ctx2, film, input, block0.., out.
+pub(crate) struct FastTrainer {
+    cfg: super::net::FlowNetConfig,
+    layers: Vec<Dense>,
+    m: Vec<Vec<f32>>,
+    v: Vec<Vec<f32>>,
+    step_t: i32,
+    freqs: Vec<f32>,
+}
+
+const CTX1: usize = 0;
+const CTX2: usize = 1;
+const FILM: usize = 2;
+const INPUT: usize = 3;
+const BLOCK0: usize = 4;
+
+impl FastTrainer {
+    /// Copies the policy's current weights.
+    pub fn new(policy: &FlowPolicy) -> Result<Self> {
+        let cfg = policy.config.net.clone();
+        let mut names = vec!["ctx1".to_owned(), "ctx2".into(), "film".into(), "input".into()];
+        names.extend((0..cfg.n_blocks).map(|k| format!("block{k}")));
+        names.push("out".into());
+        let data = policy.varmap.data().lock().map_err(|_| Error::Invalid("weights lock poisoned".into()))?;
+        let get = |key: String| -> Result<(Vec<f32>, Vec<usize>)> {
+            let var = data.get(&key).ok_or_else(|| Error::Invalid(format!("policy weight {key} missing")))?;
+            Ok((var.as_tensor().flatten_all()?.to_vec1::<f32>()?, var.dims().to_vec()))
+        };
+        let mut layers = Vec::with_capacity(names.len());
+        for name in names {
+            let (w, dims) = get(format!("{name}.weight"))?;
+            let (b, _) = get(format!("{name}.bias"))?;
+            let [n_out, n_in] = dims[..] else {
+                return Err(Error::Invalid(format!("policy weight {name}.weight is not a matrix")));
+            };
+            layers.push(Dense { name, w, b, n_in, n_out });
+        }
+        drop(data);
+        let m = layers.iter().flat_map(|l| [vec![0.0; l.w.len()], vec![0.0; l.b.len()]]).collect::<Vec<_>>();
+        let v = m.clone();
+        let half = cfg.time_dim / 2;
+        let freqs = (0..half).map(|k| (1000f32.ln() * k as f32 / (half.max(2) - 1) as f32).exp()).collect::<Vec<f32>>();
+        Ok(Self { cfg, layers, m, v, step_t: 0, freqs })
+    }
+
+    /// Every weight vector, in the order of [`Self::named`]: each layer's weight, then its bias.
+    pub fn params(&self) -> Vec<&[f32]> {
+        self.layers.iter().flat_map(|l| [l.w.as_slice(), l.b.as_slice()]).collect()
+    }
+
+    /// Vectors laid out as [`Self::params`] as candle tensors named as in the `VarMap`.
+    pub fn named(&self, vals: &[Vec<f32>]) -> Result<BTreeMap<String, Tensor>> {
+        let mut out = BTreeMap::new();
+        for (l, wb) in self.layers.iter().zip(vals.chunks_exact(2)) {
+            out.insert(format!("{}.weight", l.name), Tensor::from_slice(&wb[0], (l.n_out, l.n_in), &Device::Cpu)?);
+            out.insert(format!("{}.bias", l.name), Tensor::from_slice(&wb[1], l.n_out, &Device::Cpu)?);
+        }
+        Ok(out)
+    }
+
+    fn weight_tensors(&self) -> Result<Vec<Tensor>> {
+        Ok(self
+            .layers
+            .iter()
+            .map(|l| Tensor::from_slice(&l.w, (l.n_out, l.n_in), &Device::Cpu))
+            .collect::<candle_core::Result<Vec<_>>>()?)
+    }
+
+    /// x (rows, n_in) times W^T plus the bias.
+    fn linear(&self, k: usize, wt: &[Tensor], x: &[f32], rows: usize) -> Result<Vec<f32>> {
+        let l = &self.layers[k];
+        let xt = Tensor::from_slice(x, (rows, l.n_in), &Device::Cpu)?;
+        let mut y = xt.matmul(&wt[k].t()?)?.flatten_all()?.to_vec1::<f32>()?;
+        for row in y.chunks_exact_mut(l.n_out) {
+            for (v, b) in row.iter_mut().zip(&l.b) {
+                *v += b;
+            }
+        }
+        Ok(y)
+    }
+
+    /// Gradients of layer `k` from dy (rows, n_out) and its input x: dW = dy^T x, db = column
+    /// sums; dx = dy W when `need_dx`.
+    fn linear_back(
+        &self,
+        k: usize,
+        wt: &[Tensor],
+        dy: &[f32],
+        x: &[f32],
+        rows: usize,
+        need_dx: bool,
+    ) -> Result<(Vec<f32>, Vec<f32>, Option<Vec<f32>>)> {
+        let l = &self.layers[k];
+        let dyt = Tensor::from_slice(dy, (rows, l.n_out), &Device::Cpu)?;
+        let xt = Tensor::from_slice(x, (rows, l.n_in), &Device::Cpu)?;
+        let dw = dyt.t()?.matmul(&xt)?.flatten_all()?.to_vec1::<f32>()?;
+        let mut db = vec![0f32; l.n_out];
+        for row in dy.chunks_exact(l.n_out) {
+            for (d, g) in db.iter_mut().zip(row) {
+                *d += g;
+            }
+        }
+        let dx = if need_dx { Some(dyt.matmul(&wt[k])?.flatten_all()?.to_vec1::<f32>()?) } else { None };
+        Ok((dw, db, dx))
+    }
+
+    fn forward(&self, wt: &[Tensor], b: &Batch) -> Result<Cache> {
+        let (rows, cfg) = (b.rows, &self.cfg);
+        let (ow, cw, kd) = (cfg.obs_width(), cfg.chunk_dim(), if cfg.cond_dim > 0 { cfg.cond_dim } else { 0 });
+        let half = self.freqs.len();
+        let ci = ow + 2 * half + kd;
+        let mut ctx_in = Vec::with_capacity(rows * ci);
+        let mut in0 = Vec::with_capacity(rows * (cw + ci));
+        for r in 0..rows {
+            let start = ctx_in.len();
+            ctx_in.extend_from_slice(&b.obs[r * ow..(r + 1) * ow]);
+            let t = b.t[r];
+            ctx_in.extend(self.freqs.iter().map(|f| (t * f).sin()));
+            ctx_in.extend(self.freqs.iter().map(|f| (t * f).cos()));
+            ctx_in.extend_from_slice(&b.z[r * kd..(r + 1) * kd]);
+            in0.extend_from_slice(&b.xt[r * cw..(r + 1) * cw]);
+            in0.extend_from_slice(&ctx_in[start..]);
+        }
+        let mut pre = Vec::new();
+        let mut tanh = Vec::new();
+        let mut act = Vec::new();
+        let gelu_layer = |y: Vec<f32>, pre: &mut Vec<Vec<f32>>, tanh: &mut Vec<Vec<f32>>| -> Vec<f32> {
+            // Two plain maps (no pushes inside the loop), so both vectorise.
+            let th: Vec<f32> = y.iter().map(|&x| gelu_tanh(x)).collect();
+            let a: Vec<f32> = y.iter().zip(&th).map(|(&x, &t)| 0.5 * x * (1.0 + t)).collect();
+            pre.push(y);
+            tanh.push(th);
+            a
+        };
+        let y1 = self.linear(CTX1, wt, &ctx_in, rows)?;
+        act.push(gelu_layer(y1, &mut pre, &mut tanh));
+        let y2 = self.linear(CTX2, wt, &act[0], rows)?;
+        act.push(gelu_layer(y2, &mut pre, &mut tanh));
+        let film = self.linear(FILM, wt, &act[1], rows)?;
+        let yi = self.linear(INPUT, wt, &in0, rows)?;
+        act.push(gelu_layer(yi, &mut pre, &mut tanh));
+        let w = cfg.width;
+        let fw = 2 * w * cfg.n_blocks;
+        let mut u = Vec::with_capacity(cfg.n_blocks);
+        for k in 0..cfg.n_blocks {
+            let uk = self.linear(BLOCK0 + k, wt, &act[2 + k], rows)?;
+            let mut sk = uk.clone();
+            for (r, row) in sk.chunks_exact_mut(w).enumerate() {
+                let f = &film[r * fw..(r + 1) * fw];
+                let (gamma, beta) = (&f[2 * k * w..(2 * k + 1) * w], &f[(2 * k + 1) * w..(2 * k + 2) * w]);
+                for ((s, g), be) in row.iter_mut().zip(gamma).zip(beta) {
+                    *s = *s * (g + 1.0) + be;
+                }
+            }
+            u.push(uk);
+            act.push(gelu_layer(sk, &mut pre, &mut tanh));
+        }
+        let out = self.linear(BLOCK0 + cfg.n_blocks, wt, &act[2 + cfg.n_blocks], rows)?;
+        Ok(Cache { ctx_in, in0, pre, tanh, act, u, film, out })
+    }
+
+    /// The network's output for a batch (what `FlowNet::forward` computes).
+    #[cfg(test)]
+    pub fn output(&self, b: &Batch) -> Result<Vec<f32>> {
+        Ok(self.forward(&self.weight_tensors()?, b)?.out)
+    }
+
+    /// The weighted MSE of the batch and the gradient of every weight (laid out as [`Self::params`]).
+    pub fn loss_and_grads(&self, b: &Batch) -> Result<(f32, Vec<Vec<f32>>)> {
+        let wt = self.weight_tensors()?;
+        let c = self.forward(&wt, b)?;
+        let (rows, cfg) = (b.rows, &self.cfg);
+        let cw = cfg.chunk_dim();
+        let wsum: f32 = b.w.iter().sum();
+        let wsum = wsum.max(1e-12);
+        let mut loss = 0f32;
+        let mut d_out = vec![0f32; rows * cw];
+        for r in 0..rows {
+            let (o, tg) = (&c.out[r * cw..(r + 1) * cw], &b.target[r * cw..(r + 1) * cw]);
+            let se: f32 = o.iter().zip(tg).map(|(a, t)| (a - t) * (a - t)).sum();
+            loss += se / cw as f32 * b.w[r];
+            let scale = 2.0 * b.w[r] / (cw as f32 * wsum);
+            for ((d, a), t) in d_out[r * cw..(r + 1) * cw].iter_mut().zip(o).zip(tg) {
+                *d = scale * (a - t);
+            }
+        }
+        let loss = loss / wsum;
+        let n = self.layers.len();
+        let mut grads: Vec<Vec<f32>> = vec![Vec::new(); 2 * n];
+        let mut put = |k: usize, dw: Vec<f32>, db: Vec<f32>| {
+            grads[2 * k] = dw;
+            grads[2 * k + 1] = db;
+        };
+        let nb = cfg.n_blocks;
+        let w = cfg.width;
+        let fw = 2 * w * nb;
+        let (dw, db, dh) = self.linear_back(BLOCK0 + nb, &wt, &d_out, &c.act[2 + nb], rows, true)?;
+        put(BLOCK0 + nb, dw, db);
+        let mut dh = dh.unwrap_or_default();
+        let mut dfilm = vec![0f32; rows * fw];
+        for k in (0..nb).rev() {
+            // h_(k+1) = gelu(s_k), s_k = u_k * (1 + gamma_k) + beta_k.
+            let (s, th) = (&c.pre[3 + k], &c.tanh[3 + k]);
+            let mut du = vec![0f32; rows * w];
+            for r in 0..rows {
+                let f = &c.film[r * fw..(r + 1) * fw];
+                let df = &mut dfilm[r * fw..(r + 1) * fw];
+                for j in 0..w {
+                    let i = r * w + j;
+                    let ds = dh[i] * gelu_grad(s[i], th[i]);
+                    du[i] = ds * (f[2 * k * w + j] + 1.0);
+                    df[2 * k * w + j] = ds * c.u[k][i];
+                    df[(2 * k + 1) * w + j] = ds;
+                }
+            }
+            let (dw, db, dx) = self.linear_back(BLOCK0 + k, &wt, &du, &c.act[2 + k], rows, true)?;
+            put(BLOCK0 + k, dw, db);
+            dh = dx.unwrap_or_default();
+        }
+        // h0 = gelu(input(in0)); in0 is data, so no gradient flows further.
+        for ((d, x), t) in dh.iter_mut().zip(&c.pre[2]).zip(&c.tanh[2]) {
+            *d *= gelu_grad(*x, *t);
+        }
+        let (dw, db, _) = self.linear_back(INPUT, &wt, &dh, &c.in0, rows, false)?;
+        put(INPUT, dw, db);
+        let (dw, db, de) = self.linear_back(FILM, &wt, &dfilm, &c.act[1], rows, true)?;
+        put(FILM, dw, db);
+        let mut de = de.unwrap_or_default();
+        for ((d, x), t) in de.iter_mut().zip(&c.pre[1]).zip(&c.tanh[1]) {
+            *d *= gelu_grad(*x, *t);
+        }
+        let (dw, db, dg1) = self.linear_back(CTX2, &wt, &de, &c.act[0], rows, true)?;
+        put(CTX2, dw, db);
+        let mut dg1 = dg1.unwrap_or_default();
+        for ((d, x), t) in dg1.iter_mut().zip(&c.pre[0]).zip(&c.tanh[0]) {
+            *d *= gelu_grad(*x, *t);
+        }
+        let (dw, db, _) = self.linear_back(CTX1, &wt, &dg1, &c.ctx_in, rows, false)?;
+        put(CTX1, dw, db);
+        Ok((loss, grads))
+    }
+
+    /// One AdamW step with candle's arithmetic (`candle_nn::AdamW::step`): decoupled weight
+    /// decay on every weight, bias-corrected moments.
+    pub fn adamw_step(&mut self, grads: &[Vec<f32>], lr: f64, a: &AdamSettings) {
+        self.step_t += 1;
+        let scale_m = (1.0 / (1.0 - a.beta1.powi(self.step_t))) as f32;
+        let scale_v = (1.0 / (1.0 - a.beta2.powi(self.step_t))) as f32;
+        let (b1, b1c) = (a.beta1 as f32, (1.0 - a.beta1) as f32);
+        let (b2, b2c) = (a.beta2 as f32, (1.0 - a.beta2) as f32);
+        let decay = (1.0 - lr * a.weight_decay) as f32;
+        let (lr, eps) = (lr as f32, a.eps as f32);
+        let params = self.layers.iter_mut().flat_map(|l| [&mut l.w, &mut l.b]);
+        for (((p, g), m), v) in params.zip(grads).zip(&mut self.m).zip(&mut self.v) {
+            for (((pi, gi), mi), vi) in p.iter_mut().zip(g).zip(m.iter_mut()).zip(v.iter_mut()) {
+                *mi = *mi * b1 + gi * b1c;
+                *vi = *vi * b2 + gi * gi * b2c;
+                let adjusted = (*mi * scale_m) / ((*vi * scale_v).sqrt() + eps);
+                *pi = *pi * decay - adjusted * lr;
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use candle_core::{Device, Tensor};
+    use candle_nn::{AdamW, Optimizer, ParamsAdamW};
+
+    use super::{AdamSettings, Batch, FastTrainer};
+    use crate::data::TaskKind;
+    use crate::policy::{FlowNetConfig, FlowPolicy, Normalizer, PolicyConfig, Prediction};
+    use crate::rng::Rng;
+
+    fn small_policy(cond_dim: usize) -> FlowPolicy {
+        let net = FlowNetConfig {
+            obs_dim: 5,
+            n_obs: 2,
+            action_dim: 4,
+            horizon: 3,
+            cond_dim,
+            width: 16,
+            ctx_width: 8,
+            n_blocks: 2,
+            time_dim: 8,
+            extra_obs: 0,
+            clock: false,
+            predict: Prediction::Action,
+        };
+        let norm = Normalizer {
+            obs_mean: vec![0.0; 5],
+            obs_std: vec![1.0; 5],
+            act_mean: vec![0.0; 12],
+            act_std: vec![1.0; 12],
+            grip_offset: 0,
+            relative_offsets: Vec::new(),
+            anchors: Vec::new(),
+            object_offsets: Vec::new(),
+        };
+        let config = PolicyConfig {
+            net,
+            norm,
+            n_exec: 2,
+            task: TaskKind::BimodalSquare,
+            method: "test".into(),
+            axes: Vec::new(),
+            reward_model: None,
+        };
+        let policy = FlowPolicy::new(config, 3).unwrap();
+        // Non-zero biases, so their gradients and the FiLM path are exercised.
+        let mut rng = Rng::new(9);
+        for var in policy.varmap.all_vars() {
+            let n = var.elem_count();
+            let v: Vec<f32> = (0..n).map(|_| 0.3 * rng.normal() as f32).collect();
+            var.set(&Tensor::from_vec(v, var.dims(), &Device::Cpu).unwrap()).unwrap();
+        }
+        policy
+    }
+
+    fn batch(rows: usize, kd: usize) -> Batch {
+        let mut rng = Rng::new(5);
+        let mut draw = |n: usize| -> Vec<f32> { (0..n).map(|_| rng.normal() as f32).collect() };
+        let w = (0..rows).map(|r| 0.5 + r as f32 * 0.25).collect();
+        Batch {
+            rows,
+            obs: draw(rows * 10),
+            xt: draw(rows * 12),
+            target: draw(rows * 12),
+            t: (0..rows).map(|r| 0.05 + 0.9 * r as f32 / rows as f32).collect(),
+            z: draw(rows * kd),
+            w,
+        }
+    }
+
+    /// The loss of train.rs's candle formulation (kept as the reference).
+    fn candle_loss(policy: &FlowPolicy, b: &Batch, kd: usize) -> Tensor {
+        let dev = Device::Cpu;
+        let xt = Tensor::from_slice(&b.xt, (b.rows, 12), &dev).unwrap();
+        let tt = Tensor::from_slice(&b.t, (b.rows, 1), &dev).unwrap();
+        let obs = Tensor::from_slice(&b.obs, (b.rows, 10), &dev).unwrap();
+        let z = (kd > 0).then(|| Tensor::from_slice(&b.z, (b.rows, kd), &dev).unwrap());
+        let target = Tensor::from_slice(&b.target, (b.rows, 12), &dev).unwrap();
+        let wt = Tensor::from_slice(&b.w, b.rows, &dev).unwrap();
+        let wsum: f32 = b.w.iter().sum();
+        let out = policy.output(&xt, &tt, &obs, z.as_ref()).unwrap();
+        let per_sample = (out - target).unwrap().sqr().unwrap().mean(1).unwrap();
+        ((per_sample * wt).unwrap().sum_all().unwrap() / f64::from(wsum)).unwrap()
+    }
+
+    fn close(a: &[f32], b: &[f32], tol: f32, what: &str) {
+        assert_eq!(a.len(), b.len(), "{what}");
+        let scale = b.iter().fold(0f32, |m, x| m.max(x.abs())).max(1e-6);
+        let err = a.iter().zip(b).fold(0f32, |m, (x, y)| m.max((x - y).abs()));
+        assert!(err <= tol * scale, "{what}: max error {err} vs scale {scale}");
+    }
+
+    #[test]
+    fn tanh_is_within_1e7_of_libm() {
+        let mut worst = 0f32;
+        for i in -200_000..=200_000 {
+            let x = i as f32 * 1e-4;
+            worst = worst.max((super::tanh(x) - x.tanh()).abs());
+        }
+        assert!(worst < 2e-7, "worst error {worst}");
+        assert!((super::tanh(100.0) - 1.0).abs() < 1e-7 && (super::tanh(-100.0) + 1.0).abs() < 1e-7);
+    }
+
+    /// The hand-written step computes candle's output, loss and gradients, and its AdamW
+    /// update is candle's `AdamW::step`.
+    #[test]
+    fn fast_step_matches_candle_autograd_and_adamw() {
+        for kd in [0, 2] {
+            let policy = small_policy(kd);
+            let b = batch(7, kd);
+            let mut fast = FastTrainer::new(&policy).unwrap();
+            let loss = candle_loss(&policy, &b, kd);
+            let (fl, grads) = fast.loss_and_grads(&b).unwrap();
+            let cl = loss.to_scalar::<f32>().unwrap();
+            assert!((fl - cl).abs() <= 1e-5 * cl.abs(), "loss {fl} vs candle {cl}");
+            let store = loss.backward().unwrap();
+            let data = policy.varmap.data().lock().unwrap();
+            let names: Vec<String> = fast.named(&grads).unwrap().into_keys().collect();
+            let named = fast.named(&grads).unwrap();
+            for name in &names {
+                let g = store.get(data[name].as_tensor()).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap();
+                let ours = named[name].flatten_all().unwrap().to_vec1::<f32>().unwrap();
+                close(&ours, &g, 1e-4, name);
+            }
+            drop(data);
+            // One optimiser step on both sides, then the weights agree.
+            let params = ParamsAdamW { lr: 1e-2, beta1: 0.9, beta2: 0.95, eps: 1e-8, weight_decay: 1e-3 };
+            let mut opt = AdamW::new(policy.varmap.all_vars(), params).unwrap();
+            opt.step(&store).unwrap();
+            fast.adamw_step(&grads, 1e-2, &AdamSettings { beta1: 0.9, beta2: 0.95, eps: 1e-8, weight_decay: 1e-3 });
+            let vals: Vec<Vec<f32>> = fast.params().iter().map(|p| p.to_vec()).collect();
+            let after = fast.named(&vals).unwrap();
+            let data = policy.varmap.data().lock().unwrap();
+            for name in &names {
+                let w = data[name].as_tensor().flatten_all().unwrap().to_vec1::<f32>().unwrap();
+                close(&after[name].flatten_all().unwrap().to_vec1::<f32>().unwrap(), &w, 1e-5, name);
+            }
+            drop(data);
+            // And the forward pass matches candle's after the step.
+            let out = fast.output(&b).unwrap();
+            let dev = Device::Cpu;
+            let reference = policy
+                .output(
+                    &Tensor::from_slice(&b.xt, (7, 12), &dev).unwrap(),
+                    &Tensor::from_slice(&b.t, (7, 1), &dev).unwrap(),
+                    &Tensor::from_slice(&b.obs, (7, 10), &dev).unwrap(),
+                    (kd > 0).then(|| Tensor::from_slice(&b.z, (7, kd), &dev).unwrap()).as_ref(),
+                )
+                .unwrap()
+                .flatten_all()
+                .unwrap()
+                .to_vec1::<f32>()
+                .unwrap();
+            close(&out, &reference, 1e-5, "output after one step");
         }
     }
 }
