@@ -273,11 +273,30 @@ enum BenchCommand {
         steps: usize,
         #[arg(long, default_value_t = 10)]
         episodes: usize,
+        /// Also write the initial weights, one batch and our losses on it for the PyTorch reference.
+        #[arg(long)]
+        export: Option<PathBuf>,
+    },
+    /// Text-encoder (all-MiniLM-L6-v2) embeddings/s on the texts of a file (one per line); prints JSON.
+    Encoder {
+        #[arg(long)]
+        texts: PathBuf,
+        #[arg(long, default_value_t = 32)]
+        batch: usize,
+        #[arg(long, default_value_t = 5)]
+        repeats: usize,
+        /// Write the first 8 embeddings here (JSON), for the reference's check.
+        #[arg(long)]
+        out: Option<PathBuf>,
     },
     /// Reward-model training steps/s and episodes scored/s on a generated project.
     Reward {
         #[arg(long, default_value_t = 20)]
         epochs: usize,
+        /// Also write a fresh model, the first epoch's batches and our losses for the PyTorch
+        /// reference, and time optimizer steps on those batches.
+        #[arg(long)]
+        export: Option<PathBuf>,
     },
     /// CPU time of an Annotate and an Inspect frame with two 500-step episodes playing, project-open
     /// time, and the time until a new pair's curves are drawn.
@@ -420,12 +439,16 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             print!("{}", cli::bench::sim(&task, steps, demos, repeats)?);
             Ok(())
         }
-        Command::Bench { command: BenchCommand::Policy { steps, episodes } } => {
-            print!("{}", cli::bench::policy(steps, episodes)?);
+        Command::Bench { command: BenchCommand::Policy { steps, episodes, export } } => {
+            print!("{}", cli::bench::policy(steps, episodes, export.as_deref())?);
             Ok(())
         }
-        Command::Bench { command: BenchCommand::Reward { epochs } } => {
-            print!("{}", cli::bench::reward(epochs)?);
+        Command::Bench { command: BenchCommand::Encoder { texts, batch, repeats, out } } => {
+            print!("{}", cli::bench::encoder(&texts, batch, repeats, out.as_deref())?);
+            Ok(())
+        }
+        Command::Bench { command: BenchCommand::Reward { epochs, export } } => {
+            print!("{}", cli::bench::reward(epochs, export.as_deref())?);
             Ok(())
         }
         Command::Bench { command: BenchCommand::Gui { frames, episodes } } => {

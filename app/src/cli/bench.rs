@@ -67,7 +67,7 @@ fn median_spread(v: &mut [f64]) -> (f64, (f64, f64)) {
 
 /// `fpl bench reward`: reward-model training and scoring speed on a generated Bimodal Square
 /// project (200 demos, 100 oracle pairs), with the exact model size.
-pub fn reward(epochs: usize) -> anyhow::Result<String> {
+pub fn reward(epochs: usize, export: Option<&std::path::Path>) -> anyhow::Result<String> {
     use fpl_core::reward::{RewardOptions, Sequences};
     let dir = tempfile_dir()?;
     let root = dir.join("bench-reward");
@@ -120,6 +120,9 @@ pub fn reward(epochs: usize) -> anyhow::Result<String> {
         ids.len()
     );
     out += &format!("\nHeld-out accuracy of this run: {:?} for {:?}.\n", trained.stats.val_acc, trained.stats.axes);
+    if let Some(export) = export {
+        out += &reward_reference(&project, cfg, &seqs, table, &opts, export)?;
+    }
     std::fs::remove_dir_all(&dir).ok();
     Ok(out)
 }
@@ -133,7 +136,7 @@ fn tempfile_dir() -> anyhow::Result<std::path::PathBuf> {
 /// `fpl bench policy`: policy training steps/s, chunk inference latency and evaluation
 /// episodes/s on a generated Bimodal Square project (200 demos), with the default policy size,
 /// conditioned on the oracle's two axes (so no reward model is needed).
-pub fn policy(steps: usize, episodes: usize) -> anyhow::Result<String> {
+pub fn policy(steps: usize, episodes: usize, export: Option<&std::path::Path>) -> anyhow::Result<String> {
     use fpl_core::policy::{self, PolicyOptions, Target};
     let dir = tempfile_dir()?;
     let root = dir.join("bench-policy");
@@ -142,6 +145,9 @@ pub fn policy(steps: usize, episodes: usize) -> anyhow::Result<String> {
     let recipe = policy::oracle_recipe(&project)?;
     let mut opts = PolicyOptions::default();
     opts.train.steps = steps;
+    if let Some(out) = export {
+        export_policy_check(&project, &recipe, &opts, out)?;
+    }
     let mut stamps = Vec::new();
     let t0 = Instant::now();
     let trained = policy::train_on(&project, &recipe, &opts, &mut |r| {
@@ -208,4 +214,248 @@ pub fn policy(steps: usize, episodes: usize) -> anyhow::Result<String> {
     );
     std::fs::remove_dir_all(&dir).ok();
     Ok(out)
+}
+
+/// Writes what the PyTorch reference (`benches/reference/policy_torch.py --check`) needs to
+/// reproduce our training step: the initial weights of the benchmark's policy (candle names),
+/// one batch of 256 real samples (x_t, t, obs, z, target, w, built as `policy::train` builds
+/// them, without the hand perturbation), and our loss on it before and after one AdamW step.
+fn export_policy_check(
+    project: &fpl_core::data::Project,
+    recipe: &fpl_core::policy::Recipe,
+    opts: &fpl_core::policy::PolicyOptions,
+    out: &std::path::Path,
+) -> anyhow::Result<()> {
+    use candle_core::{Device, Tensor};
+    use fpl_core::policy::{self, FlowNetConfig, FlowPolicy, PolicyConfig, PolicyData};
+    std::fs::create_dir_all(out)?;
+    let k = recipe.axes.len();
+    let data = PolicyData::build(
+        &recipe.episodes,
+        &recipe.cond,
+        project.task(),
+        policy::N_OBS,
+        policy::HORIZON,
+        k,
+        opts.clock,
+    )?;
+    let first = &recipe.episodes[0].meta;
+    let net = FlowNetConfig {
+        obs_dim: first.obs_dim,
+        n_obs: policy::N_OBS,
+        action_dim: first.action_dim,
+        horizon: policy::HORIZON,
+        cond_dim: k,
+        width: opts.width,
+        ctx_width: opts.ctx_width,
+        n_blocks: opts.n_blocks,
+        time_dim: 32,
+        extra_obs: data.norm.obs_mean.len() - first.obs_dim,
+        predict: opts.predict,
+        clock: opts.clock,
+    };
+    let config = PolicyConfig {
+        net: net.clone(),
+        norm: data.norm.clone(),
+        n_exec: policy::N_EXEC,
+        task: project.task().data_task(),
+        method: recipe.method.clone(),
+        axes: recipe.axes.clone(),
+        reward_model: None,
+    };
+    let pol = FlowPolicy::new(config, opts.train.seed)?;
+    let (b, ow, cw) = (opts.train.batch, data.obs_width, data.chunk_width);
+    let mut rng = fpl_core::rng::Rng::new(42);
+    let (mut obs, mut xt, mut target, mut ts, mut z, mut w) = (vec![], vec![], vec![], vec![], vec![], vec![]);
+    for _ in 0..b {
+        let i = rng.below(data.n);
+        obs.extend_from_slice(&data.obs[i * ow..(i + 1) * ow]);
+        let t = policy::sample_time(&mut rng);
+        ts.push(t);
+        for &a in &data.chunks[i * cw..(i + 1) * cw] {
+            let e = rng.normal() as f32;
+            xt.push(t * e + (1.0 - t) * a);
+            target.push(match net.predict {
+                policy::Prediction::Velocity => e - a,
+                policy::Prediction::Action => a,
+            });
+        }
+        for &c in &data.cond[i * k..(i + 1) * k] {
+            z.push(c + opts.train.cond_noise * (2.0 * rng.unit() as f32 - 1.0));
+        }
+        w.push(data.weights[i]);
+    }
+    let lr = 1e-2;
+    let (loss0, loss1) =
+        policy::one_step_losses(&pol, [&obs, &xt, &target, &ts, &z, &w], b, lr, opts.train.weight_decay)?;
+    pol.varmap.save(out.join("weights.safetensors"))?;
+    let dev = Device::Cpu;
+    let mut tensors = std::collections::HashMap::new();
+    tensors.insert("obs".to_owned(), Tensor::from_vec(obs, (b, ow), &dev)?);
+    tensors.insert("xt".to_owned(), Tensor::from_vec(xt, (b, cw), &dev)?);
+    tensors.insert("target".to_owned(), Tensor::from_vec(target, (b, cw), &dev)?);
+    tensors.insert("t".to_owned(), Tensor::from_vec(ts, (b, 1), &dev)?);
+    if k > 0 {
+        tensors.insert("z".to_owned(), Tensor::from_vec(z, (b, k), &dev)?);
+    }
+    tensors.insert("w".to_owned(), Tensor::from_vec(w, b, &dev)?);
+    candle_core::safetensors::save(&tensors, out.join("batch.safetensors"))?;
+    let params: usize = pol.varmap.all_vars().iter().map(|v| v.elem_count()).sum();
+    let expected = serde_json::json!({
+        "obs_width": ow, "time_dim": net.time_dim, "cond_dim": k, "chunk_dim": cw, "width": net.width,
+        "ctx_width": net.ctx_width, "n_blocks": net.n_blocks, "lr": lr, "weight_decay": opts.train.weight_decay,
+        "batch": b, "samples": data.n, "params": params, "loss0": loss0, "loss1": loss1,
+    });
+    std::fs::write(out.join("expected.json"), serde_json::to_string_pretty(&expected)?)?;
+    Ok(())
+}
+
+/// `fpl bench encoder`: all-MiniLM-L6-v2 embeddings/s on the texts of `texts` (one per line),
+/// embedded in batches of `batch`, `repeats` times; the first 8 embeddings are written to `out`
+/// (JSON) so a reference can check it computes the same vectors.
+pub fn encoder(texts: &std::path::Path, batch: usize, repeats: usize, out: Option<&std::path::Path>) -> anyhow::Result<String> {
+    let t_load = Instant::now();
+    let enc = fpl_core::axes::TextEncoder::load_default()?;
+    let load_secs = t_load.elapsed().as_secs_f64();
+    let text = std::fs::read_to_string(texts)?;
+    let lines: Vec<&str> = text.lines().filter(|l| !l.trim().is_empty()).collect();
+    anyhow::ensure!(!lines.is_empty(), "{}: no texts", texts.display());
+    if let Some(out) = out {
+        let first = enc.embed(&lines[..lines.len().min(8)])?;
+        std::fs::write(out, serde_json::to_string(&first)?)?;
+    }
+    enc.embed(&lines[..lines.len().min(batch.max(1))])?; // warm-up
+    let mut rates = Vec::new();
+    for _ in 0..repeats.max(1) {
+        let t0 = Instant::now();
+        for chunk in lines.chunks(batch.max(1)) {
+            enc.embed(chunk)?;
+        }
+        rates.push(lines.len() as f64 / t0.elapsed().as_secs_f64());
+    }
+    let mut single = Vec::new();
+    for l in lines.iter().take(50) {
+        let t0 = Instant::now();
+        enc.embed_one(l)?;
+        single.push(t0.elapsed().as_secs_f64() * 1e3);
+    }
+    let (rate, (lo, hi)) = median_spread(&mut rates);
+    let (one, (one_lo, one_hi)) = median_spread(&mut single);
+    Ok(format!(
+        "{{\"rate\": {rate:.2}, \"min\": {lo:.2}, \"max\": {hi:.2}, \"single_ms\": {one:.3}, \"single_min\": {one_lo:.3}, \"single_max\": {one_hi:.3}, \"texts\": {}, \"batch\": {batch}, \"load_s\": {load_secs:.3}}}\n",
+        lines.len()
+    ))
+}
+
+/// The reward model's optimizer steps on fixed batches, for the PyTorch reference
+/// (`benches/reference/reward_torch.py`): writes a fresh model's weights (the benchmark's
+/// architecture), every training batch of the first epoch (padded observations, mask, axis
+/// embeddings, winner and loser rows) and our BT loss on batch 0 before and after one AdamW step;
+/// then times 60 optimizer steps (forward, BT loss, backward, AdamW) cycling over the batches.
+fn reward_reference(
+    project: &fpl_core::data::Project,
+    cfg: &fpl_core::reward::RewardConfig,
+    seqs: &fpl_core::reward::Sequences,
+    text: &fpl_core::reward::TextTable,
+    opts: &fpl_core::reward::RewardOptions,
+    out_dir: &std::path::Path,
+) -> anyhow::Result<String> {
+    use candle_core::{Device, Tensor};
+    use candle_nn::{AdamW, Optimizer, ParamsAdamW};
+    use fpl_core::reward::{CondKey, RewardModel, bt_loss, build_labels};
+    // Each batch: the unique (episode, axis) items, their inputs, and winner/loser rows.
+    struct Prepared {
+        obs: Tensor,
+        emb: Tensor,
+        win: Vec<i64>,
+        lose: Vec<i64>,
+    }
+    std::fs::create_dir_all(out_dir)?;
+    let store = fpl_core::data::PreferenceStore::open(&project.prefs_path())?;
+    let pairs = store.active_pairs();
+    let axes = fpl_core::axes::PolicyAxes::load(project.root())?
+        .ok_or_else(|| anyhow::anyhow!("benchmark project has no policy axes"))?;
+    let labels = build_labels(&pairs, &axes, false, opts.seed)?;
+    let dev = Device::Cpu;
+    let mut batches = Vec::new();
+    for chunk in labels.train.chunks(opts.batch.max(1)) {
+        let mut items: Vec<(&str, &CondKey)> = Vec::new();
+        let (mut win, mut lose) = (Vec::new(), Vec::new());
+        for c in chunk {
+            for (ep, side) in [(c.winner.as_str(), &mut win), (c.loser.as_str(), &mut lose)] {
+                let i = items.iter().position(|it| it.0 == ep && *it.1 == c.cond).unwrap_or_else(|| {
+                    items.push((ep, &c.cond));
+                    items.len() - 1
+                });
+                side.push(i as i64);
+            }
+        }
+        let ids: Vec<&str> = items.iter().map(|i| i.0).collect();
+        let (obs, mask) = seqs.batch(&ids, &dev)?;
+        let mut e = Vec::new();
+        for (_, c) in &items {
+            let v = match c {
+                CondKey::Text(t) => text.get(t).ok_or_else(|| anyhow::anyhow!("no embedding for '{t}'"))?,
+                CondKey::Axis(a) => &cfg.axis_embeddings[*a],
+            };
+            e.extend_from_slice(v);
+        }
+        let emb = Tensor::from_vec(e, (items.len(), cfg.net.text_dim), &dev)?;
+        batches.push((items.iter().map(|(a, b)| ((*a).to_owned(), (*b).clone())).collect::<Vec<_>>(), Prepared { obs, emb, win, lose }, mask));
+    }
+    let loss_of = |model: &RewardModel, k: usize| -> anyhow::Result<Tensor> {
+        let (items, p, _) = &batches[k];
+        let refs: Vec<(&str, &CondKey)> = items.iter().map(|(a, b)| (a.as_str(), b)).collect();
+        let (_, r) = model.forward(seqs, &refs, text)?;
+        let w = Tensor::from_vec(p.win.iter().map(|&i| i as u32).collect::<Vec<_>>(), p.win.len(), &dev)?;
+        let l = Tensor::from_vec(p.lose.iter().map(|&i| i as u32).collect::<Vec<_>>(), p.lose.len(), &dev)?;
+        Ok(bt_loss(&(r.index_select(&w, 0)? - r.index_select(&l, 0)?)?)?)
+    };
+    let params = || ParamsAdamW { lr: opts.lr, weight_decay: opts.weight_decay, ..ParamsAdamW::default() };
+    let model = RewardModel::new(cfg.clone(), opts.seed)?;
+    model.varmap.save(out_dir.join("weights.safetensors"))?;
+    let mut tensors = std::collections::HashMap::new();
+    for (k, (_, p, mask)) in batches.iter().enumerate() {
+        tensors.insert(format!("obs{k}"), p.obs.clone());
+        tensors.insert(format!("mask{k}"), mask.clone());
+        tensors.insert(format!("emb{k}"), p.emb.clone());
+        tensors.insert(format!("win{k}"), Tensor::from_vec(p.win.clone(), p.win.len(), &dev)?);
+        tensors.insert(format!("lose{k}"), Tensor::from_vec(p.lose.clone(), p.lose.len(), &dev)?);
+    }
+    candle_core::safetensors::save(&tensors, out_dir.join("batches.safetensors"))?;
+    let mut opt = AdamW::new(model.varmap.all_vars(), params())?;
+    let loss0 = loss_of(&model, 0)?;
+    let l0 = loss0.to_scalar::<f32>()?;
+    opt.backward_step(&loss0)?;
+    let l1 = loss_of(&model, 0)?.to_scalar::<f32>()?;
+    // Timing on a fresh model.
+    let model = RewardModel::new(cfg.clone(), opts.seed)?;
+    let mut opt = AdamW::new(model.varmap.all_vars(), params())?;
+    let steps = 60;
+    let mut times = Vec::with_capacity(steps);
+    for s in 0..steps + 5 {
+        let t0 = Instant::now();
+        let loss = loss_of(&model, s % batches.len())?;
+        loss.to_scalar::<f32>()?;
+        opt.backward_step(&loss)?;
+        if s >= 5 {
+            times.push(t0.elapsed().as_secs_f64());
+        }
+    }
+    let mut rates: Vec<f64> = times.chunks(10).map(|c| c.len() as f64 / c.iter().sum::<f64>()).collect();
+    let (rate, (lo, hi)) = median_spread(&mut rates);
+    let params_n: usize = model.varmap.all_vars().iter().map(|v| v.elem_count()).sum();
+    let n = &cfg.net;
+    let expected = serde_json::json!({
+        "obs_dim": n.obs_dim, "d_model": n.d_model, "n_layers": n.n_layers, "n_heads": n.n_heads, "d_ff": n.d_ff,
+        "text_dim": n.text_dim, "window": n.window, "lr": opts.lr, "weight_decay": opts.weight_decay,
+        "batches": batches.len(), "params": params_n, "loss0": l0, "loss1": l1,
+        "steps": steps, "rate": rate, "min": lo, "max": hi,
+    });
+    std::fs::write(out_dir.join("expected.json"), serde_json::to_string_pretty(&expected)?)?;
+    Ok(format!(
+        "\nFixed-batch optimizer steps (forward + BT loss + backward + AdamW, {} batches of {} comparisons cycled, {steps} steps): {rate:.1} steps/s ({lo:.1}..{hi:.1}).\n",
+        batches.len(),
+        opts.batch
+    ))
 }

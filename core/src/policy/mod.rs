@@ -23,7 +23,9 @@ pub use folder::{PolicyTraining, policies_dir, policy_dir};
 pub use model::{EULER_STEPS, FlowPolicy, PolicyConfig};
 pub use net::{FlowNetConfig, Prediction};
 pub use target::{AUTO_QUANTILE, MAX_SIGMA, Target};
-pub use train::{PolicyTrainOutcome, PolicyTrainSettings, REPORT_EVERY, StepReport, perturb_hand, sample_time, train};
+pub use train::{
+    PolicyTrainOutcome, PolicyTrainSettings, REPORT_EVERY, StepReport, one_step_losses, perturb_hand, sample_time, train,
+};
 
 use crate::data::{Episode, Project, now_unix_ms};
 use crate::{Error, Result};

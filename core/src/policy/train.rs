@@ -215,6 +215,25 @@ pub fn perturb_hand(
     }
 }
 
+/// The training step's loss on one given batch (row-major obs, x_t, target, t, z, w as in
+/// `train`), then the loss on the same batch after one AdamW step at `lr` (betas and eps as in
+/// `train`): what a reference implementation must reproduce. Leaves the policy's weights as they were.
+pub fn one_step_losses(
+    policy: &FlowPolicy,
+    batch: [&[f32]; 6],
+    rows: usize,
+    lr: f64,
+    weight_decay: f64,
+) -> Result<(f32, f32)> {
+    let [obs, xt, target, t, z, w] = batch;
+    let b = Batch { rows, obs: obs.to_vec(), xt: xt.to_vec(), target: target.to_vec(), t: t.to_vec(), z: z.to_vec(), w: w.to_vec() };
+    let mut net = FastTrainer::new(policy)?;
+    let (l0, grads) = net.loss_and_grads(&b)?;
+    net.adamw_step(&grads, lr, &AdamSettings { beta1: 0.9, beta2: 0.95, eps: 1e-8, weight_decay });
+    let (l1, _) = net.loss_and_grads(&b)?;
+    Ok((l0, l1))
+}
+
 /// One training batch, row-major: `rows` samples of observation frames, noisy chunk x_t,
 /// regression target, time t, conditioning z and sample weight.
 pub(crate) struct Batch {
