@@ -313,7 +313,12 @@ fn export_policy_check(
 /// `fpl bench encoder`: all-MiniLM-L6-v2 embeddings/s on the texts of `texts` (one per line),
 /// embedded in batches of `batch`, `repeats` times; the first 8 embeddings are written to `out`
 /// (JSON) so a reference can check it computes the same vectors.
-pub fn encoder(texts: &std::path::Path, batch: usize, repeats: usize, out: Option<&std::path::Path>) -> anyhow::Result<String> {
+pub fn encoder(
+    texts: &std::path::Path,
+    batch: usize,
+    repeats: usize,
+    out: Option<&std::path::Path>,
+) -> anyhow::Result<String> {
     let t_load = Instant::now();
     let enc = fpl_core::axes::TextEncoder::load_default()?;
     let load_secs = t_load.elapsed().as_secs_f64();
@@ -401,7 +406,11 @@ fn reward_reference(
             e.extend_from_slice(v);
         }
         let emb = Tensor::from_vec(e, (items.len(), cfg.net.text_dim), &dev)?;
-        batches.push((items.iter().map(|(a, b)| ((*a).to_owned(), (*b).clone())).collect::<Vec<_>>(), Prepared { obs, emb, win, lose }, mask));
+        batches.push((
+            items.iter().map(|(a, b)| ((*a).to_owned(), (*b).clone())).collect::<Vec<_>>(),
+            Prepared { obs, emb, win, lose },
+            mask,
+        ));
     }
     let loss_of = |model: &RewardModel, k: usize| -> anyhow::Result<Tensor> {
         let (items, p, _) = &batches[k];

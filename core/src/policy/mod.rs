@@ -24,7 +24,8 @@ pub use model::{EULER_STEPS, FlowPolicy, PolicyConfig};
 pub use net::{FlowNetConfig, Prediction};
 pub use target::{AUTO_QUANTILE, MAX_SIGMA, Target};
 pub use train::{
-    PolicyTrainOutcome, PolicyTrainSettings, REPORT_EVERY, StepReport, one_step_losses, perturb_hand, sample_time, train,
+    PolicyTrainOutcome, PolicyTrainSettings, REPORT_EVERY, StepReport, one_step_losses, perturb_hand, sample_time,
+    train,
 };
 
 use crate::data::{Episode, Project, now_unix_ms};

@@ -226,7 +226,15 @@ pub fn one_step_losses(
     weight_decay: f64,
 ) -> Result<(f32, f32)> {
     let [obs, xt, target, t, z, w] = batch;
-    let b = Batch { rows, obs: obs.to_vec(), xt: xt.to_vec(), target: target.to_vec(), t: t.to_vec(), z: z.to_vec(), w: w.to_vec() };
+    let b = Batch {
+        rows,
+        obs: obs.to_vec(),
+        xt: xt.to_vec(),
+        target: target.to_vec(),
+        t: t.to_vec(),
+        z: z.to_vec(),
+        w: w.to_vec(),
+    };
     let mut net = FastTrainer::new(policy)?;
     let (l0, grads) = net.loss_and_grads(&b)?;
     net.adamw_step(&grads, lr, &AdamSettings { beta1: 0.9, beta2: 0.95, eps: 1e-8, weight_decay });
