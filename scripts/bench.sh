@@ -32,12 +32,23 @@ if [[ ! -f "$VENV_STAMP" || "$(cat "$VENV_STAMP")" != "$VENV_VERSION" ]]; then
     torch==2.15.0 numpy safetensors robosuite==1.5.2 mujoco==3.3.7 transformers==5.27.1 tokenizers
   echo "$VENV_VERSION" >"$VENV_STAMP"
 fi
+[[ "${BENCH_SETUP_ONLY:-0}" == 1 ]] && exit 0
 
+# fig FILE PATTERN: the median column of the Markdown table row matching PATTERN.
+fig() { grep -m1 -F "$2" "$1" | awk -F'|' '{gsub(/ /, "", $3); print $3}'; }
+load() { cut -d' ' -f1-3 /proc/loadavg; }
+
+if [[ -n "${BENCH_REPORT_ONLY:-}" ]]; then
+  # Re-renders BENCHMARKS.md from the outputs kept by an earlier run (BENCH_KEEP=1).
+  work=$BENCH_REPORT_ONLY
+  loads=("$(cat "$work/loads.txt")")
+  samples=$(python3 -c 'import json,sys; print(json.load(open(sys.argv[1]))["samples"])' "$work/policy/expected.json")
+else
 cargo build --release -q -p fpl-app --bin fpl
 target_dir=$(cargo metadata --format-version 1 --no-deps | python3 -c 'import json,sys; print(json.load(sys.stdin)["target_directory"])')
 FPL="$target_dir/release/fpl"
 work=$(mktemp -d "${TMPDIR:-/tmp}/fpl-bench.XXXXXX")
-trap 'rm -rf "$work"' EXIT
+if [[ "${BENCH_KEEP:-0}" != 1 ]]; then trap 'rm -rf "$work"' EXIT; else say "keeping outputs in $work"; fi
 export HF_HUB_OFFLINE=1 TRANSFORMERS_OFFLINE=1 TOKENIZERS_PARALLELISM=false
 
 # run NAME CMD...: runs CMD with its max RSS recorded under NAME (GNU time), stdout to $work/NAME.out.
@@ -47,9 +58,6 @@ run() {
   /usr/bin/time -f '%M %e' -o "$work/$name.rss" "$@" >"$work/$name.out" 2> >(grep -v -E 'WARNING|INFO|UNEXPECTED|can be ignored' >&2)
   echo "$name $(cat "$work/$name.rss")" >>"$work/memory.txt"
 }
-# fig FILE PATTERN: the median column of the Markdown table row matching PATTERN.
-fig() { grep -m1 -F "$2" "$1" | awk -F'|' '{gsub(/ /, "", $3); print $3}'; }
-load() { cut -d' ' -f1-3 /proc/loadavg; }
 
 loads=("start: $(load)")
 # 1. Simulator: ours, bare mj_step, robosuite.
@@ -81,6 +89,9 @@ run encoder_torch "$PY" benches/reference/encoder_torch.py --model .cache/minilm
 # 6. Workbench frames.
 run gui "$FPL" bench gui --frames 600 --episodes 300
 loads+=("end: $(load)")
+
+echo "${loads[*]}" >"$work/loads.txt"
+fi
 
 # --- checks: both sides computed the same thing --------------------------------------------------
 python3 - "$work" <<'EOF'
