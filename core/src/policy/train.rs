@@ -306,6 +306,9 @@ struct Dense {
     n_out: usize,
 }
 
+/// A layer's weight and bias gradients, and the gradient of its input when asked for.
+type LayerGrads = (Vec<f32>, Vec<f32>, Option<Vec<f32>>);
+
 /// What the forward pass keeps for the backward pass.
 struct Cache {
     ctx_in: Vec<f32>,
@@ -414,7 +417,7 @@ impl FastTrainer {
         x: &[f32],
         rows: usize,
         need_dx: bool,
-    ) -> Result<(Vec<f32>, Vec<f32>, Option<Vec<f32>>)> {
+    ) -> Result<LayerGrads> {
         let l = &self.layers[k];
         let dyt = Tensor::from_slice(dy, (rows, l.n_out), &Device::Cpu)?;
         let xt = Tensor::from_slice(x, (rows, l.n_in), &Device::Cpu)?;
