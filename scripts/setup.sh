@@ -8,19 +8,26 @@ cd "$(dirname "$0")/.."
 ROOT=$PWD
 CACHE="$ROOT/.cache"
 STAMP="$CACHE/setup.ok"
-STAMP_VERSION=3
+STAMP_VERSION=4
 
 MUJOCO_SO_SHA=23496b023ee80fb61ab71167e94bc649f9941710fde96b18bb8204fb332523ad
 MINILM_SHA_MODEL=53aa51172d142c89d9012cce15ae4d6cc0ca6895895114379cacb4fab128d9db
 MINILM_SHA_TOKENIZER=be50c3628f2bf5bb5e3a7f17b1f74611b2561a3a27eeab05e5aa30f411572037
 MINILM_SHA_CONFIG=953f9c0d463486b10a6871cc2fd59f223b2c70184f49815e7efbcab5d8908b41
-APT_PACKAGES=(mesa-vulkan-drivers libvulkan1 xvfb x11-utils imagemagick unzip xauth)
+# chromium: the browser test of the web build (wasm/tests/browser_test.mjs, driven by playwright-core).
+APT_PACKAGES=(mesa-vulkan-drivers libvulkan1 xvfb x11-utils imagemagick unzip xauth chromium)
 
 say() { echo "setup: $*"; }
 die() { echo "setup: ERROR: $*" >&2; exit 1; }
 
+# wasm-bindgen-cli must be exactly the version of the wasm-bindgen crate in Cargo.lock.
+WASM_BINDGEN_VERSION=$(grep -A1 '^name = "wasm-bindgen"$' Cargo.lock | sed -n 's/^version = "\(.*\)"$/\1/p')
+[[ -n "$WASM_BINDGEN_VERSION" ]] || { echo "setup: ERROR: no wasm-bindgen in Cargo.lock" >&2; exit 1; }
+wasm_bindgen_ok() { [[ "$(wasm-bindgen --version 2>/dev/null)" == "wasm-bindgen $WASM_BINDGEN_VERSION" ]]; }
+
 if [[ -f "$STAMP" && "$(cat "$STAMP")" == "$STAMP_VERSION" && -f "$CACHE/mujoco/libmujoco.so" \
-      && -f "$CACHE/minilm/model.safetensors" && "${FPL_SETUP_FORCE:-0}" != 1 ]]; then
+      && -f "$CACHE/minilm/model.safetensors" && -d node_modules/playwright-core && "${FPL_SETUP_FORCE:-0}" != 1 ]] \
+      && wasm_bindgen_ok; then
   say "already set up (.cache/ holds MuJoCo 3.17.0 and all-MiniLM-L6-v2); nothing to do"
   exit 0
 fi
@@ -50,6 +57,17 @@ for c in rustfmt clippy; do
     rustup component add "$c"
   fi
 done
+
+# --- web build and browser test tools -----------------------------------------------------------
+if wasm_bindgen_ok; then
+  say "wasm-bindgen-cli $WASM_BINDGEN_VERSION present"
+else
+  say "installing wasm-bindgen-cli $WASM_BINDGEN_VERSION (cargo install, about 3 minutes cold)"
+  cargo install -q wasm-bindgen-cli --version "$WASM_BINDGEN_VERSION" \
+    || die "cargo install wasm-bindgen-cli --version $WASM_BINDGEN_VERSION failed"
+fi
+say "installing the npm packages of the browser test (npm ci: playwright-core, no browser download)"
+PLAYWRIGHT_SKIP_BROWSER_DOWNLOAD=1 npm ci --no-audit --no-fund --silent || die "npm ci failed (needs the npm registry)"
 
 # --- verified downloads ----------------------------------------------------------------------
 check_sha() { # file expected

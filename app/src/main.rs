@@ -26,6 +26,15 @@ enum Command {
     },
     /// Print the fpl version and the MuJoCo library version linked at run time.
     Version,
+    /// Write the project as one bundle file for the web build: episodes with their recorded
+    /// poses, scene, preferences, and the current reward model's scores and per-step curves.
+    ExportWeb {
+        #[arg(long)]
+        project: PathBuf,
+        /// The bundle file (default: `<project>/<name>.fplweb`).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Write recorded episodes (with the current reward model's curves) to a Rerun .rrd file.
     ExportRrd {
         #[arg(long)]
@@ -329,6 +338,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Axes { project, confirm, threshold } => {
             print!("{}", cli::axes::run(&project, confirm, threshold)?);
+            Ok(())
+        }
+        Command::ExportWeb { project, out } => {
+            print!("{}", cli::export_web::run(&project, out.as_deref())?);
             Ok(())
         }
         Command::ExportRrd { project, episode, all, out } => {

@@ -1,9 +1,10 @@
 //! The preference store on its own thread (`fpl-store`): the UI sends appends and undos and
-//! never waits for the file lock or the fsync; replies come back in order.
+//! never waits for the file lock or the fsync; replies come back in order. The web build keeps
+//! the store in memory instead ([`StoreWorker::in_memory`]), with a hook that persists it.
 
 use std::sync::mpsc::{Receiver, Sender, channel};
 
-use fpl_core::data::{PairRecord, PreferenceStore};
+use fpl_core::data::{PairRecord, PreferenceStore, StoreEntry, active_pairs, validate_pair};
 
 enum Command {
     Append(PairRecord),
@@ -29,12 +30,73 @@ pub struct StoreReply {
     pub active: Vec<PairRecord>,
 }
 
-/// Handle to the store thread.
+/// Handle to the store thread, or the store itself when it lives in memory.
 pub struct StoreWorker {
     commands: Option<Sender<Command>>,
     replies: Receiver<StoreReply>,
     pending: usize,
     thread: Option<std::thread::JoinHandle<()>>,
+    memory: Option<MemoryStore>,
+}
+
+/// Called with the entries added in memory (not the base ones) after every change.
+pub type PersistHook = Box<dyn FnMut(&[StoreEntry])>;
+
+/// A store in memory: the project's entries (read-only) and the ones added here.
+struct MemoryStore {
+    base: Vec<StoreEntry>,
+    added: Vec<StoreEntry>,
+    answered: Vec<StoreReply>,
+    persist: PersistHook,
+}
+
+impl MemoryStore {
+    fn all(&self) -> Vec<StoreEntry> {
+        self.base.iter().chain(&self.added).cloned().collect()
+    }
+
+    fn active(&self) -> Vec<PairRecord> {
+        active_pairs(&self.all()).into_iter().cloned().collect()
+    }
+
+    fn run(&mut self, cmd: Command) {
+        let n = self.base.len() + self.added.len() + 1;
+        let event = match cmd {
+            Command::Append(mut pair) => {
+                pair.id = format!("p-{n:06}");
+                StoreEvent::Appended(match validate_pair(&pair) {
+                    Ok(()) => {
+                        self.added.push(StoreEntry::Pair(pair.clone()));
+                        (self.persist)(&self.added);
+                        Ok(pair)
+                    }
+                    Err(e) => Err((pair, e)),
+                })
+            }
+            Command::RetractLast { annotator } => {
+                // Only pairs added here can be undone: the project's own are not ours to retract.
+                let all = self.all();
+                let active = active_pairs(&all);
+                let last = active.iter().rev().find(|p| {
+                    p.annotator == annotator
+                        && self.added.iter().any(|e| matches!(e, StoreEntry::Pair(q) if q.id == p.id))
+                });
+                let last = last.map(|p| (*p).clone());
+                if let Some(p) = &last {
+                    self.added.push(StoreEntry::Retract {
+                        id: format!("r-{n:06}"),
+                        retracts: p.id.clone(),
+                        annotator,
+                        at_unix_ms: fpl_core::data::now_unix_ms(),
+                    });
+                    (self.persist)(&self.added);
+                }
+                StoreEvent::Retracted(Ok(last))
+            }
+            Command::Reload => StoreEvent::Reloaded(Ok(Vec::new())),
+        };
+        self.answered.push(StoreReply { event, active: self.active() });
+    }
 }
 
 impl StoreWorker {
@@ -84,10 +146,32 @@ impl StoreWorker {
                 }
             })
             .ok();
-        Self { commands: Some(tx), replies, pending: 0, thread }
+        Self { commands: Some(tx), replies, pending: 0, thread, memory: None }
+    }
+
+    /// A store in memory holding the project's `base` entries and the `added` ones (restored from
+    /// browser storage); `persist` is called with every new state of the added entries.
+    pub fn in_memory(base: Vec<StoreEntry>, added: Vec<StoreEntry>, persist: PersistHook) -> Self {
+        let (_, replies) = channel();
+        let memory = MemoryStore { base, added, answered: Vec::new(), persist };
+        Self { commands: None, replies, pending: 0, thread: None, memory: Some(memory) }
+    }
+
+    /// The active pairs of an in-memory store (None for the thread-backed one: it answers in replies).
+    pub fn active_pairs(&self) -> Option<Vec<PairRecord>> {
+        self.memory.as_ref().map(MemoryStore::active)
+    }
+
+    /// The entries added to an in-memory store (what the web build downloads).
+    pub fn added_entries(&self) -> &[StoreEntry] {
+        self.memory.as_ref().map_or(&[], |m| &m.added)
     }
 
     fn send(&mut self, cmd: Command) -> Result<(), String> {
+        if let Some(m) = &mut self.memory {
+            m.run(cmd);
+            return Ok(());
+        }
         let Some(tx) = &self.commands else { return Err("the preference store is closed".into()) };
         tx.send(cmd).map_err(|_| "the preference store thread stopped; reopen the project".to_owned())?;
         self.pending += 1;
@@ -111,6 +195,9 @@ impl StoreWorker {
 
     /// The replies that arrived since the last call.
     pub fn poll(&mut self) -> Vec<StoreReply> {
+        if let Some(m) = &mut self.memory {
+            return std::mem::take(&mut m.answered);
+        }
         let replies: Vec<_> = self.replies.try_iter().collect();
         self.pending = self.pending.saturating_sub(replies.len());
         replies

@@ -1,9 +1,12 @@
 //! Synonym suggestions for typed axes: a worker thread (`fpl-synonyms`) embeds the typed text and
 //! the vocabulary with MiniLM and names the closest known axis ("'quick' looks like 'speed'").
 
+#[cfg(feature = "native")]
 use std::collections::HashMap;
+#[cfg(feature = "native")]
 use std::sync::mpsc::{Receiver, Sender, channel};
 
+#[cfg(feature = "native")]
 use fpl_core::axes::{TextEncoder, cosine, guard_conflict, normalize};
 
 /// Similarity from which a known axis is suggested instead of a new phrasing (MiniLM puts
@@ -18,17 +21,21 @@ pub struct Suggestion {
     pub known: Option<(String, f32)>,
 }
 
+#[cfg(feature = "native")]
 struct Request {
     typed: String,
     vocabulary: Vec<String>,
 }
 
-/// Handle to the synonym thread; the encoder loads on the first request.
+/// Handle to the synonym thread; the encoder loads on the first request (native only: the web
+/// build has no sentence encoder).
+#[cfg(feature = "native")]
 pub struct SynonymWorker {
     requests: Sender<Request>,
     replies: Receiver<Result<Suggestion, String>>,
 }
 
+#[cfg(feature = "native")]
 impl SynonymWorker {
     /// Starts the thread; `ctx` is woken when an answer arrives.
     pub fn spawn(ctx: egui::Context) -> Self {
@@ -59,6 +66,7 @@ impl SynonymWorker {
     }
 }
 
+#[cfg(feature = "native")]
 fn answer(
     encoder: &mut Option<TextEncoder>,
     cache: &mut HashMap<String, Vec<f32>>,

@@ -1,12 +1,12 @@
 //! The open project as the workbench holds it: the project index, the drawable scene, what the
 //! preference store says, and the reward scores for the most-uncertain queue. Opened off the UI thread.
 
-use std::collections::{BTreeMap, HashSet};
+use std::collections::{BTreeMap, HashMap, HashSet};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use fpl_core::axes::vocabulary;
-use fpl_core::data::{PairRecord, PreferenceStore, Project, SceneDesc, read_json};
+use fpl_core::data::{Episode, PairRecord, PreferenceStore, Project, SceneDesc, read_json};
 use fpl_core::oracle::sampler_key;
 use fpl_core::reward::folder::{RewardStats, Scores, current_model, model_dir};
 
@@ -87,9 +87,30 @@ pub fn load_scores(root: &Path) -> Result<Option<BTreeMap<String, Vec<f32>>>, St
     Ok(Some(z))
 }
 
+/// Where the episodes' recorded steps come from: the project folder, or memory (a web bundle).
+#[derive(Clone)]
+pub enum EpisodeSource {
+    Folder(Arc<Project>),
+    Memory(Arc<HashMap<String, Episode>>),
+}
+
+impl EpisodeSource {
+    /// The episode `id`; the error names it.
+    pub fn load(&self, id: &str) -> Result<Episode, String> {
+        match self {
+            Self::Folder(project) => project.load_episode(id).map_err(|e| format!("episode {id}: {e}")),
+            Self::Memory(episodes) => {
+                episodes.get(id).cloned().ok_or_else(|| format!("episode {id}: not in the bundle"))
+            }
+        }
+    }
+}
+
 /// The open project on the UI thread.
 pub struct Workspace {
     pub project: Arc<Project>,
+    /// The episodes' steps (poses for playback).
+    pub episodes: EpisodeSource,
     pub scene: Result<Arc<SceneDesc>, String>,
     pub store: StoreWorker,
     /// Active pairs of the store (kept current by the store worker's replies).
@@ -108,6 +129,7 @@ impl Workspace {
         let vocab = vocabulary(active_pairs.iter());
         Self {
             vocab,
+            episodes: EpisodeSource::Folder(Arc::clone(&loaded.project)),
             project: loaded.project,
             scene: loaded.scene.map(Arc::new),
             store: StoreWorker::spawn(loaded.store, ctx.clone()),
@@ -115,6 +137,28 @@ impl Workspace {
             warnings: loaded.warnings,
             scores: loaded.scores.map(Arc::new),
             open_secs: loaded.open_secs,
+        }
+    }
+
+    /// A project held in memory (the web build): its index, scene, episodes, store and scores.
+    pub fn in_memory(
+        project: Project,
+        scene: SceneDesc,
+        episodes: HashMap<String, Episode>,
+        store: StoreWorker,
+        scores: Option<BTreeMap<String, Vec<f32>>>,
+    ) -> Self {
+        let active_pairs = store.active_pairs().unwrap_or_default();
+        Self {
+            vocab: vocabulary(active_pairs.iter()),
+            project: Arc::new(project),
+            episodes: EpisodeSource::Memory(Arc::new(episodes)),
+            scene: Ok(Arc::new(scene)),
+            store,
+            active_pairs,
+            warnings: Vec::new(),
+            scores: scores.map(Arc::new),
+            open_secs: 0.0,
         }
     }
 

@@ -1,5 +1,9 @@
-//! Annotate and Data views of a small generated project, rendered by wgpu (lavapipe) at a fixed
-//! time and camera and compared against screenshots/.
+//! The screenshot suite: every view in its important states (an empty project, a pair
+//! mid-annotation, reward curves with event markers, a training job, a steered episode, an
+//! episode preview), rendered by wgpu (lavapipe) at 1280 x 800, a fixed time, camera and seed, and
+//! compared against screenshots/ with the threshold of `kittest.toml` (0.6: a pixel counts as
+//! different above that colour distance; any differing pixel fails). `UPDATE_SNAPSHOTS=true
+//! scripts/test.sh` rewrites the ones that differ.
 #![allow(clippy::unwrap_used, reason = "tests")]
 
 mod common;
@@ -55,6 +59,17 @@ fn annotate_view_snapshot() {
     h.run_steps(3);
     h.get_by_label("Submit (Enter)");
     h.snapshot("annotate_view");
+}
+
+#[test]
+fn empty_project_snapshot() {
+    let dir = fixed_dir("fpl-snapshot-empty");
+    fpl_core::data::Project::create(&dir, fpl_core::data::TaskKind::BimodalSquare).unwrap();
+    let mut h = gpu_workbench(&dir);
+    fix_volatile(&mut h);
+    h.run_steps(2);
+    h.get_by_label("No episodes to compare");
+    h.snapshot("empty_project");
 }
 
 #[test]

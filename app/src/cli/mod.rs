@@ -5,6 +5,7 @@ pub mod axes;
 pub mod bench;
 pub mod demos;
 pub mod export_rrd;
+pub mod export_web;
 pub mod policy;
 pub mod prefs;
 pub mod reward;

@@ -9,14 +9,22 @@ pub mod probe;
 use std::collections::HashMap;
 
 use fpl_core::data::Project;
-use fpl_core::reward::folder::models_dir;
+use fpl_core::reward::folder::{RewardStats, models_dir};
 use fpl_core::reward::{self, CondKey, LoadedReward, Sequences};
 
 pub use localization::{AxisLocalization, matching_event, peak_step};
 
 /// A reward model with the curves of the project's episodes.
 pub struct ModelCurves {
-    pub reward: LoadedReward,
+    pub name: String,
+    /// Axes, dataset statistics and validation accuracy.
+    pub stats: RewardStats,
+    /// Observation steps between tokens.
+    pub stride: usize,
+    /// A text-conditioned model (scores any phrasing).
+    pub text: bool,
+    /// The network itself, for the text probe; None for curves precomputed into a web bundle.
+    pub reward: Option<LoadedReward>,
     /// Episode id -> one curve g per policy axis (one value per token).
     pub curves: HashMap<String, Vec<Vec<f32>>>,
     /// Per policy axis: how far the largest |g| lies from the axis's event, over the project.
@@ -24,24 +32,37 @@ pub struct ModelCurves {
 }
 
 impl ModelCurves {
+    /// A model known only by its statistics and precomputed curves (a web bundle): no probe.
+    pub fn precomputed(
+        project: &Project,
+        name: String,
+        stats: RewardStats,
+        stride: usize,
+        text: bool,
+        curves: HashMap<String, Vec<Vec<f32>>>,
+    ) -> Self {
+        let localization = localization::project_localization(project, &stats.axes, &curves, stride);
+        Self { name, stats, stride, text, reward: None, curves, localization }
+    }
+
     /// The model's name (folder under `models/`).
     pub fn name(&self) -> &str {
-        &self.reward.name
+        &self.name
     }
 
     /// The policy axes the model scores.
     pub fn axes(&self) -> &[String] {
-        &self.reward.stats.axes
+        &self.stats.axes
     }
 
     /// Observation steps between tokens.
     pub fn stride(&self) -> usize {
-        self.reward.model.config.stride
+        self.stride
     }
 
     /// True for a text-conditioned model (scores any phrasing).
     pub fn is_text(&self) -> bool {
-        self.reward.model.config.net.conditioning == reward::Conditioning::Text
+        self.text
     }
 }
 
@@ -77,12 +98,27 @@ pub fn load_model(project: &Project, name: Option<&str>) -> Result<ModelCurves, 
     };
     let localization =
         localization::project_localization(project, &reward.stats.axes, &curves, reward.model.config.stride);
-    Ok(ModelCurves { reward, curves, localization })
+    Ok(ModelCurves {
+        name: reward.name.clone(),
+        stats: reward.stats.clone(),
+        stride: reward.model.config.stride,
+        text: reward.model.config.net.conditioning == reward::Conditioning::Text,
+        reward: Some(reward),
+        curves,
+        localization,
+    })
 }
 
-fn read_curves(path: &std::path::Path) -> Result<HashMap<String, Vec<Vec<f32>>>, String> {
+/// Per-step curves written by `fpl reward train` (`curves.safetensors`: one `[axes, tokens]`
+/// tensor per episode id).
+pub fn read_curves(path: &std::path::Path) -> Result<HashMap<String, Vec<Vec<f32>>>, String> {
     let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let st = safetensors::SafeTensors::deserialize(&bytes).map_err(|e| format!("{}: {e}", path.display()))?;
+    parse_curves(&bytes).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+/// The curves of a `curves.safetensors` file's bytes.
+pub fn parse_curves(bytes: &[u8]) -> Result<HashMap<String, Vec<Vec<f32>>>, String> {
+    let st = safetensors::SafeTensors::deserialize(bytes).map_err(|e| e.to_string())?;
     let mut out = HashMap::new();
     for (id, t) in st.tensors() {
         let width = t.shape().get(1).copied().unwrap_or(0).max(1);

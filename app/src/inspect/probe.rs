@@ -1,12 +1,17 @@
 //! The axis text probe: any phrasing scored by a text-conditioned model on the two episodes on
 //! screen, on a worker thread (embedding it with the sentence encoder the first time it is seen).
 
+#[cfg(feature = "native")]
 use std::sync::Arc;
 
+#[cfg(feature = "native")]
 use fpl_core::data::Project;
+#[cfg(feature = "native")]
 use fpl_core::reward::Sequences;
+#[cfg(feature = "native")]
 use poll_promise::Promise;
 
+#[cfg(feature = "native")]
 use super::ModelCurves;
 
 /// A probe's result: the text, and the curve g of each episode (same order as asked).
@@ -18,6 +23,7 @@ pub struct ProbeCurves {
 }
 
 /// Scores `text` on `episodes` with `model` on a thread; the promise holds the curves or why not.
+#[cfg(feature = "native")]
 pub fn spawn_probe(
     project: Arc<Project>,
     model: Arc<ModelCurves>,
@@ -33,8 +39,11 @@ pub fn spawn_probe(
 }
 
 /// Scores `text` on `episodes` (the caller's thread).
+#[cfg(feature = "native")]
 pub fn probe(project: &Project, model: &ModelCurves, text: &str, episodes: &[String]) -> Result<ProbeCurves, String> {
-    let r = &model.reward;
+    let Some(r) = &model.reward else {
+        return Err(format!("model {} has precomputed curves only: no probe", model.name()));
+    };
     let cond = crate::cli::reward::cond_for(project, r, text).map_err(|e| format!("{e:#}"))?;
     let cache =
         crate::cli::reward::embeddings(project, &[text]).map_err(|e| format!("cannot embed '{text}': {e:#}"))?;

@@ -8,10 +8,12 @@ pub mod frame;
 mod gpu;
 pub mod math;
 pub mod mesh;
+#[cfg(feature = "native")]
 mod offscreen;
 
 pub use callback::{SceneResources, assume_renderer, install, scene_view_ui};
 pub use camera::OrbitCamera;
 pub use frame::{FrameInstances, episode_frame, frame_instances};
 pub use gpu::{COLOR_FORMAT, RenderTarget, SceneRenderer, ViewBuffers};
+#[cfg(feature = "native")]
 pub use offscreen::{headless_device, render_to_image};

@@ -1,15 +1,21 @@
 //! The workbench's views, one file each; the shell picks one with the tabs of the top bar.
 
 pub mod annotate;
+#[cfg(feature = "native")]
 pub mod data;
 pub mod inspect;
+#[cfg(feature = "native")]
 pub mod steer;
+#[cfg(feature = "native")]
 pub mod train;
 
 pub use annotate::AnnotateView;
+#[cfg(feature = "native")]
 pub use data::DataView;
 pub use inspect::InspectView;
+#[cfg(feature = "native")]
 pub use steer::{SteerAction, SteerView};
+#[cfg(feature = "native")]
 pub use train::TrainView;
 
 use serde::{Deserialize, Serialize};

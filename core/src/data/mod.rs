@@ -15,6 +15,6 @@ pub use episode_io::{decode_episode, encode_episode};
 pub use fsutil::{read_json, write_atomic, write_json};
 pub use prefs::{AxisLabel, PREFS_SCHEMA, PairRecord, StoreEntry, Verdict, now_unix_ms};
 pub use prefs_io::{export_csv, export_fpl_layout, import_fpl_layout, same_judgement};
-pub use prefs_store::{LineProblem, PreferenceStore, parse_store, validate_pair};
+pub use prefs_store::{LineProblem, PreferenceStore, active_pairs, parse_store, store_line, validate_pair};
 pub use project::{PROJECT_FILE, Project, ProjectConfig, SCHEMA_VERSION};
 pub use scene::{GeomDesc, GeomShape, SceneDesc};

@@ -102,6 +102,7 @@ pub fn now_unix_ms() -> u64 {
     }
     #[cfg(target_arch = "wasm32")]
     {
-        0
+        // The browser's clock (milliseconds since 1970, a float).
+        js_sys::Date::now().max(0.0) as u64
     }
 }

@@ -75,6 +75,31 @@ fn parse_line(raw: &[u8]) -> std::result::Result<StoreEntry, String> {
     Ok(line.entry)
 }
 
+/// The pairs of `entries` that no later retraction takes back, in store order.
+pub fn active_pairs(entries: &[StoreEntry]) -> Vec<&PairRecord> {
+    let retracted: HashSet<&str> = entries
+        .iter()
+        .filter_map(|e| match e {
+            StoreEntry::Retract { retracts, .. } => Some(retracts.as_str()),
+            StoreEntry::Pair(_) => None,
+        })
+        .collect();
+    entries
+        .iter()
+        .filter_map(|e| match e {
+            StoreEntry::Pair(p) if !retracted.contains(p.id.as_str()) => Some(p),
+            StoreEntry::Pair(_) | StoreEntry::Retract { .. } => None,
+        })
+        .collect()
+}
+
+/// `entry` as one line of a store file (with the schema version, no newline): what
+/// [`parse_store`] and `fpl prefs import` read.
+pub fn store_line(entry: &StoreEntry) -> Result<String> {
+    serde_json::to_string(&StoreLine { schema: PREFS_SCHEMA, entry: entry.clone() })
+        .map_err(|e| Error::Invalid(format!("cannot encode store entry {}: {e}", entry.id())))
+}
+
 /// Checks what a pair must satisfy before it is stored.
 pub fn validate_pair(p: &PairRecord) -> std::result::Result<(), String> {
     if p.a.trim().is_empty() || p.b.trim().is_empty() {
@@ -157,21 +182,7 @@ impl PreferenceStore {
 
     /// Pairs that count: submitted and not retracted.
     pub fn active_pairs(&self) -> Vec<&PairRecord> {
-        let retracted: HashSet<&str> = self
-            .entries
-            .iter()
-            .filter_map(|e| match e {
-                StoreEntry::Retract { retracts, .. } => Some(retracts.as_str()),
-                StoreEntry::Pair(_) => None,
-            })
-            .collect();
-        self.entries
-            .iter()
-            .filter_map(|e| match e {
-                StoreEntry::Pair(p) if !retracted.contains(p.id.as_str()) => Some(p),
-                _ => None,
-            })
-            .collect()
+        active_pairs(&self.entries)
     }
 
     /// Pairs whose episodes are not all in `episode_ids`, as messages naming file, line and pair.

@@ -50,6 +50,18 @@ impl Project {
         Ok(Self { root: root.to_path_buf(), config, episodes: Vec::new() })
     }
 
+    /// A project held in memory (a web bundle): its settings and episode index, no folder behind
+    /// it (`load_episode` and the writers fail). The schema version is checked as `open` does.
+    pub fn from_parts(root: PathBuf, config: ProjectConfig, episodes: Vec<EpisodeMeta>) -> Result<Self> {
+        if config.schema_version > SCHEMA_VERSION {
+            return Err(Error::Invalid(format!(
+                "project schema version {} is newer than this fpl understands ({SCHEMA_VERSION})",
+                config.schema_version
+            )));
+        }
+        Ok(Self { root, config, episodes })
+    }
+
     /// Opens the project in `root`; the error names the file and what is wrong with it.
     pub fn open(root: &Path) -> Result<Self> {
         let file = root.join(PROJECT_FILE);

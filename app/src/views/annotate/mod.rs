@@ -6,7 +6,6 @@ mod keys;
 mod pair_ui;
 
 use std::collections::HashSet;
-use std::sync::Arc;
 
 use fpl_core::data::Episode;
 use poll_promise::Promise;
@@ -15,7 +14,9 @@ use serde::{Deserialize, Serialize};
 use crate::annotate::{AxisRow, Draft, QueueMode, Session, Timeline};
 use crate::render::OrbitCamera;
 use crate::store_worker::{StoreEvent, StoreReply};
-use crate::synonyms::{Suggestion, SynonymWorker};
+use crate::synonyms::Suggestion;
+#[cfg(feature = "native")]
+use crate::synonyms::SynonymWorker;
 use crate::workspace::Workspace;
 
 type PairLoad = Promise<Result<(Episode, Episode), String>>;
@@ -45,6 +46,7 @@ pub struct AnnotateView {
     /// The last problem or confirmation shown in the view (error = true).
     #[serde(skip)]
     pub message: Option<(bool, String)>,
+    #[cfg(feature = "native")]
     #[serde(skip)]
     synonyms: Option<SynonymWorker>,
     #[serde(skip)]
@@ -76,6 +78,7 @@ impl Default for AnnotateView {
             episodes: None,
             loading: None,
             message: None,
+            #[cfg(feature = "native")]
             synonyms: None,
             suggestion: None,
             asked: HashSet::new(),
@@ -146,13 +149,11 @@ impl AnnotateView {
 
     fn load_current(&mut self, ws: &Workspace, ctx: &egui::Context) {
         let Some(p) = &self.session.pair else { return };
-        let (a, b, project, ctx) = (p.a.clone(), p.b.clone(), Arc::clone(&ws.project), ctx.clone());
+        let (a, b, source) = (p.a.clone(), p.b.clone(), ws.episodes.clone());
         self.episodes = None;
-        self.loading = Some(Promise::spawn_thread("fpl-load-pair", move || {
-            let load = |id: &str| project.load_episode(id).map_err(|e| format!("episode {id}: {e}"));
-            let out = load(&a).and_then(|ea| Ok((ea, load(&b)?)));
-            ctx.request_repaint();
-            out
+        self.loading = Some(crate::background::spawn("fpl-load-pair", ctx, move || {
+            let ea = source.load(&a)?;
+            Ok((ea, source.load(&b)?))
         }));
     }
 
@@ -251,6 +252,7 @@ impl AnnotateView {
                 Err(p) => self.loading = Some(p),
             }
         }
+        #[cfg(feature = "native")]
         if let Some(w) = &self.synonyms {
             for answer in w.poll() {
                 match answer {
@@ -270,7 +272,10 @@ impl AnnotateView {
         if vocab.contains(&t) || vocab.is_empty() {
             return;
         }
+        #[cfg(feature = "native")]
         self.synonyms.get_or_insert_with(|| SynonymWorker::spawn(ctx.clone())).ask(&t, vocab);
+        #[cfg(not(feature = "native"))]
+        let _ = ctx; // the web build has no sentence encoder: no synonym suggestions
     }
 
     /// Draws the view.

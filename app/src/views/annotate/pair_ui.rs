@@ -34,6 +34,15 @@ impl AnnotateView {
         if let Some((true, msg)) = &self.message {
             ui.colored_label(ui.visuals().error_fg_color, msg);
         }
+        if ws.project.episodes().len() < 2 {
+            crate::views::empty_state_ui(
+                ui,
+                "No episodes to compare",
+                "This project has fewer than two episodes. Generate demos with \
+                 `fpl demos --project DIR`, then reopen the project.",
+            );
+            return;
+        }
         if self.queue_empty {
             crate::views::empty_state_ui(
                 ui,

@@ -78,7 +78,7 @@ fn short(e: &fpl_core::data::Event) -> String {
 
 impl InspectView {
     fn mode(&self, m: &ModelCurves, axis: usize) -> Mode {
-        let stats = &m.reward.stats;
+        let stats = &m.stats;
         let standard = self.standardized.then(|| (stats.mu[axis], stats.sigma[axis]));
         Mode { cumulative: self.cumulative, standard }
     }

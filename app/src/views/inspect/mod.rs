@@ -15,7 +15,9 @@ use poll_promise::Promise;
 use serde::{Deserialize, Serialize};
 
 use crate::annotate::Timeline;
-use crate::inspect::probe::{ProbeCurves, spawn_probe};
+use crate::inspect::probe::ProbeCurves;
+#[cfg(feature = "native")]
+use crate::inspect::probe::spawn_probe;
 use crate::inspect::{ModelCurves, list_models, load_model};
 use crate::render::OrbitCamera;
 use crate::workspace::Workspace;
@@ -67,18 +69,7 @@ pub struct InspectView {
     plots: Vec<(egui::Rect, egui_plot::PlotTransform)>,
 }
 
-fn spawn<T: Send + 'static>(
-    name: &str,
-    ctx: &egui::Context,
-    work: impl FnOnce() -> Result<T, String> + Send + 'static,
-) -> Promise<Result<T, String>> {
-    let ctx = ctx.clone();
-    Promise::spawn_thread(name, move || {
-        let out = work();
-        ctx.request_repaint();
-        out
-    })
-}
+use crate::background::spawn;
 
 fn take<T: Send + 'static>(slot: &mut Load<T>) -> Option<Result<T, String>> {
     match slot.take()?.try_take() {
@@ -110,6 +101,13 @@ impl InspectView {
         self.model_load = Some(spawn("fpl-inspect-model", ctx, move || load_model(&project, None)));
     }
 
+    /// Shows `model` (curves precomputed into a web bundle) as the current model.
+    pub fn set_model(&mut self, model: ModelCurves) {
+        self.model = Some(Arc::new(model));
+        self.models = vec![self.model.as_ref().map_or_else(String::new, |m| m.name().to_owned())];
+        self.message = None;
+    }
+
     /// Overlays model `name` (None: no overlay).
     pub fn set_compare(&mut self, ws: &Workspace, name: Option<String>, ctx: &egui::Context) {
         self.compare = None;
@@ -125,11 +123,9 @@ impl InspectView {
         self.episode_b = b;
         self.timeline.t_steps = 0.0;
         self.episodes.clear();
-        let ids = self.ids();
-        let project = Arc::clone(&ws.project);
-        self.episodes_load = Some(spawn("fpl-inspect-episodes", ctx, move || {
-            ids.iter().map(|id| project.load_episode(id).map_err(|e| format!("episode {id}: {e}"))).collect()
-        }));
+        let (ids, source) = (self.ids(), ws.episodes.clone());
+        self.episodes_load =
+            Some(spawn("fpl-inspect-episodes", ctx, move || ids.iter().map(|id| source.load(id)).collect()));
         self.run_probe(ws, ctx);
     }
 
@@ -145,7 +141,15 @@ impl InspectView {
             self.probe = None;
             return;
         };
-        self.probe_load = Some(spawn_probe(Arc::clone(&ws.project), model, text, self.ids(), ctx.clone()));
+        #[cfg(feature = "native")]
+        {
+            self.probe_load = Some(spawn_probe(Arc::clone(&ws.project), model, text, self.ids(), ctx.clone()));
+        }
+        #[cfg(not(feature = "native"))]
+        {
+            let _ = (ws, ctx, model);
+            self.message = Some("The text probe needs the desktop workbench (no sentence encoder here).".into());
+        }
     }
 
     /// True while a model, the episodes or a probe are being read or computed.

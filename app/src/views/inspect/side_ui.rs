@@ -65,7 +65,7 @@ impl InspectView {
                 let accs: Vec<String> = m
                     .axes()
                     .iter()
-                    .zip(&m.reward.stats.val_acc)
+                    .zip(&m.stats.val_acc)
                     .map(|(n, a)| format!("{n} {}", a.map_or("-".into(), |a| format!("{a:.2}"))))
                     .collect();
                 ui.weak(format!("validation accuracy: {}", accs.join(", ")));

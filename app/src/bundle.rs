@@ -1,0 +1,209 @@
+//! The project bundle the web build opens: one file (`<project>.fplweb`) that `fpl export-web`
+//! writes. It is a safetensors container, the project's own format: the manifest (settings,
+//! episode index, scene, the store's entries, the current reward model's statistics and
+//! standardised scores) as JSON in the header, each episode's safetensors bytes as a `U8` tensor
+//! `episode/<id>`, and the model's per-step curves g as an `F32` tensor `curves/<id>`
+//! (`[axes, tokens]`), so the browser needs neither the simulator nor the network.
+
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+
+use fpl_core::data::{Episode, EpisodeMeta, Project, ProjectConfig, SceneDesc, StoreEntry, decode_episode};
+use fpl_core::reward::folder::RewardStats;
+use safetensors::tensor::{Dtype, SafeTensors};
+use serde::{Deserialize, Serialize};
+
+use crate::inspect::ModelCurves;
+use crate::store_worker::{PersistHook, StoreWorker};
+use crate::workspace::Workspace;
+
+/// The `format` field of every manifest.
+pub const BUNDLE_FORMAT: &str = "fpl-web-bundle";
+/// Schema version written into the manifest; newer bundles are refused with a message.
+pub const BUNDLE_SCHEMA: u32 = 1;
+/// The safetensors header key that holds the manifest.
+const MANIFEST_KEY: &str = "fpl_web_bundle";
+/// The file name extension `fpl export-web` uses.
+pub const BUNDLE_EXT: &str = "fplweb";
+
+/// The reward model a bundle's curves come from.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ModelInfo {
+    pub name: String,
+    pub stats: RewardStats,
+    pub stride: usize,
+    pub text: bool,
+}
+
+/// What a bundle says about its project (the JSON in the header).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Manifest {
+    pub format: String,
+    pub schema_version: u32,
+    /// The project folder's name.
+    pub name: String,
+    /// Names the bundle's episodes (browser storage is kept per id).
+    pub bundle_id: String,
+    pub exported_by: String,
+    pub config: ProjectConfig,
+    pub episodes: Vec<EpisodeMeta>,
+    pub scene: SceneDesc,
+    /// The project's preference store when exported (the vocabulary and the labelled pairs).
+    pub prefs: Vec<StoreEntry>,
+    /// Standardised per-axis scores of the current reward model (the most-uncertain queue).
+    pub scores: Option<BTreeMap<String, Vec<f32>>>,
+    pub model: Option<ModelInfo>,
+}
+
+/// A bundle read into memory.
+pub struct Bundle {
+    pub manifest: Manifest,
+    pub episodes: HashMap<String, Episode>,
+    /// Episode id -> one curve g per axis of the manifest's model.
+    pub curves: HashMap<String, Vec<Vec<f32>>>,
+}
+
+impl Bundle {
+    /// The folder name the bundle's project stands in for (drafts are kept per project).
+    pub fn root(&self) -> PathBuf {
+        PathBuf::from(format!("/bundle/{}", self.manifest.bundle_id))
+    }
+
+    /// The workspace of the bundle's project, its store in memory holding the project's entries
+    /// and `added` (restored from browser storage); `persist` sees every change to the added ones.
+    /// Also the model with its precomputed curves, when the project had one.
+    pub fn into_workspace(
+        self,
+        added: Vec<StoreEntry>,
+        persist: PersistHook,
+    ) -> Result<(Workspace, Option<ModelCurves>), String> {
+        let root = self.root();
+        let m = self.manifest;
+        let project = Project::from_parts(root, m.config, m.episodes).map_err(|e| e.to_string())?;
+        let model = m
+            .model
+            .map(|info| ModelCurves::precomputed(&project, info.name, info.stats, info.stride, info.text, self.curves));
+        let store = StoreWorker::in_memory(m.prefs, added, persist);
+        Ok((Workspace::in_memory(project, m.scene, self.episodes, store, m.scores), model))
+    }
+}
+
+fn not_a_bundle(detail: impl std::fmt::Display) -> String {
+    format!("not an FPL project bundle (a .{BUNDLE_EXT} file written by `fpl export-web --project DIR`): {detail}")
+}
+
+/// Reads a bundle; the error is a sentence for the page (not a bundle, a newer schema, a bad part).
+pub fn parse_bundle(bytes: &[u8]) -> Result<Bundle, String> {
+    let (_, header) =
+        SafeTensors::read_metadata(bytes).map_err(|e| not_a_bundle(format!("no safetensors header ({e})")))?;
+    let json = header
+        .metadata()
+        .as_ref()
+        .and_then(|m| m.get(MANIFEST_KEY))
+        .ok_or_else(|| not_a_bundle(format!("no '{MANIFEST_KEY}' manifest in the header")))?;
+    let value: serde_json::Value =
+        serde_json::from_str(json).map_err(|e| not_a_bundle(format!("bad manifest: {e}")))?;
+    if value.get("format").and_then(serde_json::Value::as_str) != Some(BUNDLE_FORMAT) {
+        return Err(not_a_bundle(format!("the manifest's format is not '{BUNDLE_FORMAT}'")));
+    }
+    let schema = value.get("schema_version").and_then(serde_json::Value::as_u64).unwrap_or(0);
+    if schema > u64::from(BUNDLE_SCHEMA) {
+        return Err(format!(
+            "this bundle has schema version {schema}, newer than this page understands ({BUNDLE_SCHEMA}): \
+             export it with the same fpl version as this page, or update the page"
+        ));
+    }
+    let manifest: Manifest = serde_json::from_value(value).map_err(|e| format!("bad bundle manifest: {e}"))?;
+    if manifest.config.schema_version > fpl_core::data::SCHEMA_VERSION {
+        return Err(format!(
+            "the bundle's project has schema version {}, newer than this page understands ({})",
+            manifest.config.schema_version,
+            fpl_core::data::SCHEMA_VERSION
+        ));
+    }
+    let st = SafeTensors::deserialize(bytes).map_err(not_a_bundle)?;
+    let mut episodes = HashMap::new();
+    for meta in &manifest.episodes {
+        let name = format!("episode/{}", meta.id);
+        let t = st.tensor(&name).map_err(|e| format!("bundle: episode {} is missing ({e})", meta.id))?;
+        let ep = decode_episode(t.data(), Path::new(&name)).map_err(|e| format!("bundle: {e}"))?;
+        episodes.insert(meta.id.clone(), ep);
+    }
+    let mut curves = HashMap::new();
+    for (name, t) in st.tensors() {
+        let Some(id) = name.strip_prefix("curves/") else { continue };
+        if t.dtype() != Dtype::F32 {
+            return Err(format!("bundle: tensor {name} is {:?}, expected F32", t.dtype()));
+        }
+        let width = t.shape().get(1).copied().unwrap_or(0).max(1);
+        let vals: Vec<f32> = t.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
+        curves.insert(id.to_owned(), vals.chunks(width).map(<[f32]>::to_vec).collect());
+    }
+    Ok(Bundle { manifest, episodes, curves })
+}
+
+/// A short stable id of a project's episodes (FNV-1a over the ids), for the bundle id.
+pub fn episodes_hash(episodes: &[EpisodeMeta]) -> String {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for m in episodes {
+        for b in m.id.bytes().chain(std::iter::once(0)) {
+            h ^= u64::from(b);
+            h = h.wrapping_mul(0x0100_0000_01b3);
+        }
+    }
+    format!("{h:016x}")
+}
+
+/// Writes the bundle of the project in `root` (native: reads the folder and its current model).
+#[cfg(feature = "native")]
+pub fn export_bundle(root: &Path) -> anyhow::Result<Vec<u8>> {
+    use anyhow::Context as _;
+    use safetensors::tensor::TensorView;
+
+    let project = Project::open(root)?;
+    let scene = project.scene().with_context(|| format!("{}: the project has no scene", root.display()))?;
+    let store = fpl_core::data::PreferenceStore::open(&project.prefs_path())?;
+    let model = if fpl_core::reward::current_model(root).is_some() {
+        Some(crate::inspect::load_model(&project, None).map_err(anyhow::Error::msg)?)
+    } else {
+        None
+    };
+    let scores = crate::workspace::load_scores(root).map_err(anyhow::Error::msg)?;
+    let name = root.file_name().and_then(|n| n.to_str()).unwrap_or("project").to_owned();
+    let manifest = Manifest {
+        format: BUNDLE_FORMAT.into(),
+        schema_version: BUNDLE_SCHEMA,
+        bundle_id: format!("{name}-{}", episodes_hash(project.episodes())),
+        name,
+        exported_by: format!("fpl {}", fpl_core::VERSION),
+        config: project.config().clone(),
+        episodes: project.episodes().to_vec(),
+        scene,
+        prefs: store.entries().to_vec(),
+        scores,
+        model: model.as_ref().map(|m| ModelInfo {
+            name: m.name().to_owned(),
+            stats: m.stats.clone(),
+            stride: m.stride(),
+            text: m.is_text(),
+        }),
+    };
+    let mut blobs: Vec<(String, Dtype, Vec<usize>, Vec<u8>)> = Vec::new();
+    for meta in project.episodes() {
+        let ep = project.load_episode(&meta.id)?;
+        let bytes = fpl_core::data::encode_episode(&ep)?;
+        blobs.push((format!("episode/{}", meta.id), Dtype::U8, vec![bytes.len()], bytes));
+        if let Some(c) = model.as_ref().and_then(|m| m.curves.get(&meta.id)) {
+            let width = c.first().map_or(0, Vec::len);
+            anyhow::ensure!(c.iter().all(|g| g.len() == width), "episode {}: curves of unequal length", meta.id);
+            let data: Vec<u8> = c.iter().flatten().flat_map(|x| x.to_le_bytes()).collect();
+            blobs.push((format!("curves/{}", meta.id), Dtype::F32, vec![c.len(), width], data));
+        }
+    }
+    let views = blobs
+        .iter()
+        .map(|(name, dtype, shape, data)| Ok((name.as_str(), TensorView::new(*dtype, shape.clone(), data)?)))
+        .collect::<Result<Vec<_>, safetensors::SafeTensorError>>()?;
+    let info = HashMap::from([(MANIFEST_KEY.to_owned(), serde_json::to_string(&manifest)?)]);
+    Ok(safetensors::serialize(views, Some(info))?)
+}
