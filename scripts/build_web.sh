@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
-# Builds the web workbench (wasm/) into $CARGO_TARGET_DIR/web/ (default target/web/): fpl_web.js,
+# Builds the web workbench (wasm/) into $CARGO_TARGET_DIR/web-dist/ (default target/web-dist/): fpl_web.js,
 # fpl_web_bg.wasm, index.html, and example.fplweb, the bundle of a small generated Bimodal Square
 # project (8 demos, 12 oracle-labelled pairs, a small reward model) that the page opens with
 # "Open the example project". Serve the folder with any static server, e.g.
-#   python3 -m http.server --bind 127.0.0.1 8080 --directory target/web
+#   python3 -m http.server --bind 127.0.0.1 8080 --directory target/web-dist
 # Fails with a message (never skips) if the wasm32 target or wasm-bindgen-cli is missing.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -12,7 +12,7 @@ die() { echo "build_web: ERROR: $*" >&2; exit 1; }
 say() { echo "build_web: $*"; }
 
 TARGET_DIR=${CARGO_TARGET_DIR:-target}
-OUT="$TARGET_DIR/web"
+OUT="$TARGET_DIR/web-dist" # not $TARGET_DIR/web: cargo keeps the web profile's host artifacts there
 EXAMPLE="$TARGET_DIR/web-example/bimodal-square-example"
 
 rustup target list --installed 2>/dev/null | grep -q '^wasm32-unknown-unknown$' \

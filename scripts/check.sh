@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# What CI runs after setup, fastest first: fmt, the layering rule, clippy, tests, the wasm check.
+# What CI runs after setup, fastest first: fmt, the layering rule, clippy (native and wasm32),
+# tests, the wasm check, the web build and its browser test.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 source scripts/env.sh
@@ -11,9 +12,13 @@ step "fpl-core must not depend on GUI crates"
 scripts/check_core_deps.sh
 step "clippy (native, -D warnings)"
 cargo clippy --workspace --all-targets -- -D warnings
+step "clippy (wasm32: fpl-web and the fpl-app parts it shares, -D warnings)"
+cargo clippy -p fpl-web --target wasm32-unknown-unknown -- -D warnings
 step "tests"
 cargo test --workspace
 step "fpl-core and fpl-web for wasm32-unknown-unknown (default features off)"
 cargo check -p fpl-core --no-default-features --target wasm32-unknown-unknown
 cargo check -p fpl-web --target wasm32-unknown-unknown
+step "web build and browser test (headless Chromium)"
+scripts/test_web.sh
 echo; echo "check: all passed"

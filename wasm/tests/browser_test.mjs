@@ -147,7 +147,7 @@ try {
   // `fpl prefs import` merges it into (a copy of) the example project.
   const copy = fs.mkdtempSync(path.join(os.tmpdir(), 'fpl-web-import-'));
   fs.cpSync(example, copy, { recursive: true });
-  const out = execFileSync(fplBin, ['prefs', 'import', '--project', copy, '--from', file], { encoding: 'utf8' });
+  const out = execFileSync(fplBin, ['prefs', 'import', '--project', copy, file], { encoding: 'utf8' });
   if (!/imported 1 pairs/.test(out)) fail(`fpl prefs import said: ${out}`);
   ok(`fpl prefs import: ${out.trim()}`);
   fs.rmSync(copy, { recursive: true, force: true });

@@ -23,7 +23,7 @@ pub fn run(project: &Path, out: Option<&Path>) -> anyhow::Result<String> {
     fpl_core::data::write_atomic(&out, &bytes)?;
     Ok(format!(
         "wrote {} ({:.1} MB); open it in the web build (scripts/build_web.sh), then merge the downloaded \
-         preferences with `fpl prefs import --project {} --from FILE`\n",
+         preferences with `fpl prefs import --project {} FILE`\n",
         out.display(),
         bytes.len() as f64 / 1e6,
         project.display()

@@ -153,9 +153,11 @@ impl SceneRenderer {
         let mut ranges = [(0, 0, 0); 4];
         for kind in MeshKind::ALL {
             let mesh = unit_mesh(kind);
-            ranges[kind.index()] = (all_indices.len() as u32, mesh.indices.len() as u32, all_vertices.len() as i32);
+            // Indices point into the shared vertex buffer directly: WebGL2 has no base vertex.
+            let base = all_vertices.len() as u32;
+            ranges[kind.index()] = (all_indices.len() as u32, mesh.indices.len() as u32, 0);
             all_vertices.extend(mesh.vertices);
-            all_indices.extend(mesh.indices);
+            all_indices.extend(mesh.indices.iter().map(|i| i + base));
         }
         let vertices = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("fpl_scene_vertices"),
@@ -234,16 +236,19 @@ impl SceneRenderer {
         pass.set_pipeline(&self.pipeline);
         pass.set_bind_group(0, &buffers.bind_group, &[]);
         pass.set_vertex_buffer(0, self.vertices.slice(..));
-        pass.set_vertex_buffer(1, buffers.instances.slice(..));
         pass.set_index_buffer(self.indices.slice(..), wgpu::IndexFormat::Uint32);
-        let mut first_instance = 0u32;
+        let mut first_instance = 0u64;
         for kind in MeshKind::ALL {
             let count = buffers.counts[kind.index()];
             if count > 0 {
                 let (first, n, base) = self.ranges[kind.index()];
-                pass.draw_indexed(first..first + n, base, first_instance..first_instance + count);
+                // Each mesh's instances from the buffer's offset, instance 0 on: WebGL2 has no
+                // first instance either.
+                let offset = first_instance * size_of::<Instance>() as u64;
+                pass.set_vertex_buffer(1, buffers.instances.slice(offset..));
+                pass.draw_indexed(first..first + n, base, 0..count);
             }
-            first_instance += count;
+            first_instance += u64::from(count);
         }
     }
 }

@@ -131,7 +131,7 @@ pub fn status_json() -> String {
 }
 
 /// The preference file of the open bundle: store JSONL of the pairs annotated here (and undos),
-/// which `fpl prefs import --project DIR --from FILE` merges. Empty before anything was submitted.
+/// which `fpl prefs import --project DIR FILE` merges. Empty before anything was submitted.
 #[wasm_bindgen]
 pub fn preferences_jsonl() -> String {
     with_shared(|s| s.jsonl.clone())

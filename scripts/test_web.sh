@@ -1,0 +1,20 @@
+#!/usr/bin/env bash
+# The browser test of the web build: builds it (scripts/build_web.sh: the wasm, the page and the
+# example bundle), then drives headless Debian Chromium through wasm/tests/browser_test.mjs
+# (playwright-core). Screenshots: screenshots/web_*.png. Timings: $CARGO_TARGET_DIR/web-dist/report.json.
+# A missing target, tool or browser is a failure with its message, never a skip.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+source scripts/env.sh
+die() { echo "test_web: ERROR: $*" >&2; exit 1; }
+
+TARGET_DIR=${CARGO_TARGET_DIR:-$PWD/target}
+[[ -x /usr/bin/chromium ]] || die "/usr/bin/chromium is missing (scripts/setup.sh installs the Debian package chromium)"
+[[ -d node_modules/playwright-core ]] || die "node_modules/playwright-core is missing (scripts/setup.sh runs npm ci)"
+command -v node >/dev/null || die "node is missing"
+scripts/build_web.sh
+FPL_WEB_DIST="$TARGET_DIR/web-dist" \
+FPL_BIN="$TARGET_DIR/debug/fpl" \
+FPL_WEB_EXAMPLE="$TARGET_DIR/web-example/bimodal-square-example" \
+FPL_WEB_REPORT="$TARGET_DIR/web-dist/report.json" \
+  node wasm/tests/browser_test.mjs
