@@ -92,6 +92,16 @@ try {
     const el = document.getElementById('status');
     return { text: el.textContent, error: el.classList.contains('error') };
   });
+  // The page reads a picked file asynchronously: wait until its status line says `re`.
+  const waitForPageError = async (re, timeout = 10000) => {
+    const start = Date.now();
+    for (;;) {
+      const ps = await pageStatus();
+      if (ps.error && re.test(ps.text)) return ps;
+      if (Date.now() - start > timeout) fail(`the page did not show an error matching ${re}: ${JSON.stringify(ps)}`);
+      await page.waitForTimeout(50);
+    }
+  };
 
   // Load: time to the first frame the app draws (performance.now() at its first update).
   const t0 = Date.now();
@@ -181,16 +191,14 @@ try {
 
   // Bad input: not a bundle, then a bundle of a newer schema.
   await page.setInputFiles('#bundle-file', { name: 'notes.fplweb', mimeType: 'application/octet-stream', buffer: Buffer.from('these are not the episodes you are looking for') });
-  let ps = await pageStatus();
-  if (!ps.error || !/not an FPL project bundle/.test(ps.text)) fail(`a non-bundle file showed: ${JSON.stringify(ps)}`);
+  let ps = await waitForPageError(/not an FPL project bundle/);
   ok(`a file that is not a bundle: "${ps.text}"`);
   const manifest = JSON.stringify({ format: 'fpl-web-bundle', schema_version: 99 });
   const header = Buffer.from(JSON.stringify({ __metadata__: { fpl_web_bundle: manifest } }));
   const len = Buffer.alloc(8);
   len.writeBigUInt64LE(BigInt(header.length));
   await page.setInputFiles('#bundle-file', { name: 'future.fplweb', mimeType: 'application/octet-stream', buffer: Buffer.concat([len, header]) });
-  ps = await pageStatus();
-  if (!ps.error || !/schema version 99, newer/.test(ps.text)) fail(`a newer-schema bundle showed: ${JSON.stringify(ps)}`);
+  ps = await waitForPageError(/schema version 99, newer/);
   await page.waitForTimeout(300);
   await page.screenshot({ path: path.join(shots, 'web_error.png') });
   ok(`a bundle of a newer schema: "${ps.text}"`);
