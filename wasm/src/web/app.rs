@@ -86,7 +86,7 @@ impl WebApp {
             self.inspect.set_model(m);
         }
         self.note = Some(if restored > 0 {
-            format!("Opened {name}; {restored} pairs restored from browser storage (not merged until downloaded)")
+            format!("Opened {name}; {restored} annotated pair(s) restored from browser storage")
         } else {
             format!("Opened {name}")
         });
@@ -147,9 +147,10 @@ impl WebApp {
                     ui.label(format!("{}: {} episodes", self.name, ws.project.episodes().len()));
                     ui.separator();
                     if here > 0 {
+                        let n = self.pairs_here();
                         ui.label(format!(
-                            "{} pairs annotated here, kept in this browser: use \"Download preferences\" above",
-                            self.pairs_here()
+                            "{n} pair{} annotated here, kept in this browser: use \"Download preferences\" above",
+                            if n == 1 { "" } else { "s" }
                         ));
                     } else {
                         ui.weak("annotations are kept in this browser until you download them");
