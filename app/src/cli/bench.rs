@@ -239,7 +239,7 @@ fn export_policy_check(
         policy::N_OBS,
         policy::HORIZON,
         k,
-        opts.clock,
+        &policy::Inputs { clock: opts.clock, history: opts.history.clone() },
     )?;
     let first = &recipe.episodes[0].meta;
     let net = FlowNetConfig {
@@ -255,6 +255,7 @@ fn export_policy_check(
         extra_obs: data.norm.obs_mean.len() - first.obs_dim,
         predict: opts.predict,
         clock: opts.clock,
+        history: opts.history.clone(),
     };
     let config = PolicyConfig {
         net: net.clone(),

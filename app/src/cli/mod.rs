@@ -6,6 +6,7 @@ pub mod bench;
 pub mod demos;
 pub mod experiment;
 pub mod export_rrd;
+pub mod export_web;
 pub mod iterate;
 pub mod plots;
 pub mod policy;
