@@ -237,5 +237,10 @@ enct=$(jf encoder_torch 'f"{rate:.1f}"'); encts=$(jf encoder_torch 'f"{min:.1f}.
   echo
   if [[ -f benches/NOTES.md ]]; then cat benches/NOTES.md; fi
 } >"$out.tmp"
+# The web build's figures come from scripts/test_web.sh (a browser run), not from this script:
+# keep that section of the previous file.
+if [[ -f "$out" ]] && grep -q '^### Web build' "$out"; then
+  { echo; sed -n '/^### Web build/,$p' "$out"; } >>"$out.tmp"
+fi
 mv "$out.tmp" "$out"
 cat "$out"

@@ -620,6 +620,7 @@ mod tests {
             time_dim: 8,
             extra_obs: 0,
             clock: false,
+            history: Vec::new(),
             predict: Prediction::Action,
         };
         let norm = Normalizer {
