@@ -36,6 +36,7 @@ fn main() -> fpl_core::Result<()> {
         norm: norm.clone(),
         n,
         obs_width: ow,
+        frames_width: ow,
         chunk_width: cw,
         cond_dim: k,
     };
@@ -53,6 +54,7 @@ fn main() -> fpl_core::Result<()> {
             time_dim: 32,
             extra_obs: extra,
             clock: false,
+            history: Vec::new(),
             predict: Prediction::Action,
         },
         norm,
