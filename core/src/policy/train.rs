@@ -723,11 +723,15 @@ mod tests {
                 close(&ours, &g, 1e-4, name);
             }
             drop(data);
-            // One optimiser step on both sides, then the weights agree.
-            let params = ParamsAdamW { lr: 1e-2, beta1: 0.9, beta2: 0.95, eps: 1e-8, weight_decay: 1e-3 };
+            // One optimiser step on both sides, then the weights agree. Adam's first step is
+            // lr * g / (|g| + eps): with eps 1e-8, a gradient component near rounding noise (the
+            // two sides sum in different orders, and gemm's threading varies) can move by a
+            // sizeable part of lr, so the comparison uses eps 1, which keeps the step within lr
+            // times the gradient's error; the formula compared is the same.
+            let params = ParamsAdamW { lr: 1e-2, beta1: 0.9, beta2: 0.95, eps: 1.0, weight_decay: 1e-3 };
             let mut opt = AdamW::new(policy.varmap.all_vars(), params).unwrap();
             opt.step(&store).unwrap();
-            fast.adamw_step(&grads, 1e-2, &AdamSettings { beta1: 0.9, beta2: 0.95, eps: 1e-8, weight_decay: 1e-3 });
+            fast.adamw_step(&grads, 1e-2, &AdamSettings { beta1: 0.9, beta2: 0.95, eps: 1.0, weight_decay: 1e-3 });
             let vals: Vec<Vec<f32>> = fast.params().iter().map(|p| p.to_vec()).collect();
             let after = fast.named(&vals).unwrap();
             let data = policy.varmap.data().lock().unwrap();
