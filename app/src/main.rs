@@ -130,39 +130,7 @@ enum Command {
     },
     /// Run every method from scratch per seed and write the paper's tables and plots (resumes a
     /// killed run in the same --out).
-    Experiment {
-        /// bimodal-square, object-rearrangement or all.
-        #[arg(long, default_value = "all")]
-        task: String,
-        #[arg(long, default_value_t = 3)]
-        seeds: usize,
-        #[arg(long)]
-        out: PathBuf,
-        /// Comma-separated method names (default: all seven).
-        #[arg(long)]
-        methods: Option<String>,
-        /// Demos per seed (default: the paper's 200 / 300).
-        #[arg(long)]
-        demos: Option<usize>,
-        /// FPL's preference pairs (default: the paper's 100 / 70).
-        #[arg(long)]
-        pairs: Option<usize>,
-        /// Rollouts of the BC policy that Filtered BC draws its successes from.
-        #[arg(long, default_value_t = 100)]
-        rollouts: usize,
-        #[arg(long, default_value_t = 50)]
-        eval_episodes: usize,
-        #[arg(long, default_value_t = 12000)]
-        policy_steps: usize,
-        #[arg(long, default_value_t = 50)]
-        reward_epochs: usize,
-        /// Motion-history lags of the policies, as for `fpl policy train --history`.
-        #[arg(long, default_value = "none")]
-        history: String,
-        /// (task, seed) groups run in parallel (policy training uses one core well).
-        #[arg(long, default_value_t = 2)]
-        jobs: usize,
-    },
+    Experiment(cli::experiment::ExperimentArgs),
     /// The paper's Algorithm 1 with the simulated annotator: label pairs, retrain the reward,
     /// train the FPL policy, roll it out, add the rollouts to the pool; repeated.
     Loop {
@@ -379,6 +347,7 @@ enum BenchCommand {
 }
 
 fn main() -> std::process::ExitCode {
+    keep_freed_memory();
     tracing_subscriber::fmt()
         .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into()))
         .with_writer(std::io::stderr)
@@ -392,6 +361,26 @@ fn main() -> std::process::ExitCode {
         }
     }
 }
+
+/// Tells glibc's allocator to keep freed memory for reuse instead of handing it back to the kernel
+/// at once. candle gives every tensor operation a fresh output buffer; with glibc's defaults the
+/// large ones are mapped and unmapped each time, so training paid a page fault for every page of
+/// every intermediate tensor. Measured with `fpl bench reward --epochs 4` on one thread: 2.3-2.45 s
+/// per epoch before, 1.8 s after (BENCHMARKS.md).
+#[cfg(all(target_os = "linux", target_env = "gnu"))]
+#[allow(unsafe_code, reason = "mallopt is the only way to set these parameters")]
+fn keep_freed_memory() {
+    // SAFETY: mallopt only sets allocator parameters; it runs before any other thread exists.
+    unsafe {
+        // 32 MiB is glibc's upper bound for the mmap threshold on 64-bit.
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 32 << 20);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, 1 << 30);
+        libc::mallopt(libc::M_TOP_PAD, 64 << 20);
+    }
+}
+
+#[cfg(not(all(target_os = "linux", target_env = "gnu")))]
+fn keep_freed_memory() {}
 
 fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command.unwrap_or(Command::Gui { project: None }) {
@@ -485,34 +474,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             print!("{}", cli::policy::train(&project, &method, &opts)?);
             Ok(())
         }
-        Command::Experiment {
-            task,
-            seeds,
-            out,
-            methods,
-            demos,
-            pairs,
-            rollouts,
-            eval_episodes,
-            policy_steps,
-            reward_epochs,
-            history,
-            jobs,
-        } => {
-            let args = cli::experiment::ExperimentArgs {
-                task: &task,
-                seeds,
-                out: &out,
-                methods: methods.as_deref(),
-                demos,
-                pairs,
-                rollouts,
-                eval_episodes,
-                policy_steps,
-                reward_epochs,
-                history: cli::policy::parse_lags(&history)?,
-                jobs,
-            };
+        Command::Experiment(args) => {
             print!("{}", cli::experiment::run(&args)?);
             Ok(())
         }

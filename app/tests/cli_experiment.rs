@@ -7,19 +7,19 @@ use std::path::Path;
 
 use fpl_app::cli::experiment::{ExperimentArgs, run};
 
-fn args<'a>(out: &'a Path, methods: &'a str, seeds: usize) -> ExperimentArgs<'a> {
+fn args(out: &Path, methods: &str, seeds: usize) -> ExperimentArgs {
     ExperimentArgs {
-        task: "bimodal-square",
+        task: "bimodal-square".into(),
         seeds,
-        out,
-        methods: Some(methods),
+        out: out.to_path_buf(),
+        methods: Some(methods.into()),
         demos: Some(12),
         pairs: Some(10),
         rollouts: 2,
         eval_episodes: 3,
         policy_steps: 60,
         reward_epochs: 2,
-        history: Vec::new(),
+        history: "none".into(),
         jobs: 2,
     }
 }
@@ -88,7 +88,7 @@ fn experiment_refuses_bad_settings() {
     let err = run(&args(&out, "bc", 0)).unwrap_err().to_string();
     assert!(err.contains("--seeds must be at least 1"), "{err}");
     let mut a = args(&out, "bc", 1);
-    a.task = "bimodal-cube";
+    a.task = "bimodal-cube".into();
     let err = run(&a).unwrap_err().to_string();
     assert!(err.contains("unknown task 'bimodal-cube'"), "{err}");
     assert!(!out.exists(), "a refused run leaves no folder");

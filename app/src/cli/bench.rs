@@ -229,43 +229,11 @@ fn export_policy_check(
     out: &std::path::Path,
 ) -> anyhow::Result<()> {
     use candle_core::{Device, Tensor};
-    use fpl_core::policy::{self, FlowNetConfig, FlowPolicy, PolicyConfig, PolicyData};
+    use fpl_core::policy::{self, FlowPolicy};
     std::fs::create_dir_all(out)?;
     let k = recipe.axes.len();
-    let data = PolicyData::build(
-        &recipe.episodes,
-        &recipe.cond,
-        project.task(),
-        policy::N_OBS,
-        policy::HORIZON,
-        k,
-        &policy::Inputs { clock: opts.clock, history: opts.history.clone() },
-    )?;
-    let first = &recipe.episodes[0].meta;
-    let net = FlowNetConfig {
-        obs_dim: first.obs_dim,
-        n_obs: policy::N_OBS,
-        action_dim: first.action_dim,
-        horizon: policy::HORIZON,
-        cond_dim: k,
-        width: opts.width,
-        ctx_width: opts.ctx_width,
-        n_blocks: opts.n_blocks,
-        time_dim: 32,
-        extra_obs: data.norm.obs_mean.len() - first.obs_dim,
-        predict: opts.predict,
-        clock: opts.clock,
-        history: opts.history.clone(),
-    };
-    let config = PolicyConfig {
-        net: net.clone(),
-        norm: data.norm.clone(),
-        n_exec: policy::N_EXEC,
-        task: project.task().data_task(),
-        method: recipe.method.clone(),
-        axes: recipe.axes.clone(),
-        reward_model: None,
-    };
+    let (data, config) = policy::prepare(project, recipe, opts)?;
+    let net = config.net.clone();
     let pol = FlowPolicy::new(config, opts.train.seed)?;
     let (b, ow, cw) = (opts.train.batch, data.obs_width, data.chunk_width);
     let mut rng = fpl_core::rng::Rng::new(42);

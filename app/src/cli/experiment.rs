@@ -1,27 +1,46 @@
 //! `fpl experiment`: runs (or resumes) the paper's simulation comparison and writes its tables
 //! and plots into the output folder.
 
-use std::path::Path;
+use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::bail;
 use fpl_core::data::TaskKind;
 use fpl_core::eval::experiment::{self, ExperimentConfig};
 
-/// What the command line asked for.
-pub struct ExperimentArgs<'a> {
-    pub task: &'a str,
+/// What the command line asked for (`fpl experiment`'s flags).
+#[derive(Clone, Debug, clap::Args)]
+pub struct ExperimentArgs {
+    /// bimodal-square, object-rearrangement or all.
+    #[arg(long, default_value = "all")]
+    pub task: String,
+    #[arg(long, default_value_t = 3)]
     pub seeds: usize,
-    pub out: &'a Path,
-    pub methods: Option<&'a str>,
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Comma-separated method names (default: all seven).
+    #[arg(long)]
+    pub methods: Option<String>,
+    /// Demos per seed (default: the paper's 200 / 300).
+    #[arg(long)]
     pub demos: Option<usize>,
+    /// FPL's preference pairs (default: the paper's 100 / 70).
+    #[arg(long)]
     pub pairs: Option<usize>,
+    /// Rollouts of the BC policy that Filtered BC draws its successes from.
+    #[arg(long, default_value_t = 100)]
     pub rollouts: usize,
+    #[arg(long, default_value_t = 50)]
     pub eval_episodes: usize,
+    #[arg(long, default_value_t = 12000)]
     pub policy_steps: usize,
+    #[arg(long, default_value_t = 50)]
     pub reward_epochs: usize,
-    pub history: Vec<usize>,
-    /// (task, seed) groups run at once.
+    /// Motion-history lags of the policies, as for `fpl policy train --history`.
+    #[arg(long, default_value = "none")]
+    pub history: String,
+    /// (task, seed) groups run in parallel (policy training uses one core well).
+    #[arg(long, default_value_t = 2)]
     pub jobs: usize,
 }
 
@@ -36,9 +55,9 @@ pub fn parse_tasks(text: &str) -> anyhow::Result<Vec<TaskKind>> {
 }
 
 /// The experiment's settings from the arguments.
-pub fn config(args: &ExperimentArgs<'_>) -> anyhow::Result<ExperimentConfig> {
-    let mut c = ExperimentConfig::paper(parse_tasks(args.task)?, args.seeds);
-    if let Some(m) = args.methods {
+pub fn config(args: &ExperimentArgs) -> anyhow::Result<ExperimentConfig> {
+    let mut c = ExperimentConfig::paper(parse_tasks(&args.task)?, args.seeds);
+    if let Some(m) = &args.methods {
         c.methods = m.split(',').map(|s| s.trim().to_owned()).filter(|s| !s.is_empty()).collect();
     }
     c.demos = args.demos;
@@ -47,18 +66,18 @@ pub fn config(args: &ExperimentArgs<'_>) -> anyhow::Result<ExperimentConfig> {
     c.eval_episodes = args.eval_episodes;
     c.policy_steps = args.policy_steps;
     c.reward_epochs = args.reward_epochs;
-    c.history.clone_from(&args.history);
+    c.history = super::policy::parse_lags(&args.history)?;
     c.validate()?;
     Ok(c)
 }
 
 /// Runs the experiment; returns the report to print (the table and where the files are).
-pub fn run(args: &ExperimentArgs<'_>) -> anyhow::Result<String> {
+pub fn run(args: &ExperimentArgs) -> anyhow::Result<String> {
     let config = config(args)?;
     let started = Instant::now();
     let log = |line: &str| eprintln!("[{:>7.1}s] {line}", started.elapsed().as_secs_f64());
-    let results = experiment::run(args.out, &config, args.jobs, &log)?;
-    let plots = super::plots::write_all(args.out, &results)?;
+    let results = experiment::run(&args.out, &config, args.jobs, &log)?;
+    let plots = super::plots::write_all(&args.out, &results)?;
     let mut report = experiment::table_markdown(&results);
     report += &format!(
         "\nwrote {}/results.csv, results.json, table.md and {} plots ({}) in {:.1} s\n",

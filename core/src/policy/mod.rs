@@ -159,14 +159,9 @@ pub fn recipe(project: &Project, method: &str) -> Result<Recipe> {
     }
 }
 
-/// Trains a policy on a recipe and saves it under `policies/<id>/`.
-pub fn train_on(
-    project: &Project,
-    recipe: &Recipe,
-    opts: &PolicyOptions,
-    progress: &mut dyn FnMut(&StepReport) -> bool,
-) -> Result<TrainedPolicy> {
-    let started = std::time::Instant::now();
+/// A recipe's training data and the config of the policy `opts` describes (the one place both
+/// are built: training and the benchmark's export check use it).
+pub fn prepare(project: &Project, recipe: &Recipe, opts: &PolicyOptions) -> Result<(PolicyData, PolicyConfig)> {
     let cond_dim = recipe.axes.len();
     let task = project.task();
     let inputs = data::Inputs { clock: opts.clock, history: opts.history.clone() };
@@ -195,6 +190,18 @@ pub fn train_on(
         axes: recipe.axes.clone(),
         reward_model: recipe.reward_model.clone(),
     };
+    Ok((data, config))
+}
+
+/// Trains a policy on a recipe and saves it under `policies/<id>/`.
+pub fn train_on(
+    project: &Project,
+    recipe: &Recipe,
+    opts: &PolicyOptions,
+    progress: &mut dyn FnMut(&StepReport) -> bool,
+) -> Result<TrainedPolicy> {
+    let started = std::time::Instant::now();
+    let (data, config) = prepare(project, recipe, opts)?;
     let policy = FlowPolicy::new(config, opts.train.seed)?;
     let outcome = train(&policy, &data, &opts.train, progress)?;
     let s = &opts.train;
