@@ -38,6 +38,10 @@ fn experiment_runs_resumes_and_reports() {
     let fpl_row = table.lines().find(|l| l.starts_with("| FPL |")).unwrap();
     assert_eq!(fpl_row.matches('±').count(), 2, "{fpl_row}");
     assert!(fpl_row.contains('–'), "no rearrangement cell without that task: {fpl_row}");
+    // The time split: one row per method plus the column sums, a policy column among the phases.
+    let split = &table[table.find("Time by phase").unwrap()..];
+    assert!(split.contains("| Method |") && split.contains(" policy |") && split.contains("| all |"), "{split}");
+    assert!(split.lines().any(|l| l.starts_with("| FPL |")), "{split}");
 
     // CSV: one row per (eval, method, metric); both methods, both evaluations.
     let csv = std::fs::read_to_string(out.join("results.csv")).unwrap();
@@ -69,10 +73,17 @@ fn experiment_runs_resumes_and_reports() {
 
     // Resuming: nothing is recomputed, the results are the same.
     let before = std::fs::read_to_string(out.join("results.json")).unwrap();
-    let t = std::time::Instant::now();
     run(&args(&out, "bc,fpl", 1)).unwrap();
-    assert!(t.elapsed().as_secs_f64() < 5.0, "resume recomputed: {:?}", t.elapsed());
     assert_eq!(std::fs::read_to_string(out.join("results.json")).unwrap(), before);
+    // Each invocation logs its wall time and how many units it computed: 2, then none.
+    let runs: Vec<serde_json::Value> = std::fs::read_to_string(out.join("wall_time.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(runs.len(), 2);
+    assert_eq!((runs[0]["units_computed"].as_u64(), runs[1]["units_computed"].as_u64()), (Some(2), Some(0)));
+    assert!(runs[0]["wall_seconds"].as_f64().unwrap() > 0.0);
 
     // Other settings in the same folder are refused, naming the setting.
     let err = run(&args(&out, "bc,fpl", 2)).unwrap_err().to_string();

@@ -142,6 +142,9 @@ pub fn open_folder(out: &Path, config: &ExperimentConfig) -> Result<()> {
 pub fn run(out: &Path, config: &ExperimentConfig, jobs: usize, log: &(dyn Fn(&str) + Sync)) -> Result<Vec<UnitResult>> {
     let methods = config.validate()?;
     open_folder(out, config)?;
+    let started = std::time::Instant::now();
+    let started_unix_ms = crate::data::now_unix_ms();
+    let computed = std::sync::atomic::AtomicUsize::new(0);
     let groups: Vec<(TaskKind, usize)> =
         config.tasks.iter().flat_map(|&t| (0..config.seeds).map(move |s| (t, s))).collect();
     let next = std::sync::atomic::AtomicUsize::new(0);
@@ -155,7 +158,7 @@ pub fn run(out: &Path, config: &ExperimentConfig, jobs: usize, log: &(dyn Fn(&st
                     if failure.lock().is_ok_and(|f| f.is_some()) {
                         break;
                     }
-                    if let Err(e) = run_group(out, config, task, seed, &methods, log) {
+                    if let Err(e) = run_group(out, config, task, seed, &methods, &computed, log) {
                         if let Ok(mut f) = failure.lock() {
                             f.get_or_insert(e);
                         }
@@ -170,6 +173,14 @@ pub fn run(out: &Path, config: &ExperimentConfig, jobs: usize, log: &(dyn Fn(&st
     }
     let results = unit::load_all(out, config, &methods);
     write_reports(out, &results)?;
+    let line = serde_json::json!({
+        "started_unix_ms": started_unix_ms,
+        "wall_seconds": started.elapsed().as_secs_f64(),
+        "jobs": jobs,
+        "units_computed": computed.into_inner(),
+        "units_total": results.len(),
+    });
+    append_line(&out.join("wall_time.jsonl"), &line.to_string())?;
     Ok(results)
 }
 
@@ -179,6 +190,7 @@ fn run_group(
     task: TaskKind,
     seed: usize,
     methods: &[Method],
+    computed: &std::sync::atomic::AtomicUsize,
     log: &(dyn Fn(&str) + Sync),
 ) -> Result<()> {
     for &method in methods {
@@ -194,7 +206,15 @@ fn run_group(
             std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
         }
         crate::data::write_json(&path, &r)?;
+        computed.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
         log(&format!("{tag}: {}", r.summary()));
     }
     Ok(())
+}
+
+/// Appends one line to a log file (created when missing).
+fn append_line(path: &Path, line: &str) -> Result<()> {
+    use std::io::Write as _;
+    let mut f = std::fs::OpenOptions::new().create(true).append(true).open(path).map_err(|e| Error::io(path, e))?;
+    writeln!(f, "{line}").map_err(|e| Error::io(path, e))
 }

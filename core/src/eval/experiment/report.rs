@@ -172,5 +172,56 @@ pub fn write_reports(out: &Path, results: &[UnitResult]) -> Result<()> {
     }
     crate::data::write_atomic(&out.join("results.csv"), csv.as_bytes())?;
     crate::data::write_json(&out.join("results.json"), results)?;
-    crate::data::write_atomic(&out.join("table.md"), table_markdown(results).as_bytes())
+    let text = table_markdown(results) + "\n" + &phase_markdown(results);
+    crate::data::write_atomic(&out.join("table.md"), text.as_bytes())
+}
+
+/// Seconds per phase, per task and method, summed over seeds. A stage shared by several methods
+/// (demos, labels, the reward model, the BC rollouts) is counted in the unit that built it. These
+/// are one job's seconds: with `--jobs 2` the groups ran two at a time, so the wall time is about
+/// half the total (`wall_time.jsonl` holds each invocation's wall time).
+pub fn phase_markdown(results: &[UnitResult]) -> String {
+    let mut phases: Vec<String> = Vec::new();
+    for r in results {
+        for (p, _) in &r.phases {
+            if !phases.contains(p) {
+                phases.push(p.clone());
+            }
+        }
+    }
+    let mut s = String::from("Time by phase (seconds on one job, summed over seeds)\n");
+    for task in [TaskKind::BimodalSquare, TaskKind::ObjectRearrangement] {
+        if !results.iter().any(|r| r.task == task) {
+            continue;
+        }
+        let _ = write!(s, "\n{task}\n\n| Method |");
+        for p in &phases {
+            let _ = write!(s, " {p} |");
+        }
+        s += " total |\n|---|";
+        s += &"---|".repeat(phases.len() + 1);
+        s += "\n";
+        let mut column = vec![0.0; phases.len()];
+        for m in Method::ALL {
+            let units: Vec<&UnitResult> = results.iter().filter(|r| r.task == task && r.method == m.name()).collect();
+            if units.is_empty() {
+                continue;
+            }
+            let _ = write!(s, "| {} |", m.label());
+            let mut total = 0.0;
+            for (i, p) in phases.iter().enumerate() {
+                let v: f64 = units.iter().flat_map(|u| &u.phases).filter(|(q, _)| q == p).map(|(_, t)| t).sum();
+                column[i] += v;
+                total += v;
+                let _ = write!(s, " {v:.0} |");
+            }
+            let _ = writeln!(s, " {total:.0} |");
+        }
+        s += "| all |";
+        for v in &column {
+            let _ = write!(s, " {v:.0} |");
+        }
+        let _ = writeln!(s, " {:.0} |", column.iter().sum::<f64>());
+    }
+    s
 }
