@@ -88,6 +88,12 @@ run encoder env RAYON_NUM_THREADS=1 "$FPL" bench encoder --texts "$work/texts.tx
 run encoder_torch "$PY" benches/reference/encoder_torch.py --model .cache/minilm --texts "$work/texts.txt" --check "$work/emb.json" --threads 1
 # 6. Workbench frames.
 run gui "$FPL" bench gui --frames 600 --episodes 300
+# 5. The whole experiment: over an hour on this machine, so only on request (BENCH_EXPERIMENT=1);
+# BENCH_EXPERIMENT_DIR=DIR instead reports an earlier run's folder without timing anything here.
+if [[ "${BENCH_EXPERIMENT:-0}" == 1 ]]; then
+  run experiment "$FPL" experiment --task all --seeds 3 --jobs 2 --out "$work/experiment"
+  BENCH_EXPERIMENT_DIR="$work/experiment"
+fi
 loads+=("end: $(load)")
 
 echo "${loads[*]}" >"$work/loads.txt"
@@ -128,6 +134,15 @@ rw_ours_s=$(python3 -c 'import json,sys; d=json.load(open(sys.argv[1])); print(f
 rw_t=$(jf reward_torch 'f"{rate:.1f}"'); rw_ts=$(jf reward_torch 'f"{min:.1f}..{max:.1f}"')
 enc=$(jf encoder 'f"{rate:.1f}"'); encs=$(jf encoder 'f"{min:.1f}..{max:.1f}"'); enc1=$(jf encoder 'f"{single_ms:.2f}"')
 enct=$(jf encoder_torch 'f"{rate:.1f}"'); encts=$(jf encoder_torch 'f"{min:.1f}..{max:.1f}"'); enct1=$(jf encoder_torch 'f"{single_ms:.2f}"')
+exp_dir=${BENCH_EXPERIMENT_DIR:-}
+if [[ -n "$exp_dir" && ! -f "$exp_dir/wall_time.jsonl" ]]; then echo "bench: $exp_dir has no wall_time.jsonl (not an experiment folder)" >&2; exit 1; fi
+if [[ -n "$exp_dir" ]]; then
+  # The wall time of a run from scratch: the sum over invocations (a resumed run continues one).
+  exp_wall=$(python3 -c 'import json,sys; print(format(sum(json.loads(l)["wall_seconds"] for l in open(sys.argv[1])) / 60, ".1f"))' "$exp_dir/wall_time.jsonl")
+  if [[ "$exp_dir" == "$work/experiment" ]]; then exp_source="timed in this run"; else exp_source="reported from \`$exp_dir\`, an earlier run, not timed by this invocation"; fi
+else
+  exp_wall="not run (see below)"
+fi
 {
   echo "# Benchmarks"
   echo
@@ -147,7 +162,7 @@ enct=$(jf encoder_torch 'f"{rate:.1f}"'); encts=$(jf encoder_torch 'f"{min:.1f}.
   echo "| policy training steps/s (batch 256), 2 threads, vs PyTorch | $pol2 | $pt2 | $(ratio "$pol2" "$pt2") | >= 1.5 |"
   echo "| policy chunk inference (10 Euler steps), ms | $(fig "$work/policy.out" "chunk inference") | | | <= 2 |"
   echo "| MiniLM embeddings/s (batches of 32, 1 thread) vs PyTorch + transformers | $enc | $enct | $(ratio "$enc" "$enct") | |"
-  echo "| \`fpl experiment --task all --seeds 3\` wall time | PENDING: the command does not exist yet (issue 7) | | | <= 30 min |"
+  echo "| \`fpl experiment --task all --seeds 3\` wall time, min | $exp_wall | | | <= 30 |"
   echo
   echo "## Checks (both sides computed the same thing; the script stops before writing this file otherwise)"
   echo
@@ -219,7 +234,26 @@ enct=$(jf encoder_torch 'f"{rate:.1f}"'); encts=$(jf encoder_torch 'f"{min:.1f}.
   echo
   echo "## Experiment wall time"
   echo
-  echo "PENDING: \`fpl experiment --task all --seeds 3\` (goal <= 30 min, split by phase) does not exist yet (issue 7); this script times it once it does."
+  if [[ -n "$exp_dir" ]]; then
+    echo "Command: \`fpl experiment --task all --seeds 3 --jobs 2 --out DIR\`; $exp_source."
+    echo "Invocations (\`DIR/wall_time.jsonl\`; a resumed run adds a line):"
+    echo
+    echo "| started (UTC) | wall, min | units computed / total | jobs |"
+    echo "|---|---|---|---|"
+    python3 - "$exp_dir/wall_time.jsonl" <<'EOF2'
+import datetime, json, sys
+for line in open(sys.argv[1]):
+    d = json.loads(line)
+    t = datetime.datetime.fromtimestamp(d["started_unix_ms"] / 1000, datetime.timezone.utc)
+    print(f"| {t:%Y-%m-%d %H:%M} | {d['wall_seconds'] / 60:.1f} | {d['units_computed']} / {d['units_total']} | {d['jobs']} |")
+EOF2
+    echo
+    sed -n '/^Time by phase/,$p' "$exp_dir/table.md"
+  else
+    echo "Not run by this invocation: it takes over an hour here. \`BENCH_EXPERIMENT=1 scripts/bench.sh\` times it;"
+    echo "\`BENCH_EXPERIMENT_DIR=DIR scripts/bench.sh\` reports an earlier run's folder. RESULTS.md has the last full run."
+  fi
+
   echo
   echo "## Workbench frames"
   echo
