@@ -382,6 +382,19 @@ fn keep_freed_memory() {
 #[cfg(not(all(target_os = "linux", target_env = "gnu")))]
 fn keep_freed_memory() {}
 
+/// With several experiment jobs, each job's matrix products run on its own thread: candle hands
+/// them to one shared rayon pool otherwise, where two jobs' products queue behind each other and
+/// its workers spin waiting (one policy training alone is already faster on one thread than on
+/// two: BENCHMARKS.md). A `RAYON_NUM_THREADS` the user set is kept.
+#[allow(unsafe_code, reason = "setting an environment variable is unsafe in edition 2024")]
+fn one_numeric_thread_per_job() {
+    if std::env::var_os("RAYON_NUM_THREADS").is_none() {
+        // SAFETY: no other thread exists yet (the experiment's jobs start after this), so nothing
+        // reads the environment concurrently.
+        unsafe { std::env::set_var("RAYON_NUM_THREADS", "1") };
+    }
+}
+
 fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command.unwrap_or(Command::Gui { project: None }) {
         Command::Gui { project } => run_workbench(project),
@@ -475,6 +488,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             Ok(())
         }
         Command::Experiment(args) => {
+            if args.jobs > 1 {
+                one_numeric_thread_per_job();
+            }
             print!("{}", cli::experiment::run(&args)?);
             Ok(())
         }

@@ -149,21 +149,31 @@ pub fn run(out: &Path, config: &ExperimentConfig, jobs: usize, log: &(dyn Fn(&st
         config.tasks.iter().flat_map(|&t| (0..config.seeds).map(move |s| (t, s))).collect();
     let next = std::sync::atomic::AtomicUsize::new(0);
     let failure: std::sync::Mutex<Option<Error>> = std::sync::Mutex::new(None);
+    let (next, failure_ref, computed_ref, groups_ref, methods_ref) = (&next, &failure, &computed, &groups, &methods);
     std::thread::scope(|scope| {
-        for _ in 0..jobs.clamp(1, groups.len().max(1)) {
-            scope.spawn(|| {
-                loop {
+        let jobs = jobs.clamp(1, groups.len().max(1));
+        for _ in 0..jobs {
+            scope.spawn(move || {
+                // With several jobs, each job's candle work (its parallel maps, and its matrix
+                // products when RAYON_NUM_THREADS=1, as `fpl experiment` sets it) stays on its own
+                // thread instead of queueing in the global pool that all jobs share.
+                let pool = (jobs > 1).then(|| rayon::ThreadPoolBuilder::new().num_threads(1).build().ok()).flatten();
+                let work = || loop {
                     let i = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
-                    let Some(&(task, seed)) = groups.get(i) else { break };
-                    if failure.lock().is_ok_and(|f| f.is_some()) {
+                    let Some(&(task, seed)) = groups_ref.get(i) else { break };
+                    if failure_ref.lock().is_ok_and(|f| f.is_some()) {
                         break;
                     }
-                    if let Err(e) = run_group(out, config, task, seed, &methods, &computed, log) {
-                        if let Ok(mut f) = failure.lock() {
+                    if let Err(e) = run_group(out, config, task, seed, methods_ref, computed_ref, log) {
+                        if let Ok(mut f) = failure_ref.lock() {
                             f.get_or_insert(e);
                         }
                         break;
                     }
+                };
+                match &pool {
+                    Some(p) => p.install(work),
+                    None => work(),
                 }
             });
         }
