@@ -256,6 +256,7 @@ enum RewardCommand {
         /// Attention window in tokens (default: the whole prefix).
         #[arg(long)]
         window: Option<usize>,
+
         /// Transformer width.
         #[arg(long, default_value_t = 64)]
         d_model: usize,
@@ -266,6 +267,17 @@ enum RewardCommand {
         project: PathBuf,
         #[arg(long)]
         axis: Option<String>,
+    },
+    /// Where each axis puts its credit: per axis, the share of episodes whose largest per-step
+    /// reward lies within --window steps of the axis's ground-truth event, and the median offset.
+    Localize {
+        #[arg(long)]
+        project: PathBuf,
+        /// The reward model (default: the project's current one).
+        #[arg(long)]
+        model: Option<String>,
+        #[arg(long, default_value_t = 10)]
+        window: i64,
     },
     /// The per-step reward curve of an episode along an axis, as CSV.
     Curve {
@@ -523,6 +535,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Reward { command: RewardCommand::Score { project, axis } } => {
             print!("{}", cli::reward::score(&project, axis.as_deref())?);
+            Ok(())
+        }
+        Command::Reward { command: RewardCommand::Localize { project, model, window } } => {
+            print!("{}", cli::reward::localize(&project, model.as_deref(), window)?);
             Ok(())
         }
         Command::Reward { command: RewardCommand::Curve { project, episode, axis, out } } => {

@@ -1,4 +1,4 @@
-//! `fpl reward train|score|curve` end to end on a small real project.
+//! `fpl reward train|score|curve|localize` end to end on a small real project.
 
 use fpl_app::cli::{annotate, axes, demos, reward};
 use fpl_core::reward::RewardOptions;
@@ -27,6 +27,19 @@ fn reward_commands_train_score_and_print_curves() {
     let last: Vec<f64> = rows.last().unwrap().split(',').map(|v| v.parse().unwrap()).collect();
     let r: f64 = csv.lines().next().unwrap().rsplit("r = ").next().unwrap().parse().unwrap();
     assert!((last[2] - r).abs() < 1e-3, "the cumulative curve ends at r: {} vs {r}", last[2]);
+    // Localization: one row per policy axis, each matched to its event in the episodes that
+    // have it (every demo of this project puts the nut on a peg and succeeds or not).
+    let out = reward::localize(&root, None, 10).unwrap();
+    let rows: Vec<Vec<&str>> = out
+        .lines()
+        .filter(|l| l.starts_with("| ") && !l.starts_with("| axis"))
+        .map(|l| l.split(" | ").collect())
+        .collect();
+    assert_eq!(rows.len(), 2, "{out}");
+    let peg = rows.iter().find(|r| r[1] == "on peg").expect("a peg axis matched to the on-peg event");
+    assert!(peg[2].parse::<usize>().unwrap() > 0, "{out}");
+    assert!(peg[3].ends_with('%'), "{out}");
+    assert!(out.contains("Offsets (peak step - event step)"), "{out}");
     let err = reward::curve(&root, "demo-99999", "speed").unwrap_err().to_string();
     assert!(err.contains("demo-99999"), "{err}");
     let err = reward::train(&root, "bogus", &RewardOptions::default()).unwrap_err().to_string();

@@ -1,5 +1,6 @@
-//! `fpl reward train|score|curve`: train the axis-conditioned reward model, print per-axis score
-//! summaries, and print or write an episode's per-step reward curve.
+//! `fpl reward train|score|curve|localize`: train the axis-conditioned reward model, print per-axis
+//! score summaries, print or write an episode's per-step reward curve, and measure where each axis
+//! puts its credit.
 
 use std::path::Path;
 
@@ -149,6 +150,48 @@ pub fn curve(project_dir: &Path, episode: &str, axis: &str) -> anyhow::Result<St
     for (step, v) in seqs.token_steps(len).into_iter().zip(&g) {
         acc += v;
         out += &format!("{step},{v:.6},{acc:.6}\n");
+    }
+    Ok(out)
+}
+
+/// `fpl reward localize`: per axis, its event, how many episodes have it, the share whose largest
+/// per-step reward |g| lies within `window` steps of the event, and the median and mean offsets.
+pub fn localize(project_dir: &Path, model: Option<&str>, window: i64) -> anyhow::Result<String> {
+    let project = Project::open(project_dir)?;
+    let m = crate::inspect::load_model(&project, model).map_err(anyhow::Error::msg)?;
+    let mut out = format!(
+        "model {} (stride {}): the step of the largest |g| against each axis's event, window +/-{window} steps\n\n",
+        m.name(),
+        m.stride()
+    );
+    out += &format!("| axis | event | episodes with it | within +/-{window} | median offset | mean |offset| |\n");
+    out += "|---|---|---|---|---|---|\n";
+    for (axis, l) in m.axes().iter().zip(&m.localization) {
+        let share = l.share_within(window).map_or("–".into(), |s| format!("{:.0}%", 100.0 * s));
+        let median = l.median_offset().map_or("–".into(), |d| format!("{d:+}"));
+        out += &format!(
+            "| {axis} | {} | {} | {share} | {median} | {:.1} |\n",
+            l.event.as_deref().unwrap_or("none"),
+            l.n,
+            l.mean_abs
+        );
+    }
+    out += "\nOffsets (peak step - event step), sorted, per axis:\n";
+    for (axis, l) in m.axes().iter().zip(&m.localization) {
+        let mut v = l.offsets.clone();
+        v.sort_unstable();
+        let q =
+            |p: f64| v.get(((v.len() as f64 - 1.0) * p).round() as usize).map_or("–".into(), |d| format!("{d:+}"));
+        out += &format!(
+            "  {axis}: min {} p10 {} p25 {} p50 {} p75 {} p90 {} max {}\n",
+            q(0.0),
+            q(0.1),
+            q(0.25),
+            q(0.5),
+            q(0.75),
+            q(0.9),
+            q(1.0)
+        );
     }
     Ok(out)
 }

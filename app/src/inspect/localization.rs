@@ -16,6 +16,23 @@ pub struct AxisLocalization {
     /// Mean of |peak step - event step| and of the signed difference (steps).
     pub mean_abs: f64,
     pub mean_signed: f64,
+    /// Peak step minus event step, per episode that has the event.
+    pub offsets: Vec<i64>,
+}
+
+impl AxisLocalization {
+    /// Share of the episodes with the event whose peak lies within `window` steps of it.
+    pub fn share_within(&self, window: i64) -> Option<f64> {
+        (!self.offsets.is_empty())
+            .then(|| self.offsets.iter().filter(|d| d.abs() <= window).count() as f64 / self.offsets.len() as f64)
+    }
+
+    /// The median offset (the lower middle one for an even count).
+    pub fn median_offset(&self) -> Option<i64> {
+        let mut v = self.offsets.clone();
+        v.sort_unstable();
+        v.get(v.len().saturating_sub(1) / 2).copied()
+    }
 }
 
 /// The event an axis is matched to in one episode.
@@ -28,6 +45,9 @@ pub struct EventMatch {
     /// The object or peg ("right", "bread"); empty for success.
     pub object: String,
 }
+
+/// The movable objects of Object Rearrangement, as the episode events name them.
+const OBJECTS: [&str; 2] = ["bread", "can"];
 
 fn has_any(text: &str, words: &[&str]) -> bool {
     words.iter().any(|w| text.contains(w))
@@ -62,7 +82,14 @@ pub fn matching_event(axis: &str, meta: &EpisodeMeta) -> Option<EventMatch> {
     if let Some(kind) = kind {
         let named = |o: &str| a.contains(&o.to_lowercase());
         let of_kind = || meta.events.iter().filter(move |e| e.kind == kind);
-        let e = of_kind().find(|e| named(&e.object)).or_else(|| of_kind().next())?;
+        // An axis about one object ("can placed") is about that object's event only: an episode
+        // where only the bread was placed has no "can placed" event. Otherwise (pegs: "right peg"
+        // also moves when the nut lands on the left one) the first event of the kind counts.
+        let e = if OBJECTS.iter().any(|o| a.contains(o)) {
+            of_kind().find(|e| named(&e.object))?
+        } else {
+            of_kind().find(|e| named(&e.object)).or_else(|| of_kind().next())?
+        };
         return Some(EventMatch { step: e.step, kind: kind_label(kind), object: e.object.clone() });
     }
     if has_any(&a, &["speed", "fast", "quick", "time", "finish", "slow"]) {
@@ -101,6 +128,7 @@ pub fn project_localization<S: std::hash::BuildHasher>(
                 if let Some((d, event)) = episode_offset(axis, m, g, stride) {
                     out.event.get_or_insert_with(|| event.kind.to_owned());
                     out.n += 1;
+                    out.offsets.push(d);
                     abs += d.unsigned_abs() as f64;
                     signed += d as f64;
                 }
@@ -116,7 +144,15 @@ pub fn project_localization<S: std::hash::BuildHasher>(
 
 #[cfg(test)]
 mod tests {
-    use super::peak_step;
+    use super::{AxisLocalization, peak_step};
+
+    #[test]
+    fn share_and_median_of_the_offsets() {
+        let l = AxisLocalization { offsets: vec![-30, -4, 0, 9, 11], n: 5, ..Default::default() };
+        assert_eq!(l.share_within(10), Some(0.6));
+        assert_eq!(l.median_offset(), Some(0));
+        assert_eq!(AxisLocalization::default().share_within(10), None);
+    }
 
     #[test]
     fn the_peak_is_the_largest_change_in_either_direction() {
