@@ -19,6 +19,62 @@ VENV_STAMP="$VENV/bench.ok"
 VENV_VERSION=1
 say() { echo "bench: $*" >&2; }
 
+# --- the experiment's figures (section 5) ------------------------------------------------------
+# experiment_vars DIR: exp_dir, exp_wall, exp_source from an experiment folder's wall_time.jsonl.
+experiment_vars() {
+  exp_dir=$1
+  if [[ -n "$exp_dir" && ! -f "$exp_dir/wall_time.jsonl" ]]; then echo "bench: $exp_dir has no wall_time.jsonl (not an experiment folder)" >&2; exit 1; fi
+  if [[ -n "$exp_dir" ]]; then
+    # The wall time of a run from scratch: the sum over invocations (a resumed run continues one).
+    exp_wall=$(python3 -c 'import json,sys; print(format(sum(json.loads(l)["wall_seconds"] for l in open(sys.argv[1])) / 60, ".1f"))' "$exp_dir/wall_time.jsonl")
+    if [[ "$exp_dir" == "${work:-}/experiment" ]]; then exp_source="timed in this run"; else exp_source="reported from \`$exp_dir\`, an earlier run, not timed by this invocation"; fi
+  else
+    exp_wall="not run (see below)"
+  fi
+}
+exp_row() { echo "| \`fpl experiment --task all --seeds 3\` wall time, min | $exp_wall | | | <= 30 |"; }
+experiment_section() {
+  if [[ -n "$exp_dir" ]]; then
+    echo "Command: \`fpl experiment --task all --seeds 3 --jobs 2 --out DIR\`; $exp_source."
+    echo "Invocations (\`DIR/wall_time.jsonl\`; a resumed run adds a line):"
+    echo
+    echo "| started (UTC) | wall, min | units computed / total | jobs |"
+    echo "|---|---|---|---|"
+    python3 - "$exp_dir/wall_time.jsonl" <<'EOF2'
+import datetime, json, sys
+for line in open(sys.argv[1]):
+    d = json.loads(line)
+    t = datetime.datetime.fromtimestamp(d["started_unix_ms"] / 1000, datetime.timezone.utc)
+    print(f"| {t:%Y-%m-%d %H:%M} | {d['wall_seconds'] / 60:.1f} | {d['units_computed']} / {d['units_total']} | {d['jobs']} |")
+EOF2
+    echo
+    sed -n '/^Time by phase/,$p' "$exp_dir/table.md"
+  else
+    echo "Not run by this invocation: it takes over an hour here. \`BENCH_EXPERIMENT=1 scripts/bench.sh\` times it;"
+    echo "\`BENCH_EXPERIMENT_DIR=DIR scripts/bench.sh\` reports an earlier run's folder. RESULTS.md has the last full run."
+  fi
+
+}
+# BENCH_EXPERIMENT_ONLY=DIR: rewrite only the experiment row and section of BENCHMARKS.md from an
+# experiment folder (the rest of the file, and its machine line, stay as the last full run wrote them).
+if [[ -n "${BENCH_EXPERIMENT_ONLY:-}" ]]; then
+  experiment_vars "$BENCH_EXPERIMENT_ONLY"
+  experiment_section >"BENCHMARKS.md.section"
+  python3 - BENCHMARKS.md "BENCHMARKS.md.section" "$(exp_row)" <<'EOF3'
+import re, sys
+path, sec_path, row = sys.argv[1:]
+text = open(path).read()
+sec = open(sec_path).read()
+text = re.sub(r"^\| `fpl experiment --task all --seeds 3` wall time.*$", lambda m: row, text, count=1, flags=re.M)
+a = text.index("## Experiment wall time\n")
+b = text.index("\n## ", a + 1)
+text = text[:a] + "## Experiment wall time\n\n" + sec + text[b:]
+open(path, "w").write(text)
+EOF3
+  rm -f "BENCHMARKS.md.section"
+  exit 0
+fi
+
 # --- the anchors' Python environment ----------------------------------------------------------
 # PyTorch: PyPI only has the CUDA build of torch for Linux x86_64 (the CPU-only wheels live on
 # PyTorch's own index, which this machine cannot reach). Installed with --no-deps it does not
@@ -134,15 +190,7 @@ rw_ours_s=$(python3 -c 'import json,sys; d=json.load(open(sys.argv[1])); print(f
 rw_t=$(jf reward_torch 'f"{rate:.1f}"'); rw_ts=$(jf reward_torch 'f"{min:.1f}..{max:.1f}"')
 enc=$(jf encoder 'f"{rate:.1f}"'); encs=$(jf encoder 'f"{min:.1f}..{max:.1f}"'); enc1=$(jf encoder 'f"{single_ms:.2f}"')
 enct=$(jf encoder_torch 'f"{rate:.1f}"'); encts=$(jf encoder_torch 'f"{min:.1f}..{max:.1f}"'); enct1=$(jf encoder_torch 'f"{single_ms:.2f}"')
-exp_dir=${BENCH_EXPERIMENT_DIR:-}
-if [[ -n "$exp_dir" && ! -f "$exp_dir/wall_time.jsonl" ]]; then echo "bench: $exp_dir has no wall_time.jsonl (not an experiment folder)" >&2; exit 1; fi
-if [[ -n "$exp_dir" ]]; then
-  # The wall time of a run from scratch: the sum over invocations (a resumed run continues one).
-  exp_wall=$(python3 -c 'import json,sys; print(format(sum(json.loads(l)["wall_seconds"] for l in open(sys.argv[1])) / 60, ".1f"))' "$exp_dir/wall_time.jsonl")
-  if [[ "$exp_dir" == "$work/experiment" ]]; then exp_source="timed in this run"; else exp_source="reported from \`$exp_dir\`, an earlier run, not timed by this invocation"; fi
-else
-  exp_wall="not run (see below)"
-fi
+experiment_vars "${BENCH_EXPERIMENT_DIR:-}"
 {
   echo "# Benchmarks"
   echo
@@ -162,7 +210,7 @@ fi
   echo "| policy training steps/s (batch 256), 2 threads, vs PyTorch | $pol2 | $pt2 | $(ratio "$pol2" "$pt2") | >= 1.5 |"
   echo "| policy chunk inference (10 Euler steps), ms | $(fig "$work/policy.out" "chunk inference") | | | <= 2 |"
   echo "| MiniLM embeddings/s (batches of 32, 1 thread) vs PyTorch + transformers | $enc | $enct | $(ratio "$enc" "$enct") | |"
-  echo "| \`fpl experiment --task all --seeds 3\` wall time, min | $exp_wall | | | <= 30 |"
+  exp_row
   echo
   echo "## Checks (both sides computed the same thing; the script stops before writing this file otherwise)"
   echo
@@ -234,26 +282,7 @@ fi
   echo
   echo "## Experiment wall time"
   echo
-  if [[ -n "$exp_dir" ]]; then
-    echo "Command: \`fpl experiment --task all --seeds 3 --jobs 2 --out DIR\`; $exp_source."
-    echo "Invocations (\`DIR/wall_time.jsonl\`; a resumed run adds a line):"
-    echo
-    echo "| started (UTC) | wall, min | units computed / total | jobs |"
-    echo "|---|---|---|---|"
-    python3 - "$exp_dir/wall_time.jsonl" <<'EOF2'
-import datetime, json, sys
-for line in open(sys.argv[1]):
-    d = json.loads(line)
-    t = datetime.datetime.fromtimestamp(d["started_unix_ms"] / 1000, datetime.timezone.utc)
-    print(f"| {t:%Y-%m-%d %H:%M} | {d['wall_seconds'] / 60:.1f} | {d['units_computed']} / {d['units_total']} | {d['jobs']} |")
-EOF2
-    echo
-    sed -n '/^Time by phase/,$p' "$exp_dir/table.md"
-  else
-    echo "Not run by this invocation: it takes over an hour here. \`BENCH_EXPERIMENT=1 scripts/bench.sh\` times it;"
-    echo "\`BENCH_EXPERIMENT_DIR=DIR scripts/bench.sh\` reports an earlier run's folder. RESULTS.md has the last full run."
-  fi
-
+  experiment_section
   echo
   echo "## Workbench frames"
   echo
