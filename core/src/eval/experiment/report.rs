@@ -160,6 +160,8 @@ pub fn table_markdown(results: &[UnitResult]) -> String {
             }
             s += "\n";
         }
+        s += "\nThe axis columns are the mean ground-truth value over rollouts, higher is better on each: order +1 \
+              bread first, -1 can first; placed 1 or 0; dropped +1 placed gently, -1 placed by a drop, 0 not placed.\n";
     }
     s
 }
