@@ -212,7 +212,8 @@ pub fn phase_markdown(results: &[UnitResult]) -> String {
             let _ = write!(s, "| {} |", m.label());
             let mut total = 0.0;
             for (i, p) in phases.iter().enumerate() {
-                let v: f64 = units.iter().flat_map(|u| &u.phases).filter(|(q, _)| q == p).map(|(_, t)| t).sum();
+                // Folded from +0.0: an empty f64 sum is -0.0, printed "-0".
+                let v: f64 = units.iter().flat_map(|u| &u.phases).filter(|(q, _)| q == p).fold(0.0, |a, (_, t)| a + t);
                 column[i] += v;
                 total += v;
                 let _ = write!(s, " {v:.0} |");
