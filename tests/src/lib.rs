@@ -3,8 +3,8 @@
 use std::path::Path;
 
 use fpl_core::axes::{DEFAULT_THRESHOLD, EmbeddingCache, PolicyAxes, TextEncoder, suggest_groups, vocabulary};
-use fpl_core::data::{PairRecord, PreferenceStore, Project, TaskKind};
-use fpl_core::oracle::{Oracle, OracleConfig, PairSampler, UniformSampler, sampler_key};
+use fpl_core::data::{PreferenceStore, Project, TaskKind};
+use fpl_core::oracle::{Oracle, OracleConfig, annotate};
 use fpl_core::sim::generate_demos;
 use fpl_core::{Error, Result, reward};
 
@@ -20,29 +20,12 @@ pub fn labelled_project(
 ) -> Result<(Project, EmbeddingCache)> {
     let mut p = Project::create(dir, task)?;
     p.add_episodes(&generate_demos(task, n_demos, 0, &|_| {})?)?;
-    let mut store = PreferenceStore::open(&p.prefs_path())?;
     let mut oracle = Oracle::new(task, OracleConfig { single: false, mistake_rate: 0.0, seed: 0 });
     let pool: Vec<String> = p.episodes().iter().map(|m| m.id.clone()).collect();
-    let mut sampler = UniformSampler::new(0);
-    let mut done = std::collections::HashSet::new();
-    for _ in 0..n_pairs {
-        let (a, b) = sampler.next_pair(&pool, &done).ok_or_else(|| Error::Invalid("no pair left".into()))?;
-        done.insert(sampler_key(&a, &b));
-        let (Some(ma), Some(mb)) = (p.episode_meta(&a), p.episode_meta(&b)) else {
-            return Err(Error::Invalid("sampled an unknown episode".into()));
-        };
-        let labels = oracle.label(ma, mb);
-        let record = PairRecord {
-            id: String::new(),
-            annotator: oracle.annotator_id(),
-            a,
-            b,
-            started_unix_ms: 0,
-            ended_unix_ms: 0,
-            labels,
-        };
-        store.append_pair(record)?;
+    if annotate(&p, &pool, &mut oracle, n_pairs, 0)? < n_pairs {
+        return Err(Error::Invalid(format!("fewer than {n_pairs} distinct pairs among {n_demos} demos")));
     }
+    let store = PreferenceStore::open(&p.prefs_path())?;
     let enc = TextEncoder::load_default()?;
     let mut cache = EmbeddingCache::load(dir)?;
     let vocab = vocabulary(store.active_pairs());

@@ -4,7 +4,6 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use anyhow::bail;
 use fpl_core::data::TaskKind;
 use fpl_core::eval::experiment::{self, ExperimentConfig};
 
@@ -44,13 +43,12 @@ pub struct ExperimentArgs {
     pub jobs: usize,
 }
 
-/// The tasks of `--task`.
+/// The tasks of `--task`: "all", or one task's name (the inverted square is refused by
+/// [`ExperimentConfig::validate`]: it is part of bimodal-square).
 pub fn parse_tasks(text: &str) -> anyhow::Result<Vec<TaskKind>> {
     Ok(match text.trim() {
         "all" => vec![TaskKind::BimodalSquare, TaskKind::ObjectRearrangement],
-        "bimodal-square" => vec![TaskKind::BimodalSquare],
-        "object-rearrangement" => vec![TaskKind::ObjectRearrangement],
-        other => bail!("unknown task '{other}' (known: bimodal-square, object-rearrangement, all)"),
+        name => vec![TaskKind::parse(name).map_err(|e| anyhow::anyhow!("{e}, or all"))?],
     })
 }
 

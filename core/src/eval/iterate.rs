@@ -7,11 +7,11 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::experiment::{annotate, confirm_axes};
+use super::experiment::confirm_axes;
 use super::{EvalSpec, Metrics, evaluate, metrics};
 use crate::axes::TextEncoder;
 use crate::data::{Project, Source};
-use crate::oracle::{Oracle, OracleConfig};
+use crate::oracle::{Oracle, OracleConfig, annotate};
 use crate::policy::{self, PolicyOptions, Target};
 use crate::reward::{self, RewardOptions};
 use crate::{Error, Result};

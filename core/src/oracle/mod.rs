@@ -1,8 +1,10 @@
 //! Simulated annotators: per-axis verdicts from simulator ground truth, with an Equal band, an
 //! optional mistake rate, and freeform wording drawn from a synonym list per axis.
 
+mod annotate;
 mod sampler;
 
+pub use annotate::annotate;
 pub use sampler::{PairSampler, UncertaintySampler, UniformSampler, pair_key as sampler_key};
 
 use crate::data::{AxisLabel, EpisodeMeta, EventKind, Outcome, Peg, TaskKind, Verdict};

@@ -17,7 +17,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-pub use prepare::{StageStamp, annotate, confirm_axes};
+pub use prepare::{StageStamp, confirm_axes};
 pub use report::{Row, mean_se, rows, table_markdown, write_reports};
 pub use unit::{EpisodeSummary, EvalResult, UnitResult};
 

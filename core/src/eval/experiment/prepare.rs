@@ -2,15 +2,14 @@
 //! oracle labels, confirmed policy axes and a trained reward model. Each folder is finished
 //! with a stamp file; a folder without one (a killed run) is wiped and built again.
 
-use std::collections::HashSet;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
 use crate::axes::{DEFAULT_THRESHOLD, EmbeddingCache, PolicyAxes, TextEncoder, suggest_groups, vocabulary};
-use crate::data::{Episode, PairRecord, PreferenceStore, Project, TaskKind};
+use crate::data::{Episode, PreferenceStore, Project, TaskKind};
 use crate::methods::Labels;
-use crate::oracle::{Oracle, OracleConfig, PairSampler, UniformSampler, sampler_key, task_axes};
+use crate::oracle::{Oracle, OracleConfig, annotate, task_axes};
 use crate::reward::{self, RewardOptions};
 use crate::{Error, Result};
 
@@ -43,37 +42,6 @@ pub fn clear_unfinished(dir: &Path) -> Result<()> {
         std::fs::remove_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     }
     Ok(())
-}
-
-/// Appends `n` pairs drawn uniformly (seeded) from `pool`, labelled by `oracle`; a pair the
-/// annotator already labelled is not drawn again. Returns the pairs added.
-pub fn annotate(project: &Project, pool: &[String], oracle: &mut Oracle, n: usize, seed: u64) -> Result<usize> {
-    let mut store = PreferenceStore::open(&project.prefs_path())?;
-    let annotator = oracle.annotator_id();
-    let mut done: HashSet<(String, String)> =
-        store.active_pairs().iter().filter(|p| p.annotator == annotator).map(|p| sampler_key(&p.a, &p.b)).collect();
-    let mut sampler = UniformSampler::new(seed);
-    let mut added = 0;
-    for _ in 0..n {
-        let Some((a, b)) = sampler.next_pair(pool, &done) else { break };
-        let (Some(ma), Some(mb)) = (project.episode_meta(&a), project.episode_meta(&b)) else {
-            return Err(Error::Invalid(format!("pair ({a}, {b}) names an episode the project lacks")));
-        };
-        let labels = oracle.label(ma, mb);
-        let record = PairRecord {
-            id: String::new(),
-            annotator: annotator.clone(),
-            a,
-            b,
-            started_unix_ms: 0,
-            ended_unix_ms: 0,
-            labels,
-        };
-        let stored = store.append_pair(record)?;
-        done.insert(sampler_key(&stored.a, &stored.b));
-        added += 1;
-    }
-    Ok(added)
 }
 
 /// Confirms the suggested policy axes of the project's labels and embeds every text the reward

@@ -1,0 +1,38 @@
+//! Oracle labelling of a project: seeded uniform pairs, each labelled and appended to the store.
+
+use std::collections::HashSet;
+
+use super::{Oracle, PairSampler, UniformSampler, sampler_key};
+use crate::data::{PairRecord, PreferenceStore, Project};
+use crate::{Error, Result};
+
+/// Appends `n` pairs drawn uniformly (seeded) from `pool`, labelled by `oracle`; a pair the
+/// annotator already labelled is not drawn again. Returns the pairs added.
+pub fn annotate(project: &Project, pool: &[String], oracle: &mut Oracle, n: usize, seed: u64) -> Result<usize> {
+    let mut store = PreferenceStore::open(&project.prefs_path())?;
+    let annotator = oracle.annotator_id();
+    let mut done: HashSet<(String, String)> =
+        store.active_pairs().iter().filter(|p| p.annotator == annotator).map(|p| sampler_key(&p.a, &p.b)).collect();
+    let mut sampler = UniformSampler::new(seed);
+    let mut added = 0;
+    for _ in 0..n {
+        let Some((a, b)) = sampler.next_pair(pool, &done) else { break };
+        let (Some(ma), Some(mb)) = (project.episode_meta(&a), project.episode_meta(&b)) else {
+            return Err(Error::Invalid(format!("pair ({a}, {b}) names an episode the project lacks")));
+        };
+        let labels = oracle.label(ma, mb);
+        let record = PairRecord {
+            id: String::new(),
+            annotator: annotator.clone(),
+            a,
+            b,
+            started_unix_ms: 0,
+            ended_unix_ms: 0,
+            labels,
+        };
+        let stored = store.append_pair(record)?;
+        done.insert(sampler_key(&stored.a, &stored.b));
+        added += 1;
+    }
+    Ok(added)
+}
