@@ -144,14 +144,7 @@ pub fn parse_bundle(bytes: &[u8]) -> Result<Bundle, String> {
 
 /// A short stable id of a project's episodes (FNV-1a over the ids), for the bundle id.
 pub fn episodes_hash(episodes: &[EpisodeMeta]) -> String {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for m in episodes {
-        for b in m.id.bytes().chain(std::iter::once(0)) {
-            h ^= u64::from(b);
-            h = h.wrapping_mul(0x0100_0000_01b3);
-        }
-    }
-    format!("{h:016x}")
+    fpl_core::data::fnv1a_hex(episodes.iter().map(|m| m.id.as_str()))
 }
 
 /// Writes the bundle of the project in `root` (native: reads the folder and its current model).

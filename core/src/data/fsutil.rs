@@ -37,3 +37,13 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     }
     Ok(())
 }
+
+/// FNV-1a over `parts`, each followed by a 0 byte, as 16 hex digits: a short stable id of data.
+pub fn fnv1a_hex<'a>(parts: impl IntoIterator<Item = &'a str>) -> String {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in parts.into_iter().flat_map(|s| s.bytes().chain(std::iter::once(0))) {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    format!("{h:016x}")
+}

@@ -12,7 +12,7 @@ mod scene;
 
 pub use episode::{Episode, EpisodeMeta, Event, EventKind, Outcome, Peg, RearrangeOutcome, Source, TaskKind};
 pub use episode_io::{decode_episode, encode_episode};
-pub use fsutil::{read_json, write_atomic, write_json};
+pub use fsutil::{fnv1a_hex, read_json, write_atomic, write_json};
 pub use prefs::{AxisLabel, PREFS_SCHEMA, PairRecord, StoreEntry, Verdict, now_unix_ms};
 pub use prefs_io::{export_csv, export_fpl_layout, import_fpl_layout, same_judgement};
 pub use prefs_store::{LineProblem, PreferenceStore, active_pairs, parse_store, store_line, validate_pair};

@@ -289,23 +289,11 @@ pub fn build_labels(pairs: &[&PairRecord], axes: &PolicyAxes, heads: bool, seed:
 
 /// A stable hash of the labelled data (FNV-1a over pair ids, episodes and verdicts).
 pub fn data_hash(pairs: &[&PairRecord]) -> String {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    let mut eat = |s: &str| {
-        for b in s.bytes().chain(std::iter::once(0)) {
-            h ^= u64::from(b);
-            h = h.wrapping_mul(0x0100_0000_01b3);
-        }
-    };
-    for p in pairs {
-        eat(&p.id);
-        eat(&p.a);
-        eat(&p.b);
-        for l in &p.labels {
-            eat(&l.axis);
-            eat(l.verdict.as_str());
-        }
-    }
-    format!("{h:016x}")
+    crate::data::fnv1a_hex(pairs.iter().flat_map(|p| {
+        [p.id.as_str(), &p.a, &p.b]
+            .into_iter()
+            .chain(p.labels.iter().flat_map(|l| [l.axis.as_str(), l.verdict.as_str()]))
+    }))
 }
 
 /// Text embeddings of conditioning texts, as a lookup for batches.
