@@ -83,11 +83,6 @@ impl Method {
         })
     }
 
-    /// Whether the policy takes a conditioning vector.
-    pub fn conditioned(self) -> bool {
-        !matches!(self, Self::Bc | Self::FilteredBc | Self::WeightedRegression)
-    }
-
     /// Whether the method's project needs a reward model (and which labels it is trained on).
     pub fn labels(self) -> Labels {
         match self {
@@ -146,7 +141,7 @@ pub enum Ask {
 }
 
 /// Upper and lower quantiles used as "high" and "low" conditioning (targets inside the data).
-pub const HIGH_QUANTILE: f64 = 0.9;
+pub const HIGH_QUANTILE: f64 = crate::policy::AUTO_QUANTILE;
 pub const LOW_QUANTILE: f64 = 0.1;
 
 /// The evaluation target of a conditioned policy: per axis a quantile of the conditioning values

@@ -37,8 +37,13 @@ pub struct Inputs {
 impl Inputs {
     /// Frames the policy needs to keep (oldest first, the latest last) with `n_obs` frames.
     pub fn frames_needed(&self, n_obs: usize) -> usize {
-        n_obs.max(self.history.iter().max().map_or(0, |l| l + 1)).max(1)
+        frames_needed(n_obs, &self.history)
     }
+}
+
+/// Frames needed for `n_obs` stacked frames and motion-history lags `history` (oldest first).
+pub fn frames_needed(n_obs: usize, history: &[usize]) -> usize {
+    n_obs.max(history.iter().max().map_or(0, |l| l + 1)).max(1)
 }
 
 /// A fixed place in the world the policy measures an object from (a peg, a target bin): the

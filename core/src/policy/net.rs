@@ -72,7 +72,7 @@ impl FlowNetConfig {
 
     /// Frames a caller keeps and hands to `FlowPolicy::sample_chunk` (oldest first).
     pub fn frames_needed(&self) -> usize {
-        self.inputs().frames_needed(self.n_obs)
+        super::data::frames_needed(self.n_obs, &self.history)
     }
 
     /// Width of the flattened action chunk.

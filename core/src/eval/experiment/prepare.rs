@@ -26,14 +26,12 @@ pub struct StageStamp {
 
 /// Reads a folder's stamp, if it was finished.
 pub fn finished(dir: &Path) -> Option<StageStamp> {
-    let text = std::fs::read_to_string(dir.join(STAMP)).ok()?;
-    serde_json::from_str(&text).ok()
+    crate::data::read_json(&dir.join(STAMP), "stage stamp").ok()
 }
 
 /// Marks `dir` finished.
 pub fn stamp(dir: &Path, s: &StageStamp) -> Result<()> {
-    let text = serde_json::to_string_pretty(s).map_err(|e| Error::Invalid(format!("stamp: {e}")))?;
-    crate::data::write_atomic(&dir.join(STAMP), text.as_bytes())
+    crate::data::write_json(&dir.join(STAMP), s)
 }
 
 /// Removes an unfinished folder so it can be built from scratch.

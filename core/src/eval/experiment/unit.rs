@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 use super::ExperimentConfig;
 use super::prepare::{self, LabelSpec, StageStamp};
 use crate::axes::TextEncoder;
-use crate::data::{Episode, Outcome, Peg, Project, Source, TaskKind};
+use crate::data::{Episode, Outcome, Project, Source, TaskKind};
 use crate::eval::{EvalSpec, Metrics, evaluate, metrics};
 use crate::methods::{self, Ask, Labels, Method};
 use crate::policy::{self, FlowPolicy, PolicyOptions, Target};
@@ -341,7 +341,7 @@ fn summarise(e: &Episode) -> Result<EpisodeSummary> {
     let (peg, on_peg_step) = match e.meta.outcome {
         Outcome::Square { peg } => {
             let on = e.meta.events.iter().find(|ev| ev.kind == crate::data::EventKind::OnPeg).map(|ev| ev.step);
-            (Some(if peg == Peg::None { "none".to_owned() } else { peg.name().to_owned() }), on)
+            (Some(peg.name().to_owned()), on)
         }
         Outcome::Rearrangement(_) => (None, None),
     };
