@@ -178,10 +178,7 @@ pub fn localize(project_dir: &Path, model: Option<&str>, window: i64) -> anyhow:
     }
     out += "\nOffsets (peak step - event step), sorted, per axis:\n";
     for (axis, l) in m.axes().iter().zip(&m.localization) {
-        let mut v = l.offsets.clone();
-        v.sort_unstable();
-        let q =
-            |p: f64| v.get(((v.len() as f64 - 1.0) * p).round() as usize).map_or("–".into(), |d| format!("{d:+}"));
+        let q = |p: f64| l.quantile(p).map_or("–".into(), |d| format!("{d:+}"));
         out += &format!(
             "  {axis}: min {} p10 {} p25 {} p50 {} p75 {} p90 {} max {}\n",
             q(0.0),

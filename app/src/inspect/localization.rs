@@ -16,7 +16,7 @@ pub struct AxisLocalization {
     /// Mean of |peak step - event step| and of the signed difference (steps).
     pub mean_abs: f64,
     pub mean_signed: f64,
-    /// Peak step minus event step, per episode that has the event.
+    /// Peak step minus event step, one per episode that has the event, sorted.
     pub offsets: Vec<i64>,
 }
 
@@ -27,11 +27,15 @@ impl AxisLocalization {
             .then(|| self.offsets.iter().filter(|d| d.abs() <= window).count() as f64 / self.offsets.len() as f64)
     }
 
-    /// The median offset (the lower middle one for an even count).
+    /// The offset at quantile `q` in [0, 1] (nearest rank over the sorted offsets).
+    pub fn quantile(&self, q: f64) -> Option<i64> {
+        let n = self.offsets.len();
+        (n > 0).then(|| self.offsets[((n - 1) as f64 * q.clamp(0.0, 1.0)).round() as usize])
+    }
+
+    /// The median offset: [`Self::quantile`] at 0.5.
     pub fn median_offset(&self) -> Option<i64> {
-        let mut v = self.offsets.clone();
-        v.sort_unstable();
-        v.get(v.len().saturating_sub(1) / 2).copied()
+        self.quantile(0.5)
     }
 }
 
@@ -133,6 +137,7 @@ pub fn project_localization<S: std::hash::BuildHasher>(
                     signed += d as f64;
                 }
             }
+            out.offsets.sort_unstable();
             if out.n > 0 {
                 out.mean_abs = abs / out.n as f64;
                 out.mean_signed = signed / out.n as f64;
@@ -151,6 +156,9 @@ mod tests {
         let l = AxisLocalization { offsets: vec![-30, -4, 0, 9, 11], n: 5, ..Default::default() };
         assert_eq!(l.share_within(10), Some(0.6));
         assert_eq!(l.median_offset(), Some(0));
+        assert_eq!((l.quantile(0.0), l.quantile(0.25), l.quantile(1.0)), (Some(-30), Some(-4), Some(11)));
+        let even = AxisLocalization { offsets: vec![-2, 3, 5, 8], n: 4, ..Default::default() };
+        assert_eq!(even.median_offset(), even.quantile(0.5), "the table's median and its p50 agree");
         assert_eq!(AxisLocalization::default().share_within(10), None);
     }
 
