@@ -359,12 +359,17 @@ enum BenchCommand {
 }
 
 fn main() -> std::process::ExitCode {
-    keep_freed_memory();
+    let cli = Cli::parse();
+    // Training, scoring and benchmark commands reuse freed buffers; the workbench keeps glibc's
+    // defaults (it runs for hours, and gives memory back between jobs).
+    if !matches!(cli.command, None | Some(Command::Gui { .. })) {
+        keep_freed_memory();
+    }
     tracing_subscriber::fmt()
         .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into()))
         .with_writer(std::io::stderr)
         .init();
-    match run(Cli::parse()) {
+    match run(cli) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
             // One line per cause, no backtrace: these are messages for the user.

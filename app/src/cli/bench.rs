@@ -164,11 +164,11 @@ pub fn policy(steps: usize, episodes: usize, export: Option<&std::path::Path>) -
     let target = Target { values: vec![1.0; pol.config.axes.len()] };
     let mut rng = fpl_core::rng::Rng::new(0);
     let mut lat = Vec::new();
+    let n = pol.config.net.frames_needed();
     for t in 0..300 {
         let t = t % ep.meta.len;
-        let t0 = Instant::now();
-        let n = pol.config.net.frames_needed();
         let frames: Vec<&[f32]> = (0..n).map(|k| ep.obs((t + k + 1).saturating_sub(n))).collect();
+        let t0 = Instant::now();
         pol.sample_chunk(&frames, t, &target.values, &mut rng)?;
         lat.push(t0.elapsed().as_secs_f64() * 1e3);
     }
