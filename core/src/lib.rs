@@ -10,6 +10,7 @@ pub mod data;
 pub mod error;
 #[cfg(all(feature = "mujoco", not(target_arch = "wasm32")))]
 pub mod eval;
+mod matmul;
 pub mod methods;
 mod nnutil;
 pub mod oracle;

@@ -10,6 +10,7 @@ use candle_core::{Device, Tensor};
 use super::data::PolicyData;
 use super::model::FlowPolicy;
 use super::net::Prediction;
+use crate::matmul::{Mat, matmul};
 use crate::rng::Rng;
 use crate::{Error, Result};
 
@@ -279,7 +280,13 @@ fn gelu_tanh(x: f32) -> f32 {
 /// arithmetic the compiler can vectorise, unlike libm's.
 fn exp(x: f32) -> f32 {
     let x = x.clamp(-87.0, 88.0);
-    let n = (x * std::f32::consts::LOG2_E).round();
+    // Round to nearest by adding and subtracting 1.5 * 2^23 (exact for |v| < 2^22); the sum's
+    // low mantissa bits then hold n, from which 2^n is built with integer arithmetic. Both
+    // vectorise, where `round()` (a libm call on x86-64 without SSE4.1) and the saturating
+    // `as i32` would not.
+    const SHIFT: f32 = 12_582_912.0;
+    let shifted = x * std::f32::consts::LOG2_E + SHIFT;
+    let n = shifted - SHIFT;
     let r = x - n * 0.693_359_4 - n * -2.121_944_4e-4;
     let p = 1.987_569_1e-4_f32;
     let p = p * r + 1.398_199_9e-3;
@@ -288,7 +295,8 @@ fn exp(x: f32) -> f32 {
     let p = p * r + 0.166_666_66;
     let p = p * r + 0.5;
     let e = p * r * r + r + 1.0;
-    e * f32::from_bits(((n as i32 + 127) as u32) << 23)
+    // shifted's bits are 0x4B40_0000 + n, n in -126..=127 after the clamp: the exponent n + 127.
+    e * f32::from_bits(shifted.to_bits().wrapping_sub(0x4B40_0000 - 127) << 23)
 }
 
 /// tanh(x) = 1 - 2 / (e^(2x) + 1), odd; within 1e-7 of libm's tanhf in absolute terms, which is
@@ -393,53 +401,39 @@ impl FastTrainer {
         Ok(out)
     }
 
-    fn weight_tensors(&self) -> Result<Vec<Tensor>> {
-        Ok(self
-            .layers
-            .iter()
-            .map(|l| Tensor::from_slice(&l.w, (l.n_out, l.n_in), &Device::Cpu))
-            .collect::<candle_core::Result<Vec<_>>>()?)
-    }
-
     /// x (rows, n_in) times W^T plus the bias.
-    fn linear(&self, k: usize, wt: &[Tensor], x: &[f32], rows: usize) -> Result<Vec<f32>> {
+    fn linear(&self, k: usize, x: &[f32], rows: usize) -> Vec<f32> {
         let l = &self.layers[k];
-        let xt = Tensor::from_slice(x, (rows, l.n_in), &Device::Cpu)?;
-        let mut y = xt.matmul(&wt[k].t()?)?.flatten_all()?.to_vec1::<f32>()?;
-        for row in y.chunks_exact_mut(l.n_out) {
-            for (v, b) in row.iter_mut().zip(&l.b) {
-                *v += b;
-            }
+        let mut y = Vec::with_capacity(rows * l.n_out);
+        for _ in 0..rows {
+            y.extend_from_slice(&l.b);
         }
-        Ok(y)
+        matmul(&mut y, true, Mat::new(x, rows, l.n_in), Mat::new(&l.w, l.n_out, l.n_in).t());
+        y
     }
 
     /// Gradients of layer `k` from dy (rows, n_out) and its input x: dW = dy^T x, db = column
     /// sums; dx = dy W when `need_dx`.
-    fn linear_back(
-        &self,
-        k: usize,
-        wt: &[Tensor],
-        dy: &[f32],
-        x: &[f32],
-        rows: usize,
-        need_dx: bool,
-    ) -> Result<LayerGrads> {
+    fn linear_back(&self, k: usize, dy: &[f32], x: &[f32], rows: usize, need_dx: bool) -> LayerGrads {
         let l = &self.layers[k];
-        let dyt = Tensor::from_slice(dy, (rows, l.n_out), &Device::Cpu)?;
-        let xt = Tensor::from_slice(x, (rows, l.n_in), &Device::Cpu)?;
-        let dw = dyt.t()?.matmul(&xt)?.flatten_all()?.to_vec1::<f32>()?;
+        let dym = Mat::new(dy, rows, l.n_out);
+        let mut dw = vec![0f32; l.n_out * l.n_in];
+        matmul(&mut dw, false, dym.t(), Mat::new(x, rows, l.n_in));
         let mut db = vec![0f32; l.n_out];
         for row in dy.chunks_exact(l.n_out) {
             for (d, g) in db.iter_mut().zip(row) {
                 *d += g;
             }
         }
-        let dx = if need_dx { Some(dyt.matmul(&wt[k])?.flatten_all()?.to_vec1::<f32>()?) } else { None };
-        Ok((dw, db, dx))
+        let dx = need_dx.then(|| {
+            let mut dx = vec![0f32; rows * l.n_in];
+            matmul(&mut dx, false, dym, Mat::new(&l.w, l.n_out, l.n_in));
+            dx
+        });
+        (dw, db, dx)
     }
 
-    fn forward(&self, wt: &[Tensor], b: &Batch) -> Result<Cache> {
+    fn forward(&self, b: &Batch) -> Cache {
         let (rows, cfg) = (b.rows, &self.cfg);
         let (ow, cw, kd) = (cfg.obs_width(), cfg.chunk_dim(), if cfg.cond_dim > 0 { cfg.cond_dim } else { 0 });
         let half = self.freqs.len();
@@ -467,43 +461,40 @@ impl FastTrainer {
             tanh.push(th);
             a
         };
-        let y1 = self.linear(CTX1, wt, &ctx_in, rows)?;
+        let y1 = self.linear(CTX1, &ctx_in, rows);
         act.push(gelu_layer(y1, &mut pre, &mut tanh));
-        let y2 = self.linear(CTX2, wt, &act[0], rows)?;
+        let y2 = self.linear(CTX2, &act[0], rows);
         act.push(gelu_layer(y2, &mut pre, &mut tanh));
-        let film = self.linear(FILM, wt, &act[1], rows)?;
-        let yi = self.linear(INPUT, wt, &in0, rows)?;
+        let film = self.linear(FILM, &act[1], rows);
+        let yi = self.linear(INPUT, &in0, rows);
         act.push(gelu_layer(yi, &mut pre, &mut tanh));
         let w = cfg.width;
         let fw = 2 * w * cfg.n_blocks;
         let mut u = Vec::with_capacity(cfg.n_blocks);
         for k in 0..cfg.n_blocks {
-            let uk = self.linear(BLOCK0 + k, wt, &act[2 + k], rows)?;
-            let mut sk = uk.clone();
-            for (r, row) in sk.chunks_exact_mut(w).enumerate() {
+            let uk = self.linear(BLOCK0 + k, &act[2 + k], rows);
+            let mut sk = Vec::with_capacity(uk.len());
+            for (r, row) in uk.chunks_exact(w).enumerate() {
                 let f = &film[r * fw..(r + 1) * fw];
                 let (gamma, beta) = (&f[2 * k * w..(2 * k + 1) * w], &f[(2 * k + 1) * w..(2 * k + 2) * w]);
-                for ((s, g), be) in row.iter_mut().zip(gamma).zip(beta) {
-                    *s = *s * (g + 1.0) + be;
-                }
+                sk.extend(row.iter().zip(gamma).zip(beta).map(|((u, g), be)| u * (g + 1.0) + be));
             }
             u.push(uk);
             act.push(gelu_layer(sk, &mut pre, &mut tanh));
         }
-        let out = self.linear(BLOCK0 + cfg.n_blocks, wt, &act[2 + cfg.n_blocks], rows)?;
-        Ok(Cache { ctx_in, in0, pre, tanh, act, u, film, out })
+        let out = self.linear(BLOCK0 + cfg.n_blocks, &act[2 + cfg.n_blocks], rows);
+        Cache { ctx_in, in0, pre, tanh, act, u, film, out }
     }
 
     /// The network's output for a batch (what `FlowNet::forward` computes).
     #[cfg(test)]
     pub fn output(&self, b: &Batch) -> Result<Vec<f32>> {
-        Ok(self.forward(&self.weight_tensors()?, b)?.out)
+        Ok(self.forward(b).out)
     }
 
     /// The weighted MSE of the batch and the gradient of every weight (laid out as [`Self::params`]).
     pub fn loss_and_grads(&self, b: &Batch) -> Result<(f32, Vec<Vec<f32>>)> {
-        let wt = self.weight_tensors()?;
-        let c = self.forward(&wt, b)?;
+        let c = self.forward(b);
         let (rows, cfg) = (b.rows, &self.cfg);
         let cw = cfg.chunk_dim();
         let wsum: f32 = b.w.iter().sum();
@@ -529,7 +520,7 @@ impl FastTrainer {
         let nb = cfg.n_blocks;
         let w = cfg.width;
         let fw = 2 * w * nb;
-        let (dw, db, dh) = self.linear_back(BLOCK0 + nb, &wt, &d_out, &c.act[2 + nb], rows, true)?;
+        let (dw, db, dh) = self.linear_back(BLOCK0 + nb, &d_out, &c.act[2 + nb], rows, true);
         put(BLOCK0 + nb, dw, db);
         let mut dh = dh.unwrap_or_default();
         let mut dfilm = vec![0f32; rows * fw];
@@ -548,7 +539,7 @@ impl FastTrainer {
                     df[(2 * k + 1) * w + j] = ds;
                 }
             }
-            let (dw, db, dx) = self.linear_back(BLOCK0 + k, &wt, &du, &c.act[2 + k], rows, true)?;
+            let (dw, db, dx) = self.linear_back(BLOCK0 + k, &du, &c.act[2 + k], rows, true);
             put(BLOCK0 + k, dw, db);
             dh = dx.unwrap_or_default();
         }
@@ -556,21 +547,21 @@ impl FastTrainer {
         for ((d, x), t) in dh.iter_mut().zip(&c.pre[2]).zip(&c.tanh[2]) {
             *d *= gelu_grad(*x, *t);
         }
-        let (dw, db, _) = self.linear_back(INPUT, &wt, &dh, &c.in0, rows, false)?;
+        let (dw, db, _) = self.linear_back(INPUT, &dh, &c.in0, rows, false);
         put(INPUT, dw, db);
-        let (dw, db, de) = self.linear_back(FILM, &wt, &dfilm, &c.act[1], rows, true)?;
+        let (dw, db, de) = self.linear_back(FILM, &dfilm, &c.act[1], rows, true);
         put(FILM, dw, db);
         let mut de = de.unwrap_or_default();
         for ((d, x), t) in de.iter_mut().zip(&c.pre[1]).zip(&c.tanh[1]) {
             *d *= gelu_grad(*x, *t);
         }
-        let (dw, db, dg1) = self.linear_back(CTX2, &wt, &de, &c.act[0], rows, true)?;
+        let (dw, db, dg1) = self.linear_back(CTX2, &de, &c.act[0], rows, true);
         put(CTX2, dw, db);
         let mut dg1 = dg1.unwrap_or_default();
         for ((d, x), t) in dg1.iter_mut().zip(&c.pre[0]).zip(&c.tanh[0]) {
             *d *= gelu_grad(*x, *t);
         }
-        let (dw, db, _) = self.linear_back(CTX1, &wt, &dg1, &c.ctx_in, rows, false)?;
+        let (dw, db, _) = self.linear_back(CTX1, &dg1, &c.ctx_in, rows, false);
         put(CTX1, dw, db);
         Ok((loss, grads))
     }

@@ -1,0 +1,148 @@
+//! Matrix products on plain row-major `f32` slices for the hand-written training steps: straight
+//! into gemm (the library candle's CPU matmul calls) on native targets, so a step neither copies
+//! its operands into tensors nor copies the product back out; through candle on wasm, where gemm
+//! is not a dependency.
+
+/// A row-major matrix as stored, used as itself or transposed.
+#[derive(Clone, Copy)]
+pub(crate) struct Mat<'a> {
+    pub data: &'a [f32],
+    /// Rows and columns of the stored matrix.
+    pub rows: usize,
+    pub cols: usize,
+    /// Use the transpose.
+    pub t: bool,
+}
+
+impl<'a> Mat<'a> {
+    pub fn new(data: &'a [f32], rows: usize, cols: usize) -> Self {
+        Self { data, rows, cols, t: false }
+    }
+
+    /// The transpose (no copy).
+    pub fn t(self) -> Self {
+        Self { t: !self.t, ..self }
+    }
+
+    /// Rows and columns of the matrix as used.
+    fn dims(&self) -> (usize, usize) {
+        if self.t { (self.cols, self.rows) } else { (self.rows, self.cols) }
+    }
+}
+
+/// dst (m, n) = a (m, k) b (k, n), or dst += a b when `accumulate`; dst is row-major.
+///
+/// Panics when the shapes disagree or a slice is shorter than its shape: the callers size every
+/// buffer from the network's configuration, so that is a bug in the caller, never bad input.
+pub(crate) fn matmul(dst: &mut [f32], accumulate: bool, a: Mat<'_>, b: Mat<'_>) {
+    let ((m, k), (k2, n)) = (a.dims(), b.dims());
+    assert!(k == k2, "matmul: inner dimensions {k} and {k2} differ");
+    assert!(dst.len() == m * n, "matmul: destination holds {} values, not {m} x {n}", dst.len());
+    assert!(a.data.len() >= a.rows * a.cols && b.data.len() >= b.rows * b.cols, "matmul: operand too short");
+    if m == 0 || n == 0 {
+        return;
+    }
+    if k == 0 {
+        if !accumulate {
+            dst.fill(0.0);
+        }
+        return;
+    }
+    imp::matmul(dst, accumulate, a, b, (m, n, k));
+}
+
+#[cfg(not(target_arch = "wasm32"))]
+mod imp {
+    use super::Mat;
+
+    /// (row stride, column stride) of `x` as used.
+    fn strides(x: &Mat<'_>) -> (isize, isize) {
+        let (rs, cs) = (x.cols as isize, 1);
+        if x.t { (cs, rs) } else { (rs, cs) }
+    }
+
+    pub(super) fn matmul(dst: &mut [f32], accumulate: bool, a: Mat<'_>, b: Mat<'_>, (m, n, k): (usize, usize, usize)) {
+        let threads = candle_core::utils::get_num_threads();
+        let par = if threads > 1 { gemm::Parallelism::Rayon(threads) } else { gemm::Parallelism::None };
+        let ((a_rs, a_cs), (b_rs, b_cs)) = (strides(&a), strides(&b));
+        // SAFETY: `super::matmul` checked that dst holds m x n values and that each operand holds
+        // its stored rows x cols, so every offset gemm forms from these dimensions and strides
+        // stays inside its slice; dst is borrowed mutably, so it aliases neither operand.
+        #[allow(unsafe_code)]
+        unsafe {
+            gemm::gemm(
+                m,
+                n,
+                k,
+                dst.as_mut_ptr(),
+                1,
+                n as isize,
+                accumulate,
+                a.data.as_ptr(),
+                a_cs,
+                a_rs,
+                b.data.as_ptr(),
+                b_cs,
+                b_rs,
+                1.0,
+                1.0,
+                false,
+                false,
+                false,
+                par,
+            );
+        }
+    }
+}
+
+#[cfg(target_arch = "wasm32")]
+mod imp {
+    use candle_core::{Device, Tensor};
+
+    use super::Mat;
+
+    fn tensor(x: &Mat<'_>) -> candle_core::Result<Tensor> {
+        let t = Tensor::from_slice(&x.data[..x.rows * x.cols], (x.rows, x.cols), &Device::Cpu)?;
+        if x.t { t.t() } else { Ok(t) }
+    }
+
+    pub(super) fn matmul(dst: &mut [f32], accumulate: bool, a: Mat<'_>, b: Mat<'_>, _: (usize, usize, usize)) {
+        let product = tensor(&a).and_then(|a| a.matmul(&tensor(&b)?)).and_then(|p| p.flatten_all()?.to_vec1::<f32>());
+        // The shapes were checked by the caller, so candle has nothing left to refuse.
+        let p = product.unwrap_or_else(|e| panic!("matmul: {e}"));
+        if accumulate {
+            dst.iter_mut().zip(&p).for_each(|(d, v)| *d += v);
+        } else {
+            dst.copy_from_slice(&p);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{Mat, matmul};
+
+    /// Every transpose combination against the triple loop, with and without accumulation.
+    #[test]
+    fn matches_the_triple_loop() {
+        let (m, n, k) = (5, 7, 3);
+        let a: Vec<f32> = (0..m * k).map(|i| (i as f32 * 0.37).sin()).collect();
+        let b: Vec<f32> = (0..k * n).map(|i| (i as f32 * 0.91).cos()).collect();
+        let at: Vec<f32> = (0..m * k).map(|i| a[(i % m) * k + i / m]).collect();
+        let bt: Vec<f32> = (0..k * n).map(|i| b[(i % k) * n + i / k]).collect();
+        let want: Vec<f32> =
+            (0..m * n).map(|i| (0..k).map(|j| a[(i / n) * k + j] * b[j * n + i % n]).sum::<f32>()).collect();
+        for (ma, mb) in [
+            (Mat::new(&a, m, k), Mat::new(&b, k, n)),
+            (Mat::new(&at, k, m).t(), Mat::new(&b, k, n)),
+            (Mat::new(&a, m, k), Mat::new(&bt, n, k).t()),
+            (Mat::new(&at, k, m).t(), Mat::new(&bt, n, k).t()),
+        ] {
+            let mut dst = vec![1.0; m * n];
+            matmul(&mut dst, false, ma, mb);
+            assert!(dst.iter().zip(&want).all(|(d, w)| (d - w).abs() < 1e-5), "{dst:?} vs {want:?}");
+            matmul(&mut dst, true, ma, mb);
+            assert!(dst.iter().zip(&want).all(|(d, w)| (d - 2.0 * w).abs() < 1e-5));
+        }
+    }
+}
