@@ -528,15 +528,19 @@ impl FastTrainer {
             // h_(k+1) = gelu(s_k), s_k = u_k * (1 + gamma_k) + beta_k.
             let (s, th) = (&c.pre[3 + k], &c.tanh[3 + k]);
             let mut du = vec![0f32; rows * w];
-            for r in 0..rows {
-                let f = &c.film[r * fw..(r + 1) * fw];
-                let df = &mut dfilm[r * fw..(r + 1) * fw];
-                for j in 0..w {
-                    let i = r * w + j;
-                    let ds = dh[i] * gelu_grad(s[i], th[i]);
-                    du[i] = ds * (f[2 * k * w + j] + 1.0);
-                    df[2 * k * w + j] = ds * c.u[k][i];
-                    df[(2 * k + 1) * w + j] = ds;
+            // Row by row over zipped slices (no index arithmetic), so the loop vectorises.
+            for (r, (du_r, df)) in du.chunks_exact_mut(w).zip(dfilm.chunks_exact_mut(fw)).enumerate() {
+                let gamma = &c.film[r * fw + 2 * k * w..r * fw + (2 * k + 1) * w];
+                let (dgamma, dbeta) = df[2 * k * w..(2 * k + 2) * w].split_at_mut(w);
+                let row = r * w..(r + 1) * w;
+                let inputs =
+                    s[row.clone()].iter().zip(&th[row.clone()]).zip(&dh[row.clone()]).zip(&c.u[k][row]).zip(gamma);
+                let outputs = du_r.iter_mut().zip(dgamma.iter_mut()).zip(dbeta.iter_mut());
+                for (((((x, t), d), u), g), ((o_du, o_dg), o_db)) in inputs.zip(outputs) {
+                    let ds = d * gelu_grad(*x, *t);
+                    *o_du = ds * (g + 1.0);
+                    *o_dg = ds * u;
+                    *o_db = ds;
                 }
             }
             let (dw, db, dx) = self.linear_back(BLOCK0 + k, &du, &c.act[2 + k], rows, true);
