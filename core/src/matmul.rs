@@ -51,9 +51,28 @@ pub(crate) fn matmul(dst: &mut [f32], accumulate: bool, a: Mat<'_>, b: Mat<'_>) 
     imp::matmul(dst, accumulate, a, b, (m, n, k));
 }
 
+/// Threads a matrix product may use here: candle's count (RAYON_NUM_THREADS, else the cores),
+/// or 1 inside a rayon task, which is itself one of several running side by side.
+pub(crate) fn threads() -> usize {
+    imp::threads()
+}
+
+/// Runs `a` and `b`, on two threads when there are two.
+pub(crate) fn join<RA: Send, RB: Send>(a: impl FnOnce() -> RA + Send, b: impl FnOnce() -> RB + Send) -> (RA, RB) {
+    imp::join(a, b)
+}
+
 #[cfg(not(target_arch = "wasm32"))]
 mod imp {
     use super::Mat;
+
+    pub(super) fn threads() -> usize {
+        if rayon::current_thread_index().is_some() { 1 } else { candle_core::utils::get_num_threads() }
+    }
+
+    pub(super) fn join<RA: Send, RB: Send>(a: impl FnOnce() -> RA + Send, b: impl FnOnce() -> RB + Send) -> (RA, RB) {
+        rayon::join(a, b)
+    }
 
     /// (row stride, column stride) of `x` as used.
     fn strides(x: &Mat<'_>) -> (isize, isize) {
@@ -62,7 +81,7 @@ mod imp {
     }
 
     pub(super) fn matmul(dst: &mut [f32], accumulate: bool, a: Mat<'_>, b: Mat<'_>, (m, n, k): (usize, usize, usize)) {
-        let threads = candle_core::utils::get_num_threads();
+        let threads = threads();
         let par = if threads > 1 { gemm::Parallelism::Rayon(threads) } else { gemm::Parallelism::None };
         let ((a_rs, a_cs), (b_rs, b_cs)) = (strides(&a), strides(&b));
         // SAFETY: `super::matmul` checked that dst holds m x n values and that each operand holds
@@ -100,6 +119,14 @@ mod imp {
     use candle_core::{Device, Tensor};
 
     use super::Mat;
+
+    pub(super) fn threads() -> usize {
+        1
+    }
+
+    pub(super) fn join<RA, RB>(a: impl FnOnce() -> RA, b: impl FnOnce() -> RB) -> (RA, RB) {
+        (a(), b())
+    }
 
     fn tensor(x: &Mat<'_>) -> candle_core::Result<Tensor> {
         let t = Tensor::from_slice(&x.data[..x.rows * x.cols], (x.rows, x.cols), &Device::Cpu)?;

@@ -2,11 +2,12 @@
 
 use std::path::Path;
 
-use fpl_core::axes::{DEFAULT_THRESHOLD, EmbeddingCache, PolicyAxes, TextEncoder, suggest_groups, vocabulary};
-use fpl_core::data::{PreferenceStore, Project, TaskKind};
+use fpl_core::axes::{EmbeddingCache, TextEncoder};
+use fpl_core::data::{Project, TaskKind};
+use fpl_core::eval::experiment::confirm_axes;
 use fpl_core::oracle::{Oracle, OracleConfig, annotate};
 use fpl_core::sim::generate_demos;
-use fpl_core::{Error, Result, reward};
+use fpl_core::{Error, Result};
 
 /// A project with `n_demos` demos and `n_pairs` oracle pairs (uniformly sampled, no mistakes),
 /// the suggested policy axes confirmed and every needed text embedded. `extra_texts` are embedded
@@ -25,17 +26,8 @@ pub fn labelled_project(
     if annotate(&p, &pool, &mut oracle, n_pairs, 0)? < n_pairs {
         return Err(Error::Invalid(format!("fewer than {n_pairs} distinct pairs among {n_demos} demos")));
     }
-    let store = PreferenceStore::open(&p.prefs_path())?;
     let enc = TextEncoder::load_default()?;
-    let mut cache = EmbeddingCache::load(dir)?;
-    let vocab = vocabulary(store.active_pairs());
-    let mut texts: Vec<&str> = vocab.iter().map(|(t, _)| t.as_str()).collect();
-    texts.extend(extra_texts);
-    cache.ensure(&texts, &enc)?;
-    let groups = suggest_groups(&vocab, cache.map(), DEFAULT_THRESHOLD);
-    PolicyAxes { axes: groups }.save(dir)?;
-    let needed = reward::needed_texts(&p)?;
-    let refs: Vec<&str> = needed.iter().map(String::as_str).collect();
-    cache.ensure(&refs, &enc)?;
+    let mut cache = confirm_axes(&p, &enc)?;
+    cache.ensure(extra_texts, &enc)?;
     Ok((p, cache))
 }

@@ -149,14 +149,8 @@ pub fn train(
             stopped = Some(format!("loss became {lv} at step {step}; kept the weights averaged so far"));
             break;
         }
-        net.adamw_step(&grads, lr, &adam);
         let decay = (1.0 - (1.0 + step as f64).powf(-0.75)).min(0.9999);
-        let (keep, take) = (decay as f32, (1.0 - decay) as f32);
-        for (e, p) in ema.iter_mut().zip(net.params()) {
-            for (ei, pi) in e.iter_mut().zip(p) {
-                *ei = *ei * keep + *pi * take;
-            }
-        }
+        net.adamw_ema_step(&grads, lr, &adam, Some((&mut ema, decay as f32, (1.0 - decay) as f32)));
         acc += f64::from(lv);
         acc_n += 1;
         if (step + 1) % REPORT_EVERY == 0 || step + 1 == s.steps {
@@ -260,6 +254,25 @@ pub(crate) struct Batch {
     pub t: Vec<f32>,
     pub z: Vec<f32>,
     pub w: Vec<f32>,
+}
+
+impl Batch {
+    /// Rows `lo..hi` as a batch of their own.
+    fn rows(&self, lo: usize, hi: usize) -> Self {
+        let per = |v: &[f32]| {
+            let width = v.len() / self.rows.max(1);
+            v[lo * width..hi * width].to_vec()
+        };
+        Self {
+            rows: hi - lo,
+            obs: per(&self.obs),
+            xt: per(&self.xt),
+            target: per(&self.target),
+            t: self.t[lo..hi].to_vec(),
+            z: per(&self.z),
+            w: self.w[lo..hi].to_vec(),
+        }
+    }
 }
 
 /// AdamW constants (the learning rate changes per step).
@@ -493,12 +506,31 @@ impl FastTrainer {
     }
 
     /// The weighted MSE of the batch and the gradient of every weight (laid out as [`Self::params`]).
+    ///
+    /// With more than one thread (candle's count: RAYON_NUM_THREADS, else the cores), the two
+    /// halves of the batch run on two threads and their gradients are added: at these sizes that
+    /// scales better than splitting each matrix product (gemm's own threading), which made two
+    /// threads slower than one.
     pub fn loss_and_grads(&self, b: &Batch) -> Result<(f32, Vec<Vec<f32>>)> {
+        let wsum = b.w.iter().sum::<f32>().max(1e-12);
+        if crate::matmul::threads() < 2 || b.rows < 32 {
+            return Ok(self.partial(b, wsum));
+        }
+        let half = b.rows / 2;
+        let (lo, hi) = (b.rows(0, half), b.rows(half, b.rows));
+        let ((l1, mut g1), (l2, g2)) = crate::matmul::join(|| self.partial(&lo, wsum), || self.partial(&hi, wsum));
+        for (a, b) in g1.iter_mut().zip(&g2) {
+            a.iter_mut().zip(b).for_each(|(x, y)| *x += y);
+        }
+        Ok((l1 + l2, g1))
+    }
+
+    /// [`Self::loss_and_grads`] of the rows of `b`, whose share of the batch's weight is
+    /// `wsum` in total: the loss term and gradients these rows add to the whole batch's.
+    fn partial(&self, b: &Batch, wsum: f32) -> (f32, Vec<Vec<f32>>) {
         let c = self.forward(b);
         let (rows, cfg) = (b.rows, &self.cfg);
         let cw = cfg.chunk_dim();
-        let wsum: f32 = b.w.iter().sum();
-        let wsum = wsum.max(1e-12);
         let mut loss = 0f32;
         let mut d_out = vec![0f32; rows * cw];
         for r in 0..rows {
@@ -567,27 +599,114 @@ impl FastTrainer {
         }
         let (dw, db, _) = self.linear_back(CTX1, &dg1, &c.ctx_in, rows, false);
         put(CTX1, dw, db);
-        Ok((loss, grads))
+        (loss, grads)
     }
 
     /// One AdamW step with candle's arithmetic (`candle_nn::AdamW::step`): decoupled weight
     /// decay on every weight, bias-corrected moments.
     pub fn adamw_step(&mut self, grads: &[Vec<f32>], lr: f64, a: &AdamSettings) {
+        self.adamw_ema_step(grads, lr, a, None);
+    }
+
+    /// [`Self::adamw_step`], then, with `ema` = (averages laid out as [`Self::params`], keep,
+    /// take), each average set to keep * average + take * new weight, in the same pass over memory. Two threads
+    /// (when there are two) take half of the weights each.
+    pub fn adamw_ema_step(
+        &mut self,
+        grads: &[Vec<f32>],
+        lr: f64,
+        a: &AdamSettings,
+        ema: Option<(&mut [Vec<f32>], f32, f32)>,
+    ) {
         self.step_t += 1;
-        let scale_m = (1.0 / (1.0 - a.beta1.powi(self.step_t))) as f32;
-        let scale_v = (1.0 / (1.0 - a.beta2.powi(self.step_t))) as f32;
-        let (b1, b1c) = (a.beta1 as f32, (1.0 - a.beta1) as f32);
-        let (b2, b2c) = (a.beta2 as f32, (1.0 - a.beta2) as f32);
-        let decay = (1.0 - lr * a.weight_decay) as f32;
-        let (lr, eps) = (lr as f32, a.eps as f32);
+        let k = AdamConsts::new(a, lr, self.step_t);
+        let (ema, keep, take) = match ema {
+            Some((e, keep, take)) => (Some(e), keep, take),
+            None => (None, 1.0, 0.0),
+        };
+        let mut ema_iter = ema.map(|e| e.iter_mut());
+        let mut jobs: Vec<AdamJob<'_>> = Vec::with_capacity(grads.len());
         let params = self.layers.iter_mut().flat_map(|l| [&mut l.w, &mut l.b]);
         for (((p, g), m), v) in params.zip(grads).zip(&mut self.m).zip(&mut self.v) {
-            for (((pi, gi), mi), vi) in p.iter_mut().zip(g).zip(m.iter_mut()).zip(v.iter_mut()) {
-                *mi = *mi * b1 + gi * b1c;
-                *vi = *vi * b2 + gi * gi * b2c;
-                let adjusted = (*mi * scale_m) / ((*vi * scale_v).sqrt() + eps);
-                *pi = *pi * decay - adjusted * lr;
+            let e = ema_iter.as_mut().and_then(Iterator::next).map(Vec::as_mut_slice);
+            jobs.push(AdamJob { p, g, m, v, e });
+        }
+        // Split where half of the values lie before.
+        let total: usize = jobs.iter().map(|j| j.p.len()).sum();
+        let mut acc = 0;
+        let cut = jobs
+            .iter()
+            .position(|j| {
+                acc += j.p.len();
+                2 * acc >= total
+            })
+            .map_or(jobs.len(), |i| i + 1);
+        let (first, second) = jobs.split_at_mut(cut);
+        let run = |part: &mut [AdamJob<'_>]| part.iter_mut().for_each(|j| k.apply(j, keep, take));
+        if crate::matmul::threads() > 1 {
+            crate::matmul::join(|| run(first), || run(second));
+        } else {
+            run(first);
+            run(second);
+        }
+    }
+}
+
+/// One weight tensor's share of an AdamW step: weights, gradient, moments and (optionally) the
+/// weights' moving average.
+struct AdamJob<'a> {
+    p: &'a mut Vec<f32>,
+    g: &'a [f32],
+    m: &'a mut Vec<f32>,
+    v: &'a mut Vec<f32>,
+    e: Option<&'a mut [f32]>,
+}
+
+/// The per-step constants of AdamW, in f32.
+struct AdamConsts {
+    scale_m: f32,
+    scale_v: f32,
+    b1: f32,
+    b1c: f32,
+    b2: f32,
+    b2c: f32,
+    decay: f32,
+    lr: f32,
+    eps: f32,
+}
+
+impl AdamConsts {
+    fn new(a: &AdamSettings, lr: f64, t: i32) -> Self {
+        Self {
+            scale_m: (1.0 / (1.0 - a.beta1.powi(t))) as f32,
+            scale_v: (1.0 / (1.0 - a.beta2.powi(t))) as f32,
+            b1: a.beta1 as f32,
+            b1c: (1.0 - a.beta1) as f32,
+            b2: a.beta2 as f32,
+            b2c: (1.0 - a.beta2) as f32,
+            decay: (1.0 - lr * a.weight_decay) as f32,
+            lr: lr as f32,
+            eps: a.eps as f32,
+        }
+    }
+
+    fn apply(&self, j: &mut AdamJob<'_>, keep: f32, take: f32) {
+        let k = self;
+        let update = |pi: &mut f32, gi: f32, mi: &mut f32, vi: &mut f32| {
+            *mi = *mi * k.b1 + gi * k.b1c;
+            *vi = *vi * k.b2 + gi * gi * k.b2c;
+            let adjusted = (*mi * k.scale_m) / ((*vi * k.scale_v).sqrt() + k.eps);
+            *pi = *pi * k.decay - adjusted * k.lr;
+        };
+        let moments = j.p.iter_mut().zip(j.g).zip(j.m.iter_mut()).zip(j.v.iter_mut());
+        match j.e.as_deref_mut() {
+            Some(e) => {
+                for ((((pi, gi), mi), vi), ei) in moments.zip(e.iter_mut()) {
+                    update(pi, *gi, mi, vi);
+                    *ei = *ei * keep + *pi * take;
+                }
             }
+            None => moments.for_each(|(((pi, gi), mi), vi)| update(pi, *gi, mi, vi)),
         }
     }
 }
@@ -698,6 +817,32 @@ mod tests {
 
     /// The hand-written step computes candle's output, loss and gradients, and its AdamW
     /// update is candle's `AdamW::step`.
+    /// The two halves of a batch, each with the whole batch's weight sum, add up to the whole
+    /// batch's loss and gradients (what the two-thread step relies on), and `loss_and_grads`,
+    /// split or not, returns them.
+    #[test]
+    fn batch_halves_add_up_to_the_whole() {
+        for kd in [0, 2] {
+            let policy = small_policy(kd);
+            let fast = FastTrainer::new(&policy).unwrap();
+            let b = batch(40, kd);
+            let wsum: f32 = b.w.iter().sum();
+            let (l, g) = fast.partial(&b, wsum);
+            let (l1, g1) = fast.partial(&b.rows(0, 13), wsum);
+            let (l2, g2) = fast.partial(&b.rows(13, 40), wsum);
+            assert!((l - (l1 + l2)).abs() <= 1e-5 * l.abs(), "{l} vs {l1} + {l2}");
+            for ((a, x), y) in g.iter().zip(&g1).zip(&g2) {
+                let sum: Vec<f32> = x.iter().zip(y).map(|(p, q)| p + q).collect();
+                close(&sum, a, 1e-4, "halves");
+            }
+            let (ls, gs) = fast.loss_and_grads(&b).unwrap();
+            assert!((ls - l).abs() <= 1e-5 * l.abs());
+            for (a, x) in g.iter().zip(&gs) {
+                close(x, a, 1e-4, "loss_and_grads");
+            }
+        }
+    }
+
     #[test]
     fn fast_step_matches_candle_autograd_and_adamw() {
         for kd in [0, 2] {

@@ -43,7 +43,8 @@ pub fn clear_unfinished(dir: &Path) -> Result<()> {
 }
 
 /// Confirms the suggested policy axes of the project's labels and embeds every text the reward
-/// model needs.
+/// model needs; the embeddings are saved in the project, so the next call (the iterative loop
+/// calls this every round) embeds only texts it has not seen.
 pub fn confirm_axes(project: &Project, encoder: &TextEncoder) -> Result<EmbeddingCache> {
     let store = PreferenceStore::open(&project.prefs_path())?;
     let mut cache = EmbeddingCache::load(project.root())?;
@@ -55,6 +56,7 @@ pub fn confirm_axes(project: &Project, encoder: &TextEncoder) -> Result<Embeddin
     let needed = reward::needed_texts(project)?;
     let refs: Vec<&str> = needed.iter().map(String::as_str).collect();
     cache.ensure(&refs, encoder)?;
+    cache.save()?;
     Ok(cache)
 }
 
