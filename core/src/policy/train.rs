@@ -144,7 +144,7 @@ pub fn train(
         }
         // Velocity output: MSE to noise - a. Action output: MSE to a, which is the velocity
         // MSE weighted by t^2 (see `Prediction`).
-        let (lv, grads) = net.loss_and_grads(&batch)?;
+        let (lv, grads) = net.loss_and_grads(&batch);
         if !lv.is_finite() {
             stopped = Some(format!("loss became {lv} at step {step}; kept the weights averaged so far"));
             break;
@@ -238,9 +238,9 @@ pub fn one_step_losses(
         w: w.to_vec(),
     };
     let mut net = FastTrainer::new(policy)?;
-    let (l0, grads) = net.loss_and_grads(&b)?;
+    let (l0, grads) = net.loss_and_grads(&b);
     net.adamw_step(&grads, lr, &AdamSettings { beta1: 0.9, beta2: 0.95, eps: 1e-8, weight_decay });
-    let (l1, _) = net.loss_and_grads(&b)?;
+    let (l1, _) = net.loss_and_grads(&b);
     Ok((l0, l1))
 }
 
@@ -292,12 +292,12 @@ fn gelu_tanh(x: f32) -> f32 {
 /// e^x for |x| <= 88 (Cephes' expf: 2^n times a degree-6 polynomial, within 2 ulp), in plain
 /// arithmetic the compiler can vectorise, unlike libm's.
 fn exp(x: f32) -> f32 {
+    const SHIFT: f32 = 12_582_912.0;
     let x = x.clamp(-87.0, 88.0);
     // Round to nearest by adding and subtracting 1.5 * 2^23 (exact for |v| < 2^22); the sum's
     // low mantissa bits then hold n, from which 2^n is built with integer arithmetic. Both
     // vectorise, where `round()` (a libm call on x86-64 without SSE4.1) and the saturating
     // `as i32` would not.
-    const SHIFT: f32 = 12_582_912.0;
     let shifted = x * std::f32::consts::LOG2_E + SHIFT;
     let n = shifted - SHIFT;
     let r = x - n * 0.693_359_4 - n * -2.121_944_4e-4;
@@ -501,8 +501,8 @@ impl FastTrainer {
 
     /// The network's output for a batch (what `FlowNet::forward` computes).
     #[cfg(test)]
-    pub fn output(&self, b: &Batch) -> Result<Vec<f32>> {
-        Ok(self.forward(b).out)
+    pub fn output(&self, b: &Batch) -> Vec<f32> {
+        self.forward(b).out
     }
 
     /// The weighted MSE of the batch and the gradient of every weight (laid out as [`Self::params`]).
@@ -511,10 +511,10 @@ impl FastTrainer {
     /// halves of the batch run on two threads and their gradients are added: at these sizes that
     /// scales better than splitting each matrix product (gemm's own threading), which made two
     /// threads slower than one.
-    pub fn loss_and_grads(&self, b: &Batch) -> Result<(f32, Vec<Vec<f32>>)> {
+    pub fn loss_and_grads(&self, b: &Batch) -> (f32, Vec<Vec<f32>>) {
         let wsum = b.w.iter().sum::<f32>().max(1e-12);
         if crate::matmul::threads() < 2 || b.rows < 32 {
-            return Ok(self.partial(b, wsum));
+            return self.partial(b, wsum);
         }
         let half = b.rows / 2;
         let (lo, hi) = (b.rows(0, half), b.rows(half, b.rows));
@@ -522,7 +522,7 @@ impl FastTrainer {
         for (a, b) in g1.iter_mut().zip(&g2) {
             a.iter_mut().zip(b).for_each(|(x, y)| *x += y);
         }
-        Ok((l1 + l2, g1))
+        (l1 + l2, g1)
     }
 
     /// [`Self::loss_and_grads`] of the rows of `b`, whose share of the batch's weight is
@@ -835,7 +835,7 @@ mod tests {
                 let sum: Vec<f32> = x.iter().zip(y).map(|(p, q)| p + q).collect();
                 close(&sum, a, 1e-4, "halves");
             }
-            let (ls, gs) = fast.loss_and_grads(&b).unwrap();
+            let (ls, gs) = fast.loss_and_grads(&b);
             assert!((ls - l).abs() <= 1e-5 * l.abs());
             for (a, x) in g.iter().zip(&gs) {
                 close(x, a, 1e-4, "loss_and_grads");
@@ -850,7 +850,7 @@ mod tests {
             let b = batch(7, kd);
             let mut fast = FastTrainer::new(&policy).unwrap();
             let loss = candle_loss(&policy, &b, kd);
-            let (fl, grads) = fast.loss_and_grads(&b).unwrap();
+            let (fl, grads) = fast.loss_and_grads(&b);
             let cl = loss.to_scalar::<f32>().unwrap();
             assert!((fl - cl).abs() <= 1e-5 * cl.abs(), "loss {fl} vs candle {cl}");
             let store = loss.backward().unwrap();
@@ -881,7 +881,7 @@ mod tests {
             }
             drop(data);
             // And the forward pass matches candle's after the step.
-            let out = fast.output(&b).unwrap();
+            let out = fast.output(&b);
             let dev = Device::Cpu;
             let reference = policy
                 .output(
