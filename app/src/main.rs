@@ -401,8 +401,9 @@ fn keep_freed_memory() {}
 
 /// With several experiment jobs, each job's matrix products run on its own thread: candle hands
 /// them to one shared rayon pool otherwise, where two jobs' products queue behind each other and
-/// its workers spin waiting (one policy training alone is already faster on one thread than on
-/// two: BENCHMARKS.md). A `RAYON_NUM_THREADS` the user set is kept.
+/// its workers spin waiting (two jobs on one thread each beat one job on two: a policy step on
+/// two threads does about a quarter more work in all, BENCHMARKS.md). A `RAYON_NUM_THREADS` the
+/// user set is kept.
 #[allow(unsafe_code, reason = "setting an environment variable is unsafe in edition 2024")]
 fn one_numeric_thread_per_job() {
     if std::env::var_os("RAYON_NUM_THREADS").is_none() {

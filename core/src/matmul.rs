@@ -32,13 +32,13 @@ impl<'a> Mat<'a> {
 
 /// dst (m, n) = a (m, k) b (k, n), or dst += a b when `accumulate`; dst is row-major.
 ///
-/// Panics when the shapes disagree or a slice is shorter than its shape: the callers size every
+/// Panics when the shapes disagree or a slice's length is not its shape's: the callers size every
 /// buffer from the network's configuration, so that is a bug in the caller, never bad input.
 pub(crate) fn matmul(dst: &mut [f32], accumulate: bool, a: Mat<'_>, b: Mat<'_>) {
     let ((m, k), (k2, n)) = (a.dims(), b.dims());
     assert!(k == k2, "matmul: inner dimensions {k} and {k2} differ");
     assert!(dst.len() == m * n, "matmul: destination holds {} values, not {m} x {n}", dst.len());
-    assert!(a.data.len() >= a.rows * a.cols && b.data.len() >= b.rows * b.cols, "matmul: operand too short");
+    assert!(a.data.len() == a.rows * a.cols && b.data.len() == b.rows * b.cols, "matmul: operand size differs from its shape");
     if m == 0 || n == 0 {
         return;
     }

@@ -86,7 +86,7 @@ pub fn train(
     // The step runs on plain vectors (`FastTrainer`): the same forward pass, loss, gradients,
     // AdamW update and EMA as candle's autograd over `FlowNet` (a test compares them), without
     // candle's per-operation allocations and its composite GELU backward, which took about 80% of
-    // a step; the matrix products still go through candle (gemm).
+    // a step; the matrix products call gemm directly (`crate::matmul`).
     let mut net = FastTrainer::new(policy)?;
     let adam = AdamSettings { beta1: 0.9, beta2: 0.95, eps: 1e-8, weight_decay: s.weight_decay };
     let mut ema: Vec<Vec<f32>> = net.params().iter().map(|p| p.to_vec()).collect();
@@ -353,7 +353,7 @@ struct Cache {
 }
 
 /// The policy network's training step on plain vectors: forward pass, weighted MSE, hand-written
-/// backward pass (matrix products through candle's gemm) and a fused AdamW update. The layer
+/// backward pass (matrix products through gemm, `crate::matmul`) and a fused AdamW update. The layer
 /// order is `FlowNet`'s: ctx1, ctx2, film, input, block0.., out.
 pub(crate) struct FastTrainer {
     cfg: super::net::FlowNetConfig,
@@ -507,10 +507,11 @@ impl FastTrainer {
 
     /// The weighted MSE of the batch and the gradient of every weight (laid out as [`Self::params`]).
     ///
-    /// With more than one thread (candle's count: RAYON_NUM_THREADS, else the cores), the two
-    /// halves of the batch run on two threads and their gradients are added: at these sizes that
-    /// scales better than splitting each matrix product (gemm's own threading), which made two
-    /// threads slower than one.
+    /// With more than one thread ([`crate::matmul::threads`]: RAYON_NUM_THREADS, else the cores;
+    /// 1 inside a rayon task) and at least 32 rows, the two halves of the batch run on two threads
+    /// and their gradients are added: at these sizes that scales better than splitting each matrix
+    /// product (gemm's own threading), which made two threads slower than one. The two ways sum in
+    /// different orders, so a seeded run on one thread and on two differ by rounding.
     pub fn loss_and_grads(&self, b: &Batch) -> (f32, Vec<Vec<f32>>) {
         let wsum = b.w.iter().sum::<f32>().max(1e-12);
         if crate::matmul::threads() < 2 || b.rows < 32 {
@@ -815,8 +816,6 @@ mod tests {
         assert!((super::tanh(100.0) - 1.0).abs() < 1e-7 && (super::tanh(-100.0) + 1.0).abs() < 1e-7);
     }
 
-    /// The hand-written step computes candle's output, loss and gradients, and its AdamW
-    /// update is candle's `AdamW::step`.
     /// The two halves of a batch, each with the whole batch's weight sum, add up to the whole
     /// batch's loss and gradients (what the two-thread step relies on), and `loss_and_grads`,
     /// split or not, returns them.
@@ -843,6 +842,8 @@ mod tests {
         }
     }
 
+    /// The hand-written step computes candle's output, loss and gradients, and its AdamW
+    /// update is candle's `AdamW::step`.
     #[test]
     fn fast_step_matches_candle_autograd_and_adamw() {
         for kd in [0, 2] {
