@@ -38,7 +38,10 @@ pub(crate) fn matmul(dst: &mut [f32], accumulate: bool, a: Mat<'_>, b: Mat<'_>) 
     let ((m, k), (k2, n)) = (a.dims(), b.dims());
     assert!(k == k2, "matmul: inner dimensions {k} and {k2} differ");
     assert!(dst.len() == m * n, "matmul: destination holds {} values, not {m} x {n}", dst.len());
-    assert!(a.data.len() == a.rows * a.cols && b.data.len() == b.rows * b.cols, "matmul: operand size differs from its shape");
+    assert!(
+        a.data.len() == a.rows * a.cols && b.data.len() == b.rows * b.cols,
+        "matmul: operand size differs from its shape"
+    );
     if m == 0 || n == 0 {
         return;
     }
