@@ -1,11 +1,10 @@
 //! `fpl annotate --oracle`: label pairs with a simulated annotator into the project's store.
 
-use std::collections::HashSet;
 use std::path::Path;
 
-use anyhow::{Context as _, bail};
-use fpl_core::data::{PairRecord, PreferenceStore, Project, now_unix_ms};
-use fpl_core::oracle::{Oracle, OracleConfig, PairSampler, UniformSampler};
+use anyhow::bail;
+use fpl_core::data::{PreferenceStore, Project};
+use fpl_core::oracle::{Oracle, OracleConfig, annotate_with};
 
 /// Options of `fpl annotate`.
 pub struct AnnotateArgs<'a> {
@@ -26,7 +25,7 @@ pub fn run(args: &AnnotateArgs<'_>) -> anyhow::Result<String> {
     if episodes.len() < 2 {
         bail!("{} holds {} episodes; generate demos first (fpl demos)", args.project.display(), episodes.len());
     }
-    let mut store = PreferenceStore::open(&project.prefs_path())?;
+    let store = PreferenceStore::open(&project.prefs_path())?;
     let mut report = String::new();
     for p in store.problems() {
         report += &format!("warning: {}: {p}\n", store.path().display());
@@ -36,48 +35,22 @@ pub fn run(args: &AnnotateArgs<'_>) -> anyhow::Result<String> {
         OracleConfig { single: args.single, mistake_rate: args.mistake_rate, seed: args.seed },
     );
     let annotator = oracle.annotator_id();
-    let mut done: HashSet<(String, String)> = store
-        .active_pairs()
-        .iter()
-        .filter(|p| p.annotator == annotator)
-        .map(|p| fpl_core::oracle::sampler_key(&p.a, &p.b))
-        .collect();
+    let already = store.active_pairs().iter().filter(|p| p.annotator == annotator).count();
     let pool: Vec<String> = episodes.iter().map(|m| m.id.clone()).collect();
-    let mut sampler = UniformSampler::new(args.seed ^ done.len() as u64);
     let bar = super::progress_bar(args.pairs as u64, "annotate");
     let mut labels = 0;
-    let mut added = 0;
-    for _ in 0..args.pairs {
-        let Some((a, b)) = sampler.next_pair(&pool, &done) else {
-            report += "note: every pair of this project is already labelled by this annotator\n";
-            break;
-        };
-        let (ma, mb) = (
-            project.episode_meta(&a).context("episode vanished")?,
-            project.episode_meta(&b).context("episode vanished")?,
-        );
-        let started = now_unix_ms();
-        let pair_labels = oracle.label(ma, mb);
-        labels += pair_labels.len();
-        let record = PairRecord {
-            id: String::new(),
-            annotator: annotator.clone(),
-            a,
-            b,
-            started_unix_ms: started,
-            ended_unix_ms: now_unix_ms(),
-            labels: pair_labels,
-        };
-        let stored = store.append_pair(record)?;
-        done.insert(fpl_core::oracle::sampler_key(&stored.a, &stored.b));
-        added += 1;
+    let added = annotate_with(&project, &pool, &mut oracle, args.pairs, args.seed ^ already as u64, &mut |p| {
+        labels += p.labels.len();
         bar.inc(1);
+    })?;
+    if added < args.pairs {
+        report += "note: every pair of this project is already labelled by this annotator\n";
     }
     bar.finish_and_clear();
     report += &format!(
         "appended {added} pairs ({labels} labels) by {annotator} to {}; the store holds {} active pairs\n",
         store.path().display(),
-        store.active_pairs().len()
+        PreferenceStore::open(&project.prefs_path())?.active_pairs().len()
     );
     Ok(report)
 }

@@ -3,12 +3,24 @@
 use std::collections::HashSet;
 
 use super::{Oracle, PairSampler, UniformSampler, sampler_key};
-use crate::data::{PairRecord, PreferenceStore, Project};
+use crate::data::{PairRecord, PreferenceStore, Project, now_unix_ms};
 use crate::{Error, Result};
 
 /// Appends `n` pairs drawn uniformly (seeded) from `pool`, labelled by `oracle`; a pair the
 /// annotator already labelled is not drawn again. Returns the pairs added.
 pub fn annotate(project: &Project, pool: &[String], oracle: &mut Oracle, n: usize, seed: u64) -> Result<usize> {
+    annotate_with(project, pool, oracle, n, seed, &mut |_| {})
+}
+
+/// [`annotate`], calling `on_pair` with each stored pair (progress bars, counts).
+pub fn annotate_with(
+    project: &Project,
+    pool: &[String],
+    oracle: &mut Oracle,
+    n: usize,
+    seed: u64,
+    on_pair: &mut dyn FnMut(&PairRecord),
+) -> Result<usize> {
     let mut store = PreferenceStore::open(&project.prefs_path())?;
     let annotator = oracle.annotator_id();
     let mut done: HashSet<(String, String)> =
@@ -20,17 +32,19 @@ pub fn annotate(project: &Project, pool: &[String], oracle: &mut Oracle, n: usiz
         let (Some(ma), Some(mb)) = (project.episode_meta(&a), project.episode_meta(&b)) else {
             return Err(Error::Invalid(format!("pair ({a}, {b}) names an episode the project lacks")));
         };
+        let started_unix_ms = now_unix_ms();
         let labels = oracle.label(ma, mb);
         let record = PairRecord {
             id: String::new(),
             annotator: annotator.clone(),
             a,
             b,
-            started_unix_ms: 0,
-            ended_unix_ms: 0,
+            started_unix_ms,
+            ended_unix_ms: now_unix_ms(),
             labels,
         };
         let stored = store.append_pair(record)?;
+        on_pair(&stored);
         done.insert(sampler_key(&stored.a, &stored.b));
         added += 1;
     }

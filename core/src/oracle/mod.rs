@@ -4,7 +4,7 @@
 mod annotate;
 mod sampler;
 
-pub use annotate::annotate;
+pub use annotate::{annotate, annotate_with};
 pub use sampler::{PairSampler, UncertaintySampler, UniformSampler, pair_key as sampler_key};
 
 use crate::data::{AxisLabel, EpisodeMeta, EventKind, Outcome, Peg, TaskKind, Verdict};
