@@ -224,6 +224,15 @@ enum PolicyCommand {
         /// Standard deviation (mm) of the hand-position perturbation of training samples.
         #[arg(long, default_value_t = 7.0)]
         hand_noise_mm: f32,
+        /// Half-width of the uniform noise added to each conditioning value of a training
+        /// sample, in standard deviations of the axis's scores (paper: 0.2).
+        #[arg(long, default_value_t = 0.2)]
+        cond_noise: f32,
+        /// Keep the best of the checkpoints of the second half of training, scored by this many
+        /// simulator rollouts each at the automatic target (seeds of their own, never those of
+        /// `fpl eval`); 0: keep the last weights.
+        #[arg(long, default_value_t = 0)]
+        select: usize,
         /// Motion-history lags in control steps, comma separated (e.g. 8,16,32,64): the network
         /// also reads how far the hand was that many steps ago. "none" for no history.
         #[arg(long, default_value = "none")]
@@ -486,6 +495,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     blocks,
                     predict,
                     hand_noise_mm,
+                    cond_noise,
+                    select,
                     history,
                 },
         } => {
@@ -497,6 +508,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             opts.train.batch = batch;
             opts.train.lr = lr;
             opts.train.hand_noise_m = hand_noise_mm / 1000.0;
+            opts.train.cond_noise = cond_noise;
+            opts.select = (select > 0).then_some(fpl_core::policy::Selection { episodes: select, target: None });
             opts.predict = match predict.as_str() {
                 "action" => fpl_core::policy::Prediction::Action,
                 "velocity" => fpl_core::policy::Prediction::Velocity,

@@ -38,6 +38,20 @@ pub fn train(project_dir: &Path, method: &str, opts: &PolicyOptions) -> anyhow::
     if let Some((s, l)) = t.losses.last() {
         let _ = writeln!(out, "final loss {l:.4} (step {s})");
     }
+    if let Some(sel) = &t.selection {
+        let scores: Vec<String> = sel.scores.iter().map(|(s, v)| format!("{s}: {v:.2}")).collect();
+        let _ = writeln!(
+            out,
+            "checkpoints scored by {} rollouts each (success at {}): {}",
+            sel.episodes,
+            Target { values: sel.target.clone() }.describe(&axes),
+            scores.join(", ")
+        );
+        match sel.kept_step {
+            Some(s) => _ = writeln!(out, "kept the checkpoint of step {s}"),
+            None => _ = writeln!(out, "kept the last weights (training stopped early)"),
+        }
+    }
     if let Some(s) = &t.stopped {
         let _ = writeln!(out, "warning: {s}");
     }

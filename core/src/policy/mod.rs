@@ -19,12 +19,12 @@ pub use data::{Anchor, EpisodeCond, Inputs, Normalizer, PolicyData, task_anchors
 pub mod data_consts {
     pub use super::data::{BREAD_TARGET_XY, CAN_TARGET_XY, PEG_LEFT_XY, PEG_RIGHT_XY};
 }
-pub use folder::{PolicyTraining, policies_dir, policy_dir};
+pub use folder::{PolicyTraining, SelectionRecord, policies_dir, policy_dir};
 pub use model::{EULER_STEPS, FlowPolicy, PolicyConfig};
 pub use net::{FlowNetConfig, Prediction};
 pub use target::{AUTO_QUANTILE, MAX_SIGMA, Target};
 pub use train::{
-    PolicyTrainOutcome, PolicyTrainSettings, REPORT_EVERY, StepReport, one_step_losses, perturb_hand, sample_time,
+    Checkpoints, PolicyTrainOutcome, PolicyTrainSettings, REPORT_EVERY, StepReport, one_step_losses, perturb_hand, sample_time,
     train,
 };
 
@@ -52,7 +52,25 @@ pub struct PolicyOptions {
     pub clock: bool,
     /// Lags of the motion-history inputs (`data::Inputs::history`); empty: none.
     pub history: Vec<usize>,
+    /// Keep the best checkpoint by simulator rollouts instead of the last weights (None: last).
+    pub select: Option<Selection>,
 }
+
+/// Checkpoint selection by rollouts, as the reference code does, but on seeds of its own
+/// ([`SELECT_SEED_BASE`]), never the evaluation's: in the second half of training, every
+/// `steps / CHECKPOINTS` steps, `episodes` rollouts at `target` score the EMA weights by the
+/// task's success (rearrangement: strict success).
+#[derive(Clone, Debug)]
+pub struct Selection {
+    pub episodes: usize,
+    /// None: the automatic target of the recipe's conditioning (the upper decile per axis).
+    pub target: Option<Target>,
+}
+
+/// Checkpoints per run (the second half of training holds `CHECKPOINTS / 2 + 1` of them).
+pub const CHECKPOINTS: usize = 12;
+/// Selection rollouts of training seed s use `eval_seed(SELECT_SEED_BASE + s, i)`.
+pub const SELECT_SEED_BASE: u64 = 300_000;
 
 impl Default for PolicyOptions {
     fn default() -> Self {
@@ -65,6 +83,7 @@ impl Default for PolicyOptions {
             predict: Prediction::Action,
             clock: false,
             history: Vec::new(),
+            select: None,
         }
     }
 }
@@ -203,8 +222,37 @@ pub fn train_on(
     let started = std::time::Instant::now();
     let (data, config) = prepare(project, recipe, opts)?;
     let policy = FlowPolicy::new(config, opts.train.seed)?;
-    let outcome = train(&policy, &data, &opts.train, progress)?;
     let s = &opts.train;
+    let selection = opts.select.as_ref().map(|sel| {
+        let target = sel.target.clone().unwrap_or_else(|| {
+            let scores: Vec<Vec<f32>> = recipe.cond.iter().filter_map(|c| c.per_step.first().cloned()).collect();
+            Target::auto(&scores, recipe.axes.len())
+        });
+        (sel.episodes, target)
+    });
+    let outcome = match &selection {
+        None => train(&policy, &data, s, progress, None)?,
+        Some((episodes, target)) => {
+            let every = (s.steps / CHECKPOINTS).max(1);
+            let at = |step: usize| step == s.steps || (step % every == 0 && 2 * step >= s.steps);
+            let kind = project.task();
+            let seed_base = SELECT_SEED_BASE + s.seed;
+            let mut score = |p: &FlowPolicy| {
+                let spec = crate::eval::EvalSpec { kind, episodes: *episodes, target, seed_base, prefix: "select" };
+                let eps = crate::eval::evaluate(p, "select", &spec, &mut |_, _| {})?;
+                let m = crate::eval::metrics(&eps.iter().map(|e| e.meta.clone()).collect::<Vec<_>>());
+                Ok(if kind == crate::data::TaskKind::ObjectRearrangement { m.strict } else { m.success })
+            };
+            train(&policy, &data, s, progress, Some(Checkpoints { at: &at, score: &mut score }))?
+        }
+    };
+    let selection = selection.map(|(episodes, target)| folder::SelectionRecord {
+        episodes,
+        seed_base: SELECT_SEED_BASE + s.seed,
+        target: target.values,
+        scores: outcome.checkpoints.clone(),
+        kept_step: outcome.kept_step,
+    });
     let training = PolicyTraining {
         steps: s.steps,
         batch: s.batch,
@@ -215,6 +263,7 @@ pub fn train_on(
         n_samples: data.n,
         losses: outcome.losses,
         stopped: outcome.stopped,
+        selection,
         seconds: started.elapsed().as_secs_f64(),
         trained_unix_ms: now_unix_ms(),
     };

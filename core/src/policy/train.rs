@@ -63,6 +63,17 @@ pub struct PolicyTrainOutcome {
     pub losses: Vec<(usize, f32)>,
     /// Set when training stopped early on a non-finite loss (the EMA weights so far are kept).
     pub stopped: Option<String>,
+    /// (step, score) of every checkpoint scored, and the step whose weights were kept.
+    pub checkpoints: Vec<(usize, f64)>,
+    pub kept_step: Option<usize>,
+}
+
+/// Checkpoint selection: at the steps `at` names, the EMA weights are put into the policy and
+/// scored by `score` (rollouts in the simulator); training ends with the best-scoring weights
+/// (ties: the later step) instead of the last.
+pub struct Checkpoints<'a> {
+    pub at: &'a dyn Fn(usize) -> bool,
+    pub score: &'a mut dyn FnMut(&FlowPolicy) -> Result<f64>,
 }
 
 /// Steps between progress reports.
@@ -79,6 +90,7 @@ pub fn train(
     data: &PolicyData,
     s: &PolicyTrainSettings,
     progress: &mut dyn FnMut(&StepReport) -> bool,
+    mut checkpoints: Option<Checkpoints<'_>>,
 ) -> Result<PolicyTrainOutcome> {
     if data.n == 0 {
         return Err(Error::Invalid("no training samples".into()));
@@ -95,6 +107,8 @@ pub fn train(
     let mut losses = Vec::new();
     let (mut acc, mut acc_n) = (0f64, 0usize);
     let mut stopped = None;
+    let mut scored = Vec::new();
+    let mut best: Option<(f64, usize, Vec<Vec<f32>>)> = None;
     for step in 0..s.steps {
         let lr = if step < s.warmup {
             s.lr * (step + 1) as f64 / s.warmup as f64
@@ -162,11 +176,33 @@ pub fn train(
                 break;
             }
         }
+        if let Some(c) = checkpoints.as_mut().filter(|c| (c.at)(step + 1)) {
+            put_weights(policy, &net, &ema)?;
+            let score = (c.score)(policy)?;
+            scored.push((step + 1, score));
+            if best.as_ref().is_none_or(|(b, _, _)| score >= *b) {
+                best = Some((score, step + 1, ema.clone()));
+            }
+        }
     }
-    let ema = net.named(&ema)?;
-    crate::nnutil::restore(&policy.varmap, &ema)?;
+    let kept_step = match best {
+        Some((_, step, weights)) if stopped.is_none() => {
+            put_weights(policy, &net, &weights)?;
+            Some(step)
+        }
+        _ => {
+            put_weights(policy, &net, &ema)?;
+            None
+        }
+    };
+    Ok(PolicyTrainOutcome { losses, stopped, checkpoints: scored, kept_step })
+}
+
+/// Puts plain weight vectors (laid out as [`FastTrainer::params`]) into the policy.
+fn put_weights(policy: &FlowPolicy, net: &FastTrainer, weights: &[Vec<f32>]) -> Result<()> {
+    crate::nnutil::restore(&policy.varmap, &net.named(weights)?)?;
     policy.weights_changed();
-    Ok(PolicyTrainOutcome { losses, stopped })
+    Ok(())
 }
 
 /// Moves the hand of one normalised sample by `delta` (m): the grip point of every frame by
@@ -717,9 +753,9 @@ mod tests {
     use candle_core::{Device, Tensor};
     use candle_nn::{AdamW, Optimizer, ParamsAdamW};
 
-    use super::{AdamSettings, Batch, FastTrainer};
+    use super::{AdamSettings, Batch, Checkpoints, FastTrainer, PolicyTrainSettings, train};
     use crate::data::TaskKind;
-    use crate::policy::{FlowNetConfig, FlowPolicy, Normalizer, PolicyConfig, Prediction};
+    use crate::policy::{FlowNetConfig, FlowPolicy, Normalizer, PolicyConfig, PolicyData, Prediction};
     use crate::rng::Rng;
 
     fn small_policy(cond_dim: usize) -> FlowPolicy {
@@ -796,6 +832,47 @@ mod tests {
         let out = policy.output(&xt, &tt, &obs, z.as_ref()).unwrap();
         let per_sample = (out - target).unwrap().sqr().unwrap().mean(1).unwrap();
         ((per_sample * wt).unwrap().sum_all().unwrap() / f64::from(wsum)).unwrap()
+    }
+
+    /// Every weight of `p`, in name order.
+    fn weights(p: &FlowPolicy) -> Vec<f32> {
+        let snap = crate::nnutil::snapshot(&p.varmap).unwrap();
+        snap.values().flat_map(|t| t.flatten_all().unwrap().to_vec1::<f32>().unwrap()).collect()
+    }
+
+    /// Training with checkpoint selection ends with the weights of the checkpoint scored best
+    /// (here the middle one of three), not the last; the scores and the kept step are reported.
+    #[test]
+    fn checkpoint_selection_keeps_the_best_scored_weights() {
+        let policy = small_policy(0);
+        let n = 40;
+        let mut rng = Rng::new(11);
+        let mut draw = |k: usize| -> Vec<f32> { (0..k).map(|_| rng.normal() as f32).collect() };
+        let data = PolicyData {
+            obs: draw(n * 10),
+            chunks: draw(n * 12),
+            cond: Vec::new(),
+            weights: vec![1.0; n],
+            held: vec![None; n],
+            norm: policy.config.norm.clone(),
+            n,
+            obs_width: 10,
+            frames_width: 10,
+            chunk_width: 12,
+            cond_dim: 0,
+        };
+        let s = PolicyTrainSettings { steps: 30, batch: 8, warmup: 2, hand_noise_m: 0.0, ..Default::default() };
+        let at = |step: usize| step % 10 == 0;
+        let mut seen = Vec::new();
+        let mut score = |p: &FlowPolicy| {
+            seen.push(weights(p));
+            Ok([0.2, 0.9, 0.5][seen.len() - 1])
+        };
+        let out = train(&policy, &data, &s, &mut |_| true, Some(Checkpoints { at: &at, score: &mut score })).unwrap();
+        assert_eq!(out.checkpoints, vec![(10, 0.2), (20, 0.9), (30, 0.5)]);
+        assert_eq!(out.kept_step, Some(20));
+        assert_ne!(seen[1], seen[2], "the weights changed between the checkpoints");
+        assert_eq!(weights(&policy), seen[1]);
     }
 
     fn close(a: &[f32], b: &[f32], tol: f32, what: &str) {
