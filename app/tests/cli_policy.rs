@@ -35,7 +35,10 @@ fn policy_train_and_eval_commands() {
     sel.id = Some("fpl-sel".into());
     sel.select = Some(fpl_core::policy::Selection { episodes: 2, target: None });
     let out = policy::train(&root, "fpl", &sel).unwrap();
-    assert!(out.contains("checkpoints scored by 2 rollouts each") && out.contains("kept the checkpoint of step"), "{out}");
+    assert!(
+        out.contains("checkpoints scored by 2 rollouts each") && out.contains("kept the checkpoint of step"),
+        "{out}"
+    );
     let json = std::fs::read_to_string(fpl_core::policy::policy_dir(&root, "fpl-sel").join("training.json")).unwrap();
     let record = serde_json::from_str::<fpl_core::policy::PolicyTraining>(&json).unwrap().selection.unwrap();
     let steps: Vec<usize> = record.scores.iter().map(|s| s.0).collect();

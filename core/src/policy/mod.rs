@@ -24,8 +24,8 @@ pub use model::{EULER_STEPS, FlowPolicy, PolicyConfig};
 pub use net::{FlowNetConfig, Prediction};
 pub use target::{AUTO_QUANTILE, MAX_SIGMA, Target};
 pub use train::{
-    Checkpoints, PolicyTrainOutcome, PolicyTrainSettings, REPORT_EVERY, StepReport, one_step_losses, perturb_hand, sample_time,
-    train,
+    Checkpoints, PolicyTrainOutcome, PolicyTrainSettings, REPORT_EVERY, StepReport, one_step_losses, perturb_hand,
+    sample_time, train,
 };
 
 use crate::data::{Episode, Project, now_unix_ms};
@@ -212,6 +212,34 @@ pub fn prepare(project: &Project, recipe: &Recipe, opts: &PolicyOptions) -> Resu
     Ok((data, config))
 }
 
+/// Scores a checkpoint by `episodes` rollouts at `target`: the task's success (rearrangement:
+/// strict success).
+#[cfg(all(feature = "mujoco", not(target_arch = "wasm32")))]
+fn selection_scorer(
+    kind: crate::data::TaskKind,
+    episodes: usize,
+    target: &Target,
+    seed_base: u64,
+) -> impl FnMut(&FlowPolicy) -> Result<f64> + '_ {
+    move |p: &FlowPolicy| {
+        let spec = crate::eval::EvalSpec { kind, episodes, target, seed_base, prefix: "select" };
+        let eps = crate::eval::evaluate(p, "select", &spec, &mut |_, _| {})?;
+        let m = crate::eval::metrics(&eps.iter().map(|e| e.meta.clone()).collect::<Vec<_>>());
+        Ok(if kind == crate::data::TaskKind::ObjectRearrangement { m.strict } else { m.success })
+    }
+}
+
+/// Without the simulator there is nothing to roll out in.
+#[cfg(not(all(feature = "mujoco", not(target_arch = "wasm32"))))]
+fn selection_scorer(
+    _kind: crate::data::TaskKind,
+    _episodes: usize,
+    _target: &Target,
+    _seed_base: u64,
+) -> impl FnMut(&FlowPolicy) -> Result<f64> {
+    |_: &FlowPolicy| Err(Error::Invalid("checkpoint selection needs the simulator (the mujoco feature)".into()))
+}
+
 /// Trains a policy on a recipe and saves it under `policies/<id>/`.
 pub fn train_on(
     project: &Project,
@@ -234,15 +262,8 @@ pub fn train_on(
         None => train(&policy, &data, s, progress, None)?,
         Some((episodes, target)) => {
             let every = (s.steps / CHECKPOINTS).max(1);
-            let at = |step: usize| step == s.steps || (step % every == 0 && 2 * step >= s.steps);
-            let kind = project.task();
-            let seed_base = SELECT_SEED_BASE + s.seed;
-            let mut score = |p: &FlowPolicy| {
-                let spec = crate::eval::EvalSpec { kind, episodes: *episodes, target, seed_base, prefix: "select" };
-                let eps = crate::eval::evaluate(p, "select", &spec, &mut |_, _| {})?;
-                let m = crate::eval::metrics(&eps.iter().map(|e| e.meta.clone()).collect::<Vec<_>>());
-                Ok(if kind == crate::data::TaskKind::ObjectRearrangement { m.strict } else { m.success })
-            };
+            let at = |step: usize| step == s.steps || (step.is_multiple_of(every) && 2 * step >= s.steps);
+            let mut score = selection_scorer(project.task(), *episodes, target, SELECT_SEED_BASE + s.seed);
             train(&policy, &data, s, progress, Some(Checkpoints { at: &at, score: &mut score }))?
         }
     };

@@ -862,7 +862,7 @@ mod tests {
             cond_dim: 0,
         };
         let s = PolicyTrainSettings { steps: 30, batch: 8, warmup: 2, hand_noise_m: 0.0, ..Default::default() };
-        let at = |step: usize| step % 10 == 0;
+        let at = |step: usize| step.is_multiple_of(10);
         let mut seen = Vec::new();
         let mut score = |p: &FlowPolicy| {
             seen.push(weights(p));
