@@ -11,6 +11,7 @@ use super::data::PolicyData;
 use super::model::FlowPolicy;
 use super::net::Prediction;
 use crate::matmul::{Mat, matmul};
+use crate::nnutil::exp;
 use crate::rng::Rng;
 use crate::{Error, Result};
 
@@ -323,29 +324,6 @@ pub(crate) struct AdamSettings {
 /// backward pass reuses it.
 fn gelu_tanh(x: f32) -> f32 {
     tanh(0.797_884_6 * x * (1.0 + 0.044_715 * x * x))
-}
-
-/// e^x for |x| <= 88 (Cephes' expf: 2^n times a degree-6 polynomial, within 2 ulp), in plain
-/// arithmetic the compiler can vectorise, unlike libm's.
-fn exp(x: f32) -> f32 {
-    const SHIFT: f32 = 12_582_912.0;
-    let x = x.clamp(-87.0, 88.0);
-    // Round to nearest by adding and subtracting 1.5 * 2^23 (exact for |v| < 2^22); the sum's
-    // low mantissa bits then hold n, from which 2^n is built with integer arithmetic. Both
-    // vectorise, where `round()` (a libm call on x86-64 without SSE4.1) and the saturating
-    // `as i32` would not.
-    let shifted = x * std::f32::consts::LOG2_E + SHIFT;
-    let n = shifted - SHIFT;
-    let r = x - n * 0.693_359_4 - n * -2.121_944_4e-4;
-    let p = 1.987_569_1e-4_f32;
-    let p = p * r + 1.398_199_9e-3;
-    let p = p * r + 8.333_452e-3;
-    let p = p * r + 4.166_579_6e-2;
-    let p = p * r + 0.166_666_66;
-    let p = p * r + 0.5;
-    let e = p * r * r + r + 1.0;
-    // shifted's bits are 0x4B40_0000 + n, n in -126..=127 after the clamp: the exponent n + 127.
-    e * f32::from_bits(shifted.to_bits().wrapping_sub(0x4B40_0000 - 127) << 23)
 }
 
 /// tanh(x) = 1 - 2 / (e^(2x) + 1), odd; within 1e-7 of libm's tanhf in absolute terms, which is

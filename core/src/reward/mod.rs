@@ -2,8 +2,10 @@
 //! strided observation history conditioned on the axis, trained with multi-axis Bradley-Terry on
 //! every labelled (pair, axis); scores are standardised per axis over the project's episodes.
 
+mod attention;
 mod data;
 pub mod folder;
+mod layer_norm;
 mod model;
 mod net;
 mod train;

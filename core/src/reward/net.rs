@@ -8,10 +8,12 @@
 //! in heads mode the token is a learned embedding per policy axis and the read-out head is per
 //! axis too (the paper's simulation setting).
 
-use candle_core::{D, DType, Device, Tensor};
+use candle_core::{Device, Tensor};
 use candle_nn::{Embedding, Linear, Module, VarBuilder, embedding, linear};
 use serde::{Deserialize, Serialize};
 
+use super::attention::MaskedAttention;
+use super::layer_norm::LayerNorm;
 use crate::Result;
 
 /// How the model is told which axis to score.
@@ -65,13 +67,9 @@ impl Norm {
         })
     }
 
-    /// Layer norm from differentiable primitives.
+    /// Layer norm over the last dimension (one fused op with its backward pass).
     fn forward(&self, x: &Tensor) -> Result<Tensor> {
-        let mean = x.mean_keepdim(D::Minus1)?;
-        let xc = x.broadcast_sub(&mean)?;
-        let var = xc.sqr()?.mean_keepdim(D::Minus1)?;
-        let xn = xc.broadcast_div(&(var + 1e-5)?.sqrt()?)?;
-        Ok(xn.broadcast_mul(&self.w)?.broadcast_add(&self.b)?)
+        Ok(x.contiguous()?.apply_op3(&self.w, &self.b, LayerNorm)?)
     }
 }
 
@@ -99,17 +97,15 @@ impl Block {
         })
     }
 
-    /// `x`: (N, T, d); `mask`: (T, T) additive (0 or -inf above the diagonal).
-    fn forward(&self, x: &Tensor, mask: &Tensor) -> Result<Tensor> {
+    /// `x`: (N, T, d); step i sees the axis token and the steps i - window..=i.
+    fn forward(&self, x: &Tensor, window: Option<usize>) -> Result<Tensor> {
         let (n, t, d) = x.dims3()?;
         let hd = d / self.n_heads;
         let qkv = self.qkv.forward(&self.ln1.forward(x)?)?.reshape((n, t, 3, self.n_heads, hd))?;
         let q = qkv.narrow(2, 0, 1)?.squeeze(2)?.transpose(1, 2)?.contiguous()?; // (N, H, T, hd)
         let k = qkv.narrow(2, 1, 1)?.squeeze(2)?.transpose(1, 2)?.contiguous()?;
         let v = qkv.narrow(2, 2, 1)?.squeeze(2)?.transpose(1, 2)?.contiguous()?;
-        let att = (q.matmul(&k.t()?)? / (hd as f64).sqrt())?.broadcast_add(mask)?;
-        let att = candle_nn::ops::softmax(&att, D::Minus1)?;
-        let y = att.matmul(&v)?.transpose(1, 2)?.reshape((n, t, d))?;
+        let y = q.apply_op3(&k, &v, MaskedAttention { window })?.transpose(1, 2)?.reshape((n, t, d))?;
         let x = (x + self.proj.forward(&y)?)?;
         let h = self.ff2.forward(&self.ff1.forward(&self.ln2.forward(&x)?)?.relu()?)?;
         Ok((x + h)?)
@@ -162,9 +158,8 @@ impl RewardNet {
         }; // (N, d)
         let x = self.obs_in.forward(obs)?.broadcast_add(&sinusoid(t, d, dev)?)?.broadcast_add(&cond.unsqueeze(1)?)?;
         let mut h = Tensor::cat(&[&cond.unsqueeze(1)?, &x], 1)?; // (N, T+1, d)
-        let mask = causal_mask(t + 1, self.cfg.window, dev)?;
         for b in &self.blocks {
-            h = b.forward(&h, &mask)?;
+            h = b.forward(&h, self.cfg.window)?;
         }
         let h = self.ln_f.forward(&h.narrow(1, 1, t)?)?; // (N, T, d)
         let g = match (axis, &self.text_head, &self.head_w, &self.head_b) {
@@ -202,17 +197,4 @@ fn sinusoid(t: usize, d: usize, dev: &Device) -> Result<Tensor> {
         }
     }
     Ok(Tensor::from_vec(v, (t, d), dev)?)
-}
-
-/// Additive causal mask (T, T): 0 where query i may see key j (j <= i, within `window` steps, or
-/// j = 0, the axis token), a large negative number elsewhere.
-fn causal_mask(t: usize, window: Option<usize>, dev: &Device) -> Result<Tensor> {
-    let v: Vec<f32> = (0..t * t)
-        .map(|k| {
-            let (i, j) = (k / t, k % t);
-            let visible = j <= i && (j == 0 || window.is_none_or(|w| i - j <= w));
-            if visible { 0.0 } else { -1e9 }
-        })
-        .collect();
-    Ok(Tensor::from_vec(v, (t, t), dev)?.to_dtype(DType::F32)?)
 }

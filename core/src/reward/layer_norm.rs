@@ -1,0 +1,137 @@
+//! Layer norm over the last dimension as one candle op with its own backward pass:
+//! y = (x - mean) / sqrt(var + 1e-5) * w + b, var the biased variance (as `torch.layer_norm`).
+//! candle-nn 0.11's fused layer norm has no backward pass, and the composite version made about
+//! nine tensors forward and twenty backward per call.
+
+use candle_core::{CpuStorage, CustomOp3, Layout, Shape, Tensor};
+
+const EPS: f32 = 1e-5;
+
+/// The layer-norm op: arguments x (.., d), weight (d), bias (d).
+pub struct LayerNorm;
+
+fn contiguous<'a>(s: &'a CpuStorage, l: &Layout, what: &str) -> candle_core::Result<&'a [f32]> {
+    let CpuStorage::F32(v) = s else { candle_core::bail!("layer norm: {what} is not f32") };
+    let Some((start, end)) = l.contiguous_offsets() else { candle_core::bail!("layer norm: {what} is not contiguous") };
+    Ok(&v[start..end])
+}
+
+/// The row's normalised values into `xn`; returns 1 / sqrt(var + eps).
+fn normalise(x: &[f32], xn: &mut [f32]) -> f32 {
+    let d = x.len() as f32;
+    let mean = x.iter().sum::<f32>() / d;
+    let var = x.iter().map(|v| (v - mean) * (v - mean)).sum::<f32>() / d;
+    let inv = 1.0 / (var + EPS).sqrt();
+    for (o, v) in xn.iter_mut().zip(x) {
+        *o = (v - mean) * inv;
+    }
+    inv
+}
+
+impl CustomOp3 for LayerNorm {
+    fn name(&self) -> &'static str {
+        "layer-norm"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+        s3: &CpuStorage,
+        l3: &Layout,
+    ) -> candle_core::Result<(CpuStorage, Shape)> {
+        let (x, w, b) = (contiguous(s1, l1, "x")?, contiguous(s2, l2, "weight")?, contiguous(s3, l3, "bias")?);
+        let d = l1.shape().dims().last().copied().unwrap_or(0);
+        if d == 0 || w.len() != d || b.len() != d {
+            candle_core::bail!("layer norm: width {d}, weight {} and bias {} differ", w.len(), b.len());
+        }
+        let mut y = vec![0f32; x.len()];
+        for (xr, yr) in x.chunks(d).zip(y.chunks_mut(d)) {
+            normalise(xr, yr);
+            for ((o, wi), bi) in yr.iter_mut().zip(w).zip(b) {
+                *o = *o * wi + bi;
+            }
+        }
+        Ok((CpuStorage::F32(y), l1.shape().clone()))
+    }
+
+    /// dw = sum over rows of dy * xn, db = sum of dy; with g = dy * w,
+    /// dx = (g - mean(g) - xn * mean(g * xn)) / sqrt(var + eps).
+    fn bwd(
+        &self,
+        x: &Tensor,
+        w: &Tensor,
+        _b: &Tensor,
+        _y: &Tensor,
+        grad: &Tensor,
+    ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
+        let flat = |t: &Tensor| t.flatten_all().and_then(|t| t.to_vec1::<f32>());
+        let (xv, wv, gv) = (flat(x)?, flat(w)?, flat(grad)?);
+        let d = wv.len();
+        let (mut dx, mut dw, mut db) = (vec![0f32; xv.len()], vec![0f32; d], vec![0f32; d]);
+        let (mut xn, mut g) = (vec![0f32; d], vec![0f32; d]);
+        for ((xr, gr), dxr) in xv.chunks(d).zip(gv.chunks(d)).zip(dx.chunks_mut(d)) {
+            let inv = normalise(xr, &mut xn);
+            for i in 0..d {
+                dw[i] += gr[i] * xn[i];
+                db[i] += gr[i];
+                g[i] = gr[i] * wv[i];
+            }
+            let mean_g = g.iter().sum::<f32>() / d as f32;
+            let mean_gx = g.iter().zip(&xn).map(|(a, b)| a * b).sum::<f32>() / d as f32;
+            for ((o, gi), xi) in dxr.iter_mut().zip(&g).zip(&xn) {
+                *o = (gi - mean_g - xi * mean_gx) * inv;
+            }
+        }
+        let dev = x.device();
+        Ok((
+            Some(Tensor::from_vec(dx, x.shape().clone(), dev)?),
+            Some(Tensor::from_vec(dw, w.shape().clone(), dev)?),
+            Some(Tensor::from_vec(db, w.shape().clone(), dev)?),
+        ))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use candle_core::{D, Device, Tensor, Var};
+
+    use super::LayerNorm;
+
+    /// The composite formulation the op replaces.
+    fn composite(x: &Tensor, w: &Tensor, b: &Tensor) -> Tensor {
+        let mean = x.mean_keepdim(D::Minus1).unwrap();
+        let xc = x.broadcast_sub(&mean).unwrap();
+        let var = xc.sqr().unwrap().mean_keepdim(D::Minus1).unwrap();
+        let xn = xc.broadcast_div(&(var + 1e-5).unwrap().sqrt().unwrap()).unwrap();
+        xn.broadcast_mul(w).unwrap().broadcast_add(b).unwrap()
+    }
+
+    fn close(a: &Tensor, b: &Tensor, what: &str) {
+        let (a, b) =
+            (a.flatten_all().unwrap().to_vec1::<f32>().unwrap(), b.flatten_all().unwrap().to_vec1::<f32>().unwrap());
+        let scale = b.iter().fold(0f32, |m, x| m.max(x.abs())).max(1e-6);
+        let err = a.iter().zip(&b).fold(0f32, |m, (x, y)| m.max((x - y).abs()));
+        assert!(err <= 1e-5 * scale, "{what}: max error {err} against scale {scale}");
+    }
+
+    /// Output and the gradients of x, weight and bias match candle's composite layer norm.
+    #[test]
+    fn matches_the_composite_layer_norm_and_its_gradients() {
+        let dev = Device::Cpu;
+        let x = Var::from_tensor(&(Tensor::randn(0f32, 2.0, (3, 5, 8), &dev).unwrap() + 0.7).unwrap()).unwrap();
+        let w = Var::from_tensor(&Tensor::randn(1f32, 0.3, 8, &dev).unwrap()).unwrap();
+        let b = Var::from_tensor(&Tensor::randn(0f32, 0.3, 8, &dev).unwrap()).unwrap();
+        let probe = Tensor::randn(0f32, 1.0, (3, 5, 8), &dev).unwrap();
+        let ours = x.as_tensor().apply_op3(w.as_tensor(), b.as_tensor(), LayerNorm).unwrap();
+        let theirs = composite(x.as_tensor(), w.as_tensor(), b.as_tensor());
+        close(&ours, &theirs, "output");
+        let g_ours = (ours * &probe).unwrap().sum_all().unwrap().backward().unwrap();
+        let g_theirs = (theirs * &probe).unwrap().sum_all().unwrap().backward().unwrap();
+        for (v, name) in [(&x, "dx"), (&w, "dw"), (&b, "db")] {
+            close(g_ours.get(v.as_tensor()).unwrap(), g_theirs.get(v.as_tensor()).unwrap(), name);
+        }
+    }
+}
