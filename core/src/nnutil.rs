@@ -79,3 +79,27 @@ pub(crate) fn exp(x: f32) -> f32 {
     // shifted's bits are 0x4B40_0000 + n, n in -126..=127 after the clamp: the exponent n + 127.
     e * f32::from_bits(shifted.to_bits().wrapping_sub(0x4B40_0000 - 127) << 23)
 }
+
+/// The f32 values of a contiguous CPU storage, for a custom op's forward pass; the error names
+/// the op and the argument.
+pub(crate) fn contiguous_f32<'a>(
+    s: &'a candle_core::CpuStorage,
+    l: &candle_core::Layout,
+    op: &str,
+    what: &str,
+) -> candle_core::Result<&'a [f32]> {
+    let candle_core::CpuStorage::F32(v) = s else { candle_core::bail!("{op}: {what} is not f32") };
+    let Some((start, end)) = l.contiguous_offsets() else { candle_core::bail!("{op}: {what} is not contiguous") };
+    Ok(&v[start..end])
+}
+
+/// Asserts `a` equals `b` to `tol` times b's largest magnitude (tests of the hand-written ops).
+#[cfg(test)]
+pub(crate) fn assert_close(a: &Tensor, b: &Tensor, tol: f32, what: &str) {
+    let flat = |t: &Tensor| t.flatten_all().and_then(|t| t.to_vec1::<f32>()).expect("an f32 tensor");
+    let (a, b) = (flat(a), flat(b));
+    assert_eq!(a.len(), b.len(), "{what}: lengths differ");
+    let scale = b.iter().fold(0f32, |m, x| m.max(x.abs())).max(1e-6);
+    let err = a.iter().zip(&b).fold(0f32, |m, (x, y)| m.max((x - y).abs()));
+    assert!(err <= tol * scale, "{what}: max error {err} against scale {scale}");
+}

@@ -35,7 +35,7 @@ fn eval_at(pol: &policy::FlowPolicy, id: &str, target: &Target, prefix: &str) ->
 }
 
 #[test]
-#[ignore = "issue 6 acceptance, not yet met: fast + right reaches success 0.78-0.88 (goal 0.9), left 0.94-1.0; run with --ignored"]
+#[ignore = "issue 6 acceptance, not yet met: fast + right reaches success 0.78-0.88 over 50 episodes (0.87-0.985 over 200 on the experiment's three seeds; goal 0.9), left 0.94-1.0; run with --ignored"]
 fn fpl_policy_composes_and_steers_on_bimodal_square() {
     let dir = tempfile::tempdir().unwrap();
     let (project, cache) = fpl_tests::labelled_project(dir.path(), TaskKind::BimodalSquare, 200, 100, &[]).unwrap();

@@ -10,7 +10,10 @@
 use candle_core::{CpuStorage, CustomOp3, Layout, Shape, Tensor};
 
 use crate::matmul::{Mat, matmul};
-use crate::nnutil::exp;
+use crate::nnutil::{contiguous_f32, exp};
+
+/// The op's name in errors.
+const OP: &str = "masked attention";
 
 /// The attention op for a model whose queries see `window` earlier steps (None: all).
 pub struct MaskedAttention {
@@ -41,14 +44,6 @@ impl Dims {
     fn block(&self) -> usize {
         self.t * self.hd
     }
-}
-
-fn contiguous<'a>(s: &'a CpuStorage, l: &Layout, what: &str) -> candle_core::Result<&'a [f32]> {
-    let CpuStorage::F32(v) = s else { candle_core::bail!("masked attention: {what} is not f32") };
-    let Some((start, end)) = l.contiguous_offsets() else {
-        candle_core::bail!("masked attention: {what} is not contiguous")
-    };
-    Ok(&v[start..end])
 }
 
 /// Row-wise masked softmax of the scores `s` (t x t, scaled), in place; masked entries become 0.
@@ -111,9 +106,10 @@ impl CustomOp3 for MaskedAttention {
     ) -> candle_core::Result<(CpuStorage, Shape)> {
         let d = Dims::of(l1.shape())?;
         if l2.shape() != l1.shape() || l3.shape() != l1.shape() {
-            candle_core::bail!("masked attention: q, k and v shapes differ");
+            candle_core::bail!("{OP}: q, k and v shapes differ");
         }
-        let (q, k, v) = (contiguous(s1, l1, "q")?, contiguous(s2, l2, "k")?, contiguous(s3, l3, "v")?);
+        let (q, k, v) =
+            (contiguous_f32(s1, l1, OP, "q")?, contiguous_f32(s2, l2, OP, "k")?, contiguous_f32(s3, l3, OP, "v")?);
         let mut out = vec![0f32; d.blocks * d.block()];
         let window = self.window;
         for_blocks(&mut out, d.block(), &|b, o| {
@@ -186,6 +182,7 @@ mod tests {
     use candle_core::{D, Device, Tensor, Var};
 
     use super::{MaskedAttention, visible};
+    use crate::nnutil::assert_close;
 
     /// The composite formulation the op replaces (candle's autograd differentiates it).
     fn composite(q: &Tensor, k: &Tensor, v: &Tensor, window: Option<usize>) -> Tensor {
@@ -194,14 +191,6 @@ mod tests {
         let mask = Tensor::from_vec(mask, (t, t), q.device()).unwrap();
         let att = (q.matmul(&k.t().unwrap()).unwrap() / (hd as f64).sqrt()).unwrap().broadcast_add(&mask).unwrap();
         candle_nn::ops::softmax(&att, D::Minus1).unwrap().matmul(v).unwrap()
-    }
-
-    fn close(a: &Tensor, b: &Tensor, what: &str) {
-        let (a, b) =
-            (a.flatten_all().unwrap().to_vec1::<f32>().unwrap(), b.flatten_all().unwrap().to_vec1::<f32>().unwrap());
-        let scale = b.iter().fold(0f32, |m, x| m.max(x.abs())).max(1e-6);
-        let err = a.iter().zip(&b).fold(0f32, |m, (x, y)| m.max((x - y).abs()));
-        assert!(err <= 1e-5 * scale, "{what}: max error {err} against scale {scale}");
     }
 
     /// Output and all three gradients match candle's composite attention under autograd, for
@@ -220,11 +209,11 @@ mod tests {
             let w = Tensor::randn(0f32, 1.0, (2, 3, 9, 4), &dev).unwrap();
             let ours = q.as_tensor().apply_op3(k.as_tensor(), v.as_tensor(), MaskedAttention { window }).unwrap();
             let theirs = composite(q.as_tensor(), k.as_tensor(), v.as_tensor(), window);
-            close(&ours, &theirs, "output");
+            assert_close(&ours, &theirs, 1e-5, "output");
             let g_ours = (ours * &w).unwrap().sum_all().unwrap().backward().unwrap();
             let g_theirs = (theirs * &w).unwrap().sum_all().unwrap().backward().unwrap();
             for (x, name) in [(&q, "dq"), (&k, "dk"), (&v, "dv")] {
-                close(g_ours.get(x.as_tensor()).unwrap(), g_theirs.get(x.as_tensor()).unwrap(), name);
+                assert_close(g_ours.get(x.as_tensor()).unwrap(), g_theirs.get(x.as_tensor()).unwrap(), 1e-5, name);
             }
         }
     }

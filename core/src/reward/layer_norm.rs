@@ -5,16 +5,15 @@
 
 use candle_core::{CpuStorage, CustomOp3, Layout, Shape, Tensor};
 
+use crate::nnutil::contiguous_f32;
+
+/// The op's name in errors.
+const OP: &str = "layer norm";
+
 const EPS: f32 = 1e-5;
 
 /// The layer-norm op: arguments x (.., d), weight (d), bias (d).
 pub struct LayerNorm;
-
-fn contiguous<'a>(s: &'a CpuStorage, l: &Layout, what: &str) -> candle_core::Result<&'a [f32]> {
-    let CpuStorage::F32(v) = s else { candle_core::bail!("layer norm: {what} is not f32") };
-    let Some((start, end)) = l.contiguous_offsets() else { candle_core::bail!("layer norm: {what} is not contiguous") };
-    Ok(&v[start..end])
-}
 
 /// The row's normalised values into `xn`; returns 1 / sqrt(var + eps).
 fn normalise(x: &[f32], xn: &mut [f32]) -> f32 {
@@ -42,10 +41,14 @@ impl CustomOp3 for LayerNorm {
         s3: &CpuStorage,
         l3: &Layout,
     ) -> candle_core::Result<(CpuStorage, Shape)> {
-        let (x, w, b) = (contiguous(s1, l1, "x")?, contiguous(s2, l2, "weight")?, contiguous(s3, l3, "bias")?);
+        let (x, w, b) = (
+            contiguous_f32(s1, l1, OP, "x")?,
+            contiguous_f32(s2, l2, OP, "weight")?,
+            contiguous_f32(s3, l3, OP, "bias")?,
+        );
         let d = l1.shape().dims().last().copied().unwrap_or(0);
         if d == 0 || w.len() != d || b.len() != d {
-            candle_core::bail!("layer norm: width {d}, weight {} and bias {} differ", w.len(), b.len());
+            candle_core::bail!("{OP}: width {d}, weight {} and bias {} differ", w.len(), b.len());
         }
         let mut y = vec![0f32; x.len()];
         for (xr, yr) in x.chunks(d).zip(y.chunks_mut(d)) {
@@ -99,6 +102,7 @@ mod tests {
     use candle_core::{D, Device, Tensor, Var};
 
     use super::LayerNorm;
+    use crate::nnutil::assert_close;
 
     /// The composite formulation the op replaces.
     fn composite(x: &Tensor, w: &Tensor, b: &Tensor) -> Tensor {
@@ -107,14 +111,6 @@ mod tests {
         let var = xc.sqr().unwrap().mean_keepdim(D::Minus1).unwrap();
         let xn = xc.broadcast_div(&(var + 1e-5).unwrap().sqrt().unwrap()).unwrap();
         xn.broadcast_mul(w).unwrap().broadcast_add(b).unwrap()
-    }
-
-    fn close(a: &Tensor, b: &Tensor, what: &str) {
-        let (a, b) =
-            (a.flatten_all().unwrap().to_vec1::<f32>().unwrap(), b.flatten_all().unwrap().to_vec1::<f32>().unwrap());
-        let scale = b.iter().fold(0f32, |m, x| m.max(x.abs())).max(1e-6);
-        let err = a.iter().zip(&b).fold(0f32, |m, (x, y)| m.max((x - y).abs()));
-        assert!(err <= 1e-5 * scale, "{what}: max error {err} against scale {scale}");
     }
 
     /// Output and the gradients of x, weight and bias match candle's composite layer norm.
@@ -127,11 +123,11 @@ mod tests {
         let probe = Tensor::randn(0f32, 1.0, (3, 5, 8), &dev).unwrap();
         let ours = x.as_tensor().apply_op3(w.as_tensor(), b.as_tensor(), LayerNorm).unwrap();
         let theirs = composite(x.as_tensor(), w.as_tensor(), b.as_tensor());
-        close(&ours, &theirs, "output");
+        assert_close(&ours, &theirs, 1e-5, "output");
         let g_ours = (ours * &probe).unwrap().sum_all().unwrap().backward().unwrap();
         let g_theirs = (theirs * &probe).unwrap().sum_all().unwrap().backward().unwrap();
         for (v, name) in [(&x, "dx"), (&w, "dw"), (&b, "db")] {
-            close(g_ours.get(v.as_tensor()).unwrap(), g_theirs.get(v.as_tensor()).unwrap(), name);
+            assert_close(g_ours.get(v.as_tensor()).unwrap(), g_theirs.get(v.as_tensor()).unwrap(), 1e-5, name);
         }
     }
 }
