@@ -56,10 +56,14 @@ fn softmax_rows(s: &mut [f32], t: usize, window: Option<usize>) {
         let (seen, after) = rest.split_at_mut((i + 1).saturating_sub(lo));
         let max = seen.iter().fold(first[0], |m, &x| m.max(x));
         first[0] = exp(first[0] - max);
-        seen.iter_mut().for_each(|x| *x = exp(*x - max));
+        for x in seen.iter_mut() {
+            *x = exp(*x - max);
+        }
         let inv = 1.0 / (first[0] + seen.iter().sum::<f32>());
         first[0] *= inv;
-        seen.iter_mut().for_each(|x| *x *= inv);
+        for x in seen.iter_mut() {
+            *x *= inv;
+        }
         gap.fill(0.0);
         after.fill(0.0);
     }
@@ -69,7 +73,9 @@ fn softmax_rows(s: &mut [f32], t: usize, window: Option<usize>) {
 fn probabilities(p: &mut [f32], q: &[f32], k: &[f32], d: Dims, window: Option<usize>) {
     matmul(p, false, Mat::new(q, d.t, d.hd), Mat::new(k, d.t, d.hd).t());
     let scale = 1.0 / (d.hd as f32).sqrt();
-    p.iter_mut().for_each(|x| *x *= scale);
+    for x in p.iter_mut() {
+        *x *= scale;
+    }
     softmax_rows(p, d.t, window);
 }
 
