@@ -59,6 +59,7 @@ pub fn save_varmap(varmap: &VarMap, path: &std::path::Path) -> Result<()> {
 
 /// e^x for |x| <= 88 (Cephes' expf: 2^n times a degree-6 polynomial, within 2 ulp), in plain
 /// arithmetic the compiler can vectorise, unlike libm's.
+#[inline]
 pub(crate) fn exp(x: f32) -> f32 {
     const SHIFT: f32 = 12_582_912.0;
     let x = x.clamp(-87.0, 88.0);
