@@ -229,8 +229,8 @@ enum PolicyCommand {
         #[arg(long, default_value_t = 0.2)]
         cond_noise: f32,
         /// Keep the best of the checkpoints of the second half of training, scored by this many
-        /// simulator rollouts each at the automatic target (seeds of their own, never those of
-        /// `fpl eval`); 0: keep the last weights.
+        /// simulator rollouts each at the upper decile of the training conditioning per axis
+        /// (seeds of their own, never those of `fpl eval`); 0: keep the last weights.
         #[arg(long, default_value_t = 0)]
         select: usize,
         /// Motion-history lags in control steps, comma separated (e.g. 8,16,32,64): the network

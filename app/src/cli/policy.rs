@@ -40,11 +40,15 @@ pub fn train(project_dir: &Path, method: &str, opts: &PolicyOptions) -> anyhow::
     }
     if let Some(sel) = &t.selection {
         let scores: Vec<String> = sel.scores.iter().map(|(s, v)| format!("{s}: {v:.2}")).collect();
+        let at = if axes.is_empty() {
+            "unconditioned".to_owned()
+        } else {
+            format!("at {}", Target { values: sel.target.clone() }.describe(&axes))
+        };
         let _ = writeln!(
             out,
-            "checkpoints scored by {} rollouts each (success at {}): {}",
+            "checkpoints scored by {} rollouts each (success, {at}): {}",
             sel.episodes,
-            Target { values: sel.target.clone() }.describe(&axes),
             scores.join(", ")
         );
         match sel.kept_step {

@@ -69,8 +69,9 @@ pub struct Selection {
 
 /// Checkpoints per run (the second half of training holds `CHECKPOINTS / 2 + 1` of them).
 pub const CHECKPOINTS: usize = 12;
-/// Selection rollouts of training seed s use `eval_seed(SELECT_SEED_BASE + s, i)`.
-pub const SELECT_SEED_BASE: u64 = 300_000;
+/// Selection rollouts of training seed s use `eval_seed(SELECT_SEED_BASE + s, i)`: far above the
+/// other bases (`fpl eval` 0, the experiment's 50 000 and 100 000 + s, the loop's 200 000 + ...).
+pub const SELECT_SEED_BASE: u64 = 1 << 40;
 
 impl Default for PolicyOptions {
     fn default() -> Self {
@@ -249,6 +250,9 @@ pub fn train_on(
 ) -> Result<TrainedPolicy> {
     let started = std::time::Instant::now();
     let (data, config) = prepare(project, recipe, opts)?;
+    if opts.select.is_some() && !cfg!(all(feature = "mujoco", not(target_arch = "wasm32"))) {
+        return Err(Error::Invalid("checkpoint selection needs the simulator (the mujoco feature)".into()));
+    }
     let policy = FlowPolicy::new(config, opts.train.seed)?;
     let s = &opts.train;
     let selection = opts.select.as_ref().map(|sel| {

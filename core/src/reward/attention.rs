@@ -38,6 +38,9 @@ struct Dims {
 impl Dims {
     fn of(shape: &Shape) -> candle_core::Result<Self> {
         let (n, h, t, hd) = shape.dims4()?;
+        if t == 0 || hd == 0 {
+            candle_core::bail!("{OP}: empty sequence or head width in {shape:?}");
+        }
         Ok(Self { blocks: n * h, t, hd })
     }
 
@@ -80,7 +83,8 @@ fn probabilities(p: &mut [f32], q: &[f32], k: &[f32], d: Dims, window: Option<us
 }
 
 /// Runs `f(block index, output block)` over the blocks of `out` (each `size` long), on two
-/// threads when there are two; every block is independent, so the result does not depend on it.
+/// threads when there are two (at most two: the machines this trains on have two cores); every
+/// block is independent, so the result does not depend on the split.
 fn for_blocks(out: &mut [f32], size: usize, f: &(dyn Fn(usize, &mut [f32]) + Sync)) {
     let blocks = out.len() / size.max(1);
     let run = |first: usize, part: &mut [f32]| {
