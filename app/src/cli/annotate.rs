@@ -50,7 +50,7 @@ pub fn run(args: &AnnotateArgs<'_>) -> anyhow::Result<String> {
     report += &format!(
         "appended {added} pairs ({labels} labels) by {annotator} to {}; the store holds {} active pairs\n",
         store.path().display(),
-        PreferenceStore::open(&project.prefs_path())?.active_pairs().len()
+        store.active_pairs().len() + added
     );
     Ok(report)
 }

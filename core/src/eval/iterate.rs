@@ -12,7 +12,7 @@ use super::{EvalSpec, Metrics, evaluate, metrics};
 use crate::axes::TextEncoder;
 use crate::data::{Project, Source};
 use crate::oracle::{Oracle, OracleConfig, annotate};
-use crate::policy::{self, PolicyOptions, Target};
+use crate::policy::{self, PolicyOptions};
 use crate::reward::{self, RewardOptions};
 use crate::{Error, Result};
 
@@ -74,8 +74,7 @@ pub fn iterate(
         let trained = reward::train_project(project, &ropts, cache.map(), &mut |_| {})?;
         log(&format!("iteration {i}: reward model {} on axes {}", trained.name, trained.stats.axes.join(", ")));
         let recipe = policy::fpl_recipe(project)?;
-        let scores: Vec<Vec<f32>> = recipe.cond.iter().map(|c| c.per_step[0].clone()).collect();
-        let target = Target::auto(&scores, recipe.axes.len());
+        let target = recipe.auto_target();
         let popts = PolicyOptions { id: Some(format!("fpl-it{i}")), ..opts.policy.clone() };
         let pol = policy::train_on(project, &recipe, &popts, &mut |_| true)?;
         log(&format!("iteration {i}: policy {} trained on {} episodes", pol.id, recipe.episodes.len()));

@@ -107,6 +107,15 @@ pub struct Recipe {
     pub reward_model: Option<String>,
 }
 
+impl Recipe {
+    /// The automatic target of this recipe's conditioning: per axis, the upper decile of the
+    /// episodes' values ([`Target::auto`]).
+    pub fn auto_target(&self) -> Target {
+        let scores: Vec<Vec<f32>> = self.cond.iter().filter_map(|c| c.per_step.first().cloned()).collect();
+        Target::auto(&scores, self.axes.len())
+    }
+}
+
 /// Loads every episode of the project.
 pub fn load_all(project: &Project) -> Result<Vec<Episode>> {
     project.episodes().iter().map(|m| project.load_episode(&m.id)).collect()
@@ -214,20 +223,21 @@ pub fn prepare(project: &Project, recipe: &Recipe, opts: &PolicyOptions) -> Resu
 }
 
 /// Scores a checkpoint by `episodes` rollouts at `target`: the task's success (rearrangement:
-/// strict success).
+/// strict success). The `Result` is the simulator-less build's refusal.
 #[cfg(all(feature = "mujoco", not(target_arch = "wasm32")))]
+#[allow(clippy::unnecessary_wraps, reason = "the build without the simulator returns an error here")]
 fn selection_scorer(
     kind: crate::data::TaskKind,
     episodes: usize,
     target: &Target,
     seed_base: u64,
-) -> impl FnMut(&FlowPolicy) -> Result<f64> + '_ {
-    move |p: &FlowPolicy| {
+) -> Result<impl FnMut(&FlowPolicy) -> Result<f64> + '_> {
+    Ok(move |p: &FlowPolicy| {
         let spec = crate::eval::EvalSpec { kind, episodes, target, seed_base, prefix: "select" };
         let eps = crate::eval::evaluate(p, "select", &spec, &mut |_, _| {})?;
         let m = crate::eval::metrics(&eps.iter().map(|e| e.meta.clone()).collect::<Vec<_>>());
         Ok(if kind == crate::data::TaskKind::ObjectRearrangement { m.strict } else { m.success })
-    }
+    })
 }
 
 /// Without the simulator there is nothing to roll out in.
@@ -237,8 +247,8 @@ fn selection_scorer(
     _episodes: usize,
     _target: &Target,
     _seed_base: u64,
-) -> impl FnMut(&FlowPolicy) -> Result<f64> {
-    |_: &FlowPolicy| Err(Error::Invalid("checkpoint selection needs the simulator (the mujoco feature)".into()))
+) -> Result<fn(&FlowPolicy) -> Result<f64>> {
+    Err(Error::Invalid("checkpoint selection needs the simulator (the mujoco feature)".into()))
 }
 
 /// Trains a policy on a recipe and saves it under `policies/<id>/`.
@@ -250,31 +260,26 @@ pub fn train_on(
 ) -> Result<TrainedPolicy> {
     let started = std::time::Instant::now();
     let (data, config) = prepare(project, recipe, opts)?;
-    if opts.select.is_some() && !cfg!(all(feature = "mujoco", not(target_arch = "wasm32"))) {
-        return Err(Error::Invalid("checkpoint selection needs the simulator (the mujoco feature)".into()));
-    }
-    let policy = FlowPolicy::new(config, opts.train.seed)?;
     let s = &opts.train;
-    let selection = opts.select.as_ref().map(|sel| {
-        let target = sel.target.clone().unwrap_or_else(|| {
-            let scores: Vec<Vec<f32>> = recipe.cond.iter().filter_map(|c| c.per_step.first().cloned()).collect();
-            Target::auto(&scores, recipe.axes.len())
-        });
-        (sel.episodes, target)
-    });
-    let outcome = match &selection {
-        None => train(&policy, &data, s, progress, None)?,
-        Some((episodes, target)) => {
-            let every = (s.steps / CHECKPOINTS).max(1);
-            let at = |step: usize| step == s.steps || (step.is_multiple_of(every) && 2 * step >= s.steps);
-            let mut score = selection_scorer(project.task(), *episodes, target, SELECT_SEED_BASE + s.seed);
-            train(&policy, &data, s, progress, Some(Checkpoints { at: &at, score: &mut score }))?
-        }
+    let seed_base = SELECT_SEED_BASE + s.seed;
+    let selection =
+        opts.select.as_ref().map(|sel| (sel.episodes, sel.target.clone().unwrap_or_else(|| recipe.auto_target())));
+    // Built before training, so a build without the simulator refuses at once.
+    let scorer = match &selection {
+        Some((episodes, target)) => Some(selection_scorer(project.task(), *episodes, target, seed_base)?),
+        None => None,
     };
-    let selection = selection.map(|(episodes, target)| folder::SelectionRecord {
-        episodes,
-        seed_base: SELECT_SEED_BASE + s.seed,
-        target: target.values,
+    let policy = FlowPolicy::new(config, s.seed)?;
+    let every = (s.steps / CHECKPOINTS).max(1);
+    let at = |step: usize| step == s.steps || (step.is_multiple_of(every) && 2 * step >= s.steps);
+    let outcome = match scorer {
+        None => train(&policy, &data, s, progress, None)?,
+        Some(mut score) => train(&policy, &data, s, progress, Some(Checkpoints { at: &at, score: &mut score }))?,
+    };
+    let selection = selection.as_ref().map(|(episodes, target)| folder::SelectionRecord {
+        episodes: *episodes,
+        seed_base,
+        target: target.values.clone(),
         scores: outcome.checkpoints.clone(),
         kept_step: outcome.kept_step,
     });

@@ -85,7 +85,8 @@ pub fn sample_time(rng: &mut Rng) -> f32 {
     (0.999 * rng.unit().powf(1.0 / 1.5) + 0.001) as f32
 }
 
-/// Trains `policy` on `data`; on return the policy holds the EMA weights.
+/// Trains `policy` on `data`; on return the policy holds the EMA weights (with `checkpoints`,
+/// those of the best-scored checkpoint).
 pub fn train(
     policy: &FlowPolicy,
     data: &PolicyData,
