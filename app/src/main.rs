@@ -228,6 +228,9 @@ enum PolicyCommand {
         /// sample, in standard deviations of the axis's scores (paper: 0.2).
         #[arg(long, default_value_t = 0.2)]
         cond_noise: f32,
+        /// Dropout rate of the network's hidden units during training (0: off).
+        #[arg(long, default_value_t = 0.0)]
+        dropout: f32,
         /// Keep the best of the checkpoints of the second half of training, scored by this many
         /// simulator rollouts each at the upper decile of the training conditioning per axis
         /// (seeds of their own, never those of `fpl eval`); 0: keep the last weights.
@@ -496,6 +499,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     predict,
                     hand_noise_mm,
                     cond_noise,
+                    dropout,
                     select,
                     history,
                 },
@@ -509,6 +513,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             opts.train.lr = lr;
             opts.train.hand_noise_m = hand_noise_mm / 1000.0;
             opts.train.cond_noise = cond_noise;
+            opts.train.dropout = dropout;
             opts.select = (select > 0).then_some(fpl_core::policy::Selection { episodes: select, target: None });
             opts.predict = match predict.as_str() {
                 "action" => fpl_core::policy::Prediction::Action,

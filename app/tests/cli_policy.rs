@@ -29,6 +29,17 @@ fn policy_train_and_eval_commands() {
     assert!(out.contains("trained policy fpl-s0 (fpl) on 8 episodes"), "{out}");
     assert!(out.contains("conditioned on: "), "{out}");
 
+    // Dropout: trains, is recorded, and a rate outside [0, 0.9) is refused.
+    let mut drop = small_opts(10);
+    drop.id = Some("fpl-drop".into());
+    drop.train.dropout = 0.1;
+    policy::train(&root, "fpl", &drop).unwrap();
+    let json = std::fs::read_to_string(fpl_core::policy::policy_dir(&root, "fpl-drop").join("training.json")).unwrap();
+    assert!((serde_json::from_str::<fpl_core::policy::PolicyTraining>(&json).unwrap().dropout - 0.1).abs() < 1e-6);
+    drop.train.dropout = 0.95;
+    let err = policy::train(&root, "fpl", &drop).unwrap_err().to_string();
+    assert!(err.contains("dropout 0.95"), "{err}");
+
     // Checkpoint selection: the second half's checkpoints are scored by real rollouts at the
     // automatic target and the record says which one was kept.
     let mut sel = small_opts(24);

@@ -17,6 +17,9 @@ pub struct PolicyTraining {
     pub lr: f64,
     pub seed: u64,
     pub cond_noise: f32,
+    /// Dropout rate of the trunk's hidden units during training.
+    #[serde(default)]
+    pub dropout: f32,
     pub n_episodes: usize,
     pub n_samples: usize,
     /// (step, mean loss).

@@ -289,6 +289,7 @@ pub fn train_on(
         lr: s.lr,
         seed: s.seed,
         cond_noise: s.cond_noise,
+        dropout: s.dropout,
         n_episodes: recipe.episodes.len(),
         n_samples: data.n,
         losses: outcome.losses,

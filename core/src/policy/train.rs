@@ -31,6 +31,9 @@ pub struct PolicyTrainSettings {
     /// offset, and the chunk's targets stay where the demo went, so the policy learns to steer
     /// back onto the demonstrated path from where its own imprecision leaves it (0: off).
     pub hand_noise_m: f32,
+    /// Dropout rate of the trunk's hidden units (the first layer and every FiLM block) during
+    /// training; inverted scaling, so inference uses the network as it is (0: off).
+    pub dropout: f32,
 }
 
 impl Default for PolicyTrainSettings {
@@ -44,6 +47,7 @@ impl Default for PolicyTrainSettings {
             seed: 0,
             cond_noise: 0.2,
             hand_noise_m: 0.007,
+            dropout: 0.0,
         }
     }
 }
@@ -97,6 +101,9 @@ pub fn train(
     if data.n == 0 {
         return Err(Error::Invalid("no training samples".into()));
     }
+    if !(0.0..0.9).contains(&s.dropout) {
+        return Err(Error::Invalid(format!("dropout {}: give a rate in [0, 0.9)", s.dropout)));
+    }
     // The step runs on plain vectors (`FastTrainer`): the same forward pass, loss, gradients,
     // AdamW update and EMA as candle's autograd over `FlowNet` (a test compares them), without
     // candle's per-operation allocations and its composite GELU backward, which took about 80% of
@@ -126,6 +133,7 @@ pub fn train(
             t: Vec::with_capacity(b),
             z: Vec::with_capacity(b * kd),
             w: Vec::with_capacity(b),
+            drop: Vec::new(),
         };
         for _ in 0..b {
             let i = rng.below(data.n);
@@ -157,6 +165,10 @@ pub fn train(
                 batch.z.push(c + s.cond_noise * (2.0 * rng.unit() as f32 - 1.0));
             }
             batch.w.push(data.weights[i]);
+        }
+        if s.dropout > 0.0 {
+            let net = &policy.config.net;
+            batch.drop = dropout_mask(&mut rng, b * net.width * (net.n_blocks + 1), s.dropout);
         }
         // Velocity output: MSE to noise - a. Action output: MSE to a, which is the velocity
         // MSE weighted by t^2 (see `Prediction`).
@@ -274,6 +286,7 @@ pub fn one_step_losses(
         t: t.to_vec(),
         z: z.to_vec(),
         w: w.to_vec(),
+        drop: Vec::new(),
     };
     let mut net = FastTrainer::new(policy)?;
     let (l0, grads) = net.loss_and_grads(&b);
@@ -292,9 +305,38 @@ pub(crate) struct Batch {
     pub t: Vec<f32>,
     pub z: Vec<f32>,
     pub w: Vec<f32>,
+    /// Dropout multipliers (0 or 1 / (1 - p)) of the trunk's hidden units, per row the first
+    /// layer's then each block's; empty: no dropout.
+    pub drop: Vec<f32>,
+}
+
+/// `n` inverted-dropout multipliers: 0 with probability `p`, else 1 / (1 - p). Four draws per
+/// random word (16 bits each), so a mask of a whole batch costs little next to the step.
+fn dropout_mask(rng: &mut Rng, n: usize, p: f32) -> Vec<f32> {
+    let keep = 1.0 / (1.0 - p.clamp(0.0, 0.95));
+    let cut = (f64::from(p.clamp(0.0, 0.95)) * 65536.0) as u64;
+    let mut out = Vec::with_capacity(n + 3);
+    while out.len() < n {
+        let r = rng.next_u64();
+        out.extend((0..4).map(|k| if (r >> (16 * k)) & 0xFFFF < cut { 0.0 } else { keep }));
+    }
+    out.truncate(n);
+    out
 }
 
 impl Batch {
+    /// Multiplies `v` (rows x w), the hidden units of trunk layer `layer`, by their dropout
+    /// multipliers; the same in the forward pass and on the gradient in the backward pass.
+    fn drop_units(&self, v: &mut [f32], layer: usize, w: usize) {
+        if self.drop.is_empty() {
+            return;
+        }
+        let per_row = self.drop.len() / self.rows.max(1);
+        for (row, m) in v.chunks_exact_mut(w).zip(self.drop.chunks_exact(per_row)) {
+            row.iter_mut().zip(&m[layer * w..(layer + 1) * w]).for_each(|(x, k)| *x *= k);
+        }
+    }
+
     /// Rows `lo..hi` as a batch of their own.
     fn rows(&self, lo: usize, hi: usize) -> Self {
         let per = |v: &[f32]| {
@@ -309,6 +351,7 @@ impl Batch {
             t: self.t[lo..hi].to_vec(),
             z: per(&self.z),
             w: self.w[lo..hi].to_vec(),
+            drop: per(&self.drop),
         }
     }
 }
@@ -494,9 +537,10 @@ impl FastTrainer {
         let y2 = self.linear(CTX2, &act[0], rows);
         act.push(gelu_layer(y2, &mut pre, &mut tanh));
         let film = self.linear(FILM, &act[1], rows);
+        let w = cfg.width;
         let yi = self.linear(INPUT, &in0, rows);
         act.push(gelu_layer(yi, &mut pre, &mut tanh));
-        let w = cfg.width;
+        b.drop_units(&mut act[2], 0, w);
         let fw = 2 * w * cfg.n_blocks;
         let mut u = Vec::with_capacity(cfg.n_blocks);
         for k in 0..cfg.n_blocks {
@@ -509,6 +553,7 @@ impl FastTrainer {
             }
             u.push(uk);
             act.push(gelu_layer(sk, &mut pre, &mut tanh));
+            b.drop_units(&mut act[3 + k], k + 1, w);
         }
         let out = self.linear(BLOCK0 + cfg.n_blocks, &act[2 + cfg.n_blocks], rows);
         Cache { ctx_in, in0, pre, tanh, act, u, film, out }
@@ -573,7 +618,8 @@ impl FastTrainer {
         let mut dh = dh.unwrap_or_default();
         let mut dfilm = vec![0f32; rows * fw];
         for k in (0..nb).rev() {
-            // h_(k+1) = gelu(s_k), s_k = u_k * (1 + gamma_k) + beta_k.
+            // h_(k+1) = drop(gelu(s_k)), s_k = u_k * (1 + gamma_k) + beta_k.
+            b.drop_units(&mut dh, k + 1, w);
             let (s, th) = (&c.pre[3 + k], &c.tanh[3 + k]);
             let mut du = vec![0f32; rows * w];
             // Row by row over zipped slices (no index arithmetic), so the loop vectorises.
@@ -595,7 +641,8 @@ impl FastTrainer {
             put(BLOCK0 + k, dw, db);
             dh = dx.unwrap_or_default();
         }
-        // h0 = gelu(input(in0)); in0 is data, so no gradient flows further.
+        // h0 = drop(gelu(input(in0))); in0 is data, so no gradient flows further.
+        b.drop_units(&mut dh, 0, w);
         for ((d, x), t) in dh.iter_mut().zip(&c.pre[2]).zip(&c.tanh[2]) {
             *d *= gelu_grad(*x, *t);
         }
@@ -732,7 +779,10 @@ mod tests {
     use candle_core::{Device, Tensor};
     use candle_nn::{AdamW, Optimizer, ParamsAdamW};
 
-    use super::{AdamSettings, Batch, Checkpoints, FastTrainer, PolicyTrainSettings, train};
+    use super::{
+        AdamSettings, BLOCK0, Batch, CTX1, Checkpoints, FILM, FastTrainer, INPUT, PolicyTrainSettings, dropout_mask,
+        train,
+    };
     use crate::data::TaskKind;
     use crate::policy::{FlowNetConfig, FlowPolicy, Normalizer, PolicyConfig, PolicyData, Prediction};
     use crate::rng::Rng;
@@ -795,6 +845,7 @@ mod tests {
             t: (0..rows).map(|r| 0.05 + 0.9 * r as f32 / rows as f32).collect(),
             z: draw(rows * kd),
             w,
+            drop: Vec::new(),
         }
     }
 
@@ -895,6 +946,44 @@ mod tests {
             for (a, x) in g.iter().zip(&gs) {
                 close(x, a, 1e-4, "loss_and_grads");
             }
+        }
+    }
+
+    /// With a dropout mask the gradients are those of the masked network: central differences of
+    /// the loss in f64-sized steps agree with the hand-written backward pass, and a mask of ones
+    /// changes nothing.
+    #[test]
+    fn dropout_gradients_match_finite_differences() {
+        let policy = small_policy(2);
+        let mut fast = FastTrainer::new(&policy).unwrap();
+        let mut b = batch(8, 2);
+        let (l_plain, g_plain) = fast.loss_and_grads(&b);
+        b.drop = vec![1.0; 8 * 16 * 3];
+        let (l_ones, g_ones) = fast.loss_and_grads(&b);
+        assert!((l_plain - l_ones).abs() <= 1e-7 * l_plain.abs());
+        for (a, x) in g_plain.iter().zip(&g_ones) {
+            close(x, a, 1e-6, "mask of ones");
+        }
+        b.drop = dropout_mask(&mut Rng::new(4), 8 * 16 * 3, 0.3);
+        assert!(b.drop.contains(&0.0) && b.drop.iter().any(|&m| m > 1.0));
+        let (l_drop, grads) = fast.loss_and_grads(&b);
+        assert!((l_drop - l_plain).abs() > 1e-4, "the mask changed nothing");
+        // A few weights of the first layer, a block and the FiLM layer (which reaches the loss
+        // only through the masked units).
+        for (k, i) in [(INPUT, 7), (BLOCK0, 40), (BLOCK0 + 1, 3), (FILM, 11), (CTX1, 5)] {
+            let h = 1e-2f32;
+            let w0 = fast.layers[k].w[i];
+            fast.layers[k].w[i] = w0 + h;
+            let up = fast.loss_and_grads(&b).0;
+            fast.layers[k].w[i] = w0 - h;
+            let down = fast.loss_and_grads(&b).0;
+            fast.layers[k].w[i] = w0;
+            let numeric = (up - down) / (2.0 * h);
+            let analytic = grads[2 * k][i];
+            assert!(
+                (numeric - analytic).abs() <= 2e-3 + 0.02 * analytic.abs(),
+                "layer {k} weight {i}: numeric {numeric} vs analytic {analytic}"
+            );
         }
     }
 
