@@ -310,11 +310,12 @@ pub(crate) struct Batch {
     pub drop: Vec<f32>,
 }
 
-/// `n` inverted-dropout multipliers: 0 with probability `p`, else 1 / (1 - p). Four draws per
-/// random word (16 bits each), so a mask of a whole batch costs little next to the step.
+/// `n` inverted-dropout multipliers: 0 with probability `p` (in [0, 1), checked by [`train`]),
+/// else 1 / (1 - p). Four draws per random word (16 bits each), so a mask of a whole batch costs
+/// little next to the step.
 fn dropout_mask(rng: &mut Rng, n: usize, p: f32) -> Vec<f32> {
-    let keep = 1.0 / (1.0 - p.clamp(0.0, 0.95));
-    let cut = (f64::from(p.clamp(0.0, 0.95)) * 65536.0) as u64;
+    let keep = 1.0 / (1.0 - p);
+    let cut = (f64::from(p) * 65536.0) as u64;
     let mut out = Vec::with_capacity(n + 3);
     while out.len() < n {
         let r = rng.next_u64();
@@ -950,8 +951,8 @@ mod tests {
     }
 
     /// With a dropout mask the gradients are those of the masked network: central differences of
-    /// the loss in f64-sized steps agree with the hand-written backward pass, and a mask of ones
-    /// changes nothing.
+    /// the loss (step 0.01) agree with the hand-written backward pass, and a mask of ones changes
+    /// nothing.
     #[test]
     fn dropout_gradients_match_finite_differences() {
         let policy = small_policy(2);
