@@ -65,6 +65,10 @@ fn policy_train_and_eval_commands() {
     let out = policy::eval(&root, "fpl-s0", "bimodal-square", 2, Some(&format!("{speed}=1.5")), false, true).unwrap();
     assert!(out.contains("success") && out.contains("throughput") && out.contains("nut on left"), "{out}");
     assert!(out.contains("recorded 2 rollouts"), "{out}");
+    // Every executed chunk was sampled and counted: two rollouts of up to 500 steps, 8 per chunk.
+    let line = out.lines().find(|l| l.contains("chunks at the sampling bound")).expect("the saturation line");
+    let counts: Vec<usize> = line.split(|c: char| !c.is_ascii_digit()).filter_map(|w| w.parse().ok()).collect();
+    assert!(counts.len() >= 2 && counts[0] <= counts[1] && (2..=2 * 63).contains(&counts[1]), "{line}");
     let project = fpl_core::data::Project::open(&root).unwrap();
     let rollouts: Vec<_> = project.episodes().iter().filter(|m| m.source == fpl_core::data::Source::Rollout).collect();
     assert_eq!(rollouts.len(), 2);

@@ -129,6 +129,12 @@ pub fn eval(
         target.describe(&policy.config.axes)
     );
     out += &metrics_table(kind, &m);
+    let (sampled, saturated) = policy.chunk_counts();
+    let _ = writeln!(
+        out,
+        "  chunks at the sampling bound (the network off its data): {saturated} of {sampled} ({:.1}%)",
+        100.0 * saturated as f64 / sampled.max(1) as f64
+    );
     let _ = writeln!(out, "{:.1} s ({:.2} episodes/s)", secs, episodes as f64 / secs.max(1e-9));
     if record {
         project.add_episodes(&eps)?;

@@ -10,6 +10,8 @@ use super::fast::FastNet;
 use super::net::{FlowNet, FlowNetConfig, Prediction};
 use crate::data::TaskKind;
 use crate::rng::Rng;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
 use crate::{Error, Result};
 
 /// Euler steps from t = 1 (noise) to t = 0 (action) at inference.
@@ -40,11 +42,14 @@ pub struct FlowPolicy {
     net: FlowNet,
     device: Device,
     fast: std::sync::Mutex<Option<std::sync::Arc<FastNet>>>,
+    /// Chunks sampled, and of them those with a value at [`CHUNK_CLIP`] (see [`Self::chunk_counts`]).
+    sampled: AtomicUsize,
+    saturated: AtomicUsize,
 }
 
 /// Bound on normalised chunk values while sampling (the data's reach about 10): a network
 /// extrapolating off its data cannot send the hand to absurd targets.
-const CHUNK_CLIP: f32 = 15.0;
+pub const CHUNK_CLIP: f32 = 15.0;
 
 impl FlowPolicy {
     /// A freshly initialised policy.
@@ -54,7 +59,15 @@ impl FlowPolicy {
         let vb = VarBuilder::from_varmap(&varmap, DType::F32, &device);
         let net = FlowNet::new(&config.net, &vb)?;
         crate::nnutil::seeded_init(&varmap, seed, 0xF10F_0000, &device)?;
-        Ok(Self { config, varmap, net, device, fast: std::sync::Mutex::new(None) })
+        Ok(Self {
+            config,
+            varmap,
+            net,
+            device,
+            fast: std::sync::Mutex::new(None),
+            sampled: AtomicUsize::new(0),
+            saturated: AtomicUsize::new(0),
+        })
     }
 
     /// Rebuilds a policy and loads weights saved with [`VarMap::save`].
@@ -80,6 +93,14 @@ impl FlowPolicy {
         let net = slot.clone().ok_or_else(|| Error::Invalid("policy network missing".into()))?;
         drop(slot);
         Ok(net.forward(x, t, obs, z))
+    }
+
+    /// Chunks sampled since the policy was built or loaded, and how many of them reached the
+    /// sampling bound [`CHUNK_CLIP`] in some value. A saturated chunk means the network is far
+    /// off its training data at that input (every value it was trained on lies within about 10),
+    /// so its actions there are extrapolation, not imitation. Counted over every thread.
+    pub fn chunk_counts(&self) -> (usize, usize) {
+        (self.sampled.load(Ordering::Relaxed), self.saturated.load(Ordering::Relaxed))
     }
 
     /// Drops the plain-Rust copy of the weights (after they changed).
@@ -132,6 +153,10 @@ impl FlowPolicy {
                 };
                 *xi = (*xi - dt * v).clamp(-CHUNK_CLIP, CHUNK_CLIP);
             }
+        }
+        self.sampled.fetch_add(1, Ordering::Relaxed);
+        if x.iter().any(|v| v.abs() >= CHUNK_CLIP) {
+            self.saturated.fetch_add(1, Ordering::Relaxed);
         }
         let latest = frames[frames.len() - 1];
         Ok(self.config.norm.chunk_to_actions(&x, latest, cfg.action_dim))

@@ -1045,4 +1045,34 @@ mod tests {
             close(&out, &reference, 1e-5, "output after one step");
         }
     }
+
+    /// The sampler counts the chunks it draws and those that reach the sampling bound: an output
+    /// layer whose bias is far off every trained value saturates every chunk, a zero output layer
+    /// (action prediction 0) none.
+    #[test]
+    fn saturated_chunks_are_counted() {
+        let policy = small_policy(0);
+        let (f0, f1) = ([0.1f32; 5], [0.2f32; 5]);
+        let frames: [&[f32]; 2] = [&f0, &f1];
+        let mut rng = Rng::new(4);
+        let set_out = |w: f32, b: f32| {
+            let data = policy.varmap.data().lock().unwrap();
+            for (name, value) in [("out.weight", w), ("out.bias", b)] {
+                let var = &data[name];
+                var.set(&(var.zeros_like().unwrap() + f64::from(value)).unwrap()).unwrap();
+            }
+            drop(data);
+            policy.weights_changed();
+        };
+        set_out(0.0, 1e3);
+        for _ in 0..3 {
+            policy.sample_chunk(&frames, 0, &[], &mut rng).unwrap();
+        }
+        assert_eq!(policy.chunk_counts(), (3, 3));
+        set_out(0.0, 0.0);
+        for _ in 0..2 {
+            policy.sample_chunk(&frames, 0, &[], &mut rng).unwrap();
+        }
+        assert_eq!(policy.chunk_counts(), (5, 3));
+    }
 }
