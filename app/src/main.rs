@@ -240,6 +240,15 @@ enum PolicyCommand {
         /// also reads how far the hand was that many steps ago. "none" for no history.
         #[arg(long, default_value = "none")]
         history: String,
+        /// Give the network the grip timer instead of the episode clock: how many control steps
+        /// the gripper has been commanded closed in a row (tells a grasp-and-wait that has just
+        /// begun from one that has lasted).
+        #[arg(long)]
+        grip_timer: bool,
+        /// Clamp every observation value to its range over the training episodes before it
+        /// reaches the network (a value it never saw vary cannot drive it off its data).
+        #[arg(long)]
+        clamp_inputs: bool,
     },
 }
 
@@ -502,11 +511,21 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     dropout,
                     select,
                     history,
+                    grip_timer,
+                    clamp_inputs,
                 },
         } => {
             let history = cli::policy::parse_lags(&history)?;
-            let mut opts =
-                fpl_core::policy::PolicyOptions { id, clock, width, n_blocks: blocks, history, ..Default::default() };
+            let mut opts = fpl_core::policy::PolicyOptions {
+                id,
+                clock,
+                width,
+                n_blocks: blocks,
+                history,
+                grip_timer,
+                clamp_inputs,
+                ..Default::default()
+            };
             opts.train.steps = steps;
             opts.train.seed = seed;
             opts.train.batch = batch;

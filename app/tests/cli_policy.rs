@@ -40,6 +40,22 @@ fn policy_train_and_eval_commands() {
     let err = policy::train(&root, "fpl", &drop).unwrap_err().to_string();
     assert!(err.contains("dropout 0.95"), "{err}");
 
+    // Grip timer and clamped inputs: recorded in the policy's config (the clock input is the
+    // timer; the range covers every frame value, the data's extremes inside it), and the policy
+    // runs in the simulator.
+    let mut gt = small_opts(10);
+    gt.id = Some("fpl-gt".into());
+    gt.grip_timer = true;
+    gt.clamp_inputs = true;
+    policy::train(&root, "fpl", &gt).unwrap();
+    let loaded = fpl_core::policy::folder::load(&root, "fpl-gt").unwrap();
+    let (net, norm) = (&loaded.config.net, &loaded.config.norm);
+    assert!(net.grip_timer && net.clock, "{net:?}");
+    assert_eq!(norm.obs_range.len(), norm.obs_mean.len());
+    assert!(norm.obs_range.iter().zip(&norm.obs_mean).all(|(r, m)| r[0] <= *m && *m <= r[1]), "{:?}", norm.obs_range);
+    policy::eval(&root, "fpl-gt", "bimodal-square", 1, None, true, false).unwrap();
+    assert!(fpl_core::policy::folder::load(&root, "fpl-s0").unwrap().config.norm.obs_range.is_empty());
+
     // Checkpoint selection: the second half's checkpoints are scored by real rollouts at the
     // automatic target and the record says which one was kept.
     let mut sel = small_opts(24);

@@ -26,6 +26,7 @@ fn main() -> fpl_core::Result<()> {
         relative_offsets: vec![7],
         anchors: vec![Anchor { offset: 0, xy: [0.23, 0.1] }, Anchor { offset: 0, xy: [0.23, -0.1] }],
         object_offsets: vec![0],
+        obs_range: Vec::new(),
     };
     let data = PolicyData {
         obs: draw(n * ow),
@@ -55,6 +56,7 @@ fn main() -> fpl_core::Result<()> {
             extra_obs: extra,
             clock: false,
             history: Vec::new(),
+            grip_timer: false,
             predict: Prediction::Action,
         },
         norm,

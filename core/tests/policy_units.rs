@@ -6,7 +6,7 @@
 
 use fpl_core::data::{EpisodeMeta, Outcome, Peg, Source, TaskKind};
 use fpl_core::eval::metrics;
-use fpl_core::policy::{EpisodeCond, Inputs, PolicyData, sample_time};
+use fpl_core::policy::{EpisodeCond, Inputs, PolicyData, grip_timer, sample_time};
 use fpl_core::rng::Rng;
 use fpl_core::sim::{generate_demos, task_info};
 
@@ -210,4 +210,53 @@ fn the_policy_anchors_are_where_the_simulator_puts_pegs_and_compartments() {
     assert!(close(c::PEG_RIGHT_XY, f(fpl_core::sim::PEG_RIGHT_XY)));
     assert!(close(c::BREAD_TARGET_XY, centre(BREAD_REGION)));
     assert!(close(c::CAN_TARGET_XY, centre(CAN_REGION)));
+}
+
+/// The grip timer counts the close commands just before each step, and resets on an open one.
+#[test]
+fn the_grip_timer_counts_close_commands_in_a_row() {
+    let grip = [-1.0f32, 1.0, 1.0, 1.0, -1.0, 1.0];
+    assert_eq!(grip_timer(|t| grip[t], grip.len()), vec![0, 0, 1, 2, 3, 0, 1]);
+    assert_eq!(grip_timer(|_| 1.0, 0), vec![0]);
+}
+
+/// With clamped inputs, every frame value is held to the training range widened by a quarter
+/// of its spread: values the demos never varied (the nut's tilt) stay pinned, and a value past
+/// the range reads like the range's edge.
+#[test]
+fn clamped_inputs_hold_values_to_the_widened_training_range() {
+    let demos = generate_demos(TaskKind::BimodalSquare, 4, 3, &|_| {}).unwrap();
+    let cond: Vec<EpisodeCond> = demos.iter().map(|_| EpisodeCond { per_step: vec![vec![]], weight: 1.0 }).collect();
+    let inputs = Inputs { clamp: true, ..Inputs::default() };
+    let data = PolicyData::build(&demos, &cond, TaskKind::BimodalSquare, 2, 16, 0, &inputs).unwrap();
+    let norm = &data.norm;
+    let (mut lo, mut hi) = (vec![f32::MAX; 23], vec![f32::MIN; 23]);
+    for e in &demos {
+        for t in 0..=e.meta.len {
+            for (d, x) in e.obs(t).iter().enumerate() {
+                lo[d] = lo[d].min(*x);
+                hi[d] = hi[d].max(*x);
+            }
+        }
+    }
+    for d in 0..23 {
+        let m = 0.25 * (hi[d] - lo[d]);
+        assert!((norm.obs_range[d][0] - (lo[d] - m)).abs() < 1e-6 && (norm.obs_range[d][1] - (hi[d] + m)).abs() < 1e-6);
+    }
+    // The nut's tilt (quaternion x, index 3) hardly varies in these demos, so its range stays
+    // pinned near 0: a tilt of 0.005 reads as the range's edge, as does a nut far past it in x.
+    assert!(norm.obs_range[3][1] < 1e-3 && norm.obs_range[3][0] > -1e-3, "{:?}", norm.obs_range[3]);
+    let frame = demos[0].obs(0).to_vec();
+    for (d, value) in [(3, 0.005f32), (0, 5.0)] {
+        let (mut past, mut edge) = (frame.clone(), frame.clone());
+        past[d] = value;
+        edge[d] = norm.obs_range[d][1];
+        assert_eq!(norm.obs_input(&[&frame, &past], &[], None), norm.obs_input(&[&frame, &edge], &[], None));
+    }
+    let mut tilted = frame.clone();
+    tilted[3] = 0.005;
+    // Without the clamp the tilt reaches the network.
+    let plain = PolicyData::build(&demos, &cond, TaskKind::BimodalSquare, 2, 16, 0, &Inputs::default()).unwrap();
+    assert!(plain.norm.obs_range.is_empty());
+    assert_ne!(plain.norm.obs_input(&[&frame, &tilted], &[], None), plain.norm.obs_input(&[&frame, &frame], &[], None));
 }

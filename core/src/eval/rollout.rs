@@ -31,6 +31,8 @@ pub struct PolicyController<'a> {
     pub chunks: usize,
     /// Actions returned so far (the episode's control step).
     steps: usize,
+    /// Close commands returned in a row just before this step (`data::grip_timer`).
+    closed_for: usize,
 }
 
 impl<'a> PolicyController<'a> {
@@ -51,6 +53,7 @@ impl<'a> PolicyController<'a> {
             rng: Rng::derive(seed, 0x901C_0000),
             chunks: 0,
             steps: 0,
+            closed_for: 0,
         })
     }
 
@@ -78,12 +81,17 @@ impl<'a> PolicyController<'a> {
         }
         if self.queue.is_empty() {
             let frames: Vec<&[f32]> = self.history.iter().map(Vec::as_slice).collect();
-            let chunk = self.policy.sample_chunk(&frames, self.steps, &self.target, &mut self.rng)?;
+            // The clock input: the episode's step, or the grip timer for a policy trained on it.
+            let clock = if self.policy.config.net.grip_timer { self.closed_for } else { self.steps };
+            let chunk = self.policy.sample_chunk(&frames, clock, &self.target, &mut self.rng)?;
             self.queue.extend(chunk.into_iter().take(self.policy.config.n_exec));
             self.chunks += 1;
         }
         self.steps += 1;
-        self.queue.pop_front().ok_or_else(|| Error::Invalid("the policy planned an empty chunk".into()))
+        let action =
+            self.queue.pop_front().ok_or_else(|| Error::Invalid("the policy planned an empty chunk".into()))?;
+        self.closed_for = if action[3] > 0.0 { self.closed_for + 1 } else { 0 };
+        Ok(action)
     }
 }
 

@@ -32,6 +32,23 @@ pub struct Inputs {
     /// point at t (3 values). Two frames cannot tell a pause that has just begun from one that
     /// has lasted long; these can, up to the largest lag.
     pub history: Vec<usize>,
+    /// The clock input counts the control steps the gripper has been commanded closed in a row
+    /// before this one ([`grip_timer`]) instead of the episode's step: it tells a grasp-and-wait
+    /// that has just begun from one that has lasted, without showing past motion.
+    pub grip_timer: bool,
+    /// Each observation value is clamped to its range over the training episodes
+    /// ([`Normalizer::obs_range`]) before it is normalised.
+    pub clamp: bool,
+}
+
+/// Per step t of an episode of `len` actions (0..=len), how many of the actions just before t
+/// closed the gripper in a row: 0 after an open command, n after n close commands.
+pub fn grip_timer(grip: impl Fn(usize) -> f32, len: usize) -> Vec<usize> {
+    let mut timer = vec![0usize; len + 1];
+    for t in 1..=len {
+        timer[t] = if grip(t - 1) > 0.0 { timer[t - 1] + 1 } else { 0 };
+    }
+    timer
 }
 
 impl Inputs {
@@ -105,6 +122,11 @@ pub struct Normalizer {
     /// Where graspable objects' world positions sit (a perturbed hand carries the held one).
     #[serde(default)]
     pub object_offsets: Vec<usize>,
+    /// (min, max) of each value of a frame with its anchor differences over the training
+    /// episodes, widened by [`OBS_RANGE_MARGIN`]; values are clamped to it (empty: no clamp). A value the network never saw
+    /// vary, such as the nut's tilt, then cannot drive it off its data.
+    #[serde(default)]
+    pub obs_range: Vec<[f32; 2]>,
 }
 
 impl Normalizer {
@@ -118,12 +140,10 @@ impl Normalizer {
         let mut out = Vec::with_capacity(frames.len() * self.obs_mean.len() + 3 * lagged.len() + 1);
         for f in frames {
             let f = self.with_anchors(f);
-            out.extend(
-                f.iter()
-                    .zip(&self.obs_mean)
-                    .zip(&self.obs_std)
-                    .map(|((x, m), s)| ((x - m) / s).clamp(-OBS_CLIP, OBS_CLIP)),
-            );
+            out.extend(f.iter().zip(&self.obs_mean).zip(&self.obs_std).enumerate().map(|(i, ((x, m), s))| {
+                let x = self.obs_range.get(i).map_or(*x, |[lo, hi]| x.clamp(*lo, *hi));
+                ((x - m) / s).clamp(-OBS_CLIP, OBS_CLIP)
+            }));
         }
         if let Some(latest) = frames.last() {
             let g = self.grip_offset;
@@ -233,8 +253,9 @@ impl PolicyData {
             act_std: Vec::new(),
             grip_offset,
             relative_offsets: task.grip_relative_obs_offsets().to_vec(),
-            anchors,
             object_offsets: task_objects(task).iter().map(|o| o.0).collect(),
+            obs_range: if inputs.clamp { obs_range(episodes, &anchors) } else { Vec::new() },
+            anchors,
         };
         let frames_width = n_obs * norm.obs_mean.len();
         let obs_width = frames_width + 3 * inputs.history.len() + usize::from(inputs.clock);
@@ -246,11 +267,13 @@ impl PolicyData {
                 continue;
             }
             let holding = held_per_step(e, task);
+            let timer = if inputs.grip_timer { grip_timer(|t| e.action(t)[3], len) } else { Vec::new() };
             for (t, &h) in holding.iter().take(len).enumerate() {
                 held.push(h);
                 let frames: Vec<&[f32]> = (0..n_obs).map(|k| e.obs((t + k + 1).saturating_sub(n_obs))).collect();
                 let lagged: Vec<&[f32]> = inputs.history.iter().map(|l| e.obs(t.saturating_sub(*l))).collect();
-                obs.extend(norm.obs_input(&frames, &lagged, inputs.clock.then_some(t)));
+                let clock = if inputs.grip_timer { timer[t] } else { t };
+                obs.extend(norm.obs_input(&frames, &lagged, inputs.clock.then_some(clock)));
                 let grip = &e.obs(t)[grip_offset..grip_offset + 3];
                 for j in 0..horizon {
                     let a = e.action((t + j).min(len - 1));
@@ -323,6 +346,33 @@ fn obs_stats(episodes: &[Episode], anchors: &[Anchor]) -> (Vec<f32>, Vec<f32>) {
         }
     }
     column_stats(&frames, width, OBS_STD_FLOOR)
+}
+
+/// How far [`Normalizer::obs_range`] reaches beyond the data, as a share of the data's own
+/// spread on each side: a position the rollouts carry a little past the demos' extremes stays
+/// as it is, a value that never varied in the data (the nut's tilt) stays pinned.
+pub const OBS_RANGE_MARGIN: f32 = 0.25;
+
+/// (min, max) of each value of every frame (with its anchor differences) of `episodes`, each
+/// widened by [`OBS_RANGE_MARGIN`] of its spread.
+fn obs_range(episodes: &[Episode], anchors: &[Anchor]) -> Vec<[f32; 2]> {
+    let mut range: Vec<[f32; 2]> = Vec::new();
+    for e in episodes {
+        for t in 0..=e.meta.len {
+            let f = with_anchors(anchors, e.obs(t));
+            if range.is_empty() {
+                range = f.iter().map(|&x| [x, x]).collect();
+            }
+            for (r, x) in range.iter_mut().zip(f) {
+                *r = [r[0].min(x), r[1].max(x)];
+            }
+        }
+    }
+    for r in &mut range {
+        let m = OBS_RANGE_MARGIN * (r[1] - r[0]);
+        *r = [r[0] - m, r[1] + m];
+    }
+    range
 }
 
 /// Mean and standard deviation (at least `floor`) of each of `width` columns.

@@ -13,7 +13,7 @@ mod net;
 mod target;
 mod train;
 
-pub use data::{Anchor, EpisodeCond, Inputs, Normalizer, PolicyData, task_anchors};
+pub use data::{Anchor, EpisodeCond, Inputs, Normalizer, PolicyData, grip_timer, task_anchors};
 
 /// Where the policy's anchors are (pegs, target compartments).
 pub mod data_consts {
@@ -52,6 +52,10 @@ pub struct PolicyOptions {
     pub clock: bool,
     /// Lags of the motion-history inputs (`data::Inputs::history`); empty: none.
     pub history: Vec<usize>,
+    /// Give the network the grip timer (`data::Inputs::grip_timer`; it takes the clock's input).
+    pub grip_timer: bool,
+    /// Clamp every observation value to its range over the training episodes.
+    pub clamp_inputs: bool,
     /// Keep the best checkpoint by simulator rollouts instead of the last weights (None: last).
     pub select: Option<Selection>,
 }
@@ -84,6 +88,8 @@ impl Default for PolicyOptions {
             predict: Prediction::Action,
             clock: false,
             history: Vec::new(),
+            grip_timer: false,
+            clamp_inputs: false,
             select: None,
         }
     }
@@ -193,7 +199,12 @@ pub fn recipe(project: &Project, method: &str) -> Result<Recipe> {
 pub fn prepare(project: &Project, recipe: &Recipe, opts: &PolicyOptions) -> Result<(PolicyData, PolicyConfig)> {
     let cond_dim = recipe.axes.len();
     let task = project.task();
-    let inputs = data::Inputs { clock: opts.clock, history: opts.history.clone() };
+    let inputs = data::Inputs {
+        clock: opts.clock || opts.grip_timer,
+        history: opts.history.clone(),
+        grip_timer: opts.grip_timer,
+        clamp: opts.clamp_inputs,
+    };
     let data = PolicyData::build(&recipe.episodes, &recipe.cond, task, N_OBS, HORIZON, cond_dim, &inputs)?;
     let first = &recipe.episodes[0].meta;
     let config = PolicyConfig {
@@ -209,8 +220,9 @@ pub fn prepare(project: &Project, recipe: &Recipe, opts: &PolicyOptions) -> Resu
             time_dim: 32,
             extra_obs: data.norm.obs_mean.len() - first.obs_dim,
             predict: opts.predict,
-            clock: opts.clock,
+            clock: inputs.clock,
             history: opts.history.clone(),
+            grip_timer: opts.grip_timer,
         },
         norm: data.norm.clone(),
         n_exec: N_EXEC,

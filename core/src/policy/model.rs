@@ -117,8 +117,9 @@ impl FlowPolicy {
 
     /// Samples one action chunk for the latest `config.net.frames_needed()` observation frames
     /// (oldest first; fewer at an episode's start are padded with the first) and the
-    /// conditioning `z` (ignored by an unconditioned policy) at control step `step` of the
-    /// episode; `rng` draws the starting noise.
+    /// conditioning `z` (ignored by an unconditioned policy); `step` is the clock input's value
+    /// (the episode's control step, or the grip timer for a policy with `net.grip_timer`);
+    /// `rng` draws the starting noise.
     pub fn sample_chunk(&self, frames: &[&[f32]], step: usize, z: &[f32], rng: &mut Rng) -> Result<Vec<[f32; 4]>> {
         let cfg = &self.config.net;
         let needed = cfg.frames_needed();

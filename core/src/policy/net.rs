@@ -42,6 +42,9 @@ pub struct FlowNetConfig {
     /// Lags of the motion-history inputs (see `data::Inputs`).
     #[serde(default)]
     pub history: Vec<usize>,
+    /// The clock input is the grip timer (see `data::Inputs::grip_timer`), not the episode step.
+    #[serde(default)]
+    pub grip_timer: bool,
     /// What the network outputs; the velocity follows from it.
     #[serde(default)]
     pub predict: Prediction,
@@ -67,7 +70,12 @@ impl FlowNetConfig {
 
     /// What the network reads besides the frames.
     pub fn inputs(&self) -> super::data::Inputs {
-        super::data::Inputs { clock: self.clock, history: self.history.clone() }
+        super::data::Inputs {
+            clock: self.clock,
+            history: self.history.clone(),
+            grip_timer: self.grip_timer,
+            clamp: false,
+        }
     }
 
     /// Frames a caller keeps and hands to `FlowPolicy::sample_chunk` (oldest first).

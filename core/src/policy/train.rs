@@ -802,6 +802,7 @@ mod tests {
             extra_obs: 0,
             clock: false,
             history: Vec::new(),
+            grip_timer: false,
             predict: Prediction::Action,
         };
         let norm = Normalizer {
@@ -813,6 +814,7 @@ mod tests {
             relative_offsets: Vec::new(),
             anchors: Vec::new(),
             object_offsets: Vec::new(),
+            obs_range: Vec::new(),
         };
         let config = PolicyConfig {
             net,
