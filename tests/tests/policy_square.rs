@@ -1,7 +1,9 @@
 //! The FPL policy on Bimodal Square (paper section 5): 200 demos, 100 oracle pairs, a reward
 //! model, and a reward-conditioned flow policy trained on every episode. Asserts success with
 //! "fast + right peg" (a combination no demo shows), steering to the left peg, a target switched
-//! mid-episode, and bit-identical reruns. Not yet met: see the ignore reason and issue 6's note.
+//! mid-episode, and bit-identical reruns. The policy reads the grip timer and clamped inputs
+//! (`fpl policy train --grip-timer --clamp-inputs`): without them fast + right reaches 0.87-0.985
+//! over 200 episodes on the experiment's seeds (README, issue 6).
 //!
 //! "High" on an axis is the upper decile of the dataset's standardised scores on it (the
 //! automatic target) and "left" the lower decile of the right-peg axis: targets where the data
@@ -35,7 +37,6 @@ fn eval_at(pol: &policy::FlowPolicy, id: &str, target: &Target, prefix: &str) ->
 }
 
 #[test]
-#[ignore = "issue 6 acceptance, not yet met: fast + right reaches success 0.78-0.88 over 50 episodes (0.87-0.985 over 200 on the experiment's three seeds; goal 0.9), left 0.94-1.0; run with --ignored"]
 fn fpl_policy_composes_and_steers_on_bimodal_square() {
     let dir = tempfile::tempdir().unwrap();
     let (project, cache) = fpl_tests::labelled_project(dir.path(), TaskKind::BimodalSquare, 200, 100, &[]).unwrap();
@@ -44,7 +45,7 @@ fn fpl_policy_composes_and_steers_on_bimodal_square() {
     let l = PolicyAxes::load(project.root()).unwrap().unwrap();
     let recipe = policy::fpl_recipe(&project).unwrap();
     assert_eq!(recipe.episodes.len(), 200);
-    let opts = PolicyOptions::default();
+    let opts = PolicyOptions { grip_timer: true, clamp_inputs: true, ..PolicyOptions::default() };
     let trained = policy::train_on(&project, &recipe, &opts, &mut |_| true).unwrap();
     let pol = &trained.policy;
     // Reloading gives the same policy.
