@@ -123,8 +123,9 @@ pub struct Normalizer {
     #[serde(default)]
     pub object_offsets: Vec<usize>,
     /// (min, max) of each value of a frame with its anchor differences over the training
-    /// episodes, widened by [`OBS_RANGE_MARGIN`]; values are clamped to it (empty: no clamp). A value the network never saw
-    /// vary, such as the nut's tilt, then cannot drive it off its data.
+    /// episodes, widened by [`OBS_RANGE_MARGIN`]; values are clamped to it (empty: no clamp).
+    /// A value the network never saw vary, such as the nut's tilt, then cannot drive it off
+    /// its data.
     #[serde(default)]
     pub obs_range: Vec<[f32; 2]>,
 }
