@@ -31,7 +31,7 @@ pub struct PolicyController<'a> {
     pub chunks: usize,
     /// Actions returned so far (the episode's control step).
     steps: usize,
-    /// Close commands returned in a row just before this step (`data::grip_timer`).
+    /// Close commands returned in a row just before this step (the grip timer).
     closed_for: usize,
 }
 
@@ -90,7 +90,7 @@ impl<'a> PolicyController<'a> {
         self.steps += 1;
         let action =
             self.queue.pop_front().ok_or_else(|| Error::Invalid("the policy planned an empty chunk".into()))?;
-        self.closed_for = if action[3] > 0.0 { self.closed_for + 1 } else { 0 };
+        self.closed_for = crate::policy::grip_timer_after(self.closed_for, action[3]);
         Ok(action)
     }
 }

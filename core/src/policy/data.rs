@@ -41,12 +41,18 @@ pub struct Inputs {
     pub clamp: bool,
 }
 
+/// The grip timer after one more action: one more if the action closed the gripper (`grip` > 0,
+/// the simulator's rule), else 0. Training data and the rollout controller both count with it.
+pub fn grip_timer_after(timer: usize, grip: f32) -> usize {
+    if grip > 0.0 { timer + 1 } else { 0 }
+}
+
 /// Per step t of an episode of `len` actions (0..=len), how many of the actions just before t
 /// closed the gripper in a row: 0 after an open command, n after n close commands.
 pub fn grip_timer(grip: impl Fn(usize) -> f32, len: usize) -> Vec<usize> {
     let mut timer = vec![0usize; len + 1];
     for t in 1..=len {
-        timer[t] = if grip(t - 1) > 0.0 { timer[t - 1] + 1 } else { 0 };
+        timer[t] = grip_timer_after(timer[t - 1], grip(t - 1));
     }
     timer
 }
@@ -246,7 +252,7 @@ impl PolicyData {
         if anchors.iter().any(|a| a.offset + 2 > obs_dim) {
             return Err(Error::Invalid(format!("{task}: {obs_dim}-D observations lack the object positions")));
         }
-        let (obs_mean, obs_std) = obs_stats(episodes, &anchors);
+        let (obs_mean, obs_std, obs_range) = obs_stats(episodes, &anchors);
         let mut norm = Normalizer {
             obs_mean,
             obs_std,
@@ -255,7 +261,7 @@ impl PolicyData {
             grip_offset,
             relative_offsets: task.grip_relative_obs_offsets().to_vec(),
             object_offsets: task_objects(task).iter().map(|o| o.0).collect(),
-            obs_range: if inputs.clamp { obs_range(episodes, &anchors) } else { Vec::new() },
+            obs_range: if inputs.clamp { obs_range } else { Vec::new() },
             anchors,
         };
         let frames_width = n_obs * norm.obs_mean.len();
@@ -335,8 +341,9 @@ fn with_anchors(anchors: &[Anchor], frame: &[f32]) -> Vec<f32> {
     out
 }
 
-/// Per input value (observation and anchor differences): mean and spread over every frame.
-fn obs_stats(episodes: &[Episode], anchors: &[Anchor]) -> (Vec<f32>, Vec<f32>) {
+/// Per input value (observation and anchor differences) over every frame: mean and spread, and
+/// (min, max) widened by [`OBS_RANGE_MARGIN`] of the spread between them.
+fn obs_stats(episodes: &[Episode], anchors: &[Anchor]) -> (Vec<f32>, Vec<f32>, Vec<[f32; 2]>) {
     let mut frames = Vec::new();
     let mut width = 0;
     for e in episodes {
@@ -346,35 +353,24 @@ fn obs_stats(episodes: &[Episode], anchors: &[Anchor]) -> (Vec<f32>, Vec<f32>) {
             frames.extend(f);
         }
     }
-    column_stats(&frames, width, OBS_STD_FLOOR)
-}
-
-/// How far [`Normalizer::obs_range`] reaches beyond the data, as a share of the data's own
-/// spread on each side: a position the rollouts carry a little past the demos' extremes stays
-/// as it is, a value that never varied in the data (the nut's tilt) stays pinned.
-pub const OBS_RANGE_MARGIN: f32 = 0.25;
-
-/// (min, max) of each value of every frame (with its anchor differences) of `episodes`, each
-/// widened by [`OBS_RANGE_MARGIN`] of its spread.
-fn obs_range(episodes: &[Episode], anchors: &[Anchor]) -> Vec<[f32; 2]> {
-    let mut range: Vec<[f32; 2]> = Vec::new();
-    for e in episodes {
-        for t in 0..=e.meta.len {
-            let f = with_anchors(anchors, e.obs(t));
-            if range.is_empty() {
-                range = f.iter().map(|&x| [x, x]).collect();
-            }
-            for (r, x) in range.iter_mut().zip(f) {
-                *r = [r[0].min(x), r[1].max(x)];
-            }
+    let mut range: Vec<[f32; 2]> = frames.get(..width).unwrap_or_default().iter().map(|&x| [x, x]).collect();
+    for row in frames.chunks_exact(width.max(1)) {
+        for (r, &x) in range.iter_mut().zip(row) {
+            *r = [r[0].min(x), r[1].max(x)];
         }
     }
     for r in &mut range {
         let m = OBS_RANGE_MARGIN * (r[1] - r[0]);
         *r = [r[0] - m, r[1] + m];
     }
-    range
+    let (mean, std) = column_stats(&frames, width, OBS_STD_FLOOR);
+    (mean, std, range)
 }
+
+/// How far [`Normalizer::obs_range`] reaches beyond the data, as a share of the data's own
+/// spread on each side: a position the rollouts carry a little past the demos' extremes stays
+/// as it is, a value that never varied in the data (the nut's tilt) stays pinned.
+pub const OBS_RANGE_MARGIN: f32 = 0.25;
 
 /// Mean and standard deviation (at least `floor`) of each of `width` columns.
 fn column_stats(rows: &[f32], width: usize, floor: f32) -> (Vec<f32>, Vec<f32>) {

@@ -13,7 +13,7 @@ mod net;
 mod target;
 mod train;
 
-pub use data::{Anchor, EpisodeCond, Inputs, Normalizer, PolicyData, grip_timer, task_anchors};
+pub use data::{Anchor, EpisodeCond, Inputs, Normalizer, PolicyData, grip_timer, grip_timer_after, task_anchors};
 
 /// Where the policy's anchors are (pegs, target compartments).
 pub mod data_consts {

@@ -1,6 +1,8 @@
 //! A flow-matching policy: network, weights (the EMA copy), normalisation and the sampler that
 //! turns observations and a conditioning target into an action chunk (10 Euler steps from noise).
 
+use std::sync::atomic::{AtomicUsize, Ordering};
+
 use candle_core::{DType, Device, Tensor};
 use candle_nn::{VarBuilder, VarMap};
 use serde::{Deserialize, Serialize};
@@ -10,8 +12,6 @@ use super::fast::FastNet;
 use super::net::{FlowNet, FlowNetConfig, Prediction};
 use crate::data::TaskKind;
 use crate::rng::Rng;
-use std::sync::atomic::{AtomicUsize, Ordering};
-
 use crate::{Error, Result};
 
 /// Euler steps from t = 1 (noise) to t = 0 (action) at inference.
@@ -49,7 +49,7 @@ pub struct FlowPolicy {
 
 /// Bound on normalised chunk values while sampling (the data's reach about 10): a network
 /// extrapolating off its data cannot send the hand to absurd targets.
-pub const CHUNK_CLIP: f32 = 15.0;
+const CHUNK_CLIP: f32 = 15.0;
 
 impl FlowPolicy {
     /// A freshly initialised policy.

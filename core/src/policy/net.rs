@@ -68,16 +68,6 @@ impl FlowNetConfig {
         (self.obs_dim + self.extra_obs) * self.n_obs + 3 * self.history.len() + usize::from(self.clock)
     }
 
-    /// What the network reads besides the frames.
-    pub fn inputs(&self) -> super::data::Inputs {
-        super::data::Inputs {
-            clock: self.clock,
-            history: self.history.clone(),
-            grip_timer: self.grip_timer,
-            clamp: false,
-        }
-    }
-
     /// Frames a caller keeps and hands to `FlowPolicy::sample_chunk` (oldest first).
     pub fn frames_needed(&self) -> usize {
         super::data::frames_needed(self.n_obs, &self.history)
