@@ -5,6 +5,7 @@
 //! for `wasm32-unknown-unknown` with default features off; the native pieces sit behind the
 //! `mujoco`, `rerun` and `encoder` features.
 
+mod adamw;
 pub mod axes;
 pub mod data;
 pub mod error;

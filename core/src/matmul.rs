@@ -54,6 +54,45 @@ pub(crate) fn matmul(dst: &mut [f32], accumulate: bool, a: Mat<'_>, b: Mat<'_>) 
     imp::matmul(dst, accumulate, a, b, (m, n, k));
 }
 
+/// A dense layer: x (rows, n_in) times W^T (W stored (n_out, n_in)) plus the bias b (n_out).
+pub(crate) fn linear(w: &[f32], b: &[f32], x: &[f32], rows: usize) -> Vec<f32> {
+    let (n_out, n_in) = (b.len(), w.len() / b.len().max(1));
+    let mut y = Vec::with_capacity(rows * n_out);
+    for _ in 0..rows {
+        y.extend_from_slice(b);
+    }
+    matmul(&mut y, true, Mat::new(x, rows, n_in), Mat::new(w, n_out, n_in).t());
+    y
+}
+
+/// Gradients of a dense layer (weights `w`, `n_out` outputs) from dy (rows, n_out) and its input
+/// x: dW = dy^T x, db = the column sums of dy, and dx = dy W when `need_dx`.
+pub(crate) fn linear_back(
+    w: &[f32],
+    n_out: usize,
+    dy: &[f32],
+    x: &[f32],
+    rows: usize,
+    need_dx: bool,
+) -> (Vec<f32>, Vec<f32>, Option<Vec<f32>>) {
+    let n_in = w.len() / n_out.max(1);
+    let dym = Mat::new(dy, rows, n_out);
+    let mut dw = vec![0f32; n_out * n_in];
+    matmul(&mut dw, false, dym.t(), Mat::new(x, rows, n_in));
+    let mut db = vec![0f32; n_out];
+    for row in dy.chunks_exact(n_out) {
+        for (d, g) in db.iter_mut().zip(row) {
+            *d += g;
+        }
+    }
+    let dx = need_dx.then(|| {
+        let mut dx = vec![0f32; rows * n_in];
+        matmul(&mut dx, false, dym, Mat::new(w, n_out, n_in));
+        dx
+    });
+    (dw, db, dx)
+}
+
 /// Threads a matrix product may use here: candle's count (RAYON_NUM_THREADS, else the cores),
 /// or 1 inside a rayon task, which is itself one of several running side by side.
 pub(crate) fn threads() -> usize {

@@ -337,8 +337,7 @@ fn reward_reference(
     out_dir: &std::path::Path,
 ) -> anyhow::Result<String> {
     use candle_core::{Device, Tensor};
-    use candle_nn::{AdamW, Optimizer, ParamsAdamW};
-    use fpl_core::reward::{CondKey, RewardModel, bt_loss, build_labels};
+    use fpl_core::reward::{CondKey, FastReward, PackedBatch, RewardModel, build_labels};
     // Each batch: the unique (episode, axis) items, their inputs, and winner/loser rows.
     struct Prepared {
         obs: Tensor,
@@ -377,25 +376,19 @@ fn reward_reference(
             e.extend_from_slice(v);
         }
         let emb = Tensor::from_vec(e, (items.len(), cfg.net.text_dim), &dev)?;
-        batches.push((
-            items.iter().map(|(a, b)| ((*a).to_owned(), (*b).clone())).collect::<Vec<_>>(),
-            Prepared { obs, emb, win, lose },
-            mask,
-        ));
+        batches.push((Prepared { obs, emb, win, lose }, mask));
     }
-    let loss_of = |model: &RewardModel, k: usize| -> anyhow::Result<Tensor> {
-        let (items, p, _) = &batches[k];
-        let refs: Vec<(&str, &CondKey)> = items.iter().map(|(a, b)| (a.as_str(), b)).collect();
-        let (_, r) = model.forward(seqs, &refs, text)?;
-        let w = Tensor::from_vec(p.win.iter().map(|&i| i as u32).collect::<Vec<_>>(), p.win.len(), &dev)?;
-        let l = Tensor::from_vec(p.lose.iter().map(|&i| i as u32).collect::<Vec<_>>(), p.lose.len(), &dev)?;
-        Ok(bt_loss(&(r.index_select(&w, 0)? - r.index_select(&l, 0)?)?)?)
-    };
-    let params = || ParamsAdamW { lr: opts.lr, weight_decay: opts.weight_decay, ..ParamsAdamW::default() };
+    // Our side: the training step of `fpl reward train` (fpl_core::reward::FastReward) on the
+    // same comparisons, packed as training packs them.
+    let packed = labels
+        .train
+        .chunks(opts.batch.max(1))
+        .map(|chunk| PackedBatch::new(cfg, seqs, &chunk.iter().collect::<Vec<_>>(), text))
+        .collect::<fpl_core::Result<Vec<_>>>()?;
     let model = RewardModel::new(cfg.clone(), opts.seed)?;
     model.varmap.save(out_dir.join("weights.safetensors"))?;
     let mut tensors = std::collections::HashMap::new();
-    for (k, (_, p, mask)) in batches.iter().enumerate() {
+    for (k, (p, mask)) in batches.iter().enumerate() {
         tensors.insert(format!("obs{k}"), p.obs.clone());
         tensors.insert(format!("mask{k}"), mask.clone());
         tensors.insert(format!("emb{k}"), p.emb.clone());
@@ -403,21 +396,19 @@ fn reward_reference(
         tensors.insert(format!("lose{k}"), Tensor::from_vec(p.lose.clone(), p.lose.len(), &dev)?);
     }
     candle_core::safetensors::save(&tensors, out_dir.join("batches.safetensors"))?;
-    let mut opt = AdamW::new(model.varmap.all_vars(), params())?;
-    let loss0 = loss_of(&model, 0)?;
-    let l0 = loss0.to_scalar::<f32>()?;
-    opt.backward_step(&loss0)?;
-    let l1 = loss_of(&model, 0)?.to_scalar::<f32>()?;
+    let mut fast = FastReward::new(&model)?;
+    let (l0, g0) = fast.loss_and_grads(&packed[0]);
+    fast.adamw_step(&g0, opts.lr, opts.weight_decay);
+    let l1 = fast.loss_and_grads(&packed[0]).0;
     // Timing on a fresh model.
     let model = RewardModel::new(cfg.clone(), opts.seed)?;
-    let mut opt = AdamW::new(model.varmap.all_vars(), params())?;
+    let mut fast = FastReward::new(&model)?;
     let steps = 60;
     let mut times = Vec::with_capacity(steps);
     for s in 0..steps + 5 {
         let t0 = Instant::now();
-        let loss = loss_of(&model, s % batches.len())?;
-        loss.to_scalar::<f32>()?;
-        opt.backward_step(&loss)?;
+        let (_, grads) = fast.loss_and_grads(&packed[s % packed.len()]);
+        fast.adamw_step(&grads, opts.lr, opts.weight_decay);
         if s >= 5 {
             times.push(t0.elapsed().as_secs_f64());
         }

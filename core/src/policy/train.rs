@@ -10,7 +10,7 @@ use candle_core::{Device, Tensor};
 use super::data::PolicyData;
 use super::model::FlowPolicy;
 use super::net::Prediction;
-use crate::matmul::{Mat, matmul};
+use crate::adamw::{AdamJob, AdamSettings};
 use crate::nnutil::exp;
 use crate::rng::Rng;
 use crate::{Error, Result};
@@ -357,14 +357,6 @@ impl Batch {
     }
 }
 
-/// AdamW constants (the learning rate changes per step).
-pub(crate) struct AdamSettings {
-    pub beta1: f64,
-    pub beta2: f64,
-    pub eps: f64,
-    pub weight_decay: f64,
-}
-
 /// The tanh inside GELU's tanh form (candle's `gelu`): gelu(x) = 0.5 x (1 + gelu_tanh(x)); the
 /// backward pass reuses it.
 fn gelu_tanh(x: f32) -> f32 {
@@ -475,34 +467,13 @@ impl FastTrainer {
 
     /// x (rows, n_in) times W^T plus the bias.
     fn linear(&self, k: usize, x: &[f32], rows: usize) -> Vec<f32> {
-        let l = &self.layers[k];
-        let mut y = Vec::with_capacity(rows * l.n_out);
-        for _ in 0..rows {
-            y.extend_from_slice(&l.b);
-        }
-        matmul(&mut y, true, Mat::new(x, rows, l.n_in), Mat::new(&l.w, l.n_out, l.n_in).t());
-        y
+        crate::matmul::linear(&self.layers[k].w, &self.layers[k].b, x, rows)
     }
 
     /// Gradients of layer `k` from dy (rows, n_out) and its input x: dW = dy^T x, db = column
     /// sums; dx = dy W when `need_dx`.
     fn linear_back(&self, k: usize, dy: &[f32], x: &[f32], rows: usize, need_dx: bool) -> LayerGrads {
-        let l = &self.layers[k];
-        let dym = Mat::new(dy, rows, l.n_out);
-        let mut dw = vec![0f32; l.n_out * l.n_in];
-        matmul(&mut dw, false, dym.t(), Mat::new(x, rows, l.n_in));
-        let mut db = vec![0f32; l.n_out];
-        for row in dy.chunks_exact(l.n_out) {
-            for (d, g) in db.iter_mut().zip(row) {
-                *d += g;
-            }
-        }
-        let dx = need_dx.then(|| {
-            let mut dx = vec![0f32; rows * l.n_in];
-            matmul(&mut dx, false, dym, Mat::new(&l.w, l.n_out, l.n_in));
-            dx
-        });
-        (dw, db, dx)
+        crate::matmul::linear_back(&self.layers[k].w, self.layers[k].n_out, dy, x, rows, need_dx)
     }
 
     fn forward(&self, b: &Batch) -> Cache {
@@ -683,7 +654,6 @@ impl FastTrainer {
         ema: Option<(&mut [Vec<f32>], f32, f32)>,
     ) {
         self.step_t += 1;
-        let k = AdamConsts::new(a, lr, self.step_t);
         let (ema, keep, take) = match ema {
             Some((e, keep, take)) => (Some(e), keep, take),
             None => (None, 1.0, 0.0),
@@ -695,83 +665,7 @@ impl FastTrainer {
             let e = ema_iter.as_mut().and_then(Iterator::next).map(Vec::as_mut_slice);
             jobs.push(AdamJob { p, g, m, v, e });
         }
-        // Split where half of the values lie before.
-        let total: usize = jobs.iter().map(|j| j.p.len()).sum();
-        let mut acc = 0;
-        let cut = jobs
-            .iter()
-            .position(|j| {
-                acc += j.p.len();
-                2 * acc >= total
-            })
-            .map_or(jobs.len(), |i| i + 1);
-        let (first, second) = jobs.split_at_mut(cut);
-        let run = |part: &mut [AdamJob<'_>]| part.iter_mut().for_each(|j| k.apply(j, keep, take));
-        if crate::matmul::threads() > 1 {
-            crate::matmul::join(|| run(first), || run(second));
-        } else {
-            run(first);
-            run(second);
-        }
-    }
-}
-
-/// One weight tensor's share of an AdamW step: weights, gradient, moments and (optionally) the
-/// weights' moving average.
-struct AdamJob<'a> {
-    p: &'a mut Vec<f32>,
-    g: &'a [f32],
-    m: &'a mut Vec<f32>,
-    v: &'a mut Vec<f32>,
-    e: Option<&'a mut [f32]>,
-}
-
-/// The per-step constants of AdamW, in f32.
-struct AdamConsts {
-    scale_m: f32,
-    scale_v: f32,
-    b1: f32,
-    b1c: f32,
-    b2: f32,
-    b2c: f32,
-    decay: f32,
-    lr: f32,
-    eps: f32,
-}
-
-impl AdamConsts {
-    fn new(a: &AdamSettings, lr: f64, t: i32) -> Self {
-        Self {
-            scale_m: (1.0 / (1.0 - a.beta1.powi(t))) as f32,
-            scale_v: (1.0 / (1.0 - a.beta2.powi(t))) as f32,
-            b1: a.beta1 as f32,
-            b1c: (1.0 - a.beta1) as f32,
-            b2: a.beta2 as f32,
-            b2c: (1.0 - a.beta2) as f32,
-            decay: (1.0 - lr * a.weight_decay) as f32,
-            lr: lr as f32,
-            eps: a.eps as f32,
-        }
-    }
-
-    fn apply(&self, j: &mut AdamJob<'_>, keep: f32, take: f32) {
-        let k = self;
-        let update = |pi: &mut f32, gi: f32, mi: &mut f32, vi: &mut f32| {
-            *mi = *mi * k.b1 + gi * k.b1c;
-            *vi = *vi * k.b2 + gi * gi * k.b2c;
-            let adjusted = (*mi * k.scale_m) / ((*vi * k.scale_v).sqrt() + k.eps);
-            *pi = *pi * k.decay - adjusted * k.lr;
-        };
-        let moments = j.p.iter_mut().zip(j.g).zip(j.m.iter_mut()).zip(j.v.iter_mut());
-        match j.e.as_deref_mut() {
-            Some(e) => {
-                for ((((pi, gi), mi), vi), ei) in moments.zip(e.iter_mut()) {
-                    update(pi, *gi, mi, vi);
-                    *ei = *ei * keep + *pi * take;
-                }
-            }
-            None => moments.for_each(|(((pi, gi), mi), vi)| update(pi, *gi, mi, vi)),
-        }
+        crate::adamw::step(&mut jobs, a, lr, self.step_t, keep, take);
     }
 }
 

@@ -72,6 +72,53 @@ fn softmax_rows(s: &mut [f32], t: usize, window: Option<usize>) {
     }
 }
 
+/// The output o (t x hd) of one (sequence, head) block from its q, k and v (t x hd each), and
+/// its probabilities into `p` (t x t).
+pub(super) fn block_forward(
+    q: &[f32],
+    k: &[f32],
+    v: &[f32],
+    t: usize,
+    window: Option<usize>,
+    o: &mut [f32],
+    p: &mut [f32],
+) {
+    let d = Dims { blocks: 1, t, hd: q.len() / t };
+    probabilities(p, q, k, d, window);
+    matmul(o, false, Mat::new(p, t, t), Mat::new(v, t, d.hd));
+}
+
+/// The backward pass of one block: from [q, k, v, o, do] (t x hd each) into [dq, dk, dv]
+/// (overwritten), the probabilities recomputed.
+fn block_backward(x: [&[f32]; 5], t: usize, window: Option<usize>, out: [&mut [f32]; 3]) {
+    let mut p = vec![0f32; t * t];
+    probabilities(&mut p, x[0], x[1], Dims { blocks: 1, t, hd: x[0].len() / t }, window);
+    block_backward_with(x, &p, t, out);
+}
+
+/// [`block_backward`] with the block's probabilities `p` (t x t) from the forward pass.
+/// dV = P^T dO; dP = dO V^T; dS = P * (dP - rowsum(dO * O)); dQ = dS K / sqrt(hd);
+/// dK = dS^T Q / sqrt(hd).
+pub(super) fn block_backward_with(x: [&[f32]; 5], p: &[f32], t: usize, out: [&mut [f32]; 3]) {
+    let [qb, kb, vb, ob, gb] = x;
+    let [dq, dk, dv] = out;
+    let d = Dims { blocks: 1, t, hd: qb.len() / t };
+    let scale = 1.0 / (d.hd as f32).sqrt();
+    matmul(dv, false, Mat::new(p, t, t).t(), Mat::new(gb, t, d.hd));
+    let mut ds = vec![0f32; t * t];
+    matmul(&mut ds, false, Mat::new(gb, t, d.hd), Mat::new(vb, t, d.hd).t());
+    for i in 0..t {
+        let row = i * d.hd..(i + 1) * d.hd;
+        let delta: f32 = gb[row.clone()].iter().zip(&ob[row]).map(|(a, b)| a * b).sum();
+        let (ds_row, p_row) = (&mut ds[i * t..(i + 1) * t], &p[i * t..(i + 1) * t]);
+        for (x, pi) in ds_row.iter_mut().zip(p_row) {
+            *x = pi * (*x - delta) * scale;
+        }
+    }
+    matmul(dq, false, Mat::new(&ds, t, t), Mat::new(kb, t, d.hd));
+    matmul(dk, false, Mat::new(&ds, t, t).t(), Mat::new(qb, t, d.hd));
+}
+
 /// The probabilities P (t x t) of one block.
 fn probabilities(p: &mut [f32], q: &[f32], k: &[f32], d: Dims, window: Option<usize>) {
     matmul(p, false, Mat::new(q, d.t, d.hd), Mat::new(k, d.t, d.hd).t());
@@ -125,14 +172,12 @@ impl CustomOp3 for MaskedAttention {
         for_blocks(&mut out, d.block(), &|b, o| {
             let r = b * d.block()..(b + 1) * d.block();
             let mut p = vec![0f32; d.t * d.t];
-            probabilities(&mut p, &q[r.clone()], &k[r.clone()], d, window);
-            matmul(o, false, Mat::new(&p, d.t, d.t), Mat::new(&v[r], d.t, d.hd));
+            block_forward(&q[r.clone()], &k[r.clone()], &v[r], d.t, window, o, &mut p);
         });
         Ok((CpuStorage::F32(out), l1.shape().clone()))
     }
 
-    /// dV = P^T dO; dP = dO V^T; dS = P * (dP - rowsum(dO * O)); dQ = dS K / sqrt(hd);
-    /// dK = dS^T Q / sqrt(hd).
+    /// Per block as in [`block_backward`].
     fn bwd(
         &self,
         q: &Tensor,
@@ -147,27 +192,13 @@ impl CustomOp3 for MaskedAttention {
         let bs = d.block();
         // One output buffer of three blocks per (sequence, head): dq, dk, dv.
         let mut grads = vec![0f32; d.blocks * 3 * bs];
-        let (window, scale) = (self.window, 1.0 / (d.hd as f32).sqrt());
+        let window = self.window;
         for_blocks(&mut grads, 3 * bs, &|b, g| {
             let r = b * bs..(b + 1) * bs;
-            let (qb, kb, vb, ob, gb) = (&qv[r.clone()], &kv[r.clone()], &vv[r.clone()], &ov[r.clone()], &gv[r]);
-            let mut p = vec![0f32; d.t * d.t];
-            probabilities(&mut p, qb, kb, d, window);
             let (dq, rest) = g.split_at_mut(bs);
             let (dk, dv) = rest.split_at_mut(bs);
-            matmul(dv, false, Mat::new(&p, d.t, d.t).t(), Mat::new(gb, d.t, d.hd));
-            let mut ds = vec![0f32; d.t * d.t];
-            matmul(&mut ds, false, Mat::new(gb, d.t, d.hd), Mat::new(vb, d.t, d.hd).t());
-            for i in 0..d.t {
-                let row = i * d.hd..(i + 1) * d.hd;
-                let delta: f32 = gb[row.clone()].iter().zip(&ob[row]).map(|(a, b)| a * b).sum();
-                let (ds_row, p_row) = (&mut ds[i * d.t..(i + 1) * d.t], &p[i * d.t..(i + 1) * d.t]);
-                for (x, pi) in ds_row.iter_mut().zip(p_row) {
-                    *x = pi * (*x - delta) * scale;
-                }
-            }
-            matmul(dq, false, Mat::new(&ds, d.t, d.t), Mat::new(kb, d.t, d.hd));
-            matmul(dk, false, Mat::new(&ds, d.t, d.t).t(), Mat::new(qb, d.t, d.hd));
+            let block = [&qv[r.clone()], &kv[r.clone()], &vv[r.clone()], &ov[r.clone()], &gv[r]];
+            block_backward(block, d.t, window, [dq, dk, dv]);
         });
         let shape = q.shape().clone();
         let mut parts =

@@ -27,6 +27,36 @@ fn normalise(x: &[f32], xn: &mut [f32]) -> f32 {
     inv
 }
 
+/// y = the layer norm of each row of `x` (rows of `w.len()` values) times `w` plus `b`.
+pub(super) fn forward_rows(x: &[f32], w: &[f32], b: &[f32], y: &mut [f32]) {
+    for (xr, yr) in x.chunks(w.len()).zip(y.chunks_mut(w.len())) {
+        normalise(xr, yr);
+        for ((o, wi), bi) in yr.iter_mut().zip(w).zip(b) {
+            *o = *o * wi + bi;
+        }
+    }
+}
+
+/// The backward pass of [`forward_rows`] for the output gradient `dy`: `dx` is overwritten, the
+/// weight and bias gradients are added to `dw` and `db`.
+pub(super) fn backward_rows(x: &[f32], w: &[f32], dy: &[f32], dx: &mut [f32], dw: &mut [f32], db: &mut [f32]) {
+    let d = w.len();
+    let (mut xn, mut g) = (vec![0f32; d], vec![0f32; d]);
+    for ((xr, gr), dxr) in x.chunks(d).zip(dy.chunks(d)).zip(dx.chunks_mut(d)) {
+        let inv = normalise(xr, &mut xn);
+        for i in 0..d {
+            dw[i] += gr[i] * xn[i];
+            db[i] += gr[i];
+            g[i] = gr[i] * w[i];
+        }
+        let mean_g = g.iter().sum::<f32>() / d as f32;
+        let mean_gx = g.iter().zip(&xn).map(|(a, b)| a * b).sum::<f32>() / d as f32;
+        for ((o, gi), xi) in dxr.iter_mut().zip(&g).zip(&xn) {
+            *o = (gi - mean_g - xi * mean_gx) * inv;
+        }
+    }
+}
+
 impl CustomOp3 for LayerNorm {
     fn name(&self) -> &'static str {
         "layer-norm"
@@ -51,12 +81,7 @@ impl CustomOp3 for LayerNorm {
             candle_core::bail!("{OP}: width {d}, weight {} and bias {} differ", w.len(), b.len());
         }
         let mut y = vec![0f32; x.len()];
-        for (xr, yr) in x.chunks(d).zip(y.chunks_mut(d)) {
-            normalise(xr, yr);
-            for ((o, wi), bi) in yr.iter_mut().zip(w).zip(b) {
-                *o = *o * wi + bi;
-            }
-        }
+        forward_rows(x, w, b, &mut y);
         Ok((CpuStorage::F32(y), l1.shape().clone()))
     }
 
@@ -74,20 +99,7 @@ impl CustomOp3 for LayerNorm {
         let (xv, wv, gv) = (flat(x)?, flat(w)?, flat(grad)?);
         let d = wv.len();
         let (mut dx, mut dw, mut db) = (vec![0f32; xv.len()], vec![0f32; d], vec![0f32; d]);
-        let (mut xn, mut g) = (vec![0f32; d], vec![0f32; d]);
-        for ((xr, gr), dxr) in xv.chunks(d).zip(gv.chunks(d)).zip(dx.chunks_mut(d)) {
-            let inv = normalise(xr, &mut xn);
-            for i in 0..d {
-                dw[i] += gr[i] * xn[i];
-                db[i] += gr[i];
-                g[i] = gr[i] * wv[i];
-            }
-            let mean_g = g.iter().sum::<f32>() / d as f32;
-            let mean_gx = g.iter().zip(&xn).map(|(a, b)| a * b).sum::<f32>() / d as f32;
-            for ((o, gi), xi) in dxr.iter_mut().zip(&g).zip(&xn) {
-                *o = (gi - mean_g - xi * mean_gx) * inv;
-            }
-        }
+        backward_rows(&xv, &wv, &gv, &mut dx, &mut dw, &mut db);
         let dev = x.device();
         Ok((
             Some(Tensor::from_vec(dx, x.shape().clone(), dev)?),

@@ -8,12 +8,14 @@ pub mod folder;
 mod layer_norm;
 mod model;
 mod net;
+mod step;
 mod train;
 
 pub use data::{Comparison, CondKey, LabelSet, Sequences, TextTable, build_labels, data_hash, n_validation};
 pub use folder::{LoadedReward, RewardStats, Scores, current_model, load, load_curves, model_dir};
 pub use model::{RewardConfig, RewardModel};
 pub use net::{Conditioning, NetConfig};
+pub use step::{FastReward, PackedBatch};
 pub use train::{EpochReport, TrainOutcome, TrainSettings, accuracy, bt_loss, train};
 
 use crate::axes::{PolicyAxes, normalize};

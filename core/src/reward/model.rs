@@ -25,6 +25,19 @@ pub struct RewardConfig {
     pub axis_embeddings: Vec<Vec<f32>>,
 }
 
+impl RewardConfig {
+    /// The text embedding a text-mode model reads for the condition `c`.
+    pub(crate) fn embedding<'a>(&'a self, c: &CondKey, text: &'a TextTable) -> Result<&'a [f32]> {
+        match c {
+            CondKey::Text(t) => text.get(t).ok_or_else(|| Error::Invalid(format!("no embedding for axis text '{t}'"))),
+            CondKey::Axis(i) => {
+                self.axis_embeddings.get(*i).ok_or_else(|| Error::Invalid(format!("no embedding for policy axis {i}")))
+            }
+        }
+        .map(Vec::as_slice)
+    }
+}
+
 /// Network plus weights.
 pub struct RewardModel {
     pub config: RewardConfig,
@@ -69,17 +82,7 @@ impl RewardModel {
             Conditioning::Text => {
                 let mut e = Vec::with_capacity(items.len() * self.config.net.text_dim);
                 for (_, c) in items {
-                    let v = match c {
-                        CondKey::Text(t) => {
-                            text.get(t).ok_or_else(|| Error::Invalid(format!("no embedding for axis text '{t}'")))?
-                        }
-                        CondKey::Axis(i) => self
-                            .config
-                            .axis_embeddings
-                            .get(*i)
-                            .ok_or_else(|| Error::Invalid(format!("no embedding for policy axis {i}")))?,
-                    };
-                    e.extend_from_slice(v);
+                    e.extend_from_slice(self.config.embedding(c, text)?);
                 }
                 let e = Tensor::from_vec(e, (items.len(), self.config.net.text_dim), &self.device)?;
                 self.net.per_step(&obs, &AxisInput::Text(&e))?

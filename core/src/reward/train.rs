@@ -3,10 +3,10 @@
 use std::collections::BTreeMap;
 
 use candle_core::Tensor;
-use candle_nn::{AdamW, Optimizer, ParamsAdamW};
 
 use super::data::{Comparison, CondKey, LabelSet, Sequences, TextTable};
 use super::model::RewardModel;
+use super::step::{FastReward, PackedBatch};
 use crate::rng::Rng;
 use crate::{Error, Result};
 
@@ -49,7 +49,12 @@ pub fn bt_loss(delta: &Tensor) -> Result<Tensor> {
     Ok(sp.mean_all()?)
 }
 
-fn returns_for(model: &RewardModel, seqs: &Sequences, comps: &[&Comparison], text: &TextTable) -> Result<Tensor> {
+pub(super) fn returns_for(
+    model: &RewardModel,
+    seqs: &Sequences,
+    comps: &[&Comparison],
+    text: &TextTable,
+) -> Result<Tensor> {
     let mut items: Vec<(&str, &CondKey)> = Vec::new();
     let mut index: BTreeMap<(&str, &CondKey), u32> = BTreeMap::new();
     let mut w = Vec::with_capacity(comps.len());
@@ -94,7 +99,7 @@ pub fn accuracy(
     Ok(right.iter().zip(&total).map(|(&r, &t)| (t > 0).then(|| r as f32 / t as f32)).collect())
 }
 
-/// Trains `model` on `labels`; calls `progress` after each epoch (returning false stops after that
+/// Trains `model` on `labels` with the hand-written step of `step.rs`; calls `progress` after each epoch (returning false stops after that
 /// epoch: cancelled); keeps the best checkpoint by mean validation accuracy (ties: the later epoch,
 /// which has seen more steps).
 pub fn train(
@@ -106,8 +111,7 @@ pub fn train(
     progress: &mut dyn FnMut(&EpochReport) -> bool,
 ) -> Result<TrainOutcome> {
     let n_axes = model.config.axes.len();
-    let params = ParamsAdamW { lr: s.lr, weight_decay: s.weight_decay, ..ParamsAdamW::default() };
-    let mut opt = AdamW::new(model.varmap.all_vars(), params)?;
+    let mut fast = FastReward::new(model)?;
     let mut rng = Rng::derive(s.seed, 0x7EA1_0000);
     let mut order: Vec<usize> = (0..labels.train.len()).collect();
     let mut reports = Vec::new();
@@ -121,17 +125,17 @@ pub fn train(
         let (mut loss_sum, mut n) = (0f32, 0usize);
         for chunk in order.chunks(s.batch.max(1)) {
             let comps: Vec<&Comparison> = chunk.iter().map(|&i| &labels.train[i]).collect();
-            let loss = bt_loss(&returns_for(model, seqs, &comps, text)?)?;
-            let value = loss.to_scalar::<f32>()?;
+            let (value, grads) = fast.loss_and_grads(&PackedBatch::new(&model.config, seqs, &comps, text)?);
             if !value.is_finite() {
                 stopped =
                     Some(format!("loss became {value} in epoch {epoch}; stopped and kept the best earlier checkpoint"));
                 break 'epochs;
             }
-            opt.backward_step(&loss)?;
+            fast.adamw_step(&grads, s.lr, s.weight_decay);
             loss_sum += value * comps.len() as f32;
             n += comps.len();
         }
+        fast.write_to(model)?;
         let eval_set = if labels.val.is_empty() { &labels.train } else { &labels.val };
         let val_acc = accuracy(model, seqs, eval_set, n_axes, text)?;
         let known: Vec<f32> = val_acc.iter().flatten().copied().collect();
