@@ -49,18 +49,19 @@ impl Dims {
     }
 }
 
-/// Row-wise masked softmax of the scores `s` (t x t, scaled), in place; masked entries become 0.
-/// Row i sees key 0 and the keys lo..=i, lo = max(1, i - window), so the loops run over those ranges.
-fn softmax_rows(s: &mut [f32], t: usize, window: Option<usize>) {
+/// Row-wise masked softmax of the scores `s` (t x t) times `scale` (> 0), in place; masked entries
+/// become 0. Row i sees key 0 and the keys lo..=i, lo = max(1, i - window), so the loops run over
+/// those ranges.
+fn softmax_rows(s: &mut [f32], t: usize, window: Option<usize>, scale: f32) {
     for (i, row) in s.chunks_mut(t).enumerate() {
         let lo = window.map_or(1, |w| i.saturating_sub(w)).max(1);
         let (first, rest) = row.split_at_mut(1);
         let (gap, rest) = rest.split_at_mut(lo.min(t) - 1);
         let (seen, after) = rest.split_at_mut((i + 1).saturating_sub(lo));
         let max = seen.iter().fold(first[0], |m, &x| m.max(x));
-        first[0] = exp(first[0] - max);
+        first[0] = exp((first[0] - max) * scale);
         for x in seen.iter_mut() {
-            *x = exp(*x - max);
+            *x = exp((*x - max) * scale);
         }
         let inv = 1.0 / (first[0] + seen.iter().sum::<f32>());
         first[0] *= inv;
@@ -122,11 +123,7 @@ pub(super) fn block_backward_with(x: [&[f32]; 5], p: &[f32], t: usize, out: [&mu
 /// The probabilities P (t x t) of one block.
 fn probabilities(p: &mut [f32], q: &[f32], k: &[f32], d: Dims, window: Option<usize>) {
     matmul(p, false, Mat::new(q, d.t, d.hd), Mat::new(k, d.t, d.hd).t());
-    let scale = 1.0 / (d.hd as f32).sqrt();
-    for x in p.iter_mut() {
-        *x *= scale;
-    }
-    softmax_rows(p, d.t, window);
+    softmax_rows(p, d.t, window, 1.0 / (d.hd as f32).sqrt());
 }
 
 /// Runs `f(block index, output block)` over the blocks of `out` (each `size` long), on two
