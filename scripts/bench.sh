@@ -252,7 +252,7 @@ experiment_vars "${BENCH_EXPERIMENT_DIR:-}"
   echo
   echo "| figure, fixed batches (same weights, same batches, same AdamW) | median | spread (min..max of 10-step windows) |"
   echo "|---|---|---|"
-  echo "| ours (candle), optimizer steps/s | $rw_ours | $rw_ours_s |"
+  echo "| ours (hand-written step, `reward::step`), optimizer steps/s | $rw_ours | $rw_ours_s |"
   echo "| PyTorch CPU, optimizer steps/s | $rw_t | $rw_ts |"
   echo "| ratio ours / PyTorch | $(ratio "$rw_ours" "$rw_t") | |"
   echo
