@@ -101,13 +101,13 @@ impl Block {
     fn forward(&self, x: &Tensor, window: Option<usize>) -> Result<Tensor> {
         let (n, t, d) = x.dims3()?;
         let hd = d / self.n_heads;
-        let qkv = rows(&self.qkv, &self.ln1.forward(x)?)?.reshape((n, t, 3, self.n_heads, hd))?;
+        let qkv = self.qkv.forward(&self.ln1.forward(x)?)?.reshape((n, t, 3, self.n_heads, hd))?;
         let q = qkv.narrow(2, 0, 1)?.squeeze(2)?.transpose(1, 2)?.contiguous()?; // (N, H, T, hd)
         let k = qkv.narrow(2, 1, 1)?.squeeze(2)?.transpose(1, 2)?.contiguous()?;
         let v = qkv.narrow(2, 2, 1)?.squeeze(2)?.transpose(1, 2)?.contiguous()?;
         let y = q.apply_op3(&k, &v, MaskedAttention { window })?.transpose(1, 2)?.reshape((n, t, d))?;
-        let x = (x + rows(&self.proj, &y)?)?;
-        let h = rows(&self.ff2, &rows(&self.ff1, &self.ln2.forward(&x)?)?.relu()?)?;
+        let x = (x + self.proj.forward(&y)?)?;
+        let h = self.ff2.forward(&self.ff1.forward(&self.ln2.forward(&x)?)?.relu()?)?;
         Ok((x + h)?)
     }
 }
@@ -156,7 +156,7 @@ impl RewardNet {
             (AxisInput::Heads(idx), _, Some(tok)) => tok.forward(idx)?,
             _ => return Err(crate::Error::Invalid("axis input does not match the model's conditioning mode".into())),
         }; // (N, d)
-        let x = rows(&self.obs_in, obs)?.broadcast_add(&sinusoid(t, d, dev)?)?.broadcast_add(&cond.unsqueeze(1)?)?;
+        let x = self.obs_in.forward(obs)?.broadcast_add(&sinusoid(t, d, dev)?)?.broadcast_add(&cond.unsqueeze(1)?)?;
         let mut h = Tensor::cat(&[&cond.unsqueeze(1)?, &x], 1)?; // (N, T+1, d)
         for b in &self.blocks {
             h = b.forward(&h, self.cfg.window)?;
@@ -183,14 +183,6 @@ impl RewardNet {
         debug_assert_eq!(g.dims(), [n, t]);
         Ok(g)
     }
-}
-
-/// A linear layer applied to every row of `x` (N, T, in) as one (N T, in) matrix product: candle's
-/// `Linear` on a 3-D input multiplies each sequence by a broadcast copy of the weights, and its
-/// backward pass then builds one weight gradient per sequence and sums them.
-fn rows(l: &Linear, x: &Tensor) -> Result<Tensor> {
-    let (n, t, k) = x.dims3()?;
-    Ok(l.forward(&x.reshape((n * t, k))?)?.reshape((n, t, ()))?)
 }
 
 /// Sinusoidal positions (T, d).
