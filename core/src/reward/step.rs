@@ -706,6 +706,25 @@ mod tests {
         }
     }
 
+    /// The two halves of a batch give the same loss and gradients, bit for bit, whether they run
+    /// on two threads (outside any rayon task, on a machine with two cores) or one after the other
+    /// (inside a rayon task, where the matrix products and halves run serially): the halves are
+    /// fixed by work, not by threads, and are added in order.
+    #[test]
+    fn the_result_does_not_depend_on_the_thread_count() {
+        let (model, seqs, text) = setup(Conditioning::Text, None);
+        let comps = comparisons(Conditioning::Text);
+        let refs: Vec<&Comparison> = comps.iter().collect();
+        let fast = FastReward::new(&model).unwrap();
+        let batch = PackedBatch::new(&model.config, &seqs, &refs, &text).unwrap();
+        assert_eq!(batch.parts.len(), 2, "the batch splits into two halves");
+        let here = fast.loss_and_grads(&batch);
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+        let serial = pool.install(|| fast.loss_and_grads(&batch));
+        assert_eq!(here.0.to_bits(), serial.0.to_bits());
+        assert_eq!(here.1, serial.1);
+    }
+
     /// Three AdamW steps give candle's `AdamW` weights, and `write_to` puts them in the model.
     #[test]
     fn adamw_steps_match_candle_adamw() {
