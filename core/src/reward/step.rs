@@ -58,6 +58,9 @@ pub struct PackedBatch {
 impl PackedBatch {
     /// The unique (episode, condition) items of `comps` and their comparisons.
     pub fn new(cfg: &RewardConfig, seqs: &Sequences, comps: &[&Comparison], text: &TextTable) -> Result<Self> {
+        if comps.is_empty() {
+            return Err(Error::Invalid("a training batch needs at least one comparison".into()));
+        }
         let mut items: Vec<(&str, &CondKey)> = Vec::new();
         let mut index = std::collections::BTreeMap::new();
         let mut pairs = Vec::with_capacity(comps.len());
