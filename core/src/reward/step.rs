@@ -298,6 +298,15 @@ impl FastReward {
         (loss, grads)
     }
 
+    /// Each comparison's margin r_winner - r_loser under the current weights (forward passes only).
+    pub fn margins(&self, b: &PackedBatch) -> Vec<f32> {
+        let mut r = vec![0f32; b.items()];
+        for (p, f) in b.parts.iter().zip(on_parts(&b.parts, &|p: &Part| self.forward(p).r)) {
+            r[p.first..p.first + p.lens.len()].copy_from_slice(&f);
+        }
+        b.pairs.iter().map(|&(w, l)| r[w] - r[l]).collect()
+    }
+
     /// The forward pass of one part, up to every item's return.
     fn forward(&self, b: &Part) -> Forward {
         let d = self.cfg.d_model;

@@ -84,12 +84,34 @@ pub fn accuracy(
     n_axes: usize,
     text: &TextTable,
 ) -> Result<Vec<Option<f32>>> {
+    per_axis_accuracy(comps, n_axes, &mut |chunk| Ok(returns_for(model, seqs, chunk, text)?.to_vec1::<f32>()?))
+}
+
+/// [`accuracy`] under the weights of `fast` (the packed forward pass of the training step).
+fn fast_accuracy(
+    fast: &FastReward,
+    model: &RewardModel,
+    seqs: &Sequences,
+    comps: &[Comparison],
+    text: &TextTable,
+) -> Result<Vec<Option<f32>>> {
+    per_axis_accuracy(comps, model.config.axes.len(), &mut |chunk| {
+        Ok(fast.margins(&PackedBatch::new(&model.config, seqs, chunk, text)?))
+    })
+}
+
+/// Share per policy axis of `comps` whose margin r_winner - r_loser, from `margins` (called on
+/// chunks of 64), is positive.
+fn per_axis_accuracy(
+    comps: &[Comparison],
+    n_axes: usize,
+    margins: &mut dyn FnMut(&[&Comparison]) -> Result<Vec<f32>>,
+) -> Result<Vec<Option<f32>>> {
     let mut right = vec![0usize; n_axes];
     let mut total = vec![0usize; n_axes];
     for chunk in comps.chunks(64) {
         let refs: Vec<&Comparison> = chunk.iter().collect();
-        let d = returns_for(model, seqs, &refs, text)?.to_vec1::<f32>()?;
-        for (c, d) in chunk.iter().zip(d) {
+        for (c, d) in chunk.iter().zip(margins(&refs)?) {
             if let Some(a) = c.axis.filter(|&a| a < n_axes) {
                 total[a] += 1;
                 right[a] += usize::from(d > 0.0);
@@ -110,7 +132,6 @@ pub fn train(
     s: &TrainSettings,
     progress: &mut dyn FnMut(&EpochReport) -> bool,
 ) -> Result<TrainOutcome> {
-    let n_axes = model.config.axes.len();
     let mut fast = FastReward::new(model)?;
     let mut rng = Rng::derive(s.seed, 0x7EA1_0000);
     let mut order: Vec<usize> = (0..labels.train.len()).collect();
@@ -135,14 +156,14 @@ pub fn train(
             loss_sum += value * comps.len() as f32;
             n += comps.len();
         }
-        fast.write_to(model)?;
         let eval_set = if labels.val.is_empty() { &labels.train } else { &labels.val };
-        let val_acc = accuracy(model, seqs, eval_set, n_axes, text)?;
+        let val_acc = fast_accuracy(&fast, model, seqs, eval_set, text)?;
         let known: Vec<f32> = val_acc.iter().flatten().copied().collect();
         let mean = if known.is_empty() { 0.0 } else { known.iter().sum::<f32>() / known.len() as f32 };
         let report = EpochReport { epoch, train_loss: loss_sum / n.max(1) as f32, val_acc, mean_val_acc: mean };
         let go_on = progress(&report);
         if best.as_ref().is_none_or(|(b, _, _)| mean >= *b) {
+            fast.write_to(model)?;
             best = Some((mean, epoch, model.snapshot()?));
         }
         reports.push(report);
