@@ -37,6 +37,11 @@ struct Part {
 }
 
 impl Part {
+    /// The two read-out rows of each item (its first and last token), for rows `offs`.
+    fn readout_rows(&self, offs: &[usize]) -> Vec<[usize; 2]> {
+        self.lens.iter().zip(offs).map(|(l, o)| [o + 1, o + l]).collect()
+    }
+
     /// First row of each item and the total: item u holds rows offs[u] .. offs[u + 1].
     fn offsets(&self) -> Vec<usize> {
         let mut offs = Vec::with_capacity(self.lens.len() + 1);
@@ -132,8 +137,13 @@ impl PackedBatch {
         Ok(Self { parts, pairs })
     }
 
-    fn items(&self) -> usize {
-        self.parts.iter().map(|p| p.lens.len()).sum()
+    /// Every item's return, in batch order, from each part's returns.
+    fn returns<'a>(&self, per_part: impl Iterator<Item = &'a [f32]>) -> Vec<f32> {
+        let mut r = vec![0f32; self.parts.iter().map(|p| p.lens.len()).sum()];
+        for (p, pr) in self.parts.iter().zip(per_part) {
+            r[p.first..p.first + pr.len()].copy_from_slice(pr);
+        }
+        r
     }
 }
 
@@ -271,10 +281,7 @@ impl FastReward {
     /// run on two threads when there are two; their gradients are added.
     pub fn loss_and_grads(&self, b: &PackedBatch) -> (f32, Vec<Vec<f32>>) {
         let fwd = on_parts(&b.parts, &|p: &Part| self.forward(p));
-        let mut r = vec![0f32; b.items()];
-        for (p, f) in b.parts.iter().zip(&fwd) {
-            r[p.first..p.first + p.lens.len()].copy_from_slice(&f.r);
-        }
+        let r = b.returns(fwd.iter().map(|f| f.r.as_slice()));
         // BT loss: mean softplus(-delta); dL/d(delta) = -sigmoid(-delta) / C.
         let n_pairs = b.pairs.len().max(1) as f32;
         let (mut loss, mut dr) = (0f32, vec![0f32; r.len()]);
@@ -300,10 +307,8 @@ impl FastReward {
 
     /// Each comparison's margin r_winner - r_loser under the current weights (forward passes only).
     pub fn margins(&self, b: &PackedBatch) -> Vec<f32> {
-        let mut r = vec![0f32; b.items()];
-        for (p, f) in b.parts.iter().zip(on_parts(&b.parts, &|p: &Part| self.forward(p).r)) {
-            r[p.first..p.first + p.lens.len()].copy_from_slice(&f);
-        }
+        let per_part = on_parts(&b.parts, &|p: &Part| self.forward(p).r);
+        let r = b.returns(per_part.iter().map(Vec::as_slice));
         b.pairs.iter().map(|&(w, l)| r[w] - r[l]).collect()
     }
 
@@ -366,7 +371,7 @@ impl FastReward {
                 .collect(),
         };
         // The two read-out rows of each item (its first and last token) through the final norm.
-        let readout_rows: Vec<[usize; 2]> = (0..n_items).map(|u| [offs[u] + 1, offs[u] + b.lens[u]]).collect();
+        let readout_rows = b.readout_rows(&offs);
         let (lnf_w, lnf_b) = (self.p(ids.ln_f.w), self.p(ids.ln_f.b));
         let mut z = vec![0f32; n_items * 2 * d];
         for (u, rr) in readout_rows.iter().enumerate() {
@@ -391,7 +396,7 @@ impl FastReward {
         let Forward { offs, caches, h, z, wb, .. } = f;
         let rows = offs[n_items];
         let steps: usize = b.lens.iter().sum();
-        let readout_rows: Vec<[usize; 2]> = (0..n_items).map(|u| [offs[u] + 1, offs[u] + b.lens[u]]).collect();
+        let readout_rows = b.readout_rows(offs);
         let lnf_w = self.p(ids.ln_f.w);
         let mut grads: Vec<Vec<f32>> = self.params.iter().map(|p| vec![0.0; p.len()]).collect();
         let mut dh = vec![0f32; rows * d];
