@@ -16,6 +16,8 @@ pub(crate) struct AdamSettings {
 pub(crate) struct AdamJob<'a> {
     pub p: &'a mut Vec<f32>,
     pub g: &'a [f32],
+    /// A second part of the gradient, added to `g` as it is read.
+    pub g2: Option<&'a [f32]>,
     pub m: &'a mut Vec<f32>,
     pub v: &'a mut Vec<f32>,
     pub e: Option<&'a mut [f32]>,
@@ -37,7 +39,7 @@ pub(crate) fn step(jobs: &mut [AdamJob<'_>], a: &AdamSettings, lr: f64, t: i32, 
         })
         .map_or(jobs.len(), |i| i + 1);
     let (first, second) = jobs.split_at_mut(cut);
-    let run = |part: &mut [AdamJob<'_>]| part.iter_mut().for_each(|j| k.apply(j, keep, take));
+    let run = |part: &mut [AdamJob<'_>]| part.iter_mut().for_each(|j| apply(&k, j, keep, take));
     if crate::matmul::threads() > 1 {
         crate::matmul::join(|| run(first), || run(second));
     } else {
@@ -73,24 +75,46 @@ impl AdamConsts {
             eps: a.eps as f32,
         }
     }
+}
 
-    fn apply(&self, j: &mut AdamJob<'_>, keep: f32, take: f32) {
-        let k = self;
-        let update = |pi: &mut f32, gi: f32, mi: &mut f32, vi: &mut f32| {
-            *mi = *mi * k.b1 + gi * k.b1c;
-            *vi = *vi * k.b2 + gi * gi * k.b2c;
-            let adjusted = (*mi * k.scale_m) / ((*vi * k.scale_v).sqrt() + k.eps);
-            *pi = *pi * k.decay - adjusted * k.lr;
-        };
-        let moments = j.p.iter_mut().zip(j.g).zip(j.m.iter_mut()).zip(j.v.iter_mut());
-        match j.e.as_deref_mut() {
-            Some(e) => {
-                for ((((pi, gi), mi), vi), ei) in moments.zip(e.iter_mut()) {
-                    update(pi, *gi, mi, vi);
-                    *ei = *ei * keep + *pi * take;
-                }
-            }
-            None => moments.for_each(|(((pi, gi), mi), vi)| update(pi, *gi, mi, vi)),
+crate::wide::wide_fn! {
+    /// One job's AdamW update (and moving average), compiled for the widest vectors the CPU has.
+    fn apply(k: &AdamConsts, j: &mut AdamJob<'_>, keep: f32, take: f32) {
+        match j.g2 {
+            Some(g2) => update(k, j.p, j.g.iter().zip(g2).map(|(a, b)| a + b), j.m, j.v, j.e.as_deref_mut(), keep, take),
+            None => update(k, j.p, j.g.iter().copied(), j.m, j.v, j.e.as_deref_mut(), keep, take),
         }
+    }
+}
+
+/// The AdamW update of weights `p` from gradient values `g`, with the moving average `e` when given.
+#[inline(always)]
+#[allow(clippy::inline_always, reason = "compiled into each build of `apply`, the wide ones included")]
+#[allow(clippy::too_many_arguments, reason = "the parts of one AdamJob, split so `g` can be a sum")]
+fn update(
+    k: &AdamConsts,
+    p: &mut [f32],
+    g: impl Iterator<Item = f32>,
+    m: &mut [f32],
+    v: &mut [f32],
+    e: Option<&mut [f32]>,
+    keep: f32,
+    take: f32,
+) {
+    let step = |pi: &mut f32, gi: f32, mi: &mut f32, vi: &mut f32| {
+        *mi = *mi * k.b1 + gi * k.b1c;
+        *vi = *vi * k.b2 + gi * gi * k.b2c;
+        let adjusted = (*mi * k.scale_m) / ((*vi * k.scale_v).sqrt() + k.eps);
+        *pi = *pi * k.decay - adjusted * k.lr;
+    };
+    let moments = p.iter_mut().zip(g).zip(m.iter_mut()).zip(v.iter_mut());
+    match e {
+        Some(e) => {
+            for ((((pi, gi), mi), vi), ei) in moments.zip(e.iter_mut()) {
+                step(pi, gi, mi, vi);
+                *ei = *ei * keep + *pi * take;
+            }
+        }
+        None => moments.for_each(|(((pi, gi), mi), vi)| step(pi, gi, mi, vi)),
     }
 }

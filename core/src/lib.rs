@@ -23,6 +23,7 @@ pub mod reward;
 pub mod rng;
 #[cfg(all(feature = "mujoco", not(target_arch = "wasm32")))]
 pub mod sim;
+mod wide;
 
 pub use error::{Error, Result};
 

@@ -79,18 +79,24 @@ pub(crate) fn linear_back(
     let dym = Mat::new(dy, rows, n_out);
     let mut dw = vec![0f32; n_out * n_in];
     matmul(&mut dw, false, dym.t(), Mat::new(x, rows, n_in));
-    let mut db = vec![0f32; n_out];
-    for row in dy.chunks_exact(n_out) {
-        for (d, g) in db.iter_mut().zip(row) {
-            *d += g;
-        }
-    }
+    let db = column_sums(dy, n_out);
     let dx = need_dx.then(|| {
         let mut dx = vec![0f32; rows * n_in];
         matmul(&mut dx, false, dym, Mat::new(w, n_out, n_in));
         dx
     });
     (dw, db, dx)
+}
+
+crate::wide::wide_fn! {
+    /// The sums over rows of x (rows, n), in row order.
+    fn column_sums(x: &[f32], n: usize) -> Vec<f32> {
+        let mut sums = vec![0f32; n];
+        for row in x.chunks_exact(n.max(1)) {
+            sums.iter_mut().zip(row).for_each(|(s, v)| *s += v);
+        }
+        sums
+    }
 }
 
 /// Threads a matrix product may use here: candle's count (RAYON_NUM_THREADS, else the cores),

@@ -46,7 +46,7 @@ impl Rng {
 
     /// Uniform in [0, 1).
     pub fn unit(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+        unit_of(self.next_u64())
     }
 
     /// Uniform in [lo, hi).
@@ -61,15 +61,32 @@ impl Rng {
 
     /// Uniform integer in [0, n); 0 when n is 0.
     pub fn below(&mut self, n: usize) -> usize {
-        if n == 0 { 0 } else { (self.unit() * n as f64) as usize % n }
+        below_of(self.next_u64(), n)
     }
 
     /// A standard normal sample (Box-Muller).
     pub fn normal(&mut self) -> f64 {
-        let u1 = self.unit().max(1e-300);
-        let u2 = self.unit();
-        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+        let w1 = self.next_u64();
+        normal_of(w1, self.next_u64())
     }
+}
+
+/// [`Rng::unit`] of the random word `w`. These `_of` functions turn words drawn earlier (one
+/// draw each, two for a normal) into the same values the generator's methods give.
+pub fn unit_of(w: u64) -> f64 {
+    (w >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+}
+
+/// [`Rng::below`] of the random word `w`.
+pub fn below_of(w: u64, n: usize) -> usize {
+    if n == 0 { 0 } else { (unit_of(w) * n as f64) as usize % n }
+}
+
+/// [`Rng::normal`] of the random words `w1`, `w2`, drawn in that order.
+pub fn normal_of(w1: u64, w2: u64) -> f64 {
+    let u1 = unit_of(w1).max(1e-300);
+    let u2 = unit_of(w2);
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
 }
 
 #[cfg(test)]

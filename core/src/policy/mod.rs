@@ -5,7 +5,9 @@
 //! FPL policy extraction trains it on every episode of the project (demos and rollouts, no
 //! filtering) conditioned on the current reward model's scores for the policy axes.
 
+mod batch;
 mod data;
+mod elementwise;
 mod fast;
 pub mod folder;
 mod model;

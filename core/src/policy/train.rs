@@ -7,11 +7,11 @@ use std::collections::BTreeMap;
 
 use candle_core::{Device, Tensor};
 
+use super::batch::{Batch, Sampler};
 use super::data::PolicyData;
+use super::elementwise::{self, FilmBack};
 use super::model::FlowPolicy;
-use super::net::Prediction;
 use crate::adamw::{AdamJob, AdamSettings};
-use crate::nnutil::exp;
 use crate::rng::Rng;
 use crate::{Error, Result};
 
@@ -86,7 +86,12 @@ pub const REPORT_EVERY: usize = 50;
 
 /// t = 0.999 * Beta(1.5, 1) + 0.001; Beta(a, 1) is U^(1/a).
 pub fn sample_time(rng: &mut Rng) -> f32 {
-    (0.999 * rng.unit().powf(1.0 / 1.5) + 0.001) as f32
+    time_of(rng.unit())
+}
+
+/// [`sample_time`] from the uniform draw `u`.
+pub(super) fn time_of(u: f64) -> f32 {
+    (0.999 * u.powf(1.0 / 1.5) + 0.001) as f32
 }
 
 /// Trains `policy` on `data`; on return the policy holds the EMA weights (with `checkpoints`,
@@ -112,7 +117,15 @@ pub fn train(
     let adam = AdamSettings { beta1: 0.9, beta2: 0.95, eps: 1e-8, weight_decay: s.weight_decay };
     let mut ema: Vec<Vec<f32>> = net.params().iter().map(|p| p.to_vec()).collect();
     let mut rng = Rng::derive(s.seed, 0xF10F_7A1E);
-    let (b, ow, cw, kd) = (s.batch.max(1), data.obs_width, data.chunk_width, data.cond_dim);
+    let b = s.batch.max(1);
+    let cfg = &policy.config.net;
+    let sampler = Sampler {
+        data,
+        s,
+        action_dim: cfg.action_dim,
+        predict: cfg.predict,
+        drop_width: cfg.width * (cfg.n_blocks + 1),
+    };
     let mut losses = Vec::new();
     let (mut acc, mut acc_n) = (0f64, 0usize);
     let mut stopped = None;
@@ -125,54 +138,10 @@ pub fn train(
             let p = (step - s.warmup) as f64 / (s.steps - s.warmup).max(1) as f64;
             s.lr * 0.5 * (1.0 + (std::f64::consts::PI * p).cos()).max(0.02)
         };
-        let mut batch = Batch {
-            rows: b,
-            obs: Vec::with_capacity(b * ow),
-            xt: Vec::with_capacity(b * cw),
-            target: Vec::with_capacity(b * cw),
-            t: Vec::with_capacity(b),
-            z: Vec::with_capacity(b * kd),
-            w: Vec::with_capacity(b),
-            drop: Vec::new(),
-        };
-        for _ in 0..b {
-            let i = rng.below(data.n);
-            let mut o = data.obs[i * ow..(i + 1) * ow].to_vec();
-            let mut chunk = data.chunks[i * cw..(i + 1) * cw].to_vec();
-            if s.hand_noise_m > 0.0 {
-                let delta: [f32; 3] = std::array::from_fn(|_| s.hand_noise_m * rng.normal() as f32);
-                perturb_hand(
-                    &data.norm,
-                    &mut o[..data.frames_width],
-                    &mut chunk,
-                    policy.config.net.action_dim,
-                    delta,
-                    data.held[i],
-                );
-            }
-            batch.obs.extend_from_slice(&o);
-            let t = sample_time(&mut rng);
-            batch.t.push(t);
-            for a in chunk {
-                let e = rng.normal() as f32;
-                batch.xt.push(t * e + (1.0 - t) * a);
-                match policy.config.net.predict {
-                    Prediction::Velocity => batch.target.push(e - a),
-                    Prediction::Action => batch.target.push(a),
-                }
-            }
-            for &c in &data.cond[i * kd..(i + 1) * kd] {
-                batch.z.push(c + s.cond_noise * (2.0 * rng.unit() as f32 - 1.0));
-            }
-            batch.w.push(data.weights[i]);
-        }
-        if s.dropout > 0.0 {
-            let net = &policy.config.net;
-            batch.drop = dropout_mask(&mut rng, b * net.width * (net.n_blocks + 1), s.dropout);
-        }
+        let parts = sampler.draw(&mut rng, b, FastTrainer::parts(b));
         // Velocity output: MSE to noise - a. Action output: MSE to a, which is the velocity
         // MSE weighted by t^2 (see `Prediction`).
-        let (lv, grads) = net.loss_and_grads(&batch);
+        let (lv, grads) = net.part_grads(&parts);
         if !lv.is_finite() {
             stopped = Some(format!("loss became {lv} at step {step}; kept the weights averaged so far"));
             break;
@@ -290,90 +259,9 @@ pub fn one_step_losses(
     };
     let mut net = FastTrainer::new(policy)?;
     let (l0, grads) = net.loss_and_grads(&b);
-    net.adamw_step(&grads, lr, &AdamSettings { beta1: 0.9, beta2: 0.95, eps: 1e-8, weight_decay });
+    net.adamw_step(grads, lr, &AdamSettings { beta1: 0.9, beta2: 0.95, eps: 1e-8, weight_decay });
     let (l1, _) = net.loss_and_grads(&b);
     Ok((l0, l1))
-}
-
-/// One training batch, row-major: `rows` samples of observation frames, noisy chunk x_t,
-/// regression target, time t, conditioning z and sample weight.
-pub(crate) struct Batch {
-    pub rows: usize,
-    pub obs: Vec<f32>,
-    pub xt: Vec<f32>,
-    pub target: Vec<f32>,
-    pub t: Vec<f32>,
-    pub z: Vec<f32>,
-    pub w: Vec<f32>,
-    /// Dropout multipliers (0 or 1 / (1 - p)) of the trunk's hidden units, per row the first
-    /// layer's then each block's; empty: no dropout.
-    pub drop: Vec<f32>,
-}
-
-/// `n` inverted-dropout multipliers: 0 with probability `p` (in [0, 1), checked by [`train`]),
-/// else 1 / (1 - p). Four draws per random word (16 bits each), so a mask of a whole batch costs
-/// little next to the step.
-fn dropout_mask(rng: &mut Rng, n: usize, p: f32) -> Vec<f32> {
-    let keep = 1.0 / (1.0 - p);
-    let cut = (f64::from(p) * 65536.0) as u64;
-    let mut out = Vec::with_capacity(n + 3);
-    while out.len() < n {
-        let r = rng.next_u64();
-        out.extend((0..4).map(|k| if (r >> (16 * k)) & 0xFFFF < cut { 0.0 } else { keep }));
-    }
-    out.truncate(n);
-    out
-}
-
-impl Batch {
-    /// Multiplies `v` (rows x w), the hidden units of trunk layer `layer`, by their dropout
-    /// multipliers; the same in the forward pass and on the gradient in the backward pass.
-    fn drop_units(&self, v: &mut [f32], layer: usize, w: usize) {
-        if self.drop.is_empty() {
-            return;
-        }
-        let per_row = self.drop.len() / self.rows.max(1);
-        for (row, m) in v.chunks_exact_mut(w).zip(self.drop.chunks_exact(per_row)) {
-            row.iter_mut().zip(&m[layer * w..(layer + 1) * w]).for_each(|(x, k)| *x *= k);
-        }
-    }
-
-    /// Rows `lo..hi` as a batch of their own.
-    fn rows(&self, lo: usize, hi: usize) -> Self {
-        let per = |v: &[f32]| {
-            let width = v.len() / self.rows.max(1);
-            v[lo * width..hi * width].to_vec()
-        };
-        Self {
-            rows: hi - lo,
-            obs: per(&self.obs),
-            xt: per(&self.xt),
-            target: per(&self.target),
-            t: self.t[lo..hi].to_vec(),
-            z: per(&self.z),
-            w: self.w[lo..hi].to_vec(),
-            drop: per(&self.drop),
-        }
-    }
-}
-
-/// The tanh inside GELU's tanh form (candle's `gelu`): gelu(x) = 0.5 x (1 + gelu_tanh(x)); the
-/// backward pass reuses it.
-fn gelu_tanh(x: f32) -> f32 {
-    tanh(0.797_884_6 * x * (1.0 + 0.044_715 * x * x))
-}
-
-/// tanh(x) = 1 - 2 / (e^(2x) + 1), odd; within 1e-7 of libm's tanhf in absolute terms, which is
-/// all GELU needs (it only ever adds tanh to 1).
-fn tanh(x: f32) -> f32 {
-    let a = x.abs().min(9.0);
-    let t = 1.0 - 2.0 / (exp(2.0 * a) + 1.0);
-    t.copysign(x)
-}
-
-/// d gelu(x) / dx from x and the tanh of the forward pass (candle's GELU backward, in closed form).
-fn gelu_grad(x: f32, th: f32) -> f32 {
-    0.5 * (1.0 + th) + 0.5 * x * (1.0 - th * th) * 0.797_884_6 * (1.0 + 3.0 * 0.044_715 * x * x)
 }
 
 /// A linear layer's weights as plain vectors: `w` (n_out, n_in) row-major, as candle stores them.
@@ -497,9 +385,7 @@ impl FastTrainer {
         let mut tanh = Vec::new();
         let mut act = Vec::new();
         let gelu_layer = |y: Vec<f32>, pre: &mut Vec<Vec<f32>>, tanh: &mut Vec<Vec<f32>>| -> Vec<f32> {
-            // Two plain maps (no pushes inside the loop), so both vectorise.
-            let th: Vec<f32> = y.iter().map(|&x| gelu_tanh(x)).collect();
-            let a: Vec<f32> = y.iter().zip(&th).map(|(&x, &t)| 0.5 * x * (1.0 + t)).collect();
+            let (th, a) = elementwise::gelu(&y);
             pre.push(y);
             tanh.push(th);
             a
@@ -517,12 +403,7 @@ impl FastTrainer {
         let mut u = Vec::with_capacity(cfg.n_blocks);
         for k in 0..cfg.n_blocks {
             let uk = self.linear(BLOCK0 + k, &act[2 + k], rows);
-            let mut sk = Vec::with_capacity(uk.len());
-            for (r, row) in uk.chunks_exact(w).enumerate() {
-                let f = &film[r * fw..(r + 1) * fw];
-                let (gamma, beta) = (&f[2 * k * w..(2 * k + 1) * w], &f[(2 * k + 1) * w..(2 * k + 2) * w]);
-                sk.extend(row.iter().zip(gamma).zip(beta).map(|((u, g), be)| u * (g + 1.0) + be));
-            }
+            let sk = elementwise::film(&uk, &film, k, w, fw);
             u.push(uk);
             act.push(gelu_layer(sk, &mut pre, &mut tanh));
             b.drop_units(&mut act[3 + k], k + 1, w);
@@ -545,17 +426,43 @@ impl FastTrainer {
     /// product (gemm's own threading), which made two threads slower than one. The two ways sum in
     /// different orders, so a seeded run on one thread and on two differ by rounding.
     pub fn loss_and_grads(&self, b: &Batch) -> (f32, Vec<Vec<f32>>) {
-        let wsum = b.w.iter().sum::<f32>().max(1e-12);
-        if crate::matmul::threads() < 2 || b.rows < 32 {
-            return self.partial(b, wsum);
+        let (loss, mut grads) = if Self::parts(b.rows) < 2 {
+            self.part_grads(std::slice::from_ref(b))
+        } else {
+            self.part_grads(&[b.rows(0, b.rows / 2), b.rows(b.rows / 2, b.rows)])
+        };
+        let mut total = grads.swap_remove(0);
+        for g in &grads {
+            for (a, b) in total.iter_mut().zip(g) {
+                elementwise::add_into(a, b);
+            }
         }
-        let half = b.rows / 2;
-        let (lo, hi) = (b.rows(0, half), b.rows(half, b.rows));
-        let ((l1, mut g1), (l2, g2)) = crate::matmul::join(|| self.partial(&lo, wsum), || self.partial(&hi, wsum));
-        for (a, b) in g1.iter_mut().zip(&g2) {
-            a.iter_mut().zip(b).for_each(|(x, y)| *x += y);
+        (loss, total)
+    }
+
+    /// How many parts a batch of `rows` rows runs in: 2 with more than one thread
+    /// ([`crate::matmul::threads`]: RAYON_NUM_THREADS, else the cores; 1 inside a rayon task)
+    /// and at least 32 rows, else 1.
+    pub fn parts(rows: usize) -> usize {
+        if crate::matmul::threads() < 2 || rows < 32 { 1 } else { 2 }
+    }
+
+    /// The loss of a batch given in consecutive parts, and each part's share of the gradients
+    /// (their sum is the batch's; [`Self::adamw_ema_step`] adds them). Two parts run on two
+    /// threads.
+    pub fn part_grads(&self, parts: &[Batch]) -> (f32, Vec<Vec<Vec<f32>>>) {
+        let wsum = parts.iter().flat_map(|p| &p.w).sum::<f32>().max(1e-12);
+        if let [lo, hi] = parts {
+            let ((l1, g1), (l2, g2)) = crate::matmul::join(|| self.partial(lo, wsum), || self.partial(hi, wsum));
+            return (l1 + l2, vec![g1, g2]);
         }
-        (l1 + l2, g1)
+        let (mut loss, mut grads) = (0.0, Vec::with_capacity(parts.len()));
+        for p in parts {
+            let (l, g) = self.partial(p, wsum);
+            loss += l;
+            grads.push(g);
+        }
+        (loss, grads)
     }
 
     /// [`Self::loss_and_grads`] of the rows of `b`, whose share of the batch's weight is
@@ -592,46 +499,25 @@ impl FastTrainer {
         for k in (0..nb).rev() {
             // h_(k+1) = drop(gelu(s_k)), s_k = u_k * (1 + gamma_k) + beta_k.
             b.drop_units(&mut dh, k + 1, w);
-            let (s, th) = (&c.pre[3 + k], &c.tanh[3 + k]);
-            let mut du = vec![0f32; rows * w];
-            // Row by row over zipped slices (no index arithmetic), so the loop vectorises.
-            for (r, (du_r, df)) in du.chunks_exact_mut(w).zip(dfilm.chunks_exact_mut(fw)).enumerate() {
-                let gamma = &c.film[r * fw + 2 * k * w..r * fw + (2 * k + 1) * w];
-                let (dgamma, dbeta) = df[2 * k * w..(2 * k + 2) * w].split_at_mut(w);
-                let row = r * w..(r + 1) * w;
-                let inputs =
-                    s[row.clone()].iter().zip(&th[row.clone()]).zip(&dh[row.clone()]).zip(&c.u[k][row]).zip(gamma);
-                let outputs = du_r.iter_mut().zip(dgamma.iter_mut()).zip(dbeta.iter_mut());
-                for (((((x, t), d), u), g), ((o_du, o_dg), o_db)) in inputs.zip(outputs) {
-                    let ds = d * gelu_grad(*x, *t);
-                    *o_du = ds * (g + 1.0);
-                    *o_dg = ds * u;
-                    *o_db = ds;
-                }
-            }
+            let back = FilmBack { s: &c.pre[3 + k], th: &c.tanh[3 + k], dh: &dh, u: &c.u[k], film: &c.film };
+            let du = elementwise::film_back(&back, &mut dfilm, k, w, fw);
             let (dw, db, dx) = self.linear_back(BLOCK0 + k, &du, &c.act[2 + k], rows, true);
             put(BLOCK0 + k, dw, db);
             dh = dx.unwrap_or_default();
         }
         // h0 = drop(gelu(input(in0))); in0 is data, so no gradient flows further.
         b.drop_units(&mut dh, 0, w);
-        for ((d, x), t) in dh.iter_mut().zip(&c.pre[2]).zip(&c.tanh[2]) {
-            *d *= gelu_grad(*x, *t);
-        }
+        elementwise::gelu_back(&mut dh, &c.pre[2], &c.tanh[2]);
         let (dw, db, _) = self.linear_back(INPUT, &dh, &c.in0, rows, false);
         put(INPUT, dw, db);
         let (dw, db, de) = self.linear_back(FILM, &dfilm, &c.act[1], rows, true);
         put(FILM, dw, db);
         let mut de = de.unwrap_or_default();
-        for ((d, x), t) in de.iter_mut().zip(&c.pre[1]).zip(&c.tanh[1]) {
-            *d *= gelu_grad(*x, *t);
-        }
+        elementwise::gelu_back(&mut de, &c.pre[1], &c.tanh[1]);
         let (dw, db, dg1) = self.linear_back(CTX2, &de, &c.act[0], rows, true);
         put(CTX2, dw, db);
         let mut dg1 = dg1.unwrap_or_default();
-        for ((d, x), t) in dg1.iter_mut().zip(&c.pre[0]).zip(&c.tanh[0]) {
-            *d *= gelu_grad(*x, *t);
-        }
+        elementwise::gelu_back(&mut dg1, &c.pre[0], &c.tanh[0]);
         let (dw, db, _) = self.linear_back(CTX1, &dg1, &c.ctx_in, rows, false);
         put(CTX1, dw, db);
         (loss, grads)
@@ -639,16 +525,17 @@ impl FastTrainer {
 
     /// One AdamW step with candle's arithmetic (`candle_nn::AdamW::step`): decoupled weight
     /// decay on every weight, bias-corrected moments.
-    pub fn adamw_step(&mut self, grads: &[Vec<f32>], lr: f64, a: &AdamSettings) {
-        self.adamw_ema_step(grads, lr, a, None);
+    pub fn adamw_step(&mut self, grads: Vec<Vec<f32>>, lr: f64, a: &AdamSettings) {
+        self.adamw_ema_step(&[grads], lr, a, None);
     }
 
-    /// [`Self::adamw_step`], then, with `ema` = (averages laid out as [`Self::params`], keep,
-    /// take), each average set to keep * average + take * new weight, in the same pass over memory. Two threads
-    /// (when there are two) take half of the weights each.
+    /// [`Self::adamw_step`] with the gradient given in parts (one or two, laid out as
+    /// [`Self::params`], added as it is read), then, with `ema` = (averages laid out as
+    /// [`Self::params`], keep, take), each average set to keep * average + take * new weight,
+    /// in the same pass over memory. Two threads (when there are two) take half of the weights each.
     pub fn adamw_ema_step(
         &mut self,
-        grads: &[Vec<f32>],
+        grads: &[Vec<Vec<f32>>],
         lr: f64,
         a: &AdamSettings,
         ema: Option<(&mut [Vec<f32>], f32, f32)>,
@@ -659,11 +546,12 @@ impl FastTrainer {
             None => (None, 1.0, 0.0),
         };
         let mut ema_iter = ema.map(|e| e.iter_mut());
-        let mut jobs: Vec<AdamJob<'_>> = Vec::with_capacity(grads.len());
+        let mut jobs: Vec<AdamJob<'_>> = Vec::with_capacity(grads[0].len());
         let params = self.layers.iter_mut().flat_map(|l| [&mut l.w, &mut l.b]);
-        for (((p, g), m), v) in params.zip(grads).zip(&mut self.m).zip(&mut self.v) {
+        for (k, ((p, m), v)) in params.zip(&mut self.m).zip(&mut self.v).enumerate() {
             let e = ema_iter.as_mut().and_then(Iterator::next).map(Vec::as_mut_slice);
-            jobs.push(AdamJob { p, g, m, v, e });
+            let g2 = grads.get(1).map(|g| g[k].as_slice());
+            jobs.push(AdamJob { p, g: &grads[0][k], g2, m, v, e });
         }
         crate::adamw::step(&mut jobs, a, lr, self.step_t, keep, take);
     }
@@ -674,11 +562,9 @@ mod tests {
     use candle_core::{Device, Tensor};
     use candle_nn::{AdamW, Optimizer, ParamsAdamW};
 
-    use super::{
-        AdamSettings, BLOCK0, Batch, CTX1, Checkpoints, FILM, FastTrainer, INPUT, PolicyTrainSettings, dropout_mask,
-        train,
-    };
+    use super::{AdamSettings, BLOCK0, Batch, CTX1, Checkpoints, FILM, FastTrainer, INPUT, PolicyTrainSettings, train};
     use crate::data::TaskKind;
+    use crate::policy::batch::dropout_mask;
     use crate::policy::{FlowNetConfig, FlowPolicy, Normalizer, PolicyConfig, PolicyData, Prediction};
     use crate::rng::Rng;
 
@@ -814,10 +700,13 @@ mod tests {
         let mut worst = 0f32;
         for i in -200_000..=200_000 {
             let x = i as f32 * 1e-4;
-            worst = worst.max((super::tanh(x) - x.tanh()).abs());
+            worst = worst.max((super::super::elementwise::tanh(x) - x.tanh()).abs());
         }
         assert!(worst < 2e-7, "worst error {worst}");
-        assert!((super::tanh(100.0) - 1.0).abs() < 1e-7 && (super::tanh(-100.0) + 1.0).abs() < 1e-7);
+        assert!(
+            (super::super::elementwise::tanh(100.0) - 1.0).abs() < 1e-7
+                && (super::super::elementwise::tanh(-100.0) + 1.0).abs() < 1e-7
+        );
     }
 
     /// The two halves of a batch, each with the whole batch's weight sum, add up to the whole
@@ -914,7 +803,7 @@ mod tests {
             let params = ParamsAdamW { lr: 1e-2, beta1: 0.9, beta2: 0.95, eps: 1.0, weight_decay: 1e-3 };
             let mut opt = AdamW::new(policy.varmap.all_vars(), params).unwrap();
             opt.step(&store).unwrap();
-            fast.adamw_step(&grads, 1e-2, &AdamSettings { beta1: 0.9, beta2: 0.95, eps: 1.0, weight_decay: 1e-3 });
+            fast.adamw_step(grads, 1e-2, &AdamSettings { beta1: 0.9, beta2: 0.95, eps: 1.0, weight_decay: 1e-3 });
             let vals: Vec<Vec<f32>> = fast.params().iter().map(|p| p.to_vec()).collect();
             let after = fast.named(&vals).unwrap();
             let data = policy.varmap.data().lock().unwrap();

@@ -571,7 +571,7 @@ impl FastReward {
             .iter_mut()
             .zip(grads)
             .zip(self.m.iter_mut().zip(self.v.iter_mut()))
-            .map(|((p, g), (m, v))| AdamJob { p, g, m, v, e: None })
+            .map(|((p, g), (m, v))| AdamJob { p, g, g2: None, m, v, e: None })
             .collect();
         crate::adamw::step(&mut jobs, &a, lr, self.step_t, 1.0, 0.0);
     }

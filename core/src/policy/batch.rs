@@ -1,0 +1,268 @@
+//! Training batches of the policy: each sample's random draws (which sample, the hand
+//! perturbation, the flow time, the chunk's noise, the conditioning noise) and the dropout mask.
+//!
+//! A row always takes the same number of random words, so a batch's words are drawn in one
+//! serial pass and its rows are then built from them on two threads: the result is the same on
+//! one thread and on two, and the same as drawing sample by sample.
+
+use super::data::PolicyData;
+use super::net::Prediction;
+use super::train::{PolicyTrainSettings, perturb_hand, time_of};
+use crate::rng::{Rng, below_of, normal_of, unit_of};
+
+/// One training batch, row-major: `rows` samples of observation frames, noisy chunk x_t,
+/// regression target, time t, conditioning z and sample weight.
+pub(crate) struct Batch {
+    pub rows: usize,
+    pub obs: Vec<f32>,
+    pub xt: Vec<f32>,
+    pub target: Vec<f32>,
+    pub t: Vec<f32>,
+    pub z: Vec<f32>,
+    pub w: Vec<f32>,
+    /// Dropout multipliers (0 or 1 / (1 - p)) of the trunk's hidden units, per row the first
+    /// layer's then each block's; empty: no dropout.
+    pub drop: Vec<f32>,
+}
+
+impl Batch {
+    /// Multiplies `v` (rows x w), the hidden units of trunk layer `layer`, by their dropout
+    /// multipliers; the same in the forward pass and on the gradient in the backward pass.
+    pub fn drop_units(&self, v: &mut [f32], layer: usize, w: usize) {
+        if self.drop.is_empty() {
+            return;
+        }
+        let per_row = self.drop.len() / self.rows.max(1);
+        for (row, m) in v.chunks_exact_mut(w).zip(self.drop.chunks_exact(per_row)) {
+            row.iter_mut().zip(&m[layer * w..(layer + 1) * w]).for_each(|(x, k)| *x *= k);
+        }
+    }
+
+    /// Rows `lo..hi` as a batch of their own.
+    pub fn rows(&self, lo: usize, hi: usize) -> Self {
+        let per = |v: &[f32]| {
+            let width = v.len() / self.rows.max(1);
+            v[lo * width..hi * width].to_vec()
+        };
+        Self {
+            rows: hi - lo,
+            obs: per(&self.obs),
+            xt: per(&self.xt),
+            target: per(&self.target),
+            t: self.t[lo..hi].to_vec(),
+            z: per(&self.z),
+            w: self.w[lo..hi].to_vec(),
+            drop: per(&self.drop),
+        }
+    }
+}
+
+/// `n` inverted-dropout multipliers: 0 with probability `p` (in [0, 1), checked by `train`),
+/// else 1 / (1 - p). Four draws per random word (16 bits each), so a mask of a whole batch costs
+/// little next to the step.
+pub(super) fn dropout_mask(rng: &mut Rng, n: usize, p: f32) -> Vec<f32> {
+    let keep = 1.0 / (1.0 - p);
+    let cut = (f64::from(p) * 65536.0) as u64;
+    let mut out = Vec::with_capacity(n + 3);
+    while out.len() < n {
+        let r = rng.next_u64();
+        out.extend((0..4).map(|k| if (r >> (16 * k)) & 0xFFFF < cut { 0.0 } else { keep }));
+    }
+    out.truncate(n);
+    out
+}
+
+/// Where training samples come from and how they are perturbed.
+pub(super) struct Sampler<'a> {
+    pub data: &'a PolicyData,
+    pub s: &'a PolicyTrainSettings,
+    pub action_dim: usize,
+    pub predict: Prediction,
+    /// Hidden units per row that dropout covers (the first layer's and every block's).
+    pub drop_width: usize,
+}
+
+/// Random words read in order, turned into values as [`Rng`]'s methods would.
+struct Words<'a>(std::slice::Iter<'a, u64>);
+
+impl Words<'_> {
+    fn word(&mut self) -> u64 {
+        // `Sampler::draw` drew exactly `words_per_row` words for every row (a test checks that a
+        // batch reads exactly the words it drew).
+        self.0.next().copied().unwrap_or_default()
+    }
+    fn unit(&mut self) -> f64 {
+        unit_of(self.word())
+    }
+    fn normal(&mut self) -> f64 {
+        let w1 = self.word();
+        normal_of(w1, self.word())
+    }
+}
+
+impl Sampler<'_> {
+    /// Random words one sample takes: its index, three normals for the hand perturbation (when
+    /// on), its time, a normal per chunk value and a uniform per conditioning value.
+    fn words_per_row(&self) -> usize {
+        let hand = if self.s.hand_noise_m > 0.0 { 6 } else { 0 };
+        2 + hand + 2 * self.data.chunk_width + self.data.cond_dim
+    }
+
+    /// The next batch of `rows` samples in `parts` (1 or 2) consecutive pieces, the first
+    /// `rows / 2` rows long when there are two, built on two threads then. Every row's words
+    /// are drawn from `rng` first, in row order, then the dropout mask's, so the samples do not
+    /// depend on `parts`.
+    pub fn draw(&self, rng: &mut Rng, rows: usize, parts: usize) -> Vec<Batch> {
+        let per_row = self.words_per_row();
+        let words: Vec<u64> = (0..rows * per_row).map(|_| rng.next_u64()).collect();
+        let mask =
+            if self.s.dropout > 0.0 { dropout_mask(rng, rows * self.drop_width, self.s.dropout) } else { Vec::new() };
+        let part = |lo: usize, hi: usize| {
+            let mut b = self.build(&words[lo * per_row..hi * per_row], hi - lo);
+            if !mask.is_empty() {
+                b.drop = mask[lo * self.drop_width..hi * self.drop_width].to_vec();
+            }
+            b
+        };
+        if parts < 2 {
+            return vec![part(0, rows)];
+        }
+        let half = rows / 2;
+        let (lo, hi) = crate::matmul::join(|| part(0, half), || part(half, rows));
+        vec![lo, hi]
+    }
+
+    /// `rows` samples from their words (`words_per_row` each, in order).
+    fn build(&self, words: &[u64], rows: usize) -> Batch {
+        let (data, s) = (self.data, self.s);
+        let (ow, cw, kd) = (data.obs_width, data.chunk_width, data.cond_dim);
+        let mut b = Batch {
+            rows,
+            obs: Vec::with_capacity(rows * ow),
+            xt: Vec::with_capacity(rows * cw),
+            target: Vec::with_capacity(rows * cw),
+            t: Vec::with_capacity(rows),
+            z: Vec::with_capacity(rows * kd),
+            w: Vec::with_capacity(rows),
+            drop: Vec::new(),
+        };
+        let mut words = Words(words.iter());
+        for _ in 0..rows {
+            let i = below_of(words.word(), data.n);
+            let mut o = data.obs[i * ow..(i + 1) * ow].to_vec();
+            let mut chunk = data.chunks[i * cw..(i + 1) * cw].to_vec();
+            if s.hand_noise_m > 0.0 {
+                let delta: [f32; 3] = std::array::from_fn(|_| s.hand_noise_m * words.normal() as f32);
+                perturb_hand(&data.norm, &mut o[..data.frames_width], &mut chunk, self.action_dim, delta, data.held[i]);
+            }
+            b.obs.extend_from_slice(&o);
+            let t = time_of(words.unit());
+            b.t.push(t);
+            for a in chunk {
+                let e = words.normal() as f32;
+                b.xt.push(t * e + (1.0 - t) * a);
+                match self.predict {
+                    Prediction::Velocity => b.target.push(e - a),
+                    Prediction::Action => b.target.push(a),
+                }
+            }
+            for &c in &data.cond[i * kd..(i + 1) * kd] {
+                b.z.push(c + s.cond_noise * (2.0 * words.unit() as f32 - 1.0));
+            }
+            b.w.push(data.weights[i]);
+        }
+        b
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Sampler;
+    use crate::policy::train::{PolicyTrainSettings, perturb_hand, sample_time};
+    use crate::policy::{Anchor, Normalizer, PolicyData, Prediction};
+    use crate::rng::Rng;
+
+    fn data(n: usize) -> PolicyData {
+        let (frame, cw, kd) = (9, 12, 2);
+        let mut rng = Rng::new(3);
+        let mut draw = |k: usize| -> Vec<f32> { (0..k).map(|_| rng.normal() as f32).collect() };
+        let norm = Normalizer {
+            obs_mean: vec![0.0; frame],
+            obs_std: vec![0.5; frame],
+            act_mean: vec![0.0; cw],
+            act_std: vec![2.0; cw],
+            grip_offset: 0,
+            relative_offsets: vec![3],
+            anchors: vec![Anchor { offset: 3, xy: [0.1, 0.2] }],
+            object_offsets: vec![3],
+            obs_range: Vec::new(),
+        };
+        PolicyData {
+            obs: draw(n * 2 * frame),
+            chunks: draw(n * cw),
+            cond: draw(n * kd),
+            weights: (0..n).map(|i| 0.5 + i as f32 / n as f32).collect(),
+            held: (0..n).map(|i| (i % 3 == 0).then_some(0)).collect(),
+            norm,
+            n,
+            obs_width: 2 * frame,
+            frames_width: 2 * frame,
+            chunk_width: cw,
+            cond_dim: kd,
+        }
+    }
+
+    /// A batch drawn in two parts is the batch drawn whole, and both are the samples of drawing
+    /// sample by sample from the generator (index, hand offset, time, chunk noise, conditioning
+    /// noise), bit for bit; the dropout mask is drawn after the rows.
+    #[test]
+    fn parts_and_whole_match_drawing_sample_by_sample() {
+        let data = data(50);
+        let s = PolicyTrainSettings { dropout: 0.25, ..Default::default() };
+        let sampler = Sampler { data: &data, s: &s, action_dim: 4, predict: Prediction::Velocity, drop_width: 8 };
+        let rows = 37;
+        let (mut r1, mut r2) = (Rng::new(9), Rng::new(9));
+        let whole = sampler.draw(&mut r1, rows, 1);
+        let parts = sampler.draw(&mut r2, rows, 2);
+        assert_eq!((whole.len(), parts.len(), parts[0].rows, parts[1].rows), (1, 2, 18, 19));
+        let glue =
+            |f: fn(&super::Batch) -> &Vec<f32>| -> Vec<f32> { parts.iter().flat_map(|p| f(p).clone()).collect() };
+        let w = &whole[0];
+        for (name, f) in [
+            ("obs", (|b| &b.obs) as fn(&super::Batch) -> &Vec<f32>),
+            ("xt", |b| &b.xt),
+            ("target", |b| &b.target),
+            ("t", |b| &b.t),
+            ("z", |b| &b.z),
+            ("w", |b| &b.w),
+            ("drop", |b| &b.drop),
+        ] {
+            assert_eq!(f(w), &glue(f), "{name}");
+        }
+        let mut rng = Rng::new(9);
+        let (ow, cw, kd) = (data.obs_width, data.chunk_width, data.cond_dim);
+        let (mut obs, mut xt, mut target, mut z) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        let mut t = Vec::new();
+        for _ in 0..rows {
+            let i = rng.below(data.n);
+            let mut o = data.obs[i * ow..(i + 1) * ow].to_vec();
+            let mut chunk = data.chunks[i * cw..(i + 1) * cw].to_vec();
+            let delta: [f32; 3] = std::array::from_fn(|_| s.hand_noise_m * rng.normal() as f32);
+            perturb_hand(&data.norm, &mut o, &mut chunk, 4, delta, data.held[i]);
+            obs.extend(o);
+            let ti = sample_time(&mut rng);
+            t.push(ti);
+            for a in chunk {
+                let e = rng.normal() as f32;
+                xt.push(ti * e + (1.0 - ti) * a);
+                target.push(e - a);
+            }
+            z.extend(
+                data.cond[i * kd..(i + 1) * kd].iter().map(|c| c + s.cond_noise * (2.0 * rng.unit() as f32 - 1.0)),
+            );
+        }
+        assert_eq!((&w.obs, &w.xt, &w.target, &w.t, &w.z), (&obs, &xt, &target, &t, &z));
+        assert_eq!(w.drop, super::dropout_mask(&mut rng, rows * 8, 0.25));
+        assert_eq!(r1.next_u64(), rng.next_u64(), "the batch took exactly its words");
+    }
+}
