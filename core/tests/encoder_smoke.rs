@@ -56,3 +56,42 @@ fn missing_weights_folder_is_a_clear_error() {
     let msg = err.to_string();
     assert!(msg.contains("/nonexistent/minilm") && msg.contains("scripts/setup.sh"), "{msg}");
 }
+
+/// The packed forward pass gives candle-transformers' `BertModel` embeddings (padded batch,
+/// attention mask, masked mean) to 1e-5, for texts of different lengths in one batch.
+#[test]
+fn matches_candle_bert_on_a_padded_batch() {
+    use candle_core::{DType, Device, Tensor};
+    use candle_transformers::models::bert::{BertModel, Config};
+    let dir = fpl_core::paths::minilm_dir();
+    let cfg: Config = serde_json::from_str(&std::fs::read_to_string(dir.join("config.json")).unwrap()).unwrap();
+    let vb = candle_nn::VarBuilder::from_buffered_safetensors(
+        std::fs::read(dir.join("model.safetensors")).unwrap(),
+        DType::F32,
+        &Device::Cpu,
+    )
+    .unwrap();
+    let model = BertModel::load(vb, &cfg).unwrap();
+    let mut tok = tokenizers::Tokenizer::from_file(dir.join("tokenizer.json")).unwrap();
+    tok.with_padding(Some(tokenizers::PaddingParams {
+        strategy: tokenizers::PaddingStrategy::BatchLongest,
+        ..Default::default()
+    }));
+    let texts = ["speed", "placed the can gently on its target", "right peg", "how quickly it finishes the task"];
+    let enc = tok.encode_batch(texts.to_vec(), true).unwrap();
+    let (n, len) = (enc.len(), enc[0].len());
+    let ids: Vec<u32> = enc.iter().flat_map(|e| e.get_ids().to_vec()).collect();
+    let mask: Vec<u32> = enc.iter().flat_map(|e| e.get_attention_mask().to_vec()).collect();
+    let ids = Tensor::from_vec(ids, (n, len), &Device::Cpu).unwrap();
+    let mask = Tensor::from_vec(mask, (n, len), &Device::Cpu).unwrap();
+    let hidden = model.forward(&ids, &ids.zeros_like().unwrap(), Some(&mask)).unwrap();
+    let m = mask.to_dtype(DType::F32).unwrap().unsqueeze(2).unwrap();
+    let mean = hidden.broadcast_mul(&m).unwrap().sum(1).unwrap().broadcast_div(&m.sum(1).unwrap()).unwrap();
+    let unit = mean.broadcast_div(&mean.sqr().unwrap().sum_keepdim(1).unwrap().sqrt().unwrap()).unwrap();
+    let want = unit.to_vec2::<f32>().unwrap();
+    let got = TextEncoder::load_default().unwrap().embed(&texts).unwrap();
+    for ((t, g), w) in texts.iter().zip(&got).zip(&want) {
+        let diff = g.iter().zip(w).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+        assert!(diff < 1e-5, "{t}: max |ours - candle| = {diff}");
+    }
+}

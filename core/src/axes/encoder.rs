@@ -1,19 +1,18 @@
-//! all-MiniLM-L6-v2 through candle: tokenise, run BERT, mean-pool with the attention mask, L2-normalise.
+//! all-MiniLM-L6-v2: tokenise, run BERT (`bert.rs`), mean-pool over each text's tokens, L2-normalise.
 
 use std::path::{Path, PathBuf};
 
-use candle_core::{DType, Device, Tensor};
-use candle_nn::VarBuilder;
-use candle_transformers::models::bert::{BertModel, Config};
-use tokenizers::{PaddingParams, PaddingStrategy, Tokenizer};
+use candle_core::Device;
+use candle_transformers::models::bert::Config;
+use tokenizers::Tokenizer;
 
+use super::bert::Bert;
 use crate::{Error, Result};
 
 /// The frozen sentence encoder that embeds axis texts (384-D, unit norm).
 pub struct TextEncoder {
-    model: BertModel,
+    model: Bert,
     tokenizer: Tokenizer,
-    device: Device,
 }
 
 impl TextEncoder {
@@ -38,25 +37,22 @@ impl TextEncoder {
         let config_text = std::fs::read_to_string(&config_path).map_err(|e| Error::io(&config_path, e))?;
         let config: Config = serde_json::from_str(&config_text)
             .map_err(|e| Error::bad_file(&config_path, format!("not a BERT config: {e}")))?;
+        if config.hidden_size != Self::DIM {
+            return Err(Error::bad_file(&config_path, format!("width {}, not {}", config.hidden_size, Self::DIM)));
+        }
 
         let mut tokenizer = Tokenizer::from_file(&tokenizer_path)
             .map_err(|e| Error::bad_file(&tokenizer_path, format!("not a tokenizer: {e}")))?;
-        // The shipped tokenizer pads every input to 128 tokens; pad to the longest in the batch.
-        tokenizer
-            .with_padding(Some(PaddingParams { strategy: PaddingStrategy::BatchLongest, ..PaddingParams::default() }));
+        // The shipped tokenizer pads every input to 128 tokens; the texts of a batch are packed
+        // without padding instead (`Bert::forward`).
+        tokenizer.with_padding(None);
 
-        let device = Device::Cpu;
         let bad_weights =
             |e: candle_core::Error| Error::bad_file(&weights_path, format!("cannot load BERT weights: {e}"));
-        // SAFETY-free path: read the file into memory instead of memory-mapping it.
-        let vb = VarBuilder::from_buffered_safetensors(
-            std::fs::read(&weights_path).map_err(|e| Error::io(&weights_path, e))?,
-            DType::F32,
-            &device,
-        )
-        .map_err(bad_weights)?;
-        let model = BertModel::load(vb, &config).map_err(bad_weights)?;
-        Ok(Self { model, tokenizer, device })
+        let bytes = std::fs::read(&weights_path).map_err(|e| Error::io(&weights_path, e))?;
+        let tensors = candle_core::safetensors::load_buffer(&bytes, &Device::Cpu).map_err(bad_weights)?;
+        let model = Bert::new(&tensors, &config).map_err(|e| Error::bad_file(&weights_path, e.to_string()))?;
+        Ok(Self { model, tokenizer })
     }
 
     /// Embeds each text; returns one unit-norm 384-D vector per text, in order.
@@ -68,26 +64,28 @@ impl TextEncoder {
             .tokenizer
             .encode_batch(texts.to_vec(), true)
             .map_err(|e| Error::Invalid(format!("tokenizer failed: {e}")))?;
-        let n = encodings.len();
-        let len = encodings.first().map_or(0, tokenizers::Encoding::len);
-        let mut ids = Vec::with_capacity(n * len);
-        let mut mask = Vec::with_capacity(n * len);
-        for enc in &encodings {
-            ids.extend(enc.get_ids().iter().copied());
-            mask.extend(enc.get_attention_mask().iter().copied());
+        let ids: Vec<&[u32]> = encodings.iter().map(tokenizers::Encoding::get_ids).collect();
+        let hidden = self.model.forward(&ids)?;
+        // Mean over each text's tokens, then unit length.
+        let d = Self::DIM;
+        let mut rows = hidden.chunks_exact(d);
+        let mut out = Vec::with_capacity(ids.len());
+        for t in &ids {
+            let mut mean = vec![0f32; d];
+            for row in rows.by_ref().take(t.len()) {
+                mean.iter_mut().zip(row).for_each(|(m, v)| *m += v);
+            }
+            let n = t.len().max(1) as f32;
+            for m in &mut mean {
+                *m /= n;
+            }
+            let norm = mean.iter().map(|v| v * v).sum::<f32>().sqrt().max(1e-12);
+            for m in &mut mean {
+                *m /= norm;
+            }
+            out.push(mean);
         }
-        let ids = Tensor::from_vec(ids, (n, len), &self.device)?;
-        let mask = Tensor::from_vec(mask, (n, len), &self.device)?;
-        let type_ids = ids.zeros_like()?;
-        let hidden = self.model.forward(&ids, &type_ids, Some(&mask))?; // (n, len, 384)
-
-        let mask_f = mask.to_dtype(DType::F32)?.unsqueeze(2)?; // (n, len, 1)
-        let summed = hidden.broadcast_mul(&mask_f)?.sum(1)?; // (n, 384)
-        let counts = mask_f.sum(1)?; // (n, 1)
-        let mean = summed.broadcast_div(&counts)?;
-        let norm = mean.sqr()?.sum_keepdim(1)?.sqrt()?;
-        let unit = mean.broadcast_div(&norm)?;
-        Ok(unit.to_vec2::<f32>()?)
+        Ok(out)
     }
 
     /// Embeds one text.

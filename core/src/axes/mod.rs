@@ -2,6 +2,8 @@
 //! frozen sentence encoder that embeds them.
 
 #[cfg(feature = "encoder")]
+mod bert;
+#[cfg(feature = "encoder")]
 mod encoder;
 mod group;
 mod vocab;
