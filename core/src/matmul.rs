@@ -65,6 +65,22 @@ pub(crate) fn linear(w: &[f32], b: &[f32], x: &[f32], rows: usize) -> Vec<f32> {
     y
 }
 
+crate::wide::wide_fn! {
+    /// [`linear`] for a few rows (a single sample, a short text): weight row by weight row, a dot
+    /// product with each row of x, so each weight is read once (gemm would first copy the whole
+    /// matrix into its packed layout).
+    pub(crate) fn few_rows(w: &[f32], b: &[f32], x: &[f32], rows: usize) -> Vec<f32> {
+        let (n_out, n_in) = (b.len(), w.len() / b.len().max(1));
+        let mut y = vec![0f32; rows * n_out];
+        for (o, (wr, bo)) in w.chunks_exact(n_in.max(1)).zip(b).enumerate() {
+            for (r, xr) in x.chunks_exact(n_in.max(1)).enumerate() {
+                y[r * n_out + o] = bo + crate::nnutil::dot(wr, xr);
+            }
+        }
+        y
+    }
+}
+
 /// Gradients of a dense layer (weights `w`, `n_out` outputs) from dy (rows, n_out) and its input
 /// x: dW = dy^T x, db = the column sums of dy, and dx = dy W when `need_dx`.
 pub(crate) fn linear_back(

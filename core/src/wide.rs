@@ -37,6 +37,13 @@ macro_rules! wide_fn {
 }
 pub(crate) use wide_fn;
 
+wide_fn! {
+    /// a += b, element by element.
+    pub(crate) fn add_into(a: &mut [f32], b: &[f32]) {
+        a.iter_mut().zip(b).for_each(|(x, y)| *x += y);
+    }
+}
+
 /// The widest build this CPU runs: 2 for AVX-512F, 1 for AVX2, 0 for the baseline. The variable
 /// FPL_SIMD=baseline (or avx2) caps it, for comparisons.
 #[cfg(target_arch = "x86_64")]

@@ -15,7 +15,8 @@ use candle_core::Tensor;
 use candle_transformers::models::bert::Config;
 
 use crate::nnutil::exp;
-use crate::wide::wide_fn;
+use crate::reward::layer_norm::forward_rows_eps as layer_norm;
+use crate::wide::{add_into, wide_fn};
 use crate::{Error, Result};
 
 /// A dense layer: weight (out, in) row-major as stored, bias (out).
@@ -31,36 +32,8 @@ impl Dense {
         if rows > 8 {
             return crate::matmul::linear(&self.w, &self.b, x, rows);
         }
-        few_rows(&self.w, &self.b, x, rows)
+        crate::matmul::few_rows(&self.w, &self.b, x, rows)
     }
-}
-
-wide_fn! {
-    /// [`Dense::apply`] for a few rows: weight row by weight row, a dot product with each row of x.
-    fn few_rows(w: &[f32], b: &[f32], x: &[f32], rows: usize) -> Vec<f32> {
-        let (n_out, n_in) = (b.len(), w.len() / b.len().max(1));
-        let mut y = vec![0f32; rows * n_out];
-        for (o, (wr, bo)) in w.chunks_exact(n_in).zip(b).enumerate() {
-            for (r, xr) in x.chunks_exact(n_in).enumerate() {
-                y[r * n_out + o] = bo + dot(wr, xr);
-            }
-        }
-        y
-    }
-}
-
-/// Dot product with 16 partial sums, so it vectorises.
-#[inline]
-fn dot(a: &[f32], b: &[f32]) -> f32 {
-    let mut acc = [0f32; 16];
-    let (ca, cb) = (a.chunks_exact(16), b.chunks_exact(16));
-    let tail: f32 = ca.remainder().iter().zip(cb.remainder()).map(|(x, y)| x * y).sum();
-    for (x, y) in ca.zip(cb) {
-        for k in 0..16 {
-            acc[k] += x[k] * y[k];
-        }
-    }
-    acc.iter().sum::<f32>() + tail
 }
 
 /// A layer norm's scale and shift.
@@ -236,28 +209,6 @@ wide_fn! {
                 }
             }
         }
-    }
-}
-
-wide_fn! {
-    /// y = the layer norm of each row of x (rows of `w.len()` values) times `w` plus `b`.
-    fn layer_norm(x: &[f32], w: &[f32], b: &[f32], eps: f32, y: &mut [f32]) {
-        let d = w.len();
-        for (xr, yr) in x.chunks_exact(d).zip(y.chunks_exact_mut(d)) {
-            let mean = xr.iter().sum::<f32>() / d as f32;
-            let var = xr.iter().map(|v| (v - mean) * (v - mean)).sum::<f32>() / d as f32;
-            let inv = 1.0 / (var + eps).sqrt();
-            for (((o, v), wi), bi) in yr.iter_mut().zip(xr).zip(w).zip(b) {
-                *o = (v - mean) * inv * wi + bi;
-            }
-        }
-    }
-}
-
-wide_fn! {
-    /// a += b, element by element.
-    fn add_into(a: &mut [f32], b: &[f32]) {
-        a.iter_mut().zip(b).for_each(|(x, y)| *x += y);
     }
 }
 

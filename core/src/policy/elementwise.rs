@@ -102,10 +102,3 @@ wide_fn! {
         du
     }
 }
-
-wide_fn! {
-    /// a += b, element by element.
-    pub(crate) fn add_into(a: &mut [f32], b: &[f32]) {
-        a.iter_mut().zip(b).for_each(|(x, y)| *x += y);
-    }
-}

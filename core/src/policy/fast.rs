@@ -16,22 +16,8 @@ struct Dense {
 
 impl Dense {
     fn apply(&self, x: &[f32], out: &mut Vec<f32>) {
-        out.clear();
-        out.extend(self.b.iter().zip(self.w.chunks_exact(self.n_in)).map(|(b, row)| b + dot(row, x)));
+        *out = crate::matmul::few_rows(&self.w, &self.b, x.get(..self.n_in).unwrap_or(x), 1);
     }
-}
-
-/// Dot product with 8 independent partial sums, so the compiler can vectorise it.
-fn dot(a: &[f32], b: &[f32]) -> f32 {
-    let mut acc = [0f32; 8];
-    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
-    let tail: f32 = ca.remainder().iter().zip(cb.remainder()).map(|(x, y)| x * y).sum();
-    for (x, y) in ca.zip(cb) {
-        for k in 0..8 {
-            acc[k] += x[k] * y[k];
-        }
-    }
-    acc.iter().sum::<f32>() + tail
 }
 
 /// GELU, tanh form (candle's `gelu`).

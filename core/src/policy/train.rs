@@ -434,7 +434,7 @@ impl FastTrainer {
         let mut total = grads.swap_remove(0);
         for g in &grads {
             for (a, b) in total.iter_mut().zip(g) {
-                elementwise::add_into(a, b);
+                crate::wide::add_into(a, b);
             }
         }
         (loss, total)

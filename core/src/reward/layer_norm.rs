@@ -16,11 +16,12 @@ const EPS: f32 = 1e-5;
 pub struct LayerNorm;
 
 /// The row's normalised values into `xn`; returns 1 / sqrt(var + eps).
-fn normalise(x: &[f32], xn: &mut [f32]) -> f32 {
+#[inline]
+fn normalise(x: &[f32], xn: &mut [f32], eps: f32) -> f32 {
     let d = x.len() as f32;
     let mean = x.iter().sum::<f32>() / d;
     let var = x.iter().map(|v| (v - mean) * (v - mean)).sum::<f32>() / d;
-    let inv = 1.0 / (var + EPS).sqrt();
+    let inv = 1.0 / (var + eps).sqrt();
     for (o, v) in xn.iter_mut().zip(x) {
         *o = (v - mean) * inv;
     }
@@ -29,10 +30,17 @@ fn normalise(x: &[f32], xn: &mut [f32]) -> f32 {
 
 /// y = the layer norm of each row of `x` (rows of `w.len()` values) times `w` plus `b`.
 pub(super) fn forward_rows(x: &[f32], w: &[f32], b: &[f32], y: &mut [f32]) {
-    for (xr, yr) in x.chunks(w.len()).zip(y.chunks_mut(w.len())) {
-        normalise(xr, yr);
-        for ((o, wi), bi) in yr.iter_mut().zip(w).zip(b) {
-            *o = *o * wi + bi;
+    forward_rows_eps(x, w, b, EPS, y);
+}
+
+crate::wide::wide_fn! {
+    /// [`forward_rows`] with `eps` in the variance (BERT's is 1e-12).
+    pub(crate) fn forward_rows_eps(x: &[f32], w: &[f32], b: &[f32], eps: f32, y: &mut [f32]) {
+        for (xr, yr) in x.chunks(w.len()).zip(y.chunks_mut(w.len())) {
+            normalise(xr, yr, eps);
+            for ((o, wi), bi) in yr.iter_mut().zip(w).zip(b) {
+                *o = *o * wi + bi;
+            }
         }
     }
 }
@@ -43,7 +51,7 @@ pub(super) fn backward_rows(x: &[f32], w: &[f32], dy: &[f32], dx: &mut [f32], dw
     let d = w.len();
     let (mut xn, mut g) = (vec![0f32; d], vec![0f32; d]);
     for ((xr, gr), dxr) in x.chunks(d).zip(dy.chunks(d)).zip(dx.chunks_mut(d)) {
-        let inv = normalise(xr, &mut xn);
+        let inv = normalise(xr, &mut xn, EPS);
         for i in 0..d {
             dw[i] += gr[i] * xn[i];
             db[i] += gr[i];

@@ -5,7 +5,7 @@
 mod attention;
 mod data;
 pub mod folder;
-mod layer_norm;
+pub(crate) mod layer_norm;
 mod model;
 mod net;
 mod step;
