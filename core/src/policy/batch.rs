@@ -82,6 +82,32 @@ pub(super) struct Sampler<'a> {
     pub drop_width: usize,
 }
 
+/// A batch's random words, drawn by [`Sampler::draw`].
+pub(super) struct Draw<'a> {
+    sampler: &'a Sampler<'a>,
+    words: Vec<u64>,
+    mask: Vec<f32>,
+    per_row: usize,
+}
+
+impl Draw<'_> {
+    /// Rows `lo..hi` of the batch.
+    pub fn rows(&self, lo: usize, hi: usize) -> Batch {
+        let s = self.sampler;
+        let mut b = s.build(&self.words[lo * self.per_row..hi * self.per_row], hi - lo);
+        if !self.mask.is_empty() {
+            b.drop = self.mask[lo * s.drop_width..hi * s.drop_width].to_vec();
+        }
+        b
+    }
+
+    /// The sum of the batch's sample weights, in row order (what the rows' `w` add up to).
+    pub fn weight_sum(&self) -> f32 {
+        let data = self.sampler.data;
+        self.words.chunks_exact(self.per_row.max(1)).map(|w| data.weights[below_of(w[0], data.n)]).sum()
+    }
+}
+
 /// Random words read in order, turned into values as [`Rng`]'s methods would.
 struct Words<'a>(std::slice::Iter<'a, u64>);
 
@@ -108,28 +134,15 @@ impl Sampler<'_> {
         2 + hand + 2 * self.data.chunk_width + self.data.cond_dim
     }
 
-    /// The next batch of `rows` samples in `parts` (1 or 2) consecutive pieces, the first
-    /// `rows / 2` rows long when there are two, built on two threads then. Every row's words
-    /// are drawn from `rng` first, in row order, then the dropout mask's, so the samples do not
-    /// depend on `parts`.
-    pub fn draw(&self, rng: &mut Rng, rows: usize, parts: usize) -> Vec<Batch> {
+    /// The random words of the next batch of `rows` samples: every row's, in row order, then the
+    /// dropout mask's. Its rows are built from them by [`Draw::rows`], in any pieces (each
+    /// thread its own half), with the same samples.
+    pub fn draw(&self, rng: &mut Rng, rows: usize) -> Draw<'_> {
         let per_row = self.words_per_row();
         let words: Vec<u64> = (0..rows * per_row).map(|_| rng.next_u64()).collect();
         let mask =
             if self.s.dropout > 0.0 { dropout_mask(rng, rows * self.drop_width, self.s.dropout) } else { Vec::new() };
-        let part = |lo: usize, hi: usize| {
-            let mut b = self.build(&words[lo * per_row..hi * per_row], hi - lo);
-            if !mask.is_empty() {
-                b.drop = mask[lo * self.drop_width..hi * self.drop_width].to_vec();
-            }
-            b
-        };
-        if parts < 2 {
-            return vec![part(0, rows)];
-        }
-        let half = rows / 2;
-        let (lo, hi) = crate::matmul::join(|| part(0, half), || part(half, rows));
-        vec![lo, hi]
+        Draw { sampler: self, words, mask, per_row }
     }
 
     /// `rows` samples from their words (`words_per_row` each, in order).
@@ -222,9 +235,11 @@ mod tests {
         let sampler = Sampler { data: &data, s: &s, action_dim: 4, predict: Prediction::Velocity, drop_width: 8 };
         let rows = 37;
         let (mut r1, mut r2) = (Rng::new(9), Rng::new(9));
-        let whole = sampler.draw(&mut r1, rows, 1);
-        let parts = sampler.draw(&mut r2, rows, 2);
-        assert_eq!((whole.len(), parts.len(), parts[0].rows, parts[1].rows), (1, 2, 18, 19));
+        let whole = [sampler.draw(&mut r1, rows).rows(0, rows)];
+        let draw = sampler.draw(&mut r2, rows);
+        let parts = [draw.rows(0, 18), draw.rows(18, rows)];
+        assert_eq!((parts[0].rows, parts[1].rows), (18, 19));
+        assert_eq!(draw.weight_sum().to_bits(), whole[0].w.iter().sum::<f32>().to_bits());
         let glue =
             |f: fn(&super::Batch) -> &Vec<f32>| -> Vec<f32> { parts.iter().flat_map(|p| f(p).clone()).collect() };
         let w = &whole[0];

@@ -138,10 +138,10 @@ pub fn train(
             let p = (step - s.warmup) as f64 / (s.steps - s.warmup).max(1) as f64;
             s.lr * 0.5 * (1.0 + (std::f64::consts::PI * p).cos()).max(0.02)
         };
-        let parts = sampler.draw(&mut rng, b, FastTrainer::parts(b));
+        let draw = sampler.draw(&mut rng, b);
         // Velocity output: MSE to noise - a. Action output: MSE to a, which is the velocity
         // MSE weighted by t^2 (see `Prediction`).
-        let (lv, grads) = net.part_grads(&parts);
+        let (lv, grads) = net.part_grads(b, draw.weight_sum(), &|lo, hi| draw.rows(lo, hi));
         if !lv.is_finite() {
             stopped = Some(format!("loss became {lv} at step {step}; kept the weights averaged so far"));
             break;
@@ -426,11 +426,8 @@ impl FastTrainer {
     /// product (gemm's own threading), which made two threads slower than one. The two ways sum in
     /// different orders, so a seeded run on one thread and on two differ by rounding.
     pub fn loss_and_grads(&self, b: &Batch) -> (f32, Vec<Vec<f32>>) {
-        let (loss, mut grads) = if Self::parts(b.rows) < 2 {
-            self.part_grads(std::slice::from_ref(b))
-        } else {
-            self.part_grads(&[b.rows(0, b.rows / 2), b.rows(b.rows / 2, b.rows)])
-        };
+        let wsum = b.w.iter().sum::<f32>();
+        let (loss, mut grads) = self.part_grads(b.rows, wsum, &|lo, hi| b.rows(lo, hi));
         let mut total = grads.swap_remove(0);
         for g in &grads {
             for (a, b) in total.iter_mut().zip(g) {
@@ -447,22 +444,25 @@ impl FastTrainer {
         if crate::matmul::threads() < 2 || rows < 32 { 1 } else { 2 }
     }
 
-    /// The loss of a batch given in consecutive parts, and each part's share of the gradients
-    /// (their sum is the batch's; [`Self::adamw_ema_step`] adds them). Two parts run on two
-    /// threads.
-    pub fn part_grads(&self, parts: &[Batch]) -> (f32, Vec<Vec<Vec<f32>>>) {
-        let wsum = parts.iter().flat_map(|p| &p.w).sum::<f32>().max(1e-12);
-        if let [lo, hi] = parts {
-            let ((l1, g1), (l2, g2)) = crate::matmul::join(|| self.partial(lo, wsum), || self.partial(hi, wsum));
-            return (l1 + l2, vec![g1, g2]);
+    /// The loss of a batch of `rows` rows whose sample weights sum to `wsum`, and each part's
+    /// share of the gradients (their sum is the batch's; [`Self::adamw_ema_step`] adds them).
+    /// `part(lo, hi)` builds rows lo..hi: with two parts ([`Self::parts`]) each thread builds
+    /// its own half, the first `rows / 2` rows, then runs it.
+    pub fn part_grads(
+        &self,
+        rows: usize,
+        wsum: f32,
+        part: &(dyn Fn(usize, usize) -> Batch + Sync),
+    ) -> (f32, Vec<Vec<Vec<f32>>>) {
+        let wsum = wsum.max(1e-12);
+        if Self::parts(rows) < 2 {
+            let (loss, g) = self.partial(&part(0, rows), wsum);
+            return (loss, vec![g]);
         }
-        let (mut loss, mut grads) = (0.0, Vec::with_capacity(parts.len()));
-        for p in parts {
-            let (l, g) = self.partial(p, wsum);
-            loss += l;
-            grads.push(g);
-        }
-        (loss, grads)
+        let half = rows / 2;
+        let ((l1, g1), (l2, g2)) =
+            crate::matmul::join(|| self.partial(&part(0, half), wsum), || self.partial(&part(half, rows), wsum));
+        (l1 + l2, vec![g1, g2])
     }
 
     /// [`Self::loss_and_grads`] of the rows of `b`, whose share of the batch's weight is
