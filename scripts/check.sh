@@ -10,6 +10,8 @@ step "cargo fmt --check"
 cargo fmt --all -- --check
 step "fpl-core must not depend on GUI crates"
 scripts/check_core_deps.sh
+step "fpl-core's top-level modules form a DAG (no import cycle)"
+python3 scripts/check_core_dag.py
 step "clippy (native, -D warnings)"
 cargo clippy --workspace --all-targets -- -D warnings
 step "clippy (wasm32: fpl-web and the fpl-app parts it shares, -D warnings)"

@@ -36,7 +36,7 @@ pub fn run(
     let t0 = Instant::now();
     crate::bench_inspect::build_heads_model(dir, "bench-steer", REWARD_AXES, REWARD_STRIDE)?;
     let project = Project::open(dir)?;
-    let recipe = fpl_core::policy::oracle_recipe(&project)?;
+    let recipe = fpl_core::methods::oracle_recipe(&project)?;
     let mut opts = fpl_core::policy::PolicyOptions::default();
     opts.train.steps = 20;
     let trained = fpl_core::policy::train_on(&project, &recipe, &opts, &mut |_| true)?;
@@ -53,7 +53,7 @@ pub fn run(
     let (horizon, params) = {
         let setup = app.steer.setup().context("no setup")?;
         anyhow::ensure!(setup.reward.is_some(), "no reward model: {:?}", setup.notes);
-        (setup.horizon, trained.policy.varmap.all_vars().iter().map(|v| v.elem_count()).sum::<usize>())
+        (setup.horizon, trained.policy.param_count())
     };
     app.steer.send(Command::Speed(1.0));
     app.steer.send(Command::Run);

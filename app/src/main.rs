@@ -212,15 +212,22 @@ enum PolicyCommand {
         /// Also give the network the episode's control step (the episode clock).
         #[arg(long)]
         clock: bool,
-        /// Width of the MLP.
-        #[arg(long, default_value_t = 256)]
-        width: usize,
-        /// Number of hidden layers.
+        /// The network: the FiLM MLP, or the reference code's transformer decoder (d 256, 4
+        /// heads, feed-forward 1024, --layers layers; slow on a CPU).
+        #[arg(long, value_enum, default_value_t = NetKind::Mlp)]
+        net: NetKind,
+        /// Width of the MLP (--net mlp) or the transformer's model width (--net transformer).
+        #[arg(long)]
+        width: Option<usize>,
+        /// Number of hidden layers of the MLP.
         #[arg(long, default_value_t = 3)]
         blocks: usize,
+        /// Decoder layers of the transformer.
+        #[arg(long, default_value_t = 8)]
+        layers: usize,
         /// What the network outputs: the clean chunk (action) or the flow's velocity.
-        #[arg(long, default_value = "action")]
-        predict: String,
+        #[arg(long, value_enum, default_value_t = PredictArg::Action)]
+        predict: PredictArg,
         /// Standard deviation (mm) of the hand-position perturbation of training samples.
         #[arg(long, default_value_t = 7.0)]
         hand_noise_mm: f32,
@@ -250,6 +257,20 @@ enum PolicyCommand {
         #[arg(long)]
         clamp_inputs: bool,
     },
+}
+
+/// `fpl policy train --predict`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum PredictArg {
+    Action,
+    Velocity,
+}
+
+/// `fpl policy train --net`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum NetKind {
+    Mlp,
+    Transformer,
 }
 
 #[derive(Subcommand)]
@@ -503,8 +524,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     lr,
                     id,
                     clock,
+                    net,
                     width,
                     blocks,
+                    layers,
                     predict,
                     hand_noise_mm,
                     cond_noise,
@@ -519,7 +542,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let mut opts = fpl_core::policy::PolicyOptions {
                 id,
                 clock,
-                width,
+                width: width.unwrap_or(256),
                 n_blocks: blocks,
                 history,
                 grip_timer,
@@ -534,10 +557,18 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             opts.train.cond_noise = cond_noise;
             opts.train.dropout = dropout;
             opts.select = (select > 0).then_some(fpl_core::policy::Selection { episodes: select, target: None });
-            opts.predict = match predict.as_str() {
-                "action" => fpl_core::policy::Prediction::Action,
-                "velocity" => fpl_core::policy::Prediction::Velocity,
-                other => return Err(anyhow::anyhow!("--predict must be action or velocity, not '{other}'")),
+            if net == NetKind::Transformer {
+                let d = width.unwrap_or(256);
+                opts.arch = fpl_core::policy::Arch::Transformer(fpl_core::policy::TransformerConfig {
+                    d_model: d,
+                    heads: 4,
+                    d_ff: 4 * d,
+                    layers,
+                });
+            }
+            opts.predict = match predict {
+                PredictArg::Action => fpl_core::policy::Prediction::Action,
+                PredictArg::Velocity => fpl_core::policy::Prediction::Velocity,
             };
             print!("{}", cli::policy::train(&project, &method, &opts)?);
             Ok(())

@@ -56,6 +56,26 @@ fn policy_train_and_eval_commands() {
     policy::eval(&root, "fpl-gt", "bimodal-square", 1, None, true, false).unwrap();
     assert!(fpl_core::policy::folder::load(&root, "fpl-s0").unwrap().config.norm.obs_range.is_empty());
 
+    // The transformer policy (--net transformer, here tiny): trains, is recorded as such, and
+    // runs in the simulator.
+    let mut tf = small_opts(10);
+    tf.id = Some("fpl-tf".into());
+    tf.arch = fpl_core::policy::Arch::Transformer(fpl_core::policy::TransformerConfig {
+        d_model: 16,
+        heads: 2,
+        d_ff: 32,
+        layers: 1,
+    });
+    policy::train(&root, "fpl", &tf).unwrap();
+    let json = std::fs::read_to_string(fpl_core::policy::policy_dir(&root, "fpl-tf").join("training.json")).unwrap();
+    assert_eq!(serde_json::from_str::<fpl_core::policy::PolicyTraining>(&json).unwrap().net, "transformer");
+    let loaded = fpl_core::policy::folder::load(&root, "fpl-tf").unwrap();
+    assert!(matches!(loaded.config.net.arch, fpl_core::policy::Arch::Transformer(_)), "{:?}", loaded.config.net);
+    policy::eval(&root, "fpl-tf", "bimodal-square", 1, None, false, false).unwrap();
+    tf.train.dropout = 0.1;
+    let err = policy::train(&root, "fpl", &tf).unwrap_err().to_string();
+    assert!(err.contains("the transformer network takes none"), "{err}");
+
     // Checkpoint selection: the second half's checkpoints are scored by real rollouts at the
     // automatic target and the record says which one was kept.
     let mut sel = small_opts(24);

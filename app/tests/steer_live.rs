@@ -191,7 +191,7 @@ fn a_policy_of_another_task_is_refused_with_what_does_not_fit() {
     opts.train.steps = 2;
     opts.train.batch = 8;
     opts.train.warmup = 1;
-    let recipe = fpl_core::policy::recipe(&project, "oracle").unwrap();
+    let recipe = fpl_core::methods::recipe_named(&project, "oracle").unwrap();
     let id = fpl_core::policy::train_on(&project, &recipe, &opts, &mut |_| true).unwrap().id;
     load_setup(&square, &id).unwrap();
     // The same policy in an Object Rearrangement project.

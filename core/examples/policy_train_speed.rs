@@ -58,6 +58,7 @@ fn main() -> fpl_core::Result<()> {
             history: Vec::new(),
             grip_timer: false,
             predict: Prediction::Action,
+            arch: opts.arch.clone(),
         },
         norm,
         n_exec: 8,

@@ -5,7 +5,6 @@
 //! for `wasm32-unknown-unknown` with default features off; the native pieces sit behind the
 //! `mujoco`, `rerun` and `encoder` features.
 
-mod adamw;
 pub mod axes;
 pub mod data;
 pub mod error;
@@ -13,6 +12,7 @@ pub mod error;
 pub mod eval;
 mod matmul;
 pub mod methods;
+pub mod nn;
 mod nnutil;
 pub mod oracle;
 pub mod paths;

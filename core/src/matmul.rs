@@ -121,6 +121,12 @@ pub(crate) fn threads() -> usize {
     imp::threads()
 }
 
+/// Runs `f` with every matrix product inside it on the calling thread alone (a part of a batch
+/// run outside a rayon task computes what it would compute inside one).
+pub(crate) fn serial<R>(f: impl FnOnce() -> R) -> R {
+    imp::serial(f)
+}
+
 /// Runs `a` and `b`, on two threads when there are two.
 pub(crate) fn join<RA: Send, RB: Send>(a: impl FnOnce() -> RA + Send, b: impl FnOnce() -> RB + Send) -> (RA, RB) {
     imp::join(a, b)
@@ -130,8 +136,21 @@ pub(crate) fn join<RA: Send, RB: Send>(a: impl FnOnce() -> RA + Send, b: impl Fn
 mod imp {
     use super::Mat;
 
+    use std::cell::Cell;
+
+    thread_local! {
+        static SERIAL: Cell<bool> = const { Cell::new(false) };
+    }
+
     pub(super) fn threads() -> usize {
-        if rayon::current_thread_index().is_some() { 1 } else { candle_core::utils::get_num_threads() }
+        if SERIAL.get() || rayon::current_thread_index().is_some() { 1 } else { candle_core::utils::get_num_threads() }
+    }
+
+    pub(super) fn serial<R>(f: impl FnOnce() -> R) -> R {
+        let before = SERIAL.replace(true);
+        let r = f();
+        SERIAL.set(before);
+        r
     }
 
     pub(super) fn join<RA: Send, RB: Send>(a: impl FnOnce() -> RA + Send, b: impl FnOnce() -> RB + Send) -> (RA, RB) {
@@ -186,6 +205,10 @@ mod imp {
 
     pub(super) fn threads() -> usize {
         1
+    }
+
+    pub(super) fn serial<R>(f: impl FnOnce() -> R) -> R {
+        f()
     }
 
     pub(super) fn join<RA, RB>(a: impl FnOnce() -> RA, b: impl FnOnce() -> RB) -> (RA, RB) {

@@ -14,7 +14,7 @@ use fpl_core::sim::{generate_demos, make_task};
 fn small_policy(dir: &std::path::Path, steps: usize) -> (Project, policy::TrainedPolicy) {
     let mut p = Project::create(dir, TaskKind::BimodalSquare).unwrap();
     p.add_episodes(&generate_demos(TaskKind::BimodalSquare, 6, 3, &|_| {}).unwrap()).unwrap();
-    let recipe = policy::oracle_recipe(&p).unwrap();
+    let recipe = fpl_core::methods::oracle_recipe(&p).unwrap();
     let mut opts = PolicyOptions { width: 64, ctx_width: 32, n_blocks: 1, ..PolicyOptions::default() };
     opts.train.steps = steps;
     opts.train.batch = 64;

@@ -43,7 +43,7 @@ fn fpl_policy_composes_and_steers_on_bimodal_square() {
     let ropts = RewardOptions { epochs: 50, stride: 8, ..RewardOptions::default() };
     reward::train_project(&project, &ropts, cache.map(), &mut |_| {}).unwrap();
     let l = PolicyAxes::load(project.root()).unwrap().unwrap();
-    let recipe = policy::fpl_recipe(&project).unwrap();
+    let recipe = fpl_core::methods::fpl_recipe(&project).unwrap();
     assert_eq!(recipe.episodes.len(), 200);
     let opts = PolicyOptions { grip_timer: true, clamp_inputs: true, ..PolicyOptions::default() };
     let trained = policy::train_on(&project, &recipe, &opts, &mut |_| true).unwrap();

@@ -142,7 +142,7 @@ pub fn policy(steps: usize, episodes: usize, export: Option<&std::path::Path>) -
     let root = dir.join("bench-policy");
     super::demos::run("bimodal-square", 200, 0, &root, true)?;
     let project = fpl_core::data::Project::open(&root)?;
-    let recipe = policy::oracle_recipe(&project)?;
+    let recipe = fpl_core::methods::oracle_recipe(&project)?;
     let mut opts = PolicyOptions::default();
     opts.train.steps = steps;
     if let Some(out) = export {
@@ -159,7 +159,7 @@ pub fn policy(steps: usize, episodes: usize, export: Option<&std::path::Path>) -
         stamps.windows(2).map(|w| (w[1].0 - w[0].0) as f64 / (w[1].1 - w[0].1).max(1e-9)).collect();
     let (rate, (rlo, rhi)) = median_spread(&mut rates);
     let pol = &trained.policy;
-    let params: usize = pol.varmap.all_vars().iter().map(|v| v.elem_count()).sum();
+    let params = pol.param_count();
     let ep = project.load_episode(&project.episodes()[0].id)?;
     let target = Target { values: vec![1.0; pol.config.axes.len()] };
     let mut rng = fpl_core::rng::Rng::new(0);
@@ -259,7 +259,7 @@ fn export_policy_check(
     let lr = 1e-2;
     let (loss0, loss1) =
         policy::one_step_losses(&pol, [&obs, &xt, &target, &ts, &z, &w], b, lr, opts.train.weight_decay)?;
-    pol.varmap.save(out.join("weights.safetensors"))?;
+    pol.save_weights(&out.join("weights.safetensors"))?;
     let dev = Device::Cpu;
     let mut tensors = std::collections::HashMap::new();
     tensors.insert("obs".to_owned(), Tensor::from_vec(obs, (b, ow), &dev)?);
@@ -271,7 +271,7 @@ fn export_policy_check(
     }
     tensors.insert("w".to_owned(), Tensor::from_vec(w, b, &dev)?);
     candle_core::safetensors::save(&tensors, out.join("batch.safetensors"))?;
-    let params: usize = pol.varmap.all_vars().iter().map(|v| v.elem_count()).sum();
+    let params = pol.param_count();
     let expected = serde_json::json!({
         "obs_width": ow, "time_dim": net.time_dim, "cond_dim": k, "chunk_dim": cw, "width": net.width,
         "ctx_width": net.ctx_width, "n_blocks": net.n_blocks, "lr": lr, "weight_decay": opts.train.weight_decay,

@@ -16,14 +16,26 @@ pub fn train(project_dir: &Path, method: &str, opts: &PolicyOptions) -> anyhow::
         bail!("--steps must be at least 1");
     }
     let project = Project::open(project_dir)?;
-    let recipe = policy::recipe(&project, method)?;
+    let recipe = fpl_core::methods::recipe_named(&project, method)?;
     let (n_eps, axes) = (recipe.episodes.len(), recipe.axes.clone());
     let bar = super::progress_bar(opts.train.steps as u64, "policy");
-    let trained = policy::train_on(&project, &recipe, opts, &mut |r| {
+    let target = opts.select.as_ref().map(|sel| policy::selection_target(sel, &recipe));
+    let mut scorer = match (&opts.select, &target) {
+        (Some(sel), Some(target)) => Some(eval::selection_scorer(
+            project.task(),
+            sel.episodes,
+            target,
+            policy::selection_seed_base(opts.train.seed),
+        )),
+        _ => None,
+    };
+    let progress = &mut |r: &policy::StepReport| {
         bar.set_position(r.step as u64);
         bar.set_message(format!("loss {:.4}", r.loss));
         true
-    })?;
+    };
+    let scorer = scorer.as_mut().map(|s| s as &mut policy::Scorer<'_>);
+    let trained = policy::train_scored(&project, &recipe, opts, progress, scorer)?;
     bar.finish_and_clear();
     let t = &trained.training;
     let mut out = format!(

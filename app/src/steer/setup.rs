@@ -54,7 +54,7 @@ pub fn load_setup(root: &Path, policy_id: &str) -> Result<SteerSetup, String> {
     }
     let mut notes = Vec::new();
     let k = cfg.axes.len();
-    let distribution = match fpl_core::policy::recipe(&project, &cfg.method) {
+    let distribution = match fpl_core::methods::recipe_named(&project, &cfg.method) {
         Ok(r) => (0..k)
             .map(|a| r.cond.iter().flat_map(|c| c.per_step.iter().filter_map(move |row| row.get(a).copied())).collect())
             .collect(),

@@ -38,7 +38,7 @@ pub fn spawn_policy(jobs: &mut TrainJobs, root: PathBuf, form: &PolicyForm, ctx:
 
 fn run(root: &std::path::Path, form: &PolicyForm, h: &JobHandle) -> Result<Done, String> {
     let project = Project::open(root).map_err(|e| format!("cannot open {}: {e}", root.display()))?;
-    let recipe = policy::recipe(&project, &form.method).map_err(|e| format!("policy recipe: {e}"))?;
+    let recipe = fpl_core::methods::recipe_named(&project, &form.method).map_err(|e| format!("policy recipe: {e}"))?;
     let opts = PolicyOptions {
         train: PolicyTrainSettings {
             steps: form.steps.max(1),

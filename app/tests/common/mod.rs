@@ -64,6 +64,6 @@ pub fn steer_project(dir: &Path) -> String {
     opts.train.steps = 200;
     opts.width = 64;
     opts.ctx_width = 32;
-    let recipe = fpl_core::policy::recipe(&project, "oracle").unwrap();
+    let recipe = fpl_core::methods::recipe_named(&project, "oracle").unwrap();
     fpl_core::policy::train_on(&project, &recipe, &opts, &mut |_| true).unwrap().id
 }

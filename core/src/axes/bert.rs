@@ -14,8 +14,8 @@ use std::collections::HashMap;
 use candle_core::Tensor;
 use candle_transformers::models::bert::Config;
 
+use crate::nn::layer_norm_rows_eps as layer_norm;
 use crate::nnutil::exp;
-use crate::reward::layer_norm::forward_rows_eps as layer_norm;
 use crate::wide::{add_into, wide_fn};
 use crate::{Error, Result};
 

@@ -73,7 +73,7 @@ pub fn iterate(
         let ropts = RewardOptions { name: Some(format!("reward-it{i}")), ..opts.reward.clone() };
         let trained = reward::train_project(project, &ropts, cache.map(), &mut |_| {})?;
         log(&format!("iteration {i}: reward model {} on axes {}", trained.name, trained.stats.axes.join(", ")));
-        let recipe = policy::fpl_recipe(project)?;
+        let recipe = crate::methods::fpl_recipe(project)?;
         let target = recipe.auto_target();
         let popts = PolicyOptions { id: Some(format!("fpl-it{i}")), ..opts.policy.clone() };
         let pol = policy::train_on(project, &recipe, &popts, &mut |_| true)?;

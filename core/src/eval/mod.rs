@@ -12,3 +12,23 @@ mod rollout;
 
 pub use metrics::{Metrics, metrics};
 pub use rollout::{EvalSpec, PolicyController, RolloutOptions, eval_seed, evaluate, run_rollout, settle_steps};
+
+use crate::Result;
+use crate::data::TaskKind;
+use crate::policy::{FlowPolicy, Target};
+
+/// A checkpoint scorer for `policy::train_scored`: `episodes` rollouts at `target` on the seeds
+/// `eval_seed(seed_base, i)`, scored by the task's success (rearrangement: strict success).
+pub fn selection_scorer(
+    kind: TaskKind,
+    episodes: usize,
+    target: &Target,
+    seed_base: u64,
+) -> impl FnMut(&FlowPolicy) -> Result<f64> + '_ {
+    move |p: &FlowPolicy| {
+        let spec = EvalSpec { kind, episodes, target, seed_base, prefix: "select" };
+        let eps = evaluate(p, "select", &spec, &mut |_, _| {})?;
+        let m = metrics(&eps.iter().map(|e| e.meta.clone()).collect::<Vec<_>>());
+        Ok(if kind == TaskKind::ObjectRearrangement { m.strict } else { m.success })
+    }
+}

@@ -187,6 +187,7 @@ pub fn evaluate(
     progress: &mut dyn FnMut(usize, &Episode),
 ) -> Result<Vec<Episode>> {
     let (n, target, seed_base, prefix) = (spec.episodes, spec.target, spec.seed_base, spec.prefix);
+    let _span = tracing::info_span!("evaluate", policy = policy_id, task = spec.kind.name(), episodes = n).entered();
     let mut task = make_task(spec.kind)?;
     let axes = policy.config.axes.clone();
     let mut out = Vec::with_capacity(n);

@@ -11,7 +11,7 @@ use candle_core::{DType, Device, Tensor};
 use candle_nn::{AdamW, Linear, Module, Optimizer, ParamsAdamW, VarBuilder, VarMap, linear};
 
 use crate::data::{Episode, Project};
-use crate::policy::{self, EpisodeCond, MAX_SIGMA, Recipe};
+use crate::policy::{EpisodeCond, MAX_SIGMA, Recipe};
 use crate::rng::Rng;
 use crate::{Error, Result};
 
@@ -166,7 +166,7 @@ pub fn advantages(episodes: &[Episode], opts: &ValueOptions) -> Result<Advantage
 
 /// Every episode of the project, conditioned per step on its standardised advantage.
 pub fn recipe(project: &Project, opts: &ValueOptions) -> Result<Recipe> {
-    let episodes: Vec<Episode> = policy::load_all(project)?.into_iter().filter(|e| e.meta.len > 0).collect();
+    let episodes: Vec<Episode> = crate::methods::load_all(project)?.into_iter().filter(|e| e.meta.len > 0).collect();
     let adv = advantages(&episodes, opts)?;
     let cond = adv
         .per_episode

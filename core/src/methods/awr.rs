@@ -6,7 +6,7 @@
 //! the weights to [0.14, 7.4]. Weights are normalised to mean 1 over the episodes.
 
 use crate::data::Project;
-use crate::policy::{self, EpisodeCond, Recipe};
+use crate::policy::{EpisodeCond, Recipe};
 use crate::{Error, Result};
 
 /// Temperature of the weights (the reference's beta = 1).
@@ -24,7 +24,7 @@ pub fn weight(z: &[f32]) -> f32 {
 /// reward model.
 pub fn recipe(project: &Project) -> Result<Recipe> {
     let reward = crate::reward::load(project, None)?;
-    let episodes = policy::load_all(project)?;
+    let episodes = crate::methods::load_all(project)?;
     let mut weights = episodes
         .iter()
         .map(|e| {

@@ -16,9 +16,12 @@
 
 pub mod advantage;
 pub mod awr;
+mod recipes;
 
-use crate::data::{Episode, Project, Source};
-use crate::policy::{self, EpisodeCond, Recipe, Target};
+pub use recipes::{bc_recipe, filtered_bc_recipe, fpl_recipe, load_all, oracle_recipe, recipe_named};
+
+use crate::data::Project;
+use crate::policy::{Recipe, Target};
 use crate::{Error, Result};
 
 /// One of the compared methods.
@@ -110,24 +113,14 @@ pub enum Labels {
 /// The recipe of `method` on `project` (whose labels and reward model fit the method).
 pub fn recipe(project: &Project, method: Method) -> Result<Recipe> {
     let mut r = match method {
-        Method::Bc => policy::bc_recipe(project)?,
+        Method::Bc => bc_recipe(project)?,
         Method::FilteredBc => filtered_bc_recipe(project)?,
         Method::WeightedRegression => awr::recipe(project)?,
         Method::AdvantageConditioning => advantage::recipe(project, &advantage::ValueOptions::default())?,
-        Method::SinglePrefPairs | Method::SinglePrefComparisons | Method::Fpl => policy::fpl_recipe(project)?,
+        Method::SinglePrefPairs | Method::SinglePrefComparisons | Method::Fpl => fpl_recipe(project)?,
     };
     method.name().clone_into(&mut r.method);
     Ok(r)
-}
-
-/// Filtered BC: the demos plus every rollout that reached the task's success, unconditioned.
-pub fn filtered_bc_recipe(project: &Project) -> Result<Recipe> {
-    let episodes: Vec<Episode> = policy::load_all(project)?
-        .into_iter()
-        .filter(|e| e.meta.source == Source::Demo || (e.meta.source == Source::Rollout && e.meta.success))
-        .collect();
-    let cond = episodes.iter().map(|_| EpisodeCond { per_step: vec![Vec::new()], weight: 1.0 }).collect();
-    Ok(Recipe { method: Method::FilteredBc.name().into(), episodes, cond, axes: Vec::new(), reward_model: None })
 }
 
 /// What a conditioned policy is asked for in an evaluation.

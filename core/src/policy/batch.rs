@@ -2,12 +2,11 @@
 //! perturbation, the flow time, the chunk's noise, the conditioning noise) and the dropout mask.
 //!
 //! A row always takes the same number of random words, so a batch's words are drawn in one
-//! serial pass and its rows are then built from them on two threads: the result is the same on
-//! one thread and on two, and the same as drawing sample by sample.
+//! serial pass and its rows are then built from them in parts on any number of threads: the
+//! result is the same on any number of threads, and the same as drawing sample by sample.
 
 use super::data::PolicyData;
 use super::net::Prediction;
-use super::train::{PolicyTrainSettings, perturb_hand, time_of};
 use crate::rng::{Rng, below_of, normal_of, unit_of};
 
 /// One training batch, row-major: `rows` samples of observation frames, noisy chunk x_t,
@@ -26,16 +25,13 @@ pub(crate) struct Batch {
 }
 
 impl Batch {
-    /// Multiplies `v` (rows x w), the hidden units of trunk layer `layer`, by their dropout
-    /// multipliers; the same in the forward pass and on the gradient in the backward pass.
-    pub fn drop_units(&self, v: &mut [f32], layer: usize, w: usize) {
+    /// The dropout multipliers of trunk layer `layer` (rows x w), None without dropout.
+    pub fn layer_mask(&self, layer: usize, w: usize) -> Option<Vec<f32>> {
         if self.drop.is_empty() {
-            return;
+            return None;
         }
         let per_row = self.drop.len() / self.rows.max(1);
-        for (row, m) in v.chunks_exact_mut(w).zip(self.drop.chunks_exact(per_row)) {
-            row.iter_mut().zip(&m[layer * w..(layer + 1) * w]).for_each(|(x, k)| *x *= k);
-        }
+        Some(self.drop.chunks_exact(per_row).flat_map(|m| &m[layer * w..(layer + 1) * w]).copied().collect())
     }
 
     /// Rows `lo..hi` as a batch of their own.
@@ -75,7 +71,12 @@ pub(super) fn dropout_mask(rng: &mut Rng, n: usize, p: f32) -> Vec<f32> {
 /// Where training samples come from and how they are perturbed.
 pub(super) struct Sampler<'a> {
     pub data: &'a PolicyData,
-    pub s: &'a PolicyTrainSettings,
+    /// Standard deviation (m) of the hand perturbation (`PolicyTrainSettings::hand_noise_m`).
+    pub hand_noise_m: f32,
+    /// Half-width of the conditioning noise.
+    pub cond_noise: f32,
+    /// Dropout rate of the trunk's hidden units.
+    pub dropout: f32,
     pub action_dim: usize,
     pub predict: Prediction,
     /// Hidden units per row that dropout covers (the first layer's and every block's).
@@ -130,24 +131,24 @@ impl Sampler<'_> {
     /// Random words one sample takes: its index, three normals for the hand perturbation (when
     /// on), its time, a normal per chunk value and a uniform per conditioning value.
     fn words_per_row(&self) -> usize {
-        let hand = if self.s.hand_noise_m > 0.0 { 6 } else { 0 };
+        let hand = if self.hand_noise_m > 0.0 { 6 } else { 0 };
         2 + hand + 2 * self.data.chunk_width + self.data.cond_dim
     }
 
     /// The random words of the next batch of `rows` samples: every row's, in row order, then the
     /// dropout mask's. Its rows are built from them by [`Draw::rows`], in any pieces (each
-    /// thread its own half), with the same samples.
+    /// part on a thread of its own), with the same samples.
     pub fn draw(&self, rng: &mut Rng, rows: usize) -> Draw<'_> {
         let per_row = self.words_per_row();
         let words: Vec<u64> = (0..rows * per_row).map(|_| rng.next_u64()).collect();
         let mask =
-            if self.s.dropout > 0.0 { dropout_mask(rng, rows * self.drop_width, self.s.dropout) } else { Vec::new() };
+            if self.dropout > 0.0 { dropout_mask(rng, rows * self.drop_width, self.dropout) } else { Vec::new() };
         Draw { sampler: self, words, mask, per_row }
     }
 
     /// `rows` samples from their words (`words_per_row` each, in order).
     fn build(&self, words: &[u64], rows: usize) -> Batch {
-        let (data, s) = (self.data, self.s);
+        let (data, s) = (self.data, self);
         let (ow, cw, kd) = (data.obs_width, data.chunk_width, data.cond_dim);
         let mut b = Batch {
             rows,
@@ -188,10 +189,69 @@ impl Sampler<'_> {
     }
 }
 
+/// t = 0.999 * Beta(1.5, 1) + 0.001; Beta(a, 1) is U^(1/a).
+pub fn sample_time(rng: &mut Rng) -> f32 {
+    time_of(rng.unit())
+}
+
+/// [`sample_time`] from the uniform draw `u`.
+fn time_of(u: f64) -> f32 {
+    (0.999 * u.powf(1.0 / 1.5) + 0.001) as f32
+}
+
+/// Moves the hand of one normalised sample by `delta` (m): the grip point of every frame by
+/// +delta, and the chunk's targets (relative to the grip point) by -delta, so they still point
+/// where the demo went. Objects lying free stay put (their positions relative to the grip point
+/// move by -delta); the object held in the sample (`held`, an index into the task's objects)
+/// moves with the hand (its world position and its anchor differences by +delta), so a carried
+/// nut that is off course learns to be steered back onto the demo's path.
+pub fn perturb_hand(
+    norm: &super::data::Normalizer,
+    obs: &mut [f32],
+    chunk: &mut [f32],
+    action_dim: usize,
+    delta: [f32; 3],
+    held: Option<u8>,
+) {
+    let dim = norm.obs_mean.len();
+    let raw_dim = dim - 2 * norm.anchors.len();
+    let held = held.map(usize::from);
+    for frame in obs.chunks_exact_mut(dim) {
+        for (d, dv) in delta.iter().enumerate() {
+            let g = norm.grip_offset + d;
+            frame[g] += dv / norm.obs_std[g];
+            for (k, &r) in norm.relative_offsets.iter().enumerate() {
+                if held != Some(k) {
+                    frame[r + d] -= dv / norm.obs_std[r + d];
+                }
+            }
+        }
+        let Some(k) = held else { continue };
+        let Some(&off) = norm.object_offsets.get(k) else { continue };
+        for (d, dv) in delta.iter().enumerate() {
+            frame[off + d] += dv / norm.obs_std[off + d];
+        }
+        for (i, a) in norm.anchors.iter().enumerate() {
+            if a.offset == off {
+                for (d, dv) in delta.iter().take(2).enumerate() {
+                    let j = raw_dim + 2 * i + d;
+                    frame[j] += dv / norm.obs_std[j];
+                }
+            }
+        }
+    }
+    for (j, step) in chunk.chunks_exact_mut(action_dim.max(3)).enumerate() {
+        for (d, dv) in delta.iter().enumerate() {
+            step[d] -= dv / norm.act_std[j * action_dim + d];
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::Sampler;
-    use crate::policy::train::{PolicyTrainSettings, perturb_hand, sample_time};
+    use super::{perturb_hand, sample_time};
+    use crate::policy::train::PolicyTrainSettings;
     use crate::policy::{Anchor, Normalizer, PolicyData, Prediction};
     use crate::rng::Rng;
 
@@ -232,7 +292,15 @@ mod tests {
     fn parts_and_whole_match_drawing_sample_by_sample() {
         let data = data(50);
         let s = PolicyTrainSettings { dropout: 0.25, ..Default::default() };
-        let sampler = Sampler { data: &data, s: &s, action_dim: 4, predict: Prediction::Velocity, drop_width: 8 };
+        let sampler = Sampler {
+            data: &data,
+            hand_noise_m: s.hand_noise_m,
+            cond_noise: s.cond_noise,
+            dropout: s.dropout,
+            action_dim: 4,
+            predict: Prediction::Velocity,
+            drop_width: 8,
+        };
         let rows = 37;
         let (mut r1, mut r2) = (Rng::new(9), Rng::new(9));
         let whole = [sampler.draw(&mut r1, rows).rows(0, rows)];

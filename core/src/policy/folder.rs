@@ -20,6 +20,9 @@ pub struct PolicyTraining {
     /// Dropout rate of the trunk's hidden units during training.
     #[serde(default)]
     pub dropout: f32,
+    /// The network (`mlp` or `transformer`; its sizes are in config.json).
+    #[serde(default)]
+    pub net: String,
     pub n_episodes: usize,
     pub n_samples: usize,
     /// (step, mean loss).
@@ -74,7 +77,7 @@ pub fn save(project: &Path, id: &str, policy: &FlowPolicy, training: &PolicyTrai
     let dir = policy_dir(project, id);
     std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
     write_json(&dir.join("config.json"), &policy.config)?;
-    crate::nnutil::save_varmap(&policy.varmap, &dir.join("model.safetensors"))?;
+    policy.save_weights(&dir.join("model.safetensors"))?;
     write_json(&dir.join("training.json"), training)?;
     Ok(dir)
 }

@@ -7,13 +7,12 @@
 
 mod batch;
 mod data;
-mod elementwise;
-mod fast;
 pub mod folder;
 mod model;
 mod net;
 mod target;
 mod train;
+mod transformer;
 
 pub use data::{Anchor, EpisodeCond, Inputs, Normalizer, PolicyData, grip_timer, grip_timer_after, task_anchors};
 
@@ -21,14 +20,15 @@ pub use data::{Anchor, EpisodeCond, Inputs, Normalizer, PolicyData, grip_timer, 
 pub mod data_consts {
     pub use super::data::{BREAD_TARGET_XY, CAN_TARGET_XY, PEG_LEFT_XY, PEG_RIGHT_XY};
 }
+pub use batch::{perturb_hand, sample_time};
 pub use folder::{PolicyTraining, SelectionRecord, policies_dir, policy_dir};
 pub use model::{EULER_STEPS, FlowPolicy, PolicyConfig};
-pub use net::{FlowNetConfig, Prediction};
+pub use net::{Arch, FlowInputs, FlowLayers, FlowNet, FlowNetConfig, PolicyNet, Prediction};
 pub use target::{AUTO_QUANTILE, MAX_SIGMA, Target};
 pub use train::{
-    Checkpoints, PolicyTrainOutcome, PolicyTrainSettings, REPORT_EVERY, StepReport, one_step_losses, perturb_hand,
-    sample_time, train,
+    Checkpoints, PolicyTrainOutcome, PolicyTrainSettings, REPORT_EVERY, StepReport, one_step_losses, train,
 };
+pub use transformer::{FlowTransformer, TransformerConfig};
 
 use crate::data::{Episode, Project, now_unix_ms};
 use crate::{Error, Result};
@@ -60,6 +60,8 @@ pub struct PolicyOptions {
     pub clamp_inputs: bool,
     /// Keep the best checkpoint by simulator rollouts instead of the last weights (None: last).
     pub select: Option<Selection>,
+    /// The network: the FiLM MLP (`width`, `ctx_width`, `n_blocks`) or the transformer.
+    pub arch: Arch,
 }
 
 /// Checkpoint selection by rollouts, as the reference code does, but on seeds of its own
@@ -93,6 +95,7 @@ impl Default for PolicyOptions {
             grip_timer: false,
             clamp_inputs: false,
             select: None,
+            arch: Arch::Mlp,
         }
     }
 }
@@ -124,78 +127,6 @@ impl Recipe {
     }
 }
 
-/// Loads every episode of the project.
-pub fn load_all(project: &Project) -> Result<Vec<Episode>> {
-    project.episodes().iter().map(|m| project.load_episode(&m.id)).collect()
-}
-
-/// The FPL recipe: every episode, conditioned on the current reward model's standardised scores
-/// (clipped to +/-[`MAX_SIGMA`]).
-pub fn fpl_recipe(project: &Project) -> Result<Recipe> {
-    let reward = crate::reward::load(project, None)?;
-    let episodes = load_all(project)?;
-    let cond = episodes
-        .iter()
-        .map(|e| {
-            let z = reward.standardized(&e.meta.id).ok_or_else(|| {
-                Error::Invalid(format!(
-                    "episode {} has no score from reward model '{}' (retrain it: fpl reward train)",
-                    e.meta.id, reward.name
-                ))
-            })?;
-            let z = z.into_iter().map(|v| v.clamp(-MAX_SIGMA, MAX_SIGMA)).collect();
-            Ok(EpisodeCond { per_step: vec![z], weight: 1.0 })
-        })
-        .collect::<Result<Vec<_>>>()?;
-    Ok(Recipe {
-        method: "fpl".into(),
-        episodes,
-        cond,
-        axes: reward.stats.axes.clone(),
-        reward_model: Some(reward.name),
-    })
-}
-
-/// Plain behaviour cloning on the demos, unconditioned.
-pub fn bc_recipe(project: &Project) -> Result<Recipe> {
-    let episodes: Vec<Episode> =
-        load_all(project)?.into_iter().filter(|e| e.meta.source == crate::data::Source::Demo).collect();
-    let cond = episodes.iter().map(|_| EpisodeCond { per_step: vec![Vec::new()], weight: 1.0 }).collect();
-    Ok(Recipe { method: "bc".into(), episodes, cond, axes: Vec::new(), reward_model: None })
-}
-
-/// FPL with a perfect reward model: every episode conditioned on the simulated annotator's true
-/// axis values, standardised over the project. An upper bound for FPL, and what the benchmark
-/// trains (it needs no reward model).
-pub fn oracle_recipe(project: &Project) -> Result<Recipe> {
-    let episodes = load_all(project)?;
-    let axes: Vec<String> = crate::oracle::task_axes(project.task()).iter().map(|a| a.name.to_owned()).collect();
-    let values: Vec<Vec<f64>> = episodes.iter().map(|e| crate::oracle::axis_values(&e.meta)).collect();
-    let k = axes.len();
-    let n = values.len().max(1) as f64;
-    let mean: Vec<f64> = (0..k).map(|a| values.iter().map(|v| v[a]).sum::<f64>() / n).collect();
-    let sd: Vec<f64> =
-        (0..k).map(|a| (values.iter().map(|v| (v[a] - mean[a]).powi(2)).sum::<f64>() / n).sqrt().max(1e-6)).collect();
-    let cond = values
-        .iter()
-        .map(|v| {
-            let z = (0..k).map(|a| (((v[a] - mean[a]) / sd[a]) as f32).clamp(-MAX_SIGMA, MAX_SIGMA)).collect();
-            EpisodeCond { per_step: vec![z], weight: 1.0 }
-        })
-        .collect();
-    Ok(Recipe { method: "oracle".into(), episodes, cond, axes, reward_model: None })
-}
-
-/// The recipe of a method name (`fpl`, `oracle`, `bc`).
-pub fn recipe(project: &Project, method: &str) -> Result<Recipe> {
-    match method {
-        "fpl" => fpl_recipe(project),
-        "oracle" => oracle_recipe(project),
-        "bc" => bc_recipe(project),
-        other => Err(Error::Invalid(format!("unknown policy method '{other}' (known: fpl, oracle, bc)"))),
-    }
-}
-
 /// A recipe's training data and the config of the policy `opts` describes (the one place both
 /// are built: training and the benchmark's export check use it).
 pub fn prepare(project: &Project, recipe: &Recipe, opts: &PolicyOptions) -> Result<(PolicyData, PolicyConfig)> {
@@ -222,6 +153,7 @@ pub fn prepare(project: &Project, recipe: &Recipe, opts: &PolicyOptions) -> Resu
             time_dim: 32,
             extra_obs: data.norm.obs_mean.len() - first.obs_dim,
             predict: opts.predict,
+            arch: opts.arch.clone(),
             clock: inputs.clock,
             history: opts.history.clone(),
             grip_timer: opts.grip_timer,
@@ -236,59 +168,58 @@ pub fn prepare(project: &Project, recipe: &Recipe, opts: &PolicyOptions) -> Resu
     Ok((data, config))
 }
 
-/// Scores a checkpoint by `episodes` rollouts at `target`: the task's success (rearrangement:
-/// strict success). The `Result` is the simulator-less build's refusal.
-#[cfg(all(feature = "mujoco", not(target_arch = "wasm32")))]
-#[allow(clippy::unnecessary_wraps, reason = "the build without the simulator returns an error here")]
-fn selection_scorer(
-    kind: crate::data::TaskKind,
-    episodes: usize,
-    target: &Target,
-    seed_base: u64,
-) -> Result<impl FnMut(&FlowPolicy) -> Result<f64> + '_> {
-    Ok(move |p: &FlowPolicy| {
-        let spec = crate::eval::EvalSpec { kind, episodes, target, seed_base, prefix: "select" };
-        let eps = crate::eval::evaluate(p, "select", &spec, &mut |_, _| {})?;
-        let m = crate::eval::metrics(&eps.iter().map(|e| e.meta.clone()).collect::<Vec<_>>());
-        Ok(if kind == crate::data::TaskKind::ObjectRearrangement { m.strict } else { m.success })
-    })
-}
+/// Scores a checkpoint's policy (for [`train_scored`]): higher is better.
+pub type Scorer<'a> = dyn FnMut(&FlowPolicy) -> Result<f64> + 'a;
 
-/// Without the simulator there is nothing to roll out in.
-#[cfg(not(all(feature = "mujoco", not(target_arch = "wasm32"))))]
-fn selection_scorer(
-    _kind: crate::data::TaskKind,
-    _episodes: usize,
-    _target: &Target,
-    _seed_base: u64,
-) -> Result<fn(&FlowPolicy) -> Result<f64>> {
-    Err(Error::Invalid("checkpoint selection needs the simulator (the mujoco feature)".into()))
-}
-
-/// Trains a policy on a recipe and saves it under `policies/<id>/`.
+/// Trains a policy on a recipe and saves it under `policies/<id>/`; `opts.select` needs
+/// [`train_scored`].
 pub fn train_on(
     project: &Project,
     recipe: &Recipe,
     opts: &PolicyOptions,
     progress: &mut dyn FnMut(&StepReport) -> bool,
 ) -> Result<TrainedPolicy> {
+    train_scored(project, recipe, opts, progress, None)
+}
+
+/// The seeds selection rollouts of a run with training seed `seed` use (see [`SELECT_SEED_BASE`]).
+pub fn selection_seed_base(seed: u64) -> u64 {
+    SELECT_SEED_BASE + seed
+}
+
+/// The target checkpoint selection rolls out at: the one `sel` names, else the recipe's
+/// automatic target.
+pub fn selection_target(sel: &Selection, recipe: &Recipe) -> Target {
+    sel.target.clone().unwrap_or_else(|| recipe.auto_target())
+}
+
+/// [`train_on`] with checkpoint selection: with `opts.select`, `scorer` (for example
+/// `eval::selection_scorer`, rollouts at [`selection_target`] on [`selection_seed_base`]'s
+/// seeds) scores the checkpoints and the best is kept.
+pub fn train_scored(
+    project: &Project,
+    recipe: &Recipe,
+    opts: &PolicyOptions,
+    progress: &mut dyn FnMut(&StepReport) -> bool,
+    scorer: Option<&mut Scorer<'_>>,
+) -> Result<TrainedPolicy> {
+    let _span =
+        tracing::info_span!("policy_train", method = %recipe.method, net = opts.arch.name(), steps = opts.train.steps)
+            .entered();
     let started = std::time::Instant::now();
     let (data, config) = prepare(project, recipe, opts)?;
     let s = &opts.train;
-    let seed_base = SELECT_SEED_BASE + s.seed;
-    let selection =
-        opts.select.as_ref().map(|sel| (sel.episodes, sel.target.clone().unwrap_or_else(|| recipe.auto_target())));
-    // Built before training, so a build without the simulator refuses at once.
-    let scorer = match &selection {
-        Some((episodes, target)) => Some(selection_scorer(project.task(), *episodes, target, seed_base)?),
-        None => None,
-    };
+    let seed_base = selection_seed_base(s.seed);
+    let selection = opts.select.as_ref().map(|sel| (sel.episodes, selection_target(sel, recipe)));
+    if selection.is_some() != scorer.is_some() {
+        return Err(Error::Invalid("checkpoint selection needs both --select and a scorer".into()));
+    }
     let policy = FlowPolicy::new(config, s.seed)?;
     let every = (s.steps / CHECKPOINTS).max(1);
     let at = |step: usize| step == s.steps || (step.is_multiple_of(every) && 2 * step >= s.steps);
     let outcome = match scorer {
         None => train(&policy, &data, s, progress, None)?,
-        Some(mut score) => train(&policy, &data, s, progress, Some(Checkpoints { at: &at, score: &mut score }))?,
+        Some(score) => train(&policy, &data, s, progress, Some(Checkpoints { at: &at, score }))?,
     };
     let selection = selection.as_ref().map(|(episodes, target)| folder::SelectionRecord {
         episodes: *episodes,
@@ -304,6 +235,7 @@ pub fn train_on(
         seed: s.seed,
         cond_noise: s.cond_noise,
         dropout: s.dropout,
+        net: opts.arch.name().to_owned(),
         n_episodes: recipe.episodes.len(),
         n_samples: data.n,
         losses: outcome.losses,

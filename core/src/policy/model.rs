@@ -3,14 +3,15 @@
 
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use candle_core::{DType, Device, Tensor};
-use candle_nn::{VarBuilder, VarMap};
+use std::sync::{Arc, RwLock};
+
+use candle_core::Tensor;
 use serde::{Deserialize, Serialize};
 
 use super::data::Normalizer;
-use super::fast::FastNet;
-use super::net::{FlowNet, FlowNetConfig, Prediction};
+use super::net::{FlowInputs, FlowNetConfig, PolicyNet, Prediction};
 use crate::data::TaskKind;
+use crate::nn::{CandleOps, CandleParams, Params, Tape};
 use crate::rng::Rng;
 use crate::{Error, Result};
 
@@ -38,10 +39,9 @@ pub struct PolicyConfig {
 /// Network plus weights.
 pub struct FlowPolicy {
     pub config: PolicyConfig,
-    pub varmap: VarMap,
-    net: FlowNet,
-    device: Device,
-    fast: std::sync::Mutex<Option<std::sync::Arc<FastNet>>>,
+    net: PolicyNet,
+    /// The weights (the EMA copy once trained); replaced whole by training and checkpoints.
+    weights: RwLock<Arc<Params>>,
     /// Chunks sampled, and of them those with a value at [`CHUNK_CLIP`] (see [`Self::chunk_counts`]).
     sampled: AtomicUsize,
     saturated: AtomicUsize,
@@ -54,45 +54,77 @@ const CHUNK_CLIP: f32 = 15.0;
 impl FlowPolicy {
     /// A freshly initialised policy.
     pub fn new(config: PolicyConfig, seed: u64) -> Result<Self> {
-        let device = Device::Cpu;
-        let varmap = VarMap::new();
-        let vb = VarBuilder::from_varmap(&varmap, DType::F32, &device);
-        let net = FlowNet::new(&config.net, &vb)?;
-        crate::nnutil::seeded_init(&varmap, seed, 0xF10F_0000, &device)?;
+        if let super::Arch::Transformer(t) = &config.net.arch {
+            if t.heads == 0 || t.d_model == 0 || t.d_model % (2 * t.heads) != 0 || t.layers == 0 {
+                return Err(Error::Invalid(format!(
+                    "transformer width {} must be a positive multiple of twice its {} heads, with at least one layer",
+                    t.d_model, t.heads
+                )));
+            }
+        }
+        let mut params = Params::new();
+        let net = PolicyNet::new(&config.net, &mut params);
+        params.init(seed, 0xF10F_0000);
         Ok(Self {
             config,
-            varmap,
             net,
-            device,
-            fast: std::sync::Mutex::new(None),
+            weights: RwLock::new(Arc::new(params)),
             sampled: AtomicUsize::new(0),
             saturated: AtomicUsize::new(0),
         })
     }
 
-    /// Rebuilds a policy and loads weights saved with [`VarMap::save`].
+    /// Rebuilds a policy and loads weights saved with [`Self::save_weights`].
     pub fn load(config: PolicyConfig, weights: &std::path::Path) -> Result<Self> {
-        let mut p = Self::new(config, 0)?;
-        p.varmap.load(weights).map_err(|e| Error::bad_file(weights, format!("cannot load policy weights: {e}")))?;
-        p.weights_changed();
+        let p = Self::new(config, 0)?;
+        let mut params = (*p.params()).clone();
+        params.load(weights)?;
+        p.set_params(params);
         Ok(p)
     }
 
-    /// The device tensors live on.
-    pub fn device(&self) -> &Device {
-        &self.device
+    /// The network's layers.
+    pub fn net(&self) -> &PolicyNet {
+        &self.net
     }
 
-    /// The network's raw output for one sample, computed by the plain-Rust copy of the weights
-    /// (made at the first call after training or loading).
+    /// The current weights.
+    pub fn params(&self) -> Arc<Params> {
+        // A poisoned lock only means a writer panicked after the swap; the value is whole.
+        self.weights.read().map_or_else(|e| e.into_inner().clone(), |w| w.clone())
+    }
+
+    /// Replaces the weights.
+    pub fn set_params(&self, params: Params) {
+        let mut slot = self.weights.write().unwrap_or_else(std::sync::PoisonError::into_inner);
+        *slot = Arc::new(params);
+    }
+
+    /// Saves the weights as safetensors (names as the network declares them).
+    pub fn save_weights(&self, path: &std::path::Path) -> Result<()> {
+        self.params().save(path)
+    }
+
+    /// Number of weight values.
+    pub fn param_count(&self) -> usize {
+        self.params().count()
+    }
+
+    /// The network's raw output for one sample (x: chunk, obs: network input, z: conditioning),
+    /// on plain buffers.
     pub fn output_fast(&self, x: &[f32], t: f32, obs: &[f32], z: &[f32]) -> Result<Vec<f32>> {
-        let mut slot = self.fast.lock().map_err(|_| Error::Invalid("policy lock poisoned".into()))?;
-        if slot.is_none() {
-            *slot = Some(std::sync::Arc::new(FastNet::new(&self.config.net, &self.varmap)?));
-        }
-        let net = slot.clone().ok_or_else(|| Error::Invalid("policy network missing".into()))?;
-        drop(slot);
-        Ok(net.forward(x, t, obs, z))
+        let params = self.params();
+        let mut tape = Tape::new(&params, false);
+        let cfg = &self.config.net;
+        let inputs = FlowInputs {
+            rows: 1,
+            x: tape.input(x.to_vec(), cfg.chunk_dim()),
+            t: tape.input(vec![t], 1),
+            obs: tape.input(obs.to_vec(), obs.len()),
+            z: (cfg.cond_dim > 0).then(|| tape.input(z.to_vec(), cfg.cond_dim)),
+        };
+        let out = self.net.forward(&mut tape, &inputs, &|_| None)?;
+        Ok(tape.value(out).data.clone())
     }
 
     /// Chunks sampled since the policy was built or loaded, and how many of them reached the
@@ -103,16 +135,18 @@ impl FlowPolicy {
         (self.sampled.load(Ordering::Relaxed), self.saturated.load(Ordering::Relaxed))
     }
 
-    /// Drops the plain-Rust copy of the weights (after they changed).
-    pub fn weights_changed(&self) {
-        if let Ok(mut slot) = self.fast.lock() {
-            *slot = None;
-        }
-    }
-
-    /// The network's raw output (an action chunk or a velocity, see [`Prediction`]).
+    /// The network's raw output (an action chunk or a velocity, see [`Prediction`]) in candle,
+    /// for x (B, chunk), t (B, 1), obs (B, obs_width), z (B, cond_dim or 0).
     pub fn output(&self, x: &Tensor, t: &Tensor, obs: &Tensor, z: Option<&Tensor>) -> Result<Tensor> {
-        self.net.forward(x, t, obs, z)
+        let vars = CandleParams::new(&self.params())?;
+        let inputs = FlowInputs {
+            rows: x.dim(0)?,
+            x: x.clone(),
+            t: t.clone(),
+            obs: obs.clone(),
+            z: z.filter(|_| self.config.net.cond_dim > 0).cloned(),
+        };
+        self.net.forward(&mut CandleOps { params: &vars }, &inputs, &|_| None)
     }
 
     /// Samples one action chunk for the latest `config.net.frames_needed()` observation frames

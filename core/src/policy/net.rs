@@ -7,15 +7,19 @@
 //! the conditioning scales and shifts every layer rather than being one more input column the
 //! network may learn to ignore.
 //!
+//! The network is declared once ([`FlowNet::new`] over a [`Params`] registry, the forward pass
+//! once over [`Ops`]); training runs it on a recording tape, inference on a plain one, and the
+//! tests on candle tensors.
+//!
 //! There is no layer normalisation: with it (pre-norm residual blocks) the network could not
 //! even fit three demonstrations (the per-sample rescaling by a norm dominated by the noise
 //! half of the input scrambles the observation's signal); the plain layers fit them.
 
-use candle_core::{D, Tensor};
-use candle_nn::{Linear, Module, VarBuilder, linear};
 use serde::{Deserialize, Serialize};
 
+use super::transformer::{FlowTransformer, TransformerConfig};
 use crate::Result;
+use crate::nn::{Concat, Film, Gelu, Linear, Mask, Ops, Params, SinCos};
 
 /// Architecture sizes.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -48,6 +52,30 @@ pub struct FlowNetConfig {
     /// What the network outputs; the velocity follows from it.
     #[serde(default)]
     pub predict: Prediction,
+    /// Which network: the FiLM MLP (`width`, `ctx_width`, `n_blocks`) or the transformer.
+    #[serde(default)]
+    pub arch: Arch,
+}
+
+/// The policy network's architecture.
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Arch {
+    /// The MLP with FiLM conditioning ([`FlowNet`]).
+    #[default]
+    Mlp,
+    /// The reference code's transformer decoder ([`FlowTransformer`]).
+    Transformer(TransformerConfig),
+}
+
+impl Arch {
+    /// The name `fpl policy train --net` takes.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Mlp => "mlp",
+            Self::Transformer(_) => "transformer",
+        }
+    }
 }
 
 /// The network's output, from which the flow's velocity noise - a is formed.
@@ -79,57 +107,224 @@ impl FlowNetConfig {
     }
 }
 
-/// The network (weights live in the caller's `VarMap`).
+/// The policy's network, of either architecture.
+pub enum PolicyNet {
+    Mlp(FlowNet),
+    Transformer(FlowTransformer),
+}
+
+impl PolicyNet {
+    /// Declares the network `cfg.arch` names in `p`.
+    pub fn new(cfg: &FlowNetConfig, p: &mut Params) -> Self {
+        match &cfg.arch {
+            Arch::Mlp => Self::Mlp(FlowNet::new(cfg, p)),
+            Arch::Transformer(t) => Self::Transformer(FlowTransformer::new(cfg, t, p)),
+        }
+    }
+
+    /// The network's output (an action chunk or a velocity, see [`Prediction`]); `drop(k)` is
+    /// the MLP's dropout mask of trunk layer k (the transformer has none).
+    pub fn forward<O: Ops>(
+        &self,
+        o: &mut O,
+        i: &FlowInputs<O::V>,
+        drop: &dyn Fn(usize) -> Option<Vec<f32>>,
+    ) -> Result<O::V> {
+        match self {
+            Self::Mlp(net) => net.forward(o, i, drop),
+            Self::Transformer(net) => net.forward(o, i, i.rows),
+        }
+    }
+
+    /// The MLP, when it is one.
+    pub fn mlp(&self) -> Option<&FlowNet> {
+        match self {
+            Self::Mlp(net) => Some(net),
+            Self::Transformer(_) => None,
+        }
+    }
+
+    /// Hidden units per row that dropout covers (0: the network takes no dropout).
+    pub fn dropout_width(&self) -> usize {
+        self.mlp().map_or(0, |n| n.width() * (n.layers.blocks.len() + 1))
+    }
+}
+
+/// The network's layers (their weights live in a [`Params`]).
 pub struct FlowNet {
-    cfg: FlowNetConfig,
-    ctx1: Linear,
-    ctx2: Linear,
-    film: Linear,
-    input: Linear,
-    blocks: Vec<Linear>,
-    out: Linear,
+    layers: FlowLayers,
+    time: SinCos,
+}
+
+/// The dense layers of [`FlowNet`].
+#[derive(Clone, Debug)]
+pub struct FlowLayers {
+    /// The context encoder: [obs, t, z] -> e.
+    pub ctx1: Linear,
+    pub ctx2: Linear,
+    /// e -> every block's (gamma, beta).
+    pub film: Linear,
+    /// [x_t, obs, t, z] -> the first hidden layer.
+    pub input: Linear,
+    pub blocks: Vec<Linear>,
+    pub out: Linear,
+}
+
+/// The network's inputs for a batch of `rows` rows: x (rows, chunk), t (rows, 1), obs (rows,
+/// `obs_width`) and z (rows, `cond_dim`; None when unconditioned).
+pub struct FlowInputs<V> {
+    pub rows: usize,
+    pub x: V,
+    pub t: V,
+    pub obs: V,
+    pub z: Option<V>,
 }
 
 impl FlowNet {
-    /// Builds the layers under `vb`.
-    pub fn new(cfg: &FlowNetConfig, vb: &VarBuilder<'_>) -> Result<Self> {
+    /// Declares the layers in `p` (names ctx1, ctx2, film, input, block0.., out).
+    pub fn new(cfg: &FlowNetConfig, p: &mut Params) -> Self {
         let ctx_in = cfg.obs_width() + cfg.time_dim + cfg.cond_dim;
-        let ctx1 = linear(ctx_in, cfg.ctx_width, vb.pp("ctx1"))?;
-        let ctx2 = linear(cfg.ctx_width, cfg.ctx_width, vb.pp("ctx2"))?;
-        let film = linear(cfg.ctx_width, 2 * cfg.width * cfg.n_blocks, vb.pp("film"))?;
-        let input = linear(cfg.chunk_dim() + ctx_in, cfg.width, vb.pp("input"))?;
-        let blocks = (0..cfg.n_blocks)
-            .map(|k| Ok(linear(cfg.width, cfg.width, vb.pp(format!("block{k}")))?))
-            .collect::<Result<Vec<_>>>()?;
-        let out = linear(cfg.width, cfg.chunk_dim(), vb.pp("out"))?;
-        Ok(Self { cfg: cfg.clone(), ctx1, ctx2, film, input, blocks, out })
+        let layers = FlowLayers {
+            ctx1: Linear::new(p, "ctx1", ctx_in, cfg.ctx_width),
+            ctx2: Linear::new(p, "ctx2", cfg.ctx_width, cfg.ctx_width),
+            film: Linear::new(p, "film", cfg.ctx_width, 2 * cfg.width * cfg.n_blocks),
+            input: Linear::new(p, "input", cfg.chunk_dim() + ctx_in, cfg.width),
+            blocks: (0..cfg.n_blocks).map(|k| Linear::new(p, &format!("block{k}"), cfg.width, cfg.width)).collect(),
+            out: Linear::new(p, "out", cfg.width, cfg.chunk_dim()),
+        };
+        Self { layers, time: SinCos::new(cfg.time_dim) }
     }
 
-    /// Velocity for x (B, chunk), t (B, 1), obs (B, n_obs * obs_dim), z (B, cond_dim or 0).
-    pub fn forward(&self, x: &Tensor, t: &Tensor, obs: &Tensor, z: Option<&Tensor>) -> Result<Tensor> {
-        let temb = time_embedding(t, self.cfg.time_dim)?;
-        let ctx_in = match z {
-            Some(z) if self.cfg.cond_dim > 0 => Tensor::cat(&[obs, &temb, z], 1)?,
-            _ => Tensor::cat(&[obs, &temb], 1)?,
+    /// The dense layers (their weights' ids).
+    pub fn layers(&self) -> &FlowLayers {
+        &self.layers
+    }
+
+    /// Width of the trunk's hidden layers.
+    pub fn width(&self) -> usize {
+        self.layers.input.n_out
+    }
+
+    /// The network's output (an action chunk or a velocity, see [`Prediction`]). `drop(k)` gives
+    /// the dropout mask of trunk layer k (0: the first layer, k: block k - 1), None for none.
+    pub fn forward<O: Ops>(
+        &self,
+        o: &mut O,
+        i: &FlowInputs<O::V>,
+        drop: &dyn Fn(usize) -> Option<Vec<f32>>,
+    ) -> Result<O::V> {
+        let l = &self.layers;
+        let temb = o.apply(self.time.clone(), &[&i.t])?;
+        let ctx_in = match &i.z {
+            Some(z) => o.apply(Concat, &[&i.obs, &temb, z])?,
+            None => o.apply(Concat, &[&i.obs, &temb])?,
         };
-        let e = self.ctx2.forward(&self.ctx1.forward(&ctx_in)?.gelu()?)?.gelu()?;
-        let film = self.film.forward(&e)?;
-        let mut h = self.input.forward(&Tensor::cat(&[x, &ctx_in], 1)?)?.gelu()?;
-        let w = self.cfg.width;
-        for (k, b) in self.blocks.iter().enumerate() {
-            let gamma = film.narrow(1, 2 * k * w, w)?;
-            let beta = film.narrow(1, (2 * k + 1) * w, w)?;
-            h = b.forward(&h)?.broadcast_mul(&(gamma + 1.0)?)?.broadcast_add(&beta)?.gelu()?;
+        let a = o.apply(l.ctx1, &[&ctx_in])?;
+        let a = o.apply(Gelu, &[&a])?;
+        let e = o.apply(l.ctx2, &[&a])?;
+        let e = o.apply(Gelu, &[&e])?;
+        let film = o.apply(l.film, &[&e])?;
+        let in0 = o.apply(Concat, &[&i.x, &ctx_in])?;
+        let h = o.apply(l.input, &[&in0])?;
+        let mut h = o.apply(Gelu, &[&h])?;
+        let masked = |o: &mut O, h: O::V, k: usize| match drop(k) {
+            Some(mask) => o.apply(Mask { mask }, &[&h]),
+            None => Ok(h),
+        };
+        h = masked(o, h, 0)?;
+        for (k, block) in l.blocks.iter().enumerate() {
+            let u = o.apply(*block, &[&h])?;
+            let s = o.apply(Film { k }, &[&u, &film])?;
+            h = o.apply(Gelu, &[&s])?;
+            h = masked(o, h, k + 1)?;
         }
-        Ok(self.out.forward(&h)?)
+        o.apply(l.out, &[&h])
     }
 }
 
-/// [sin(t * f_k), cos(t * f_k)] with frequencies from 1 to 1000 (t in [0, 1]).
-fn time_embedding(t: &Tensor, dim: usize) -> Result<Tensor> {
-    let half = dim / 2;
-    let freqs: Vec<f32> = (0..half).map(|k| (1000f32.ln() * k as f32 / (half.max(2) - 1) as f32).exp()).collect();
-    let f = Tensor::from_vec(freqs, (1, half), t.device())?;
-    let arg = t.broadcast_mul(&f)?;
-    Ok(Tensor::cat(&[arg.sin()?, arg.cos()?], D::Minus1)?)
+#[cfg(test)]
+mod tests {
+    use candle_core::{Device, Tensor};
+
+    use super::{Arch, FlowInputs, FlowNetConfig, PolicyNet, Prediction};
+    use crate::nn::check::{NET_TOL, close, draw, flat, random_params};
+    use crate::nn::{CandleOps, CandleParams, Params, Tape};
+    use crate::policy::TransformerConfig;
+    use crate::rng::Rng;
+
+    /// The policy networks over random small configurations (the MLP with and without
+    /// conditioning and dropout, the transformer with one and two layers): output and every
+    /// gradient equal candle's.
+    #[test]
+    fn the_flow_policy_matches_candle_autograd() {
+        let mut rng = Rng::new(77);
+        for case in 0..9 {
+            let cfg = FlowNetConfig {
+                obs_dim: 2 + rng.below(4),
+                n_obs: 1 + rng.below(2),
+                action_dim: 1 + rng.below(3),
+                horizon: 1 + rng.below(3),
+                cond_dim: [0, 1, 3][rng.below(3)],
+                width: 4 + rng.below(6),
+                ctx_width: 3 + rng.below(5),
+                n_blocks: 1 + rng.below(3),
+                time_dim: 2 * (1 + rng.below(3)),
+                extra_obs: 0,
+                clock: false,
+                history: Vec::new(),
+                grip_timer: false,
+                predict: Prediction::Action,
+                arch: if case >= 6 {
+                    Arch::Transformer(TransformerConfig { d_model: 8, heads: 2, d_ff: 12, layers: 1 + case % 2 })
+                } else {
+                    Arch::Mlp
+                },
+            };
+            let mut p = Params::new();
+            let net = PolicyNet::new(&cfg, &mut p);
+            random_params(&mut p, &mut rng);
+            let rows = 1 + rng.below(8);
+            let ow = cfg.obs_width();
+            let with_drop = case % 2 == 1;
+            let masks: Vec<Vec<f32>> = (0..=cfg.n_blocks)
+                .map(|_| (0..rows * cfg.width).map(|_| if rng.unit() < 0.25 { 0.0 } else { 1.0 / 0.75 }).collect())
+                .collect();
+            let drop = |k: usize| with_drop.then(|| masks[k].clone());
+            let x = draw(&mut rng, rows * cfg.chunk_dim());
+            let t: Vec<f32> = (0..rows).map(|_| rng.unit() as f32).collect();
+            let obs = draw(&mut rng, rows * ow);
+            let z = draw(&mut rng, rows * cfg.cond_dim);
+            let r = draw(&mut rng, rows * cfg.chunk_dim());
+            // The tape.
+            let mut tape = Tape::new(&p, true);
+            let inputs = FlowInputs {
+                rows,
+                x: tape.input(x.clone(), cfg.chunk_dim()),
+                t: tape.input(t.clone(), 1),
+                obs: tape.input(obs.clone(), ow),
+                z: (cfg.cond_dim > 0).then(|| tape.input(z.clone(), cfg.cond_dim)),
+            };
+            let out = net.forward(&mut tape, &inputs, &drop).expect("tape");
+            let y = tape.value(out).data.clone();
+            let grads = tape.backward(out, r.clone());
+            // candle.
+            let cp = CandleParams::new(&p).expect("tensors");
+            let tt = |v: &[f32], w: usize| Tensor::from_slice(v, (rows, w), &Device::Cpu).expect("tensor");
+            let inputs = FlowInputs {
+                rows,
+                x: tt(&x, cfg.chunk_dim()),
+                t: tt(&t, 1),
+                obs: tt(&obs, ow),
+                z: (cfg.cond_dim > 0).then(|| tt(&z, cfg.cond_dim)),
+            };
+            let yc = net.forward(&mut CandleOps { params: &cp }, &inputs, &drop).expect("candle");
+            close(&y, &flat(&yc), NET_TOL, &format!("policy {case}: output"));
+            let loss = (yc * tt(&r, cfg.chunk_dim())).and_then(|p| p.sum_all()).expect("loss");
+            let store = loss.backward().expect("backward");
+            for ((var, ours), spec) in cp.vars().iter().zip(&grads).zip(p.specs()) {
+                let theirs = store.get(var.as_tensor()).map_or_else(|| vec![0.0; ours.len()], flat);
+                close(ours, &theirs, NET_TOL, &format!("policy {case}: gradient of {}", spec.name));
+            }
+        }
+    }
 }

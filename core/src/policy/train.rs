@@ -3,15 +3,11 @@
 //! an exponential moving average of the weights (decay 1 - (1 + step)^-0.75, at most 0.9999) is
 //! what gets saved.
 
-use std::collections::BTreeMap;
-
-use candle_core::{Device, Tensor};
-
 use super::batch::{Batch, Sampler};
 use super::data::PolicyData;
-use super::elementwise::{self, FilmBack};
 use super::model::FlowPolicy;
-use crate::adamw::{AdamJob, AdamSettings};
+use super::net::{FlowInputs, PolicyNet};
+use crate::nn::{AdamSettings, AdamW, Grads, Params, Tape, parallel};
 use crate::rng::Rng;
 use crate::{Error, Result};
 
@@ -78,24 +74,23 @@ pub struct PolicyTrainOutcome {
 /// (ties: the later step) instead of the last.
 pub struct Checkpoints<'a> {
     pub at: &'a dyn Fn(usize) -> bool,
-    pub score: &'a mut dyn FnMut(&FlowPolicy) -> Result<f64>,
+    pub score: &'a mut super::Scorer<'a>,
 }
 
 /// Steps between progress reports.
 pub const REPORT_EVERY: usize = 50;
 
-/// t = 0.999 * Beta(1.5, 1) + 0.001; Beta(a, 1) is U^(1/a).
-pub fn sample_time(rng: &mut Rng) -> f32 {
-    time_of(rng.unit())
-}
-
-/// [`sample_time`] from the uniform draw `u`.
-pub(super) fn time_of(u: f64) -> f32 {
-    (0.999 * u.powf(1.0 / 1.5) + 0.001) as f32
+/// AdamW's constants for the policy (the learning rate follows the schedule).
+fn adam_settings(weight_decay: f64) -> AdamSettings {
+    AdamSettings { beta1: 0.9, beta2: 0.95, eps: 1e-8, weight_decay }
 }
 
 /// Trains `policy` on `data`; on return the policy holds the EMA weights (with `checkpoints`,
 /// those of the best-scored checkpoint).
+///
+/// Each step draws its batch's random words serially, cuts the batch into parts by its size
+/// alone ([`parallel::parts`]), builds and runs each part on whichever thread is free, and adds
+/// the parts' gradients in part order: the weights are the same bits on any number of threads.
 pub fn train(
     policy: &FlowPolicy,
     data: &PolicyData,
@@ -109,28 +104,33 @@ pub fn train(
     if !(0.0..0.9).contains(&s.dropout) {
         return Err(Error::Invalid(format!("dropout {}: give a rate in [0, 0.9)", s.dropout)));
     }
-    // The step runs on plain vectors (`FastTrainer`): the same forward pass, loss, gradients,
-    // AdamW update and EMA as candle's autograd over `FlowNet` (a test compares them), without
-    // candle's per-operation allocations and its composite GELU backward, which took about 80% of
-    // a step; the matrix products call gemm directly (`crate::matmul`).
-    let mut net = FastTrainer::new(policy)?;
-    let adam = AdamSettings { beta1: 0.9, beta2: 0.95, eps: 1e-8, weight_decay: s.weight_decay };
-    let mut ema: Vec<Vec<f32>> = net.params().iter().map(|p| p.to_vec()).collect();
+    let mut params = (*policy.params()).clone();
+    let mut adam = AdamW::new(&params, adam_settings(s.weight_decay), true);
     let mut rng = Rng::derive(s.seed, 0xF10F_7A1E);
     let b = s.batch.max(1);
     let cfg = &policy.config.net;
     let sampler = Sampler {
         data,
-        s,
+        hand_noise_m: s.hand_noise_m,
+        cond_noise: s.cond_noise,
+        dropout: s.dropout,
         action_dim: cfg.action_dim,
         predict: cfg.predict,
-        drop_width: cfg.width * (cfg.n_blocks + 1),
+        drop_width: policy.net().dropout_width(),
     };
+    if s.dropout > 0.0 && sampler.drop_width == 0 {
+        return Err(Error::Invalid(format!("dropout {}: the {} network takes none", s.dropout, cfg.arch.name())));
+    }
     let mut losses = Vec::new();
     let (mut acc, mut acc_n) = (0f64, 0usize);
     let mut stopped = None;
     let mut scored = Vec::new();
-    let mut best: Option<(f64, usize, Vec<Vec<f32>>)> = None;
+    let mut best: Option<(f64, usize, Grads)> = None;
+    let ema_params = |params: &Params, adam: &AdamW| -> Result<Params> {
+        let mut p = params.clone();
+        p.set_values(adam.ema.as_deref().unwrap_or(params.values()))?;
+        Ok(p)
+    };
     for step in 0..s.steps {
         let lr = if step < s.warmup {
             s.lr * (step + 1) as f64 / s.warmup as f64
@@ -141,13 +141,13 @@ pub fn train(
         let draw = sampler.draw(&mut rng, b);
         // Velocity output: MSE to noise - a. Action output: MSE to a, which is the velocity
         // MSE weighted by t^2 (see `Prediction`).
-        let (lv, grads) = net.part_grads(b, draw.weight_sum(), &|lo, hi| draw.rows(lo, hi));
+        let (lv, grads) = loss_and_grads(policy.net(), &params, b, draw.weight_sum(), &|lo, hi| draw.rows(lo, hi))?;
         if !lv.is_finite() {
             stopped = Some(format!("loss became {lv} at step {step}; kept the weights averaged so far"));
             break;
         }
         let decay = (1.0 - (1.0 + step as f64).powf(-0.75)).min(0.9999);
-        net.adamw_ema_step(&grads, lr, &adam, Some((&mut ema, decay as f32, (1.0 - decay) as f32)));
+        adam.step(&mut params, &grads, lr, decay as f32, (1.0 - decay) as f32);
         acc += f64::from(lv);
         acc_n += 1;
         if (step + 1) % REPORT_EVERY == 0 || step + 1 == s.steps {
@@ -160,80 +160,78 @@ pub fn train(
             }
         }
         if let Some(c) = checkpoints.as_mut().filter(|c| (c.at)(step + 1)) {
-            put_weights(policy, &net, &ema)?;
+            policy.set_params(ema_params(&params, &adam)?);
             let score = (c.score)(policy)?;
             scored.push((step + 1, score));
             if best.as_ref().is_none_or(|(b, _, _)| score >= *b) {
-                best = Some((score, step + 1, ema.clone()));
+                best = Some((score, step + 1, policy.params().values().to_vec()));
             }
         }
     }
     let kept_step = match best {
         Some((_, step, weights)) if stopped.is_none() => {
-            put_weights(policy, &net, &weights)?;
+            params.set_values(&weights)?;
+            policy.set_params(params);
             Some(step)
         }
         _ => {
-            put_weights(policy, &net, &ema)?;
+            policy.set_params(ema_params(&params, &adam)?);
             None
         }
     };
     Ok(PolicyTrainOutcome { losses, stopped, checkpoints: scored, kept_step })
 }
 
-/// Puts plain weight vectors (laid out as [`FastTrainer::params`]) into the policy.
-fn put_weights(policy: &FlowPolicy, net: &FastTrainer, weights: &[Vec<f32>]) -> Result<()> {
-    crate::nnutil::restore(&policy.varmap, &net.named(weights)?)?;
-    policy.weights_changed();
-    Ok(())
+/// The weighted MSE of a batch of `rows` rows whose sample weights sum to `wsum`, and the
+/// gradient of every weight. `part(lo, hi)` builds rows lo..hi; the parts
+/// ([`parallel::parts`]) run on the current pool's threads and are added in order.
+fn loss_and_grads(
+    net: &PolicyNet,
+    params: &Params,
+    rows: usize,
+    wsum: f32,
+    part: &(dyn Fn(usize, usize) -> Batch + Sync),
+) -> Result<(f32, Grads)> {
+    let wsum = wsum.max(1e-12);
+    let ranges = parallel::parts(rows);
+    let results = parallel::map(&ranges, &|r| part_loss_and_grads(net, params, &part(r.start, r.end), wsum));
+    let results = results.into_iter().collect::<Result<Vec<_>>>()?;
+    let loss = results.iter().map(|(l, _)| l).sum();
+    Ok((loss, parallel::sum_in_order(results.into_iter().map(|(_, g)| g).collect())))
 }
 
-/// Moves the hand of one normalised sample by `delta` (m): the grip point of every frame by
-/// +delta, and the chunk's targets (relative to the grip point) by -delta, so they still point
-/// where the demo went. Objects lying free stay put (their positions relative to the grip point
-/// move by -delta); the object held in the sample (`held`, an index into the task's objects)
-/// moves with the hand (its world position and its anchor differences by +delta), so a carried
-/// nut that is off course learns to be steered back onto the demo's path.
-pub fn perturb_hand(
-    norm: &super::data::Normalizer,
-    obs: &mut [f32],
-    chunk: &mut [f32],
-    action_dim: usize,
-    delta: [f32; 3],
-    held: Option<u8>,
-) {
-    let dim = norm.obs_mean.len();
-    let raw_dim = dim - 2 * norm.anchors.len();
-    let held = held.map(usize::from);
-    for frame in obs.chunks_exact_mut(dim) {
-        for (d, dv) in delta.iter().enumerate() {
-            let g = norm.grip_offset + d;
-            frame[g] += dv / norm.obs_std[g];
-            for (k, &r) in norm.relative_offsets.iter().enumerate() {
-                if held != Some(k) {
-                    frame[r + d] -= dv / norm.obs_std[r + d];
-                }
-            }
-        }
-        let Some(k) = held else { continue };
-        let Some(&off) = norm.object_offsets.get(k) else { continue };
-        for (d, dv) in delta.iter().enumerate() {
-            frame[off + d] += dv / norm.obs_std[off + d];
-        }
-        for (i, a) in norm.anchors.iter().enumerate() {
-            if a.offset == off {
-                for (d, dv) in delta.iter().take(2).enumerate() {
-                    let j = raw_dim + 2 * i + d;
-                    frame[j] += dv / norm.obs_std[j];
-                }
-            }
+/// The loss term and gradients that the rows of `b` add to a batch whose weights sum to `wsum`.
+fn part_loss_and_grads(net: &PolicyNet, params: &Params, b: &Batch, wsum: f32) -> Result<(f32, Grads)> {
+    let mut tape = Tape::new(params, true);
+    let (out, cw) = forward_batch(net, &mut tape, b)?;
+    let o = &tape.value(out).data;
+    let mut loss = 0f32;
+    let mut d_out = vec![0f32; o.len()];
+    for r in 0..b.rows {
+        let (o, tg) = (&o[r * cw..(r + 1) * cw], &b.target[r * cw..(r + 1) * cw]);
+        let se: f32 = o.iter().zip(tg).map(|(a, t)| (a - t) * (a - t)).sum();
+        loss += se / cw as f32 * b.w[r];
+        let scale = 2.0 * b.w[r] / (cw as f32 * wsum);
+        for ((d, a), t) in d_out[r * cw..(r + 1) * cw].iter_mut().zip(o).zip(tg) {
+            *d = scale * (a - t);
         }
     }
-    for (j, step) in chunk.chunks_exact_mut(action_dim.max(3)).enumerate() {
-        for (d, dv) in delta.iter().enumerate() {
-            step[d] -= dv / norm.act_std[j * action_dim + d];
-        }
-    }
+    Ok((loss / wsum, tape.backward(out, d_out)))
+}
+
+/// The network's forward pass over batch `b` on `tape`: its output and the chunk width.
+fn forward_batch(net: &PolicyNet, tape: &mut Tape<'_>, b: &Batch) -> Result<(crate::nn::Var, usize)> {
+    let rows = b.rows.max(1);
+    let (cw, ow, kd) = (b.xt.len() / rows, b.obs.len() / rows, b.z.len() / rows);
+    let inputs = FlowInputs {
+        rows: b.rows,
+        x: tape.input(b.xt.clone(), cw),
+        t: tape.input(b.t.clone(), 1),
+        obs: tape.input(b.obs.clone(), ow),
+        z: (kd > 0).then(|| tape.input(b.z.clone(), kd)),
+    };
+    let width = net.mlp().map_or(0, super::net::FlowNet::width);
+    Ok((net.forward(tape, &inputs, &|k| b.layer_mask(k, width))?, cw))
 }
 
 /// The training step's loss on one given batch (row-major obs, x_t, target, t, z, w as in
@@ -257,313 +255,23 @@ pub fn one_step_losses(
         w: w.to_vec(),
         drop: Vec::new(),
     };
-    let mut net = FastTrainer::new(policy)?;
-    let (l0, grads) = net.loss_and_grads(&b);
-    net.adamw_step(grads, lr, &AdamSettings { beta1: 0.9, beta2: 0.95, eps: 1e-8, weight_decay });
-    let (l1, _) = net.loss_and_grads(&b);
+    let wsum = b.w.iter().sum::<f32>();
+    let mut params = (*policy.params()).clone();
+    let (l0, grads) = loss_and_grads(policy.net(), &params, rows, wsum, &|lo, hi| b.rows(lo, hi))?;
+    let mut adam = AdamW::new(&params, adam_settings(weight_decay), false);
+    adam.step(&mut params, &grads, lr, 1.0, 0.0);
+    let (l1, _) = loss_and_grads(policy.net(), &params, rows, wsum, &|lo, hi| b.rows(lo, hi))?;
     Ok((l0, l1))
-}
-
-/// A linear layer's weights as plain vectors: `w` (n_out, n_in) row-major, as candle stores them.
-struct Dense {
-    name: String,
-    w: Vec<f32>,
-    b: Vec<f32>,
-    n_in: usize,
-    n_out: usize,
-}
-
-/// A layer's weight and bias gradients, and the gradient of its input when asked for.
-type LayerGrads = (Vec<f32>, Vec<f32>, Option<Vec<f32>>);
-
-/// What the forward pass keeps for the backward pass.
-struct Cache {
-    ctx_in: Vec<f32>,
-    in0: Vec<f32>,
-    /// Pre-activations and tanh of ctx1, ctx2, input and every block (in that order).
-    pre: Vec<Vec<f32>>,
-    tanh: Vec<Vec<f32>>,
-    /// Activations after each GELU: ctx1, ctx2 (= e), input (= h0), blocks (h1..hN).
-    act: Vec<Vec<f32>>,
-    /// Each block's linear output before FiLM.
-    u: Vec<Vec<f32>>,
-    film: Vec<f32>,
-    out: Vec<f32>,
-}
-
-/// The policy network's training step on plain vectors: forward pass, weighted MSE, hand-written
-/// backward pass (matrix products through gemm, `crate::matmul`) and a fused AdamW update. The layer
-/// order is `FlowNet`'s: ctx1, ctx2, film, input, block0.., out.
-pub(crate) struct FastTrainer {
-    cfg: super::net::FlowNetConfig,
-    layers: Vec<Dense>,
-    m: Vec<Vec<f32>>,
-    v: Vec<Vec<f32>>,
-    step_t: i32,
-    freqs: Vec<f32>,
-}
-
-const CTX1: usize = 0;
-const CTX2: usize = 1;
-const FILM: usize = 2;
-const INPUT: usize = 3;
-const BLOCK0: usize = 4;
-
-impl FastTrainer {
-    /// Copies the policy's current weights.
-    pub fn new(policy: &FlowPolicy) -> Result<Self> {
-        let cfg = policy.config.net.clone();
-        let mut names = vec!["ctx1".to_owned(), "ctx2".into(), "film".into(), "input".into()];
-        names.extend((0..cfg.n_blocks).map(|k| format!("block{k}")));
-        names.push("out".into());
-        let data = policy.varmap.data().lock().map_err(|_| Error::Invalid("weights lock poisoned".into()))?;
-        let get = |key: String| -> Result<(Vec<f32>, Vec<usize>)> {
-            let var = data.get(&key).ok_or_else(|| Error::Invalid(format!("policy weight {key} missing")))?;
-            Ok((var.as_tensor().flatten_all()?.to_vec1::<f32>()?, var.dims().to_vec()))
-        };
-        let mut layers = Vec::with_capacity(names.len());
-        for name in names {
-            let (w, dims) = get(format!("{name}.weight"))?;
-            let (b, _) = get(format!("{name}.bias"))?;
-            let [n_out, n_in] = dims[..] else {
-                return Err(Error::Invalid(format!("policy weight {name}.weight is not a matrix")));
-            };
-            layers.push(Dense { name, w, b, n_in, n_out });
-        }
-        drop(data);
-        let m = layers.iter().flat_map(|l| [vec![0.0; l.w.len()], vec![0.0; l.b.len()]]).collect::<Vec<_>>();
-        let v = m.clone();
-        let half = cfg.time_dim / 2;
-        let freqs = (0..half).map(|k| (1000f32.ln() * k as f32 / (half.max(2) - 1) as f32).exp()).collect::<Vec<f32>>();
-        Ok(Self { cfg, layers, m, v, step_t: 0, freqs })
-    }
-
-    /// Every weight vector, in the order of [`Self::named`]: each layer's weight, then its bias.
-    pub fn params(&self) -> Vec<&[f32]> {
-        self.layers.iter().flat_map(|l| [l.w.as_slice(), l.b.as_slice()]).collect()
-    }
-
-    /// Vectors laid out as [`Self::params`] as candle tensors named as in the `VarMap`.
-    pub fn named(&self, vals: &[Vec<f32>]) -> Result<BTreeMap<String, Tensor>> {
-        let mut out = BTreeMap::new();
-        for (l, wb) in self.layers.iter().zip(vals.chunks_exact(2)) {
-            out.insert(format!("{}.weight", l.name), Tensor::from_slice(&wb[0], (l.n_out, l.n_in), &Device::Cpu)?);
-            out.insert(format!("{}.bias", l.name), Tensor::from_slice(&wb[1], l.n_out, &Device::Cpu)?);
-        }
-        Ok(out)
-    }
-
-    /// x (rows, n_in) times W^T plus the bias.
-    fn linear(&self, k: usize, x: &[f32], rows: usize) -> Vec<f32> {
-        crate::matmul::linear(&self.layers[k].w, &self.layers[k].b, x, rows)
-    }
-
-    /// Gradients of layer `k` from dy (rows, n_out) and its input x: dW = dy^T x, db = column
-    /// sums; dx = dy W when `need_dx`.
-    fn linear_back(&self, k: usize, dy: &[f32], x: &[f32], rows: usize, need_dx: bool) -> LayerGrads {
-        crate::matmul::linear_back(&self.layers[k].w, self.layers[k].n_out, dy, x, rows, need_dx)
-    }
-
-    fn forward(&self, b: &Batch) -> Cache {
-        let (rows, cfg) = (b.rows, &self.cfg);
-        let (ow, cw, kd) = (cfg.obs_width(), cfg.chunk_dim(), if cfg.cond_dim > 0 { cfg.cond_dim } else { 0 });
-        let half = self.freqs.len();
-        let ci = ow + 2 * half + kd;
-        let mut ctx_in = Vec::with_capacity(rows * ci);
-        let mut in0 = Vec::with_capacity(rows * (cw + ci));
-        for r in 0..rows {
-            let start = ctx_in.len();
-            ctx_in.extend_from_slice(&b.obs[r * ow..(r + 1) * ow]);
-            let t = b.t[r];
-            ctx_in.extend(self.freqs.iter().map(|f| (t * f).sin()));
-            ctx_in.extend(self.freqs.iter().map(|f| (t * f).cos()));
-            ctx_in.extend_from_slice(&b.z[r * kd..(r + 1) * kd]);
-            in0.extend_from_slice(&b.xt[r * cw..(r + 1) * cw]);
-            in0.extend_from_slice(&ctx_in[start..]);
-        }
-        let mut pre = Vec::new();
-        let mut tanh = Vec::new();
-        let mut act = Vec::new();
-        let gelu_layer = |y: Vec<f32>, pre: &mut Vec<Vec<f32>>, tanh: &mut Vec<Vec<f32>>| -> Vec<f32> {
-            let (th, a) = elementwise::gelu(&y);
-            pre.push(y);
-            tanh.push(th);
-            a
-        };
-        let y1 = self.linear(CTX1, &ctx_in, rows);
-        act.push(gelu_layer(y1, &mut pre, &mut tanh));
-        let y2 = self.linear(CTX2, &act[0], rows);
-        act.push(gelu_layer(y2, &mut pre, &mut tanh));
-        let film = self.linear(FILM, &act[1], rows);
-        let w = cfg.width;
-        let yi = self.linear(INPUT, &in0, rows);
-        act.push(gelu_layer(yi, &mut pre, &mut tanh));
-        b.drop_units(&mut act[2], 0, w);
-        let fw = 2 * w * cfg.n_blocks;
-        let mut u = Vec::with_capacity(cfg.n_blocks);
-        for k in 0..cfg.n_blocks {
-            let uk = self.linear(BLOCK0 + k, &act[2 + k], rows);
-            let sk = elementwise::film(&uk, &film, k, w, fw);
-            u.push(uk);
-            act.push(gelu_layer(sk, &mut pre, &mut tanh));
-            b.drop_units(&mut act[3 + k], k + 1, w);
-        }
-        let out = self.linear(BLOCK0 + cfg.n_blocks, &act[2 + cfg.n_blocks], rows);
-        Cache { ctx_in, in0, pre, tanh, act, u, film, out }
-    }
-
-    /// The network's output for a batch (what `FlowNet::forward` computes).
-    #[cfg(test)]
-    pub fn output(&self, b: &Batch) -> Vec<f32> {
-        self.forward(b).out
-    }
-
-    /// The weighted MSE of the batch and the gradient of every weight (laid out as [`Self::params`]).
-    ///
-    /// With more than one thread ([`crate::matmul::threads`]: RAYON_NUM_THREADS, else the cores;
-    /// 1 inside a rayon task) and at least 32 rows, the two halves of the batch run on two threads
-    /// and their gradients are added: at these sizes that scales better than splitting each matrix
-    /// product (gemm's own threading), which made two threads slower than one. The two ways sum in
-    /// different orders, so a seeded run on one thread and on two differ by rounding.
-    pub fn loss_and_grads(&self, b: &Batch) -> (f32, Vec<Vec<f32>>) {
-        let wsum = b.w.iter().sum::<f32>();
-        let (loss, mut grads) = self.part_grads(b.rows, wsum, &|lo, hi| b.rows(lo, hi));
-        let mut total = grads.swap_remove(0);
-        for g in &grads {
-            for (a, b) in total.iter_mut().zip(g) {
-                crate::wide::add_into(a, b);
-            }
-        }
-        (loss, total)
-    }
-
-    /// How many parts a batch of `rows` rows runs in: 2 with more than one thread
-    /// ([`crate::matmul::threads`]: RAYON_NUM_THREADS, else the cores; 1 inside a rayon task)
-    /// and at least 32 rows, else 1.
-    pub fn parts(rows: usize) -> usize {
-        if crate::matmul::threads() < 2 || rows < 32 { 1 } else { 2 }
-    }
-
-    /// The loss of a batch of `rows` rows whose sample weights sum to `wsum`, and each part's
-    /// share of the gradients (their sum is the batch's; [`Self::adamw_ema_step`] adds them).
-    /// `part(lo, hi)` builds rows lo..hi: with two parts ([`Self::parts`]) each thread builds
-    /// its own half, the first `rows / 2` rows, then runs it.
-    pub fn part_grads(
-        &self,
-        rows: usize,
-        wsum: f32,
-        part: &(dyn Fn(usize, usize) -> Batch + Sync),
-    ) -> (f32, Vec<Vec<Vec<f32>>>) {
-        let wsum = wsum.max(1e-12);
-        if Self::parts(rows) < 2 {
-            let (loss, g) = self.partial(&part(0, rows), wsum);
-            return (loss, vec![g]);
-        }
-        let half = rows / 2;
-        let ((l1, g1), (l2, g2)) =
-            crate::matmul::join(|| self.partial(&part(0, half), wsum), || self.partial(&part(half, rows), wsum));
-        (l1 + l2, vec![g1, g2])
-    }
-
-    /// [`Self::loss_and_grads`] of the rows of `b`, whose share of the batch's weight is
-    /// `wsum` in total: the loss term and gradients these rows add to the whole batch's.
-    fn partial(&self, b: &Batch, wsum: f32) -> (f32, Vec<Vec<f32>>) {
-        let c = self.forward(b);
-        let (rows, cfg) = (b.rows, &self.cfg);
-        let cw = cfg.chunk_dim();
-        let mut loss = 0f32;
-        let mut d_out = vec![0f32; rows * cw];
-        for r in 0..rows {
-            let (o, tg) = (&c.out[r * cw..(r + 1) * cw], &b.target[r * cw..(r + 1) * cw]);
-            let se: f32 = o.iter().zip(tg).map(|(a, t)| (a - t) * (a - t)).sum();
-            loss += se / cw as f32 * b.w[r];
-            let scale = 2.0 * b.w[r] / (cw as f32 * wsum);
-            for ((d, a), t) in d_out[r * cw..(r + 1) * cw].iter_mut().zip(o).zip(tg) {
-                *d = scale * (a - t);
-            }
-        }
-        let loss = loss / wsum;
-        let n = self.layers.len();
-        let mut grads: Vec<Vec<f32>> = vec![Vec::new(); 2 * n];
-        let mut put = |k: usize, dw: Vec<f32>, db: Vec<f32>| {
-            grads[2 * k] = dw;
-            grads[2 * k + 1] = db;
-        };
-        let nb = cfg.n_blocks;
-        let w = cfg.width;
-        let fw = 2 * w * nb;
-        let (dw, db, dh) = self.linear_back(BLOCK0 + nb, &d_out, &c.act[2 + nb], rows, true);
-        put(BLOCK0 + nb, dw, db);
-        let mut dh = dh.unwrap_or_default();
-        let mut dfilm = vec![0f32; rows * fw];
-        for k in (0..nb).rev() {
-            // h_(k+1) = drop(gelu(s_k)), s_k = u_k * (1 + gamma_k) + beta_k.
-            b.drop_units(&mut dh, k + 1, w);
-            let back = FilmBack { s: &c.pre[3 + k], th: &c.tanh[3 + k], dh: &dh, u: &c.u[k], film: &c.film };
-            let du = elementwise::film_back(&back, &mut dfilm, k, w, fw);
-            let (dw, db, dx) = self.linear_back(BLOCK0 + k, &du, &c.act[2 + k], rows, true);
-            put(BLOCK0 + k, dw, db);
-            dh = dx.unwrap_or_default();
-        }
-        // h0 = drop(gelu(input(in0))); in0 is data, so no gradient flows further.
-        b.drop_units(&mut dh, 0, w);
-        elementwise::gelu_back(&mut dh, &c.pre[2], &c.tanh[2]);
-        let (dw, db, _) = self.linear_back(INPUT, &dh, &c.in0, rows, false);
-        put(INPUT, dw, db);
-        let (dw, db, de) = self.linear_back(FILM, &dfilm, &c.act[1], rows, true);
-        put(FILM, dw, db);
-        let mut de = de.unwrap_or_default();
-        elementwise::gelu_back(&mut de, &c.pre[1], &c.tanh[1]);
-        let (dw, db, dg1) = self.linear_back(CTX2, &de, &c.act[0], rows, true);
-        put(CTX2, dw, db);
-        let mut dg1 = dg1.unwrap_or_default();
-        elementwise::gelu_back(&mut dg1, &c.pre[0], &c.tanh[0]);
-        let (dw, db, _) = self.linear_back(CTX1, &dg1, &c.ctx_in, rows, false);
-        put(CTX1, dw, db);
-        (loss, grads)
-    }
-
-    /// One AdamW step with candle's arithmetic (`candle_nn::AdamW::step`): decoupled weight
-    /// decay on every weight, bias-corrected moments.
-    pub fn adamw_step(&mut self, grads: Vec<Vec<f32>>, lr: f64, a: &AdamSettings) {
-        self.adamw_ema_step(&[grads], lr, a, None);
-    }
-
-    /// [`Self::adamw_step`] with the gradient given in parts (one or two, laid out as
-    /// [`Self::params`], added as it is read), then, with `ema` = (averages laid out as
-    /// [`Self::params`], keep, take), each average set to keep * average + take * new weight,
-    /// in the same pass over memory. Two threads (when there are two) take half of the weights each.
-    pub fn adamw_ema_step(
-        &mut self,
-        grads: &[Vec<Vec<f32>>],
-        lr: f64,
-        a: &AdamSettings,
-        ema: Option<(&mut [Vec<f32>], f32, f32)>,
-    ) {
-        self.step_t += 1;
-        let (ema, keep, take) = match ema {
-            Some((e, keep, take)) => (Some(e), keep, take),
-            None => (None, 1.0, 0.0),
-        };
-        let mut ema_iter = ema.map(|e| e.iter_mut());
-        let mut jobs: Vec<AdamJob<'_>> = Vec::with_capacity(grads[0].len());
-        let params = self.layers.iter_mut().flat_map(|l| [&mut l.w, &mut l.b]);
-        for (k, ((p, m), v)) in params.zip(&mut self.m).zip(&mut self.v).enumerate() {
-            let e = ema_iter.as_mut().and_then(Iterator::next).map(Vec::as_mut_slice);
-            let g2 = grads.get(1).map(|g| g[k].as_slice());
-            jobs.push(AdamJob { p, g: &grads[0][k], g2, m, v, e });
-        }
-        crate::adamw::step(&mut jobs, a, lr, self.step_t, keep, take);
-    }
 }
 
 #[cfg(test)]
 mod tests {
     use candle_core::{Device, Tensor};
-    use candle_nn::{AdamW, Optimizer, ParamsAdamW};
+    use candle_nn::{AdamW as CandleAdamW, Optimizer, ParamsAdamW};
 
-    use super::{AdamSettings, BLOCK0, Batch, CTX1, Checkpoints, FILM, FastTrainer, INPUT, PolicyTrainSettings, train};
+    use super::{Batch, Checkpoints, PolicyTrainSettings, adam_settings, loss_and_grads, part_loss_and_grads, train};
     use crate::data::TaskKind;
+    use crate::nn::{AdamSettings, AdamW, CandleParams, Params};
     use crate::policy::batch::dropout_mask;
     use crate::policy::{FlowNetConfig, FlowPolicy, Normalizer, PolicyConfig, PolicyData, Prediction};
     use crate::rng::Rng;
@@ -584,6 +292,7 @@ mod tests {
             history: Vec::new(),
             grip_timer: false,
             predict: Prediction::Action,
+            arch: crate::policy::Arch::Mlp,
         };
         let norm = Normalizer {
             obs_mean: vec![0.0; 5],
@@ -608,11 +317,11 @@ mod tests {
         let policy = FlowPolicy::new(config, 3).unwrap();
         // Non-zero biases, so their gradients and the FiLM path are exercised.
         let mut rng = Rng::new(9);
-        for var in policy.varmap.all_vars() {
-            let n = var.elem_count();
-            let v: Vec<f32> = (0..n).map(|_| 0.3 * rng.normal() as f32).collect();
-            var.set(&Tensor::from_vec(v, var.dims(), &Device::Cpu).unwrap()).unwrap();
+        let mut p = (*policy.params()).clone();
+        for v in p.values_mut() {
+            v.iter_mut().for_each(|x| *x = 0.3 * rng.normal() as f32);
         }
+        policy.set_params(p);
         policy
     }
 
@@ -632,25 +341,58 @@ mod tests {
         }
     }
 
-    /// The loss of train.rs's candle formulation (kept as the reference).
-    fn candle_loss(policy: &FlowPolicy, b: &Batch, kd: usize) -> Tensor {
+    fn data(policy: &FlowPolicy, n: usize, kd: usize) -> PolicyData {
+        let mut rng = Rng::new(11);
+        let mut draw = |k: usize| -> Vec<f32> { (0..k).map(|_| rng.normal() as f32).collect() };
+        PolicyData {
+            obs: draw(n * 10),
+            chunks: draw(n * 12),
+            cond: draw(n * kd),
+            weights: (0..n).map(|i| 0.5 + (i % 7) as f32 * 0.2).collect(),
+            held: vec![None; n],
+            norm: policy.config.norm.clone(),
+            n,
+            obs_width: 10,
+            frames_width: 10,
+            chunk_width: 12,
+            cond_dim: kd,
+        }
+    }
+
+    /// The loss of train.rs's formulation in candle (kept as the reference), on `vars`.
+    fn candle_loss(policy: &FlowPolicy, vars: &CandleParams, b: &Batch, kd: usize) -> Tensor {
         let dev = Device::Cpu;
-        let xt = Tensor::from_slice(&b.xt, (b.rows, 12), &dev).unwrap();
-        let tt = Tensor::from_slice(&b.t, (b.rows, 1), &dev).unwrap();
-        let obs = Tensor::from_slice(&b.obs, (b.rows, 10), &dev).unwrap();
-        let z = (kd > 0).then(|| Tensor::from_slice(&b.z, (b.rows, kd), &dev).unwrap());
-        let target = Tensor::from_slice(&b.target, (b.rows, 12), &dev).unwrap();
+        let t = |v: &[f32], w: usize| Tensor::from_slice(v, (b.rows, w), &dev).unwrap();
+        let inputs = crate::policy::FlowInputs {
+            rows: b.rows,
+            x: t(&b.xt, 12),
+            t: t(&b.t, 1),
+            obs: t(&b.obs, 10),
+            z: (kd > 0).then(|| t(&b.z, kd)),
+        };
+        let mask_width = policy.config.net.width;
+        let mut ops = crate::nn::CandleOps { params: vars };
+        let out = policy.net().forward(&mut ops, &inputs, &|k| b.layer_mask(k, mask_width)).unwrap();
         let wt = Tensor::from_slice(&b.w, b.rows, &dev).unwrap();
         let wsum: f32 = b.w.iter().sum();
-        let out = policy.output(&xt, &tt, &obs, z.as_ref()).unwrap();
-        let per_sample = (out - target).unwrap().sqr().unwrap().mean(1).unwrap();
+        let per_sample = (out - t(&b.target, 12)).unwrap().sqr().unwrap().mean(1).unwrap();
         ((per_sample * wt).unwrap().sum_all().unwrap() / f64::from(wsum)).unwrap()
     }
 
-    /// Every weight of `p`, in name order.
+    fn flat(t: &Tensor) -> Vec<f32> {
+        t.flatten_all().unwrap().to_vec1::<f32>().unwrap()
+    }
+
+    /// Every weight of `p`, in declaration order.
     fn weights(p: &FlowPolicy) -> Vec<f32> {
-        let snap = crate::nnutil::snapshot(&p.varmap).unwrap();
-        snap.values().flat_map(|t| t.flatten_all().unwrap().to_vec1::<f32>().unwrap()).collect()
+        p.params().values().concat()
+    }
+
+    fn close(a: &[f32], b: &[f32], tol: f32, what: &str) {
+        assert_eq!(a.len(), b.len(), "{what}");
+        let scale = b.iter().fold(0f32, |m, x| m.max(x.abs())).max(1e-6);
+        let err = a.iter().zip(b).fold(0f32, |m, (x, y)| m.max((x - y).abs()));
+        assert!(err <= tol * scale, "{what}: max error {err} vs scale {scale}");
     }
 
     /// Training with checkpoint selection ends with the weights of the checkpoint scored best
@@ -658,22 +400,7 @@ mod tests {
     #[test]
     fn checkpoint_selection_keeps_the_best_scored_weights() {
         let policy = small_policy(0);
-        let n = 40;
-        let mut rng = Rng::new(11);
-        let mut draw = |k: usize| -> Vec<f32> { (0..k).map(|_| rng.normal() as f32).collect() };
-        let data = PolicyData {
-            obs: draw(n * 10),
-            chunks: draw(n * 12),
-            cond: Vec::new(),
-            weights: vec![1.0; n],
-            held: vec![None; n],
-            norm: policy.config.norm.clone(),
-            n,
-            obs_width: 10,
-            frames_width: 10,
-            chunk_width: 12,
-            cond_dim: 0,
-        };
+        let data = data(&policy, 40, 0);
         let s = PolicyTrainSettings { steps: 30, batch: 8, warmup: 2, hand_noise_m: 0.0, ..Default::default() };
         let at = |step: usize| step.is_multiple_of(10);
         let mut seen = Vec::new();
@@ -688,146 +415,179 @@ mod tests {
         assert_eq!(weights(&policy), seen[1]);
     }
 
-    fn close(a: &[f32], b: &[f32], tol: f32, what: &str) {
-        assert_eq!(a.len(), b.len(), "{what}");
-        let scale = b.iter().fold(0f32, |m, x| m.max(x.abs())).max(1e-6);
-        let err = a.iter().zip(b).fold(0f32, |m, (x, y)| m.max((x - y).abs()));
-        assert!(err <= tol * scale, "{what}: max error {err} vs scale {scale}");
+    /// The small policy with the transformer network instead of the MLP.
+    fn small_transformer() -> FlowPolicy {
+        let mut config = small_policy(2).config;
+        config.net.arch = crate::policy::Arch::Transformer(crate::policy::TransformerConfig {
+            d_model: 8,
+            heads: 2,
+            d_ff: 16,
+            layers: 2,
+        });
+        FlowPolicy::new(config, 5).unwrap()
     }
 
+    /// A seeded run gives the same weights, bit for bit, on 1, 2, 3 and 4 threads (a batch of
+    /// 300 rows: three parts, the last one short), for the MLP with dropout and the conditioning
+    /// noise on, and for the transformer.
     #[test]
-    fn tanh_is_within_1e7_of_libm() {
-        let mut worst = 0f32;
-        for i in -200_000..=200_000 {
-            let x = i as f32 * 1e-4;
-            worst = worst.max((super::super::elementwise::tanh(x) - x.tanh()).abs());
+    fn weights_are_bit_identical_on_any_number_of_threads() {
+        for (name, make, dropout) in
+            [("mlp", (|| small_policy(2)) as fn() -> FlowPolicy, 0.2), ("transformer", small_transformer, 0.0)]
+        {
+            let mut runs = Vec::new();
+            for threads in [1, 2, 3, 4] {
+                let policy = make();
+                let data = data(&policy, 400, 2);
+                let s = PolicyTrainSettings { steps: 4, batch: 300, warmup: 2, dropout, ..Default::default() };
+                let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+                pool.install(|| train(&policy, &data, &s, &mut |_| true, None)).unwrap();
+                runs.push((threads, weights(&policy)));
+            }
+            let first = &runs[0].1;
+            assert_ne!(first, &weights(&make()), "{name}: training changed the weights");
+            for (threads, w) in &runs[1..] {
+                assert!(
+                    w.iter().zip(first).all(|(a, b)| a.to_bits() == b.to_bits()),
+                    "{name}: {threads} threads differ from one"
+                );
+            }
         }
-        assert!(worst < 2e-7, "worst error {worst}");
-        assert!(
-            (super::super::elementwise::tanh(100.0) - 1.0).abs() < 1e-7
-                && (super::super::elementwise::tanh(-100.0) + 1.0).abs() < 1e-7
-        );
     }
 
-    /// The two halves of a batch, each with the whole batch's weight sum, add up to the whole
-    /// batch's loss and gradients (what the two-thread step relies on), and `loss_and_grads`,
-    /// split or not, returns them.
+    /// The transformer learns: on a small set whose chunks follow from the observations its
+    /// training loss falls below 40% of where it started (a network blind to them stays near 60%).
     #[test]
-    fn batch_halves_add_up_to_the_whole() {
+    fn the_transformer_fits_a_small_set() {
+        let policy = small_transformer();
+        let mut data = data(&policy, 64, 2);
+        // Chunks that follow from the observation (each value one of the latest frame's), so a
+        // network that reads its inputs can drive the loss far below the noise-only floor (about
+        // 0.6 here: the part of a chunk that x_t alone cannot tell).
+        for i in 0..data.n {
+            for j in 0..12 {
+                data.chunks[i * 12 + j] = data.obs[i * 10 + 5 + j % 5];
+            }
+        }
+        let s = PolicyTrainSettings {
+            steps: 800,
+            batch: 32,
+            warmup: 20,
+            lr: 3e-3,
+            hand_noise_m: 0.0,
+            ..Default::default()
+        };
+        let out = train(&policy, &data, &s, &mut |_| true, None).unwrap();
+        let (first, last) = (out.losses[0].1, out.losses[out.losses.len() - 1].1);
+        assert!(last < 0.4 * first, "loss {first} -> {last}");
+    }
+
+    /// The parts of a batch add up to the whole batch's loss and gradients.
+    #[test]
+    fn parts_add_up_to_the_whole() {
         for kd in [0, 2] {
             let policy = small_policy(kd);
-            let fast = FastTrainer::new(&policy).unwrap();
-            let b = batch(40, kd);
+            let params = policy.params();
+            let b = batch(150, kd);
             let wsum: f32 = b.w.iter().sum();
-            let (l, g) = fast.partial(&b, wsum);
-            let (l1, g1) = fast.partial(&b.rows(0, 13), wsum);
-            let (l2, g2) = fast.partial(&b.rows(13, 40), wsum);
-            assert!((l - (l1 + l2)).abs() <= 1e-5 * l.abs(), "{l} vs {l1} + {l2}");
-            for ((a, x), y) in g.iter().zip(&g1).zip(&g2) {
-                let sum: Vec<f32> = x.iter().zip(y).map(|(p, q)| p + q).collect();
-                close(&sum, a, 1e-4, "halves");
-            }
-            let (ls, gs) = fast.loss_and_grads(&b);
-            assert!((ls - l).abs() <= 1e-5 * l.abs());
-            for (a, x) in g.iter().zip(&gs) {
-                close(x, a, 1e-4, "loss_and_grads");
+            let (l, g) = part_loss_and_grads(policy.net(), &params, &b, wsum).unwrap();
+            let (lp, gp) = loss_and_grads(policy.net(), &params, b.rows, wsum, &|lo, hi| b.rows(lo, hi)).unwrap();
+            assert!((l - lp).abs() <= 1e-5 * l.abs(), "{l} vs {lp}");
+            for (a, x) in g.iter().zip(&gp) {
+                close(x, a, 1e-4, "parts");
             }
         }
     }
 
     /// With a dropout mask the gradients are those of the masked network: central differences of
-    /// the loss (step 0.01) agree with the hand-written backward pass, and a mask of ones changes
-    /// nothing.
+    /// the loss (step 0.01) agree with the backward pass, and a mask of ones changes nothing.
     #[test]
     fn dropout_gradients_match_finite_differences() {
         let policy = small_policy(2);
-        let mut fast = FastTrainer::new(&policy).unwrap();
+        let mut params: Params = (*policy.params()).clone();
+        let net = policy.net();
         let mut b = batch(8, 2);
-        let (l_plain, g_plain) = fast.loss_and_grads(&b);
+        let wsum: f32 = b.w.iter().sum();
+        let (l_plain, g_plain) = part_loss_and_grads(net, &params, &b, wsum).unwrap();
         b.drop = vec![1.0; 8 * 16 * 3];
-        let (l_ones, g_ones) = fast.loss_and_grads(&b);
+        let (l_ones, g_ones) = part_loss_and_grads(net, &params, &b, wsum).unwrap();
         assert!((l_plain - l_ones).abs() <= 1e-7 * l_plain.abs());
         for (a, x) in g_plain.iter().zip(&g_ones) {
             close(x, a, 1e-6, "mask of ones");
         }
         b.drop = dropout_mask(&mut Rng::new(4), 8 * 16 * 3, 0.3);
         assert!(b.drop.contains(&0.0) && b.drop.iter().any(|&m| m > 1.0));
-        let (l_drop, grads) = fast.loss_and_grads(&b);
+        let (l_drop, grads) = part_loss_and_grads(net, &params, &b, wsum).unwrap();
         assert!((l_drop - l_plain).abs() > 1e-4, "the mask changed nothing");
-        // A few weights of the first layer, a block and the FiLM layer (which reaches the loss
-        // only through the masked units).
-        for (k, i) in [(INPUT, 7), (BLOCK0, 40), (BLOCK0 + 1, 3), (FILM, 11), (CTX1, 5)] {
+        // A few weights of the first layer, the blocks, the FiLM layer (which reaches the loss
+        // only through the masked units) and the context encoder.
+        let n = net.mlp().unwrap().layers();
+        for (layer, i) in [(n.input, 7), (n.blocks[0], 40), (n.blocks[1], 3), (n.film, 11), (n.ctx1, 5)] {
             let h = 1e-2f32;
-            let w0 = fast.layers[k].w[i];
-            fast.layers[k].w[i] = w0 + h;
-            let up = fast.loss_and_grads(&b).0;
-            fast.layers[k].w[i] = w0 - h;
-            let down = fast.loss_and_grads(&b).0;
-            fast.layers[k].w[i] = w0;
+            let w0 = params.get(layer.w)[i];
+            params.get_mut(layer.w)[i] = w0 + h;
+            let up = part_loss_and_grads(net, &params, &b, wsum).unwrap().0;
+            params.get_mut(layer.w)[i] = w0 - h;
+            let down = part_loss_and_grads(net, &params, &b, wsum).unwrap().0;
+            params.get_mut(layer.w)[i] = w0;
             let numeric = (up - down) / (2.0 * h);
-            let analytic = grads[2 * k][i];
+            let analytic = grads[layer.w.index()][i];
             assert!(
                 (numeric - analytic).abs() <= 2e-3 + 0.02 * analytic.abs(),
-                "layer {k} weight {i}: numeric {numeric} vs analytic {analytic}"
+                "weight {i} of a layer: numeric {numeric} vs analytic {analytic}"
             );
         }
     }
 
-    /// The hand-written step computes candle's output, loss and gradients, and its AdamW
-    /// update is candle's `AdamW::step`.
+    /// The training step computes candle's output, loss and gradients (with and without a
+    /// dropout mask), its AdamW update is candle's `AdamW::step`, and the forward pass after the
+    /// step is candle's.
     #[test]
-    fn fast_step_matches_candle_autograd_and_adamw() {
-        for kd in [0, 2] {
+    fn step_matches_candle_autograd_and_adamw() {
+        for (kd, dropout) in [(0, false), (2, false), (2, true)] {
             let policy = small_policy(kd);
-            let b = batch(7, kd);
-            let mut fast = FastTrainer::new(&policy).unwrap();
-            let loss = candle_loss(&policy, &b, kd);
-            let (fl, grads) = fast.loss_and_grads(&b);
+            let mut b = batch(7, kd);
+            if dropout {
+                b.drop = dropout_mask(&mut Rng::new(8), 7 * 16 * 3, 0.25);
+            }
+            let mut params: Params = (*policy.params()).clone();
+            let wsum: f32 = b.w.iter().sum();
+            let (fl, grads) = part_loss_and_grads(policy.net(), &params, &b, wsum).unwrap();
+            let vars = CandleParams::new(&params).unwrap();
+            let loss = candle_loss(&policy, &vars, &b, kd);
             let cl = loss.to_scalar::<f32>().unwrap();
             assert!((fl - cl).abs() <= 1e-5 * cl.abs(), "loss {fl} vs candle {cl}");
             let store = loss.backward().unwrap();
-            let data = policy.varmap.data().lock().unwrap();
-            let names: Vec<String> = fast.named(&grads).unwrap().into_keys().collect();
-            let named = fast.named(&grads).unwrap();
-            for name in &names {
-                let g = store.get(data[name].as_tensor()).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap();
-                let ours = named[name].flatten_all().unwrap().to_vec1::<f32>().unwrap();
-                close(&ours, &g, 1e-4, name);
+            for ((var, ours), spec) in vars.vars().iter().zip(&grads).zip(params.specs()) {
+                close(ours, &flat(&store.get(var.as_tensor()).unwrap()), 1e-4, &spec.name);
             }
-            drop(data);
             // One optimiser step on both sides, then the weights agree. Adam's first step is
             // lr * g / (|g| + eps): with eps 1e-8, a gradient component near rounding noise (the
-            // two sides sum in different orders, and gemm's threading varies) can move by a
-            // sizeable part of lr, so the comparison uses eps 1, which keeps the step within lr
-            // times the gradient's error; the formula compared is the same.
-            let params = ParamsAdamW { lr: 1e-2, beta1: 0.9, beta2: 0.95, eps: 1.0, weight_decay: 1e-3 };
-            let mut opt = AdamW::new(policy.varmap.all_vars(), params).unwrap();
+            // two sides sum in different orders) can move by a sizeable part of lr, so the
+            // comparison uses eps 1, which keeps the step within lr times the gradient's error;
+            // the formula compared is the same.
+            let cp = ParamsAdamW { lr: 1e-2, beta1: 0.9, beta2: 0.95, eps: 1.0, weight_decay: 1e-3 };
+            let mut opt = CandleAdamW::new(vars.vars().to_vec(), cp).unwrap();
             opt.step(&store).unwrap();
-            fast.adamw_step(grads, 1e-2, &AdamSettings { beta1: 0.9, beta2: 0.95, eps: 1.0, weight_decay: 1e-3 });
-            let vals: Vec<Vec<f32>> = fast.params().iter().map(|p| p.to_vec()).collect();
-            let after = fast.named(&vals).unwrap();
-            let data = policy.varmap.data().lock().unwrap();
-            for name in &names {
-                let w = data[name].as_tensor().flatten_all().unwrap().to_vec1::<f32>().unwrap();
-                close(&after[name].flatten_all().unwrap().to_vec1::<f32>().unwrap(), &w, 1e-5, name);
+            let a = AdamSettings { eps: 1.0, ..adam_settings(1e-3) };
+            AdamW::new(&params, a, false).step(&mut params, &grads, 1e-2, 1.0, 0.0);
+            for ((var, ours), spec) in vars.vars().iter().zip(params.values()).zip(params.specs()) {
+                close(ours, &flat(var.as_tensor()), 1e-5, &spec.name);
             }
-            drop(data);
-            // And the forward pass matches candle's after the step.
-            let out = fast.output(&b);
-            let dev = Device::Cpu;
-            let reference = policy
-                .output(
-                    &Tensor::from_slice(&b.xt, (7, 12), &dev).unwrap(),
-                    &Tensor::from_slice(&b.t, (7, 1), &dev).unwrap(),
-                    &Tensor::from_slice(&b.obs, (7, 10), &dev).unwrap(),
-                    (kd > 0).then(|| Tensor::from_slice(&b.z, (7, kd), &dev).unwrap()).as_ref(),
-                )
-                .unwrap()
-                .flatten_all()
-                .unwrap()
-                .to_vec1::<f32>()
-                .unwrap();
-            close(&out, &reference, 1e-5, "output after one step");
+            if !dropout {
+                policy.set_params(params);
+                let dev = Device::Cpu;
+                let t = |v: &[f32], w: usize| Tensor::from_slice(v, (7, w), &dev).unwrap();
+                let z = (kd > 0).then(|| t(&b.z, kd));
+                let reference = flat(&policy.output(&t(&b.xt, 12), &t(&b.t, 1), &t(&b.obs, 10), z.as_ref()).unwrap());
+                let ours: Vec<f32> = (0..7)
+                    .flat_map(|r| {
+                        let row = |v: &[f32], w: usize| v[r * w..(r + 1) * w].to_vec();
+                        policy.output_fast(&row(&b.xt, 12), b.t[r], &row(&b.obs, 10), &row(&b.z, kd)).unwrap()
+                    })
+                    .collect();
+                close(&ours, &reference, 1e-5, "output after one step");
+            }
         }
     }
 
@@ -840,14 +600,12 @@ mod tests {
         let (f0, f1) = ([0.1f32; 5], [0.2f32; 5]);
         let frames: [&[f32]; 2] = [&f0, &f1];
         let mut rng = Rng::new(4);
+        let out = policy.net().mlp().unwrap().layers().out;
         let set_out = |w: f32, b: f32| {
-            let data = policy.varmap.data().lock().unwrap();
-            for (name, value) in [("out.weight", w), ("out.bias", b)] {
-                let var = &data[name];
-                var.set(&(var.zeros_like().unwrap() + f64::from(value)).unwrap()).unwrap();
-            }
-            drop(data);
-            policy.weights_changed();
+            let mut p = (*policy.params()).clone();
+            p.get_mut(out.w).fill(w);
+            p.get_mut(out.b).fill(b);
+            policy.set_params(p);
         };
         set_out(0.0, 1e3);
         for _ in 0..3 {

@@ -5,7 +5,6 @@
 mod attention;
 mod data;
 pub mod folder;
-pub(crate) mod layer_norm;
 mod model;
 mod net;
 mod step;

@@ -13,8 +13,8 @@ use candle_nn::{Embedding, Linear, Module, VarBuilder, embedding, linear};
 use serde::{Deserialize, Serialize};
 
 use super::attention::MaskedAttention;
-use super::layer_norm::LayerNorm;
 use crate::Result;
+use crate::nn::LayerNormOp;
 
 /// How the model is told which axis to score.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -69,7 +69,7 @@ impl Norm {
 
     /// Layer norm over the last dimension (one fused op with its backward pass).
     fn forward(&self, x: &Tensor) -> Result<Tensor> {
-        Ok(x.contiguous()?.apply_op3(&self.w, &self.b, LayerNorm)?)
+        Ok(x.contiguous()?.apply_op3(&self.w, &self.b, LayerNormOp)?)
     }
 }
 

@@ -10,11 +10,11 @@
 
 use super::attention::{block_backward_with, block_forward};
 use super::data::{Comparison, CondKey, Sequences, TextTable};
-use super::layer_norm::{backward_rows, forward_rows};
 use super::model::{RewardConfig, RewardModel};
 use super::net::{Conditioning, NetConfig, sinusoid_values};
-use crate::adamw::{AdamJob, AdamSettings};
 use crate::matmul::{linear, linear_back};
+use crate::nn::{AdamJob, AdamSettings, adamw_step};
+use crate::nn::{layer_norm_back_rows as backward_rows, layer_norm_rows as forward_rows};
 use crate::{Error, Result};
 
 /// What selects the axis of each item.
@@ -571,9 +571,9 @@ impl FastReward {
             .iter_mut()
             .zip(grads)
             .zip(self.m.iter_mut().zip(self.v.iter_mut()))
-            .map(|((p, g), (m, v))| AdamJob { p, g, g2: None, m, v, e: None })
+            .map(|((p, g), (m, v))| AdamJob { p, g, m, v, e: None })
             .collect();
-        crate::adamw::step(&mut jobs, &a, lr, self.step_t, 1.0, 0.0);
+        adamw_step(&mut jobs, &a, lr, self.step_t, 1.0, 0.0);
     }
 }
 

@@ -132,6 +132,7 @@ pub fn train(
     s: &TrainSettings,
     progress: &mut dyn FnMut(&EpochReport) -> bool,
 ) -> Result<TrainOutcome> {
+    let _span = tracing::info_span!("reward_train", comparisons = labels.train.len(), seed = s.seed).entered();
     let mut fast = FastReward::new(model)?;
     let mut rng = Rng::derive(s.seed, 0x7EA1_0000);
     let mut order: Vec<usize> = (0..labels.train.len()).collect();

@@ -117,11 +117,12 @@ pub fn run_unit(
     method: Method,
     log: &mut dyn FnMut(&str),
 ) -> Result<UnitResult> {
+    let _span = tracing::info_span!("experiment_unit", task = task.name(), seed, method = method.name()).entered();
     let sd = prepare::seed_dir(out, task, seed);
     let mut phases: Vec<(String, f64)> = Vec::new();
     let (demos, s) = demos_project(&sd.join("demos"), task, config.demos_of(task), seed as u64)?;
     add_fresh(&mut phases, s.as_ref());
-    let episodes = policy::load_all(&demos)?;
+    let episodes = crate::methods::load_all(&demos)?;
     let reward = RewardOptions { epochs: config.reward_epochs, stride: 8, ..RewardOptions::default() };
     let spec = LabelSpec { pairs: config.pairs_of(task), seed: seed as u64, reward: &reward };
     let encoder = || TextEncoder::load_default();

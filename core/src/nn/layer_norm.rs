@@ -1,10 +1,15 @@
-//! Layer norm over the last dimension as one candle op with its own backward pass:
-//! y = (x - mean) / sqrt(var + 1e-5) * w + b, var the biased variance (as `torch.layer_norm`).
-//! candle-nn 0.11's fused layer norm has no backward pass, and the composite version made about
-//! nine tensors forward and twenty backward per call.
+//! Layer norm over the last dimension: y = (x - mean) / sqrt(var + eps) * w + b, var the biased
+//! variance (as `torch.layer_norm`); eps 1e-5 unless given (BERT's is 1e-12).
+//!
+//! Three forms share the row kernels here: the [`LayerNorm`] layer (buffers, and in candle the
+//! composite formulation, the gradient test's reference), and [`LayerNormOp`], one candle op
+//! with this backward pass for networks still run through candle's autograd (candle-nn 0.11's
+//! fused layer norm has no backward pass, and the composite version made about nine tensors
+//! forward and twenty backward per call).
 
-use candle_core::{CpuStorage, CustomOp3, Layout, Shape, Tensor};
+use candle_core::{CpuStorage, CustomOp3, D, Layout, Shape, Tensor};
 
+use super::{Back, Buf, Cache, CandleParams, Init, Layer, ParamId, Params, accumulate, add_grad};
 use crate::nnutil::contiguous_f32;
 
 /// The op's name in errors.
@@ -12,8 +17,58 @@ const OP: &str = "layer norm";
 
 const EPS: f32 = 1e-5;
 
-/// The layer-norm op: arguments x (.., d), weight (d), bias (d).
-pub struct LayerNorm;
+/// A layer norm's weights (scale `w`, shift `b`, both of width `d`).
+#[derive(Clone, Copy, Debug)]
+pub struct LayerNorm {
+    pub w: ParamId,
+    pub b: ParamId,
+    pub d: usize,
+}
+
+impl LayerNorm {
+    /// Declares `name.weight` (ones) and `name.bias` (zeros) of width `d`.
+    pub fn new(p: &mut Params, name: &str, d: usize) -> Self {
+        let w = p.add(&format!("{name}.weight"), &[d], Init::Ones);
+        let b = p.add(&format!("{name}.bias"), &[d], Init::Zeros);
+        Self { w, b, d }
+    }
+}
+
+impl Layer for LayerNorm {
+    fn forward(&self, p: &Params, xs: &[&Buf], _train: bool) -> (Buf, Cache) {
+        let mut y = vec![0f32; xs[0].data.len()];
+        forward_rows(&xs[0].data, p.get(self.w), p.get(self.b), &mut y);
+        (Buf::new(y, self.d), Vec::new())
+    }
+
+    fn backward(&self, b: Back<'_>) {
+        let x = &b.xs[0].data;
+        let (mut dx, mut dw, mut db) = (vec![0f32; x.len()], vec![0f32; self.d], vec![0f32; self.d]);
+        backward_rows(x, b.params.get(self.w), b.dy, &mut dx, &mut dw, &mut db);
+        accumulate(&mut b.grads[self.w.index()], dw);
+        accumulate(&mut b.grads[self.b.index()], db);
+        if b.need[0] {
+            add_grad(&mut b.dx[0], dx);
+        }
+    }
+
+    fn has_weights(&self) -> bool {
+        true
+    }
+
+    /// The composite formulation (mean, variance, scale, shift), independent of the row kernels.
+    fn candle(&self, p: &CandleParams, xs: &[&Tensor]) -> crate::Result<Tensor> {
+        let x = xs[0];
+        let mean = x.mean_keepdim(D::Minus1)?;
+        let xc = x.broadcast_sub(&mean)?;
+        let var = xc.sqr()?.mean_keepdim(D::Minus1)?;
+        let xn = xc.broadcast_div(&(var + f64::from(EPS))?.sqrt()?)?;
+        Ok(xn.broadcast_mul(p.tensor(self.w))?.broadcast_add(p.tensor(self.b))?)
+    }
+}
+
+/// The layer-norm op for candle's autograd: arguments x (.., d), weight (d), bias (d).
+pub struct LayerNormOp;
 
 /// The row's normalised values into `xn`; returns 1 / sqrt(var + eps).
 #[inline]
@@ -29,7 +84,7 @@ fn normalise(x: &[f32], xn: &mut [f32], eps: f32) -> f32 {
 }
 
 /// y = the layer norm of each row of `x` (rows of `w.len()` values) times `w` plus `b`.
-pub(super) fn forward_rows(x: &[f32], w: &[f32], b: &[f32], y: &mut [f32]) {
+pub(crate) fn forward_rows(x: &[f32], w: &[f32], b: &[f32], y: &mut [f32]) {
     forward_rows_eps(x, w, b, EPS, y);
 }
 
@@ -47,7 +102,7 @@ crate::wide::wide_fn! {
 
 /// The backward pass of [`forward_rows`] for the output gradient `dy`: `dx` is overwritten, the
 /// weight and bias gradients are added to `dw` and `db`.
-pub(super) fn backward_rows(x: &[f32], w: &[f32], dy: &[f32], dx: &mut [f32], dw: &mut [f32], db: &mut [f32]) {
+pub(crate) fn backward_rows(x: &[f32], w: &[f32], dy: &[f32], dx: &mut [f32], dw: &mut [f32], db: &mut [f32]) {
     let d = w.len();
     let (mut xn, mut g) = (vec![0f32; d], vec![0f32; d]);
     for ((xr, gr), dxr) in x.chunks(d).zip(dy.chunks(d)).zip(dx.chunks_mut(d)) {
@@ -65,7 +120,7 @@ pub(super) fn backward_rows(x: &[f32], w: &[f32], dy: &[f32], dx: &mut [f32], dw
     }
 }
 
-impl CustomOp3 for LayerNorm {
+impl CustomOp3 for LayerNormOp {
     fn name(&self) -> &'static str {
         "layer-norm"
     }
@@ -121,7 +176,7 @@ impl CustomOp3 for LayerNorm {
 mod tests {
     use candle_core::{D, Device, Tensor, Var};
 
-    use super::LayerNorm;
+    use super::LayerNormOp;
     use crate::nnutil::assert_close;
 
     /// The composite formulation the op replaces.
@@ -141,7 +196,7 @@ mod tests {
         let w = Var::from_tensor(&Tensor::randn(1f32, 0.3, 8, &dev).unwrap()).unwrap();
         let b = Var::from_tensor(&Tensor::randn(0f32, 0.3, 8, &dev).unwrap()).unwrap();
         let probe = Tensor::randn(0f32, 1.0, (3, 5, 8), &dev).unwrap();
-        let ours = x.as_tensor().apply_op3(w.as_tensor(), b.as_tensor(), LayerNorm).unwrap();
+        let ours = x.as_tensor().apply_op3(w.as_tensor(), b.as_tensor(), LayerNormOp).unwrap();
         let theirs = composite(x.as_tensor(), w.as_tensor(), b.as_tensor());
         assert_close(&ours, &theirs, 1e-5, "output");
         let g_ours = (ours * &probe).unwrap().sum_all().unwrap().backward().unwrap();
