@@ -73,7 +73,9 @@ impl Attention {
                 sum += *pj;
             }
             let inv = 1.0 / sum;
-            row.iter_mut().for_each(|x| *x *= inv);
+            for x in row.iter_mut() {
+                *x *= inv;
+            }
         }
         p
     }

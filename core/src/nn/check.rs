@@ -37,13 +37,7 @@ pub(crate) fn flat(t: &Tensor) -> Vec<f32> {
 /// Runs `f` (a forward pass over [`Ops`] from the given inputs) on a tape and in candle, with
 /// loss = sum(y * r) for a random r, and compares the output, every weight's gradient and every
 /// input's gradient.
-fn compare(
-    what: &str,
-    params: &Params,
-    inputs: &[Buf],
-    rng: &mut Rng,
-    f: &dyn Fn(&mut dyn FnMut(&dyn DynLayer, &[usize]) -> usize),
-) {
+fn compare(what: &str, params: &Params, inputs: &[Buf], rng: &mut Rng, f: &dyn Fn(&mut Run<'_>)) {
     // The tape's side.
     let mut tape = Tape::new(params, true);
     let mut vars: Vec<super::Var> = inputs.iter().map(|b| tape.leaf(b.data.clone(), b.cols)).collect();
@@ -89,6 +83,9 @@ fn compare(
     }
 }
 
+/// Applies a layer to the values of the given indices and returns its output's index.
+type Run<'a> = dyn FnMut(&dyn DynLayer, &[usize]) -> usize + 'a;
+
 /// A layer applied through either backend (object-safe, for `compare`).
 trait DynLayer {
     fn on_tape(&self, tape: &mut Tape<'_>, xs: &[&super::Var]) -> super::Var;
@@ -106,7 +103,9 @@ impl<L: Layer + Clone + 'static> DynLayer for L {
 
 pub(crate) fn random_params(p: &mut Params, rng: &mut Rng) {
     for v in p.values_mut() {
-        v.iter_mut().for_each(|x| *x = 0.5 * rng.normal() as f32);
+        for x in v.iter_mut() {
+            *x = 0.5 * rng.normal() as f32;
+        }
     }
 }
 
@@ -121,10 +120,10 @@ fn every_layer_matches_candle_autograd() {
         let lin = Linear::new(&mut p, "lin", a, b);
         random_params(&mut p, &mut rng);
         let x = Buf::new(draw(&mut rng, rows * a), a);
-        compare(&format!("linear {case}"), &p, &[x.clone()], &mut rng, &|run| {
+        compare(&format!("linear {case}"), &p, std::slice::from_ref(&x), &mut rng, &|run| {
             run(&lin, &[0]);
         });
-        compare(&format!("gelu {case}"), &Params::new(), &[x.clone()], &mut rng, &|run| {
+        compare(&format!("gelu {case}"), &Params::new(), std::slice::from_ref(&x), &mut rng, &|run| {
             run(&Gelu, &[0]);
         });
         // Layer norm, its inputs off centre so the mean matters.
@@ -150,7 +149,7 @@ fn every_layer_matches_candle_autograd() {
         });
         // Mask (dropout).
         let mask: Vec<f32> = (0..rows * a).map(|_| if rng.unit() < 0.3 { 0.0 } else { 1.4 }).collect();
-        compare(&format!("mask {case}"), &Params::new(), &[x.clone()], &mut rng, &|run| {
+        compare(&format!("mask {case}"), &Params::new(), std::slice::from_ref(&x), &mut rng, &|run| {
             run(&Mask { mask: mask.clone() }, &[0]);
         });
         // Add, Columns and Reshape.
@@ -165,7 +164,7 @@ fn every_layer_matches_candle_autograd() {
         );
         let start = rng.below(a);
         let len = 1 + rng.below(a - start);
-        compare(&format!("columns {case}"), &Params::new(), &[x.clone()], &mut rng, &|run| {
+        compare(&format!("columns {case}"), &Params::new(), std::slice::from_ref(&x), &mut rng, &|run| {
             run(&Columns { start, len }, &[0]);
         });
         let xr = Buf::new(draw(&mut rng, rows * 6), 6);

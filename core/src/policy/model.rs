@@ -54,13 +54,13 @@ const CHUNK_CLIP: f32 = 15.0;
 impl FlowPolicy {
     /// A freshly initialised policy.
     pub fn new(config: PolicyConfig, seed: u64) -> Result<Self> {
-        if let super::Arch::Transformer(t) = &config.net.arch {
-            if t.heads == 0 || t.d_model == 0 || t.d_model % (2 * t.heads) != 0 || t.layers == 0 {
-                return Err(Error::Invalid(format!(
-                    "transformer width {} must be a positive multiple of twice its {} heads, with at least one layer",
-                    t.d_model, t.heads
-                )));
-            }
+        if let super::Arch::Transformer(t) = &config.net.arch
+            && (t.heads == 0 || t.d_model == 0 || !t.d_model.is_multiple_of(2 * t.heads) || t.layers == 0)
+        {
+            return Err(Error::Invalid(format!(
+                "transformer width {} must be a positive multiple of twice its {} heads, with at least one layer",
+                t.d_model, t.heads
+            )));
         }
         let mut params = Params::new();
         let net = PolicyNet::new(&config.net, &mut params);

@@ -110,7 +110,7 @@ impl FlowNetConfig {
 /// The policy's network, of either architecture.
 pub enum PolicyNet {
     Mlp(FlowNet),
-    Transformer(FlowTransformer),
+    Transformer(Box<FlowTransformer>),
 }
 
 impl PolicyNet {
@@ -118,7 +118,7 @@ impl PolicyNet {
     pub fn new(cfg: &FlowNetConfig, p: &mut Params) -> Self {
         match &cfg.arch {
             Arch::Mlp => Self::Mlp(FlowNet::new(cfg, p)),
-            Arch::Transformer(t) => Self::Transformer(FlowTransformer::new(cfg, t, p)),
+            Arch::Transformer(t) => Self::Transformer(Box::new(FlowTransformer::new(cfg, t, p))),
         }
     }
 

@@ -319,7 +319,9 @@ mod tests {
         let mut rng = Rng::new(9);
         let mut p = (*policy.params()).clone();
         for v in p.values_mut() {
-            v.iter_mut().for_each(|x| *x = 0.3 * rng.normal() as f32);
+            for x in v.iter_mut() {
+                *x = 0.3 * rng.normal() as f32;
+            }
         }
         policy.set_params(p);
         policy
@@ -559,7 +561,7 @@ mod tests {
             assert!((fl - cl).abs() <= 1e-5 * cl.abs(), "loss {fl} vs candle {cl}");
             let store = loss.backward().unwrap();
             for ((var, ours), spec) in vars.vars().iter().zip(&grads).zip(params.specs()) {
-                close(ours, &flat(&store.get(var.as_tensor()).unwrap()), 1e-4, &spec.name);
+                close(ours, &flat(store.get(var.as_tensor()).unwrap()), 1e-4, &spec.name);
             }
             // One optimiser step on both sides, then the weights agree. Adam's first step is
             // lr * g / (|g| + eps): with eps 1e-8, a gradient component near rounding noise (the
