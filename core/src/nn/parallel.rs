@@ -80,7 +80,7 @@ mod imp {
     }
 
     pub(super) fn map<T: Sync, R: Send>(items: &[T], f: &(dyn Fn(&T) -> R + Sync)) -> Vec<R> {
-        items.iter().map(f).collect()
+        crate::matmul::serial(|| items.iter().map(f).collect())
     }
 
     pub(super) fn for_each_mut<T: Send>(items: &mut [T], f: &(dyn Fn(&mut T) + Sync)) {
