@@ -6,13 +6,15 @@
 use candle_core::{Device, Tensor, Var as CandleVar};
 
 use super::{
-    Add, Attention, AttnMask, Buf, CandleParams, Columns, Concat, Film, Gelu, Layer, LayerNorm, Linear, Mask, Ops,
-    Params, Position, Reshape, SinCos, Stack, Tape,
+    Add, Attention, AttnMask, Buf, CandleParams, Columns, Concat, Film, FilmGelu, Gelu, Layer, LayerNorm, Linear, Mask,
+    Ops, Params, Position, Reshape, SinCos, Stack, Tape,
 };
 use crate::rng::Rng;
 
-/// Relative tolerance of a layer's comparison (to the largest magnitude of the reference).
-pub(crate) const LAYER_TOL: f32 = 2e-5;
+/// Relative tolerance of a layer's comparison (to the largest magnitude of the reference): the
+/// f32 rounding of different summation orders, and GELU's tanh (within 2e-7 of libm's in
+/// absolute terms, `kernels::tanh`), which the FiLM + GELU layer's gradients carry to about 2e-5.
+pub(crate) const LAYER_TOL: f32 = 5e-5;
 /// Relative tolerance of a network's comparison: GELU's tanh (within 2e-7 of libm's, see
 /// `kernels::tanh`) and the summation orders add up over the layers.
 pub(crate) const NET_TOL: f32 = 1e-4;
@@ -139,8 +141,11 @@ fn every_layer_matches_candle_autograd() {
         let k = rng.below(nb);
         let u = Buf::new(draw(&mut rng, rows * b), b);
         let film = Buf::new(draw(&mut rng, rows * 2 * b * nb), 2 * b * nb);
-        compare(&format!("film {case}"), &Params::new(), &[u.clone(), film], &mut rng, &|run| {
+        compare(&format!("film {case}"), &Params::new(), &[u.clone(), film.clone()], &mut rng, &|run| {
             run(&Film { k }, &[0, 1]);
+        });
+        compare(&format!("film+gelu {case}"), &Params::new(), &[u.clone(), film], &mut rng, &|run| {
+            run(&FilmGelu { k }, &[0, 1]);
         });
         // Concat of two or three inputs.
         let c = Buf::new(draw(&mut rng, rows * 3), 3);

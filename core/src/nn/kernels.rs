@@ -86,6 +86,44 @@ wide_fn! {
     }
 }
 
+/// The pre-activations of a fused FiLM + GELU block and their tanh (its forward pass's cache).
+pub(crate) struct Pre<'a> {
+    pub s: &'a [f32],
+    pub th: &'a [f32],
+}
+
+wide_fn! {
+    /// The backward pass of gelu(FiLM block `k`) (width `w`, FiLM rows of width `fw`) from dy,
+    /// the gradient of its output: returns du, and adds block k's dgamma and dbeta into `dfilm`.
+    pub(crate) fn film_gelu_back(
+        dy: &[f32],
+        pre: &Pre<'_>,
+        u: &[f32],
+        film: &[f32],
+        dfilm: &mut [f32],
+        k: usize,
+        w: usize,
+        fw: usize,
+    ) -> Vec<f32> {
+        let mut du = vec![0f32; u.len()];
+        let rows = du.chunks_exact_mut(w).zip(dfilm.chunks_exact_mut(fw)).zip(film.chunks_exact(fw));
+        let ins = dy.chunks_exact(w).zip(u.chunks_exact(w)).zip(pre.s.chunks_exact(w).zip(pre.th.chunks_exact(w)));
+        for (((du_r, df), f), ((dy_r, u_r), (s_r, th_r))) in rows.zip(ins) {
+            let gamma = &f[2 * k * w..(2 * k + 1) * w];
+            let (dgamma, dbeta) = df[2 * k * w..(2 * k + 2) * w].split_at_mut(w);
+            let outputs = du_r.iter_mut().zip(dgamma.iter_mut()).zip(dbeta.iter_mut());
+            let inputs = dy_r.iter().zip(u_r).zip(gamma).zip(s_r.iter().zip(th_r));
+            for ((((d, u), g), (s, t)), ((o_du, o_dg), o_db)) in inputs.zip(outputs) {
+                let ds = d * gelu_grad(*s, *t);
+                *o_du = ds * (g + 1.0);
+                *o_dg += ds * u;
+                *o_db += ds;
+            }
+        }
+        du
+    }
+}
+
 #[cfg(test)]
 mod tests {
     #[test]

@@ -20,6 +20,7 @@ pub(crate) mod check;
 mod columns;
 mod concat;
 mod film;
+mod film_gelu;
 mod gelu;
 mod kernels;
 mod layer_norm;
@@ -40,6 +41,7 @@ pub use candle::{CandleOps, CandleParams};
 pub use columns::Columns;
 pub use concat::Concat;
 pub use film::Film;
+pub use film_gelu::FilmGelu;
 pub use gelu::Gelu;
 #[cfg(feature = "encoder")]
 pub(crate) use layer_norm::forward_rows_eps as layer_norm_rows_eps;

@@ -19,7 +19,7 @@ use serde::{Deserialize, Serialize};
 
 use super::transformer::{FlowTransformer, TransformerConfig};
 use crate::Result;
-use crate::nn::{Concat, Film, Gelu, Linear, Mask, Ops, Params, SinCos};
+use crate::nn::{Concat, FilmGelu, Gelu, Linear, Mask, Ops, Params, SinCos};
 
 /// Architecture sizes.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -234,8 +234,7 @@ impl FlowNet {
         h = masked(o, h, 0)?;
         for (k, block) in l.blocks.iter().enumerate() {
             let u = o.apply(*block, &[&h])?;
-            let s = o.apply(Film { k }, &[&u, &film])?;
-            h = o.apply(Gelu, &[&s])?;
+            h = o.apply(FilmGelu { k }, &[&u, &film])?;
             h = masked(o, h, k + 1)?;
         }
         o.apply(l.out, &[&h])
