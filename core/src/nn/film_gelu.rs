@@ -30,8 +30,8 @@ impl Layer for FilmGelu {
             scratch.resize(f.data.len(), 0.0);
             &mut scratch
         };
-        let pre = kernels::Pre { s: &b.cache[0], th: &b.cache[1] };
-        let du = kernels::film_gelu_back(b.dy, &pre, &u.data, &f.data, dfilm, self.k, u.cols, f.cols);
+        let x = kernels::FilmGeluIn { s: &b.cache[0], th: &b.cache[1], u: &u.data, film: &f.data };
+        let du = kernels::film_gelu_back(b.dy, &x, dfilm, self.k, u.cols, f.cols);
         if b.need[0] {
             add_grad(&mut b.dx[0], du);
         }

@@ -86,10 +86,13 @@ wide_fn! {
     }
 }
 
-/// The pre-activations of a fused FiLM + GELU block and their tanh (its forward pass's cache).
-pub(crate) struct Pre<'a> {
+/// What the backward pass of a fused FiLM + GELU block reads: its pre-activations `s` and their
+/// tanh (the forward pass's cache), its input `u` and the FiLM rows.
+pub(crate) struct FilmGeluIn<'a> {
     pub s: &'a [f32],
     pub th: &'a [f32],
+    pub u: &'a [f32],
+    pub film: &'a [f32],
 }
 
 wide_fn! {
@@ -97,17 +100,15 @@ wide_fn! {
     /// the gradient of its output: returns du, and adds block k's dgamma and dbeta into `dfilm`.
     pub(crate) fn film_gelu_back(
         dy: &[f32],
-        pre: &Pre<'_>,
-        u: &[f32],
-        film: &[f32],
+        x: &FilmGeluIn<'_>,
         dfilm: &mut [f32],
         k: usize,
         w: usize,
         fw: usize,
     ) -> Vec<f32> {
-        let mut du = vec![0f32; u.len()];
-        let rows = du.chunks_exact_mut(w).zip(dfilm.chunks_exact_mut(fw)).zip(film.chunks_exact(fw));
-        let ins = dy.chunks_exact(w).zip(u.chunks_exact(w)).zip(pre.s.chunks_exact(w).zip(pre.th.chunks_exact(w)));
+        let mut du = vec![0f32; x.u.len()];
+        let rows = du.chunks_exact_mut(w).zip(dfilm.chunks_exact_mut(fw)).zip(x.film.chunks_exact(fw));
+        let ins = dy.chunks_exact(w).zip(x.u.chunks_exact(w)).zip(x.s.chunks_exact(w).zip(x.th.chunks_exact(w)));
         for (((du_r, df), f), ((dy_r, u_r), (s_r, th_r))) in rows.zip(ins) {
             let gamma = &f[2 * k * w..(2 * k + 1) * w];
             let (dgamma, dbeta) = df[2 * k * w..(2 * k + 2) * w].split_at_mut(w);
