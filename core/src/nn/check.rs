@@ -6,8 +6,8 @@
 use candle_core::{Device, Tensor, Var as CandleVar};
 
 use super::{
-    Add, Attention, AttnMask, Buf, CandleParams, Columns, Concat, Film, FilmGelu, Gelu, Layer, LayerNorm, Linear, Mask,
-    Ops, Params, Position, Reshape, SinCos, Stack, Tape,
+    Add, Attention, AttnMask, Buf, CandleParams, Columns, Concat, FilmGelu, Gelu, Layer, LayerNorm, Linear, Mask, Ops,
+    Params, Position, Reshape, SinCos, Stack, Tape,
 };
 use crate::rng::Rng;
 
@@ -136,14 +136,11 @@ fn every_layer_matches_candle_autograd() {
         compare(&format!("layer norm {case}"), &p, &[xl], &mut rng, &|run| {
             run(&ln, &[0]);
         });
-        // FiLM of block k of nb.
+        // FiLM of block k of nb, then GELU.
         let nb = 1 + rng.below(3);
         let k = rng.below(nb);
         let u = Buf::new(draw(&mut rng, rows * b), b);
         let film = Buf::new(draw(&mut rng, rows * 2 * b * nb), 2 * b * nb);
-        compare(&format!("film {case}"), &Params::new(), &[u.clone(), film.clone()], &mut rng, &|run| {
-            run(&Film { k }, &[0, 1]);
-        });
         compare(&format!("film+gelu {case}"), &Params::new(), &[u.clone(), film], &mut rng, &|run| {
             run(&FilmGelu { k }, &[0, 1]);
         });

@@ -1,6 +1,7 @@
-//! FiLM of block `k` followed by GELU, as one layer: y = gelu(u * (1 + gamma_k) + beta_k), each
-//! row of the second input holding every block's gamma and beta (see [`super::Film`]). The MLP
-//! policy's hidden layers are this; fused, the backward pass is one loop over the block.
+//! FiLM (feature-wise linear modulation) of block `k` followed by GELU, as one layer:
+//! y = gelu(u * (1 + gamma_k) + beta_k), where each row of the second input holds every block's
+//! gamma and beta (widths w: gamma_0, beta_0, gamma_1, ...), w the width of u. The MLP policy's
+//! hidden layers are this; fused, the backward pass is one loop over the block.
 
 use candle_core::Tensor;
 
@@ -37,7 +38,11 @@ impl Layer for FilmGelu {
         }
     }
 
-    fn candle(&self, p: &CandleParams, xs: &[&Tensor]) -> Result<Tensor> {
-        Ok(super::Film { k: self.k }.candle(p, xs)?.gelu()?)
+    fn candle(&self, _: &CandleParams, xs: &[&Tensor]) -> Result<Tensor> {
+        let (u, f) = (xs[0], xs[1]);
+        let w = u.dim(1)?;
+        let gamma = f.narrow(1, 2 * self.k * w, w)?;
+        let beta = f.narrow(1, (2 * self.k + 1) * w, w)?;
+        Ok(u.broadcast_mul(&(gamma + 1.0)?)?.broadcast_add(&beta)?.gelu()?)
     }
 }

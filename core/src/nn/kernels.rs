@@ -66,26 +66,6 @@ wide_fn! {
     }
 }
 
-wide_fn! {
-    /// The backward pass of FiLM block `k` (width `w`, FiLM rows of width `fw`) from ds, the
-    /// gradient of its output: returns du, and adds block k's dgamma and dbeta into `dfilm`.
-    pub(crate) fn film_back(ds: &[f32], u: &[f32], film: &[f32], dfilm: &mut [f32], k: usize, w: usize, fw: usize) -> Vec<f32> {
-        let mut du = vec![0f32; u.len()];
-        let rows = du.chunks_exact_mut(w).zip(dfilm.chunks_exact_mut(fw)).zip(film.chunks_exact(fw));
-        for (((du_r, df), f), (ds_r, u_r)) in rows.zip(ds.chunks_exact(w).zip(u.chunks_exact(w))) {
-            let gamma = &f[2 * k * w..(2 * k + 1) * w];
-            let (dgamma, dbeta) = df[2 * k * w..(2 * k + 2) * w].split_at_mut(w);
-            let outputs = du_r.iter_mut().zip(dgamma.iter_mut()).zip(dbeta.iter_mut());
-            for (((d, u), g), ((o_du, o_dg), o_db)) in ds_r.iter().zip(u_r).zip(gamma).zip(outputs) {
-                *o_du = d * (g + 1.0);
-                *o_dg += d * u;
-                *o_db += *d;
-            }
-        }
-        du
-    }
-}
-
 /// What the backward pass of a fused FiLM + GELU block reads: its pre-activations `s` and their
 /// tanh (the forward pass's cache), its input `u` and the FiLM rows.
 pub(crate) struct FilmGeluIn<'a> {

@@ -19,7 +19,6 @@ mod candle;
 pub(crate) mod check;
 mod columns;
 mod concat;
-mod film;
 mod film_gelu;
 mod gelu;
 mod kernels;
@@ -40,7 +39,6 @@ pub use attention::{Attention, AttnMask};
 pub use candle::{CandleOps, CandleParams};
 pub use columns::Columns;
 pub use concat::Concat;
-pub use film::Film;
 pub use film_gelu::FilmGelu;
 pub use gelu::Gelu;
 #[cfg(feature = "encoder")]

@@ -16,11 +16,6 @@ pub fn parts(rows: usize) -> Vec<Range<usize>> {
     (0..rows.div_ceil(PART_ROWS).max(1)).map(|i| i * PART_ROWS..((i + 1) * PART_ROWS).min(rows)).collect()
 }
 
-/// Threads the current rayon pool has (the experiment gives each job a pool of one).
-pub fn threads() -> usize {
-    imp::threads()
-}
-
 /// `f` of every item, in item order, on the current pool's threads.
 pub fn map<T: Sync, R: Send>(items: &[T], f: &(dyn Fn(&T) -> R + Sync)) -> Vec<R> {
     imp::map(items, f)
@@ -52,7 +47,8 @@ pub fn sum_in_order(mut parts: Vec<super::Grads>) -> super::Grads {
 mod imp {
     use rayon::prelude::*;
 
-    pub(super) fn threads() -> usize {
+    /// Threads the current rayon pool has (the experiment gives each job a pool of one).
+    fn threads() -> usize {
         rayon::current_num_threads()
     }
 
@@ -75,10 +71,6 @@ mod imp {
 
 #[cfg(target_arch = "wasm32")]
 mod imp {
-    pub(super) fn threads() -> usize {
-        1
-    }
-
     pub(super) fn map<T: Sync, R: Send>(items: &[T], f: &(dyn Fn(&T) -> R + Sync)) -> Vec<R> {
         crate::matmul::serial(|| items.iter().map(f).collect())
     }
