@@ -1,6 +1,6 @@
 //! The Train view: a reward model trained from the UI appears in the project and in the Inspect
-//! view without a restart while the job survives a view switch; a job that fails on bad data
-//! shows its error and leaves the previous model current.
+//! view without a restart; a running job survives a view switch and a cancelled one saves
+//! nothing; a job that fails on bad data shows its error and leaves the previous model current.
 #![allow(clippy::unwrap_used, reason = "tests")]
 
 mod common;
@@ -19,11 +19,9 @@ fn a_reward_model_trained_from_the_ui_appears_and_refreshes_the_curves() {
     h.state_mut().train.reward.stride = 16;
     h.get_by_label("Train reward model").click();
     h.run_steps(2);
-    // The status bar shows the job; switching views does not stop it.
-    assert_eq!(h.state().train_jobs.running.len(), 1);
+    // Switching views does not stop the job (a job seen running across a switch: see below).
     h.get_by_label("Inspect").click();
     h.run_steps(2);
-    assert!(h.query_by_label("Reward (text, 2 epochs)").is_some(), "the status bar names the job");
     common::settle(&mut h);
 
     let name = fpl_core::reward::current_model(dir.path()).expect("a model was registered");
@@ -53,21 +51,31 @@ fn a_reward_model_trained_from_the_ui_appears_and_refreshes_the_curves() {
 }
 
 #[test]
-fn cancelling_a_reward_job_saves_nothing() {
+fn a_running_job_survives_a_view_switch_and_cancelling_it_saves_nothing() {
     let dir = tempfile::tempdir().unwrap();
     common::labelled_project(dir.path(), false);
     let mut h = common::workbench_with_project(dir.path());
     h.get_by_label("Train").click();
     h.run_steps(2);
-    h.state_mut().train.reward.epochs = 500;
-    h.state_mut().train.reward.stride = 16;
+    // The form's most epochs, every observation a token: far more work than can finish while
+    // the test looks, so the job is surely still running.
+    let epochs = 1000;
+    h.state_mut().train.reward.epochs = epochs;
+    h.state_mut().train.reward.stride = 1;
     h.get_by_label("Train reward model").click();
+    h.run_steps(2);
+    assert_eq!(h.state().train_jobs.running.len(), 1);
+    h.get_by_label("Inspect").click();
+    h.run_steps(2);
+    assert_eq!(h.state().train_jobs.running.len(), 1, "switching views does not stop the job");
+    assert!(h.query_by_label(&format!("Reward (text, {epochs} epochs)")).is_some(), "the status bar names the job");
+    h.get_by_label("Train").click();
     h.run_steps(2);
     h.get_by_label("Cancel").click();
     common::settle(&mut h);
     let done = h.state().train_jobs.history.last().unwrap();
     let err = done.result.clone().unwrap_err();
     assert!(err.contains("cancelled"), "{err}");
-    assert!(done.live.done < 500);
+    assert!(done.live.done < epochs);
     assert_eq!(fpl_core::reward::current_model(dir.path()), None);
 }

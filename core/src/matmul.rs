@@ -115,21 +115,10 @@ crate::wide::wide_fn! {
     }
 }
 
-/// Threads a matrix product may use here: candle's count (RAYON_NUM_THREADS, else the cores),
-/// or 1 inside a rayon task, which is itself one of several running side by side.
-pub(crate) fn threads() -> usize {
-    imp::threads()
-}
-
 /// Runs `f` with every matrix product inside it on the calling thread alone (a part of a batch
 /// run outside a rayon task computes what it would compute inside one).
 pub(crate) fn serial<R>(f: impl FnOnce() -> R) -> R {
     imp::serial(f)
-}
-
-/// Runs `a` and `b`, on two threads when there are two.
-pub(crate) fn join<RA: Send, RB: Send>(a: impl FnOnce() -> RA + Send, b: impl FnOnce() -> RB + Send) -> (RA, RB) {
-    imp::join(a, b)
 }
 
 #[cfg(not(target_arch = "wasm32"))]
@@ -153,9 +142,6 @@ mod imp {
         r
     }
 
-    pub(super) fn join<RA: Send, RB: Send>(a: impl FnOnce() -> RA + Send, b: impl FnOnce() -> RB + Send) -> (RA, RB) {
-        rayon::join(a, b)
-    }
 
     /// (row stride, column stride) of `x` as used.
     fn strides(x: &Mat<'_>) -> (isize, isize) {
@@ -211,9 +197,6 @@ mod imp {
         f()
     }
 
-    pub(super) fn join<RA, RB>(a: impl FnOnce() -> RA, b: impl FnOnce() -> RB) -> (RA, RB) {
-        (a(), b())
-    }
 
     fn tensor(x: &Mat<'_>) -> candle_core::Result<Tensor> {
         let t = Tensor::from_slice(&x.data[..x.rows * x.cols], (x.rows, x.cols), &Device::Cpu)?;

@@ -92,7 +92,7 @@ pub fn reward(epochs: usize, export: Option<&std::path::Path>) -> anyhow::Result
     })?;
     let total = t0.elapsed().as_secs_f64();
     let loaded = fpl_core::reward::load(&project, Some(&trained.name))?;
-    let params: usize = loaded.model.varmap.all_vars().iter().map(|v| v.elem_count()).sum();
+    let params = loaded.model.param_count();
     let cfg = &loaded.model.config;
     let seqs = Sequences::load(&project, cfg.stride, Some((cfg.obs_mean.clone(), cfg.obs_std.clone())))?;
     let ids: Vec<&str> = seqs.tokens.keys().map(String::as_str).collect();
@@ -337,7 +337,7 @@ fn reward_reference(
     out_dir: &std::path::Path,
 ) -> anyhow::Result<String> {
     use candle_core::{Device, Tensor};
-    use fpl_core::reward::{CondKey, FastReward, PackedBatch, RewardModel, build_labels};
+    use fpl_core::reward::{CondKey, PackedBatch, RewardModel, RewardTrainer, build_labels};
     // Each batch: the unique (episode, axis) items, their inputs, and winner/loser rows.
     struct Prepared {
         obs: Tensor,
@@ -378,7 +378,7 @@ fn reward_reference(
         let emb = Tensor::from_vec(e, (items.len(), cfg.net.text_dim), &dev)?;
         batches.push((Prepared { obs, emb, win, lose }, mask));
     }
-    // Our side: the training step of `fpl reward train` (fpl_core::reward::FastReward) on the
+    // Our side: the training step of `fpl reward train` (fpl_core::reward::RewardTrainer) on the
     // same comparisons, packed as training packs them.
     let packed = labels
         .train
@@ -386,7 +386,7 @@ fn reward_reference(
         .map(|chunk| PackedBatch::new(cfg, seqs, &chunk.iter().collect::<Vec<_>>(), text))
         .collect::<fpl_core::Result<Vec<_>>>()?;
     let model = RewardModel::new(cfg.clone(), opts.seed)?;
-    model.varmap.save(out_dir.join("weights.safetensors"))?;
+    model.save(&out_dir.join("weights.safetensors"))?;
     let mut tensors = std::collections::HashMap::new();
     for (k, (p, mask)) in batches.iter().enumerate() {
         tensors.insert(format!("obs{k}"), p.obs.clone());
@@ -396,26 +396,26 @@ fn reward_reference(
         tensors.insert(format!("lose{k}"), Tensor::from_vec(p.lose.clone(), p.lose.len(), &dev)?);
     }
     candle_core::safetensors::save(&tensors, out_dir.join("batches.safetensors"))?;
-    let mut fast = FastReward::new(&model)?;
-    let (l0, g0) = fast.loss_and_grads(&packed[0]);
-    fast.adamw_step(&g0, opts.lr, opts.weight_decay);
-    let l1 = fast.loss_and_grads(&packed[0]).0;
+    let mut trainer = RewardTrainer::new(&model, opts.weight_decay);
+    let (l0, g0) = trainer.loss_and_grads(&packed[0])?;
+    trainer.step(&g0, opts.lr);
+    let l1 = trainer.loss_and_grads(&packed[0])?.0;
     // Timing on a fresh model.
     let model = RewardModel::new(cfg.clone(), opts.seed)?;
-    let mut fast = FastReward::new(&model)?;
+    let mut trainer = RewardTrainer::new(&model, opts.weight_decay);
     let steps = 60;
     let mut times = Vec::with_capacity(steps);
     for s in 0..steps + 5 {
         let t0 = Instant::now();
-        let (_, grads) = fast.loss_and_grads(&packed[s % packed.len()]);
-        fast.adamw_step(&grads, opts.lr, opts.weight_decay);
+        let (_, grads) = trainer.loss_and_grads(&packed[s % packed.len()])?;
+        trainer.step(&grads, opts.lr);
         if s >= 5 {
             times.push(t0.elapsed().as_secs_f64());
         }
     }
     let mut rates: Vec<f64> = times.chunks(10).map(|c| c.len() as f64 / c.iter().sum::<f64>()).collect();
     let (rate, (lo, hi)) = median_spread(&mut rates);
-    let params_n: usize = model.varmap.all_vars().iter().map(|v| v.elem_count()).sum();
+    let params_n = model.param_count();
     let n = &cfg.net;
     let expected = serde_json::json!({
         "obs_dim": n.obs_dim, "d_model": n.d_model, "n_layers": n.n_layers, "n_heads": n.n_heads, "d_ff": n.d_ff,

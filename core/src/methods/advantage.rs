@@ -7,10 +7,8 @@
 //! 0 after it; a failure of length T gives V_t = R_FAIL - (T - 1 - t). Targets are z-scored for
 //! the fit. Bimodal Square's success is the right peg, so left-peg demos count as failures.
 
-use candle_core::{DType, Device, Tensor};
-use candle_nn::{AdamW, Linear, Module, Optimizer, ParamsAdamW, VarBuilder, VarMap, linear};
-
 use crate::data::{Episode, Project};
+use crate::nn::{AdamSettings, AdamW, Grads, Linear, Ops, Params, Relu, Tape, parallel};
 use crate::policy::{EpisodeCond, MAX_SIGMA, Recipe};
 use crate::rng::Rng;
 use crate::{Error, Result};
@@ -48,30 +46,57 @@ pub fn return_targets(e: &Episode) -> Vec<f32> {
         .collect()
 }
 
+/// The value function: an MLP of ReLU layers (the reference's 256-256-256).
 struct ValueNet {
     layers: Vec<Linear>,
 }
 
 impl ValueNet {
-    fn new(input: usize, width: usize, vb: &VarBuilder<'_>) -> Result<Self> {
+    fn new(input: usize, width: usize, p: &mut Params) -> Self {
         let sizes = [input, width, width, width, 1];
-        let layers = sizes
-            .windows(2)
-            .enumerate()
-            .map(|(i, w)| Ok(linear(w[0], w[1], vb.pp(format!("v{i}")))?))
-            .collect::<Result<Vec<_>>>()?;
-        Ok(Self { layers })
+        Self { layers: sizes.windows(2).enumerate().map(|(i, w)| Linear::new(p, &format!("v{i}"), w[0], w[1])).collect() }
     }
 
-    fn forward(&self, x: &Tensor) -> Result<Tensor> {
+    /// V of every row of `x`.
+    fn forward<O: Ops>(&self, o: &mut O, x: &O::V) -> Result<O::V> {
         let mut h = x.clone();
         for (i, l) in self.layers.iter().enumerate() {
-            h = l.forward(&h)?;
+            h = o.apply(*l, &[&h])?;
             if i + 1 < self.layers.len() {
-                h = h.relu()?;
+                h = o.apply(Relu, &[&h])?;
             }
         }
         Ok(h)
+    }
+
+    /// The mean squared error of the rows `x` against `y` and its gradients, the batch cut into
+    /// parts of [`parallel::PART_ROWS`] on the current threads and added in order.
+    fn loss_and_grads(&self, p: &Params, x: &[f32], y: &[f32]) -> Result<(f32, Grads)> {
+        let (n, dim) = (y.len(), x.len() / y.len().max(1));
+        let parts = parallel::map(&parallel::parts(n), &|r| -> Result<(f32, Grads)> {
+            let mut tape = Tape::new(p, true);
+            let xv = tape.input(x[r.start * dim..r.end * dim].to_vec(), dim);
+            let out = self.forward(&mut tape, &xv)?;
+            let err: Vec<f32> = tape.value(out).data.iter().zip(&y[r.clone()]).map(|(a, b)| a - b).collect();
+            let loss = err.iter().map(|e| e * e).sum::<f32>() / n as f32;
+            let grads = tape.backward(out, err.iter().map(|e| 2.0 * e / n as f32).collect());
+            Ok((loss, grads))
+        });
+        let parts = parts.into_iter().collect::<Result<Vec<_>>>()?;
+        let loss = parts.iter().map(|(l, _)| l).sum();
+        Ok((loss, parallel::sum_in_order(parts.into_iter().map(|(_, g)| g).collect())))
+    }
+
+    /// V of every row of `x` (forward passes of up to 4096 rows).
+    fn values(&self, p: &Params, x: &[f32], dim: usize) -> Result<Vec<f32>> {
+        let mut v = Vec::with_capacity(x.len() / dim.max(1));
+        for chunk in x.chunks(4096 * dim.max(1)) {
+            let mut tape = Tape::new(p, false);
+            let xv = tape.input(chunk.to_vec(), dim);
+            let out = self.forward(&mut tape, &xv)?;
+            v.extend_from_slice(&tape.value(out).data);
+        }
+        Ok(v)
     }
 }
 
@@ -119,13 +144,12 @@ pub fn advantages(episodes: &[Episode], opts: &ValueOptions) -> Result<Advantage
     let (ym, ysd) = standardiser(&ys, 1);
     let ys: Vec<f32> = ys.iter().map(|y| (y - ym[0]) / ysd[0]).collect();
 
-    let dev = Device::Cpu;
-    let varmap = VarMap::new();
-    let vb = VarBuilder::from_varmap(&varmap, DType::F32, &dev);
-    let net = ValueNet::new(dim, opts.width, &vb)?;
-    crate::nnutil::seeded_init(&varmap, opts.seed, 0x7A1E_0000, &dev)?;
-    let params = ParamsAdamW { lr: opts.lr, weight_decay: 0.0, ..ParamsAdamW::default() };
-    let mut opt = AdamW::new(varmap.all_vars(), params)?;
+    let mut params = Params::new();
+    let net = ValueNet::new(dim, opts.width, &mut params);
+    params.init(opts.seed, 0x7A1E_0000);
+    // candle's AdamW defaults, no weight decay.
+    let settings = AdamSettings { beta1: 0.9, beta2: 0.999, eps: 1e-8, weight_decay: 0.0 };
+    let mut opt = AdamW::new(&params, settings, false);
     let mut rng = Rng::derive(opts.seed, 0x7A1E_0001);
     let n = ys.len();
     let b = opts.batch.clamp(1, n.max(1));
@@ -136,15 +160,13 @@ pub fn advantages(episodes: &[Episode], opts: &ValueOptions) -> Result<Advantage
             bx.extend_from_slice(&xs[i * dim..(i + 1) * dim]);
             by.push(ys[i]);
         }
-        let pred = net.forward(&Tensor::from_vec(bx, (b, dim), &dev)?)?;
-        let loss = (pred - Tensor::from_vec(by, (b, 1), &dev)?)?.sqr()?.mean_all()?;
-        let lv = loss.to_scalar::<f32>()?;
+        let (lv, grads) = net.loss_and_grads(&params, &bx, &by)?;
         if !lv.is_finite() {
             return Err(Error::Invalid(format!("the value function's loss became {lv}")));
         }
-        opt.backward_step(&loss)?;
+        opt.step(&mut params, &grads, opts.lr, 1.0, 0.0);
     }
-    let v: Vec<f32> = net.forward(&Tensor::from_vec(xs, (n, dim), &dev)?)?.flatten_all()?.to_vec1()?;
+    let v = net.values(&params, &xs, dim)?;
     let sse: f32 = v.iter().zip(&ys).map(|(p, y)| (p - y).powi(2)).sum();
     let r2 = 1.0 - sse / n.max(1) as f32; // the targets have unit variance
 
@@ -175,3 +197,55 @@ pub fn recipe(project: &Project, opts: &ValueOptions) -> Result<Recipe> {
         .collect();
     Ok(Recipe { method: "advantage-conditioning".into(), episodes, cond, axes: vec![AXIS.into()], reward_model: None })
 }
+
+#[cfg(test)]
+mod tests {
+    use candle_core::{Device, Tensor};
+
+    use super::ValueNet;
+    use crate::nn::check::{NET_TOL, close, draw, flat, random_params};
+    use crate::nn::{CandleOps, CandleParams, Params, Tape};
+    use crate::rng::Rng;
+
+    /// The value network's output and every gradient equal candle's, for random small sizes; and
+    /// the loss gradient of a batch of several parts is the same bits on 1 and 3 threads.
+    #[test]
+    fn the_value_network_matches_candle_autograd() {
+        let mut rng = Rng::new(5);
+        for case in 0..4 {
+            let (dim, width, rows) = (1 + rng.below(5), 2 + rng.below(6), 1 + rng.below(9));
+            let mut p = Params::new();
+            let net = ValueNet::new(dim, width, &mut p);
+            random_params(&mut p, &mut rng);
+            let x = draw(&mut rng, rows * dim);
+            let r = draw(&mut rng, rows);
+            let mut tape = Tape::new(&p, true);
+            let xv = tape.input(x.clone(), dim);
+            let out = net.forward(&mut tape, &xv).unwrap();
+            let y = tape.value(out).data.clone();
+            let grads = tape.backward(out, r.clone());
+            let cp = CandleParams::new(&p).unwrap();
+            let xt = Tensor::from_slice(&x, (rows, dim), &Device::Cpu).unwrap();
+            let yc = net.forward(&mut CandleOps { params: &cp }, &xt).unwrap();
+            close(&y, &flat(&yc), NET_TOL, &format!("value {case}: output"));
+            let loss = (yc * Tensor::from_slice(&r, (rows, 1), &Device::Cpu).unwrap()).unwrap().sum_all().unwrap();
+            let store = loss.backward().unwrap();
+            for ((var, ours), spec) in cp.vars().iter().zip(&grads).zip(p.specs()) {
+                let theirs = store.get(var.as_tensor()).map_or_else(|| vec![0.0; ours.len()], flat);
+                close(ours, &theirs, NET_TOL, &format!("value {case}: gradient of {}", spec.name));
+            }
+        }
+        let mut p = Params::new();
+        let net = ValueNet::new(3, 8, &mut p);
+        p.init(1, 2);
+        let (x, y) = (draw(&mut rng, 300 * 3), draw(&mut rng, 300));
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            pool.install(|| net.loss_and_grads(&p, &x, &y).unwrap())
+        };
+        let (one, three) = (run(1), run(3));
+        assert_eq!(one.0.to_bits(), three.0.to_bits());
+        assert_eq!(one.1, three.1);
+    }
+}
+

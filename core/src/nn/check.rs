@@ -6,8 +6,8 @@
 use candle_core::{Device, Tensor, Var as CandleVar};
 
 use super::{
-    Add, Attention, AttnMask, Buf, CandleParams, Columns, Concat, FilmGelu, Gelu, Layer, LayerNorm, Linear, Mask, Ops,
-    Params, Position, Reshape, SinCos, Stack, Tape,
+    Add, Attention, AttnMask, Buf, CandleParams, Columns, Concat, Dot, Embedding, FilmGelu, Gelu, Layer, LayerNorm,
+    Linear, Mask, Ops, Params, Position, Relu, Reshape, Rows, SinCos, Stack, Tape,
 };
 use crate::rng::Rng;
 
@@ -196,9 +196,35 @@ fn every_layer_matches_candle_autograd() {
             let k = Buf::new(draw(&mut rng, n * tk * d), d);
             let v = Buf::new(draw(&mut rng, n * tk * d), d);
             compare(&format!("attention {mask:?} {case}"), &Params::new(), &[q, k, v], &mut rng, &|run| {
-                run(&Attention { heads, tq, tk, mask }, &[0, 1, 2]);
+                run(&Attention::equal(heads, tq, tk, mask), &[0, 1, 2]);
             });
         }
+        // Self-attention over packed sequences of their own lengths, the reward model's mask.
+        let lens: Vec<usize> = (0..1 + rng.below(3)).map(|_| 1 + rng.below(6)).collect();
+        let total: usize = lens.iter().sum();
+        let window = [None, Some(0), Some(2)][case % 3];
+        let qkv: Vec<Buf> = (0..3).map(|_| Buf::new(draw(&mut rng, total * d), d)).collect();
+        compare(&format!("packed attention {window:?} {case}"), &Params::new(), &qkv, &mut rng, &|run| {
+            run(&Attention::packed(heads, lens.clone(), AttnMask::Prefixed { window }), &[0, 1, 2]);
+        });
+        // ReLU, Rows from two inputs (repeats, any order), a Lookup of a table, and Dot.
+        compare(&format!("relu {case}"), &Params::new(), std::slice::from_ref(&x), &mut rng, &|run| {
+            run(&Relu, &[0]);
+        });
+        let other = Buf::new(draw(&mut rng, 3 * a), a);
+        let from: Vec<(usize, usize)> =
+            (0..1 + rng.below(8)).map(|k| if k % 2 == 0 { (0, rng.below(rows)) } else { (1, rng.below(3)) }).collect();
+        compare(&format!("rows {case}"), &Params::new(), &[x.clone(), other], &mut rng, &|run| {
+            run(&Rows { from: from.clone() }, &[0, 1]);
+        });
+        let mut p = Params::new();
+        let table = Embedding::new(&mut p, "table", 4, a);
+        random_params(&mut p, &mut rng);
+        let index: Vec<usize> = (0..rows).map(|_| rng.below(4)).collect();
+        compare(&format!("lookup and dot {case}"), &p, std::slice::from_ref(&x), &mut rng, &|run| {
+            let t = run(&table.at(index.clone()), &[]);
+            run(&Dot, &[0, t]);
+        });
         // SinCos of a time column.
         let t = Buf::new((0..rows).map(|_| rng.unit() as f32).collect(), 1);
         let dim = 2 * (1 + rng.below(4));

@@ -19,6 +19,8 @@ mod candle;
 pub(crate) mod check;
 mod columns;
 mod concat;
+mod dot;
+mod embedding;
 mod film_gelu;
 mod gelu;
 mod kernels;
@@ -29,29 +31,33 @@ mod optim;
 pub mod parallel;
 mod params;
 mod position;
+mod relu;
 mod reshape;
+mod rows;
 mod sincos;
 mod stack;
 mod tape;
 
 pub use add::Add;
-pub use attention::{Attention, AttnMask};
+pub use attention::{Attention, AttnMask, Seqs};
 pub use candle::{CandleOps, CandleParams};
 pub use columns::Columns;
 pub use concat::Concat;
+pub use dot::Dot;
+pub use embedding::{Embedding, Lookup};
 pub use film_gelu::FilmGelu;
 pub use gelu::Gelu;
 #[cfg(feature = "encoder")]
 pub(crate) use layer_norm::forward_rows_eps as layer_norm_rows_eps;
-pub use layer_norm::{LayerNorm, LayerNormOp};
-pub(crate) use layer_norm::{backward_rows as layer_norm_back_rows, forward_rows as layer_norm_rows};
+pub use layer_norm::LayerNorm;
 pub use linear::Linear;
 pub use mask::Mask;
-pub(crate) use optim::{AdamJob, adamw_step};
 pub use optim::{AdamSettings, AdamW};
 pub use params::{Grads, Init, ParamId, ParamSpec, Params};
 pub use position::Position;
+pub use relu::Relu;
 pub use reshape::Reshape;
+pub use rows::Rows;
 pub use sincos::SinCos;
 pub use stack::Stack;
 pub use tape::{Tape, Var};
@@ -99,7 +105,7 @@ pub struct Back<'a> {
 }
 
 /// One layer: forward on buffers, backward, and forward in candle, with the same arithmetic.
-pub trait Layer {
+pub trait Layer: Send + Sync {
     /// The output for inputs `xs`; with `train`, also what the backward pass needs.
     fn forward(&self, p: &Params, xs: &[&Buf], train: bool) -> (Buf, Cache);
     /// Adds the gradient of each input that [`Back::need`]s one into [`Back::dx`], and the

@@ -9,7 +9,7 @@ use crate::Result;
 pub struct Var(usize);
 
 struct Record {
-    layer: Box<dyn Layer>,
+    layer: Box<dyn Layer + Send + Sync>,
     xs: Vec<usize>,
     out: usize,
     cache: Cache,

@@ -146,12 +146,12 @@ impl FlowTransformer {
         for l in &self.layers {
             let y = o.apply(l.ln1, &[&x])?;
             let (q, k, v) = (o.apply(l.sa_q, &[&y])?, o.apply(l.sa_k, &[&y])?, o.apply(l.sa_v, &[&y])?);
-            let att = o.apply(Attention { heads, tq: h, tk: h, mask: AttnMask::Causal }, &[&q, &k, &v])?;
+            let att = o.apply(Attention::equal(heads, h, h, AttnMask::Causal), &[&q, &k, &v])?;
             let att = o.apply(l.sa_o, &[&att])?;
             x = o.apply(Add, &[&x, &att])?;
             let y = o.apply(l.ln2, &[&x])?;
             let (q, k, v) = (o.apply(l.ca_q, &[&y])?, o.apply(l.ca_k, &[&mem])?, o.apply(l.ca_v, &[&mem])?);
-            let att = o.apply(Attention { heads, tq: h, tk, mask: AttnMask::Memory }, &[&q, &k, &v])?;
+            let att = o.apply(Attention::equal(heads, h, tk, AttnMask::Memory), &[&q, &k, &v])?;
             let att = o.apply(l.ca_o, &[&att])?;
             x = o.apply(Add, &[&x, &att])?;
             let y = o.apply(l.ln3, &[&x])?;

@@ -96,7 +96,7 @@ pub fn save(
     let dir = model_dir(project, name);
     std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
     write_json(&dir.join("config.json"), &model.config)?;
-    crate::nnutil::save_varmap(&model.varmap, &dir.join("model.safetensors"))?;
+    model.save(&dir.join("model.safetensors"))?;
     write_json(&dir.join("stats.json"), stats)?;
     write_json(&dir.join("scores.json"), scores)?;
     let mut tensors: Vec<(String, Vec<u8>, Vec<usize>)> = Vec::new();

@@ -2,7 +2,6 @@
 //! strided observation history conditioned on the axis, trained with multi-axis Bradley-Terry on
 //! every labelled (pair, axis); scores are standardised per axis over the project's episodes.
 
-mod attention;
 mod data;
 pub mod folder;
 mod model;
@@ -13,9 +12,9 @@ mod train;
 pub use data::{Comparison, CondKey, LabelSet, Sequences, TextTable, build_labels, data_hash, n_validation};
 pub use folder::{LoadedReward, RewardStats, Scores, current_model, load, load_curves, model_dir};
 pub use model::{RewardConfig, RewardModel};
-pub use net::{Conditioning, NetConfig};
-pub use step::{FastReward, PackedBatch};
-pub use train::{EpochReport, TrainOutcome, TrainSettings, accuracy, bt_loss, train};
+pub use net::{Conditioning, NetConfig, RewardNet, per_step};
+pub use step::{PackedBatch, RewardTrainer};
+pub use train::{EpochReport, TrainOutcome, TrainSettings, accuracy, train};
 
 use crate::axes::{PolicyAxes, normalize};
 use crate::data::{PreferenceStore, Project, now_unix_ms};
@@ -143,7 +142,7 @@ pub fn train_project_until(
         obs_std: seqs.std.clone(),
         axis_embeddings,
     };
-    let model = RewardModel::new(config, opts.seed)?;
+    let mut model = RewardModel::new(config, opts.seed)?;
     let settings = TrainSettings {
         epochs: opts.epochs,
         batch: opts.batch,
@@ -151,7 +150,7 @@ pub fn train_project_until(
         weight_decay: opts.weight_decay,
         seed: opts.seed,
     };
-    let outcome = train(&model, &seqs, &labels, text, &settings, progress)?;
+    let outcome = train(&mut model, &seqs, &labels, text, &settings, progress)?;
     if outcome.cancelled {
         return Err(Error::Invalid(format!(
             "cancelled after epoch {} of {}; nothing was saved",

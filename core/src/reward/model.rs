@@ -1,13 +1,10 @@
 //! A trained reward model: network, weights and the statistics it needs, with batched scoring.
 
-use std::collections::BTreeMap;
-
-use candle_core::{DType, Device, Tensor};
-use candle_nn::{VarBuilder, VarMap};
 use serde::{Deserialize, Serialize};
 
 use super::data::{CondKey, Sequences, TextTable};
-use super::net::{AxisInput, Conditioning, NetConfig, RewardNet};
+use super::net::{NetConfig, RewardNet, per_step};
+use crate::nn::Params;
 use crate::{Error, Result};
 
 /// Everything needed to rebuild and apply a model (saved as `config.json`).
@@ -36,74 +33,79 @@ impl RewardConfig {
         }
         .map(Vec::as_slice)
     }
+
+    /// The policy-axis head a heads-mode model reads for the condition `c`.
+    pub(crate) fn head_of(&self, c: &CondKey) -> Result<usize> {
+        match c {
+            CondKey::Axis(i) if *i < self.net.n_axes => Ok(*i),
+            CondKey::Axis(i) => Err(Error::Invalid(format!("no head for policy axis {i}"))),
+            CondKey::Text(t) => Err(Error::Invalid(format!("a heads model cannot score the free text '{t}'"))),
+        }
+    }
+
+    /// Why the sizes cannot make a network, if they cannot (a config.json written by hand, say).
+    fn check(&self) -> Result<()> {
+        let n = &self.net;
+        if n.d_model == 0 || n.n_heads == 0 || n.d_model % n.n_heads != 0 {
+            return Err(Error::Invalid(format!(
+                "reward model: d_model {} does not split into {} heads",
+                n.d_model, n.n_heads
+            )));
+        }
+        if n.obs_dim == 0 || n.d_ff == 0 {
+            return Err(Error::Invalid("reward model: token width and feed-forward width must be positive".into()));
+        }
+        Ok(())
+    }
 }
 
 /// Network plus weights.
 pub struct RewardModel {
     pub config: RewardConfig,
-    pub varmap: VarMap,
     net: RewardNet,
-    device: Device,
+    params: Params,
 }
 
 impl RewardModel {
-    /// A freshly initialised model.
+    /// A freshly initialised model (seeded: the same seed gives the same weights).
     pub fn new(config: RewardConfig, seed: u64) -> Result<Self> {
-        let device = Device::Cpu;
-        let varmap = VarMap::new();
-        let vb = VarBuilder::from_varmap(&varmap, DType::F32, &device);
-        let net = RewardNet::new(&config.net, &vb)?;
-        let m = Self { config, varmap, net, device };
-        m.seeded_init(seed)?;
-        Ok(m)
+        config.check()?;
+        let mut params = Params::new();
+        let net = RewardNet::new(&config.net, &mut params);
+        params.init(seed, 0x1417_0000);
+        Ok(Self { config, net, params })
     }
 
-    fn seeded_init(&self, seed: u64) -> Result<()> {
-        crate::nnutil::seeded_init(&self.varmap, seed, 0x1417_0000, &self.device)
-    }
-
-    /// Rebuilds a model and loads weights saved with [`VarMap::save`].
+    /// Rebuilds a model and loads its weights from a safetensors file.
     pub fn load(config: RewardConfig, weights: &std::path::Path) -> Result<Self> {
         let mut m = Self::new(config, 0)?;
-        m.varmap.load(weights).map_err(|e| Error::bad_file(weights, format!("cannot load reward weights: {e}")))?;
+        m.params.load(weights)?;
         Ok(m)
     }
 
-    /// The device tensors live on.
-    pub fn device(&self) -> &Device {
-        &self.device
+    /// Saves the weights as safetensors (durably: see [`Params::save`]).
+    pub fn save(&self, path: &std::path::Path) -> Result<()> {
+        self.params.save(path)
     }
 
-    /// Per-step rewards and returns for `items` (episode, condition): g (U, T) masked, r (U,).
-    pub fn forward(&self, seqs: &Sequences, items: &[(&str, &CondKey)], text: &TextTable) -> Result<(Tensor, Tensor)> {
-        let ids: Vec<&str> = items.iter().map(|(e, _)| *e).collect();
-        let (obs, mask) = seqs.batch(&ids, &self.device)?;
-        let g = match self.config.net.conditioning {
-            Conditioning::Text => {
-                let mut e = Vec::with_capacity(items.len() * self.config.net.text_dim);
-                for (_, c) in items {
-                    e.extend_from_slice(self.config.embedding(c, text)?);
-                }
-                let e = Tensor::from_vec(e, (items.len(), self.config.net.text_dim), &self.device)?;
-                self.net.per_step(&obs, &AxisInput::Text(&e))?
-            }
-            Conditioning::Heads => {
-                let idx: Vec<u32> = items
-                    .iter()
-                    .map(|(_, c)| match c {
-                        CondKey::Axis(i) => Ok(*i as u32),
-                        CondKey::Text(t) => {
-                            Err(Error::Invalid(format!("a heads model cannot score the free text '{t}'")))
-                        }
-                    })
-                    .collect::<Result<_>>()?;
-                let idx = Tensor::from_vec(idx, items.len(), &self.device)?;
-                self.net.per_step(&obs, &AxisInput::Heads(&idx))?
-            }
-        };
-        let g = (g * mask)?;
-        let r = g.sum(1)?;
-        Ok((g, r))
+    /// The network's declaration.
+    pub fn net(&self) -> &RewardNet {
+        &self.net
+    }
+
+    /// The weights.
+    pub fn params(&self) -> &Params {
+        &self.params
+    }
+
+    /// Replaces the weights (a trained or best checkpoint), laid out as the network's.
+    pub fn set_params(&mut self, p: &Params) -> Result<()> {
+        self.params.set_values(p.values())
+    }
+
+    /// Number of weight values.
+    pub fn param_count(&self) -> usize {
+        self.params.count()
     }
 
     /// Per-step curves (length = tokens of each episode) and returns for `episodes` under `cond`.
@@ -114,27 +116,15 @@ impl RewardModel {
         cond: &CondKey,
         text: &TextTable,
     ) -> Result<Vec<(Vec<f32>, f32)>> {
-        let mut out = Vec::with_capacity(episodes.len());
-        for chunk in episodes.chunks(16) {
-            let items: Vec<(&str, &CondKey)> = chunk.iter().map(|e| (*e, cond)).collect();
-            let (g, r) = self.forward(seqs, &items, text)?;
-            let g = g.to_vec2::<f32>()?;
-            let r = r.to_vec1::<f32>()?;
-            for ((id, gi), ri) in chunk.iter().zip(g).zip(r) {
-                let n = seqs.len_of(id);
-                out.push((gi[..n].to_vec(), ri));
-            }
-        }
-        Ok(out)
-    }
-
-    /// Snapshot of every weight (for keeping the best checkpoint).
-    pub fn snapshot(&self) -> Result<BTreeMap<String, Tensor>> {
-        crate::nnutil::snapshot(&self.varmap)
-    }
-
-    /// Restores a snapshot.
-    pub fn restore(&self, snap: &BTreeMap<String, Tensor>) -> Result<()> {
-        crate::nnutil::restore(&self.varmap, snap)
+        let items: Vec<(&str, &CondKey)> = episodes.iter().map(|e| (*e, cond)).collect();
+        let phi = super::step::head_values(self, seqs, &items, text)?;
+        Ok(phi
+            .iter()
+            .map(|p| {
+                let g = per_step(p);
+                let r = g.iter().sum();
+                (g, r)
+            })
+            .collect())
     }
 }

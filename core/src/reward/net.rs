@@ -1,20 +1,24 @@
 //! g(o_1..i, l): a small causal transformer over the strided observation history, conditioned on
 //! the axis, with a linear head read at every step. r(tau | l) = sum_i g_i (paper Eq. 3), where
-//! g_i is the step's increase of the head's value (see `per_step`).
+//! g_i is the step's increase of the head's value phi_i (see [`per_step`]).
 //!
 //! Conditioning (one interface, two modes): in text mode the axis text's MiniLM embedding is
 //! projected to a token prepended to the sequence (every step can attend to it), added to every
 //! step's input, and mapped to the read-out head's weights (so nearby phrasings read out alike);
 //! in heads mode the token is a learned embedding per policy axis and the read-out head is per
 //! axis too (the paper's simulation setting).
+//!
+//! Declared once on the layers of `crate::nn`: training (`step.rs`), scoring (`model.rs`) and the
+//! candle forward pass (the gradient test) all run [`RewardNet::forward`]. A batch is packed: each
+//! item's rows (its axis token, then one row per observation token) follow the previous item's,
+//! without padding; a step sees only its past, so nothing else would change its values.
 
-use candle_core::{Device, Tensor};
-use candle_nn::{Embedding, Linear, Module, VarBuilder, embedding, linear};
 use serde::{Deserialize, Serialize};
 
-use super::attention::MaskedAttention;
 use crate::Result;
-use crate::nn::LayerNormOp;
+use crate::nn::{
+    Add, Attention, AttnMask, Columns, Dot, Embedding, LayerNorm, Linear, Ops, Params, Relu, Rows,
+};
 
 /// How the model is told which axis to score.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -46,151 +50,185 @@ pub struct NetConfig {
     pub window: Option<usize>,
 }
 
-/// What selects the axis for each sequence of a batch.
-pub enum AxisInput<'a> {
-    /// (N, text_dim) unit-norm text embeddings.
-    Text(&'a Tensor),
-    /// (N,) u32 policy-axis indices.
-    Heads(&'a Tensor),
+/// What selects the axis of each item of a batch.
+pub enum AxisIn<V> {
+    /// (items, text_dim) unit-norm text embeddings.
+    Text(V),
+    /// The policy-axis index of each item (each below `n_axes`).
+    Heads(Vec<usize>),
 }
 
-struct Norm {
-    w: Tensor,
-    b: Tensor,
-}
-
-impl Norm {
-    fn new(d: usize, vb: &VarBuilder<'_>) -> Result<Self> {
-        Ok(Self {
-            w: vb.get_with_hints(d, "weight", candle_nn::Init::Const(1.0))?,
-            b: vb.get_with_hints(d, "bias", candle_nn::Init::Const(0.0))?,
-        })
-    }
-
-    /// Layer norm over the last dimension (one fused op with its backward pass).
-    fn forward(&self, x: &Tensor) -> Result<Tensor> {
-        Ok(x.contiguous()?.apply_op3(&self.w, &self.b, LayerNormOp)?)
-    }
+/// A packed batch, as the network reads it.
+pub struct RewardInputs<V> {
+    /// Observation tokens per item.
+    pub lens: Vec<usize>,
+    /// Every item's tokens, one after another: (sum of lens, obs_dim).
+    pub obs: V,
+    /// The sinusoidal position of every token in its item: (sum of lens, d_model).
+    pub pos: V,
+    pub axis: AxisIn<V>,
+    /// The (item, token) pairs whose head value phi is wanted.
+    pub read: Vec<(usize, usize)>,
 }
 
 struct Block {
-    ln1: Norm,
+    ln1: LayerNorm,
     qkv: Linear,
     proj: Linear,
-    ln2: Norm,
+    ln2: LayerNorm,
     ff1: Linear,
     ff2: Linear,
-    n_heads: usize,
 }
 
 impl Block {
-    fn new(cfg: &NetConfig, vb: &VarBuilder<'_>) -> Result<Self> {
+    fn new(cfg: &NetConfig, p: &mut Params, name: &str) -> Self {
         let d = cfg.d_model;
-        Ok(Self {
-            ln1: Norm::new(d, &vb.pp("ln1"))?,
-            qkv: linear(d, 3 * d, vb.pp("qkv"))?,
-            proj: linear(d, d, vb.pp("proj"))?,
-            ln2: Norm::new(d, &vb.pp("ln2"))?,
-            ff1: linear(d, cfg.d_ff, vb.pp("ff1"))?,
-            ff2: linear(cfg.d_ff, d, vb.pp("ff2"))?,
-            n_heads: cfg.n_heads,
-        })
+        let n = |part: &str| format!("{name}.{part}");
+        Self {
+            ln1: LayerNorm::new(p, &n("ln1"), d),
+            qkv: Linear::new(p, &n("qkv"), d, 3 * d),
+            proj: Linear::new(p, &n("proj"), d, d),
+            ln2: LayerNorm::new(p, &n("ln2"), d),
+            ff1: Linear::new(p, &n("ff1"), d, cfg.d_ff),
+            ff2: Linear::new(p, &n("ff2"), cfg.d_ff, d),
+        }
     }
 
-    /// `x`: (N, T, d); step i sees the axis token and the steps i - window..=i.
-    fn forward(&self, x: &Tensor, window: Option<usize>) -> Result<Tensor> {
-        let (n, t, d) = x.dims3()?;
-        let hd = d / self.n_heads;
-        let qkv = self.qkv.forward(&self.ln1.forward(x)?)?.reshape((n, t, 3, self.n_heads, hd))?;
-        let q = qkv.narrow(2, 0, 1)?.squeeze(2)?.transpose(1, 2)?.contiguous()?; // (N, H, T, hd)
-        let k = qkv.narrow(2, 1, 1)?.squeeze(2)?.transpose(1, 2)?.contiguous()?;
-        let v = qkv.narrow(2, 2, 1)?.squeeze(2)?.transpose(1, 2)?.contiguous()?;
-        let y = q.apply_op3(&k, &v, MaskedAttention { window })?.transpose(1, 2)?.reshape((n, t, d))?;
-        let x = (x + self.proj.forward(&y)?)?;
-        let h = self.ff2.forward(&self.ff1.forward(&self.ln2.forward(&x)?)?.relu()?)?;
-        Ok((x + h)?)
+    /// Pre-norm self-attention (mask `mask`, sequences `lens`) and a ReLU feed-forward block.
+    fn forward<O: Ops>(&self, o: &mut O, h: &O::V, lens: &[usize], heads: usize, mask: AttnMask) -> Result<O::V> {
+        let d = self.proj.n_out;
+        let a = o.apply(self.ln1, &[h])?;
+        let qkv = o.apply(self.qkv, &[&a])?;
+        let q = o.apply(Columns { start: 0, len: d }, &[&qkv])?;
+        let k = o.apply(Columns { start: d, len: d }, &[&qkv])?;
+        let v = o.apply(Columns { start: 2 * d, len: d }, &[&qkv])?;
+        let y = o.apply(Attention::packed(heads, lens.to_vec(), mask), &[&q, &k, &v])?;
+        let y = o.apply(self.proj, &[&y])?;
+        let h = o.apply(Add, &[h, &y])?;
+        let a = o.apply(self.ln2, &[&h])?;
+        let f = o.apply(self.ff1, &[&a])?;
+        let f = o.apply(Relu, &[&f])?;
+        let f = o.apply(self.ff2, &[&f])?;
+        o.apply(Add, &[&h, &f])
     }
 }
 
-/// The per-step reward network.
+/// The conditioning layers of each mode.
+enum Axis {
+    /// The axis token from the text embedding, and the read-out weights and bias from it too.
+    Text { text_in: Linear, text_head: Linear },
+    /// A learned token, read-out weights and bias per policy axis.
+    Heads { axis_tok: Embedding, head_w: Embedding, head_b: Embedding },
+}
+
+/// The per-step reward network (weights in a [`Params`]).
 pub struct RewardNet {
     cfg: NetConfig,
     obs_in: Linear,
-    text_in: Option<Linear>,
-    axis_tok: Option<Embedding>,
+    axis: Axis,
     blocks: Vec<Block>,
-    ln_f: Norm,
-    /// Text mode: the read-out weights are generated from the axis text embedding.
-    text_head: Option<Linear>,
-    head_w: Option<Embedding>,
-    head_b: Option<Embedding>,
+    ln_f: LayerNorm,
 }
 
 impl RewardNet {
-    /// Builds the network's layers under `vb`.
-    pub fn new(cfg: &NetConfig, vb: &VarBuilder<'_>) -> Result<Self> {
+    /// Declares the layers in `p` (the names of the files earlier versions saved).
+    pub fn new(cfg: &NetConfig, p: &mut Params) -> Self {
         let d = cfg.d_model;
-        let text = cfg.conditioning == Conditioning::Text;
-        let blocks =
-            (0..cfg.n_layers).map(|i| Block::new(cfg, &vb.pp(format!("block{i}")))).collect::<Result<Vec<_>>>()?;
-        Ok(Self {
-            cfg: cfg.clone(),
-            obs_in: linear(cfg.obs_dim, d, vb.pp("obs_in"))?,
-            text_in: if text { Some(linear(cfg.text_dim, d, vb.pp("text_in"))?) } else { None },
-            axis_tok: if text { None } else { Some(embedding(cfg.n_axes, d, vb.pp("axis_tok"))?) },
-            blocks,
-            ln_f: Norm::new(d, &vb.pp("ln_f"))?,
-            text_head: if text { Some(linear(cfg.text_dim, d + 1, vb.pp("text_head"))?) } else { None },
-            head_w: if text { None } else { Some(embedding(cfg.n_axes, d, vb.pp("head_w"))?) },
-            head_b: if text { None } else { Some(embedding(cfg.n_axes, 1, vb.pp("head_b"))?) },
-        })
-    }
-
-    /// Per-step rewards g: (N, T) for observations `obs` (N, T, obs_dim), normalised, and the axes.
-    pub fn per_step(&self, obs: &Tensor, axis: &AxisInput<'_>) -> Result<Tensor> {
-        let (n, t, _) = obs.dims3()?;
-        let d = self.cfg.d_model;
-        let dev = obs.device();
-        let cond = match (axis, &self.text_in, &self.axis_tok) {
-            (AxisInput::Text(e), Some(p), _) => p.forward(e)?,
-            (AxisInput::Heads(idx), _, Some(tok)) => tok.forward(idx)?,
-            _ => return Err(crate::Error::Invalid("axis input does not match the model's conditioning mode".into())),
-        }; // (N, d)
-        let x = self.obs_in.forward(obs)?.broadcast_add(&sinusoid(t, d, dev)?)?.broadcast_add(&cond.unsqueeze(1)?)?;
-        let mut h = Tensor::cat(&[&cond.unsqueeze(1)?, &x], 1)?; // (N, T+1, d)
-        for b in &self.blocks {
-            h = b.forward(&h, self.cfg.window)?;
-        }
-        let h = self.ln_f.forward(&h.narrow(1, 1, t)?)?; // (N, T, d)
-        let g = match (axis, &self.text_head, &self.head_w, &self.head_b) {
-            (AxisInput::Text(e), Some(head), _, _) => {
-                let wb = head.forward(e)?; // (N, d + 1): per-sequence read-out weights and bias
-                let w = wb.narrow(1, 0, d)?.unsqueeze(1)?;
-                h.broadcast_mul(&w)?.sum(2)?.broadcast_add(&wb.narrow(1, d, 1)?)?
-            }
-            (AxisInput::Heads(idx), _, Some(w), Some(b)) => {
-                let w = w.forward(idx)?.unsqueeze(1)?; // (N, 1, d)
-                h.broadcast_mul(&w)?.sum(2)?.broadcast_add(&b.forward(idx)?)? // (N, T)
-            }
-            _ => return Err(crate::Error::Invalid("axis input does not match the model's conditioning mode".into())),
+        let axis = match cfg.conditioning {
+            Conditioning::Text => Axis::Text {
+                text_in: Linear::new(p, "text_in", cfg.text_dim, d),
+                text_head: Linear::new(p, "text_head", cfg.text_dim, d + 1),
+            },
+            Conditioning::Heads => Axis::Heads {
+                axis_tok: Embedding::new(p, "axis_tok", cfg.n_axes, d),
+                head_w: Embedding::new(p, "head_w", cfg.n_axes, d),
+                head_b: Embedding::new(p, "head_b", cfg.n_axes, 1),
+            },
         };
-        // The head reads a potential phi_i of the prefix o_1..i; the per-step reward is its
-        // increase, g_i = phi_i - phi_(i-1), and g_1 = 0. r = sum_i g_i is then phi_T - phi_1:
-        // a prefix's reward cannot grow just by being longer, the shortcut a plain per-step head
-        // learns whenever one kind of episode is longer, and credit lands where the state changes.
-        let prev = Tensor::cat(&[&g.narrow(1, 0, 1)?, &g.narrow(1, 0, t - 1)?], 1)?;
-        let g = (g - prev)?;
-        debug_assert_eq!(g.dims(), [n, t]);
-        Ok(g)
+        Self {
+            cfg: cfg.clone(),
+            obs_in: Linear::new(p, "obs_in", cfg.obs_dim, d),
+            axis,
+            blocks: (0..cfg.n_layers).map(|i| Block::new(cfg, p, &format!("block{i}"))).collect(),
+            ln_f: LayerNorm::new(p, "ln_f", d),
+        }
+    }
+
+    pub fn config(&self) -> &NetConfig {
+        &self.cfg
+    }
+
+    /// The head's value phi (rows of `i.read`, 1 column) for a packed batch.
+    pub fn forward<O: Ops>(&self, o: &mut O, i: &RewardInputs<O::V>) -> Result<O::V> {
+        let n = i.lens.len();
+        let item_of_step: Vec<usize> = i.lens.iter().enumerate().flat_map(|(u, &l)| std::iter::repeat_n(u, l)).collect();
+        let tok = match (&self.axis, &i.axis) {
+            (Axis::Text { text_in, .. }, AxisIn::Text(e)) => o.apply(*text_in, &[e])?,
+            (Axis::Heads { axis_tok, .. }, AxisIn::Heads(idx)) => o.apply(axis_tok.at(idx.clone()), &[])?,
+            _ => return Err(mode_mismatch()),
+        }; // (items, d)
+        // Each step's input: its token's projection, its position and the axis token.
+        let x = o.apply(self.obs_in, &[&i.obs])?;
+        let x = o.apply(Add, &[&x, &i.pos])?;
+        let c = o.apply(Rows::of(item_of_step), &[&tok])?;
+        let x = o.apply(Add, &[&x, &c])?;
+        // Every item's rows: its axis token, then its steps.
+        let mut from = Vec::with_capacity(n + i.lens.iter().sum::<usize>());
+        let mut first = Vec::with_capacity(n);
+        let mut s0 = 0;
+        for (u, &l) in i.lens.iter().enumerate() {
+            first.push(from.len());
+            from.push((0, u));
+            from.extend((s0..s0 + l).map(|s| (1, s)));
+            s0 += l;
+        }
+        let mut h = o.apply(Rows { from }, &[&tok, &x])?;
+        let lens: Vec<usize> = i.lens.iter().map(|l| l + 1).collect();
+        let mask = AttnMask::Prefixed { window: self.cfg.window };
+        for b in &self.blocks {
+            h = b.forward(o, &h, &lens, self.cfg.n_heads, mask)?;
+        }
+        // The read-out at the rows asked for (the final norm is per row).
+        let z = o.apply(Rows::of(i.read.iter().map(|&(u, t)| first[u] + 1 + t)), &[&h])?;
+        let z = o.apply(self.ln_f, &[&z])?;
+        let items = i.read.iter().map(|&(u, _)| u);
+        let (w, b) = match (&self.axis, &i.axis) {
+            (Axis::Text { text_head, .. }, AxisIn::Text(e)) => {
+                let d = self.cfg.d_model;
+                let wb = o.apply(*text_head, &[e])?; // (items, d + 1): read-out weights and bias
+                let w = o.apply(Columns { start: 0, len: d }, &[&wb])?;
+                let b = o.apply(Columns { start: d, len: 1 }, &[&wb])?;
+                (o.apply(Rows::of(items.clone()), &[&w])?, o.apply(Rows::of(items), &[&b])?)
+            }
+            (Axis::Heads { head_w, head_b, .. }, AxisIn::Heads(idx)) => {
+                let axes: Vec<usize> = items.map(|u| idx[u]).collect();
+                (o.apply(head_w.at(axes.clone()), &[])?, o.apply(head_b.at(axes), &[])?)
+            }
+            _ => return Err(mode_mismatch()),
+        };
+        let phi = o.apply(Dot, &[&z, &w])?;
+        o.apply(Add, &[&phi, &b])
     }
 }
 
-/// Sinusoidal positions (T, d).
-fn sinusoid(t: usize, d: usize, dev: &Device) -> Result<Tensor> {
-    Ok(Tensor::from_vec(sinusoid_values(t, d), (t, d), dev)?)
+fn mode_mismatch() -> crate::Error {
+    crate::Error::Invalid("axis input does not match the model's conditioning mode".into())
 }
 
-/// The values of [`sinusoid`], row-major.
+/// The per-step rewards of one item from its head values phi_1..phi_T: g_1 = 0 and
+/// g_i = phi_i - phi_(i-1). The head reads a potential of the prefix o_1..i; with the reward its
+/// increase, r = sum_i g_i = phi_T - phi_1: a prefix's reward cannot grow just by being longer
+/// (the shortcut a plain per-step head learns whenever one kind of episode is longer), and credit
+/// lands where the state changes.
+pub fn per_step(phi: &[f32]) -> Vec<f32> {
+    let mut g = Vec::with_capacity(phi.len());
+    for (t, p) in phi.iter().enumerate() {
+        g.push(if t == 0 { 0.0 } else { p - phi[t - 1] });
+    }
+    g
+}
+
+/// Sinusoidal positions 0..t of width d, row-major: (sin, cos) of pos * 10000^(-2i/d).
 pub(super) fn sinusoid_values(t: usize, d: usize) -> Vec<f32> {
     let mut v = vec![0f32; t * d];
     for pos in 0..t {
@@ -202,4 +240,88 @@ pub(super) fn sinusoid_values(t: usize, d: usize) -> Vec<f32> {
         }
     }
     v
+}
+
+#[cfg(test)]
+mod tests {
+    use candle_core::{Device, Tensor};
+
+    use super::{AxisIn, Conditioning, NetConfig, RewardInputs, RewardNet, sinusoid_values};
+    use crate::nn::check::{NET_TOL, close, draw, flat, random_params};
+    use crate::nn::{CandleOps, CandleParams, Params, Tape};
+    use crate::rng::Rng;
+
+    /// The reward network over random small configurations (both conditioning modes, with and
+    /// without a window, one and two blocks, items of 1 to 7 tokens, read at random rows):
+    /// output and every gradient equal candle's.
+    #[test]
+    fn the_reward_network_matches_candle_autograd() {
+        let mut rng = Rng::new(31);
+        for case in 0..8 {
+            let heads = 1 + rng.below(2);
+            let cfg = NetConfig {
+                obs_dim: 2 + rng.below(4),
+                // At least 4 wide: a layer norm over 2 values outputs +/-1 whatever its input,
+                // and the gradients behind it are then only eps's, too small to compare.
+                d_model: heads * 2 * (2 + rng.below(2)),
+                n_layers: 1 + case % 2,
+                n_heads: heads,
+                d_ff: 3 + rng.below(6),
+                conditioning: if case % 4 < 2 { Conditioning::Text } else { Conditioning::Heads },
+                n_axes: 3,
+                text_dim: 5,
+                window: (case % 3 == 2).then(|| rng.below(3)),
+            };
+            let mut p = Params::new();
+            let net = RewardNet::new(&cfg, &mut p);
+            random_params(&mut p, &mut rng);
+            let lens: Vec<usize> = (0..1 + rng.below(4)).map(|_| 1 + rng.below(7)).collect();
+            let steps: usize = lens.iter().sum();
+            let n = lens.len();
+            let d = cfg.d_model;
+            let obs = draw(&mut rng, steps * cfg.obs_dim);
+            let table = sinusoid_values(8, d);
+            let pos: Vec<f32> = lens.iter().flat_map(|&l| table[..l * d].to_vec()).collect();
+            let e = draw(&mut rng, n * cfg.text_dim);
+            let idx: Vec<usize> = (0..n).map(|_| rng.below(cfg.n_axes)).collect();
+            let read: Vec<(usize, usize)> =
+                (0..2 * n)
+                    .map(|_| {
+                        let u = rng.below(n);
+                        (u, rng.below(lens[u]))
+                    })
+                    .collect();
+            let r = draw(&mut rng, read.len());
+            let mut tape = Tape::new(&p, true);
+            let axis = match cfg.conditioning {
+                Conditioning::Text => AxisIn::Text(tape.input(e.clone(), cfg.text_dim)),
+                Conditioning::Heads => AxisIn::Heads(idx.clone()),
+            };
+            let inputs = RewardInputs {
+                lens: lens.clone(),
+                obs: tape.input(obs.clone(), cfg.obs_dim),
+                pos: tape.input(pos.clone(), d),
+                axis,
+                read: read.clone(),
+            };
+            let out = net.forward(&mut tape, &inputs).expect("tape");
+            let y = tape.value(out).data.clone();
+            let grads = tape.backward(out, r.clone());
+            let cp = CandleParams::new(&p).expect("tensors");
+            let tt = |v: &[f32], w: usize| Tensor::from_slice(v, (v.len() / w, w), &Device::Cpu).expect("tensor");
+            let axis = match cfg.conditioning {
+                Conditioning::Text => AxisIn::Text(tt(&e, cfg.text_dim)),
+                Conditioning::Heads => AxisIn::Heads(idx.clone()),
+            };
+            let inputs = RewardInputs { lens, obs: tt(&obs, cfg.obs_dim), pos: tt(&pos, d), axis, read };
+            let yc = net.forward(&mut CandleOps { params: &cp }, &inputs).expect("candle");
+            close(&y, &flat(&yc), NET_TOL, &format!("reward {case}: output"));
+            let loss = (yc * tt(&r, 1)).and_then(|p| p.sum_all()).expect("loss");
+            let store = loss.backward().expect("backward");
+            for ((var, ours), spec) in cp.vars().iter().zip(&grads).zip(p.specs()) {
+                let theirs = store.get(var.as_tensor()).map_or_else(|| vec![0.0; ours.len()], flat);
+                close(ours, &theirs, NET_TOL, &format!("reward {case}: gradient of {}", spec.name));
+            }
+        }
+    }
 }
