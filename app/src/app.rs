@@ -3,7 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
-use fpl_core::data::{PROJECT_FILE, Project, TaskKind};
+use fpl_core::data::{PROJECT_FILE, PrefsFormat, Project, TaskKind};
 use serde::{Deserialize, Serialize};
 
 use crate::jobs::{JobOutput, Jobs, PickPurpose};
@@ -227,13 +227,23 @@ impl WorkbenchApp {
         match purpose {
             PickPurpose::ImportJsonl | PickPurpose::ImportFplFolder => {
                 self.jobs.spawn("Importing preferences", ctx, move |_| {
-                    JobOutput::Imported(crate::cli::prefs::import(&root, &path).map_err(|e| format!("{e:#}")))
+                    JobOutput::Imported(
+                        Project::open(&root)
+                            .and_then(|p| fpl_core::data::import_prefs(&p, &path))
+                            .map(|r| r.to_string())
+                            .map_err(|e| e.to_string()),
+                    )
                 });
             }
             PickPurpose::ExportFplFolder | PickPurpose::ExportCsv => {
-                let format = if purpose == PickPurpose::ExportCsv { "csv" } else { "fpl" };
+                let format = if purpose == PickPurpose::ExportCsv { PrefsFormat::Csv } else { PrefsFormat::Fpl };
                 self.jobs.spawn("Exporting preferences", ctx, move |_| {
-                    JobOutput::Message(crate::cli::prefs::export(&root, format, &path).map_err(|e| format!("{e:#}")))
+                    JobOutput::Message(
+                        Project::open(&root)
+                            .and_then(|p| fpl_core::data::export_prefs(&p, format, &path))
+                            .map(|r| r.to_string())
+                            .map_err(|e| e.to_string()),
+                    )
                 });
             }
             PickPurpose::OpenProject => {}

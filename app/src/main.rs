@@ -7,6 +7,7 @@ use std::path::PathBuf;
 use anyhow::Context as _;
 use clap::{Parser, Subcommand};
 use fpl_app::cli;
+use fpl_app::cli::args::{FormatArg, MethodArg, ModeArg, NetKind, PredictArg, TaskArg};
 
 #[derive(Parser)]
 #[command(name = "fpl", version, about = "Freeform Preference Learning workbench")]
@@ -51,9 +52,8 @@ enum Command {
     },
     /// Generate a task's scripted demo dataset into a project folder.
     Demos {
-        /// bimodal-square or object-rearrangement.
-        #[arg(long)]
-        task: String,
+        #[arg(long, value_enum)]
+        task: TaskArg,
         /// Number of demos (the paper: 200 for bimodal-square, 300 for object-rearrangement).
         #[arg(long)]
         n: usize,
@@ -113,9 +113,8 @@ enum Command {
         /// The policy id (a folder under policies/).
         #[arg(long)]
         policy: String,
-        /// bimodal-square, bimodal-square-inverted or object-rearrangement.
-        #[arg(long)]
-        task: String,
+        #[arg(long, value_enum)]
+        task: TaskArg,
         #[arg(long, default_value_t = 50)]
         episodes: usize,
         /// Per-axis target in sigma units, e.g. "speed=1.5,right peg=1.5" (unnamed axes: 0).
@@ -175,9 +174,8 @@ enum PrefsCommand {
     Export {
         #[arg(long)]
         project: PathBuf,
-        /// fpl or csv.
-        #[arg(long)]
-        format: String,
+        #[arg(long, value_enum)]
+        format: FormatArg,
         #[arg(long)]
         out: PathBuf,
     },
@@ -195,9 +193,8 @@ enum PolicyCommand {
     Train {
         #[arg(long)]
         project: PathBuf,
-        /// fpl (every episode, conditioned on the reward model's scores) or bc (demos only).
-        #[arg(long, default_value = "fpl")]
-        method: String,
+        #[arg(long, value_enum, default_value_t = MethodArg::Fpl)]
+        method: MethodArg,
         #[arg(long, default_value_t = 12000)]
         steps: usize,
         #[arg(long, default_value_t = 0)]
@@ -259,29 +256,14 @@ enum PolicyCommand {
     },
 }
 
-/// `fpl policy train --predict`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-enum PredictArg {
-    Action,
-    Velocity,
-}
-
-/// `fpl policy train --net`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-enum NetKind {
-    Mlp,
-    Transformer,
-}
-
 #[derive(Subcommand)]
 enum RewardCommand {
     /// Train on the project's labels (multi-axis Bradley-Terry) and score every episode.
     Train {
         #[arg(long)]
         project: PathBuf,
-        /// text (axis text embedding) or heads (one learned head per policy axis).
-        #[arg(long, default_value = "text")]
-        mode: String,
+        #[arg(long, value_enum, default_value_t = ModeArg::Text)]
+        mode: ModeArg,
         #[arg(long, default_value_t = 80)]
         epochs: usize,
         #[arg(long, default_value_t = 0)]
@@ -339,8 +321,8 @@ enum RewardCommand {
 enum SimCommand {
     /// Dimensions, horizon and oracle axes of a task.
     Info {
-        #[arg(long)]
-        task: String,
+        #[arg(long, value_enum)]
+        task: TaskArg,
     },
 }
 
@@ -348,8 +330,8 @@ enum SimCommand {
 enum BenchCommand {
     /// Env steps/s vs a bare `mj_step` loop on the same model, and demo generation time.
     Sim {
-        #[arg(long, default_value = "bimodal-square")]
-        task: String,
+        #[arg(long, value_enum, default_value_t = TaskArg::BimodalSquare)]
+        task: TaskArg,
         #[arg(long, default_value_t = 4000)]
         steps: usize,
         /// Demos to generate for the wall-time figure (0 skips it).
@@ -464,7 +446,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             Ok(())
         }
         Command::Demos { task, n, seed, project, force } => {
-            print!("{}", cli::demos::run(&task, n, seed, &project, force)?);
+            print!("{}", cli::demos::run(task.kind(), n, seed, &project, force)?);
             Ok(())
         }
         Command::Annotate { oracle, pairs, project, single, mistake_rate, seed } => {
@@ -490,7 +472,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             Ok(())
         }
         Command::Prefs { command: PrefsCommand::Export { project, format, out } } => {
-            print!("{}", cli::prefs::export(&project, &format, &out)?);
+            print!("{}", cli::prefs::export(&project, format.format(), &out)?);
             Ok(())
         }
         Command::Prefs { command: PrefsCommand::Import { project, from } } => {
@@ -510,7 +492,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 d_model,
                 ..Default::default()
             };
-            print!("{}", cli::reward::train(&project, &mode, &opts)?);
+            print!("{}", cli::reward::train(&project, mode, &opts)?);
             Ok(())
         }
         Command::Policy {
@@ -566,11 +548,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     layers,
                 });
             }
-            opts.predict = match predict {
-                PredictArg::Action => fpl_core::policy::Prediction::Action,
-                PredictArg::Velocity => fpl_core::policy::Prediction::Velocity,
-            };
-            print!("{}", cli::policy::train(&project, &method, &opts)?);
+            opts.predict = predict.prediction();
+            print!("{}", cli::policy::train(&project, method.name(), &opts)?);
             Ok(())
         }
         Command::Experiment(args) => {
@@ -603,7 +582,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Eval { project, policy, task, episodes, target, auto_target, record } => {
             print!(
                 "{}",
-                cli::policy::eval(&project, &policy, &task, episodes, target.as_deref(), auto_target, record)?
+                cli::policy::eval(&project, &policy, task.kind(), episodes, target.as_deref(), auto_target, record)?
             );
             Ok(())
         }
@@ -627,11 +606,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             Ok(())
         }
         Command::Sim { command: SimCommand::Info { task } } => {
-            print!("{}", cli::sim_info::run(&task)?);
+            print!("{}", cli::sim_info::run(task.kind())?);
             Ok(())
         }
         Command::Bench { command: BenchCommand::Sim { task, steps, demos, repeats } } => {
-            print!("{}", cli::bench::sim(&task, steps, demos, repeats)?);
+            print!("{}", cli::bench::sim(task.kind(), steps, demos, repeats)?);
             Ok(())
         }
         Command::Bench { command: BenchCommand::Policy { steps, episodes, export } } => {

@@ -5,11 +5,12 @@
 
 use std::path::Path;
 
+use fpl_app::cli::args::ExperimentTask;
 use fpl_app::cli::experiment::{ExperimentArgs, run};
 
 fn args(out: &Path, methods: &str, seeds: usize) -> ExperimentArgs {
     ExperimentArgs {
-        task: "bimodal-square".into(),
+        task: ExperimentTask::BimodalSquare,
         seeds,
         out: out.to_path_buf(),
         methods: Some(methods.into()),
@@ -99,9 +100,9 @@ fn experiment_refuses_bad_settings() {
     let err = run(&args(&out, "bc", 0)).unwrap_err().to_string();
     assert!(err.contains("--seeds must be at least 1"), "{err}");
     let mut a = args(&out, "bc", 1);
-    a.task = "bimodal-cube".into();
+    a.task = ExperimentTask::BimodalSquareInverted;
     let err = run(&a).unwrap_err().to_string();
-    assert!(err.contains("unknown task 'bimodal-cube'"), "{err}");
+    assert!(err.contains("part of bimodal-square"), "{err}");
     assert!(!out.exists(), "a refused run leaves no folder");
 }
 

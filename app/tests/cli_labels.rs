@@ -2,13 +2,13 @@
 
 use fpl_app::cli::{annotate, axes, demos, prefs};
 use fpl_core::axes::PolicyAxes;
-use fpl_core::data::{PreferenceStore, Project};
+use fpl_core::data::{PreferenceStore, PrefsFormat, Project, TaskKind};
 
 #[test]
 fn oracle_labels_group_into_policy_axes_and_round_trip() {
     let dir = tempfile::tempdir().unwrap();
     let root = dir.path().join("proj");
-    demos::run("bimodal-square", 8, 3, &root, false).unwrap();
+    demos::run(TaskKind::BimodalSquare, 8, 3, &root, false).unwrap();
     let args = annotate::AnnotateArgs { project: &root, pairs: 20, single: false, mistake_rate: 0.0, seed: 4 };
     let out = annotate::run(&args).unwrap();
     assert!(out.contains("appended 20 pairs (40 labels)"), "{out}");
@@ -20,10 +20,10 @@ fn oracle_labels_group_into_policy_axes_and_round_trip() {
     assert_ne!(l.axis_of("speed"), l.axis_of("right peg"));
 
     let csv = dir.path().join("prefs.csv");
-    prefs::export(&root, "csv", &csv).unwrap();
+    prefs::export(&root, PrefsFormat::Csv, &csv).unwrap();
     assert_eq!(std::fs::read_to_string(&csv).unwrap().lines().count(), 41, "header + one row per label");
     let layout = dir.path().join("layout");
-    prefs::export(&root, "fpl", &layout).unwrap();
+    prefs::export(&root, PrefsFormat::Fpl, &layout).unwrap();
     let out = prefs::import(&root, &layout).unwrap();
     assert!(out.contains("imported 0 pairs") && out.contains("20 already present"), "{out}");
 

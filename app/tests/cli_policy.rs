@@ -2,7 +2,9 @@
 //! trained reward model, evaluation with named, synonym and automatic targets, recording the
 //! rollouts, and the errors a user gets for bad targets, tasks and policies.
 
+use fpl_app::cli::args::ModeArg;
 use fpl_app::cli::{annotate, axes, demos, policy, reward};
+use fpl_core::data::TaskKind;
 use fpl_core::policy::PolicyOptions;
 use fpl_core::reward::RewardOptions;
 
@@ -18,13 +20,13 @@ fn small_opts(steps: usize) -> PolicyOptions {
 fn policy_train_and_eval_commands() {
     let dir = tempfile::tempdir().unwrap();
     let root = dir.path().join("proj");
-    demos::run("bimodal-square", 8, 5, &root, false).unwrap();
+    demos::run(TaskKind::BimodalSquare, 8, 5, &root, false).unwrap();
     let err = policy::train(&root, "fpl", &small_opts(5)).unwrap_err().to_string();
     assert!(err.contains("no reward model"), "{err}");
     annotate::run(&annotate::AnnotateArgs { project: &root, pairs: 10, single: false, mistake_rate: 0.0, seed: 1 })
         .unwrap();
     axes::run(&root, true, None).unwrap();
-    reward::train(&root, "text", &RewardOptions { epochs: 2, stride: 16, ..RewardOptions::default() }).unwrap();
+    reward::train(&root, ModeArg::Text, &RewardOptions { epochs: 2, stride: 16, ..RewardOptions::default() }).unwrap();
     let out = policy::train(&root, "fpl", &small_opts(20)).unwrap();
     assert!(out.contains("trained policy fpl-s0 (fpl) on 8 episodes"), "{out}");
     assert!(out.contains("conditioned on: "), "{out}");
@@ -53,7 +55,7 @@ fn policy_train_and_eval_commands() {
     assert!(net.grip_timer && net.clock, "{net:?}");
     assert_eq!(norm.obs_range.len(), norm.obs_mean.len());
     assert!(norm.obs_range.iter().zip(&norm.obs_mean).all(|(r, m)| r[0] <= *m && *m <= r[1]), "{:?}", norm.obs_range);
-    policy::eval(&root, "fpl-gt", "bimodal-square", 1, None, true, false).unwrap();
+    policy::eval(&root, "fpl-gt", TaskKind::BimodalSquare, 1, None, true, false).unwrap();
     assert!(fpl_core::policy::folder::load(&root, "fpl-s0").unwrap().config.norm.obs_range.is_empty());
 
     // The transformer policy (--net transformer, here tiny): trains, is recorded as such, and
@@ -71,7 +73,7 @@ fn policy_train_and_eval_commands() {
     assert_eq!(serde_json::from_str::<fpl_core::policy::PolicyTraining>(&json).unwrap().net, "transformer");
     let loaded = fpl_core::policy::folder::load(&root, "fpl-tf").unwrap();
     assert!(matches!(loaded.config.net.arch, fpl_core::policy::Arch::Transformer(_)), "{:?}", loaded.config.net);
-    policy::eval(&root, "fpl-tf", "bimodal-square", 1, None, false, false).unwrap();
+    policy::eval(&root, "fpl-tf", TaskKind::BimodalSquare, 1, None, false, false).unwrap();
     tf.train.dropout = 0.1;
     let err = policy::train(&root, "fpl", &tf).unwrap_err().to_string();
     assert!(err.contains("the transformer network takes none"), "{err}");
@@ -98,7 +100,8 @@ fn policy_train_and_eval_commands() {
     let groups = fpl_core::axes::PolicyAxes::load(&root).unwrap().unwrap();
     let names = groups.names();
     let speed = names[groups.axis_of("speed").unwrap()].to_owned();
-    let out = policy::eval(&root, "fpl-s0", "bimodal-square", 2, Some(&format!("{speed}=1.5")), false, true).unwrap();
+    let out =
+        policy::eval(&root, "fpl-s0", TaskKind::BimodalSquare, 2, Some(&format!("{speed}=1.5")), false, true).unwrap();
     assert!(out.contains("success") && out.contains("throughput") && out.contains("nut on left"), "{out}");
     assert!(out.contains("recorded 2 rollouts"), "{out}");
     // Every executed chunk was sampled and counted: two rollouts of up to 500 steps, 8 per chunk.
@@ -110,20 +113,26 @@ fn policy_train_and_eval_commands() {
     assert_eq!(rollouts.len(), 2);
     assert!((rollouts[0].targets.as_ref().unwrap()[&speed] - 1.5).abs() < 1e-6);
     // A phrasing of the group works as a target name; the automatic target needs no values.
-    policy::eval(&root, "fpl-s0", "bimodal-square-inverted", 1, Some("fast=1"), false, false).unwrap();
-    let out = policy::eval(&root, "fpl-s0", "bimodal-square", 1, None, true, false).unwrap();
+    policy::eval(&root, "fpl-s0", TaskKind::BimodalSquareInverted, 1, Some("fast=1"), false, false).unwrap();
+    let out = policy::eval(&root, "fpl-s0", TaskKind::BimodalSquare, 1, None, true, false).unwrap();
     assert!(out.contains("target ["), "{out}");
 
-    let err = policy::eval(&root, "fpl-s0", "bimodal-square", 1, Some("gentleness=1"), false, false).unwrap_err();
+    let err =
+        policy::eval(&root, "fpl-s0", TaskKind::BimodalSquare, 1, Some("gentleness=1"), false, false).unwrap_err();
     let err = format!("{err:#}");
     assert!(err.contains("gentleness") && err.contains(&speed), "{err}");
-    let err =
-        format!("{:#}", policy::eval(&root, "fpl-s0", "bimodal-square", 1, Some("speed=9"), false, false).unwrap_err());
+    let err = format!(
+        "{:#}",
+        policy::eval(&root, "fpl-s0", TaskKind::BimodalSquare, 1, Some("speed=9"), false, false).unwrap_err()
+    );
     assert!(err.contains("outside [-5, 5]"), "{err}");
-    let err =
-        format!("{:#}", policy::eval(&root, "fpl-s0", "object-rearrangement", 1, None, false, false).unwrap_err());
+    let err = format!(
+        "{:#}",
+        policy::eval(&root, "fpl-s0", TaskKind::ObjectRearrangement, 1, None, false, false).unwrap_err()
+    );
     assert!(err.contains("bimodal-square"), "{err}");
-    let err = format!("{:#}", policy::eval(&root, "missing", "bimodal-square", 1, None, false, false).unwrap_err());
+    let err =
+        format!("{:#}", policy::eval(&root, "missing", TaskKind::BimodalSquare, 1, None, false, false).unwrap_err());
     assert!(err.contains("no policy 'missing'") && err.contains("fpl-s0"), "{err}");
     let err = policy::train(&root, "magic", &small_opts(5)).unwrap_err().to_string();
     assert!(err.contains("known: fpl"), "{err}");

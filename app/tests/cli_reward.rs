@@ -1,21 +1,24 @@
 //! `fpl reward train|score|curve|localize` end to end on a small real project.
 
+use fpl_app::cli::args::ModeArg;
 use fpl_app::cli::{annotate, axes, demos, reward};
+use fpl_core::data::TaskKind;
 use fpl_core::reward::RewardOptions;
 
 #[test]
 fn reward_commands_train_score_and_print_curves() {
     let dir = tempfile::tempdir().unwrap();
     let root = dir.path().join("proj");
-    demos::run("bimodal-square", 10, 5, &root, false).unwrap();
+    demos::run(TaskKind::BimodalSquare, 10, 5, &root, false).unwrap();
     annotate::run(&annotate::AnnotateArgs { project: &root, pairs: 12, single: false, mistake_rate: 0.0, seed: 1 })
         .unwrap();
-    let err =
-        reward::train(&root, "text", &RewardOptions { epochs: 2, ..RewardOptions::default() }).unwrap_err().to_string();
+    let err = reward::train(&root, ModeArg::Text, &RewardOptions { epochs: 2, ..RewardOptions::default() })
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("fpl axes --confirm"), "{err}");
     axes::run(&root, true, None).unwrap();
-    let out =
-        reward::train(&root, "text", &RewardOptions { epochs: 3, stride: 16, ..RewardOptions::default() }).unwrap();
+    let out = reward::train(&root, ModeArg::Text, &RewardOptions { epochs: 3, stride: 16, ..RewardOptions::default() })
+        .unwrap();
     assert!(out.contains("validation accuracy per axis"), "{out}");
     let out = reward::score(&root, None).unwrap();
     assert_eq!(out.lines().count(), 4, "header lines + two axes: {out}");
@@ -42,6 +45,4 @@ fn reward_commands_train_score_and_print_curves() {
     assert!(out.contains("Offsets (peak step - event step)"), "{out}");
     let err = reward::curve(&root, "demo-99999", "speed").unwrap_err().to_string();
     assert!(err.contains("demo-99999"), "{err}");
-    let err = reward::train(&root, "bogus", &RewardOptions::default()).unwrap_err().to_string();
-    assert!(err.contains("text or heads"), "{err}");
 }

@@ -23,6 +23,13 @@ pub enum Error {
     /// Recording to Rerun failed.
     #[error("rerun: {0}")]
     Record(String),
+    /// The project has no confirmed policy axes, which a reward model and its scores need: the
+    /// caller can send the user to confirm them (`fpl axes --confirm`, the Data view).
+    #[error("{project}: no policy axes confirmed yet (fpl axes --confirm)")]
+    NoPolicyAxes { project: PathBuf },
+    /// The caller asked a long job to stop; nothing it would have saved was saved.
+    #[error("cancelled {0}; nothing was saved")]
+    Cancelled(String),
     /// A caller passed an argument that cannot be used.
     #[error("{0}")]
     Invalid(String),

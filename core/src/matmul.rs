@@ -142,7 +142,6 @@ mod imp {
         r
     }
 
-
     /// (row stride, column stride) of `x` as used.
     fn strides(x: &Mat<'_>) -> (isize, isize) {
         let (rs, cs) = (x.cols as isize, 1);
@@ -196,7 +195,6 @@ mod imp {
     pub(super) fn serial<R>(f: impl FnOnce() -> R) -> R {
         f()
     }
-
 
     fn tensor(x: &Mat<'_>) -> candle_core::Result<Tensor> {
         let t = Tensor::from_slice(&x.data[..x.rows * x.cols], (x.rows, x.cols), &Device::Cpu)?;

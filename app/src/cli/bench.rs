@@ -7,8 +7,7 @@ use fpl_core::data::TaskKind;
 use fpl_core::sim::{generate_demos, make_task, world::SUBSTEPS};
 
 /// Runs the simulator benchmark and returns a Markdown report.
-pub fn sim(task: &str, control_steps: usize, demos: usize, repeats: usize) -> anyhow::Result<String> {
-    let kind = TaskKind::parse(task)?;
+pub fn sim(kind: TaskKind, control_steps: usize, demos: usize, repeats: usize) -> anyhow::Result<String> {
     let mut task = make_task(kind)?;
     let action = {
         let h = task.hand_pos();
@@ -71,7 +70,7 @@ pub fn reward(epochs: usize, export: Option<&std::path::Path>) -> anyhow::Result
     use fpl_core::reward::{RewardOptions, Sequences};
     let dir = tempfile_dir()?;
     let root = dir.join("bench-reward");
-    super::demos::run("bimodal-square", 200, 0, &root, true)?;
+    super::demos::run(TaskKind::BimodalSquare, 200, 0, &root, true)?;
     super::annotate::run(&super::annotate::AnnotateArgs {
         project: &root,
         pairs: 100,
@@ -140,7 +139,7 @@ pub fn policy(steps: usize, episodes: usize, export: Option<&std::path::Path>) -
     use fpl_core::policy::{self, PolicyOptions, Target};
     let dir = tempfile_dir()?;
     let root = dir.join("bench-policy");
-    super::demos::run("bimodal-square", 200, 0, &root, true)?;
+    super::demos::run(TaskKind::BimodalSquare, 200, 0, &root, true)?;
     let project = fpl_core::data::Project::open(&root)?;
     let recipe = fpl_core::methods::oracle_recipe(&project)?;
     let mut opts = PolicyOptions::default();

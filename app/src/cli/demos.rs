@@ -8,8 +8,7 @@ use fpl_core::sim::{DemoSummary, generate_demos, make_task, summarize};
 
 /// Generates `n` demos and stores them in `project_dir` (creating the project if needed).
 /// Existing demos are replaced only with `force`; a project of another task is refused.
-pub fn run(task: &str, n: usize, seed: u64, project_dir: &Path, force: bool) -> anyhow::Result<String> {
-    let kind = TaskKind::parse(task)?;
+pub fn run(kind: TaskKind, n: usize, seed: u64, project_dir: &Path, force: bool) -> anyhow::Result<String> {
     if n == 0 {
         bail!("--n must be at least 1");
     }

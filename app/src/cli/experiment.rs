@@ -4,15 +4,14 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use fpl_core::data::TaskKind;
+use super::args::ExperimentTask;
 use fpl_core::eval::experiment::{self, ExperimentConfig};
 
 /// What the command line asked for (`fpl experiment`'s flags).
 #[derive(Clone, Debug, clap::Args)]
 pub struct ExperimentArgs {
-    /// bimodal-square, object-rearrangement or all.
-    #[arg(long, default_value = "all")]
-    pub task: String,
+    #[arg(long, value_enum, default_value_t = ExperimentTask::All)]
+    pub task: ExperimentTask,
     #[arg(long, default_value_t = 3)]
     pub seeds: usize,
     #[arg(long)]
@@ -43,18 +42,9 @@ pub struct ExperimentArgs {
     pub jobs: usize,
 }
 
-/// The tasks of `--task`: "all", or one task's name (the inverted square is refused by
-/// [`ExperimentConfig::validate`]: it is part of bimodal-square).
-pub fn parse_tasks(text: &str) -> anyhow::Result<Vec<TaskKind>> {
-    Ok(match text.trim() {
-        "all" => vec![TaskKind::BimodalSquare, TaskKind::ObjectRearrangement],
-        name => vec![TaskKind::parse(name).map_err(|e| anyhow::anyhow!("{e}, or all"))?],
-    })
-}
-
 /// The experiment's settings from the arguments.
 pub fn config(args: &ExperimentArgs) -> anyhow::Result<ExperimentConfig> {
-    let mut c = ExperimentConfig::paper(parse_tasks(&args.task)?, args.seeds);
+    let mut c = ExperimentConfig::paper(args.task.kinds(), args.seeds);
     if let Some(m) = &args.methods {
         c.methods = m.split(',').map(|s| s.trim().to_owned()).filter(|s| !s.is_empty()).collect();
     }

@@ -1,6 +1,7 @@
 //! The head-less `fpl` subcommands, one file each.
 
 pub mod annotate;
+pub mod args;
 pub mod axes;
 pub mod bench;
 pub mod demos;

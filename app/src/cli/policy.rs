@@ -110,7 +110,7 @@ pub fn resolve_target(
 pub fn eval(
     project_dir: &Path,
     policy_id: &str,
-    task: &str,
+    kind: TaskKind,
     episodes: usize,
     target: Option<&str>,
     auto_target: bool,
@@ -119,7 +119,6 @@ pub fn eval(
     if episodes == 0 {
         bail!("--episodes must be at least 1");
     }
-    let kind = TaskKind::parse(task)?;
     let mut project = Project::open(project_dir)?;
     if kind.data_task() != project.task() {
         bail!("{}: this project holds {} episodes; cannot evaluate on {kind}", project_dir.display(), project.task());

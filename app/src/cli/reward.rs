@@ -5,30 +5,18 @@
 use std::path::Path;
 
 use anyhow::{Context as _, bail};
-use fpl_core::axes::{EmbeddingCache, PolicyAxes, TextEncoder, normalize};
+use fpl_core::axes::{EmbeddingCache, PolicyAxes};
 use fpl_core::data::Project;
-use fpl_core::reward::{self, CondKey, Conditioning, RewardOptions, Sequences};
+use fpl_core::reward::{self, CondKey, RewardOptions, Sequences};
 
 /// Makes sure every text the model needs (and `extra`) is embedded (cached in the project).
 pub fn embeddings(project: &Project, extra: &[&str]) -> anyhow::Result<EmbeddingCache> {
-    let mut cache = EmbeddingCache::load(project.root())?;
-    let mut texts = reward::needed_texts(project)?;
-    texts.extend(extra.iter().map(|t| normalize(t)));
-    let refs: Vec<&str> = texts.iter().map(String::as_str).collect();
-    if refs.iter().any(|t| cache.get(t).is_none()) {
-        cache.ensure(&refs, &TextEncoder::load_default()?)?;
-        cache.save()?;
-    }
-    Ok(cache)
+    Ok(reward::embeddings(project, extra)?)
 }
 
 /// Trains and saves a model; returns the report.
-pub fn train(project_dir: &Path, mode: &str, opts: &RewardOptions) -> anyhow::Result<String> {
-    let conditioning = match mode {
-        "text" => Conditioning::Text,
-        "heads" => Conditioning::Heads,
-        other => bail!("unknown --mode '{other}' (text or heads)"),
-    };
+pub fn train(project_dir: &Path, mode: super::args::ModeArg, opts: &RewardOptions) -> anyhow::Result<String> {
+    let conditioning = mode.conditioning();
     let epochs = opts.epochs;
     if epochs == 0 {
         bail!("--epochs must be at least 1");
@@ -54,7 +42,7 @@ pub fn train(project_dir: &Path, mode: &str, opts: &RewardOptions) -> anyhow::Re
     let mut out = format!(
         "trained {} ({} mode) on {} comparisons from {} pairs, validated on {} comparisons from {} pairs\n",
         trained.name,
-        mode,
+        mode.name(),
         trained.labels_train,
         trained.stats.n_train_pairs,
         trained.labels_val,
@@ -109,21 +97,7 @@ pub fn score(project_dir: &Path, axis: Option<&str>) -> anyhow::Result<String> {
 
 /// The condition that scores `text`: a policy axis it names, else the free text (text mode only).
 pub fn cond_for(project: &Project, loaded: &reward::LoadedReward, text: &str) -> anyhow::Result<CondKey> {
-    if let Some(i) = loaded.stats.axes.iter().position(|a| normalize(a) == normalize(text)) {
-        return Ok(CondKey::Axis(i));
-    }
-    match loaded.model.config.net.conditioning {
-        Conditioning::Text => Ok(CondKey::Text(normalize(text))),
-        Conditioning::Heads => {
-            let l = PolicyAxes::load(project.root())?.context("no policy axes")?;
-            l.axis_of(text).map(CondKey::Axis).with_context(|| {
-                format!(
-                    "a heads-mode model scores only its policy axes ({}); '{text}' is none of their phrasings",
-                    loaded.stats.axes.join(", ")
-                )
-            })
-        }
-    }
+    Ok(reward::cond_for(project, loaded, text)?)
 }
 
 /// The per-step curve of one episode along `axis` as CSV (step, g, cumulative).

@@ -4,8 +4,8 @@ use fpl_core::data::TaskKind;
 use fpl_core::sim::{CONTROL_HZ, PHYSICS_DT_S, task_info};
 
 /// The text `fpl sim info --task T` prints.
-pub fn run(task: &str) -> anyhow::Result<String> {
-    let info = task_info(TaskKind::parse(task)?)?;
+pub fn run(kind: TaskKind) -> anyhow::Result<String> {
+    let info = task_info(kind)?;
     let mut out = format!("task          {}\n", info.kind);
     out += &format!("control       {CONTROL_HZ} Hz, physics dt {PHYSICS_DT_S} s\n");
     out += &format!("horizon       {} steps\n", info.horizon);

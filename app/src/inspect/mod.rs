@@ -3,7 +3,6 @@
 //! so a new episode's curves are a lookup), the localization of each axis against the episode's
 //! events, and text probes scored live by the model.
 
-pub mod localization;
 pub mod probe;
 
 use std::collections::HashMap;
@@ -12,7 +11,9 @@ use fpl_core::data::Project;
 use fpl_core::reward::folder::{RewardStats, models_dir};
 use fpl_core::reward::{self, CondKey, LoadedReward, Sequences};
 
-pub use localization::{AxisLocalization, matching_event, peak_step};
+use fpl_core::eval::localization;
+pub use fpl_core::eval::localization::AxisLocalization;
+pub use fpl_core::reward::token_steps;
 
 /// A reward model with the curves of the project's episodes.
 pub struct ModelCurves {
@@ -64,15 +65,6 @@ impl ModelCurves {
     pub fn is_text(&self) -> bool {
         self.text
     }
-}
-
-/// The episode step each token shows: every `stride`-th observation and the last one.
-pub fn token_steps(len: usize, stride: usize) -> Vec<usize> {
-    let mut steps: Vec<usize> = (0..=len).step_by(stride.max(1)).collect();
-    if steps.last() != Some(&len) {
-        steps.push(len);
-    }
-    steps
 }
 
 /// The reward models of a project (folders under `models/` with a `config.json`), sorted.

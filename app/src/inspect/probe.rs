@@ -44,9 +44,8 @@ pub fn probe(project: &Project, model: &ModelCurves, text: &str, episodes: &[Str
     let Some(r) = &model.reward else {
         return Err(format!("model {} has precomputed curves only: no probe", model.name()));
     };
-    let cond = crate::cli::reward::cond_for(project, r, text).map_err(|e| format!("{e:#}"))?;
-    let cache =
-        crate::cli::reward::embeddings(project, &[text]).map_err(|e| format!("cannot embed '{text}': {e:#}"))?;
+    let cond = fpl_core::reward::cond_for(project, r, text).map_err(|e| format!("{e:#}"))?;
+    let cache = fpl_core::reward::embeddings(project, &[text]).map_err(|e| format!("cannot embed '{text}': {e:#}"))?;
     let cfg = &r.model.config;
     let ids: Vec<&str> = episodes.iter().map(String::as_str).collect();
     let seqs = Sequences::load_only(project, Some(&ids), cfg.stride, Some((cfg.obs_mean.clone(), cfg.obs_std.clone())))

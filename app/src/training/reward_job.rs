@@ -48,7 +48,7 @@ pub fn spawn_reward(jobs: &mut TrainJobs, root: PathBuf, form: &RewardForm, ctx:
 
 fn run(root: &std::path::Path, opts: &RewardOptions, h: &JobHandle) -> Result<Done, String> {
     let project = Project::open(root).map_err(|e| format!("cannot open {}: {e}", root.display()))?;
-    let cache = crate::cli::reward::embeddings(&project, &[]).map_err(|e| format!("axis embeddings: {e:#}"))?;
+    let cache = reward::embeddings(&project, &[]).map_err(|e| format!("axis embeddings: {e:#}"))?;
     let axes: Vec<String> = fpl_core::axes::PolicyAxes::load(root)
         .map_err(|e| e.to_string())?
         .map(|l| l.names().iter().map(|s| (*s).to_owned()).collect())

@@ -44,14 +44,15 @@ pub fn workbench_with_project(dir: &Path) -> egui_kittest::Harness<'static, fpl_
 /// A Bimodal Square project in `dir` with 10 demos, 12 oracle-labelled pairs and confirmed policy
 /// axes; with `train`, also a small text-conditioned reward model (3 epochs, stride 16).
 pub fn labelled_project(dir: &Path, train: bool) {
+    use fpl_app::cli::args::ModeArg;
     use fpl_app::cli::{annotate, axes, demos, reward};
-    demos::run("bimodal-square", 10, 5, dir, false).unwrap();
+    demos::run(TaskKind::BimodalSquare, 10, 5, dir, false).unwrap();
     annotate::run(&annotate::AnnotateArgs { project: dir, pairs: 12, single: false, mistake_rate: 0.0, seed: 1 })
         .unwrap();
     axes::run(dir, true, None).unwrap();
     if train {
         let opts = fpl_core::reward::RewardOptions { epochs: 3, stride: 16, ..Default::default() };
-        reward::train(dir, "text", &opts).unwrap();
+        reward::train(dir, ModeArg::Text, &opts).unwrap();
     }
 }
 

@@ -9,6 +9,7 @@ mod prefs_io;
 mod prefs_store;
 mod project;
 mod scene;
+mod transfer;
 
 pub use episode::{Episode, EpisodeMeta, Event, EventKind, Outcome, Peg, RearrangeOutcome, Source, TaskKind};
 pub use episode_io::{decode_episode, encode_episode};
@@ -18,3 +19,4 @@ pub use prefs_io::{export_csv, export_fpl_layout, import_fpl_layout, same_judgem
 pub use prefs_store::{LineProblem, PreferenceStore, active_pairs, parse_store, store_line, validate_pair};
 pub use project::{PROJECT_FILE, Project, ProjectConfig, SCHEMA_VERSION};
 pub use scene::{GeomDesc, GeomShape, SceneDesc};
+pub use transfer::{Exported, Imported, PrefsFormat, export_prefs, import_prefs};

@@ -7,6 +7,7 @@
 
 pub mod experiment;
 pub mod iterate;
+pub mod localization;
 mod metrics;
 mod rollout;
 

@@ -54,7 +54,9 @@ struct ValueNet {
 impl ValueNet {
     fn new(input: usize, width: usize, p: &mut Params) -> Self {
         let sizes = [input, width, width, width, 1];
-        Self { layers: sizes.windows(2).enumerate().map(|(i, w)| Linear::new(p, &format!("v{i}"), w[0], w[1])).collect() }
+        Self {
+            layers: sizes.windows(2).enumerate().map(|(i, w)| Linear::new(p, &format!("v{i}"), w[0], w[1])).collect(),
+        }
     }
 
     /// V of every row of `x`.
@@ -248,4 +250,3 @@ mod tests {
         assert_eq!(one.1, three.1);
     }
 }
-

@@ -227,9 +227,8 @@ impl Layer for Attention {
             };
             let (qs, ks, vs) = (split(q, sp.q0, sp.tq)?, split(k, sp.k0, sp.tk)?, split(v, sp.k0, sp.tk)?);
             let s = (qs.matmul(&ks.transpose(1, 2)?.contiguous()?)? / (hd as f64).sqrt())?;
-            let bias: Vec<f32> = (0..sp.tq * sp.tk)
-                .map(|x| if self.mask.sees(x / sp.tk, x % sp.tk) { 0.0 } else { -1e9 })
-                .collect();
+            let bias: Vec<f32> =
+                (0..sp.tq * sp.tk).map(|x| if self.mask.sees(x / sp.tk, x % sp.tk) { 0.0 } else { -1e9 }).collect();
             let bias = Tensor::from_vec(bias, (sp.tq, sp.tk), q.device())?;
             let p = candle_nn::ops::softmax(&s.broadcast_add(&bias)?, D::Minus1)?;
             outs.push(p.matmul(&vs)?.transpose(0, 1)?.contiguous()?.reshape((sp.tq, d))?);

@@ -23,7 +23,8 @@ impl Layer for Dot {
         let d = b.xs[0].cols.max(1);
         for (i, j) in [(0, 1), (1, 0)] {
             if b.need[i] {
-                let g = b.xs[j].data.chunks_exact(d).zip(b.dy).flat_map(|(o, &g)| o.iter().map(move |x| g * x)).collect();
+                let g =
+                    b.xs[j].data.chunks_exact(d).zip(b.dy).flat_map(|(o, &g)| o.iter().map(move |x| g * x)).collect();
                 add_grad(&mut b.dx[i], g);
             }
         }

@@ -47,9 +47,9 @@ pub use dot::Dot;
 pub use embedding::{Embedding, Lookup};
 pub use film_gelu::FilmGelu;
 pub use gelu::Gelu;
+pub use layer_norm::LayerNorm;
 #[cfg(feature = "encoder")]
 pub(crate) use layer_norm::forward_rows_eps as layer_norm_rows_eps;
-pub use layer_norm::LayerNorm;
 pub use linear::Linear;
 pub use mask::Mask;
 pub use optim::{AdamSettings, AdamW};

@@ -21,6 +21,16 @@ const DELTA_GAIN: f32 = 4.0;
 /// Time feature: every token carries (step - S/2) / (S/4) with S = this, about unit scale.
 pub const TIME_SCALE_STEPS: f32 = 500.0;
 
+/// The episode step each token of an episode of `len` steps shows: every `stride`-th
+/// observation and the last one.
+pub fn token_steps(len: usize, stride: usize) -> Vec<usize> {
+    let mut steps: Vec<usize> = (0..=len).step_by(stride.max(1)).collect();
+    if steps.last() != Some(&len) {
+        steps.push(len);
+    }
+    steps
+}
+
 /// Strided observation tokens of every episode, normalised with dataset statistics. Each token
 /// is an observation plus its scaled step index (see [`TIME_SCALE_STEPS`]); the last observation is always a
 /// token, so the final token carries the episode's exact length.
@@ -157,11 +167,7 @@ impl Sequences {
 
     /// The episode step each token of an episode shows.
     pub fn token_steps(&self, len: usize) -> Vec<usize> {
-        let mut steps: Vec<usize> = (0..=len).step_by(self.stride).collect();
-        if steps.last() != Some(&len) {
-            steps.push(len);
-        }
-        steps
+        token_steps(len, self.stride)
     }
 
     /// A padded batch: (N, T_max, D) observations and a (N, T_max) validity mask.

@@ -9,7 +9,8 @@ use serde::{Deserialize, Serialize};
 
 use super::data::{CondKey, Sequences, TextTable};
 use super::model::{RewardConfig, RewardModel};
-use crate::axes::PolicyAxes;
+use super::net::Conditioning;
+use crate::axes::{PolicyAxes, normalize};
 use crate::data::{Project, read_json, write_atomic, write_json};
 use crate::{Error, Result};
 
@@ -188,4 +189,40 @@ pub fn load_curves(project: &Path, name: &str, episode: &str) -> Result<Vec<Vec<
     let shape = t.shape().to_vec();
     let vals: Vec<f32> = t.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
     Ok(vals.chunks(shape.get(1).copied().unwrap_or(0).max(1)).map(<[f32]>::to_vec).collect())
+}
+
+/// The condition that scores `text` under `loaded`: a policy axis it names, else the free text
+/// (text mode only; a heads-mode model takes a known phrasing of one of its axes).
+pub fn cond_for(project: &Project, loaded: &LoadedReward, text: &str) -> Result<CondKey> {
+    if let Some(i) = loaded.stats.axes.iter().position(|a| normalize(a) == normalize(text)) {
+        return Ok(CondKey::Axis(i));
+    }
+    match loaded.model.config.net.conditioning {
+        Conditioning::Text => Ok(CondKey::Text(normalize(text))),
+        Conditioning::Heads => {
+            let axes = PolicyAxes::load(project.root())?
+                .ok_or_else(|| Error::NoPolicyAxes { project: project.root().to_path_buf() })?;
+            axes.axis_of(text).map(CondKey::Axis).ok_or_else(|| {
+                Error::Invalid(format!(
+                    "a heads-mode model scores only its policy axes ({}); '{text}' is none of their phrasings",
+                    loaded.stats.axes.join(", ")
+                ))
+            })
+        }
+    }
+}
+
+/// The project's embedding cache with every text a model needs ([`super::needed_texts`]) and
+/// `extra` embedded, encoding (and saving) the missing ones with the default encoder.
+#[cfg(feature = "encoder")]
+pub fn embeddings(project: &Project, extra: &[&str]) -> Result<crate::axes::EmbeddingCache> {
+    let mut cache = crate::axes::EmbeddingCache::load(project.root())?;
+    let mut texts = super::needed_texts(project)?;
+    texts.extend(extra.iter().map(|t| normalize(t)));
+    let refs: Vec<&str> = texts.iter().map(String::as_str).collect();
+    if refs.iter().any(|t| cache.get(t).is_none()) {
+        cache.ensure(&refs, &crate::axes::TextEncoder::load_default()?)?;
+        cache.save()?;
+    }
+    Ok(cache)
 }

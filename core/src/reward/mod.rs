@@ -9,8 +9,12 @@ mod net;
 mod step;
 mod train;
 
-pub use data::{Comparison, CondKey, LabelSet, Sequences, TextTable, build_labels, data_hash, n_validation};
-pub use folder::{LoadedReward, RewardStats, Scores, current_model, load, load_curves, model_dir};
+pub use data::{
+    Comparison, CondKey, LabelSet, Sequences, TextTable, build_labels, data_hash, n_validation, token_steps,
+};
+#[cfg(feature = "encoder")]
+pub use folder::embeddings;
+pub use folder::{LoadedReward, RewardStats, Scores, cond_for, current_model, load, load_curves, model_dir};
 pub use model::{RewardConfig, RewardModel};
 pub use net::{Conditioning, NetConfig, RewardNet, per_step};
 pub use step::{PackedBatch, RewardTrainer};
@@ -102,9 +106,8 @@ pub fn train_project_until(
     text: &TextTable,
     progress: &mut dyn FnMut(&EpochReport) -> bool,
 ) -> Result<TrainedReward> {
-    let axes = PolicyAxes::load(project.root())?.ok_or_else(|| {
-        Error::Invalid(format!("{}: no policy axes confirmed yet (fpl axes --confirm)", project.root().display()))
-    })?;
+    let axes = PolicyAxes::load(project.root())?
+        .ok_or_else(|| Error::NoPolicyAxes { project: project.root().to_path_buf() })?;
     let store = PreferenceStore::open(&project.prefs_path())?;
     let pairs = store.active_pairs();
     let known: std::collections::HashSet<&str> = project.episodes().iter().map(|m| m.id.as_str()).collect();
@@ -152,11 +155,7 @@ pub fn train_project_until(
     };
     let outcome = train(&mut model, &seqs, &labels, text, &settings, progress)?;
     if outcome.cancelled {
-        return Err(Error::Invalid(format!(
-            "cancelled after epoch {} of {}; nothing was saved",
-            outcome.reports.len(),
-            opts.epochs
-        )));
+        return Err(Error::Cancelled(format!("after epoch {} of {}", outcome.reports.len(), opts.epochs)));
     }
     let (scores, mu_sigma, curves) = folder::score_all(&model, &seqs, text)?;
     let best = outcome.reports.iter().find(|r| r.epoch == outcome.best_epoch);

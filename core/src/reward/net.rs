@@ -16,9 +16,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::Result;
-use crate::nn::{
-    Add, Attention, AttnMask, Columns, Dot, Embedding, LayerNorm, Linear, Ops, Params, Relu, Rows,
-};
+use crate::nn::{Add, Attention, AttnMask, Columns, Dot, Embedding, LayerNorm, Linear, Ops, Params, Relu, Rows};
 
 /// How the model is told which axis to score.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -161,7 +159,8 @@ impl RewardNet {
     /// The head's value phi (rows of `i.read`, 1 column) for a packed batch.
     pub fn forward<O: Ops>(&self, o: &mut O, i: &RewardInputs<O::V>) -> Result<O::V> {
         let n = i.lens.len();
-        let item_of_step: Vec<usize> = i.lens.iter().enumerate().flat_map(|(u, &l)| std::iter::repeat_n(u, l)).collect();
+        let item_of_step: Vec<usize> =
+            i.lens.iter().enumerate().flat_map(|(u, &l)| std::iter::repeat_n(u, l)).collect();
         let tok = match (&self.axis, &i.axis) {
             (Axis::Text { text_in, .. }, AxisIn::Text(e)) => o.apply(*text_in, &[e])?,
             (Axis::Heads { axis_tok, .. }, AxisIn::Heads(idx)) => o.apply(axis_tok.at(idx.clone()), &[])?,
@@ -284,13 +283,12 @@ mod tests {
             let pos: Vec<f32> = lens.iter().flat_map(|&l| table[..l * d].to_vec()).collect();
             let e = draw(&mut rng, n * cfg.text_dim);
             let idx: Vec<usize> = (0..n).map(|_| rng.below(cfg.n_axes)).collect();
-            let read: Vec<(usize, usize)> =
-                (0..2 * n)
-                    .map(|_| {
-                        let u = rng.below(n);
-                        (u, rng.below(lens[u]))
-                    })
-                    .collect();
+            let read: Vec<(usize, usize)> = (0..2 * n)
+                .map(|_| {
+                    let u = rng.below(n);
+                    (u, rng.below(lens[u]))
+                })
+                .collect();
             let r = draw(&mut rng, read.len());
             let mut tape = Tape::new(&p, true);
             let axis = match cfg.conditioning {

@@ -275,8 +275,13 @@ mod tests {
     /// A small model and random sequences of different lengths, enough rows for several parts.
     fn setup(conditioning: Conditioning) -> (RewardModel, Sequences, TextTable) {
         let (obs_dim, text_dim) = (3, 6);
-        let mut seqs =
-            Sequences { stride: 1, obs_dim, mean: vec![0.0; obs_dim], std: vec![1.0; obs_dim], tokens: BTreeMap::new() };
+        let mut seqs = Sequences {
+            stride: 1,
+            obs_dim,
+            mean: vec![0.0; obs_dim],
+            std: vec![1.0; obs_dim],
+            tokens: BTreeMap::new(),
+        };
         let width = seqs.width();
         let mut rng = Rng::derive(7, 1);
         for i in 0..12 {

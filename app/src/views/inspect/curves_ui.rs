@@ -7,9 +7,9 @@ use egui::Color32;
 use egui_plot::{Legend, Line, LineStyle, MarkerShape, Plot, PlotPoint, Points, Text, VLine};
 
 use super::InspectView;
-use crate::inspect::localization::{matching_event, peak_step};
 use crate::inspect::{ModelCurves, token_steps};
 use crate::workspace::Workspace;
+use fpl_core::eval::localization::{matching_event, peak_step};
 
 /// Episode A's colour (solid lines) and B's (dashed).
 pub const COLOR_A: Color32 = Color32::from_rgb(70, 150, 255);

@@ -5,8 +5,8 @@ use egui_plot::{Bar, BarChart, Legend, Plot};
 
 use super::InspectView;
 use super::curves_ui::{COLOR_A, COLOR_B};
-use crate::inspect::localization::episode_offset;
 use crate::workspace::Workspace;
+use fpl_core::eval::localization::episode_offset;
 
 /// Offset of episode `id` on axis `i` of the current model.
 fn offset(view: &InspectView, ws: &Workspace, id: Option<&String>, i: usize) -> Option<i64> {

@@ -1,10 +1,12 @@
 //! Credit assignment at a glance: for each axis, the ground-truth event it is about (grasp,
 //! release, placed, on peg, success) and the distance in steps from that event to the step where
-//! the axis's per-step reward changes most (largest |g_t|), per episode and over the project.
+//! the axis's per-step reward changes most (largest |g_t|), per episode and over the project:
+//! one computation for the Inspect view, `fpl reward localize` and the experiment.
 
 use std::collections::HashMap;
 
-use fpl_core::data::{EpisodeMeta, EventKind, Project};
+use crate::data::{EpisodeMeta, EventKind, Project};
+use crate::reward::token_steps;
 
 /// Where one axis puts its credit relative to its event, over the project's episodes.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -71,7 +73,7 @@ fn kind_label(kind: EventKind) -> &'static str {
 /// place, bread, can, order -> an object entering its target; speed, fast, quick, time, finish ->
 /// the first success. An object named in the axis ("bread") picks that object's event.
 pub fn matching_event(axis: &str, meta: &EpisodeMeta) -> Option<EventMatch> {
-    let a = fpl_core::axes::normalize(axis);
+    let a = crate::axes::normalize(axis);
     let kind = if a.contains("peg") {
         Some(EventKind::OnPeg)
     } else if has_any(&a, &["drop", "gentl", "careful", "releas"]) {
@@ -111,7 +113,7 @@ pub fn peak_step(g: &[f32], steps: &[usize]) -> Option<usize> {
 /// Signed distance (steps) from the event of `axis` to the peak of `g`, if the episode has one.
 pub fn episode_offset(axis: &str, meta: &EpisodeMeta, g: &[f32], stride: usize) -> Option<(i64, EventMatch)> {
     let event = matching_event(axis, meta)?;
-    let peak = peak_step(g, &super::token_steps(meta.len, stride))?;
+    let peak = peak_step(g, &token_steps(meta.len, stride))?;
     Some((peak as i64 - event.step as i64, event))
 }
 

@@ -1,0 +1,158 @@
+//! The typed values of the command line's flags (clap parses them and lists them in `--help`;
+//! nothing is matched by hand), each with the library value it stands for.
+
+use fpl_core::data::{PrefsFormat, TaskKind};
+use fpl_core::policy::Prediction;
+use fpl_core::reward::Conditioning;
+
+/// `--task`: one of the simulated tasks.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum TaskArg {
+    BimodalSquare,
+    BimodalSquareInverted,
+    ObjectRearrangement,
+}
+
+impl TaskArg {
+    pub fn kind(self) -> TaskKind {
+        match self {
+            Self::BimodalSquare => TaskKind::BimodalSquare,
+            Self::BimodalSquareInverted => TaskKind::BimodalSquareInverted,
+            Self::ObjectRearrangement => TaskKind::ObjectRearrangement,
+        }
+    }
+}
+
+/// `fpl experiment --task`: every task of the paper's table, or one.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum ExperimentTask {
+    All,
+    BimodalSquare,
+    /// Refused by the experiment's validation: it is part of bimodal-square.
+    BimodalSquareInverted,
+    ObjectRearrangement,
+}
+
+impl ExperimentTask {
+    pub fn kinds(self) -> Vec<TaskKind> {
+        match self {
+            Self::All => vec![TaskKind::BimodalSquare, TaskKind::ObjectRearrangement],
+            Self::BimodalSquare => vec![TaskKind::BimodalSquare],
+            Self::BimodalSquareInverted => vec![TaskKind::BimodalSquareInverted],
+            Self::ObjectRearrangement => vec![TaskKind::ObjectRearrangement],
+        }
+    }
+}
+
+/// `fpl policy train --method`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum MethodArg {
+    /// Every episode, conditioned on the reward model's scores.
+    Fpl,
+    /// Every episode, conditioned on the simulator's ground-truth axis values.
+    Oracle,
+    /// The demos only, unconditioned.
+    Bc,
+}
+
+impl MethodArg {
+    /// The recipe's name in `fpl_core::methods::recipe_named`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Fpl => "fpl",
+            Self::Oracle => "oracle",
+            Self::Bc => "bc",
+        }
+    }
+}
+
+/// `fpl reward train --mode`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum ModeArg {
+    /// The axis text's embedding (any phrasing scores).
+    Text,
+    /// One learned head per policy axis.
+    Heads,
+}
+
+impl ModeArg {
+    pub fn conditioning(self) -> Conditioning {
+        match self {
+            Self::Text => Conditioning::Text,
+            Self::Heads => Conditioning::Heads,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Text => "text",
+            Self::Heads => "heads",
+        }
+    }
+}
+
+/// `fpl prefs export --format`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum FormatArg {
+    /// The FPL reference layout, a folder per pair.
+    Fpl,
+    /// One row per (pair, axis label).
+    Csv,
+}
+
+impl FormatArg {
+    pub fn format(self) -> PrefsFormat {
+        match self {
+            Self::Fpl => PrefsFormat::Fpl,
+            Self::Csv => PrefsFormat::Csv,
+        }
+    }
+}
+
+/// `fpl policy train --predict`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum PredictArg {
+    Action,
+    Velocity,
+}
+
+impl PredictArg {
+    pub fn prediction(self) -> Prediction {
+        match self {
+            Self::Action => Prediction::Action,
+            Self::Velocity => Prediction::Velocity,
+        }
+    }
+}
+
+/// `fpl policy train --net`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum NetKind {
+    Mlp,
+    Transformer,
+}
+
+#[cfg(test)]
+mod tests {
+    use clap::{Arg, Command};
+
+    /// A flag of each kind refuses a value it does not know and lists the ones it does.
+    #[test]
+    fn an_unknown_value_is_refused_with_the_known_ones() {
+        fn refused<E: clap::ValueEnum + Clone + Send + Sync + 'static>(bad: &str, known: &[&str]) {
+            let cmd = Command::new("fpl").arg(Arg::new("x").long("x").value_parser(clap::value_parser!(E)));
+            let err = cmd.try_get_matches_from(["fpl", "--x", bad]).unwrap_err().to_string();
+            for k in known {
+                assert!(err.contains(k), "{err}");
+            }
+        }
+        refused::<super::TaskArg>(
+            "peg-in-hole",
+            &["bimodal-square", "bimodal-square-inverted", "object-rearrangement"],
+        );
+        refused::<super::ModeArg>("bogus", &["text", "heads"]);
+        refused::<super::MethodArg>("dpo", &["fpl", "oracle", "bc"]);
+        refused::<super::FormatArg>("xml", &["fpl", "csv"]);
+        refused::<super::ExperimentTask>("square", &["all", "bimodal-square", "object-rearrangement"]);
+    }
+}
