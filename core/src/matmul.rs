@@ -25,8 +25,14 @@ impl<'a> Mat<'a> {
     }
 
     /// Rows and columns of the matrix as used.
-    fn dims(&self) -> (usize, usize) {
+    pub fn dims(&self) -> (usize, usize) {
         if self.t { (self.cols, self.rows) } else { (self.rows, self.cols) }
+    }
+
+    /// Entry (i, j) of the matrix as used.
+    #[inline]
+    pub fn at(&self, i: usize, j: usize) -> f32 {
+        if self.t { self.data[j * self.cols + i] } else { self.data[i * self.cols + j] }
     }
 }
 

@@ -1,258 +1,199 @@
-//! BERT's encoder (inference only) on plain `f32` rows, for the sentence encoder: the same
-//! arithmetic as candle-transformers' `BertModel` (a test compares the two) without its
-//! per-operation overhead. A batch's texts are packed one after another with no padding, so the
-//! dense layers are one matrix product over all tokens, and each text attends over its own tokens
-//! only (what the attention mask does in the padded form).
-//!
-//! The profile this replaces (`perf record` on `fpl bench encoder`, one thread): gemm's
-//! microkernel 29% of the samples, gemm's packing 23% (hundreds of tiny per-head attention
-//! products a layer), libm's scalar `erff` inside GELU 15%, the rest candle's element-wise maps
-//! and fresh buffers.
+//! BERT's encoder (inference only), declared on the layers of `crate::nn`, for the sentence
+//! encoder: the same arithmetic as candle-transformers' `BertModel` (a test compares the two).
+//! A batch's texts are packed one after another with no padding, so the dense layers are one
+//! matrix product over all tokens, and each text attends over its own tokens only (what the
+//! attention mask does in the padded form).
 
 use std::collections::HashMap;
 
 use candle_core::Tensor;
 use candle_transformers::models::bert::Config;
 
-use crate::nn::layer_norm_rows_eps as layer_norm;
-use crate::nnutil::exp;
-use crate::wide::{add_into, wide_fn};
+use crate::nn::{Add, Attention, AttnMask, Embedding, GeluErf, LayerNorm, Linear, Ops, Params, Tape};
 use crate::{Error, Result};
 
-/// A dense layer: weight (out, in) row-major as stored, bias (out).
-struct Dense {
-    w: Vec<f32>,
-    b: Vec<f32>,
-}
-
-impl Dense {
-    /// x (rows, in) times W^T plus the bias. A few rows (one short text) go through dot products
-    /// that read each weight once; gemm would first copy (pack) the whole matrix.
-    fn apply(&self, x: &[f32], rows: usize) -> Vec<f32> {
-        if rows > 8 {
-            return crate::matmul::linear(&self.w, &self.b, x, rows);
-        }
-        crate::matmul::few_rows(&self.w, &self.b, x, rows)
-    }
-}
-
-/// A layer norm's scale and shift.
-struct Norm {
-    w: Vec<f32>,
-    b: Vec<f32>,
-}
-
 struct Layer {
-    query: Dense,
-    key: Dense,
-    value: Dense,
-    attn_out: Dense,
-    attn_norm: Norm,
-    up: Dense,
-    down: Dense,
-    out_norm: Norm,
+    query: Linear,
+    key: Linear,
+    value: Linear,
+    attn_out: Linear,
+    attn_norm: LayerNorm,
+    up: Linear,
+    down: Linear,
+    out_norm: LayerNorm,
 }
 
-/// The weights of a BERT encoder.
+/// A BERT encoder and its weights.
 pub(super) struct Bert {
-    dim: usize,
     heads: usize,
-    eps: f32,
-    word: Vec<f32>,
-    position: Vec<f32>,
     max_positions: usize,
-    token_type: Vec<f32>,
-    embed_norm: Norm,
+    vocab: usize,
+    word: Embedding,
+    position: Embedding,
+    token_type: Embedding,
+    embed_norm: LayerNorm,
     layers: Vec<Layer>,
+    params: Params,
 }
 
 impl Bert {
-    /// The weights named as in Hugging Face's BERT checkpoints (with or without a "bert." prefix).
+    /// The network of `cfg` with the weights named as in Hugging Face's BERT checkpoints (with or
+    /// without a "bert." prefix).
     pub fn new(tensors: &HashMap<String, Tensor>, cfg: &Config) -> Result<Self> {
-        let get = |name: &str, len: usize| -> Result<Vec<f32>> {
-            let t = tensors
-                .get(name)
-                .or_else(|| tensors.get(&format!("bert.{name}")))
-                .ok_or_else(|| Error::Invalid(format!("the BERT weights lack '{name}'")))?;
-            let v = t.flatten_all()?.to_dtype(candle_core::DType::F32)?.to_vec1::<f32>()?;
-            if v.len() != len {
-                return Err(Error::Invalid(format!("BERT weight '{name}' holds {} values, not {len}", v.len())));
-            }
-            Ok(v)
-        };
         let (d, inner) = (cfg.hidden_size, cfg.intermediate_size);
         if cfg.num_attention_heads == 0 || d % cfg.num_attention_heads != 0 {
             return Err(Error::Invalid(format!("{} attention heads do not divide width {d}", cfg.num_attention_heads)));
         }
-        let dense = |name: &str, n_out: usize, n_in: usize| -> Result<Dense> {
-            Ok(Dense { w: get(&format!("{name}.weight"), n_out * n_in)?, b: get(&format!("{name}.bias"), n_out)? })
-        };
-        let norm = |name: &str| -> Result<Norm> {
-            Ok(Norm { w: get(&format!("{name}.weight"), d)?, b: get(&format!("{name}.bias"), d)? })
-        };
+        let eps = cfg.layer_norm_eps as f32;
+        let mut p = Params::new();
         let layers = (0..cfg.num_hidden_layers)
             .map(|i| {
-                let p = format!("encoder.layer.{i}");
-                Ok(Layer {
-                    query: dense(&format!("{p}.attention.self.query"), d, d)?,
-                    key: dense(&format!("{p}.attention.self.key"), d, d)?,
-                    value: dense(&format!("{p}.attention.self.value"), d, d)?,
-                    attn_out: dense(&format!("{p}.attention.output.dense"), d, d)?,
-                    attn_norm: norm(&format!("{p}.attention.output.LayerNorm"))?,
-                    up: dense(&format!("{p}.intermediate.dense"), inner, d)?,
-                    down: dense(&format!("{p}.output.dense"), d, inner)?,
-                    out_norm: norm(&format!("{p}.output.LayerNorm"))?,
-                })
+                let n = |part: &str| format!("encoder.layer.{i}.{part}");
+                Layer {
+                    query: Linear::new(&mut p, &n("attention.self.query"), d, d),
+                    key: Linear::new(&mut p, &n("attention.self.key"), d, d),
+                    value: Linear::new(&mut p, &n("attention.self.value"), d, d),
+                    attn_out: Linear::new(&mut p, &n("attention.output.dense"), d, d),
+                    attn_norm: LayerNorm::with_eps(&mut p, &n("attention.output.LayerNorm"), d, eps),
+                    up: Linear::new(&mut p, &n("intermediate.dense"), d, inner),
+                    down: Linear::new(&mut p, &n("output.dense"), inner, d),
+                    out_norm: LayerNorm::with_eps(&mut p, &n("output.LayerNorm"), d, eps),
+                }
             })
-            .collect::<Result<Vec<_>>>()?;
+            .collect();
+        let word = Embedding::new(&mut p, "embeddings.word_embeddings", cfg.vocab_size, d);
+        let position = Embedding::new(&mut p, "embeddings.position_embeddings", cfg.max_position_embeddings, d);
+        let token_type = Embedding::new(&mut p, "embeddings.token_type_embeddings", cfg.type_vocab_size.max(1), d);
+        let embed_norm = LayerNorm::with_eps(&mut p, "embeddings.LayerNorm", d, eps);
+        let named: HashMap<String, Tensor> =
+            tensors.iter().map(|(k, v)| (k.strip_prefix("bert.").unwrap_or(k).to_owned(), v.clone())).collect();
+        p.set_from(&named).map_err(|e| Error::Invalid(format!("the BERT weights: {e}")))?;
         Ok(Self {
-            dim: d,
             heads: cfg.num_attention_heads,
-            eps: cfg.layer_norm_eps as f32,
-            word: get("embeddings.word_embeddings.weight", cfg.vocab_size * d)?,
-            position: get("embeddings.position_embeddings.weight", cfg.max_position_embeddings * d)?,
             max_positions: cfg.max_position_embeddings,
-            token_type: get("embeddings.token_type_embeddings.weight", cfg.type_vocab_size.max(1) * d)?,
-            embed_norm: norm("embeddings.LayerNorm")?,
+            vocab: cfg.vocab_size,
+            word,
+            position,
+            token_type,
+            embed_norm,
             layers,
+            params: p,
         })
     }
 
-    /// The last hidden state of every token of `texts` (token ids each, token type 0), packed:
-    /// text after text, `dim` values a token.
-    pub fn forward(&self, texts: &[&[u32]]) -> Result<Vec<f32>> {
-        let d = self.dim;
-        let vocab = self.word.len() / d;
-        let rows: usize = texts.iter().map(|t| t.len()).sum();
-        let mut x = Vec::with_capacity(rows * d);
-        for ids in texts {
-            if ids.len() > self.max_positions {
-                return Err(Error::Invalid(format!("a text of {} tokens exceeds {}", ids.len(), self.max_positions)));
+    /// The weights.
+    #[cfg(test)]
+    pub fn params(&self) -> &Params {
+        &self.params
+    }
+
+    /// The last hidden state of every token of `texts` (token ids each, token type 0), packed.
+    pub fn hidden<O: Ops>(&self, o: &mut O, texts: &[&[u32]]) -> Result<O::V> {
+        let mut ids = Vec::new();
+        let mut positions = Vec::new();
+        for t in texts {
+            if t.len() > self.max_positions {
+                return Err(Error::Invalid(format!("a text of {} tokens exceeds {}", t.len(), self.max_positions)));
             }
-            for (p, &id) in ids.iter().enumerate() {
-                let id = id as usize;
-                if id >= vocab {
-                    return Err(Error::Invalid(format!("token id {id} is outside the vocabulary of {vocab}")));
-                }
-                let (w, pos, ty) = (&self.word[id * d..][..d], &self.position[p * d..][..d], &self.token_type[..d]);
-                x.extend(w.iter().zip(pos).zip(ty).map(|((a, b), c)| a + b + c));
+            if let Some(&id) = t.iter().find(|&&id| id as usize >= self.vocab) {
+                return Err(Error::Invalid(format!("token id {id} is outside the vocabulary of {}", self.vocab)));
             }
+            ids.extend(t.iter().map(|&id| id as usize));
+            positions.extend(0..t.len());
         }
-        let mut h = vec![0f32; rows * d];
-        layer_norm(&x, &self.embed_norm.w, &self.embed_norm.b, self.eps, &mut h);
-        let spans: Vec<(usize, usize)> = texts
-            .iter()
-            .scan(0, |start, t| {
-                let span = (*start, t.len());
-                *start += t.len();
-                Some(span)
-            })
-            .collect();
+        let rows = ids.len();
+        let w = o.apply(self.word.at(ids), &[])?;
+        let pos = o.apply(self.position.at(positions), &[])?;
+        let ty = o.apply(self.token_type.at(vec![0; rows]), &[])?;
+        let x = o.apply(Add, &[&w, &pos])?;
+        let x = o.apply(Add, &[&x, &ty])?;
+        let mut h = o.apply(self.embed_norm, &[&x])?;
+        let lens: Vec<usize> = texts.iter().map(|t| t.len()).collect();
         for l in &self.layers {
-            let q = l.query.apply(&h, rows);
-            let k = l.key.apply(&h, rows);
-            let v = l.value.apply(&h, rows);
-            let mut ctx = vec![0f32; rows * d];
-            for &(start, len) in &spans {
-                let range = start * d..(start + len) * d;
-                let span = Span { q: &q[range.clone()], k: &k[range.clone()], v: &v[range.clone()], len, dim: d };
-                attend(&span, self.heads, &mut ctx[range]);
-            }
-            let mut a = l.attn_out.apply(&ctx, rows);
-            add_into(&mut a, &h);
-            layer_norm(&a, &l.attn_norm.w, &l.attn_norm.b, self.eps, &mut h);
-            let mut up = l.up.apply(&h, rows);
-            gelu_erf(&mut up);
-            let mut out = l.down.apply(&up, rows);
-            add_into(&mut out, &h);
-            layer_norm(&out, &l.out_norm.w, &l.out_norm.b, self.eps, &mut h);
+            let q = o.apply(l.query, &[&h])?;
+            let k = o.apply(l.key, &[&h])?;
+            let v = o.apply(l.value, &[&h])?;
+            let ctx = o.apply(Attention::packed(self.heads, lens.clone(), AttnMask::Full), &[&q, &k, &v])?;
+            let a = o.apply(l.attn_out, &[&ctx])?;
+            let a = o.apply(Add, &[&a, &h])?;
+            h = o.apply(l.attn_norm, &[&a])?;
+            let up = o.apply(l.up, &[&h])?;
+            let up = o.apply(GeluErf, &[&up])?;
+            let out = o.apply(l.down, &[&up])?;
+            let out = o.apply(Add, &[&out, &h])?;
+            h = o.apply(l.out_norm, &[&out])?;
         }
         Ok(h)
     }
-}
 
-/// One text's queries, keys and values (`len` tokens of `dim` values each).
-struct Span<'a> {
-    q: &'a [f32],
-    k: &'a [f32],
-    v: &'a [f32],
-    len: usize,
-    dim: usize,
-}
-
-wide_fn! {
-    /// Softmax attention of every head of one text over its own tokens, into `ctx`.
-    fn attend(s: &Span<'_>, heads: usize, ctx: &mut [f32]) {
-        let hd = s.dim / heads;
-        let scale = 1.0 / (hd as f32).sqrt();
-        let mut p = vec![0f32; s.len];
-        for h in 0..heads {
-            let cols = h * hd..(h + 1) * hd;
-            for i in 0..s.len {
-                let qi = &s.q[i * s.dim..][cols.clone()];
-                for (j, pj) in p.iter_mut().enumerate() {
-                    let kj = &s.k[j * s.dim..][cols.clone()];
-                    *pj = qi.iter().zip(kj).map(|(a, b)| a * b).sum::<f32>() * scale;
-                }
-                let max = p.iter().fold(f32::NEG_INFINITY, |m, &v| m.max(v));
-                let mut total = 0.0;
-                for pj in &mut p {
-                    *pj = exp(*pj - max);
-                    total += *pj;
-                }
-                let out = &mut ctx[i * s.dim..][cols.clone()];
-                for (j, pj) in p.iter().enumerate() {
-                    let w = pj / total;
-                    for (o, vj) in out.iter_mut().zip(&s.v[j * s.dim..][cols.clone()]) {
-                        *o += w * vj;
-                    }
-                }
-            }
-        }
+    /// [`Self::hidden`] on buffers: `dim` values a token, text after text.
+    pub fn forward(&self, texts: &[&[u32]]) -> Result<Vec<f32>> {
+        let mut tape = Tape::new(&self.params, false);
+        let h = self.hidden(&mut tape, texts)?;
+        Ok(tape.value(h).data.clone())
     }
-}
-
-wide_fn! {
-    /// GELU in its erf form, x / 2 * (1 + erf(x / sqrt 2)), in place.
-    fn gelu_erf(x: &mut [f32]) {
-        for v in x.iter_mut() {
-            *v = 0.5 * *v * (1.0 + erf(*v * std::f32::consts::FRAC_1_SQRT_2));
-        }
-    }
-}
-
-/// erf(x) within 6e-7: Abramowitz and Stegun's 7.1.26 (1.5e-7) plus rounding in f32, in plain
-/// arithmetic that vectorises. GELU multiplies the error by x / 2.
-#[inline]
-fn erf(x: f32) -> f32 {
-    let a = x.abs();
-    let t = 1.0 / (1.0 + 0.327_591_1 * a);
-    let poly = t * (0.254_829_6 + t * (-0.284_496_72 + t * (1.421_413_8 + t * (-1.453_152 + t * 1.061_405_4))));
-    (1.0 - poly * exp(-a * a)).copysign(x)
 }
 
 #[cfg(test)]
 mod tests {
-    #[test]
-    fn erf_is_within_6e7_of_its_series() {
-        let worst = (-30_000..=30_000)
-            .map(|i| i as f32 * 1e-4)
-            .map(|x| (super::erf(x) - series_erf(x)).abs())
-            .fold(0f32, f32::max);
-        assert!(worst < 6e-7, "worst error {worst}");
-        // erf(4) = 0.99999998458..., erf(-6) = -1 to within 3e-17.
-        assert!((super::erf(4.0) - 0.999_999_98).abs() < 6e-7 && (super::erf(-6.0) + 1.0).abs() < 6e-7);
-    }
+    use std::collections::HashMap;
 
-    /// erf by its Maclaurin series in f64 (the terms stay below e^9, so about 12 digits survive).
-    fn series_erf(x: f32) -> f32 {
-        let x = f64::from(x);
-        let (mut term, mut sum, mut n) = (x, x, 0.0);
-        while term.abs() > 1e-18 {
-            n += 1.0;
-            term *= -x * x / n;
-            sum += term / (2.0 * n + 1.0);
+    use candle_core::{Device, Tensor};
+
+    use super::Bert;
+    use crate::nn::check::{NET_TOL, close, flat};
+    use crate::nn::{CandleOps, CandleParams};
+    use crate::rng::Rng;
+
+    /// A small random BERT: the declaration run on buffers and in candle gives the same hidden
+    /// states for texts of different lengths packed in one batch (the real weights against
+    /// candle-transformers' `BertModel`: `tests/encoder_smoke.rs`).
+    #[test]
+    fn the_buffer_and_candle_passes_agree() {
+        let cfg: candle_transformers::models::bert::Config = serde_json::from_str(
+            r#"{"vocab_size": 30, "hidden_size": 8, "num_hidden_layers": 2, "num_attention_heads": 2,
+                "intermediate_size": 12, "hidden_act": "gelu", "hidden_dropout_prob": 0.0,
+                "max_position_embeddings": 16, "type_vocab_size": 2, "initializer_range": 0.02,
+                "layer_norm_eps": 1e-12, "pad_token_id": 0}"#,
+        )
+        .unwrap();
+        let mut rng = Rng::new(3);
+        let mut tensors = HashMap::new();
+        let mut shapes = vec![
+            ("embeddings.word_embeddings.weight".to_owned(), vec![30, 8]),
+            ("embeddings.position_embeddings.weight".to_owned(), vec![16, 8]),
+            ("embeddings.token_type_embeddings.weight".to_owned(), vec![2, 8]),
+            ("embeddings.LayerNorm.weight".to_owned(), vec![8]),
+            ("embeddings.LayerNorm.bias".to_owned(), vec![8]),
+        ];
+        for i in 0..2 {
+            for (part, shape) in [
+                ("attention.self.query", [8, 8]),
+                ("attention.self.key", [8, 8]),
+                ("attention.self.value", [8, 8]),
+                ("attention.output.dense", [8, 8]),
+                ("intermediate.dense", [12, 8]),
+                ("output.dense", [8, 12]),
+            ] {
+                shapes.push((format!("encoder.layer.{i}.{part}.weight"), shape.to_vec()));
+                shapes.push((format!("encoder.layer.{i}.{part}.bias"), vec![shape[0]]));
+            }
+            for part in ["attention.output.LayerNorm", "output.LayerNorm"] {
+                shapes.push((format!("encoder.layer.{i}.{part}.weight"), vec![8]));
+                shapes.push((format!("encoder.layer.{i}.{part}.bias"), vec![8]));
+            }
         }
-        (sum * 2.0 / std::f64::consts::PI.sqrt()) as f32
+        for (name, shape) in shapes {
+            let n: usize = shape.iter().product();
+            let v: Vec<f32> = (0..n).map(|_| 0.5 * rng.normal() as f32).collect();
+            tensors.insert(format!("bert.{name}"), Tensor::from_vec(v, shape, &Device::Cpu).unwrap());
+        }
+        let bert = Bert::new(&tensors, &cfg).unwrap();
+        let texts: [&[u32]; 3] = [&[1, 5, 7, 2], &[1, 2], &[1, 29, 3, 3, 4, 9, 2]];
+        let ours = bert.forward(&texts).unwrap();
+        let cp = CandleParams::new(bert.params()).unwrap();
+        let theirs = bert.hidden(&mut CandleOps { params: &cp }, &texts).unwrap();
+        close(&ours, &flat(&theirs), NET_TOL, "hidden states");
+        assert!(bert.forward(&[&[1, 30]]).unwrap_err().to_string().contains("outside the vocabulary"));
     }
 }

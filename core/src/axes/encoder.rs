@@ -65,7 +65,11 @@ impl TextEncoder {
             .encode_batch(texts.to_vec(), true)
             .map_err(|e| Error::Invalid(format!("tokenizer failed: {e}")))?;
         let ids: Vec<&[u32]> = encodings.iter().map(tokenizers::Encoding::get_ids).collect();
-        let hidden = self.model.forward(&ids)?;
+        // Batches of 64 texts: one pass keeps every layer's output until it ends.
+        let mut hidden = Vec::new();
+        for batch in ids.chunks(64) {
+            hidden.extend(self.model.forward(batch)?);
+        }
         // Mean over each text's tokens, then unit length.
         let d = Self::DIM;
         let mut rows = hidden.chunks_exact(d);

@@ -107,7 +107,7 @@ impl Attention {
     /// The probabilities (tq x tk) of one block from its q (tq x hd) and k (tk x hd).
     fn probs(&self, q: &[f32], k: &[f32], sp: Span, hd: usize) -> Vec<f32> {
         let mut p = vec![0f32; sp.tq * sp.tk];
-        matmul(&mut p, false, Mat::new(q, sp.tq, hd), Mat::new(k, sp.tk, hd).t());
+        product(&mut p, Mat::new(q, sp.tq, hd), Mat::new(k, sp.tk, hd).t());
         let scale = 1.0 / (hd as f32).sqrt();
         for (i, row) in p.chunks_exact_mut(sp.tk.max(1)).enumerate() {
             let seen = self.mask.ranges(i, sp.tk);
@@ -128,6 +128,29 @@ impl Attention {
             row[at..].fill(0.0);
         }
         p
+    }
+}
+
+/// Blocks up to this many multiply-adds are computed with plain loops: gemm's dispatch and
+/// packing would cost more than the arithmetic (a short text's heads in the sentence encoder).
+const SMALL: usize = 4096;
+
+/// dst = a b, the block's product, with plain loops when it is small.
+fn product(dst: &mut [f32], a: Mat<'_>, b: Mat<'_>) {
+    let ((m, k), (_, n)) = (a.dims(), b.dims());
+    if m * k * n > SMALL {
+        matmul(dst, false, a, b);
+        return;
+    }
+    dst.fill(0.0);
+    for i in 0..m {
+        let row = &mut dst[i * n..(i + 1) * n];
+        for kk in 0..k {
+            let x = a.at(i, kk);
+            for (j, o) in row.iter_mut().enumerate() {
+                *o += x * b.at(kk, j);
+            }
+        }
     }
 }
 
@@ -162,7 +185,7 @@ impl Layer for Attention {
                 let vb = gather(v, d, sp.k0, sp.tk, h * hd, hd);
                 let p = self.probs(&qb, &kb, sp, hd);
                 let mut o = vec![0f32; sp.tq * hd];
-                matmul(&mut o, false, Mat::new(&p, sp.tq, sp.tk), Mat::new(&vb, sp.tk, hd));
+                product(&mut o, Mat::new(&p, sp.tq, sp.tk), Mat::new(&vb, sp.tk, hd));
                 scatter(&mut y, d, sp.q0, h * hd, hd, &o);
                 if train {
                     cache.push(p);

@@ -5,8 +5,9 @@ use candle_core::{Module, Tensor};
 use super::{Back, Buf, CandleParams, Init, Layer, ParamId, Params, accumulate, add_grad};
 use crate::Result;
 
-/// Rows up to which the forward pass runs weight row by weight row (a single sample), not gemm.
-const FEW_ROWS: usize = 4;
+/// Rows up to which the forward pass runs weight row by weight row (a single sample, one short
+/// text), not gemm: below this, packing the weights for gemm costs more than the product.
+const FEW_ROWS: usize = 8;
 
 /// A dense layer's weights.
 #[derive(Clone, Copy, Debug)]

@@ -23,6 +23,7 @@ mod dot;
 mod embedding;
 mod film_gelu;
 mod gelu;
+mod gelu_erf;
 mod kernels;
 mod layer_norm;
 mod linear;
@@ -47,9 +48,8 @@ pub use dot::Dot;
 pub use embedding::{Embedding, Lookup};
 pub use film_gelu::FilmGelu;
 pub use gelu::Gelu;
+pub use gelu_erf::GeluErf;
 pub use layer_norm::LayerNorm;
-#[cfg(feature = "encoder")]
-pub(crate) use layer_norm::forward_rows_eps as layer_norm_rows_eps;
 pub use linear::Linear;
 pub use mask::Mask;
 pub use optim::{AdamSettings, AdamW};

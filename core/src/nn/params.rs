@@ -177,20 +177,27 @@ impl Params {
     pub fn load(&mut self, path: &Path) -> Result<()> {
         let tensors = candle_core::safetensors::load(path, &Device::Cpu)
             .map_err(|e| Error::bad_file(path, format!("not a safetensors file: {e}")))?;
+        self.set_from(&tensors).map_err(|problem| Error::bad_file(path, problem))
+    }
+
+    /// Sets every declared weight from `tensors` (by name, any float type); on a missing weight
+    /// or one of another shape, says which and changes nothing.
+    pub fn set_from(&mut self, tensors: &HashMap<String, Tensor>) -> std::result::Result<(), String> {
         let mut values = Vec::with_capacity(self.specs.len());
         for spec in &self.specs {
-            let t =
-                tensors.get(&spec.name).ok_or_else(|| Error::bad_file(path, format!("no weight '{}'", spec.name)))?;
+            let t = tensors.get(&spec.name).ok_or_else(|| format!("no weight '{}'", spec.name))?;
             if t.dims() != spec.shape.as_slice() {
-                return Err(Error::bad_file(
-                    path,
-                    format!("weight '{}' has shape {:?}, the network's is {:?}", spec.name, t.dims(), spec.shape),
+                return Err(format!(
+                    "weight '{}' has shape {:?}, the network's is {:?}",
+                    spec.name,
+                    t.dims(),
+                    spec.shape
                 ));
             }
             let v = t
                 .to_dtype(candle_core::DType::F32)
                 .and_then(|t| t.flatten_all()?.to_vec1::<f32>())
-                .map_err(|e| Error::bad_file(path, format!("weight '{}': {e}", spec.name)))?;
+                .map_err(|e| format!("weight '{}': {e}", spec.name))?;
             values.push(v);
         }
         self.values = values;
