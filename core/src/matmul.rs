@@ -194,10 +194,6 @@ mod imp {
 
     use super::Mat;
 
-    pub(super) fn threads() -> usize {
-        1
-    }
-
     pub(super) fn serial<R>(f: impl FnOnce() -> R) -> R {
         f()
     }

@@ -41,7 +41,7 @@ impl Bert {
     /// without a "bert." prefix).
     pub fn new(tensors: &HashMap<String, Tensor>, cfg: &Config) -> Result<Self> {
         let (d, inner) = (cfg.hidden_size, cfg.intermediate_size);
-        if cfg.num_attention_heads == 0 || d % cfg.num_attention_heads != 0 {
+        if cfg.num_attention_heads == 0 || !d.is_multiple_of(cfg.num_attention_heads) {
             return Err(Error::Invalid(format!("{} attention heads do not divide width {d}", cfg.num_attention_heads)));
         }
         let eps = cfg.layer_norm_eps as f32;

@@ -115,7 +115,9 @@ impl Attention {
             let mut sum = 0f32;
             for r in &seen {
                 let part = &mut row[r.clone()];
-                part.iter_mut().for_each(|x| *x = exp((*x - max) * scale));
+                for x in part.iter_mut() {
+                    *x = exp((*x - max) * scale);
+                }
                 sum += part.iter().sum::<f32>();
             }
             let inv = if sum > 0.0 { 1.0 / sum } else { 0.0 };

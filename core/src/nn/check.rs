@@ -200,7 +200,7 @@ fn every_layer_matches_candle_autograd() {
             });
         }
         // Self-attention over packed sequences of their own lengths, the reward model's mask.
-        let lens: Vec<usize> = (0..1 + rng.below(3)).map(|_| 1 + rng.below(6)).collect();
+        let lens: Vec<usize> = (0..=rng.below(3)).map(|_| 1 + rng.below(6)).collect();
         let total: usize = lens.iter().sum();
         let window = [None, Some(0), Some(2)][case % 3];
         let qkv: Vec<Buf> = (0..3).map(|_| Buf::new(draw(&mut rng, total * d), d)).collect();
@@ -213,7 +213,7 @@ fn every_layer_matches_candle_autograd() {
         });
         let other = Buf::new(draw(&mut rng, 3 * a), a);
         let from: Vec<(usize, usize)> =
-            (0..1 + rng.below(8)).map(|k| if k % 2 == 0 { (0, rng.below(rows)) } else { (1, rng.below(3)) }).collect();
+            (0..=rng.below(8)).map(|k| if k % 2 == 0 { (0, rng.below(rows)) } else { (1, rng.below(3)) }).collect();
         compare(&format!("rows {case}"), &Params::new(), &[x.clone(), other], &mut rng, &|run| {
             run(&Rows { from: from.clone() }, &[0, 1]);
         });

@@ -30,15 +30,14 @@ impl Layer for GeluErf {
     fn backward(&self, b: Back<'_>) {
         if b.need[0] {
             let inv_sqrt_2pi = 1.0 / (2.0 * std::f32::consts::PI).sqrt();
-            let d = b
-                .dy
-                .iter()
-                .zip(&b.xs[0].data)
-                .map(|(g, &x)| {
-                    let cdf = 0.5 * (1.0 + erf(x * std::f32::consts::FRAC_1_SQRT_2));
-                    g * (cdf + x * inv_sqrt_2pi * exp(-0.5 * x * x))
-                })
-                .collect();
+            let d =
+                b.dy.iter()
+                    .zip(&b.xs[0].data)
+                    .map(|(g, &x)| {
+                        let cdf = 0.5 * (1.0 + erf(x * std::f32::consts::FRAC_1_SQRT_2));
+                        g * (cdf + x * inv_sqrt_2pi * exp(-0.5 * x * x))
+                    })
+                    .collect();
             add_grad(&mut b.dx[0], d);
         }
     }

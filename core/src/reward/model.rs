@@ -46,7 +46,7 @@ impl RewardConfig {
     /// Why the sizes cannot make a network, if they cannot (a config.json written by hand, say).
     fn check(&self) -> Result<()> {
         let n = &self.net;
-        if n.d_model == 0 || n.n_heads == 0 || n.d_model % n.n_heads != 0 {
+        if n.d_model == 0 || n.n_heads == 0 || !n.d_model.is_multiple_of(n.n_heads) {
             return Err(Error::Invalid(format!(
                 "reward model: d_model {} does not split into {} heads",
                 n.d_model, n.n_heads

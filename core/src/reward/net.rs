@@ -274,7 +274,7 @@ mod tests {
             let mut p = Params::new();
             let net = RewardNet::new(&cfg, &mut p);
             random_params(&mut p, &mut rng);
-            let lens: Vec<usize> = (0..1 + rng.below(4)).map(|_| 1 + rng.below(7)).collect();
+            let lens: Vec<usize> = (0..=rng.below(4)).map(|_| 1 + rng.below(7)).collect();
             let steps: usize = lens.iter().sum();
             let n = lens.len();
             let d = cfg.d_model;
