@@ -8,7 +8,6 @@
 pub mod axes;
 pub mod data;
 pub mod error;
-#[cfg(all(feature = "mujoco", not(target_arch = "wasm32")))]
 pub mod eval;
 mod matmul;
 pub mod methods;

@@ -1,25 +1,38 @@
-//! Running a policy in a task: the controller that re-plans every chunk (and picks up a new
-//! target at the next chunk boundary), seeded rollouts recorded as project episodes, and the
-//! paper's metrics.
+//! Running a policy in a task (native, with the simulator): the controller that re-plans every
+//! chunk (and picks up a new target at the next chunk boundary), seeded rollouts recorded as
+//! project episodes, and the paper's metrics.
 //!
 //! Evaluation seeds come from their own stream ([`eval_seed`]), disjoint from the demo seeds; no
 //! checkpoint is chosen on them (training keeps the final EMA weights), so they are held out.
+//!
+//! [`localization`] (where each axis puts its credit against the episode's events) needs no
+//! simulator and builds everywhere, the web build included.
 
+#[cfg(all(feature = "mujoco", not(target_arch = "wasm32")))]
 pub mod experiment;
+#[cfg(all(feature = "mujoco", not(target_arch = "wasm32")))]
 pub mod iterate;
 pub mod localization;
+#[cfg(all(feature = "mujoco", not(target_arch = "wasm32")))]
 mod metrics;
+#[cfg(all(feature = "mujoco", not(target_arch = "wasm32")))]
 mod rollout;
 
+#[cfg(all(feature = "mujoco", not(target_arch = "wasm32")))]
 pub use metrics::{Metrics, metrics};
+#[cfg(all(feature = "mujoco", not(target_arch = "wasm32")))]
 pub use rollout::{EvalSpec, PolicyController, RolloutOptions, eval_seed, evaluate, run_rollout, settle_steps};
 
+#[cfg(all(feature = "mujoco", not(target_arch = "wasm32")))]
 use crate::Result;
+#[cfg(all(feature = "mujoco", not(target_arch = "wasm32")))]
 use crate::data::TaskKind;
+#[cfg(all(feature = "mujoco", not(target_arch = "wasm32")))]
 use crate::policy::{FlowPolicy, Target};
 
 /// A checkpoint scorer for `policy::train_scored`: `episodes` rollouts at `target` on the seeds
 /// `eval_seed(seed_base, i)`, scored by the task's success (rearrangement: strict success).
+#[cfg(all(feature = "mujoco", not(target_arch = "wasm32")))]
 pub fn selection_scorer(
     kind: TaskKind,
     episodes: usize,
