@@ -27,11 +27,22 @@ fn oracle_labels_group_into_policy_axes_and_round_trip() {
     let out = prefs::import(&root, &layout).unwrap();
     assert!(out.contains("imported 0 pairs") && out.contains("20 already present"), "{out}");
 
+    // A judgement undone in the project stays undone when an older export is imported again.
+    let mut store = PreferenceStore::open(&Project::open(&root).unwrap().prefs_path()).unwrap();
+    let undone = store.active_pairs()[3].clone();
+    store.retract(&undone.id, &undone.annotator).unwrap();
+    drop(store);
+    let out = prefs::import(&root, &layout).unwrap();
+    assert!(out.contains("imported 0 pairs") && out.contains("1 retracted in the project"), "{out}");
+    let store = PreferenceStore::open(&Project::open(&root).unwrap().prefs_path()).unwrap();
+    assert_eq!(store.active_pairs().len(), 19);
+    assert!(store.active_pairs().iter().all(|p| p.id != undone.id));
+
     // A pair naming an episode that is not in the project is refused, naming it.
     std::fs::write(layout.join("p-000001/pair.json"), r#"{"a": "demo-99999", "b": "demo-00001", "annotator": "x"}"#)
         .unwrap();
     let err = prefs::import(&root, &layout).unwrap_err().to_string();
     assert!(err.contains("demo-99999"), "{err}");
     let store = PreferenceStore::open(&Project::open(&root).unwrap().prefs_path()).unwrap();
-    assert_eq!(store.active_pairs().len(), 20, "nothing was added by the refused import");
+    assert_eq!(store.active_pairs().len(), 19, "nothing was added by the refused import");
 }

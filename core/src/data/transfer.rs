@@ -6,7 +6,9 @@
 use std::collections::HashSet;
 use std::path::{Path, PathBuf};
 
-use super::{PreferenceStore, Project, StoreEntry, export_csv, export_fpl_layout, import_fpl_layout, parse_store};
+use super::{
+    PairRecord, PreferenceStore, Project, StoreEntry, export_csv, export_fpl_layout, import_fpl_layout, parse_store,
+};
 use super::{same_judgement, write_atomic};
 use crate::{Error, Result};
 
@@ -43,12 +45,18 @@ pub struct Imported {
     pub added: usize,
     /// Pairs whose judgement the store already held.
     pub skipped: usize,
+    /// Pairs whose judgement the store holds retracted (the user undid it): they stay out.
+    pub retracted: usize,
     pub store: PathBuf,
 }
 
 impl std::fmt::Display for Imported {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "imported {} pairs into {} ({} already present)", self.added, self.store.display(), self.skipped)
+        write!(f, "imported {} pairs into {} ({} already present", self.added, self.store.display(), self.skipped)?;
+        if self.retracted > 0 {
+            write!(f, ", {} retracted in the project and left out", self.retracted)?;
+        }
+        write!(f, ")")
     }
 }
 
@@ -68,7 +76,8 @@ pub fn export_prefs(project: &Project, format: PrefsFormat, out: &Path) -> Resul
 
 /// Merges the pairs of an FPL-layout folder or a JSONL store file at `from` into the project's
 /// store. Every pair is checked before any is added: one naming an unknown episode refuses the
-/// whole import, and the store stays as it was.
+/// whole import, and the store stays as it was. A judgement the store holds retracted is not
+/// brought back: undoing a label survives re-importing an older export.
 pub fn import_prefs(project: &Project, from: &Path) -> Result<Imported> {
     let incoming = if from.is_dir() {
         import_fpl_layout(from)?
@@ -101,8 +110,25 @@ pub fn import_prefs(project: &Project, from: &Path) -> Result<Imported> {
         }
     }
     let mut store = PreferenceStore::open(&project.prefs_path())?;
-    let (mut added, mut skipped) = (0, 0);
+    let retracted_ids: HashSet<&str> = store
+        .entries()
+        .iter()
+        .filter_map(|e| if let StoreEntry::Retract { retracts, .. } = e { Some(retracts.as_str()) } else { None })
+        .collect();
+    let withdrawn: Vec<PairRecord> = store
+        .entries()
+        .iter()
+        .filter_map(|e| match e {
+            StoreEntry::Pair(p) if retracted_ids.contains(p.id.as_str()) => Some(p.clone()),
+            _ => None,
+        })
+        .collect();
+    let (mut added, mut skipped, mut retracted) = (0, 0, 0);
     for p in incoming {
+        if withdrawn.iter().any(|q| same_judgement(q, &p)) {
+            retracted += 1;
+            continue;
+        }
         if store.active_pairs().iter().any(|q| same_judgement(q, &p)) {
             skipped += 1;
             continue;
@@ -110,5 +136,5 @@ pub fn import_prefs(project: &Project, from: &Path) -> Result<Imported> {
         store.append_pair(p)?;
         added += 1;
     }
-    Ok(Imported { added, skipped, store: store.path().to_path_buf() })
+    Ok(Imported { added, skipped, retracted, store: store.path().to_path_buf() })
 }

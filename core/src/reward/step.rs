@@ -403,4 +403,21 @@ mod tests {
         let last = trainer.loss_and_grads(&batch).unwrap().0;
         assert!(last < 0.5 * first, "loss {first} -> {last}");
     }
+
+    /// A learning rate that overflows the weights in the first step: the loss that step saw was
+    /// finite, but no epoch's weights are kept, and training says why instead of saving NaNs.
+    #[test]
+    fn non_finite_weights_never_become_the_best_checkpoint() {
+        use crate::reward::data::LabelSet;
+        use crate::reward::train::{TrainSettings, train};
+        let (mut model, seqs, text) = setup(Conditioning::Text);
+        let comps = comparisons(Conditioning::Text);
+        let labels =
+            LabelSet { train: comps, val: Vec::new(), n_train_pairs: 12, n_val_pairs: 0, unmapped: 0, equal: 0 };
+        let s = TrainSettings { epochs: 3, batch: 64, lr: 1e39, weight_decay: 0.0, seed: 1 };
+        let before = model.params().values().to_vec();
+        let err = train(&mut model, &seqs, &labels, &text, &s, &mut |_| true).unwrap_err().to_string();
+        assert!(err.contains("non-finite"), "{err}");
+        assert_eq!(model.params().values(), before.as_slice(), "the model keeps its weights");
+    }
 }

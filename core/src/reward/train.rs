@@ -120,6 +120,14 @@ pub fn train(
             loss_sum += value * comps.len() as f32;
             n += comps.len();
         }
+        // A finite loss can still be followed by a step that overflows the weights; such weights
+        // never become a checkpoint.
+        if trainer.params().values().iter().flatten().any(|v| !v.is_finite()) {
+            stopped = Some(format!(
+                "the weights became non-finite in epoch {epoch}; stopped and kept the best earlier checkpoint"
+            ));
+            break 'epochs;
+        }
         let eval_set = if labels.val.is_empty() { &labels.train } else { &labels.val };
         let val_acc = accuracy_with(model, trainer.params(), seqs, eval_set, model.config.axes.len(), text)?;
         let known: Vec<f32> = val_acc.iter().flatten().copied().collect();
