@@ -17,7 +17,8 @@ pub fn write_json<T: serde::Serialize + ?Sized>(path: &Path, value: &T) -> Resul
     write_atomic(path, &bytes)
 }
 
-/// Replaces `path` with `bytes` so that a crash leaves either the old or the new content, never a mix.
+/// Replaces `path` with `bytes` so that a crash leaves either the old or the new content, never a
+/// mix, and once it returns Ok the new content survives a crash (file and folder synced).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     let Some(dir) = path.parent() else {
         return Err(Error::Invalid(format!("{}: no parent folder", path.display())));
@@ -30,10 +31,12 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
         f.sync_all().map_err(|e| Error::io(&tmp, e))?;
     }
     std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))?;
+    // Persist the rename itself: until the folder is synced, a crash can bring the old file back
+    // after the caller was told the new one is saved, so a failed sync is an error.
     #[cfg(not(target_arch = "wasm32"))]
-    if let Ok(d) = std::fs::File::open(dir) {
-        // Persist the rename itself; failure here only weakens durability, not correctness.
-        let _ = d.sync_all();
+    {
+        let d = if dir.as_os_str().is_empty() { Path::new(".") } else { dir };
+        std::fs::File::open(d).and_then(|f| f.sync_all()).map_err(|e| Error::io(d, e))?;
     }
     Ok(())
 }
