@@ -205,7 +205,7 @@ mod tests {
     use candle_core::{Device, Tensor};
 
     use super::ValueNet;
-    use crate::nn::check::{NET_TOL, close, draw, flat, random_params};
+    use crate::nn::check::{NET_TOL, close, draw, flat, grads_match, random_params};
     use crate::nn::{CandleOps, CandleParams, Params, Tape};
     use crate::rng::Rng;
 
@@ -232,10 +232,7 @@ mod tests {
             close(&y, &flat(&yc), NET_TOL, &format!("value {case}: output"));
             let loss = (yc * Tensor::from_slice(&r, (rows, 1), &Device::Cpu).unwrap()).unwrap().sum_all().unwrap();
             let store = loss.backward().unwrap();
-            for ((var, ours), spec) in cp.vars().iter().zip(&grads).zip(p.specs()) {
-                let theirs = store.get(var.as_tensor()).map_or_else(|| vec![0.0; ours.len()], flat);
-                close(ours, &theirs, NET_TOL, &format!("value {case}: gradient of {}", spec.name));
-            }
+            grads_match(&p, &cp, &grads, &store, NET_TOL, &format!("value {case}"));
         }
         let mut p = Params::new();
         let net = ValueNet::new(3, 8, &mut p);

@@ -32,6 +32,22 @@ pub(crate) fn close(a: &[f32], b: &[f32], tol: f32, what: &str) {
     assert!(err <= tol * scale, "{what}: max error {err} against scale {scale}");
 }
 
+/// Every weight's gradient on the tape (`ours`, laid out as `params`) equals candle's in `store`
+/// (zero where candle has none) within `tol`.
+pub(crate) fn grads_match(
+    params: &Params,
+    cp: &CandleParams,
+    ours: &super::Grads,
+    store: &candle_core::backprop::GradStore,
+    tol: f32,
+    what: &str,
+) {
+    for ((var, g), spec) in cp.vars().iter().zip(ours).zip(params.specs()) {
+        let theirs = store.get(var.as_tensor()).map_or_else(|| vec![0.0; g.len()], flat);
+        close(g, &theirs, tol, &format!("{what}: gradient of {}", spec.name));
+    }
+}
+
 pub(crate) fn flat(t: &Tensor) -> Vec<f32> {
     t.flatten_all().and_then(|t| t.to_vec1::<f32>()).expect("an f32 tensor")
 }
@@ -74,10 +90,7 @@ fn compare(what: &str, params: &Params, inputs: &[Buf], rng: &mut Rng, f: &dyn F
     close(&y.data, &flat(&yc), LAYER_TOL, &format!("{what}: output"));
     let rt = Tensor::from_slice(&r, yc.dims(), &Device::Cpu).expect("r");
     let store = (yc * rt).and_then(|p| p.sum_all()).and_then(|l| l.backward()).expect("candle's backward pass");
-    for ((var, ours), spec) in cp.vars().iter().zip(&grads).zip(params.specs()) {
-        let theirs = store.get(var.as_tensor()).map_or_else(|| vec![0.0; ours.len()], flat);
-        close(ours, &theirs, LAYER_TOL, &format!("{what}: gradient of {}", spec.name));
-    }
+    grads_match(params, &cp, &grads, &store, LAYER_TOL, what);
     for (i, leaf) in leaves.iter().enumerate().take(n_inputs) {
         let theirs = store.get(leaf.as_tensor()).map_or_else(|| vec![0.0; inputs[i].data.len()], flat);
         let ours = node_grads[i].clone().unwrap_or_else(|| vec![0.0; inputs[i].data.len()]);

@@ -246,7 +246,7 @@ mod tests {
     use candle_core::{Device, Tensor};
 
     use super::{AxisIn, Conditioning, NetConfig, RewardInputs, RewardNet, sinusoid_values};
-    use crate::nn::check::{NET_TOL, close, draw, flat, random_params};
+    use crate::nn::check::{NET_TOL, close, draw, flat, grads_match, random_params};
     use crate::nn::{CandleOps, CandleParams, Params, Tape};
     use crate::rng::Rng;
 
@@ -316,10 +316,7 @@ mod tests {
             close(&y, &flat(&yc), NET_TOL, &format!("reward {case}: output"));
             let loss = (yc * tt(&r, 1)).and_then(|p| p.sum_all()).expect("loss");
             let store = loss.backward().expect("backward");
-            for ((var, ours), spec) in cp.vars().iter().zip(&grads).zip(p.specs()) {
-                let theirs = store.get(var.as_tensor()).map_or_else(|| vec![0.0; ours.len()], flat);
-                close(ours, &theirs, NET_TOL, &format!("reward {case}: gradient of {}", spec.name));
-            }
+            grads_match(&p, &cp, &grads, &store, NET_TOL, &format!("reward {case}"));
         }
     }
 }

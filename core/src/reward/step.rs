@@ -94,16 +94,6 @@ impl PackedBatch {
         }
         Ok(Self { parts: pack(cfg, seqs, &items, text)?, pairs })
     }
-
-    /// Number of comparisons.
-    pub fn len(&self) -> usize {
-        self.pairs.len()
-    }
-
-    /// Whether the batch holds no comparison (never, once built).
-    pub fn is_empty(&self) -> bool {
-        self.pairs.is_empty()
-    }
 }
 
 /// `items` (episode, condition) packed into parts of whole items of at least [`PART_ROWS`] rows
