@@ -60,6 +60,21 @@ pub(crate) fn matmul(dst: &mut [f32], accumulate: bool, a: Mat<'_>, b: Mat<'_>) 
     imp::matmul(dst, accumulate, a, b, (m, n, k));
 }
 
+/// a (m, k) b (k, n) as a new row-major buffer: [`matmul`] into a destination that is written,
+/// never read, so it is not zeroed first (a weight gradient's memset was 4% of a policy step).
+pub(crate) fn product(a: Mat<'_>, b: Mat<'_>) -> Vec<f32> {
+    let ((m, k), (k2, n)) = (a.dims(), b.dims());
+    assert!(k == k2, "matmul: inner dimensions {k} and {k2} differ");
+    assert!(
+        a.data.len() == a.rows * a.cols && b.data.len() == b.rows * b.cols,
+        "matmul: operand size differs from its shape"
+    );
+    if m == 0 || n == 0 || k == 0 {
+        return vec![0.0; m * n];
+    }
+    imp::product(a, b, (m, n, k))
+}
+
 /// A dense layer: x (rows, n_in) times W^T (W stored (n_out, n_in)) plus the bias b (n_out).
 pub(crate) fn linear(w: &[f32], b: &[f32], x: &[f32], rows: usize) -> Vec<f32> {
     let (n_out, n_in) = (b.len(), w.len() / b.len().max(1));
@@ -99,14 +114,9 @@ pub(crate) fn linear_back(
 ) -> (Vec<f32>, Vec<f32>, Option<Vec<f32>>) {
     let n_in = w.len() / n_out.max(1);
     let dym = Mat::new(dy, rows, n_out);
-    let mut dw = vec![0f32; n_out * n_in];
-    matmul(&mut dw, false, dym.t(), Mat::new(x, rows, n_in));
+    let dw = product(dym.t(), Mat::new(x, rows, n_in));
     let db = column_sums(dy, n_out);
-    let dx = need_dx.then(|| {
-        let mut dx = vec![0f32; rows * n_in];
-        matmul(&mut dx, false, dym, Mat::new(w, n_out, n_in));
-        dx
-    });
+    let dx = need_dx.then(|| product(dym, Mat::new(w, n_out, n_in)));
     (dw, db, dx)
 }
 
@@ -155,19 +165,44 @@ mod imp {
     }
 
     pub(super) fn matmul(dst: &mut [f32], accumulate: bool, a: Mat<'_>, b: Mat<'_>, (m, n, k): (usize, usize, usize)) {
+        // SAFETY: `super::matmul` checked that dst holds m x n values and that each operand holds
+        // its stored rows x cols; dst is borrowed mutably, so it aliases neither operand.
+        #[allow(unsafe_code)]
+        unsafe {
+            gemm_into(dst.as_mut_ptr(), accumulate, a, b, (m, n, k));
+        }
+    }
+
+    pub(super) fn product(a: Mat<'_>, b: Mat<'_>, (m, n, k): (usize, usize, usize)) -> Vec<f32> {
+        let mut dst = Vec::<f32>::with_capacity(m * n);
+        // SAFETY: `super::product` checked the operands' sizes and that m, n and k are non-zero.
+        // With `accumulate` false gemm runs with alpha 0, and its alpha-0 path (gemm-common's
+        // `alpha_status == 0`) stores every one of the m x n entries without reading it; later
+        // depth blocks read only entries the first one stored. So all m x n are initialised
+        // before `set_len`.
+        #[allow(unsafe_code)]
+        unsafe {
+            gemm_into(dst.as_mut_ptr(), false, a, b, (m, n, k));
+            dst.set_len(m * n);
+        }
+        dst
+    }
+
+    /// dst (m, n, row-major, m x n writable values) = a b, or += a b when `accumulate`.
+    #[allow(unsafe_code)]
+    unsafe fn gemm_into(dst: *mut f32, accumulate: bool, a: Mat<'_>, b: Mat<'_>, (m, n, k): (usize, usize, usize)) {
         let threads = threads();
         let par = if threads > 1 { gemm::Parallelism::Rayon(threads) } else { gemm::Parallelism::None };
         let ((a_rs, a_cs), (b_rs, b_cs)) = (strides(&a), strides(&b));
-        // SAFETY: `super::matmul` checked that dst holds m x n values and that each operand holds
-        // its stored rows x cols, so every offset gemm forms from these dimensions and strides
-        // stays inside its slice; dst is borrowed mutably, so it aliases neither operand.
-        #[allow(unsafe_code)]
+        // SAFETY: the caller gives m x n writable values at dst and operands that hold their
+        // stored rows x cols, so every offset gemm forms from these dimensions and strides stays
+        // inside them; dst aliases neither operand.
         unsafe {
             gemm::gemm(
                 m,
                 n,
                 k,
-                dst.as_mut_ptr(),
+                dst,
                 1,
                 n as isize,
                 accumulate,
@@ -213,11 +248,17 @@ mod imp {
             dst.copy_from_slice(&p);
         }
     }
+
+    pub(super) fn product(a: Mat<'_>, b: Mat<'_>, dims: (usize, usize, usize)) -> Vec<f32> {
+        let mut dst = vec![0.0; dims.0 * dims.1];
+        matmul(&mut dst, false, a, b, dims);
+        dst
+    }
 }
 
 #[cfg(test)]
 mod tests {
-    use super::{Mat, matmul};
+    use super::{Mat, matmul, product};
 
     /// Every transpose combination against the triple loop, with and without accumulation.
     #[test]
@@ -240,6 +281,8 @@ mod tests {
             assert!(dst.iter().zip(&want).all(|(d, w)| (d - w).abs() < 1e-5), "{dst:?} vs {want:?}");
             matmul(&mut dst, true, ma, mb);
             assert!(dst.iter().zip(&want).all(|(d, w)| (d - 2.0 * w).abs() < 1e-5));
+            let p = product(ma, mb);
+            assert!(p.len() == m * n && p.iter().zip(&want).all(|(d, w)| (d - w).abs() < 1e-5), "{p:?}");
         }
     }
 }

@@ -17,9 +17,7 @@ impl Layer for Gelu {
 
     fn backward(&self, b: Back<'_>) {
         if b.need[0] {
-            let mut d = b.dy.to_vec();
-            kernels::gelu_back(&mut d, &b.xs[0].data, &b.cache[0]);
-            add_grad(&mut b.dx[0], d);
+            add_grad(&mut b.dx[0], kernels::gelu_back(b.dy, &b.xs[0].data, &b.cache[0]));
         }
     }
 

@@ -43,11 +43,13 @@ wide_fn! {
 }
 
 wide_fn! {
-    /// d *= gelu'(x), from the pre-activations x and their tanh `th`.
-    pub(crate) fn gelu_back(d: &mut [f32], x: &[f32], th: &[f32]) {
-        for ((d, x), t) in d.iter_mut().zip(x).zip(th) {
-            *d *= gelu_grad(*x, *t);
+    /// dy gelu'(x), from the pre-activations x and their tanh `th`.
+    pub(crate) fn gelu_back(dy: &[f32], x: &[f32], th: &[f32]) -> Vec<f32> {
+        let mut d = vec![0f32; dy.len()];
+        for (((d, dy), x), t) in d.iter_mut().zip(dy).zip(x).zip(th) {
+            *d = dy * gelu_grad(*x, *t);
         }
+        d
     }
 }
 
