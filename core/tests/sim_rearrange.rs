@@ -117,3 +117,71 @@ fn demo_mix_has_orders_counts_and_about_thirty_percent_drops() {
     assert_eq!(modes.len(), 4, "every order x count appears: {modes:?}");
     assert!(demos.iter().any(|e| e.meta.success) && demos.iter().any(|e| !e.meta.success));
 }
+
+/// Where an object ends: in its own compartment, in the other object's, or elsewhere.
+fn ends_in(ep: &Episode, object: &str) -> &'static str {
+    let p = object_xyz(ep, ep.meta.len, object).map(f64::from);
+    let inside = |r: [[f64; 2]; 2]| p[0] > r[0][0] && p[0] < r[0][1] && p[1] > r[1][0] && p[1] < r[1][1] && p[2] < 0.9;
+    let own = usize::from(object != "bread");
+    if inside(ObjectRearrangement::region(own)) {
+        "own"
+    } else if inside(ObjectRearrangement::region(1 - own)) {
+        "other"
+    } else {
+        "elsewhere"
+    }
+}
+
+#[test]
+fn each_handling_ends_where_it_says_and_records_its_events() {
+    use fpl_core::sim::expert::Handling;
+    for (k, handling) in [Handling::DropInTransit, Handling::OtherCompartment, Handling::PutBack].into_iter().enumerate() {
+        let mut plan = RearrangePlan::careful_canonical();
+        plan.handling = [handling, Handling::Place];
+        let ep = scripted(plan, 10 + k as u64);
+        let o = outcome(&ep);
+        let bread: Vec<_> = ep.meta.events.iter().filter(|e| e.object == "bread").collect();
+        assert!(bread.iter().any(|e| e.kind == EventKind::Grasped), "{handling:?}: {bread:?}");
+        let release = bread.iter().rev().find(|e| e.kind == EventKind::Released).expect("a release");
+        assert!(!o.bread_placed && o.can_placed, "{handling:?}: only the can is placed: {o:?}");
+        assert!(!bread.iter().any(|e| e.kind == EventKind::EnteredTarget), "{handling:?}: {bread:?}");
+        assert!(!ep.meta.success);
+        let h = f64::from(release.height_m.unwrap());
+        match handling {
+            Handling::DropInTransit => {
+                assert!(h >= DROP_HEIGHT_M, "let go at carry height: {h}");
+                assert_eq!(ends_in(&ep, "bread"), "elsewhere");
+            }
+            Handling::OtherCompartment => assert_eq!(ends_in(&ep, "bread"), "other"),
+            Handling::PutBack => {
+                assert!(h < DROP_HEIGHT_M, "set down gently: {h}");
+                let (start, end) = (object_xyz(&ep, 0, "bread"), object_xyz(&ep, ep.meta.len, "bread"));
+                let moved = ((start[0] - end[0]).powi(2) + (start[1] - end[1]).powi(2)).sqrt();
+                assert!(moved < 0.05, "back where it was picked up: moved {moved} m");
+            }
+            Handling::Place => unreachable!(),
+        }
+    }
+}
+
+#[test]
+fn the_demo_mix_draws_each_handling_at_its_rate() {
+    use fpl_core::sim::expert::Handling;
+    // 300 demos' plans, as `fpl demos` draws them (600 object handlings).
+    let mut counts = std::collections::HashMap::new();
+    for i in 0..300 {
+        let mut rng = Rng::derive(fpl_core::sim::demo_seed(0, i), 1);
+        let plan = RearrangePlan::sample(&mut rng);
+        for h in plan.handling {
+            *counts.entry(h).or_insert(0usize) += 1;
+        }
+    }
+    for (h, rate) in
+        [(Handling::DropInTransit, 0.15), (Handling::OtherCompartment, 0.10), (Handling::PutBack, 0.05), (Handling::Place, 0.70)]
+    {
+        let got = counts.get(&h).copied().unwrap_or(0) as f64 / 600.0;
+        // Three standard errors of a share of 600.
+        let tol = 3.0 * (rate * (1.0 - rate) / 600.0f64).sqrt();
+        assert!((got - rate).abs() <= tol, "{h:?}: {got:.3} of object handlings, expected {rate} +/- {tol:.3}");
+    }
+}

@@ -3,7 +3,7 @@
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use super::expert::{Expert, RearrangeExpert, RearrangePlan, SquareExpert, SquarePlan};
+use super::expert::{Expert, Handling, RearrangeExpert, RearrangePlan, SquareExpert, SquarePlan};
 use super::{make_task, run_episode};
 use crate::data::{Episode, Outcome, Peg, Source, TaskKind};
 use crate::rng::Rng;
@@ -90,7 +90,8 @@ pub fn generate_demos(kind: TaskKind, n: usize, seed: u64, progress: &(dyn Fn(us
 pub struct ModeSummary {
     pub mode: String,
     pub count: usize,
-    /// Episodes that did what their mode intended (nut on the intended peg; every planned object placed).
+    /// Episodes that did what their mode intended (nut on the intended peg; every object the plan
+    /// places is in its compartment).
     pub intended_ok: usize,
     /// Episodes that are a success of the task itself (right peg; strict rearrangement success).
     pub task_success: usize,
@@ -110,14 +111,13 @@ fn intended(ep: &Episode) -> bool {
     match ep.meta.outcome {
         Outcome::Square { peg } => peg != Peg::None && peg.name() == ep.meta.mode,
         Outcome::Rearrangement(o) => {
-            let n = ep
-                .meta
-                .expert
-                .as_ref()
-                .and_then(|v| v.get("n_objects"))
-                .and_then(serde_json::Value::as_u64)
-                .unwrap_or(2);
-            usize::from(o.bread_placed) + usize::from(o.can_placed) >= n as usize
+            let Some(plan) = ep.meta.expert.clone().and_then(|v| serde_json::from_value::<RearrangePlan>(v).ok())
+            else {
+                return false;
+            };
+            // Every object the plan moves into its own compartment is there at the end.
+            let placed = [o.bread_placed, o.can_placed];
+            plan.order.iter().take(plan.n_objects).all(|&i| plan.handling[i] != Handling::Place || placed[i])
         }
     }
 }

@@ -1,6 +1,7 @@
 //! The Object Rearrangement expert: per object APPROACH 20, DESCEND 20, CLOSE 12, LIFT 26,
 //! a grasp check (REGRASP up to 3 attempts), TRANSIT 25, LOWER 15, RELEASE 6, RETREAT 10;
-//! order, object count, release height and missed grasps are drawn per demo.
+//! order, object count, release height, missed grasps and what becomes of each object (placed,
+//! dropped in transit, put into the other compartment, put back) are drawn per demo.
 
 use serde::{Deserialize, Serialize};
 
@@ -15,8 +16,42 @@ const CLOSE: f64 = 1.0;
 const CARRY_Z: f64 = 1.05;
 const ABOVE_Z: f64 = 1.0;
 const MAX_ATTEMPTS: usize = 3;
+/// Grip-point height above the bin floor where a put-back object is let go (a gentle release).
+const PUT_BACK_H: f64 = 0.06;
 /// Steps the expert idles after its last object.
 const STEPS_AFTER: usize = 5;
+
+/// What the expert does with an object once it holds it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Handling {
+    /// Into its own compartment (released from the plan's height: gently, or a drop into it).
+    #[default]
+    Place,
+    /// Let go at carry height part of the way there, over the source bin: it lands outside
+    /// every compartment.
+    DropInTransit,
+    /// Into the other object's compartment.
+    OtherCompartment,
+    /// Lifted, then set down again where it was picked up.
+    PutBack,
+}
+
+impl Handling {
+    /// Drawn per object: dropped in transit 15%, the other compartment 10%, put back 5%, else placed.
+    fn sample(rng: &mut Rng) -> Self {
+        let u = rng.uniform(0.0, 1.0);
+        if u < 0.15 {
+            Self::DropInTransit
+        } else if u < 0.25 {
+            Self::OtherCompartment
+        } else if u < 0.30 {
+            Self::PutBack
+        } else {
+            Self::Place
+        }
+    }
+}
 
 /// What one demo does.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -32,11 +67,20 @@ pub struct RearrangePlan {
     /// Where in its compartment each object goes (x, y).
     pub target_xy: [[f64; 2]; 2],
     pub jitter_m: f64,
+    /// What becomes of each object (by object index) once grasped; plans saved before this field
+    /// existed read as [`Handling::Place`].
+    #[serde(default)]
+    pub handling: [Handling; 2],
+    /// For [`Handling::DropInTransit`]: the share of the way to the compartment where it is let go.
+    #[serde(default)]
+    pub drop_at: [f64; 2],
 }
 
 impl RearrangePlan {
     /// The paper's demo mix: order canonical or reversed 50/50, one or two objects, release height
-    /// ~ U(0.04, 0.20) m (a drop when >= 0.15, about 31%), a missed first grasp 10% of the time.
+    /// ~ U(0.04, 0.20) m (a drop when >= 0.15, about 31%), a missed first grasp 10% of the time,
+    /// and per object a [`Handling`] (placed 70%). The handling is drawn last, so every other
+    /// field is what the same seed drew before handlings existed.
     pub fn sample(rng: &mut Rng) -> Self {
         let order = if rng.chance(0.5) { [0, 1] } else { [1, 0] };
         let n_objects = if rng.chance(0.5) { 1 } else { 2 };
@@ -46,7 +90,28 @@ impl RearrangePlan {
             [0.2 + rng.uniform(-0.02, 0.02), 0.16 + rng.uniform(-0.02, 0.02)],
             [0.2 + rng.uniform(-0.02, 0.02), 0.40 + rng.uniform(-0.02, 0.02)],
         ];
-        Self { order, n_objects, release_h_m, miss_first_grasp, target_xy, jitter_m: rng.uniform(0.0, 0.05) }
+        let jitter_m = rng.uniform(0.0, 0.05);
+        let handling = [Handling::sample(rng), Handling::sample(rng)];
+        let drop_at = [rng.uniform(0.25, 0.5), rng.uniform(0.25, 0.5)];
+        Self { order, n_objects, release_h_m, miss_first_grasp, target_xy, jitter_m, handling, drop_at }
+    }
+
+    /// Where object `obj` is carried to from `pick` (x, y), by its handling.
+    fn destination(&self, obj: usize, pick: [f64; 2]) -> [f64; 2] {
+        let own = self.target_xy[obj];
+        match self.handling[obj] {
+            Handling::Place => own,
+            Handling::DropInTransit => {
+                let f = self.drop_at[obj];
+                [pick[0] + f * (own[0] - pick[0]), pick[1] + f * (own[1] - pick[1])]
+            }
+            // The far half of the other compartment, clear of where the other object goes.
+            Handling::OtherCompartment => {
+                let other = self.target_xy[1 - obj];
+                [other[0], other[1] + if obj == 0 { 0.06 } else { -0.06 }]
+            }
+            Handling::PutBack => pick,
+        }
     }
 
     /// A careful canonical two-object plan (bread then can, low releases), for tests.
@@ -58,6 +123,8 @@ impl RearrangePlan {
             miss_first_grasp: [false, false],
             target_xy: [[0.2, 0.16], [0.2, 0.40]],
             jitter_m: 0.0,
+            handling: [Handling::Place; 2],
+            drop_at: [0.4; 2],
         }
     }
 
@@ -92,12 +159,14 @@ pub struct RearrangeExpert {
     k: usize,
     attempt: usize,
     idle: usize,
+    /// Where the held object was lifted from (x, y).
+    pick: [f64; 2],
 }
 
 impl RearrangeExpert {
     /// An expert for `plan`; `rng` draws the path jitter.
     pub fn new(plan: RearrangePlan, rng: Rng) -> Self {
-        Self { plan, rng, path: Path::default(), phase: Phase::Start, k: 0, attempt: 0, idle: 0 }
+        Self { plan, rng, path: Path::default(), phase: Phase::Start, k: 0, attempt: 0, idle: 0, pick: [0.0; 2] }
     }
 
     fn object(&self) -> usize {
@@ -111,7 +180,6 @@ impl RearrangeExpert {
         let name = OBJECTS[obj];
         let obj_pos = task.object_pos(name).unwrap_or(hand);
         let j = self.plan.jitter_m;
-        let target = self.plan.target_xy[obj];
         let (next, grip, to, n) = match self.phase {
             Phase::Start | Phase::Retreat => {
                 let next_k = if self.phase == Phase::Start { 0 } else { self.k + 1 };
@@ -135,7 +203,9 @@ impl RearrangeExpert {
             Phase::Close => (Phase::Lift, CLOSE, [hand[0], hand[1], CARRY_Z], 26),
             Phase::Lift => {
                 if task.held_object() == Some(name) {
-                    (Phase::Transit, CLOSE, [target[0], target[1], CARRY_Z], 25)
+                    self.pick = [hand[0], hand[1]];
+                    let to = self.plan.destination(obj, self.pick);
+                    (Phase::Transit, CLOSE, [to[0], to[1], CARRY_Z], 25)
                 } else {
                     self.attempt += 1;
                     if self.attempt >= MAX_ATTEMPTS {
@@ -148,7 +218,14 @@ impl RearrangeExpert {
                     (Phase::Approach, OPEN, [obj_pos[0], obj_pos[1], ABOVE_Z], 20)
                 }
             }
-            Phase::Transit => (Phase::Lower, CLOSE, [hand[0], hand[1], BIN_FLOOR_Z + self.plan.release_h_m[obj]], 15),
+            Phase::Transit => match self.plan.handling[obj] {
+                // Let go at carry height.
+                Handling::DropInTransit => (Phase::Release, OPEN, hand, 6),
+                Handling::PutBack => (Phase::Lower, CLOSE, [hand[0], hand[1], BIN_FLOOR_Z + PUT_BACK_H], 15),
+                Handling::Place | Handling::OtherCompartment => {
+                    (Phase::Lower, CLOSE, [hand[0], hand[1], BIN_FLOOR_Z + self.plan.release_h_m[obj]], 15)
+                }
+            },
             Phase::Lower => (Phase::Release, OPEN, hand, 6),
             Phase::Release => (Phase::Retreat, OPEN, [hand[0], hand[1], CARRY_Z], 10),
             Phase::Finished => return,
