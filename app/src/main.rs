@@ -302,6 +302,14 @@ enum RewardCommand {
         model: Option<String>,
         #[arg(long, default_value_t = 10)]
         window: i64,
+        /// Another model's curves against the same events: a model of this project, or a model
+        /// folder of a project with the same episodes (e.g. a single-preference model,
+        /// OTHER/models/NAME).
+        #[arg(long)]
+        compare: Option<String>,
+        /// Print JSON instead of tables.
+        #[arg(long)]
+        json: bool,
     },
     /// The per-step reward curve of an episode along an axis, as CSV.
     Curve {
@@ -590,8 +598,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             print!("{}", cli::reward::score(&project, axis.as_deref())?);
             Ok(())
         }
-        Command::Reward { command: RewardCommand::Localize { project, model, window } } => {
-            print!("{}", cli::reward::localize(&project, model.as_deref(), window)?);
+        Command::Reward { command: RewardCommand::Localize { project, model, window, compare, json } } => {
+            print!("{}", cli::reward::localize(&project, model.as_deref(), window, compare.as_deref(), json)?);
             Ok(())
         }
         Command::Reward { command: RewardCommand::Curve { project, episode, axis, out } } => {

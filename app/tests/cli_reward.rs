@@ -32,7 +32,7 @@ fn reward_commands_train_score_and_print_curves() {
     assert!((last[2] - r).abs() < 1e-3, "the cumulative curve ends at r: {} vs {r}", last[2]);
     // Localization: one row per policy axis, each matched to its event in the episodes that
     // have it (every demo of this project puts the nut on a peg and succeeds or not).
-    let out = reward::localize(&root, None, 10).unwrap();
+    let out = reward::localize(&root, None, 10, None, false).unwrap();
     let rows: Vec<Vec<&str>> = out
         .lines()
         .filter(|l| l.starts_with("| ") && !l.starts_with("| axis"))
@@ -43,6 +43,20 @@ fn reward_commands_train_score_and_print_curves() {
     assert!(peg[2].parse::<usize>().unwrap() > 0, "{out}");
     assert!(peg[3].ends_with('%'), "{out}");
     assert!(out.contains("Offsets (peak step - event step)"), "{out}");
+    // The same as JSON, and compared with a model (here the same one, by name): the comparison
+    // measures the other model's curves against the same events, so it matches exactly.
+    let model = fpl_core::reward::folder::current_model(&root).unwrap();
+    let j: serde_json::Value =
+        serde_json::from_str(&reward::localize(&root, None, 10, Some(&model), true).unwrap()).unwrap();
+    let axes = j["axes"].as_array().unwrap();
+    assert_eq!(axes.len(), 2, "{j}");
+    let peg = axes.iter().find(|a| a["event"] == "on peg").unwrap();
+    let share = peg["mean_event_share"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&share), "{j}");
+    assert_eq!(peg["offsets"].as_array().unwrap().len(), peg["episodes"].as_u64().unwrap() as usize);
+    assert_eq!(j["compare"]["axes"], j["axes"], "{j}");
+    let err = reward::localize(&root, None, 10, Some("no-such-model"), false).unwrap_err().to_string();
+    assert!(err.contains("no-such-model"), "{err}");
     let err = reward::curve(&root, "demo-99999", "speed").unwrap_err().to_string();
     assert!(err.contains("demo-99999"), "{err}");
 }

@@ -53,7 +53,7 @@ pub fn format_summary(kind: TaskKind, s: &DemoSummary, dir: &Path) -> String {
             m.len_max
         );
     }
-    out += "intended = did what the expert meant (nut on its peg, every planned object placed); \
+    out += "intended = did what the expert meant (nut on its peg; every object it meant to place in its compartment); \
             success = success of the task itself; lengths in control steps (20 Hz)\n";
     out
 }

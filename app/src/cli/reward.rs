@@ -7,6 +7,7 @@ use std::path::Path;
 use anyhow::{Context as _, bail};
 use fpl_core::axes::{EmbeddingCache, PolicyAxes};
 use fpl_core::data::Project;
+use fpl_core::eval::localization::{self, AxisLocalization};
 use fpl_core::reward::{self, CondKey, RewardOptions, Sequences};
 
 /// Makes sure every text the model needs (and `extra`) is embedded (cached in the project).
@@ -128,27 +129,121 @@ pub fn curve(project_dir: &Path, episode: &str, axis: &str) -> anyhow::Result<St
     Ok(out)
 }
 
-/// `fpl reward localize`: per axis, its event, how many episodes have it, the share whose largest
-/// per-step reward |g| lies within `window` steps of the event, and the median and mean offsets.
-pub fn localize(project_dir: &Path, model: Option<&str>, window: i64) -> anyhow::Result<String> {
+/// A model to compare with: a model of this project by name, or a model folder of another project
+/// with the same episodes (`OTHER/models/NAME`, as the experiment's single-preference project has).
+fn compare_model(project: &Project, name_or_dir: &str) -> anyhow::Result<crate::inspect::ModelCurves> {
+    if crate::inspect::list_models(project.root()).iter().any(|m| m == name_or_dir) {
+        return crate::inspect::load_model(project, Some(name_or_dir)).map_err(anyhow::Error::msg);
+    }
+    let dir = Path::new(name_or_dir);
+    let (Some(name), Some(root)) = (dir.file_name().and_then(|n| n.to_str()), dir.parent().and_then(Path::parent))
+    else {
+        bail!("--compare {name_or_dir}: neither a model of {} nor a model folder", project.root().display());
+    };
+    if !dir.join("config.json").is_file() {
+        bail!("--compare {name_or_dir}: neither a model of {} nor a model folder (no config.json)", project.root().display());
+    }
+    let other = Project::open(root).with_context(|| format!("--compare {name_or_dir}: the model's project"))?;
+    crate::inspect::load_model(&other, Some(name)).map_err(anyhow::Error::msg)
+}
+
+/// Model `b`'s curves measured against `a`'s axes' events: b's curve of the same axis where b has
+/// it, else its first (a single-preference model's one "overall" axis).
+fn against(project: &Project, a: &crate::inspect::ModelCurves, b: &crate::inspect::ModelCurves) -> Vec<AxisLocalization> {
+    let pick: Vec<usize> = a.axes().iter().map(|x| b.axes().iter().position(|y| y == x).unwrap_or(0)).collect();
+    let curves: std::collections::HashMap<String, Vec<Vec<f32>>> = b
+        .curves
+        .iter()
+        .filter(|(_, c)| !c.is_empty())
+        .map(|(id, c)| (id.clone(), pick.iter().map(|&i| c.get(i).cloned().unwrap_or_default()).collect()))
+        .collect();
+    localization::project_localization(project, a.axes(), &curves, b.stride())
+}
+
+fn pct(v: Option<f64>) -> String {
+    v.map_or_else(|| "–".into(), |v| format!("{:.0}%", 100.0 * v))
+}
+
+fn table(axes: &[String], locs: &[AxisLocalization], window: i64) -> String {
+    let mut out = format!(
+        "| axis | event | episodes with it | peak within +/-{window} | median offset | mean |offset| | |g| within +/-{} of the event | |g| on the right object's handling (episodes) |\n",
+        localization::WINDOW
+    );
+    out += "|---|---|---|---|---|---|---|---|\n";
+    for (axis, l) in axes.iter().zip(locs) {
+        let median = l.median_offset().map_or("–".into(), |d| format!("{d:+}"));
+        out += &format!(
+            "| {axis} | {} | {} | {} | {median} | {:.1} | {} | {} ({}) |\n",
+            l.event.as_deref().unwrap_or("none"),
+            l.n,
+            pct(l.share_within(window)),
+            l.mean_abs,
+            pct(l.mean_event_share()),
+            pct(l.mean_handling_share()),
+            l.handling_shares.len()
+        );
+    }
+    out
+}
+
+fn json_of(name: &str, stride: usize, axes: &[String], locs: &[AxisLocalization], window: i64) -> serde_json::Value {
+    let axes: Vec<serde_json::Value> = axes
+        .iter()
+        .zip(locs)
+        .map(|(axis, l)| {
+            serde_json::json!({
+                "axis": axis,
+                "event": l.event,
+                "episodes": l.n,
+                "peak_within_window": l.share_within(window),
+                "median_offset": l.median_offset(),
+                "mean_abs_offset": l.mean_abs,
+                "mean_event_share": l.mean_event_share(),
+                "mean_handling_share": l.mean_handling_share(),
+                "handling_episodes": l.handling_shares.len(),
+                "offsets": l.offsets,
+            })
+        })
+        .collect();
+    serde_json::json!({ "model": name, "stride": stride, "window": window, "event_window": localization::WINDOW, "axes": axes })
+}
+
+/// `fpl reward localize`: per axis, its event, how many episodes have it, (a) the share whose
+/// largest per-step reward |g| lies within `window` steps of the event and the offsets, (b) the
+/// share of |g| near the event, (c) the share on the right object's handling window; with
+/// `compare`, the same for another model's curves against the same events.
+pub fn localize(
+    project_dir: &Path,
+    model: Option<&str>,
+    window: i64,
+    compare: Option<&str>,
+    json: bool,
+) -> anyhow::Result<String> {
     let project = Project::open(project_dir)?;
     let m = crate::inspect::load_model(&project, model).map_err(anyhow::Error::msg)?;
+    let other = compare.map(|c| compare_model(&project, c)).transpose()?;
+    let other_locs = other.as_ref().map(|o| against(&project, &m, o));
+    if json {
+        let mut v = json_of(m.name(), m.stride(), m.axes(), &m.localization, window);
+        if let (Some(o), Some(l)) = (&other, &other_locs) {
+            v["compare"] = json_of(o.name(), o.stride(), m.axes(), l, window);
+            v["compare"]["model_axes"] = serde_json::json!(o.axes());
+        }
+        return Ok(serde_json::to_string_pretty(&v)? + "\n");
+    }
     let mut out = format!(
-        "model {} (stride {}): the step of the largest |g| against each axis's event, window +/-{window} steps\n\n",
+        "model {} (stride {}): where each axis's per-step reward |g| lies against the axis's event\n\n",
         m.name(),
         m.stride()
     );
-    out += &format!("| axis | event | episodes with it | within +/-{window} | median offset | mean |offset| |\n");
-    out += "|---|---|---|---|---|---|\n";
-    for (axis, l) in m.axes().iter().zip(&m.localization) {
-        let share = l.share_within(window).map_or("–".into(), |s| format!("{:.0}%", 100.0 * s));
-        let median = l.median_offset().map_or("–".into(), |d| format!("{d:+}"));
+    out += &table(m.axes(), &m.localization, window);
+    if let (Some(o), Some(l)) = (&other, &other_locs) {
         out += &format!(
-            "| {axis} | {} | {} | {share} | {median} | {:.1} |\n",
-            l.event.as_deref().unwrap_or("none"),
-            l.n,
-            l.mean_abs
+            "\nmodel {} (axes: {}), its curves against the same events:\n\n",
+            o.name(),
+            o.axes().join(", ")
         );
+        out += &table(m.axes(), l, window);
     }
     out += "\nOffsets (peak step - event step), sorted, per axis:\n";
     for (axis, l) in m.axes().iter().zip(&m.localization) {

@@ -6,7 +6,7 @@ use egui_plot::{Bar, BarChart, Legend, Plot};
 use super::InspectView;
 use super::curves_ui::{COLOR_A, COLOR_B};
 use crate::workspace::Workspace;
-use fpl_core::eval::localization::episode_offset;
+use fpl_core::eval::localization::episode_measures;
 
 /// Offset of episode `id` on axis `i` of the current model.
 fn offset(view: &InspectView, ws: &Workspace, id: Option<&String>, i: usize) -> Option<i64> {
@@ -14,7 +14,7 @@ fn offset(view: &InspectView, ws: &Workspace, id: Option<&String>, i: usize) -> 
     let id = id?;
     let meta = ws.project.episode_meta(id)?;
     let g = m.curves.get(id)?.get(i)?;
-    episode_offset(&m.axes()[i], meta, g, m.stride()).map(|(d, _)| d)
+    episode_measures(&m.axes()[i], meta, g, m.stride()).map(|e| e.offset)
 }
 
 impl InspectView {
@@ -24,7 +24,11 @@ impl InspectView {
             ui.weak("no model");
             return;
         };
-        ui.weak("steps from the axis's event to its largest |g| (+ = after)");
+        ui.weak(
+            "steps from the axis's event to its largest |g| (+ = after); over the project: the mean \
+             offset, the share of |g| within 10 steps of the event, and the share of the two objects' \
+             handling-window |g| on the right object",
+        );
         let cell = |d: Option<i64>| d.map_or_else(|| "-".to_owned(), |d| format!("{d:+}"));
         let mut bars = [Vec::new(), Vec::new(), Vec::new()];
         egui::Grid::new("fpl_localization").striped(true).show(ui, |ui| {
@@ -33,6 +37,8 @@ impl InspectView {
             ui.strong("A");
             ui.strong("B");
             ui.strong("project |d|");
+            ui.strong("at event");
+            ui.strong("right object");
             ui.end_row();
             for (i, axis) in m.axes().iter().enumerate() {
                 let loc = &m.localization[i];
@@ -43,6 +49,9 @@ impl InspectView {
                 ui.label(cell(a));
                 ui.label(cell(b));
                 ui.label(if loc.n > 0 { format!("{:.1} (n={})", loc.mean_abs, loc.n) } else { "-".into() });
+                let pct = |v: Option<f64>| v.map_or_else(|| "-".to_owned(), |v| format!("{:.0}%", 100.0 * v));
+                ui.label(pct(loc.mean_event_share()));
+                ui.label(pct(loc.mean_handling_share()));
                 ui.end_row();
                 let x = i as f64;
                 if let Some(a) = a {
