@@ -135,7 +135,9 @@ fn ends_in(ep: &Episode, object: &str) -> &'static str {
 #[test]
 fn each_handling_ends_where_it_says_and_records_its_events() {
     use fpl_core::sim::expert::Handling;
-    for (k, handling) in [Handling::DropInTransit, Handling::OtherCompartment, Handling::PutBack].into_iter().enumerate() {
+    for (k, handling) in
+        [Handling::DropInTransit, Handling::OtherCompartment, Handling::PutBack].into_iter().enumerate()
+    {
         let mut plan = RearrangePlan::careful_canonical();
         plan.handling = [handling, Handling::Place];
         let ep = scripted(plan, 10 + k as u64);
@@ -176,9 +178,12 @@ fn the_demo_mix_draws_each_handling_at_its_rate() {
             *counts.entry(h).or_insert(0usize) += 1;
         }
     }
-    for (h, rate) in
-        [(Handling::DropInTransit, 0.15), (Handling::OtherCompartment, 0.10), (Handling::PutBack, 0.05), (Handling::Place, 0.70)]
-    {
+    for (h, rate) in [
+        (Handling::DropInTransit, 0.15),
+        (Handling::OtherCompartment, 0.10),
+        (Handling::PutBack, 0.05),
+        (Handling::Place, 0.70),
+    ] {
         let got = counts.get(&h).copied().unwrap_or(0) as f64 / 600.0;
         // Three standard errors of a share of 600.
         let tol = 3.0 * (rate * (1.0 - rate) / 600.0f64).sqrt();

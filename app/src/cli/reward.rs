@@ -141,7 +141,10 @@ fn compare_model(project: &Project, name_or_dir: &str) -> anyhow::Result<crate::
         bail!("--compare {name_or_dir}: neither a model of {} nor a model folder", project.root().display());
     };
     if !dir.join("config.json").is_file() {
-        bail!("--compare {name_or_dir}: neither a model of {} nor a model folder (no config.json)", project.root().display());
+        bail!(
+            "--compare {name_or_dir}: neither a model of {} nor a model folder (no config.json)",
+            project.root().display()
+        );
     }
     let other = Project::open(root).with_context(|| format!("--compare {name_or_dir}: the model's project"))?;
     crate::inspect::load_model(&other, Some(name)).map_err(anyhow::Error::msg)
@@ -149,7 +152,11 @@ fn compare_model(project: &Project, name_or_dir: &str) -> anyhow::Result<crate::
 
 /// Model `b`'s curves measured against `a`'s axes' events: b's curve of the same axis where b has
 /// it, else its first (a single-preference model's one "overall" axis).
-fn against(project: &Project, a: &crate::inspect::ModelCurves, b: &crate::inspect::ModelCurves) -> Vec<AxisLocalization> {
+fn against(
+    project: &Project,
+    a: &crate::inspect::ModelCurves,
+    b: &crate::inspect::ModelCurves,
+) -> Vec<AxisLocalization> {
     let pick: Vec<usize> = a.axes().iter().map(|x| b.axes().iter().position(|y| y == x).unwrap_or(0)).collect();
     let curves: std::collections::HashMap<String, Vec<Vec<f32>>> = b
         .curves
@@ -238,11 +245,8 @@ pub fn localize(
     );
     out += &table(m.axes(), &m.localization, window);
     if let (Some(o), Some(l)) = (&other, &other_locs) {
-        out += &format!(
-            "\nmodel {} (axes: {}), its curves against the same events:\n\n",
-            o.name(),
-            o.axes().join(", ")
-        );
+        out +=
+            &format!("\nmodel {} (axes: {}), its curves against the same events:\n\n", o.name(), o.axes().join(", "));
         out += &table(m.axes(), l, window);
     }
     out += "\nOffsets (peak step - event step), sorted, per axis:\n";

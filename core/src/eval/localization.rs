@@ -120,7 +120,7 @@ pub fn matching_event(axis: &str, meta: &EpisodeMeta) -> Option<EventMatch> {
         // The object's last event of the kind: the release that decides where it ends (not an
         // earlier one it was picked up again after), the entry into its compartment that holds.
         let e = if OBJECTS.iter().any(|o| a.contains(o)) {
-            of_kind().filter(|e| named(&e.object)).last()?
+            of_kind().rev().find(|e| named(&e.object))?
         } else {
             of_kind().find(|e| named(&e.object)).or_else(|| of_kind().next())?
         };
@@ -143,7 +143,8 @@ pub fn peak_step(g: &[f32], steps: &[usize]) -> Option<usize> {
 pub fn handling_window(meta: &EpisodeMeta, object: &str) -> Option<(i64, i64)> {
     let of = |k: EventKind| meta.events.iter().filter(move |e| e.kind == k && e.object == object);
     let grasp = of(EventKind::Grasped).next()?.step as i64;
-    let release = of(EventKind::Released).filter(|e| e.step as i64 >= grasp).last().map_or(meta.len as i64, |e| e.step as i64);
+    let release =
+        of(EventKind::Released).rev().find(|e| e.step as i64 >= grasp).map_or(meta.len as i64, |e| e.step as i64);
     Some((grasp - WINDOW, release + WINDOW))
 }
 
