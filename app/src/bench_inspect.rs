@@ -40,6 +40,7 @@ pub fn build_heads_model(dir: &Path, name: &str, n_axes: usize, stride: usize) -
             n_axes,
             text_dim: fpl_core::axes::EMBED_DIM,
             window: Some(64),
+            position: fpl_core::reward::Position::default(),
         },
         stride,
         axes: axes.clone(),

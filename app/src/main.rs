@@ -284,6 +284,13 @@ enum RewardCommand {
         /// Transformer width.
         #[arg(long, default_value_t = 64)]
         d_model: usize,
+        /// Weight of the per-step rewards' total variation (mean over episodes of sum |g_t|) in
+        /// the loss: favours curves that are flat except where something happens.
+        #[arg(long, default_value_t = 0.0)]
+        tv: f64,
+        /// The position code added to every token.
+        #[arg(long, value_enum, default_value = "slow")]
+        position: cli::args::PositionArg,
     },
     /// Per-axis summaries of the current model's scores, or of one typed axis.
     Score {
@@ -488,7 +495,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             Ok(())
         }
         Command::Reward {
-            command: RewardCommand::Train { project, mode, epochs, seed, lr, batch, stride, window, d_model },
+            command:
+                RewardCommand::Train { project, mode, epochs, seed, lr, batch, stride, window, d_model, tv, position },
         } => {
             let opts = fpl_core::reward::RewardOptions {
                 epochs,
@@ -498,6 +506,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 stride,
                 window,
                 d_model,
+                total_variation: tv,
+                position: position.position(),
                 ..Default::default()
             };
             print!("{}", cli::reward::train(&project, mode, &opts)?);

@@ -60,3 +60,23 @@ fn reward_commands_train_score_and_print_curves() {
     let err = reward::curve(&root, "demo-99999", "speed").unwrap_err().to_string();
     assert!(err.contains("demo-99999"), "{err}");
 }
+
+/// A reward model trained on oracle labels ranks the held-out pairs (the validation split, never
+/// trained on) on the peg axis: the nut's peg is in every final state, so a model that learned
+/// anything gets it right; an untrained one is at chance.
+#[test]
+fn a_trained_reward_ranks_held_out_pairs_on_the_peg_axis() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("proj");
+    demos::run(TaskKind::BimodalSquare, 40, 3, &root, false).unwrap();
+    annotate::run(&annotate::AnnotateArgs { project: &root, pairs: 40, single: false, mistake_rate: 0.0, seed: 2 })
+        .unwrap();
+    axes::run(&root, true, None).unwrap();
+    let out = reward::train(&root, ModeArg::Text, &RewardOptions { epochs: 30, stride: 8, ..RewardOptions::default() })
+        .unwrap();
+    let acc = |axis: &str| -> f64 {
+        let line = out.lines().find(|l| l.trim_start().starts_with(axis)).unwrap_or_else(|| panic!("{out}"));
+        line.split_whitespace().last().unwrap().parse().unwrap()
+    };
+    assert!(acc("right peg") >= 0.85, "held-out accuracy on the peg axis:\n{out}");
+}

@@ -46,6 +46,7 @@ fn main() -> fpl_core::Result<()> {
         n_axes: 2,
         text_dim,
         window: None,
+        position: fpl_core::reward::Position::Sinusoid,
     };
     let config = RewardConfig {
         net,

@@ -66,6 +66,24 @@ impl MethodArg {
     }
 }
 
+/// `fpl reward train --position`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum PositionArg {
+    /// The transformer's usual sinusoids (their fast channels ripple every g alike).
+    Sinusoid,
+    /// The same code 64 times slower: no period shorter than an episode.
+    Slow,
+}
+
+impl PositionArg {
+    pub fn position(self) -> fpl_core::reward::Position {
+        match self {
+            Self::Sinusoid => fpl_core::reward::Position::Sinusoid,
+            Self::Slow => fpl_core::reward::Position::Slow,
+        }
+    }
+}
+
 /// `fpl reward train --mode`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum ModeArg {

@@ -16,7 +16,7 @@ pub use data::{
 pub use folder::embeddings;
 pub use folder::{LoadedReward, RewardStats, Scores, cond_for, current_model, load, load_curves, model_dir};
 pub use model::{RewardConfig, RewardModel};
-pub use net::{Conditioning, NetConfig, RewardNet, per_step};
+pub use net::{Conditioning, NetConfig, Position, RewardNet, per_step};
 pub use step::{PackedBatch, RewardTrainer};
 pub use train::{EpochReport, TrainOutcome, TrainSettings, accuracy, train};
 
@@ -37,8 +37,13 @@ pub struct RewardOptions {
     pub n_layers: usize,
     /// Attention window in tokens (None: the whole prefix).
     pub window: Option<usize>,
+    /// The position code added to every token.
+    pub position: Position,
     /// AdamW weight decay.
     pub weight_decay: f64,
+    /// Weight of the per-step rewards' total variation (mean over episodes of sum |g_t|) in the
+    /// loss; 0 leaves the intermediate steps to the network.
+    pub total_variation: f64,
     /// The saved model's name (default `reward-<mode>-s<seed>`).
     pub name: Option<String>,
 }
@@ -55,7 +60,9 @@ impl Default for RewardOptions {
             d_model: 64,
             n_layers: 2,
             window: None,
+            position: Position::Slow,
             weight_decay: 0.1,
+            total_variation: 0.0,
             name: None,
         }
     }
@@ -138,6 +145,7 @@ pub fn train_project_until(
             n_axes: axes.axes.len(),
             text_dim: crate::axes::EMBED_DIM,
             window: opts.window,
+            position: opts.position,
         },
         stride: seqs.stride,
         axes: axes.names().iter().map(|s| (*s).to_owned()).collect(),
@@ -152,6 +160,7 @@ pub fn train_project_until(
         lr: opts.lr,
         weight_decay: opts.weight_decay,
         seed: opts.seed,
+        total_variation: opts.total_variation,
     };
     let outcome = train(&mut model, &seqs, &labels, text, &settings, progress)?;
     if outcome.cancelled {

@@ -46,6 +46,24 @@ pub struct NetConfig {
     /// always visible.
     #[serde(default)]
     pub window: Option<usize>,
+    /// The position code added to every token (models saved before this field read as
+    /// [`Position::Sinusoid`]).
+    #[serde(default)]
+    pub position: Position,
+}
+
+/// The position code added to the embedded tokens.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Position {
+    /// The transformer's usual sinusoids (periods from 2 pi tokens up): their fast channels put
+    /// the same ripple into every episode's per-step reward g, in phase, whatever happens.
+    #[default]
+    Sinusoid,
+    /// The same code 64 times slower (the fastest period is about 400 tokens, longer than any
+    /// episode): position stays readable, and an episode whose observations do not change gets
+    /// a flat g.
+    Slow,
 }
 
 /// What selects the axis of each item of a batch.
@@ -227,12 +245,17 @@ pub fn per_step(phi: &[f32]) -> Vec<f32> {
     g
 }
 
-/// Sinusoidal positions 0..t of width d, row-major: (sin, cos) of pos * 10000^(-2i/d).
-pub(super) fn sinusoid_values(t: usize, d: usize) -> Vec<f32> {
+/// Positions 0..t of width d in `code`, row-major: (sin, cos) of pos * 10000^(-2i/d) / slow,
+/// slow 1 or 64.
+pub(super) fn position_values(code: Position, t: usize, d: usize) -> Vec<f32> {
+    let slow = match code {
+        Position::Sinusoid => 1.0,
+        Position::Slow => 64.0,
+    };
     let mut v = vec![0f32; t * d];
     for pos in 0..t {
         for i in 0..d / 2 {
-            let freq = (-(2.0 * i as f64 / d as f64) * 10000f64.ln()).exp();
+            let freq = (-(2.0 * i as f64 / d as f64) * 10000f64.ln()).exp() / slow;
             let a = pos as f64 * freq;
             v[pos * d + 2 * i] = a.sin() as f32;
             v[pos * d + 2 * i + 1] = a.cos() as f32;
@@ -245,7 +268,7 @@ pub(super) fn sinusoid_values(t: usize, d: usize) -> Vec<f32> {
 mod tests {
     use candle_core::{Device, Tensor};
 
-    use super::{AxisIn, Conditioning, NetConfig, RewardInputs, RewardNet, sinusoid_values};
+    use super::{AxisIn, Conditioning, NetConfig, Position, RewardInputs, RewardNet, position_values};
     use crate::nn::check::{NET_TOL, close, draw, flat, grads_match, random_params};
     use crate::nn::{CandleOps, CandleParams, Params, Tape};
     use crate::rng::Rng;
@@ -270,6 +293,7 @@ mod tests {
                 n_axes: 3,
                 text_dim: 5,
                 window: (case % 3 == 2).then(|| rng.below(3)),
+                position: Position::Sinusoid,
             };
             let mut p = Params::new();
             let net = RewardNet::new(&cfg, &mut p);
@@ -279,7 +303,7 @@ mod tests {
             let n = lens.len();
             let d = cfg.d_model;
             let obs = draw(&mut rng, steps * cfg.obs_dim);
-            let table = sinusoid_values(8, d);
+            let table = position_values(Position::Sinusoid, 8, d);
             let pos: Vec<f32> = lens.iter().flat_map(|&l| table[..l * d].to_vec()).collect();
             let e = draw(&mut rng, n * cfg.text_dim);
             let idx: Vec<usize> = (0..n).map(|_| rng.below(cfg.n_axes)).collect();

@@ -7,7 +7,7 @@
 
 use super::data::{Comparison, CondKey, Sequences, TextTable};
 use super::model::{RewardConfig, RewardModel};
-use super::net::{AxisIn, Conditioning, RewardInputs, RewardNet, sinusoid_values};
+use super::net::{AxisIn, Conditioning, RewardInputs, RewardNet, position_values};
 use crate::nn::{AdamSettings, AdamW, Grads, Params, Tape, parallel};
 use crate::{Error, Result};
 
@@ -39,7 +39,7 @@ impl Part {
     fn inputs(&self, tape: &mut Tape<'_>, net: &RewardNet, read: Vec<(usize, usize)>) -> RewardInputs<crate::nn::Var> {
         let cfg = net.config();
         let d = cfg.d_model;
-        let table = sinusoid_values(self.lens.iter().copied().max().unwrap_or(0), d);
+        let table = position_values(cfg.position, self.lens.iter().copied().max().unwrap_or(0), d);
         let pos: Vec<f32> = self.lens.iter().flat_map(|&l| &table[..l * d]).copied().collect();
         let axis = match &self.cond {
             Cond::Text(e) => AxisIn::Text(tape.input(e.clone(), cfg.text_dim)),
@@ -63,6 +63,36 @@ impl Part {
     fn returns(phi: &[f32]) -> Vec<f32> {
         phi.chunks_exact(2).map(|p| p[1] - p[0]).collect()
     }
+
+    /// Every token of every item, in order.
+    fn all(&self) -> Vec<(usize, usize)> {
+        self.lens.iter().enumerate().flat_map(|(u, &l)| (0..l).map(move |t| (u, t))).collect()
+    }
+}
+
+/// The per-step rewards' total variation, `weight` times the mean over items of sum |g_i| (g_i =
+/// phi_i - phi_(i-1)), from every token's phi (items of `lens` tokens, one after the other), and
+/// its gradient added into `dphi`.
+fn total_variation(phi: &[f32], lens: &[usize], weight: f32, n_items: usize, dphi: &mut [f32]) -> f32 {
+    let scale = weight / n_items.max(1) as f32;
+    let (mut at, mut tv) = (0, 0f32);
+    for &l in lens {
+        for i in at + 1..at + l {
+            let g = phi[i] - phi[i - 1];
+            tv += g.abs();
+            let s = if g > 0.0 {
+                scale
+            } else if g < 0.0 {
+                -scale
+            } else {
+                0.0
+            };
+            dphi[i] += s;
+            dphi[i - 1] -= s;
+        }
+        at += l;
+    }
+    scale * tv
 }
 
 /// One batch of comparisons, packed: its unique (episode, condition) items in parts of about
@@ -153,6 +183,8 @@ pub struct RewardTrainer<'a> {
     net: &'a RewardNet,
     params: Params,
     adam: AdamW,
+    /// Weight of the per-step rewards' total variation in the loss (0: none).
+    tv: f32,
 }
 
 impl<'a> RewardTrainer<'a> {
@@ -160,7 +192,15 @@ impl<'a> RewardTrainer<'a> {
     pub fn new(model: &'a RewardModel, weight_decay: f64) -> Self {
         let params = model.params().clone();
         let settings = AdamSettings { beta1: 0.9, beta2: 0.999, eps: 1e-8, weight_decay };
-        Self { net: model.net(), adam: AdamW::new(&params, settings, false), params }
+        Self { net: model.net(), adam: AdamW::new(&params, settings, false), params, tv: 0.0 }
+    }
+
+    /// Adds `weight` times the per-step rewards' total variation (mean over items of sum |g_i|)
+    /// to the loss: of the potentials that rank the pairs alike, it favours those that change
+    /// where something changes and stay flat elsewhere.
+    pub fn with_total_variation(mut self, weight: f32) -> Self {
+        self.tv = weight;
+        self
     }
 
     /// The weights as trained so far.
@@ -171,21 +211,56 @@ impl<'a> RewardTrainer<'a> {
     /// The batch's BT loss and the gradient of every weight: every part's forward pass (kept
     /// on its tape), the loss that couples their returns, then every part's backward pass.
     pub fn loss_and_grads(&self, b: &PackedBatch) -> Result<(f32, Grads)> {
-        let (net, params) = (self.net, &self.params);
+        let (net, params, every) = (self.net, &self.params, self.tv > 0.0);
         let forward = parallel::map(&b.parts, &|p: &Part| -> Result<(Tape<'_>, crate::nn::Var)> {
             let mut tape = Tape::new(params, true);
-            let inputs = p.inputs(&mut tape, net, p.ends());
+            let inputs = p.inputs(&mut tape, net, if every { p.all() } else { p.ends() });
             let out = net.forward(&mut tape, &inputs)?;
             Ok((tape, out))
         });
         let forward = forward.into_iter().collect::<Result<Vec<_>>>()?;
-        let r: Vec<f32> = forward.iter().flat_map(|(tape, out)| Part::returns(&tape.value(*out).data)).collect();
-        let (loss, dr) = bt_loss(&r, &b.pairs);
-        let jobs: Vec<(&Part, &(Tape<'_>, crate::nn::Var))> = b.parts.iter().zip(&forward).collect();
-        let grads = parallel::map(&jobs, &|(p, (tape, out))| {
-            let dphi = dr[p.first..p.first + p.lens.len()].iter().flat_map(|&g| [-g, g]).collect();
-            tape.backward(*out, dphi)
-        });
+        // Each item's (first, last) phi, where every token was read.
+        let ends = |p: &Part, phi: &[f32]| -> Vec<f32> {
+            if !every {
+                return phi.to_vec();
+            }
+            let mut at = 0;
+            p.lens
+                .iter()
+                .flat_map(|&l| {
+                    at += l;
+                    [phi[at - l], phi[at - 1]]
+                })
+                .collect()
+        };
+        let r: Vec<f32> = b
+            .parts
+            .iter()
+            .zip(&forward)
+            .flat_map(|(p, (tape, out))| Part::returns(&ends(p, &tape.value(*out).data)))
+            .collect();
+        let (mut loss, dr) = bt_loss(&r, &b.pairs);
+        let n_items = r.len();
+        let mut dphis = Vec::with_capacity(b.parts.len());
+        for (p, (tape, out)) in b.parts.iter().zip(&forward) {
+            let dr = &dr[p.first..p.first + p.lens.len()];
+            if every {
+                let phi = &tape.value(*out).data;
+                let mut dphi = vec![0f32; phi.len()];
+                let mut at = 0;
+                for (&l, &g) in p.lens.iter().zip(dr) {
+                    dphi[at] -= g;
+                    dphi[at + l - 1] += g;
+                    at += l;
+                }
+                loss += total_variation(phi, &p.lens, self.tv, n_items, &mut dphi);
+                dphis.push(dphi);
+            } else {
+                dphis.push(dr.iter().flat_map(|&g| [-g, g]).collect());
+            }
+        }
+        let jobs: Vec<(&(Tape<'_>, crate::nn::Var), Vec<f32>)> = forward.iter().zip(dphis).collect();
+        let grads = parallel::map(&jobs, &|((tape, out), dphi)| tape.backward(*out, dphi.clone()));
         Ok((loss, parallel::sum_in_order(grads)))
     }
 
@@ -256,14 +331,18 @@ pub(super) fn head_values(
 mod tests {
     use std::collections::BTreeMap;
 
-    use super::{PackedBatch, RewardTrainer, bt_loss, head_values};
+    use super::{PackedBatch, RewardTrainer, bt_loss, head_values, total_variation};
     use crate::reward::data::{Comparison, CondKey, Sequences, TextTable};
     use crate::reward::model::{RewardConfig, RewardModel};
-    use crate::reward::net::{Conditioning, NetConfig};
+    use crate::reward::net::{Conditioning, NetConfig, Position};
     use crate::rng::Rng;
 
     /// A small model and random sequences of different lengths, enough rows for several parts.
     fn setup(conditioning: Conditioning) -> (RewardModel, Sequences, TextTable) {
+        setup_with(conditioning, Position::Sinusoid)
+    }
+
+    fn setup_with(conditioning: Conditioning, position: Position) -> (RewardModel, Sequences, TextTable) {
         let (obs_dim, text_dim) = (3, 6);
         let mut seqs = Sequences {
             stride: 1,
@@ -294,6 +373,7 @@ mod tests {
             n_axes: 2,
             text_dim,
             window: None,
+            position,
         };
         let cfg = RewardConfig {
             net,
@@ -320,6 +400,44 @@ mod tests {
                 axis: Some(i % 2),
             })
             .collect()
+    }
+
+    /// How much `g` wiggles: the sum of its second differences over the sum of its values
+    /// (0 for a straight line; about 1 for the sinusoids' ripple here, 0.05 for the slow code).
+    fn roughness(g: &[f32]) -> f32 {
+        let bend: f32 = g.windows(3).map(|w| (w[2] - 2.0 * w[1] + w[0]).abs()).sum();
+        bend / g.iter().map(|v| v.abs()).sum::<f32>().max(1e-12)
+    }
+
+    /// An episode whose tokens never change, scored by an untrained model: with the usual
+    /// sinusoids g carries their ripple (a period of about 6 tokens), with the slow code it is
+    /// smooth (after the first few tokens, where attention still spreads over a short prefix).
+    #[test]
+    fn an_episode_that_does_not_change_gets_a_smooth_g() {
+        for (position, smooth) in [(Position::Sinusoid, false), (Position::Slow, true)] {
+            let (model, mut seqs, text) = setup_with(Conditioning::Text, position);
+            let token: Vec<f32> = (0..seqs.width()).map(|i| 0.3 - 0.1 * i as f32).collect();
+            seqs.tokens.insert("still".into(), token.repeat(100));
+            let cond = CondKey::Text("fast".into());
+            let phi = head_values(&model, &seqs, &[("still", &cond)], &text).unwrap().remove(0);
+            let g: Vec<f32> = phi.windows(2).skip(5).map(|w| w[1] - w[0]).collect();
+            let r = roughness(&g);
+            if smooth {
+                assert!(r < 0.15, "{position:?}: g wiggles (roughness {r}): {g:?}");
+            } else {
+                assert!(r > 0.5, "{position:?}: the ripple this test guards against is gone? roughness {r}");
+            }
+        }
+    }
+
+    /// The total-variation term and its gradient on two items, by hand.
+    #[test]
+    fn total_variation_value_and_gradient() {
+        // Items [0, 2, 1] and [5, 5]: sum |g| = 2 + 1 + 0 = 3 over 2 items, weight 0.5.
+        let mut dphi = vec![0f32; 5];
+        let tv = total_variation(&[0.0, 2.0, 1.0, 5.0, 5.0], &[3, 2], 0.5, 2, &mut dphi);
+        assert!((tv - 0.75).abs() < 1e-7, "{tv}");
+        assert_eq!(dphi, vec![-0.25, 0.5, -0.25, 0.0, 0.0]);
     }
 
     /// Two comparisons with margins 1.0 and -0.5: L = (softplus(-1) + softplus(0.5)) / 2 and
@@ -404,7 +522,7 @@ mod tests {
         let comps = comparisons(Conditioning::Text);
         let labels =
             LabelSet { train: comps, val: Vec::new(), n_train_pairs: 12, n_val_pairs: 0, unmapped: 0, equal: 0 };
-        let s = TrainSettings { epochs: 3, batch: 64, lr: 1e39, weight_decay: 0.0, seed: 1 };
+        let s = TrainSettings { epochs: 3, batch: 64, lr: 1e39, weight_decay: 0.0, seed: 1, total_variation: 0.0 };
         let before = model.params().values().to_vec();
         let err = train(&mut model, &seqs, &labels, &text, &s, &mut |_| true).unwrap_err().to_string();
         assert!(err.contains("non-finite"), "{err}");
