@@ -4,7 +4,7 @@
 
 use std::sync::mpsc::{Receiver, Sender, channel};
 
-use fpl_core::data::{PairRecord, PreferenceStore, StoreEntry, active_pairs, validate_pair};
+use fpl_core::data::{PairRecord, PreferenceStore, StoreEntry, active_pairs, next_id_number, validate_pair};
 
 enum Command {
     Append(PairRecord),
@@ -60,7 +60,7 @@ impl MemoryStore {
     }
 
     fn run(&mut self, cmd: Command) {
-        let n = self.base.len() + self.added.len() + 1;
+        let n = next_id_number(&self.all(), 0, 0);
         let event = match cmd {
             Command::Append(mut pair) => {
                 pair.id = format!("p-{n:06}");

@@ -87,3 +87,60 @@ fn undo_appends_a_retraction() {
     let err = PreferenceStore::open(&path).unwrap().append_pair(pair("e1", "e2", "", Verdict::A)).unwrap_err();
     assert!(err.to_string().contains("empty"), "{err}");
 }
+
+/// Ids stay unique whatever the file holds: an unreadable line in the middle keeps its id, and
+/// ids imported out of order are not reused; undoing the new pair retracts it alone.
+#[test]
+fn ids_are_never_given_twice() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("prefs.jsonl");
+    let good = r#"{"schema":1,"type":"pair","id":"p-000001","annotator":"ann","a":"e1","b":"e2","started_unix_ms":0,"ended_unix_ms":0,"labels":[{"axis":"speed","verdict":"A","seconds":1.0}]}"#;
+    // Line 2 was p-000002 before a disk error garbled its verdict; line 3 came from elsewhere.
+    let garbled = good.replace("p-000001", "p-000002").replace("\"verdict\":\"A\"", "\"verdict\":\"?\"");
+    let third = good.replace("p-000001", "p-000009");
+    std::fs::write(&path, format!("{good}\n{garbled}\n{third}\n")).unwrap();
+    let mut s = PreferenceStore::open(&path).unwrap();
+    assert_eq!((s.active_pairs().len(), s.problems().len()), (2, 1));
+    let new = s.append_pair(pair("e3", "e4", "speed", Verdict::B)).unwrap();
+    assert_eq!(new.id, "p-000010", "above every id in the file, readable or not");
+    s.retract_last("ann").unwrap();
+    let s = PreferenceStore::open(&path).unwrap();
+    let ids: Vec<&str> = s.active_pairs().iter().map(|p| p.id.as_str()).collect();
+    assert_eq!(ids, vec!["p-000001", "p-000009"], "the undo took back the new pair only");
+    let all: Vec<&str> = s.entries().iter().map(fpl_core::data::StoreEntry::id).collect();
+    let unique: HashSet<&str> = all.iter().copied().collect();
+    assert_eq!(unique.len(), all.len(), "{all:?}");
+    // A garbled line whose id can still be read keeps it taken even when it is the largest.
+    let mut lines = std::fs::read_to_string(&path).unwrap();
+    lines += &good.replace("p-000001", "p-000050").replace("\"verdict\":\"A\"", "\"verdict\":\"?\"");
+    lines.push('\n');
+    std::fs::write(&path, lines).unwrap();
+    let mut s = PreferenceStore::open(&path).unwrap();
+    assert_eq!(s.append_pair(pair("e5", "e6", "speed", Verdict::A)).unwrap().id, "p-000051");
+}
+
+/// A complete last record whose newline never reached the disk is kept: it loads, the next append
+/// repairs the newline, and nothing goes to `.torn`.
+#[test]
+fn a_whole_last_record_without_its_newline_is_kept() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("prefs.jsonl");
+    let mut s = PreferenceStore::open(&path).unwrap();
+    for i in 0..2 {
+        s.append_pair(pair(&format!("e{i}"), "e9", "speed", Verdict::A)).unwrap();
+    }
+    let bytes = std::fs::read(&path).unwrap();
+    std::fs::write(&path, &bytes[..bytes.len() - 1]).unwrap();
+
+    let mut s = PreferenceStore::open(&path).unwrap();
+    assert_eq!((s.active_pairs().len(), s.problems().len()), (2, 0), "{:?}", s.problems());
+    let new = s.append_pair(pair("e5", "e6", "careful", Verdict::B)).unwrap();
+    assert_eq!(new.id, "p-000003");
+    let s = PreferenceStore::open(&path).unwrap();
+    assert!(s.problems().is_empty(), "{:?}", s.problems());
+    assert_eq!(s.active_pairs().len(), 3);
+    assert!(!dir.path().join("prefs.jsonl.torn").exists(), "nothing was quarantined");
+    let text = std::fs::read_to_string(&path).unwrap();
+    assert_eq!(text.lines().count(), 3, "{text}");
+    assert!(text.ends_with('\n'));
+}

@@ -16,7 +16,9 @@ pub use episode_io::{decode_episode, encode_episode};
 pub use fsutil::{fnv1a_hex, read_json, write_atomic, write_json};
 pub use prefs::{AxisLabel, PREFS_SCHEMA, PairRecord, StoreEntry, Verdict, now_unix_ms};
 pub use prefs_io::{export_csv, export_fpl_layout, import_fpl_layout, same_judgement};
-pub use prefs_store::{LineProblem, PreferenceStore, active_pairs, parse_store, store_line, validate_pair};
+pub use prefs_store::{
+    LineProblem, PreferenceStore, active_pairs, id_number, next_id_number, parse_store, store_line, validate_pair,
+};
 pub use project::{PROJECT_FILE, Project, ProjectConfig, SCHEMA_VERSION};
 pub use scene::{GeomDesc, GeomShape, SceneDesc};
 pub use transfer::{Exported, Imported, PrefsFormat, export_prefs, import_prefs};

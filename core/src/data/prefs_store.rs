@@ -4,8 +4,10 @@
 //! (so ids stay unique and the in-memory view stays whole), writes the line with one `write`, and
 //! fsyncs before returning. On open, a torn last line (a crash mid-write) is reported with its byte
 //! offset and skipped; before the next append it is moved to `<store>.torn` and cut off, so it is
-//! never merged with a new record and never silently lost. Bad lines are reported with their line
-//! number; every good line still loads.
+//! never merged with a new record and never silently lost. A last line that is a whole record
+//! missing only its newline is not torn: it loads, and the next append writes its newline first.
+//! Bad lines are reported with their line number; every good line still loads. Entry ids are
+//! above every id the file holds, in lines that load or not ([`next_id_number`]).
 
 use std::collections::HashSet;
 use std::io::{Read as _, Seek as _, SeekFrom, Write as _};
@@ -75,6 +77,27 @@ fn parse_line(raw: &[u8]) -> std::result::Result<StoreEntry, String> {
     Ok(line.entry)
 }
 
+/// The number of an entry id ("p-000012" -> 12), if it has one.
+pub fn id_number(id: &str) -> Option<usize> {
+    id.rsplit_once('-').and_then(|(_, n)| n.parse().ok())
+}
+
+/// The number of the first id written in `raw` (`"id": "p-000012"`), for a line that does not
+/// load: its id stays taken.
+fn id_number_in(raw: &[u8]) -> Option<usize> {
+    let text = String::from_utf8_lossy(raw);
+    let rest = &text[text.find("\"id\"")? + 4..];
+    let rest = rest.trim_start().strip_prefix(':')?.trim_start().strip_prefix('"')?;
+    id_number(&rest[..rest.find('"')?])
+}
+
+/// The number for the next entry id: above every id in `entries`, above `taken` (ids of lines
+/// that did not load) and above the line count `lines`, so an id is never given twice whatever
+/// the file holds.
+pub fn next_id_number(entries: &[StoreEntry], taken: usize, lines: usize) -> usize {
+    entries.iter().filter_map(|e| id_number(e.id())).max().unwrap_or(0).max(taken).max(lines) + 1
+}
+
 /// The pairs of `entries` that no later retraction takes back, in store order.
 pub fn active_pairs(entries: &[StoreEntry]) -> Vec<&PairRecord> {
     let retracted: HashSet<&str> = entries
@@ -130,6 +153,11 @@ pub struct PreferenceStore {
     /// Bytes of the file already reflected in `entries` (always at a line boundary).
     known_len: u64,
     lines: usize,
+    /// The largest id number in a line that did not load.
+    taken: usize,
+    /// The file ends in a complete record without its newline (written before the newline made
+    /// it to disk): the next append writes that newline first.
+    missing_newline: bool,
 }
 
 impl PreferenceStore {
@@ -142,6 +170,8 @@ impl PreferenceStore {
             problems: Vec::new(),
             known_len: 0,
             lines: 0,
+            taken: 0,
+            missing_newline: false,
         };
         if path.exists() {
             let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
@@ -151,15 +181,27 @@ impl PreferenceStore {
     }
 
     fn ingest(&mut self, bytes: &[u8], base: u64) {
-        // Only whole lines are taken; an unterminated tail stays outside `known_len`.
-        let whole = bytes.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
+        // Whole lines are taken, and an unterminated tail that is a complete record (only its
+        // newline is missing); any other tail stays outside `known_len`.
+        let mut whole = bytes.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
         let (entries, problems) = parse_store(bytes, self.lines + 1, base);
         #[allow(clippy::naive_bytecount, reason = "stores are small; not worth a dependency")]
         let newlines = bytes[..whole].iter().filter(|&&b| b == b'\n').count();
         self.lines += newlines;
+        let tail = &bytes[whole..];
+        if !tail.iter().all(u8::is_ascii_whitespace) && parse_line(tail).is_ok() {
+            whole = bytes.len();
+            self.lines += 1;
+            self.missing_newline = true;
+        }
         for (line, entry) in entries {
             self.entry_lines.push(line);
             self.entries.push(entry);
+        }
+        for p in &problems {
+            let start = usize::try_from(p.offset - base).unwrap_or(bytes.len()).min(bytes.len());
+            let end = bytes[start..].iter().position(|&b| b == b'\n').map_or(bytes.len(), |i| start + i);
+            self.taken = self.taken.max(id_number_in(&bytes[start..end]).unwrap_or(0));
         }
         self.problems.extend(problems);
         self.known_len = base + whole as u64;
@@ -269,13 +311,17 @@ impl PreferenceStore {
                 self.cut_torn_tail(&mut file, len)?;
             }
         }
-        let entry = make(self.entries.len() + 1);
-        let mut line = serde_json::to_vec(&StoreLine { schema: PREFS_SCHEMA, entry: entry.clone() })
+        let entry = make(next_id_number(&self.entries, self.taken, self.lines));
+        let record = serde_json::to_vec(&StoreLine { schema: PREFS_SCHEMA, entry: entry.clone() })
             .map_err(|e| Error::Invalid(format!("{}: {e}", path.display())))?;
+        // The last record's missing newline first, then this one.
+        let mut line = if self.missing_newline { vec![b'\n'] } else { Vec::new() };
+        line.extend_from_slice(&record);
         line.push(b'\n');
         file.write_all(&line).map_err(io)?;
         file.sync_data().map_err(io)?;
         self.known_len += line.len() as u64;
+        self.missing_newline = false;
         self.lines += 1;
         self.entry_lines.push(self.lines);
         self.entries.push(entry.clone());
