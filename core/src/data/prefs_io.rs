@@ -92,8 +92,11 @@ pub fn import_fpl_layout(dir: &Path) -> Result<Vec<PairRecord>> {
     Ok(out)
 }
 
+/// A CSV cell. Text that a spreadsheet would run as a formula (starting with =, +, -, @, a tab
+/// or a carriage return: an axis is free text) gets a leading apostrophe, so it shows as text.
 fn csv_field(s: &str) -> String {
-    if s.contains([',', '"', '\n', '\r']) { format!("\"{}\"", s.replace('"', "\"\"")) } else { s.to_owned() }
+    let s = if s.starts_with(['=', '+', '-', '@', '\t', '\r']) { format!("'{s}") } else { s.to_owned() };
+    if s.contains([',', '"', '\n', '\r']) { format!("\"{}\"", s.replace('"', "\"\"")) } else { s }
 }
 
 /// One CSV row per label: pair, a, b, axis, verdict, annotator, seconds.
@@ -126,4 +129,30 @@ pub fn same_judgement(a: &PairRecord, b: &PairRecord) -> bool {
         l
     }
     a.annotator == b.annotator && a.a == b.a && a.b == b.b && a.started_unix_ms == b.started_unix_ms && key(a) == key(b)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::export_csv;
+    use crate::data::{AxisLabel, PairRecord, Verdict};
+
+    #[test]
+    fn csv_cells_that_a_spreadsheet_would_run_are_text() {
+        let axis = |axis: &str| AxisLabel { axis: axis.into(), verdict: Verdict::A, seconds: 1.0 };
+        let p = PairRecord {
+            id: "p-000001".into(),
+            annotator: "@bob".into(),
+            a: "e1".into(),
+            b: "e2".into(),
+            started_unix_ms: 0,
+            ended_unix_ms: 0,
+            labels: vec![axis("=HYPERLINK(\"http://x\",\"y\")"), axis("+1"), axis("-speed"), axis("speed, \"fast\"")],
+        };
+        let csv = export_csv(&[&p]);
+        let rows: Vec<&str> = csv.lines().skip(1).collect();
+        assert_eq!(rows[0], "p-000001,e1,e2,\"'=HYPERLINK(\"\"http://x\"\",\"\"y\"\")\",A,'@bob,1.000");
+        assert_eq!(rows[1], "p-000001,e1,e2,'+1,A,'@bob,1.000");
+        assert_eq!(rows[2], "p-000001,e1,e2,'-speed,A,'@bob,1.000");
+        assert_eq!(rows[3], "p-000001,e1,e2,\"speed, \"\"fast\"\"\",A,'@bob,1.000");
+    }
 }
