@@ -62,7 +62,8 @@ pub struct StepReport {
 pub struct PolicyTrainOutcome {
     /// (step, mean loss) every `REPORT_EVERY` steps.
     pub losses: Vec<(usize, f32)>,
-    /// Set when training stopped early on a non-finite loss (the EMA weights so far are kept).
+    /// Set when training stopped early: cancelled, or a non-finite loss after a checkpoint that
+    /// scored (whose weights are kept; without one, training is an error).
     pub stopped: Option<String>,
     /// (step, score) of every checkpoint scored, and the step whose weights were kept.
     pub checkpoints: Vec<(usize, f64)>,
@@ -104,6 +105,8 @@ pub fn train(
     if !(0.0..0.9).contains(&s.dropout) {
         return Err(Error::Invalid(format!("dropout {}: give a rate in [0, 0.9)", s.dropout)));
     }
+    let mut diverged = false;
+    let initial = policy.params();
     let mut params = (*policy.params()).clone();
     let mut adam = AdamW::new(&params, adam_settings(s.weight_decay), true);
     let mut rng = Rng::derive(s.seed, 0xF10F_7A1E);
@@ -143,7 +146,8 @@ pub fn train(
         // MSE weighted by t^2 (see `Prediction`).
         let (lv, grads) = loss_and_grads(policy.net(), &params, b, draw.weight_sum(), &|lo, hi| draw.rows(lo, hi))?;
         if !lv.is_finite() {
-            stopped = Some(format!("loss became {lv} at step {step}; kept the weights averaged so far"));
+            stopped = Some(format!("loss became {lv} at step {step}"));
+            diverged = true;
             break;
         }
         let decay = (1.0 - (1.0 + step as f64).powf(-0.75)).min(0.9999);
@@ -169,7 +173,8 @@ pub fn train(
         }
     }
     let kept_step = match best {
-        Some((_, step, weights)) if stopped.is_none() => {
+        // A checkpoint scored before a divergence is still good.
+        Some((_, step, weights)) if stopped.is_none() || diverged => {
             params.set_values(&weights)?;
             policy.set_params(params);
             Some(step)
@@ -179,6 +184,15 @@ pub fn train(
             None
         }
     };
+    // Once the loss is non-finite the weights (and their average) have been moved by the steps
+    // that led there: without a checkpoint scored before it they are never handed on to be saved.
+    if (diverged && kept_step.is_none()) || policy.params().values().iter().flatten().any(|v| !v.is_finite()) {
+        policy.set_params((*initial).clone());
+        return Err(crate::Error::Invalid(format!(
+            "policy training diverged ({}); nothing was saved (try a lower --lr)",
+            stopped.as_deref().unwrap_or("the weights became non-finite")
+        )));
+    }
     Ok(PolicyTrainOutcome { losses, stopped, checkpoints: scored, kept_step })
 }
 
@@ -415,6 +429,21 @@ mod tests {
         assert_eq!(out.kept_step, Some(20));
         assert_ne!(seen[1], seen[2], "the weights changed between the checkpoints");
         assert_eq!(weights(&policy), seen[1]);
+    }
+
+    /// A learning rate that blows the weights up ends in an error, and the policy keeps the weights
+    /// it had: nothing non-finite is handed on to be saved.
+    #[test]
+    fn diverged_training_is_an_error_not_a_policy() {
+        let policy = small_policy(0);
+        let before = weights(&policy);
+        let data = data(&policy, 40, 0);
+        let s =
+            PolicyTrainSettings { steps: 30, batch: 8, warmup: 1, lr: 1e30, hand_noise_m: 0.0, ..Default::default() };
+        let err = train(&policy, &data, &s, &mut |_| true, None).unwrap_err().to_string();
+        assert!(err.contains("diverged") && err.contains("nothing was saved"), "{err}");
+        assert!(weights(&policy).iter().all(|v| v.is_finite()), "the weights handed back are finite");
+        assert_eq!(weights(&policy), before, "the policy keeps the weights it had");
     }
 
     /// The small policy with the transformer network instead of the MLP.
