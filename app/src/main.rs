@@ -65,6 +65,10 @@ enum Command {
         /// Replace the demos already in the project.
         #[arg(long)]
         force: bool,
+        /// With --force: retract the labels on demos that the replacement changes (otherwise
+        /// such a replacement is refused).
+        #[arg(long)]
+        discard_labels: bool,
     },
     /// Label pairs with a simulated annotator (interactive annotation is in the workbench).
     Annotate {
@@ -460,8 +464,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             println!("MuJoCo {}", fpl_core::sim::mujoco_version());
             Ok(())
         }
-        Command::Demos { task, n, seed, project, force } => {
-            print!("{}", cli::demos::run(task.kind(), n, seed, &project, force)?);
+        Command::Demos { task, n, seed, project, force, discard_labels } => {
+            print!("{}", cli::demos::run_with(task.kind(), n, seed, &project, force, discard_labels)?);
             Ok(())
         }
         Command::Annotate { oracle, pairs, project, single, mistake_rate, seed } => {

@@ -31,3 +31,32 @@ fn demos_are_written_and_never_overwritten_without_force() {
     let err = demos::run(TaskKind::BimodalSquare, 0, 0, &root, true).unwrap_err().to_string();
     assert!(err.contains("at least 1"), "{err}");
 }
+
+/// Labels never end up on episodes they were not given on: regenerating the same demos keeps
+/// them, regenerating different ones is refused, and `--discard-labels` retracts them.
+#[test]
+fn replacing_labelled_demos_keeps_labels_only_where_the_episodes_stay_the_same() {
+    use fpl_app::cli::annotate;
+    use fpl_core::data::PreferenceStore;
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("proj");
+    demos::run(TaskKind::BimodalSquare, 4, 1, &root, false).unwrap();
+    annotate::run(&annotate::AnnotateArgs { project: &root, pairs: 3, single: false, mistake_rate: 0.0, seed: 1 })
+        .unwrap();
+    let active = || PreferenceStore::open(&Project::open(&root).unwrap().prefs_path()).unwrap().active_pairs().len();
+    assert_eq!(active(), 3);
+
+    demos::run(TaskKind::BimodalSquare, 4, 1, &root, true).unwrap();
+    assert_eq!(active(), 3, "the same seed and count give the same episodes: labels stay");
+
+    let index = std::fs::read(root.join("episodes/index.json")).unwrap();
+    let err = demos::run(TaskKind::BimodalSquare, 4, 2, &root, true).unwrap_err().to_string();
+    assert!(err.contains("--discard-labels") && err.contains("3 labelled pairs"), "{err}");
+    assert_eq!(std::fs::read(root.join("episodes/index.json")).unwrap(), index, "nothing was replaced");
+    assert_eq!(active(), 3);
+
+    demos::run_with(TaskKind::BimodalSquare, 4, 2, &root, true, true).unwrap();
+    assert_eq!(active(), 0, "the labels on changed demos were retracted");
+    let store = PreferenceStore::open(&Project::open(&root).unwrap().prefs_path()).unwrap();
+    assert_eq!(store.entries().len(), 6, "three pairs and their three retractions: the history stays");
+}

@@ -3,12 +3,29 @@
 use std::path::Path;
 
 use anyhow::{Context as _, bail};
-use fpl_core::data::{Project, Source, TaskKind};
+use std::collections::{HashMap, HashSet};
+
+use fpl_core::data::{Episode, PreferenceStore, Project, Source, TaskKind};
 use fpl_core::sim::{DemoSummary, generate_demos, make_task, summarize};
 
 /// Generates `n` demos and stores them in `project_dir` (creating the project if needed).
 /// Existing demos are replaced only with `force`; a project of another task is refused.
+/// Labels on a demo whose content the replacement changes would then judge other episodes than
+/// the ones they were given on: that is refused, unless `discard_labels` retracts them (they stay
+/// in the store's history).
 pub fn run(kind: TaskKind, n: usize, seed: u64, project_dir: &Path, force: bool) -> anyhow::Result<String> {
+    run_with(kind, n, seed, project_dir, force, false)
+}
+
+/// [`run`], with `--discard-labels`.
+pub fn run_with(
+    kind: TaskKind,
+    n: usize,
+    seed: u64,
+    project_dir: &Path,
+    force: bool,
+    discard_labels: bool,
+) -> anyhow::Result<String> {
     if n == 0 {
         bail!("--n must be at least 1");
     }
@@ -24,6 +41,23 @@ pub fn run(kind: TaskKind, n: usize, seed: u64, project_dir: &Path, force: bool)
     let bar = super::progress_bar(n as u64, "demos");
     let episodes = generate_demos(kind, n, seed, &|_| bar.inc(1))?;
     bar.finish_and_clear();
+    let stale = if existing > 0 { stale_pairs(&project, &episodes)? } else { Vec::new() };
+    if !stale.is_empty() && !discard_labels {
+        bail!(
+            "{}: {} labelled pairs name demos that these settings would change or remove (e.g. {}); \
+             nothing was replaced. Pass --discard-labels to retract them (they stay in the store's history), \
+             or regenerate with the seed and count the demos were made with",
+            project_dir.display(),
+            stale.len(),
+            stale[0].1
+        );
+    }
+    if !stale.is_empty() {
+        let mut store = PreferenceStore::open(&project.prefs_path())?;
+        for (id, _) in &stale {
+            store.retract(id, "fpl demos --discard-labels")?;
+        }
+    }
     // Only now that the new demos exist are the old ones replaced.
     if existing > 0 {
         project.remove_episodes(|m| m.source == Source::Demo)?;
@@ -31,6 +65,50 @@ pub fn run(kind: TaskKind, n: usize, seed: u64, project_dir: &Path, force: bool)
     project.add_episodes(&episodes)?;
     project.save_scene(&make_task(kind)?.scene())?;
     Ok(format_summary(kind, &summarize(&episodes), project_dir))
+}
+
+/// Whether two episodes recorded the same thing: steps, observations, actions, poses, events and
+/// outcome (the expert's plan is left out: its decimals do not survive JSON to the last bit).
+fn same_recording(a: &Episode, b: &Episode) -> bool {
+    let (m, n) = (&a.meta, &b.meta);
+    a.observations == b.observations
+        && a.actions == b.actions
+        && a.poses == b.poses
+        && (m.len, m.seed, m.success) == (n.len, n.seed, n.success)
+        && m.events == n.events
+        && m.outcome == n.outcome
+}
+
+/// The active pairs that name a demo that `new` changes or drops: (pair id, the episode's id).
+fn stale_pairs(project: &Project, new: &[Episode]) -> anyhow::Result<Vec<(String, String)>> {
+    let store = PreferenceStore::open(&project.prefs_path())?;
+    let demos: HashSet<&str> =
+        project.episodes().iter().filter(|m| m.source == Source::Demo).map(|m| m.id.as_str()).collect();
+    let new: HashMap<&str, &Episode> = new.iter().map(|e| (e.meta.id.as_str(), e)).collect();
+    let mut same: HashMap<String, bool> = HashMap::new();
+    let mut stale = Vec::new();
+    for p in store.active_pairs() {
+        for id in [&p.a, &p.b] {
+            if !demos.contains(id.as_str()) {
+                continue;
+            }
+            let unchanged = match same.get(id) {
+                Some(&s) => s,
+                None => {
+                    let s = new
+                        .get(id.as_str())
+                        .is_some_and(|e| project.load_episode(id).is_ok_and(|old| same_recording(&old, e)));
+                    same.insert(id.clone(), s);
+                    s
+                }
+            };
+            if !unchanged {
+                stale.push((p.id.clone(), id.clone()));
+                break;
+            }
+        }
+    }
+    Ok(stale)
 }
 
 /// The summary table `fpl demos` prints.
