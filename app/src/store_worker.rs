@@ -4,7 +4,7 @@
 
 use std::sync::mpsc::{Receiver, Sender, channel};
 
-use fpl_core::data::{PairRecord, PreferenceStore, StoreEntry, active_pairs, next_id_number, validate_pair};
+use fpl_core::data::{PairRecord, PreferenceStore, StoreEntry, active_pairs, next_id_number, submitted, validate_pair};
 
 enum Command {
     Append(PairRecord),
@@ -63,6 +63,11 @@ impl MemoryStore {
         let n = next_id_number(&self.all(), 0, 0);
         let event = match cmd {
             Command::Append(mut pair) => {
+                // A retry of a submission already stored: the stored pair, nothing added.
+                if let Some(p) = submitted(&self.all(), &pair.submission).cloned() {
+                    self.answered.push(StoreReply { event: StoreEvent::Appended(Ok(p)), active: self.active() });
+                    return;
+                }
                 pair.id = format!("p-{n:06}");
                 StoreEvent::Appended(match validate_pair(&pair) {
                     Ok(()) => {

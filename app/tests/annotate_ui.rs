@@ -192,6 +192,7 @@ fn project_with_speed_label(dir: &std::path::Path) -> fpl_core::data::Project {
             started_unix_ms: 1,
             ended_unix_ms: 2,
             labels: vec![fpl_core::data::AxisLabel { axis: "speed".into(), verdict: Verdict::A, seconds: 1.0 }],
+            submission: String::new(),
         })
         .unwrap();
     project

@@ -20,6 +20,7 @@ fn pair(a: &str, b: &str) -> PairRecord {
         started_unix_ms: 1_700_000_000_000,
         ended_unix_ms: 1_700_000_004_000,
         labels: vec![AxisLabel { axis: "speed".into(), verdict: Verdict::A, seconds: 2.5 }],
+        submission: String::new(),
     }
 }
 

@@ -106,6 +106,7 @@ fn fpl_layout_round_trips_verdicts() {
                     seconds: 2.0,
                 },
             ],
+            submission: String::new(),
         })
         .collect();
     let dir = tempfile::tempdir().unwrap();

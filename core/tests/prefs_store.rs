@@ -14,6 +14,7 @@ fn pair(a: &str, b: &str, axis: &str, v: Verdict) -> PairRecord {
         started_unix_ms: 1,
         ended_unix_ms: 2,
         labels: vec![AxisLabel { axis: axis.into(), verdict: v, seconds: 1.0 }],
+        submission: String::new(),
     }
 }
 
@@ -143,4 +144,27 @@ fn a_whole_last_record_without_its_newline_is_kept() {
     let text = std::fs::read_to_string(&path).unwrap();
     assert_eq!(text.lines().count(), 3, "{text}");
     assert!(text.ends_with('\n'));
+}
+
+/// A submission is stored once however often it is sent: a retry answers with the stored pair.
+/// Once undone, the same pair submitted again is a new judgement and is stored.
+#[test]
+fn a_retried_submission_is_stored_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("prefs.jsonl");
+    let mut s = PreferenceStore::open(&path).unwrap();
+    let mut p = pair("e1", "e2", "speed", Verdict::A);
+    p.submission = fpl_core::data::new_submission_id();
+    let first = s.append_pair(p.clone()).unwrap();
+    // Another writer (a second window) sees the same retry.
+    let mut other = PreferenceStore::open(&path).unwrap();
+    assert_eq!(other.append_pair(p.clone()).unwrap(), first, "the stored pair, not a new one");
+    assert_eq!(s.append_pair(p.clone()).unwrap(), first);
+    assert_eq!(PreferenceStore::open(&path).unwrap().entries().len(), 1, "one line on disk");
+    s.retract(&first.id, "ann").unwrap();
+    let again = s.append_pair(p.clone()).unwrap();
+    assert_ne!(again.id, first.id, "after an undo the same submission is a new judgement");
+    let s = PreferenceStore::open(&path).unwrap();
+    assert_eq!(s.active_pairs().len(), 1);
+    assert_ne!(fpl_core::data::new_submission_id(), fpl_core::data::new_submission_id());
 }

@@ -4,7 +4,7 @@
 
 use std::collections::{BTreeMap, HashSet};
 
-use fpl_core::data::{AxisLabel, PairRecord, Verdict, now_unix_ms};
+use fpl_core::data::{AxisLabel, PairRecord, Verdict, new_submission_id, now_unix_ms};
 use fpl_core::oracle::{PairSampler, UncertaintySampler, UniformSampler, sampler_key};
 use serde::{Deserialize, Serialize};
 
@@ -32,6 +32,10 @@ pub struct CurrentPair {
     pub a: String,
     pub b: String,
     pub started_unix_ms: u64,
+    /// The submission id of this showing of the pair (kept when a failed submission comes back,
+    /// so its retry is recognised).
+    #[serde(default)]
+    pub submission: String,
     /// UI time (s) when both episodes were first on screen; timers count from there.
     #[serde(skip)]
     pub shown_at: Option<f64>,
@@ -95,7 +99,14 @@ impl Session {
 
     /// Shows the pair `a`, `b` with `rows` (the previous pair's axes, verdicts cleared, or a draft).
     pub fn start_pair(&mut self, a: String, b: String, rows: Vec<AxisRow>) {
-        self.pair = Some(CurrentPair { a, b, started_unix_ms: now_unix_ms(), shown_at: None, last_decision_at: None });
+        self.pair = Some(CurrentPair {
+            a,
+            b,
+            started_unix_ms: now_unix_ms(),
+            submission: new_submission_id(),
+            shown_at: None,
+            last_decision_at: None,
+        });
         self.rows = rows;
         self.selected = 0;
         self.tidy_rows();
@@ -162,6 +173,7 @@ impl Session {
             started_unix_ms: p.started_unix_ms,
             ended_unix_ms: now_unix_ms(),
             labels,
+            submission: p.submission.clone(),
         })
     }
 
@@ -185,6 +197,9 @@ impl Session {
         self.start_pair(record.a.clone(), record.b.clone(), rows);
         if let Some(p) = &mut self.pair {
             p.started_unix_ms = record.started_unix_ms;
+            if !record.submission.is_empty() {
+                p.submission.clone_from(&record.submission);
+            }
         }
     }
 

@@ -92,16 +92,9 @@ fn stale_pairs(project: &Project, new: &[Episode]) -> anyhow::Result<Vec<(String
             if !demos.contains(id.as_str()) {
                 continue;
             }
-            let unchanged = match same.get(id) {
-                Some(&s) => s,
-                None => {
-                    let s = new
-                        .get(id.as_str())
-                        .is_some_and(|e| project.load_episode(id).is_ok_and(|old| same_recording(&old, e)));
-                    same.insert(id.clone(), s);
-                    s
-                }
-            };
+            let unchanged = *same.entry(id.clone()).or_insert_with(|| {
+                new.get(id.as_str()).is_some_and(|e| project.load_episode(id).is_ok_and(|old| same_recording(&old, e)))
+            });
             if !unchanged {
                 stale.push((p.id.clone(), id.clone()));
                 break;

@@ -14,7 +14,7 @@ mod transfer;
 pub use episode::{Episode, EpisodeMeta, Event, EventKind, Outcome, Peg, RearrangeOutcome, Source, TaskKind};
 pub use episode_io::{decode_episode, encode_episode};
 pub use fsutil::{fnv1a_hex, read_json, write_atomic, write_json};
-pub use prefs::{AxisLabel, PREFS_SCHEMA, PairRecord, StoreEntry, Verdict, now_unix_ms};
+pub use prefs::{AxisLabel, PREFS_SCHEMA, PairRecord, StoreEntry, Verdict, new_submission_id, now_unix_ms, submitted};
 pub use prefs_io::{export_csv, export_fpl_layout, import_fpl_layout, same_judgement};
 pub use prefs_store::{
     LineProblem, PreferenceStore, active_pairs, id_number, next_id_number, parse_store, store_line, validate_pair,

@@ -64,6 +64,26 @@ pub struct PairRecord {
     pub started_unix_ms: u64,
     pub ended_unix_ms: u64,
     pub labels: Vec<AxisLabel>,
+    /// Made by the client once per pair it shows (empty: none, as in records written before it
+    /// existed). A store that already holds an active pair with this submission id stores nothing
+    /// and answers with that pair, so a retry after a lost answer never stores a judgement twice.
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub submission: String,
+}
+
+/// The active pair of `entries` made by submission `submission` (none for an empty id).
+pub fn submitted<'a>(entries: &'a [StoreEntry], submission: &str) -> Option<&'a PairRecord> {
+    if submission.is_empty() {
+        return None;
+    }
+    super::prefs_store::active_pairs(entries).into_iter().find(|p| p.submission == submission)
+}
+
+/// A new submission id: unique across processes and calls (time, process, a counter).
+pub fn new_submission_id() -> String {
+    static COUNTER: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let n = COUNTER.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    format!("s-{:x}-{:x}-{n:x}", now_unix_ms(), std::process::id())
 }
 
 /// One line of the store.

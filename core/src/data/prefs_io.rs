@@ -87,6 +87,7 @@ pub fn import_fpl_layout(dir: &Path) -> Result<Vec<PairRecord>> {
             started_unix_ms: info.started_unix_ms,
             ended_unix_ms: info.ended_unix_ms,
             labels,
+            submission: String::new(),
         });
     }
     Ok(out)
@@ -147,6 +148,7 @@ mod tests {
             started_unix_ms: 0,
             ended_unix_ms: 0,
             labels: vec![axis("=HYPERLINK(\"http://x\",\"y\")"), axis("+1"), axis("-speed"), axis("speed, \"fast\"")],
+            submission: String::new(),
         };
         let csv = export_csv(&[&p]);
         let rows: Vec<&str> = csv.lines().skip(1).collect();

@@ -13,7 +13,7 @@ use std::collections::HashSet;
 use std::io::{Read as _, Seek as _, SeekFrom, Write as _};
 use std::path::{Path, PathBuf};
 
-use super::prefs::{PREFS_SCHEMA, PairRecord, StoreEntry, StoreLine, now_unix_ms};
+use super::prefs::{PREFS_SCHEMA, PairRecord, StoreEntry, StoreLine, now_unix_ms, submitted};
 use crate::{Error, Result};
 
 /// A line of the store that did not load.
@@ -250,13 +250,19 @@ impl PreferenceStore {
             .collect()
     }
 
-    /// Appends a pair (its id is assigned here) and returns it once it is on disk.
+    /// Appends a pair (its id is assigned here) and returns it once it is on disk. A pair whose
+    /// submission id an active pair of the store already has is not stored again: that pair is
+    /// returned (a retry of a submission whose answer was lost).
     pub fn append_pair(&mut self, mut pair: PairRecord) -> Result<PairRecord> {
         validate_pair(&pair).map_err(|m| Error::Invalid(format!("{}: {m}", self.path.display())))?;
-        let stored = self.append_with(|n| {
-            pair.id = format!("p-{n:06}");
-            StoreEntry::Pair(pair.clone())
-        })?;
+        let submission = pair.submission.clone();
+        let stored = self.append_or_find(
+            |entries| submitted(entries, &submission).map(|p| StoreEntry::Pair(p.clone())),
+            |n| {
+                pair.id = format!("p-{n:06}");
+                StoreEntry::Pair(pair.clone())
+            },
+        )?;
         match stored {
             StoreEntry::Pair(p) => Ok(p),
             StoreEntry::Retract { .. } => Err(Error::Invalid("internal: appended the wrong entry kind".into())),
@@ -288,6 +294,16 @@ impl PreferenceStore {
 
     /// Locks the file, catches up with other writers, repairs a torn tail, writes one line, fsyncs.
     fn append_with(&mut self, make: impl FnOnce(usize) -> StoreEntry) -> Result<StoreEntry> {
+        self.append_or_find(|_| None, make)
+    }
+
+    /// [`Self::append_with`], unless `find` (asked once the store has caught up, under the lock)
+    /// returns an entry already stored: then that, and nothing is written.
+    fn append_or_find(
+        &mut self,
+        find: impl FnOnce(&[StoreEntry]) -> Option<StoreEntry>,
+        make: impl FnOnce(usize) -> StoreEntry,
+    ) -> Result<StoreEntry> {
         let path = self.path.clone();
         let io = |e| Error::io(&path, e);
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
@@ -310,6 +326,10 @@ impl PreferenceStore {
             if self.known_len < len {
                 self.cut_torn_tail(&mut file, len)?;
             }
+        }
+        if let Some(found) = find(&self.entries) {
+            file.unlock().map_err(io)?;
+            return Ok(found);
         }
         let entry = make(next_id_number(&self.entries, self.taken, self.lines));
         let record = serde_json::to_vec(&StoreLine { schema: PREFS_SCHEMA, entry: entry.clone() })

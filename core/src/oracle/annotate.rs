@@ -42,6 +42,7 @@ pub fn annotate_with(
             started_unix_ms,
             ended_unix_ms: now_unix_ms(),
             labels,
+            submission: String::new(),
         };
         let stored = store.append_pair(record)?;
         on_pair(&stored);

@@ -42,6 +42,7 @@ fn main() -> std::process::ExitCode {
                     seconds: 0.5,
                 },
             ],
+            submission: String::new(),
         };
         match store.append_pair(pair) {
             Ok(p) => {
