@@ -292,8 +292,9 @@ enum RewardCommand {
         /// the loss: favours curves that are flat except where something happens.
         #[arg(long, default_value_t = 0.0)]
         tv: f64,
-        /// The position code added to every token.
-        #[arg(long, value_enum, default_value = "slow")]
+        /// The position code added to every token: slow removes the ripple from the per-step
+        /// rewards (better localized) at some cost in speed-axis accuracy.
+        #[arg(long, value_enum, default_value = "sinusoid")]
         position: cli::args::PositionArg,
     },
     /// Per-axis summaries of the current model's scores, or of one typed axis.

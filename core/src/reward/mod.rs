@@ -60,7 +60,7 @@ impl Default for RewardOptions {
             d_model: 64,
             n_layers: 2,
             window: None,
-            position: Position::Slow,
+            position: Position::Sinusoid,
             weight_decay: 0.1,
             total_variation: 0.0,
             name: None,
