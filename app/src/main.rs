@@ -69,6 +69,9 @@ enum Command {
         /// such a replacement is refused).
         #[arg(long)]
         discard_labels: bool,
+        /// Which demo mix (Object Rearrangement).
+        #[arg(long, value_enum, default_value = "placed")]
+        mix: cli::args::MixArg,
     },
     /// Label pairs with a simulated annotator (interactive annotation is in the workbench).
     Annotate {
@@ -465,8 +468,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             println!("MuJoCo {}", fpl_core::sim::mujoco_version());
             Ok(())
         }
-        Command::Demos { task, n, seed, project, force, discard_labels } => {
-            print!("{}", cli::demos::run_with(task.kind(), n, seed, &project, force, discard_labels)?);
+        Command::Demos { task, n, seed, project, force, discard_labels, mix } => {
+            print!("{}", cli::demos::run_with(task.kind(), n, seed, &project, force, discard_labels, mix.mix())?);
             Ok(())
         }
         Command::Annotate { oracle, pairs, project, single, mistake_rate, seed } => {

@@ -55,7 +55,7 @@ fn replacing_labelled_demos_keeps_labels_only_where_the_episodes_stay_the_same()
     assert_eq!(std::fs::read(root.join("episodes/index.json")).unwrap(), index, "nothing was replaced");
     assert_eq!(active(), 3);
 
-    demos::run_with(TaskKind::BimodalSquare, 4, 2, &root, true, true).unwrap();
+    demos::run_with(TaskKind::BimodalSquare, 4, 2, &root, true, true, fpl_core::sim::expert::DemoMix::Placed).unwrap();
     assert_eq!(active(), 0, "the labels on changed demos were retracted");
     let store = PreferenceStore::open(&Project::open(&root).unwrap().prefs_path()).unwrap();
     assert_eq!(store.entries().len(), 6, "three pairs and their three retractions: the history stays");

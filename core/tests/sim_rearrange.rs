@@ -173,7 +173,7 @@ fn the_demo_mix_draws_each_handling_at_its_rate() {
     let mut counts = std::collections::HashMap::new();
     for i in 0..300 {
         let mut rng = Rng::derive(fpl_core::sim::demo_seed(0, i), 1);
-        let plan = RearrangePlan::sample(&mut rng);
+        let plan = RearrangePlan::sample_mix(&mut rng, fpl_core::sim::expert::DemoMix::Handling);
         for h in plan.handling {
             *counts.entry(h).or_insert(0usize) += 1;
         }

@@ -66,6 +66,25 @@ impl MethodArg {
     }
 }
 
+/// `fpl demos --mix`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum MixArg {
+    /// Every grasped object ends in its own compartment (the experiment's mix).
+    Placed,
+    /// Object Rearrangement also drops objects in transit, puts them into the other compartment
+    /// or back where they were (per object 15%, 10%, 5%).
+    Handling,
+}
+
+impl MixArg {
+    pub fn mix(self) -> fpl_core::sim::expert::DemoMix {
+        match self {
+            Self::Placed => fpl_core::sim::expert::DemoMix::Placed,
+            Self::Handling => fpl_core::sim::expert::DemoMix::Handling,
+        }
+    }
+}
+
 /// `fpl reward train --position`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum PositionArg {

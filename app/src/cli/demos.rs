@@ -6,7 +6,8 @@ use anyhow::{Context as _, bail};
 use std::collections::{HashMap, HashSet};
 
 use fpl_core::data::{Episode, PreferenceStore, Project, Source, TaskKind};
-use fpl_core::sim::{DemoSummary, generate_demos, make_task, summarize};
+use fpl_core::sim::expert::DemoMix;
+use fpl_core::sim::{DemoSummary, generate_demos_mix, make_task, summarize};
 
 /// Generates `n` demos and stores them in `project_dir` (creating the project if needed).
 /// Existing demos are replaced only with `force`; a project of another task is refused.
@@ -14,10 +15,10 @@ use fpl_core::sim::{DemoSummary, generate_demos, make_task, summarize};
 /// the ones they were given on: that is refused, unless `discard_labels` retracts them (they stay
 /// in the store's history).
 pub fn run(kind: TaskKind, n: usize, seed: u64, project_dir: &Path, force: bool) -> anyhow::Result<String> {
-    run_with(kind, n, seed, project_dir, force, false)
+    run_with(kind, n, seed, project_dir, force, false, DemoMix::Placed)
 }
 
-/// [`run`], with `--discard-labels`.
+/// [`run`], with `--discard-labels` and `--mix`.
 pub fn run_with(
     kind: TaskKind,
     n: usize,
@@ -25,6 +26,7 @@ pub fn run_with(
     project_dir: &Path,
     force: bool,
     discard_labels: bool,
+    mix: DemoMix,
 ) -> anyhow::Result<String> {
     if n == 0 {
         bail!("--n must be at least 1");
@@ -39,7 +41,7 @@ pub fn run_with(
         );
     }
     let bar = super::progress_bar(n as u64, "demos");
-    let episodes = generate_demos(kind, n, seed, &|_| bar.inc(1))?;
+    let episodes = generate_demos_mix(kind, n, seed, mix, &|_| bar.inc(1))?;
     bar.finish_and_clear();
     let stale = if existing > 0 { stale_pairs(&project, &episodes)? } else { Vec::new() };
     if !stale.is_empty() && !discard_labels {

@@ -3,7 +3,7 @@
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use super::expert::{Expert, Handling, RearrangeExpert, RearrangePlan, SquareExpert, SquarePlan};
+use super::expert::{DemoMix, Expert, Handling, RearrangeExpert, RearrangePlan, SquareExpert, SquarePlan};
 use super::{make_task, run_episode};
 use crate::data::{Episode, Outcome, Peg, Source, TaskKind};
 use crate::rng::Rng;
@@ -24,12 +24,17 @@ pub fn demo_seed(seed: u64, index: usize) -> u64 {
 
 /// Runs the expert for one demo of `kind` with episode seed `ep_seed`.
 pub fn one_demo(task: &mut dyn super::Task, ep_seed: u64, id: String) -> Episode {
+    one_demo_mix(task, ep_seed, id, DemoMix::Placed)
+}
+
+/// [`one_demo`] in demo mix `mix` (Object Rearrangement only; Bimodal Square has one mix).
+pub fn one_demo_mix(task: &mut dyn super::Task, ep_seed: u64, id: String, mix: DemoMix) -> Episode {
     let kind = task.kind();
     let mut plan_rng = Rng::derive(ep_seed, 1);
     let path_rng = Rng::derive(ep_seed, 2);
     let (mut expert, plan_json, mode): (Box<dyn Expert>, serde_json::Value, String) =
         if kind == TaskKind::ObjectRearrangement {
-            let plan = RearrangePlan::sample(&mut plan_rng);
+            let plan = RearrangePlan::sample_mix(&mut plan_rng, mix);
             let mode = plan.mode();
             let json = serde_json::to_value(&plan).unwrap_or_default();
             (Box::new(RearrangeExpert::new(plan, path_rng)), json, mode)
@@ -48,6 +53,17 @@ pub fn one_demo(task: &mut dyn super::Task, ep_seed: u64, id: String) -> Episode
 /// Generates `n` demos of `kind` from `seed`, calling `progress(done)` as they finish.
 /// Demo `i` has id `demo-{i:05}` and is the same for the same (seed, i) whatever `n` is.
 pub fn generate_demos(kind: TaskKind, n: usize, seed: u64, progress: &(dyn Fn(usize) + Sync)) -> Result<Vec<Episode>> {
+    generate_demos_mix(kind, n, seed, DemoMix::Placed, progress)
+}
+
+/// [`generate_demos`] in demo mix `mix`.
+pub fn generate_demos_mix(
+    kind: TaskKind,
+    n: usize,
+    seed: u64,
+    mix: DemoMix,
+    progress: &(dyn Fn(usize) + Sync),
+) -> Result<Vec<Episode>> {
     if n == 0 {
         return Err(Error::Invalid("--n must be at least 1".into()));
     }
@@ -62,7 +78,7 @@ pub fn generate_demos(kind: TaskKind, n: usize, seed: u64, progress: &(dyn Fn(us
                     let mut task = make_task(kind)?;
                     let mut out = Vec::new();
                     for i in (w..n).step_by(workers) {
-                        out.push((i, one_demo(task.as_mut(), demo_seed(seed, i), format!("demo-{i:05}"))));
+                        out.push((i, one_demo_mix(task.as_mut(), demo_seed(seed, i), format!("demo-{i:05}"), mix)));
                         progress(done.fetch_add(1, Ordering::Relaxed) + 1);
                     }
                     Ok(out)

@@ -5,7 +5,7 @@ mod rearrange;
 mod square;
 
 pub use path::Path;
-pub use rearrange::{Handling, RearrangeExpert, RearrangePlan};
+pub use rearrange::{DemoMix, Handling, RearrangeExpert, RearrangePlan};
 pub use square::{SquareExpert, SquarePlan};
 
 use super::{ACTION_DIM, Task};

@@ -53,6 +53,18 @@ impl Handling {
     }
 }
 
+/// Which Object Rearrangement demo mix to draw.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum DemoMix {
+    /// Every grasped object ends in its own compartment (wrong orders, drops into the
+    /// compartment and missed grasps vary): the mix the experiment's results were made with.
+    #[default]
+    Placed,
+    /// Also handling that does not end in a placement (issue 26): dropped in transit 15%, the
+    /// other compartment 10%, put back 5%, per object.
+    Handling,
+}
+
 /// What one demo does.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RearrangePlan {
@@ -78,10 +90,15 @@ pub struct RearrangePlan {
 
 impl RearrangePlan {
     /// The paper's demo mix: order canonical or reversed 50/50, one or two objects, release height
-    /// ~ U(0.04, 0.20) m (a drop when >= 0.15, about 31%), a missed first grasp 10% of the time,
-    /// and per object a [`Handling`] (placed 70%). The handling is drawn last, so every other
-    /// field is what the same seed drew before handlings existed.
+    /// ~ U(0.04, 0.20) m (a drop when >= 0.15, about 31%), a missed first grasp 10% of the time;
+    /// every grasped object is placed.
     pub fn sample(rng: &mut Rng) -> Self {
+        Self::sample_mix(rng, DemoMix::Placed)
+    }
+
+    /// [`Self::sample`] in `mix`: with [`DemoMix::Handling`], per object also a [`Handling`]
+    /// (placed 70%), drawn last, so every other field is what the same seed draws in the paper's mix.
+    pub fn sample_mix(rng: &mut Rng, mix: DemoMix) -> Self {
         let order = if rng.chance(0.5) { [0, 1] } else { [1, 0] };
         let n_objects = if rng.chance(0.5) { 1 } else { 2 };
         let release_h_m = [rng.uniform(0.04, 0.20), rng.uniform(0.04, 0.20)];
@@ -91,8 +108,13 @@ impl RearrangePlan {
             [0.2 + rng.uniform(-0.02, 0.02), 0.40 + rng.uniform(-0.02, 0.02)],
         ];
         let jitter_m = rng.uniform(0.0, 0.05);
-        let handling = [Handling::sample(rng), Handling::sample(rng)];
-        let drop_at = [rng.uniform(0.25, 0.5), rng.uniform(0.25, 0.5)];
+        let (handling, drop_at) = match mix {
+            DemoMix::Placed => ([Handling::Place; 2], [0.4; 2]),
+            DemoMix::Handling => {
+                let handling = [Handling::sample(rng), Handling::sample(rng)];
+                (handling, [rng.uniform(0.25, 0.5), rng.uniform(0.25, 0.5)])
+            }
+        };
         Self { order, n_objects, release_h_m, miss_first_grasp, target_xy, jitter_m, handling, drop_at }
     }
 
