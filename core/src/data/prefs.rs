@@ -83,7 +83,12 @@ pub fn submitted<'a>(entries: &'a [StoreEntry], submission: &str) -> Option<&'a 
 pub fn new_submission_id() -> String {
     static COUNTER: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
     let n = COUNTER.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-    format!("s-{:x}-{:x}-{n:x}", now_unix_ms(), std::process::id())
+    // The browser has no process id (std::process::id panics there); a page is one writer.
+    #[cfg(not(target_arch = "wasm32"))]
+    let pid = std::process::id();
+    #[cfg(target_arch = "wasm32")]
+    let pid = 0u32;
+    format!("s-{:x}-{pid:x}-{n:x}", now_unix_ms())
 }
 
 /// One line of the store.
