@@ -60,27 +60,27 @@ impl MemoryStore {
     }
 
     fn run(&mut self, cmd: Command) {
-        let n = next_id_number(&self.all(), 0, 0);
+        let all = self.all();
+        let n = next_id_number(&all, 0, 0);
         let event = match cmd {
             Command::Append(mut pair) => {
                 // A retry of a submission already stored: the stored pair, nothing added.
-                if let Some(p) = submitted(&self.all(), &pair.submission).cloned() {
-                    self.answered.push(StoreReply { event: StoreEvent::Appended(Ok(p)), active: self.active() });
-                    return;
+                if let Some(stored) = submitted(&all, &pair.submission) {
+                    StoreEvent::Appended(Ok(stored.clone()))
+                } else {
+                    pair.id = format!("p-{n:06}");
+                    StoreEvent::Appended(match validate_pair(&pair) {
+                        Ok(()) => {
+                            self.added.push(StoreEntry::Pair(pair.clone()));
+                            (self.persist)(&self.added);
+                            Ok(pair)
+                        }
+                        Err(e) => Err((pair, e)),
+                    })
                 }
-                pair.id = format!("p-{n:06}");
-                StoreEvent::Appended(match validate_pair(&pair) {
-                    Ok(()) => {
-                        self.added.push(StoreEntry::Pair(pair.clone()));
-                        (self.persist)(&self.added);
-                        Ok(pair)
-                    }
-                    Err(e) => Err((pair, e)),
-                })
             }
             Command::RetractLast { annotator } => {
                 // Only pairs added here can be undone: the project's own are not ours to retract.
-                let all = self.all();
                 let active = active_pairs(&all);
                 let last = active.iter().rev().find(|p| {
                     p.annotator == annotator

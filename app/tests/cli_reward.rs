@@ -1,17 +1,30 @@
 //! `fpl reward train|score|curve|localize` end to end on a small real project.
+#![allow(clippy::unwrap_used, reason = "test helpers outside #[test] functions")]
 
 use fpl_app::cli::args::ModeArg;
 use fpl_app::cli::{annotate, axes, demos, reward};
 use fpl_core::data::TaskKind;
 use fpl_core::reward::RewardOptions;
 
+/// A Bimodal Square project in `dir`: `n` demos from `demo_seed`, `pairs` oracle pairs from `label_seed`.
+fn labelled(dir: &std::path::Path, n: usize, demo_seed: u64, pairs: usize, label_seed: u64) -> std::path::PathBuf {
+    let root = dir.join("proj");
+    demos::run(TaskKind::BimodalSquare, n, demo_seed, &root, false).unwrap();
+    annotate::run(&annotate::AnnotateArgs {
+        project: &root,
+        pairs,
+        single: false,
+        mistake_rate: 0.0,
+        seed: label_seed,
+    })
+    .unwrap();
+    root
+}
+
 #[test]
 fn reward_commands_train_score_and_print_curves() {
     let dir = tempfile::tempdir().unwrap();
-    let root = dir.path().join("proj");
-    demos::run(TaskKind::BimodalSquare, 10, 5, &root, false).unwrap();
-    annotate::run(&annotate::AnnotateArgs { project: &root, pairs: 12, single: false, mistake_rate: 0.0, seed: 1 })
-        .unwrap();
+    let root = labelled(dir.path(), 10, 5, 12, 1);
     let err = reward::train(&root, ModeArg::Text, &RewardOptions { epochs: 2, ..RewardOptions::default() })
         .unwrap_err()
         .to_string();
@@ -67,10 +80,7 @@ fn reward_commands_train_score_and_print_curves() {
 #[test]
 fn a_trained_reward_ranks_held_out_pairs_on_the_peg_axis() {
     let dir = tempfile::tempdir().unwrap();
-    let root = dir.path().join("proj");
-    demos::run(TaskKind::BimodalSquare, 40, 3, &root, false).unwrap();
-    annotate::run(&annotate::AnnotateArgs { project: &root, pairs: 40, single: false, mistake_rate: 0.0, seed: 2 })
-        .unwrap();
+    let root = labelled(dir.path(), 40, 3, 40, 2);
     axes::run(&root, true, None).unwrap();
     let out = reward::train(&root, ModeArg::Text, &RewardOptions { epochs: 30, stride: 8, ..RewardOptions::default() })
         .unwrap();

@@ -18,6 +18,9 @@ fn pair(a: &str, b: &str, axis: &str, v: Verdict) -> PairRecord {
     }
 }
 
+/// A valid store line: pair p-000001 by "ann".
+const GOOD: &str = r#"{"schema":1,"type":"pair","id":"p-000001","annotator":"ann","a":"e1","b":"e2","started_unix_ms":0,"ended_unix_ms":0,"labels":[{"axis":"speed","verdict":"A","seconds":1.0}]}"#;
+
 #[test]
 fn torn_tail_is_reported_skipped_and_kept_aside_before_the_next_append() {
     let dir = tempfile::tempdir().unwrap();
@@ -52,7 +55,8 @@ fn torn_tail_is_reported_skipped_and_kept_aside_before_the_next_append() {
 fn bad_lines_are_named_and_the_rest_loads() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("prefs.jsonl");
-    let good = r#"{"schema":1,"type":"pair","id":"p-000001","annotator":"x","a":"e1","b":"e2","started_unix_ms":0,"ended_unix_ms":0,"labels":[{"axis":"speed","verdict":"A","seconds":1.0}]}"#;
+    let good = GOOD.replace("\"ann\"", "\"x\"");
+    let good = good.as_str();
     let newer = good.replace("\"schema\":1", "\"schema\":7");
     let bad_verdict = good.replace("\"verdict\":\"A\"", "\"verdict\":\"C\"").replace("p-000001", "p-000002");
     let blank_axis = good.replace("\"axis\":\"speed\"", "\"axis\":\"   \"").replace("p-000001", "p-000003");
@@ -95,7 +99,7 @@ fn undo_appends_a_retraction() {
 fn ids_are_never_given_twice() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("prefs.jsonl");
-    let good = r#"{"schema":1,"type":"pair","id":"p-000001","annotator":"ann","a":"e1","b":"e2","started_unix_ms":0,"ended_unix_ms":0,"labels":[{"axis":"speed","verdict":"A","seconds":1.0}]}"#;
+    let good = GOOD;
     // Line 2 was p-000002 before a disk error garbled its verdict; line 3 came from elsewhere.
     let garbled = good.replace("p-000001", "p-000002").replace("\"verdict\":\"A\"", "\"verdict\":\"?\"");
     let third = good.replace("p-000001", "p-000009");
