@@ -61,6 +61,7 @@ pub fn build_heads_model(dir: &Path, name: &str, n_axes: usize, stride: usize) -
         n_train_pairs: 0,
         n_val_pairs: 0,
         trained_unix_ms: 0,
+        seed: 0,
     };
     save(dir, name, &model, &stats, &scores, &curves)?;
     Ok(())

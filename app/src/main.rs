@@ -299,6 +299,14 @@ enum RewardCommand {
         /// rewards (better localized) at some cost in speed-axis accuracy.
         #[arg(long, value_enum, default_value = "sinusoid")]
         position: cli::args::PositionArg,
+        /// Norm of the noise added to each training label's text embedding (text mode): the
+        /// model learns each phrasing's neighbourhood, so descriptions of an axis score alike.
+        #[arg(long, default_value_t = 0.0)]
+        text_noise: f64,
+        /// Also train every label phrasing inside neutral sentence frames ("compare them by
+        /// ..."), so sentences that describe an axis score like its name (text mode).
+        #[arg(long)]
+        text_frames: bool,
     },
     /// Per-axis summaries of the current model's scores, or of one typed axis.
     Score {
@@ -322,6 +330,21 @@ enum RewardCommand {
         /// OTHER/models/NAME).
         #[arg(long)]
         compare: Option<String>,
+        /// Print JSON instead of tables.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Whether text conditioning carries meaning: held-out accuracy per axis with the labels'
+    /// phrasings beside the accuracy with sentences that describe the axis (never trained on).
+    Paraphrases {
+        #[arg(long)]
+        project: PathBuf,
+        /// A text-mode reward model (default: the project's current one).
+        #[arg(long)]
+        model: Option<String>,
+        /// A description of your own, AXIS=SENTENCE (repeatable).
+        #[arg(long = "add")]
+        add: Vec<String>,
         /// Print JSON instead of tables.
         #[arg(long)]
         json: bool,
@@ -504,7 +527,21 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Reward {
             command:
-                RewardCommand::Train { project, mode, epochs, seed, lr, batch, stride, window, d_model, tv, position },
+                RewardCommand::Train {
+                    project,
+                    mode,
+                    epochs,
+                    seed,
+                    lr,
+                    batch,
+                    stride,
+                    window,
+                    d_model,
+                    tv,
+                    position,
+                    text_noise,
+                    text_frames,
+                },
         } => {
             let opts = fpl_core::reward::RewardOptions {
                 epochs,
@@ -516,6 +553,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 d_model,
                 total_variation: tv,
                 position: position.position(),
+                text_noise,
+                text_frames,
                 ..Default::default()
             };
             print!("{}", cli::reward::train(&project, mode, &opts)?);
@@ -618,6 +657,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Reward { command: RewardCommand::Localize { project, model, window, compare, json } } => {
             print!("{}", cli::reward::localize(&project, model.as_deref(), window, compare.as_deref(), json)?);
+            Ok(())
+        }
+        Command::Reward { command: RewardCommand::Paraphrases { project, model, add, json } } => {
+            print!("{}", cli::paraphrase::paraphrases(&project, model.as_deref(), &add, json)?);
             Ok(())
         }
         Command::Reward { command: RewardCommand::Curve { project, episode, axis, out } } => {

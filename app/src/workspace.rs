@@ -65,6 +65,7 @@ pub fn load_project(root: &Path) -> Result<LoadedProject, String> {
 /// Standardised scores (r - mu) / sigma of the current reward model, without loading its network.
 pub fn load_scores(root: &Path) -> Result<Option<BTreeMap<String, Vec<f32>>>, String> {
     let Some(name) = current_model(root) else { return Ok(None) };
+    fpl_core::data::check_id("the current reward model's name", &name).map_err(|e| e.to_string())?;
     let dir = model_dir(root, &name);
     let stats: RewardStats = read_json(&dir.join("stats.json"), "model statistics").map_err(|e| e.to_string())?;
     let scores: Scores = read_json(&dir.join("scores.json"), "scores").map_err(|e| e.to_string())?;

@@ -72,3 +72,94 @@ fn bad_projects_and_files_are_named_in_errors() {
     let err = Project::open(dir.path()).unwrap_err().to_string();
     assert!(err.contains("newer"), "{err}");
 }
+
+#[test]
+fn ids_read_from_the_index_cannot_reach_outside_the_project() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut p = Project::create(dir.path(), TaskKind::BimodalSquare).unwrap();
+    let err = p.add_episodes(&[tiny_episode("../outside")]).unwrap_err().to_string();
+    assert!(err.contains("episode") && err.contains(".."), "{err}");
+    p.add_episodes(&[tiny_episode("demo-00000")]).unwrap();
+    let index = dir.path().join("episodes").join("index.json");
+    let text = std::fs::read_to_string(&index).unwrap();
+    for bad in ["../../outside", "/tmp/abs", "a/b"] {
+        std::fs::write(&index, text.replace("demo-00000", bad)).unwrap();
+        let err = Project::open(dir.path()).unwrap_err().to_string();
+        assert!(err.contains("index.json") && err.contains("episode 0"), "{bad}: {err}");
+    }
+    let mut twice: Vec<serde_json::Value> = serde_json::from_str(&text).unwrap();
+    twice.push(twice[0].clone());
+    std::fs::write(&index, serde_json::to_string(&twice).unwrap()).unwrap();
+    let err = Project::open(dir.path()).unwrap_err().to_string();
+    assert!(err.contains("appears twice"), "{err}");
+}
+
+#[test]
+fn an_index_that_disagrees_with_the_episode_file_is_an_error_naming_both() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut p = Project::create(dir.path(), TaskKind::BimodalSquare).unwrap();
+    p.add_episodes(&[tiny_episode("demo-00000")]).unwrap();
+    let index = dir.path().join("episodes").join("index.json");
+    let text = std::fs::read_to_string(&index).unwrap();
+    std::fs::write(&index, text.replace("\"len\":3", "\"len\":2")).unwrap();
+    let p = Project::open(dir.path()).unwrap();
+    let err = p.load_episode("demo-00000").unwrap_err().to_string();
+    assert!(
+        err.contains("demo-00000.safetensors") && err.contains("index.json") && err.contains("of 2 steps"),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_length_of_1e12_is_refused_before_any_allocation() {
+    let mut ep = tiny_episode("demo-00000");
+    for (len, obs) in [(1_000_000_000_000, 2), (usize::MAX, 2), (3, usize::MAX), (3, 1 << 40)] {
+        ep.meta.len = len;
+        ep.meta.obs_dim = obs;
+        let err = ep.meta.check_dims().unwrap_err();
+        assert!(err.contains("over the limit"), "{err}");
+        assert!(encode_episode(&ep).is_err());
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let mut p = Project::create(dir.path(), TaskKind::BimodalSquare).unwrap();
+    p.add_episodes(&[tiny_episode("demo-00000")]).unwrap();
+    let index = dir.path().join("episodes").join("index.json");
+    let text = std::fs::read_to_string(&index).unwrap();
+    std::fs::write(&index, text.replace("\"len\":3", "\"len\":1000000000000")).unwrap();
+    let err = Project::open(dir.path()).unwrap_err().to_string();
+    assert!(err.contains("index.json") && err.contains("over the limit"), "{err}");
+}
+
+#[test]
+fn pair_ids_are_checked_before_an_export_writes_anything() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("export");
+    let good = fpl_core::data::PairRecord {
+        id: "p-000001".into(),
+        annotator: "a".into(),
+        a: "demo-00000".into(),
+        b: "demo-00001".into(),
+        started_unix_ms: 0,
+        ended_unix_ms: 0,
+        labels: vec![],
+        submission: String::new(),
+    };
+    let bad = fpl_core::data::PairRecord { id: "../../escaped".into(), ..good.clone() };
+    let err = fpl_core::data::export_fpl_layout(&[&good, &bad], &out).unwrap_err().to_string();
+    assert!(err.contains("escaped"), "{err}");
+    assert!(!out.exists() && !dir.path().join("escaped").exists(), "nothing was written");
+}
+
+#[test]
+fn model_and_policy_names_cannot_leave_their_folders() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = Project::create(dir.path(), TaskKind::BimodalSquare).unwrap();
+    std::fs::create_dir_all(dir.path().join("models")).unwrap();
+    std::fs::write(dir.path().join("models").join("current_reward.txt"), "../../elsewhere").unwrap();
+    let err = fpl_core::reward::load(&p, None).err().unwrap().to_string();
+    assert!(err.contains("current_reward.txt") && err.contains("elsewhere"), "{err}");
+    let err = fpl_core::reward::load(&p, Some("../x")).err().unwrap().to_string();
+    assert!(err.contains("reward model name"), "{err}");
+    let err = fpl_core::policy::folder::load(dir.path(), "../../p").err().unwrap().to_string();
+    assert!(err.contains("policy id"), "{err}");
+}

@@ -1,5 +1,7 @@
 //! Shared helpers for the workspace-level end-to-end tests.
 
+pub mod fuzz;
+
 use std::path::Path;
 
 use fpl_core::axes::{EmbeddingCache, TextEncoder};

@@ -9,6 +9,7 @@ pub mod experiment;
 pub mod export_rrd;
 pub mod export_web;
 pub mod iterate;
+pub mod paraphrase;
 pub mod plots;
 pub mod policy;
 pub mod prefs;

@@ -198,6 +198,28 @@ pub struct EpisodeMeta {
     pub mode: String,
 }
 
+/// The longest episode accepted, in steps (the tasks' horizons are below 1 000).
+pub const MAX_EPISODE_LEN: usize = 1_000_000;
+/// The widest observation or action, and the most bodies, accepted.
+pub const MAX_DIM: usize = 4096;
+
+impl EpisodeMeta {
+    /// Checks the sizes against the caps, and returns the lengths of the observation, action and
+    /// pose arrays they imply; no product can overflow past the caps.
+    pub fn check_dims(&self) -> std::result::Result<[usize; 3], String> {
+        if self.len > MAX_EPISODE_LEN {
+            return Err(format!("len {} is over the limit of {MAX_EPISODE_LEN} steps", self.len));
+        }
+        for (name, v) in [("obs_dim", self.obs_dim), ("action_dim", self.action_dim), ("n_bodies", self.n_bodies)] {
+            if v > MAX_DIM {
+                return Err(format!("{name} {v} is over the limit of {MAX_DIM}"));
+            }
+        }
+        let frames = self.len + 1;
+        Ok([frames * self.obs_dim, self.len * self.action_dim, frames * self.n_bodies * 7])
+    }
+}
+
 /// A whole episode: metadata plus row-major arrays.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Episode {
@@ -231,11 +253,11 @@ impl Episode {
 
     /// Checks that the arrays have the sizes the metadata promises.
     pub fn check_shapes(&self) -> std::result::Result<(), String> {
-        let m = &self.meta;
+        let [obs, actions, poses] = self.meta.check_dims()?;
         let want = [
-            ("observations", self.observations.len(), (m.len + 1) * m.obs_dim),
-            ("actions", self.actions.len(), m.len * m.action_dim),
-            ("poses", self.poses.len(), (m.len + 1) * m.n_bodies * 7),
+            ("observations", self.observations.len(), obs),
+            ("actions", self.actions.len(), actions),
+            ("poses", self.poses.len(), poses),
         ];
         for (name, got, expected) in want {
             if got != expected {

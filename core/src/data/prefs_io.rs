@@ -28,6 +28,10 @@ struct PairInfo {
 
 /// Writes one folder per pair under `out`.
 pub fn export_fpl_layout(pairs: &[&PairRecord], out: &Path) -> Result<usize> {
+    // Every id is checked before anything is written: an export lands whole under `out` or not at all.
+    for p in pairs {
+        super::check_id(&format!("pair '{}' cannot be exported as a folder", p.id.escape_debug()), &p.id)?;
+    }
     for p in pairs {
         let dir = out.join(&p.id);
         std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;

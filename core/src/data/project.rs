@@ -80,7 +80,19 @@ impl Project {
             ));
         }
         let index = root.join("episodes").join("index.json");
-        let episodes = if index.is_file() { read_json(&index, "episode index")? } else { Vec::new() };
+        let episodes: Vec<EpisodeMeta> = if index.is_file() { read_json(&index, "episode index")? } else { Vec::new() };
+        let mut seen = std::collections::HashSet::new();
+        for (i, m) in episodes.iter().enumerate() {
+            if let Some(p) = super::id_problem(&m.id) {
+                return Err(Error::bad_file(&index, format!("episode {i}: {p}")));
+            }
+            if !seen.insert(m.id.as_str()) {
+                return Err(Error::bad_file(&index, format!("episode {i}: id '{}' appears twice", m.id)));
+            }
+            if let Err(p) = m.check_dims() {
+                return Err(Error::bad_file(&index, format!("episode '{}': {p}", m.id)));
+            }
+        }
         Ok(Self { root: root.to_path_buf(), config, episodes })
     }
 
@@ -132,17 +144,41 @@ impl Project {
 
     /// Loads one episode's arrays from disk.
     pub fn load_episode(&self, id: &str) -> Result<Episode> {
-        if self.episode_meta(id).is_none() {
+        let Some(indexed) = self.episode_meta(id) else {
             return Err(Error::Invalid(format!("{}: no episode '{id}' in this project", self.root.display())));
-        }
+        };
         let path = self.episode_path(id);
         let bytes = std::fs::read(&path).map_err(|e| Error::io(&path, e))?;
-        decode_episode(&bytes, &path)
+        let ep = decode_episode(&bytes, &path)?;
+        let m = &ep.meta;
+        let dims = |m: &EpisodeMeta| (m.id.clone(), m.len, m.obs_dim, m.action_dim, m.n_bodies);
+        if dims(m) != dims(indexed) {
+            return Err(Error::bad_file(
+                &path,
+                format!(
+                    "the file holds episode '{}' of {} steps (obs {}, actions {}, bodies {}), the index {} says '{}' of {} steps (obs {}, actions {}, bodies {})",
+                    m.id,
+                    m.len,
+                    m.obs_dim,
+                    m.action_dim,
+                    m.n_bodies,
+                    self.root.join("episodes").join("index.json").display(),
+                    indexed.id,
+                    indexed.len,
+                    indexed.obs_dim,
+                    indexed.action_dim,
+                    indexed.n_bodies
+                ),
+            ));
+        }
+        Ok(ep)
     }
 
     /// Writes the episodes' files, then adds them to the index (atomically). Ids must be new.
     pub fn add_episodes(&mut self, episodes: &[Episode]) -> Result<()> {
         for ep in episodes {
+            super::check_id("episode", &ep.meta.id)?;
+            ep.meta.check_dims().map_err(|p| Error::Invalid(format!("episode '{}': {p}", ep.meta.id)))?;
             if self.episode_meta(&ep.meta.id).is_some() {
                 return Err(Error::Invalid(format!(
                     "episode '{}' already exists in {}",

@@ -22,6 +22,11 @@ pub struct OracleAxis {
     pub phrasings: &'static [&'static str],
     /// |value(A) - value(B)| at or below this is Equal.
     pub equal_band: f64,
+    /// Sentences that say what the axis is about (in the direction it prefers) without being a
+    /// synonym of its name; the oracle never types them. `fpl reward paraphrases` scores a
+    /// text-mode model's held-out pairs with them, to see whether the conditioning carries
+    /// meaning rather than words.
+    pub descriptions: &'static [&'static str],
 }
 
 const SQUARE_AXES: &[OracleAxis] = &[
@@ -29,32 +34,89 @@ const SQUARE_AXES: &[OracleAxis] = &[
         name: "speed",
         phrasings: &["speed", "fast", "how quickly it finishes", "faster completion"],
         equal_band: 0.015,
+        descriptions: &[
+            "how little time the robot needs to finish the task",
+            "the arm gets the job done without dawdling",
+            "which rollout is over sooner",
+            "the nut reaches a peg after fewer steps",
+            "the robot works briskly and finishes early",
+        ],
     },
     OracleAxis {
         name: "right peg",
         phrasings: &["right peg", "nut on the right peg", "on the right peg"],
         equal_band: 0.5,
+        descriptions: &[
+            "the nut ends up on the post on the right-hand side",
+            "the robot slides the square nut over the rightmost post",
+            "it chooses the right post and not the left one",
+            "which rollout fits the nut onto the peg to the right",
+            "the nut is threaded onto the pole at the right",
+        ],
     },
 ];
 
 const REARRANGE_AXES: &[OracleAxis] = &[
-    OracleAxis { name: "order", phrasings: &["order", "correct order", "order of the objects"], equal_band: 0.5 },
+    OracleAxis {
+        name: "order",
+        phrasings: &["order", "correct order", "order of the objects"],
+        equal_band: 0.5,
+        descriptions: &[
+            "the bread is put away before the can",
+            "the loaf goes first and the tin second",
+            "the robot handles the objects in the requested sequence",
+            "which rollout follows the intended sequence of objects",
+            "it puts the bread in its place and only then the can",
+        ],
+    },
     OracleAxis {
         name: "bread placed",
         phrasings: &["bread placed", "bread placed in its bin", "placed the bread"],
         equal_band: 0.5,
+        descriptions: &[
+            "the loaf ends up inside the bin meant for it",
+            "the bread finishes in its own compartment",
+            "it puts the bread where the bread belongs",
+            "which rollout leaves the bread in the correct container",
+            "at the end the bread sits in its compartment",
+        ],
     },
     OracleAxis {
         name: "can placed",
         phrasings: &["can placed", "can placed in its bin", "placed the can"],
         equal_band: 0.5,
+        descriptions: &[
+            "the tin ends up inside the bin meant for it",
+            "the can finishes in its own compartment",
+            "it puts the can where the can belongs",
+            "which rollout leaves the can in the correct container",
+            "at the end the tin sits in its compartment",
+        ],
     },
     OracleAxis {
         name: "bread dropped",
         phrasings: &["bread dropped", "dropped the bread", "bread drop"],
         equal_band: 0.5,
+        descriptions: &[
+            "the bread is set down gently instead of being let fall",
+            "the robot lowers the loaf carefully into its bin",
+            "the bread is released close to the bottom, not from high up",
+            "which rollout puts the bread down softly",
+            "the loaf is not dropped from a height",
+        ],
     },
-    OracleAxis { name: "can dropped", phrasings: &["can dropped", "dropped the can", "can drop"], equal_band: 0.5 },
+    OracleAxis {
+        name: "can dropped",
+        phrasings: &["can dropped", "dropped the can", "can drop"],
+        equal_band: 0.5,
+        descriptions: &[
+            "the can is set down gently instead of being let fall",
+            "the robot lowers the tin carefully into its bin",
+            "the can is released close to the bottom, not from high up",
+            "which rollout puts the can down softly",
+            "the tin is not dropped from a height",
+        ],
+    },
 ];
 
 /// The single-preference axis.
@@ -62,6 +124,13 @@ pub const OVERALL: OracleAxis = OracleAxis {
     name: "overall quality",
     phrasings: &["overall quality", "overall", "which is better overall"],
     equal_band: 0.01,
+    descriptions: &[
+        "which rollout does the whole task better",
+        "the robot performs the job well from start to finish",
+        "the better attempt all things considered",
+        "which robot would you rather have doing this",
+        "the more successful rollout of the two",
+    ],
 };
 
 /// The ground-truth axes of a task.
@@ -70,6 +139,21 @@ pub fn task_axes(task: TaskKind) -> &'static [OracleAxis] {
         TaskKind::ObjectRearrangement => REARRANGE_AXES,
         _ => SQUARE_AXES,
     }
+}
+
+/// The oracle's descriptions of each policy axis (empty for an axis none of whose phrasings the
+/// oracle types), in the policy axes' order.
+pub fn descriptions(task: TaskKind, axes: &crate::axes::PolicyAxes) -> Vec<Vec<String>> {
+    let known = |t: &str| {
+        task_axes(task).iter().chain([&OVERALL]).find(|o| o.phrasings.iter().any(|p| crate::axes::normalize(p) == t))
+    };
+    axes.axes
+        .iter()
+        .map(|g| {
+            let found = known(&crate::axes::normalize(&g.name)).or_else(|| g.phrasings.iter().find_map(|p| known(p)));
+            found.map_or_else(Vec::new, |o| o.descriptions.iter().map(|d| (*d).to_owned()).collect())
+        })
+        .collect()
 }
 
 /// Ground-truth value of each of the task's axes for an episode (higher is better), in

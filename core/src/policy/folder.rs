@@ -74,6 +74,7 @@ pub fn list(project: &Path) -> Vec<String> {
 
 /// Saves a trained policy as `policies/<id>/`.
 pub fn save(project: &Path, id: &str, policy: &FlowPolicy, training: &PolicyTraining) -> Result<PathBuf> {
+    crate::data::check_id("policy id", id)?;
     let dir = policy_dir(project, id);
     std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
     write_json(&dir.join("config.json"), &policy.config)?;
@@ -84,6 +85,7 @@ pub fn save(project: &Path, id: &str, policy: &FlowPolicy, training: &PolicyTrai
 
 /// Loads policy `id` of the project; the error lists the policies that exist.
 pub fn load(project: &Path, id: &str) -> Result<FlowPolicy> {
+    crate::data::check_id("policy id", id)?;
     let dir = policy_dir(project, id);
     if !dir.join("config.json").is_file() {
         let known = list(project);

@@ -28,6 +28,10 @@ pub struct RewardStats {
     pub n_train_pairs: usize,
     pub n_val_pairs: usize,
     pub trained_unix_ms: u64,
+    /// The training seed, which also drew the train/validation split (0 in models saved before
+    /// it was recorded, the default seed).
+    #[serde(default)]
+    pub seed: u64,
 }
 
 /// Returns (raw) per episode and axis; standardised on request.
@@ -94,7 +98,10 @@ pub fn save(
     scores: &Scores,
     curves: &Curves,
 ) -> Result<PathBuf> {
+    crate::data::check_id("reward model name", name)?;
     let dir = model_dir(project, name);
+    // Nothing is written for a model whose scores are not finite (a diverged training).
+    check_scores(&dir, model.config.axes.len(), stats, scores)?;
     std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
     write_json(&dir.join("config.json"), &model.config)?;
     model.save(&dir.join("model.safetensors"))?;
@@ -137,6 +144,41 @@ impl LoadedReward {
     }
 }
 
+/// `stats.json` and `scores.json` against each other and the model's `k` axes: one finite mu
+/// and positive sigma per axis, one finite score per axis and episode.
+fn check_scores(dir: &Path, k: usize, stats: &RewardStats, scores: &Scores) -> Result<()> {
+    let stats_path = dir.join("stats.json");
+    if stats.axes.len() != k || stats.mu.len() != k || stats.sigma.len() != k {
+        return Err(Error::bad_file(
+            stats_path,
+            format!(
+                "{} axes, {} mu and {} sigma for a model of {k} axes",
+                stats.axes.len(),
+                stats.mu.len(),
+                stats.sigma.len()
+            ),
+        ));
+    }
+    if stats.mu.iter().any(|v| !v.is_finite()) || stats.sigma.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
+        return Err(Error::bad_file(stats_path, "mu must be finite and sigma finite and positive"));
+    }
+    for (id, r) in &scores.returns {
+        if r.len() != k {
+            return Err(Error::bad_file(
+                dir.join("scores.json"),
+                format!("episode '{id}' has {} scores for {k} axes", r.len()),
+            ));
+        }
+        if r.iter().any(|v| !v.is_finite()) {
+            return Err(Error::bad_file(
+                dir.join("scores.json"),
+                format!("episode '{id}' has a score that is not finite"),
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// Loads model `name` (or the current one) of the project and checks that it fits the project.
 pub fn load(project: &Project, name: Option<&str>) -> Result<LoadedReward> {
     let name = match name {
@@ -145,10 +187,19 @@ pub fn load(project: &Project, name: Option<&str>) -> Result<LoadedReward> {
             Error::Invalid(format!("{}: no reward model trained yet (fpl reward train)", project.root().display()))
         })?,
     };
+    if let Some(p) = crate::data::id_problem(&name) {
+        let from = if current_model(project.root()).as_deref() == Some(name.as_str()) {
+            format!("{}: ", models_dir(project.root()).join("current_reward.txt").display())
+        } else {
+            String::new()
+        };
+        return Err(Error::Invalid(format!("{from}reward model name: {p}")));
+    }
     let dir = model_dir(project.root(), &name);
     let config: RewardConfig = read_json(&dir.join("config.json"), "model configuration")?;
     let stats: RewardStats = read_json(&dir.join("stats.json"), "model statistics")?;
     let scores: Scores = read_json(&dir.join("scores.json"), "scores")?;
+    check_scores(&dir, config.axes.len(), &stats, &scores)?;
     if let Some(ep) = project.episodes().first()
         && (ep.obs_dim != config.obs_mean.len() || config.net.obs_dim != super::data::token_width(ep.obs_dim))
     {
@@ -173,15 +224,13 @@ pub fn load(project: &Project, name: Option<&str>) -> Result<LoadedReward> {
             ),
         ));
     }
-    if config.axes.len() != stats.mu.len() || config.axes.len() != stats.sigma.len() {
-        return Err(Error::bad_file(dir.join("stats.json"), "mu/sigma do not match the model's axes"));
-    }
     let model = RewardModel::load(config, &dir.join("model.safetensors"))?;
     Ok(LoadedReward { name, model, stats, scores })
 }
 
 /// Reads the per-step curves of one episode: (axes x tokens).
 pub fn load_curves(project: &Path, name: &str, episode: &str) -> Result<Vec<Vec<f32>>> {
+    crate::data::check_id("reward model name", name)?;
     let path = model_dir(project, name).join("curves.safetensors");
     let bytes = std::fs::read(&path).map_err(|e| Error::io(&path, e))?;
     let st = safetensors::SafeTensors::deserialize(&bytes).map_err(|e| Error::bad_file(&path, e.to_string()))?;

@@ -46,14 +46,50 @@ impl RewardConfig {
     /// Why the sizes cannot make a network, if they cannot (a config.json written by hand, say).
     fn check(&self) -> Result<()> {
         let n = &self.net;
+        let bad = |p: String| Err(Error::Invalid(format!("reward model: {p}")));
         if n.d_model == 0 || n.n_heads == 0 || !n.d_model.is_multiple_of(n.n_heads) {
-            return Err(Error::Invalid(format!(
-                "reward model: d_model {} does not split into {} heads",
-                n.d_model, n.n_heads
-            )));
+            return bad(format!("d_model {} does not split into {} heads", n.d_model, n.n_heads));
         }
         if n.obs_dim == 0 || n.d_ff == 0 {
-            return Err(Error::Invalid("reward model: token width and feed-forward width must be positive".into()));
+            return bad("token width and feed-forward width must be positive".into());
+        }
+        // Caps far above any trained model, so a damaged config cannot ask for terabytes.
+        for (name, v, cap) in [
+            ("d_model", n.d_model, 4096),
+            ("d_ff", n.d_ff, 16384),
+            ("n_layers", n.n_layers, 64),
+            ("n_heads", n.n_heads, 256),
+            ("token width", n.obs_dim, 2 * crate::data::MAX_DIM + 1),
+            ("n_axes", n.n_axes, 4096),
+            ("text_dim", n.text_dim, 4096),
+            ("stride", self.stride, 4096),
+        ] {
+            if v > cap {
+                return bad(format!("{name} {v} is over the limit of {cap}"));
+            }
+        }
+        if self.stride == 0 || n.window == Some(0) {
+            return bad("the stride and the attention window must be at least 1".into());
+        }
+        if n.n_axes != self.axes.len() {
+            return bad(format!("{} axes named for {} heads", self.axes.len(), n.n_axes));
+        }
+        let d = self.obs_mean.len();
+        if self.obs_std.len() != d || super::data::token_width(d) != n.obs_dim {
+            return bad(format!(
+                "obs_mean ({d}) and obs_std ({}) do not fit tokens of width {}",
+                self.obs_std.len(),
+                n.obs_dim
+            ));
+        }
+        if self.obs_mean.iter().any(|v| !v.is_finite()) || self.obs_std.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
+            return bad("obs_mean must be finite and obs_std finite and positive".into());
+        }
+        if n.conditioning == super::net::Conditioning::Text
+            && !self.axis_embeddings.is_empty()
+            && (self.axis_embeddings.len() != n.n_axes || self.axis_embeddings.iter().any(|e| e.len() != n.text_dim))
+        {
+            return bad(format!("axis_embeddings must be {} embeddings of {} values", n.n_axes, n.text_dim));
         }
         Ok(())
     }

@@ -109,6 +109,37 @@ pub fn config_path(out: &Path) -> PathBuf {
     out.join("config.json")
 }
 
+/// Takes the experiment folder's lock (`out/.lock`, held until the returned file is dropped or
+/// the process ends, however it ends): a second run on the same folder is refused instead of
+/// deleting the first one's stage folders under it.
+pub fn lock_folder(out: &Path) -> Result<std::fs::File> {
+    let path = out.join(".lock");
+    let mut file = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .read(true)
+        .write(true)
+        .open(&path)
+        .map_err(|e| Error::io(&path, e))?;
+    match file.try_lock() {
+        Ok(()) => {
+            use std::io::Write as _;
+            file.set_len(0).map_err(|e| Error::io(&path, e))?;
+            writeln!(file, "{}", std::process::id()).map_err(|e| Error::io(&path, e))?;
+            Ok(file)
+        }
+        Err(std::fs::TryLockError::WouldBlock) => {
+            let pid = std::fs::read_to_string(&path).unwrap_or_default();
+            Err(Error::Invalid(format!(
+                "{}: another fpl experiment (process {}) is running on this folder; wait for it or use another --out",
+                out.display(),
+                pid.trim()
+            )))
+        }
+        Err(std::fs::TryLockError::Error(e)) => Err(Error::io(&path, e)),
+    }
+}
+
 /// Saves `config` into a new folder, or checks it against the one saved there.
 pub fn open_folder(out: &Path, config: &ExperimentConfig) -> Result<()> {
     let path = config_path(out);
@@ -141,6 +172,8 @@ pub fn open_folder(out: &Path, config: &ExperimentConfig) -> Result<()> {
 /// `log` gets one line per step.
 pub fn run(out: &Path, config: &ExperimentConfig, jobs: usize, log: &(dyn Fn(&str) + Sync)) -> Result<Vec<UnitResult>> {
     let methods = config.validate()?;
+    std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
+    let _lock = lock_folder(out)?;
     open_folder(out, config)?;
     let started = std::time::Instant::now();
     let started_unix_ms = crate::data::now_unix_ms();
@@ -227,4 +260,17 @@ fn append_line(path: &Path, line: &str) -> Result<()> {
     use std::io::Write as _;
     let mut f = std::fs::OpenOptions::new().create(true).append(true).open(path).map_err(|e| Error::io(path, e))?;
     writeln!(f, "{line}").map_err(|e| Error::io(path, e))
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn a_second_experiment_on_the_same_folder_is_refused() {
+        let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+        let first = super::lock_folder(dir.path()).unwrap_or_else(|e| panic!("{e}"));
+        let err = super::lock_folder(dir.path()).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(err.contains("another fpl experiment") && err.contains(&std::process::id().to_string()), "{err}");
+        drop(first);
+        assert!(super::lock_folder(dir.path()).is_ok(), "the lock goes with its holder");
+    }
 }

@@ -1,0 +1,266 @@
+//! A small mutation fuzzer on stable Rust for the readers of user files: mutates valid inputs
+//! (bytes, or the values of a JSON document), runs a target on each under `catch_unwind`, and
+//! fails on the first panic or on an input slower than [`SLOW`]. Deterministic: a case is
+//! replayed from its number. Inputs that failed are written under `target/fuzz-failures/` to
+//! be added to the regression corpus (`tests/fuzz-corpus/<target>/`), which every run replays
+//! first.
+
+use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use fpl_core::rng::Rng;
+use serde_json::Value;
+
+/// An input taking longer than this is a hang.
+pub const SLOW: Duration = Duration::from_secs(2);
+
+/// Cases per target: `FPL_FUZZ_CASES` (scripts/fuzz.sh sets 100 000), else `default`.
+pub fn cases(default: usize) -> usize {
+    std::env::var("FPL_FUZZ_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(default)
+}
+
+/// Values that break readers: sizes near the limits, signs, non-numbers, empty and hostile text.
+fn awkward(rng: &mut Rng) -> Value {
+    let pick = [
+        serde_json::json!(0),
+        serde_json::json!(-1),
+        serde_json::json!(1),
+        serde_json::json!(3),
+        serde_json::json!(1e12),
+        serde_json::json!(u64::MAX),
+        serde_json::json!(i64::MIN),
+        serde_json::json!(1e308),
+        serde_json::json!(-0.0),
+        serde_json::json!(0.5),
+        Value::Null,
+        serde_json::json!(true),
+        serde_json::json!(""),
+        serde_json::json!("../../outside"),
+        serde_json::json!("/etc/passwd"),
+        serde_json::json!("a\u{0}b"),
+        serde_json::json!("NaN"),
+        serde_json::json!([]),
+        serde_json::json!({}),
+        serde_json::json!([1e30, -1e30]),
+    ];
+    pick[rng.below(pick.len())].clone()
+}
+
+/// Every node of `v` as a path of object keys / array indices.
+fn paths(v: &Value, at: &mut Vec<PathStep>, out: &mut Vec<Vec<PathStep>>) {
+    out.push(at.clone());
+    match v {
+        Value::Object(m) => {
+            for (k, c) in m {
+                at.push(PathStep::Key(k.clone()));
+                paths(c, at, out);
+                at.pop();
+            }
+        }
+        Value::Array(a) => {
+            for (i, c) in a.iter().enumerate() {
+                at.push(PathStep::Index(i));
+                paths(c, at, out);
+                at.pop();
+            }
+        }
+        _ => {}
+    }
+}
+
+#[derive(Clone, Debug)]
+enum PathStep {
+    Key(String),
+    Index(usize),
+}
+
+fn node<'a>(v: &'a mut Value, path: &[PathStep]) -> Option<&'a mut Value> {
+    let mut cur = v;
+    for s in path {
+        cur = match (s, cur) {
+            (PathStep::Key(k), Value::Object(m)) => m.get_mut(k)?,
+            (PathStep::Index(i), Value::Array(a)) => a.get_mut(*i)?,
+            _ => return None,
+        };
+    }
+    Some(cur)
+}
+
+/// The mutations of one case.
+pub struct Mutator {
+    rng: Rng,
+}
+
+impl Mutator {
+    /// The mutator of case `case` of target `target`: the same pair gives the same inputs.
+    pub fn new(target: &str, case: u64) -> Self {
+        let h = fpl_core::data::fnv1a_hex([target]);
+        let seed = u64::from_str_radix(&h[..h.len().min(16)], 16).unwrap_or(0);
+        Self { rng: Rng::derive(seed, case) }
+    }
+
+    /// A number below `n`.
+    pub fn below(&mut self, n: usize) -> usize {
+        self.rng.below(n)
+    }
+
+    /// `seed` with one to four byte-level changes: a flipped bit, a byte set to a syntax
+    /// character, a range deleted or duplicated, random bytes inserted, a truncation.
+    pub fn bytes(&mut self, seed: &[u8]) -> Vec<u8> {
+        let mut b = seed.to_vec();
+        for _ in 0..1 + self.rng.below(4) {
+            let n = b.len();
+            match self.rng.below(7) {
+                0 if n > 0 => {
+                    let i = self.rng.below(n);
+                    b[i] ^= 1 << self.rng.below(8);
+                }
+                1 if n > 0 => {
+                    const SYNTAX: &[u8] = b"{}[]\",:0-9e.\n\\ \x00\xff";
+                    let i = self.rng.below(n);
+                    b[i] = SYNTAX[self.rng.below(SYNTAX.len())];
+                }
+                2 if n > 0 => {
+                    let i = self.rng.below(n);
+                    let len = 1 + self.rng.below((n - i).min(64));
+                    b.drain(i..i + len);
+                }
+                3 if n > 0 => {
+                    let i = self.rng.below(n);
+                    let len = 1 + self.rng.below((n - i).min(64));
+                    let copy: Vec<u8> = b[i..i + len].to_vec();
+                    let at = self.rng.below(n + 1);
+                    b.splice(at..at, copy);
+                }
+                4 => {
+                    let at = self.rng.below(n + 1);
+                    let extra: Vec<u8> = (0..1 + self.rng.below(16)).map(|_| self.rng.below(256) as u8).collect();
+                    b.splice(at..at, extra);
+                }
+                5 if n > 0 => b.truncate(self.rng.below(n)),
+                _ if n > 0 => {
+                    // A little-endian u64 written over 8 bytes: the length fields of binary headers.
+                    let i = self.rng.below(n);
+                    let v: u64 = [0, 1, u64::MAX, u64::MAX / 2, 1 << 40, n as u64][self.rng.below(6)];
+                    for (k, byte) in v.to_le_bytes().iter().enumerate() {
+                        if let Some(slot) = b.get_mut(i + k) {
+                            *slot = *byte;
+                        }
+                    }
+                }
+                _ => {}
+            }
+        }
+        b
+    }
+
+    /// `seed` with one to three of its values replaced by awkward ones, or a key removed, or an
+    /// array shortened or lengthened.
+    pub fn json(&mut self, seed: &Value) -> Value {
+        let mut v = seed.clone();
+        for _ in 0..1 + self.rng.below(3) {
+            let mut all = Vec::new();
+            paths(&v, &mut Vec::new(), &mut all);
+            let path = all[self.rng.below(all.len())].clone();
+            let choice = self.rng.below(5);
+            let fresh = awkward(&mut self.rng);
+            let Some(n) = node(&mut v, &path) else { continue };
+            match (choice, n) {
+                (0, Value::Object(m)) if !m.is_empty() => {
+                    let k = m.keys().nth(self.rng.below(m.len())).cloned().unwrap_or_default();
+                    m.remove(&k);
+                }
+                (1, Value::Array(a)) if !a.is_empty() => {
+                    let keep = self.rng.below(a.len());
+                    a.truncate(keep);
+                }
+                (2, Value::Array(a)) if !a.is_empty() => {
+                    let copy = a[self.rng.below(a.len())].clone();
+                    a.push(copy);
+                }
+                (_, n) => *n = fresh,
+            }
+        }
+        v
+    }
+
+    /// A mutated JSON text: mostly structured mutations of `seed`, sometimes byte ones.
+    pub fn json_text(&mut self, seed: &Value) -> Vec<u8> {
+        let text = serde_json::to_vec(seed).unwrap_or_default();
+        if self.rng.chance(0.25) { self.bytes(&text) } else { serde_json::to_vec(&self.json(seed)).unwrap_or(text) }
+    }
+}
+
+/// The result of a fuzz run.
+#[derive(Debug, Default)]
+pub struct Report {
+    pub target: String,
+    pub cases: usize,
+    /// Cases the target refused with an error (the rest were accepted).
+    pub refused: usize,
+    pub corpus: usize,
+    pub slowest: Duration,
+}
+
+fn repo_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// Runs `target` on the regression corpus of `name` (each file replayed through `replay` with
+/// its label, the file name up to ".case") and on `n` generated cases. `target` gets the case's
+/// mutator and a `keep(label, input)` to call with what it is about to read (the label says
+/// which file it stands for), and returns true when the input was accepted, false when it was
+/// refused with an error. Panics (the test fails) on a panic inside the target or a case slower
+/// than [`SLOW`], after writing the kept input as target/fuzz-failures/NAME/LABEL.case-N: copy
+/// it into the corpus once fixed.
+pub fn run(
+    name: &str,
+    n: usize,
+    replay: &mut dyn FnMut(&str, &[u8]) -> bool,
+    target: &mut dyn FnMut(&mut Mutator, &mut dyn FnMut(&str, Vec<u8>)) -> bool,
+) -> Report {
+    let mut report = Report { target: name.to_owned(), ..Default::default() };
+    let corpus = repo_dir().join("tests").join("fuzz-corpus").join(name);
+    let mut files: Vec<PathBuf> =
+        std::fs::read_dir(&corpus).into_iter().flatten().flatten().map(|e| e.path()).filter(|p| p.is_file()).collect();
+    files.sort();
+    for f in files {
+        let bytes = std::fs::read(&f).unwrap_or_default();
+        let file_name = f.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        let label = file_name.split(".case").next().unwrap_or_default().to_owned();
+        let t = Instant::now();
+        let outcome = catch_unwind(AssertUnwindSafe(|| replay(&label, &bytes)));
+        assert!(outcome.is_ok(), "{name}: corpus input {} panics", f.display());
+        assert!(t.elapsed() < SLOW, "{name}: corpus input {} took {:?}", f.display(), t.elapsed());
+        report.corpus += 1;
+    }
+    let failures = repo_dir().join("target").join("fuzz-failures").join(name);
+    for case in 0..n {
+        let mut m = Mutator::new(name, case as u64);
+        let mut last: (String, Vec<u8>) = (String::new(), Vec::new());
+        let t = Instant::now();
+        let outcome =
+            catch_unwind(AssertUnwindSafe(|| target(&mut m, &mut |label, input| last = (label.to_owned(), input))));
+        let took = t.elapsed();
+        let failed = match &outcome {
+            Err(_) => Some("panicked".to_owned()),
+            Ok(_) if took >= SLOW => Some(format!("took {took:?}")),
+            Ok(_) => None,
+        };
+        if let Some(why) = failed {
+            let _ = std::fs::create_dir_all(&failures);
+            let file = failures.join(format!("{}.case-{case}", last.0));
+            let _ = std::fs::write(&file, &last.1);
+            panic!("{name}: case {case} {why}; its input is in {}", file.display());
+        }
+        report.refused += usize::from(outcome.is_ok_and(|accepted| !accepted));
+        report.slowest = report.slowest.max(took);
+        report.cases += 1;
+    }
+    eprintln!(
+        "fuzz {name}: {} cases ({} refused with an error), {} corpus inputs, 0 panics, slowest {:?}",
+        report.cases, report.refused, report.corpus, report.slowest
+    );
+    report
+}

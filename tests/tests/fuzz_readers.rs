@@ -1,0 +1,217 @@
+//! Fuzzing the readers of the files a project is made of (episode files, the episode index, the
+//! preference store, reward model folders, the embedding cache, the policy axes): mutated valid
+//! files must give a `Result`, never a panic or a hang, and appending to a mutated store never
+//! loses a record it could read. 2 000 cases per target here; `scripts/fuzz.sh` runs 100 000.
+#![allow(clippy::unwrap_used, reason = "test helpers outside #[test] functions")]
+
+use std::path::Path;
+
+use fpl_core::data::{AxisLabel, PairRecord, PreferenceStore, Project, TaskKind, Verdict, decode_episode, parse_store};
+use fpl_core::reward::{self, RewardOptions};
+use fpl_tests::fuzz;
+use serde_json::Value;
+
+const CI_CASES: usize = 2000;
+
+/// The safetensors header of `bytes` as JSON, with the episode metadata string unpacked.
+fn header_of(bytes: &[u8]) -> (Value, usize) {
+    let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    let mut h: Value = serde_json::from_slice(&bytes[8..8 + n]).unwrap();
+    let meta: Value = serde_json::from_str(h["__metadata__"]["fpl_episode"].as_str().unwrap()).unwrap();
+    h["__metadata__"]["fpl_episode"] = meta;
+    (h, 8 + n)
+}
+
+/// The file of `header` (metadata packed back into a string) over `data`.
+fn file_of(header: &Value, data: &[u8]) -> Vec<u8> {
+    let mut h = header.clone();
+    if let Some(m) = h.get_mut("__metadata__").and_then(|m| m.get_mut("fpl_episode"))
+        && !m.is_string()
+    {
+        *m = Value::String(m.to_string());
+    }
+    let text = serde_json::to_vec(&h).unwrap();
+    let mut out = (text.len() as u64).to_le_bytes().to_vec();
+    out.extend_from_slice(&text);
+    out.extend_from_slice(data);
+    out
+}
+
+fn demo_bytes() -> Vec<u8> {
+    let ep = fpl_core::sim::generate_demos(TaskKind::BimodalSquare, 1, 3, &|_| {}).unwrap().remove(0);
+    fpl_core::data::encode_episode(&ep).unwrap()
+}
+
+#[test]
+fn episode_files_never_panic_the_decoder() {
+    let seed = demo_bytes();
+    let (header, data_at) = header_of(&seed);
+    let path = Path::new("fuzzed.safetensors");
+    let decode = |b: &[u8]| decode_episode(b, path).is_ok();
+    fuzz::run("episode", fuzz::cases(CI_CASES), &mut |_, b| decode(b), &mut |m, keep| {
+        let input = if m.below(3) == 0 { m.bytes(&seed) } else { file_of(&m.json(&header), &seed[data_at..]) };
+        keep("episode", input.clone());
+        decode(&input)
+    });
+}
+
+/// A project folder with three demo episodes.
+fn small_project(dir: &Path) -> Project {
+    let mut p = Project::create(dir, TaskKind::BimodalSquare).unwrap();
+    p.add_episodes(&fpl_core::sim::generate_demos(TaskKind::BimodalSquare, 3, 5, &|_| {}).unwrap()).unwrap();
+    p
+}
+
+#[test]
+fn a_mutated_episode_index_is_an_error_not_a_panic() {
+    let dir = tempfile::tempdir().unwrap();
+    small_project(dir.path());
+    let index_path = dir.path().join("episodes").join("index.json");
+    let index_bytes = std::fs::read(&index_path).unwrap();
+    let index: Value = serde_json::from_slice(&index_bytes).unwrap();
+    let open_all = |bytes: &[u8]| -> bool {
+        std::fs::write(&index_path, bytes).unwrap();
+        let Ok(p) = Project::open(dir.path()) else { return false };
+        let ids: Vec<String> = p.episodes().iter().map(|m| m.id.clone()).collect();
+        let loaded = ids.iter().all(|id| p.load_episode(id).is_ok());
+        let seqs = fpl_core::reward::Sequences::load(&p, 4, None).is_ok();
+        loaded && seqs
+    };
+    fuzz::run("index", fuzz::cases(CI_CASES / 4), &mut |_, b| open_all(b), &mut |m, keep| {
+        let input = m.json_text(&index);
+        keep("index.json", input.clone());
+        open_all(&input)
+    });
+    // Every file outside the index is as it was: opening and loading wrote nothing else.
+    std::fs::write(&index_path, &index_bytes).unwrap();
+    let p = Project::open(dir.path()).unwrap();
+    assert_eq!(p.episodes().len(), 3);
+    assert!(std::fs::read_dir(dir.path().join("episodes")).unwrap().count() == 4, "three episodes and the index");
+}
+
+fn pair(i: usize) -> PairRecord {
+    PairRecord {
+        id: String::new(),
+        annotator: "fuzz".into(),
+        a: format!("demo-{i:05}"),
+        b: format!("demo-{:05}", i + 1),
+        started_unix_ms: 1,
+        ended_unix_ms: 2,
+        labels: vec![
+            AxisLabel { axis: "speed".into(), verdict: Verdict::A, seconds: 1.0 },
+            AxisLabel { axis: "right peg".into(), verdict: Verdict::Equal, seconds: 0.5 },
+        ],
+        submission: format!("sub-{i}"),
+    }
+}
+
+#[test]
+fn a_mutated_store_parses_and_an_append_keeps_every_readable_record() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("preferences.jsonl");
+    let mut store = PreferenceStore::open(&path).unwrap();
+    for i in 0..4 {
+        store.append_pair(pair(i)).unwrap();
+    }
+    let first = store.active_pairs()[0].id.clone();
+    store.retract(&first, "fuzz").unwrap();
+    let seed = std::fs::read(&path).unwrap();
+    let lines: Vec<Value> =
+        seed.split(|&b| b == b'\n').filter(|l| !l.is_empty()).map(|l| serde_json::from_slice(l).unwrap()).collect();
+    let check = |bytes: &[u8]| -> bool {
+        let (entries, problems) = parse_store(bytes, 1, 0);
+        let _ = fpl_core::data::active_pairs(&entries.iter().map(|(_, e)| e.clone()).collect::<Vec<_>>());
+        std::fs::write(&path, bytes).unwrap();
+        let _ = std::fs::remove_file(path.with_extension("jsonl.torn"));
+        let Ok(mut store) = PreferenceStore::open(&path) else { return false };
+        let before: Vec<String> = store.entries().iter().map(|e| e.id().to_owned()).collect();
+        let added = store.append_pair(pair(99));
+        let reopened = PreferenceStore::open(&path).unwrap();
+        let after: std::collections::HashSet<&str> = reopened.entries().iter().map(|e| e.id()).collect();
+        for id in &before {
+            assert!(after.contains(id.as_str()), "record {id} was lost by an append");
+        }
+        if let Ok(p) = &added {
+            assert!(after.contains(p.id.as_str()), "the appended record {} is missing", p.id);
+            let ids: Vec<&str> = reopened.entries().iter().map(|e| e.id()).collect();
+            assert_eq!(ids.iter().filter(|i| **i == p.id).count(), 1, "the new id {} is unique", p.id);
+        }
+        problems.is_empty()
+    };
+    fuzz::run("store", fuzz::cases(CI_CASES / 4), &mut |_, b| check(b), &mut |m, keep| {
+        let input = if m.below(2) == 0 {
+            m.bytes(&seed)
+        } else {
+            let i = m.below(lines.len());
+            let mut out = Vec::new();
+            for (k, l) in lines.iter().enumerate() {
+                out.extend(if k == i { m.json_text(l) } else { serde_json::to_vec(l).unwrap() });
+                out.push(b'\n');
+            }
+            out
+        };
+        keep("preferences.jsonl", input.clone());
+        check(&input)
+    });
+}
+
+#[test]
+fn a_mutated_reward_model_folder_is_refused_or_scores_without_panic() {
+    let dir = tempfile::tempdir().unwrap();
+    let (project, cache) = fpl_tests::labelled_project(dir.path(), TaskKind::BimodalSquare, 6, 6, &[]).unwrap();
+    let opts = RewardOptions { epochs: 1, stride: 16, ..RewardOptions::default() };
+    let trained = reward::train_project(&project, &opts, cache.map(), &mut |_| {}).unwrap();
+    let root = dir.path().to_path_buf();
+    let files: Vec<std::path::PathBuf> = ["config.json", "stats.json", "scores.json"]
+        .iter()
+        .map(|f| trained.dir.join(f))
+        .chain([root.join("axes").join("policy_axes.json"), root.join("axes").join("embeddings.json")])
+        .collect();
+    let seeds: Vec<(Vec<u8>, Value)> = files
+        .iter()
+        .map(|f| {
+            let b = std::fs::read(f).unwrap();
+            let v = serde_json::from_slice(&b).unwrap();
+            (b, v)
+        })
+        .collect();
+    let ids: Vec<String> = project.episodes().iter().map(|m| m.id.clone()).collect();
+    let use_model = || -> bool {
+        let Ok(project) = Project::open(&root) else { return false };
+        let Ok(loaded) = reward::load(&project, None) else { return false };
+        for id in &ids {
+            let _ = loaded.standardized(id);
+            let _ = reward::load_curves(&root, &loaded.name, id);
+        }
+        let Ok(cache) = fpl_core::axes::EmbeddingCache::load(&root) else { return false };
+        let cfg = &loaded.model.config;
+        let Ok(seqs) = reward::Sequences::load(&project, cfg.stride, Some((cfg.obs_mean.clone(), cfg.obs_std.clone())))
+        else {
+            return false;
+        };
+        let refs: Vec<&str> = ids.iter().map(String::as_str).collect();
+        loaded.model.curves(&seqs, &refs, &reward::CondKey::Axis(0), cache.map()).is_ok()
+    };
+    let label = |k: usize| files[k].file_name().unwrap().to_string_lossy().into_owned();
+    fuzz::run(
+        "reward-folder",
+        fuzz::cases(CI_CASES / 4),
+        &mut |name, b| {
+            let k = (0..files.len()).find(|&k| label(k) == name).unwrap_or(0);
+            std::fs::write(&files[k], b).unwrap();
+            let ok = use_model();
+            std::fs::write(&files[k], &seeds[k].0).unwrap();
+            ok
+        },
+        &mut |m, keep| {
+            let k = m.below(files.len());
+            let input = m.json_text(&seeds[k].1);
+            std::fs::write(&files[k], &input).unwrap();
+            keep(&label(k), input);
+            let ok = use_model();
+            std::fs::write(&files[k], &seeds[k].0).unwrap();
+            ok
+        },
+    );
+    assert!(use_model(), "the restored model loads and scores");
+}
