@@ -299,14 +299,6 @@ enum RewardCommand {
         /// rewards (better localized) at some cost in speed-axis accuracy.
         #[arg(long, value_enum, default_value = "sinusoid")]
         position: cli::args::PositionArg,
-        /// Norm of the noise added to each training label's text embedding (text mode): the
-        /// model learns each phrasing's neighbourhood, so descriptions of an axis score alike.
-        #[arg(long, default_value_t = 0.0)]
-        text_noise: f64,
-        /// Also train every label phrasing inside neutral sentence frames ("compare them by
-        /// ..."), so sentences that describe an axis score like its name (text mode).
-        #[arg(long)]
-        text_frames: bool,
     },
     /// Per-axis summaries of the current model's scores, or of one typed axis.
     Score {
@@ -527,21 +519,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Reward {
             command:
-                RewardCommand::Train {
-                    project,
-                    mode,
-                    epochs,
-                    seed,
-                    lr,
-                    batch,
-                    stride,
-                    window,
-                    d_model,
-                    tv,
-                    position,
-                    text_noise,
-                    text_frames,
-                },
+                RewardCommand::Train { project, mode, epochs, seed, lr, batch, stride, window, d_model, tv, position },
         } => {
             let opts = fpl_core::reward::RewardOptions {
                 epochs,
@@ -553,8 +531,6 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 d_model,
                 total_variation: tv,
                 position: position.position(),
-                text_noise,
-                text_frames,
                 ..Default::default()
             };
             print!("{}", cli::reward::train(&project, mode, &opts)?);

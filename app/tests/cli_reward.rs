@@ -72,6 +72,25 @@ fn reward_commands_train_score_and_print_curves() {
     assert!(err.contains("no-such-model"), "{err}");
     let err = reward::curve(&root, "demo-99999", "speed").unwrap_err().to_string();
     assert!(err.contains("demo-99999"), "{err}");
+
+    // Paraphrases: per axis the oracle's five descriptions and one of ours; the accuracy with the
+    // labels' own phrasings is the model's validation accuracy (the same split, the same weights).
+    let extra = vec!["speed=the robot is done in little time".to_owned()];
+    let j: serde_json::Value =
+        serde_json::from_str(&fpl_app::cli::paraphrase::paraphrases(&root, None, &extra, true).unwrap()).unwrap();
+    let stats: fpl_core::reward::RewardStats =
+        fpl_core::data::read_json(&fpl_core::reward::model_dir(&root, &model).join("stats.json"), "stats").unwrap();
+    let rows = j["axes"].as_array().unwrap();
+    let counts: Vec<usize> = rows.iter().map(|r| r["descriptions"].as_array().unwrap().len()).collect();
+    assert_eq!(counts.iter().sum::<usize>(), 11, "five descriptions per axis and ours: {j}");
+    for (a, row) in rows.iter().enumerate() {
+        let trained = row["trained"].as_f64().map(|v| v as f32);
+        assert_eq!(trained, stats.val_acc[a], "axis {a}: {row}");
+    }
+    let err = fpl_app::cli::paraphrase::paraphrases(&root, None, &["colour=it is red".to_owned()], false)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("'colour' is no policy axis"), "{err}");
 }
 
 /// A reward model trained on oracle labels ranks the held-out pairs (the validation split, never

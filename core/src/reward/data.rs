@@ -220,24 +220,6 @@ pub enum CondKey {
     Axis(usize),
 }
 
-/// Sentence frames around a label's phrasing that a text-mode model can also train on (one drawn
-/// per comparison and batch, [`crate::reward::RewardOptions::text_frames`]): the labels' short
-/// phrasings then reach the network in the sentence forms people also type. The frames say
-/// nothing about any axis.
-pub const FRAMES: &[&str] = &[
-    "{}",
-    "judge the two attempts on {}",
-    "the attempt that is better at {}",
-    "compare them by {}",
-    "what matters here is {}",
-    "the robot, regarding {}",
-];
-
-/// `text` in `frame` (its "{}" replaced), normalised as embedding keys are.
-pub fn framed(frame: &str, text: &str) -> String {
-    crate::axes::normalize(&frame.replace("{}", text))
-}
-
 /// One Bradley-Terry comparison: `winner` beat `loser` along `cond`.
 #[derive(Clone, Debug)]
 pub struct Comparison {

@@ -11,8 +11,7 @@ mod step;
 mod train;
 
 pub use data::{
-    Comparison, CondKey, FRAMES, LabelSet, Sequences, TextTable, build_labels, data_hash, framed, n_validation,
-    token_steps,
+    Comparison, CondKey, LabelSet, Sequences, TextTable, build_labels, data_hash, n_validation, token_steps,
 };
 #[cfg(feature = "encoder")]
 pub use folder::embeddings;
@@ -47,11 +46,6 @@ pub struct RewardOptions {
     /// Weight of the per-step rewards' total variation (mean over episodes of sum |g_t|) in the
     /// loss; 0 leaves the intermediate steps to the network.
     pub total_variation: f64,
-    /// Norm of the noise added to the training items' text embeddings (text mode): makes the
-    /// reward answer a neighbourhood of each phrasing, so descriptions it never saw score alike.
-    pub text_noise: f64,
-    /// Trains every label phrasing also inside the sentence [`FRAMES`] (text mode).
-    pub text_frames: bool,
     /// The saved model's name (default `reward-<mode>-s<seed>`).
     pub name: Option<String>,
 }
@@ -71,8 +65,6 @@ impl Default for RewardOptions {
             position: Position::Sinusoid,
             weight_decay: 0.1,
             total_variation: 0.0,
-            text_noise: 0.0,
-            text_frames: false,
             name: None,
         }
     }
@@ -88,15 +80,11 @@ pub struct TrainedReward {
     pub labels_val: usize,
 }
 
-/// The texts a text-mode model needs embeddings for: every label phrasing, in each of the
-/// [`FRAMES`], and every axis name.
+/// The texts a text-mode model needs embeddings for: every label phrasing and every axis name.
 pub fn needed_texts(project: &Project) -> Result<Vec<String>> {
     let store = PreferenceStore::open(&project.prefs_path())?;
-    let mut t: Vec<String> = store
-        .active_pairs()
-        .iter()
-        .flat_map(|p| p.labels.iter().flat_map(|l| FRAMES.iter().map(|f| framed(f, &l.axis))))
-        .collect();
+    let mut t: Vec<String> =
+        store.active_pairs().iter().flat_map(|p| p.labels.iter().map(|l| normalize(&l.axis))).collect();
     if let Some(l) = PolicyAxes::load(project.root())? {
         t.extend(l.names().into_iter().map(normalize));
     }
@@ -175,8 +163,6 @@ pub fn train_project_until(
         weight_decay: opts.weight_decay,
         seed: opts.seed,
         total_variation: opts.total_variation,
-        text_noise: opts.text_noise,
-        text_frames: opts.text_frames && !heads,
     };
     let outcome = train(&mut model, &seqs, &labels, text, &settings, progress)?;
     if outcome.cancelled {

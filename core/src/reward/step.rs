@@ -124,24 +124,6 @@ impl PackedBatch {
         }
         Ok(Self { parts: pack(cfg, seqs, &items, text)?, pairs })
     }
-
-    /// Moves every item's text embedding (of width `dim`) by Gaussian noise of expected norm
-    /// `sigma` and back onto the unit sphere (cosine about 1 / sqrt(1 + sigma^2) to the original):
-    /// training on the neighbourhood of each phrasing rather than on its point.
-    pub fn jitter_text(&mut self, dim: usize, sigma: f32, rng: &mut crate::rng::Rng) {
-        let per = sigma / (dim.max(1) as f32).sqrt();
-        for part in &mut self.parts {
-            if let Cond::Text(e) = &mut part.cond {
-                for v in e.chunks_mut(dim.max(1)) {
-                    for x in v.iter_mut() {
-                        *x += per * rng.normal() as f32;
-                    }
-                    let norm = v.iter().map(|x| x * x).sum::<f32>().sqrt().max(1e-12);
-                    v.iter_mut().for_each(|x| *x /= norm);
-                }
-            }
-        }
-    }
 }
 
 /// `items` (episode, condition) packed into parts of whole items of at least [`PART_ROWS`] rows
@@ -540,16 +522,7 @@ mod tests {
         let comps = comparisons(Conditioning::Text);
         let labels =
             LabelSet { train: comps, val: Vec::new(), n_train_pairs: 12, n_val_pairs: 0, unmapped: 0, equal: 0 };
-        let s = TrainSettings {
-            epochs: 3,
-            batch: 64,
-            lr: 1e39,
-            weight_decay: 0.0,
-            seed: 1,
-            total_variation: 0.0,
-            text_noise: 0.0,
-            text_frames: false,
-        };
+        let s = TrainSettings { epochs: 3, batch: 64, lr: 1e39, weight_decay: 0.0, seed: 1, total_variation: 0.0 };
         let before = model.params().values().to_vec();
         let err = train(&mut model, &seqs, &labels, &text, &s, &mut |_| true).unwrap_err().to_string();
         assert!(err.contains("non-finite"), "{err}");

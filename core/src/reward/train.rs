@@ -17,10 +17,6 @@ pub struct TrainSettings {
     pub seed: u64,
     /// Weight of the per-step rewards' total variation in the loss (0: none).
     pub total_variation: f64,
-    /// Norm of the noise added to each training item's text embedding (0: none; text mode).
-    pub text_noise: f64,
-    /// Each training comparison's text in one of the [`super::data::FRAMES`], drawn per batch.
-    pub text_frames: bool,
 }
 
 /// What one epoch reports.
@@ -90,16 +86,6 @@ fn per_axis_accuracy(
     Ok(right.iter().zip(&total).map(|(&r, &t)| (t > 0).then(|| r as f32 / t as f32)).collect())
 }
 
-/// `c` with its text in a frame drawn from `rng` (a heads-mode comparison unchanged).
-fn in_frame(c: &Comparison, rng: &mut Rng) -> Comparison {
-    let mut c = c.clone();
-    if let super::data::CondKey::Text(t) = &c.cond {
-        let frames = super::data::FRAMES;
-        c.cond = super::data::CondKey::Text(super::data::framed(frames[rng.below(frames.len())], t));
-    }
-    c
-}
-
 /// Trains `model` on `labels` with the step of `step.rs`; calls `progress` after each epoch (returning false stops after that
 /// epoch: cancelled); keeps the best checkpoint by mean validation accuracy (ties: the later epoch,
 /// which has seen more steps).
@@ -114,7 +100,6 @@ pub fn train(
     let _span = tracing::info_span!("reward_train", comparisons = labels.train.len(), seed = s.seed).entered();
     let mut trainer = RewardTrainer::new(model, s.weight_decay).with_total_variation(s.total_variation as f32);
     let mut rng = Rng::derive(s.seed, 0x7EA1_0000);
-    let mut noise = Rng::derive(s.seed, 0x7E47_0000);
     let mut order: Vec<usize> = (0..labels.train.len()).collect();
     let mut reports = Vec::new();
     let mut best: Option<(f32, usize, Params)> = None;
@@ -126,18 +111,8 @@ pub fn train(
         }
         let (mut loss_sum, mut n) = (0f32, 0usize);
         for chunk in order.chunks(s.batch.max(1)) {
-            let framed: Vec<Comparison>;
-            let comps: Vec<&Comparison> = if s.text_frames {
-                framed = chunk.iter().map(|&i| in_frame(&labels.train[i], &mut noise)).collect();
-                framed.iter().collect()
-            } else {
-                chunk.iter().map(|&i| &labels.train[i]).collect()
-            };
-            let mut batch = PackedBatch::new(&model.config, seqs, &comps, text)?;
-            if s.text_noise > 0.0 {
-                batch.jitter_text(model.config.net.text_dim, s.text_noise as f32, &mut noise);
-            }
-            let (value, grads) = trainer.loss_and_grads(&batch)?;
+            let comps: Vec<&Comparison> = chunk.iter().map(|&i| &labels.train[i]).collect();
+            let (value, grads) = trainer.loss_and_grads(&PackedBatch::new(&model.config, seqs, &comps, text)?)?;
             if !value.is_finite() {
                 stopped =
                     Some(format!("loss became {value} in epoch {epoch}; stopped and kept the best earlier checkpoint"));
