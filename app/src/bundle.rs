@@ -121,25 +121,84 @@ pub fn parse_bundle(bytes: &[u8]) -> Result<Bundle, String> {
             fpl_core::data::SCHEMA_VERSION
         ));
     }
+    check_manifest(&manifest)?;
     let st = SafeTensors::deserialize(bytes).map_err(not_a_bundle)?;
     let mut episodes = HashMap::new();
     for meta in &manifest.episodes {
         let name = format!("episode/{}", meta.id);
         let t = st.tensor(&name).map_err(|e| format!("bundle: episode {} is missing ({e})", meta.id))?;
         let ep = decode_episode(t.data(), Path::new(&name)).map_err(|e| format!("bundle: {e}"))?;
+        let dims = |m: &EpisodeMeta| (m.id.clone(), m.len, m.obs_dim, m.action_dim, m.n_bodies);
+        if dims(&ep.meta) != dims(meta) {
+            return Err(format!(
+                "bundle: {name} holds episode '{}' of {} steps, the manifest lists '{}' of {} steps",
+                ep.meta.id, ep.meta.len, meta.id, meta.len
+            ));
+        }
         episodes.insert(meta.id.clone(), ep);
     }
+    let k = manifest.model.as_ref().map_or(0, |m| m.stats.axes.len());
     let mut curves = HashMap::new();
     for (name, t) in st.tensors() {
         let Some(id) = name.strip_prefix("curves/") else { continue };
         if t.dtype() != Dtype::F32 {
             return Err(format!("bundle: tensor {name} is {:?}, expected F32", t.dtype()));
         }
-        let width = t.shape().get(1).copied().unwrap_or(0).max(1);
+        let (rows, width) = match t.shape() {
+            [rows, width] => (*rows, *width),
+            other => return Err(format!("bundle: tensor {name} has shape {other:?}, expected [axes, tokens]")),
+        };
+        if rows != k || width == 0 {
+            return Err(format!("bundle: tensor {name} has {rows} curves of {width} tokens for a model of {k} axes"));
+        }
         let vals: Vec<f32> = t.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
         curves.insert(id.to_owned(), vals.chunks(width).map(<[f32]>::to_vec).collect());
     }
     Ok(Bundle { manifest, episodes, curves })
+}
+
+/// The manifest's parts against each other: episode ids that can name files, once each, with
+/// sizes under the caps; the model's statistics one finite mu and positive sigma per axis; the
+/// scores one finite value per axis.
+fn check_manifest(m: &Manifest) -> Result<(), String> {
+    let mut seen = std::collections::HashSet::new();
+    for (i, e) in m.episodes.iter().enumerate() {
+        if let Some(p) = fpl_core::data::id_problem(&e.id) {
+            return Err(format!("bundle: episode {i} of the manifest: {p}"));
+        }
+        if !seen.insert(e.id.as_str()) {
+            return Err(format!("bundle: episode '{}' is listed twice", e.id));
+        }
+        e.check_dims().map_err(|p| format!("bundle: episode '{}': {p}", e.id))?;
+    }
+    let k = match &m.model {
+        Some(info) => {
+            let s = &info.stats;
+            let k = s.axes.len();
+            if s.mu.len() != k || s.sigma.len() != k {
+                return Err(format!(
+                    "bundle: model '{}' has {k} axes but {} mu and {} sigma",
+                    info.name,
+                    s.mu.len(),
+                    s.sigma.len()
+                ));
+            }
+            if s.mu.iter().any(|v| !v.is_finite()) || s.sigma.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
+                return Err(format!("bundle: model '{}': mu must be finite and sigma finite and positive", info.name));
+            }
+            if info.stride == 0 {
+                return Err(format!("bundle: model '{}': stride 0", info.name));
+            }
+            Some(k)
+        }
+        None => None,
+    };
+    for (id, z) in m.scores.iter().flatten() {
+        if k.is_some_and(|k| z.len() != k) || z.iter().any(|v| !v.is_finite()) {
+            return Err(format!("bundle: the scores of episode '{id}' do not fit the model's axes or are not finite"));
+        }
+    }
+    Ok(())
 }
 
 /// A short stable id of a project's episodes (FNV-1a over the ids), for the bundle id.

@@ -113,6 +113,29 @@ enum Command {
         #[command(subcommand)]
         command: PolicyCommand,
     },
+    /// Evaluate a policy over a grid of targets on two axes (the same seeds in every cell):
+    /// success, T1S and where the nut went per cell, as tables and a heat map PNG.
+    EvalGrid {
+        #[arg(long)]
+        project: PathBuf,
+        /// The policy id (a folder under policies/)
+        #[arg(long)]
+        policy: String,
+        #[arg(long, value_enum)]
+        task: TaskArg,
+        /// The horizontal axis and its targets in sigma units, e.g. "speed=-1,0,1,2,3".
+        #[arg(long)]
+        x: String,
+        /// The vertical axis and its targets, e.g. "right peg=-1,1".
+        #[arg(long)]
+        y: String,
+        /// Rollouts per cell.
+        #[arg(long, default_value_t = 20)]
+        episodes: usize,
+        /// Write the heat map here (PNG).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Evaluate a policy in the simulator at a target and print the paper's metrics.
     Eval {
         #[arg(long)]
@@ -618,6 +641,18 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 policy: popts,
             };
             print!("{}", cli::iterate::run(&project, &opts)?);
+            Ok(())
+        }
+        Command::EvalGrid { project, policy, task, x, y, episodes, out } => {
+            let (x, y) = (cli::eval_grid::parse_axis(&x)?, cli::eval_grid::parse_axis(&y)?);
+            let grid = cli::eval_grid::run_grid(&project, &policy, task.kind(), x, y, episodes)?;
+            print!("policy {policy} on {}, {episodes} rollouts per cell\n", task.kind());
+            print!("{}", cli::eval_grid::tables(&grid, task.kind()));
+            if let Some(path) = out {
+                let title = format!("{policy} on {}: {episodes} rollouts per target", task.kind());
+                cli::eval_grid::draw(&grid, task.kind(), &title, &path)?;
+                println!("\nwrote {}", path.display());
+            }
             Ok(())
         }
         Command::Eval { project, policy, task, episodes, target, auto_target, record } => {

@@ -192,6 +192,33 @@ impl Mutator {
     }
 }
 
+/// The JSON header of a safetensors file `bytes`, with the metadata string under `key` unpacked
+/// into JSON (so that its values can be mutated), and where the data starts.
+pub fn header_of(bytes: &[u8], key: &str) -> (Value, usize) {
+    let n = bytes.get(..8).map_or(0, |b| u64::from_le_bytes(b.try_into().unwrap_or([0; 8])) as usize);
+    let mut h: Value = serde_json::from_slice(bytes.get(8..8 + n).unwrap_or_default()).unwrap_or_default();
+    let inner = h["__metadata__"][key].as_str().and_then(|t| serde_json::from_str::<Value>(t).ok());
+    if let Some(inner) = inner {
+        h["__metadata__"][key] = inner;
+    }
+    (h, 8 + n)
+}
+
+/// The safetensors file of `header` (its `key` metadata packed back into a string) over `data`.
+pub fn file_of(header: &Value, key: &str, data: &[u8]) -> Vec<u8> {
+    let mut h = header.clone();
+    if let Some(m) = h.get_mut("__metadata__").and_then(|m| m.get_mut(key))
+        && !m.is_string()
+    {
+        *m = Value::String(m.to_string());
+    }
+    let text = serde_json::to_vec(&h).unwrap_or_default();
+    let mut out = (text.len() as u64).to_le_bytes().to_vec();
+    out.extend_from_slice(&text);
+    out.extend_from_slice(data);
+    out
+}
+
 /// The result of a fuzz run.
 #[derive(Debug, Default)]
 pub struct Report {

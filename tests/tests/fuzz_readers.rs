@@ -13,30 +13,6 @@ use serde_json::Value;
 
 const CI_CASES: usize = 2000;
 
-/// The safetensors header of `bytes` as JSON, with the episode metadata string unpacked.
-fn header_of(bytes: &[u8]) -> (Value, usize) {
-    let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
-    let mut h: Value = serde_json::from_slice(&bytes[8..8 + n]).unwrap();
-    let meta: Value = serde_json::from_str(h["__metadata__"]["fpl_episode"].as_str().unwrap()).unwrap();
-    h["__metadata__"]["fpl_episode"] = meta;
-    (h, 8 + n)
-}
-
-/// The file of `header` (metadata packed back into a string) over `data`.
-fn file_of(header: &Value, data: &[u8]) -> Vec<u8> {
-    let mut h = header.clone();
-    if let Some(m) = h.get_mut("__metadata__").and_then(|m| m.get_mut("fpl_episode"))
-        && !m.is_string()
-    {
-        *m = Value::String(m.to_string());
-    }
-    let text = serde_json::to_vec(&h).unwrap();
-    let mut out = (text.len() as u64).to_le_bytes().to_vec();
-    out.extend_from_slice(&text);
-    out.extend_from_slice(data);
-    out
-}
-
 fn demo_bytes() -> Vec<u8> {
     let ep = fpl_core::sim::generate_demos(TaskKind::BimodalSquare, 1, 3, &|_| {}).unwrap().remove(0);
     fpl_core::data::encode_episode(&ep).unwrap()
@@ -45,11 +21,15 @@ fn demo_bytes() -> Vec<u8> {
 #[test]
 fn episode_files_never_panic_the_decoder() {
     let seed = demo_bytes();
-    let (header, data_at) = header_of(&seed);
+    let (header, data_at) = fuzz::header_of(&seed, "fpl_episode");
     let path = Path::new("fuzzed.safetensors");
     let decode = |b: &[u8]| decode_episode(b, path).is_ok();
     fuzz::run("episode", fuzz::cases(CI_CASES), &mut |_, b| decode(b), &mut |m, keep| {
-        let input = if m.below(3) == 0 { m.bytes(&seed) } else { file_of(&m.json(&header), &seed[data_at..]) };
+        let input = if m.below(3) == 0 {
+            m.bytes(&seed)
+        } else {
+            fuzz::file_of(&m.json(&header), "fpl_episode", &seed[data_at..])
+        };
         keep("episode", input.clone());
         decode(&input)
     });

@@ -1,4 +1,5 @@
-//! The preference store survives SIGKILL at random moments and two concurrent writers.
+//! The preference store survives SIGKILL at random moments, two concurrent writers, and a full
+//! disk.
 #![allow(clippy::unwrap_used, reason = "test helpers outside #[test] functions")]
 
 use std::collections::HashSet;
@@ -29,11 +30,16 @@ fn every_acknowledged_record_survives_sigkill() {
             .stderr(Stdio::inherit())
             .spawn()
             .unwrap();
-        std::thread::sleep(Duration::from_millis(10 + rng.below(60) as u64));
+        // Kill at a random moment of the appends (after the store is open).
+        let mut stdout = child.stdout.take().unwrap();
+        let mut first = [0u8; 6];
+        stdout.read_exact(&mut first).unwrap();
+        assert_eq!(&first, b"ready\n");
+        std::thread::sleep(Duration::from_micros(rng.below(20_000) as u64));
         child.kill().unwrap(); // SIGKILL on Unix
         child.wait().unwrap();
         let mut out = String::new();
-        child.stdout.take().unwrap().read_to_string(&mut out).unwrap();
+        stdout.read_to_string(&mut out).unwrap();
         acked.extend(out.lines().map(str::to_owned));
 
         let store = PreferenceStore::open(&store_path).unwrap();
@@ -58,6 +64,9 @@ fn every_acknowledged_record_survives_sigkill() {
         assert_eq!(ids.len(), store.entries().len(), "ids are unique");
     }
     assert!(acked.len() >= 10, "the writer got records out ({} acks)", acked.len());
+    // The kills land mid-write often enough that the repair path itself is exercised (10 times
+    // in the 200 rounds of scripts/fuzz.sh).
+    assert!(torn_seen * 20 >= rounds(), "only {torn_seen} torn tails in {} rounds", rounds());
     eprintln!("{} rounds, {} acknowledged records, {torn_seen} torn tails seen and repaired", rounds(), acked.len());
 }
 
@@ -80,8 +89,41 @@ fn two_concurrent_writers_never_interleave() {
     let ids: HashSet<&str> = pairs.iter().map(|p| p.id.as_str()).collect();
     assert_eq!(ids.len(), 300, "ids are unique across writers");
     for out in [&out_a.stdout, &out_b.stdout] {
-        for id in String::from_utf8_lossy(out).lines() {
+        for id in String::from_utf8_lossy(out).lines().filter(|l| *l != "ready") {
             assert!(ids.contains(id), "acknowledged {id} is in the store");
         }
     }
+}
+
+/// A disk that fills up mid-session (a file-size limit, `ulimit -f`, with SIGXFSZ ignored so that
+/// writes fail with EFBIG as on a full disk): the writer stops with an error naming the store,
+/// every label acknowledged before is still there, and once there is room the store appends again.
+#[test]
+fn a_full_disk_is_a_clear_error_and_the_store_keeps_every_earlier_label() {
+    let dir = tempfile::tempdir().unwrap();
+    let store_path = dir.path().join("prefs.jsonl");
+    let run = |limit_kb: usize| {
+        let script = format!("trap '' XFSZ; ulimit -f {limit_kb}; exec \"$0\" \"$1\" full 0");
+        Command::new("bash").args(["-c", &script, WRITER, store_path.to_str().unwrap()]).output().unwrap()
+    };
+    let mut acked: Vec<String> = Vec::new();
+    for limit in [64, 64, 200] {
+        let out = run(limit);
+        assert!(!out.status.success(), "the writer cannot go on past the limit");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains("prefs.jsonl") && err.contains("too large"), "a clear error: {err}");
+        acked.extend(String::from_utf8_lossy(&out.stdout).lines().filter(|l| *l != "ready").map(str::to_owned));
+        let store = PreferenceStore::open(&store_path).unwrap();
+        let present: HashSet<&str> = store.active_pairs().iter().map(|p| p.id.as_str()).collect();
+        for id in &acked {
+            assert!(present.contains(id.as_str()), "limit {limit} kB: acknowledged {id} is missing");
+        }
+    }
+    assert!(acked.len() >= 3, "records were written before the disk filled ({})", acked.len());
+    let mut store = PreferenceStore::open(&store_path).unwrap();
+    let before = store.active_pairs().len();
+    let out = Command::new(WRITER).args([store_path.to_str().unwrap(), "after", "3"]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    store = PreferenceStore::open(&store_path).unwrap();
+    assert_eq!(store.active_pairs().len(), before + 3, "with room again, the store appends");
 }

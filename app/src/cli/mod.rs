@@ -5,6 +5,7 @@ pub mod args;
 pub mod axes;
 pub mod bench;
 pub mod demos;
+pub mod eval_grid;
 pub mod experiment;
 pub mod export_rrd;
 pub mod export_web;

@@ -41,6 +41,26 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     Ok(())
 }
 
+#[cfg(test)]
+thread_local! {
+    /// Test hook: how many of this thread's next [`sync_data`] calls fail.
+    pub(crate) static FAILING_SYNCS: std::cell::Cell<u32> = const { std::cell::Cell::new(0) };
+}
+
+/// fsync of `file`'s data (its content and size). Unit tests can make calls fail through
+/// `FAILING_SYNCS`, as a disk that reports an error after the write would.
+pub(crate) fn sync_data(file: &std::fs::File) -> std::io::Result<()> {
+    #[cfg(test)]
+    if FAILING_SYNCS.with(|n| {
+        let left = n.get();
+        n.set(left.saturating_sub(1));
+        left > 0
+    }) {
+        return Err(std::io::Error::other("injected fsync failure"));
+    }
+    file.sync_data()
+}
+
 /// FNV-1a over `parts`, each followed by a 0 byte, as 16 hex digits: a short stable id of data.
 pub fn fnv1a_hex<'a>(parts: impl IntoIterator<Item = &'a str>) -> String {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;

@@ -339,7 +339,7 @@ impl PreferenceStore {
         line.extend_from_slice(&record);
         line.push(b'\n');
         file.write_all(&line).map_err(io)?;
-        file.sync_data().map_err(io)?;
+        super::fsutil::sync_data(&file).map_err(io)?;
         self.known_len += line.len() as u64;
         self.missing_newline = false;
         self.lines += 1;
@@ -381,5 +381,40 @@ impl PreferenceStore {
             torn_path.display()
         );
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, reason = "tests")]
+    use super::*;
+    use crate::data::{AxisLabel, Verdict};
+
+    /// The write reached the file but its fsync failed: the caller saw an error and sends the
+    /// same submission again. Exactly one judgement is stored, and a new one gets a new id.
+    #[test]
+    fn a_failed_fsync_then_a_retry_stores_the_judgement_once() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("prefs.jsonl");
+        let mut store = PreferenceStore::open(&path).unwrap();
+        let pair = PairRecord {
+            id: String::new(),
+            annotator: "ann".into(),
+            a: "demo-00000".into(),
+            b: "demo-00001".into(),
+            started_unix_ms: 1,
+            ended_unix_ms: 2,
+            labels: vec![AxisLabel { axis: "speed".into(), verdict: Verdict::B, seconds: 1.0 }],
+            submission: crate::data::new_submission_id(),
+        };
+        super::super::fsutil::FAILING_SYNCS.with(|n| n.set(1));
+        let err = store.append_pair(pair.clone()).unwrap_err().to_string();
+        assert!(err.contains("injected fsync failure") && err.contains("prefs.jsonl"), "{err}");
+        let stored = store.append_pair(pair.clone()).unwrap();
+        let reopened = PreferenceStore::open(&path).unwrap();
+        assert_eq!(reopened.entries().len(), 1, "one judgement on disk: {:?}", reopened.entries());
+        assert_eq!(reopened.active_pairs()[0].id, stored.id);
+        let next = store.append_pair(PairRecord { submission: crate::data::new_submission_id(), ..pair }).unwrap();
+        assert_ne!(next.id, stored.id);
     }
 }

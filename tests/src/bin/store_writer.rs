@@ -1,5 +1,6 @@
 //! Test helper: appends preference pairs to a store in a loop and prints each id once the
-//! append has returned (is on disk). Used by the crash-safety and concurrency tests.
+//! append has returned (is on disk), after a first line "ready" once the store is open. Used by
+//! the crash-safety and concurrency tests.
 //! Usage: `store_writer STORE ANNOTATOR COUNT` (COUNT 0 = until killed).
 #![allow(clippy::print_stdout, reason = "acks go to stdout for the parent test")]
 
@@ -23,6 +24,10 @@ fn main() -> std::process::ExitCode {
         }
     };
     let mut out = std::io::stdout().lock();
+    // The parent times its kill from this line: the store is open, appends begin.
+    if writeln!(out, "ready").and_then(|()| out.flush()).is_err() {
+        return std::process::ExitCode::FAILURE;
+    }
     let mut i = 0usize;
     while count == 0 || i < count {
         let t = now_unix_ms();
