@@ -195,3 +195,53 @@ fn a_mutated_reward_model_folder_is_refused_or_scores_without_panic() {
     );
     assert!(use_model(), "the restored model loads and scores");
 }
+
+#[test]
+fn a_mutated_policy_folder_is_refused_or_acts_without_panic() {
+    let dir = tempfile::tempdir().unwrap();
+    let project = small_project(dir.path());
+    let recipe = fpl_core::methods::bc_recipe(&project).unwrap();
+    let mut opts = fpl_core::policy::PolicyOptions { width: 32, ctx_width: 16, n_blocks: 1, ..Default::default() };
+    opts.train.steps = 2;
+    opts.train.batch = 8;
+    opts.train.warmup = 1;
+    let trained = fpl_core::policy::train_on(&project, &recipe, &opts, &mut |_| true).unwrap();
+    let files: Vec<std::path::PathBuf> = ["config.json", "training.json"].iter().map(|f| trained.dir.join(f)).collect();
+    let seeds: Vec<(Vec<u8>, Value)> = files
+        .iter()
+        .map(|f| {
+            let b = std::fs::read(f).unwrap();
+            let v = serde_json::from_slice(&b).unwrap();
+            (b, v)
+        })
+        .collect();
+    let ep = project.load_episode(&project.episodes()[0].id).unwrap();
+    let act = || -> bool {
+        let Ok(policy) = fpl_core::policy::folder::load(dir.path(), &trained.id) else { return false };
+        let target = fpl_core::policy::Target::zero(policy.config.axes.len());
+        let Ok(mut c) = fpl_core::eval::PolicyController::new(&policy, &target, 0) else { return false };
+        (0..3).all(|t| c.act(ep.obs(t)).is_ok())
+    };
+    let label = |k: usize| files[k].file_name().unwrap().to_string_lossy().into_owned();
+    fuzz::run(
+        "policy-folder",
+        fuzz::cases(CI_CASES / 4),
+        &mut |name, b| {
+            let k = (0..files.len()).find(|&k| label(k) == name).unwrap_or(0);
+            std::fs::write(&files[k], b).unwrap();
+            let ok = act();
+            std::fs::write(&files[k], &seeds[k].0).unwrap();
+            ok
+        },
+        &mut |m, keep| {
+            let k = m.below(files.len());
+            let input = m.json_text(&seeds[k].1);
+            std::fs::write(&files[k], &input).unwrap();
+            keep(&label(k), input);
+            let ok = act();
+            std::fs::write(&files[k], &seeds[k].0).unwrap();
+            ok
+        },
+    );
+    assert!(act(), "the restored policy acts");
+}

@@ -71,6 +71,13 @@ impl<'a> PolicyController<'a> {
 
     /// The action for the latest observation.
     pub fn act(&mut self, obs: &[f32]) -> Result<[f32; ACTION_DIM]> {
+        let want = self.policy.config.net.obs_dim;
+        if obs.len() != want {
+            return Err(Error::Invalid(format!(
+                "the policy reads {want}-value observations, this one has {}",
+                obs.len()
+            )));
+        }
         let n_obs = self.policy.config.net.frames_needed();
         while self.history.len() < n_obs {
             self.history.push_back(obs.to_vec());

@@ -36,6 +36,92 @@ pub struct PolicyConfig {
     pub reward_model: Option<String>,
 }
 
+impl PolicyConfig {
+    /// The sizes against each other and against caps far above any trained policy, so that a
+    /// damaged `config.json` is an error, not a panic or a request for terabytes.
+    pub fn check(&self) -> Result<()> {
+        let (n, m) = (&self.net, &self.norm);
+        let bad = |p: String| Err(Error::Invalid(format!("policy configuration: {p}")));
+        let cap = crate::data::MAX_DIM;
+        for (name, v, lo, hi) in [
+            ("obs_dim", n.obs_dim, 1, cap),
+            ("n_obs", n.n_obs, 1, 16),
+            ("action_dim", n.action_dim, 4, cap),
+            ("horizon", n.horizon, 1, 256),
+            ("cond_dim", n.cond_dim, 0, 4096),
+            ("width", n.width, 1, 8192),
+            ("ctx_width", n.ctx_width, 1, 8192),
+            ("n_blocks", n.n_blocks, 0, 64),
+            ("time_dim", n.time_dim, 2, 1024),
+            ("extra_obs", n.extra_obs, 0, cap),
+            ("history", n.history.len(), 0, 16),
+            ("n_exec", self.n_exec, 1, n.horizon),
+        ] {
+            if !(lo..=hi).contains(&v) {
+                return bad(format!("{name} {v} is outside {lo}..={hi}"));
+            }
+        }
+        if let Some(l) = n.history.iter().find(|&&l| l > 100_000) {
+            return bad(format!("history lag {l} is over 100000 steps"));
+        }
+        if let super::Arch::Transformer(t) = &n.arch
+            && (t.heads == 0
+                || t.d_model == 0
+                || !t.d_model.is_multiple_of(2 * t.heads)
+                || t.layers == 0
+                || t.d_model > 4096
+                || t.layers > 64)
+        {
+            return bad(format!(
+                "transformer width {} must be a positive multiple of twice its {} heads (at most 4096), with 1 to 64 layers",
+                t.d_model, t.heads
+            ));
+        }
+        if n.cond_dim != self.axes.len() {
+            return bad(format!("{} axes named for a conditioning of {} values", self.axes.len(), n.cond_dim));
+        }
+        let frame = n.obs_dim + n.extra_obs;
+        if m.obs_mean.len() != frame || m.obs_std.len() != frame {
+            return bad(format!(
+                "obs_mean ({}) and obs_std ({}) must have obs_dim + extra_obs = {frame} values",
+                m.obs_mean.len(),
+                m.obs_std.len()
+            ));
+        }
+        if m.act_mean.len() != n.chunk_dim() || m.act_std.len() != n.chunk_dim() {
+            return bad(format!(
+                "act_mean ({}) and act_std ({}) must have horizon x action_dim = {} values",
+                m.act_mean.len(),
+                m.act_std.len(),
+                n.chunk_dim()
+            ));
+        }
+        if !m.obs_range.is_empty() && m.obs_range.len() != frame {
+            return bad(format!("obs_range has {} values for frames of {frame}", m.obs_range.len()));
+        }
+        let finite = |v: &[f32]| v.iter().all(|x| x.is_finite());
+        if !(finite(&m.obs_mean) && finite(&m.act_mean))
+            || !m.obs_std.iter().chain(&m.act_std).all(|s| s.is_finite() && *s > 0.0)
+        {
+            return bad("the normaliser's means must be finite and its standard deviations finite and positive".into());
+        }
+        let reads_past = |off: usize, len: usize| off.checked_add(len).is_none_or(|end| end > n.obs_dim);
+        if reads_past(m.grip_offset, 3) {
+            return bad(format!("grip_offset {} reads past the {}-value observation", m.grip_offset, n.obs_dim));
+        }
+        if let Some(a) = m.anchors.iter().find(|a| reads_past(a.offset, 2)) {
+            return bad(format!("an anchor at offset {} reads past the observation", a.offset));
+        }
+        if n.extra_obs != 2 * m.anchors.len() {
+            return bad(format!("extra_obs {} for {} anchors (two values each)", n.extra_obs, m.anchors.len()));
+        }
+        if let Some(o) = m.relative_offsets.iter().chain(&m.object_offsets).find(|&&o| reads_past(o, 3)) {
+            return bad(format!("an object offset {o} reads past the observation"));
+        }
+        Ok(())
+    }
+}
+
 /// Network plus weights.
 pub struct FlowPolicy {
     pub config: PolicyConfig,
@@ -54,14 +140,7 @@ const CHUNK_CLIP: f32 = 15.0;
 impl FlowPolicy {
     /// A freshly initialised policy.
     pub fn new(config: PolicyConfig, seed: u64) -> Result<Self> {
-        if let super::Arch::Transformer(t) = &config.net.arch
-            && (t.heads == 0 || t.d_model == 0 || !t.d_model.is_multiple_of(2 * t.heads) || t.layers == 0)
-        {
-            return Err(Error::Invalid(format!(
-                "transformer width {} must be a positive multiple of twice its {} heads, with at least one layer",
-                t.d_model, t.heads
-            )));
-        }
+        config.check()?;
         let mut params = Params::new();
         let net = PolicyNet::new(&config.net, &mut params);
         params.init(seed, 0xF10F_0000);
