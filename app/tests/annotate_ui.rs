@@ -193,6 +193,7 @@ fn project_with_speed_label(dir: &std::path::Path) -> fpl_core::data::Project {
             ended_unix_ms: 2,
             labels: vec![fpl_core::data::AxisLabel { axis: "speed".into(), verdict: Verdict::A, seconds: 1.0 }],
             submission: String::new(),
+            content: Vec::new(),
         })
         .unwrap();
     project

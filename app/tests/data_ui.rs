@@ -17,6 +17,7 @@ fn pair(a: &str, b: &str, who: &str, axis: &str) -> PairRecord {
         ended_unix_ms: 2,
         labels: vec![AxisLabel { axis: axis.into(), verdict: Verdict::B, seconds: 0.5 }],
         submission: String::new(),
+        content: Vec::new(),
     }
 }
 

@@ -1,6 +1,6 @@
 //! Fuzzing the web bundle reader: mutated bundles (bytes, or values of the manifest) are refused
 //! with a sentence or open into a workspace whose model statistics fit its curves; never a panic.
-//! 500 cases here; `scripts/fuzz.sh` runs 100 000.
+//! 2 000 cases here; `scripts/fuzz.sh` runs 100 000.
 #![allow(clippy::unwrap_used, reason = "tests")]
 
 mod common;
@@ -29,7 +29,7 @@ fn a_mutated_bundle_is_refused_or_opens_whole() {
         drop(ws);
         true
     };
-    fuzz::run("bundle", fuzz::cases(500), &mut |_, b| open(b), &mut |m, keep| {
+    fuzz::run("bundle", fuzz::cases(2000), &mut |_, b| open(b), &mut |m, keep| {
         let input = if m.below(3) == 0 {
             m.bytes(&seed)
         } else {

@@ -21,6 +21,7 @@ fn pair(a: &str, b: &str) -> PairRecord {
         ended_unix_ms: 1_700_000_004_000,
         labels: vec![AxisLabel { axis: "speed".into(), verdict: Verdict::A, seconds: 2.5 }],
         submission: String::new(),
+        content: Vec::new(),
     }
 }
 

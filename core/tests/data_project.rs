@@ -24,6 +24,7 @@ fn tiny_episode(id: &str) -> Episode {
             targets: None,
             expert: None,
             mode: "left".into(),
+            content_hash: String::new(),
         },
         observations: (0..(len + 1) * d).map(|i| i as f32 * 0.5).collect(),
         actions: (0..len * a).map(|i| -(i as f32)).collect(),
@@ -47,7 +48,12 @@ fn project_stores_and_reopens_episodes() {
     p.add_episodes(&[tiny_episode("demo-00000"), tiny_episode("demo-00001")]).unwrap();
     let p = Project::open(dir.path()).unwrap();
     assert_eq!(p.episodes().len(), 2);
-    assert_eq!(p.load_episode("demo-00001").unwrap(), tiny_episode("demo-00001"));
+    let mut stored = tiny_episode("demo-00001");
+    stored.meta.content_hash = stored.content_hash();
+    assert_eq!(p.load_episode("demo-00001").unwrap(), stored, "as added, with its content hash");
+    let mut moved = tiny_episode("demo-00001");
+    moved.observations[3] += 1e-3;
+    assert_ne!(moved.content_hash(), stored.meta.content_hash, "any change to the arrays changes the hash");
     assert!(p.load_episode("demo-00009").is_err());
 }
 
@@ -143,6 +149,7 @@ fn pair_ids_are_checked_before_an_export_writes_anything() {
         ended_unix_ms: 0,
         labels: vec![],
         submission: String::new(),
+        content: Vec::new(),
     };
     let bad = fpl_core::data::PairRecord { id: "../../escaped".into(), ..good.clone() };
     let err = fpl_core::data::export_fpl_layout(&[&good, &bad], &out).unwrap_err().to_string();

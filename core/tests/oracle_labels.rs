@@ -107,6 +107,7 @@ fn fpl_layout_round_trips_verdicts() {
                 },
             ],
             submission: String::new(),
+            content: Vec::new(),
         })
         .collect();
     let dir = tempfile::tempdir().unwrap();

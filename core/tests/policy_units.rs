@@ -110,6 +110,7 @@ fn meta(first: Option<usize>, outcome: Outcome, on: Option<(usize, &str)>) -> Ep
         targets: None,
         expert: None,
         mode: String::new(),
+        content_hash: String::new(),
     }
 }
 

@@ -15,6 +15,7 @@ fn pair(a: &str, b: &str, axis: &str, v: Verdict) -> PairRecord {
         ended_unix_ms: 2,
         labels: vec![AxisLabel { axis: axis.into(), verdict: v, seconds: 1.0 }],
         submission: String::new(),
+        content: Vec::new(),
     }
 }
 

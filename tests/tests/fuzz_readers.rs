@@ -57,7 +57,7 @@ fn a_mutated_episode_index_is_an_error_not_a_panic() {
         let seqs = fpl_core::reward::Sequences::load(&p, 4, None).is_ok();
         loaded && seqs
     };
-    fuzz::run("index", fuzz::cases(CI_CASES / 4), &mut |_, b| open_all(b), &mut |m, keep| {
+    fuzz::run("index", fuzz::cases(CI_CASES), &mut |_, b| open_all(b), &mut |m, keep| {
         let input = m.json_text(&index);
         keep("index.json", input.clone());
         open_all(&input)
@@ -82,6 +82,7 @@ fn pair(i: usize) -> PairRecord {
             AxisLabel { axis: "right peg".into(), verdict: Verdict::Equal, seconds: 0.5 },
         ],
         submission: format!("sub-{i}"),
+        content: Vec::new(),
     }
 }
 
@@ -118,7 +119,7 @@ fn a_mutated_store_parses_and_an_append_keeps_every_readable_record() {
         }
         problems.is_empty()
     };
-    fuzz::run("store", fuzz::cases(CI_CASES / 4), &mut |_, b| check(b), &mut |m, keep| {
+    fuzz::run("store", fuzz::cases(CI_CASES), &mut |_, b| check(b), &mut |m, keep| {
         let input = if m.below(2) == 0 {
             m.bytes(&seed)
         } else {
@@ -175,7 +176,7 @@ fn a_mutated_reward_model_folder_is_refused_or_scores_without_panic() {
     let label = |k: usize| files[k].file_name().unwrap().to_string_lossy().into_owned();
     fuzz::run(
         "reward-folder",
-        fuzz::cases(CI_CASES / 4),
+        fuzz::cases(CI_CASES),
         &mut |name, b| {
             let k = (0..files.len()).find(|&k| label(k) == name).unwrap_or(0);
             std::fs::write(&files[k], b).unwrap();
@@ -225,7 +226,7 @@ fn a_mutated_policy_folder_is_refused_or_acts_without_panic() {
     let label = |k: usize| files[k].file_name().unwrap().to_string_lossy().into_owned();
     fuzz::run(
         "policy-folder",
-        fuzz::cases(CI_CASES / 4),
+        fuzz::cases(CI_CASES),
         &mut |name, b| {
             let k = (0..files.len()).find(|&k| label(k) == name).unwrap_or(0);
             std::fs::write(&files[k], b).unwrap();

@@ -121,3 +121,28 @@ fn bad_models_and_label_sets_are_refused_with_reasons() {
     let err = reward::train_project(&p, &opts, &HashMap::new(), &mut |_| {}).err().unwrap().to_string();
     assert!(err.contains("no labelled pairs"), "{err}");
 }
+
+/// Every label records the content hashes of its two episodes; once an episode is replaced by
+/// other content under the same id, its labels are stale: reported and not trained on.
+#[test]
+fn a_label_whose_episode_changed_is_stale_and_not_trained_on() {
+    let dir = tempfile::tempdir().unwrap();
+    let (mut project, cache) = labelled_project(dir.path(), TaskKind::BimodalSquare, 8, 10);
+    let store = PreferenceStore::open(&project.prefs_path()).unwrap();
+    let pairs: Vec<_> = store.active_pairs().into_iter().cloned().collect();
+    assert!(pairs.iter().all(|p| p.content.len() == 2 && !project.is_stale(p)), "every label has both hashes");
+    let changed = pairs[0].a.clone();
+    let mut other = fpl_core::sim::generate_demos(TaskKind::BimodalSquare, 1, 99, &|_| {}).unwrap().remove(0);
+    other.meta.id = changed.clone();
+    project.remove_episodes(|m| m.id == changed).unwrap();
+    project.add_episodes(&[other]).unwrap();
+    let project = Project::open(dir.path()).unwrap();
+    let stale: Vec<String> = pairs.iter().filter(|p| p.a == changed || p.b == changed).map(|p| p.id.clone()).collect();
+    for p in &pairs {
+        assert_eq!(project.is_stale(p), stale.contains(&p.id), "pair {} ({} vs {})", p.id, p.a, p.b);
+    }
+    let opts = RewardOptions { epochs: 1, stride: 16, ..RewardOptions::default() };
+    let trained = reward::train_project(&project, &opts, cache.map(), &mut |_| {}).unwrap();
+    assert_eq!(trained.stale, stale);
+    assert_eq!(trained.stats.n_train_pairs + trained.stats.n_val_pairs, pairs.len() - stale.len());
+}

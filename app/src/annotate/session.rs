@@ -174,6 +174,7 @@ impl Session {
             ended_unix_ms: now_unix_ms(),
             labels,
             submission: p.submission.clone(),
+            content: Vec::new(),
         })
     }
 

@@ -60,6 +60,13 @@ pub fn train(project_dir: &Path, mode: super::args::ModeArg, opts: &RewardOption
     if let Some(s) = &trained.outcome.stopped {
         out += &format!("warning: {s}\n");
     }
+    if !trained.stale.is_empty() {
+        out += &format!(
+            "warning: {} stale labels left out (an episode changed since it was judged): {}\n",
+            trained.stale.len(),
+            trained.stale.join(", ")
+        );
+    }
     out += &format!("saved to {}\n", trained.dir.display());
     Ok(out)
 }

@@ -196,6 +196,10 @@ pub struct EpisodeMeta {
     /// A short description of the mode (e.g. "left", "bread>can x2") for filters and summaries.
     #[serde(default)]
     pub mode: String,
+    /// FNV-1a of the episode's arrays (observations, actions, poses), set when the episode is
+    /// added to a project (empty in projects made before it existed). Labels record it.
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub content_hash: String,
 }
 
 /// The longest episode accepted, in steps (the tasks' horizons are below 1 000).
@@ -249,6 +253,13 @@ impl Episode {
     pub fn pose(&self, t: usize, body: usize) -> &[f32] {
         let off = (t * self.meta.n_bodies + body) * 7;
         &self.poses[off..off + 7]
+    }
+
+    /// The FNV-1a hash of the arrays, as [`EpisodeMeta::content_hash`] records it.
+    pub fn content_hash(&self) -> String {
+        let bytes = |v: &[f32]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
+        let parts = [bytes(&self.observations), bytes(&self.actions), bytes(&self.poses)];
+        super::fnv1a_bytes_hex(parts.iter().map(Vec::as_slice))
     }
 
     /// Checks that the arrays have the sizes the metadata promises.

@@ -63,8 +63,13 @@ pub(crate) fn sync_data(file: &std::fs::File) -> std::io::Result<()> {
 
 /// FNV-1a over `parts`, each followed by a 0 byte, as 16 hex digits: a short stable id of data.
 pub fn fnv1a_hex<'a>(parts: impl IntoIterator<Item = &'a str>) -> String {
+    fnv1a_bytes_hex(parts.into_iter().map(str::as_bytes))
+}
+
+/// [`fnv1a_hex`] over byte strings.
+pub fn fnv1a_bytes_hex<'a>(parts: impl IntoIterator<Item = &'a [u8]>) -> String {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in parts.into_iter().flat_map(|s| s.bytes().chain(std::iter::once(0))) {
+    for b in parts.into_iter().flat_map(|s| s.iter().copied().chain(std::iter::once(0))) {
         h ^= u64::from(b);
         h = h.wrapping_mul(0x0100_0000_01b3);
     }

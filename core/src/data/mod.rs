@@ -16,7 +16,7 @@ pub use episode::{
     Episode, EpisodeMeta, Event, EventKind, MAX_DIM, MAX_EPISODE_LEN, Outcome, Peg, RearrangeOutcome, Source, TaskKind,
 };
 pub use episode_io::{decode_episode, encode_episode};
-pub use fsutil::{fnv1a_hex, read_json, write_atomic, write_json};
+pub use fsutil::{fnv1a_bytes_hex, fnv1a_hex, read_json, write_atomic, write_json};
 pub use ids::{MAX_ID_LEN, check_id, id_problem};
 pub use prefs::{AxisLabel, PREFS_SCHEMA, PairRecord, StoreEntry, Verdict, new_submission_id, now_unix_ms, submitted};
 pub use prefs_io::{export_csv, export_fpl_layout, import_fpl_layout, same_judgement};

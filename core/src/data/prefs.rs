@@ -69,6 +69,11 @@ pub struct PairRecord {
     /// and answers with that pair, so a retry after a lost answer never stores a judgement twice.
     #[serde(default, skip_serializing_if = "String::is_empty")]
     pub submission: String,
+    /// The content hashes of episodes `a` and `b` when they were judged
+    /// ([`super::EpisodeMeta::content_hash`]; empty: not recorded). A label whose episode has
+    /// changed since is stale: reported, and not trained on.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub content: Vec<String>,
 }
 
 /// The active pair of `entries` made by submission `submission` (none for an empty id).

@@ -92,6 +92,7 @@ pub fn import_fpl_layout(dir: &Path) -> Result<Vec<PairRecord>> {
             ended_unix_ms: info.ended_unix_ms,
             labels,
             submission: String::new(),
+            content: Vec::new(),
         });
     }
     Ok(out)
@@ -153,6 +154,7 @@ mod tests {
             ended_unix_ms: 0,
             labels: vec![axis("=HYPERLINK(\"http://x\",\"y\")"), axis("+1"), axis("-speed"), axis("speed, \"fast\"")],
             submission: String::new(),
+            content: Vec::new(),
         };
         let csv = export_csv(&[&p]);
         let rows: Vec<&str> = csv.lines().skip(1).collect();

@@ -406,6 +406,7 @@ mod tests {
             ended_unix_ms: 2,
             labels: vec![AxisLabel { axis: "speed".into(), verdict: Verdict::B, seconds: 1.0 }],
             submission: crate::data::new_submission_id(),
+            content: Vec::new(),
         };
         super::super::fsutil::FAILING_SYNCS.with(|n| n.set(1));
         let err = store.append_pair(pair.clone()).unwrap_err().to_string();

@@ -193,10 +193,14 @@ impl Project {
                 )));
             }
         }
+        let mut metas = Vec::with_capacity(episodes.len());
         for ep in episodes {
-            write_atomic(&self.episode_path(&ep.meta.id), &encode_episode(ep)?)?;
+            let mut ep = ep.clone();
+            ep.meta.content_hash = ep.content_hash();
+            write_atomic(&self.episode_path(&ep.meta.id), &encode_episode(&ep)?)?;
+            metas.push(ep.meta);
         }
-        self.episodes.extend(episodes.iter().map(|e| e.meta.clone()));
+        self.episodes.extend(metas);
         self.write_index()
     }
 
@@ -217,6 +221,21 @@ impl Project {
         let text =
             serde_json::to_vec(&self.episodes).map_err(|e| Error::Invalid(format!("{}: {e}", index.display())))?;
         write_atomic(&index, &text)
+    }
+
+    /// The content hashes of episodes `a` and `b` as a label records them (empty where the
+    /// project has none).
+    pub fn content_of(&self, a: &str, b: &str) -> Vec<String> {
+        let hash = |id: &str| self.episode_meta(id).map(|m| m.content_hash.clone()).unwrap_or_default();
+        let (ha, hb) = (hash(a), hash(b));
+        if ha.is_empty() || hb.is_empty() { Vec::new() } else { vec![ha, hb] }
+    }
+
+    /// Whether `pair` was judged on other content than the project's episodes now hold (an
+    /// episode regenerated or replaced since); false where either side has no hash.
+    pub fn is_stale(&self, pair: &super::PairRecord) -> bool {
+        let now = self.content_of(&pair.a, &pair.b);
+        pair.content.len() == 2 && now.len() == 2 && pair.content != now
     }
 
     /// The project's preference store file.

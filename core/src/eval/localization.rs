@@ -262,6 +262,7 @@ mod tests {
             targets: None,
             expert: None,
             mode: String::new(),
+            content_hash: String::new(),
         }
     }
 

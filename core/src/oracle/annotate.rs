@@ -34,6 +34,7 @@ pub fn annotate_with(
         };
         let started_unix_ms = now_unix_ms();
         let labels = oracle.label(ma, mb);
+        let content = project.content_of(&a, &b);
         let record = PairRecord {
             id: String::new(),
             annotator: annotator.clone(),
@@ -43,6 +44,7 @@ pub fn annotate_with(
             ended_unix_ms: now_unix_ms(),
             labels,
             submission: String::new(),
+            content,
         };
         let stored = store.append_pair(record)?;
         on_pair(&stored);

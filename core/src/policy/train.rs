@@ -325,7 +325,7 @@ mod tests {
             n_exec: 2,
             task: TaskKind::BimodalSquare,
             method: "test".into(),
-            axes: Vec::new(),
+            axes: (0..cond_dim).map(|i| format!("axis {i}")).collect(),
             reward_model: None,
         };
         let policy = FlowPolicy::new(config, 3).unwrap();

@@ -78,6 +78,8 @@ pub struct TrainedReward {
     pub stats: RewardStats,
     pub labels_train: usize,
     pub labels_val: usize,
+    /// Ids of the pairs left out because an episode changed since it was judged.
+    pub stale: Vec<String>,
 }
 
 /// The texts a text-mode model needs embeddings for: every label phrasing and every axis name.
@@ -118,7 +120,8 @@ pub fn train_project_until(
     let axes = PolicyAxes::load(project.root())?
         .ok_or_else(|| Error::NoPolicyAxes { project: project.root().to_path_buf() })?;
     let store = PreferenceStore::open(&project.prefs_path())?;
-    let pairs = store.active_pairs();
+    let (stale, pairs): (Vec<_>, Vec<_>) = store.active_pairs().into_iter().partition(|p| project.is_stale(p));
+    let stale: Vec<String> = stale.iter().map(|p| p.id.clone()).collect();
     let known: std::collections::HashSet<&str> = project.episodes().iter().map(|m| m.id.as_str()).collect();
     if let Some(problem) = store.unknown_episodes(&known).first() {
         return Err(Error::Invalid(problem.clone()));
@@ -186,5 +189,13 @@ pub fn train_project_until(
     };
     let name = opts.name.clone().unwrap_or_else(|| format!("reward-{mode}-s{}", opts.seed));
     let dir = folder::save(project.root(), &name, &model, &stats, &scores, &curves)?;
-    Ok(TrainedReward { name, dir, outcome, stats, labels_train: labels.train.len(), labels_val: labels.val.len() })
+    Ok(TrainedReward {
+        name,
+        dir,
+        outcome,
+        stats,
+        labels_train: labels.train.len(),
+        labels_val: labels.val.len(),
+        stale,
+    })
 }

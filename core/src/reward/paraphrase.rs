@@ -58,7 +58,9 @@ pub fn phrasing_accuracy(
         return Err(Error::Invalid(format!("{} paraphrase lists for {k} policy axes", paraphrases.len())));
     }
     let store = PreferenceStore::open(&project.prefs_path())?;
-    let labels = build_labels(&store.active_pairs(), &axes, false, loaded.stats.seed)?;
+    // The pairs training read (stale ones left out), so the split is the one it drew.
+    let pairs: Vec<_> = store.active_pairs().into_iter().filter(|p| !project.is_stale(p)).collect();
+    let labels = build_labels(&pairs, &axes, false, loaded.stats.seed)?;
     let seqs = Sequences::load(project, config.stride, Some((config.obs_mean.clone(), config.obs_std.clone())))?;
     let mut out = Vec::with_capacity(k);
     for (a, name) in config.axes.iter().enumerate() {

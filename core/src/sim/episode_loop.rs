@@ -67,6 +67,7 @@ impl EpisodeRecorder {
             targets: None,
             expert: None,
             mode: String::new(),
+            content_hash: String::new(),
         };
         Episode { meta, observations: self.obs, actions: self.actions, poses: self.poses }
     }

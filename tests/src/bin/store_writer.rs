@@ -48,6 +48,7 @@ fn main() -> std::process::ExitCode {
                 },
             ],
             submission: String::new(),
+            content: Vec::new(),
         };
         match store.append_pair(pair) {
             Ok(p) => {

@@ -196,7 +196,8 @@ impl AnnotateView {
     /// Submits the current pair (Enter).
     pub fn submit(&mut self, ws: &mut Workspace, ctx: &egui::Context) {
         match self.session.record(&self.annotator) {
-            Ok(record) => {
+            Ok(mut record) => {
+                record.content = ws.project.content_of(&record.a, &record.b);
                 if let Err(e) = ws.store.append(record.clone()) {
                     self.message = Some((true, e));
                     return;
