@@ -646,7 +646,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::EvalGrid { project, policy, task, x, y, episodes, out } => {
             let (x, y) = (cli::eval_grid::parse_axis(&x)?, cli::eval_grid::parse_axis(&y)?);
             let grid = cli::eval_grid::run_grid(&project, &policy, task.kind(), x, y, episodes)?;
-            print!("policy {policy} on {}, {episodes} rollouts per cell\n", task.kind());
+            println!("policy {policy} on {}, {episodes} rollouts per cell", task.kind());
             print!("{}", cli::eval_grid::tables(&grid, task.kind()));
             if let Some(path) = out {
                 let title = format!("{policy} on {}: {episodes} rollouts per target", task.kind());

@@ -109,7 +109,7 @@ impl Mutator {
     /// character, a range deleted or duplicated, random bytes inserted, a truncation.
     pub fn bytes(&mut self, seed: &[u8]) -> Vec<u8> {
         let mut b = seed.to_vec();
-        for _ in 0..1 + self.rng.below(4) {
+        for _ in 0..=self.rng.below(4) {
             let n = b.len();
             match self.rng.below(7) {
                 0 if n > 0 => {
@@ -135,7 +135,7 @@ impl Mutator {
                 }
                 4 => {
                     let at = self.rng.below(n + 1);
-                    let extra: Vec<u8> = (0..1 + self.rng.below(16)).map(|_| self.rng.below(256) as u8).collect();
+                    let extra: Vec<u8> = (0..=self.rng.below(16)).map(|_| self.rng.below(256) as u8).collect();
                     b.splice(at..at, extra);
                 }
                 5 if n > 0 => b.truncate(self.rng.below(n)),
@@ -159,7 +159,7 @@ impl Mutator {
     /// array shortened or lengthened.
     pub fn json(&mut self, seed: &Value) -> Value {
         let mut v = seed.clone();
-        for _ in 0..1 + self.rng.below(3) {
+        for _ in 0..=self.rng.below(3) {
             let mut all = Vec::new();
             paths(&v, &mut Vec::new(), &mut all);
             let path = all[self.rng.below(all.len())].clone();
@@ -219,6 +219,9 @@ pub fn file_of(header: &Value, key: &str, data: &[u8]) -> Vec<u8> {
     out
 }
 
+/// What a target calls with the input it is about to read: (label, bytes).
+pub type Keep<'a> = dyn FnMut(&str, Vec<u8>) + 'a;
+
 /// The result of a fuzz run.
 #[derive(Debug, Default)]
 pub struct Report {
@@ -245,7 +248,7 @@ pub fn run(
     name: &str,
     n: usize,
     replay: &mut dyn FnMut(&str, &[u8]) -> bool,
-    target: &mut dyn FnMut(&mut Mutator, &mut dyn FnMut(&str, Vec<u8>)) -> bool,
+    target: &mut dyn FnMut(&mut Mutator, &mut Keep<'_>) -> bool,
 ) -> Report {
     let mut report = Report { target: name.to_owned(), ..Default::default() };
     let corpus = repo_dir().join("tests").join("fuzz-corpus").join(name);

@@ -108,13 +108,14 @@ fn a_mutated_store_parses_and_an_append_keeps_every_readable_record() {
         let before: Vec<String> = store.entries().iter().map(|e| e.id().to_owned()).collect();
         let added = store.append_pair(pair(99));
         let reopened = PreferenceStore::open(&path).unwrap();
-        let after: std::collections::HashSet<&str> = reopened.entries().iter().map(|e| e.id()).collect();
+        let after: std::collections::HashSet<&str> =
+            reopened.entries().iter().map(fpl_core::data::StoreEntry::id).collect();
         for id in &before {
             assert!(after.contains(id.as_str()), "record {id} was lost by an append");
         }
         if let Ok(p) = &added {
             assert!(after.contains(p.id.as_str()), "the appended record {} is missing", p.id);
-            let ids: Vec<&str> = reopened.entries().iter().map(|e| e.id()).collect();
+            let ids: Vec<&str> = reopened.entries().iter().map(fpl_core::data::StoreEntry::id).collect();
             assert_eq!(ids.iter().filter(|i| **i == p.id).count(), 1, "the new id {} is unique", p.id);
         }
         problems.is_empty()

@@ -100,9 +100,8 @@ impl PolicyConfig {
             return bad(format!("obs_range has {} values for frames of {frame}", m.obs_range.len()));
         }
         let finite = |v: &[f32]| v.iter().all(|x| x.is_finite());
-        if !(finite(&m.obs_mean) && finite(&m.act_mean))
-            || !m.obs_std.iter().chain(&m.act_std).all(|s| s.is_finite() && *s > 0.0)
-        {
+        let positive = |v: &[f32]| v.iter().all(|s| s.is_finite() && *s > 0.0);
+        if !(finite(&m.obs_mean) && finite(&m.act_mean) && positive(&m.obs_std) && positive(&m.act_std)) {
             return bad("the normaliser's means must be finite and its standard deviations finite and positive".into());
         }
         let reads_past = |off: usize, len: usize| off.checked_add(len).is_none_or(|end| end > n.obs_dim);
