@@ -7,6 +7,7 @@
 #   FPL_FUZZ_CASES=20000 scripts/fuzz.sh   fewer cases
 set -euo pipefail
 cd "$(dirname "$0")/.."
+export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/fpl-target}"
 scripts/setup.sh >/dev/null
 source scripts/env.sh
 export FPL_FUZZ_CASES="${FPL_FUZZ_CASES:-100000}"

@@ -100,7 +100,7 @@ pub fn import_fpl_layout(dir: &Path) -> Result<Vec<PairRecord>> {
 
 /// A CSV cell. Text that a spreadsheet would run as a formula (starting with =, +, -, @, a tab
 /// or a carriage return: an axis is free text) gets a leading apostrophe, so it shows as text.
-fn csv_field(s: &str) -> String {
+pub(crate) fn csv_field(s: &str) -> String {
     let s = if s.starts_with(['=', '+', '-', '@', '\t', '\r']) { format!("'{s}") } else { s.to_owned() };
     if s.contains([',', '"', '\n', '\r']) { format!("\"{}\"", s.replace('"', "\"\"")) } else { s }
 }

@@ -170,7 +170,9 @@ pub fn table_markdown(results: &[UnitResult]) -> String {
 pub fn write_reports(out: &Path, results: &[UnitResult]) -> Result<()> {
     let mut csv = String::from("task,eval,method,seed,metric,value\n");
     for r in rows(results) {
-        let _ = writeln!(csv, "{},{},{},{},{},{}", r.task, r.eval, r.method, r.seed, r.metric, r.value);
+        // Metric names carry axis names (typed by people): quoted and neutralised as any cell.
+        let f = |v: &dyn std::fmt::Display| crate::data::csv_field(&v.to_string());
+        let _ = writeln!(csv, "{},{},{},{},{},{}", f(&r.task), f(&r.eval), f(&r.method), r.seed, f(&r.metric), r.value);
     }
     crate::data::write_atomic(&out.join("results.csv"), csv.as_bytes())?;
     crate::data::write_json(&out.join("results.json"), results)?;
