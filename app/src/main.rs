@@ -364,6 +364,24 @@ enum RewardCommand {
         #[arg(long)]
         json: bool,
     },
+    /// The reward-analysis figure (PNG): one episode's per-step reward on every axis with its
+    /// events marked, and another model's curve (a single-preference model) below on the same steps.
+    Figure {
+        #[arg(long)]
+        project: PathBuf,
+        /// The reward model (default: the project's current one).
+        #[arg(long)]
+        model: Option<String>,
+        /// The model below: a model of this project, or OTHER/models/NAME of a project with the
+        /// same episodes.
+        #[arg(long)]
+        compare: String,
+        /// The episode (default: the first with the most placements).
+        #[arg(long)]
+        episode: Option<String>,
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// The per-step reward curve of an episode along an axis, as CSV.
     Curve {
         #[arg(long)]
@@ -672,6 +690,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Reward { command: RewardCommand::Paraphrases { project, model, add, json } } => {
             print!("{}", cli::paraphrase::paraphrases(&project, model.as_deref(), &add, json)?);
+            Ok(())
+        }
+        Command::Reward { command: RewardCommand::Figure { project, model, compare, episode, out } } => {
+            print!("{}", cli::reward_figure::figure(&project, model.as_deref(), &compare, episode.as_deref(), &out)?);
             Ok(())
         }
         Command::Reward { command: RewardCommand::Curve { project, episode, axis, out } } => {

@@ -87,6 +87,14 @@ fn reward_commands_train_score_and_print_curves() {
         let trained = row["trained"].as_f64().map(|v| v as f32);
         assert_eq!(trained, stats.val_acc[a], "axis {a}: {row}");
     }
+    // The reward figure: a PNG of the first episode with a placement, this model above and below.
+    let png = dir.path().join("figure.png");
+    let out = fpl_app::cli::reward_figure::figure(&root, None, &model, None, &png).unwrap();
+    assert!(out.contains("events"), "{out}");
+    let img = image::open(&png).unwrap();
+    assert_eq!((img.width(), img.height()), (1100, 720));
+    let err = fpl_app::cli::reward_figure::figure(&root, None, &model, Some("demo-99999"), &png).unwrap_err();
+    assert!(err.to_string().contains("demo-99999"), "{err}");
     let err = fpl_app::cli::paraphrase::paraphrases(&root, None, &["colour=it is red".to_owned()], false)
         .unwrap_err()
         .to_string();

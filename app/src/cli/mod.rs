@@ -15,6 +15,7 @@ pub mod plots;
 pub mod policy;
 pub mod prefs;
 pub mod reward;
+pub mod reward_figure;
 pub mod sim_info;
 
 use indicatif::{ProgressBar, ProgressStyle};

@@ -138,7 +138,7 @@ pub fn curve(project_dir: &Path, episode: &str, axis: &str) -> anyhow::Result<St
 
 /// A model to compare with: a model of this project by name, or a model folder of another project
 /// with the same episodes (`OTHER/models/NAME`, as the experiment's single-preference project has).
-fn compare_model(project: &Project, name_or_dir: &str) -> anyhow::Result<crate::inspect::ModelCurves> {
+pub(crate) fn compare_model(project: &Project, name_or_dir: &str) -> anyhow::Result<crate::inspect::ModelCurves> {
     if crate::inspect::list_models(project.root()).iter().any(|m| m == name_or_dir) {
         return crate::inspect::load_model(project, Some(name_or_dir)).map_err(anyhow::Error::msg);
     }
