@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The browser test of the web build: builds it (scripts/build_web.sh: the wasm, the page and the
 # example bundle), then drives headless Debian Chromium through wasm/tests/browser_test.mjs
-# (playwright-core). Screenshots: screenshots/web_*.png. Timings: $CARGO_TARGET_DIR/web-dist/report.json.
+# (playwright-core). Screenshots: $CARGO_TARGET_DIR/web-screenshots/web_*.png (the git tree is never
+# written; screenshots/web_*.png are copies for the README). Timings: $CARGO_TARGET_DIR/web-dist/report.json.
 # A missing target, tool or browser is a failure with its message, never a skip.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -13,6 +14,8 @@ TARGET_DIR=${CARGO_TARGET_DIR:-$PWD/target}
 [[ -d node_modules/playwright-core ]] || die "node_modules/playwright-core is missing (scripts/setup.sh runs npm ci)"
 command -v node >/dev/null || die "node is missing"
 scripts/build_web.sh
+mkdir -p "$TARGET_DIR/web-screenshots"
+FPL_SCREENSHOTS="$TARGET_DIR/web-screenshots" \
 FPL_WEB_DIST="$TARGET_DIR/web-dist" \
 FPL_BIN="$TARGET_DIR/debug/fpl" \
 FPL_WEB_EXAMPLE="$TARGET_DIR/web-example/bimodal-square-example" \

@@ -5,7 +5,7 @@
 // downloads the preference file and checks it (and that `fpl prefs import` merges it into a copy
 // of the example project), reloads the page and checks nothing was lost, shows the Inspect
 // curves, and checks that a file that is not a bundle and a bundle of a newer schema show an
-// error in the page. Screenshots go to screenshots/web_*.png; timings to FPL_WEB_REPORT (JSON).
+// error in the page. Screenshots go to FPL_SCREENSHOTS/web_*.png (default screenshots/); timings to FPL_WEB_REPORT (JSON).
 // Any missing piece is a failure with a message, never a skip.
 
 import { spawn, execFileSync } from 'node:child_process';
@@ -132,7 +132,7 @@ try {
   await page.waitForTimeout(300);
   fs.mkdirSync(shots, { recursive: true });
   await page.screenshot({ path: path.join(shots, 'web_annotate.png') });
-  ok('typed axis "speed", pressed 1 (A); screenshot screenshots/web_annotate.png');
+  ok(`typed axis "speed", pressed 1 (A); screenshot ${path.join(shots, 'web_annotate.png')}`);
   await page.keyboard.press('Enter');
   s = await waitFor('the submitted pair', (st) => st.pairs_here === 1, 10000);
   ok(`submitted; next pair ${s.pair ? s.pair.join(' vs ') : '(none)'}`);
@@ -186,7 +186,7 @@ try {
   s = await waitFor('the Inspect curves', (st) => st.view === 'inspect' && st.curve_axes > 0, 10000);
   await page.waitForTimeout(300);
   await page.screenshot({ path: path.join(shots, 'web_inspect.png') });
-  ok(`Inspect shows ${s.curve_axes} axes of curves; screenshot screenshots/web_inspect.png`);
+  ok(`Inspect shows ${s.curve_axes} axes of curves; screenshot ${path.join(shots, 'web_inspect.png')}`);
   await page.evaluate(() => window.fpl.show_view('annotate'));
 
   // Bad input: not a bundle, then a bundle of a newer schema.
