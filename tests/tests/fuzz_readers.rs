@@ -172,7 +172,11 @@ fn a_mutated_reward_model_folder_is_refused_or_scores_without_panic() {
             return false;
         };
         let refs: Vec<&str> = ids.iter().map(String::as_str).collect();
-        loaded.model.curves(&seqs, &refs, &reward::CondKey::Axis(0), cache.map()).is_ok()
+        let by_axis = loaded.model.curves(&seqs, &refs, &reward::CondKey::Axis(0), cache.map()).is_ok();
+        // A typed text reads its embedding from the (mutated) cache.
+        let typed = cache.map().keys().min().cloned().unwrap_or_default();
+        let by_text = loaded.model.curves(&seqs, &refs[..1], &reward::CondKey::Text(typed), cache.map()).is_ok();
+        by_axis && by_text
     };
     let label = |k: usize| files[k].file_name().unwrap().to_string_lossy().into_owned();
     fuzz::run(

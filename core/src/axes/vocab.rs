@@ -81,7 +81,15 @@ impl EmbeddingCache {
     /// Loads the cache of a project (empty if absent).
     pub fn load(project_root: &Path) -> Result<Self> {
         let path = project_root.join("axes").join("embeddings.json");
-        let map = if path.exists() { read_json(&path, "embedding cache")? } else { HashMap::new() };
+        let map: HashMap<String, Vec<f32>> =
+            if path.exists() { read_json(&path, "embedding cache")? } else { HashMap::new() };
+        if let Some((t, e)) = map.iter().find(|(_, e)| e.len() != super::EMBED_DIM || e.iter().any(|v| !v.is_finite()))
+        {
+            return Err(crate::Error::bad_file(
+                &path,
+                format!("the embedding of '{t}' has {} values (expected {} finite ones)", e.len(), super::EMBED_DIM),
+            ));
+        }
         Ok(Self { path: Some(path), map, dirty: false })
     }
 

@@ -25,13 +25,20 @@ pub struct RewardConfig {
 impl RewardConfig {
     /// The text embedding a text-mode model reads for the condition `c`.
     pub(crate) fn embedding<'a>(&'a self, c: &CondKey, text: &'a TextTable) -> Result<&'a [f32]> {
-        match c {
+        let e = match c {
             CondKey::Text(t) => text.get(t).ok_or_else(|| Error::Invalid(format!("no embedding for axis text '{t}'"))),
             CondKey::Axis(i) => {
                 self.axis_embeddings.get(*i).ok_or_else(|| Error::Invalid(format!("no embedding for policy axis {i}")))
             }
+        }?;
+        if e.len() != self.net.text_dim {
+            return Err(Error::Invalid(format!(
+                "the embedding of {c:?} has {} values; the model reads {}",
+                e.len(),
+                self.net.text_dim
+            )));
         }
-        .map(Vec::as_slice)
+        Ok(e)
     }
 
     /// The policy-axis head a heads-mode model reads for the condition `c`.
