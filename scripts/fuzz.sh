@@ -14,7 +14,7 @@ export FPL_FUZZ_CASES="${FPL_FUZZ_CASES:-100000}"
 export FPL_CRASH_ROUNDS="${FPL_CRASH_ROUNDS:-200}"
 export RUST_BACKTRACE=0
 echo "fuzz: $FPL_FUZZ_CASES cases per target, $FPL_CRASH_ROUNDS kill rounds ($(nproc) cores, $(date -u +%FT%TZ))"
-run() { cargo test -q "$@" -- --nocapture --test-threads 1 2>&1 | grep -E '^fuzz |rounds|test result|panicked|FAILED' ; }
+run() { cargo test -q "$@" -- --nocapture --test-threads 1 2>&1 | grep -oE 'fuzz [a-z-]+: .*|[0-9]+ rounds.*|test result.*|panicked.*|FAILED.*' ; }
 run -p fpl-tests --test fuzz_readers
 run -p fpl-app --test fuzz_bundle
 run -p fpl-tests --test store_crash

@@ -98,32 +98,41 @@ pub fn import_fpl_layout(dir: &Path) -> Result<Vec<PairRecord>> {
     Ok(out)
 }
 
-/// A CSV cell. Text that a spreadsheet would run as a formula (starting with =, +, -, @, a tab
-/// or a carriage return: an axis is free text) gets a leading apostrophe, so it shows as text.
-pub(crate) fn csv_field(s: &str) -> String {
-    let s = if s.starts_with(['=', '+', '-', '@', '\t', '\r']) { format!("'{s}") } else { s.to_owned() };
-    if s.contains([',', '"', '\n', '\r']) { format!("\"{}\"", s.replace('"', "\"\"")) } else { s }
+/// A CSV text cell. Text that a spreadsheet would run as a formula (starting with =, +, -, @, a
+/// tab or a carriage return: an axis is free text) gets a leading apostrophe, so it shows as text.
+pub(crate) fn text_cell(s: &str) -> String {
+    if s.starts_with(['=', '+', '-', '@', '\t', '\r']) { format!("'{s}") } else { s.to_owned() }
+}
+
+/// A CSV document (written by the `csv` crate, which quotes what needs quoting) of `header` and
+/// `rows`; every cell is taken as it is, so callers pass text through [`text_cell`].
+pub(crate) fn csv_document(header: &[&str], rows: impl IntoIterator<Item = Vec<String>>) -> Result<String> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    let bad = |e: csv::Error| Error::Invalid(format!("csv: {e}"));
+    w.write_record(header).map_err(bad)?;
+    for r in rows {
+        w.write_record(&r).map_err(bad)?;
+    }
+    let bytes = w.into_inner().map_err(|e| Error::Invalid(format!("csv: {e}")))?;
+    String::from_utf8(bytes).map_err(|e| Error::Invalid(format!("csv: {e}")))
 }
 
 /// One CSV row per label: pair, a, b, axis, verdict, annotator, seconds.
-pub fn export_csv(pairs: &[&PairRecord]) -> String {
-    let mut out = String::from("pair,a,b,axis,verdict,annotator,seconds\n");
-    for p in pairs {
-        for l in &p.labels {
-            out += &[
-                csv_field(&p.id),
-                csv_field(&p.a),
-                csv_field(&p.b),
-                csv_field(&l.axis),
+pub fn export_csv(pairs: &[&PairRecord]) -> Result<String> {
+    let rows = pairs.iter().flat_map(|p| {
+        p.labels.iter().map(|l| {
+            vec![
+                text_cell(&p.id),
+                text_cell(&p.a),
+                text_cell(&p.b),
+                text_cell(&l.axis),
                 l.verdict.as_str().to_owned(),
-                csv_field(&p.annotator),
+                text_cell(&p.annotator),
                 format!("{:.3}", l.seconds),
             ]
-            .join(",");
-            out.push('\n');
-        }
-    }
-    out
+        })
+    });
+    csv_document(&["pair", "a", "b", "axis", "verdict", "annotator", "seconds"], rows)
 }
 
 /// True if `a` and `b` record the same judgement (ids and label order aside): used to skip
@@ -156,7 +165,7 @@ mod tests {
             submission: String::new(),
             content: Vec::new(),
         };
-        let csv = export_csv(&[&p]);
+        let csv = export_csv(&[&p]).unwrap();
         let rows: Vec<&str> = csv.lines().skip(1).collect();
         assert_eq!(rows[0], "p-000001,e1,e2,\"'=HYPERLINK(\"\"http://x\"\",\"\"y\"\")\",A,'@bob,1.000");
         assert_eq!(rows[1], "p-000001,e1,e2,'+1,A,'@bob,1.000");

@@ -168,12 +168,14 @@ pub fn table_markdown(results: &[UnitResult]) -> String {
 
 /// Writes results.csv, results.json and table.md into `out`.
 pub fn write_reports(out: &Path, results: &[UnitResult]) -> Result<()> {
-    let mut csv = String::from("task,eval,method,seed,metric,value\n");
-    for r in rows(results) {
-        // Metric names carry axis names (typed by people): quoted and neutralised as any cell.
-        let f = |v: &dyn std::fmt::Display| crate::data::csv_field(&v.to_string());
-        let _ = writeln!(csv, "{},{},{},{},{},{}", f(&r.task), f(&r.eval), f(&r.method), r.seed, f(&r.metric), r.value);
-    }
+    // Metric names carry axis names (typed by people): neutralised as any text cell.
+    let t = |v: &dyn std::fmt::Display| crate::data::text_cell(&v.to_string());
+    let csv = crate::data::csv_document(
+        &["task", "eval", "method", "seed", "metric", "value"],
+        rows(results)
+            .into_iter()
+            .map(|r| vec![t(&r.task), t(&r.eval), t(&r.method), r.seed.to_string(), t(&r.metric), r.value.to_string()]),
+    )?;
     crate::data::write_atomic(&out.join("results.csv"), csv.as_bytes())?;
     crate::data::write_json(&out.join("results.json"), results)?;
     let text = table_markdown(results) + "\n" + &phase_markdown(results);
