@@ -23,7 +23,13 @@ fn every_acknowledged_record_survives_sigkill() {
     let mut rng = Rng::new(2026);
     let mut acked: Vec<String> = Vec::new();
     let mut torn_seen = 0;
-    for round in 0..rounds() {
+    // At least rounds() rounds, and on until the kills have torn a line once per 20 rounds (the
+    // repair path itself exercised: 10 times in the 200 rounds of scripts/fuzz.sh), whose rate
+    // depends on the machine's load, up to four times as many rounds.
+    let wanted = rounds().div_ceil(20);
+    let mut round = 0;
+    while round < rounds() || (torn_seen < wanted && round < 4 * rounds()) {
+        round += 1;
         let mut child = Command::new(WRITER)
             .args([store_path.to_str().unwrap(), "crash", "0"])
             .stdout(Stdio::piped())
@@ -64,10 +70,8 @@ fn every_acknowledged_record_survives_sigkill() {
         assert_eq!(ids.len(), store.entries().len(), "ids are unique");
     }
     assert!(acked.len() >= 10, "the writer got records out ({} acks)", acked.len());
-    // The kills land mid-write often enough that the repair path itself is exercised (10 times
-    // in the 200 rounds of scripts/fuzz.sh).
-    assert!(torn_seen * 20 >= rounds(), "only {torn_seen} torn tails in {} rounds", rounds());
-    eprintln!("{} rounds, {} acknowledged records, {torn_seen} torn tails seen and repaired", rounds(), acked.len());
+    assert!(torn_seen >= wanted, "only {torn_seen} torn tails in {round} rounds (wanted {wanted})");
+    eprintln!("{round} rounds, {} acknowledged records, {torn_seen} torn tails seen and repaired", acked.len());
 }
 
 #[test]
