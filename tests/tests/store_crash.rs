@@ -19,16 +19,21 @@ fn rounds() -> usize {
 #[test]
 fn every_acknowledged_record_survives_sigkill() {
     let dir = tempfile::tempdir().unwrap();
-    let store_path = dir.path().join("prefs.jsonl");
     let mut rng = Rng::new(2026);
     let mut acked: Vec<String> = Vec::new();
-    let mut torn_seen = 0;
+    let (mut torn_seen, mut total_acked) = (0, 0);
     // At least rounds() rounds, and on until the kills have torn a line once per 20 rounds (the
     // repair path itself exercised: 10 times in the 200 rounds of scripts/fuzz.sh), whose rate
     // depends on the machine's load, up to four times as many rounds.
     let wanted = rounds().div_ceil(20);
     let mut round = 0;
     while round < rounds() || (torn_seen < wanted && round < 4 * rounds()) {
+        // A new store every 10 rounds, so that no round reads hundreds of megabytes.
+        let store_path = dir.path().join(format!("prefs-{}.jsonl", round / 10));
+        if round % 10 == 0 {
+            total_acked += acked.len();
+            acked.clear();
+        }
         round += 1;
         let mut child = Command::new(WRITER)
             .args([store_path.to_str().unwrap(), "crash", "0"])
@@ -69,9 +74,10 @@ fn every_acknowledged_record_survives_sigkill() {
         let ids: HashSet<&str> = store.entries().iter().map(fpl_core::data::StoreEntry::id).collect();
         assert_eq!(ids.len(), store.entries().len(), "ids are unique");
     }
-    assert!(acked.len() >= 10, "the writer got records out ({} acks)", acked.len());
+    total_acked += acked.len();
+    assert!(total_acked >= 10, "the writer got records out ({total_acked} acks)");
     assert!(torn_seen >= wanted, "only {torn_seen} torn tails in {round} rounds (wanted {wanted})");
-    eprintln!("{round} rounds, {} acknowledged records, {torn_seen} torn tails seen and repaired", acked.len());
+    eprintln!("{round} rounds, {total_acked} acknowledged records, {torn_seen} torn tails seen and repaired");
 }
 
 #[test]
