@@ -128,11 +128,11 @@ pub fn parse_bundle(bytes: &[u8]) -> Result<Bundle, String> {
         let name = format!("episode/{}", meta.id);
         let t = st.tensor(&name).map_err(|e| format!("bundle: episode {} is missing ({e})", meta.id))?;
         let ep = decode_episode(t.data(), Path::new(&name)).map_err(|e| format!("bundle: {e}"))?;
-        let dims = |m: &EpisodeMeta| (m.id.clone(), m.len, m.obs_dim, m.action_dim, m.n_bodies);
-        if dims(&ep.meta) != dims(meta) {
+        if !ep.meta.same_shape(meta) {
             return Err(format!(
-                "bundle: {name} holds episode '{}' of {} steps, the manifest lists '{}' of {} steps",
-                ep.meta.id, ep.meta.len, meta.id, meta.len
+                "bundle: {name} holds episode {}, the manifest lists {}",
+                ep.meta.shape(),
+                meta.shape()
             ));
         }
         episodes.insert(meta.id.clone(), ep);
@@ -173,18 +173,9 @@ fn check_manifest(m: &Manifest) -> Result<(), String> {
     }
     let k = match &m.model {
         Some(info) => {
-            let s = &info.stats;
-            let k = s.axes.len();
-            if s.mu.len() != k || s.sigma.len() != k {
-                return Err(format!(
-                    "bundle: model '{}' has {k} axes but {} mu and {} sigma",
-                    info.name,
-                    s.mu.len(),
-                    s.sigma.len()
-                ));
-            }
-            if s.mu.iter().any(|v| !v.is_finite()) || s.sigma.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
-                return Err(format!("bundle: model '{}': mu must be finite and sigma finite and positive", info.name));
+            let k = info.stats.axes.len();
+            if let Some(p) = info.stats.problem(k) {
+                return Err(format!("bundle: model '{}': {p}", info.name));
             }
             if info.stride == 0 {
                 return Err(format!("bundle: model '{}': stride 0", info.name));

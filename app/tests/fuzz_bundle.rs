@@ -13,8 +13,7 @@ fn a_mutated_bundle_is_refused_or_opens_whole() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("proj");
     common::labelled_project(&dir, true);
-    let seed = export_bundle(&dir).unwrap();
-    let (header, data_at) = fuzz::header_of(&seed, "fpl_web_bundle");
+    let seed = fuzz::SafetensorsSeed::new(export_bundle(&dir).unwrap(), "fpl_web_bundle");
     let open = |bytes: &[u8]| -> bool {
         let Ok(bundle) = parse_bundle(bytes) else { return false };
         let k = bundle.manifest.model.as_ref().map(|m| m.stats.axes.len());
@@ -30,13 +29,9 @@ fn a_mutated_bundle_is_refused_or_opens_whole() {
         true
     };
     fuzz::run("bundle", fuzz::cases(2000), &mut |_, b| open(b), &mut |m, keep| {
-        let input = if m.below(3) == 0 {
-            m.bytes(&seed)
-        } else {
-            fuzz::file_of(&m.json(&header), "fpl_web_bundle", &seed[data_at..])
-        };
+        let input = seed.mutate(m);
         keep("bundle.fplweb", input.clone());
         open(&input)
     });
-    assert!(open(&seed), "the bundle itself opens");
+    assert!(open(&seed.bytes), "the bundle itself opens");
 }

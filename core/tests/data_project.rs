@@ -79,15 +79,21 @@ fn bad_projects_and_files_are_named_in_errors() {
     assert!(err.contains("newer"), "{err}");
 }
 
+/// A project holding `demo-00000`, its index file and that file's text.
+fn indexed_project(dir: &std::path::Path) -> (Project, std::path::PathBuf, String) {
+    let mut p = Project::create(dir, TaskKind::BimodalSquare).unwrap();
+    p.add_episodes(&[tiny_episode("demo-00000")]).unwrap();
+    let index = dir.join("episodes").join("index.json");
+    let text = std::fs::read_to_string(&index).unwrap();
+    (p, index, text)
+}
+
 #[test]
 fn ids_read_from_the_index_cannot_reach_outside_the_project() {
     let dir = tempfile::tempdir().unwrap();
-    let mut p = Project::create(dir.path(), TaskKind::BimodalSquare).unwrap();
+    let (mut p, index, text) = indexed_project(dir.path());
     let err = p.add_episodes(&[tiny_episode("../outside")]).unwrap_err().to_string();
     assert!(err.contains("episode") && err.contains(".."), "{err}");
-    p.add_episodes(&[tiny_episode("demo-00000")]).unwrap();
-    let index = dir.path().join("episodes").join("index.json");
-    let text = std::fs::read_to_string(&index).unwrap();
     for bad in ["../../outside", "/tmp/abs", "a/b"] {
         std::fs::write(&index, text.replace("demo-00000", bad)).unwrap();
         let err = Project::open(dir.path()).unwrap_err().to_string();
@@ -103,10 +109,7 @@ fn ids_read_from_the_index_cannot_reach_outside_the_project() {
 #[test]
 fn an_index_that_disagrees_with_the_episode_file_is_an_error_naming_both() {
     let dir = tempfile::tempdir().unwrap();
-    let mut p = Project::create(dir.path(), TaskKind::BimodalSquare).unwrap();
-    p.add_episodes(&[tiny_episode("demo-00000")]).unwrap();
-    let index = dir.path().join("episodes").join("index.json");
-    let text = std::fs::read_to_string(&index).unwrap();
+    let (_, index, text) = indexed_project(dir.path());
     std::fs::write(&index, text.replace("\"len\":3", "\"len\":2")).unwrap();
     let p = Project::open(dir.path()).unwrap();
     let err = p.load_episode("demo-00000").unwrap_err().to_string();
@@ -127,10 +130,7 @@ fn a_length_of_1e12_is_refused_before_any_allocation() {
         assert!(encode_episode(&ep).is_err());
     }
     let dir = tempfile::tempdir().unwrap();
-    let mut p = Project::create(dir.path(), TaskKind::BimodalSquare).unwrap();
-    p.add_episodes(&[tiny_episode("demo-00000")]).unwrap();
-    let index = dir.path().join("episodes").join("index.json");
-    let text = std::fs::read_to_string(&index).unwrap();
+    let (_, index, text) = indexed_project(dir.path());
     std::fs::write(&index, text.replace("\"len\":3", "\"len\":1000000000000")).unwrap();
     let err = Project::open(dir.path()).unwrap_err().to_string();
     assert!(err.contains("index.json") && err.contains("over the limit"), "{err}");

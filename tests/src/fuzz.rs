@@ -194,7 +194,7 @@ impl Mutator {
 
 /// The JSON header of a safetensors file `bytes`, with the metadata string under `key` unpacked
 /// into JSON (so that its values can be mutated), and where the data starts.
-pub fn header_of(bytes: &[u8], key: &str) -> (Value, usize) {
+fn header_of(bytes: &[u8], key: &str) -> (Value, usize) {
     let n = bytes.get(..8).map_or(0, |b| u64::from_le_bytes(b.try_into().unwrap_or([0; 8])) as usize);
     let mut h: Value = serde_json::from_slice(bytes.get(8..8 + n).unwrap_or_default()).unwrap_or_default();
     let inner = h["__metadata__"][key].as_str().and_then(|t| serde_json::from_str::<Value>(t).ok());
@@ -205,7 +205,7 @@ pub fn header_of(bytes: &[u8], key: &str) -> (Value, usize) {
 }
 
 /// The safetensors file of `header` (its `key` metadata packed back into a string) over `data`.
-pub fn file_of(header: &Value, key: &str, data: &[u8]) -> Vec<u8> {
+fn file_of(header: &Value, key: &str, data: &[u8]) -> Vec<u8> {
     let mut h = header.clone();
     if let Some(m) = h.get_mut("__metadata__").and_then(|m| m.get_mut(key))
         && !m.is_string()
@@ -217,6 +217,69 @@ pub fn file_of(header: &Value, key: &str, data: &[u8]) -> Vec<u8> {
     out.extend_from_slice(&text);
     out.extend_from_slice(data);
     out
+}
+
+/// A valid safetensors file whose metadata string under `key` is JSON: the seed of a target that
+/// mutates either its bytes or the values of that metadata.
+pub struct SafetensorsSeed {
+    pub bytes: Vec<u8>,
+    key: String,
+    header: Value,
+    data_at: usize,
+}
+
+impl SafetensorsSeed {
+    pub fn new(bytes: Vec<u8>, key: &str) -> Self {
+        let (header, data_at) = header_of(&bytes, key);
+        Self { bytes, key: key.to_owned(), header, data_at }
+    }
+
+    /// One case: a third byte mutations of the file, the rest mutations of the header's values.
+    pub fn mutate(&self, m: &mut Mutator) -> Vec<u8> {
+        if m.below(3) == 0 {
+            m.bytes(&self.bytes)
+        } else {
+            file_of(&m.json(&self.header), &self.key, &self.bytes[self.data_at..])
+        }
+    }
+}
+
+/// Fuzzes the JSON files of a folder: each case mutates one of `files` (read once as seeds),
+/// runs `check` (true: accepted), and restores the file. Corpus inputs are labelled with the file
+/// name they replace.
+pub fn run_on_files(name: &str, n: usize, files: &[PathBuf], check: &mut dyn FnMut() -> bool) -> Report {
+    let seeds: Vec<(Vec<u8>, Value)> = files
+        .iter()
+        .map(|f| {
+            let b = std::fs::read(f).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
+            let v = serde_json::from_slice(&b).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
+            (b, v)
+        })
+        .collect();
+    let label = |k: usize| files[k].file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let write =
+        |k: usize, b: &[u8]| std::fs::write(&files[k], b).unwrap_or_else(|e| panic!("{}: {e}", files[k].display()));
+    let check = std::cell::RefCell::new(check);
+    run(
+        name,
+        n,
+        &mut |corpus_label, b| {
+            let k = (0..files.len()).find(|&k| label(k) == corpus_label).unwrap_or(0);
+            write(k, b);
+            let ok = (check.borrow_mut())();
+            write(k, &seeds[k].0);
+            ok
+        },
+        &mut |m, keep| {
+            let k = m.below(files.len());
+            let input = m.json_text(&seeds[k].1);
+            write(k, &input);
+            keep(&label(k), input);
+            let ok = (check.borrow_mut())();
+            write(k, &seeds[k].0);
+            ok
+        },
+    )
 }
 
 /// What a target calls with the input it is about to read: (label, bytes).

@@ -20,16 +20,11 @@ fn demo_bytes() -> Vec<u8> {
 
 #[test]
 fn episode_files_never_panic_the_decoder() {
-    let seed = demo_bytes();
-    let (header, data_at) = fuzz::header_of(&seed, "fpl_episode");
+    let seed = fuzz::SafetensorsSeed::new(demo_bytes(), "fpl_episode");
     let path = Path::new("fuzzed.safetensors");
     let decode = |b: &[u8]| decode_episode(b, path).is_ok();
     fuzz::run("episode", fuzz::cases(CI_CASES), &mut |_, b| decode(b), &mut |m, keep| {
-        let input = if m.below(3) == 0 {
-            m.bytes(&seed)
-        } else {
-            fuzz::file_of(&m.json(&header), "fpl_episode", &seed[data_at..])
-        };
+        let input = seed.mutate(m);
         keep("episode", input.clone());
         decode(&input)
     });
@@ -149,14 +144,6 @@ fn a_mutated_reward_model_folder_is_refused_or_scores_without_panic() {
         .map(|f| trained.dir.join(f))
         .chain([root.join("axes").join("policy_axes.json"), root.join("axes").join("embeddings.json")])
         .collect();
-    let seeds: Vec<(Vec<u8>, Value)> = files
-        .iter()
-        .map(|f| {
-            let b = std::fs::read(f).unwrap();
-            let v = serde_json::from_slice(&b).unwrap();
-            (b, v)
-        })
-        .collect();
     let ids: Vec<String> = project.episodes().iter().map(|m| m.id.clone()).collect();
     let use_model = || -> bool {
         let Ok(project) = Project::open(&root) else { return false };
@@ -178,27 +165,7 @@ fn a_mutated_reward_model_folder_is_refused_or_scores_without_panic() {
         let by_text = loaded.model.curves(&seqs, &refs[..1], &reward::CondKey::Text(typed), cache.map()).is_ok();
         by_axis && by_text
     };
-    let label = |k: usize| files[k].file_name().unwrap().to_string_lossy().into_owned();
-    fuzz::run(
-        "reward-folder",
-        fuzz::cases(CI_CASES),
-        &mut |name, b| {
-            let k = (0..files.len()).find(|&k| label(k) == name).unwrap_or(0);
-            std::fs::write(&files[k], b).unwrap();
-            let ok = use_model();
-            std::fs::write(&files[k], &seeds[k].0).unwrap();
-            ok
-        },
-        &mut |m, keep| {
-            let k = m.below(files.len());
-            let input = m.json_text(&seeds[k].1);
-            std::fs::write(&files[k], &input).unwrap();
-            keep(&label(k), input);
-            let ok = use_model();
-            std::fs::write(&files[k], &seeds[k].0).unwrap();
-            ok
-        },
-    );
+    fuzz::run_on_files("reward-folder", fuzz::cases(CI_CASES), &files, &mut || use_model());
     assert!(use_model(), "the restored model loads and scores");
 }
 
@@ -213,14 +180,6 @@ fn a_mutated_policy_folder_is_refused_or_acts_without_panic() {
     opts.train.warmup = 1;
     let trained = fpl_core::policy::train_on(&project, &recipe, &opts, &mut |_| true).unwrap();
     let files: Vec<std::path::PathBuf> = ["config.json", "training.json"].iter().map(|f| trained.dir.join(f)).collect();
-    let seeds: Vec<(Vec<u8>, Value)> = files
-        .iter()
-        .map(|f| {
-            let b = std::fs::read(f).unwrap();
-            let v = serde_json::from_slice(&b).unwrap();
-            (b, v)
-        })
-        .collect();
     let ep = project.load_episode(&project.episodes()[0].id).unwrap();
     let act = || -> bool {
         let Ok(policy) = fpl_core::policy::folder::load(dir.path(), &trained.id) else { return false };
@@ -228,26 +187,6 @@ fn a_mutated_policy_folder_is_refused_or_acts_without_panic() {
         let Ok(mut c) = fpl_core::eval::PolicyController::new(&policy, &target, 0) else { return false };
         (0..3).all(|t| c.act(ep.obs(t)).is_ok())
     };
-    let label = |k: usize| files[k].file_name().unwrap().to_string_lossy().into_owned();
-    fuzz::run(
-        "policy-folder",
-        fuzz::cases(CI_CASES),
-        &mut |name, b| {
-            let k = (0..files.len()).find(|&k| label(k) == name).unwrap_or(0);
-            std::fs::write(&files[k], b).unwrap();
-            let ok = act();
-            std::fs::write(&files[k], &seeds[k].0).unwrap();
-            ok
-        },
-        &mut |m, keep| {
-            let k = m.below(files.len());
-            let input = m.json_text(&seeds[k].1);
-            std::fs::write(&files[k], &input).unwrap();
-            keep(&label(k), input);
-            let ok = act();
-            std::fs::write(&files[k], &seeds[k].0).unwrap();
-            ok
-        },
-    );
+    fuzz::run_on_files("policy-folder", fuzz::cases(CI_CASES), &files, &mut || act());
     assert!(act(), "the restored policy acts");
 }

@@ -6,7 +6,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use anyhow::{Context as _, anyhow, bail};
-use fpl_core::data::{EventKind, Project, TaskKind};
+use fpl_core::data::{EventKind, TaskKind};
 use fpl_core::eval::{self, Metrics};
 use fpl_core::policy::folder;
 use plotters::prelude::*;
@@ -56,13 +56,7 @@ pub fn run_grid(
     y: GridAxis,
     episodes: usize,
 ) -> anyhow::Result<Grid> {
-    if episodes == 0 {
-        bail!("--episodes must be at least 1");
-    }
-    let project = Project::open(project_dir)?;
-    if kind.data_task() != project.task() {
-        bail!("{}: this project holds {} episodes; cannot evaluate on {kind}", project_dir.display(), project.task());
-    }
+    let project = super::policy::open_to_evaluate(project_dir, kind, episodes)?;
     let policy = folder::load(project.root(), policy_id)?;
     let bar = super::progress_bar((x.values.len() * y.values.len() * episodes) as u64, "grid");
     let mut cells = Vec::with_capacity(y.values.len());

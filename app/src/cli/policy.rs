@@ -106,6 +106,19 @@ pub fn resolve_target(
     Ok(Target::parse(text, axes, &resolve)?)
 }
 
+/// The project of an evaluation of `episodes` rollouts on `kind` (`fpl eval`, `fpl eval-grid`):
+/// at least one rollout, and a task whose data the project holds.
+pub fn open_to_evaluate(project_dir: &Path, kind: TaskKind, episodes: usize) -> anyhow::Result<Project> {
+    if episodes == 0 {
+        bail!("--episodes must be at least 1");
+    }
+    let project = Project::open(project_dir)?;
+    if kind.data_task() != project.task() {
+        bail!("{}: this project holds {} episodes; cannot evaluate on {kind}", project_dir.display(), project.task());
+    }
+    Ok(project)
+}
+
 /// Runs `episodes` evaluation rollouts; optionally records them into the project.
 pub fn eval(
     project_dir: &Path,
@@ -116,13 +129,7 @@ pub fn eval(
     auto_target: bool,
     record: bool,
 ) -> anyhow::Result<String> {
-    if episodes == 0 {
-        bail!("--episodes must be at least 1");
-    }
-    let mut project = Project::open(project_dir)?;
-    if kind.data_task() != project.task() {
-        bail!("{}: this project holds {} episodes; cannot evaluate on {kind}", project_dir.display(), project.task());
-    }
+    let mut project = open_to_evaluate(project_dir, kind, episodes)?;
     let policy = folder::load(project.root(), policy_id)?;
     let target = resolve_target(&project, &policy, target, auto_target)?;
     let prior = project.episodes().iter().filter(|m| m.policy_id.as_deref() == Some(policy_id)).count();

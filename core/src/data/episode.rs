@@ -208,6 +208,21 @@ pub const MAX_EPISODE_LEN: usize = 1_000_000;
 pub const MAX_DIM: usize = 4096;
 
 impl EpisodeMeta {
+    /// "'ID' of LEN steps (obs D, actions A, bodies B)": what [`Self::same_shape`] compares.
+    pub fn shape(&self) -> String {
+        format!(
+            "'{}' of {} steps (obs {}, actions {}, bodies {})",
+            self.id, self.len, self.obs_dim, self.action_dim, self.n_bodies
+        )
+    }
+
+    /// Whether `other` describes the same episode arrays (id and sizes): an episode file against
+    /// the index or manifest that lists it.
+    pub fn same_shape(&self, other: &Self) -> bool {
+        (&self.id, self.len, self.obs_dim, self.action_dim, self.n_bodies)
+            == (&other.id, other.len, other.obs_dim, other.action_dim, other.n_bodies)
+    }
+
     /// Checks the sizes against the caps, and returns the lengths of the observation, action and
     /// pose arrays they imply; no product can overflow past the caps.
     pub fn check_dims(&self) -> std::result::Result<[usize; 3], String> {

@@ -150,24 +150,15 @@ impl Project {
         let path = self.episode_path(id);
         let bytes = std::fs::read(&path).map_err(|e| Error::io(&path, e))?;
         let ep = decode_episode(&bytes, &path)?;
-        let m = &ep.meta;
-        let dims = |m: &EpisodeMeta| (m.id.clone(), m.len, m.obs_dim, m.action_dim, m.n_bodies);
-        if dims(m) != dims(indexed) {
+        if !ep.meta.same_shape(indexed) {
+            let index = self.root.join("episodes").join("index.json");
             return Err(Error::bad_file(
                 &path,
                 format!(
-                    "the file holds episode '{}' of {} steps (obs {}, actions {}, bodies {}), the index {} says '{}' of {} steps (obs {}, actions {}, bodies {})",
-                    m.id,
-                    m.len,
-                    m.obs_dim,
-                    m.action_dim,
-                    m.n_bodies,
-                    self.root.join("episodes").join("index.json").display(),
-                    indexed.id,
-                    indexed.len,
-                    indexed.obs_dim,
-                    indexed.action_dim,
-                    indexed.n_bodies
+                    "the file holds episode {}, the index {} says {}",
+                    ep.meta.shape(),
+                    index.display(),
+                    indexed.shape()
                 ),
             ));
         }
@@ -229,6 +220,13 @@ impl Project {
         let hash = |id: &str| self.episode_meta(id).map(|m| m.content_hash.clone()).unwrap_or_default();
         let (ha, hb) = (hash(a), hash(b));
         if ha.is_empty() || hb.is_empty() { Vec::new() } else { vec![ha, hb] }
+    }
+
+    /// The active pairs of `store` a reward model trains on, and the ids of the stale ones it
+    /// leaves out ([`Self::is_stale`]).
+    pub fn training_pairs<'a>(&self, store: &'a super::PreferenceStore) -> (Vec<&'a super::PairRecord>, Vec<String>) {
+        let (stale, fresh): (Vec<_>, Vec<_>) = store.active_pairs().into_iter().partition(|p| self.is_stale(p));
+        (fresh, stale.iter().map(|p| p.id.clone()).collect())
     }
 
     /// Whether `pair` was judged on other content than the project's episodes now hold (an

@@ -34,6 +34,25 @@ pub struct RewardStats {
     pub seed: u64,
 }
 
+impl RewardStats {
+    /// What is wrong with these statistics for a model of `k` axes: one axis name, one finite
+    /// mu and one finite, positive sigma per axis; None when nothing is.
+    pub fn problem(&self, k: usize) -> Option<String> {
+        if self.axes.len() != k || self.mu.len() != k || self.sigma.len() != k {
+            return Some(format!(
+                "{} axes, {} mu and {} sigma for a model of {k} axes",
+                self.axes.len(),
+                self.mu.len(),
+                self.sigma.len()
+            ));
+        }
+        if self.mu.iter().any(|v| !v.is_finite()) || self.sigma.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
+            return Some("mu must be finite and sigma finite and positive".into());
+        }
+        None
+    }
+}
+
 /// Returns (raw) per episode and axis; standardised on request.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Scores {
@@ -147,20 +166,8 @@ impl LoadedReward {
 /// `stats.json` and `scores.json` against each other and the model's `k` axes: one finite mu
 /// and positive sigma per axis, one finite score per axis and episode.
 fn check_scores(dir: &Path, k: usize, stats: &RewardStats, scores: &Scores) -> Result<()> {
-    let stats_path = dir.join("stats.json");
-    if stats.axes.len() != k || stats.mu.len() != k || stats.sigma.len() != k {
-        return Err(Error::bad_file(
-            stats_path,
-            format!(
-                "{} axes, {} mu and {} sigma for a model of {k} axes",
-                stats.axes.len(),
-                stats.mu.len(),
-                stats.sigma.len()
-            ),
-        ));
-    }
-    if stats.mu.iter().any(|v| !v.is_finite()) || stats.sigma.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
-        return Err(Error::bad_file(stats_path, "mu must be finite and sigma finite and positive"));
+    if let Some(p) = stats.problem(k) {
+        return Err(Error::bad_file(dir.join("stats.json"), p));
     }
     for (id, r) in &scores.returns {
         if r.len() != k {

@@ -120,8 +120,7 @@ pub fn train_project_until(
     let axes = PolicyAxes::load(project.root())?
         .ok_or_else(|| Error::NoPolicyAxes { project: project.root().to_path_buf() })?;
     let store = PreferenceStore::open(&project.prefs_path())?;
-    let (stale, pairs): (Vec<_>, Vec<_>) = store.active_pairs().into_iter().partition(|p| project.is_stale(p));
-    let stale: Vec<String> = stale.iter().map(|p| p.id.clone()).collect();
+    let (pairs, stale) = project.training_pairs(&store);
     let known: std::collections::HashSet<&str> = project.episodes().iter().map(|m| m.id.as_str()).collect();
     if let Some(problem) = store.unknown_episodes(&known).first() {
         return Err(Error::Invalid(problem.clone()));

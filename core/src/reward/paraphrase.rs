@@ -59,7 +59,7 @@ pub fn phrasing_accuracy(
     }
     let store = PreferenceStore::open(&project.prefs_path())?;
     // The pairs training read (stale ones left out), so the split is the one it drew.
-    let pairs: Vec<_> = store.active_pairs().into_iter().filter(|p| !project.is_stale(p)).collect();
+    let (pairs, _) = project.training_pairs(&store);
     let labels = build_labels(&pairs, &axes, false, loaded.stats.seed)?;
     let seqs = Sequences::load(project, config.stride, Some((config.obs_mean.clone(), config.obs_std.clone())))?;
     let mut out = Vec::with_capacity(k);
