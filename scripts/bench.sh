@@ -100,6 +100,9 @@ if [[ -n "${BENCH_REPORT_ONLY:-}" ]]; then
   loads=("$(cat "$work/loads.txt")")
   samples=$(python3 -c 'import json,sys; print(json.load(open(sys.argv[1]))["samples"])' "$work/policy/expected.json")
 else
+# The encoder's second reference (candle-transformers' BertModel, a feature the default build leaves out).
+say "encoder vs candle-transformers' BertModel (cargo test -p fpl-core --features candle-bert)"
+cargo test -q -p fpl-core --features candle-bert --test encoder_smoke matches_candle_bert >&2
 cargo build --release -q -p fpl-app --bin fpl
 target_dir=$(cargo metadata --format-version 1 --no-deps | python3 -c 'import json,sys; print(json.load(sys.stdin)["target_directory"])')
 FPL="$target_dir/release/fpl"

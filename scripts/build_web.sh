@@ -22,14 +22,16 @@ have=$(wasm-bindgen --version 2>/dev/null || true)
 [[ "$have" == "wasm-bindgen $want" ]] \
   || die "wasm-bindgen-cli $want (the wasm-bindgen version in Cargo.lock) is needed, found '${have:-none}' (scripts/setup.sh installs it)"
 
+# FPL_CARGO_ARGS: extra cargo arguments from scripts/check.sh (e.g. --timings).
+read -r -a extra <<<"${FPL_CARGO_ARGS:-}"
 say "cargo build -p fpl-web --target wasm32-unknown-unknown --profile web"
-cargo build -p fpl-web --target wasm32-unknown-unknown --profile web
+cargo build "${extra[@]}" -p fpl-web --target wasm32-unknown-unknown --profile web
 rm -rf "$OUT" && mkdir -p "$OUT"
 wasm-bindgen --target web --no-typescript --out-dir "$OUT" "$TARGET_DIR/wasm32-unknown-unknown/web/fpl_web.wasm"
 cp wasm/index.html "$OUT/index.html"
 
 # The example project: generated once (seeded), then bundled.
-cargo build -p fpl-app --bin fpl
+cargo build "${extra[@]}" -p fpl-app --bin fpl
 FPL="$TARGET_DIR/debug/fpl"
 if [[ ! -f "$EXAMPLE/episodes/index.json" || ! -d "$EXAMPLE/models" ]]; then
   say "generating the example project in $EXAMPLE"

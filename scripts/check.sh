@@ -1,10 +1,15 @@
 #!/usr/bin/env bash
-# What CI runs after setup, fastest first: fmt, the layering rule, clippy (native and wasm32),
-# tests, the wasm check, the web build and its browser test.
+# What CI runs after setup, fastest first: fmt, the layering rules, then the native tests and the
+# web build, each compiled by clippy-driver with -D warnings (`lint_while_building` in env.sh): the
+# clippy of every native target and of fpl-web on wasm32 happen inside those two builds, so the
+# dependency tree is compiled once per target instead of once more in check mode.
+# FPL_TIMINGS=1 adds cargo's --timings (HTML reports in $CARGO_TARGET_DIR/cargo-timings/).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 source scripts/env.sh
-step() { echo; echo "==> $*"; }
+start=$SECONDS
+step() { echo; echo "==> [$(( (SECONDS - start) / 60 )) min] $*"; }
+timings=(); [[ "${FPL_TIMINGS:-0}" == 1 ]] && timings=(--timings)
 
 step "cargo fmt --check"
 cargo fmt --all -- --check
@@ -12,15 +17,9 @@ step "fpl-core must not depend on GUI crates"
 scripts/check_core_deps.sh
 step "fpl-core's top-level modules form a DAG (no import cycle)"
 python3 scripts/check_core_dag.py
-step "clippy (native, -D warnings)"
-cargo clippy --workspace --all-targets -- -D warnings
-step "clippy (wasm32: fpl-web and the fpl-app parts it shares, -D warnings)"
-cargo clippy -p fpl-web --target wasm32-unknown-unknown -- -D warnings
-step "tests"
-cargo test --workspace
-step "fpl-core and fpl-web for wasm32-unknown-unknown (default features off)"
-cargo check -p fpl-core --no-default-features --target wasm32-unknown-unknown
-cargo check -p fpl-web --target wasm32-unknown-unknown
-step "web build and browser test (headless Chromium)"
-scripts/test_web.sh
-echo; echo "check: all passed"
+lint_while_building
+step "tests (native), compiled with clippy -D warnings on every target"
+cargo test "${timings[@]}" --workspace
+step "web build (wasm32: clippy -D warnings on fpl-web as it compiles) and browser test (headless Chromium)"
+FPL_CARGO_ARGS="${timings[*]}" scripts/test_web.sh
+echo; echo "check: all passed in $(( (SECONDS - start) / 60 )) min $(( (SECONDS - start) % 60 )) s"

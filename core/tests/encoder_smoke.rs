@@ -58,7 +58,11 @@ fn missing_weights_folder_is_a_clear_error() {
 }
 
 /// The packed forward pass gives candle-transformers' `BertModel` embeddings (padded batch,
-/// attention mask, masked mean) to 1e-5, for texts of different lengths in one batch.
+/// attention mask, masked mean) to 1e-5, for texts of different lengths in one batch. Behind the
+/// `candle-bert` feature (scripts/bench.sh: `cargo test -p fpl-core --features candle-bert`), so the
+/// default build does not compile candle-transformers; `matches_independent_python_reference`
+/// above checks the same encoder in every test run.
+#[cfg(feature = "candle-bert")]
 #[test]
 fn matches_candle_bert_on_a_padded_batch() {
     use candle_core::{DType, Device, Tensor};

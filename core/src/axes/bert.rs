@@ -1,5 +1,6 @@
 //! BERT's encoder (inference only), declared on the layers of `crate::nn`, for the sentence
-//! encoder: the same arithmetic as candle-transformers' `BertModel` (a test compares the two).
+//! encoder: the same arithmetic as Hugging Face's `BertModel` (tests compare it with a plain-Python
+//! reference and, behind the `candle-bert` feature, with candle-transformers' `BertModel`).
 //! A batch's texts are packed one after another with no padding, so the dense layers are one
 //! matrix product over all tokens, and each text attends over its own tokens only (what the
 //! attention mask does in the padded form).
@@ -7,7 +8,7 @@
 use std::collections::HashMap;
 
 use candle_core::Tensor;
-use candle_transformers::models::bert::Config;
+use serde::Deserialize;
 
 use crate::nn::{Add, Attention, AttnMask, Embedding, GeluErf, LayerNorm, Linear, Ops, Params, Tape};
 use crate::{Error, Result};
@@ -21,6 +22,61 @@ struct Layer {
     up: Linear,
     down: Linear,
     out_norm: LayerNorm,
+}
+
+/// The fields of a Hugging Face BERT `config.json` the encoder uses; the others are ignored.
+#[derive(Debug, Clone, Deserialize)]
+pub(super) struct Config {
+    pub vocab_size: usize,
+    pub hidden_size: usize,
+    pub num_hidden_layers: usize,
+    pub num_attention_heads: usize,
+    pub intermediate_size: usize,
+    pub max_position_embeddings: usize,
+    #[serde(default = "one")]
+    pub type_vocab_size: usize,
+    pub layer_norm_eps: f64,
+    #[serde(default = "gelu")]
+    pub hidden_act: String,
+    #[serde(default = "absolute")]
+    pub position_embedding_type: String,
+}
+
+fn one() -> usize {
+    1
+}
+fn gelu() -> String {
+    "gelu".to_owned()
+}
+fn absolute() -> String {
+    "absolute".to_owned()
+}
+
+impl Config {
+    /// What this encoder cannot compute: another activation, another position embedding, or
+    /// widths that do not fit together.
+    pub fn problem(&self) -> Option<String> {
+        if self.hidden_act != "gelu" {
+            return Some(format!("hidden_act {:?}: only \"gelu\" (erf) is implemented", self.hidden_act));
+        }
+        if self.position_embedding_type != "absolute" {
+            return Some(format!(
+                "position_embedding_type {:?}: only \"absolute\" is implemented",
+                self.position_embedding_type
+            ));
+        }
+        if self.num_attention_heads == 0 || !self.hidden_size.is_multiple_of(self.num_attention_heads) {
+            return Some(format!(
+                "{} attention heads do not divide width {}",
+                self.num_attention_heads, self.hidden_size
+            ));
+        }
+        let dims = [self.vocab_size, self.hidden_size, self.intermediate_size, self.max_position_embeddings];
+        if dims.iter().any(|&d| d == 0 || d > 1 << 20) || self.num_hidden_layers > 256 {
+            return Some(format!("implausible sizes {dims:?}, {} layers", self.num_hidden_layers));
+        }
+        None
+    }
 }
 
 /// A BERT encoder and its weights.
@@ -41,8 +97,8 @@ impl Bert {
     /// without a "bert." prefix).
     pub fn new(tensors: &HashMap<String, Tensor>, cfg: &Config) -> Result<Self> {
         let (d, inner) = (cfg.hidden_size, cfg.intermediate_size);
-        if cfg.num_attention_heads == 0 || !d.is_multiple_of(cfg.num_attention_heads) {
-            return Err(Error::Invalid(format!("{} attention heads do not divide width {d}", cfg.num_attention_heads)));
+        if let Some(problem) = cfg.problem() {
+            return Err(Error::Invalid(problem));
         }
         let eps = cfg.layer_norm_eps as f32;
         let mut p = Params::new();
@@ -147,10 +203,10 @@ mod tests {
 
     /// A small random BERT: the declaration run on buffers and in candle gives the same hidden
     /// states for texts of different lengths packed in one batch (the real weights against
-    /// candle-transformers' `BertModel`: `tests/encoder_smoke.rs`).
+    /// the Python reference and candle-transformers' `BertModel`: `tests/encoder_smoke.rs`).
     #[test]
     fn the_buffer_and_candle_passes_agree() {
-        let cfg: candle_transformers::models::bert::Config = serde_json::from_str(
+        let cfg: super::Config = serde_json::from_str(
             r#"{"vocab_size": 30, "hidden_size": 8, "num_hidden_layers": 2, "num_attention_heads": 2,
                 "intermediate_size": 12, "hidden_act": "gelu", "hidden_dropout_prob": 0.0,
                 "max_position_embeddings": 16, "type_vocab_size": 2, "initializer_range": 0.02,

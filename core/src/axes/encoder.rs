@@ -3,10 +3,9 @@
 use std::path::{Path, PathBuf};
 
 use candle_core::Device;
-use candle_transformers::models::bert::Config;
 use tokenizers::Tokenizer;
 
-use super::bert::Bert;
+use super::bert::{Bert, Config};
 use crate::{Error, Result};
 
 /// The frozen sentence encoder that embeds axis texts (384-D, unit norm).
@@ -37,6 +36,9 @@ impl TextEncoder {
         let config_text = std::fs::read_to_string(&config_path).map_err(|e| Error::io(&config_path, e))?;
         let config: Config = serde_json::from_str(&config_text)
             .map_err(|e| Error::bad_file(&config_path, format!("not a BERT config: {e}")))?;
+        if let Some(problem) = config.problem() {
+            return Err(Error::bad_file(&config_path, problem));
+        }
         if config.hidden_size != Self::DIM {
             return Err(Error::bad_file(&config_path, format!("width {}, not {}", config.hidden_size, Self::DIM)));
         }
