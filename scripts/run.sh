@@ -3,7 +3,7 @@
 # `fpl` (e.g. scripts/run.sh version).
 # It builds the dev profile, the one scripts/test.sh builds, so after the tests nothing is compiled
 # again, and a first build compiles the dependencies without optimisation (the numeric crates and
-# fpl-core at opt-level 3, the UI crates at 2: Cargo.toml): about 12 minutes on 2 cores instead of
+# fpl-core at opt-level 3, the UI crates at 2: Cargo.toml): about 7 minutes on 2 cores instead of
 # 31 for a release build. FPL_RELEASE=1 builds and runs the release binary instead.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -13,7 +13,7 @@ target_dir=$(cargo metadata --format-version 1 --no-deps | python3 -c 'import js
 profile=(); dir=debug
 [[ "${FPL_RELEASE:-0}" == 1 ]] && profile=(--release) && dir=release
 if [[ ! -x "$target_dir/$dir/fpl" ]]; then
-  if [[ $dir == release ]]; then guess="about 31 minutes"; else guess="about 12 minutes"; fi
+  if [[ $dir == release ]]; then guess="about 31 minutes"; else guess="about 7 minutes"; fi
   echo "run: first build of the workbench into $target_dir/$dir ($guess on 2 cores; later runs start at once)"
 fi
 start=$SECONDS
