@@ -225,14 +225,18 @@ enum PolicyCommand {
         project: PathBuf,
         #[arg(long, value_enum, default_value_t = MethodArg::Fpl)]
         method: MethodArg,
-        #[arg(long, default_value_t = 12000)]
-        steps: usize,
+        /// Training steps. This and every option marked "task settings" defaults to the project
+        /// task's file in core/src/methods/task_settings/ (the settings the results were made with).
+        #[arg(long)]
+        steps: Option<usize>,
         #[arg(long, default_value_t = 0)]
         seed: u64,
-        #[arg(long, default_value_t = 256)]
-        batch: usize,
-        #[arg(long, default_value_t = 1e-3)]
-        lr: f64,
+        /// Batch size (task settings).
+        #[arg(long)]
+        batch: Option<usize>,
+        /// Learning rate (task settings).
+        #[arg(long)]
+        lr: Option<f64>,
         /// The policy id (default: <method>-s<seed>).
         #[arg(long)]
         id: Option<String>,
@@ -259,30 +263,31 @@ enum PolicyCommand {
         #[arg(long, default_value_t = 7.0)]
         hand_noise_mm: f32,
         /// Half-width of the uniform noise added to each conditioning value of a training
-        /// sample, in standard deviations of the axis's scores (paper: 0.2).
-        #[arg(long, default_value_t = 0.2)]
-        cond_noise: f32,
+        /// sample, in standard deviations of the axis's scores (paper: 0.2; task settings).
+        #[arg(long)]
+        cond_noise: Option<f32>,
         /// Dropout rate of the network's hidden units during training (0: off).
         #[arg(long, default_value_t = 0.0)]
         dropout: f32,
         /// Keep the best of the checkpoints of the second half of training, scored by this many
         /// simulator rollouts each at the upper decile of the training conditioning per axis
-        /// (seeds of their own, never those of `fpl eval`); 0: keep the last weights.
-        #[arg(long, default_value_t = 0)]
-        select: usize,
+        /// (seeds of their own, never those of `fpl eval`); 0: keep the last weights (task settings).
+        #[arg(long)]
+        select: Option<usize>,
         /// Motion-history lags in control steps, comma separated (e.g. 8,16,32,64): the network
         /// also reads how far the hand was that many steps ago. "none" for no history.
         #[arg(long, default_value = "none")]
         history: String,
         /// Give the network the grip timer instead of the episode clock: how many control steps
         /// the gripper has been commanded closed in a row (tells a grasp-and-wait that has just
-        /// begun from one that has lasted).
-        #[arg(long)]
-        grip_timer: bool,
+        /// begun from one that has lasted). `--grip-timer=false` turns it off (task settings).
+        #[arg(long, num_args = 0..=1, default_missing_value = "true")]
+        grip_timer: Option<bool>,
         /// Clamp every observation value to its range over the training episodes before it
         /// reaches the network (a value it never saw vary cannot drive it off its data).
-        #[arg(long)]
-        clamp_inputs: bool,
+        /// `--clamp-inputs=false` turns it off (task settings).
+        #[arg(long, num_args = 0..=1, default_missing_value = "true")]
+        clamp_inputs: Option<bool>,
     },
 }
 
@@ -603,24 +608,28 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 },
         } => {
             let history = cli::policy::parse_lags(&history)?;
+            let task = fpl_core::data::Project::open(&project)?.task();
+            let settings = fpl_core::methods::task_settings(task)?;
             let mut opts = fpl_core::policy::PolicyOptions {
                 id,
                 clock,
                 width: width.unwrap_or(256),
                 n_blocks: blocks,
                 history,
-                grip_timer,
-                clamp_inputs,
-                ..Default::default()
+                ..settings.policy_options()
             };
-            opts.train.steps = steps;
+            opts.grip_timer = grip_timer.unwrap_or(opts.grip_timer);
+            opts.clamp_inputs = clamp_inputs.unwrap_or(opts.clamp_inputs);
+            opts.train.steps = steps.unwrap_or(opts.train.steps);
             opts.train.seed = seed;
-            opts.train.batch = batch;
-            opts.train.lr = lr;
+            opts.train.batch = batch.unwrap_or(opts.train.batch);
+            opts.train.lr = lr.unwrap_or(opts.train.lr);
             opts.train.hand_noise_m = hand_noise_mm / 1000.0;
-            opts.train.cond_noise = cond_noise;
+            opts.train.cond_noise = cond_noise.unwrap_or(opts.train.cond_noise);
             opts.train.dropout = dropout;
-            opts.select = (select > 0).then_some(fpl_core::policy::Selection { episodes: select, target: None });
+            if let Some(select) = select {
+                opts.select = (select > 0).then_some(fpl_core::policy::Selection { episodes: select, target: None });
+            }
             if net == NetKind::Transformer {
                 let d = width.unwrap_or(256);
                 opts.arch = fpl_core::policy::Arch::Transformer(fpl_core::policy::TransformerConfig {
@@ -642,7 +651,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             Ok(())
         }
         Command::Loop { project, iterations, pairs, rollouts, steps, reward_epochs, seed } => {
-            let mut popts = fpl_core::policy::PolicyOptions::default();
+            let task = fpl_core::data::Project::open(&project)?.task();
+            let mut popts = fpl_core::methods::task_settings(task)?.policy_options();
             popts.train.steps = steps;
             popts.train.seed = seed;
             let opts = fpl_core::eval::iterate::IterateOptions {

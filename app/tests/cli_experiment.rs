@@ -18,7 +18,7 @@ fn args(out: &Path, methods: &str, seeds: usize) -> ExperimentArgs {
         pairs: Some(10),
         rollouts: 2,
         eval_episodes: 3,
-        policy_steps: 60,
+        policy_steps: Some(60),
         reward_epochs: 2,
         history: "none".into(),
         jobs: 2,

@@ -31,6 +31,30 @@ fn policy_train_and_eval_commands() {
     assert!(out.contains("trained policy fpl-s0 (fpl) on 8 episodes"), "{out}");
     assert!(out.contains("conditioned on: "), "{out}");
 
+    // The binary starts from the task's settings file and names it in training.json; a flag
+    // given on the command line wins over the file.
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_fpl"))
+        .args([
+            "policy",
+            "train",
+            "--project",
+            root.to_str().unwrap(),
+            "--steps",
+            "5",
+            "--id",
+            "fpl-bin",
+            "--grip-timer",
+        ])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let json = std::fs::read_to_string(fpl_core::policy::policy_dir(&root, "fpl-bin").join("training.json")).unwrap();
+    let t = serde_json::from_str::<fpl_core::policy::PolicyTraining>(&json).unwrap();
+    let file = fpl_core::methods::task_settings(TaskKind::BimodalSquare).unwrap();
+    assert_eq!(t.settings.as_deref(), Some("core/src/methods/task_settings/bimodal-square.toml"));
+    assert_eq!((t.steps, t.batch, t.grip_timer), (5, file.policy.batch, true));
+    assert_eq!(t.clamp_inputs, file.policy.clamp_inputs);
+
     // Dropout: trains, is recorded, and a rate outside [0, 0.9) is refused.
     let mut drop = small_opts(10);
     drop.id = Some("fpl-drop".into());

@@ -30,8 +30,9 @@ pub struct ExperimentArgs {
     pub rollouts: usize,
     #[arg(long, default_value_t = 50)]
     pub eval_episodes: usize,
-    #[arg(long, default_value_t = 12000)]
-    pub policy_steps: usize,
+    /// Policy training steps (default: each task's settings, core/src/methods/task_settings/).
+    #[arg(long)]
+    pub policy_steps: Option<usize>,
     #[arg(long, default_value_t = 50)]
     pub reward_epochs: usize,
     /// Motion-history lags of the policies, as for `fpl policy train --history`.

@@ -39,17 +39,20 @@ pub fn spawn_policy(jobs: &mut TrainJobs, root: PathBuf, form: &PolicyForm, ctx:
 fn run(root: &std::path::Path, form: &PolicyForm, h: &JobHandle) -> Result<Done, String> {
     let project = Project::open(root).map_err(|e| format!("cannot open {}: {e}", root.display()))?;
     let recipe = fpl_core::methods::recipe_named(&project, &form.method).map_err(|e| format!("policy recipe: {e}"))?;
+    // The task's settings (core/src/methods/task_settings/), with the form's steps, batch and seed.
+    let base = fpl_core::methods::task_settings(project.task()).map_err(|e| format!("task settings: {e}"))?;
+    let base = base.policy_options();
     let opts = PolicyOptions {
         train: PolicyTrainSettings {
             steps: form.steps.max(1),
             batch: form.batch.max(1),
             seed: form.seed,
-            ..PolicyTrainSettings::default()
+            ..base.train
         },
         // Trained under a scratch id and moved into place only when it ran to the end, so a
         // cancelled or failed run leaves the previous policy of this id as it was.
         id: Some(format!("{}-s{}.partial", form.method, form.seed)),
-        ..PolicyOptions::default()
+        ..base
     };
     h.report(|l| l.total = opts.train.steps);
     let mut cancelled = false;

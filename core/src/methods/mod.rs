@@ -17,8 +17,10 @@
 pub mod advantage;
 pub mod awr;
 mod recipes;
+mod task_settings;
 
 pub use recipes::{bc_recipe, filtered_bc_recipe, fpl_recipe, load_all, oracle_recipe, recipe_named};
+pub use task_settings::{PolicyDefaults, TaskSettings, task_settings};
 
 use crate::data::Project;
 use crate::policy::{Recipe, Target};

@@ -23,6 +23,15 @@ pub struct PolicyTraining {
     /// The network (`mlp` or `transformer`; its sizes are in config.json).
     #[serde(default)]
     pub net: String,
+    /// The per-task settings file the options started from (`core/src/methods/task_settings/`),
+    /// None where the caller built them otherwise.
+    #[serde(default)]
+    pub settings: Option<String>,
+    /// The input options (also in config.json's inputs), here for reading at a glance.
+    #[serde(default)]
+    pub grip_timer: bool,
+    #[serde(default)]
+    pub clamp_inputs: bool,
     pub n_episodes: usize,
     pub n_samples: usize,
     /// (step, mean loss).

@@ -62,6 +62,9 @@ pub struct PolicyOptions {
     pub select: Option<Selection>,
     /// The network: the FiLM MLP (`width`, `ctx_width`, `n_blocks`) or the transformer.
     pub arch: Arch,
+    /// The per-task settings file these options started from (`methods::task_settings`), if
+    /// any; recorded in `training.json`.
+    pub settings: Option<String>,
 }
 
 /// Checkpoint selection by rollouts, as the reference code does, but on seeds of its own
@@ -96,6 +99,7 @@ impl Default for PolicyOptions {
             clamp_inputs: false,
             select: None,
             arch: Arch::Mlp,
+            settings: None,
         }
     }
 }
@@ -236,6 +240,9 @@ pub fn train_scored(
         cond_noise: s.cond_noise,
         dropout: s.dropout,
         net: opts.arch.name().to_owned(),
+        settings: opts.settings.clone(),
+        grip_timer: opts.grip_timer,
+        clamp_inputs: opts.clamp_inputs,
         n_episodes: recipe.episodes.len(),
         n_samples: data.n,
         losses: outcome.losses,

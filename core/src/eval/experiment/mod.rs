@@ -38,7 +38,9 @@ pub struct ExperimentConfig {
     /// Rollouts of the BC policy that Filtered BC may add (its successful ones).
     pub rollouts: usize,
     pub eval_episodes: usize,
-    pub policy_steps: usize,
+    /// Policy training steps; None: each task's settings file (`methods::task_settings`).
+    #[serde(default)]
+    pub policy_steps: Option<usize>,
     pub reward_epochs: usize,
     /// Motion-history lags of the policy (`policy::Inputs::history`).
     pub history: Vec<usize>,
@@ -55,7 +57,7 @@ impl ExperimentConfig {
             pairs: None,
             rollouts: 100,
             eval_episodes: 50,
-            policy_steps: crate::policy::PolicyTrainSettings::default().steps,
+            policy_steps: None,
             reward_epochs: 50,
             history: Vec::new(),
         }
@@ -74,7 +76,7 @@ impl ExperimentConfig {
                 "task {t}: the inverted evaluation is part of bimodal-square; run that task"
             )));
         }
-        if self.eval_episodes == 0 || self.policy_steps == 0 {
+        if self.eval_episodes == 0 || self.policy_steps == Some(0) {
             return Err(Error::Invalid("--eval-episodes and --policy-steps must be at least 1".into()));
         }
         if self.demos.is_some_and(|d| d < 2) || self.pairs == Some(0) {

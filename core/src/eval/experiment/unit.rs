@@ -126,7 +126,7 @@ pub fn run_unit(
     let reward = RewardOptions { epochs: config.reward_epochs, stride: 8, ..RewardOptions::default() };
     let spec = LabelSpec { pairs: config.pairs_of(task), seed: seed as u64, reward: &reward };
     let encoder = || TextEncoder::load_default();
-    let opts = policy_options(config, seed, method);
+    let opts = policy_options(config, task, seed, method)?;
     let project = match method {
         Method::Bc | Method::AdvantageConditioning => demos,
         Method::FilteredBc => {
@@ -190,12 +190,16 @@ fn add_fresh(phases: &mut Vec<(String, f64)>, s: Option<&StageStamp>) {
     }
 }
 
-fn policy_options(config: &ExperimentConfig, seed: usize, method: Method) -> PolicyOptions {
-    let mut opts =
-        PolicyOptions { id: Some(method.name().into()), history: config.history.clone(), ..Default::default() };
-    opts.train.steps = config.policy_steps;
+/// The task's settings file (`methods::task_settings`), with the experiment's overrides.
+fn policy_options(config: &ExperimentConfig, task: TaskKind, seed: usize, method: Method) -> Result<PolicyOptions> {
+    let mut opts = crate::methods::task_settings(task)?.policy_options();
+    opts.id = Some(method.name().into());
+    opts.history.clone_from(&config.history);
+    if let Some(steps) = config.policy_steps {
+        opts.train.steps = steps;
+    }
     opts.train.seed = seed as u64;
-    opts
+    Ok(opts)
 }
 
 /// The demos of a seed (None as the stamp: built earlier, its time counted then).
@@ -239,7 +243,7 @@ fn filtered_project(
     if prepare::finished(&dir).is_some() {
         return Ok((Project::open(&dir)?, None));
     }
-    let mut opts = policy_options(config, seed, Method::Bc);
+    let mut opts = policy_options(config, demos.task(), seed, Method::Bc)?;
     opts.id = Some(Method::Bc.name().into());
     let t = Instant::now();
     let bc = bc_policy(demos, &opts, log)?;

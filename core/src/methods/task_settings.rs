@@ -1,0 +1,98 @@
+//! Per-task training defaults (issue 27): the settings that `fpl policy train`, the Train view and
+//! `fpl experiment` start from, one TOML file per task in `task_settings/`, compiled in, so the
+//! defaults a user gets are the ones the results were made with. Each trained policy's
+//! `training.json` names the file its settings came from.
+
+use serde::Deserialize;
+
+use crate::data::TaskKind;
+use crate::policy::{PolicyOptions, Selection};
+use crate::{Error, Result};
+
+/// One task's file.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TaskSettings {
+    pub task: String,
+    pub policy: PolicyDefaults,
+}
+
+/// The `[policy]` table: what [`TaskSettings::policy_options`] sets.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PolicyDefaults {
+    pub steps: usize,
+    pub batch: usize,
+    pub lr: f64,
+    pub cond_noise: f32,
+    pub grip_timer: bool,
+    pub clamp_inputs: bool,
+    /// Checkpoint selection rollouts per checkpoint (0: keep the last weights).
+    pub select: usize,
+}
+
+/// The file of `kind`'s data task (the inverted Square evaluation shares Bimodal Square's).
+fn file_of(kind: TaskKind) -> (&'static str, &'static str) {
+    match kind.data_task() {
+        TaskKind::ObjectRearrangement => {
+            ("task_settings/object-rearrangement.toml", include_str!("task_settings/object-rearrangement.toml"))
+        }
+        _ => ("task_settings/bimodal-square.toml", include_str!("task_settings/bimodal-square.toml")),
+    }
+}
+
+/// The settings of `kind`.
+pub fn task_settings(kind: TaskKind) -> Result<TaskSettings> {
+    let (name, text) = file_of(kind);
+    let s: TaskSettings = toml::from_str(text).map_err(|e| Error::Invalid(format!("core/src/methods/{name}: {e}")))?;
+    if s.task != kind.data_task().name() {
+        return Err(Error::Invalid(format!("core/src/methods/{name}: task {:?}, not {}", s.task, kind.data_task())));
+    }
+    let p = &s.policy;
+    if p.steps == 0 || p.batch == 0 || p.lr.is_nan() || p.lr <= 0.0 || p.cond_noise.is_nan() || p.cond_noise < 0.0 {
+        return Err(Error::Invalid(format!(
+            "core/src/methods/{name}: steps, batch and lr must be positive, cond_noise at least 0"
+        )));
+    }
+    Ok(s)
+}
+
+impl TaskSettings {
+    /// The file these came from (`training.json`'s `settings`).
+    pub fn source(&self) -> String {
+        format!("core/src/methods/task_settings/{}.toml", self.task)
+    }
+
+    /// [`PolicyOptions::default`] with this task's values.
+    pub fn policy_options(&self) -> PolicyOptions {
+        let p = &self.policy;
+        let mut o = PolicyOptions { settings: Some(self.source()), ..PolicyOptions::default() };
+        o.train.steps = p.steps;
+        o.train.batch = p.batch;
+        o.train.lr = p.lr;
+        o.train.cond_noise = p.cond_noise;
+        o.grip_timer = p.grip_timer;
+        o.clamp_inputs = p.clamp_inputs;
+        o.select = (p.select > 0).then_some(Selection { episodes: p.select, target: None });
+        o
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::task_settings;
+    use crate::data::TaskKind;
+
+    #[test]
+    fn every_task_has_settings_that_set_the_options() {
+        for kind in [TaskKind::BimodalSquare, TaskKind::BimodalSquareInverted, TaskKind::ObjectRearrangement] {
+            let s = task_settings(kind).unwrap();
+            assert_eq!(s.task, kind.data_task().name());
+            let o = s.policy_options();
+            assert_eq!(o.train.steps, s.policy.steps);
+            assert_eq!((o.grip_timer, o.clamp_inputs), (s.policy.grip_timer, s.policy.clamp_inputs));
+            assert_eq!(o.select.map(|x| x.episodes), (s.policy.select > 0).then_some(s.policy.select));
+            assert!(o.settings.unwrap().ends_with(&format!("{}.toml", s.task)));
+        }
+    }
+}
