@@ -5,7 +5,7 @@ pub mod fuzz;
 use std::path::Path;
 
 use fpl_core::axes::{EmbeddingCache, TextEncoder};
-use fpl_core::data::{Episode, Project, TaskKind};
+use fpl_core::data::{Project, TaskKind};
 use fpl_core::eval::experiment::confirm_axes;
 use fpl_core::oracle::{Oracle, OracleConfig, annotate};
 use fpl_core::sim::generate_demos;
@@ -21,26 +21,12 @@ pub fn labelled_project(
     n_pairs: usize,
     extra_texts: &[&str],
 ) -> Result<(Project, EmbeddingCache)> {
-    let demos = generate_demos(task, n_demos, 0, &|_| {})?;
-    labelled_project_of(dir, task, &demos, n_pairs, false, extra_texts)
-}
-
-/// [`labelled_project`] of the given episodes; `single`: the oracle gives one "overall" verdict
-/// per pair (the Single Preference baseline's labels) instead of one per axis.
-pub fn labelled_project_of(
-    dir: &Path,
-    task: TaskKind,
-    episodes: &[Episode],
-    n_pairs: usize,
-    single: bool,
-    extra_texts: &[&str],
-) -> Result<(Project, EmbeddingCache)> {
     let mut p = Project::create(dir, task)?;
-    p.add_episodes(episodes)?;
-    let mut oracle = Oracle::new(task, OracleConfig { single, mistake_rate: 0.0, seed: 0 });
+    p.add_episodes(&generate_demos(task, n_demos, 0, &|_| {})?)?;
+    let mut oracle = Oracle::new(task, OracleConfig { single: false, mistake_rate: 0.0, seed: 0 });
     let pool: Vec<String> = p.episodes().iter().map(|m| m.id.clone()).collect();
     if annotate(&p, &pool, &mut oracle, n_pairs, 0)? < n_pairs {
-        return Err(Error::Invalid(format!("fewer than {n_pairs} distinct pairs among {} episodes", episodes.len())));
+        return Err(Error::Invalid(format!("fewer than {n_pairs} distinct pairs among {n_demos} demos")));
     }
     let enc = TextEncoder::load_default()?;
     let mut cache = confirm_axes(&p, &enc)?;

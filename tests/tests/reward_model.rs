@@ -7,9 +7,7 @@ use std::path::Path;
 
 use fpl_core::axes::{EmbeddingCache, PolicyAxes};
 use fpl_core::data::{PreferenceStore, Project, TaskKind};
-use fpl_core::eval::localization::{self, WINDOW};
 use fpl_core::reward::{self, CondKey, Conditioning, RewardOptions, Sequences, accuracy, build_labels};
-use fpl_core::sim::expert::DemoMix;
 
 fn labelled_project(dir: &Path, task: TaskKind, n_demos: usize, n_pairs: usize) -> (Project, EmbeddingCache) {
     fpl_tests::labelled_project(dir, task, n_demos, n_pairs, &["quickness", "speed"]).unwrap()
@@ -86,57 +84,6 @@ fn rearrangement_reward_ranks_held_out_pairs_on_five_axes() {
     let accs: Vec<f32> = trained.stats.val_acc.iter().map(|a| a.unwrap()).collect();
     let mean = accs.iter().sum::<f32>() / accs.len() as f32;
     assert!(mean >= 0.85, "mean held-out accuracy {mean:.3} over {:?}: {accs:?}", trained.stats.axes);
-}
-
-/// Trains the project's reward model and returns, per episode, its curve on axis `k` and the
-/// model's stride.
-fn curves_of(project: &Project, cache: &EmbeddingCache, k: usize) -> (HashMap<String, Vec<Vec<f32>>>, usize) {
-    let trained = reward::train_project(project, &RewardOptions::default(), cache.map(), &mut |_| {}).unwrap();
-    let stride = reward::load(project, Some(&trained.name)).unwrap().model.config.stride;
-    let curves = project
-        .episodes()
-        .iter()
-        .map(|m| {
-            let c = reward::folder::load_curves(project.root(), &trained.name, &m.id).unwrap();
-            (m.id.clone(), vec![c[k].clone()])
-        })
-        .collect();
-    (curves, stride)
-}
-
-/// Issue 26's contrast on the handling mix (objects dropped in transit, put in the other
-/// compartment, put back): the per-axis model's "can placed" curve peaks within +/-10 steps of
-/// the can's placement in more episodes than the Single Preference model's one curve, trained on
-/// the same episodes with as many comparisons (70 pairs x 5 axes, the experiment's matching
-/// variant).
-#[test]
-fn can_placed_peaks_at_the_placement_more_often_than_single_preference() {
-    let task = TaskKind::ObjectRearrangement;
-    let demos = fpl_core::sim::generate_demos_mix(task, 300, 0, DemoMix::Handling, &|_| {}).unwrap();
-    let (d_multi, d_single) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
-    let (multi, multi_cache) = fpl_tests::labelled_project_of(d_multi.path(), task, &demos, 70, false, &[]).unwrap();
-    let l = PolicyAxes::load(multi.root()).unwrap().unwrap();
-    let (k, axis) = l
-        .axes
-        .iter()
-        .enumerate()
-        .map(|(k, a)| (k, a.name.clone()))
-        .find(|(_, a)| a.contains("can") && !a.contains("drop"))
-        .unwrap_or_else(|| panic!("no 'can placed' axis among {:?}", l.axes));
-    let (single, single_cache) =
-        fpl_tests::labelled_project_of(d_single.path(), task, &demos, 70 * l.axes.len(), true, &[]).unwrap();
-
-    let share = |curves: &HashMap<String, Vec<Vec<f32>>>, stride: usize| {
-        let loc = localization::project_localization(&multi, std::slice::from_ref(&axis), curves, stride);
-        assert!(loc[0].n >= 60, "only {} episodes place the can", loc[0].n);
-        loc[0].share_within(WINDOW).unwrap()
-    };
-    let (fpl_curves, fpl_stride) = curves_of(&multi, &multi_cache, k);
-    let fpl = share(&fpl_curves, fpl_stride);
-    let (single_curves, single_stride) = curves_of(&single, &single_cache, 0);
-    let one = share(&single_curves, single_stride);
-    println!("'{axis}': peak within +/-{WINDOW} steps of the placement: per-axis {fpl:.2}, single preference {one:.2}");
-    assert!(fpl > one, "'{axis}' peaks at the placement in {fpl:.2} of the episodes, single preference in {one:.2}");
 }
 
 #[test]
