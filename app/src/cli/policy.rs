@@ -50,6 +50,16 @@ pub fn train(project_dir: &Path, method: &str, opts: &PolicyOptions) -> anyhow::
     if let Some((s, l)) = t.losses.last() {
         let _ = writeln!(out, "final loss {l:.4} (step {s})");
     }
+    let on_off = |b: bool| if b { "on" } else { "off" };
+    let _ = writeln!(
+        out,
+        "settings: {} (grip timer {}, clamped inputs {}, batch {}, lr {})",
+        t.settings.as_deref().unwrap_or("given by the caller"),
+        on_off(t.grip_timer),
+        on_off(t.clamp_inputs),
+        t.batch,
+        t.lr
+    );
     if let Some(sel) = &t.selection {
         let scores: Vec<String> = sel.scores.iter().map(|(s, v)| format!("{s}: {v:.2}")).collect();
         let at = if axes.is_empty() {
