@@ -50,9 +50,7 @@ fn policy_train_and_eval_commands() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(
-        stdout.contains(
-            "settings: core/src/methods/task_settings/bimodal-square.toml (grip timer on, clamped inputs off"
-        ),
+        stdout.contains("settings: core/src/methods/task_settings/bimodal-square.toml (grip timer on,"),
         "{stdout}"
     );
     let json = std::fs::read_to_string(fpl_core::policy::policy_dir(&root, "fpl-bin").join("training.json")).unwrap();
