@@ -608,7 +608,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 },
         } => {
             let history = cli::policy::parse_lags(&history)?;
-            let task = fpl_core::data::Project::open(&project)?.task();
+            let task = fpl_core::data::ProjectConfig::read(&project)?.task;
             let settings = fpl_core::methods::task_settings(task)?;
             let mut opts = fpl_core::policy::PolicyOptions {
                 id,
@@ -628,7 +628,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             opts.train.cond_noise = cond_noise.unwrap_or(opts.train.cond_noise);
             opts.train.dropout = dropout;
             if let Some(select) = select {
-                opts.select = (select > 0).then_some(fpl_core::policy::Selection { episodes: select, target: None });
+                opts.select = fpl_core::policy::Selection::rollouts(select);
             }
             if net == NetKind::Transformer {
                 let d = width.unwrap_or(256);
@@ -651,7 +651,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             Ok(())
         }
         Command::Loop { project, iterations, pairs, rollouts, steps, reward_epochs, seed } => {
-            let task = fpl_core::data::Project::open(&project)?.task();
+            let task = fpl_core::data::ProjectConfig::read(&project)?.task;
             let mut popts = fpl_core::methods::task_settings(task)?.policy_options();
             popts.train.steps = steps;
             popts.train.seed = seed;

@@ -57,8 +57,10 @@ fn policy_train_and_eval_commands() {
     let t = serde_json::from_str::<fpl_core::policy::PolicyTraining>(&json).unwrap();
     let file = fpl_core::methods::task_settings(TaskKind::BimodalSquare).unwrap();
     assert_eq!(t.settings.as_deref(), Some("core/src/methods/task_settings/bimodal-square.toml"));
-    assert_eq!((t.steps, t.batch, t.grip_timer), (5, file.policy.batch, true));
-    assert_eq!(t.clamp_inputs, file.policy.clamp_inputs);
+    assert_eq!((t.steps, t.batch), (5, file.policy.batch));
+    let cfg = fpl_core::policy::folder::load(&root, "fpl-bin").unwrap().config;
+    assert!(cfg.net.grip_timer);
+    assert_eq!(!cfg.norm.obs_range.is_empty(), file.policy.clamp_inputs);
 
     // Dropout: trains, is recorded, and a rate outside [0, 0.9) is refused.
     let mut drop = small_opts(10);

@@ -51,12 +51,13 @@ pub fn train(project_dir: &Path, method: &str, opts: &PolicyOptions) -> anyhow::
         let _ = writeln!(out, "final loss {l:.4} (step {s})");
     }
     let on_off = |b: bool| if b { "on" } else { "off" };
+    let cfg = &trained.policy.config;
     let _ = writeln!(
         out,
         "settings: {} (grip timer {}, clamped inputs {}, batch {}, lr {})",
         t.settings.as_deref().unwrap_or("given by the caller"),
-        on_off(t.grip_timer),
-        on_off(t.clamp_inputs),
+        on_off(cfg.net.grip_timer),
+        on_off(!cfg.norm.obs_range.is_empty()),
         t.batch,
         t.lr
     );

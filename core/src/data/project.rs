@@ -24,6 +24,29 @@ pub struct ProjectConfig {
     pub created_by: String,
 }
 
+impl ProjectConfig {
+    /// Reads and checks `root/fpl.toml` alone (no episode index): what [`Project::open`] starts
+    /// with, for callers that only need the task.
+    pub fn read(root: &Path) -> Result<Self> {
+        let file = root.join(PROJECT_FILE);
+        if !file.is_file() {
+            return Err(Error::bad_file(root, format!("not an FPL project (no {PROJECT_FILE})")));
+        }
+        let text = std::fs::read_to_string(&file).map_err(|e| Error::io(&file, e))?;
+        let config: Self = toml::from_str(&text).map_err(|e| Error::bad_file(&file, e.to_string()))?;
+        if config.schema_version > SCHEMA_VERSION {
+            return Err(Error::bad_file(
+                &file,
+                format!(
+                    "schema version {} is newer than this fpl understands ({SCHEMA_VERSION})",
+                    config.schema_version
+                ),
+            ));
+        }
+        Ok(config)
+    }
+}
+
 /// An open project folder.
 #[derive(Debug)]
 pub struct Project {
@@ -64,21 +87,7 @@ impl Project {
 
     /// Opens the project in `root`; the error names the file and what is wrong with it.
     pub fn open(root: &Path) -> Result<Self> {
-        let file = root.join(PROJECT_FILE);
-        if !file.is_file() {
-            return Err(Error::bad_file(root, format!("not an FPL project (no {PROJECT_FILE})")));
-        }
-        let text = std::fs::read_to_string(&file).map_err(|e| Error::io(&file, e))?;
-        let config: ProjectConfig = toml::from_str(&text).map_err(|e| Error::bad_file(&file, e.to_string()))?;
-        if config.schema_version > SCHEMA_VERSION {
-            return Err(Error::bad_file(
-                &file,
-                format!(
-                    "schema version {} is newer than this fpl understands ({SCHEMA_VERSION})",
-                    config.schema_version
-                ),
-            ));
-        }
+        let config = ProjectConfig::read(root)?;
         let index = root.join("episodes").join("index.json");
         let episodes: Vec<EpisodeMeta> = if index.is_file() { read_json(&index, "episode index")? } else { Vec::new() };
         let mut seen = std::collections::HashSet::new();

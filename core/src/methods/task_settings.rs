@@ -15,6 +15,9 @@ use crate::{Error, Result};
 pub struct TaskSettings {
     pub task: String,
     pub policy: PolicyDefaults,
+    /// The file's path in the repository (`training.json`'s `settings`); not in the file.
+    #[serde(skip)]
+    pub source: String,
 }
 
 /// The `[policy]` table: what [`TaskSettings::policy_options`] sets.
@@ -31,49 +34,41 @@ pub struct PolicyDefaults {
     pub select: usize,
 }
 
-/// The file of `kind`'s data task (the inverted Square evaluation shares Bimodal Square's).
-fn file_of(kind: TaskKind) -> (&'static str, &'static str) {
+/// The text of `kind`'s data task's file (the inverted Square evaluation shares Bimodal Square's).
+fn text_of(kind: TaskKind) -> &'static str {
     match kind.data_task() {
-        TaskKind::ObjectRearrangement => {
-            ("task_settings/object-rearrangement.toml", include_str!("task_settings/object-rearrangement.toml"))
-        }
-        _ => ("task_settings/bimodal-square.toml", include_str!("task_settings/bimodal-square.toml")),
+        TaskKind::ObjectRearrangement => include_str!("task_settings/object-rearrangement.toml"),
+        _ => include_str!("task_settings/bimodal-square.toml"),
     }
 }
 
 /// The settings of `kind`.
 pub fn task_settings(kind: TaskKind) -> Result<TaskSettings> {
-    let (name, text) = file_of(kind);
-    let s: TaskSettings = toml::from_str(text).map_err(|e| Error::Invalid(format!("core/src/methods/{name}: {e}")))?;
+    let name = format!("core/src/methods/task_settings/{}.toml", kind.data_task().name());
+    let mut s: TaskSettings = toml::from_str(text_of(kind)).map_err(|e| Error::Invalid(format!("{name}: {e}")))?;
     if s.task != kind.data_task().name() {
-        return Err(Error::Invalid(format!("core/src/methods/{name}: task {:?}, not {}", s.task, kind.data_task())));
+        return Err(Error::Invalid(format!("{name}: task {:?}, not {}", s.task, kind.data_task())));
     }
     let p = &s.policy;
     if p.steps == 0 || p.batch == 0 || p.lr.is_nan() || p.lr <= 0.0 || p.cond_noise.is_nan() || p.cond_noise < 0.0 {
-        return Err(Error::Invalid(format!(
-            "core/src/methods/{name}: steps, batch and lr must be positive, cond_noise at least 0"
-        )));
+        return Err(Error::Invalid(format!("{name}: steps, batch and lr must be positive, cond_noise at least 0")));
     }
+    s.source = name;
     Ok(s)
 }
 
 impl TaskSettings {
-    /// The file these came from (`training.json`'s `settings`).
-    pub fn source(&self) -> String {
-        format!("core/src/methods/task_settings/{}.toml", self.task)
-    }
-
     /// [`PolicyOptions::default`] with this task's values.
     pub fn policy_options(&self) -> PolicyOptions {
         let p = &self.policy;
-        let mut o = PolicyOptions { settings: Some(self.source()), ..PolicyOptions::default() };
+        let mut o = PolicyOptions { settings: Some(self.source.clone()), ..PolicyOptions::default() };
         o.train.steps = p.steps;
         o.train.batch = p.batch;
         o.train.lr = p.lr;
         o.train.cond_noise = p.cond_noise;
         o.grip_timer = p.grip_timer;
         o.clamp_inputs = p.clamp_inputs;
-        o.select = (p.select > 0).then_some(Selection { episodes: p.select, target: None });
+        o.select = Selection::rollouts(p.select);
         o
     }
 }

@@ -27,11 +27,6 @@ pub struct PolicyTraining {
     /// None where the caller built them otherwise.
     #[serde(default)]
     pub settings: Option<String>,
-    /// The input options (also in config.json's inputs), here for reading at a glance.
-    #[serde(default)]
-    pub grip_timer: bool,
-    #[serde(default)]
-    pub clamp_inputs: bool,
     pub n_episodes: usize,
     pub n_samples: usize,
     /// (step, mean loss).

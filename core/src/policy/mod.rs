@@ -78,6 +78,14 @@ pub struct Selection {
     pub target: Option<Target>,
 }
 
+impl Selection {
+    /// Selection by `episodes` rollouts per checkpoint at the automatic target; 0: none (keep the
+    /// last weights).
+    pub fn rollouts(episodes: usize) -> Option<Self> {
+        (episodes > 0).then_some(Self { episodes, target: None })
+    }
+}
+
 /// Checkpoints per run (the second half of training holds `CHECKPOINTS / 2 + 1` of them).
 pub const CHECKPOINTS: usize = 12;
 /// Selection rollouts of training seed s use `eval_seed(SELECT_SEED_BASE + s, i)`: far above the
@@ -241,8 +249,6 @@ pub fn train_scored(
         dropout: s.dropout,
         net: opts.arch.name().to_owned(),
         settings: opts.settings.clone(),
-        grip_timer: opts.grip_timer,
-        clamp_inputs: opts.clamp_inputs,
         n_episodes: recipe.episodes.len(),
         n_samples: data.n,
         losses: outcome.losses,
