@@ -159,7 +159,7 @@ enum Command {
     },
     /// Run every method from scratch per seed and write the paper's tables and plots (resumes a
     /// killed run in the same --out).
-    Experiment(cli::experiment::ExperimentArgs),
+    Experiment(Box<cli::experiment::ExperimentArgs>),
     /// The paper's Algorithm 1 with the simulated annotator: label pairs, retrain the reward,
     /// train the FPL policy, roll it out, add the rollouts to the pool; repeated.
     Loop {
@@ -644,7 +644,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             Ok(())
         }
         Command::Experiment(args) => {
-            if args.jobs > 1 {
+            if args.command.is_none() && args.jobs > 1 {
                 one_numeric_thread_per_job();
             }
             print!("{}", cli::experiment::run(&args)?);

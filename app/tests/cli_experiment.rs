@@ -6,21 +6,24 @@
 use std::path::Path;
 
 use fpl_app::cli::args::ExperimentTask;
-use fpl_app::cli::experiment::{ExperimentArgs, run};
+use fpl_app::cli::experiment::{ExperimentArgs, Settings, run};
 
 fn args(out: &Path, methods: &str, seeds: usize) -> ExperimentArgs {
     ExperimentArgs {
-        task: ExperimentTask::BimodalSquare,
-        seeds,
-        out: out.to_path_buf(),
-        methods: Some(methods.into()),
-        demos: Some(12),
-        pairs: Some(10),
-        rollouts: 2,
-        eval_episodes: 3,
-        policy_steps: Some(60),
-        reward_epochs: 2,
-        history: "none".into(),
+        command: None,
+        settings: Settings {
+            task: Some(ExperimentTask::BimodalSquare),
+            seeds: Some(seeds),
+            methods: Some(methods.into()),
+            demos: Some(12),
+            pairs: Some(10),
+            rollouts: Some(2),
+            eval_episodes: Some(3),
+            policy_steps: Some(60),
+            reward_epochs: Some(2),
+            history: None,
+        },
+        out: Some(out.to_path_buf()),
         jobs: 2,
     }
 }
@@ -100,7 +103,7 @@ fn experiment_refuses_bad_settings() {
     let err = run(&args(&out, "bc", 0)).unwrap_err().to_string();
     assert!(err.contains("--seeds must be at least 1"), "{err}");
     let mut a = args(&out, "bc", 1);
-    a.task = ExperimentTask::BimodalSquareInverted;
+    a.settings.task = Some(ExperimentTask::BimodalSquareInverted);
     let err = run(&a).unwrap_err().to_string();
     assert!(err.contains("part of bimodal-square"), "{err}");
     assert!(!out.exists(), "a refused run leaves no folder");

@@ -1,21 +1,71 @@
 //! `fpl experiment`: runs (or resumes) the paper's simulation comparison and writes its tables
-//! and plots into the output folder.
+//! and plots into the output folder; `plan`, `run-unit` and `merge` do the same in pieces, for
+//! several processes or the nodes of a cluster sharing the folder (deploy/slurm, deploy/k8s).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use super::args::ExperimentTask;
-use fpl_core::eval::experiment::{self, ExperimentConfig};
+use fpl_core::eval::experiment::{self, ExperimentConfig, plan};
 
-/// What the command line asked for (`fpl experiment`'s flags).
+/// `fpl experiment`'s flags: either the whole run (`--out` and the settings) or a subcommand.
 #[derive(Clone, Debug, clap::Args)]
+#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
 pub struct ExperimentArgs {
-    #[arg(long, value_enum, default_value_t = ExperimentTask::All)]
-    pub task: ExperimentTask,
-    #[arg(long, default_value_t = 3)]
-    pub seeds: usize,
+    #[command(subcommand)]
+    pub command: Option<ExperimentCommand>,
+    #[command(flatten)]
+    pub settings: Settings,
+    #[arg(long, required = true)]
+    pub out: Option<PathBuf>,
+    /// (task, seed) groups run in parallel (policy training uses one core well).
+    #[arg(long, default_value_t = 2)]
+    pub jobs: usize,
+}
+
+/// The pieces of a run on several processes or machines.
+#[derive(Clone, Debug, clap::Subcommand)]
+pub enum ExperimentCommand {
+    /// Write the run's settings and its unit list (DIR/plan.json) without computing anything.
+    Plan {
+        #[command(flatten)]
+        settings: Settings,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Compute units of a planned folder (others may work on it at the same time: stages and
+    /// units are locked, none is computed twice). Settings given here must be the planned ones.
+    RunUnit {
+        #[arg(long)]
+        out: PathBuf,
+        /// Unit ids from plan.json (comma-separated), e.g. bimodal-square/seed-0/fpl.
+        #[arg(long, required_unless_present = "shard", conflicts_with = "shard")]
+        unit: Option<String>,
+        /// K/N: the units whose index in the plan is K modulo N. K may be `env`: from
+        /// SLURM_ARRAY_TASK_ID or JOB_COMPLETION_INDEX (a Kubernetes Indexed Job).
+        #[arg(long)]
+        shard: Option<String>,
+        #[command(flatten)]
+        settings: Settings,
+    },
+    /// Write results.csv/json, table.md, the plots and a wall_time.jsonl line from every finished
+    /// unit; fails (after writing them) when planned units are missing, naming them.
+    Merge {
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
+/// The experiment's settings. Each has a default for `fpl experiment` and `plan`; given to
+/// `run-unit`, each is checked against the plan instead.
+#[derive(Clone, Debug, Default, clap::Args)]
+pub struct Settings {
+    /// The task (default: all).
+    #[arg(long, value_enum)]
+    pub task: Option<ExperimentTask>,
+    /// Seeds per task (default: 3).
     #[arg(long)]
-    pub out: PathBuf,
+    pub seeds: Option<usize>,
     /// Comma-separated method names (default: all seven).
     #[arg(long)]
     pub methods: Option<String>,
@@ -25,55 +75,183 @@ pub struct ExperimentArgs {
     /// FPL's preference pairs (default: the paper's 100 / 70).
     #[arg(long)]
     pub pairs: Option<usize>,
-    /// Rollouts of the BC policy that Filtered BC draws its successes from.
-    #[arg(long, default_value_t = 100)]
-    pub rollouts: usize,
-    #[arg(long, default_value_t = 50)]
-    pub eval_episodes: usize,
+    /// Rollouts of the BC policy that Filtered BC draws its successes from (default: 100).
+    #[arg(long)]
+    pub rollouts: Option<usize>,
+    /// Evaluation episodes per policy and target (default: 50).
+    #[arg(long)]
+    pub eval_episodes: Option<usize>,
     /// Policy training steps (default: each task's settings, core/src/methods/task_settings/).
     #[arg(long)]
     pub policy_steps: Option<usize>,
-    #[arg(long, default_value_t = 50)]
-    pub reward_epochs: usize,
-    /// Motion-history lags of the policies, as for `fpl policy train --history`.
-    #[arg(long, default_value = "none")]
-    pub history: String,
-    /// (task, seed) groups run in parallel (policy training uses one core well).
-    #[arg(long, default_value_t = 2)]
-    pub jobs: usize,
+    /// Reward model epochs (default: 50).
+    #[arg(long)]
+    pub reward_epochs: Option<usize>,
+    /// Motion-history lags of the policies, as for `fpl policy train --history` (default: none).
+    #[arg(long)]
+    pub history: Option<String>,
+}
+
+impl Settings {
+    /// `base` with every given setting applied.
+    pub fn apply(&self, mut c: ExperimentConfig) -> anyhow::Result<ExperimentConfig> {
+        if let Some(t) = self.task {
+            c.tasks = t.kinds();
+        }
+        if let Some(s) = self.seeds {
+            c.seeds = s;
+        }
+        if let Some(m) = &self.methods {
+            c.methods = m.split(',').map(|s| s.trim().to_owned()).filter(|s| !s.is_empty()).collect();
+        }
+        if self.demos.is_some() {
+            c.demos = self.demos;
+        }
+        if self.pairs.is_some() {
+            c.pairs = self.pairs;
+        }
+        if let Some(r) = self.rollouts {
+            c.rollouts = r;
+        }
+        if let Some(e) = self.eval_episodes {
+            c.eval_episodes = e;
+        }
+        if self.policy_steps.is_some() {
+            c.policy_steps = self.policy_steps;
+        }
+        if let Some(e) = self.reward_epochs {
+            c.reward_epochs = e;
+        }
+        if let Some(h) = &self.history {
+            c.history = super::policy::parse_lags(h)?;
+        }
+        Ok(c)
+    }
+
+    /// The experiment's settings: the defaults with the given ones applied, validated.
+    pub fn config(&self) -> anyhow::Result<ExperimentConfig> {
+        let c = self.apply(ExperimentConfig::paper(ExperimentTask::All.kinds(), 3))?;
+        c.validate()?;
+        Ok(c)
+    }
+
+    /// Refuses a folder planned with settings other than the given ones.
+    fn check(&self, out: &Path, planned: &ExperimentConfig) -> anyhow::Result<()> {
+        let asked = self.apply(planned.clone())?;
+        if asked != *planned {
+            anyhow::bail!(
+                "{} was planned with other settings: {}; give this shard the planned settings or point it at another --out",
+                out.display(),
+                experiment::settings_diff(planned, &asked).join(", ")
+            );
+        }
+        Ok(())
+    }
 }
 
 /// The experiment's settings from the arguments.
 pub fn config(args: &ExperimentArgs) -> anyhow::Result<ExperimentConfig> {
-    let mut c = ExperimentConfig::paper(args.task.kinds(), args.seeds);
-    if let Some(m) = &args.methods {
-        c.methods = m.split(',').map(|s| s.trim().to_owned()).filter(|s| !s.is_empty()).collect();
-    }
-    c.demos = args.demos;
-    c.pairs = args.pairs;
-    c.rollouts = args.rollouts;
-    c.eval_episodes = args.eval_episodes;
-    c.policy_steps = args.policy_steps;
-    c.reward_epochs = args.reward_epochs;
-    c.history = super::policy::parse_lags(&args.history)?;
-    c.validate()?;
-    Ok(c)
+    args.settings.config()
 }
 
-/// Runs the experiment; returns the report to print (the table and where the files are).
+/// Runs `fpl experiment` or one of its subcommands; returns the report to print.
 pub fn run(args: &ExperimentArgs) -> anyhow::Result<String> {
-    let config = config(args)?;
     let started = Instant::now();
     let log = |line: &str| eprintln!("[{:>7.1}s] {line}", started.elapsed().as_secs_f64());
-    let results = experiment::run(&args.out, &config, args.jobs, &log)?;
-    let plots = super::plots::write_all(&args.out, &results)?;
-    let mut report = experiment::table_markdown(&results);
+    match &args.command {
+        None => {
+            let out = args.out.as_deref().ok_or_else(|| anyhow::anyhow!("--out is required"))?;
+            let results = experiment::run(out, &config(args)?, args.jobs, &log)?;
+            report(out, &results, started)
+        }
+        Some(ExperimentCommand::Plan { settings, out }) => {
+            let p = plan::write(out, &settings.config()?)?;
+            Ok(format!(
+                "planned {} units in {}; compute them with `fpl experiment run-unit --out {} --shard K/N` \
+                 (any number of processes or nodes), then `fpl experiment merge --out {}`\n",
+                p.units.len(),
+                plan::plan_path(out).display(),
+                out.display(),
+                out.display()
+            ))
+        }
+        Some(ExperimentCommand::RunUnit { out, unit, shard, settings }) => {
+            let saved = plan::read(out)?;
+            settings.check(out, &saved.config)?;
+            plan::check_units(out, &saved, &plan::plan(&saved.config)?)?;
+            let units = match (unit, shard) {
+                (Some(ids), _) => ids
+                    .split(',')
+                    .map(|id| {
+                        let id = id.trim();
+                        saved.units.iter().find(|u| u.id == id).ok_or_else(|| {
+                            anyhow::anyhow!(
+                                "{}: no unit {id} in the plan (ids look like {})",
+                                plan::plan_path(out).display(),
+                                saved.units.first().map_or("", |u| u.id.as_str())
+                            )
+                        })
+                    })
+                    .collect::<anyhow::Result<Vec<_>>>()?,
+                (None, Some(s)) => {
+                    let (k, n) = parse_shard(s)?;
+                    plan::shard(&saved, k, n)?
+                }
+                (None, None) => anyhow::bail!("give --unit ID or --shard K/N"),
+            };
+            let n = experiment::run_units(out, &saved.config, &units, true, &log)?;
+            Ok(format!(
+                "{n} of {} units computed here in {:.1} s (the others were done or computed elsewhere)\n",
+                units.len(),
+                started.elapsed().as_secs_f64()
+            ))
+        }
+        Some(ExperimentCommand::Merge { out }) => {
+            let merged = experiment::merge(out)?;
+            let text = report(out, &merged.results, started)?;
+            if !merged.missing.is_empty() {
+                anyhow::bail!(
+                    "{text}{} of the planned units have no result yet: {}",
+                    merged.missing.len(),
+                    merged.missing.join(", ")
+                );
+            }
+            Ok(text)
+        }
+    }
+}
+
+/// The plots, and the text to print: the table and where the files are.
+fn report(out: &Path, results: &[experiment::UnitResult], started: Instant) -> anyhow::Result<String> {
+    let plots = super::plots::write_all(out, results)?;
+    let mut report = experiment::table_markdown(results);
     report += &format!(
         "\nwrote {}/results.csv, results.json, table.md and {} plots ({}) in {:.1} s\n",
-        args.out.display(),
+        out.display(),
         plots.len(),
         plots.join(", "),
         started.elapsed().as_secs_f64()
     );
     Ok(report)
+}
+
+/// `--shard K/N`, K a number or `env`.
+pub fn parse_shard(s: &str) -> anyhow::Result<(usize, usize)> {
+    let (k, n) = s.split_once('/').ok_or_else(|| anyhow::anyhow!("--shard {s}: expected K/N, e.g. 0/4 or env/4"))?;
+    let n: usize = n.trim().parse().map_err(|_| anyhow::anyhow!("--shard {s}: N must be a number"))?;
+    let k = if k.trim() == "env" {
+        let (name, value) = ["SLURM_ARRAY_TASK_ID", "JOB_COMPLETION_INDEX"]
+            .iter()
+            .find_map(|v| std::env::var(v).ok().map(|x| (*v, x)))
+            .ok_or_else(|| {
+                anyhow::anyhow!("--shard {s}: neither SLURM_ARRAY_TASK_ID nor JOB_COMPLETION_INDEX is set")
+            })?;
+        value.trim().parse().map_err(|_| anyhow::anyhow!("--shard {s}: {name}={value:?} is not a number"))?
+    } else {
+        k.trim().parse().map_err(|_| anyhow::anyhow!("--shard {s}: K must be a number or `env`"))?
+    };
+    if n == 0 || k >= n {
+        anyhow::bail!("--shard {s}: K must be in 0..N and N at least 1");
+    }
+    Ok((k, n))
 }

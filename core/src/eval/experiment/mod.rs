@@ -7,8 +7,14 @@
 //!   `filtered`), each finished with a stamp (see [`prepare`]).
 //! - `runs/<task>/seed-<s>/<method>.json`: one finished (task, seed, method) unit. A killed run
 //!   restarts at the first unit without its file; half-built folders are rebuilt.
+//! - `plan.json`: the unit list (`plan`): ids, inputs, the stage folders each needs.
+//! - `units.jsonl`, `stages.jsonl`: one line per unit computed (host, pid, wall and CPU seconds,
+//!   peak memory) and per stage folder built; `*.lock` beside each stage folder and unit file.
 //! - `results.csv`, `results.json`, `table.md`: written from every finished unit.
 
+pub mod cost;
+pub mod lock;
+pub mod plan;
 mod prepare;
 mod report;
 mod unit;
@@ -17,6 +23,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+pub use plan::{Plan, PlannedUnit};
 pub use prepare::{StageStamp, confirm_axes};
 pub use report::{Row, mean_se, rows, table_markdown, write_reports};
 pub use unit::{EpisodeSummary, EvalResult, UnitResult};
@@ -111,35 +118,16 @@ pub fn config_path(out: &Path) -> PathBuf {
     out.join("config.json")
 }
 
-/// Takes the experiment folder's lock (`out/.lock`, held until the returned file is dropped or
-/// the process ends, however it ends): a second run on the same folder is refused instead of
-/// deleting the first one's stage folders under it.
-pub fn lock_folder(out: &Path) -> Result<std::fs::File> {
-    let path = out.join(".lock");
-    let mut file = std::fs::OpenOptions::new()
-        .create(true)
-        .truncate(false)
-        .read(true)
-        .write(true)
-        .open(&path)
-        .map_err(|e| Error::io(&path, e))?;
-    match file.try_lock() {
-        Ok(()) => {
-            use std::io::Write as _;
-            file.set_len(0).map_err(|e| Error::io(&path, e))?;
-            writeln!(file, "{}", std::process::id()).map_err(|e| Error::io(&path, e))?;
-            Ok(file)
-        }
-        Err(std::fs::TryLockError::WouldBlock) => {
-            let pid = std::fs::read_to_string(&path).unwrap_or_default();
-            Err(Error::Invalid(format!(
-                "{}: another fpl experiment (process {}) is running on this folder; wait for it or use another --out",
-                out.display(),
-                pid.trim()
-            )))
-        }
-        Err(std::fs::TryLockError::Error(e)) => Err(Error::io(&path, e)),
-    }
+/// The settings that differ between `saved` and `now`, as "name (saved X, now Y)".
+pub fn settings_diff(saved: &ExperimentConfig, now: &ExperimentConfig) -> Vec<String> {
+    let a = serde_json::to_value(saved).unwrap_or_default();
+    let b = serde_json::to_value(now).unwrap_or_default();
+    a.as_object()
+        .into_iter()
+        .flatten()
+        .filter(|(k, v)| b.get(k.as_str()) != Some(v))
+        .map(|(k, v)| format!("{k} (saved {v}, now {})", b.get(k.as_str()).cloned().unwrap_or_default()))
+        .collect()
 }
 
 /// Saves `config` into a new folder, or checks it against the one saved there.
@@ -148,19 +136,10 @@ pub fn open_folder(out: &Path, config: &ExperimentConfig) -> Result<()> {
     if path.exists() {
         let saved: ExperimentConfig = crate::data::read_json(&path, "experiment config")?;
         if saved != *config {
-            let a = serde_json::to_value(&saved).unwrap_or_default();
-            let b = serde_json::to_value(config).unwrap_or_default();
-            let diff: Vec<String> = a
-                .as_object()
-                .into_iter()
-                .flatten()
-                .filter(|(k, v)| b.get(k.as_str()) != Some(v))
-                .map(|(k, v)| format!("{k} (saved {v}, now {})", b.get(k.as_str()).cloned().unwrap_or_default()))
-                .collect();
             return Err(Error::Invalid(format!(
                 "{} holds an experiment with other settings: {}; use another --out or the same settings",
                 out.display(),
-                diff.join(", ")
+                settings_diff(&saved, config).join(", ")
             )));
         }
         return Ok(());
@@ -171,12 +150,11 @@ pub fn open_folder(out: &Path, config: &ExperimentConfig) -> Result<()> {
 
 /// Runs every unfinished (task, seed, method) unit, then writes the reports. The (task, seed)
 /// groups are shared out over `jobs` threads (a group's shared stages stay on one thread).
+/// Other processes may work on the same folder at the same time (`fpl experiment run-unit`, a
+/// second `fpl experiment`): stages and units are locked, none is computed twice.
 /// `log` gets one line per step.
 pub fn run(out: &Path, config: &ExperimentConfig, jobs: usize, log: &(dyn Fn(&str) + Sync)) -> Result<Vec<UnitResult>> {
-    let methods = config.validate()?;
-    std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
-    let _lock = lock_folder(out)?;
-    open_folder(out, config)?;
+    let plan = plan::write(out, config)?;
     let started = std::time::Instant::now();
     let started_unix_ms = crate::data::now_unix_ms();
     let computed = std::sync::atomic::AtomicUsize::new(0);
@@ -184,9 +162,9 @@ pub fn run(out: &Path, config: &ExperimentConfig, jobs: usize, log: &(dyn Fn(&st
         config.tasks.iter().flat_map(|&t| (0..config.seeds).map(move |s| (t, s))).collect();
     let next = std::sync::atomic::AtomicUsize::new(0);
     let failure: std::sync::Mutex<Option<Error>> = std::sync::Mutex::new(None);
-    let (next, failure_ref, computed_ref, groups_ref, methods_ref) = (&next, &failure, &computed, &groups, &methods);
+    let jobs = jobs.clamp(1, groups.len().max(1));
+    let (next, failure_ref, computed_ref, groups_ref, plan_ref) = (&next, &failure, &computed, &groups, &plan);
     std::thread::scope(|scope| {
-        let jobs = jobs.clamp(1, groups.len().max(1));
         for _ in 0..jobs {
             scope.spawn(move || {
                 // With several jobs, each job's candle work (its parallel maps, and its matrix
@@ -199,11 +177,18 @@ pub fn run(out: &Path, config: &ExperimentConfig, jobs: usize, log: &(dyn Fn(&st
                     if failure_ref.lock().is_ok_and(|f| f.is_some()) {
                         break;
                     }
-                    if let Err(e) = run_group(out, config, task, seed, methods_ref, computed_ref, log) {
-                        if let Ok(mut f) = failure_ref.lock() {
-                            f.get_or_insert(e);
+                    let units: Vec<&PlannedUnit> =
+                        plan_ref.units.iter().filter(|u| u.task == task && u.seed == seed).collect();
+                    match run_units(out, &plan_ref.config, &units, jobs == 1, log) {
+                        Ok(n) => {
+                            computed_ref.fetch_add(n, std::sync::atomic::Ordering::SeqCst);
                         }
-                        break;
+                        Err(e) => {
+                            if let Ok(mut f) = failure_ref.lock() {
+                                f.get_or_insert(e);
+                            }
+                            break;
+                        }
                     }
                 };
                 match &pool {
@@ -216,8 +201,7 @@ pub fn run(out: &Path, config: &ExperimentConfig, jobs: usize, log: &(dyn Fn(&st
     if let Some(e) = failure.into_inner().ok().flatten() {
         return Err(e);
     }
-    let results = unit::load_all(out, config, &methods);
-    write_reports(out, &results)?;
+    let (results, _) = collect(out, &plan);
     let line = serde_json::json!({
         "started_unix_ms": started_unix_ms,
         "wall_seconds": started.elapsed().as_secs_f64(),
@@ -225,54 +209,162 @@ pub fn run(out: &Path, config: &ExperimentConfig, jobs: usize, log: &(dyn Fn(&st
         "units_computed": computed.into_inner(),
         "units_total": results.len(),
     });
-    append_line(&out.join("wall_time.jsonl"), &line.to_string())?;
+    write_all_reports(out, &results, &line)?;
     Ok(results)
 }
 
-fn run_group(
+/// Writes the reports and appends `line` to `wall_time.jsonl`, under the folder's report lock
+/// (two processes finishing at once take turns).
+fn write_all_reports(out: &Path, results: &[UnitResult], line: &serde_json::Value) -> Result<()> {
+    let _held = lock::acquire(&out.join("reports.lock"), &mut |_| {})?;
+    write_reports(out, results)?;
+    lock::append_line(&out.join("wall_time.jsonl"), &line.to_string())
+}
+
+/// The finished units of `plan` in table order, and the ids of the missing ones.
+pub fn collect(out: &Path, plan: &Plan) -> (Vec<UnitResult>, Vec<String>) {
+    let mut results = Vec::new();
+    let mut missing = Vec::new();
+    let methods: Vec<Method> = plan.config.validate().unwrap_or_default();
+    for &task in &plan.config.tasks {
+        for &m in &methods {
+            for seed in 0..plan.config.seeds {
+                match unit::load(&unit::unit_path(out, task, seed, m)) {
+                    Some(r) => results.push(r),
+                    None => missing.push(plan::unit_id(task, seed, m)),
+                }
+            }
+        }
+    }
+    (results, missing)
+}
+
+/// Computes those of `units` that are neither finished nor being computed by someone else, in
+/// order; a unit another process holds is come back to at the end (by then usually finished).
+/// `exclusive`: this process computes nothing else meanwhile, so each unit's CPU time and peak
+/// memory are its own (`units.jsonl`). Returns how many units this call computed.
+pub fn run_units(
     out: &Path,
     config: &ExperimentConfig,
-    task: TaskKind,
-    seed: usize,
-    methods: &[Method],
-    computed: &std::sync::atomic::AtomicUsize,
+    units: &[&PlannedUnit],
+    exclusive: bool,
     log: &(dyn Fn(&str) + Sync),
-) -> Result<()> {
-    for &method in methods {
-        let path = unit::unit_path(out, task, seed, method);
-        let tag = format!("{task} seed {seed} {}", method.name());
-        if unit::load(&path).is_some() {
-            log(&format!("{tag}: done earlier"));
-            continue;
+) -> Result<usize> {
+    let mut computed = 0;
+    let mut later = Vec::new();
+    for &u in units {
+        match compute(out, config, u, false, exclusive, log)? {
+            Outcome::Busy => later.push(u),
+            Outcome::Computed => computed += 1,
+            Outcome::Done => {}
         }
-        log(&format!("{tag}: running"));
-        let r = unit::run_unit(out, config, task, seed, method, &mut |l| log(&format!("{tag}: {}", l.trim())))?;
-        if let Some(dir) = path.parent() {
-            std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
-        }
-        crate::data::write_json(&path, &r)?;
-        computed.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
-        log(&format!("{tag}: {}", r.summary()));
     }
-    Ok(())
+    for u in later {
+        if compute(out, config, u, true, exclusive, log)? == Outcome::Computed {
+            computed += 1;
+        }
+    }
+    Ok(computed)
 }
 
-/// Appends one line to a log file (created when missing).
-fn append_line(path: &Path, line: &str) -> Result<()> {
-    use std::io::Write as _;
-    let mut f = std::fs::OpenOptions::new().create(true).append(true).open(path).map_err(|e| Error::io(path, e))?;
-    writeln!(f, "{line}").map_err(|e| Error::io(path, e))
+#[derive(Debug, PartialEq)]
+enum Outcome {
+    Done,
+    Busy,
+    Computed,
 }
 
-#[cfg(test)]
-mod tests {
-    #[test]
-    fn a_second_experiment_on_the_same_folder_is_refused() {
-        let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
-        let first = super::lock_folder(dir.path()).unwrap_or_else(|e| panic!("{e}"));
-        let err = super::lock_folder(dir.path()).err().map(|e| e.to_string()).unwrap_or_default();
-        assert!(err.contains("another fpl experiment") && err.contains(&std::process::id().to_string()), "{err}");
-        drop(first);
-        assert!(super::lock_folder(dir.path()).is_ok(), "the lock goes with its holder");
+fn compute(
+    out: &Path,
+    config: &ExperimentConfig,
+    u: &PlannedUnit,
+    wait: bool,
+    exclusive: bool,
+    log: &(dyn Fn(&str) + Sync),
+) -> Result<Outcome> {
+    let method = Method::parse(&u.method)?;
+    let path = unit::unit_path(out, u.task, u.seed, method);
+    let tag = format!("{} seed {} {}", u.task, u.seed, u.method);
+    if unit::load(&path).is_some() {
+        log(&format!("{tag}: done earlier"));
+        return Ok(Outcome::Done);
     }
+    let lock_path = path.with_extension("lock");
+    let held = if wait {
+        Some(lock::acquire(&lock_path, &mut |h| log(&format!("{tag}: waiting for {h}, who computes it")))?)
+    } else {
+        lock::try_acquire(&lock_path)?
+    };
+    let Some(_held) = held else {
+        log(&format!("{tag}: being computed by {}; coming back to it", lock::holder(&lock_path)));
+        return Ok(Outcome::Busy);
+    };
+    if unit::load(&path).is_some() {
+        log(&format!("{tag}: done by another process"));
+        return Ok(Outcome::Done);
+    }
+    log(&format!("{tag}: running"));
+    let started_unix_ms = crate::data::now_unix_ms();
+    let meter = cost::Meter::start(exclusive);
+    let r = unit::run_unit(out, config, u.task, u.seed, method, &mut |l| log(&format!("{tag}: {}", l.trim())))?;
+    if let Some(dir) = path.parent() {
+        std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    }
+    crate::data::write_json(&path, &r)?;
+    let c = meter.finish();
+    let line = serde_json::json!({
+        "unit": u.id,
+        "host": lock::host(),
+        "pid": std::process::id(),
+        "started_unix_ms": started_unix_ms,
+        "wall_seconds": c.wall_seconds,
+        "cpu_seconds": c.cpu_seconds,
+        "peak_rss_mib": c.peak_rss_mib,
+    });
+    lock::append_line(&out.join("units.jsonl"), &line.to_string())?;
+    log(&format!("{tag}: {}", r.summary()));
+    Ok(Outcome::Computed)
+}
+
+/// What `merge` found.
+pub struct Merged {
+    pub results: Vec<UnitResult>,
+    /// Ids of the planned units without a result.
+    pub missing: Vec<String>,
+}
+
+/// Writes the reports of every finished unit of the folder's plan (as the single-machine run
+/// does), with one `wall_time.jsonl` line over the units computed so far (`units.jsonl`): from
+/// the first unit's start to the last one's end, the summed unit seconds (job-seconds) and the
+/// processes that computed them.
+pub fn merge(out: &Path) -> Result<Merged> {
+    let plan = plan::read(out)?;
+    plan::check_units(out, &plan, &plan::plan(&plan.config)?)?;
+    let (results, missing) = collect(out, &plan);
+    let units_log = out.join("units.jsonl");
+    let text = if units_log.exists() {
+        std::fs::read_to_string(&units_log).map_err(|e| Error::io(&units_log, e))?
+    } else {
+        String::new()
+    };
+    let lines: Vec<serde_json::Value> = text.lines().filter_map(|l| serde_json::from_str(l).ok()).collect();
+    let start = lines.iter().filter_map(|l| l["started_unix_ms"].as_f64()).fold(f64::INFINITY, f64::min);
+    let end = lines
+        .iter()
+        .filter_map(|l| Some(l["started_unix_ms"].as_f64()? + 1000.0 * l["wall_seconds"].as_f64()?))
+        .fold(f64::NEG_INFINITY, f64::max);
+    let processes: std::collections::BTreeSet<String> =
+        lines.iter().map(|l| format!("{}:{}", l["host"].as_str().unwrap_or("?"), l["pid"])).collect();
+    let line = serde_json::json!({
+        "merged": true,
+        "started_unix_ms": if start.is_finite() { start } else { 0.0 },
+        "wall_seconds": if end > start { (end - start) / 1000.0 } else { 0.0 },
+        "job_seconds": lines.iter().filter_map(|l| l["wall_seconds"].as_f64()).sum::<f64>(),
+        "processes": processes.len(),
+        "units_computed": lines.len(),
+        "units_total": plan.units.len(),
+        "units_missing": missing.len(),
+    });
+    write_all_reports(out, &results, &line)?;
+    Ok(Merged { results, missing })
 }

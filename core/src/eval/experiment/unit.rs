@@ -6,6 +6,7 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 
 use super::ExperimentConfig;
+use super::lock;
 use super::prepare::{self, LabelSpec, StageStamp};
 use crate::axes::TextEncoder;
 use crate::data::{Episode, Outcome, Project, Source, TaskKind};
@@ -95,19 +96,6 @@ pub fn load(path: &Path) -> Option<UnitResult> {
     crate::data::read_json(path, "experiment result").ok()
 }
 
-/// Every finished unit of the configured grid, in table order.
-pub fn load_all(out: &Path, config: &ExperimentConfig, methods: &[Method]) -> Vec<UnitResult> {
-    let mut v = Vec::new();
-    for &task in &config.tasks {
-        for &m in methods {
-            for seed in 0..config.seeds {
-                v.extend(load(&unit_path(out, task, seed, m)));
-            }
-        }
-    }
-    v
-}
-
 /// Runs one unit from whatever shared stages exist.
 pub fn run_unit(
     out: &Path,
@@ -120,8 +108,8 @@ pub fn run_unit(
     let _span = tracing::info_span!("experiment_unit", task = task.name(), seed, method = method.name()).entered();
     let sd = prepare::seed_dir(out, task, seed);
     let mut phases: Vec<(String, f64)> = Vec::new();
-    let (demos, s) = demos_project(&sd.join("demos"), task, config.demos_of(task), seed as u64)?;
-    add_fresh(&mut phases, s.as_ref());
+    let (demos, s) = demos_project(&sd.join("demos"), task, config.demos_of(task), seed as u64, log)?;
+    add_fresh(out, &sd.join("demos"), &mut phases, s.as_ref())?;
     let episodes = crate::methods::load_all(&demos)?;
     let reward = RewardOptions { epochs: config.reward_epochs, stride: 8, ..RewardOptions::default() };
     let spec = LabelSpec { pairs: config.pairs_of(task), seed: seed as u64, reward: &reward };
@@ -130,8 +118,8 @@ pub fn run_unit(
     let project = match method {
         Method::Bc | Method::AdvantageConditioning => demos,
         Method::FilteredBc => {
-            let (p, s) = filtered_project(&sd, &demos, &episodes, config, seed, log)?;
-            add_fresh(&mut phases, s.as_ref());
+            let (p, s) = filtered_project(out, &sd, &demos, &episodes, config, seed, log)?;
+            add_fresh(out, &sd.join("filtered"), &mut phases, s.as_ref())?;
             p
         }
         m => {
@@ -141,8 +129,9 @@ pub fn run_unit(
                 _ => sd.join("multi"),
             };
             log(&format!("  labels and reward model in {}", dir.display()));
+            let _held = stage_lock(&dir, log)?;
             let (p, s) = prepare::labelled_project(&dir, task, &episodes, m.labels(), &spec, &encoder)?;
-            add_fresh(&mut phases, s.as_ref());
+            add_fresh(out, &dir, &mut phases, s.as_ref())?;
             p
         }
     };
@@ -152,7 +141,7 @@ pub fn run_unit(
     let cond_rows: Vec<Vec<f32>> = recipe.cond.iter().flat_map(|c| c.per_step.iter().cloned()).collect();
     let peg_axis = peg_axis(&recipe);
     let policy = if method == Method::Bc {
-        bc_policy(&project, &opts, log)?
+        bc_policy(out, &project, &opts, log)?
     } else {
         log(&format!("  training the {} policy on {train_episodes} episodes", method.name()));
         policy::train_on(&project, &recipe, &opts, &mut |_| true)?.policy
@@ -184,10 +173,32 @@ pub fn run_unit(
     })
 }
 
-fn add_fresh(phases: &mut Vec<(String, f64)>, s: Option<&StageStamp>) {
+/// Counts a stage built now in the unit's phases and in the folder's `stages.jsonl` (one line
+/// per stage built: which process built it and how long it took).
+fn add_fresh(out: &Path, dir: &Path, phases: &mut Vec<(String, f64)>, s: Option<&StageStamp>) -> Result<()> {
     if let Some(s) = s {
         phases.extend(s.phases.iter().cloned());
+        record_stage(out, dir, s.seconds)?;
     }
+    Ok(())
+}
+
+/// Appends a built stage's line to `out/stages.jsonl`.
+fn record_stage(out: &Path, dir: &Path, seconds: f64) -> Result<()> {
+    let line = serde_json::json!({
+        "stage": dir.strip_prefix(out).unwrap_or(dir).to_string_lossy().replace('\\', "/"),
+        "host": lock::host(),
+        "pid": std::process::id(),
+        "seconds": seconds,
+        "finished_unix_ms": crate::data::now_unix_ms(),
+    });
+    lock::append_line(&out.join("stages.jsonl"), &line.to_string())
+}
+
+/// Holds the lock of the stage folder `dir` (waiting, and saying so, while another process or
+/// thread builds it).
+fn stage_lock(dir: &Path, log: &mut dyn FnMut(&str)) -> Result<lock::Held> {
+    lock::acquire(&lock::lock_path_of(dir), &mut |h| log(&format!("  waiting for {} (built by {h})", dir.display())))
 }
 
 /// The task's settings file (`methods::task_settings`), with the experiment's overrides.
@@ -203,7 +214,14 @@ fn policy_options(config: &ExperimentConfig, task: TaskKind, seed: usize, method
 }
 
 /// The demos of a seed (None as the stamp: built earlier, its time counted then).
-fn demos_project(dir: &Path, task: TaskKind, n: usize, seed: u64) -> Result<(Project, Option<StageStamp>)> {
+fn demos_project(
+    dir: &Path,
+    task: TaskKind,
+    n: usize,
+    seed: u64,
+    log: &mut dyn FnMut(&str),
+) -> Result<(Project, Option<StageStamp>)> {
+    let _held = stage_lock(dir, log)?;
     prepare::clear_unfinished(dir)?;
     if prepare::finished(dir).is_some() {
         return Ok((Project::open(dir)?, None));
@@ -218,19 +236,26 @@ fn demos_project(dir: &Path, task: TaskKind, n: usize, seed: u64) -> Result<(Pro
 }
 
 /// The BC policy of the demos project: trained once, reused by BC and by Filtered BC's rollouts.
-fn bc_policy(demos: &Project, opts: &PolicyOptions, log: &mut dyn FnMut(&str)) -> Result<FlowPolicy> {
+/// Its training is a stage of its own (`demos/policies/bc`, locked like the others).
+fn bc_policy(out: &Path, demos: &Project, opts: &PolicyOptions, log: &mut dyn FnMut(&str)) -> Result<FlowPolicy> {
     let id = Method::Bc.name();
+    let dir = demos.root().join("policies").join(id);
+    let _held = stage_lock(&dir, log)?;
     if let Ok(p) = policy::folder::load(demos.root(), id) {
         return Ok(p);
     }
     log("  training the bc policy on the demos");
+    let t = Instant::now();
     let recipe = methods::recipe(demos, Method::Bc)?;
     let opts = PolicyOptions { id: Some(id.into()), ..opts.clone() };
-    Ok(policy::train_on(demos, &recipe, &opts, &mut |_| true)?.policy)
+    let policy = policy::train_on(demos, &recipe, &opts, &mut |_| true)?.policy;
+    record_stage(out, &dir, t.elapsed().as_secs_f64())?;
+    Ok(policy)
 }
 
 /// Demos plus `config.rollouts` rollouts of the BC policy (Filtered BC keeps the successful).
 fn filtered_project(
+    out: &Path,
     sd: &Path,
     demos: &Project,
     episodes: &[Episode],
@@ -239,6 +264,7 @@ fn filtered_project(
     log: &mut dyn FnMut(&str),
 ) -> Result<(Project, Option<StageStamp>)> {
     let dir = sd.join("filtered");
+    let _held = stage_lock(&dir, log)?;
     prepare::clear_unfinished(&dir)?;
     if prepare::finished(&dir).is_some() {
         return Ok((Project::open(&dir)?, None));
@@ -246,7 +272,7 @@ fn filtered_project(
     let mut opts = policy_options(config, demos.task(), seed, Method::Bc)?;
     opts.id = Some(Method::Bc.name().into());
     let t = Instant::now();
-    let bc = bc_policy(demos, &opts, log)?;
+    let bc = bc_policy(out, demos, &opts, log)?;
     let trained = t.elapsed().as_secs_f64();
     log(&format!("  {} rollouts of the bc policy", config.rollouts));
     let t = Instant::now();
