@@ -20,6 +20,8 @@ python3 scripts/check_core_dag.py
 lint_while_building
 step "tests (native), compiled with clippy -D warnings on every target"
 cargo test "${timings[@]}" --workspace
+step "the experiment on a one-node Slurm (scripts/test_slurm.sh; 10 min limit)"
+timeout 600 scripts/test_slurm.sh
 step "web build (wasm32: clippy -D warnings on fpl-web as it compiles) and browser test (headless Chromium)"
 FPL_CARGO_ARGS="${timings[*]}" scripts/test_web.sh
 echo; echo "check: all passed in $(( (SECONDS - start) / 60 )) min $(( (SECONDS - start) % 60 )) s"

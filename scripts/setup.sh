@@ -20,10 +20,33 @@ APT_PACKAGES=(mesa-vulkan-drivers libvulkan1 xvfb x11-utils imagemagick unzip xa
 say() { echo "setup: $*"; }
 die() { echo "setup: ERROR: $*" >&2; exit 1; }
 
+# install_apt <package>...: installs the ones that are missing.
+install_apt() {
+  local missing=() p
+  for p in "$@"; do
+    dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+  done
+  if ((${#missing[@]})); then
+    local SUDO=""; [[ $(id -u) -ne 0 ]] && SUDO="sudo"
+    say "installing Debian packages: ${missing[*]}"
+    $SUDO apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+  else
+    say "Debian packages present: $*"
+  fi
+}
+
 # wasm-bindgen-cli must be exactly the version of the wasm-bindgen crate in Cargo.lock.
 WASM_BINDGEN_VERSION=$(grep -A1 '^name = "wasm-bindgen"$' Cargo.lock | sed -n 's/^version = "\(.*\)"$/\1/p')
 [[ -n "$WASM_BINDGEN_VERSION" ]] || { echo "setup: ERROR: no wasm-bindgen in Cargo.lock" >&2; exit 1; }
 wasm_bindgen_ok() { [[ "$(wasm-bindgen --version 2>/dev/null)" == "wasm-bindgen $WASM_BINDGEN_VERSION" ]]; }
+
+# `setup.sh --slurm`: only the packages of the Slurm test (scripts/test_slurm.sh): a one-node
+# Slurm (controller, node daemon, client commands) and munge, its authentication.
+if [[ "${1:-}" == "--slurm" ]]; then
+  install_apt slurmctld slurmd slurm-client munge
+  exit 0
+fi
 
 if [[ -f "$STAMP" && "$(cat "$STAMP")" == "$STAMP_VERSION" && -f "$CACHE/mujoco/libmujoco.so" \
       && -f "$CACHE/minilm/model.safetensors" && -d node_modules/playwright-core && "${FPL_SETUP_FORCE:-0}" != 1 ]] \
@@ -33,18 +56,7 @@ if [[ -f "$STAMP" && "$(cat "$STAMP")" == "$STAMP_VERSION" && -f "$CACHE/mujoco/
 fi
 
 # --- Debian packages -------------------------------------------------------------------------
-missing=()
-for p in "${APT_PACKAGES[@]}"; do
-  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
-done
-if ((${#missing[@]})); then
-  SUDO=""; [[ $(id -u) -ne 0 ]] && SUDO="sudo"
-  say "installing Debian packages: ${missing[*]}"
-  $SUDO apt-get update -qq
-  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
-else
-  say "Debian packages present: ${APT_PACKAGES[*]}"
-fi
+install_apt "${APT_PACKAGES[@]}"
 
 # --- Rust targets and components ---------------------------------------------------------------
 if ! rustup target list --installed | grep -q '^wasm32-unknown-unknown$'; then

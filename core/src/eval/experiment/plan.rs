@@ -109,6 +109,9 @@ pub fn plan_path(out: &Path) -> std::path::PathBuf {
 /// then nothing changes); a folder with other settings is refused, naming them.
 pub fn write(out: &Path, config: &ExperimentConfig) -> Result<Plan> {
     let p = plan(config)?;
+    std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
+    // Every pod of a Kubernetes Indexed Job may plan the same folder at once.
+    let _held = super::lock::acquire(&out.join("plan.lock"), &mut |_| {})?;
     super::open_folder(out, config)?;
     let path = plan_path(out);
     if path.exists() {
