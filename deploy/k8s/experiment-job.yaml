@@ -47,8 +47,8 @@ spec:
               fpl experiment plan $SETTINGS --out "$OUT" &&
               fpl experiment run-unit --out "$OUT" --shard "env/$SHARDS"
           resources:
-            requests: { cpu: "2", memory: 3Gi }
-            limits: { memory: 3Gi }
+            requests: { cpu: "2", memory: 1Gi }
+            limits: { memory: 2Gi }
           volumeMounts:
             - { name: data, mountPath: /data }
       volumes:

@@ -14,7 +14,7 @@
 # per-unit cost table ("Experiment on a cluster").
 #SBATCH --job-name=fpl-experiment
 #SBATCH --cpus-per-task=2
-#SBATCH --mem=3G
+#SBATCH --mem=2G
 #SBATCH --time=24:00:00
 #SBATCH --output=fpl-experiment-%A_%a.out
 set -euo pipefail

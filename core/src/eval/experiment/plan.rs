@@ -226,6 +226,21 @@ mod tests {
     }
 
     #[test]
+    fn processes_planning_one_folder_at_once_all_succeed() {
+        // As the pods of a Kubernetes Indexed Job do (each plans, then computes its shard).
+        let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+        let out = dir.path().join("exp");
+        let c = config();
+        let results: Vec<Result<Plan>> = std::thread::scope(|s| {
+            let handles: Vec<_> = (0..6).map(|_| s.spawn(|| write(&out, &c))).collect();
+            handles.into_iter().map(|h| h.join().unwrap_or_else(|_| Err(Error::Invalid("panicked".into())))).collect()
+        });
+        for r in results {
+            assert_eq!(r.unwrap_or_else(|e| panic!("{e}")).units.len(), 18);
+        }
+    }
+
+    #[test]
     fn changed_inputs_are_refused_naming_the_unit_and_the_setting() {
         let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
         let c = config();
