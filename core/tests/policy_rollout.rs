@@ -68,6 +68,22 @@ fn a_seed_fixes_the_rollout_and_rollouts_are_recorded_with_provenance() {
 
     let spec = EvalSpec { kind: TaskKind::BimodalSquare, episodes: 2, target: &target, seed_base: 0, prefix: "ev" };
     let eps = evaluate(&trained.policy, &trained.id, &spec, &mut |_, _| {}).unwrap();
+    // The episodes run on the pool's threads: the same episodes, in index order, on 1 and 3
+    // threads, and progress is told of each once.
+    let spec5 = EvalSpec { episodes: 5, ..spec };
+    let on = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        let mut seen = Vec::new();
+        let eps = pool.install(|| evaluate(&trained.policy, &trained.id, &spec5, &mut |i, _| seen.push(i)).unwrap());
+        seen.sort_unstable();
+        assert_eq!(seen, [0, 1, 2, 3, 4]);
+        eps
+    };
+    let (one, three) = (on(1), on(3));
+    for (x, y) in one.iter().zip(&three) {
+        assert_eq!((&x.meta.id, &x.actions, &x.observations), (&y.meta.id, &y.actions, &y.observations));
+    }
+    assert_eq!(one[1].actions, eps[1].actions);
     let m = &eps[0].meta;
     assert_eq!(m.source, Source::Rollout);
     assert_eq!(m.policy_id.as_deref(), Some(trained.id.as_str()));
