@@ -94,6 +94,8 @@ fn shards_in_separate_processes_match_the_single_run_and_compute_everything_once
         assert!(c.wait().unwrap().success());
     }
     assert_eq!(merge(&three), expected, "3 shards against 1 process");
+    let status = String::from_utf8(ok(fpl(&["experiment", "status", "--out", dir_arg(&three)])).stdout).unwrap();
+    assert!(status.contains("6 units: 6 done, 0 running, 0 to do") && status.contains(" s on "), "{status}");
     // 2 seeds x (demos, the BC policy, the labelled FPL project, Filtered BC's rollouts).
     let stages = counts(&three, "stages.jsonl", "stage");
     assert_eq!(stages.len(), 8, "{stages:?}");
@@ -155,6 +157,20 @@ fn shards_refuse_other_settings_and_unplanned_folders() {
     assert!(err.contains("K must be in 0..N"), "{err}");
     let err = run_unit(&["--unit", "bimodal-square/seed-9/bc"]);
     assert!(err.contains("no unit bimodal-square/seed-9/bc"), "{err}");
+    // Status: everything to do; a unit whose lock someone holds is running, by that holder.
+    let status = || String::from_utf8(ok(fpl(&["experiment", "status", "--out", dir_arg(&out)])).stdout).unwrap();
+    assert!(status().contains("6 units: 0 done, 0 running, 6 to do"), "{}", status());
+    let lock = out.join("runs/bimodal-square/seed-1/fpl.lock");
+    let held = fpl_core::eval::experiment::lock::try_acquire(&lock).unwrap().unwrap();
+    let s = status();
+    let line = s.lines().find(|l| l.starts_with("bimodal-square/seed-1/fpl ")).unwrap();
+    assert!(
+        line.contains(&format!("running  on {} {}", fpl_core::eval::experiment::lock::host(), std::process::id())),
+        "{s}"
+    );
+    assert!(s.contains("6 units: 0 done, 1 running, 5 to do"), "{s}");
+    drop(held);
+    assert!(status().contains("0 running"));
     let err = fpl(&["experiment", "plan", "--out", dir_arg(&out), "--seeds", "3"]).output().unwrap();
     assert!(String::from_utf8_lossy(&err.stderr).contains("other settings"));
     // Nothing was computed; merge names what is missing and fails.

@@ -48,6 +48,12 @@ pub enum ExperimentCommand {
         #[command(flatten)]
         settings: Settings,
     },
+    /// Which planned units are done (where, how long), being computed (by whom) or still to do,
+    /// and which stages are being built.
+    Status {
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Write results.csv/json, table.md, the plots and a wall_time.jsonl line from every finished
     /// unit; fails (after writing them) when planned units are missing, naming them.
     Merge {
@@ -206,6 +212,7 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<String> {
                 started.elapsed().as_secs_f64()
             ))
         }
+        Some(ExperimentCommand::Status { out }) => status(out),
         Some(ExperimentCommand::Merge { out }) => {
             let merged = experiment::merge(out)?;
             let text = report(out, &merged.results, started)?;
@@ -219,6 +226,41 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<String> {
             Ok(text)
         }
     }
+}
+
+/// `fpl experiment status`: a line per unit, the stages being built, then the counts.
+fn status(out: &Path) -> anyhow::Result<String> {
+    use experiment::UnitState;
+    let experiment::Status { units, building } = experiment::status(out)?;
+    let mut text = String::new();
+    let (mut done, mut running) = (0, 0);
+    for (u, state) in &units {
+        let what = match state {
+            UnitState::Done(line) => {
+                done += 1;
+                match line {
+                    Some(l) => format!(
+                        "done     {:>6.0} s on {} (pid {})",
+                        l["wall_seconds"].as_f64().unwrap_or(0.0),
+                        l["host"].as_str().unwrap_or("?"),
+                        l["pid"]
+                    ),
+                    None => "done".to_owned(),
+                }
+            }
+            UnitState::Running(holder) => {
+                running += 1;
+                format!("running  on {holder}")
+            }
+            UnitState::Todo => "to do".to_owned(),
+        };
+        text += &format!("{:<48} {what}\n", u.id);
+    }
+    for (stage, holder) in &building {
+        text += &format!("building {stage} on {holder}\n");
+    }
+    text += &format!("{} units: {done} done, {running} running, {} to do\n", units.len(), units.len() - done - running);
+    Ok(text)
 }
 
 /// The plots, and the text to print: the table and where the files are.

@@ -85,6 +85,21 @@ pub fn try_acquire(path: &Path) -> Result<Option<Held>> {
     }
 }
 
+/// Whether someone holds the lock at `path` (a missing file: no), and who by its content. The
+/// check takes a free lock for an instant; a process arriving then sees it busy and comes back.
+pub fn held_by(path: &Path) -> Result<Option<String>> {
+    let file = match std::fs::OpenOptions::new().read(true).write(true).open(path) {
+        Ok(f) => f,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(e) => return Err(Error::io(path, e)),
+    };
+    match file.try_lock() {
+        Ok(()) => Ok(None),
+        Err(std::fs::TryLockError::WouldBlock) => Ok(Some(holder(path))),
+        Err(std::fs::TryLockError::Error(e)) => Err(Error::io(path, e)),
+    }
+}
+
 /// Appends one line to a log file shared by processes (created when missing), under the file's
 /// own lock so lines from several writers never interleave (also where appends are not atomic,
 /// as on NFS).
@@ -105,7 +120,10 @@ mod tests {
         let held = super::try_acquire(&path).unwrap_or_else(|e| panic!("{e}")).unwrap_or_else(|| panic!("free"));
         assert!(super::try_acquire(&path).unwrap_or_else(|e| panic!("{e}")).is_none(), "held: not free");
         assert_eq!(super::holder(&path), format!("{} {}", super::host(), std::process::id()));
+        assert_eq!(super::held_by(&path).ok().flatten(), Some(super::holder(&path)));
         drop(held);
+        assert_eq!(super::held_by(&path).ok().flatten(), None, "free once dropped");
+        assert_eq!(super::held_by(&dir.path().join("none.lock")).ok().flatten(), None, "no file: not held");
         let mut waited = false;
         let _again = super::acquire(&path, &mut |_| waited = true).unwrap_or_else(|e| panic!("{e}"));
         assert!(!waited, "a dropped lock is free at once");

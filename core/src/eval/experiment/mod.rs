@@ -326,6 +326,56 @@ fn compute(
     Ok(Outcome::Computed)
 }
 
+/// Where one planned unit is.
+#[derive(Clone, Debug, PartialEq)]
+pub enum UnitState {
+    /// Finished; `units.jsonl`'s line for it, when it has one (host, pid, wall seconds).
+    Done(Option<serde_json::Value>),
+    /// Its lock is held: being computed by this holder ("host pid").
+    Running(String),
+    /// Not started, or started by a process that has ended (it restarts from finished stages).
+    Todo,
+}
+
+/// What `status` found.
+pub struct Status {
+    /// Every planned unit, in plan order.
+    pub units: Vec<(PlannedUnit, UnitState)>,
+    /// Stage folders (relative) being built now, with their holders.
+    pub building: Vec<(String, String)>,
+}
+
+/// Every planned unit of `out` with its state, and the stage folders being built now.
+pub fn status(out: &Path) -> Result<Status> {
+    let plan = plan::read(out)?;
+    let log = std::fs::read_to_string(out.join("units.jsonl")).unwrap_or_default();
+    let lines: Vec<serde_json::Value> = log.lines().filter_map(|l| serde_json::from_str(l).ok()).collect();
+    let mut units = Vec::new();
+    let mut building = std::collections::BTreeMap::new();
+    for u in plan.units {
+        let path = unit::unit_path(out, u.task, u.seed, Method::parse(&u.method)?);
+        let state = if unit::load(&path).is_some() {
+            UnitState::Done(lines.iter().rev().find(|l| l["unit"] == u.id.as_str()).cloned())
+        } else if let Some(h) = lock::held_by(&path.with_extension("lock"))? {
+            UnitState::Running(h)
+        } else {
+            UnitState::Todo
+        };
+        let mut stage_dirs: Vec<PathBuf> = u.stages.iter().map(|s| out.join(s)).collect();
+        stage_dirs.push(out.join(&u.stages[0]).join("policies").join(Method::Bc.name()));
+        for dir in stage_dirs {
+            let rel = dir.strip_prefix(out).unwrap_or(&dir).to_string_lossy().into_owned();
+            if let std::collections::btree_map::Entry::Vacant(e) = building.entry(rel)
+                && let Some(h) = lock::held_by(&lock::lock_path_of(&dir))?
+            {
+                e.insert(h);
+            }
+        }
+        units.push((u, state));
+    }
+    Ok(Status { units, building: building.into_iter().collect() })
+}
+
 /// What `merge` found.
 pub struct Merged {
     pub results: Vec<UnitResult>,
