@@ -305,6 +305,19 @@ experiment_vars "${BENCH_EXPERIMENT_DIR:-}"
 } >"$out.tmp"
 # The web build's figures come from scripts/test_web.sh (a browser run), not from this script:
 # keep that section of the previous file.
+# Sections measured by other commands say so in their heading ("not a `scripts/bench.sh` run"):
+# keep those that sit before it too.
+if [[ -f "$out" ]]; then
+  python3 - "$out" >>"$out.tmp" <<'PY'
+import re, sys
+text = open(sys.argv[1]).read()
+web = text.find("\n### Web build")
+head = text if web < 0 else text[:web]
+for part in re.split(r"(?m)^(?=## )", head):
+    if part.startswith("## ") and "not a `scripts/bench.sh` run" in part.splitlines()[0]:
+        print("\n" + part.rstrip("\n"))
+PY
+fi
 if [[ -f "$out" ]] && grep -q '^### Web build' "$out"; then
   { echo; sed -n '/^### Web build/,$p' "$out"; } >>"$out.tmp"
 fi
