@@ -24,6 +24,16 @@ impl Rng {
         Self { s: [splitmix(&mut st), splitmix(&mut st), splitmix(&mut st), splitmix(&mut st)] }
     }
 
+    /// The generator's state (for a training snapshot); [`Self::from_state`] continues it.
+    pub fn state(&self) -> [u64; 4] {
+        self.s
+    }
+
+    /// A generator that continues from `s`, a [`Self::state`].
+    pub fn from_state(s: [u64; 4]) -> Self {
+        Self { s }
+    }
+
     /// A generator for a (seed, stream) pair: independent streams from one user seed.
     pub fn derive(seed: u64, stream: u64) -> Self {
         let mut st = seed ^ stream.wrapping_mul(0xD6E8_FEB8_6659_FD93);

@@ -31,6 +31,21 @@ impl AdamW {
         Self { settings, m: p.zeros_like(), v: p.zeros_like(), t: 0, ema: ema.then(|| p.values().to_vec()) }
     }
 
+    /// The moments and the step count (for a training snapshot).
+    pub fn moments(&self) -> (&Grads, &Grads, i32) {
+        (&self.m, &self.v, self.t)
+    }
+
+    /// Puts back moments and a step count that [`Self::moments`] gave, laid out as these.
+    pub fn restore(&mut self, m: Grads, v: Grads, t: i32) -> crate::Result<()> {
+        let fits = |a: &Grads, b: &Grads| a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.len() == y.len());
+        if !fits(&m, &self.m) || !fits(&v, &self.v) {
+            return Err(crate::Error::Invalid("optimiser state laid out unlike the network's".into()));
+        }
+        (self.m, self.v, self.t) = (m, v, t);
+        Ok(())
+    }
+
     /// One step at `lr` from `grads` (laid out as `p`'s values); with a moving average, each
     /// average value becomes keep * average + take * new weight.
     pub fn step(&mut self, p: &mut Params, grads: &Grads, lr: f64, keep: f32, take: f32) {

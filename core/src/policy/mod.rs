@@ -10,6 +10,7 @@ mod data;
 pub mod folder;
 mod model;
 mod net;
+mod snapshot;
 mod target;
 mod train;
 mod transformer;
@@ -24,6 +25,7 @@ pub use batch::{perturb_hand, sample_time};
 pub use folder::{PolicyTraining, SelectionRecord, policies_dir, policy_dir};
 pub use model::{EULER_STEPS, FlowPolicy, PolicyConfig};
 pub use net::{Arch, FlowInputs, FlowLayers, FlowNet, FlowNetConfig, PolicyNet, Prediction};
+pub use snapshot::Snapshot;
 pub use target::{AUTO_QUANTILE, MAX_SIGMA, Target};
 pub use train::{
     Checkpoints, PolicyTrainOutcome, PolicyTrainSettings, REPORT_EVERY, StepReport, one_step_losses, train,
@@ -65,6 +67,9 @@ pub struct PolicyOptions {
     /// The per-task settings file these options started from (`methods::task_settings`), if
     /// any; recorded in `training.json`.
     pub settings: Option<String>,
+    /// Write the run's state every so many steps and continue from it when the same run is
+    /// started again (the file is removed once the policy is saved); None: no snapshots.
+    pub snapshot: Option<Snapshot>,
 }
 
 /// Checkpoint selection by rollouts, as the reference code does, but on seeds of its own
@@ -108,6 +113,7 @@ impl Default for PolicyOptions {
             select: None,
             arch: Arch::Mlp,
             settings: None,
+            snapshot: None,
         }
     }
 }
@@ -229,9 +235,22 @@ pub fn train_scored(
     let policy = FlowPolicy::new(config, s.seed)?;
     let every = (s.steps / CHECKPOINTS).max(1);
     let at = |step: usize| step == s.steps || (step.is_multiple_of(every) && 2 * step >= s.steps);
+    // A snapshot continues only the run it was written by: the same settings, network, data.
+    let key = opts.snapshot.as_ref().map(|_| {
+        let text = format!(
+            "{:?}|{}|{}|{}|{:?}",
+            s,
+            serde_json::to_string(&policy.config).unwrap_or_default(),
+            data.n,
+            recipe.method,
+            selection.as_ref().map(|(e, t)| (e, &t.values))
+        );
+        crate::data::fnv1a_hex([text.as_str()])
+    });
+    let snap = opts.snapshot.as_ref().zip(key.as_deref());
     let outcome = match scorer {
-        None => train(&policy, &data, s, progress, None)?,
-        Some(score) => train(&policy, &data, s, progress, Some(Checkpoints { at: &at, score }))?,
+        None => train(&policy, &data, s, progress, None, snap)?,
+        Some(score) => train(&policy, &data, s, progress, Some(Checkpoints { at: &at, score }), snap)?,
     };
     let selection = selection.as_ref().map(|(episodes, target)| folder::SelectionRecord {
         episodes: *episodes,
@@ -259,5 +278,12 @@ pub fn train_scored(
     };
     let id = opts.id.clone().unwrap_or_else(|| format!("{}-s{}", recipe.method, s.seed));
     let dir = folder::save(project.root(), &id, &policy, &training)?;
+    if let Some(snap) = &opts.snapshot {
+        // The policy is saved: its snapshot is of no more use.
+        match std::fs::remove_file(&snap.path) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => return Err(Error::io(&snap.path, e)),
+            _ => {}
+        }
+    }
     Ok(TrainedPolicy { id, dir, policy, training })
 }

@@ -7,6 +7,7 @@ use super::batch::{Batch, Sampler};
 use super::data::PolicyData;
 use super::model::FlowPolicy;
 use super::net::{FlowInputs, PolicyNet};
+use super::snapshot::{self, Snapshot};
 use crate::nn::{AdamSettings, AdamW, Grads, Params, Tape, parallel};
 use crate::rng::Rng;
 use crate::{Error, Result};
@@ -98,6 +99,7 @@ pub fn train(
     s: &PolicyTrainSettings,
     progress: &mut dyn FnMut(&StepReport) -> bool,
     mut checkpoints: Option<Checkpoints<'_>>,
+    snapshot: Option<(&Snapshot, &str)>,
 ) -> Result<PolicyTrainOutcome> {
     if data.n == 0 {
         return Err(Error::Invalid("no training samples".into()));
@@ -134,7 +136,17 @@ pub fn train(
         p.set_values(adam.ema.as_deref().unwrap_or(params.values()))?;
         Ok(p)
     };
-    for step in 0..s.steps {
+    let mut start = 0;
+    if let Some((snap, key)) = snapshot
+        && let Some(st) = snapshot::load(&snap.path, key)?
+    {
+        params.set_values(&st.params)?;
+        adam.restore(st.m, st.v, st.t)?;
+        adam.ema = st.ema;
+        rng = Rng::from_state(st.rng);
+        (losses, acc, acc_n, scored, best, start) = (st.losses, st.acc, st.acc_n, st.scored, st.best, st.step);
+    }
+    for step in start..s.steps {
         let lr = if step < s.warmup {
             s.lr * (step + 1) as f64 / s.warmup as f64
         } else {
@@ -170,6 +182,28 @@ pub fn train(
             if best.as_ref().is_none_or(|(b, _, _)| score >= *b) {
                 best = Some((score, step + 1, policy.params().values().to_vec()));
             }
+        }
+        if let Some((snap, key)) = snapshot
+            && snap.every > 0
+            && (step + 1).is_multiple_of(snap.every)
+            && step + 1 < s.steps
+        {
+            let (m, v, t) = adam.moments();
+            let state = snapshot::RunState {
+                step: step + 1,
+                params: params.values().to_vec(),
+                m: m.clone(),
+                v: v.clone(),
+                t,
+                ema: adam.ema.clone(),
+                rng: rng.state(),
+                losses: losses.clone(),
+                acc,
+                acc_n,
+                scored: scored.clone(),
+                best: best.clone(),
+            };
+            snapshot::save(&snap.path, key, &state)?;
         }
     }
     let kept_step = match best {
@@ -424,11 +458,45 @@ mod tests {
             seen.push(weights(p));
             Ok([0.2, 0.9, 0.5][seen.len() - 1])
         };
-        let out = train(&policy, &data, &s, &mut |_| true, Some(Checkpoints { at: &at, score: &mut score })).unwrap();
+        let out =
+            train(&policy, &data, &s, &mut |_| true, Some(Checkpoints { at: &at, score: &mut score }), None).unwrap();
         assert_eq!(out.checkpoints, vec![(10, 0.2), (20, 0.9), (30, 0.5)]);
         assert_eq!(out.kept_step, Some(20));
         assert_ne!(seen[1], seen[2], "the weights changed between the checkpoints");
         assert_eq!(weights(&policy), seen[1]);
+    }
+
+    /// A run stopped midway (as a kill would stop it) continues from its last snapshot to the
+    /// weights, losses and checkpoint scores of a run never stopped; a snapshot written for other
+    /// inputs is not used.
+    #[test]
+    fn a_stopped_run_continues_from_its_snapshot_to_the_same_weights() {
+        let s = PolicyTrainSettings { steps: 90, batch: 8, warmup: 2, ..Default::default() };
+        let at = |step: usize| step.is_multiple_of(30);
+        let data = data(&small_policy(2), 40, 2);
+        let run = |progress: &mut dyn FnMut(&super::StepReport) -> bool, snap: Option<(&super::Snapshot, &str)>| {
+            let policy = small_policy(2);
+            let mut calls = 0;
+            let mut score = |p: &FlowPolicy| {
+                calls += 1;
+                Ok(weights(p).iter().map(|v| f64::from(*v)).sum())
+            };
+            let out =
+                train(&policy, &data, &s, progress, Some(Checkpoints { at: &at, score: &mut score }), snap).unwrap();
+            (weights(&policy), out, calls)
+        };
+        let (w0, straight, _) = run(&mut |_| true, None);
+        let dir = tempfile::tempdir().unwrap();
+        let snap = super::Snapshot { path: dir.path().join("run.snapshot"), every: 20 };
+        let (_, stopped, _) = run(&mut |r| r.step < 50, Some((&snap, "k")));
+        assert!(stopped.stopped.is_some() && snap.path.exists(), "stopped at step 50, snapshot of step 40");
+        let (w1, resumed, calls) = run(&mut |_| true, Some((&snap, "k")));
+        assert_eq!(calls, 2, "continued at step 40: the checkpoint of step 30 was scored before");
+        assert!(w1.iter().zip(&w0).all(|(a, b)| a.to_bits() == b.to_bits()), "the same weights, bit for bit");
+        assert_eq!((resumed.losses, resumed.checkpoints), (straight.losses.clone(), straight.checkpoints.clone()));
+        let (w2, _, calls) = run(&mut |_| true, Some((&snap, "other inputs")));
+        assert_eq!(calls, 3, "another run's snapshot: from the start");
+        assert_eq!(w2, w0);
     }
 
     /// A learning rate that blows the weights up ends in an error, and the policy keeps the weights
@@ -440,7 +508,7 @@ mod tests {
         let data = data(&policy, 40, 0);
         let s =
             PolicyTrainSettings { steps: 30, batch: 8, warmup: 1, lr: 1e30, hand_noise_m: 0.0, ..Default::default() };
-        let err = train(&policy, &data, &s, &mut |_| true, None).unwrap_err().to_string();
+        let err = train(&policy, &data, &s, &mut |_| true, None, None).unwrap_err().to_string();
         assert!(err.contains("diverged") && err.contains("nothing was saved"), "{err}");
         assert!(weights(&policy).iter().all(|v| v.is_finite()), "the weights handed back are finite");
         assert_eq!(weights(&policy), before, "the policy keeps the weights it had");
@@ -472,7 +540,7 @@ mod tests {
                 let data = data(&policy, 400, 2);
                 let s = PolicyTrainSettings { steps: 4, batch: 300, warmup: 2, dropout, ..Default::default() };
                 let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
-                pool.install(|| train(&policy, &data, &s, &mut |_| true, None)).unwrap();
+                pool.install(|| train(&policy, &data, &s, &mut |_| true, None, None)).unwrap();
                 runs.push((threads, weights(&policy)));
             }
             let first = &runs[0].1;
@@ -508,7 +576,7 @@ mod tests {
             hand_noise_m: 0.0,
             ..Default::default()
         };
-        let out = train(&policy, &data, &s, &mut |_| true, None).unwrap();
+        let out = train(&policy, &data, &s, &mut |_| true, None, None).unwrap();
         let (first, last) = (out.losses[0].1, out.losses[out.losses.len() - 1].1);
         assert!(last < 0.4 * first, "loss {first} -> {last}");
     }

@@ -20,6 +20,8 @@ use crate::{Error, Result};
 /// Filtered BC draws on use `ROLLOUT_SEED_BASE + s`. Demos use seed s itself.
 pub const EVAL_SEED_BASE: u64 = 100_000;
 pub const ROLLOUT_SEED_BASE: u64 = 50_000;
+/// Policy steps between training snapshots (about 7 s of training; a snapshot is 8 MB).
+pub const SNAPSHOT_EVERY: usize = 1000;
 
 /// What one evaluation episode ended as (for the plots).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -114,7 +116,12 @@ pub fn run_unit(
     let reward = RewardOptions { epochs: config.reward_epochs, stride: 8, ..RewardOptions::default() };
     let spec = LabelSpec { pairs: config.pairs_of(task), seed: seed as u64, reward: &reward };
     let encoder = || TextEncoder::load_default();
-    let opts = policy_options(config, task, seed, method)?;
+    let mut opts = policy_options(config, task, seed, method)?;
+    // A unit killed while its policy trains continues from the last snapshot when run again.
+    opts.snapshot = Some(policy::Snapshot {
+        path: unit_path(out, task, seed, method).with_extension("policy-snapshot"),
+        every: SNAPSHOT_EVERY,
+    });
     let project = match method {
         Method::Bc | Method::AdvantageConditioning => demos,
         Method::FilteredBc => {
@@ -143,7 +150,9 @@ pub fn run_unit(
     let policy = if method == Method::Bc {
         bc_policy(out, &project, &opts, log)?
     } else {
-        log(&format!("  training the {} policy on {train_episodes} episodes", method.name()));
+        let resumed = opts.snapshot.as_ref().is_some_and(|s| s.path.exists());
+        let from = if resumed { " (from the training snapshot a stopped run left, if it is this run's)" } else { "" };
+        log(&format!("  training the {} policy on {train_episodes} episodes{from}", method.name()));
         policy::train_on(&project, &recipe, &opts, &mut |_| true)?.policy
     };
     drop(recipe);
@@ -247,7 +256,8 @@ fn bc_policy(out: &Path, demos: &Project, opts: &PolicyOptions, log: &mut dyn Fn
     log("  training the bc policy on the demos");
     let t = Instant::now();
     let recipe = methods::recipe(demos, Method::Bc)?;
-    let opts = PolicyOptions { id: Some(id.into()), ..opts.clone() };
+    let snapshot = Some(policy::Snapshot { path: dir.with_extension("snapshot"), every: SNAPSHOT_EVERY });
+    let opts = PolicyOptions { id: Some(id.into()), snapshot, ..opts.clone() };
     let policy = policy::train_on(demos, &recipe, &opts, &mut |_| true)?.policy;
     record_stage(out, &dir, t.elapsed().as_secs_f64())?;
     Ok(policy)

@@ -1,0 +1,172 @@
+//! Snapshots of a policy run in progress: every `every` steps the whole state of the run (weights,
+//! AdamW's moments and moving average, the sampler's random state, the losses so far and the
+//! checkpoint scores) is written to one file, so a run killed midway (a preempted cluster job,
+//! a killed experiment unit) continues from its last snapshot and ends with the same weights, bit
+//! for bit, as a run that was never stopped. A snapshot belongs to one set of inputs (its `key`:
+//! the settings, the network and the data); a snapshot with another key is ignored.
+//!
+//! The file: one line of JSON (the small state and the lengths of the weight tensors), then the
+//! tensors as little-endian f32, in order: weights, first moments, second moments, moving average
+//! (when kept), best checkpoint's weights (when there is one).
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::nn::Grads;
+use crate::{Error, Result};
+
+/// Where and how often a run writes its snapshot.
+#[derive(Clone, Debug)]
+pub struct Snapshot {
+    pub path: PathBuf,
+    pub every: usize,
+}
+
+/// The state of a run after `step` steps.
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) struct RunState {
+    pub step: usize,
+    pub params: Grads,
+    pub m: Grads,
+    pub v: Grads,
+    pub t: i32,
+    pub ema: Option<Grads>,
+    pub rng: [u64; 4],
+    pub losses: Vec<(usize, f32)>,
+    pub acc: f64,
+    pub acc_n: usize,
+    pub scored: Vec<(usize, f64)>,
+    pub best: Option<(f64, usize, Grads)>,
+}
+
+#[derive(Serialize, Deserialize)]
+struct Header {
+    key: String,
+    step: usize,
+    t: i32,
+    rng: [u64; 4],
+    losses: Vec<(usize, f32)>,
+    acc: f64,
+    acc_n: usize,
+    scored: Vec<(usize, f64)>,
+    best: Option<(f64, usize)>,
+    has_ema: bool,
+    lengths: Vec<usize>,
+}
+
+fn put(out: &mut Vec<u8>, g: &Grads) {
+    for v in g.iter().flatten() {
+        out.extend_from_slice(&v.to_le_bytes());
+    }
+}
+
+/// Writes `state` (atomically: a crash leaves the previous snapshot or this one).
+pub(crate) fn save(path: &Path, key: &str, state: &RunState) -> Result<()> {
+    let header = Header {
+        key: key.to_owned(),
+        step: state.step,
+        t: state.t,
+        rng: state.rng,
+        losses: state.losses.clone(),
+        acc: state.acc,
+        acc_n: state.acc_n,
+        scored: state.scored.clone(),
+        best: state.best.as_ref().map(|(s, k, _)| (*s, *k)),
+        has_ema: state.ema.is_some(),
+        lengths: state.params.iter().map(Vec::len).collect(),
+    };
+    let mut bytes = serde_json::to_vec(&header).map_err(|e| Error::Invalid(format!("{}: {e}", path.display())))?;
+    bytes.push(b'\n');
+    for g in
+        [Some(&state.params), Some(&state.m), Some(&state.v), state.ema.as_ref(), state.best.as_ref().map(|b| &b.2)]
+            .into_iter()
+            .flatten()
+    {
+        put(&mut bytes, g);
+    }
+    if let Some(dir) = path.parent() {
+        std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    }
+    crate::data::write_atomic(path, &bytes)
+}
+
+/// The snapshot at `path` if there is one for `key` (None: missing, or of other inputs). An
+/// unreadable file is an error naming it.
+pub(crate) fn load(path: &Path, key: &str) -> Result<Option<RunState>> {
+    let bytes = match std::fs::read(path) {
+        Ok(b) => b,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(e) => return Err(Error::io(path, e)),
+    };
+    let bad = |what: &str| Error::bad_file(path, format!("bad training snapshot: {what}"));
+    let nl = bytes.iter().position(|&b| b == b'\n').ok_or_else(|| bad("no header"))?;
+    let h: Header = serde_json::from_slice(&bytes[..nl]).map_err(|e| bad(&e.to_string()))?;
+    if h.key != key {
+        return Ok(None);
+    }
+    let mut floats = bytes[nl + 1..].chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]));
+    let mut take = || -> Result<Grads> {
+        h.lengths
+            .iter()
+            .map(|&n| {
+                let v: Vec<f32> = floats.by_ref().take(n).collect();
+                if v.len() == n { Ok(v) } else { Err(bad("truncated")) }
+            })
+            .collect()
+    };
+    let (params, m, v) = (take()?, take()?, take()?);
+    let ema = if h.has_ema { Some(take()?) } else { None };
+    let best = match h.best {
+        Some((s, k)) => Some((s, k, take()?)),
+        None => None,
+    };
+    Ok(Some(RunState {
+        step: h.step,
+        params,
+        m,
+        v,
+        t: h.t,
+        ema,
+        rng: h.rng,
+        losses: h.losses,
+        acc: h.acc,
+        acc_n: h.acc_n,
+        scored: h.scored,
+        best,
+    }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{RunState, load, save};
+
+    #[test]
+    fn a_snapshot_reads_back_as_written_and_only_for_its_key() {
+        let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+        let path = dir.path().join("run.snapshot");
+        let g = |x: f32| vec![vec![x, -x, 0.5], vec![x * 2.0]];
+        let state = RunState {
+            step: 40,
+            params: g(1.0),
+            m: g(2.0),
+            v: g(3.0),
+            t: 40,
+            ema: Some(g(4.0)),
+            rng: [1, 2, 3, u64::MAX],
+            losses: vec![(20, 0.5), (40, 0.25)],
+            acc: 1.5,
+            acc_n: 3,
+            scored: vec![(30, 0.8)],
+            best: Some((0.8, 30, g(5.0))),
+        };
+        assert_eq!(load(&path, "k").unwrap_or_else(|e| panic!("{e}")), None, "no file: none");
+        save(&path, "k", &state).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(load(&path, "k").unwrap_or_else(|e| panic!("{e}")), Some(state));
+        assert_eq!(load(&path, "other").unwrap_or_else(|e| panic!("{e}")), None, "another run's");
+        let bytes = std::fs::read(&path).unwrap_or_else(|e| panic!("{e}"));
+        std::fs::write(&path, &bytes[..bytes.len() - 3]).unwrap_or_else(|e| panic!("{e}"));
+        let err = load(&path, "k").err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(err.contains("run.snapshot") && err.contains("truncated"), "{err}");
+    }
+}
