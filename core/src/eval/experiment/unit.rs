@@ -151,7 +151,7 @@ pub fn run_unit(
         bc_policy(out, &project, &opts, log)?
     } else {
         let resumed = opts.snapshot.as_ref().is_some_and(|s| s.path.exists());
-        X
+        let from = if resumed { " (continuing from the snapshot of a stopped run)" } else { "" };
         log(&format!("  training the {} policy on {train_episodes} episodes{from}", method.name()));
         policy::train_on(&project, &recipe, &opts, &mut |_| true)?.policy
     };
