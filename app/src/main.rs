@@ -288,6 +288,10 @@ enum PolicyCommand {
         /// `--clamp-inputs=false` turns it off (task settings).
         #[arg(long, num_args = 0..=1, default_missing_value = "true")]
         clamp_inputs: Option<bool>,
+        /// Write the run's state every N steps to policies/<id>.snapshot; the same command run
+        /// again after a kill continues from it (to the same weights). 0: no snapshots.
+        #[arg(long, default_value_t = 0)]
+        snapshot_every: usize,
     },
 }
 
@@ -605,6 +609,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     history,
                     grip_timer,
                     clamp_inputs,
+                    snapshot_every,
                 },
         } => {
             let history = cli::policy::parse_lags(&history)?;
@@ -640,6 +645,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 });
             }
             opts.predict = predict.prediction();
+            if snapshot_every > 0 {
+                let id = opts.id.clone().unwrap_or_else(|| format!("{}-s{seed}", method.name()));
+                let path = fpl_core::policy::policies_dir(&project).join(format!("{id}.snapshot"));
+                opts.snapshot = Some(fpl_core::policy::Snapshot { path, every: snapshot_every });
+            }
             print!("{}", cli::policy::train(&project, method.name(), &opts)?);
             Ok(())
         }
