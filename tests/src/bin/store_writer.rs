@@ -31,7 +31,7 @@ fn main() -> std::process::ExitCode {
     let mut i = 0usize;
     while count == 0 || i < count {
         let t = now_unix_ms();
-        // Long axis texts (every fourth line 400 kB) make kills land mid-write too.
+        // Long axis texts (three lines in four 400 kB) make kills land mid-write too.
         let pair = PairRecord {
             id: String::new(),
             annotator: annotator.clone(),
@@ -42,7 +42,7 @@ fn main() -> std::process::ExitCode {
             labels: vec![
                 AxisLabel { axis: "speed".into(), verdict: Verdict::A, seconds: 1.5 },
                 AxisLabel {
-                    axis: format!("long axis {i} {}", "x".repeat(if i % 4 == 3 { 400_000 } else { 2000 })),
+                    axis: format!("long axis {i} {}", "x".repeat(if i.is_multiple_of(4) { 2000 } else { 400_000 })),
                     verdict: Verdict::Equal,
                     seconds: 0.5,
                 },
