@@ -13,21 +13,32 @@ cd "$(dirname "$0")/.."
 ROOT=$PWD
 source scripts/env.sh
 FPL=${FPL:-$CARGO_TARGET_DIR/debug/fpl}
-LIMIT=${FPL_SLURM_TIMEOUT:-600}
+# Below check.sh's `timeout 600`, so that a stuck run prints its queue and logs before it is killed.
+LIMIT=${FPL_SLURM_TIMEOUT:-540}
 SHARDS=3
 [[ -x "$FPL" ]] || { echo "test_slurm: no fpl binary at $FPL (build it first: cargo build -p fpl-app --bin fpl)" >&2; exit 1; }
 say() { echo "test_slurm: $*"; }
 deadline=$((SECONDS + LIMIT))
 over() { ((SECONDS > deadline)); }
 
-scripts/setup.sh --slurm
+why=""
+slurm_installed=1
+scripts/setup.sh --slurm || { slurm_installed=0; why="scripts/setup.sh --slurm could not install Slurm and munge (see above)"; }
 
 W=$(mktemp -d "$CARGO_TARGET_DIR/slurm-test.XXXXXX")
 chmod 700 "$W"
 PIDS=()
+job=""
 cleanup() {
-  local p
+  local p t
   for p in "${PIDS[@]}"; do kill "$p" 2>/dev/null || true; done
+  # Jobs first (their shards would go on writing into $W), then the daemons.
+  if [[ -n "$job" ]] && command -v scancel >/dev/null; then
+    # Every job of this user on the test's own cluster ($SLURM_CONF): the array and its merge job.
+    scancel -u "$(id -un)" 2>/dev/null || true
+    t=$((SECONDS + 30))
+    while squeue -h 2>/dev/null | grep -q . && ((SECONDS < t)); do sleep 1; done
+  fi
   for p in "$W"/*.pid; do [[ -f "$p" ]] && kill "$(cat "$p")" 2>/dev/null || true; done
   sleep 1
   rm -rf "$W"
@@ -43,8 +54,8 @@ say "the single-process run (the reference)"
 
 # --- the daemons --------------------------------------------------------------------------------
 free_port() { python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])'; }
-why=""
 start_slurm() {
+  ((slurm_installed)) || return 1
   local node; node=$(hostname -s)
   mkdir -p "$W/munge" "$W/state" "$W/spool"
   chmod 700 "$W/munge"
@@ -111,10 +122,11 @@ OUT="$W/sharded"
 "$FPL" experiment plan "${SETTINGS[@]}" --out "$OUT" >/dev/null
 if start_slurm; then
   say "Slurm $(sinfo -V | cut -d' ' -f2) up on 127.0.0.1 (node $(hostname -s)); submitting a $SHARDS-task array"
-  job=$(cd "$W" && FPL="$FPL" sbatch --parsable --array=0-$((SHARDS - 1)) "$ROOT/deploy/slurm/experiment.sbatch" "$OUT")
+  job=$(cd "$W" && FPL="$FPL" sbatch --parsable --array=0-$((SHARDS - 1)) "$ROOT/deploy/slurm/experiment.sbatch" "$OUT" "$SHARDS")
   say "job array $job submitted"
   # The array, then the merge job the first task submitted.
-  until [[ -f "$OUT/table.md" ]] && ! squeue -h -o '%i' | grep -q .; do
+  # Done: the merge wrote the table and the queue is empty (a failing squeue is not "empty").
+  until [[ -f "$OUT/table.md" ]] && queue=$(squeue -h -o '%i') && [[ -z "$queue" ]]; do
     if over; then
       squeue; tail -n 20 "$W"/fpl-experiment-*.out "$W/slurmctld.log" || true
       say "FAILED: the jobs did not finish within ${LIMIT} s"; exit 1
@@ -127,8 +139,8 @@ else
   say "Slurm could not start on this machine: $why"
   say "running the same sbatch script as $SHARDS local processes instead"
   for k in $(seq 0 $((SHARDS - 1))); do
-    SLURM_ARRAY_TASK_ID=$k SLURM_ARRAY_TASK_COUNT=$SHARDS FPL_NO_MERGE_JOB=1 FPL="$FPL" \
-      bash deploy/slurm/experiment.sbatch "$OUT" >"$W/shard-$k.log" 2>&1 &
+    SLURM_ARRAY_TASK_ID=$k FPL_NO_MERGE_JOB=1 FPL="$FPL" \
+      bash deploy/slurm/experiment.sbatch "$OUT" "$SHARDS" >"$W/shard-$k.log" 2>&1 &
     PIDS+=($!)
   done
   for p in "${PIDS[@]}"; do wait "$p" || { cat "$W"/shard-*.log; say "FAILED: a shard failed"; exit 1; }; done

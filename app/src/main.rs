@@ -647,6 +647,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             opts.predict = predict.prediction();
             if snapshot_every > 0 {
                 let id = opts.id.clone().unwrap_or_else(|| format!("{}-s{seed}", method.name()));
+                fpl_core::data::check_id("--id", &id)?;
                 let path = fpl_core::policy::policies_dir(&project).join(format!("{id}.snapshot"));
                 opts.snapshot = Some(fpl_core::policy::Snapshot { path, every: snapshot_every });
             }

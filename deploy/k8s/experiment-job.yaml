@@ -11,6 +11,8 @@
 # .cache/ beside it or FPL_CACHE_DIR pointing at MuJoCo and the MiniLM weights), the volume claim
 # (ReadWriteMany: every pod writes into it), SETTINGS, and completions/parallelism = SHARDS.
 # Size the requests from BENCHMARKS.md's per-unit cost table ("Experiment on a cluster").
+# backoffLimitPerIndex needs Kubernetes 1.29 or later (on older clusters use backoffLimit).
+# The volume must support file locks across nodes (flock): NFS mounted with locking, CephFS.
 apiVersion: v1
 kind: ConfigMap
 metadata:
@@ -62,6 +64,8 @@ metadata:
   name: fpl-experiment-merge
 spec:
   backoffLimit: 2
+  # Gives up after two days (a shard that keeps failing leaves its units missing).
+  activeDeadlineSeconds: 172800
   template:
     spec:
       restartPolicy: Never

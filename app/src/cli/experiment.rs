@@ -265,7 +265,10 @@ fn status(out: &Path) -> anyhow::Result<String> {
 
 /// The plots, and the text to print: the table and where the files are.
 fn report(out: &Path, results: &[experiment::UnitResult], started: Instant) -> anyhow::Result<String> {
+    // Under the reports' lock: processes finishing together take turns writing the PNGs.
+    let held = experiment::lock::acquire(&out.join("reports.lock"), &mut |_| {})?;
     let plots = super::plots::write_all(out, results)?;
+    drop(held);
     let mut report = experiment::table_markdown(results);
     report += &format!(
         "\nwrote {}/results.csv, results.json, table.md and {} plots ({}) in {:.1} s\n",

@@ -186,8 +186,8 @@ pub struct EvalSpec<'a> {
     pub prefix: &'a str,
 }
 
-/// Runs the rollouts of `spec` with `policy`, on as many threads as the current rayon pool has
-/// (one simulator per thread; `RAYON_NUM_THREADS`, or the experiment's one-thread job pools):
+/// Runs the rollouts of `spec` with `policy` on as many threads as the current rayon pool has
+/// (`RAYON_NUM_THREADS`; one in the experiment's job pools), each with its own simulator:
 /// each episode depends only on its seed, so the episodes are the same on any number of threads.
 /// `progress` is called on the calling thread as episodes finish; the result is in index order.
 pub fn evaluate(
@@ -200,29 +200,51 @@ pub fn evaluate(
     let _span = tracing::info_span!("evaluate", policy = policy_id, task = spec.kind.name(), episodes = n).entered();
     let axes = &policy.config.axes;
     let workers = rayon::current_num_threads().clamp(1, n.max(1));
+    if workers == 1 {
+        // On the calling thread, as the experiment's one-thread job pools want it.
+        let mut task = make_task(spec.kind)?;
+        let mut out = Vec::with_capacity(n);
+        for i in 0..n {
+            let opts = RolloutOptions { id: format!("{prefix}-{i:03}"), policy_id, axes };
+            let ep = run_rollout(task.as_mut(), policy, eval_seed(seed_base, i), target, &mut |_, _| None, &opts)?;
+            progress(i, &ep);
+            out.push(ep);
+        }
+        return Ok(out);
+    }
     let mut slots: Vec<Option<Episode>> = (0..n).map(|_| None).collect();
     std::thread::scope(|s| -> Result<()> {
         let (tx, rx) = std::sync::mpsc::channel::<Result<(usize, Episode)>>();
         for w in 0..workers {
             let tx = tx.clone();
+            // Each worker's matrix products stay on its own thread (the workers already use
+            // every thread the pool has).
             s.spawn(move || {
-                let mut task = match make_task(spec.kind) {
-                    Ok(t) => t,
-                    Err(e) => {
-                        let _ = tx.send(Err(e));
-                        return;
+                crate::matmul::serial(|| {
+                    let mut task = match make_task(spec.kind) {
+                        Ok(t) => t,
+                        Err(e) => {
+                            let _ = tx.send(Err(e));
+                            return;
+                        }
+                    };
+                    for i in (w..n).step_by(workers) {
+                        let opts = RolloutOptions { id: format!("{prefix}-{i:03}"), policy_id, axes };
+                        let r = run_rollout(
+                            task.as_mut(),
+                            policy,
+                            eval_seed(seed_base, i),
+                            target,
+                            &mut |_, _| None,
+                            &opts,
+                        );
+                        let failed = r.is_err();
+                        // A closed channel: the caller stopped at another worker's error.
+                        if tx.send(r.map(|ep| (i, ep))).is_err() || failed {
+                            return;
+                        }
                     }
-                };
-                for i in (w..n).step_by(workers) {
-                    let opts = RolloutOptions { id: format!("{prefix}-{i:03}"), policy_id, axes };
-                    let r =
-                        run_rollout(task.as_mut(), policy, eval_seed(seed_base, i), target, &mut |_, _| None, &opts);
-                    let failed = r.is_err();
-                    // A closed channel: the caller stopped at another worker's error.
-                    if tx.send(r.map(|ep| (i, ep))).is_err() || failed {
-                        return;
-                    }
-                }
+                });
             });
         }
         drop(tx);

@@ -245,7 +245,11 @@ pub fn train_scored(
             recipe.method,
             selection.as_ref().map(|(e, t)| (e, &t.values))
         );
-        crate::data::fnv1a_hex([text.as_str()])
+        // The samples themselves (new labels change the conditioning but not the sizes).
+        let bytes = |v: &[f32]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
+        let (obs, chunks, cond, weights) =
+            (bytes(&data.obs), bytes(&data.chunks), bytes(&data.cond), bytes(&data.weights));
+        crate::data::fnv1a_bytes_hex([text.as_bytes(), &obs, &chunks, &cond, &weights])
     });
     let snap = opts.snapshot.as_ref().zip(key.as_deref());
     let outcome = match scorer {

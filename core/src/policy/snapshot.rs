@@ -40,17 +40,18 @@ pub(crate) struct RunState {
     pub best: Option<(f64, usize, Grads)>,
 }
 
+/// Floats are kept as their bits: JSON numbers do not always read back to the same f64.
 #[derive(Serialize, Deserialize)]
 struct Header {
     key: String,
     step: usize,
     t: i32,
     rng: [u64; 4],
-    losses: Vec<(usize, f32)>,
-    acc: f64,
+    losses: Vec<(usize, u32)>,
+    acc: u64,
     acc_n: usize,
-    scored: Vec<(usize, f64)>,
-    best: Option<(f64, usize)>,
+    scored: Vec<(usize, u64)>,
+    best: Option<(u64, usize)>,
     has_ema: bool,
     lengths: Vec<usize>,
 }
@@ -68,11 +69,11 @@ pub(crate) fn save(path: &Path, key: &str, state: &RunState) -> Result<()> {
         step: state.step,
         t: state.t,
         rng: state.rng,
-        losses: state.losses.clone(),
-        acc: state.acc,
+        losses: state.losses.iter().map(|&(s, l)| (s, l.to_bits())).collect(),
+        acc: state.acc.to_bits(),
         acc_n: state.acc_n,
-        scored: state.scored.clone(),
-        best: state.best.as_ref().map(|(s, k, _)| (*s, *k)),
+        scored: state.scored.iter().map(|&(s, v)| (s, v.to_bits())).collect(),
+        best: state.best.as_ref().map(|(s, k, _)| (s.to_bits(), *k)),
         has_ema: state.ema.is_some(),
         lengths: state.params.iter().map(Vec::len).collect(),
     };
@@ -118,7 +119,7 @@ pub(crate) fn load(path: &Path, key: &str) -> Result<Option<RunState>> {
     let (params, m, v) = (take()?, take()?, take()?);
     let ema = if h.has_ema { Some(take()?) } else { None };
     let best = match h.best {
-        Some((s, k)) => Some((s, k, take()?)),
+        Some((s, k)) => Some((f64::from_bits(s), k, take()?)),
         None => None,
     };
     Ok(Some(RunState {
@@ -129,10 +130,10 @@ pub(crate) fn load(path: &Path, key: &str) -> Result<Option<RunState>> {
         t: h.t,
         ema,
         rng: h.rng,
-        losses: h.losses,
-        acc: h.acc,
+        losses: h.losses.into_iter().map(|(s, l)| (s, f32::from_bits(l))).collect(),
+        acc: f64::from_bits(h.acc),
         acc_n: h.acc_n,
-        scored: h.scored,
+        scored: h.scored.into_iter().map(|(s, v)| (s, f64::from_bits(v))).collect(),
         best,
     }))
 }
@@ -154,8 +155,8 @@ mod tests {
             t: 40,
             ema: Some(g(4.0)),
             rng: [1, 2, 3, u64::MAX],
-            losses: vec![(20, 0.5), (40, 0.25)],
-            acc: 1.5,
+            losses: vec![(20, 0.5), (40, 0.1)],
+            acc: 0.1 + 0.2,
             acc_n: 3,
             scored: vec![(30, 0.8)],
             best: Some((0.8, 30, g(5.0))),

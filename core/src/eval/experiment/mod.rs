@@ -362,7 +362,9 @@ pub fn status(out: &Path) -> Result<Status> {
             UnitState::Todo
         };
         let mut stage_dirs: Vec<PathBuf> = u.stages.iter().map(|s| out.join(s)).collect();
-        stage_dirs.push(out.join(&u.stages[0]).join("policies").join(Method::Bc.name()));
+        if let Some(demos) = u.stages.first() {
+            stage_dirs.push(out.join(demos).join("policies").join(Method::Bc.name()));
+        }
         for dir in stage_dirs {
             let rel = dir.strip_prefix(out).unwrap_or(&dir).to_string_lossy().into_owned();
             if let std::collections::btree_map::Entry::Vacant(e) = building.entry(rel)
@@ -384,7 +386,7 @@ pub struct Merged {
 }
 
 /// Writes the reports of every finished unit of the folder's plan (as the single-machine run
-/// does), with one `wall_time.jsonl` line over the units computed so far (`units.jsonl`): from
+/// does) and, once no unit is missing, one `wall_time.jsonl` line over the units (`units.jsonl`): from
 /// the first unit's start to the last one's end, the summed unit seconds (job-seconds) and the
 /// processes that computed them.
 pub fn merge(out: &Path) -> Result<Merged> {
@@ -415,6 +417,13 @@ pub fn merge(out: &Path) -> Result<Merged> {
         "units_total": plan.units.len(),
         "units_missing": missing.len(),
     });
-    write_all_reports(out, &results, &line)?;
+    if missing.is_empty() {
+        write_all_reports(out, &results, &line)?;
+    } else {
+        // A partial table, but no wall-time line: a merge retried until the run is complete
+        // (the Kubernetes merge Job) adds one line, at the end.
+        let _held = lock::acquire(&out.join("reports.lock"), &mut |_| {})?;
+        write_reports(out, &results)?;
+    }
     Ok(Merged { results, missing })
 }

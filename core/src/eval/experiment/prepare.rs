@@ -34,12 +34,24 @@ pub fn stamp(dir: &Path, s: &StageStamp) -> Result<()> {
     crate::data::write_json(&dir.join(STAMP), s)
 }
 
-/// Removes an unfinished folder so it can be built from scratch.
+/// Removes an unfinished folder (one without a stamp) so it can be built from scratch. A stamp
+/// that is there but cannot be read is an error naming it, never a reason to delete a folder
+/// other processes may be reading (a passing NFS error, a damaged file).
 pub fn clear_unfinished(dir: &Path) -> Result<()> {
-    if dir.exists() && finished(dir).is_none() {
-        std::fs::remove_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    let path = dir.join(STAMP);
+    match std::fs::metadata(&path) {
+        Ok(_) => {
+            let _: StageStamp = crate::data::read_json(&path, "stage stamp")?;
+            Ok(())
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            if dir.exists() {
+                std::fs::remove_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+            }
+            Ok(())
+        }
+        Err(e) => Err(Error::io(&path, e)),
     }
-    Ok(())
 }
 
 /// Confirms the suggested policy axes of the project's labels and embeds every text the reward
@@ -112,4 +124,26 @@ pub fn labelled_project(
 /// The folder of one (task, seed) under the experiment's work folder.
 pub fn seed_dir(out: &Path, task: TaskKind, seed: usize) -> PathBuf {
     out.join("work").join(task.name()).join(format!("seed-{seed}"))
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn only_a_folder_without_a_stamp_is_wiped_and_a_damaged_stamp_is_an_error() {
+        let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+        let half = dir.path().join("half");
+        std::fs::create_dir_all(&half).unwrap_or_else(|e| panic!("{e}"));
+        std::fs::write(half.join("episode.json"), "{}").unwrap_or_else(|e| panic!("{e}"));
+        super::clear_unfinished(&half).unwrap_or_else(|e| panic!("{e}"));
+        assert!(!half.exists(), "no stamp: built again from scratch");
+        let done = dir.path().join("done");
+        std::fs::create_dir_all(&done).unwrap_or_else(|e| panic!("{e}"));
+        super::stamp(&done, &super::StageStamp::default()).unwrap_or_else(|e| panic!("{e}"));
+        super::clear_unfinished(&done).unwrap_or_else(|e| panic!("{e}"));
+        assert!(done.exists(), "finished: kept");
+        std::fs::write(done.join(super::STAMP), "{ not json").unwrap_or_else(|e| panic!("{e}"));
+        let err = super::clear_unfinished(&done).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(err.contains(super::STAMP) && err.contains("stage stamp"), "{err}");
+        assert!(done.exists(), "a damaged stamp never deletes the folder");
+    }
 }
