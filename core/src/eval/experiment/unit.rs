@@ -149,6 +149,9 @@ pub fn run_unit(
     let peg_axis = peg_axis(&recipe);
     let policy = if method == Method::Bc {
         bc_policy(out, &project, &opts, log)?
+    } else if let Some(p) = saved_policy(&project, &opts) {
+        log("  the policy an earlier run of this unit saved before it stopped");
+        p
     } else {
         let resumed = opts.snapshot.as_ref().is_some_and(|s| s.path.exists());
         let from = if resumed { " (continuing from the snapshot of a stopped run)" } else { "" };
@@ -242,6 +245,21 @@ fn demos_project(
         StageStamp { seconds: t.elapsed().as_secs_f64(), phases: vec![("demos".into(), t.elapsed().as_secs_f64())] };
     prepare::stamp(dir, &s)?;
     Ok((p, Some(s)))
+}
+
+/// The unit's policy when an earlier run of the unit saved it (`training.json`, written last,
+/// says with the same settings) and then stopped, during its evaluation.
+fn saved_policy(project: &Project, opts: &PolicyOptions) -> Option<FlowPolicy> {
+    let id = opts.id.as_deref()?;
+    let path = policy::policy_dir(project.root(), id).join("training.json");
+    let t: policy::PolicyTraining = crate::data::read_json(&path, "policy training record").ok()?;
+    let s = &opts.train;
+    let same = t.steps == s.steps
+        && t.seed == s.seed
+        && t.batch == s.batch
+        && t.lr.to_bits() == s.lr.to_bits()
+        && t.cond_noise.to_bits() == s.cond_noise.to_bits();
+    if same { policy::folder::load(project.root(), id).ok() } else { None }
 }
 
 /// The BC policy of the demos project: trained once, reused by BC and by Filtered BC's rollouts.
