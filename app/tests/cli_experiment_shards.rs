@@ -179,3 +179,22 @@ fn shards_refuse_other_settings_and_unplanned_folders() {
     assert!(!o.status.success() && err.contains("6 of the planned units have no result yet"), "{err}");
     assert!(err.contains("bimodal-square/seed-0/bc"), "{err}");
 }
+
+#[test]
+fn a_failing_unit_does_not_stop_the_rest_of_its_shard() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("exp");
+    plan(&out);
+    // Seed 0's labelled project has a damaged stamp: its FPL unit fails, naming the file, and
+    // the folder is left as it is.
+    let multi = out.join("work/bimodal-square/seed-0/multi");
+    std::fs::create_dir_all(&multi).unwrap();
+    std::fs::write(multi.join("experiment-stage.json"), "{ damaged").unwrap();
+    let o = fpl(&["experiment", "run-unit", "--out", dir_arg(&out), "--shard", "0/1"]).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{err}");
+    assert!(err.contains("bimodal-square/seed-0/fpl: FAILED") && err.contains("experiment-stage.json"), "{err}");
+    let status = String::from_utf8(ok(fpl(&["experiment", "status", "--out", dir_arg(&out)])).stdout).unwrap();
+    assert!(status.contains("6 units: 5 done, 0 running, 1 to do"), "{status}");
+    assert!(multi.join("experiment-stage.json").exists());
+}

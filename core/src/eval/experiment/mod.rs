@@ -241,8 +241,9 @@ pub fn collect(out: &Path, plan: &Plan) -> (Vec<UnitResult>, Vec<String>) {
 
 /// Computes those of `units` that are neither finished nor being computed by someone else, in
 /// order; a unit another process holds is come back to at the end (by then usually finished).
-/// `exclusive`: this process computes nothing else meanwhile, so each unit's CPU time and peak
-/// memory are its own (`units.jsonl`). Returns how many units this call computed.
+/// A unit that fails is logged and the others are still computed; the call then fails naming
+/// every failed unit. `exclusive`: this process computes nothing else meanwhile, so each unit's
+/// CPU time and peak memory are its own (`units.jsonl`). Returns how many units it computed.
 pub fn run_units(
     out: &Path,
     config: &ExperimentConfig,
@@ -252,19 +253,29 @@ pub fn run_units(
 ) -> Result<usize> {
     let mut computed = 0;
     let mut later = Vec::new();
-    for &u in units {
-        match compute(out, config, u, false, exclusive, log)? {
-            Outcome::Busy => later.push(u),
-            Outcome::Computed => computed += 1,
-            Outcome::Done => {}
+    let mut failed: Vec<(String, Error)> = Vec::new();
+    for (pass, wait) in [(units.to_vec(), false), (Vec::new(), true)] {
+        let todo = if wait { std::mem::take(&mut later) } else { pass };
+        for u in todo {
+            match compute(out, config, u, wait, exclusive, log) {
+                Ok(Outcome::Busy) => later.push(u),
+                Ok(Outcome::Computed) => computed += 1,
+                Ok(Outcome::Done) => {}
+                Err(e) => {
+                    log(&format!("{}: FAILED: {e}", u.id));
+                    failed.push((u.id.clone(), e));
+                }
+            }
         }
     }
-    for u in later {
-        if compute(out, config, u, true, exclusive, log)? == Outcome::Computed {
-            computed += 1;
-        }
+    match failed.len() {
+        0 => Ok(computed),
+        1 => Err(failed.remove(0).1),
+        n => Err(Error::Invalid(format!(
+            "{n} units failed: {}",
+            failed.iter().map(|(id, e)| format!("{id}: {e}")).collect::<Vec<_>>().join("; ")
+        ))),
     }
-    Ok(computed)
 }
 
 #[derive(Debug, PartialEq)]
