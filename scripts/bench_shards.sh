@@ -11,9 +11,10 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 source scripts/env.sh
 # The dev build (fpl-core and the numeric crates are at opt-level 3 in it, as in release).
-FPL=${FPL:-$CARGO_TARGET_DIR/debug/fpl}
+TARGET_DIR=${CARGO_TARGET_DIR:-$PWD/target}
+FPL=${FPL:-$TARGET_DIR/debug/fpl}
 [[ -x "$FPL" ]] || cargo build -p fpl-app --bin fpl
-ROOT=${1:-$CARGO_TARGET_DIR/bench-shards}
+ROOT=${1:-$TARGET_DIR/bench-shards}
 read -r -a SETTINGS <<<"${FPL_BENCH_SETTINGS:---task all --seeds 3 --policy-steps 1000 --eval-episodes 20 --rollouts 50}"
 CORES=$(nproc)
 mkdir -p "$ROOT"

@@ -12,7 +12,8 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 ROOT=$PWD
 source scripts/env.sh
-FPL=${FPL:-$CARGO_TARGET_DIR/debug/fpl}
+TARGET_DIR=${CARGO_TARGET_DIR:-$ROOT/target}
+FPL=${FPL:-$TARGET_DIR/debug/fpl}
 # Below check.sh's `timeout 600`, so that a stuck run prints its queue and logs before it is killed.
 LIMIT=${FPL_SLURM_TIMEOUT:-540}
 SHARDS=3
@@ -25,7 +26,8 @@ why=""
 slurm_installed=1
 scripts/setup.sh --slurm || { slurm_installed=0; why="scripts/setup.sh --slurm could not install Slurm and munge (see above)"; }
 
-W=$(mktemp -d "$CARGO_TARGET_DIR/slurm-test.XXXXXX")
+mkdir -p "$TARGET_DIR"
+W=$(mktemp -d "$TARGET_DIR/slurm-test.XXXXXX")
 chmod 700 "$W"
 PIDS=()
 job=""
