@@ -295,8 +295,6 @@ pub fn parse_shard(s: &str) -> anyhow::Result<(usize, usize)> {
     } else {
         k.trim().parse().map_err(|_| anyhow::anyhow!("--shard {s}: K must be a number or `env`"))?
     };
-    if n == 0 || k >= n {
-        anyhow::bail!("--shard {s}: K must be in 0..N and N at least 1");
-    }
+    // The range of K is checked by `plan::shard`.
     Ok((k, n))
 }

@@ -199,14 +199,17 @@ pub fn evaluate(
     let (n, target, seed_base, prefix) = (spec.episodes, spec.target, spec.seed_base, spec.prefix);
     let _span = tracing::info_span!("evaluate", policy = policy_id, task = spec.kind.name(), episodes = n).entered();
     let axes = &policy.config.axes;
+    let one = |task: &mut dyn Task, i: usize| {
+        let opts = RolloutOptions { id: format!("{prefix}-{i:03}"), policy_id, axes };
+        run_rollout(task, policy, eval_seed(seed_base, i), target, &mut |_, _| None, &opts)
+    };
     let workers = rayon::current_num_threads().clamp(1, n.max(1));
     if workers == 1 {
         // On the calling thread, as the experiment's one-thread job pools want it.
         let mut task = make_task(spec.kind)?;
         let mut out = Vec::with_capacity(n);
         for i in 0..n {
-            let opts = RolloutOptions { id: format!("{prefix}-{i:03}"), policy_id, axes };
-            let ep = run_rollout(task.as_mut(), policy, eval_seed(seed_base, i), target, &mut |_, _| None, &opts)?;
+            let ep = one(task.as_mut(), i)?;
             progress(i, &ep);
             out.push(ep);
         }
@@ -217,6 +220,7 @@ pub fn evaluate(
         let (tx, rx) = std::sync::mpsc::channel::<Result<(usize, Episode)>>();
         for w in 0..workers {
             let tx = tx.clone();
+            let one = &one;
             // Each worker's matrix products stay on its own thread (the workers already use
             // every thread the pool has).
             s.spawn(move || {
@@ -229,15 +233,7 @@ pub fn evaluate(
                         }
                     };
                     for i in (w..n).step_by(workers) {
-                        let opts = RolloutOptions { id: format!("{prefix}-{i:03}"), policy_id, axes };
-                        let r = run_rollout(
-                            task.as_mut(),
-                            policy,
-                            eval_seed(seed_base, i),
-                            target,
-                            &mut |_, _| None,
-                            &opts,
-                        );
+                        let r = one(task.as_mut(), i);
                         let failed = r.is_err();
                         // A closed channel: the caller stopped at another worker's error.
                         if tx.send(r.map(|ep| (i, ep))).is_err() || failed {

@@ -120,14 +120,10 @@ pub fn config_path(out: &Path) -> PathBuf {
 
 /// The settings that differ between `saved` and `now`, as "name (saved X, now Y)".
 pub fn settings_diff(saved: &ExperimentConfig, now: &ExperimentConfig) -> Vec<String> {
-    let a = serde_json::to_value(saved).unwrap_or_default();
-    let b = serde_json::to_value(now).unwrap_or_default();
-    a.as_object()
-        .into_iter()
-        .flatten()
-        .filter(|(k, v)| b.get(k.as_str()) != Some(v))
-        .map(|(k, v)| format!("{k} (saved {v}, now {})", b.get(k.as_str()).cloned().unwrap_or_default()))
-        .collect()
+    let (a, b) = (serde_json::to_value(saved).unwrap_or_default(), serde_json::to_value(now).unwrap_or_default());
+    let mut out = Vec::new();
+    plan::diff_values("", &a, &b, "saved", &mut out);
+    out
 }
 
 /// Saves `config` into a new folder, or checks it against the one saved there.
@@ -209,16 +205,16 @@ pub fn run(out: &Path, config: &ExperimentConfig, jobs: usize, log: &(dyn Fn(&st
         "units_computed": computed.into_inner(),
         "units_total": results.len(),
     });
-    write_all_reports(out, &results, &line)?;
+    write_all_reports(out, &results, Some(&line))?;
     Ok(results)
 }
 
-/// Writes the reports and appends `line` to `wall_time.jsonl`, under the folder's report lock
-/// (two processes finishing at once take turns).
-fn write_all_reports(out: &Path, results: &[UnitResult], line: &serde_json::Value) -> Result<()> {
+/// Writes the reports and appends `line` (if any) to `wall_time.jsonl`, under the folder's
+/// report lock (two processes finishing at once take turns).
+fn write_all_reports(out: &Path, results: &[UnitResult], line: Option<&serde_json::Value>) -> Result<()> {
     let _held = lock::acquire(&out.join("reports.lock"), &mut |_| {})?;
     write_reports(out, results)?;
-    lock::append_line(&out.join("wall_time.jsonl"), &line.to_string())
+    line.map_or(Ok(()), |l| lock::append_line(&out.join("wall_time.jsonl"), &l.to_string()))
 }
 
 /// The finished units of `plan` in table order, and the ids of the missing ones.
@@ -252,13 +248,14 @@ pub fn run_units(
     log: &(dyn Fn(&str) + Sync),
 ) -> Result<usize> {
     let mut computed = 0;
-    let mut later = Vec::new();
     let mut failed: Vec<(String, Error)> = Vec::new();
-    for (pass, wait) in [(units.to_vec(), false), (Vec::new(), true)] {
-        let todo = if wait { std::mem::take(&mut later) } else { pass };
-        for u in todo {
+    // First pass without waiting; the second waits for the units others held.
+    let mut pending = units.to_vec();
+    for wait in [false, true] {
+        let mut busy = Vec::new();
+        for u in pending {
             match compute(out, config, u, wait, exclusive, log) {
-                Ok(Outcome::Busy) => later.push(u),
+                Ok(Outcome::Busy) => busy.push(u),
                 Ok(Outcome::Computed) => computed += 1,
                 Ok(Outcome::Done) => {}
                 Err(e) => {
@@ -267,6 +264,7 @@ pub fn run_units(
                 }
             }
         }
+        pending = busy;
     }
     match failed.len() {
         0 => Ok(computed),
@@ -359,8 +357,7 @@ pub struct Status {
 /// Every planned unit of `out` with its state, and the stage folders being built now.
 pub fn status(out: &Path) -> Result<Status> {
     let plan = plan::read(out)?;
-    let log = std::fs::read_to_string(out.join("units.jsonl")).unwrap_or_default();
-    let lines: Vec<serde_json::Value> = log.lines().filter_map(|l| serde_json::from_str(l).ok()).collect();
+    let lines = units_log(out)?;
     let mut units = Vec::new();
     let mut building = std::collections::BTreeMap::new();
     for u in plan.units {
@@ -389,6 +386,17 @@ pub fn status(out: &Path) -> Result<Status> {
     Ok(Status { units, building: building.into_iter().collect() })
 }
 
+/// The lines of `out/units.jsonl` (none when it does not exist yet; a torn last line is skipped).
+fn units_log(out: &Path) -> Result<Vec<serde_json::Value>> {
+    let path = out.join("units.jsonl");
+    let text = match std::fs::read_to_string(&path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => String::new(),
+        Err(e) => return Err(Error::io(&path, e)),
+    };
+    Ok(text.lines().filter_map(|l| serde_json::from_str(l).ok()).collect())
+}
+
 /// What `merge` found.
 pub struct Merged {
     pub results: Vec<UnitResult>,
@@ -404,13 +412,7 @@ pub fn merge(out: &Path) -> Result<Merged> {
     let plan = plan::read(out)?;
     plan::check_units(out, &plan, &plan::plan(&plan.config)?)?;
     let (results, missing) = collect(out, &plan);
-    let units_log = out.join("units.jsonl");
-    let text = if units_log.exists() {
-        std::fs::read_to_string(&units_log).map_err(|e| Error::io(&units_log, e))?
-    } else {
-        String::new()
-    };
-    let lines: Vec<serde_json::Value> = text.lines().filter_map(|l| serde_json::from_str(l).ok()).collect();
+    let lines = units_log(out)?;
     let start = lines.iter().filter_map(|l| l["started_unix_ms"].as_f64()).fold(f64::INFINITY, f64::min);
     let end = lines
         .iter()
@@ -428,13 +430,8 @@ pub fn merge(out: &Path) -> Result<Merged> {
         "units_total": plan.units.len(),
         "units_missing": missing.len(),
     });
-    if missing.is_empty() {
-        write_all_reports(out, &results, &line)?;
-    } else {
-        // A partial table, but no wall-time line: a merge retried until the run is complete
-        // (the Kubernetes merge Job) adds one line, at the end.
-        let _held = lock::acquire(&out.join("reports.lock"), &mut |_| {})?;
-        write_reports(out, &results)?;
-    }
+    // A partial table gets no wall-time line: a merge retried until the run is complete (the
+    // Kubernetes merge Job) adds one line, at the end.
+    write_all_reports(out, &results, missing.is_empty().then_some(&line))?;
     Ok(Merged { results, missing })
 }

@@ -150,7 +150,7 @@ pub fn check_units(out: &Path, saved: &Plan, now: &Plan) -> Result<()> {
         }
         if s.inputs != n.inputs {
             let mut changed = Vec::new();
-            diff_values("", &s.inputs, &n.inputs, &mut changed);
+            diff_values("", &s.inputs, &n.inputs, "planned", &mut changed);
             return Err(Error::Invalid(format!(
                 "{}: unit {}: its inputs changed since it was planned: {}; plan a new --out, or run the fpl that planned it",
                 out.display(),
@@ -170,18 +170,25 @@ pub fn check_units(out: &Path, saved: &Plan, now: &Plan) -> Result<()> {
     Ok(())
 }
 
-/// The keys (dotted) whose values differ between `a` (saved) and `b` (now).
-fn diff_values(prefix: &str, a: &serde_json::Value, b: &serde_json::Value, out: &mut Vec<String>) {
+/// The keys (dotted) whose values differ between `a` (then) and `b` (now), as
+/// "key (<then> A, now B)".
+pub(super) fn diff_values(
+    prefix: &str,
+    a: &serde_json::Value,
+    b: &serde_json::Value,
+    then: &str,
+    out: &mut Vec<String>,
+) {
     match (a.as_object(), b.as_object()) {
         (Some(x), Some(y)) => {
             let keys: std::collections::BTreeSet<&String> = x.keys().chain(y.keys()).collect();
             for k in keys {
                 let null = serde_json::Value::Null;
                 let name = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
-                diff_values(&name, x.get(k).unwrap_or(&null), y.get(k).unwrap_or(&null), out);
+                diff_values(&name, x.get(k).unwrap_or(&null), y.get(k).unwrap_or(&null), then, out);
             }
         }
-        _ if a != b => out.push(format!("{prefix} (planned {a}, now {b})")),
+        _ if a != b => out.push(format!("{prefix} ({then} {a}, now {b})")),
         _ => {}
     }
 }

@@ -247,8 +247,8 @@ fn demos_project(
     Ok((p, Some(s)))
 }
 
-/// The unit's policy when an earlier run of the unit saved it (`training.json`, written last,
-/// says with the same settings) and then stopped, during its evaluation.
+/// The policy `opts.id` when it was saved with `opts`'s settings (`training.json`, written last):
+/// the BC stage's, or a unit's whose earlier run stopped during its evaluation.
 fn saved_policy(project: &Project, opts: &PolicyOptions) -> Option<FlowPolicy> {
     let id = opts.id.as_deref()?;
     let path = policy::policy_dir(project.root(), id).join("training.json");
@@ -266,16 +266,16 @@ fn saved_policy(project: &Project, opts: &PolicyOptions) -> Option<FlowPolicy> {
 /// Its training is a stage of its own (`demos/policies/bc`, locked like the others).
 fn bc_policy(out: &Path, demos: &Project, opts: &PolicyOptions, log: &mut dyn FnMut(&str)) -> Result<FlowPolicy> {
     let id = Method::Bc.name();
-    let dir = demos.root().join("policies").join(id);
+    let dir = policy::policy_dir(demos.root(), id);
     let _held = stage_lock(&dir, log)?;
-    if let Ok(p) = policy::folder::load(demos.root(), id) {
+    let snapshot = Some(policy::Snapshot { path: dir.with_extension("snapshot"), every: SNAPSHOT_EVERY });
+    let opts = PolicyOptions { id: Some(id.into()), snapshot, ..opts.clone() };
+    if let Some(p) = saved_policy(demos, &opts) {
         return Ok(p);
     }
     log("  training the bc policy on the demos");
     let t = Instant::now();
     let recipe = methods::recipe(demos, Method::Bc)?;
-    let snapshot = Some(policy::Snapshot { path: dir.with_extension("snapshot"), every: SNAPSHOT_EVERY });
-    let opts = PolicyOptions { id: Some(id.into()), snapshot, ..opts.clone() };
     let policy = policy::train_on(demos, &recipe, &opts, &mut |_| true)?.policy;
     record_stage(out, &dir, t.elapsed().as_secs_f64())?;
     Ok(policy)
