@@ -331,6 +331,13 @@ enum RewardCommand {
         /// rewards (better localized) at some cost in speed-axis accuracy.
         #[arg(long, value_enum, default_value = "sinusoid")]
         position: cli::args::PositionArg,
+        /// What each step's reward is: the increase of the head's value along the prefix, or the
+        /// value itself (every step trained, the paper's sum of per-prefix scores).
+        #[arg(long, value_enum, default_value = "increment")]
+        step_reward: cli::args::StepRewardArg,
+        /// The saved model's name (default reward-<mode>-s<seed>); it becomes the current model.
+        #[arg(long)]
+        name: Option<String>,
     },
     /// Per-axis summaries of the current model's scores, or of one typed axis.
     Score {
@@ -569,7 +576,21 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Reward {
             command:
-                RewardCommand::Train { project, mode, epochs, seed, lr, batch, stride, window, d_model, tv, position },
+                RewardCommand::Train {
+                    project,
+                    mode,
+                    epochs,
+                    seed,
+                    lr,
+                    batch,
+                    stride,
+                    window,
+                    d_model,
+                    tv,
+                    position,
+                    step_reward,
+                    name,
+                },
         } => {
             let opts = fpl_core::reward::RewardOptions {
                 epochs,
@@ -581,6 +602,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 d_model,
                 total_variation: tv,
                 position: position.position(),
+                step_reward: step_reward.step_reward(),
+                name,
                 ..Default::default()
             };
             print!("{}", cli::reward::train(&project, mode, &opts)?);

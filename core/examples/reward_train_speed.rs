@@ -47,6 +47,7 @@ fn main() -> fpl_core::Result<()> {
         text_dim,
         window: None,
         position: fpl_core::reward::Position::Sinusoid,
+        step_reward: fpl_core::reward::StepReward::Increment,
     };
     let config = RewardConfig {
         net,

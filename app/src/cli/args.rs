@@ -103,6 +103,25 @@ impl PositionArg {
     }
 }
 
+/// `fpl reward train --step-reward`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum StepRewardArg {
+    /// g_i = phi_i - phi_(i-1): the increase of a potential; only the first and last step's
+    /// value is trained.
+    Increment,
+    /// g_i = phi_i, the return the sum of every step's value (the paper's Eq. 3).
+    Value,
+}
+
+impl StepRewardArg {
+    pub fn step_reward(self) -> fpl_core::reward::StepReward {
+        match self {
+            Self::Increment => fpl_core::reward::StepReward::Increment,
+            Self::Value => fpl_core::reward::StepReward::Value,
+        }
+    }
+}
+
 /// `fpl reward train --mode`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum ModeArg {

@@ -17,7 +17,7 @@ pub use data::{
 pub use folder::embeddings;
 pub use folder::{LoadedReward, RewardStats, Scores, cond_for, current_model, load, load_curves, model_dir};
 pub use model::{RewardConfig, RewardModel};
-pub use net::{Conditioning, NetConfig, Position, RewardNet, per_step};
+pub use net::{Conditioning, NetConfig, Position, RewardNet, StepReward, per_step};
 pub use paraphrase::{PhrasingAccuracy, phrasing_accuracy};
 pub use step::{PackedBatch, RewardTrainer};
 pub use train::{EpochReport, TrainOutcome, TrainSettings, accuracy, train};
@@ -41,6 +41,8 @@ pub struct RewardOptions {
     pub window: Option<usize>,
     /// The position code added to every token.
     pub position: Position,
+    /// What each step's reward is: the increase of the head's value, or the value itself.
+    pub step_reward: StepReward,
     /// AdamW weight decay.
     pub weight_decay: f64,
     /// Weight of the per-step rewards' total variation (mean over episodes of sum |g_t|) in the
@@ -63,6 +65,7 @@ impl Default for RewardOptions {
             n_layers: 2,
             window: None,
             position: Position::Sinusoid,
+            step_reward: StepReward::Increment,
             weight_decay: 0.1,
             total_variation: 0.0,
             name: None,
@@ -150,6 +153,7 @@ pub fn train_project_until(
             text_dim: crate::axes::EMBED_DIM,
             window: opts.window,
             position: opts.position,
+            step_reward: opts.step_reward,
         },
         stride: seqs.stride,
         axes: axes.names().iter().map(|s| (*s).to_owned()).collect(),

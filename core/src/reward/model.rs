@@ -3,7 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::data::{CondKey, Sequences, TextTable};
-use super::net::{NetConfig, RewardNet, per_step};
+use super::net::{NetConfig, RewardNet};
 use crate::nn::Params;
 use crate::{Error, Result};
 
@@ -164,7 +164,7 @@ impl RewardModel {
         Ok(phi
             .iter()
             .map(|p| {
-                let g = per_step(p);
+                let g = self.config.net.step_reward.per_step(p);
                 let r = g.iter().sum();
                 (g, r)
             })

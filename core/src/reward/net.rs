@@ -1,6 +1,7 @@
 //! g(o_1..i, l): a small causal transformer over the strided observation history, conditioned on
 //! the axis, with a linear head read at every step. r(tau | l) = sum_i g_i (paper Eq. 3), where
-//! g_i is the step's increase of the head's value phi_i (see [`per_step`]).
+//! g_i is the step's increase of the head's value phi_i (see [`per_step`]) or, with
+//! [`StepReward::Value`], the head's value itself.
 //!
 //! Conditioning (one interface, two modes): in text mode the axis text's MiniLM embedding is
 //! projected to a token prepended to the sequence (every step can attend to it), added to every
@@ -50,6 +51,32 @@ pub struct NetConfig {
     /// [`Position::Sinusoid`]).
     #[serde(default)]
     pub position: Position,
+    /// What the per-step reward g_i is (models saved before this field read as
+    /// [`StepReward::Increment`]).
+    #[serde(default)]
+    pub step_reward: StepReward,
+}
+
+/// How the head's value phi_i at step i becomes the step's reward g_i; r = sum_i g_i either way.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StepReward {
+    /// g_i = phi_i - phi_(i-1): phi is a potential of the prefix and r = phi_T - phi_1, so only
+    /// the first and last step's phi are trained; the steps between follow by generalisation.
+    #[default]
+    Increment,
+    /// g_i = phi_i, r = sum_i phi_i (the paper's Eq. 3): every step's value is trained.
+    Value,
+}
+
+impl StepReward {
+    /// The per-step rewards g_1..g_T of one item from its head values phi_1..phi_T.
+    pub fn per_step(self, phi: &[f32]) -> Vec<f32> {
+        match self {
+            Self::Increment => per_step(phi),
+            Self::Value => phi.to_vec(),
+        }
+    }
 }
 
 /// The position code added to the embedded tokens.
@@ -268,7 +295,7 @@ pub(super) fn position_values(code: Position, t: usize, d: usize) -> Vec<f32> {
 mod tests {
     use candle_core::{Device, Tensor};
 
-    use super::{AxisIn, Conditioning, NetConfig, Position, RewardInputs, RewardNet, position_values};
+    use super::{AxisIn, Conditioning, NetConfig, Position, RewardInputs, RewardNet, StepReward, position_values};
     use crate::nn::check::{NET_TOL, close, draw, flat, grads_match, random_params};
     use crate::nn::{CandleOps, CandleParams, Params, Tape};
     use crate::rng::Rng;
@@ -294,6 +321,7 @@ mod tests {
                 text_dim: 5,
                 window: (case % 3 == 2).then(|| rng.below(3)),
                 position: Position::Sinusoid,
+                step_reward: StepReward::Increment,
             };
             let mut p = Params::new();
             let net = RewardNet::new(&cfg, &mut p);

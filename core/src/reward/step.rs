@@ -2,12 +2,13 @@
 //! into parts of whole items, each part's forward and backward pass on whichever thread is free,
 //! their gradients added in part order, the Bradley-Terry loss, and AdamW.
 //!
-//! The return of an item is phi_last - phi_first (the per-step increases summed, `net.rs`), so
-//! training reads the head at two rows per item only.
+//! The return of an item is phi_last - phi_first when each step's reward is the increase of the
+//! head's value (`net.rs`), so training reads the head at two rows per item only; when it is the
+//! value itself, the return is the sum over every row.
 
 use super::data::{Comparison, CondKey, Sequences, TextTable};
 use super::model::{RewardConfig, RewardModel};
-use super::net::{AxisIn, Conditioning, RewardInputs, RewardNet, position_values};
+use super::net::{AxisIn, Conditioning, RewardInputs, RewardNet, StepReward, position_values};
 use crate::nn::{AdamSettings, AdamW, Grads, Params, Tape, parallel};
 use crate::{Error, Result};
 
@@ -54,41 +55,92 @@ impl Part {
         }
     }
 
-    /// The first and last token of every item.
-    fn ends(&self) -> Vec<(usize, usize)> {
-        self.lens.iter().enumerate().flat_map(|(u, &l)| [(u, 0), (u, l - 1)]).collect()
+    /// The (item, token) pairs of `rows`: every item's first and last token, or all its tokens.
+    fn read(&self, rows: Rows) -> Vec<(usize, usize)> {
+        let lens = self.lens.iter().enumerate();
+        match rows {
+            Rows::Ends => lens.flat_map(|(u, &l)| [(u, 0), (u, l - 1)]).collect(),
+            Rows::All => lens.flat_map(|(u, &l)| (0..l).map(move |t| (u, t))).collect(),
+        }
     }
 
-    /// Each item's return phi_last - phi_first from the head values at [`Self::ends`].
-    fn returns(phi: &[f32]) -> Vec<f32> {
-        phi.chunks_exact(2).map(|p| p[1] - p[0]).collect()
+    /// Each item's return from the head values `phi` read at `rows`.
+    fn returns(&self, form: StepReward, phi: &[f32], rows: Rows) -> Vec<f32> {
+        let mut at = 0;
+        self.lens
+            .iter()
+            .map(|&l| {
+                let n = if rows == Rows::Ends { 2 } else { l };
+                let p = &phi[at..at + n];
+                at += n;
+                match form {
+                    StepReward::Increment => p[n - 1] - p[0],
+                    StepReward::Value => p.iter().sum(),
+                }
+            })
+            .collect()
     }
 
-    /// Every token of every item, in order.
-    fn all(&self) -> Vec<(usize, usize)> {
-        self.lens.iter().enumerate().flat_map(|(u, &l)| (0..l).map(move |t| (u, t))).collect()
+    /// The gradient of the head values at `rows` from each item's return gradient `dr`.
+    fn return_grads(&self, form: StepReward, dr: &[f32], rows: Rows) -> Vec<f32> {
+        let mut dphi = Vec::new();
+        for (&l, &g) in self.lens.iter().zip(dr) {
+            let n = if rows == Rows::Ends { 2 } else { l };
+            let at = dphi.len();
+            dphi.resize(at + n, 0.0);
+            match form {
+                StepReward::Increment => {
+                    dphi[at] -= g;
+                    dphi[at + n - 1] += g;
+                }
+                StepReward::Value => dphi[at..].fill(g),
+            }
+        }
+        dphi
     }
 }
 
-/// The per-step rewards' total variation, `weight` times the mean over items of sum |g_i| (g_i =
-/// phi_i - phi_(i-1)), from every token's phi (items of `lens` tokens, one after the other), and
-/// its gradient added into `dphi`.
-fn total_variation(phi: &[f32], lens: &[usize], weight: f32, n_items: usize, dphi: &mut [f32]) -> f32 {
+/// Which rows of each item a forward pass reads.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Rows {
+    Ends,
+    All,
+}
+
+impl Rows {
+    /// The rows a return needs: the two ends for increments, every row for values.
+    fn for_return(form: StepReward) -> Self {
+        match form {
+            StepReward::Increment => Self::Ends,
+            StepReward::Value => Self::All,
+        }
+    }
+}
+
+/// The L1 norm of the per-step rewards, `weight` times the mean over items of sum |g_i| (g_i =
+/// phi_i - phi_(i-1) for increments, the total variation of phi; g_i = phi_i for values), from
+/// every token's phi (items of `lens` tokens, one after the other), and its gradient added into
+/// `dphi`.
+fn total_variation(form: StepReward, phi: &[f32], lens: &[usize], weight: f32, n_items: usize, dphi: &mut [f32]) -> f32 {
     let scale = weight / n_items.max(1) as f32;
+    let sign = |g: f32| if g > 0.0 { scale } else if g < 0.0 { -scale } else { 0.0 };
     let (mut at, mut tv) = (0, 0f32);
     for &l in lens {
-        for i in at + 1..at + l {
-            let g = phi[i] - phi[i - 1];
-            tv += g.abs();
-            let s = if g > 0.0 {
-                scale
-            } else if g < 0.0 {
-                -scale
-            } else {
-                0.0
-            };
-            dphi[i] += s;
-            dphi[i - 1] -= s;
+        match form {
+            StepReward::Increment => {
+                for i in at + 1..at + l {
+                    let g = phi[i] - phi[i - 1];
+                    tv += g.abs();
+                    dphi[i] += sign(g);
+                    dphi[i - 1] -= sign(g);
+                }
+            }
+            StepReward::Value => {
+                for i in at..at + l {
+                    tv += phi[i].abs();
+                    dphi[i] += sign(phi[i]);
+                }
+            }
         }
         at += l;
     }
@@ -211,53 +263,31 @@ impl<'a> RewardTrainer<'a> {
     /// The batch's BT loss and the gradient of every weight: every part's forward pass (kept
     /// on its tape), the loss that couples their returns, then every part's backward pass.
     pub fn loss_and_grads(&self, b: &PackedBatch) -> Result<(f32, Grads)> {
-        let (net, params, every) = (self.net, &self.params, self.tv > 0.0);
+        let (net, params) = (self.net, &self.params);
+        let form = net.config().step_reward;
+        let rows = if self.tv > 0.0 { Rows::All } else { Rows::for_return(form) };
         let forward = parallel::map(&b.parts, &|p: &Part| -> Result<(Tape<'_>, crate::nn::Var)> {
             let mut tape = Tape::new(params, true);
-            let inputs = p.inputs(&mut tape, net, if every { p.all() } else { p.ends() });
+            let inputs = p.inputs(&mut tape, net, p.read(rows));
             let out = net.forward(&mut tape, &inputs)?;
             Ok((tape, out))
         });
         let forward = forward.into_iter().collect::<Result<Vec<_>>>()?;
-        // Each item's (first, last) phi, where every token was read.
-        let ends = |p: &Part, phi: &[f32]| -> Vec<f32> {
-            if !every {
-                return phi.to_vec();
-            }
-            let mut at = 0;
-            p.lens
-                .iter()
-                .flat_map(|&l| {
-                    at += l;
-                    [phi[at - l], phi[at - 1]]
-                })
-                .collect()
-        };
         let r: Vec<f32> = b
             .parts
             .iter()
             .zip(&forward)
-            .flat_map(|(p, (tape, out))| Part::returns(&ends(p, &tape.value(*out).data)))
+            .flat_map(|(p, (tape, out))| p.returns(form, &tape.value(*out).data, rows))
             .collect();
         let (mut loss, dr) = bt_loss(&r, &b.pairs);
         let n_items = r.len();
         let mut dphis = Vec::with_capacity(b.parts.len());
         for (p, (tape, out)) in b.parts.iter().zip(&forward) {
-            let dr = &dr[p.first..p.first + p.lens.len()];
-            if every {
-                let phi = &tape.value(*out).data;
-                let mut dphi = vec![0f32; phi.len()];
-                let mut at = 0;
-                for (&l, &g) in p.lens.iter().zip(dr) {
-                    dphi[at] -= g;
-                    dphi[at + l - 1] += g;
-                    at += l;
-                }
-                loss += total_variation(phi, &p.lens, self.tv, n_items, &mut dphi);
-                dphis.push(dphi);
-            } else {
-                dphis.push(dr.iter().flat_map(|&g| [-g, g]).collect());
+            let mut dphi = p.return_grads(form, &dr[p.first..p.first + p.lens.len()], rows);
+            if self.tv > 0.0 {
+                loss += total_variation(form, &tape.value(*out).data, &p.lens, self.tv, n_items, &mut dphi);
             }
+            dphis.push(dphi);
         }
         let jobs: Vec<(&(Tape<'_>, crate::nn::Var), Vec<f32>)> = forward.iter().zip(dphis).collect();
         let grads = parallel::map(&jobs, &|((tape, out), dphi)| tape.backward(*out, dphi.clone()));
@@ -283,11 +313,13 @@ pub(super) fn margins(net: &RewardNet, params: &Params, b: &PackedBatch) -> Resu
 
 /// Every item's return in batch order (forward passes only, the parts on the current threads).
 fn returns(net: &RewardNet, params: &Params, b: &PackedBatch) -> Result<Vec<f32>> {
+    let form = net.config().step_reward;
+    let rows = Rows::for_return(form);
     let per_part = parallel::map(&b.parts, &|p: &Part| -> Result<Vec<f32>> {
         let mut tape = Tape::new(params, false);
-        let inputs = p.inputs(&mut tape, net, p.ends());
+        let inputs = p.inputs(&mut tape, net, p.read(rows));
         let out = net.forward(&mut tape, &inputs)?;
-        Ok(Part::returns(&tape.value(out).data))
+        Ok(p.returns(form, &tape.value(out).data, rows))
     });
     let mut r = Vec::new();
     for pr in per_part {
@@ -307,8 +339,7 @@ pub(super) fn head_values(
     let (net, params) = (model.net(), model.params());
     let per_part = parallel::map(&parts, &|p: &Part| -> Result<Vec<Vec<f32>>> {
         let mut tape = Tape::new(params, false);
-        let read = p.lens.iter().enumerate().flat_map(|(u, &l)| (0..l).map(move |t| (u, t))).collect();
-        let inputs = p.inputs(&mut tape, net, read);
+        let inputs = p.inputs(&mut tape, net, p.read(Rows::All));
         let out = net.forward(&mut tape, &inputs)?;
         let phi = &tape.value(out).data;
         let mut at = 0;
@@ -332,6 +363,7 @@ mod tests {
     use std::collections::BTreeMap;
 
     use super::{PackedBatch, RewardTrainer, bt_loss, head_values, total_variation};
+    use crate::reward::net::StepReward;
     use crate::reward::data::{Comparison, CondKey, Sequences, TextTable};
     use crate::reward::model::{RewardConfig, RewardModel};
     use crate::reward::net::{Conditioning, NetConfig, Position};
@@ -339,10 +371,14 @@ mod tests {
 
     /// A small model and random sequences of different lengths, enough rows for several parts.
     fn setup(conditioning: Conditioning) -> (RewardModel, Sequences, TextTable) {
-        setup_with(conditioning, Position::Sinusoid)
+        setup_with(conditioning, Position::Sinusoid, StepReward::Increment)
     }
 
-    fn setup_with(conditioning: Conditioning, position: Position) -> (RewardModel, Sequences, TextTable) {
+    fn setup_with(
+        conditioning: Conditioning,
+        position: Position,
+        step_reward: StepReward,
+    ) -> (RewardModel, Sequences, TextTable) {
         let (obs_dim, text_dim) = (3, 6);
         let mut seqs = Sequences {
             stride: 1,
@@ -374,6 +410,7 @@ mod tests {
             text_dim,
             window: None,
             position,
+            step_reward,
         };
         let cfg = RewardConfig {
             net,
@@ -415,7 +452,7 @@ mod tests {
     #[test]
     fn an_episode_that_does_not_change_gets_a_smooth_g() {
         for (position, smooth) in [(Position::Sinusoid, false), (Position::Slow, true)] {
-            let (model, mut seqs, text) = setup_with(Conditioning::Text, position);
+            let (model, mut seqs, text) = setup_with(Conditioning::Text, position, StepReward::Increment);
             let token: Vec<f32> = (0..seqs.width()).map(|i| 0.3 - 0.1 * i as f32).collect();
             seqs.tokens.insert("still".into(), token.repeat(100));
             let cond = CondKey::Text("fast".into());
@@ -430,14 +467,50 @@ mod tests {
         }
     }
 
-    /// The total-variation term and its gradient on two items, by hand.
+    /// The L1 term of g and its gradient on two items, by hand, for both step rewards.
     #[test]
     fn total_variation_value_and_gradient() {
-        // Items [0, 2, 1] and [5, 5]: sum |g| = 2 + 1 + 0 = 3 over 2 items, weight 0.5.
+        let phi = [0.0, 2.0, 1.0, 5.0, -5.0];
+        // Increments: items [0, 2, 1] and [5, -5], sum |g| = 2 + 1 + 10 = 13 over 2 items, weight 0.5.
         let mut dphi = vec![0f32; 5];
-        let tv = total_variation(&[0.0, 2.0, 1.0, 5.0, 5.0], &[3, 2], 0.5, 2, &mut dphi);
-        assert!((tv - 0.75).abs() < 1e-7, "{tv}");
-        assert_eq!(dphi, vec![-0.25, 0.5, -0.25, 0.0, 0.0]);
+        let tv = total_variation(StepReward::Increment, &phi, &[3, 2], 0.5, 2, &mut dphi);
+        assert!((tv - 3.25).abs() < 1e-6, "{tv}");
+        assert_eq!(dphi, vec![-0.25, 0.5, -0.25, 0.25, -0.25]);
+        // Values: sum |g| = 0 + 2 + 1 + 5 + 5 = 13, the same over 2 items.
+        let mut dphi = vec![0f32; 5];
+        let tv = total_variation(StepReward::Value, &phi, &[3, 2], 0.5, 2, &mut dphi);
+        assert!((tv - 3.25).abs() < 1e-6, "{tv}");
+        assert_eq!(dphi, vec![0.0, 0.25, 0.25, 0.25, -0.25]);
+    }
+
+    /// The training step's gradient (both step rewards, with and without the L1 term) against
+    /// central differences of its loss, on the read-out bias and a few other weights.
+    #[test]
+    fn step_gradients_match_finite_differences() {
+        for (form, tv) in [(StepReward::Increment, 0.0), (StepReward::Value, 0.0), (StepReward::Value, 0.3)] {
+            let (model, seqs, text) = setup_with(Conditioning::Heads, Position::Sinusoid, form);
+            let comps = comparisons(Conditioning::Heads);
+            let refs: Vec<&Comparison> = comps.iter().collect();
+            let batch = PackedBatch::new(&model.config, &seqs, &refs, &text).unwrap();
+            let (_, grads) = RewardTrainer::new(&model, 0.0).with_total_variation(tv).loss_and_grads(&batch).unwrap();
+            let mut rng = Rng::new(5);
+            for _ in 0..12 {
+                let t = rng.below(grads.len());
+                let k = rng.below(grads[t].len());
+                let loss_at = |delta: f32| {
+                    let mut m = model.params().clone();
+                    m.values_mut()[t][k] += delta;
+                    let mut shifted = RewardModel::new(model.config.clone(), 0).unwrap();
+                    shifted.set_params(&m).unwrap();
+                    RewardTrainer::new(&shifted, 0.0).with_total_variation(tv).loss_and_grads(&batch).unwrap().0
+                };
+                // Small enough not to cross a ReLU's kink on these sums over every step.
+                let h = 1e-3;
+                let fd = (loss_at(h) - loss_at(-h)) / (2.0 * h);
+                let g = grads[t][k];
+                assert!((fd - g).abs() < 2e-3 + 0.05 * g.abs(), "{form:?} tv {tv}: weight {t}[{k}]: {g} vs {fd}");
+            }
+        }
     }
 
     /// Two comparisons with margins 1.0 and -0.5: L = (softplus(-1) + softplus(0.5)) / 2 and
@@ -455,11 +528,15 @@ mod tests {
     }
 
     /// A batch of several parts gives the same loss and gradients, bit for bit, on 1, 2, 3, 4
-    /// and 8 threads, in both conditioning modes.
+    /// and 8 threads, in both conditioning modes and both step rewards.
     #[test]
     fn the_result_does_not_depend_on_the_thread_count() {
-        for conditioning in [Conditioning::Text, Conditioning::Heads] {
-            let (model, seqs, text) = setup(conditioning);
+        for (conditioning, form) in [
+            (Conditioning::Text, StepReward::Increment),
+            (Conditioning::Heads, StepReward::Increment),
+            (Conditioning::Text, StepReward::Value),
+        ] {
+            let (model, seqs, text) = setup_with(conditioning, Position::Sinusoid, form);
             let comps = comparisons(conditioning);
             let refs: Vec<&Comparison> = comps.iter().collect();
             let batch = PackedBatch::new(&model.config, &seqs, &refs, &text).unwrap();
@@ -478,20 +555,28 @@ mod tests {
         }
     }
 
-    /// The returns training reads (phi at two rows per item, items packed into parts) equal the
-    /// per-step curves scoring reads, summed: phi_T - phi_1 either way.
+    /// The returns training reads (phi at two rows per item or at all of them, items packed into
+    /// parts) equal the per-step curves scoring reads, summed: phi_T - phi_1 for increments,
+    /// the sum of phi for values.
     #[test]
     fn training_returns_equal_the_scored_curves() {
-        let (model, seqs, text) = setup(Conditioning::Text);
-        let comps = comparisons(Conditioning::Text);
-        let refs: Vec<&Comparison> = comps.iter().collect();
-        let batch = PackedBatch::new(&model.config, &seqs, &refs, &text).unwrap();
-        let margins = RewardTrainer::new(&model, 0.0).margins(&batch).unwrap();
-        for (c, m) in comps.iter().zip(margins) {
-            let items = [(c.winner.as_str(), &c.cond), (c.loser.as_str(), &c.cond)];
-            let phi = head_values(&model, &seqs, &items, &text).unwrap();
-            let r = |p: &Vec<f32>| p[p.len() - 1] - p[0];
-            assert!((r(&phi[0]) - r(&phi[1]) - m).abs() < 1e-5, "{} vs {m}", r(&phi[0]) - r(&phi[1]));
+        for form in [StepReward::Increment, StepReward::Value] {
+            let (model, seqs, text) = setup_with(Conditioning::Text, Position::Sinusoid, form);
+            let comps = comparisons(Conditioning::Text);
+            let refs: Vec<&Comparison> = comps.iter().collect();
+            let batch = PackedBatch::new(&model.config, &seqs, &refs, &text).unwrap();
+            let margins = RewardTrainer::new(&model, 0.0).margins(&batch).unwrap();
+            for (c, m) in comps.iter().zip(margins) {
+                let curves = model.curves(&seqs, &[&c.winner, &c.loser], &c.cond, &text).unwrap();
+                let phi = head_values(&model, &seqs, &[(c.winner.as_str(), &c.cond)], &text).unwrap().remove(0);
+                let want = match form {
+                    StepReward::Increment => phi[phi.len() - 1] - phi[0],
+                    StepReward::Value => phi.iter().sum(),
+                };
+                assert!((curves[0].1 - want).abs() < 1e-4, "{form:?}: curve sum {} vs {want}", curves[0].1);
+                let d = curves[0].1 - curves[1].1;
+                assert!((d - m).abs() < 1e-4, "{form:?}: {d} vs {m}");
+            }
         }
     }
 
