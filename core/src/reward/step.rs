@@ -121,9 +121,16 @@ impl Rows {
 /// phi_i - phi_(i-1) for increments, the total variation of phi; g_i = phi_i for values), from
 /// every token's phi (items of `lens` tokens, one after the other), and its gradient added into
 /// `dphi`.
-fn total_variation(form: StepReward, phi: &[f32], lens: &[usize], weight: f32, n_items: usize, dphi: &mut [f32]) -> f32 {
+fn total_variation(
+    form: StepReward,
+    phi: &[f32],
+    lens: &[usize],
+    weight: f32,
+    n_items: usize,
+    dphi: &mut [f32],
+) -> f32 {
     let scale = weight / n_items.max(1) as f32;
-    let sign = |g: f32| if g > 0.0 { scale } else if g < 0.0 { -scale } else { 0.0 };
+    let sign = |g: f32| if g == 0.0 { 0.0 } else { scale.copysign(g) };
     let (mut at, mut tv) = (0, 0f32);
     for &l in lens {
         match form {
@@ -363,9 +370,9 @@ mod tests {
     use std::collections::BTreeMap;
 
     use super::{PackedBatch, RewardTrainer, bt_loss, head_values, total_variation};
-    use crate::reward::net::StepReward;
     use crate::reward::data::{Comparison, CondKey, Sequences, TextTable};
     use crate::reward::model::{RewardConfig, RewardModel};
+    use crate::reward::net::StepReward;
     use crate::reward::net::{Conditioning, NetConfig, Position};
     use crate::rng::Rng;
 
