@@ -21,3 +21,7 @@ FPL_BIN="$TARGET_DIR/debug/fpl" \
 FPL_WEB_EXAMPLE="$TARGET_DIR/web-example/bimodal-square-example" \
 FPL_WEB_REPORT="$TARGET_DIR/web-dist/report.json" \
   node wasm/tests/browser_test.mjs
+FPL_SCREENSHOTS="$TARGET_DIR/web-screenshots" \
+FPL_WEB_DIST="$TARGET_DIR/web-dist" \
+FPL_BIN="$TARGET_DIR/debug/fpl" \
+  node wasm/tests/serve_test.mjs

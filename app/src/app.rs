@@ -428,6 +428,15 @@ impl WorkbenchApp {
                 ),
             },
             View::Data => {
+                // Labels another process (fpl serve) writes show up in the Annotators panel.
+                let now = ui.input(|i| i.time);
+                if let Some(ws) = &mut self.workspace
+                    && self.data.store_grew(ws, now)
+                    && let Err(e) = ws.store.reload()
+                {
+                    self.error = Some(e);
+                }
+                ui.ctx().request_repaint_after(std::time::Duration::from_secs(2));
                 if let Some(purpose) = self.data.ui(ui, self.workspace.as_ref()) {
                     self.pick(purpose, &ctx);
                 }

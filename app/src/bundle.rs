@@ -201,7 +201,6 @@ pub fn episodes_hash(episodes: &[EpisodeMeta]) -> String {
 #[cfg(feature = "native")]
 pub fn export_bundle(root: &Path) -> anyhow::Result<Vec<u8>> {
     use anyhow::Context as _;
-    use safetensors::tensor::TensorView;
 
     let project = Project::open(root)?;
     let scene = project.scene().with_context(|| format!("{}: the project has no scene", root.display()))?;
@@ -213,18 +212,41 @@ pub fn export_bundle(root: &Path) -> anyhow::Result<Vec<u8>> {
     };
     let scores = crate::workspace::load_scores(root).map_err(anyhow::Error::msg)?;
     let name = root.file_name().and_then(|n| n.to_str()).unwrap_or("project").to_owned();
+    let id = format!("{name}-{}", episodes_hash(project.episodes()));
+    let parts = BundleParts { name, bundle_id: id, scene, prefs: store.entries().to_vec(), scores, model: model.as_ref() };
+    write_bundle(&project, project.episodes(), parts)
+}
+
+/// What a bundle holds besides its episodes.
+#[cfg(feature = "native")]
+pub struct BundleParts<'a> {
+    pub name: String,
+    pub bundle_id: String,
+    pub scene: SceneDesc,
+    pub prefs: Vec<StoreEntry>,
+    pub scores: Option<BTreeMap<String, Vec<f32>>>,
+    pub model: Option<&'a ModelCurves>,
+}
+
+/// The bundle of `episodes` of `project` (all of them, or a few: `fpl serve` sends a bundle per
+/// pair) with `parts`; the model's curves go in for the episodes it has them for.
+#[cfg(feature = "native")]
+pub fn write_bundle(project: &Project, episodes: &[EpisodeMeta], parts: BundleParts<'_>) -> anyhow::Result<Vec<u8>> {
+    use safetensors::tensor::TensorView;
+
+    let model = parts.model;
     let manifest = Manifest {
         format: BUNDLE_FORMAT.into(),
         schema_version: BUNDLE_SCHEMA,
-        bundle_id: format!("{name}-{}", episodes_hash(project.episodes())),
-        name,
+        bundle_id: parts.bundle_id,
+        name: parts.name,
         exported_by: format!("fpl {}", fpl_core::VERSION),
         config: project.config().clone(),
-        episodes: project.episodes().to_vec(),
-        scene,
-        prefs: store.entries().to_vec(),
-        scores,
-        model: model.as_ref().map(|m| ModelInfo {
+        episodes: episodes.to_vec(),
+        scene: parts.scene,
+        prefs: parts.prefs,
+        scores: parts.scores,
+        model: model.map(|m| ModelInfo {
             name: m.name().to_owned(),
             stats: m.stats.clone(),
             stride: m.stride(),
@@ -232,11 +254,11 @@ pub fn export_bundle(root: &Path) -> anyhow::Result<Vec<u8>> {
         }),
     };
     let mut blobs: Vec<(String, Dtype, Vec<usize>, Vec<u8>)> = Vec::new();
-    for meta in project.episodes() {
+    for meta in episodes {
         let ep = project.load_episode(&meta.id)?;
         let bytes = fpl_core::data::encode_episode(&ep)?;
         blobs.push((format!("episode/{}", meta.id), Dtype::U8, vec![bytes.len()], bytes));
-        if let Some(c) = model.as_ref().and_then(|m| m.curves.get(&meta.id)) {
+        if let Some(c) = model.and_then(|m| m.curves.get(&meta.id)) {
             let width = c.first().map_or(0, Vec::len);
             anyhow::ensure!(c.iter().all(|g| g.len() == width), "episode {}: curves of unequal length", meta.id);
             let data: Vec<u8> = c.iter().flatten().flat_map(|x| x.to_le_bytes()).collect();

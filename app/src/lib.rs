@@ -22,6 +22,8 @@ pub mod inspect;
 pub mod jobs;
 pub mod render;
 #[cfg(feature = "native")]
+pub mod serve;
+#[cfg(feature = "native")]
 pub mod steer;
 pub mod store_worker;
 pub mod synonyms;

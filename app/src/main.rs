@@ -103,6 +103,15 @@ enum Command {
         #[arg(long)]
         threshold: Option<f32>,
     },
+    /// Serve the project to several annotators in their browsers: pairs handed out per person,
+    /// every label written into the project's store (`fpl serve add-annotator NAME` first).
+    #[command(args_conflicts_with_subcommands = true)]
+    Serve {
+        #[command(subcommand)]
+        command: Option<ServeCommand>,
+        #[command(flatten)]
+        args: ServeArgs,
+    },
     /// Export or import preferences.
     Prefs {
         #[command(subcommand)]
@@ -195,6 +204,44 @@ enum Command {
     Bench {
         #[command(subcommand)]
         command: BenchCommand,
+    },
+}
+
+/// `fpl serve` without a subcommand: run the server.
+#[derive(clap::Args)]
+struct ServeArgs {
+    #[arg(long)]
+    project: Option<PathBuf>,
+    /// The address to listen on; anything but a loopback address is reachable from other machines.
+    #[arg(long, default_value = "127.0.0.1:8080")]
+    bind: std::net::SocketAddr,
+    /// The annotators file of 'name token' lines (default: annotators.txt in the project).
+    #[arg(long)]
+    annotators: Option<PathBuf>,
+    /// Labels wanted per pair: above 1, a labelled pair goes to further annotators (agreement).
+    #[arg(long, default_value_t = 1)]
+    overlap: usize,
+    /// How long a handed-out pair waits for its answer before it goes back to the pool.
+    #[arg(long, default_value = "10m", value_parser = cli::serve::parse_lease)]
+    lease: std::time::Duration,
+    /// The web build's folder (default: $CARGO_TARGET_DIR/web-dist or target/web-dist, where
+    /// scripts/build_web.sh writes it).
+    #[arg(long)]
+    web: Option<PathBuf>,
+}
+
+#[derive(Subcommand)]
+enum ServeCommand {
+    /// Add an annotator: prints their token and the URL that carries it.
+    AddAnnotator {
+        name: String,
+        #[arg(long)]
+        project: PathBuf,
+        #[arg(long)]
+        annotators: Option<PathBuf>,
+        /// The server's address as annotators reach it, for the printed URL.
+        #[arg(long, default_value = "http://127.0.0.1:8080")]
+        url: String,
     },
 }
 
@@ -466,6 +513,16 @@ enum BenchCommand {
         #[arg(long)]
         export: Option<PathBuf>,
     },
+    /// `fpl serve` under concurrent clients: submissions/s (each fsynced), next-pair and submit
+    /// latency, server memory.
+    Serve {
+        #[arg(long, default_value_t = 300)]
+        episodes: usize,
+        #[arg(long, default_value_t = 8)]
+        clients: usize,
+        #[arg(long, default_value_t = 10.0)]
+        seconds: f64,
+    },
     /// CPU time of an Annotate and an Inspect frame with two 500-step episodes playing, project-open
     /// time, and the time until a new pair's curves are drawn.
     Gui {
@@ -553,6 +610,21 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let args = cli::annotate::AnnotateArgs { project: &project, pairs, single, mistake_rate, seed };
             print!("{}", cli::annotate::run(&args)?);
             Ok(())
+        }
+        Command::Serve { command: Some(ServeCommand::AddAnnotator { name, project, annotators, url }), .. } => {
+            print!("{}", cli::serve::add_annotator(&project, annotators.as_deref(), &name, &url)?);
+            Ok(())
+        }
+        Command::Serve { command: None, args } => {
+            let project = args.project.context("fpl serve needs --project DIR")?;
+            fpl_app::serve::run(fpl_app::serve::ServeOptions {
+                project,
+                bind: args.bind,
+                annotators: args.annotators,
+                overlap: args.overlap,
+                lease: args.lease,
+                web: args.web,
+            })
         }
         Command::Axes { project, confirm, threshold } => {
             print!("{}", cli::axes::run(&project, confirm, threshold)?);
@@ -769,6 +841,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Bench { command: BenchCommand::Reward { epochs, export } } => {
             print!("{}", cli::bench::reward(epochs, export.as_deref())?);
+            Ok(())
+        }
+        Command::Bench { command: BenchCommand::Serve { episodes, clients, seconds } } => {
+            print!("{}", cli::bench_serve::serve(episodes, clients, seconds)?);
             Ok(())
         }
         Command::Bench { command: BenchCommand::Gui { frames, episodes } } => {

@@ -4,6 +4,7 @@ pub mod annotate;
 pub mod args;
 pub mod axes;
 pub mod bench;
+pub mod bench_serve;
 pub mod demos;
 pub mod eval_grid;
 pub mod experiment;
@@ -16,6 +17,7 @@ pub mod policy;
 pub mod prefs;
 pub mod reward;
 pub mod reward_figure;
+pub mod serve;
 pub mod sim_info;
 
 use indicatif::{ProgressBar, ProgressStyle};

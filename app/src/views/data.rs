@@ -55,12 +55,30 @@ pub struct DataView {
     timeline: Timeline,
     #[serde(skip)]
     pub error: Option<String>,
+    /// The store file's size when last looked at, and when (UI time, s).
+    #[serde(skip)]
+    store_len: Option<u64>,
+    #[serde(skip)]
+    store_checked: f64,
 }
 
 impl DataView {
     /// Forgets the preview (another project was opened).
     pub fn reset(&mut self) {
         *self = Self { filters: std::mem::take(&mut self.filters), camera: self.camera, ..Self::default() };
+    }
+
+    /// Whether the project's store file changed size since the last look (checked every 2 s):
+    /// another process (`fpl serve`, a second workbench) wrote to it, so the store is re-read.
+    pub fn store_grew(&mut self, ws: &Workspace, now: f64) -> bool {
+        if now - self.store_checked < 2.0 && self.store_len.is_some() {
+            return false;
+        }
+        self.store_checked = now;
+        let len = std::fs::metadata(ws.project.prefs_path()).map(|m| m.len()).ok();
+        let grew = self.store_len.is_some() && len != self.store_len;
+        self.store_len = len;
+        grew
     }
 
     /// Selects an episode and starts reading it for the preview.
@@ -124,6 +142,11 @@ impl DataView {
         }
         egui::Panel::right("fpl_data_preview").default_size(480.0).min_size(420.0).resizable(true).show(ui, |ui| {
             self.preview_ui(ui, ws);
+        });
+        egui::Panel::bottom("fpl_data_annotators").resizable(true).show(ui, |ui| {
+            egui::CollapsingHeader::new("Annotators").default_open(true).show(ui, |ui| {
+                egui::ScrollArea::vertical().max_height(220.0).show(ui, |ui| super::annotators_ui::annotators_ui(ui, ws));
+            });
         });
         egui::CentralPanel::default().show(ui, |ui| self.list_ui(ui, ws));
         pick

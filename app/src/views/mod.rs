@@ -2,6 +2,8 @@
 
 pub mod annotate;
 #[cfg(feature = "native")]
+pub mod annotators_ui;
+#[cfg(feature = "native")]
 pub mod data;
 pub mod inspect;
 #[cfg(feature = "native")]

@@ -1,6 +1,7 @@
 //! Data: episodes (observations, actions, body poses, events, metadata) in safetensors files, the
 //! project folder that holds them, and the scene description the renderer draws. Wasm-safe.
 
+mod agreement;
 mod episode;
 mod episode_io;
 mod fsutil;
@@ -12,6 +13,7 @@ mod project;
 mod scene;
 mod transfer;
 
+pub use agreement::{AnnotatorSummary, AxisAgreement, agreement, annotators};
 pub use episode::{
     Episode, EpisodeMeta, Event, EventKind, MAX_DIM, MAX_EPISODE_LEN, Outcome, Peg, RearrangeOutcome, Source, TaskKind,
 };

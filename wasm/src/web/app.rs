@@ -146,7 +146,9 @@ impl WebApp {
                     let here = ws.store.added_entries().len();
                     ui.label(format!("{}: {} episodes", self.name, ws.project.episodes().len()));
                     ui.separator();
-                    if here > 0 {
+                    if let Some(who) = with_shared(|s| s.server.clone()) {
+                        ui.label(format!("labelling as {who}: each submitted pair is stored on the server"));
+                    } else if here > 0 {
                         let n = self.pairs_here();
                         ui.label(format!(
                             "{n} pair{} annotated here, kept in this browser: use \"Download preferences\" above",

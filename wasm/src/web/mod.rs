@@ -44,6 +44,8 @@ struct Shared {
     download_name: String,
     /// A view the page asked for ("annotate" or "inspect").
     show: Option<String>,
+    /// The annotator's name when the page talks to `fpl serve` (labels go there, not to a file).
+    server: Option<String>,
 }
 
 thread_local! {
@@ -148,6 +150,18 @@ pub fn download_name() -> String {
 pub fn show_view(name: String) {
     with_shared(|s| {
         s.show = Some(name);
+        if let Some(ctx) = &s.ctx {
+            ctx.request_repaint();
+        }
+    });
+}
+
+/// Server mode (`fpl serve`): the page sends every submitted pair to the server as `annotator`,
+/// so the app says that instead of offering a download.
+#[wasm_bindgen]
+pub fn set_server_mode(annotator: String) {
+    with_shared(|s| {
+        s.server = Some(annotator);
         if let Some(ctx) = &s.ctx {
             ctx.request_repaint();
         }

@@ -126,8 +126,16 @@ impl AnnotateView {
             && fpl_core::axes::normalize(&s.typed) == text
             && let Some((known, sim)) = &s.known
         {
+            let norm = fpl_core::axes::normalize(known);
+            let users: std::collections::BTreeSet<&str> = ws
+                .active_pairs
+                .iter()
+                .filter(|p| p.labels.iter().any(|l| fpl_core::axes::normalize(&l.axis) == norm))
+                .map(|p| p.annotator.as_str())
+                .collect();
+            let by = if users.len() > 1 { format!(" (used by {} annotators)", users.len()) } else { String::new() };
             ui.horizontal_wrapped(|ui| {
-                ui.label(format!("'{}' looks like your axis '{known}' ({sim:.2}) - use it?", s.typed));
+                ui.label(format!("'{}' looks like your axis '{known}'{by} ({sim:.2}) - use it?", s.typed));
                 if ui.button(format!("Use '{known}'")).clicked() {
                     self.session.rows[sel].text.clone_from(known);
                     self.suggestion = None;

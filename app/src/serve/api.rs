@@ -1,0 +1,306 @@
+//! The HTTP side of `fpl serve` (axum): the JSON API every annotator's page calls with its token
+//! (`Authorization: Bearer TOKEN`), the pair bundles, and the web build's files.
+//!
+//! - `GET /api/next`: `{"pair": {"a", "b", "lease_s"}}`, the annotator's open pair or a new one;
+//!   `{"pair": null}` when nothing is left for them.
+//! - `GET /api/bundle?a=ID&b=ID`: the two episodes of the annotator's open pair as a bundle the
+//!   web build opens, with every other stored pair (the shared axis vocabulary).
+//! - `POST /api/submit`: `{"submission", "a", "b", "started_unix_ms"?, "labels": [{"axis",
+//!   "verdict": "A"|"B"|"Equal", "seconds"}]}`; answered once the line is fsynced:
+//!   `{"id", "repeated"}` (`repeated`: that submission id was stored before; nothing new written).
+//! - `POST /api/undo`: retracts the annotator's newest pair, which becomes their open pair again.
+//! - `GET /api/me`: the annotator's name and counts (pairs, labels, per axis).
+//! - `GET /api/vocabulary`: every axis text in the store and how many annotators used it.
+//!
+//! Bad requests get a 4xx and `{"error": "..."}`, and write nothing.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::sync::Arc;
+use std::time::Instant;
+
+use axum::Router;
+use axum::body::Bytes;
+use axum::extract::{Path, Query, State};
+use axum::http::{HeaderMap, StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use axum::routing::{get, post};
+use fpl_core::data::{AxisLabel, PairRecord, StoreEntry, Verdict, now_unix_ms};
+use serde::Deserialize;
+use serde_json::json;
+
+use super::Served;
+
+/// The longest axis text accepted (characters).
+pub const MAX_AXIS_CHARS: usize = 200;
+/// The most axes one pair may carry.
+pub const MAX_LABELS: usize = 32;
+
+pub(super) fn router(s: Arc<Served>) -> Router {
+    Router::new()
+        .route("/api/next", get(next))
+        .route("/api/bundle", get(bundle))
+        .route("/api/submit", post(submit))
+        .route("/api/undo", post(undo))
+        .route("/api/me", get(me))
+        .route("/api/vocabulary", get(vocabulary))
+        .route("/", get(index))
+        .route("/{file}", get(web_file))
+        .with_state(s)
+}
+
+/// A refusal: its status and a sentence.
+struct Refused(StatusCode, String);
+
+impl IntoResponse for Refused {
+    fn into_response(self) -> Response {
+        (self.0, axum::Json(json!({ "error": self.1 }))).into_response()
+    }
+}
+
+type Answer = Result<Response, Refused>;
+
+fn bad(msg: impl Into<String>) -> Refused {
+    Refused(StatusCode::BAD_REQUEST, msg.into())
+}
+
+fn ok(v: serde_json::Value) -> Answer {
+    Ok(axum::Json(v).into_response())
+}
+
+/// The annotator whose token the request carries.
+fn annotator(s: &Served, headers: &HeaderMap) -> Result<String, Refused> {
+    let token = headers
+        .get(header::AUTHORIZATION)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.strip_prefix("Bearer "))
+        .ok_or_else(|| Refused(StatusCode::UNAUTHORIZED, "no token: send 'Authorization: Bearer TOKEN'".into()))?;
+    s.annotators
+        .name_of(token.trim())
+        .map(str::to_owned)
+        .ok_or_else(|| Refused(StatusCode::UNAUTHORIZED, "unknown token".into()))
+}
+
+fn lock(s: &Served) -> std::sync::MutexGuard<'_, super::assign::Assigner> {
+    s.assign.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
+async fn next(State(s): State<Arc<Served>>, headers: HeaderMap) -> Answer {
+    let who = annotator(&s, &headers)?;
+    let pair = lock(&s).next(&who, Instant::now());
+    let lease_s = s.lease_s();
+    ok(json!({ "annotator": who, "pair": pair.map(|(a, b)| json!({ "a": a, "b": b, "lease_s": lease_s })) }))
+}
+
+#[derive(Deserialize)]
+struct PairQuery {
+    a: String,
+    b: String,
+}
+
+async fn bundle(State(s): State<Arc<Served>>, headers: HeaderMap, Query(q): Query<PairQuery>) -> Answer {
+    let who = annotator(&s, &headers)?;
+    if !lock(&s).holds(&who, &q.a, &q.b, Instant::now()) {
+        return Err(Refused(StatusCode::CONFLICT, format!("{} / {} is not your open pair (GET /api/next)", q.a, q.b)));
+    }
+    let key = fpl_core::oracle::pair_key(&q.a, &q.b);
+    let others: Vec<StoreEntry> = s
+        .store
+        .active()
+        .await
+        .map_err(internal)?
+        .into_iter()
+        .filter(|p| fpl_core::oracle::pair_key(&p.a, &p.b) != key)
+        .map(StoreEntry::Pair)
+        .collect();
+    let served = Arc::clone(&s);
+    let bytes = tokio::task::spawn_blocking(move || served.pair_bundle(&who, &q.a, &q.b, others))
+        .await
+        .map_err(|e| internal(e.to_string()))?
+        .map_err(|e| internal(format!("{e:#}")))?;
+    Ok(([(header::CONTENT_TYPE, "application/octet-stream")], bytes).into_response())
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Submission {
+    submission: String,
+    a: String,
+    b: String,
+    #[serde(default)]
+    started_unix_ms: Option<u64>,
+    labels: Vec<LabelIn>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct LabelIn {
+    axis: String,
+    verdict: String,
+    #[serde(default)]
+    seconds: f32,
+}
+
+async fn submit(State(s): State<Arc<Served>>, headers: HeaderMap, body: Bytes) -> Answer {
+    let who = annotator(&s, &headers)?;
+    let sub: Submission = serde_json::from_slice(&body).map_err(|e| bad(format!("not a submission: {e}")))?;
+    let record = s.record(&who, sub)?;
+    let active = s.store.active().await.map_err(internal)?;
+    if let Some(p) = active.iter().find(|p| p.submission == record.submission) {
+        if p.annotator != who {
+            return Err(Refused(StatusCode::CONFLICT, "that submission id belongs to another annotator".into()));
+        }
+        // A retry after a lost answer: stored before (maybe by a request whose client went away).
+        lock(&s).stored(&who, &p.a, &p.b);
+        return ok(json!({ "id": p.id, "repeated": true }));
+    }
+    if !lock(&s).holds(&who, &record.a, &record.b, Instant::now()) {
+        return Err(Refused(
+            StatusCode::CONFLICT,
+            format!("{} / {} is not your open pair (its lease ran out, or it was never handed to you)", record.a, record.b),
+        ));
+    }
+    let made = (record.ended_unix_ms, record.labels.clone());
+    let stored = s.store.append(record).await.map_err(internal)?;
+    lock(&s).stored(&who, &stored.a, &stored.b);
+    // The store answers with the earlier pair when the same submission got in first.
+    let repeated = (stored.ended_unix_ms, stored.labels.clone()) != made;
+    ok(json!({ "id": stored.id, "repeated": repeated }))
+}
+
+async fn undo(State(s): State<Arc<Served>>, headers: HeaderMap) -> Answer {
+    let who = annotator(&s, &headers)?;
+    let undone = s.store.retract_last(&who).await.map_err(internal)?;
+    if let Some(p) = &undone {
+        lock(&s).retracted(&who, &p.a, &p.b, Instant::now());
+    }
+    ok(json!({ "undone": undone.map(|p| json!({ "id": p.id, "a": p.a, "b": p.b })) }))
+}
+
+async fn me(State(s): State<Arc<Served>>, headers: HeaderMap) -> Answer {
+    let who = annotator(&s, &headers)?;
+    let active = s.store.active().await.map_err(internal)?;
+    let mine: Vec<&PairRecord> = active.iter().filter(|p| p.annotator == who).collect();
+    let mut axes: BTreeMap<&str, usize> = BTreeMap::new();
+    for l in mine.iter().flat_map(|p| &p.labels) {
+        *axes.entry(l.axis.as_str()).or_default() += 1;
+    }
+    let labels: usize = axes.values().sum();
+    ok(json!({ "annotator": who, "pairs": mine.len(), "labels": labels, "axes": axes }))
+}
+
+async fn vocabulary(State(s): State<Arc<Served>>, headers: HeaderMap) -> Answer {
+    annotator(&s, &headers)?;
+    let active = s.store.active().await.map_err(internal)?;
+    let mut by_axis: BTreeMap<String, BTreeSet<&str>> = BTreeMap::new();
+    for p in &active {
+        for l in &p.labels {
+            by_axis.entry(fpl_core::axes::normalize(&l.axis)).or_default().insert(p.annotator.as_str());
+        }
+    }
+    let axes: Vec<serde_json::Value> =
+        by_axis.iter().map(|(axis, who)| json!({ "axis": axis, "annotators": who.len() })).collect();
+    ok(json!({ "axes": axes }))
+}
+
+async fn index(State(s): State<Arc<Served>>) -> Answer {
+    web(&s, "index.html").await
+}
+
+async fn web_file(State(s): State<Arc<Served>>, Path(file): Path<String>) -> Answer {
+    web(&s, &file).await
+}
+
+/// A file of the web build (one path component; no hidden files).
+async fn web(s: &Served, file: &str) -> Answer {
+    let Some(dir) = &s.web else {
+        return Err(Refused(
+            StatusCode::NOT_FOUND,
+            "the web build is not there: run scripts/build_web.sh, or start fpl serve with --web DIR".into(),
+        ));
+    };
+    fpl_core::data::check_id("file", file).map_err(|e| Refused(StatusCode::NOT_FOUND, e.to_string()))?;
+    let path = dir.join(file);
+    let bytes =
+        tokio::fs::read(&path).await.map_err(|_| Refused(StatusCode::NOT_FOUND, format!("no file '{file}'")))?;
+    let kind = match path.extension().and_then(|e| e.to_str()) {
+        Some("html") => "text/html; charset=utf-8",
+        Some("js") => "text/javascript",
+        Some("wasm") => "application/wasm",
+        Some("json") => "application/json",
+        _ => "application/octet-stream",
+    };
+    Ok(([(header::CONTENT_TYPE, kind)], bytes).into_response())
+}
+
+fn internal(msg: String) -> Refused {
+    Refused(StatusCode::INTERNAL_SERVER_ERROR, msg)
+}
+
+impl Served {
+    fn lease_s(&self) -> u64 {
+        lock(self).lease().as_secs()
+    }
+
+    /// The store record of a submission, checked: known episodes, a submission id, one to
+    /// [`MAX_LABELS`] labels with axis texts of at most [`MAX_AXIS_CHARS`] and a known verdict.
+    fn record(&self, who: &str, sub: Submission) -> Result<PairRecord, Refused> {
+        let id_ok = !sub.submission.trim().is_empty() && sub.submission.len() <= 100;
+        if !id_ok {
+            return Err(bad("'submission' must be a client-made id of 1 to 100 characters"));
+        }
+        if sub.a == sub.b {
+            return Err(bad("a pair needs two different episodes"));
+        }
+        let meta = |id: &str| {
+            self.project
+                .episodes()
+                .iter()
+                .find(|m| m.id == id)
+                .ok_or_else(|| Refused(StatusCode::NOT_FOUND, format!("no episode '{id}' in the project")))
+        };
+        let content = vec![meta(&sub.a)?.content_hash.clone(), meta(&sub.b)?.content_hash.clone()];
+        if sub.labels.is_empty() || sub.labels.len() > MAX_LABELS {
+            return Err(bad(format!("a pair carries 1 to {MAX_LABELS} labels, not {}", sub.labels.len())));
+        }
+        let mut labels = Vec::with_capacity(sub.labels.len());
+        for l in sub.labels {
+            let axis = l.axis.trim();
+            if axis.is_empty() || axis.chars().count() > MAX_AXIS_CHARS {
+                return Err(bad(format!("an axis text must have 1 to {MAX_AXIS_CHARS} characters")));
+            }
+            let verdict = Verdict::parse(&l.verdict)
+                .ok_or_else(|| bad(format!("verdict '{}' is not A, B or Equal", l.verdict.chars().take(20).collect::<String>())))?;
+            if !l.seconds.is_finite() || l.seconds < 0.0 {
+                return Err(bad(format!("axis '{axis}': seconds must be a finite number >= 0")));
+            }
+            labels.push(AxisLabel { axis: axis.to_owned(), verdict, seconds: l.seconds });
+        }
+        let now = now_unix_ms();
+        Ok(PairRecord {
+            id: String::new(),
+            annotator: who.to_owned(),
+            a: sub.a,
+            b: sub.b,
+            started_unix_ms: sub.started_unix_ms.unwrap_or(now).min(now),
+            ended_unix_ms: now,
+            labels,
+            submission: sub.submission,
+            content,
+        })
+    }
+
+    /// The bundle of episodes `a` and `b` with the other stored pairs.
+    fn pair_bundle(&self, who: &str, a: &str, b: &str, prefs: Vec<StoreEntry>) -> anyhow::Result<Vec<u8>> {
+        let metas: Vec<_> = self.project.episodes().iter().filter(|m| m.id == a || m.id == b).cloned().collect();
+        anyhow::ensure!(metas.len() == 2, "{a} / {b}: not two episodes of the project");
+        let parts = crate::bundle::BundleParts {
+            name: self.name.clone(),
+            bundle_id: format!("{}-serve-{who}-{a}-{b}", self.name),
+            scene: self.scene.clone(),
+            prefs,
+            scores: None,
+            model: None,
+        };
+        crate::bundle::write_bundle(&self.project, &metas, parts)
+    }
+}

@@ -1,0 +1,109 @@
+//! `fpl serve`: several annotators label one project from their browsers. The server hands each
+//! a pair (`assign`), sends the pair's two episodes as a small bundle the web build opens, and
+//! writes every submitted pair into the project's store through one writer thread (the store's
+//! own crash-safe append: file lock, one line, fsync before the answer; a client-made submission
+//! id makes a retry store nothing twice). Every request carries an annotator's token
+//! (`annotators`).
+
+pub mod annotators;
+mod api;
+pub mod assign;
+pub mod client;
+mod writer;
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use anyhow::Context as _;
+use fpl_core::data::{PreferenceStore, Project, SceneDesc};
+
+use self::annotators::Annotators;
+use self::assign::Assigner;
+use self::writer::StoreWriter;
+
+/// What `fpl serve` was asked for.
+pub struct ServeOptions {
+    pub project: PathBuf,
+    pub bind: SocketAddr,
+    /// The annotators file (default `annotators.txt` in the project).
+    pub annotators: Option<PathBuf>,
+    /// Labels wanted per pair (1: every pair to one person).
+    pub overlap: usize,
+    /// How long a handed-out pair stays with its annotator unanswered.
+    pub lease: Duration,
+    /// The web build's folder (`scripts/build_web.sh` output).
+    pub web: Option<PathBuf>,
+}
+
+/// The default annotators file of a project.
+pub fn annotators_path(project: &std::path::Path) -> PathBuf {
+    project.join("annotators.txt")
+}
+
+/// Everything the handlers share.
+struct Served {
+    name: String,
+    project: Project,
+    scene: SceneDesc,
+    annotators: Annotators,
+    assign: Mutex<Assigner>,
+    store: StoreWriter,
+    web: Option<PathBuf>,
+}
+
+/// Runs the server until the process is stopped; prints `listening on http://ADDR` first.
+pub fn run(opts: ServeOptions) -> anyhow::Result<()> {
+    let dir = &opts.project;
+    let project = Project::open(dir)?;
+    let scene = project.scene().with_context(|| format!("{}: the project has no scene", dir.display()))?;
+    let file = opts.annotators.clone().unwrap_or_else(|| annotators_path(dir));
+    anyhow::ensure!(
+        file.exists(),
+        "{}: no annotators file: add one with `fpl serve add-annotator NAME --project {}`",
+        file.display(),
+        dir.display()
+    );
+    let annotators = Annotators::load(&file)?;
+    anyhow::ensure!(!annotators.is_empty(), "{}: no annotators in it; every request needs a token", file.display());
+    anyhow::ensure!(opts.overlap >= 1, "--overlap must be at least 1");
+    let store = PreferenceStore::open(&project.prefs_path())?;
+    let active: Vec<_> = store.active_pairs().into_iter().cloned().collect();
+    let scores = crate::workspace::load_scores(dir).map_err(anyhow::Error::msg)?;
+    let pool: Vec<String> = project.episodes().iter().map(|m| m.id.clone()).collect();
+    let assign = Assigner::new(pool, &active, opts.overlap, opts.lease, scores, 0x5E7E);
+    let name = dir.canonicalize().ok().and_then(|p| p.file_name()?.to_str().map(str::to_owned));
+    let web = opts.web.clone().or_else(default_web_dir);
+    let served = Arc::new(Served {
+        name: name.unwrap_or_else(|| "project".into()),
+        project,
+        scene,
+        annotators,
+        assign: Mutex::new(assign),
+        store: StoreWriter::start(store)?,
+        web,
+    });
+    let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build().context("cannot start tokio")?;
+    runtime.block_on(async move {
+        let listener = tokio::net::TcpListener::bind(opts.bind)
+            .await
+            .with_context(|| format!("cannot listen on {}", opts.bind))?;
+        let addr = listener.local_addr()?;
+        println!(
+            "listening on http://{addr} ({} annotators, overlap {}, lease {} s, web build {})",
+            served.annotators.len(),
+            opts.overlap,
+            opts.lease.as_secs(),
+            served.web.as_ref().map_or_else(|| "not found".into(), |w| w.display().to_string())
+        );
+        axum::serve(listener, api::router(served)).await.context("the server stopped")
+    })
+}
+
+/// `$CARGO_TARGET_DIR/web-dist` or `target/web-dist`, where `scripts/build_web.sh` writes.
+fn default_web_dir() -> Option<PathBuf> {
+    let target = std::env::var_os("CARGO_TARGET_DIR").map_or_else(|| PathBuf::from("target"), PathBuf::from);
+    let dir = target.join("web-dist");
+    dir.join("index.html").is_file().then_some(dir)
+}

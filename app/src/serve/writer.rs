@@ -1,0 +1,75 @@
+//! The store's one writer thread for `fpl serve`: handlers send a command and wait for its
+//! answer, which comes only after the store has written and fsynced the line.
+
+use std::sync::mpsc::{Sender, channel};
+
+use fpl_core::data::{PairRecord, PreferenceStore};
+use tokio::sync::oneshot;
+
+enum Command {
+    /// Stores a pair (or finds the one its submission id already stored).
+    Append(PairRecord, oneshot::Sender<Result<PairRecord, String>>),
+    /// Retracts the annotator's newest active pair; answers with that pair.
+    RetractLast(String, oneshot::Sender<Result<Option<PairRecord>, String>>),
+    /// The active pairs now.
+    Active(oneshot::Sender<Vec<PairRecord>>),
+}
+
+/// Handle to the writer thread.
+pub struct StoreWriter {
+    commands: Sender<Command>,
+}
+
+impl StoreWriter {
+    /// Moves `store` onto its own thread.
+    pub fn start(mut store: PreferenceStore) -> anyhow::Result<Self> {
+        let (commands, inbox) = channel::<Command>();
+        std::thread::Builder::new().name("fpl-serve-store".into()).spawn(move || {
+            for c in inbox {
+                match c {
+                    Command::Append(p, reply) => {
+                        let _ = reply.send(store.append_pair(p).map_err(|e| e.to_string()));
+                    }
+                    Command::RetractLast(annotator, reply) => {
+                        let last = store.active_pairs().iter().rev().find(|p| p.annotator == annotator).map(|p| (*p).clone());
+                        let done = match &last {
+                            Some(p) => store.retract(&p.id, &annotator).map(|()| last.clone()),
+                            None => Ok(None),
+                        };
+                        let _ = reply.send(done.map_err(|e| e.to_string()));
+                    }
+                    Command::Active(reply) => {
+                        let _ = reply.send(store.active_pairs().into_iter().cloned().collect());
+                    }
+                }
+            }
+        })?;
+        Ok(Self { commands })
+    }
+
+    pub async fn append(&self, pair: PairRecord) -> Result<PairRecord, String> {
+        let (tx, rx) = oneshot::channel();
+        self.send(Command::Append(pair, tx))?;
+        rx.await.map_err(|_| gone())?
+    }
+
+    pub async fn retract_last(&self, annotator: &str) -> Result<Option<PairRecord>, String> {
+        let (tx, rx) = oneshot::channel();
+        self.send(Command::RetractLast(annotator.to_owned(), tx))?;
+        rx.await.map_err(|_| gone())?
+    }
+
+    pub async fn active(&self) -> Result<Vec<PairRecord>, String> {
+        let (tx, rx) = oneshot::channel();
+        self.send(Command::Active(tx))?;
+        rx.await.map_err(|_| gone())
+    }
+
+    fn send(&self, c: Command) -> Result<(), String> {
+        self.commands.send(c).map_err(|_| gone())
+    }
+}
+
+fn gone() -> String {
+    "the store's writer thread stopped".into()
+}

@@ -1,0 +1,273 @@
+//! `fpl serve` as annotators' browsers use it, over real HTTP on 127.0.0.1: two annotators label
+//! at once and never see the same pair, an undo takes back only its own person's pair, a retry
+//! after a lost answer stores one judgement, a kill -9 during a burst loses no answered
+//! submission, and bad requests are refused with a 4xx while nothing is written.
+#![allow(clippy::unwrap_used, reason = "tests")]
+
+mod common;
+
+use std::collections::HashSet;
+use std::io::{BufRead as _, BufReader, Write as _};
+use std::net::TcpStream;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
+
+use fpl_app::serve::client::{self, submission};
+use fpl_core::data::PreferenceStore;
+use fpl_core::oracle::pair_key;
+
+fn fpl(args: &[&str]) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_fpl"));
+    c.args(args);
+    c
+}
+
+/// A project of `n` demos with annotators `names`; their tokens in that order.
+fn project(dir: &Path, n: usize, names: &[&str]) -> Vec<String> {
+    common::small_project(dir, n);
+    names
+        .iter()
+        .map(|name| {
+            let out = fpl(&["serve", "add-annotator", name, "--project", dir.to_str().unwrap()]).output().unwrap();
+            assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+            let text = String::from_utf8(out.stdout).unwrap();
+            let token = text.lines().find_map(|l| l.strip_prefix("token ")).unwrap().to_owned();
+            assert!(text.contains(&format!("?token={token}")), "{text}");
+            token
+        })
+        .collect()
+}
+
+/// A running server and its port.
+struct Server {
+    child: Child,
+    port: u16,
+}
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn serve(dir: &Path, extra: &[&str]) -> Server {
+    let mut child = fpl(&[&["serve", "--project", dir.to_str().unwrap(), "--bind", "127.0.0.1:0"], extra].concat())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    BufReader::new(child.stdout.take().unwrap()).read_line(&mut line).unwrap();
+    let port = line
+        .strip_prefix("listening on http://127.0.0.1:")
+        .and_then(|r| r.split_whitespace().next())
+        .and_then(|p| p.parse().ok())
+        .unwrap_or_else(|| panic!("no listening line: {line:?}"));
+    Server { child, port }
+}
+
+/// One request; the status and the body.
+fn http(port: u16, method: &str, path: &str, token: Option<&str>, body: &str) -> (u16, Vec<u8>) {
+    client::request(port, method, path, token, body).unwrap_or_else(|e| panic!("{method} {path}: {e}"))
+}
+
+fn json(port: u16, method: &str, path: &str, token: Option<&str>, body: &str) -> (u16, serde_json::Value) {
+    client::json(port, method, path, token, body).unwrap_or_else(|e| panic!("{method} {path}: {e}"))
+}
+
+/// The annotator's next pair.
+fn next(port: u16, token: &str) -> Option<(String, String)> {
+    let (status, v) = json(port, "GET", "/api/next", Some(token), "");
+    assert_eq!(status, 200, "{v}");
+    client::pair_of(&v)
+}
+
+fn active(dir: &Path) -> Vec<fpl_core::data::PairRecord> {
+    PreferenceStore::open(&dir.join("preferences.jsonl")).unwrap().active_pairs().into_iter().cloned().collect()
+}
+
+fn temp() -> (tempfile::TempDir, PathBuf) {
+    let t = tempfile::tempdir().unwrap();
+    let dir = t.path().join("p");
+    (t, dir)
+}
+
+#[test]
+fn two_annotators_label_at_once_and_undo_only_their_own() {
+    let (_t, dir) = temp();
+    let tokens = project(&dir, 8, &["ann", "bob"]);
+    let server = serve(&dir, &[]);
+    let port = server.port;
+    let handed = Arc::new(Mutex::new(Vec::new()));
+    std::thread::scope(|scope| {
+        for (who, token) in ["ann", "bob"].iter().zip(&tokens) {
+            let handed = Arc::clone(&handed);
+            scope.spawn(move || {
+                for i in 0..5 {
+                    let (a, b) = next(port, token).unwrap();
+                    // The pair's bundle: its two episodes, for the web build.
+                    let (status, bytes) = http(port, "GET", &format!("/api/bundle?a={a}&b={b}"), Some(token), "");
+                    assert_eq!(status, 200, "{}", String::from_utf8_lossy(&bytes));
+                    let bundle = fpl_app::bundle::parse_bundle(&bytes).unwrap();
+                    assert_eq!(bundle.episodes.len(), 2);
+                    let body = submission(&format!("{who}-{i}"), &a, &b, "speed", "A");
+                    let (status, v) = json(port, "POST", "/api/submit", Some(token), &body);
+                    assert_eq!(status, 200, "{v}");
+                    assert_eq!(v["repeated"], false);
+                    handed.lock().unwrap().push((*who, pair_key(&a, &b)));
+                }
+            });
+        }
+    });
+    let stored = active(&dir);
+    assert_eq!(stored.len(), 10);
+    for who in ["ann", "bob"] {
+        assert_eq!(stored.iter().filter(|p| p.annotator == who).count(), 5, "{who}");
+    }
+    let keys: HashSet<_> = stored.iter().map(|p| pair_key(&p.a, &p.b)).collect();
+    assert_eq!(keys.len(), 10, "a pair was shown to both annotators with overlap 1");
+    for (who, key) in handed.lock().unwrap().iter() {
+        assert!(stored.iter().any(|p| p.annotator == *who && pair_key(&p.a, &p.b) == *key));
+    }
+    let (_, me) = json(port, "GET", "/api/me", Some(&tokens[0]), "");
+    assert_eq!((me["annotator"].as_str(), me["pairs"].as_u64(), me["labels"].as_u64()), (Some("ann"), Some(5), Some(5)));
+
+    // bob's undo retracts bob's newest pair only, and hands it back to bob.
+    let bobs_last = stored.iter().rev().find(|p| p.annotator == "bob").unwrap().clone();
+    let (status, v) = json(port, "POST", "/api/undo", Some(&tokens[1]), "");
+    assert_eq!(status, 200, "{v}");
+    assert_eq!(v["undone"]["id"], bobs_last.id.as_str());
+    let after = active(&dir);
+    assert_eq!(after.len(), 9);
+    assert_eq!(after.iter().filter(|p| p.annotator == "ann").count(), 5);
+    let (a, b) = next(port, &tokens[1]).unwrap();
+    assert_eq!(pair_key(&a, &b), pair_key(&bobs_last.a, &bobs_last.b), "the undone pair comes back to bob");
+    let (_, vocab) = json(port, "GET", "/api/vocabulary", Some(&tokens[0]), "");
+    assert_eq!(vocab["axes"][0]["axis"], "speed");
+    assert_eq!(vocab["axes"][0]["annotators"], 2);
+}
+
+#[test]
+fn a_retry_after_a_lost_answer_stores_one_judgement() {
+    let (_t, dir) = temp();
+    let tokens = project(&dir, 6, &["ann"]);
+    let server = serve(&dir, &[]);
+    let (a, b) = next(server.port, &tokens[0]).unwrap();
+    let body = submission("lost-answer", &a, &b, "speed", "B");
+    // Send the submission and hang up without reading the answer.
+    {
+        let mut s = TcpStream::connect(("127.0.0.1", server.port)).unwrap();
+        let req = format!(
+            "POST /api/submit HTTP/1.1\r\nHost: 127.0.0.1\r\nAuthorization: Bearer {}\r\nContent-Length: {}\r\n\r\n{body}",
+            tokens[0],
+            body.len()
+        );
+        s.write_all(req.as_bytes()).unwrap();
+        s.shutdown(std::net::Shutdown::Both).unwrap();
+    }
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    let (status, v) = json(server.port, "POST", "/api/submit", Some(&tokens[0]), &body);
+    assert_eq!(status, 200, "{v}");
+    let stored = active(&dir);
+    assert_eq!(stored.iter().filter(|p| p.submission == "lost-answer").count(), 1, "{stored:?}");
+    assert_eq!(stored.len(), 1);
+    // And once more: the same id again is still one judgement.
+    let (_, again) = json(server.port, "POST", "/api/submit", Some(&tokens[0]), &body);
+    assert_eq!(again["repeated"], true);
+    assert_eq!(active(&dir).len(), 1);
+}
+
+#[test]
+fn kill_9_during_a_burst_keeps_every_answered_submission() {
+    let (_t, dir) = temp();
+    let names = ["c0", "c1", "c2", "c3"];
+    let tokens = project(&dir, 16, &names);
+    let mut server = serve(&dir, &[]);
+    let port = server.port;
+    let answered = Arc::new(Mutex::new(Vec::new()));
+    let count = AtomicUsize::new(0);
+    std::thread::scope(|scope| {
+        for (c, token) in tokens.iter().enumerate() {
+            let (answered, count) = (Arc::clone(&answered), &count);
+            scope.spawn(move || {
+                for i in 0..1000 {
+                    // Any failure means the server is gone: stop.
+                    let Ok((200, v)) = client::json(port, "GET", "/api/next", Some(token), "") else { return };
+                    let Some((a, b)) = client::pair_of(&v) else { return };
+                    let id = format!("burst-{c}-{i}");
+                    let body = submission(&id, &a, &b, "speed", "A");
+                    let Ok((200, _)) = client::request(port, "POST", "/api/submit", Some(token), &body) else { return };
+                    answered.lock().unwrap().push(id);
+                    count.fetch_add(1, Ordering::SeqCst);
+                }
+            });
+        }
+        while count.load(Ordering::SeqCst) < 30 {
+            std::thread::sleep(std::time::Duration::from_millis(2));
+        }
+        server.child.kill().unwrap(); // SIGKILL
+        server.child.wait().unwrap();
+    });
+    let answered = answered.lock().unwrap().clone();
+    assert!(answered.len() >= 30);
+    let stored: HashSet<String> = active(&dir).into_iter().map(|p| p.submission).collect();
+    for id in &answered {
+        assert!(stored.contains(id), "submission {id} was answered 200 but is not in the store");
+    }
+    // The store opens and the server starts and serves again.
+    let again = serve(&dir, &[]);
+    assert!(next(again.port, &tokens[0]).is_some());
+}
+
+#[test]
+fn bad_requests_get_a_4xx_and_write_nothing() {
+    let (_t, dir) = temp();
+    let tokens = project(&dir, 6, &["ann", "bob"]);
+    let server = serve(&dir, &["--lease", "1s"]);
+    let port = server.port;
+    let (a, b) = next(port, &tokens[0]).unwrap();
+    let store = dir.join("preferences.jsonl");
+    let before = std::fs::read(&store).unwrap_or_default();
+    let long_axis = "x".repeat(10_000);
+    let cases: Vec<(&str, Option<&str>, String, u16)> = vec![
+        ("wrong token", Some("0123456789abcdef0123456789abcdef"), submission("s1", &a, &b, "speed", "A"), 401),
+        ("no token", None, submission("s1", &a, &b, "speed", "A"), 401),
+        ("unknown episode", Some(&tokens[0]), submission("s2", &a, "demo-99999", "speed", "A"), 404),
+        ("not the annotator's pair", Some(&tokens[1]), submission("s3", &a, &b, "speed", "A"), 409),
+        ("axis of 10 kB", Some(&tokens[0]), submission("s4", &a, &b, &long_axis, "A"), 400),
+        ("verdict not A/B/Equal", Some(&tokens[0]), submission("s5", &a, &b, "speed", "C"), 400),
+        ("malformed JSON", Some(&tokens[0]), "{\"submission\": \"s6\", \"a\": ".into(), 400),
+        ("no labels", Some(&tokens[0]), serde_json::json!({"submission": "s7", "a": a, "b": b, "labels": []}).to_string(), 400),
+    ];
+    for (what, token, body, want) in &cases {
+        let (status, bytes) = http(port, "POST", "/api/submit", *token, body);
+        assert_eq!(status, *want, "{what}: {}", String::from_utf8_lossy(&bytes));
+        let v: serde_json::Value = serde_json::from_slice(&bytes).unwrap_or_default();
+        assert!(v["error"].as_str().is_some_and(|m| !m.is_empty()), "{what}: no message: {}", String::from_utf8_lossy(&bytes));
+    }
+    let (status, _) = http(port, "GET", "/api/next", None, "");
+    assert_eq!(status, 401);
+    let (status, _) = http(port, "GET", &format!("/api/bundle?a={a}&b={b}"), Some(&tokens[1]), "");
+    assert_eq!(status, 409, "a bundle only for the pair's holder");
+    assert_eq!(std::fs::read(&store).unwrap_or_default(), before, "a refused request wrote to the store");
+    // The server still serves: the good submission is stored.
+    let (status, v) = json(port, "POST", "/api/submit", Some(&tokens[0]), &submission("good", &a, &b, "speed", "A"));
+    assert_eq!(status, 200, "{v}");
+    assert_eq!(active(&dir).len(), 1);
+    // A lease that runs out: bob gets the pair ann did not answer.
+    let (c, d) = next(port, &tokens[0]).unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(1300));
+    let mut got = Vec::new();
+    while let Some(p) = next(port, &tokens[1]) {
+        got.push(pair_key(&p.0, &p.1));
+        let id = format!("bob-{}", got.len());
+        let (status, v) = json(port, "POST", "/api/submit", Some(&tokens[1]), &submission(&id, &p.0, &p.1, "speed", "A"));
+        assert_eq!(status, 200, "{v}");
+    }
+    assert!(got.contains(&pair_key(&c, &d)), "the expired pair went back to the pool");
+    let (status, _) = json(port, "POST", "/api/submit", Some(&tokens[0]), &submission("late", &c, &d, "speed", "A"));
+    assert_eq!(status, 409, "a late answer to an expired lease is refused");
+}

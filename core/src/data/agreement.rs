@@ -1,0 +1,148 @@
+//! Who labelled what, and how far annotators agree: per annotator their pairs, labels per axis and
+//! seconds per label; per axis, on the episode pairs two or more people judged along it, the
+//! share of agreeing verdicts and Cohen's kappa (chance-corrected agreement over A / B / Equal).
+
+use std::collections::BTreeMap;
+
+use super::{PairRecord, Verdict};
+
+/// One annotator's work.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct AnnotatorSummary {
+    pub name: String,
+    pub pairs: usize,
+    pub labels: usize,
+    /// Mean seconds per label (0 without labels).
+    pub seconds_per_label: f64,
+    /// Labels per axis.
+    pub per_axis: BTreeMap<String, usize>,
+}
+
+/// Agreement along one axis between annotators who judged the same episode pair.
+#[derive(Clone, Debug, PartialEq)]
+pub struct AxisAgreement {
+    pub axis: String,
+    /// Comparisons of two annotators' verdicts on one pair (k annotators on a pair give k(k-1)/2).
+    pub comparisons: usize,
+    /// Share of those comparisons with the same verdict.
+    pub agreeing: f64,
+    /// Cohen's kappa over the comparisons (none when chance agreement is already 1).
+    pub kappa: Option<f64>,
+}
+
+/// Per annotator, sorted by name; `axis_of` names the axis a typed text belongs to.
+pub fn annotators(pairs: &[PairRecord], axis_of: &dyn Fn(&str) -> String) -> Vec<AnnotatorSummary> {
+    let mut by: BTreeMap<&str, (AnnotatorSummary, f64)> = BTreeMap::new();
+    for p in pairs {
+        let (s, secs) = by.entry(p.annotator.as_str()).or_default();
+        s.pairs += 1;
+        for l in &p.labels {
+            s.labels += 1;
+            *secs += f64::from(l.seconds);
+            *s.per_axis.entry(axis_of(&l.axis)).or_default() += 1;
+        }
+    }
+    by.into_iter()
+        .map(|(name, (mut s, secs))| {
+            s.name = name.to_owned();
+            s.seconds_per_label = if s.labels > 0 { secs / s.labels as f64 } else { 0.0 };
+            s
+        })
+        .collect()
+}
+
+/// Per axis with at least one comparison, sorted by axis.
+pub fn agreement(pairs: &[PairRecord], axis_of: &dyn Fn(&str) -> String) -> Vec<AxisAgreement> {
+    // (axis, unordered pair) -> (annotator, verdict for the pair in sorted order), one per person.
+    let mut judged: BTreeMap<(String, (String, String)), BTreeMap<String, Verdict>> = BTreeMap::new();
+    for p in pairs {
+        let swapped = p.a > p.b;
+        let key = if swapped { (p.b.clone(), p.a.clone()) } else { (p.a.clone(), p.b.clone()) };
+        for l in &p.labels {
+            let v = if swapped { l.verdict.flipped() } else { l.verdict };
+            judged.entry((axis_of(&l.axis), key.clone())).or_default().insert(p.annotator.clone(), v);
+        }
+    }
+    let mut per_axis: BTreeMap<String, Vec<(Verdict, Verdict)>> = BTreeMap::new();
+    for ((axis, _), who) in judged {
+        let v: Vec<Verdict> = who.into_values().collect();
+        for i in 0..v.len() {
+            for j in i + 1..v.len() {
+                per_axis.entry(axis.clone()).or_default().push((v[i], v[j]));
+            }
+        }
+    }
+    per_axis
+        .into_iter()
+        .map(|(axis, c)| {
+            let n = c.len() as f64;
+            let agreeing = c.iter().filter(|(x, y)| x == y).count() as f64 / n;
+            let share = |first: bool, v: Verdict| c.iter().filter(|(x, y)| if first { *x == v } else { *y == v }).count() as f64 / n;
+            let chance: f64 = [Verdict::A, Verdict::B, Verdict::Equal].iter().map(|&v| share(true, v) * share(false, v)).sum();
+            let kappa = (chance < 1.0 - 1e-12).then(|| (agreeing - chance) / (1.0 - chance));
+            AxisAgreement { axis, comparisons: c.len(), agreeing, kappa }
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{agreement, annotators};
+    use crate::data::{AxisLabel, PairRecord, Verdict};
+
+    fn pair(who: &str, a: &str, b: &str, labels: &[(&str, Verdict, f32)]) -> PairRecord {
+        PairRecord {
+            id: String::new(),
+            annotator: who.into(),
+            a: a.into(),
+            b: b.into(),
+            started_unix_ms: 0,
+            ended_unix_ms: 0,
+            labels: labels.iter().map(|(axis, verdict, seconds)| AxisLabel { axis: (*axis).into(), verdict: *verdict, seconds: *seconds }).collect(),
+            submission: String::new(),
+            content: Vec::new(),
+        }
+    }
+
+    fn same(t: &str) -> String {
+        if t == "quick" { "speed".into() } else { t.into() }
+    }
+
+    #[test]
+    fn counts_per_annotator_and_axis() {
+        let p = [
+            pair("ann", "e0", "e1", &[("speed", Verdict::A, 2.0), ("gentle", Verdict::B, 4.0)]),
+            pair("bob", "e2", "e3", &[("quick", Verdict::A, 3.0)]),
+            pair("ann", "e4", "e5", &[("speed", Verdict::Equal, 6.0)]),
+        ];
+        let s = annotators(&p, &same);
+        assert_eq!(s.len(), 2);
+        assert_eq!((s[0].name.as_str(), s[0].pairs, s[0].labels), ("ann", 2, 3));
+        assert!((s[0].seconds_per_label - 4.0).abs() < 1e-9);
+        assert_eq!(s[0].per_axis["speed"], 2);
+        assert_eq!(s[1].per_axis["speed"], 1, "'quick' counts as speed");
+    }
+
+    /// Four pairs judged by two people along "speed" (one shown to them in the other order), by
+    /// hand: they agree on 3 of 4; ann says A, A, B, B and bob A, A, B, A (both in sorted order),
+    /// chance = 0.5 * 0.75 + 0.5 * 0.25 = 0.5, kappa = (0.75 - 0.5) / 0.5 = 0.5.
+    #[test]
+    fn agreement_and_kappa_by_hand() {
+        let p = [
+            pair("ann", "e0", "e1", &[("speed", Verdict::A, 1.0)]),
+            pair("bob", "e1", "e0", &[("quick", Verdict::B, 1.0)]), // = A in sorted order
+            pair("ann", "e2", "e3", &[("speed", Verdict::A, 1.0)]),
+            pair("bob", "e2", "e3", &[("speed", Verdict::A, 1.0)]),
+            pair("ann", "e4", "e5", &[("speed", Verdict::B, 1.0)]),
+            pair("bob", "e4", "e5", &[("speed", Verdict::B, 1.0)]),
+            pair("ann", "e6", "e7", &[("speed", Verdict::B, 1.0), ("gentle", Verdict::A, 1.0)]),
+            pair("bob", "e6", "e7", &[("speed", Verdict::A, 1.0)]),
+            pair("cat", "e8", "e9", &[("speed", Verdict::A, 1.0)]), // nobody else: no comparison
+        ];
+        let a = agreement(&p, &same);
+        assert_eq!(a.len(), 1, "gentle was judged by one person only: {a:?}");
+        assert_eq!((a[0].axis.as_str(), a[0].comparisons), ("speed", 4));
+        assert!((a[0].agreeing - 0.75).abs() < 1e-9);
+        assert!((a[0].kappa.unwrap() - 0.5).abs() < 1e-9, "{:?}", a[0].kappa);
+    }
+}
