@@ -617,7 +617,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Serve { command: None, args } => {
             let project = args.project.context("fpl serve needs --project DIR")?;
-            fpl_app::serve::run(fpl_app::serve::ServeOptions {
+            fpl_app::serve::run(&fpl_app::serve::ServeOptions {
                 project,
                 bind: args.bind,
                 annotators: args.annotators,

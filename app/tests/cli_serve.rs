@@ -16,7 +16,7 @@ use std::sync::{Arc, Mutex};
 
 use fpl_app::serve::client::{self, submission};
 use fpl_core::data::PreferenceStore;
-use fpl_core::oracle::pair_key;
+use fpl_core::oracle::sampler_key;
 
 fn fpl(args: &[&str]) -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_fpl"));
@@ -117,7 +117,7 @@ fn two_annotators_label_at_once_and_undo_only_their_own() {
                     let (status, v) = json(port, "POST", "/api/submit", Some(token), &body);
                     assert_eq!(status, 200, "{v}");
                     assert_eq!(v["repeated"], false);
-                    handed.lock().unwrap().push((*who, pair_key(&a, &b)));
+                    handed.lock().unwrap().push((*who, sampler_key(&a, &b)));
                 }
             });
         }
@@ -127,10 +127,10 @@ fn two_annotators_label_at_once_and_undo_only_their_own() {
     for who in ["ann", "bob"] {
         assert_eq!(stored.iter().filter(|p| p.annotator == who).count(), 5, "{who}");
     }
-    let keys: HashSet<_> = stored.iter().map(|p| pair_key(&p.a, &p.b)).collect();
+    let keys: HashSet<_> = stored.iter().map(|p| sampler_key(&p.a, &p.b)).collect();
     assert_eq!(keys.len(), 10, "a pair was shown to both annotators with overlap 1");
     for (who, key) in handed.lock().unwrap().iter() {
-        assert!(stored.iter().any(|p| p.annotator == *who && pair_key(&p.a, &p.b) == *key));
+        assert!(stored.iter().any(|p| p.annotator == *who && sampler_key(&p.a, &p.b) == *key));
     }
     let (_, me) = json(port, "GET", "/api/me", Some(&tokens[0]), "");
     assert_eq!((me["annotator"].as_str(), me["pairs"].as_u64(), me["labels"].as_u64()), (Some("ann"), Some(5), Some(5)));
@@ -144,7 +144,7 @@ fn two_annotators_label_at_once_and_undo_only_their_own() {
     assert_eq!(after.len(), 9);
     assert_eq!(after.iter().filter(|p| p.annotator == "ann").count(), 5);
     let (a, b) = next(port, &tokens[1]).unwrap();
-    assert_eq!(pair_key(&a, &b), pair_key(&bobs_last.a, &bobs_last.b), "the undone pair comes back to bob");
+    assert_eq!(sampler_key(&a, &b), sampler_key(&bobs_last.a, &bobs_last.b), "the undone pair comes back to bob");
     let (_, vocab) = json(port, "GET", "/api/vocabulary", Some(&tokens[0]), "");
     assert_eq!(vocab["axes"][0]["axis"], "speed");
     assert_eq!(vocab["axes"][0]["annotators"], 2);
@@ -262,12 +262,12 @@ fn bad_requests_get_a_4xx_and_write_nothing() {
     std::thread::sleep(std::time::Duration::from_millis(1300));
     let mut got = Vec::new();
     while let Some(p) = next(port, &tokens[1]) {
-        got.push(pair_key(&p.0, &p.1));
+        got.push(sampler_key(&p.0, &p.1));
         let id = format!("bob-{}", got.len());
         let (status, v) = json(port, "POST", "/api/submit", Some(&tokens[1]), &submission(&id, &p.0, &p.1, "speed", "A"));
         assert_eq!(status, 200, "{v}");
     }
-    assert!(got.contains(&pair_key(&c, &d)), "the expired pair went back to the pool");
+    assert!(got.contains(&sampler_key(&c, &d)), "the expired pair went back to the pool");
     let (status, _) = json(port, "POST", "/api/submit", Some(&tokens[0]), &submission("late", &c, &d, "speed", "A"));
     assert_eq!(status, 409, "a late answer to an expired lease is refused");
 }

@@ -63,6 +63,7 @@ fn bad(msg: impl Into<String>) -> Refused {
     Refused(StatusCode::BAD_REQUEST, msg.into())
 }
 
+#[allow(clippy::unnecessary_wraps, reason = "every handler ends with it")]
 fn ok(v: serde_json::Value) -> Answer {
     Ok(axum::Json(v).into_response())
 }
@@ -102,14 +103,14 @@ async fn bundle(State(s): State<Arc<Served>>, headers: HeaderMap, Query(q): Quer
     if !lock(&s).holds(&who, &q.a, &q.b, Instant::now()) {
         return Err(Refused(StatusCode::CONFLICT, format!("{} / {} is not your open pair (GET /api/next)", q.a, q.b)));
     }
-    let key = fpl_core::oracle::pair_key(&q.a, &q.b);
+    let key = fpl_core::oracle::sampler_key(&q.a, &q.b);
     let others: Vec<StoreEntry> = s
         .store
         .active()
         .await
         .map_err(internal)?
         .into_iter()
-        .filter(|p| fpl_core::oracle::pair_key(&p.a, &p.b) != key)
+        .filter(|p| fpl_core::oracle::sampler_key(&p.a, &p.b) != key)
         .map(StoreEntry::Pair)
         .collect();
     let served = Arc::clone(&s);
@@ -122,6 +123,7 @@ async fn bundle(State(s): State<Arc<Served>>, headers: HeaderMap, Query(q): Quer
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
+#[allow(clippy::struct_field_names, reason = "the API's field names")]
 struct Submission {
     submission: String,
     a: String,

@@ -7,7 +7,7 @@ use std::collections::{BTreeMap, HashMap, HashSet};
 use std::time::{Duration, Instant};
 
 use fpl_core::data::PairRecord;
-use fpl_core::oracle::{PairSampler, UncertaintySampler, UniformSampler, pair_key};
+use fpl_core::oracle::{PairSampler, UncertaintySampler, UniformSampler, sampler_key};
 
 use crate::annotate::session::uncertainty;
 
@@ -74,7 +74,7 @@ impl Assigner {
             return Some((l.a.clone(), l.b.clone()));
         }
         let (a, b) = self.second_opinion(annotator).or_else(|| self.fresh(annotator))?;
-        self.seen.entry(annotator.to_owned()).or_default().insert(pair_key(&a, &b));
+        self.seen.entry(annotator.to_owned()).or_default().insert(sampler_key(&a, &b));
         self.leases.insert(annotator.to_owned(), Lease { a: a.clone(), b: b.clone(), until: now + self.lease });
         Some((a, b))
     }
@@ -82,25 +82,25 @@ impl Assigner {
     /// Whether `annotator` holds the pair (a, b), in either order, now.
     pub fn holds(&mut self, annotator: &str, a: &str, b: &str, now: Instant) -> bool {
         self.expire(now);
-        self.leases.get(annotator).is_some_and(|l| pair_key(&l.a, &l.b) == pair_key(a, b))
+        self.leases.get(annotator).is_some_and(|l| sampler_key(&l.a, &l.b) == sampler_key(a, b))
     }
 
     /// A label of `annotator` on (a, b) was stored: the pair is theirs for good, their lease ends.
     pub fn stored(&mut self, annotator: &str, a: &str, b: &str) {
-        let key = pair_key(a, b);
+        let key = sampler_key(a, b);
         let who = self.labelled.entry(key.clone()).or_default();
         if !who.iter().any(|w| w == annotator) {
             who.push(annotator.to_owned());
         }
         self.seen.entry(annotator.to_owned()).or_default().insert(key.clone());
-        if self.leases.get(annotator).is_some_and(|l| pair_key(&l.a, &l.b) == key) {
+        if self.leases.get(annotator).is_some_and(|l| sampler_key(&l.a, &l.b) == key) {
             self.leases.remove(annotator);
         }
     }
 
     /// `annotator`'s label on (a, b) was retracted: the pair comes back to them, as their open one.
     pub fn retracted(&mut self, annotator: &str, a: &str, b: &str, now: Instant) {
-        let key = pair_key(a, b);
+        let key = sampler_key(a, b);
         if let Some(who) = self.labelled.get_mut(&key) {
             who.retain(|w| w != annotator);
             if who.is_empty() {
@@ -121,7 +121,7 @@ impl Assigner {
 
     /// Leases open on `key`.
     fn leased(&self, key: &Key) -> usize {
-        self.leases.values().filter(|l| pair_key(&l.a, &l.b) == *key).count()
+        self.leases.values().filter(|l| sampler_key(&l.a, &l.b) == *key).count()
     }
 
     /// A labelled pair that still wants labels (overlap above 1) and `annotator` has not seen.
@@ -140,7 +140,7 @@ impl Assigner {
     /// A pair nobody has labelled or holds, and `annotator` has not seen.
     fn fresh(&mut self, annotator: &str) -> Option<(String, String)> {
         let mut exclude: HashSet<Key> = self.labelled.keys().cloned().collect();
-        exclude.extend(self.leases.values().map(|l| pair_key(&l.a, &l.b)));
+        exclude.extend(self.leases.values().map(|l| sampler_key(&l.a, &l.b)));
         if let Some(s) = self.seen.get(annotator) {
             exclude.extend(s.iter().cloned());
         }
@@ -160,7 +160,7 @@ mod tests {
     use std::collections::{BTreeMap, HashSet};
     use std::time::{Duration, Instant};
 
-    use fpl_core::oracle::pair_key;
+    use fpl_core::oracle::sampler_key;
 
     use super::Assigner;
 
@@ -173,14 +173,14 @@ mod tests {
     #[test]
     fn overlap_one_never_hands_a_pair_to_two_people() {
         let now = Instant::now();
-        let mut s = Assigner::new(pool(6), &[], 1, Duration::from_secs(600), None, 3);
+        let mut s = Assigner::new(pool(6), &[], 1, Duration::from_mins(10), None, 3);
         let mut all = HashSet::new();
         for _ in 0..7 {
             for who in ["ann", "bob"] {
                 let (a, b) = s.next(who, now).unwrap();
                 assert_eq!(s.next(who, now), Some((a.clone(), b.clone())), "the open pair again");
                 assert!(s.holds(who, &b, &a, now));
-                assert!(all.insert(pair_key(&a, &b)), "{a} {b} handed out twice");
+                assert!(all.insert(sampler_key(&a, &b)), "{a} {b} handed out twice");
                 s.stored(who, &a, &b);
             }
         }
@@ -193,13 +193,13 @@ mod tests {
     #[test]
     fn overlap_two_gives_each_pair_a_second_annotator() {
         let now = Instant::now();
-        let mut s = Assigner::new(pool(8), &[], 2, Duration::from_secs(600), None, 1);
+        let mut s = Assigner::new(pool(8), &[], 2, Duration::from_mins(10), None, 1);
         let (a, b) = s.next("ann", now).unwrap();
         s.stored("ann", &a, &b);
-        assert_eq!(s.next("bob", now).map(|(x, y)| pair_key(&x, &y)), Some(pair_key(&a, &b)));
+        assert_eq!(s.next("bob", now).map(|(x, y)| sampler_key(&x, &y)), Some(sampler_key(&a, &b)));
         s.stored("bob", &a, &b);
         let (c, d) = s.next("cat", now).unwrap();
-        assert_ne!(pair_key(&c, &d), pair_key(&a, &b), "a pair with two labels goes to no third person");
+        assert_ne!(sampler_key(&c, &d), sampler_key(&a, &b), "a pair with two labels goes to no third person");
     }
 
     /// A lease that runs out puts its pair back: the next annotator gets it; the first no longer holds it.
@@ -210,7 +210,7 @@ mod tests {
         let (a, b) = s.next("ann", t0).unwrap();
         assert_eq!(s.next("bob", t0 + Duration::from_secs(5)), None, "the only pair is leased");
         let later = t0 + Duration::from_secs(11);
-        assert_eq!(s.next("bob", later), Some((a.clone(), b.clone())));
+        assert_eq!(s.next("bob", later).map(|(x, y)| sampler_key(&x, &y)), Some(sampler_key(&a, &b)));
         assert!(!s.holds("ann", &a, &b, later));
     }
 
@@ -229,7 +229,7 @@ mod tests {
             submission: String::new(),
             content: Vec::new(),
         };
-        let mut s = Assigner::new(pool(2), &[rec], 1, Duration::from_secs(60), None, 1);
+        let mut s = Assigner::new(pool(2), &[rec], 1, Duration::from_mins(1), None, 1);
         assert_eq!(s.next("bob", now), None, "e0-e1 is labelled already");
         s.retracted("ann", "e0", "e1", now);
         assert_eq!(s.next("ann", now), Some(("e0".into(), "e1".into())));
@@ -241,8 +241,8 @@ mod tests {
         let now = Instant::now();
         let scores: BTreeMap<String, Vec<f32>> =
             [("e0", 0.0), ("e1", 5.0), ("e2", 0.01), ("e3", -5.0)].iter().map(|(k, v)| ((*k).into(), vec![*v])).collect();
-        let mut s = Assigner::new(pool(4), &[], 1, Duration::from_secs(60), Some(scores), 1);
+        let mut s = Assigner::new(pool(4), &[], 1, Duration::from_mins(1), Some(scores), 1);
         let (a, b) = s.next("ann", now).unwrap();
-        assert_eq!(pair_key(&a, &b), pair_key("e0", "e2"));
+        assert_eq!(sampler_key(&a, &b), sampler_key("e0", "e2"));
     }
 }

@@ -16,6 +16,8 @@ use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
+use std::io::Write as _;
+
 use anyhow::Context as _;
 use fpl_core::data::{PreferenceStore, Project, SceneDesc};
 
@@ -54,7 +56,7 @@ struct Served {
 }
 
 /// Runs the server until the process is stopped; prints `listening on http://ADDR` first.
-pub fn run(opts: ServeOptions) -> anyhow::Result<()> {
+pub fn run(opts: &ServeOptions) -> anyhow::Result<()> {
     let dir = &opts.project;
     let project = Project::open(dir)?;
     let scene = project.scene().with_context(|| format!("{}: the project has no scene", dir.display()))?;
@@ -90,13 +92,15 @@ pub fn run(opts: ServeOptions) -> anyhow::Result<()> {
             .await
             .with_context(|| format!("cannot listen on {}", opts.bind))?;
         let addr = listener.local_addr()?;
-        println!(
+        // The line a caller waits for, flushed at once.
+        writeln!(
+            std::io::stdout(),
             "listening on http://{addr} ({} annotators, overlap {}, lease {} s, web build {})",
             served.annotators.len(),
             opts.overlap,
             opts.lease.as_secs(),
             served.web.as_ref().map_or_else(|| "not found".into(), |w| w.display().to_string())
-        );
+        )?;
         axum::serve(listener, api::router(served)).await.context("the server stopped")
     })
 }

@@ -44,7 +44,7 @@ pub fn annotators(pairs: &[PairRecord], axis_of: &dyn Fn(&str) -> String) -> Vec
     }
     by.into_iter()
         .map(|(name, (mut s, secs))| {
-            s.name = name.to_owned();
+            name.clone_into(&mut s.name);
             s.seconds_per_label = if s.labels > 0 { secs / s.labels as f64 } else { 0.0 };
             s
         })

@@ -112,6 +112,10 @@ impl WebApp {
                 }
             });
         }
+        // In server mode the pairs are the server's annotator's (it stores them under that name).
+        if let Some(who) = with_shared(|s| s.server.clone()) {
+            self.annotate.annotator = who;
+        }
         if let Some(view) = with_shared(|s| s.show.take()) {
             self.tab = if view == "inspect" { Tab::Inspect } else { Tab::Annotate };
         }
