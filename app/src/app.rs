@@ -429,9 +429,8 @@ impl WorkbenchApp {
             },
             View::Data => {
                 // Labels another process (fpl serve) writes show up in the Annotators panel.
-                let now = ui.input(|i| i.time);
                 if let Some(ws) = &mut self.workspace
-                    && self.data.store_grew(ws, now)
+                    && self.data.store_grew(ws)
                     && let Err(e) = ws.store.reload()
                 {
                     self.error = Some(e);

@@ -110,3 +110,33 @@ fn dropping_a_project_folder_opens_it() {
     assert_eq!(ws.root(), dir.path());
     assert_eq!(ws.project.episodes().len(), 2);
 }
+
+/// The Annotators panel: labels another process writes into the store (as `fpl serve` does) show
+/// up without reopening the project, with per-person counts and the agreement on a pair two
+/// people judged.
+#[test]
+fn the_annotators_panel_follows_labels_written_by_another_process() {
+    let dir = tempfile::tempdir().unwrap();
+    let project = common::small_project(dir.path(), 3);
+    let ids: Vec<String> = project.episodes().iter().map(|m| m.id.clone()).collect();
+    let mut h = common::workbench_with_project(dir.path());
+    h.get_by_label("Data").click();
+    h.run_steps(2);
+    h.get_by_label("No labels yet.");
+    let mut store = PreferenceStore::open(&project.prefs_path()).unwrap();
+    store.append_pair(pair(&ids[0], &ids[1], "ann", "speed")).unwrap();
+    store.append_pair(pair(&ids[1], &ids[0], "bob", "Speed")).unwrap(); // shown swapped: B there is A here
+    store.append_pair(pair(&ids[1], &ids[2], "bob", "gentle")).unwrap();
+    let start = std::time::Instant::now();
+    while h.query_by_label("Cohen's kappa").is_none() {
+        assert!(start.elapsed().as_secs() < 30, "the panel never showed the new labels");
+        h.step();
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    common::settle(&mut h);
+    h.get_by_label("ann");
+    h.get_by_label("bob");
+    h.get_by_label("gentle 1, speed 1"); // bob's labels per axis ("Speed" is "speed")
+    // ann says B on (0, 1); bob says B on (1, 0), which is A on (0, 1): they disagree.
+    h.get_by_label("0%");
+}

@@ -55,11 +55,11 @@ pub struct DataView {
     timeline: Timeline,
     #[serde(skip)]
     pub error: Option<String>,
-    /// The store file's size when last looked at, and when (UI time, s).
+    /// The store file's size when last looked at (0: no file yet), and when.
     #[serde(skip)]
-    store_len: Option<u64>,
+    store_len: u64,
     #[serde(skip)]
-    store_checked: f64,
+    store_checked: Option<std::time::Instant>,
 }
 
 impl DataView {
@@ -70,13 +70,13 @@ impl DataView {
 
     /// Whether the project's store file changed size since the last look (checked every 2 s):
     /// another process (`fpl serve`, a second workbench) wrote to it, so the store is re-read.
-    pub fn store_grew(&mut self, ws: &Workspace, now: f64) -> bool {
-        if now - self.store_checked < 2.0 && self.store_len.is_some() {
+    pub fn store_grew(&mut self, ws: &Workspace) -> bool {
+        if self.store_checked.is_some_and(|t| t.elapsed().as_secs_f64() < 2.0) {
             return false;
         }
-        self.store_checked = now;
-        let len = std::fs::metadata(ws.project.prefs_path()).map(|m| m.len()).ok();
-        let grew = self.store_len.is_some() && len != self.store_len;
+        let first = self.store_checked.replace(std::time::Instant::now()).is_none();
+        let len = std::fs::metadata(ws.project.prefs_path()).map_or(0, |m| m.len());
+        let grew = !first && len != self.store_len;
         self.store_len = len;
         grew
     }
