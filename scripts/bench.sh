@@ -147,6 +147,7 @@ run encoder env RAYON_NUM_THREADS=1 "$FPL" bench encoder --texts "$work/texts.tx
 run encoder_torch "$PY" benches/reference/encoder_torch.py --model .cache/minilm --texts "$work/texts.txt" --check "$work/emb.json" --threads 1
 # 6. Workbench frames.
 run gui "$FPL" bench gui --frames 600 --episodes 300
+run serve "$FPL" bench serve --episodes 300 --clients 8 --seconds 10
 # 5. The whole experiment: over an hour on this machine, so only on request (BENCH_EXPERIMENT=1);
 # BENCH_EXPERIMENT_DIR=DIR instead reports an earlier run's folder without timing anything here.
 if [[ "${BENCH_EXPERIMENT:-0}" == 1 ]]; then
@@ -294,6 +295,12 @@ experiment_vars "${BENCH_EXPERIMENT_DIR:-}"
   echo '```'
   cat "$work/gui.out"
   echo '```'
+  echo
+  echo "## Annotation server"
+  echo
+  echo "Command: \`fpl bench serve --episodes 300 --clients 8 --seconds 10\`"
+  echo
+  cat "$work/serve.out"
   echo
   echo "## Peak memory (max RSS of each command, GNU time)"
   echo

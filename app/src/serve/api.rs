@@ -146,8 +146,7 @@ async fn submit(State(s): State<Arc<Served>>, headers: HeaderMap, body: Bytes) -
     let who = annotator(&s, &headers)?;
     let sub: Submission = serde_json::from_slice(&body).map_err(|e| bad(format!("not a submission: {e}")))?;
     let record = s.record(&who, sub)?;
-    let active = s.store.active().await.map_err(internal)?;
-    if let Some(p) = active.iter().find(|p| p.submission == record.submission) {
+    if let Some(p) = s.store.find(&record.submission).await.map_err(internal)? {
         if p.annotator != who {
             return Err(Refused(StatusCode::CONFLICT, "that submission id belongs to another annotator".into()));
         }

@@ -3,7 +3,7 @@
 
 use std::sync::mpsc::{Sender, channel};
 
-use fpl_core::data::{PairRecord, PreferenceStore};
+use fpl_core::data::{PairRecord, PreferenceStore, submitted};
 use tokio::sync::oneshot;
 
 enum Command {
@@ -13,6 +13,8 @@ enum Command {
     RetractLast(String, oneshot::Sender<Result<Option<PairRecord>, String>>),
     /// The active pairs now.
     Active(oneshot::Sender<Vec<PairRecord>>),
+    /// The active pair a submission id stored, if any.
+    Find(String, oneshot::Sender<Option<PairRecord>>),
 }
 
 /// Handle to the writer thread.
@@ -41,6 +43,9 @@ impl StoreWriter {
                     Command::Active(reply) => {
                         let _ = reply.send(store.active_pairs().into_iter().cloned().collect());
                     }
+                    Command::Find(submission, reply) => {
+                        let _ = reply.send(submitted(store.entries(), &submission).cloned());
+                    }
                 }
             }
         })?;
@@ -62,6 +67,12 @@ impl StoreWriter {
     pub async fn active(&self) -> Result<Vec<PairRecord>, String> {
         let (tx, rx) = oneshot::channel();
         self.send(Command::Active(tx))?;
+        rx.await.map_err(|_| gone())
+    }
+
+    pub async fn find(&self, submission: &str) -> Result<Option<PairRecord>, String> {
+        let (tx, rx) = oneshot::channel();
+        self.send(Command::Find(submission.to_owned(), tx))?;
         rx.await.map_err(|_| gone())
     }
 
