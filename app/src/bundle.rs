@@ -213,7 +213,8 @@ pub fn export_bundle(root: &Path) -> anyhow::Result<Vec<u8>> {
     let scores = crate::workspace::load_scores(root).map_err(anyhow::Error::msg)?;
     let name = root.file_name().and_then(|n| n.to_str()).unwrap_or("project").to_owned();
     let id = format!("{name}-{}", episodes_hash(project.episodes()));
-    let parts = BundleParts { name, bundle_id: id, scene, prefs: store.entries().to_vec(), scores, model: model.as_ref() };
+    let parts =
+        BundleParts { name, bundle_id: id, scene, prefs: store.entries().to_vec(), scores, model: model.as_ref() };
     write_bundle(&project, project.episodes(), parts)
 }
 

@@ -133,7 +133,10 @@ fn two_annotators_label_at_once_and_undo_only_their_own() {
         assert!(stored.iter().any(|p| p.annotator == *who && sampler_key(&p.a, &p.b) == *key));
     }
     let (_, me) = json(port, "GET", "/api/me", Some(&tokens[0]), "");
-    assert_eq!((me["annotator"].as_str(), me["pairs"].as_u64(), me["labels"].as_u64()), (Some("ann"), Some(5), Some(5)));
+    assert_eq!(
+        (me["annotator"].as_str(), me["pairs"].as_u64(), me["labels"].as_u64()),
+        (Some("ann"), Some(5), Some(5))
+    );
 
     // bob's undo retracts bob's newest pair only, and hands it back to bob.
     let bobs_last = stored.iter().rev().find(|p| p.annotator == "bob").unwrap().clone();
@@ -240,13 +243,22 @@ fn bad_requests_get_a_4xx_and_write_nothing() {
         ("axis of 10 kB", Some(&tokens[0]), submission("s4", &a, &b, &long_axis, "A"), 400),
         ("verdict not A/B/Equal", Some(&tokens[0]), submission("s5", &a, &b, "speed", "C"), 400),
         ("malformed JSON", Some(&tokens[0]), "{\"submission\": \"s6\", \"a\": ".into(), 400),
-        ("no labels", Some(&tokens[0]), serde_json::json!({"submission": "s7", "a": a, "b": b, "labels": []}).to_string(), 400),
+        (
+            "no labels",
+            Some(&tokens[0]),
+            serde_json::json!({"submission": "s7", "a": a, "b": b, "labels": []}).to_string(),
+            400,
+        ),
     ];
     for (what, token, body, want) in &cases {
         let (status, bytes) = http(port, "POST", "/api/submit", *token, body);
         assert_eq!(status, *want, "{what}: {}", String::from_utf8_lossy(&bytes));
         let v: serde_json::Value = serde_json::from_slice(&bytes).unwrap_or_default();
-        assert!(v["error"].as_str().is_some_and(|m| !m.is_empty()), "{what}: no message: {}", String::from_utf8_lossy(&bytes));
+        assert!(
+            v["error"].as_str().is_some_and(|m| !m.is_empty()),
+            "{what}: no message: {}",
+            String::from_utf8_lossy(&bytes)
+        );
     }
     let (status, _) = http(port, "GET", "/api/next", None, "");
     assert_eq!(status, 401);
@@ -264,7 +276,8 @@ fn bad_requests_get_a_4xx_and_write_nothing() {
     while let Some(p) = next(port, &tokens[1]) {
         got.push(sampler_key(&p.0, &p.1));
         let id = format!("bob-{}", got.len());
-        let (status, v) = json(port, "POST", "/api/submit", Some(&tokens[1]), &submission(&id, &p.0, &p.1, "speed", "A"));
+        let (status, v) =
+            json(port, "POST", "/api/submit", Some(&tokens[1]), &submission(&id, &p.0, &p.1, "speed", "A"));
         assert_eq!(status, 200, "{v}");
     }
     assert!(got.contains(&sampler_key(&c, &d)), "the expired pair went back to the pool");

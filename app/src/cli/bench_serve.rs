@@ -17,14 +17,16 @@ pub fn serve(episodes: usize, clients: usize, seconds: f64) -> anyhow::Result<St
     let root = dir.join("project");
     super::demos::run(TaskKind::BimodalSquare, episodes, 0, &root, true)?;
     let file = crate::serve::annotators_path(&root);
-    let tokens: Vec<String> =
-        (0..clients).map(|c| crate::serve::annotators::add(&file, &format!("client{c}"))).collect::<anyhow::Result<_>>()?;
+    let tokens: Vec<String> = (0..clients)
+        .map(|c| crate::serve::annotators::add(&file, &format!("client{c}")))
+        .collect::<anyhow::Result<_>>()?;
     let mut child = Command::new(std::env::current_exe()?)
         .args(["serve", "--project", &root.to_string_lossy(), "--bind", "127.0.0.1:0"])
         .stdout(Stdio::piped())
         .spawn()?;
     let mut line = String::new();
-    std::io::BufReader::new(child.stdout.take().ok_or_else(|| anyhow::anyhow!("no server output"))?).read_line(&mut line)?;
+    std::io::BufReader::new(child.stdout.take().ok_or_else(|| anyhow::anyhow!("no server output"))?)
+        .read_line(&mut line)?;
     let port: u16 = line
         .strip_prefix("listening on http://127.0.0.1:")
         .and_then(|r| r.split_whitespace().next())
@@ -100,5 +102,6 @@ pub fn serve(episodes: usize, clients: usize, seconds: f64) -> anyhow::Result<St
 /// A `kB` field of /proc/PID/status.
 fn peak_kib(pid: u32, field: &str) -> Option<u64> {
     let text = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
-    text.lines().find_map(|l| l.strip_prefix(field)?.trim_start_matches(':').trim().strip_suffix("kB")?.trim().parse().ok())
+    text.lines()
+        .find_map(|l| l.strip_prefix(field)?.trim_start_matches(':').trim().strip_suffix("kB")?.trim().parse().ok())
 }

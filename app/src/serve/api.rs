@@ -157,7 +157,10 @@ async fn submit(State(s): State<Arc<Served>>, headers: HeaderMap, body: Bytes) -
     if !lock(&s).holds(&who, &record.a, &record.b, Instant::now()) {
         return Err(Refused(
             StatusCode::CONFLICT,
-            format!("{} / {} is not your open pair (its lease ran out, or it was never handed to you)", record.a, record.b),
+            format!(
+                "{} / {} is not your open pair (its lease ran out, or it was never handed to you)",
+                record.a, record.b
+            ),
         ));
     }
     let made = (record.ended_unix_ms, record.labels.clone());
@@ -269,8 +272,9 @@ impl Served {
             if axis.is_empty() || axis.chars().count() > MAX_AXIS_CHARS {
                 return Err(bad(format!("an axis text must have 1 to {MAX_AXIS_CHARS} characters")));
             }
-            let verdict = Verdict::parse(&l.verdict)
-                .ok_or_else(|| bad(format!("verdict '{}' is not A, B or Equal", l.verdict.chars().take(20).collect::<String>())))?;
+            let verdict = Verdict::parse(&l.verdict).ok_or_else(|| {
+                bad(format!("verdict '{}' is not A, B or Equal", l.verdict.chars().take(20).collect::<String>()))
+            })?;
             if !l.seconds.is_finite() || l.seconds < 0.0 {
                 return Err(bad(format!("axis '{axis}': seconds must be a finite number >= 0")));
             }

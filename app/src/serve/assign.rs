@@ -239,8 +239,10 @@ mod tests {
     #[test]
     fn scores_put_the_uncertain_pair_first() {
         let now = Instant::now();
-        let scores: BTreeMap<String, Vec<f32>> =
-            [("e0", 0.0), ("e1", 5.0), ("e2", 0.01), ("e3", -5.0)].iter().map(|(k, v)| ((*k).into(), vec![*v])).collect();
+        let scores: BTreeMap<String, Vec<f32>> = [("e0", 0.0), ("e1", 5.0), ("e2", 0.01), ("e3", -5.0)]
+            .iter()
+            .map(|(k, v)| ((*k).into(), vec![*v]))
+            .collect();
         let mut s = Assigner::new(pool(4), &[], 1, Duration::from_mins(1), Some(scores), 1);
         let (a, b) = s.next("ann", now).unwrap();
         assert_eq!(sampler_key(&a, &b), sampler_key("e0", "e2"));

@@ -6,7 +6,13 @@ use std::net::TcpStream;
 
 /// One request to 127.0.0.1:`port`; the status and the body. A failed connection or a cut
 /// answer is an error.
-pub fn request(port: u16, method: &str, path: &str, token: Option<&str>, body: &str) -> std::io::Result<(u16, Vec<u8>)> {
+pub fn request(
+    port: u16,
+    method: &str,
+    path: &str,
+    token: Option<&str>,
+    body: &str,
+) -> std::io::Result<(u16, Vec<u8>)> {
     let mut s = TcpStream::connect(("127.0.0.1", port))?;
     s.set_nodelay(true)?;
     let auth = token.map_or_else(String::new, |t| format!("Authorization: Bearer {t}\r\n"));
@@ -22,13 +28,21 @@ pub fn request(port: u16, method: &str, path: &str, token: Option<&str>, body: &
     let head = String::from_utf8_lossy(&raw[..head_end]).to_ascii_lowercase();
     let status = head.split_whitespace().nth(1).and_then(|c| c.parse().ok()).ok_or_else(cut)?;
     if head.contains("transfer-encoding: chunked") {
-        return Err(std::io::Error::other(format!("{method} {path}: a chunked answer (this client reads whole bodies)")));
+        return Err(std::io::Error::other(format!(
+            "{method} {path}: a chunked answer (this client reads whole bodies)"
+        )));
     }
     Ok((status, raw[head_end + 4..].to_vec()))
 }
 
 /// [`request`] with a JSON answer.
-pub fn json(port: u16, method: &str, path: &str, token: Option<&str>, body: &str) -> std::io::Result<(u16, serde_json::Value)> {
+pub fn json(
+    port: u16,
+    method: &str,
+    path: &str,
+    token: Option<&str>,
+    body: &str,
+) -> std::io::Result<(u16, serde_json::Value)> {
     let (status, bytes) = request(port, method, path, token, body)?;
     let v = serde_json::from_slice(&bytes).map_err(|e| std::io::Error::other(format!("{path}: not JSON ({e})")))?;
     Ok((status, v))

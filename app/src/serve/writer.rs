@@ -33,7 +33,8 @@ impl StoreWriter {
                         let _ = reply.send(store.append_pair(p).map_err(|e| e.to_string()));
                     }
                     Command::RetractLast(annotator, reply) => {
-                        let last = store.active_pairs().iter().rev().find(|p| p.annotator == annotator).map(|p| (*p).clone());
+                        let last =
+                            store.active_pairs().iter().rev().find(|p| p.annotator == annotator).map(|p| (*p).clone());
                         let done = match &last {
                             Some(p) => store.retract(&p.id, &annotator).map(|()| last.clone()),
                             None => Ok(None),

@@ -145,7 +145,9 @@ impl DataView {
         });
         egui::Panel::bottom("fpl_data_annotators").resizable(true).show(ui, |ui| {
             egui::CollapsingHeader::new("Annotators").default_open(true).show(ui, |ui| {
-                egui::ScrollArea::vertical().max_height(220.0).show(ui, |ui| super::annotators_ui::annotators_ui(ui, ws));
+                egui::ScrollArea::vertical()
+                    .max_height(220.0)
+                    .show(ui, |ui| super::annotators_ui::annotators_ui(ui, ws));
             });
         });
         egui::CentralPanel::default().show(ui, |ui| self.list_ui(ui, ws));

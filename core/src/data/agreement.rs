@@ -77,8 +77,11 @@ pub fn agreement(pairs: &[PairRecord], axis_of: &dyn Fn(&str) -> String) -> Vec<
         .map(|(axis, c)| {
             let n = c.len() as f64;
             let agreeing = c.iter().filter(|(x, y)| x == y).count() as f64 / n;
-            let share = |first: bool, v: Verdict| c.iter().filter(|(x, y)| if first { *x == v } else { *y == v }).count() as f64 / n;
-            let chance: f64 = [Verdict::A, Verdict::B, Verdict::Equal].iter().map(|&v| share(true, v) * share(false, v)).sum();
+            let share = |first: bool, v: Verdict| {
+                c.iter().filter(|(x, y)| if first { *x == v } else { *y == v }).count() as f64 / n
+            };
+            let chance: f64 =
+                [Verdict::A, Verdict::B, Verdict::Equal].iter().map(|&v| share(true, v) * share(false, v)).sum();
             let kappa = (chance < 1.0 - 1e-12).then(|| (agreeing - chance) / (1.0 - chance));
             AxisAgreement { axis, comparisons: c.len(), agreeing, kappa }
         })
@@ -98,7 +101,14 @@ mod tests {
             b: b.into(),
             started_unix_ms: 0,
             ended_unix_ms: 0,
-            labels: labels.iter().map(|(axis, verdict, seconds)| AxisLabel { axis: (*axis).into(), verdict: *verdict, seconds: *seconds }).collect(),
+            labels: labels
+                .iter()
+                .map(|(axis, verdict, seconds)| AxisLabel {
+                    axis: (*axis).into(),
+                    verdict: *verdict,
+                    seconds: *seconds,
+                })
+                .collect(),
             submission: String::new(),
             content: Vec::new(),
         }
