@@ -148,6 +148,16 @@ fn two_annotators_label_at_once_and_undo_only_their_own() {
     assert_eq!(after.iter().filter(|p| p.annotator == "ann").count(), 5);
     let (a, b) = next(port, &tokens[1]).unwrap();
     assert_eq!(sampler_key(&a, &b), sampler_key(&bobs_last.a, &bobs_last.b), "the undone pair comes back to bob");
+    // An undo names its pair: bob cannot take back ann's, and ann's repeated undo takes back one.
+    let anns_last = after.iter().rev().find(|p| p.annotator == "ann").unwrap().id.clone();
+    let by_id = serde_json::json!({ "id": anns_last }).to_string();
+    let (status, _) = json(port, "POST", "/api/undo", Some(&tokens[1]), &by_id);
+    assert_eq!(status, 409, "bob undid ann's pair");
+    let (status, v) = json(port, "POST", "/api/undo", Some(&tokens[0]), &by_id);
+    assert_eq!((status, v["undone"]["id"].as_str()), (200, Some(anns_last.as_str())));
+    let (status, _) = json(port, "POST", "/api/undo", Some(&tokens[0]), &by_id);
+    assert_eq!(status, 409, "the same undo again");
+    assert_eq!(active(&dir).iter().filter(|p| p.annotator == "ann").count(), 4);
     let (_, vocab) = json(port, "GET", "/api/vocabulary", Some(&tokens[0]), "");
     assert_eq!(vocab["axes"][0]["axis"], "speed");
     assert_eq!(vocab["axes"][0]["annotators"], 2);
@@ -175,7 +185,7 @@ fn a_retry_after_a_lost_answer_stores_one_judgement() {
     let (status, v) = json(server.port, "POST", "/api/submit", Some(&tokens[0]), &body);
     assert_eq!(status, 200, "{v}");
     let stored = active(&dir);
-    assert_eq!(stored.iter().filter(|p| p.submission == "lost-answer").count(), 1, "{stored:?}");
+    assert_eq!(stored.iter().filter(|p| p.submission == "ann:lost-answer").count(), 1, "{stored:?}");
     assert_eq!(stored.len(), 1);
     // And once more: the same id again is still one judgement.
     let (_, again) = json(server.port, "POST", "/api/submit", Some(&tokens[0]), &body);
@@ -208,7 +218,9 @@ fn kill_9_during_a_burst_keeps_every_answered_submission() {
                 }
             });
         }
+        let start = std::time::Instant::now();
         while count.load(Ordering::SeqCst) < 30 {
+            assert!(start.elapsed().as_secs() < 60, "the clients stopped before 30 answers");
             std::thread::sleep(std::time::Duration::from_millis(2));
         }
         server.child.kill().unwrap(); // SIGKILL
@@ -218,7 +230,8 @@ fn kill_9_during_a_burst_keeps_every_answered_submission() {
     assert!(answered.len() >= 30);
     let stored: HashSet<String> = active(&dir).into_iter().map(|p| p.submission).collect();
     for id in &answered {
-        assert!(stored.contains(id), "submission {id} was answered 200 but is not in the store");
+        let c = &id["burst-".len()..id.rfind('-').unwrap()];
+        assert!(stored.contains(&format!("c{c}:{id}")), "submission {id} was answered 200 but is not in the store");
     }
     // The store opens and the server starts and serves again.
     let again = serve(&dir, &[]);
@@ -269,8 +282,13 @@ fn bad_requests_get_a_4xx_and_write_nothing() {
     let (status, v) = json(port, "POST", "/api/submit", Some(&tokens[0]), &submission("good", &a, &b, "speed", "A"));
     assert_eq!(status, 200, "{v}");
     assert_eq!(active(&dir).len(), 1);
-    // A lease that runs out: bob gets the pair ann did not answer.
+    // A lease that runs out: a late answer nobody else took is kept...
     let (c, d) = next(port, &tokens[0]).unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(1300));
+    let (status, v) = json(port, "POST", "/api/submit", Some(&tokens[0]), &submission("late", &c, &d, "speed", "A"));
+    assert_eq!(status, 200, "a late answer to a pair nobody took: {v}");
+    // ... and once someone else has the pair, it is refused.
+    let (e, f) = next(port, &tokens[0]).unwrap();
     std::thread::sleep(std::time::Duration::from_millis(1300));
     let mut got = Vec::new();
     while let Some(p) = next(port, &tokens[1]) {
@@ -280,7 +298,7 @@ fn bad_requests_get_a_4xx_and_write_nothing() {
             json(port, "POST", "/api/submit", Some(&tokens[1]), &submission(&id, &p.0, &p.1, "speed", "A"));
         assert_eq!(status, 200, "{v}");
     }
-    assert!(got.contains(&sampler_key(&c, &d)), "the expired pair went back to the pool");
-    let (status, _) = json(port, "POST", "/api/submit", Some(&tokens[0]), &submission("late", &c, &d, "speed", "A"));
-    assert_eq!(status, 409, "a late answer to an expired lease is refused");
+    assert!(got.contains(&sampler_key(&e, &f)), "the expired pair went back to the pool");
+    let (status, _) = json(port, "POST", "/api/submit", Some(&tokens[0]), &submission("later", &e, &f, "speed", "A"));
+    assert_eq!(status, 409, "a late answer to a lease someone else took over is refused");
 }

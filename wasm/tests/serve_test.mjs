@@ -44,6 +44,8 @@ for (const name of ['ann', 'bob']) {
 const server = spawn(fplBin, ['serve', '--project', project, '--bind', '127.0.0.1:0', '--web', dist], {
   stdio: ['ignore', 'pipe', 'inherit'],
 });
+// fail() exits at once: the server goes with this process whatever the exit path.
+process.on('exit', () => server.kill());
 const port = await new Promise((resolve, reject) => {
   const timer = setTimeout(() => reject(new Error('fpl serve did not start in 20 s')), 20000);
   server.stdout.on('data', (d) => {

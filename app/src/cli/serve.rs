@@ -18,8 +18,8 @@ pub fn parse_lease(text: &str) -> Result<Duration, String> {
         _ => return Err(format!("'{text}': the unit must be s, m or h")),
     };
     let secs = n * scale;
-    if !(secs.is_finite() && secs >= 1.0) {
-        return Err(format!("'{text}': a lease is at least one second"));
+    if !(1.0..=7.0 * 86400.0).contains(&secs) {
+        return Err(format!("'{text}': a lease is between one second and seven days"));
     }
     Ok(Duration::from_secs_f64(secs))
 }
@@ -49,5 +49,7 @@ mod tests {
         assert!(parse_lease("0s").is_err());
         assert!(parse_lease("ten").is_err());
         assert!(parse_lease("5d").is_err());
+        assert!(parse_lease("99999999999999999999").is_err());
+        assert!(parse_lease("200h").is_err());
     }
 }

@@ -4,11 +4,15 @@
 //! - `GET /api/next`: `{"pair": {"a", "b", "lease_s"}}`, the annotator's open pair or a new one;
 //!   `{"pair": null}` when nothing is left for them.
 //! - `GET /api/bundle?a=ID&b=ID`: the two episodes of the annotator's open pair as a bundle the
-//!   web build opens, with every other stored pair (the shared axis vocabulary).
+//!   web build opens, with the axis texts of every other stored pair (the shared vocabulary;
+//!   their verdicts and annotators are left out).
 //! - `POST /api/submit`: `{"submission", "a", "b", "started_unix_ms"?, "labels": [{"axis",
-//!   "verdict": "A"|"B"|"Equal", "seconds"}]}`; answered once the line is fsynced:
-//!   `{"id", "repeated"}` (`repeated`: that submission id was stored before; nothing new written).
-//! - `POST /api/undo`: retracts the annotator's newest pair, which becomes their open pair again.
+//!   "verdict": "A"|"B"|"Equal", "seconds"}]}` for the annotator's open pair (or one whose lease
+//!   ran out while nobody else took it); answered once the line is fsynced: `{"id", "repeated"}`
+//!   (`repeated`: that submission id was stored before; nothing new written).
+//! - `POST /api/undo` (body empty or `{"id"}`): retracts the annotator's pair `id` (the id a
+//!   submit answered with), or their newest one; it becomes their open pair again. An `id` that
+//!   is not their active pair (already undone) is a 409, so a repeated undo takes back nothing.
 //! - `GET /api/me`: the annotator's name and counts (pairs, labels, per axis).
 //! - `GET /api/vocabulary`: every axis text in the store and how many annotators used it.
 //!
@@ -16,6 +20,7 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::sync::Arc;
+use std::sync::atomic::Ordering;
 use std::time::Instant;
 
 use axum::Router;
@@ -104,6 +109,8 @@ async fn bundle(State(s): State<Arc<Served>>, headers: HeaderMap, Query(q): Quer
         return Err(Refused(StatusCode::CONFLICT, format!("{} / {} is not your open pair (GET /api/next)", q.a, q.b)));
     }
     let key = fpl_core::oracle::sampler_key(&q.a, &q.b);
+    // Every other stored pair's axis texts (the shared vocabulary), without its verdicts, times
+    // or annotator: what others decided stays unseen, so overlapping labels stay independent.
     let others: Vec<StoreEntry> = s
         .store
         .active()
@@ -111,7 +118,20 @@ async fn bundle(State(s): State<Arc<Served>>, headers: HeaderMap, Query(q): Quer
         .map_err(internal)?
         .into_iter()
         .filter(|p| fpl_core::oracle::sampler_key(&p.a, &p.b) != key)
-        .map(StoreEntry::Pair)
+        .map(|p| {
+            let labels = p.labels.into_iter().map(|l| AxisLabel { axis: l.axis, verdict: Verdict::Equal, seconds: 0.0 }).collect();
+            StoreEntry::Pair(PairRecord {
+                id: p.id,
+                annotator: "others".into(),
+                a: p.a,
+                b: p.b,
+                started_unix_ms: 0,
+                ended_unix_ms: 0,
+                labels,
+                submission: String::new(),
+                content: Vec::new(),
+            })
+        })
         .collect();
     let served = Arc::clone(&s);
     let bytes = tokio::task::spawn_blocking(move || served.pair_bundle(&who, &q.a, &q.b, others))
@@ -146,38 +166,26 @@ async fn submit(State(s): State<Arc<Served>>, headers: HeaderMap, body: Bytes) -
     let who = annotator(&s, &headers)?;
     let sub: Submission = serde_json::from_slice(&body).map_err(|e| bad(format!("not a submission: {e}")))?;
     let record = s.record(&who, sub)?;
-    if let Some(p) = s.store.find(&record.submission).await.map_err(internal)? {
-        if p.annotator != who {
-            return Err(Refused(StatusCode::CONFLICT, "that submission id belongs to another annotator".into()));
-        }
-        // A retry after a lost answer: stored before (maybe by a request whose client went away).
-        lock(&s).stored(&who, &p.a, &p.b);
-        return ok(json!({ "id": p.id, "repeated": true }));
-    }
-    if !lock(&s).holds(&who, &record.a, &record.b, Instant::now()) {
-        return Err(Refused(
-            StatusCode::CONFLICT,
-            format!(
-                "{} / {} is not your open pair (its lease ran out, or it was never handed to you)",
-                record.a, record.b
-            ),
-        ));
-    }
-    let made = (record.ended_unix_ms, record.labels.clone());
-    let stored = s.store.append(record).await.map_err(internal)?;
-    lock(&s).stored(&who, &stored.a, &stored.b);
-    // The store answers with the earlier pair when the same submission got in first.
-    let repeated = (stored.ended_unix_ms, stored.labels.clone()) != made;
-    ok(json!({ "id": stored.id, "repeated": repeated }))
+    // On its own task: a client that hangs up cannot stop it between the store and the bookkeeping.
+    tokio::spawn(async move { s.submit(&who, record).await }).await.map_err(|e| internal(e.to_string()))?
 }
 
-async fn undo(State(s): State<Arc<Served>>, headers: HeaderMap) -> Answer {
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct UndoRequest {
+    /// The pair to retract (its id from the submit answer); without it, the annotator's newest.
+    #[serde(default)]
+    id: Option<String>,
+}
+
+async fn undo(State(s): State<Arc<Served>>, headers: HeaderMap, body: Bytes) -> Answer {
     let who = annotator(&s, &headers)?;
-    let undone = s.store.retract_last(&who).await.map_err(internal)?;
-    if let Some(p) = &undone {
-        lock(&s).retracted(&who, &p.a, &p.b, Instant::now());
-    }
-    ok(json!({ "undone": undone.map(|p| json!({ "id": p.id, "a": p.a, "b": p.b })) }))
+    let req: UndoRequest = if body.iter().all(u8::is_ascii_whitespace) {
+        UndoRequest::default()
+    } else {
+        serde_json::from_slice(&body).map_err(|e| bad(format!("not an undo request: {e}")))?
+    };
+    tokio::spawn(async move { s.undo(&who, req.id).await }).await.map_err(|e| internal(e.to_string()))?
 }
 
 async fn me(State(s): State<Arc<Served>>, headers: HeaderMap) -> Answer {
@@ -241,6 +249,39 @@ fn internal(msg: String) -> Refused {
 }
 
 impl Served {
+    /// Stores `record` if its annotator may label the pair now; one submission or undo at a
+    /// time, so the check, the store and the assignment's bookkeeping never interleave.
+    async fn submit(&self, who: &str, record: PairRecord) -> Answer {
+        let _one = self.changes.lock().await;
+        if let Some(p) = self.store.find(&record.submission).await.map_err(internal)? {
+            // A retry after a lost answer: stored before.
+            lock(self).stored(who, &p.a, &p.b);
+            return ok(json!({ "id": p.id, "repeated": true }));
+        }
+        if !lock(self).may_submit(who, &record.a, &record.b, Instant::now()) {
+            return Err(Refused(
+                StatusCode::CONFLICT,
+                format!(
+                    "{} / {} is not yours to label: you labelled it already, or someone else holds it",
+                    record.a, record.b
+                ),
+            ));
+        }
+        let stored = self.store.append(record).await.map_err(internal)?;
+        lock(self).stored(who, &stored.a, &stored.b);
+        ok(json!({ "id": stored.id, "repeated": false }))
+    }
+
+    /// Retracts the annotator's pair `id` (or their newest); it becomes their open pair again.
+    async fn undo(&self, who: &str, id: Option<String>) -> Answer {
+        let _one = self.changes.lock().await;
+        let undone = self.store.retract(who, id).await.map_err(|e| Refused(StatusCode::CONFLICT, e))?;
+        if let Some(p) = &undone {
+            lock(self).retracted(who, &p.a, &p.b, Instant::now());
+        }
+        ok(json!({ "undone": undone.map(|p| json!({ "id": p.id, "a": p.a, "b": p.b })) }))
+    }
+
     fn lease_s(&self) -> u64 {
         lock(self).lease().as_secs()
     }
@@ -289,7 +330,9 @@ impl Served {
             started_unix_ms: sub.started_unix_ms.unwrap_or(now).min(now),
             ended_unix_ms: now,
             labels,
-            submission: sub.submission,
+            // Ids are the client's own: two browsers may make the same one, so the store keys
+            // them by annotator too.
+            submission: format!("{who}:{}", sub.submission),
             content,
         })
     }
@@ -300,7 +343,8 @@ impl Served {
         anyhow::ensure!(metas.len() == 2, "{a} / {b}: not two episodes of the project");
         let parts = crate::bundle::BundleParts {
             name: self.name.clone(),
-            bundle_id: format!("{}-serve-{who}-{a}-{b}", self.name),
+            // A new id per handout: the page waits for it to change before it sends again.
+            bundle_id: format!("{}-serve-{who}-{a}-{b}-{}", self.name, self.handouts.fetch_add(1, Ordering::Relaxed)),
             scene: self.scene.clone(),
             prefs,
             scores: None,

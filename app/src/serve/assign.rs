@@ -59,7 +59,11 @@ impl Assigner {
             uniform: UniformSampler::new(seed),
             seed,
         };
-        for p in active {
+        // Pairs of episodes the project no longer has are not handed out again.
+        let known: HashSet<&str> = s.pool.iter().map(String::as_str).collect();
+        let stored: Vec<&PairRecord> =
+            active.iter().filter(|p| known.contains(p.a.as_str()) && known.contains(p.b.as_str())).collect();
+        for p in stored {
             s.stored(&p.annotator, &p.a, &p.b);
         }
         s
@@ -83,6 +87,20 @@ impl Assigner {
     pub fn holds(&mut self, annotator: &str, a: &str, b: &str, now: Instant) -> bool {
         self.expire(now);
         self.leases.get(annotator).is_some_and(|l| sampler_key(&l.a, &l.b) == sampler_key(a, b))
+    }
+
+    /// Whether a label of `annotator` on (a, b) is taken now: their open pair, or any pair that
+    /// still wants a label nobody else holds (a late answer after the lease ran out, or after a
+    /// server restart forgot the leases, is kept when it costs no one a pair), and never a second
+    /// label of theirs on one pair.
+    pub fn may_submit(&mut self, annotator: &str, a: &str, b: &str, now: Instant) -> bool {
+        if self.holds(annotator, a, b, now) {
+            return true;
+        }
+        let key = sampler_key(a, b);
+        let who = self.labelled.get(&key);
+        let theirs = who.is_some_and(|w| w.iter().any(|x| x == annotator));
+        !theirs && who.map_or(0, Vec::len) + self.leased(&key) < self.overlap
     }
 
     /// A label of `annotator` on (a, b) was stored: the pair is theirs for good, their lease ends.
@@ -210,8 +228,13 @@ mod tests {
         let (a, b) = s.next("ann", t0).unwrap();
         assert_eq!(s.next("bob", t0 + Duration::from_secs(5)), None, "the only pair is leased");
         let later = t0 + Duration::from_secs(11);
+        assert!(s.may_submit("ann", &a, &b, later), "a late answer nobody else took is kept");
         assert_eq!(s.next("bob", later).map(|(x, y)| sampler_key(&x, &y)), Some(sampler_key(&a, &b)));
         assert!(!s.holds("ann", &a, &b, later));
+        assert!(!s.may_submit("ann", &a, &b, later), "once bob holds it, ann's late answer is refused");
+        assert!(!s.may_submit("cat", &a, &b, later), "bob holds it");
+        s.stored("bob", &a, &b);
+        assert!(!s.may_submit("bob", &a, &b, later), "no second label of bob's");
     }
 
     /// The store's labels count at start, and a retraction hands the pair back to its annotator.

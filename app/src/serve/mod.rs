@@ -52,6 +52,10 @@ struct Served {
     annotators: Annotators,
     assign: Mutex<Assigner>,
     store: StoreWriter,
+    /// Held by a submission or an undo from its check to its bookkeeping.
+    changes: tokio::sync::Mutex<()>,
+    /// Bundles handed out so far (each gets its own id).
+    handouts: std::sync::atomic::AtomicU64,
     web: Option<PathBuf>,
 }
 
@@ -84,6 +88,8 @@ pub fn run(opts: &ServeOptions) -> anyhow::Result<()> {
         annotators,
         assign: Mutex::new(assign),
         store: StoreWriter::start(store)?,
+        changes: tokio::sync::Mutex::new(()),
+        handouts: std::sync::atomic::AtomicU64::new(0),
         web,
     });
     let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build().context("cannot start tokio")?;

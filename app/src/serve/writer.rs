@@ -9,8 +9,8 @@ use tokio::sync::oneshot;
 enum Command {
     /// Stores a pair (or finds the one its submission id already stored).
     Append(PairRecord, oneshot::Sender<Result<PairRecord, String>>),
-    /// Retracts the annotator's newest active pair; answers with that pair.
-    RetractLast(String, oneshot::Sender<Result<Option<PairRecord>, String>>),
+    /// Retracts the annotator's active pair with this id (None: their newest); answers with it.
+    Retract(String, Option<String>, oneshot::Sender<Result<Option<PairRecord>, String>>),
     /// The active pairs now.
     Active(oneshot::Sender<Vec<PairRecord>>),
     /// The active pair a submission id stored, if any.
@@ -32,14 +32,20 @@ impl StoreWriter {
                     Command::Append(p, reply) => {
                         let _ = reply.send(store.append_pair(p).map_err(|e| e.to_string()));
                     }
-                    Command::RetractLast(annotator, reply) => {
-                        let last =
-                            store.active_pairs().iter().rev().find(|p| p.annotator == annotator).map(|p| (*p).clone());
-                        let done = match &last {
-                            Some(p) => store.retract(&p.id, &annotator).map(|()| last.clone()),
-                            None => Ok(None),
+                    Command::Retract(annotator, id, reply) => {
+                        let pick = {
+                            let mut theirs = store.active_pairs().into_iter().rev().filter(|p| p.annotator == annotator);
+                            match &id {
+                                Some(id) => theirs.find(|p| &p.id == id).cloned(),
+                                None => theirs.next().cloned(),
+                            }
                         };
-                        let _ = reply.send(done.map_err(|e| e.to_string()));
+                        let done = match (pick, id) {
+                            (Some(p), _) => store.retract(&p.id, &annotator).map(|()| Some(p)).map_err(|e| e.to_string()),
+                            (None, Some(id)) => Err(format!("'{id}' is not an active pair of yours (undone already?)")),
+                            (None, None) => Ok(None),
+                        };
+                        let _ = reply.send(done);
                     }
                     Command::Active(reply) => {
                         let _ = reply.send(store.active_pairs().into_iter().cloned().collect());
@@ -59,9 +65,9 @@ impl StoreWriter {
         rx.await.map_err(|_| gone())?
     }
 
-    pub async fn retract_last(&self, annotator: &str) -> Result<Option<PairRecord>, String> {
+    pub async fn retract(&self, annotator: &str, id: Option<String>) -> Result<Option<PairRecord>, String> {
         let (tx, rx) = oneshot::channel();
-        self.send(Command::RetractLast(annotator.to_owned(), tx))?;
+        self.send(Command::Retract(annotator.to_owned(), id, tx))?;
         rx.await.map_err(|_| gone())?
     }
 

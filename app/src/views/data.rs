@@ -76,7 +76,8 @@ impl DataView {
         }
         let first = self.store_checked.replace(std::time::Instant::now()).is_none();
         let len = std::fs::metadata(ws.project.prefs_path()).map_or(0, |m| m.len());
-        let grew = !first && len != self.store_len;
+        // The first look re-reads too: labels written since the project was opened count.
+        let grew = first || len != self.store_len;
         self.store_len = len;
         grew
     }

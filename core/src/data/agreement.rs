@@ -1,6 +1,7 @@
 //! Who labelled what, and how far annotators agree: per annotator their pairs, labels per axis and
 //! seconds per label; per axis, on the episode pairs two or more people judged along it, the
-//! share of agreeing verdicts and Cohen's kappa (chance-corrected agreement over A / B / Equal).
+//! share of agreeing verdicts and Cohen's kappa (chance-corrected agreement over A / B / Equal,
+//! per pair of annotators, averaged).
 
 use std::collections::BTreeMap;
 
@@ -26,7 +27,8 @@ pub struct AxisAgreement {
     pub comparisons: usize,
     /// Share of those comparisons with the same verdict.
     pub agreeing: f64,
-    /// Cohen's kappa over the comparisons (none when chance agreement is already 1).
+    /// Cohen's kappa of each pair of annotators on the pairs both judged, averaged weighted by
+    /// their comparisons (none when no pair of annotators has a defined kappa).
     pub kappa: Option<f64>,
 }
 
@@ -63,29 +65,38 @@ pub fn agreement(pairs: &[PairRecord], axis_of: &dyn Fn(&str) -> String) -> Vec<
             judged.entry((axis_of(&l.axis), key.clone())).or_default().insert(p.annotator.clone(), v);
         }
     }
-    let mut per_axis: BTreeMap<String, Vec<(Verdict, Verdict)>> = BTreeMap::new();
+    // Per axis and pair of annotators (by name), their verdicts on the pairs both judged.
+    let mut per_axis: BTreeMap<String, BTreeMap<(String, String), Vec<(Verdict, Verdict)>>> = BTreeMap::new();
     for ((axis, _), who) in judged {
-        let v: Vec<Verdict> = who.into_values().collect();
+        let v: Vec<(String, Verdict)> = who.into_iter().collect();
         for i in 0..v.len() {
             for j in i + 1..v.len() {
-                per_axis.entry(axis.clone()).or_default().push((v[i], v[j]));
+                let raters = (v[i].0.clone(), v[j].0.clone());
+                per_axis.entry(axis.clone()).or_default().entry(raters).or_default().push((v[i].1, v[j].1));
             }
         }
     }
     per_axis
         .into_iter()
-        .map(|(axis, c)| {
-            let n = c.len() as f64;
-            let agreeing = c.iter().filter(|(x, y)| x == y).count() as f64 / n;
-            let share = |first: bool, v: Verdict| {
-                c.iter().filter(|(x, y)| if first { *x == v } else { *y == v }).count() as f64 / n
-            };
-            let chance: f64 =
-                [Verdict::A, Verdict::B, Verdict::Equal].iter().map(|&v| share(true, v) * share(false, v)).sum();
-            let kappa = (chance < 1.0 - 1e-12).then(|| (agreeing - chance) / (1.0 - chance));
-            AxisAgreement { axis, comparisons: c.len(), agreeing, kappa }
+        .map(|(axis, by_raters)| {
+            let comparisons: usize = by_raters.values().map(Vec::len).sum();
+            let agree = by_raters.values().flatten().filter(|(x, y)| x == y).count();
+            // Cohen's kappa of each pair of annotators, weighted by their comparisons.
+            let kappas: Vec<(f64, usize)> = by_raters.values().filter_map(|c| cohen(c).map(|k| (k, c.len()))).collect();
+            let weight: usize = kappas.iter().map(|(_, n)| n).sum();
+            let kappa = (weight > 0).then(|| kappas.iter().map(|(k, n)| k * *n as f64).sum::<f64>() / weight as f64);
+            AxisAgreement { axis, comparisons, agreeing: agree as f64 / comparisons as f64, kappa }
         })
         .collect()
+}
+
+/// Cohen's kappa of two raters' verdicts on the same items (none when chance agreement is 1).
+fn cohen(c: &[(Verdict, Verdict)]) -> Option<f64> {
+    let n = c.len() as f64;
+    let agreeing = c.iter().filter(|(x, y)| x == y).count() as f64 / n;
+    let share = |first: bool, v: Verdict| c.iter().filter(|(x, y)| if first { *x == v } else { *y == v }).count() as f64 / n;
+    let chance: f64 = [Verdict::A, Verdict::B, Verdict::Equal].iter().map(|&v| share(true, v) * share(false, v)).sum();
+    (chance < 1.0 - 1e-12).then(|| (agreeing - chance) / (1.0 - chance))
 }
 
 #[cfg(test)]
@@ -154,5 +165,28 @@ mod tests {
         assert_eq!((a[0].axis.as_str(), a[0].comparisons), ("speed", 4));
         assert!((a[0].agreeing - 0.75).abs() < 1e-9);
         assert!((a[0].kappa.unwrap() - 0.5).abs() < 1e-9, "{:?}", a[0].kappa);
+    }
+
+    /// Three annotators: each pair of them gets its own kappa, weighted by its comparisons.
+    #[test]
+    fn kappa_is_per_pair_of_annotators() {
+        let mut p = vec![
+            pair("ann", "e0", "e1", &[("speed", Verdict::A, 1.0)]),
+            pair("bob", "e0", "e1", &[("speed", Verdict::A, 1.0)]),
+            pair("ann", "e2", "e3", &[("speed", Verdict::A, 1.0)]),
+            pair("bob", "e2", "e3", &[("speed", Verdict::A, 1.0)]),
+            pair("ann", "e4", "e5", &[("speed", Verdict::B, 1.0)]),
+            pair("bob", "e4", "e5", &[("speed", Verdict::B, 1.0)]),
+            pair("ann", "e6", "e7", &[("speed", Verdict::B, 1.0)]),
+            pair("bob", "e6", "e7", &[("speed", Verdict::A, 1.0)]),
+        ];
+        // ann and cat agree on both of theirs: kappa 1; ann and bob 0.5 (as above).
+        p.push(pair("ann", "e8", "e9", &[("speed", Verdict::A, 1.0)]));
+        p.push(pair("cat", "e8", "e9", &[("speed", Verdict::A, 1.0)]));
+        p.push(pair("ann", "e10", "e11", &[("speed", Verdict::B, 1.0)]));
+        p.push(pair("cat", "e10", "e11", &[("speed", Verdict::B, 1.0)]));
+        let a = agreement(&p, &same);
+        assert_eq!(a[0].comparisons, 6);
+        assert!((a[0].kappa.unwrap() - (0.5 * 4.0 + 1.0 * 2.0) / 6.0).abs() < 1e-9, "{:?}", a[0].kappa);
     }
 }
