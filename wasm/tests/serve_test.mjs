@@ -1,4 +1,4 @@
-// `fpl serve` with two annotators in two browser contexts (headless Debian Chromium through
+// `fpl serve` with two annotators in two browsers (headless Debian Chromium through
 // playwright-core), against the real web build and a real project: each labels 5 pairs at the
 // same time in the Annotate view; the project's store then holds 10 pairs, 5 per annotator, no
 // pair labelled by both (overlap 1); an undo in one page retracts only that person's last pair.
@@ -64,19 +64,26 @@ function activePairs() {
   return entries.filter((e) => e.type === 'pair' && !retracted.has(e.id));
 }
 
-const browser = await chromium.launch({
+// One browser process per annotator, as two people at two machines: each page stays in the
+// foreground (pages of one browser can be throttled while another has the focus).
+const launch = () => chromium.launch({
   executablePath: CHROMIUM,
   headless: true,
   args: [
     '--headless', '--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run',
     '--disable-background-networking', '--disable-component-update', '--disable-sync',
+    '--disable-background-timer-throttling', '--disable-renderer-backgrounding',
+    '--disable-backgrounding-occluded-windows',
     '--use-angle=swiftshader', '--enable-unsafe-swiftshader',
   ],
 });
+const browsers = [];
 let exitCode = 0;
 try {
   const pages = {};
   for (const name of ['ann', 'bob']) {
+    const browser = await launch();
+    browsers.push(browser);
     const context = await browser.newContext({ viewport: { width: 1280, height: 800 } });
     const page = await context.newPage();
     const lines = [];
@@ -164,7 +171,7 @@ try {
   console.error(`serve test: FAILED: ${e.stack || e}`);
   exitCode = 1;
 } finally {
-  await browser.close();
+  for (const b of browsers) await b.close();
   server.kill();
   fs.rmSync(work, { recursive: true, force: true });
 }
