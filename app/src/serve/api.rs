@@ -119,7 +119,11 @@ async fn bundle(State(s): State<Arc<Served>>, headers: HeaderMap, Query(q): Quer
         .into_iter()
         .filter(|p| fpl_core::oracle::sampler_key(&p.a, &p.b) != key)
         .map(|p| {
-            let labels = p.labels.into_iter().map(|l| AxisLabel { axis: l.axis, verdict: Verdict::Equal, seconds: 0.0 }).collect();
+            let labels = p
+                .labels
+                .into_iter()
+                .map(|l| AxisLabel { axis: l.axis, verdict: Verdict::Equal, seconds: 0.0 })
+                .collect();
             StoreEntry::Pair(PairRecord {
                 id: p.id,
                 annotator: "others".into(),

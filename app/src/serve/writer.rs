@@ -34,14 +34,17 @@ impl StoreWriter {
                     }
                     Command::Retract(annotator, id, reply) => {
                         let pick = {
-                            let mut theirs = store.active_pairs().into_iter().rev().filter(|p| p.annotator == annotator);
+                            let mut theirs =
+                                store.active_pairs().into_iter().rev().filter(|p| p.annotator == annotator);
                             match &id {
                                 Some(id) => theirs.find(|p| &p.id == id).cloned(),
                                 None => theirs.next().cloned(),
                             }
                         };
                         let done = match (pick, id) {
-                            (Some(p), _) => store.retract(&p.id, &annotator).map(|()| Some(p)).map_err(|e| e.to_string()),
+                            (Some(p), _) => {
+                                store.retract(&p.id, &annotator).map(|()| Some(p)).map_err(|e| e.to_string())
+                            }
                             (None, Some(id)) => Err(format!("'{id}' is not an active pair of yours (undone already?)")),
                             (None, None) => Ok(None),
                         };

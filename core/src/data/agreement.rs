@@ -53,6 +53,9 @@ pub fn annotators(pairs: &[PairRecord], axis_of: &dyn Fn(&str) -> String) -> Vec
         .collect()
 }
 
+/// Two annotators (by name) -> their verdicts on the pairs both judged.
+type ByRaters = BTreeMap<(String, String), Vec<(Verdict, Verdict)>>;
+
 /// Per axis with at least one comparison, sorted by axis.
 pub fn agreement(pairs: &[PairRecord], axis_of: &dyn Fn(&str) -> String) -> Vec<AxisAgreement> {
     // (axis, unordered pair) -> (annotator, verdict for the pair in sorted order), one per person.
@@ -66,7 +69,7 @@ pub fn agreement(pairs: &[PairRecord], axis_of: &dyn Fn(&str) -> String) -> Vec<
         }
     }
     // Per axis and pair of annotators (by name), their verdicts on the pairs both judged.
-    let mut per_axis: BTreeMap<String, BTreeMap<(String, String), Vec<(Verdict, Verdict)>>> = BTreeMap::new();
+    let mut per_axis: BTreeMap<String, ByRaters> = BTreeMap::new();
     for ((axis, _), who) in judged {
         let v: Vec<(String, Verdict)> = who.into_iter().collect();
         for i in 0..v.len() {
@@ -94,7 +97,8 @@ pub fn agreement(pairs: &[PairRecord], axis_of: &dyn Fn(&str) -> String) -> Vec<
 fn cohen(c: &[(Verdict, Verdict)]) -> Option<f64> {
     let n = c.len() as f64;
     let agreeing = c.iter().filter(|(x, y)| x == y).count() as f64 / n;
-    let share = |first: bool, v: Verdict| c.iter().filter(|(x, y)| if first { *x == v } else { *y == v }).count() as f64 / n;
+    let share =
+        |first: bool, v: Verdict| c.iter().filter(|(x, y)| if first { *x == v } else { *y == v }).count() as f64 / n;
     let chance: f64 = [Verdict::A, Verdict::B, Verdict::Equal].iter().map(|&v| share(true, v) * share(false, v)).sum();
     (chance < 1.0 - 1e-12).then(|| (agreeing - chance) / (1.0 - chance))
 }
