@@ -23,7 +23,7 @@
       <geom class="nut" name="nut_bar_ny" pos="0 -0.03325 0" size="0.03125 0.0105 0.01"/>
       <geom class="nut" name="nut_handle" pos="0.054 0 0" size="0.02525 0.015875 0.01"/>
     </body>
-<!-- GRIPPER -->
+    <include file="gripper.xml"/>
   </worldbody>
   <equality>
     <weld name="grasp_nut" body1="hand" body2="nut" active="false" solref="0.004 1" solimp="0.95 0.99 0.001"/>

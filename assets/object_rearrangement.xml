@@ -35,7 +35,7 @@
       <freejoint name="can"/>
       <geom name="can" type="cylinder" size="0.03 0.04" density="100" friction="0.95 0.3 0.1" condim="4" rgba="0.75 0.15 0.15 1"/>
     </body>
-<!-- GRIPPER -->
+    <include file="gripper.xml"/>
   </worldbody>
   <equality>
     <weld name="grasp_bread" body1="hand" body2="bread" active="false" solref="0.004 1" solimp="0.95 0.99 0.001"/>

@@ -35,3 +35,20 @@ fn missing_mjcf_names_the_file() {
     let err = load_mjcf(std::path::Path::new("/nonexistent/scene.xml")).unwrap_err();
     assert!(err.to_string().contains("/nonexistent/scene.xml"), "{err}");
 }
+
+/// The task scenes load from `assets/` as they are, the way MuJoCo's own tools (`python -m
+/// mujoco.viewer --mjcf assets/bimodal_square.xml`) load them: the same C loader resolves their
+/// `<include file="gripper.xml"/>` next to the file, and the model is the one the tasks compile.
+#[test]
+fn task_scenes_load_from_disk_with_their_included_gripper() {
+    for (file, xml) in [
+        ("bimodal_square.xml", include_str!("../../assets/bimodal_square.xml")),
+        ("object_rearrangement.xml", include_str!("../../assets/object_rearrangement.xml")),
+    ] {
+        let from_disk = load_mjcf(&fpl_core::paths::assets_dir().join(file)).unwrap();
+        assert!(from_disk.body("hand").is_some(), "{file}: no gripper");
+        let in_memory = fpl_core::sim::world::compile(xml).unwrap();
+        let sizes = |m: &fpl_core::sim::MjModel| (m.ffi().nbody, m.ffi().ngeom, m.ffi().nq, m.ffi().neq);
+        assert_eq!(sizes(&from_disk), sizes(&in_memory), "{file}");
+    }
+}

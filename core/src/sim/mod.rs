@@ -73,8 +73,6 @@ pub trait Task: Send {
     }
     /// The drawable scene.
     fn scene(&self) -> SceneDesc;
-    /// The MJCF the task compiled.
-    fn mjcf(&self) -> &str;
     /// Where the grip point is now.
     fn hand_pos(&self) -> [f64; 3] {
         self.world().hand_pos()

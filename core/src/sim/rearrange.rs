@@ -1,7 +1,7 @@
 //! Object Rearrangement: bread then can, each into its compartment of the target bin, neither
 //! released from higher than [`DROP_HEIGHT_M`].
 
-use super::world::{GraspableSpec, World, with_gripper};
+use super::world::{GraspableSpec, World};
 use super::{StepResult, Task, push_f32};
 use crate::Result;
 use crate::data::{Event, EventKind, Outcome, RearrangeOutcome, SceneDesc, TaskKind};
@@ -44,7 +44,6 @@ const HALF_HEIGHT: [f64; 2] = [0.02, 0.04];
 /// The Object Rearrangement task.
 pub struct ObjectRearrangement {
     world: World,
-    xml: String,
     bodies: [usize; 2],
     t: usize,
     /// Step at which each object was last seen entering its compartment (cleared if it leaves).
@@ -58,8 +57,7 @@ pub struct ObjectRearrangement {
 impl ObjectRearrangement {
     /// Builds the task.
     pub fn new() -> Result<Self> {
-        let xml = with_gripper(MJCF);
-        let mut world = World::new(&xml)?;
+        let mut world = World::new(MJCF)?;
         world.support_height_m = BIN_FLOOR_Z;
         world.bounds = [[-0.15, 0.35], [-0.55, 0.6], [0.8, 1.25]];
         for (name, half_width) in [("bread", 0.025), ("can", 0.03)] {
@@ -75,7 +73,6 @@ impl ObjectRearrangement {
         let bodies = [world.body("bread")?, world.body("can")?];
         let mut task = Self {
             world,
-            xml,
             bodies,
             t: 0,
             placed_step: [None; 2],
@@ -244,10 +241,6 @@ impl Task for ObjectRearrangement {
 
     fn scene(&self) -> SceneDesc {
         self.world.scene(TaskKind::ObjectRearrangement)
-    }
-
-    fn mjcf(&self) -> &str {
-        &self.xml
     }
 
     fn object_pos(&self, name: &str) -> Option<[f64; 3]> {

@@ -1,6 +1,6 @@
 //! Bimodal Square: put the square nut on the RIGHT peg (the inverted variant: the LEFT peg).
 
-use super::world::{GraspableSpec, World, with_gripper};
+use super::world::{GraspableSpec, World};
 use super::{StepResult, Task, push_f32};
 use crate::Result;
 use crate::data::{Event, EventKind, Outcome, Peg, SceneDesc, TaskKind};
@@ -45,7 +45,6 @@ const MJCF: &str = include_str!("../../../assets/bimodal_square.xml");
 pub struct BimodalSquare {
     kind: TaskKind,
     world: World,
-    xml: String,
     nut: usize,
     t: usize,
     peg_seen: Peg,
@@ -55,8 +54,7 @@ pub struct BimodalSquare {
 impl BimodalSquare {
     /// Builds the task; `kind` is `BimodalSquare` or `BimodalSquareInverted`.
     pub fn new(kind: TaskKind) -> Result<Self> {
-        let xml = with_gripper(MJCF);
-        let mut world = World::new(&xml)?;
+        let mut world = World::new(MJCF)?;
         world.support_height_m = TABLE_TOP_Z;
         world.add_graspable(&GraspableSpec {
             name: "nut",
@@ -67,7 +65,7 @@ impl BimodalSquare {
             tolerance_m: [0.02, 0.015, 0.02],
         })?;
         let nut = world.body("nut")?;
-        let mut task = Self { kind, world, xml, nut, t: 0, peg_seen: Peg::None, first_success: None };
+        let mut task = Self { kind, world, nut, t: 0, peg_seen: Peg::None, first_success: None };
         task.reset(0);
         Ok(task)
     }
@@ -179,10 +177,6 @@ impl Task for BimodalSquare {
 
     fn scene(&self) -> SceneDesc {
         self.world.scene(self.kind.data_task())
-    }
-
-    fn mjcf(&self) -> &str {
-        &self.xml
     }
 
     fn object_pos(&self, name: &str) -> Option<[f64; 3]> {

@@ -46,15 +46,23 @@ pub struct World {
     pub support_height_m: f64,
 }
 
-/// Splices the gripper into a task MJCF at its `<!-- GRIPPER -->` marker.
-pub fn with_gripper(task_xml: &str) -> String {
-    task_xml.replace("<!-- GRIPPER -->", include_str!("../../../assets/gripper.xml"))
+/// The gripper the task scenes include (`<include file="gripper.xml"/>` in their worldbody).
+const GRIPPER: &str = include_str!("../../../assets/gripper.xml");
+
+/// Compiles a task scene as MuJoCo's own tools load it from `assets/`: the scene and the
+/// gripper file it includes, here from memory (MuJoCo's virtual file system).
+pub fn compile(task_xml: &str) -> Result<MjModel> {
+    let bad = |e: &dyn std::fmt::Display| Error::Sim(format!("MJCF failed to compile: {e}"));
+    let mut vfs = mujoco_rs::wrappers::MjVfs::new();
+    vfs.add_from_buffer("scene.xml", task_xml.as_bytes()).map_err(|e| bad(&e))?;
+    vfs.add_from_buffer("gripper.xml", GRIPPER.as_bytes()).map_err(|e| bad(&e))?;
+    MjModel::from_xml_vfs("scene.xml", &vfs).map_err(|e| bad(&e))
 }
 
 impl World {
-    /// Compiles `xml` and looks up the gripper.
+    /// Compiles the task scene `xml` (see [`compile`]) and looks up the gripper.
     pub fn new(xml: &str) -> Result<Self> {
-        let model = MjModel::from_xml_string(xml).map_err(|e| Error::Sim(format!("MJCF failed to compile: {e}")))?;
+        let model = compile(xml)?;
         let model = Box::new(model);
         let hand_body = body_id(&model, "hand")?;
         let hand_mocap = usize::try_from(model.body_mocapid()[hand_body])
