@@ -91,6 +91,10 @@ enum Command {
         mistake_rate: f64,
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// Pairs the current reward model is least sure about first (the workbench's
+        /// most-uncertain queue) instead of uniform pairs.
+        #[arg(long)]
+        uncertain: bool,
     },
     /// The axis vocabulary, suggested synonym groups and the policy axes.
     Axes {
@@ -601,13 +605,13 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             print!("{}", cli::demos::run_with(task.kind(), n, seed, &project, force, discard_labels, mix.mix())?);
             Ok(())
         }
-        Command::Annotate { oracle, pairs, project, single, mistake_rate, seed } => {
+        Command::Annotate { oracle, pairs, project, single, mistake_rate, seed, uncertain } => {
             if !oracle {
                 anyhow::bail!(
                     "interactive annotation happens in the workbench (run `fpl`); pass --oracle to label with the simulated annotator"
                 );
             }
-            let args = cli::annotate::AnnotateArgs { project: &project, pairs, single, mistake_rate, seed };
+            let args = cli::annotate::AnnotateArgs { project: &project, pairs, single, mistake_rate, seed, uncertain };
             print!("{}", cli::annotate::run(&args)?);
             Ok(())
         }

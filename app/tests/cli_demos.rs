@@ -41,8 +41,15 @@ fn replacing_labelled_demos_keeps_labels_only_where_the_episodes_stay_the_same()
     let dir = tempfile::tempdir().unwrap();
     let root = dir.path().join("proj");
     demos::run(TaskKind::BimodalSquare, 4, 1, &root, false).unwrap();
-    annotate::run(&annotate::AnnotateArgs { project: &root, pairs: 3, single: false, mistake_rate: 0.0, seed: 1 })
-        .unwrap();
+    annotate::run(&annotate::AnnotateArgs {
+        project: &root,
+        pairs: 3,
+        single: false,
+        mistake_rate: 0.0,
+        seed: 1,
+        uncertain: false,
+    })
+    .unwrap();
     let active = || PreferenceStore::open(&Project::open(&root).unwrap().prefs_path()).unwrap().active_pairs().len();
     assert_eq!(active(), 3);
 

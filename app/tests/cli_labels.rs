@@ -9,7 +9,14 @@ fn oracle_labels_group_into_policy_axes_and_round_trip() {
     let dir = tempfile::tempdir().unwrap();
     let root = dir.path().join("proj");
     demos::run(TaskKind::BimodalSquare, 8, 3, &root, false).unwrap();
-    let args = annotate::AnnotateArgs { project: &root, pairs: 20, single: false, mistake_rate: 0.0, seed: 4 };
+    let args = annotate::AnnotateArgs {
+        project: &root,
+        pairs: 20,
+        single: false,
+        mistake_rate: 0.0,
+        seed: 4,
+        uncertain: false,
+    };
     let out = annotate::run(&args).unwrap();
     assert!(out.contains("appended 20 pairs (40 labels)"), "{out}");
 

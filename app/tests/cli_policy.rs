@@ -23,8 +23,15 @@ fn policy_train_and_eval_commands() {
     demos::run(TaskKind::BimodalSquare, 8, 5, &root, false).unwrap();
     let err = policy::train(&root, "fpl", &small_opts(5)).unwrap_err().to_string();
     assert!(err.contains("no reward model"), "{err}");
-    annotate::run(&annotate::AnnotateArgs { project: &root, pairs: 10, single: false, mistake_rate: 0.0, seed: 1 })
-        .unwrap();
+    annotate::run(&annotate::AnnotateArgs {
+        project: &root,
+        pairs: 10,
+        single: false,
+        mistake_rate: 0.0,
+        seed: 1,
+        uncertain: false,
+    })
+    .unwrap();
     axes::run(&root, true, None).unwrap();
     reward::train(&root, ModeArg::Text, &RewardOptions { epochs: 2, stride: 16, ..RewardOptions::default() }).unwrap();
     let out = policy::train(&root, "fpl", &small_opts(20)).unwrap();

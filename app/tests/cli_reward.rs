@@ -16,6 +16,7 @@ fn labelled(dir: &std::path::Path, n: usize, demo_seed: u64, pairs: usize, label
         single: false,
         mistake_rate: 0.0,
         seed: label_seed,
+        uncertain: false,
     })
     .unwrap();
     root

@@ -4,7 +4,7 @@ use std::path::Path;
 
 use anyhow::bail;
 use fpl_core::data::{PreferenceStore, Project};
-use fpl_core::oracle::{Oracle, OracleConfig, annotate_with};
+use fpl_core::oracle::{Oracle, OracleConfig, PairSampler, UncertaintySampler, UniformSampler, annotate_with};
 
 /// Options of `fpl annotate`.
 pub struct AnnotateArgs<'a> {
@@ -13,6 +13,8 @@ pub struct AnnotateArgs<'a> {
     pub single: bool,
     pub mistake_rate: f64,
     pub seed: u64,
+    /// Pairs the current reward model is least sure about first (as the workbench's queue).
+    pub uncertain: bool,
 }
 
 /// Appends `pairs` oracle-labelled pairs; returns the report to print.
@@ -39,7 +41,22 @@ pub fn run(args: &AnnotateArgs<'_>) -> anyhow::Result<String> {
     let pool: Vec<String> = episodes.iter().map(|m| m.id.clone()).collect();
     let bar = super::progress_bar(args.pairs as u64, "annotate");
     let mut labels = 0;
-    let added = annotate_with(&project, &pool, &mut oracle, args.pairs, args.seed ^ already as u64, &mut |p| {
+    let seed = args.seed ^ already as u64;
+    let scores = if args.uncertain {
+        let s = crate::workspace::load_scores(args.project).map_err(anyhow::Error::msg)?;
+        Some(s.ok_or_else(|| anyhow::anyhow!("--uncertain needs a trained reward model (fpl reward train)"))?)
+    } else {
+        None
+    };
+    let mut uniform = UniformSampler::new(seed);
+    let mut uncertain = scores.as_ref().map(|sc| {
+        UncertaintySampler::new(seed, 64, |a: &str, b: &str| crate::annotate::session::uncertainty(sc, a, b))
+    });
+    let sampler: &mut dyn PairSampler = match &mut uncertain {
+        Some(u) => u,
+        None => &mut uniform,
+    };
+    let added = annotate_with(&project, &pool, &mut oracle, args.pairs, sampler, &mut |p| {
         labels += p.labels.len();
         bar.inc(1);
     })?;

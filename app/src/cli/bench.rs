@@ -77,6 +77,7 @@ pub fn reward(epochs: usize, export: Option<&std::path::Path>) -> anyhow::Result
         single: false,
         mistake_rate: 0.0,
         seed: 0,
+        uncertain: false,
     })?;
     super::axes::run(&root, true, None)?;
     let project = fpl_core::data::Project::open(&root)?;

@@ -47,8 +47,15 @@ pub fn labelled_project(dir: &Path, train: bool) {
     use fpl_app::cli::args::ModeArg;
     use fpl_app::cli::{annotate, axes, demos, reward};
     demos::run(TaskKind::BimodalSquare, 10, 5, dir, false).unwrap();
-    annotate::run(&annotate::AnnotateArgs { project: dir, pairs: 12, single: false, mistake_rate: 0.0, seed: 1 })
-        .unwrap();
+    annotate::run(&annotate::AnnotateArgs {
+        project: dir,
+        pairs: 12,
+        single: false,
+        mistake_rate: 0.0,
+        seed: 1,
+        uncertain: false,
+    })
+    .unwrap();
     axes::run(dir, true, None).unwrap();
     if train {
         let opts = fpl_core::reward::RewardOptions { epochs: 3, stride: 16, ..Default::default() };

@@ -9,23 +9,23 @@ use crate::{Error, Result};
 /// Appends `n` pairs drawn uniformly (seeded) from `pool`, labelled by `oracle`; a pair the
 /// annotator already labelled is not drawn again. Returns the pairs added.
 pub fn annotate(project: &Project, pool: &[String], oracle: &mut Oracle, n: usize, seed: u64) -> Result<usize> {
-    annotate_with(project, pool, oracle, n, seed, &mut |_| {})
+    annotate_with(project, pool, oracle, n, &mut UniformSampler::new(seed), &mut |_| {})
 }
 
-/// [`annotate`], calling `on_pair` with each stored pair (progress bars, counts).
+/// [`annotate`] with pairs from `sampler` (uniform, or most-uncertain first), calling `on_pair`
+/// with each stored pair (progress bars, counts).
 pub fn annotate_with(
     project: &Project,
     pool: &[String],
     oracle: &mut Oracle,
     n: usize,
-    seed: u64,
+    sampler: &mut dyn PairSampler,
     on_pair: &mut dyn FnMut(&PairRecord),
 ) -> Result<usize> {
     let mut store = PreferenceStore::open(&project.prefs_path())?;
     let annotator = oracle.annotator_id();
     let mut done: HashSet<(String, String)> =
         store.active_pairs().iter().filter(|p| p.annotator == annotator).map(|p| sampler_key(&p.a, &p.b)).collect();
-    let mut sampler = UniformSampler::new(seed);
     let mut added = 0;
     for _ in 0..n {
         let Some((a, b)) = sampler.next_pair(pool, &done) else { break };
