@@ -19,6 +19,10 @@ fn oracle_labels_group_into_policy_axes_and_round_trip() {
     };
     let out = annotate::run(&args).unwrap();
     assert!(out.contains("appended 20 pairs (40 labels)"), "{out}");
+    // Most-uncertain pairs need a model's scores: without one, a clear refusal and nothing added.
+    let err = annotate::run(&annotate::AnnotateArgs { uncertain: true, ..args }).unwrap_err().to_string();
+    assert!(err.contains("--uncertain needs a trained reward model"), "{err}");
+    assert_eq!(PreferenceStore::open(&root.join("preferences.jsonl")).unwrap().active_pairs().len(), 20);
 
     let out = axes::run(&root, true, None).unwrap();
     let l = PolicyAxes::load(&root).unwrap().unwrap();
