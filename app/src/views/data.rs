@@ -144,7 +144,7 @@ impl DataView {
         egui::Panel::right("fpl_data_preview").default_size(480.0).min_size(420.0).resizable(true).show(ui, |ui| {
             self.preview_ui(ui, ws);
         });
-        egui::Panel::bottom("fpl_data_annotators").resizable(true).show(ui, |ui| {
+        egui::Panel::bottom("fpl_data_annotators").resizable(true).default_size(200.0).min_size(60.0).show(ui, |ui| {
             egui::CollapsingHeader::new("Annotators").default_open(true).show(ui, |ui| {
                 egui::ScrollArea::vertical()
                     .max_height(220.0)
