@@ -346,50 +346,75 @@ enum PolicyCommand {
     },
 }
 
+/// `fpl reward train`.
+#[derive(clap::Args)]
+struct RewardTrainArgs {
+    #[arg(long)]
+    project: PathBuf,
+    #[arg(long, value_enum, default_value_t = ModeArg::Text)]
+    mode: ModeArg,
+    #[arg(long, default_value_t = 80)]
+    epochs: usize,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// AdamW learning rate.
+    #[arg(long, default_value_t = 2e-3)]
+    lr: f64,
+    /// Comparisons per batch.
+    #[arg(long, default_value_t = 16)]
+    batch: usize,
+    /// Observation stride (every n-th step is a token).
+    #[arg(long, default_value_t = 4)]
+    stride: usize,
+    /// Attention window in tokens (default: the whole prefix).
+    #[arg(long)]
+    window: Option<usize>,
+
+    /// Transformer width.
+    #[arg(long, default_value_t = 64)]
+    d_model: usize,
+    /// Weight of the per-step rewards' total variation (mean over episodes of sum |g_t|) in
+    /// the loss: favours curves that are flat except where something happens.
+    #[arg(long, default_value_t = 0.0)]
+    tv: f64,
+    /// The position code added to every token: slow removes the ripple from the per-step
+    /// rewards (better localized) at some cost in speed-axis accuracy.
+    #[arg(long, value_enum, default_value = "sinusoid")]
+    position: cli::args::PositionArg,
+    /// What each step's reward is: the increase of the head's value along the prefix, or the
+    /// value itself (every step trained, the paper's sum of per-prefix scores).
+    #[arg(long, value_enum, default_value = "increment")]
+    step_reward: cli::args::StepRewardArg,
+    /// The saved model's name (default reward-<mode>-s<seed>); it becomes the current model.
+    #[arg(long)]
+    name: Option<String>,
+}
+
+impl RewardTrainArgs {
+    /// The project, the conditioning mode and the training options.
+    fn into_parts(self) -> (PathBuf, ModeArg, fpl_core::reward::RewardOptions) {
+        let opts = fpl_core::reward::RewardOptions {
+            epochs: self.epochs,
+            seed: self.seed,
+            lr: self.lr,
+            batch: self.batch,
+            stride: self.stride,
+            window: self.window,
+            d_model: self.d_model,
+            total_variation: self.tv,
+            position: self.position.position(),
+            step_reward: self.step_reward.step_reward(),
+            name: self.name,
+            ..Default::default()
+        };
+        (self.project, self.mode, opts)
+    }
+}
+
 #[derive(Subcommand)]
 enum RewardCommand {
     /// Train on the project's labels (multi-axis Bradley-Terry) and score every episode.
-    Train {
-        #[arg(long)]
-        project: PathBuf,
-        #[arg(long, value_enum, default_value_t = ModeArg::Text)]
-        mode: ModeArg,
-        #[arg(long, default_value_t = 80)]
-        epochs: usize,
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-        /// AdamW learning rate.
-        #[arg(long, default_value_t = 2e-3)]
-        lr: f64,
-        /// Comparisons per batch.
-        #[arg(long, default_value_t = 16)]
-        batch: usize,
-        /// Observation stride (every n-th step is a token).
-        #[arg(long, default_value_t = 4)]
-        stride: usize,
-        /// Attention window in tokens (default: the whole prefix).
-        #[arg(long)]
-        window: Option<usize>,
-
-        /// Transformer width.
-        #[arg(long, default_value_t = 64)]
-        d_model: usize,
-        /// Weight of the per-step rewards' total variation (mean over episodes of sum |g_t|) in
-        /// the loss: favours curves that are flat except where something happens.
-        #[arg(long, default_value_t = 0.0)]
-        tv: f64,
-        /// The position code added to every token: slow removes the ripple from the per-step
-        /// rewards (better localized) at some cost in speed-axis accuracy.
-        #[arg(long, value_enum, default_value = "sinusoid")]
-        position: cli::args::PositionArg,
-        /// What each step's reward is: the increase of the head's value along the prefix, or the
-        /// value itself (every step trained, the paper's sum of per-prefix scores).
-        #[arg(long, value_enum, default_value = "increment")]
-        step_reward: cli::args::StepRewardArg,
-        /// The saved model's name (default reward-<mode>-s<seed>); it becomes the current model.
-        #[arg(long)]
-        name: Option<String>,
-    },
+    Train(RewardTrainArgs),
     /// Per-axis summaries of the current model's scores, or of one typed axis.
     Score {
         #[arg(long)]
@@ -650,38 +675,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             print!("{}", cli::prefs::import(&project, &from)?);
             Ok(())
         }
-        Command::Reward {
-            command:
-                RewardCommand::Train {
-                    project,
-                    mode,
-                    epochs,
-                    seed,
-                    lr,
-                    batch,
-                    stride,
-                    window,
-                    d_model,
-                    tv,
-                    position,
-                    step_reward,
-                    name,
-                },
-        } => {
-            let opts = fpl_core::reward::RewardOptions {
-                epochs,
-                seed,
-                lr,
-                batch,
-                stride,
-                window,
-                d_model,
-                total_variation: tv,
-                position: position.position(),
-                step_reward: step_reward.step_reward(),
-                name,
-                ..Default::default()
-            };
+        Command::Reward { command: RewardCommand::Train(args) } => {
+            let (project, mode, opts) = args.into_parts();
             print!("{}", cli::reward::train(&project, mode, &opts)?);
             Ok(())
         }

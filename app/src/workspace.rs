@@ -5,8 +5,10 @@ use std::collections::{BTreeMap, HashMap, HashSet};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use fpl_core::axes::vocabulary;
-use fpl_core::data::{Episode, PairRecord, PreferenceStore, Project, SceneDesc, read_json};
+use fpl_core::axes::{normalize, vocabulary};
+use fpl_core::data::{
+    AnnotatorSummary, AxisAgreement, Episode, PairRecord, PreferenceStore, Project, SceneDesc, read_json,
+};
 use fpl_core::oracle::sampler_key;
 use fpl_core::reward::folder::{RewardStats, Scores, current_model, model_dir};
 
@@ -121,24 +123,30 @@ pub struct Workspace {
     pub open_secs: f64,
     /// The axis vocabulary of the active pairs (phrasing, count), most used first.
     vocab: Vec<(String, usize)>,
+    /// Per annotator and per axis agreement of the active pairs (the Annotators panel).
+    annotators: Vec<AnnotatorSummary>,
+    agreement: Vec<AxisAgreement>,
 }
 
 impl Workspace {
     /// Takes over a loaded project; the store moves to its worker thread.
     pub fn new(loaded: LoadedProject, ctx: &egui::Context) -> Self {
         let active_pairs: Vec<PairRecord> = loaded.store.active_pairs().into_iter().cloned().collect();
-        let vocab = vocabulary(active_pairs.iter());
-        Self {
-            vocab,
+        let mut ws = Self {
+            vocab: Vec::new(),
+            annotators: Vec::new(),
+            agreement: Vec::new(),
             episodes: EpisodeSource::Folder(Arc::clone(&loaded.project)),
             project: loaded.project,
             scene: loaded.scene.map(Arc::new),
             store: StoreWorker::spawn(loaded.store, ctx.clone()),
-            active_pairs,
+            active_pairs: Vec::new(),
             warnings: loaded.warnings,
             scores: loaded.scores.map(Arc::new),
             open_secs: loaded.open_secs,
-        }
+        };
+        ws.set_active_pairs(active_pairs);
+        ws
     }
 
     /// A project held in memory (the web build): its index, scene, episodes, store and scores.
@@ -150,17 +158,21 @@ impl Workspace {
         scores: Option<BTreeMap<String, Vec<f32>>>,
     ) -> Self {
         let active_pairs = store.active_pairs().unwrap_or_default();
-        Self {
-            vocab: vocabulary(active_pairs.iter()),
+        let mut ws = Self {
+            vocab: Vec::new(),
+            annotators: Vec::new(),
+            agreement: Vec::new(),
             project: Arc::new(project),
             episodes: EpisodeSource::Memory(Arc::new(episodes)),
             scene: Ok(Arc::new(scene)),
             store,
-            active_pairs,
+            active_pairs: Vec::new(),
             warnings: Vec::new(),
             scores: scores.map(Arc::new),
             open_secs: 0.0,
-        }
+        };
+        ws.set_active_pairs(active_pairs);
+        ws
     }
 
     /// The project folder.
@@ -183,9 +195,23 @@ impl Workspace {
         &self.vocab
     }
 
-    /// Takes the store's active pairs after a write or a reload.
+    /// Per annotator: pairs, labels, seconds per label, labels per axis.
+    pub fn annotators(&self) -> &[AnnotatorSummary] {
+        &self.annotators
+    }
+
+    /// Per axis: agreement between annotators on the pairs several judged.
+    pub fn agreement(&self) -> &[AxisAgreement] {
+        &self.agreement
+    }
+
+    /// Takes the store's active pairs after a write or a reload (and what is derived from them,
+    /// computed here once rather than every frame).
     pub fn set_active_pairs(&mut self, pairs: Vec<PairRecord>) {
         self.vocab = vocabulary(pairs.iter());
+        let axis_of = |t: &str| normalize(t);
+        self.annotators = fpl_core::data::annotators(&pairs, &axis_of);
+        self.agreement = fpl_core::data::agreement(&pairs, &axis_of);
         self.active_pairs = pairs;
     }
 

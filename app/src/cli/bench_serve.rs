@@ -2,7 +2,6 @@
 //! that each ask for a pair and submit it, as fast as the server answers: submissions per second
 //! (each fsynced before its answer), next-pair and submit latency, and the server's memory.
 
-use std::io::BufRead as _;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -24,14 +23,7 @@ pub fn serve(episodes: usize, clients: usize, seconds: f64) -> anyhow::Result<St
         .args(["serve", "--project", &root.to_string_lossy(), "--bind", "127.0.0.1:0"])
         .stdout(Stdio::piped())
         .spawn()?;
-    let mut line = String::new();
-    std::io::BufReader::new(child.stdout.take().ok_or_else(|| anyhow::anyhow!("no server output"))?)
-        .read_line(&mut line)?;
-    let port: u16 = line
-        .strip_prefix("listening on http://127.0.0.1:")
-        .and_then(|r| r.split_whitespace().next())
-        .and_then(|p| p.parse().ok())
-        .ok_or_else(|| anyhow::anyhow!("fpl serve did not start: {line:?}"))?;
+    let port = client::port_of(&mut child)?;
     let rss_idle = peak_kib(child.id(), "VmRSS");
     let deadline = Instant::now() + Duration::from_secs_f64(seconds);
     let t0 = Instant::now();
@@ -99,9 +91,7 @@ pub fn serve(episodes: usize, clients: usize, seconds: f64) -> anyhow::Result<St
     ))
 }
 
-/// A `kB` field of /proc/PID/status.
+/// A memory field of the server's /proc status, in KiB.
 fn peak_kib(pid: u32, field: &str) -> Option<u64> {
-    let text = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
-    text.lines()
-        .find_map(|l| l.strip_prefix(field)?.trim_start_matches(':').trim().strip_suffix("kB")?.trim().parse().ok())
+    fpl_core::eval::experiment::cost::status_kib(&pid.to_string(), field)
 }

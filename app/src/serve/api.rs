@@ -93,7 +93,7 @@ fn lock(s: &Served) -> std::sync::MutexGuard<'_, super::assign::Assigner> {
 async fn next(State(s): State<Arc<Served>>, headers: HeaderMap) -> Answer {
     let who = annotator(&s, &headers)?;
     let pair = lock(&s).next(&who, Instant::now());
-    let lease_s = s.lease_s();
+    let lease_s = s.lease.as_secs();
     ok(json!({ "annotator": who, "pair": pair.map(|(a, b)| json!({ "a": a, "b": b, "lease_s": lease_s })) }))
 }
 
@@ -286,10 +286,6 @@ impl Served {
         ok(json!({ "undone": undone.map(|p| json!({ "id": p.id, "a": p.a, "b": p.b })) }))
     }
 
-    fn lease_s(&self) -> u64 {
-        lock(self).lease().as_secs()
-    }
-
     /// The store record of a submission, checked: known episodes, a submission id, one to
     /// [`MAX_LABELS`] labels with axis texts of at most [`MAX_AXIS_CHARS`] and a known verdict.
     fn record(&self, who: &str, sub: Submission) -> Result<PairRecord, Refused> {
@@ -300,14 +296,12 @@ impl Served {
         if sub.a == sub.b {
             return Err(bad("a pair needs two different episodes"));
         }
-        let meta = |id: &str| {
-            self.project
-                .episodes()
-                .iter()
-                .find(|m| m.id == id)
-                .ok_or_else(|| Refused(StatusCode::NOT_FOUND, format!("no episode '{id}' in the project")))
-        };
-        let content = vec![meta(&sub.a)?.content_hash.clone(), meta(&sub.b)?.content_hash.clone()];
+        for id in [&sub.a, &sub.b] {
+            if self.project.episode_meta(id).is_none() {
+                return Err(Refused(StatusCode::NOT_FOUND, format!("no episode '{id}' in the project")));
+            }
+        }
+        let content = self.project.content_of(&sub.a, &sub.b);
         if sub.labels.is_empty() || sub.labels.len() > MAX_LABELS {
             return Err(bad(format!("a pair carries 1 to {MAX_LABELS} labels, not {}", sub.labels.len())));
         }
@@ -343,8 +337,10 @@ impl Served {
 
     /// The bundle of episodes `a` and `b` with the other stored pairs.
     fn pair_bundle(&self, who: &str, a: &str, b: &str, prefs: Vec<StoreEntry>) -> anyhow::Result<Vec<u8>> {
-        let metas: Vec<_> = self.project.episodes().iter().filter(|m| m.id == a || m.id == b).cloned().collect();
-        anyhow::ensure!(metas.len() == 2, "{a} / {b}: not two episodes of the project");
+        let (Some(ma), Some(mb)) = (self.project.episode_meta(a), self.project.episode_meta(b)) else {
+            anyhow::bail!("{a} / {b}: not two episodes of the project");
+        };
+        let metas = [ma.clone(), mb.clone()];
         let parts = crate::bundle::BundleParts {
             name: self.name.clone(),
             // A new id per handout: the page waits for it to change before it sends again.

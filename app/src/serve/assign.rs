@@ -128,11 +128,6 @@ impl Assigner {
         self.leases.insert(annotator.to_owned(), Lease { a: a.to_owned(), b: b.to_owned(), until: now + self.lease });
     }
 
-    /// How long a handed-out pair stays open.
-    pub fn lease(&self) -> Duration {
-        self.lease
-    }
-
     fn expire(&mut self, now: Instant) {
         self.leases.retain(|_, l| l.until > now);
     }

@@ -4,6 +4,18 @@
 use std::io::{Read as _, Write as _};
 use std::net::TcpStream;
 
+/// The port of an `fpl serve --bind 127.0.0.1:0` child (stdout piped), from its first line.
+pub fn port_of(child: &mut std::process::Child) -> anyhow::Result<u16> {
+    use std::io::BufRead as _;
+    let out = child.stdout.take().ok_or_else(|| anyhow::anyhow!("fpl serve's output is not piped"))?;
+    let mut line = String::new();
+    std::io::BufReader::new(out).read_line(&mut line)?;
+    line.strip_prefix("listening on http://127.0.0.1:")
+        .and_then(|r| r.split_whitespace().next())
+        .and_then(|p| p.parse().ok())
+        .ok_or_else(|| anyhow::anyhow!("fpl serve did not start: {line:?}"))
+}
+
 /// One request to 127.0.0.1:`port`; the status and the body. A failed connection or a cut
 /// answer is an error.
 pub fn request(

@@ -52,6 +52,8 @@ struct Served {
     annotators: Annotators,
     assign: Mutex<Assigner>,
     store: StoreWriter,
+    /// How long a handed-out pair stays open (the assigner has its own copy).
+    lease: Duration,
     /// Held by a submission or an undo from its check to its bookkeeping.
     changes: tokio::sync::Mutex<()>,
     /// Bundles handed out so far (each gets its own id).
@@ -88,6 +90,7 @@ pub fn run(opts: &ServeOptions) -> anyhow::Result<()> {
         annotators,
         assign: Mutex::new(assign),
         store: StoreWriter::start(store)?,
+        lease: opts.lease,
         changes: tokio::sync::Mutex::new(()),
         handouts: std::sync::atomic::AtomicU64::new(0),
         web,

@@ -3,14 +3,10 @@
 //! follows the store as `fpl serve` writes into it (the Data view re-reads the store when its
 //! file grows).
 
-use fpl_core::axes::normalize;
-use fpl_core::data::{agreement, annotators};
-
 use crate::workspace::Workspace;
 
 pub fn annotators_ui(ui: &mut egui::Ui, ws: &Workspace) {
-    let axis_of = |t: &str| normalize(t);
-    let people = annotators(&ws.active_pairs, &axis_of);
+    let people = ws.annotators();
     if people.is_empty() {
         ui.weak("No labels yet.");
         return;
@@ -20,7 +16,7 @@ pub fn annotators_ui(ui: &mut egui::Ui, ws: &Workspace) {
             ui.strong(h);
         }
         ui.end_row();
-        for p in &people {
+        for p in people {
             ui.label(&p.name);
             ui.label(p.pairs.to_string());
             ui.label(p.labels.to_string());
@@ -30,7 +26,7 @@ pub fn annotators_ui(ui: &mut egui::Ui, ws: &Workspace) {
             ui.end_row();
         }
     });
-    let agree = agreement(&ws.active_pairs, &axis_of);
+    let agree = ws.agreement();
     ui.add_space(6.0);
     if agree.is_empty() {
         ui.weak("Agreement: no pair was judged along the same axis by two people (fpl serve --overlap 2 hands pairs to a second annotator).");
@@ -41,7 +37,7 @@ pub fn annotators_ui(ui: &mut egui::Ui, ws: &Workspace) {
             ui.strong(h);
         }
         ui.end_row();
-        for a in &agree {
+        for a in agree {
             ui.label(&a.axis);
             ui.label(a.comparisons.to_string());
             ui.label(format!("{:.0}%", 100.0 * a.agreeing));

@@ -52,6 +52,15 @@ thread_local! {
     static SHARED: RefCell<Shared> = RefCell::new(Shared::default());
 }
 
+impl Shared {
+    /// Asks the app for a frame (it draws only on input or request), once it runs.
+    fn repaint(&self) {
+        if let Some(ctx) = &self.ctx {
+            ctx.request_repaint();
+        }
+    }
+}
+
 fn with_shared<R>(f: impl FnOnce(&mut Shared) -> R) -> R {
     SHARED.with(|s| f(&mut s.borrow_mut()))
 }
@@ -108,18 +117,14 @@ pub fn open_bundle(bytes: &[u8]) -> Result<String, JsError> {
             with_shared(|s| {
                 s.inbox = Some(bundle);
                 s.status.error = None;
-                if let Some(ctx) = &s.ctx {
-                    ctx.request_repaint();
-                }
+                s.repaint();
             });
             Ok(summary)
         }
         Err(e) => {
             with_shared(|s| {
                 s.status.error = Some(e.clone());
-                if let Some(ctx) = &s.ctx {
-                    ctx.request_repaint();
-                }
+                s.repaint();
             });
             Err(JsError::new(&e))
         }
@@ -150,9 +155,7 @@ pub fn download_name() -> String {
 pub fn show_view(name: String) {
     with_shared(|s| {
         s.show = Some(name);
-        if let Some(ctx) = &s.ctx {
-            ctx.request_repaint();
-        }
+        s.repaint();
     });
 }
 
@@ -162,8 +165,6 @@ pub fn show_view(name: String) {
 pub fn set_server_mode(annotator: String) {
     with_shared(|s| {
         s.server = Some(annotator);
-        if let Some(ctx) = &s.ctx {
-            ctx.request_repaint();
-        }
+        s.repaint();
     });
 }

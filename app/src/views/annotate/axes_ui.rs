@@ -127,13 +127,8 @@ impl AnnotateView {
             && let Some((known, sim)) = &s.known
         {
             let norm = fpl_core::axes::normalize(known);
-            let users: std::collections::BTreeSet<&str> = ws
-                .active_pairs
-                .iter()
-                .filter(|p| p.labels.iter().any(|l| fpl_core::axes::normalize(&l.axis) == norm))
-                .map(|p| p.annotator.as_str())
-                .collect();
-            let by = if users.len() > 1 { format!(" (used by {} annotators)", users.len()) } else { String::new() };
+            let users = ws.annotators().iter().filter(|p| p.per_axis.contains_key(&norm)).count();
+            let by = if users > 1 { format!(" (used by {users} annotators)") } else { String::new() };
             ui.horizontal_wrapped(|ui| {
                 ui.label(format!("'{}' looks like your axis '{known}'{by} ({sim:.2}) - use it?", s.typed));
                 if ui.button(format!("Use '{known}'")).clicked() {
