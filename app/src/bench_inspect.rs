@@ -63,6 +63,7 @@ pub fn build_heads_model(dir: &Path, name: &str, n_axes: usize, stride: usize) -
         n_val_pairs: 0,
         trained_unix_ms: 0,
         seed: 0,
+        ties: false,
     };
     save(dir, name, &model, &stats, &scores, &curves)?;
     Ok(())

@@ -378,21 +378,30 @@ struct RewardTrainArgs {
     #[arg(long, default_value_t = 0.0)]
     tv: f64,
     /// The position code added to every token: slow removes the ripple from the per-step
-    /// rewards (better localized) at some cost in speed-axis accuracy.
-    #[arg(long, value_enum, default_value = "sinusoid")]
-    position: cli::args::PositionArg,
+    /// rewards (better localized) at some cost in speed-axis accuracy (default: the project
+    /// task's settings file, core/src/methods/task_settings/<task>.toml).
+    #[arg(long, value_enum)]
+    position: Option<cli::args::PositionArg>,
     /// What each step's reward is: the increase of the head's value along the prefix, or the
     /// value itself (every step trained, the paper's sum of per-prefix scores).
     #[arg(long, value_enum, default_value = "increment")]
     step_reward: cli::args::StepRewardArg,
+    /// Train on Equal verdicts too, towards equal returns on that axis (soft label 1/2, the
+    /// reference code's loss); `--ties=false` drops them (the paper's Eq. 1). Default: the
+    /// project task's settings file.
+    #[arg(long, num_args = 0..=1, default_missing_value = "true")]
+    ties: Option<bool>,
     /// The saved model's name (default reward-<mode>-s<seed>); it becomes the current model.
     #[arg(long)]
     name: Option<String>,
 }
 
 impl RewardTrainArgs {
-    /// The project, the conditioning mode and the training options.
-    fn into_parts(self) -> (PathBuf, ModeArg, fpl_core::reward::RewardOptions) {
+    /// The project, the conditioning mode and the training options (what is not given comes
+    /// from the project task's settings file).
+    fn into_parts(self) -> anyhow::Result<(PathBuf, ModeArg, fpl_core::reward::RewardOptions)> {
+        let task = fpl_core::data::ProjectConfig::read(&self.project)?.task;
+        let base = fpl_core::methods::task_settings(task)?.reward_options(fpl_core::reward::RewardOptions::default());
         let opts = fpl_core::reward::RewardOptions {
             epochs: self.epochs,
             seed: self.seed,
@@ -402,12 +411,13 @@ impl RewardTrainArgs {
             window: self.window,
             d_model: self.d_model,
             total_variation: self.tv,
-            position: self.position.position(),
+            position: self.position.map_or(base.position, cli::args::PositionArg::position),
             step_reward: self.step_reward.step_reward(),
+            ties: self.ties.unwrap_or(base.ties),
             name: self.name,
-            ..Default::default()
+            ..base
         };
-        (self.project, self.mode, opts)
+        Ok((self.project, self.mode, opts))
     }
 }
 
@@ -676,7 +686,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             Ok(())
         }
         Command::Reward { command: RewardCommand::Train(args) } => {
-            let (project, mode, opts) = args.into_parts();
+            let (project, mode, opts) = args.into_parts()?;
             print!("{}", cli::reward::train(&project, mode, &opts)?);
             Ok(())
         }
@@ -757,7 +767,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Loop { project, iterations, pairs, rollouts, steps, reward_epochs, seed } => {
             let task = fpl_core::data::ProjectConfig::read(&project)?.task;
-            let mut popts = fpl_core::methods::task_settings(task)?.policy_options();
+            let settings = fpl_core::methods::task_settings(task)?;
+            let mut popts = settings.policy_options();
             popts.train.steps = steps;
             popts.train.seed = seed;
             let opts = fpl_core::eval::iterate::IterateOptions {
@@ -765,12 +776,12 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 pairs,
                 rollouts,
                 seed,
-                reward: fpl_core::reward::RewardOptions {
+                reward: settings.reward_options(fpl_core::reward::RewardOptions {
                     epochs: reward_epochs,
                     stride: 8,
                     seed,
                     ..Default::default()
-                },
+                }),
                 policy: popts,
             };
             print!("{}", cli::iterate::run(&project, &opts)?);

@@ -34,6 +34,7 @@ fn main() -> fpl_core::Result<()> {
             loser: format!("e{}", rng.below(episodes)),
             cond: CondKey::Text(axes[i % 2].into()),
             axis: Some(i % 2),
+            tie: false,
         })
         .collect();
     let net = NetConfig {

@@ -54,7 +54,7 @@ fn square_reward_ranks_held_out_pairs_in_text_and_heads_mode() {
         if mode == Conditioning::Text {
             // A phrasing never seen in training ranks the held-out speed pairs about as well.
             let store = PreferenceStore::open(&project.prefs_path()).unwrap();
-            let labels = build_labels(&store.active_pairs(), &l, false, opts.seed).unwrap();
+            let labels = build_labels(&store.active_pairs(), &l, false, opts.ties, opts.seed).unwrap();
             let speed = axis_index(&loaded.stats, &l, "speed");
             let trained_texts: Vec<_> = labels.val.iter().filter(|c| c.axis == Some(speed)).cloned().collect();
             let as_quickness: Vec<_> = trained_texts

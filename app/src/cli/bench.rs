@@ -350,7 +350,7 @@ fn reward_reference(
     let pairs = store.active_pairs();
     let axes = fpl_core::axes::PolicyAxes::load(project.root())?
         .ok_or_else(|| anyhow::anyhow!("benchmark project has no policy axes"))?;
-    let labels = build_labels(&pairs, &axes, false, opts.seed)?;
+    let labels = build_labels(&pairs, &axes, false, opts.ties, opts.seed)?;
     let dev = Device::Cpu;
     let mut batches = Vec::new();
     for chunk in labels.train.chunks(opts.batch.max(1)) {

@@ -48,6 +48,8 @@ pub fn spawn_reward(jobs: &mut TrainJobs, root: PathBuf, form: &RewardForm, ctx:
 
 fn run(root: &std::path::Path, opts: &RewardOptions, h: &JobHandle) -> Result<Done, String> {
     let project = Project::open(root).map_err(|e| format!("cannot open {}: {e}", root.display()))?;
+    let settings = fpl_core::methods::task_settings(project.task()).map_err(|e| format!("task settings: {e}"))?;
+    let opts = &settings.reward_options(opts.clone());
     let cache = reward::embeddings(&project, &[]).map_err(|e| format!("axis embeddings: {e:#}"))?;
     let axes: Vec<String> = fpl_core::axes::PolicyAxes::load(root)
         .map_err(|e| e.to_string())?

@@ -7,6 +7,7 @@ use serde::Deserialize;
 
 use crate::data::TaskKind;
 use crate::policy::{PolicyOptions, Selection};
+use crate::reward::{Position, RewardOptions};
 use crate::{Error, Result};
 
 /// One task's file.
@@ -15,6 +16,7 @@ use crate::{Error, Result};
 pub struct TaskSettings {
     pub task: String,
     pub policy: PolicyDefaults,
+    pub reward: RewardDefaults,
     /// The file's path in the repository (`training.json`'s `settings`); not in the file.
     #[serde(skip)]
     pub source: String,
@@ -32,6 +34,16 @@ pub struct PolicyDefaults {
     pub clamp_inputs: bool,
     /// Checkpoint selection rollouts per checkpoint (0: keep the last weights).
     pub select: usize,
+}
+
+/// The `[reward]` table: what [`TaskSettings::reward_options`] sets.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RewardDefaults {
+    /// Train on Equal verdicts (soft label 1/2) instead of dropping them.
+    pub ties: bool,
+    /// The position code of the reward transformer's tokens.
+    pub position: Position,
 }
 
 /// The text of `kind`'s data task's file (the inverted Square evaluation shares Bimodal Square's).
@@ -71,6 +83,11 @@ impl TaskSettings {
         o.select = Selection::rollouts(p.select);
         o
     }
+
+    /// `base` with this task's reward values.
+    pub fn reward_options(&self, base: RewardOptions) -> RewardOptions {
+        RewardOptions { ties: self.reward.ties, position: self.reward.position, ..base }
+    }
 }
 
 #[cfg(test)]
@@ -88,6 +105,8 @@ mod tests {
             assert_eq!((o.grip_timer, o.clamp_inputs), (s.policy.grip_timer, s.policy.clamp_inputs));
             assert_eq!(o.select.map(|x| x.episodes), (s.policy.select > 0).then_some(s.policy.select));
             assert!(o.settings.unwrap().ends_with(&format!("{}.toml", s.task)));
+            let r = s.reward_options(crate::reward::RewardOptions { epochs: 7, ..Default::default() });
+            assert_eq!((r.ties, r.position, r.epochs), (s.reward.ties, s.reward.position, 7));
         }
     }
 }

@@ -229,6 +229,9 @@ pub struct Comparison {
     pub cond: CondKey,
     /// The policy axis of the phrasing, for per-axis accuracy.
     pub axis: Option<usize>,
+    /// An Equal verdict (winner and loser are then a and b): trained towards equal returns,
+    /// left out of the accuracy.
+    pub tie: bool,
 }
 
 /// Labels of a project split by pair.
@@ -247,8 +250,10 @@ pub fn n_validation(p: usize) -> usize {
     (p / 10).max(p.min(100)).min(p / 2)
 }
 
-/// Builds the comparisons; Equal verdicts are dropped (paper). `heads` maps phrasings to axes.
-pub fn build_labels(pairs: &[&PairRecord], axes: &PolicyAxes, heads: bool, seed: u64) -> Result<LabelSet> {
+/// Builds the comparisons. Equal verdicts are dropped (the paper's Eq. 1 has y in {0, 1}) unless
+/// `ties`, which keeps them as comparisons with target 1/2 (the reference code's soft labels).
+/// `heads` maps phrasings to axes.
+pub fn build_labels(pairs: &[&PairRecord], axes: &PolicyAxes, heads: bool, ties: bool, seed: u64) -> Result<LabelSet> {
     if pairs.is_empty() {
         return Err(Error::Invalid("no labelled pairs: annotate some first (fpl annotate, or the workbench)".into()));
     }
@@ -263,12 +268,15 @@ pub fn build_labels(pairs: &[&PairRecord], axes: &PolicyAxes, heads: bool, seed:
     for (pi, p) in pairs.iter().enumerate() {
         for l in &p.labels {
             let axis = axes.axis_of(&l.axis);
-            let (winner, loser) = match l.verdict {
-                Verdict::A => (&p.a, &p.b),
-                Verdict::B => (&p.b, &p.a),
+            let (winner, loser, tie) = match l.verdict {
+                Verdict::A => (&p.a, &p.b, false),
+                Verdict::B => (&p.b, &p.a, false),
                 Verdict::Equal => {
                     equal += 1;
-                    continue;
+                    if !ties {
+                        continue;
+                    }
+                    (&p.a, &p.b, true)
                 }
             };
             let cond = if heads {
@@ -280,7 +288,7 @@ pub fn build_labels(pairs: &[&PairRecord], axes: &PolicyAxes, heads: bool, seed:
             } else {
                 CondKey::Text(normalize(&l.axis))
             };
-            let c = Comparison { pair: pi, winner: winner.clone(), loser: loser.clone(), cond, axis };
+            let c = Comparison { pair: pi, winner: winner.clone(), loser: loser.clone(), cond, axis, tie };
             if val_set.contains(&pi) { val.push(c) } else { train.push(c) }
         }
     }
@@ -304,3 +312,53 @@ pub fn data_hash(pairs: &[&PairRecord]) -> String {
 
 /// Text embeddings of conditioning texts, as a lookup for batches.
 pub type TextTable = HashMap<String, Vec<f32>>;
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, reason = "tests")]
+    use super::build_labels;
+    use crate::axes::{Group, PolicyAxes};
+    use crate::data::{AxisLabel, PairRecord, Verdict};
+
+    fn pair(i: usize, peg: Verdict, speed: Verdict) -> PairRecord {
+        let label = |axis: &str, verdict| AxisLabel { axis: axis.into(), verdict, seconds: 1.0 };
+        PairRecord {
+            id: format!("p-{i}"),
+            annotator: "a".into(),
+            a: format!("e{i}"),
+            b: format!("e{}", i + 1),
+            started_unix_ms: 0,
+            ended_unix_ms: 0,
+            labels: vec![label("right peg", peg), label("speed", speed)],
+            submission: String::new(),
+            content: Vec::new(),
+        }
+    }
+
+    /// Equal verdicts are counted and dropped, or kept as ties (a then b) with `ties`.
+    #[test]
+    fn equal_verdicts_are_dropped_or_kept_as_ties() {
+        let axes = PolicyAxes {
+            axes: ["right peg", "speed"]
+                .iter()
+                .map(|n| Group { name: (*n).into(), phrasings: vec![(*n).into()] })
+                .collect(),
+        };
+        let pairs: Vec<PairRecord> = (0..20).map(|i| pair(i, Verdict::Equal, Verdict::B)).collect();
+        let refs: Vec<&PairRecord> = pairs.iter().collect();
+        let dropped = build_labels(&refs, &axes, true, false, 3).unwrap();
+        let kept = build_labels(&refs, &axes, true, true, 3).unwrap();
+        assert_eq!((dropped.equal, kept.equal), (20, 20));
+        let all = |l: &super::LabelSet| l.train.iter().chain(&l.val).cloned().collect::<Vec<_>>();
+        assert!(all(&dropped).iter().all(|c| !c.tie && c.axis == Some(1) && c.winner == format!("e{}", c.pair + 1)));
+        let (ties, strict): (Vec<_>, Vec<_>) = all(&kept).into_iter().partition(|c| c.tie);
+        assert_eq!((ties.len(), strict.len()), (20, 20));
+        assert!(ties.iter().all(|c| c.axis == Some(0) && c.winner == format!("e{}", c.pair)));
+        // The split is by pair and the same either way.
+        assert_eq!(dropped.n_val_pairs, kept.n_val_pairs);
+        assert_eq!(
+            dropped.val.iter().map(|c| c.pair).collect::<Vec<_>>(),
+            kept.val.iter().filter(|c| !c.tie).map(|c| c.pair).collect::<Vec<_>>()
+        );
+    }
+}

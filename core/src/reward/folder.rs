@@ -32,6 +32,9 @@ pub struct RewardStats {
     /// it was recorded, the default seed).
     #[serde(default)]
     pub seed: u64,
+    /// Whether Equal verdicts were trained on (false in models saved before it was recorded).
+    #[serde(default)]
+    pub ties: bool,
 }
 
 impl RewardStats {

@@ -48,6 +48,9 @@ pub struct RewardOptions {
     /// Weight of the per-step rewards' total variation (mean over episodes of sum |g_t|) in the
     /// loss; 0 leaves the intermediate steps to the network.
     pub total_variation: f64,
+    /// Train on Equal verdicts too, towards equal returns (soft label 1/2, as the reference
+    /// code does); otherwise they are dropped.
+    pub ties: bool,
     /// The saved model's name (default `reward-<mode>-s<seed>`).
     pub name: Option<String>,
 }
@@ -68,6 +71,7 @@ impl Default for RewardOptions {
             step_reward: StepReward::Increment,
             weight_decay: 0.1,
             total_variation: 0.0,
+            ties: false,
             name: None,
         }
     }
@@ -129,7 +133,7 @@ pub fn train_project_until(
         return Err(Error::Invalid(problem.clone()));
     }
     let heads = opts.conditioning == Conditioning::Heads;
-    let labels = build_labels(&pairs, &axes, heads, opts.seed)?;
+    let labels = build_labels(&pairs, &axes, heads, opts.ties, opts.seed)?;
     let seqs = Sequences::load(project, opts.stride, None)?;
     let axis_embeddings = if heads {
         Vec::new()
@@ -189,6 +193,7 @@ pub fn train_project_until(
         n_val_pairs: labels.n_val_pairs,
         trained_unix_ms: now_unix_ms(),
         seed: opts.seed,
+        ties: opts.ties,
     };
     let name = opts.name.clone().unwrap_or_else(|| format!("reward-{mode}-s{}", opts.seed));
     let dir = folder::save(project.root(), &name, &model, &stats, &scores, &curves)?;

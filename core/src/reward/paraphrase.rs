@@ -60,7 +60,7 @@ pub fn phrasing_accuracy(
     let store = PreferenceStore::open(&project.prefs_path())?;
     // The pairs training read (stale ones left out), so the split is the one it drew.
     let (pairs, _) = project.training_pairs(&store);
-    let labels = build_labels(&pairs, &axes, false, loaded.stats.seed)?;
+    let labels = build_labels(&pairs, &axes, false, false, loaded.stats.seed)?;
     let seqs = Sequences::load(project, config.stride, Some((config.obs_mean.clone(), config.obs_std.clone())))?;
     let mut out = Vec::with_capacity(k);
     for (a, name) in config.axes.iter().enumerate() {

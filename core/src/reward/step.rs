@@ -158,7 +158,8 @@ fn total_variation(
 /// [`PART_ROWS`] rows, and every comparison as (winner item, loser item).
 pub struct PackedBatch {
     parts: Vec<Part>,
-    pairs: Vec<(usize, usize)>,
+    /// (winner item, loser item, target probability that the winner wins: 1, or 1/2 for a tie).
+    pairs: Vec<(usize, usize, f32)>,
 }
 
 impl PackedBatch {
@@ -179,7 +180,7 @@ impl PackedBatch {
                     items.len() - 1
                 });
             }
-            pairs.push((ids[0], ids[1]));
+            pairs.push((ids[0], ids[1], if c.tie { 0.5 } else { 1.0 }));
         }
         Ok(Self { parts: pack(cfg, seqs, &items, text)?, pairs })
     }
@@ -222,15 +223,17 @@ fn pack(cfg: &RewardConfig, seqs: &Sequences, items: &[(&str, &CondKey)], text: 
     Ok(parts)
 }
 
-/// The BT loss, mean over comparisons of softplus(r_loser - r_winner), and its gradient with
-/// respect to each item's return.
-fn bt_loss(r: &[f32], pairs: &[(usize, usize)]) -> (f32, Vec<f32>) {
+/// The BT loss with soft labels, mean over comparisons of y softplus(-d) + (1 - y) softplus(d)
+/// with d = r_winner - r_loser and y the target (1, or 1/2 for a tie), and its gradient with
+/// respect to each item's return (dL/dd = sigmoid(d) - y).
+fn bt_loss(r: &[f32], pairs: &[(usize, usize, f32)]) -> (f32, Vec<f32>) {
+    let softplus = |x: f32| x.max(0.0) + (-x.abs()).exp().ln_1p();
     let n = pairs.len().max(1) as f32;
     let (mut loss, mut dr) = (0f32, vec![0f32; r.len()]);
-    for &(w, l) in pairs {
-        let neg = -(r[w] - r[l]);
-        loss += neg.max(0.0) + (-neg.abs()).exp().ln_1p();
-        let g = -1.0 / (1.0 + (-neg).exp()) / n;
+    for &(w, l, y) in pairs {
+        let d = r[w] - r[l];
+        loss += y * softplus(-d) + (1.0 - y) * softplus(d);
+        let g = (1.0 / (1.0 + (-d).exp()) - y) / n;
         dr[w] += g;
         dr[l] -= g;
     }
@@ -315,7 +318,7 @@ impl<'a> RewardTrainer<'a> {
 /// Each comparison's margin r_winner - r_loser under the weights `params` of `net`.
 pub(super) fn margins(net: &RewardNet, params: &Params, b: &PackedBatch) -> Result<Vec<f32>> {
     let r = returns(net, params, b)?;
-    Ok(b.pairs.iter().map(|&(w, l)| r[w] - r[l]).collect())
+    Ok(b.pairs.iter().map(|&(w, l, _)| r[w] - r[l]).collect())
 }
 
 /// Every item's return in batch order (forward passes only, the parts on the current threads).
@@ -442,6 +445,7 @@ mod tests {
                 loser: format!("e{}", (i * 5 + 3) % 12),
                 cond: cond(i % 2),
                 axis: Some(i % 2),
+                tie: i % 4 == 1,
             })
             .collect()
     }
@@ -521,10 +525,11 @@ mod tests {
     }
 
     /// Two comparisons with margins 1.0 and -0.5: L = (softplus(-1) + softplus(0.5)) / 2 and
-    /// dL/dr = -sigmoid(-delta) / 2 on the winner (the opposite on the loser), by hand.
+    /// dL/dr = -sigmoid(-delta) / 2 on the winner (the opposite on the loser), by hand; a tie
+    /// with margin 0.5: L = (softplus(-0.5) + softplus(0.5)) / 2, dL/dr = sigmoid(0.5) - 1/2.
     #[test]
     fn bt_loss_value_and_gradient_match_the_hand_computation() {
-        let (loss, dr) = bt_loss(&[1.0, 0.0, 0.0, 0.5], &[(0, 1), (2, 3)]);
+        let (loss, dr) = bt_loss(&[1.0, 0.0, 0.0, 0.5], &[(0, 1, 1.0), (2, 3, 1.0)]);
         let softplus = |x: f64| (1.0 + x.exp()).ln();
         let sigmoid = |x: f64| 1.0 / (1.0 + (-x).exp());
         assert!((f64::from(loss) - f64::midpoint(softplus(-1.0), softplus(0.5))).abs() < 1e-6);
@@ -532,6 +537,12 @@ mod tests {
         for (g, w) in dr.iter().zip(want) {
             assert!((f64::from(*g) - w).abs() < 1e-6, "{dr:?} vs {want:?}");
         }
+        let (loss, dr) = bt_loss(&[0.5, 0.0], &[(0, 1, 0.5)]);
+        assert!((f64::from(loss) - f64::midpoint(softplus(-0.5), softplus(0.5))).abs() < 1e-6);
+        let g = sigmoid(0.5) - 0.5;
+        assert!((f64::from(dr[0]) - g).abs() < 1e-6 && (f64::from(dr[1]) + g).abs() < 1e-6, "{dr:?}");
+        // An equal pair at equal returns is at the tie's optimum.
+        assert!(bt_loss(&[0.3, 0.3], &[(0, 1, 0.5)]).1.iter().all(|g| g.abs() < 1e-7));
     }
 
     /// A batch of several parts gives the same loss and gradients, bit for bit, on 1, 2, 3, 4

@@ -40,7 +40,8 @@ pub struct TrainOutcome {
     pub cancelled: bool,
 }
 
-/// Accuracy per policy axis of `comps` (share with r_winner > r_loser) under the model's weights.
+/// Accuracy per policy axis of `comps` (share with r_winner > r_loser; ties are left out) under
+/// the model's weights.
 pub fn accuracy(
     model: &RewardModel,
     seqs: &Sequences,
@@ -77,7 +78,7 @@ fn per_axis_accuracy(
     for chunk in comps.chunks(64) {
         let refs: Vec<&Comparison> = chunk.iter().collect();
         for (c, d) in chunk.iter().zip(margins(&refs)?) {
-            if let Some(a) = c.axis.filter(|&a| a < n_axes) {
+            if let Some(a) = c.axis.filter(|&a| a < n_axes && !c.tie) {
                 total[a] += 1;
                 right[a] += usize::from(d > 0.0);
             }
