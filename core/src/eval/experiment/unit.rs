@@ -113,8 +113,11 @@ pub fn run_unit(
     let (demos, s) = demos_project(&sd.join("demos"), task, config.demos_of(task), seed as u64, log)?;
     add_fresh(out, &sd.join("demos"), &mut phases, s.as_ref())?;
     let episodes = crate::methods::load_all(&demos)?;
-    let reward = crate::methods::task_settings(task)?
-        .reward_options(RewardOptions { epochs: config.reward_epochs, stride: 8, ..RewardOptions::default() });
+    let reward = crate::methods::task_settings(task)?.reward_options(RewardOptions {
+        epochs: config.reward_epochs,
+        stride: 8,
+        ..RewardOptions::default()
+    });
     let spec = LabelSpec { pairs: config.pairs_of(task), seed: seed as u64, reward: &reward };
     let encoder = || TextEncoder::load_default();
     let mut opts = policy_options(config, task, seed, method)?;
