@@ -85,7 +85,8 @@ fn square_reward_ranks_held_out_pairs_in_text_and_heads_mode() {
             .collect();
         correlation(&pairs)
     };
-    let opts = RewardOptions { epochs: 50, stride: 8, ties: true, name: Some("ties".into()), ..RewardOptions::default() };
+    let opts =
+        RewardOptions { epochs: 50, stride: 8, ties: true, name: Some("ties".into()), ..RewardOptions::default() };
     let trained = reward::train_project(&project, &opts, cache.map(), &mut |_| {}).unwrap();
     assert!(trained.stats.ties && trained.labels_train > 0);
     let (dropped, ties) = (peg_corr("reward-text-s0"), peg_corr("ties"));
@@ -97,8 +98,7 @@ fn correlation(v: &[(f64, f64)]) -> f64 {
     let n = v.len() as f64;
     let (mx, my) = (v.iter().map(|p| p.0).sum::<f64>() / n, v.iter().map(|p| p.1).sum::<f64>() / n);
     let cov: f64 = v.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
-    let (sx, sy): (f64, f64) =
-        (v.iter().map(|p| (p.0 - mx).powi(2)).sum(), v.iter().map(|p| (p.1 - my).powi(2)).sum());
+    let (sx, sy): (f64, f64) = (v.iter().map(|p| (p.0 - mx).powi(2)).sum(), v.iter().map(|p| (p.1 - my).powi(2)).sum());
     cov / (sx * sy).sqrt()
 }
 
