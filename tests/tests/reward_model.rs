@@ -75,15 +75,13 @@ fn square_reward_ranks_held_out_pairs_in_text_and_heads_mode() {
     // Equal verdicts as ties. About half the pairs have the same peg, and dropped they leave the
     // peg axis only cross-peg pairs, in which the right-peg episode is also the slower one: the
     // peg score takes on some of the speed. Trained on as ties, it follows the true peg closer.
-    let speed = axis_index(&reward::load(&project, Some("reward-text-s0")).unwrap().stats, &l, "speed");
+    let peg = 1 - l.axis_of("speed").unwrap();
+    let true_peg: Vec<f64> = project.episodes().iter().map(|m| fpl_core::oracle::axis_values(m)[1]).collect();
     let peg_corr = |name: &str| {
         let loaded = reward::load(&project, Some(name)).unwrap();
-        let pairs: Vec<(f64, f64)> = project
-            .episodes()
-            .iter()
-            .map(|m| (f64::from(loaded.standardized(&m.id).unwrap()[1 - speed]), fpl_core::oracle::axis_values(m)[1]))
-            .collect();
-        correlation(&pairs)
+        let z: Vec<f64> =
+            project.episodes().iter().map(|m| f64::from(loaded.standardized(&m.id).unwrap()[peg])).collect();
+        fpl_core::eval::experiment::correlation(&z, &true_peg)
     };
     let opts =
         RewardOptions { epochs: 50, stride: 8, ties: true, name: Some("ties".into()), ..RewardOptions::default() };
@@ -91,15 +89,6 @@ fn square_reward_ranks_held_out_pairs_in_text_and_heads_mode() {
     assert!(trained.stats.ties && trained.labels_train > 0);
     let (dropped, ties) = (peg_corr("reward-text-s0"), peg_corr("ties"));
     assert!(ties > dropped && ties >= 0.95, "peg score vs true peg: {ties:.3} with ties, {dropped:.3} without");
-}
-
-/// Pearson correlation of (x, y) pairs.
-fn correlation(v: &[(f64, f64)]) -> f64 {
-    let n = v.len() as f64;
-    let (mx, my) = (v.iter().map(|p| p.0).sum::<f64>() / n, v.iter().map(|p| p.1).sum::<f64>() / n);
-    let cov: f64 = v.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
-    let (sx, sy): (f64, f64) = (v.iter().map(|p| (p.0 - mx).powi(2)).sum(), v.iter().map(|p| (p.1 - my).powi(2)).sum());
-    cov / (sx * sy).sqrt()
 }
 
 #[test]

@@ -41,10 +41,11 @@ pub fn train(project_dir: &Path, mode: super::args::ModeArg, opts: &RewardOption
     })?;
     bar.finish_and_clear();
     let mut out = format!(
-        "trained {} ({} mode) on {} comparisons from {} pairs, validated on {} comparisons from {} pairs\n",
+        "trained {} ({} mode) on {} comparisons{} from {} pairs, validated on {} comparisons from {} pairs\n",
         trained.name,
         mode.name(),
         trained.labels_train,
+        if trained.stats.ties { format!(" ({} of them ties)", trained.ties_train) } else { String::new() },
         trained.stats.n_train_pairs,
         trained.labels_val,
         trained.stats.n_val_pairs

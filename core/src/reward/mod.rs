@@ -84,7 +84,10 @@ pub struct TrainedReward {
     pub outcome: TrainOutcome,
     pub stats: RewardStats,
     pub labels_train: usize,
+    /// Validation comparisons the accuracy is measured on (ties are not).
     pub labels_val: usize,
+    /// How many of the training comparisons are ties (Equal verdicts; 0 without `ties`).
+    pub ties_train: usize,
     /// Ids of the pairs left out because an episode changed since it was judged.
     pub stale: Vec<String>,
 }
@@ -203,7 +206,8 @@ pub fn train_project_until(
         outcome,
         stats,
         labels_train: labels.train.len(),
-        labels_val: labels.val.len(),
+        labels_val: labels.val.iter().filter(|c| !c.tie).count(),
+        ties_train: labels.train.iter().filter(|c| c.tie).count(),
         stale,
     })
 }

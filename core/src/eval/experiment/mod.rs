@@ -25,7 +25,7 @@ use serde::{Deserialize, Serialize};
 
 pub use plan::{Plan, PlannedUnit};
 pub use prepare::{StageStamp, confirm_axes};
-pub use report::{Row, mean_se, rows, table_markdown, write_reports};
+pub use report::{Row, correlation, mean_se, rows, table_markdown, write_reports};
 pub use unit::{EpisodeSummary, EvalResult, UnitResult};
 
 use crate::data::TaskKind;

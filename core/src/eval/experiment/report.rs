@@ -59,6 +59,16 @@ pub fn rows(results: &[UnitResult]) -> Vec<Row> {
     out
 }
 
+/// Pearson correlation of `x` and `y` (0 when either is constant).
+pub fn correlation(x: &[f64], y: &[f64]) -> f64 {
+    let n = x.len().max(1) as f64;
+    let (mx, my) = (x.iter().sum::<f64>() / n, y.iter().sum::<f64>() / n);
+    let cov: f64 = x.iter().zip(y).map(|(a, b)| (a - mx) * (b - my)).sum();
+    let vx: f64 = x.iter().map(|a| (a - mx).powi(2)).sum();
+    let vy: f64 = y.iter().map(|b| (b - my).powi(2)).sum();
+    cov / (vx * vy).sqrt().max(1e-12)
+}
+
 /// Mean and standard error (sample standard deviation / sqrt(n); 0 for one seed).
 pub fn mean_se(v: &[f64]) -> Option<(f64, f64)> {
     if v.is_empty() {

@@ -343,19 +343,10 @@ fn peg_axis(recipe: &policy::Recipe) -> Option<usize> {
     (0..k)
         .map(|a| {
             let z: Vec<f64> = recipe.cond.iter().map(|c| f64::from(c.per_step[0][a])).collect();
-            (a, correlation(&z, &peg))
+            (a, super::report::correlation(&z, &peg))
         })
         .max_by(|x, y| x.1.total_cmp(&y.1))
         .map(|(a, _)| a)
-}
-
-fn correlation(x: &[f64], y: &[f64]) -> f64 {
-    let n = x.len().max(1) as f64;
-    let (mx, my) = (x.iter().sum::<f64>() / n, y.iter().sum::<f64>() / n);
-    let cov: f64 = x.iter().zip(y).map(|(a, b)| (a - mx) * (b - my)).sum();
-    let vx: f64 = x.iter().map(|a| (a - mx).powi(2)).sum();
-    let vy: f64 = y.iter().map(|b| (b - my).powi(2)).sum();
-    cov / (vx * vy).sqrt().max(1e-12)
 }
 
 fn eval_one(
