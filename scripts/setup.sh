@@ -8,14 +8,19 @@ cd "$(dirname "$0")/.."
 ROOT=$PWD
 CACHE="$ROOT/.cache"
 STAMP="$CACHE/setup.ok"
-STAMP_VERSION=4
+STAMP_VERSION=5
 
 MUJOCO_SO_SHA=23496b023ee80fb61ab71167e94bc649f9941710fde96b18bb8204fb332523ad
 MINILM_SHA_MODEL=53aa51172d142c89d9012cce15ae4d6cc0ca6895895114379cacb4fab128d9db
 MINILM_SHA_TOKENIZER=be50c3628f2bf5bb5e3a7f17b1f74611b2561a3a27eeab05e5aa30f411572037
 MINILM_SHA_CONFIG=953f9c0d463486b10a6871cc2fd59f223b2c70184f49815e7efbcab5d8908b41
 # chromium: the browser test of the web build (wasm/tests/browser_test.mjs, driven by playwright-core).
-APT_PACKAGES=(mesa-vulkan-drivers libvulkan1 xvfb x11-utils imagemagick unzip xauth chromium)
+# libhdf5-dev: `fpl import --from robomimic` links libhdf5 (hdf5-metno finds it with pkg-config).
+# python3-venv: the fixtures' Python environment below.
+APT_PACKAGES=(mesa-vulkan-drivers libvulkan1 xvfb x11-utils imagemagick unzip xauth chromium libhdf5-dev python3-venv)
+# The Python environment in .cache/py: the real writers of the dataset-import test's fixtures
+# (h5py, pyarrow) and MuJoCo's own Python bindings (the check that assets/*.xml load as they are).
+PY_PACKAGES=(h5py==3.16.0 pyarrow==26.0.1 numpy==2.4.6 mujoco==3.17.0)
 
 say() { echo "setup: $*"; }
 die() { echo "setup: ERROR: $*" >&2; exit 1; }
@@ -49,7 +54,7 @@ if [[ "${1:-}" == "--slurm" ]]; then
 fi
 
 if [[ -f "$STAMP" && "$(cat "$STAMP")" == "$STAMP_VERSION" && -f "$CACHE/mujoco/libmujoco.so" \
-      && -f "$CACHE/minilm/model.safetensors" && -d node_modules/playwright-core && "${FPL_SETUP_FORCE:-0}" != 1 ]] \
+      && -f "$CACHE/minilm/model.safetensors" && -x "$CACHE/py/bin/python" && -d node_modules/playwright-core && "${FPL_SETUP_FORCE:-0}" != 1 ]] \
       && wasm_bindgen_ok; then
   say "already set up (.cache/ holds MuJoCo 3.17.0 and all-MiniLM-L6-v2); nothing to do"
   exit 0
@@ -134,6 +139,25 @@ else
     "$M/tokenizer.json:$MINILM_SHA_TOKENIZER:tokenizer.json" \
     "$M/config.json:$MINILM_SHA_CONFIG:config.json"
   say "installed all-MiniLM-L6-v2 into .cache/minilm"
+fi
+
+# The fixtures' Python environment: made beside, then moved into place, so a failed install never
+# leaves a half environment that the next run would take for a whole one.
+py_ok() { # every pinned package installed at its version
+  [[ -x "$CACHE/py/bin/python" ]] || return 1
+  local n; n=$("$CACHE/py/bin/python" -m pip freeze 2>/dev/null | grep -cxF -f <(printf '%s\n' "${PY_PACKAGES[@]}"))
+  [[ "$n" == "${#PY_PACKAGES[@]}" ]]
+}
+if py_ok; then
+  say "Python environment .cache/py present (${PY_PACKAGES[*]})"
+else
+  say "making the Python environment .cache/py (${PY_PACKAGES[*]}, from PyPI)"
+  rm -rf "$CACHE/py.new"
+  python3 -m venv "$CACHE/py.new" || die "python3 -m venv failed"
+  "$CACHE/py.new/bin/python" -m pip install -q --disable-pip-version-check "${PY_PACKAGES[@]}" \
+    || die "pip install ${PY_PACKAGES[*]} failed (needs access to PyPI)"
+  rm -rf "$CACHE/py"
+  mv "$CACHE/py.new" "$CACHE/py"
 fi
 
 echo "$STAMP_VERSION" >"$STAMP"

@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use anyhow::Context as _;
 use clap::{Parser, Subcommand};
 use fpl_app::cli;
-use fpl_app::cli::args::{FormatArg, MethodArg, ModeArg, NetKind, PredictArg, TaskArg};
+use fpl_app::cli::args::{DatasetArg, FormatArg, MethodArg, ModeArg, NetKind, PredictArg, TaskArg};
 
 #[derive(Parser)]
 #[command(name = "fpl", version, about = "Freeform Preference Learning workbench")]
@@ -49,6 +49,27 @@ enum Command {
         /// The .rrd file (default: `<project>/recordings/<episode or all>.rrd`).
         #[arg(long)]
         out: Option<PathBuf>,
+    },
+    /// Make a project from a robomimic HDF5 file or a LeRobot dataset folder (v2.1, v3.0). The
+    /// episodes' state and actions are copied; camera frames stay in the dataset's files.
+    Import {
+        #[arg(long, value_enum)]
+        from: DatasetArg,
+        /// The HDF5 file, or the LeRobot dataset's root folder (the one holding meta/info.json).
+        source: PathBuf,
+        /// The new project folder (must not exist, or be empty).
+        #[arg(long)]
+        project: PathBuf,
+        /// robomimic: the low-dim observation keys to concatenate, in this order (default: every
+        /// low-dim key, sorted).
+        #[arg(long, value_delimiter = ',')]
+        obs_keys: Option<Vec<String>>,
+        /// LeRobot: the state columns, in this order (default: observation.state).
+        #[arg(long, value_delimiter = ',', conflicts_with = "obs_keys")]
+        state_key: Option<Vec<String>>,
+        /// The cameras to keep (default: every image key or video feature). Repeatable.
+        #[arg(long)]
+        camera: Vec<String>,
     },
     /// Generate a task's scripted demo dataset into a project folder.
     Demos {
@@ -634,6 +655,14 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Version => {
             println!("fpl {}", fpl_core::VERSION);
             println!("MuJoCo {}", fpl_core::sim::mujoco_version());
+            Ok(())
+        }
+        Command::Import { from, source, project, obs_keys, state_key, camera } => {
+            let options = fpl_core::dataset::ImportOptions {
+                obs_keys: obs_keys.or(state_key),
+                cameras: (!camera.is_empty()).then_some(camera),
+            };
+            println!("{}", fpl_core::dataset::import(from.format(), &source, &project, &options)?);
             Ok(())
         }
         Command::Demos { task, n, seed, project, force, discard_labels, mix } => {

@@ -31,10 +31,10 @@ fn oracle_labels_group_into_policy_axes_and_round_trip() {
     assert_ne!(l.axis_of("speed"), l.axis_of("right peg"));
 
     let csv = dir.path().join("prefs.csv");
-    prefs::export(&root, PrefsFormat::Csv, &csv).unwrap();
+    prefs::export(&root, Some(PrefsFormat::Csv), &csv).unwrap();
     assert_eq!(std::fs::read_to_string(&csv).unwrap().lines().count(), 41, "header + one row per label");
     let layout = dir.path().join("layout");
-    prefs::export(&root, PrefsFormat::Fpl, &layout).unwrap();
+    prefs::export(&root, Some(PrefsFormat::Fpl), &layout).unwrap();
     let out = prefs::import(&root, &layout).unwrap();
     assert!(out.contains("imported 0 pairs") && out.contains("20 already present"), "{out}");
 

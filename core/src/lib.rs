@@ -7,6 +7,8 @@
 
 pub mod axes;
 pub mod data;
+#[cfg(all(feature = "import", not(target_arch = "wasm32")))]
+pub mod dataset;
 pub mod error;
 pub mod eval;
 mod matmul;

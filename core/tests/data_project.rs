@@ -25,6 +25,7 @@ fn tiny_episode(id: &str) -> Episode {
             expert: None,
             mode: "left".into(),
             content_hash: String::new(),
+            origin: None,
         },
         observations: (0..(len + 1) * d).map(|i| i as f32 * 0.5).collect(),
         actions: (0..len * a).map(|i| -(i as f32)).collect(),

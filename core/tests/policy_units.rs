@@ -39,7 +39,7 @@ fn grip_offset_matches_every_observation_layout() {
             }
             at += n;
         }
-        assert_eq!(found, Some(kind.grip_obs_offset()), "{kind}");
+        assert_eq!(found, kind.grip_obs_offset(), "{kind}");
         assert_eq!(relative, kind.grip_relative_obs_offsets(), "{kind}");
     }
 }
@@ -111,6 +111,7 @@ fn meta(first: Option<usize>, outcome: Outcome, on: Option<(usize, &str)>) -> Ep
         expert: None,
         mode: String::new(),
         content_hash: String::new(),
+        origin: None,
     }
 }
 

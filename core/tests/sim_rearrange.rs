@@ -19,7 +19,7 @@ fn scripted(plan: RearrangePlan, seed: u64) -> Episode {
 fn outcome(ep: &Episode) -> fpl_core::data::RearrangeOutcome {
     match ep.meta.outcome {
         Outcome::Rearrangement(o) => o,
-        other @ Outcome::Square { .. } => panic!("not a rearrangement outcome: {other:?}"),
+        other @ (Outcome::Square { .. } | Outcome::Unknown) => panic!("not a rearrangement outcome: {other:?}"),
     }
 }
 

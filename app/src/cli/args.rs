@@ -154,13 +154,36 @@ pub enum FormatArg {
     Fpl,
     /// One row per (pair, axis label).
     Csv,
+    /// A parquet table keyed by the dataset's episode indices, with the current reward model's
+    /// standardised scores (imported projects).
+    Lerobot,
 }
 
 impl FormatArg {
-    pub fn format(self) -> PrefsFormat {
+    /// The core's format, or None for `lerobot` (written by `fpl_core::dataset::export`).
+    pub fn format(self) -> Option<PrefsFormat> {
         match self {
-            Self::Fpl => PrefsFormat::Fpl,
-            Self::Csv => PrefsFormat::Csv,
+            Self::Fpl => Some(PrefsFormat::Fpl),
+            Self::Csv => Some(PrefsFormat::Csv),
+            Self::Lerobot => None,
+        }
+    }
+}
+
+/// `fpl import --from`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum DatasetArg {
+    /// A robomimic HDF5 file (`data/demo_N/...`).
+    Robomimic,
+    /// A LeRobot dataset folder (v2.1 or v3.0 layout).
+    Lerobot,
+}
+
+impl DatasetArg {
+    pub fn format(self) -> fpl_core::dataset::Format {
+        match self {
+            Self::Robomimic => fpl_core::dataset::Format::Robomimic,
+            Self::Lerobot => fpl_core::dataset::Format::Lerobot,
         }
     }
 }
@@ -208,7 +231,7 @@ mod tests {
         );
         refused::<super::ModeArg>("bogus", &["text", "heads"]);
         refused::<super::MethodArg>("dpo", &["fpl", "oracle", "bc"]);
-        refused::<super::FormatArg>("xml", &["fpl", "csv"]);
+        refused::<super::FormatArg>("xml", &["fpl", "csv", "lerobot"]);
         refused::<super::ExperimentTask>("square", &["all", "bimodal-square", "object-rearrangement"]);
     }
 }

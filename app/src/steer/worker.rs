@@ -60,6 +60,7 @@ fn settled(outcome: Outcome) -> bool {
     match outcome {
         Outcome::Square { peg } => peg != Peg::None,
         Outcome::Rearrangement(r) => r.bread_placed && r.can_placed,
+        Outcome::Unknown => false,
     }
 }
 

@@ -164,11 +164,13 @@ impl DataView {
                     None => "any",
                     Some(Source::Demo) => "demo",
                     Some(Source::Rollout) => "rollout",
+                    Some(Source::Imported) => "imported",
                 })
                 .show_ui(ui, |ui| {
                     ui.selectable_value(&mut f.source, None, "any");
                     ui.selectable_value(&mut f.source, Some(Source::Demo), "demo");
                     ui.selectable_value(&mut f.source, Some(Source::Rollout), "rollout");
+                    ui.selectable_value(&mut f.source, Some(Source::Imported), "imported");
                 })
                 .response
                 .labelled_by(label.id);

@@ -7,17 +7,20 @@ use serde::{Deserialize, Serialize};
 
 use crate::{Error, Result};
 
-/// The simulated tasks. The inverted square shares the square's scene and data; only its success differs.
+/// The simulated tasks, and `Dataset`: episodes imported from a robomimic or LeRobot dataset (no
+/// simulator, scene or oracle). The inverted square shares the square's scene and data; only its
+/// success differs.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum TaskKind {
     BimodalSquare,
     BimodalSquareInverted,
     ObjectRearrangement,
+    Dataset,
 }
 
 impl TaskKind {
-    /// Every task, in CLI order.
+    /// Every simulated task, in CLI order (`Dataset` is not one: it has no simulator).
     pub const ALL: [Self; 3] = [Self::BimodalSquare, Self::BimodalSquareInverted, Self::ObjectRearrangement];
 
     /// The name used on the command line and in files.
@@ -26,10 +29,16 @@ impl TaskKind {
             Self::BimodalSquare => "bimodal-square",
             Self::BimodalSquareInverted => "bimodal-square-inverted",
             Self::ObjectRearrangement => "object-rearrangement",
+            Self::Dataset => "dataset",
         }
     }
 
-    /// Parses a CLI name; the error lists the known tasks.
+    /// Whether the task runs in the simulator (every task but an imported dataset).
+    pub fn has_simulator(self) -> bool {
+        self != Self::Dataset
+    }
+
+    /// Parses a CLI name of a simulated task; the error lists them.
     pub fn parse(name: &str) -> Result<Self> {
         Self::ALL.into_iter().find(|t| t.name() == name).ok_or_else(|| {
             let known: Vec<_> = Self::ALL.iter().map(|t| t.name()).collect();
@@ -51,15 +60,18 @@ impl TaskKind {
         match self {
             Self::BimodalSquare | Self::BimodalSquareInverted => &[7],
             Self::ObjectRearrangement => &[7, 17],
+            Self::Dataset => &[],
         }
     }
 
     /// Where the grip point's world position (3 values) sits in this task's observation (the
     /// simulator's observation layouts; a test in the simulation suite keeps the two in step).
-    pub fn grip_obs_offset(self) -> usize {
+    /// None for an imported dataset, whose observation layout is its own.
+    pub fn grip_obs_offset(self) -> Option<usize> {
         match self {
-            Self::BimodalSquare | Self::BimodalSquareInverted => 14,
-            Self::ObjectRearrangement => 20,
+            Self::BimodalSquare | Self::BimodalSquareInverted => Some(14),
+            Self::ObjectRearrangement => Some(20),
+            Self::Dataset => None,
         }
     }
 }
@@ -76,6 +88,8 @@ impl fmt::Display for TaskKind {
 pub enum Source {
     Demo,
     Rollout,
+    /// Read from a dataset file (`EpisodeMeta::origin` says which).
+    Imported,
 }
 
 /// What happened at one step, read off the simulator state.
@@ -159,8 +173,12 @@ impl RearrangeOutcome {
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "task", rename_all = "snake_case")]
 pub enum Outcome {
-    Square { peg: Peg },
+    Square {
+        peg: Peg,
+    },
     Rearrangement(RearrangeOutcome),
+    /// An imported episode: no simulator state to read an outcome from.
+    Unknown,
 }
 
 /// Everything about an episode except its arrays; this is what the project index holds.
@@ -200,6 +218,42 @@ pub struct EpisodeMeta {
     /// added to a project (empty in projects made before it existed). Labels record it.
     #[serde(default, skip_serializing_if = "String::is_empty")]
     pub content_hash: String,
+    /// Where an imported episode came from (None for simulated ones).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub origin: Option<Origin>,
+}
+
+/// The dataset file and episode an imported episode was read from.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Origin {
+    /// The file the episode's rows came from (the HDF5 file, or the parquet file).
+    pub file: String,
+    /// The dataset's own episode index (robomimic: N of `demo_N`; LeRobot: `episode_index`).
+    pub episode_index: u64,
+    /// The dataset's name for the episode (`demo_7`, `episode_000007`).
+    pub key: String,
+    /// Frames per second of the recording.
+    pub fps: f32,
+    /// The sum of the dataset's per-step rewards, where it has them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reward_sum: Option<f32>,
+    /// Where each camera's frames of this episode are (empty where there are none).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub cameras: Vec<CameraRef>,
+}
+
+/// Where one camera's frames of an imported episode are.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CameraRef {
+    /// The dataset's name for the camera (`agentview_image`, `observation.images.front`).
+    pub name: String,
+    /// The file holding the frames: the HDF5 file, or the mp4.
+    pub file: String,
+    /// Inside an mp4 that holds several episodes: the time of this episode's first frame, s.
+    #[serde(default)]
+    pub from_timestamp: f64,
+    pub width: u32,
+    pub height: u32,
 }
 
 /// The longest episode accepted, in steps (the tasks' horizons are below 1 000).

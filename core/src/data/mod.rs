@@ -15,7 +15,8 @@ mod transfer;
 
 pub use agreement::{AnnotatorSummary, AxisAgreement, agreement, annotators};
 pub use episode::{
-    Episode, EpisodeMeta, Event, EventKind, MAX_DIM, MAX_EPISODE_LEN, Outcome, Peg, RearrangeOutcome, Source, TaskKind,
+    CameraRef, Episode, EpisodeMeta, Event, EventKind, MAX_DIM, MAX_EPISODE_LEN, Origin, Outcome, Peg,
+    RearrangeOutcome, Source, TaskKind,
 };
 pub use episode_io::{decode_episode, encode_episode};
 pub use fsutil::{fnv1a_bytes_hex, fnv1a_hex, read_json, write_atomic, write_json};

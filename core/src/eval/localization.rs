@@ -263,6 +263,7 @@ mod tests {
             expert: None,
             mode: String::new(),
             content_hash: String::new(),
+            origin: None,
         }
     }
 

@@ -65,6 +65,7 @@ pub fn metrics(episodes: &[EpisodeMeta]) -> Metrics {
                 full += usize::from(r.bread_placed && r.can_placed);
                 strict += usize::from(r.strict_success());
             }
+            Outcome::Unknown => {}
         }
     }
     m.t_on_left = mean(&on[0]);

@@ -178,6 +178,8 @@ pub fn axis_values(meta: &EpisodeMeta) -> Vec<f64> {
             f64::from(o.bread_drop),
             f64::from(o.can_drop),
         ],
+        // No oracle knows an imported episode ([`task_axes`] of a dataset is empty).
+        Outcome::Unknown => Vec::new(),
     }
 }
 

@@ -96,6 +96,7 @@ pub fn task_anchors(task: TaskKind) -> Vec<Anchor> {
         TaskKind::ObjectRearrangement => {
             vec![Anchor { offset: 0, xy: BREAD_TARGET_XY }, Anchor { offset: 10, xy: CAN_TARGET_XY }]
         }
+        TaskKind::Dataset => Vec::new(),
     }
 }
 
@@ -105,6 +106,7 @@ pub fn task_objects(task: TaskKind) -> &'static [(usize, &'static str)] {
     match task {
         TaskKind::BimodalSquare | TaskKind::BimodalSquareInverted => &[(0, "nut")],
         TaskKind::ObjectRearrangement => &[(0, "bread"), (10, "can")],
+        TaskKind::Dataset => &[],
     }
 }
 
@@ -232,7 +234,12 @@ impl PolicyData {
     ) -> Result<Self> {
         let first = episodes.first().ok_or_else(|| Error::Invalid("no episodes to train the policy on".into()))?;
         let (obs_dim, act_dim) = (first.meta.obs_dim, first.meta.action_dim);
-        let grip_offset = task.grip_obs_offset();
+        let Some(grip_offset) = task.grip_obs_offset() else {
+            return Err(Error::Invalid(format!(
+                "{task}: the policy's action chunks are relative to the grip point of a simulated task's \
+                 observation, which an imported dataset does not have"
+            )));
+        };
         if grip_offset + 3 > obs_dim {
             return Err(Error::Invalid(format!("{task}: {obs_dim}-D observations have no grip point")));
         }

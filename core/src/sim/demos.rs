@@ -135,6 +135,7 @@ fn intended(ep: &Episode) -> bool {
             let placed = [o.bread_placed, o.can_placed];
             plan.order.iter().take(plan.n_objects).all(|&i| plan.handling[i] != Handling::Place || placed[i])
         }
+        Outcome::Unknown => false,
     }
 }
 

@@ -68,6 +68,7 @@ impl EpisodeRecorder {
             expert: None,
             mode: String::new(),
             content_hash: String::new(),
+            origin: None,
         };
         Episode { meta, observations: self.obs, actions: self.actions, poses: self.poses }
     }

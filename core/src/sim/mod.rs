@@ -105,11 +105,21 @@ pub struct TaskInfo {
     pub action_layout: &'static str,
 }
 
+/// The error of every simulator call on an imported dataset's project.
+pub fn no_simulator() -> crate::Error {
+    crate::Error::Invalid(
+        "this project was imported from a dataset: it has no simulator to run episodes in (rollouts, \
+         evaluation and steering need one of the simulated tasks)"
+            .into(),
+    )
+}
+
 /// Builds a task.
 pub fn make_task(kind: TaskKind) -> Result<Box<dyn Task>> {
     Ok(match kind {
         TaskKind::BimodalSquare | TaskKind::BimodalSquareInverted => Box::new(BimodalSquare::new(kind)?),
         TaskKind::ObjectRearrangement => Box::new(ObjectRearrangement::new()?),
+        TaskKind::Dataset => return Err(no_simulator()),
     })
 }
 
@@ -119,6 +129,7 @@ pub fn task_info(kind: TaskKind) -> Result<TaskInfo> {
     let (axes, obs_layout): (&'static [&'static str], &'static [(&'static str, usize)]) = match kind {
         TaskKind::BimodalSquare | TaskKind::BimodalSquareInverted => (square::AXES, square::OBS_LAYOUT),
         TaskKind::ObjectRearrangement => (rearrange::AXES, rearrange::OBS_LAYOUT),
+        TaskKind::Dataset => return Err(no_simulator()),
     };
     Ok(TaskInfo {
         kind,

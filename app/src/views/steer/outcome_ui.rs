@@ -24,6 +24,7 @@ impl SteerView {
             fpl_core::data::Outcome::Rearrangement(r) => {
                 format!("bread placed: {}, can placed: {}", r.bread_placed, r.can_placed)
             }
+            fpl_core::data::Outcome::Unknown => "no simulator outcome".to_owned(),
         };
         ui.label(format!("{verdict}; {detail}"));
         ui.label(match end.first_success_step {

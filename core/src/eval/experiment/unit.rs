@@ -397,7 +397,7 @@ fn summarise(e: &Episode) -> Result<EpisodeSummary> {
             let on = e.meta.events.iter().find(|ev| ev.kind == crate::data::EventKind::OnPeg).map(|ev| ev.step);
             (Some(peg.name().to_owned()), on)
         }
-        Outcome::Rearrangement(_) => (None, None),
+        Outcome::Rearrangement(_) | Outcome::Unknown => (None, None),
     };
     Ok(EpisodeSummary { final_xy: [last[0], last[1]], peg, on_peg_step, first_success_step: e.meta.first_success_step })
 }

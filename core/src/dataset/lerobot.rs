@@ -1,0 +1,448 @@
+//! LeRobot datasets, in the two layouts of LeRobot's documentation:
+//! - v3.0: `meta/info.json`, `meta/episodes/chunk-*/file-*.parquet` (one row per episode: length,
+//!   which data file, which video file and from which timestamp), `data/chunk-*/file-*.parquet`
+//!   with several episodes per file, `videos/<camera>/chunk-*/file-*.mp4`;
+//! - v2.1: `meta/info.json`, `meta/episodes.jsonl`, one parquet file and one mp4 per episode.
+//!
+//! Paths come from `info.json`'s `data_path` and `video_path` templates.
+
+use std::collections::{BTreeMap, HashSet};
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+use super::columns::{f64_column, float_rows, int_column, read_parquet};
+use super::{Camera, DatasetInfo, Format, ImportOptions, ObsKey, Read, check_finite};
+use crate::data::{CameraRef, Episode, EpisodeMeta, Origin, Outcome, Source, TaskKind, read_json};
+use crate::{Error, Result};
+
+/// The layouts this reader knows.
+const VERSIONS: [&str; 2] = ["v2.1", "v3.0"];
+const ACTION_KEY: &str = "action";
+const DEFAULT_STATE_KEY: &str = "observation.state";
+
+#[derive(Deserialize)]
+struct Info {
+    codebase_version: String,
+    fps: f32,
+    data_path: String,
+    #[serde(default)]
+    video_path: Option<String>,
+    #[serde(default = "default_chunks_size")]
+    chunks_size: u64,
+    features: BTreeMap<String, Feature>,
+}
+
+fn default_chunks_size() -> u64 {
+    1000
+}
+
+#[derive(Deserialize)]
+struct Feature {
+    dtype: String,
+    #[serde(default)]
+    shape: Vec<usize>,
+}
+
+/// One episode as the metadata lists it.
+struct Listed {
+    index: u64,
+    length: usize,
+    data_file: PathBuf,
+    /// Camera, mp4 file, timestamp of the episode's first frame in it.
+    videos: Vec<(String, PathBuf, f64)>,
+}
+
+pub(super) fn read(root: &Path, options: &ImportOptions) -> Result<Read> {
+    let info_file = root.join("meta").join("info.json");
+    if !info_file.is_file() {
+        return Err(Error::bad_file(root, "no meta/info.json (not a LeRobot dataset folder)"));
+    }
+    let info: Info = read_json(&info_file, "LeRobot info.json")?;
+    if !VERSIONS.contains(&info.codebase_version.as_str()) {
+        return Err(Error::bad_file(
+            &info_file,
+            format!(
+                "codebase_version {} is not a layout this fpl reads ({}); convert it with LeRobot's own tools",
+                info.codebase_version,
+                VERSIONS.join(", ")
+            ),
+        ));
+    }
+    let state_keys = options.obs_keys.clone().unwrap_or_else(|| vec![DEFAULT_STATE_KEY.to_owned()]);
+    let vector_width = |key: &str| -> Result<usize> {
+        let f = info.features.get(key).ok_or_else(|| {
+            Error::bad_file(&info_file, format!("no feature '{key}' (features: {})", feature_names(&info)))
+        })?;
+        match f.shape.as_slice() {
+            [d] => Ok(*d),
+            s => Err(Error::bad_file(&info_file, format!("feature '{key}' has shape {s:?}, not one vector"))),
+        }
+    };
+    let obs_keys: Vec<ObsKey> =
+        state_keys.iter().map(|k| Ok(ObsKey { name: k.clone(), dim: vector_width(k)? })).collect::<Result<_>>()?;
+    let action_dim = vector_width(ACTION_KEY)?;
+    let videos: Vec<Camera> = info
+        .features
+        .iter()
+        .filter(|(_, f)| f.dtype == "video")
+        .map(|(k, f)| (k.clone(), frame_size(f)))
+        .map(|(k, (h, w))| (k, h, w))
+        .collect();
+    let cameras: Vec<Camera> = match &options.cameras {
+        None => videos,
+        Some(asked) => asked
+            .iter()
+            .map(|c| {
+                videos.iter().find(|v| &v.0 == c).cloned().ok_or_else(|| {
+                    let known: Vec<_> = videos.iter().map(|v| v.0.as_str()).collect();
+                    Error::bad_file(
+                        &info_file,
+                        format!("no video feature '{c}' (video features: {})", known.join(", ")),
+                    )
+                })
+            })
+            .collect::<Result<_>>()?,
+    };
+    if !cameras.is_empty() && info.video_path.is_none() {
+        return Err(Error::bad_file(&info_file, "video features but no video_path"));
+    }
+    let listed = if info.codebase_version == "v3.0" {
+        list_v3(root, &info, &cameras)?
+    } else {
+        list_v21(root, &info, &cameras)?
+    };
+    if let Some(i) = first_duplicate(&listed) {
+        return Err(Error::bad_file(root.join("meta"), format!("episode {i} is listed twice")));
+    }
+    let mut by_file: BTreeMap<&Path, Vec<&Listed>> = BTreeMap::new();
+    for l in &listed {
+        by_file.entry(l.data_file.as_path()).or_default().push(l);
+    }
+    let mut episodes = Vec::with_capacity(listed.len());
+    for (file, eps) in by_file {
+        let rows = read_rows(file, &obs_keys, action_dim)?;
+        for l in eps {
+            episodes.push(episode(l, &rows, file, &obs_keys, action_dim, info.fps, &cameras)?);
+        }
+    }
+    episodes.sort_by_key(|e| e.meta.origin.as_ref().map_or(0, |o| o.episode_index));
+    Ok(Read {
+        episodes,
+        info: DatasetInfo {
+            format: Format::Lerobot,
+            source: root.display().to_string(),
+            obs_keys,
+            action_key: ACTION_KEY.into(),
+            action_dim,
+            fps: info.fps,
+            cameras: cameras.iter().map(|c| c.0.clone()).collect(),
+            last_obs_repeated: true,
+            env_args: None,
+            codebase_version: Some(info.codebase_version),
+        },
+    })
+}
+
+fn feature_names(info: &Info) -> String {
+    info.features.keys().map(String::as_str).collect::<Vec<_>>().join(", ")
+}
+
+/// (height, width) of a video feature of shape [H, W, C] (LeRobot's order).
+fn frame_size(f: &Feature) -> (u32, u32) {
+    match f.shape.as_slice() {
+        [h, w, ..] => (*h as u32, *w as u32),
+        _ => (0, 0),
+    }
+}
+
+/// `template` with each `{name}` or `{name:0Nd}` replaced by its value.
+fn fill(template: &str, values: &[(&str, String)]) -> String {
+    let mut out = String::new();
+    let mut rest = template;
+    while let Some(open) = rest.find('{') {
+        out.push_str(&rest[..open]);
+        let Some(close) = rest[open..].find('}') else { break };
+        let field = &rest[open + 1..open + close];
+        let (name, spec) = field.split_once(':').unwrap_or((field, ""));
+        match values.iter().find(|(n, _)| *n == name) {
+            Some((_, v)) => {
+                let width: usize = spec.trim_start_matches('0').trim_end_matches('d').parse().unwrap_or(0);
+                let pad = if spec.starts_with('0') { '0' } else { ' ' };
+                for _ in v.len()..width {
+                    out.push(pad);
+                }
+                out.push_str(v);
+            }
+            None => out.push_str(&rest[open..=open + close]),
+        }
+        rest = &rest[open + close + 1..];
+    }
+    out.push_str(rest);
+    out
+}
+
+/// v3.0: one row per episode in `meta/episodes/chunk-*/file-*.parquet`.
+fn list_v3(root: &Path, info: &Info, cameras: &[Camera]) -> Result<Vec<Listed>> {
+    let dir = root.join("meta").join("episodes");
+    let mut files = Vec::new();
+    for chunk in sorted_entries(&dir)? {
+        if chunk.is_dir() {
+            files.extend(sorted_entries(&chunk)?.into_iter().filter(|p| p.extension().is_some_and(|e| e == "parquet")));
+        }
+    }
+    if files.is_empty() {
+        return Err(Error::bad_file(&dir, "no episode metadata (chunk-*/file-*.parquet)"));
+    }
+    let mut out = Vec::new();
+    for file in &files {
+        for batch in read_parquet(file)? {
+            let index = int_column(&batch, "episode_index", file)?;
+            let length = int_column(&batch, "length", file)?;
+            let chunk = int_column(&batch, "data/chunk_index", file)?;
+            let fidx = int_column(&batch, "data/file_index", file)?;
+            let mut cams = Vec::new();
+            for (c, _, _) in cameras {
+                cams.push((
+                    c,
+                    int_column(&batch, &format!("videos/{c}/chunk_index"), file)?,
+                    int_column(&batch, &format!("videos/{c}/file_index"), file)?,
+                    f64_column(&batch, &format!("videos/{c}/from_timestamp"), file)?,
+                ));
+            }
+            for r in 0..batch.num_rows() {
+                let data_file = root.join(fill(
+                    &info.data_path,
+                    &[("chunk_index", chunk[r].to_string()), ("file_index", fidx[r].to_string())],
+                ));
+                let mut videos = Vec::new();
+                for (c, vc, vf, from) in &cams {
+                    let path = info.video_path.as_deref().unwrap_or_default();
+                    let mp4 = root.join(fill(
+                        path,
+                        &[
+                            ("video_key", (*c).clone()),
+                            ("chunk_index", vc[r].to_string()),
+                            ("file_index", vf[r].to_string()),
+                        ],
+                    ));
+                    videos.push(((*c).clone(), mp4, from[r]));
+                }
+                out.push(Listed {
+                    index: u64::try_from(index[r]).map_err(|_| Error::bad_file(file, "negative episode_index"))?,
+                    length: usize::try_from(length[r]).map_err(|_| Error::bad_file(file, "negative length"))?,
+                    data_file,
+                    videos,
+                });
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// v2.1: `meta/episodes.jsonl`, a JSON object per episode.
+fn list_v21(root: &Path, info: &Info, cameras: &[Camera]) -> Result<Vec<Listed>> {
+    #[derive(Deserialize)]
+    struct Line {
+        episode_index: u64,
+        length: usize,
+    }
+    let file = root.join("meta").join("episodes.jsonl");
+    let text = std::fs::read_to_string(&file).map_err(|e| Error::io(&file, e))?;
+    let mut out = Vec::new();
+    for (n, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+        let l: Line = serde_json::from_str(line).map_err(|e| Error::bad_file(&file, format!("line {}: {e}", n + 1)))?;
+        let chunk = (l.episode_index / info.chunks_size.max(1)).to_string();
+        let data_file = root.join(fill(
+            &info.data_path,
+            &[("episode_chunk", chunk.clone()), ("episode_index", l.episode_index.to_string())],
+        ));
+        let videos = cameras
+            .iter()
+            .map(|(c, _, _)| {
+                let mp4 = root.join(fill(
+                    info.video_path.as_deref().unwrap_or_default(),
+                    &[
+                        ("episode_chunk", chunk.clone()),
+                        ("video_key", c.clone()),
+                        ("episode_index", l.episode_index.to_string()),
+                    ],
+                ));
+                (c.clone(), mp4, 0.0)
+            })
+            .collect();
+        out.push(Listed { index: l.episode_index, length: l.length, data_file, videos });
+    }
+    Ok(out)
+}
+
+fn sorted_entries(dir: &Path) -> Result<Vec<PathBuf>> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map_err(|e| Error::io(dir, e))?
+        .map(|e| e.map(|e| e.path()).map_err(|e| Error::io(dir, e)))
+        .collect::<Result<_>>()?;
+    v.sort();
+    Ok(v)
+}
+
+/// The rows of one data file: per row its episode and frame, the state (keys side by side) and
+/// the action.
+struct Rows {
+    episode: Vec<i64>,
+    frame: Vec<i64>,
+    state: Vec<f32>,
+    action: Vec<f32>,
+}
+
+fn read_rows(file: &Path, obs_keys: &[ObsKey], action_dim: usize) -> Result<Rows> {
+    if !file.is_file() {
+        return Err(Error::bad_file(file, "missing (info.json's data_path names it)"));
+    }
+    let obs_dim: usize = obs_keys.iter().map(|k| k.dim).sum();
+    let mut rows = Rows { episode: Vec::new(), frame: Vec::new(), state: Vec::new(), action: Vec::new() };
+    for batch in read_parquet(file)? {
+        let n = batch.num_rows();
+        rows.episode.extend(int_column(&batch, "episode_index", file)?);
+        rows.frame.extend(int_column(&batch, "frame_index", file)?);
+        let mut state = vec![0.0f32; n * obs_dim];
+        let mut col = 0;
+        for k in obs_keys {
+            let (w, v) = float_rows(&batch, &k.name, file)?;
+            if w != k.dim {
+                return Err(Error::bad_file(
+                    file,
+                    format!("column '{}': {w} values per row, info.json says {}", k.name, k.dim),
+                ));
+            }
+            for r in 0..n {
+                state[r * obs_dim + col..r * obs_dim + col + w].copy_from_slice(&v[r * w..(r + 1) * w]);
+            }
+            col += w;
+        }
+        let (w, action) = float_rows(&batch, ACTION_KEY, file)?;
+        if w != action_dim {
+            return Err(Error::bad_file(
+                file,
+                format!("column 'action': {w} values per row, info.json says {action_dim}"),
+            ));
+        }
+        rows.state.extend(state);
+        rows.action.extend(action);
+    }
+    check_finite(&rows.state, file, "state")?;
+    check_finite(&rows.action, file, "action")?;
+    Ok(rows)
+}
+
+fn episode(
+    l: &Listed,
+    rows: &Rows,
+    file: &Path,
+    obs_keys: &[ObsKey],
+    action_dim: usize,
+    fps: f32,
+    cameras: &[Camera],
+) -> Result<Episode> {
+    let obs_dim: usize = obs_keys.iter().map(|k| k.dim).sum();
+    let want = i64::try_from(l.index).unwrap_or(i64::MAX);
+    let mut mine: Vec<(i64, usize)> =
+        (0..rows.episode.len()).filter(|&r| rows.episode[r] == want).map(|r| (rows.frame[r], r)).collect();
+    mine.sort_unstable();
+    if mine.len() != l.length {
+        return Err(Error::bad_file(
+            file,
+            format!("episode {} has {} rows here, its metadata says {} frames", l.index, mine.len(), l.length),
+        ));
+    }
+    if let Some(k) = mine.iter().enumerate().position(|(k, (f, _))| *f != k as i64) {
+        return Err(Error::bad_file(file, format!("episode {}: frame {k} is missing or repeated", l.index)));
+    }
+    if l.length == 0 {
+        return Err(Error::bad_file(file, format!("episode {} has no frames", l.index)));
+    }
+    let len = l.length;
+    let mut observations = Vec::with_capacity((len + 1) * obs_dim);
+    let mut actions = Vec::with_capacity(len * action_dim);
+    for &(_, r) in &mine {
+        observations.extend_from_slice(&rows.state[r * obs_dim..(r + 1) * obs_dim]);
+        actions.extend_from_slice(&rows.action[r * action_dim..(r + 1) * action_dim]);
+    }
+    // No state follows the last action: the final observation repeats the last one.
+    let last = observations[(len - 1) * obs_dim..].to_vec();
+    observations.extend(last);
+    let mut refs = Vec::new();
+    for ((cam, h, w), (_, mp4, from)) in cameras.iter().zip(&l.videos) {
+        if !mp4.is_file() {
+            return Err(Error::bad_file(mp4, format!("missing (camera {cam} of episode {})", l.index)));
+        }
+        refs.push(CameraRef {
+            name: cam.clone(),
+            file: mp4.display().to_string(),
+            from_timestamp: *from,
+            width: *w,
+            height: *h,
+        });
+    }
+    let key = format!("episode_{:06}", l.index);
+    let meta = EpisodeMeta {
+        id: key.clone(),
+        task: TaskKind::Dataset,
+        source: Source::Imported,
+        seed: l.index,
+        len,
+        obs_dim,
+        action_dim,
+        n_bodies: 0,
+        success: false,
+        outcome: Outcome::Unknown,
+        first_success_step: None,
+        events: Vec::new(),
+        policy_id: None,
+        iteration: None,
+        targets: None,
+        expert: None,
+        mode: String::new(),
+        content_hash: String::new(),
+        origin: Some(Origin {
+            file: file.display().to_string(),
+            episode_index: l.index,
+            key,
+            fps,
+            reward_sum: None,
+            cameras: refs,
+        }),
+    };
+    Ok(Episode { meta, observations, actions, poses: Vec::new() })
+}
+
+/// The first episode index the metadata lists twice.
+fn first_duplicate(listed: &[Listed]) -> Option<u64> {
+    let mut seen = HashSet::new();
+    listed.iter().map(|l| l.index).find(|&i| !seen.insert(i))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::fill;
+
+    #[test]
+    fn path_templates_are_filled_as_python_formats_them() {
+        let v3 = "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet";
+        assert_eq!(
+            fill(v3, &[("chunk_index", "0".into()), ("file_index", "12".into())]),
+            "data/chunk-000/file-012.parquet"
+        );
+        let v21 = "videos/chunk-{episode_chunk:03d}/{video_key}/episode_{episode_index:06d}.mp4";
+        assert_eq!(
+            fill(
+                v21,
+                &[
+                    ("episode_chunk", "1".into()),
+                    ("video_key", "observation.images.front".into()),
+                    ("episode_index", "1234".into())
+                ]
+            ),
+            "videos/chunk-001/observation.images.front/episode_001234.mp4"
+        );
+    }
+}

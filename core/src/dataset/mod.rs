@@ -1,0 +1,211 @@
+//! Datasets in and out: `fpl import` makes a project from a robomimic HDF5 file or a LeRobot
+//! dataset (v2.1 or v3.0), and labels go back out as a parquet table keyed by the dataset's own
+//! episode indices. Native only (libhdf5, parquet).
+//!
+//! An imported project is a project like any other, of the task [`TaskKind::Dataset`]: one
+//! episode file per dataset episode, `episodes/index.json` with each episode's length, fps, source
+//! file and index ([`crate::data::Origin`]), and `dataset.json` ([`DatasetInfo`]) with what was read
+//! and how. It has no scene, no simulator and no oracle. Camera frames stay in the dataset's files
+//! and are read on demand ([`frames`]).
+//!
+//! Layout of the episode arrays: robomimic has `N` actions and `N` observations plus `next_obs`;
+//! the episode gets `len = N` and the last `next_obs` row as its final observation. A LeRobot
+//! episode has `N` frames of (state, action) and no state after the last action; it gets
+//! `len = N` with the last state repeated as the final observation (`last_obs_repeated`).
+
+mod columns;
+pub mod export;
+pub mod frames;
+mod lerobot;
+mod robomimic;
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::data::{Episode, PROJECT_FILE, Project, TaskKind, read_json, write_json};
+use crate::{Error, Result};
+
+/// The file in an imported project that says what was imported.
+pub const DATASET_FILE: &str = "dataset.json";
+
+/// The dataset formats `fpl import` reads.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Format {
+    Robomimic,
+    Lerobot,
+}
+
+impl Format {
+    /// The name on the command line and in `dataset.json`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Robomimic => "robomimic",
+            Self::Lerobot => "lerobot",
+        }
+    }
+}
+
+/// What to read from the dataset.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct ImportOptions {
+    /// robomimic: the low-dim observation keys, concatenated in this order (default: every key of
+    /// `obs/` with at most two dimensions, sorted by name). LeRobot: the state columns (default
+    /// `observation.state`).
+    pub obs_keys: Option<Vec<String>>,
+    /// The cameras to keep (default: every image key of robomimic's `obs/`, every video feature of
+    /// LeRobot's `info.json`).
+    pub cameras: Option<Vec<String>>,
+}
+
+/// One slice of the observation vector: a dataset key and its width.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ObsKey {
+    pub name: String,
+    pub dim: usize,
+}
+
+/// What an imported project's `dataset.json` records.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DatasetInfo {
+    pub format: Format,
+    /// The file or folder imported, as given (made absolute).
+    pub source: String,
+    /// The observation vector, key by key, in order.
+    pub obs_keys: Vec<ObsKey>,
+    /// The dataset's name for the actions (`actions`, `action`).
+    pub action_key: String,
+    pub action_dim: usize,
+    pub fps: f32,
+    /// The cameras whose frames the episodes reference.
+    pub cameras: Vec<String>,
+    /// Whether each episode's final observation repeats its last row (LeRobot: no state after
+    /// the last action).
+    pub last_obs_repeated: bool,
+    /// robomimic's `data` attribute `env_args`, parsed (the environment the demos were recorded in).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub env_args: Option<serde_json::Value>,
+    /// LeRobot's `codebase_version` (v2.1, v3.0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub codebase_version: Option<String>,
+}
+
+impl DatasetInfo {
+    /// Reads `project/dataset.json`; None where the project was not imported.
+    pub fn read(project: &Path) -> Result<Option<Self>> {
+        let file = project.join(DATASET_FILE);
+        if file.is_file() { read_json(&file, "dataset description").map(Some) } else { Ok(None) }
+    }
+}
+
+/// A camera the dataset has: its name, frame height and width.
+type Camera = (String, u32, u32);
+
+/// What a dataset reader returns: every episode in memory, and what it read.
+struct Read {
+    episodes: Vec<Episode>,
+    info: DatasetInfo,
+}
+
+/// What an import made.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ImportReport {
+    pub project: PathBuf,
+    pub format: Format,
+    pub episodes: usize,
+    pub steps: usize,
+    pub obs_dim: usize,
+    pub action_dim: usize,
+    pub cameras: Vec<String>,
+}
+
+impl std::fmt::Display for ImportReport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "imported {} {} episodes ({} steps; observations {}-D, actions {}-D",
+            self.episodes,
+            self.format.name(),
+            self.steps,
+            self.obs_dim,
+            self.action_dim
+        )?;
+        if self.cameras.is_empty() {
+            f.write_str("; no camera")?;
+        } else {
+            write!(f, "; cameras {}", self.cameras.join(", "))?;
+        }
+        write!(f, ") into {}", self.project.display())
+    }
+}
+
+/// Imports the dataset at `source` into a new project at `project`. Everything is read and
+/// checked first and written into a temporary folder beside `project`, which is renamed into
+/// place at the end: a file that cannot be read leaves nothing behind, and an existing project
+/// is never touched.
+pub fn import(format: Format, source: &Path, project: &Path, options: &ImportOptions) -> Result<ImportReport> {
+    if project.join(PROJECT_FILE).exists() {
+        return Err(Error::bad_file(project, "a project already exists here; import into a new folder"));
+    }
+    if project.is_dir() && std::fs::read_dir(project).map_err(|e| Error::io(project, e))?.next().is_some() {
+        return Err(Error::bad_file(project, "the folder exists and is not empty; import into a new folder"));
+    }
+    let source = std::path::absolute(source).map_err(|e| Error::io(source, e))?;
+    let read = match format {
+        Format::Robomimic => robomimic::read(&source, options)?,
+        Format::Lerobot => lerobot::read(&source, options)?,
+    };
+    if read.episodes.is_empty() {
+        return Err(Error::bad_file(&source, "the dataset holds no episodes"));
+    }
+    let report = ImportReport {
+        project: project.to_path_buf(),
+        format,
+        episodes: read.episodes.len(),
+        steps: read.episodes.iter().map(|e| e.meta.len).sum(),
+        obs_dim: read.info.obs_keys.iter().map(|k| k.dim).sum(),
+        action_dim: read.info.action_dim,
+        cameras: read.info.cameras.clone(),
+    };
+    let staging = staging_folder(project)?;
+    let written = (|| {
+        let mut p = Project::create(&staging, TaskKind::Dataset)?;
+        p.add_episodes(&read.episodes)?;
+        write_json(&staging.join(DATASET_FILE), &read.info)
+    })();
+    let moved = written.and_then(|()| {
+        if project.is_dir() {
+            std::fs::remove_dir(project).map_err(|e| Error::io(project, e))?;
+        }
+        std::fs::rename(&staging, project).map_err(|e| Error::io(project, e))
+    });
+    if let Err(e) = moved {
+        let _ = std::fs::remove_dir_all(&staging);
+        return Err(e);
+    }
+    Ok(report)
+}
+
+/// `.NAME.importing-PID` beside `project`, emptied if a killed import left one.
+fn staging_folder(project: &Path) -> Result<PathBuf> {
+    let name = project
+        .file_name()
+        .ok_or_else(|| Error::Invalid(format!("{}: not a folder name to import into", project.display())))?;
+    let parent = project.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    std::fs::create_dir_all(parent).map_err(|e| Error::io(parent, e))?;
+    let staging = parent.join(format!(".{}.importing-{}", name.to_string_lossy(), std::process::id()));
+    if staging.exists() {
+        std::fs::remove_dir_all(&staging).map_err(|e| Error::io(&staging, e))?;
+    }
+    Ok(staging)
+}
+
+/// Checks that every value read is finite: a NaN in the data would poison every model trained on
+/// it, so it is refused with the file and the key.
+fn check_finite(values: &[f32], file: &Path, what: &str) -> Result<()> {
+    match values.iter().position(|v| !v.is_finite()) {
+        Some(i) => Err(Error::bad_file(file, format!("{what}: value {i} is {} (not a finite number)", values[i]))),
+        None => Ok(()),
+    }
+}

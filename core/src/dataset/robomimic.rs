@@ -1,0 +1,263 @@
+//! robomimic HDF5: `data/demo_N/{actions, obs/*, next_obs/*, rewards, dones}` and the `env_args`
+//! attribute of `data` (robomimic's documented dataset structure), through libhdf5.
+
+use std::path::Path;
+
+use super::{Camera, DatasetInfo, Format, ImportOptions, ObsKey, Read, check_finite};
+use crate::data::{CameraRef, Episode, EpisodeMeta, Origin, Outcome, Source, TaskKind};
+use crate::{Error, Result};
+
+/// robomimic's datasets are recorded at 20 Hz; the file does not say so itself (its `env_args`
+/// holds the controller frequency where the writer kept it, and that wins).
+const DEFAULT_FPS: f32 = 20.0;
+
+/// An HDF5 error, with the file and the object it was about.
+fn h5(file: &Path, what: &str) -> impl FnOnce(hdf5::Error) -> Error {
+    move |e| Error::bad_file(file, format!("{what}: {e}"))
+}
+
+pub(super) fn read(file: &Path, options: &ImportOptions) -> Result<Read> {
+    if !file.is_file() {
+        return Err(Error::bad_file(file, "no such file"));
+    }
+    let h = hdf5::File::open(file).map_err(h5(file, "not a readable HDF5 file"))?;
+    let data = h.group("data").map_err(h5(file, "no group 'data' (not a robomimic dataset)"))?;
+    let env_args = read_env_args(&data, file)?;
+    let fps = env_args
+        .as_ref()
+        .and_then(|v| v.pointer("/env_kwargs/control_freq"))
+        .and_then(serde_json::Value::as_f64)
+        .map_or(DEFAULT_FPS, |f| f as f32);
+    let mut demos: Vec<(u64, String)> = data
+        .member_names()
+        .map_err(h5(file, "data"))?
+        .into_iter()
+        .filter_map(|n| n.strip_prefix("demo_").and_then(|i| i.parse().ok()).map(|i| (i, n.clone())))
+        .collect();
+    demos.sort();
+    let Some((_, first)) = demos.first() else {
+        return Err(Error::bad_file(file, "'data' holds no demo_N group"));
+    };
+    let first = data.group(first).map_err(h5(file, first))?;
+    let (obs_keys, cameras) = choose_keys(&first, file, first.name().as_str(), options)?;
+    let action_dim = {
+        let ds = first.dataset("actions").map_err(h5(file, &format!("{}/actions", first.name())))?;
+        ds.shape().get(1).copied().unwrap_or(1)
+    };
+    let mut episodes = Vec::with_capacity(demos.len());
+    for (index, name) in &demos {
+        let g = data.group(name).map_err(h5(file, &format!("data/{name}")))?;
+        episodes.push(read_demo(&g, file, *index, name, &obs_keys, &cameras, action_dim, fps)?);
+    }
+    Ok(Read {
+        episodes,
+        info: DatasetInfo {
+            format: Format::Robomimic,
+            source: file.display().to_string(),
+            obs_keys,
+            action_key: "actions".into(),
+            action_dim,
+            fps,
+            cameras: cameras.iter().map(|c| c.0.clone()).collect(),
+            last_obs_repeated: false,
+            env_args,
+            codebase_version: None,
+        },
+    })
+}
+
+/// `data.attrs["env_args"]`, a JSON string, parsed; None where the file has none.
+fn read_env_args(data: &hdf5::Group, file: &Path) -> Result<Option<serde_json::Value>> {
+    if !data.attr_names().map_err(h5(file, "data"))?.iter().any(|n| n == "env_args") {
+        return Ok(None);
+    }
+    let attr = data.attr("env_args").map_err(h5(file, "data.attrs['env_args']"))?;
+    let text = attr
+        .read_scalar::<hdf5::types::VarLenUnicode>()
+        .map(|s| s.as_str().to_owned())
+        .or_else(|_| attr.read_scalar::<hdf5::types::VarLenAscii>().map(|s| s.as_str().to_owned()))
+        .map_err(h5(file, "data.attrs['env_args'] is not a string"))?;
+    serde_json::from_str(&text)
+        .map(Some)
+        .map_err(|e| Error::bad_file(file, format!("data.attrs['env_args'] is not JSON: {e}")))
+}
+
+/// The low-dim keys (name, width) and the cameras (name, height, width) of the first demo:
+/// the ones asked for, or every low-dim key sorted by name and every image key.
+fn choose_keys(
+    demo: &hdf5::Group,
+    file: &Path,
+    demo_name: &str,
+    options: &ImportOptions,
+) -> Result<(Vec<ObsKey>, Vec<Camera>)> {
+    let obs = demo.group("obs").map_err(h5(file, &format!("{demo_name}/obs")))?;
+    let mut names = obs.member_names().map_err(h5(file, &format!("{demo_name}/obs")))?;
+    names.sort();
+    let mut low_dim = Vec::new();
+    let mut images = Vec::new();
+    for n in &names {
+        let shape = obs.dataset(n).map_err(h5(file, &format!("{demo_name}/obs/{n}")))?.shape();
+        match shape.as_slice() {
+            [_] => low_dim.push(ObsKey { name: n.clone(), dim: 1 }),
+            [_, d] => low_dim.push(ObsKey { name: n.clone(), dim: *d }),
+            [_, h, w, 3] => images.push((n.clone(), *h as u32, *w as u32)),
+            _ => {}
+        }
+    }
+    let obs_keys = match &options.obs_keys {
+        None => low_dim,
+        Some(asked) => asked
+            .iter()
+            .map(|k| {
+                low_dim.iter().find(|l| &l.name == k).cloned().ok_or_else(|| {
+                    let known: Vec<_> = low_dim.iter().map(|l| l.name.as_str()).collect();
+                    Error::bad_file(
+                        file,
+                        format!("{demo_name}/obs has no low-dim key '{k}' (low-dim keys: {})", known.join(", ")),
+                    )
+                })
+            })
+            .collect::<Result<_>>()?,
+    };
+    if obs_keys.is_empty() {
+        return Err(Error::bad_file(file, format!("{demo_name}/obs holds no low-dim observation")));
+    }
+    let cameras = match &options.cameras {
+        None => images,
+        Some(asked) => asked
+            .iter()
+            .map(|c| {
+                images.iter().find(|i| &i.0 == c).cloned().ok_or_else(|| {
+                    let known: Vec<_> = images.iter().map(|i| i.0.as_str()).collect();
+                    Error::bad_file(
+                        file,
+                        format!("{demo_name}/obs has no camera '{c}' (N x H x W x 3 keys: {})", known.join(", ")),
+                    )
+                })
+            })
+            .collect::<Result<_>>()?,
+    };
+    Ok((obs_keys, cameras))
+}
+
+/// A dataset as f32 rows of `dim` values; the error names the key and what is wrong.
+fn rows(g: &hdf5::Group, key: &str, file: &Path, what: &str, dim: usize) -> Result<(usize, Vec<f32>)> {
+    let ds = g.dataset(key).map_err(h5(file, what))?;
+    let shape = ds.shape();
+    let (n, d) = match shape.as_slice() {
+        [n] => (*n, 1),
+        [n, d] => (*n, *d),
+        other => return Err(Error::bad_file(file, format!("{what}: shape {other:?}, expected N x {dim}"))),
+    };
+    if d != dim {
+        return Err(Error::bad_file(file, format!("{what}: {d} values per row, the first demo has {dim}")));
+    }
+    let values = ds.read_raw::<f32>().map_err(h5(file, what))?;
+    check_finite(&values, file, what)?;
+    Ok((n, values))
+}
+
+#[allow(clippy::too_many_arguments)] // one demo's location, the keys chosen, and the rates
+fn read_demo(
+    g: &hdf5::Group,
+    file: &Path,
+    index: u64,
+    name: &str,
+    obs_keys: &[ObsKey],
+    cameras: &[Camera],
+    action_dim: usize,
+    fps: f32,
+) -> Result<Episode> {
+    let at = |k: &str| format!("data/{name}/{k}");
+    let (len, actions) = rows(g, "actions", file, &at("actions"), action_dim)?;
+    if len == 0 {
+        return Err(Error::bad_file(file, format!("{}: no steps", at("actions"))));
+    }
+    let obs_dim: usize = obs_keys.iter().map(|k| k.dim).sum();
+    let mut observations = vec![0.0f32; (len + 1) * obs_dim];
+    let obs = g.group("obs").map_err(h5(file, &at("obs")))?;
+    let next = g.group("next_obs").ok();
+    let mut col = 0;
+    for k in obs_keys {
+        let what = at(&format!("obs/{}", k.name));
+        let (n, v) = rows(&obs, &k.name, file, &what, k.dim)?;
+        if n != len {
+            return Err(Error::bad_file(file, format!("{what}: {n} rows, but {} holds {len} actions", at("actions"))));
+        }
+        // The final observation: next_obs's last row, or the last obs row where next_obs lacks it.
+        let last = match next.as_ref().filter(|g| g.link_exists(&k.name)) {
+            Some(ng) => {
+                let what = at(&format!("next_obs/{}", k.name));
+                let (nn, nv) = rows(ng, &k.name, file, &what, k.dim)?;
+                if nn != len {
+                    return Err(Error::bad_file(file, format!("{what}: {nn} rows, expected {len}")));
+                }
+                nv[(len - 1) * k.dim..].to_vec()
+            }
+            None => v[(len - 1) * k.dim..].to_vec(),
+        };
+        for t in 0..=len {
+            let src = if t < len { &v[t * k.dim..(t + 1) * k.dim] } else { &last[..] };
+            observations[t * obs_dim + col..t * obs_dim + col + k.dim].copy_from_slice(src);
+        }
+        col += k.dim;
+    }
+    let rewards = if g.link_exists("rewards") {
+        let (n, r) = rows(g, "rewards", file, &at("rewards"), 1)?;
+        if n != len {
+            return Err(Error::bad_file(file, format!("{}: {n} rows, expected {len}", at("rewards"))));
+        }
+        Some(r)
+    } else {
+        None
+    };
+    let mut camera_refs = Vec::new();
+    for (cam, h, w) in cameras {
+        let what = at(&format!("obs/{cam}"));
+        let shape = obs.dataset(cam).map_err(h5(file, &what))?.shape();
+        if shape != [len, *h as usize, *w as usize, 3] {
+            return Err(Error::bad_file(
+                file,
+                format!("{what}: shape {shape:?}, expected [{len}, {h}, {w}, 3] (one frame per action)"),
+            ));
+        }
+        camera_refs.push(CameraRef {
+            name: cam.clone(),
+            file: file.display().to_string(),
+            from_timestamp: 0.0,
+            width: *w,
+            height: *h,
+        });
+    }
+    // robomimic's rewards are the task's sparse success signal.
+    let first_success_step = rewards.as_ref().and_then(|r| r.iter().position(|&x| x > 0.0));
+    let meta = EpisodeMeta {
+        id: name.to_owned(),
+        task: TaskKind::Dataset,
+        source: Source::Imported,
+        seed: index,
+        len,
+        obs_dim,
+        action_dim,
+        n_bodies: 0,
+        success: first_success_step.is_some(),
+        outcome: Outcome::Unknown,
+        first_success_step,
+        events: Vec::new(),
+        policy_id: None,
+        iteration: None,
+        targets: None,
+        expert: None,
+        mode: String::new(),
+        content_hash: String::new(),
+        origin: Some(Origin {
+            file: file.display().to_string(),
+            episode_index: index,
+            key: format!("data/{name}"),
+            fps,
+            reward_sum: rewards.map(|r| r.iter().sum()),
+            cameras: camera_refs,
+        }),
+    };
+    Ok(Episode { meta, observations, actions, poses: Vec::new() })
+}

@@ -1,0 +1,288 @@
+//! Against the real Python tools scripts/setup.sh installs in .cache/py.
+//!
+//! MuJoCo's own bindings load and step every scene under assets/ as it is (MJCF `<include>`, no
+//! text splicing), so MuJoCo's viewer opens them.
+//!
+//! `fpl import` of datasets written by the real writers (h5py for robomimic's HDF5 layout,
+//! pyarrow for LeRobot's v3.0 and v2.1 layouts: tests/fixtures/write_datasets.py, run with the
+//! Python environment scripts/setup.sh makes in .cache/py): what the writer wrote is what the
+//! project holds; bad files are refused with the file and the reason and nothing is written; a
+//! reward model trains on imported state; labels go back out as a parquet table pyarrow reads.
+#![allow(clippy::unwrap_used, reason = "test helpers outside #[test] functions")]
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::OnceLock;
+
+use fpl_core::data::{AxisLabel, PairRecord, PreferenceStore, Project, Source, TaskKind, Verdict};
+use fpl_core::dataset::{self, DatasetInfo, Format, ImportOptions};
+use serde_json::Value;
+
+fn python() -> PathBuf {
+    let py = fpl_core::paths::cache_dir().join("py").join("bin").join("python");
+    assert!(
+        py.is_file(),
+        "{} is missing: run scripts/setup.sh (it makes the fixtures' Python environment)",
+        py.display()
+    );
+    py
+}
+
+/// The fixtures, written once per test run into target/ (never into the git tree).
+fn fixtures() -> &'static Path {
+    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("dataset-fixtures");
+        let _ = std::fs::remove_dir_all(&dir);
+        let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures").join("write_datasets.py");
+        let out = Command::new(python()).arg(&script).arg(&dir).output().unwrap();
+        assert!(out.status.success(), "{}: {}", script.display(), String::from_utf8_lossy(&out.stderr));
+        dir
+    })
+}
+
+fn expected() -> Value {
+    serde_json::from_str(&std::fs::read_to_string(fixtures().join("expected.json")).unwrap()).unwrap()
+}
+
+fn floats(v: &Value) -> Vec<f32> {
+    v.as_array().unwrap().iter().map(|x| x.as_f64().unwrap() as f32).collect()
+}
+
+fn assert_close(got: &[f32], want: &[f32], what: &str) {
+    assert_eq!(got.len(), want.len(), "{what}: {got:?} vs {want:?}");
+    for (g, w) in got.iter().zip(want) {
+        assert!((g - w).abs() <= 1e-6 * w.abs().max(1.0), "{what}: {got:?} vs {want:?}");
+    }
+}
+
+/// Every episode's length and first and last observation and action against `want`.
+fn check_episodes(project: &Project, want: &[Value], id: impl Fn(u64) -> String, obs: &str) {
+    assert_eq!(project.episodes().len(), want.len());
+    for w in want {
+        let index = w["index"].as_u64().unwrap();
+        let ep = project.load_episode(&id(index)).unwrap();
+        let len = ep.meta.len;
+        assert_eq!(len as u64, w["len"].as_u64().unwrap(), "{}", ep.meta.id);
+        assert_eq!(ep.meta.source, Source::Imported);
+        assert_eq!(ep.meta.origin.as_ref().unwrap().episode_index, index);
+        assert_close(ep.obs(0), &floats(&w[format!("first_{obs}")]), "first observation");
+        assert_close(ep.obs(len), &floats(&w[format!("last_{obs}")]), "last observation");
+        assert_close(ep.action(0), &floats(&w["first_action"]), "first action");
+        assert_close(ep.action(len - 1), &floats(&w["last_action"]), "last action");
+    }
+}
+
+#[test]
+fn robomimic_import_holds_what_h5py_wrote_and_reads_camera_frames() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("p");
+    let report =
+        dataset::import(Format::Robomimic, &fixtures().join("robomimic.hdf5"), &root, &ImportOptions::default())
+            .unwrap();
+    assert_eq!((report.episodes, report.obs_dim, report.action_dim), (16, 7, 7), "{report}");
+    let project = Project::open(&root).unwrap();
+    assert_eq!(project.task(), TaskKind::Dataset);
+    let want = expected();
+    let demos = want["robomimic"].as_array().unwrap();
+    check_episodes(&project, demos, |i| format!("demo_{i}"), "obs");
+    // The recorded key order, the environment and the rate.
+    let info = DatasetInfo::read(&root).unwrap().unwrap();
+    let keys: Vec<_> = info.obs_keys.iter().map(|k| (k.name.as_str(), k.dim)).collect();
+    assert_eq!(keys, [("object", 4), ("robot0_eef_pos", 3)]);
+    assert_eq!(info.env_args.as_ref().unwrap()["env_name"], "Lift");
+    assert!((info.fps - 20.0).abs() < 1e-6 && !info.last_obs_repeated);
+    // robomimic's sparse reward: the first rewarded step is the first success.
+    let m = &project.episodes()[0];
+    assert_eq!(m.first_success_step, Some(m.len - 5));
+    // Camera frames come from the file on demand, exactly as written (raw uint8, no codec).
+    let origin = m.origin.as_ref().unwrap();
+    let cam = &origin.cameras[0];
+    assert_eq!((cam.name.as_str(), cam.width, cam.height), ("agentview_image", 84, 84));
+    let frame = dataset::frames::read_frame(origin, cam, 3).unwrap();
+    assert_eq!((frame.width, frame.height, frame.rgb.len()), (84, 84, 84 * 84 * 3));
+    let px = |x: usize, y: usize| &frame.rgb[(y * 84 + x) * 3..(y * 84 + x) * 3 + 3];
+    assert_eq!(px(10, 40), [demos[0]["frame_3_red"].as_u64().unwrap() as u8, 30, 0]);
+    // Asked-for keys, in the asked order.
+    let root2 = dir.path().join("q");
+    let only = ImportOptions { obs_keys: Some(vec!["robot0_eef_pos".into()]), cameras: Some(Vec::new()) };
+    let r2 = dataset::import(Format::Robomimic, &fixtures().join("robomimic.hdf5"), &root2, &only).unwrap();
+    assert_eq!((r2.obs_dim, r2.cameras.len()), (3, 0));
+}
+
+#[test]
+fn lerobot_v30_and_v21_imports_hold_what_pyarrow_wrote() {
+    let dir = tempfile::tempdir().unwrap();
+    let want = expected();
+    for (name, dim) in [("lerobot_v30", 6), ("lerobot_v21", 4)] {
+        let root = dir.path().join(name);
+        let report =
+            dataset::import(Format::Lerobot, &fixtures().join(name), &root, &ImportOptions::default()).unwrap();
+        assert_eq!((report.episodes, report.obs_dim, report.action_dim), (3, dim, dim), "{report}");
+        let project = Project::open(&root).unwrap();
+        check_episodes(&project, want[name].as_array().unwrap(), |i| format!("episode_{i:06}"), "state");
+        let info = DatasetInfo::read(&root).unwrap().unwrap();
+        assert!(info.last_obs_repeated && (info.fps - 10.0).abs() < 1e-6);
+        assert_eq!(info.codebase_version.as_deref(), Some(if name == "lerobot_v30" { "v3.0" } else { "v2.1" }));
+    }
+}
+
+/// `import` fails with an error naming `names`, and leaves no project and no staging folder.
+fn refused(format: Format, source: &Path, names: &str, says: &str) {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("p");
+    let e = dataset::import(format, source, &root, &ImportOptions::default()).unwrap_err().to_string();
+    assert!(e.contains(names) && e.contains(says), "{e}");
+    let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+    assert!(left.is_empty(), "{e}: left {left:?}");
+}
+
+#[test]
+fn bad_datasets_are_refused_with_the_file_and_nothing_is_written() {
+    let dir = tempfile::tempdir().unwrap();
+    // A truncated HDF5 file.
+    let good = std::fs::read(fixtures().join("robomimic.hdf5")).unwrap();
+    let cut = dir.path().join("cut.hdf5");
+    std::fs::write(&cut, &good[..good.len() / 2]).unwrap();
+    refused(Format::Robomimic, &cut, "cut.hdf5", "HDF5");
+    // A parquet file without the state column.
+    refused(Format::Lerobot, &fixtures().join("lerobot_v30_nostate"), "file-000.parquet", "observation.state");
+    // An info.json of a newer codebase version.
+    let newer = dir.path().join("newer");
+    copy_dir(&fixtures().join("lerobot_v30"), &newer);
+    let info = newer.join("meta").join("info.json");
+    let text = std::fs::read_to_string(&info).unwrap().replace("\"v3.0\"", "\"v4.0\"");
+    std::fs::write(&info, text).unwrap();
+    refused(Format::Lerobot, &newer, "info.json", "v4.0");
+    // A key the file does not have.
+    let e = dataset::import(
+        Format::Robomimic,
+        &fixtures().join("robomimic.hdf5"),
+        &dir.path().join("k"),
+        &ImportOptions { obs_keys: Some(vec!["joint_pos".into()]), cameras: None },
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("robomimic.hdf5") && e.contains("joint_pos") && e.contains("robot0_eef_pos"), "{e}");
+    // An existing project is never touched.
+    let p = dir.path().join("existing");
+    dataset::import(Format::Lerobot, &fixtures().join("lerobot_v21"), &p, &ImportOptions::default()).unwrap();
+    let before = std::fs::read(p.join("episodes").join("index.json")).unwrap();
+    let e =
+        dataset::import(Format::Lerobot, &fixtures().join("lerobot_v30"), &p, &ImportOptions::default()).unwrap_err();
+    assert!(e.to_string().contains("already exists"), "{e}");
+    assert_eq!(std::fs::read(p.join("episodes").join("index.json")).unwrap(), before);
+}
+
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        if e.file_type().unwrap().is_dir() {
+            copy_dir(&e.path(), &to.join(e.file_name()));
+        } else {
+            std::fs::copy(e.path(), to.join(e.file_name())).unwrap();
+        }
+    }
+}
+
+/// Labels that follow the fixture's synthetic "height" of each demo (no oracle: the imported
+/// project has no simulator), then a reward model, then the LeRobot parquet export.
+#[test]
+fn reward_trains_on_imported_state_and_labels_go_back_out_as_parquet() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("p");
+    dataset::import(Format::Robomimic, &fixtures().join("robomimic.hdf5"), &root, &ImportOptions::default()).unwrap();
+    let project = Project::open(&root).unwrap();
+    let heights: Vec<f64> =
+        expected()["robomimic"].as_array().unwrap().iter().map(|d| d["height"].as_f64().unwrap()).collect();
+    let mut store = PreferenceStore::open(&project.prefs_path()).unwrap();
+    let mut rng = fpl_core::rng::Rng::new(7);
+    let mut seen = std::collections::HashSet::new();
+    while seen.len() < 60 {
+        let (a, b) = (rng.below(16), rng.below(16));
+        if a == b || !seen.insert((a.min(b), a.max(b))) {
+            continue;
+        }
+        let verdict = if heights[a] > heights[b] { Verdict::A } else { Verdict::B };
+        store
+            .append_pair(PairRecord {
+                id: String::new(),
+                annotator: "script".into(),
+                a: format!("demo_{a}"),
+                b: format!("demo_{b}"),
+                started_unix_ms: 1,
+                ended_unix_ms: 2,
+                labels: vec![AxisLabel { axis: "lifted it high".into(), verdict, seconds: 1.5 }],
+                submission: String::new(),
+                content: project.content_of(&format!("demo_{a}"), &format!("demo_{b}")),
+            })
+            .unwrap();
+    }
+    let encoder = fpl_core::axes::TextEncoder::load_default().unwrap();
+    let cache = fpl_core::eval::experiment::confirm_axes(&project, &encoder).unwrap();
+    let opts = fpl_core::reward::RewardOptions { epochs: 60, stride: 2, ..Default::default() };
+    let trained = fpl_core::reward::train_project(&project, &opts, cache.map(), &mut |_| {}).unwrap();
+    let acc = trained.stats.val_acc[0].unwrap();
+    assert!(acc >= 0.8, "held-out accuracy on imported state: {acc:.3}");
+    let loaded = fpl_core::reward::load(&project, None).unwrap();
+    // The reward's scores follow the synthetic height across all demos.
+    let z: Vec<f64> = (0..16).map(|i| f64::from(loaded.standardized(&format!("demo_{i}")).unwrap()[0])).collect();
+    let corr = fpl_core::eval::experiment::correlation(&z, &heights);
+    assert!(corr > 0.8, "score vs height: {corr:.3}");
+
+    let out = dir.path().join("labels.parquet");
+    let done = dataset::export::export_lerobot(&project, Some(&loaded), &out).unwrap();
+    assert_eq!((done.rows, done.pairs), (60, 60));
+    let read_back = Command::new(python())
+        .arg("-c")
+        .arg(
+            "import json, sys, pyarrow.parquet as pq; t = pq.read_table(sys.argv[1]).to_pydict(); \
+             print(json.dumps(t))",
+        )
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(read_back.status.success(), "{}", String::from_utf8_lossy(&read_back.stderr));
+    let t: Value = serde_json::from_slice(&read_back.stdout).unwrap();
+    let axis = &loaded.model.config.axes[0];
+    for col in ["pair_id", "episode_index_a", "episode_index_b", "axis", "verdict", "annotator", "seconds"] {
+        assert_eq!(t[col].as_array().unwrap().len(), 60, "{col}");
+    }
+    let (ia, ib) = (t["episode_index_a"].as_array().unwrap(), t["episode_index_b"].as_array().unwrap());
+    let sa = t[format!("score_a/{axis}")].as_array().unwrap();
+    for r in 0..60 {
+        let a = ia[r].as_u64().unwrap() as usize;
+        let want = if heights[a] > heights[ib[r].as_u64().unwrap() as usize] { "A" } else { "B" };
+        assert_eq!(t["verdict"][r], want, "row {r}");
+        assert!((sa[r].as_f64().unwrap() - z[a]).abs() < 1e-5, "row {r}: score of episode {a}");
+    }
+}
+
+#[test]
+fn python_mujoco_loads_and_steps_every_scene_under_assets() {
+    let assets = fpl_core::paths::assets_dir();
+    let mut scenes: Vec<PathBuf> = std::fs::read_dir(&assets)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "xml"))
+        .collect();
+    scenes.sort();
+    assert!(scenes.len() >= 2, "{}: {scenes:?}", assets.display());
+    for scene in scenes {
+        let out = Command::new(python())
+            .arg("-c")
+            .arg(
+                "import sys, mujoco; m = mujoco.MjModel.from_xml_path(sys.argv[1]); d = mujoco.MjData(m)\n\
+                 for _ in range(50): mujoco.mj_step(m, d)\n\
+                 print(m.nbody, d.time)",
+            )
+            .arg(&scene)
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}: {}", scene.display(), String::from_utf8_lossy(&out.stderr));
+        let said = String::from_utf8_lossy(&out.stdout);
+        let time: f64 = said.split_whitespace().nth(1).unwrap().parse().unwrap();
+        assert!(time > 0.0, "{}: {said}", scene.display());
+    }
+}
