@@ -16,8 +16,11 @@ MINILM_SHA_TOKENIZER=be50c3628f2bf5bb5e3a7f17b1f74611b2561a3a27eeab05e5aa30f4115
 MINILM_SHA_CONFIG=953f9c0d463486b10a6871cc2fd59f223b2c70184f49815e7efbcab5d8908b41
 # chromium: the browser test of the web build (wasm/tests/browser_test.mjs, driven by playwright-core).
 # libhdf5-dev: `fpl import --from robomimic` links libhdf5 (hdf5-metno finds it with pkg-config).
-# python3-venv: the fixtures' Python environment below.
-APT_PACKAGES=(mesa-vulkan-drivers libvulkan1 xvfb x11-utils imagemagick unzip xauth chromium libhdf5-dev python3-venv)
+# libav*-dev, libswscale-dev, libclang-dev, pkg-config: LeRobot camera video through FFmpeg's
+# libraries (ffmpeg-next; bindgen reads their headers with libclang). ffmpeg: the CLI writes the
+# import test's fixture videos. python3-venv: the fixtures' Python environment below.
+APT_PACKAGES=(mesa-vulkan-drivers libvulkan1 xvfb x11-utils imagemagick unzip xauth chromium libhdf5-dev
+  libavcodec-dev libavformat-dev libavutil-dev libswscale-dev libclang-dev pkg-config ffmpeg python3-venv)
 # The Python environment in .cache/py: the real writers of the dataset-import test's fixtures
 # (h5py, pyarrow) and MuJoCo's own Python bindings (the check that assets/*.xml load as they are).
 PY_PACKAGES=(h5py==3.16.0 pyarrow==26.0.1 numpy==2.4.6 mujoco==3.17.0)

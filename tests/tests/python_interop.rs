@@ -99,7 +99,7 @@ fn robomimic_import_holds_what_h5py_wrote_and_reads_camera_frames() {
     let origin = m.origin.as_ref().unwrap();
     let cam = &origin.cameras[0];
     assert_eq!((cam.name.as_str(), cam.width, cam.height), ("agentview_image", 84, 84));
-    let frame = dataset::frames::read_frame(origin, cam, 3).unwrap();
+    let frame = dataset::frames::read_frame(origin, cam, m.len, 3).unwrap();
     assert_eq!((frame.width, frame.height, frame.rgb.len()), (84, 84, 84 * 84 * 3));
     let px = |x: usize, y: usize| &frame.rgb[(y * 84 + x) * 3..(y * 84 + x) * 3 + 3];
     assert_eq!(px(10, 40), [demos[0]["frame_3_red"].as_u64().unwrap() as u8, 30, 0]);
@@ -124,6 +124,38 @@ fn lerobot_v30_and_v21_imports_hold_what_pyarrow_wrote() {
         let info = DatasetInfo::read(&root).unwrap().unwrap();
         assert!(info.last_obs_repeated && (info.fps - 10.0).abs() < 1e-6);
         assert_eq!(info.codebase_version.as_deref(), Some(if name == "lerobot_v30" { "v3.0" } else { "v2.1" }));
+        if name == "lerobot_v30" {
+            assert_eq!(info.cameras, ["observation.images.front"]);
+            check_video_frames(&project);
+        }
+    }
+}
+
+/// Decoded frames of the v3.0 fixture's AV1 videos against the frames the writer encoded (mean
+/// absolute difference per channel value, codec tolerance), read forward, backward and across
+/// the episodes that share one mp4.
+fn check_video_frames(project: &Project) {
+    let want = |e: u64, t: usize| -> Vec<u8> {
+        let mut f = Vec::with_capacity(84 * 84 * 3);
+        for _y in 0..84 {
+            for x in 0..84u64 {
+                f.extend([((e * 80 + t as u64 * 9) % 256) as u8, (x * 3) as u8, (200 - e * 60) as u8]);
+            }
+        }
+        f
+    };
+    for m in project.episodes() {
+        let origin = m.origin.as_ref().unwrap();
+        let cam = &origin.cameras[0];
+        let mut source = dataset::frames::FrameSource::open(origin, cam, m.len).unwrap();
+        let order: Vec<usize> = (0..m.len).chain([m.len, 3, 0, m.len / 2]).collect();
+        for t in order {
+            let f = source.frame(t).unwrap();
+            assert_eq!((f.width, f.height), (84, 84), "{}", m.id);
+            let w = want(origin.episode_index, t.min(m.len - 1));
+            let mad = f.rgb.iter().zip(&w).map(|(a, b)| f64::from(a.abs_diff(*b))).sum::<f64>() / w.len() as f64;
+            assert!(mad < 6.0, "{} frame {t}: mean abs difference {mad:.2}", m.id);
+        }
     }
 }
 
@@ -154,6 +186,8 @@ fn bad_datasets_are_refused_with_the_file_and_nothing_is_written() {
     let text = std::fs::read_to_string(&info).unwrap().replace("\"v3.0\"", "\"v4.0\"");
     std::fs::write(&info, text).unwrap();
     refused(Format::Lerobot, &newer, "info.json", "v4.0");
+    // An mp4 shorter than its episode.
+    refused(Format::Lerobot, &fixtures().join("lerobot_v30_shortvideo"), "file-001.mp4", "needs");
     // A key the file does not have.
     let e = dataset::import(
         Format::Robomimic,

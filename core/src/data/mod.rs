@@ -2,6 +2,7 @@
 //! project folder that holds them, and the scene description the renderer draws. Wasm-safe.
 
 mod agreement;
+mod dataset_info;
 mod episode;
 mod episode_io;
 mod fsutil;
@@ -14,6 +15,7 @@ mod scene;
 mod transfer;
 
 pub use agreement::{AnnotatorSummary, AxisAgreement, agreement, annotators};
+pub use dataset_info::{DATASET_FILE, DatasetFormat, DatasetInfo, ObsKey};
 pub use episode::{
     CameraRef, Episode, EpisodeMeta, Event, EventKind, MAX_DIM, MAX_EPISODE_LEN, Origin, Outcome, Peg,
     RearrangeOutcome, Source, TaskKind,

@@ -119,6 +119,30 @@ pub(super) fn read(root: &Path, options: &ImportOptions) -> Result<Read> {
     for l in &listed {
         by_file.entry(l.data_file.as_path()).or_default().push(l);
     }
+    // Every video must exist and hold its episodes' frames (probed once per file).
+    let mut video_secs: BTreeMap<&Path, f64> = BTreeMap::new();
+    for l in &listed {
+        for (cam, mp4, from) in &l.videos {
+            if !mp4.is_file() {
+                return Err(Error::bad_file(mp4, format!("missing (camera {cam} of episode {})", l.index)));
+            }
+            let secs = match video_secs.get(mp4.as_path()) {
+                Some(s) => *s,
+                None => *video_secs.entry(mp4).or_insert(super::frames::video_seconds(mp4)?),
+            };
+            let need = from + l.length as f64 / f64::from(info.fps);
+            // Half a frame of slack: containers round their durations.
+            if secs + 0.5 / f64::from(info.fps) < need {
+                return Err(Error::bad_file(
+                    mp4,
+                    format!(
+                        "{secs:.2} s of video, but episode {} ({} frames from {from:.2} s) needs {need:.2} s",
+                        l.index, l.length
+                    ),
+                ));
+            }
+        }
+    }
     let mut episodes = Vec::with_capacity(listed.len());
     for (file, eps) in by_file {
         let rows = read_rows(file, &obs_keys, action_dim)?;
@@ -372,9 +396,6 @@ fn episode(
     observations.extend(last);
     let mut refs = Vec::new();
     for ((cam, h, w), (_, mp4, from)) in cameras.iter().zip(&l.videos) {
-        if !mp4.is_file() {
-            return Err(Error::bad_file(mp4, format!("missing (camera {cam} of episode {})", l.index)));
-        }
         refs.push(CameraRef {
             name: cam.clone(),
             file: mp4.display().to_string(),

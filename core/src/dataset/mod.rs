@@ -21,31 +21,9 @@ mod robomimic;
 
 use std::path::{Path, PathBuf};
 
-use serde::{Deserialize, Serialize};
-
-use crate::data::{Episode, PROJECT_FILE, Project, TaskKind, read_json, write_json};
+pub use crate::data::{DATASET_FILE, DatasetFormat as Format, DatasetInfo, ObsKey};
+use crate::data::{Episode, PROJECT_FILE, Project, TaskKind, write_json};
 use crate::{Error, Result};
-
-/// The file in an imported project that says what was imported.
-pub const DATASET_FILE: &str = "dataset.json";
-
-/// The dataset formats `fpl import` reads.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Format {
-    Robomimic,
-    Lerobot,
-}
-
-impl Format {
-    /// The name on the command line and in `dataset.json`.
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Robomimic => "robomimic",
-            Self::Lerobot => "lerobot",
-        }
-    }
-}
 
 /// What to read from the dataset.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
@@ -57,46 +35,6 @@ pub struct ImportOptions {
     /// The cameras to keep (default: every image key of robomimic's `obs/`, every video feature of
     /// LeRobot's `info.json`).
     pub cameras: Option<Vec<String>>,
-}
-
-/// One slice of the observation vector: a dataset key and its width.
-#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub struct ObsKey {
-    pub name: String,
-    pub dim: usize,
-}
-
-/// What an imported project's `dataset.json` records.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct DatasetInfo {
-    pub format: Format,
-    /// The file or folder imported, as given (made absolute).
-    pub source: String,
-    /// The observation vector, key by key, in order.
-    pub obs_keys: Vec<ObsKey>,
-    /// The dataset's name for the actions (`actions`, `action`).
-    pub action_key: String,
-    pub action_dim: usize,
-    pub fps: f32,
-    /// The cameras whose frames the episodes reference.
-    pub cameras: Vec<String>,
-    /// Whether each episode's final observation repeats its last row (LeRobot: no state after
-    /// the last action).
-    pub last_obs_repeated: bool,
-    /// robomimic's `data` attribute `env_args`, parsed (the environment the demos were recorded in).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub env_args: Option<serde_json::Value>,
-    /// LeRobot's `codebase_version` (v2.1, v3.0).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub codebase_version: Option<String>,
-}
-
-impl DatasetInfo {
-    /// Reads `project/dataset.json`; None where the project was not imported.
-    pub fn read(project: &Path) -> Result<Option<Self>> {
-        let file = project.join(DATASET_FILE);
-        if file.is_file() { read_json(&file, "dataset description").map(Some) } else { Ok(None) }
-    }
 }
 
 /// A camera the dataset has: its name, frame height and width.
