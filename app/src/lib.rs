@@ -20,6 +20,7 @@ pub mod cli;
 pub mod inspect;
 #[cfg(feature = "native")]
 pub mod jobs;
+pub mod media;
 pub mod render;
 #[cfg(feature = "native")]
 pub mod serve;

@@ -25,6 +25,10 @@ pub struct LoadedProject {
     pub scores: Option<BTreeMap<String, Vec<f32>>>,
     /// Seconds it took to open.
     pub open_secs: f64,
+    /// The observation channels' names of an imported dataset (`dataset.json`; empty otherwise).
+    pub channels: Vec<String>,
+    /// Steps per second: the recording's rate of an imported dataset, else the tasks' 20 Hz.
+    pub rate_hz: f64,
 }
 
 /// Opens the project in `root`; the error is a readable sentence naming the file at fault.
@@ -54,6 +58,12 @@ pub fn load_project(root: &Path) -> Result<LoadedProject, String> {
         warnings.push(e);
         None
     });
+    let info = fpl_core::data::DatasetInfo::read(project.root()).unwrap_or_else(|e| {
+        warnings.push(e.to_string());
+        None
+    });
+    let channels = info.as_ref().map(fpl_core::data::DatasetInfo::channel_names).unwrap_or_default();
+    let rate_hz = info.map_or(crate::annotate::timeline::STEPS_PER_SEC, |i| f64::from(i.fps));
     Ok(LoadedProject {
         project: Arc::new(project),
         scene,
@@ -61,6 +71,8 @@ pub fn load_project(root: &Path) -> Result<LoadedProject, String> {
         warnings,
         scores,
         open_secs: start.elapsed().as_secs_f64(),
+        channels,
+        rate_hz,
     })
 }
 
@@ -121,6 +133,10 @@ pub struct Workspace {
     pub warnings: Vec<String>,
     pub scores: Option<Arc<BTreeMap<String, Vec<f32>>>>,
     pub open_secs: f64,
+    /// The observation channels' names where the project knows them (imported datasets).
+    pub channels: Vec<String>,
+    /// Steps per second of the project's episodes.
+    pub rate_hz: f64,
     /// The axis vocabulary of the active pairs (phrasing, count), most used first.
     vocab: Vec<(String, usize)>,
     /// Per annotator and per axis agreement of the active pairs (the Annotators panel).
@@ -144,6 +160,8 @@ impl Workspace {
             warnings: loaded.warnings,
             scores: loaded.scores.map(Arc::new),
             open_secs: loaded.open_secs,
+            channels: loaded.channels,
+            rate_hz: loaded.rate_hz,
         };
         ws.set_active_pairs(active_pairs);
         ws
@@ -170,6 +188,8 @@ impl Workspace {
             warnings: Vec::new(),
             scores: scores.map(Arc::new),
             open_secs: 0.0,
+            channels: Vec::new(),
+            rate_hz: crate::annotate::timeline::STEPS_PER_SEC,
         };
         ws.set_active_pairs(active_pairs);
         ws

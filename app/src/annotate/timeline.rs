@@ -1,10 +1,11 @@
 //! The shared timeline of the two episodes: play/pause, scrub, speed, frame step, loop.
-//! Time runs in control steps (20 Hz); each episode shows `min(step, its length)`, so the
+//! Time runs in control steps (20 Hz for the simulated tasks, the recording's rate for an imported
+//! dataset: [`Timeline::rate`]); each episode shows `min(step, its length)`, so the
 //! shorter one holds its last frame.
 
 use serde::{Deserialize, Serialize};
 
-/// Control steps per second of the recorded episodes.
+/// Control steps per second of the simulated tasks' episodes.
 pub const STEPS_PER_SEC: f64 = 20.0;
 /// The playback speeds offered.
 pub const SPEEDS: [f32; 5] = [0.25, 0.5, 1.0, 2.0, 4.0];
@@ -20,11 +21,14 @@ pub struct Timeline {
     pub playing: bool,
     pub speed: f32,
     pub looping: bool,
+    /// Steps per second of the episodes shown (the views set it from the project).
+    #[serde(skip)]
+    pub rate: f64,
 }
 
 impl Default for Timeline {
     fn default() -> Self {
-        Self { t_steps: 0.0, playing: false, speed: 1.0, looping: true }
+        Self { t_steps: 0.0, playing: false, speed: 1.0, looping: true, rate: STEPS_PER_SEC }
     }
 }
 
@@ -40,7 +44,7 @@ impl Timeline {
             return;
         }
         let end = len as f64;
-        self.t_steps += dt_secs * STEPS_PER_SEC * f64::from(self.speed);
+        self.t_steps += dt_secs * self.rate * f64::from(self.speed);
         if self.t_steps > end {
             if self.looping && end > 0.0 {
                 self.t_steps %= end + 1.0;
@@ -89,7 +93,7 @@ impl Timeline {
                 self.t_steps = s as f64;
                 self.playing = false;
             }
-            ui.monospace(format!("{:>4}/{len} {:>5.1} s", self.step(), self.step() as f64 / STEPS_PER_SEC));
+            ui.monospace(format!("{:>4}/{len} {:>5.1} s", self.step(), self.step() as f64 / self.rate));
             let label = ui.label("Speed");
             egui::ComboBox::from_id_salt("fpl_speed")
                 .width(60.0)

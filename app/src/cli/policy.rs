@@ -124,6 +124,9 @@ pub fn open_to_evaluate(project_dir: &Path, kind: TaskKind, episodes: usize) -> 
         bail!("--episodes must be at least 1");
     }
     let project = Project::open(project_dir)?;
+    if !project.task().has_simulator() {
+        bail!("{}: {}", project_dir.display(), fpl_core::sim::no_simulator());
+    }
     if kind.data_task() != project.task() {
         bail!("{}: this project holds {} episodes; cannot evaluate on {kind}", project_dir.display(), project.task());
     }

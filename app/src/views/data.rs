@@ -9,7 +9,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::annotate::Timeline;
 use crate::jobs::PickPurpose;
-use crate::render::{OrbitCamera, episode_frame, scene_view_ui};
+use crate::media::episode_view_ui;
+use crate::render::OrbitCamera;
 use crate::workspace::Workspace;
 
 /// Width of the episode list's columns (header and rows are two grids that must line up).
@@ -49,6 +50,9 @@ pub struct DataView {
     pub selected: Option<String>,
     #[serde(skip)]
     preview: Option<Episode>,
+    /// The preview's camera pick and frame (imported datasets).
+    #[serde(skip)]
+    media: crate::media::EpisodeView,
     #[serde(skip)]
     loading: Option<Promise<Result<Episode, String>>>,
     #[serde(skip)]
@@ -254,21 +258,16 @@ impl DataView {
             ui.spinner();
             return;
         };
-        match &ws.scene {
-            Ok(scene) => {
-                let w = ui.available_width();
-                let dt = f64::from(ui.input(|i| i.stable_dt).min(0.1));
-                self.timeline.advance(dt, ep.meta.len);
-                if self.timeline.playing {
-                    ui.ctx().request_repaint();
-                }
-                let frame = episode_frame(scene, ep, self.timeline.step());
-                scene_view_ui(ui, 3, frame, &mut self.camera, egui::vec2(w, (w * 0.7).min(360.0)));
-            }
-            Err(e) => {
-                ui.colored_label(ui.visuals().error_fg_color, e);
-            }
+        let w = ui.available_width();
+        let dt = f64::from(ui.input(|i| i.stable_dt).min(0.1));
+        self.timeline.rate = ws.rate_hz;
+        self.timeline.advance(dt, ep.meta.len);
+        if self.timeline.playing {
+            ui.ctx().request_repaint();
         }
+        let size = egui::vec2(w, (w * 0.7).min(360.0));
+        let t = self.timeline.step();
+        episode_view_ui(ui, 3, ws, Some(ep), t, &mut self.camera, &mut self.media, size);
         self.timeline.ui(ui, ep.meta.len);
         let m = &ep.meta;
         egui::Grid::new("fpl_preview_meta").num_columns(2).show(ui, |ui| {
@@ -276,7 +275,7 @@ impl DataView {
                 ("task", m.task.to_string()),
                 ("source", format!("{:?}", m.source).to_lowercase()),
                 ("seed", m.seed.to_string()),
-                ("length", format!("{} steps ({:.1} s)", m.len, m.len as f64 / 20.0)),
+                ("length", format!("{} steps ({:.1} s)", m.len, m.len as f64 / ws.rate_hz)),
                 ("success", if m.success { "yes".into() } else { "no".into() }),
                 ("mode", m.mode.clone()),
                 ("first success", m.first_success_step.map_or("-".into(), |s| format!("step {s}"))),

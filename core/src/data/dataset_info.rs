@@ -63,6 +63,15 @@ pub struct DatasetInfo {
 }
 
 impl DatasetInfo {
+    /// One name per observation value: the key, with the index inside it where it is wider
+    /// than one (`robot0_eef_pos[2]`).
+    pub fn channel_names(&self) -> Vec<String> {
+        self.obs_keys
+            .iter()
+            .flat_map(|k| (0..k.dim).map(move |i| if k.dim == 1 { k.name.clone() } else { format!("{}[{i}]", k.name) }))
+            .collect()
+    }
+
     /// Reads `project/dataset.json`; None where the project was not imported.
     pub fn read(project: &Path) -> Result<Option<Self>> {
         let file = project.join(DATASET_FILE);

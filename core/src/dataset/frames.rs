@@ -124,7 +124,11 @@ pub fn video_seconds(file: &Path) -> Result<f64> {
 }
 
 fn init() -> Result<()> {
-    ffmpeg_next::init().map_err(|e| Error::Invalid(format!("FFmpeg's libraries did not start: {e}")))
+    ffmpeg_next::init().map_err(|e| Error::Invalid(format!("FFmpeg's libraries did not start: {e}")))?;
+    // Their notices (the decoder's version on every open) are not for the user; errors come back
+    // as values.
+    ffmpeg_next::util::log::set_level(ffmpeg_next::util::log::Level::Fatal);
+    Ok(())
 }
 
 /// A video file and its decoder, positioned after the last frame it returned.

@@ -50,7 +50,8 @@ pub struct RewardDefaults {
 fn text_of(kind: TaskKind) -> &'static str {
     match kind.data_task() {
         TaskKind::ObjectRearrangement => include_str!("task_settings/object-rearrangement.toml"),
-        _ => include_str!("task_settings/bimodal-square.toml"),
+        TaskKind::Dataset => include_str!("task_settings/dataset.toml"),
+        TaskKind::BimodalSquare | TaskKind::BimodalSquareInverted => include_str!("task_settings/bimodal-square.toml"),
     }
 }
 
@@ -97,7 +98,9 @@ mod tests {
 
     #[test]
     fn every_task_has_settings_that_set_the_options() {
-        for kind in [TaskKind::BimodalSquare, TaskKind::BimodalSquareInverted, TaskKind::ObjectRearrangement] {
+        for kind in
+            [TaskKind::BimodalSquare, TaskKind::BimodalSquareInverted, TaskKind::ObjectRearrangement, TaskKind::Dataset]
+        {
             let s = task_settings(kind).unwrap();
             assert_eq!(s.task, kind.data_task().name());
             let o = s.policy_options();

@@ -41,6 +41,9 @@ pub struct AnnotateView {
     pub session: Session,
     #[serde(skip)]
     episodes: Option<(Episode, Episode)>,
+    /// Episode A's and B's camera pick and frame (imported datasets).
+    #[serde(skip)]
+    media: [crate::media::EpisodeView; 2],
     #[serde(skip)]
     loading: Option<PairLoad>,
     /// The last problem or confirmation shown in the view (error = true).
@@ -76,6 +79,7 @@ impl Default for AnnotateView {
             draft: None,
             session: Session::new(0),
             episodes: None,
+            media: Default::default(),
             loading: None,
             message: None,
             #[cfg(feature = "native")]

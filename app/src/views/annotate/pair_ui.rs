@@ -1,11 +1,9 @@
 //! The Annotate view's centre: episodes A and B in 3D side by side, their headers and the timeline.
 
-use std::sync::Arc;
-
 use fpl_core::data::EpisodeMeta;
 
 use super::AnnotateView;
-use crate::render::{episode_frame, scene_view_ui};
+use crate::media::episode_view_ui;
 use crate::workspace::Workspace;
 
 impl AnnotateView {
@@ -51,15 +49,9 @@ impl AnnotateView {
             );
             return;
         }
-        let scene = match &ws.scene {
-            Ok(s) => Arc::clone(s),
-            Err(e) => {
-                ui.colored_label(ui.visuals().error_fg_color, e);
-                return;
-            }
-        };
         let len = self.pair_len();
         let dt = f64::from(ui.input(|i| i.stable_dt).min(0.1));
+        self.timeline.rate = ws.rate_hz;
         self.timeline.advance(dt, len);
         if self.timeline.playing {
             ui.ctx().request_repaint();
@@ -76,23 +68,23 @@ impl AnnotateView {
                 ui.vertical(|ui| {
                     ui.set_width(w);
                     self.header_ui(ui, side, meta);
-                    let frame = self
-                        .episodes
-                        .as_ref()
-                        .map(|(a, b)| episode_frame(&scene, if idx == 0 { a } else { b }, t))
-                        .unwrap_or_default();
+                    let episode = self.episodes.as_ref().map(|(a, b)| if idx == 0 { a } else { b });
                     let camera = if idx == 0 || self.link_cameras { &mut self.camera_a } else { &mut self.camera_b };
-                    scene_view_ui(ui, 1 + idx as u64, frame, camera, egui::vec2(w, h));
+                    let media = &mut self.media[idx];
+                    episode_view_ui(ui, 1 + idx as u64, ws, episode, t, camera, media, egui::vec2(w, h));
                 });
             }
         });
         self.timeline.ui(ui, len);
+        let scene = ws.scene.is_ok();
         ui.horizontal(|ui| {
-            if ui.checkbox(&mut self.link_cameras, "Link cameras").changed() && self.link_cameras {
+            if scene && ui.checkbox(&mut self.link_cameras, "Link cameras").changed() && self.link_cameras {
                 self.camera_b = self.camera_a;
             }
             ui.checkbox(&mut self.blind, "Blind (hide outcome)");
-            ui.weak("drag: orbit, right-drag: pan, scroll: zoom, double-click: reset");
+            if scene {
+                ui.weak("drag: orbit, right-drag: pan, scroll: zoom, double-click: reset");
+            }
         });
     }
 }

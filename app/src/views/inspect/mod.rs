@@ -53,6 +53,9 @@ pub struct InspectView {
     compare_load: Load<ModelCurves>,
     #[serde(skip)]
     episodes: Vec<Episode>,
+    /// Episode A's and B's camera pick and frame (imported datasets).
+    #[serde(skip)]
+    media: [crate::media::EpisodeView; 2],
     #[serde(skip)]
     episodes_load: Load<Vec<Episode>>,
     #[serde(skip)]

@@ -1,10 +1,8 @@
 //! The Inspect view's 3D playback of episodes A and B on one timeline; its step is the curves'
 //! cursor.
 
-use std::sync::Arc;
-
 use super::InspectView;
-use crate::render::{episode_frame, scene_view_ui};
+use crate::media::episode_view_ui;
 use crate::workspace::Workspace;
 
 impl InspectView {
@@ -16,18 +14,19 @@ impl InspectView {
     pub(super) fn playback_ui(&mut self, ui: &mut egui::Ui, ws: &Workspace) {
         let len = self.shown_len(ws);
         let dt = f64::from(ui.input(|i| i.stable_dt).min(0.1));
+        self.timeline.rate = ws.rate_hz;
         self.timeline.advance(dt, len);
         if self.timeline.playing {
             ui.ctx().request_repaint();
         }
         let t = self.timeline.step();
-        let scene = ws.scene.as_ref().ok().map(Arc::clone);
         let n = self.ids().len().max(1);
         let gap = ui.spacing().item_spacing.x;
         let w = ((ui.available_width() - gap * (n as f32 - 1.0)) / n as f32).max(50.0);
         let h = (ui.available_height() * 0.3).clamp(80.0, 240.0);
+        let ids = self.ids();
         ui.horizontal(|ui| {
-            for (i, id) in self.ids().iter().enumerate() {
+            for (i, id) in ids.iter().enumerate() {
                 ui.vertical(|ui| {
                     ui.set_width(w);
                     let side = if i == 0 { "A" } else { "B" };
@@ -38,11 +37,9 @@ impl InspectView {
                             ui.weak(format!("{} steps, {}", m.len, if m.success { "success" } else { "no success" }));
                         }
                     });
-                    let frame = match (&scene, self.episodes.get(i)) {
-                        (Some(s), Some(ep)) => episode_frame(s, ep, t),
-                        _ => crate::render::FrameInstances::default(),
-                    };
-                    scene_view_ui(ui, 3 + i as u64, frame, &mut self.camera, egui::vec2(w, h));
+                    let media = &mut self.media[i.min(1)];
+                    let size = egui::vec2(w, h);
+                    episode_view_ui(ui, 3 + i as u64, ws, self.episodes.get(i), t, &mut self.camera, media, size);
                 });
             }
         });

@@ -181,6 +181,15 @@ impl SteerView {
         if self.root.as_deref() != Some(ws.root()) {
             self.on_opened(ws);
         }
+        if !ws.project.task().has_simulator() {
+            crate::views::empty_state_ui(
+                ui,
+                "Steer",
+                "This project was imported from a dataset: it has no simulator to run a policy in, so \
+                 there is nothing to steer live. Annotate, train and inspect rewards on its episodes.",
+            );
+            return action;
+        }
         if self.policies.is_empty() {
             ui.vertical_centered(|ui| {
                 ui.add_space(ui.available_height() * 0.3);
