@@ -61,6 +61,38 @@ fn annotate_view_snapshot() {
     h.snapshot("annotate_view");
 }
 
+/// A pair of an imported LeRobot dataset: both episodes' AV1 camera videos decoded at the same
+/// step, no 3D scene; then the label is submitted and stored against the imported episodes.
+#[test]
+fn annotate_imported_videos_snapshot() {
+    let dir = fixed_dir("fpl-snapshot-imported");
+    let source = common::dataset_fixtures().join("lerobot_v30");
+    let options = fpl_core::dataset::ImportOptions::default();
+    fpl_core::dataset::import(fpl_core::dataset::Format::Lerobot, &source, &dir, &options).unwrap();
+    let mut h = gpu_workbench(&dir);
+    fix_volatile(&mut h);
+    h.state_mut().annotate.timeline.t_steps = 12.0;
+    let now = h.ctx.input(|i| i.time);
+    h.state_mut().annotate.session.pair.as_mut().unwrap().shown_at = Some(now);
+    {
+        use fpl_app::annotate::AxisRow;
+        let session = &mut h.state_mut().annotate.session;
+        session.rows =
+            vec![AxisRow { text: "smooth motion".into(), verdict: Some(fpl_core::data::Verdict::A), seconds: 1.0 }];
+        session.tidy_rows();
+    }
+    h.run_steps(3);
+    h.snapshot("annotate_imported_videos");
+    let pair = h.state().annotate.session.pair.clone().unwrap();
+    h.get_by_label("Submit (Enter)").click();
+    common::settle(&mut h);
+    let store = fpl_core::data::PreferenceStore::open(&dir.join("preferences.jsonl")).unwrap();
+    let stored = store.active_pairs();
+    assert_eq!(stored.len(), 1);
+    assert_eq!((stored[0].a.as_str(), stored[0].b.as_str()), (pair.a.as_str(), pair.b.as_str()));
+    assert!(stored[0].a.starts_with("episode_0000") && stored[0].labels[0].axis == "smooth motion");
+}
+
 #[test]
 fn empty_project_snapshot() {
     let dir = fixed_dir("fpl-snapshot-empty");

@@ -75,3 +75,20 @@ pub fn steer_project(dir: &Path) -> String {
     let recipe = fpl_core::methods::recipe_named(&project, "oracle").unwrap();
     fpl_core::policy::train_on(&project, &recipe, &opts, &mut |_| true).unwrap().id
 }
+
+/// The dataset fixtures of tests/fixtures/write_datasets.py (robomimic HDF5 by h5py, LeRobot
+/// v3.0 with AV1 video by pyarrow and the ffmpeg CLI, ...), written once per test binary into
+/// target/ with the Python environment scripts/setup.sh makes.
+pub fn dataset_fixtures() -> &'static Path {
+    static DIR: std::sync::OnceLock<std::path::PathBuf> = std::sync::OnceLock::new();
+    DIR.get_or_init(|| {
+        let py = fpl_core::paths::cache_dir().join("py").join("bin").join("python");
+        assert!(py.is_file(), "{} is missing: run scripts/setup.sh", py.display());
+        let dir = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("app-dataset-fixtures");
+        let _ = std::fs::remove_dir_all(&dir);
+        let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/fixtures/write_datasets.py");
+        let out = std::process::Command::new(py).arg(&script).arg(&dir).output().unwrap();
+        assert!(out.status.success(), "{}: {}", script.display(), String::from_utf8_lossy(&out.stderr));
+        dir
+    })
+}
