@@ -583,6 +583,14 @@ enum BenchCommand {
         #[arg(long, default_value_t = 10.0)]
         seconds: f64,
     },
+    /// Camera-frame latency of an imported project's episodes: opening a camera, then each frame
+    /// playing forward, scrubbing to random steps, stepping back (the views' reads).
+    Frames {
+        #[arg(long)]
+        project: PathBuf,
+        #[arg(long, default_value_t = 10)]
+        episodes: usize,
+    },
     /// CPU time of an Annotate and an Inspect frame with two 500-step episodes playing, project-open
     /// time, and the time until a new pair's curves are drawn.
     Gui {
@@ -884,6 +892,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Bench { command: BenchCommand::Serve { episodes, clients, seconds } } => {
             print!("{}", cli::bench_serve::serve(episodes, clients, seconds)?);
+            Ok(())
+        }
+        Command::Bench { command: BenchCommand::Frames { project, episodes } } => {
+            print!("{}", cli::bench_frames::frames(&project, episodes)?);
             Ok(())
         }
         Command::Bench { command: BenchCommand::Gui { frames, episodes } } => {

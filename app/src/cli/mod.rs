@@ -4,6 +4,7 @@ pub mod annotate;
 pub mod args;
 pub mod axes;
 pub mod bench;
+pub mod bench_frames;
 pub mod bench_serve;
 pub mod demos;
 pub mod eval_grid;
