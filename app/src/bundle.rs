@@ -47,7 +47,9 @@ pub struct Manifest {
     pub exported_by: String,
     pub config: ProjectConfig,
     pub episodes: Vec<EpisodeMeta>,
-    pub scene: SceneDesc,
+    /// The drawable scene (None for an imported dataset: its episodes show their state plots).
+    #[serde(default)]
+    pub scene: Option<SceneDesc>,
     /// The project's preference store when exported (the vocabulary and the labelled pairs).
     pub prefs: Vec<StoreEntry>,
     /// Standardised per-axis scores of the current reward model (the most-uncertain queue).
@@ -200,10 +202,8 @@ pub fn episodes_hash(episodes: &[EpisodeMeta]) -> String {
 /// Writes the bundle of the project in `root` (native: reads the folder and its current model).
 #[cfg(feature = "native")]
 pub fn export_bundle(root: &Path) -> anyhow::Result<Vec<u8>> {
-    use anyhow::Context as _;
-
     let project = Project::open(root)?;
-    let scene = project.scene().with_context(|| format!("{}: the project has no scene", root.display()))?;
+    let scene = project_scene(&project)?;
     let store = fpl_core::data::PreferenceStore::open(&project.prefs_path())?;
     let model = if fpl_core::reward::current_model(root).is_some() {
         Some(crate::inspect::load_model(&project, None).map_err(anyhow::Error::msg)?)
@@ -218,12 +218,24 @@ pub fn export_bundle(root: &Path) -> anyhow::Result<Vec<u8>> {
     write_bundle(&project, project.episodes(), parts)
 }
 
+/// The project's scene for a bundle: required of a simulated task's project, None for an
+/// imported dataset (it has none).
+#[cfg(feature = "native")]
+pub fn project_scene(project: &Project) -> anyhow::Result<Option<SceneDesc>> {
+    use anyhow::Context as _;
+    if !project.task().has_simulator() {
+        return Ok(None);
+    }
+    let scene = project.scene().with_context(|| format!("{}: the project has no scene", project.root().display()))?;
+    Ok(Some(scene))
+}
+
 /// What a bundle holds besides its episodes.
 #[cfg(feature = "native")]
 pub struct BundleParts<'a> {
     pub name: String,
     pub bundle_id: String,
-    pub scene: SceneDesc,
+    pub scene: Option<SceneDesc>,
     pub prefs: Vec<StoreEntry>,
     pub scores: Option<BTreeMap<String, Vec<f32>>>,
     pub model: Option<&'a ModelCurves>,

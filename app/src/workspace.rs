@@ -170,7 +170,7 @@ impl Workspace {
     /// A project held in memory (the web build): its index, scene, episodes, store and scores.
     pub fn in_memory(
         project: Project,
-        scene: SceneDesc,
+        scene: Option<SceneDesc>,
         episodes: HashMap<String, Episode>,
         store: StoreWorker,
         scores: Option<BTreeMap<String, Vec<f32>>>,
@@ -182,7 +182,7 @@ impl Workspace {
             agreement: Vec::new(),
             project: Arc::new(project),
             episodes: EpisodeSource::Memory(Arc::new(episodes)),
-            scene: Ok(Arc::new(scene)),
+            scene: scene.map(Arc::new).ok_or_else(|| "the bundle has no scene (an imported dataset)".to_owned()),
             store,
             active_pairs: Vec::new(),
             warnings: Vec::new(),

@@ -22,7 +22,7 @@ fn main() -> fpl_core::Result<()> {
         obs_std: vec![1.0; frame],
         act_mean: vec![0.0; cw],
         act_std: vec![1.0; cw],
-        grip_offset: 14,
+        grip_offset: Some(14),
         relative_offsets: vec![7],
         anchors: vec![Anchor { offset: 0, xy: [0.23, 0.1] }, Anchor { offset: 0, xy: [0.23, -0.1] }],
         object_offsets: vec![0],

@@ -283,6 +283,7 @@ fn reward_trains_on_imported_state_and_labels_go_back_out_as_parquet() {
     for col in ["pair_id", "episode_index_a", "episode_index_b", "axis", "verdict", "annotator", "seconds"] {
         assert_eq!(t[col].as_array().unwrap().len(), 60, "{col}");
     }
+    check_offline_policy(&project, &loaded);
     let (ia, ib) = (t["episode_index_a"].as_array().unwrap(), t["episode_index_b"].as_array().unwrap());
     let sa = t[format!("score_a/{axis}")].as_array().unwrap();
     for r in 0..60 {
@@ -319,4 +320,49 @@ fn python_mujoco_loads_and_steps_every_scene_under_assets() {
         let time: f64 = said.split_whitespace().nth(1).unwrap().parse().unwrap();
         assert!(time > 0.0, "{}: {said}", scene.display());
     }
+}
+
+/// `fpl policy train` offline on imported state (no simulator): a reward-conditioned policy
+/// trained on the demos predicts their motion better than their mean action does (the first
+/// three action values, the end effector's motion, at every tenth step of every demo).
+fn check_offline_policy(project: &Project, reward: &fpl_core::reward::LoadedReward) {
+    let settings = fpl_core::methods::task_settings(TaskKind::Dataset).unwrap();
+    let mut opts = settings.policy_options();
+    opts.train.steps = 1500;
+    let recipe = fpl_core::methods::recipe_named(project, "fpl").unwrap();
+    let trained = fpl_core::policy::train_scored(project, &recipe, &opts, &mut |_| true, None).unwrap();
+    let policy = &trained.policy;
+    assert!(policy.config.norm.grip_offset.is_none());
+    let needed = policy.config.net.frames_needed();
+    let mut rng = fpl_core::rng::Rng::new(3);
+    let episodes: Vec<_> = project.episodes().iter().map(|m| project.load_episode(&m.id).unwrap()).collect();
+    let mut mean = [0.0f64; 3];
+    let mut n = 0.0;
+    for e in &episodes {
+        for t in 0..e.meta.len {
+            for (d, m) in mean.iter_mut().enumerate() {
+                *m += f64::from(e.action(t)[d]);
+            }
+            n += 1.0;
+        }
+    }
+    let mean = mean.map(|m| m / n);
+    let (mut err_policy, mut err_mean, mut count) = (0.0, 0.0, 0.0);
+    for e in &episodes {
+        let z = reward.standardized(&e.meta.id).unwrap();
+        for t in (0..e.meta.len).step_by(10) {
+            let frames: Vec<&[f32]> = (0..needed).map(|k| e.obs((t + k + 1).saturating_sub(needed))).collect();
+            let acts = policy.sample_actions(&frames, t, &z, &mut rng).unwrap();
+            assert_eq!(acts[0].len(), 7, "every action value of the recording");
+            for d in 0..3 {
+                let want = f64::from(e.action(t)[d]);
+                err_policy += (f64::from(acts[0][d]) - want).abs();
+                err_mean += (mean[d] - want).abs();
+            }
+            count += 1.0;
+        }
+    }
+    let (ep, em) = (err_policy / count, err_mean / count);
+    eprintln!("offline policy: mean abs error {ep:.4} per value, the mean action's {em:.4}");
+    assert!(ep < 0.6 * em, "policy error {ep:.4} vs the mean action's {em:.4}");
 }

@@ -23,6 +23,13 @@ pub fn run(args: &AnnotateArgs<'_>) -> anyhow::Result<String> {
         bail!("--mistake-rate must be in [0, 0.5], got {}", args.mistake_rate);
     }
     let project = Project::open(args.project)?;
+    if fpl_core::oracle::task_axes(project.task()).is_empty() {
+        bail!(
+            "{}: the simulated annotator knows only the simulated tasks' axes; label an imported \
+             dataset in the workbench (Annotate) or bring labels with `fpl prefs import`",
+            args.project.display()
+        );
+    }
     let episodes = project.episodes();
     if episodes.len() < 2 {
         bail!("{} holds {} episodes; generate demos first (fpl demos)", args.project.display(), episodes.len());

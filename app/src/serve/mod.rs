@@ -48,7 +48,7 @@ pub fn annotators_path(project: &std::path::Path) -> PathBuf {
 struct Served {
     name: String,
     project: Project,
-    scene: SceneDesc,
+    scene: Option<SceneDesc>,
     annotators: Annotators,
     assign: Mutex<Assigner>,
     store: StoreWriter,
@@ -65,7 +65,7 @@ struct Served {
 pub fn run(opts: &ServeOptions) -> anyhow::Result<()> {
     let dir = &opts.project;
     let project = Project::open(dir)?;
-    let scene = project.scene().with_context(|| format!("{}: the project has no scene", dir.display()))?;
+    let scene = crate::bundle::project_scene(&project)?;
     let file = opts.annotators.clone().unwrap_or_else(|| annotators_path(dir));
     anyhow::ensure!(
         file.exists(),

@@ -39,9 +39,11 @@ pub fn fpl_recipe(project: &Project) -> Result<Recipe> {
     })
 }
 
-/// Plain behaviour cloning on the demos, unconditioned.
+/// Plain behaviour cloning on the demos (an imported dataset's episodes are its demos),
+/// unconditioned.
 pub fn bc_recipe(project: &Project) -> Result<Recipe> {
-    let episodes: Vec<Episode> = load_all(project)?.into_iter().filter(|e| e.meta.source == Source::Demo).collect();
+    let episodes: Vec<Episode> =
+        load_all(project)?.into_iter().filter(|e| matches!(e.meta.source, Source::Demo | Source::Imported)).collect();
     let cond = episodes.iter().map(|_| EpisodeCond { per_step: vec![Vec::new()], weight: 1.0 }).collect();
     Ok(Recipe { method: "bc".into(), episodes, cond, axes: Vec::new(), reward_model: None })
 }
@@ -50,6 +52,13 @@ pub fn bc_recipe(project: &Project) -> Result<Recipe> {
 /// axis values, standardised over the project. An upper bound for FPL, and what the benchmark
 /// trains (it needs no reward model).
 pub fn oracle_recipe(project: &Project) -> Result<Recipe> {
+    if crate::oracle::task_axes(project.task()).is_empty() {
+        return Err(Error::Invalid(format!(
+            "{}: no oracle knows the true axis values of {} episodes (train with --method fpl or bc)",
+            project.root().display(),
+            project.task()
+        )));
+    }
     let episodes = load_all(project)?;
     let axes: Vec<String> = crate::oracle::task_axes(project.task()).iter().map(|a| a.name.to_owned()).collect();
     let values: Vec<Vec<f64>> = episodes.iter().map(|e| crate::oracle::axis_values(&e.meta)).collect();
@@ -82,7 +91,10 @@ pub fn recipe_named(project: &Project, method: &str) -> Result<Recipe> {
 pub fn filtered_bc_recipe(project: &Project) -> Result<Recipe> {
     let episodes: Vec<Episode> = load_all(project)?
         .into_iter()
-        .filter(|e| e.meta.source == Source::Demo || (e.meta.source == Source::Rollout && e.meta.success))
+        .filter(|e| {
+            matches!(e.meta.source, Source::Demo | Source::Imported)
+                || (e.meta.source == Source::Rollout && e.meta.success)
+        })
         .collect();
     let cond = episodes.iter().map(|_| EpisodeCond { per_step: vec![Vec::new()], weight: 1.0 }).collect();
     Ok(Recipe { method: Method::FilteredBc.name().into(), episodes, cond, axes: Vec::new(), reward_model: None })

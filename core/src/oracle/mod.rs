@@ -133,11 +133,12 @@ pub const OVERALL: OracleAxis = OracleAxis {
     ],
 };
 
-/// The ground-truth axes of a task.
+/// The ground-truth axes of a task (none for an imported dataset: no simulator knows them).
 pub fn task_axes(task: TaskKind) -> &'static [OracleAxis] {
     match task.data_task() {
         TaskKind::ObjectRearrangement => REARRANGE_AXES,
-        _ => SQUARE_AXES,
+        TaskKind::Dataset => &[],
+        TaskKind::BimodalSquare | TaskKind::BimodalSquareInverted => SQUARE_AXES,
     }
 }
 

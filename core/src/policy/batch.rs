@@ -213,12 +213,13 @@ pub fn perturb_hand(
     delta: [f32; 3],
     held: Option<u8>,
 ) {
+    let Some(grip) = norm.grip_offset else { return };
     let dim = norm.obs_mean.len();
     let raw_dim = dim - 2 * norm.anchors.len();
     let held = held.map(usize::from);
     for frame in obs.chunks_exact_mut(dim) {
         for (d, dv) in delta.iter().enumerate() {
-            let g = norm.grip_offset + d;
+            let g = grip + d;
             frame[g] += dv / norm.obs_std[g];
             for (k, &r) in norm.relative_offsets.iter().enumerate() {
                 if held != Some(k) {
@@ -264,7 +265,7 @@ mod tests {
             obs_std: vec![0.5; frame],
             act_mean: vec![0.0; cw],
             act_std: vec![2.0; cw],
-            grip_offset: 0,
+            grip_offset: Some(0),
             relative_offsets: vec![3],
             anchors: vec![Anchor { offset: 3, xy: [0.1, 0.2] }],
             object_offsets: vec![3],

@@ -118,8 +118,10 @@ pub struct Normalizer {
     /// Per (chunk step, action dim), row-major.
     pub act_mean: Vec<f32>,
     pub act_std: Vec<f32>,
-    /// Where the grip point sits in the observation.
-    pub grip_offset: usize,
+    /// Where the grip point sits in the observation; None for an imported dataset, whose
+    /// actions are then predicted as they are (not relative to a grip point) and whose hand is
+    /// never perturbed.
+    pub grip_offset: Option<usize>,
     /// Where object positions relative to the grip point sit (moved with a perturbed hand).
     #[serde(default)]
     pub relative_offsets: Vec<usize>,
@@ -154,8 +156,7 @@ impl Normalizer {
                 ((x - m) / s).clamp(-OBS_CLIP, OBS_CLIP)
             }));
         }
-        if let Some(latest) = frames.last() {
-            let g = self.grip_offset;
+        if let (Some(latest), Some(g)) = (frames.last(), self.grip_offset) {
             for past in lagged {
                 for d in 0..3 {
                     out.push(((past[g + d] - latest[g + d]) / HISTORY_SCALE).clamp(-OBS_CLIP, OBS_CLIP));
@@ -173,17 +174,29 @@ impl Normalizer {
         with_anchors(&self.anchors, frame)
     }
 
-    /// A normalised chunk back to absolute actions, given the latest observation.
+    /// A normalised chunk back to absolute actions (the simulated tasks' four values each),
+    /// given the latest observation.
     pub fn chunk_to_actions(&self, x: &[f32], obs: &[f32], action_dim: usize) -> Vec<[f32; 4]> {
+        self.chunk_to_rows(x, obs, action_dim)
+            .into_iter()
+            .map(|r| std::array::from_fn(|d| r.get(d).copied().unwrap_or(0.0)))
+            .collect()
+    }
+
+    /// A normalised chunk back to actions of `action_dim` values each, given the latest
+    /// observation (absolute where the policy predicts relative to a grip point).
+    pub fn chunk_to_rows(&self, x: &[f32], obs: &[f32], action_dim: usize) -> Vec<Vec<f32>> {
         let g = self.grip_offset;
         x.chunks(action_dim)
             .enumerate()
             .map(|(j, a)| {
-                let mut out = [0f32; 4];
-                for d in 0..action_dim.min(4) {
+                let mut out = vec![0f32; action_dim];
+                for d in 0..action_dim {
                     let i = j * action_dim + d;
                     out[d] = a[d] * self.act_std[i] + self.act_mean[i];
-                    if d < 3 {
+                    if let Some(g) = g
+                        && d < 3
+                    {
                         out[d] += obs[g + d];
                     }
                 }
@@ -234,13 +247,14 @@ impl PolicyData {
     ) -> Result<Self> {
         let first = episodes.first().ok_or_else(|| Error::Invalid("no episodes to train the policy on".into()))?;
         let (obs_dim, act_dim) = (first.meta.obs_dim, first.meta.action_dim);
-        let Some(grip_offset) = task.grip_obs_offset() else {
+        let grip_offset = task.grip_obs_offset();
+        if grip_offset.is_none() && (!inputs.history.is_empty() || inputs.grip_timer) {
             return Err(Error::Invalid(format!(
-                "{task}: the policy's action chunks are relative to the grip point of a simulated task's \
+                "{task}: the motion history and the grip timer read the grip point of a simulated task's \
                  observation, which an imported dataset does not have"
             )));
-        };
-        if grip_offset + 3 > obs_dim {
+        }
+        if grip_offset.is_some_and(|g| g + 3 > obs_dim) {
             return Err(Error::Invalid(format!("{task}: {obs_dim}-D observations have no grip point")));
         }
         for (e, c) in episodes.iter().zip(cond) {
@@ -288,7 +302,8 @@ impl PolicyData {
                 let lagged: Vec<&[f32]> = inputs.history.iter().map(|l| e.obs(t.saturating_sub(*l))).collect();
                 let clock = if inputs.grip_timer { timer[t] } else { t };
                 obs.extend(norm.obs_input(&frames, &lagged, inputs.clock.then_some(clock)));
-                let grip = &e.obs(t)[grip_offset..grip_offset + 3];
+                // Chunks relative to the grip point where there is one; as they are otherwise.
+                let grip = grip_offset.map_or([0.0; 3], |g| [e.obs(t)[g], e.obs(t)[g + 1], e.obs(t)[g + 2]]);
                 for j in 0..horizon {
                     let a = e.action((t + j).min(len - 1));
                     for (d, v) in a.iter().enumerate() {

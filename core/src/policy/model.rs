@@ -105,8 +105,10 @@ impl PolicyConfig {
             return bad("the normaliser's means must be finite and its standard deviations finite and positive".into());
         }
         let reads_past = |off: usize, len: usize| off.checked_add(len).is_none_or(|end| end > n.obs_dim);
-        if reads_past(m.grip_offset, 3) {
-            return bad(format!("grip_offset {} reads past the {}-value observation", m.grip_offset, n.obs_dim));
+        if let Some(g) = m.grip_offset
+            && reads_past(g, 3)
+        {
+            return bad(format!("grip_offset {g} reads past the {}-value observation", n.obs_dim));
         }
         if let Some(a) = m.anchors.iter().find(|a| reads_past(a.offset, 2)) {
             return bad(format!("an anchor at offset {} reads past the observation", a.offset));
@@ -233,6 +235,25 @@ impl FlowPolicy {
     /// (the episode's control step, or the grip timer for a policy with `net.grip_timer`);
     /// `rng` draws the starting noise.
     pub fn sample_chunk(&self, frames: &[&[f32]], step: usize, z: &[f32], rng: &mut Rng) -> Result<Vec<[f32; 4]>> {
+        let (x, latest) = self.sample_normalised(frames, step, z, rng)?;
+        Ok(self.config.norm.chunk_to_actions(&x, latest, self.config.net.action_dim))
+    }
+
+    /// [`Self::sample_chunk`] with every action value (an imported dataset's actions are as wide
+    /// as its recording's).
+    pub fn sample_actions(&self, frames: &[&[f32]], step: usize, z: &[f32], rng: &mut Rng) -> Result<Vec<Vec<f32>>> {
+        let (x, latest) = self.sample_normalised(frames, step, z, rng)?;
+        Ok(self.config.norm.chunk_to_rows(&x, latest, self.config.net.action_dim))
+    }
+
+    /// The sampled normalised chunk and the latest frame.
+    fn sample_normalised<'f>(
+        &self,
+        frames: &[&'f [f32]],
+        step: usize,
+        z: &[f32],
+        rng: &mut Rng,
+    ) -> Result<(Vec<f32>, &'f [f32])> {
         let cfg = &self.config.net;
         let needed = cfg.frames_needed();
         if frames.len() != needed || frames.iter().any(|f| f.len() != cfg.obs_dim) {
@@ -271,7 +292,6 @@ impl FlowPolicy {
         if x.iter().any(|v| v.abs() >= CHUNK_CLIP) {
             self.saturated.fetch_add(1, Ordering::Relaxed);
         }
-        let latest = frames[frames.len() - 1];
-        Ok(self.config.norm.chunk_to_actions(&x, latest, cfg.action_dim))
+        Ok((x, frames[frames.len() - 1]))
     }
 }

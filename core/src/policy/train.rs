@@ -347,7 +347,7 @@ mod tests {
             obs_std: vec![1.0; 5],
             act_mean: vec![0.0; 12],
             act_std: vec![1.0; 12],
-            grip_offset: 0,
+            grip_offset: Some(0),
             relative_offsets: Vec::new(),
             anchors: Vec::new(),
             object_offsets: Vec::new(),
