@@ -1,5 +1,5 @@
 //! What an imported project's `dataset.json` says: the dataset's format and source, the
-//! observation vector's keys, the rate and the cameras (written by `crate::dataset`, read by every
+//! observation vector's keys, the rate and the cameras (written by `fpl import`, read by every
 //! view; wasm-safe).
 
 use std::path::Path;

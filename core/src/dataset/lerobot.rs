@@ -13,7 +13,7 @@ use serde::Deserialize;
 
 use super::columns::{f64_column, float_rows, int_column, read_parquet};
 use super::{Camera, DatasetInfo, Format, ImportOptions, ObsKey, Read, check_finite};
-use crate::data::{CameraRef, Episode, EpisodeMeta, Origin, Outcome, Source, TaskKind, read_json};
+use crate::data::{CameraRef, Episode, Origin, read_json};
 use crate::{Error, Result};
 
 /// The layouts this reader knows.
@@ -405,35 +405,15 @@ fn episode(
         });
     }
     let key = format!("episode_{:06}", l.index);
-    let meta = EpisodeMeta {
-        id: key.clone(),
-        task: TaskKind::Dataset,
-        source: Source::Imported,
-        seed: l.index,
-        len,
-        obs_dim,
-        action_dim,
-        n_bodies: 0,
-        success: false,
-        outcome: Outcome::Unknown,
-        first_success_step: None,
-        events: Vec::new(),
-        policy_id: None,
-        iteration: None,
-        targets: None,
-        expert: None,
-        mode: String::new(),
-        content_hash: String::new(),
-        origin: Some(Origin {
-            file: file.display().to_string(),
-            episode_index: l.index,
-            key,
-            fps,
-            reward_sum: None,
-            cameras: refs,
-        }),
+    let origin = Origin {
+        file: file.display().to_string(),
+        episode_index: l.index,
+        key: key.clone(),
+        fps,
+        reward_sum: None,
+        cameras: refs,
     };
-    Ok(Episode { meta, observations, actions, poses: Vec::new() })
+    Ok(super::imported_episode(key, origin, [len, obs_dim, action_dim], None, observations, actions))
 }
 
 /// The first episode index the metadata lists twice.

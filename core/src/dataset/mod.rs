@@ -22,7 +22,7 @@ mod robomimic;
 use std::path::{Path, PathBuf};
 
 pub use crate::data::{DATASET_FILE, DatasetFormat as Format, DatasetInfo, ObsKey};
-use crate::data::{Episode, PROJECT_FILE, Project, TaskKind, write_json};
+use crate::data::{Episode, EpisodeMeta, Origin, Outcome, PROJECT_FILE, Project, Source, TaskKind, write_json};
 use crate::{Error, Result};
 
 /// What to read from the dataset.
@@ -123,6 +123,40 @@ pub fn import(format: Format, source: &Path, project: &Path, options: &ImportOpt
         return Err(e);
     }
     Ok(report)
+}
+
+/// An imported episode of `len` steps: `len + 1` observations of `obs_dim` values and `len`
+/// actions, row-major; no bodies, no simulator outcome; a first success where the dataset says.
+fn imported_episode(
+    id: String,
+    origin: Origin,
+    [len, obs_dim, action_dim]: [usize; 3],
+    first_success_step: Option<usize>,
+    observations: Vec<f32>,
+    actions: Vec<f32>,
+) -> Episode {
+    let meta = EpisodeMeta {
+        id,
+        task: TaskKind::Dataset,
+        source: Source::Imported,
+        seed: origin.episode_index,
+        len,
+        obs_dim,
+        action_dim,
+        n_bodies: 0,
+        success: first_success_step.is_some(),
+        outcome: Outcome::Unknown,
+        first_success_step,
+        events: Vec::new(),
+        policy_id: None,
+        iteration: None,
+        targets: None,
+        expert: None,
+        mode: String::new(),
+        content_hash: String::new(),
+        origin: Some(origin),
+    };
+    Episode { meta, observations, actions, poses: Vec::new() }
 }
 
 /// `.NAME.importing-PID` beside `project`, emptied if a killed import left one.

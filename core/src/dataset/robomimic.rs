@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use super::{Camera, DatasetInfo, Format, ImportOptions, ObsKey, Read, check_finite};
-use crate::data::{CameraRef, Episode, EpisodeMeta, Origin, Outcome, Source, TaskKind};
+use crate::data::{CameraRef, Episode, Origin};
 use crate::{Error, Result};
 
 /// robomimic's datasets are recorded at 20 Hz; the file does not say so itself (its `env_args`
@@ -231,33 +231,14 @@ fn read_demo(
     }
     // robomimic's rewards are the task's sparse success signal.
     let first_success_step = rewards.as_ref().and_then(|r| r.iter().position(|&x| x > 0.0));
-    let meta = EpisodeMeta {
-        id: name.to_owned(),
-        task: TaskKind::Dataset,
-        source: Source::Imported,
-        seed: index,
-        len,
-        obs_dim,
-        action_dim,
-        n_bodies: 0,
-        success: first_success_step.is_some(),
-        outcome: Outcome::Unknown,
-        first_success_step,
-        events: Vec::new(),
-        policy_id: None,
-        iteration: None,
-        targets: None,
-        expert: None,
-        mode: String::new(),
-        content_hash: String::new(),
-        origin: Some(Origin {
-            file: file.display().to_string(),
-            episode_index: index,
-            key: format!("data/{name}"),
-            fps,
-            reward_sum: rewards.map(|r| r.iter().sum()),
-            cameras: camera_refs,
-        }),
+    let origin = Origin {
+        file: file.display().to_string(),
+        episode_index: index,
+        key: format!("data/{name}"),
+        fps,
+        reward_sum: rewards.map(|r| r.iter().sum()),
+        cameras: camera_refs,
     };
-    Ok(Episode { meta, observations, actions, poses: Vec::new() })
+    let shape = [len, obs_dim, action_dim];
+    Ok(super::imported_episode(name.to_owned(), origin, shape, first_success_step, observations, actions))
 }
