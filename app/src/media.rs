@@ -15,13 +15,15 @@ pub struct EpisodeView {
     pub camera: usize,
     #[cfg(feature = "native")]
     source: Option<((String, usize), fpl_core::dataset::frames::FrameSource)>,
+    #[cfg(feature = "native")]
     texture: Option<((String, usize, usize), egui::TextureHandle)>,
+    #[cfg(feature = "native")]
     error: Option<String>,
 }
 
+#[cfg(feature = "native")]
 impl EpisodeView {
-    /// The camera frame of `episode` at step `t` as a texture (native; the web build has none).
-    #[cfg(feature = "native")]
+    /// The camera frame of `episode` at step `t` as a texture.
     fn texture(&mut self, ctx: &egui::Context, episode: &Episode, t: usize) -> Option<egui::TextureHandle> {
         let origin = episode.meta.origin.as_ref()?;
         let camera = origin.cameras.get(self.camera)?;
@@ -64,11 +66,6 @@ impl EpisodeView {
             }
         }
     }
-
-    #[cfg(not(feature = "native"))]
-    fn texture(&mut self, _ctx: &egui::Context, _episode: &Episode, _t: usize) -> Option<egui::TextureHandle> {
-        None
-    }
 }
 
 /// Draws `episode` at step `t` in `size`: the 3D scene, its camera, or its state plots.
@@ -96,34 +93,46 @@ pub fn episode_view_ui(
                 ui.allocate_exact_size(size, egui::Sense::hover());
                 return;
             };
-            let cameras = ep.meta.origin.as_ref().map(|o| o.cameras.as_slice()).unwrap_or_default();
-            if cameras.is_empty() || !cfg!(feature = "native") {
-                state_plot_ui(ui, view_id, ws, ep, t, size);
+            #[cfg(feature = "native")]
+            if ep.meta.origin.as_ref().is_some_and(|o| !o.cameras.is_empty()) {
+                camera_ui(ui, view_id, ep, t, view, size);
                 return;
             }
-            let mut size = size;
-            if cameras.len() > 1 {
-                view.camera = view.camera.min(cameras.len() - 1);
-                egui::ComboBox::from_id_salt(("fpl_camera", view_id))
-                    .selected_text(&cameras[view.camera].name)
-                    .show_ui(ui, |ui| {
-                        for (i, c) in cameras.iter().enumerate() {
-                            ui.selectable_value(&mut view.camera, i, &c.name);
-                        }
-                    });
-                size.y -= ui.spacing().interact_size.y + ui.spacing().item_spacing.y;
-            }
-            if let Some(tex) = view.texture(ui.ctx(), ep, t) {
-                let [w, h] = tex.size().map(|v| v as f32);
-                let scale = (size.x / w).min(size.y / h);
-                let (rect, _) = ui.allocate_exact_size(size, egui::Sense::hover());
-                let shown = egui::Rect::from_center_size(rect.center(), egui::vec2(w, h) * scale);
-                egui::Image::new((tex.id(), shown.size())).paint_at(ui, shown);
-            } else {
-                let msg = view.error.clone().unwrap_or_else(|| "no frame".into());
-                ui.colored_label(ui.visuals().error_fg_color, msg);
-            }
+            // The web build decodes no camera frames: its episodes show their state.
+            #[cfg(not(feature = "native"))]
+            let _ = view;
+            state_plot_ui(ui, view_id, ws, ep, t, size);
         }
+    }
+}
+
+/// The picked camera's frame of `ep` at step `t`, fitted into `size`, a picker above it where
+/// the episode has several cameras.
+#[cfg(feature = "native")]
+fn camera_ui(ui: &mut egui::Ui, view_id: u64, ep: &Episode, t: usize, view: &mut EpisodeView, size: egui::Vec2) {
+    let cameras = ep.meta.origin.as_ref().map(|o| o.cameras.as_slice()).unwrap_or_default();
+    let mut size = size;
+    if cameras.len() > 1 {
+        view.camera = view.camera.min(cameras.len() - 1);
+        egui::ComboBox::from_id_salt(("fpl_camera", view_id)).selected_text(&cameras[view.camera].name).show_ui(
+            ui,
+            |ui| {
+                for (i, c) in cameras.iter().enumerate() {
+                    ui.selectable_value(&mut view.camera, i, &c.name);
+                }
+            },
+        );
+        size.y -= ui.spacing().interact_size.y + ui.spacing().item_spacing.y;
+    }
+    if let Some(tex) = view.texture(ui.ctx(), ep, t) {
+        let [w, h] = tex.size().map(|v| v as f32);
+        let scale = (size.x / w).min(size.y / h);
+        let (rect, _) = ui.allocate_exact_size(size, egui::Sense::hover());
+        let shown = egui::Rect::from_center_size(rect.center(), egui::vec2(w, h) * scale);
+        egui::Image::new((tex.id(), shown.size())).paint_at(ui, shown);
+    } else {
+        let msg = view.error.clone().unwrap_or_else(|| "no frame".into());
+        ui.colored_label(ui.visuals().error_fg_color, msg);
     }
 }
 

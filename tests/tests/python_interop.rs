@@ -103,11 +103,21 @@ fn robomimic_import_holds_what_h5py_wrote_and_reads_camera_frames() {
     assert_eq!((frame.width, frame.height, frame.rgb.len()), (84, 84, 84 * 84 * 3));
     let px = |x: usize, y: usize| &frame.rgb[(y * 84 + x) * 3..(y * 84 + x) * 3 + 3];
     assert_eq!(px(10, 40), [demos[0]["frame_3_red"].as_u64().unwrap() as u8, 30, 0]);
+    // The second camera (the picker's other choice), of its own size; the final observation
+    // shows the last frame.
+    assert_eq!(info.cameras, ["agentview_image", "robot0_eye_in_hand_image"]);
+    let hand = &origin.cameras[1];
+    let f = dataset::frames::read_frame(origin, hand, m.len, m.len).unwrap();
+    assert_eq!((f.width, f.height), (32, 32));
+    assert_eq!(&f.rgb[..3], [0, ((m.len - 1) * 2) as u8, 0]);
     // Asked-for keys, in the asked order.
     let root2 = dir.path().join("q");
-    let only = ImportOptions { obs_keys: Some(vec!["robot0_eef_pos".into()]), cameras: Some(Vec::new()) };
+    let only = ImportOptions {
+        obs_keys: Some(vec!["robot0_eef_pos".into()]),
+        cameras: Some(vec!["robot0_eye_in_hand_image".into()]),
+    };
     let r2 = dataset::import(Format::Robomimic, &fixtures().join("robomimic.hdf5"), &root2, &only).unwrap();
-    assert_eq!((r2.obs_dim, r2.cameras.len()), (3, 0));
+    assert_eq!((r2.obs_dim, r2.cameras.as_slice()), (3, ["robot0_eye_in_hand_image".to_owned()].as_slice()));
 }
 
 #[test]

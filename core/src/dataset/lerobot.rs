@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 
 use super::columns::{f64_column, float_rows, int_column, read_parquet};
-use super::{Camera, DatasetInfo, Format, ImportOptions, ObsKey, Read, check_finite};
+use super::{Camera, DatasetInfo, Format, ImportOptions, ObsKey, Read, check_finite, pick};
 use crate::data::{CameraRef, Episode, Origin, read_json};
 use crate::{Error, Result};
 
@@ -89,21 +89,13 @@ pub(super) fn read(root: &Path, options: &ImportOptions) -> Result<Read> {
         .map(|(k, f)| (k.clone(), frame_size(f)))
         .map(|(k, (h, w))| (k, h, w))
         .collect();
-    let cameras: Vec<Camera> = match &options.cameras {
-        None => videos,
-        Some(asked) => asked
-            .iter()
-            .map(|c| {
-                videos.iter().find(|v| &v.0 == c).cloned().ok_or_else(|| {
-                    let known: Vec<_> = videos.iter().map(|v| v.0.as_str()).collect();
-                    Error::bad_file(
-                        &info_file,
-                        format!("no video feature '{c}' (video features: {})", known.join(", ")),
-                    )
-                })
-            })
-            .collect::<Result<_>>()?,
-    };
+    let cameras = pick(
+        options.cameras.as_ref(),
+        videos,
+        |v| v.0.as_str(),
+        &info_file,
+        |c, known| format!("no video feature '{c}' (video features: {known})"),
+    )?;
     if !cameras.is_empty() && info.video_path.is_none() {
         return Err(Error::bad_file(&info_file, "video features but no video_path"));
     }

@@ -173,6 +173,27 @@ fn staging_folder(project: &Path) -> Result<PathBuf> {
     Ok(staging)
 }
 
+/// The items of `have` named in `asked`, in its order (all of `have` for None); a name it lacks is
+/// refused with `file` and `lacks(name, known names)`.
+fn pick<T: Clone>(
+    asked: Option<&Vec<String>>,
+    have: Vec<T>,
+    name: impl Fn(&T) -> &str,
+    file: &Path,
+    lacks: impl Fn(&str, &str) -> String,
+) -> Result<Vec<T>> {
+    let Some(asked) = asked else { return Ok(have) };
+    asked
+        .iter()
+        .map(|a| {
+            have.iter().find(|h| name(h) == a).cloned().ok_or_else(|| {
+                let known: Vec<&str> = have.iter().map(&name).collect();
+                Error::bad_file(file, lacks(a, &known.join(", ")))
+            })
+        })
+        .collect()
+}
+
 /// Checks that every value read is finite: a NaN in the data would poison every model trained on
 /// it, so it is refused with the file and the key.
 fn check_finite(values: &[f32], file: &Path, what: &str) -> Result<()> {

@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use super::{Camera, DatasetInfo, Format, ImportOptions, ObsKey, Read, check_finite};
+use super::{Camera, DatasetInfo, Format, ImportOptions, ObsKey, Read, check_finite, pick};
 use crate::data::{CameraRef, Episode, Origin};
 use crate::{Error, Result};
 
@@ -104,39 +104,23 @@ fn choose_keys(
             _ => {}
         }
     }
-    let obs_keys = match &options.obs_keys {
-        None => low_dim,
-        Some(asked) => asked
-            .iter()
-            .map(|k| {
-                low_dim.iter().find(|l| &l.name == k).cloned().ok_or_else(|| {
-                    let known: Vec<_> = low_dim.iter().map(|l| l.name.as_str()).collect();
-                    Error::bad_file(
-                        file,
-                        format!("{demo_name}/obs has no low-dim key '{k}' (low-dim keys: {})", known.join(", ")),
-                    )
-                })
-            })
-            .collect::<Result<_>>()?,
-    };
+    let obs_keys = pick(
+        options.obs_keys.as_ref(),
+        low_dim,
+        |k| k.name.as_str(),
+        file,
+        |k, known| format!("{demo_name}/obs has no low-dim key '{k}' (low-dim keys: {known})"),
+    )?;
     if obs_keys.is_empty() {
         return Err(Error::bad_file(file, format!("{demo_name}/obs holds no low-dim observation")));
     }
-    let cameras = match &options.cameras {
-        None => images,
-        Some(asked) => asked
-            .iter()
-            .map(|c| {
-                images.iter().find(|i| &i.0 == c).cloned().ok_or_else(|| {
-                    let known: Vec<_> = images.iter().map(|i| i.0.as_str()).collect();
-                    Error::bad_file(
-                        file,
-                        format!("{demo_name}/obs has no camera '{c}' (N x H x W x 3 keys: {})", known.join(", ")),
-                    )
-                })
-            })
-            .collect::<Result<_>>()?,
-    };
+    let cameras = pick(
+        options.cameras.as_ref(),
+        images,
+        |c| c.0.as_str(),
+        file,
+        |c, known| format!("{demo_name}/obs has no camera '{c}' (N x H x W x 3 keys: {known})"),
+    )?;
     Ok((obs_keys, cameras))
 }
 
