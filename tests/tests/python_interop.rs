@@ -4,10 +4,13 @@
 //! text splicing), so MuJoCo's viewer opens them.
 //!
 //! `fpl import` of datasets written by the real writers (h5py for robomimic's HDF5 layout,
-//! pyarrow for LeRobot's v3.0 and v2.1 layouts: tests/fixtures/write_datasets.py, run with the
-//! Python environment scripts/setup.sh makes in .cache/py): what the writer wrote is what the
-//! project holds; bad files are refused with the file and the reason and nothing is written; a
-//! reward model trains on imported state; labels go back out as a parquet table pyarrow reads.
+//! pyarrow and the ffmpeg CLI for LeRobot's v3.0 and v2.1 layouts: tests/fixtures/write_datasets.py,
+//! run with the Python environment scripts/setup.sh makes in .cache/py). The LeRobot fixtures
+//! follow LeRobot's documented layout; the `lerobot` package itself is not used (its last release
+//! for this machine's Python 3.11 pulls torch, torchvision and torchcodec, gigabytes in all).
+//! What the writer wrote is what the project holds; bad files are refused with the file and the
+//! reason and nothing is written; a reward model and a policy train on imported state; labels go
+//! back out as a parquet table pyarrow reads.
 #![allow(clippy::unwrap_used, reason = "test helpers outside #[test] functions")]
 
 use std::path::{Path, PathBuf};
