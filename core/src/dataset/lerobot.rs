@@ -6,7 +6,7 @@
 //!
 //! Paths come from `info.json`'s `data_path` and `video_path` templates.
 
-use std::collections::{BTreeMap, HashSet};
+use std::collections::{BTreeMap, HashMap, HashSet};
 use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
@@ -138,8 +138,14 @@ pub(super) fn read(root: &Path, options: &ImportOptions) -> Result<Read> {
     let mut episodes = Vec::with_capacity(listed.len());
     for (file, eps) in by_file {
         let rows = read_rows(file, &obs_keys, action_dim)?;
+        // Each episode's (frame, row) pairs, grouped in one pass over the file's rows.
+        let mut by_episode: HashMap<i64, Vec<(i64, usize)>> = HashMap::new();
+        for (r, (&e, &f)) in rows.episode.iter().zip(&rows.frame).enumerate() {
+            by_episode.entry(e).or_default().push((f, r));
+        }
         for l in eps {
-            episodes.push(episode(l, &rows, file, &obs_keys, action_dim, info.fps, &cameras)?);
+            let mine = by_episode.remove(&i64::try_from(l.index).unwrap_or(i64::MAX)).unwrap_or_default();
+            episodes.push(episode(l, mine, &rows, file, &obs_keys, action_dim, info.fps, &cameras)?);
         }
     }
     episodes.sort_by_key(|e| e.meta.origin.as_ref().map_or(0, |o| o.episode_index));
@@ -350,8 +356,11 @@ fn read_rows(file: &Path, obs_keys: &[ObsKey], action_dim: usize) -> Result<Rows
     Ok(rows)
 }
 
+/// Episode `l` from the data file's `rows`; `mine` is its (frame index, row) pairs.
+#[allow(clippy::too_many_arguments, reason = "one episode's rows and what the import chose")]
 fn episode(
     l: &Listed,
+    mut mine: Vec<(i64, usize)>,
     rows: &Rows,
     file: &Path,
     obs_keys: &[ObsKey],
@@ -360,9 +369,6 @@ fn episode(
     cameras: &[Camera],
 ) -> Result<Episode> {
     let obs_dim: usize = obs_keys.iter().map(|k| k.dim).sum();
-    let want = i64::try_from(l.index).unwrap_or(i64::MAX);
-    let mut mine: Vec<(i64, usize)> =
-        (0..rows.episode.len()).filter(|&r| rows.episode[r] == want).map(|r| (rows.frame[r], r)).collect();
     mine.sort_unstable();
     if mine.len() != l.length {
         return Err(Error::bad_file(
