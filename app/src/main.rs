@@ -169,6 +169,9 @@ enum Command {
         /// Write the heat map here (PNG).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Sample at this temperature instead of the one saved with the policy.
+        #[arg(long)]
+        temperature: Option<f32>,
     },
     /// Evaluate a policy in the simulator at a target and print the paper's metrics.
     Eval {
@@ -190,6 +193,9 @@ enum Command {
         /// Add the rollouts to the project (source = rollout) so they can be annotated.
         #[arg(long)]
         record: bool,
+        /// Sample at this temperature instead of the one saved with the policy.
+        #[arg(long)]
+        temperature: Option<f32>,
     },
     /// Run every method from scratch per seed and write the paper's tables and plots (resumes a
     /// killed run in the same --out).
@@ -364,6 +370,11 @@ enum PolicyCommand {
         /// again after a kill continues from it (to the same weights). 0: no snapshots.
         #[arg(long, default_value_t = 0)]
         snapshot_every: usize,
+        /// Sampling temperature saved with the policy: the scale of each action chunk's starting
+        /// noise (1: the learned distribution; task settings). `fpl eval --temperature` tries
+        /// another without retraining.
+        #[arg(long)]
+        temperature: Option<f32>,
     },
 }
 
@@ -751,6 +762,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     grip_timer,
                     clamp_inputs,
                     snapshot_every,
+                    temperature,
                 },
         } => {
             let history = cli::policy::parse_lags(&history)?;
@@ -773,6 +785,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             opts.train.hand_noise_m = hand_noise_mm / 1000.0;
             opts.train.cond_noise = cond_noise.unwrap_or(opts.train.cond_noise);
             opts.train.dropout = dropout;
+            opts.temperature = temperature.unwrap_or(opts.temperature);
             if let Some(select) = select {
                 opts.select = fpl_core::policy::Selection::rollouts(select);
             }
@@ -824,9 +837,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             print!("{}", cli::iterate::run(&project, &opts)?);
             Ok(())
         }
-        Command::EvalGrid { project, policy, task, x, y, episodes, out } => {
+        Command::EvalGrid { project, policy, task, x, y, episodes, out, temperature } => {
             let (x, y) = (cli::eval_grid::parse_axis(&x)?, cli::eval_grid::parse_axis(&y)?);
-            let grid = cli::eval_grid::run_grid(&project, &policy, task.kind(), x, y, episodes)?;
+            let grid = cli::eval_grid::run_grid(&project, &policy, temperature, task.kind(), x, y, episodes)?;
             println!("policy {policy} on {}, {episodes} rollouts per cell", task.kind());
             print!("{}", cli::eval_grid::tables(&grid, task.kind()));
             if let Some(path) = out {
@@ -836,11 +849,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             }
             Ok(())
         }
-        Command::Eval { project, policy, task, episodes, target, auto_target, record } => {
-            print!(
-                "{}",
-                cli::policy::eval(&project, &policy, task.kind(), episodes, target.as_deref(), auto_target, record)?
-            );
+        Command::Eval { project, policy, task, episodes, target, auto_target, record, temperature } => {
+            let spec = cli::policy::EvalArgs { target: target.as_deref(), auto_target, record, temperature };
+            print!("{}", cli::policy::eval(&project, &policy, task.kind(), episodes, &spec)?);
             Ok(())
         }
         Command::Reward { command: RewardCommand::Score { project, axis } } => {

@@ -93,7 +93,14 @@ fn policy_train_and_eval_commands() {
     assert!(net.grip_timer && net.clock, "{net:?}");
     assert_eq!(norm.obs_range.len(), norm.obs_mean.len());
     assert!(norm.obs_range.iter().zip(&norm.obs_mean).all(|(r, m)| r[0] <= *m && *m <= r[1]), "{:?}", norm.obs_range);
-    policy::eval(&root, "fpl-gt", TaskKind::BimodalSquare, 1, None, true, false).unwrap();
+    policy::eval(
+        &root,
+        "fpl-gt",
+        TaskKind::BimodalSquare,
+        1,
+        &policy::EvalArgs { auto_target: true, ..Default::default() },
+    )
+    .unwrap();
     assert!(fpl_core::policy::folder::load(&root, "fpl-s0").unwrap().config.norm.obs_range.is_empty());
 
     // The transformer policy (--net transformer, here tiny): trains, is recorded as such, and
@@ -111,7 +118,7 @@ fn policy_train_and_eval_commands() {
     assert_eq!(serde_json::from_str::<fpl_core::policy::PolicyTraining>(&json).unwrap().net, "transformer");
     let loaded = fpl_core::policy::folder::load(&root, "fpl-tf").unwrap();
     assert!(matches!(loaded.config.net.arch, fpl_core::policy::Arch::Transformer(_)), "{:?}", loaded.config.net);
-    policy::eval(&root, "fpl-tf", TaskKind::BimodalSquare, 1, None, false, false).unwrap();
+    policy::eval(&root, "fpl-tf", TaskKind::BimodalSquare, 1, &policy::EvalArgs::default()).unwrap();
     tf.train.dropout = 0.1;
     let err = policy::train(&root, "fpl", &tf).unwrap_err().to_string();
     assert!(err.contains("the transformer network takes none"), "{err}");
@@ -138,8 +145,14 @@ fn policy_train_and_eval_commands() {
     let groups = fpl_core::axes::PolicyAxes::load(&root).unwrap().unwrap();
     let names = groups.names();
     let speed = names[groups.axis_of("speed").unwrap()].to_owned();
-    let out =
-        policy::eval(&root, "fpl-s0", TaskKind::BimodalSquare, 2, Some(&format!("{speed}=1.5")), false, true).unwrap();
+    let out = policy::eval(
+        &root,
+        "fpl-s0",
+        TaskKind::BimodalSquare,
+        2,
+        &policy::EvalArgs { target: Some(&format!("{speed}=1.5")), record: true, ..Default::default() },
+    )
+    .unwrap();
     assert!(out.contains("success") && out.contains("throughput") && out.contains("nut on left"), "{out}");
     assert!(out.contains("recorded 2 rollouts"), "{out}");
     // Every executed chunk was sampled and counted: two rollouts of up to 500 steps, 8 per chunk.
@@ -151,26 +164,61 @@ fn policy_train_and_eval_commands() {
     assert_eq!(rollouts.len(), 2);
     assert!((rollouts[0].targets.as_ref().unwrap()[&speed] - 1.5).abs() < 1e-6);
     // A phrasing of the group works as a target name; the automatic target needs no values.
-    policy::eval(&root, "fpl-s0", TaskKind::BimodalSquareInverted, 1, Some("fast=1"), false, false).unwrap();
-    let out = policy::eval(&root, "fpl-s0", TaskKind::BimodalSquare, 1, None, true, false).unwrap();
-    assert!(out.contains("target ["), "{out}");
+    policy::eval(
+        &root,
+        "fpl-s0",
+        TaskKind::BimodalSquareInverted,
+        1,
+        &policy::EvalArgs { target: Some("fast=1"), ..Default::default() },
+    )
+    .unwrap();
+    let out = policy::eval(
+        &root,
+        "fpl-s0",
+        TaskKind::BimodalSquare,
+        1,
+        &policy::EvalArgs { auto_target: true, ..Default::default() },
+    )
+    .unwrap();
+    assert!(out.contains("target [") && out.contains("temperature 1"), "{out}");
+    let args = policy::EvalArgs { auto_target: true, temperature: Some(0.5), ..Default::default() };
+    let out = policy::eval(&root, "fpl-s0", TaskKind::BimodalSquare, 1, &args).unwrap();
+    assert!(out.contains("temperature 0.5"), "{out}");
+    let args = policy::EvalArgs { temperature: Some(9.0), ..Default::default() };
+    let err = format!("{:#}", policy::eval(&root, "fpl-s0", TaskKind::BimodalSquare, 1, &args).unwrap_err());
+    assert!(err.contains("--temperature 9"), "{err}");
 
-    let err =
-        policy::eval(&root, "fpl-s0", TaskKind::BimodalSquare, 1, Some("gentleness=1"), false, false).unwrap_err();
+    let err = policy::eval(
+        &root,
+        "fpl-s0",
+        TaskKind::BimodalSquare,
+        1,
+        &policy::EvalArgs { target: Some("gentleness=1"), ..Default::default() },
+    )
+    .unwrap_err();
     let err = format!("{err:#}");
     assert!(err.contains("gentleness") && err.contains(&speed), "{err}");
     let err = format!(
         "{:#}",
-        policy::eval(&root, "fpl-s0", TaskKind::BimodalSquare, 1, Some("speed=9"), false, false).unwrap_err()
+        policy::eval(
+            &root,
+            "fpl-s0",
+            TaskKind::BimodalSquare,
+            1,
+            &policy::EvalArgs { target: Some("speed=9"), ..Default::default() }
+        )
+        .unwrap_err()
     );
     assert!(err.contains("outside [-5, 5]"), "{err}");
     let err = format!(
         "{:#}",
-        policy::eval(&root, "fpl-s0", TaskKind::ObjectRearrangement, 1, None, false, false).unwrap_err()
+        policy::eval(&root, "fpl-s0", TaskKind::ObjectRearrangement, 1, &policy::EvalArgs::default()).unwrap_err()
     );
     assert!(err.contains("bimodal-square"), "{err}");
-    let err =
-        format!("{:#}", policy::eval(&root, "missing", TaskKind::BimodalSquare, 1, None, false, false).unwrap_err());
+    let err = format!(
+        "{:#}",
+        policy::eval(&root, "missing", TaskKind::BimodalSquare, 1, &policy::EvalArgs::default()).unwrap_err()
+    );
     assert!(err.contains("no policy 'missing'") && err.contains("fpl-s0"), "{err}");
     let err = policy::train(&root, "magic", &small_opts(5)).unwrap_err().to_string();
     assert!(err.contains("known: fpl"), "{err}");

@@ -66,6 +66,7 @@ fn main() -> fpl_core::Result<()> {
         method: "bench".into(),
         axes: vec!["a".into(), "b".into()],
         reward_model: None,
+        temperature: opts.temperature,
     };
     let policy = FlowPolicy::new(config, 0)?;
     let mut s = opts.train.clone();

@@ -8,7 +8,6 @@ use std::path::Path;
 use anyhow::{Context as _, anyhow, bail};
 use fpl_core::data::{EventKind, TaskKind};
 use fpl_core::eval::{self, Metrics};
-use fpl_core::policy::folder;
 use plotters::prelude::*;
 
 /// One axis of the grid: a policy axis (or a phrasing of one) and its target values.
@@ -51,13 +50,14 @@ pub struct Grid {
 pub fn run_grid(
     project_dir: &Path,
     policy_id: &str,
+    temperature: Option<f32>,
     kind: TaskKind,
     x: GridAxis,
     y: GridAxis,
     episodes: usize,
 ) -> anyhow::Result<Grid> {
     let project = super::policy::open_to_evaluate(project_dir, kind, episodes)?;
-    let policy = folder::load(project.root(), policy_id)?;
+    let policy = super::policy::load_at(project.root(), policy_id, temperature)?;
     let bar = super::progress_bar((x.values.len() * y.values.len() * episodes) as u64, "grid");
     let mut cells = Vec::with_capacity(y.values.len());
     for &vy in &y.values {

@@ -133,19 +133,43 @@ pub fn open_to_evaluate(project_dir: &Path, kind: TaskKind, episodes: usize) -> 
     Ok(project)
 }
 
+/// How `fpl eval` runs, besides where and how often.
+#[derive(Default)]
+pub struct EvalArgs<'a> {
+    /// Per-axis target text ("speed=1.5,right peg=1"); None: every axis at 0 (or the automatic
+    /// target).
+    pub target: Option<&'a str>,
+    pub auto_target: bool,
+    /// Add the rollouts to the project.
+    pub record: bool,
+    /// Sample at this temperature instead of the policy's own.
+    pub temperature: Option<f32>,
+}
+
+/// Loads policy `id`, sampling at `temperature` where one is given.
+pub fn load_at(root: &Path, id: &str, temperature: Option<f32>) -> anyhow::Result<FlowPolicy> {
+    let mut policy = folder::load(root, id)?;
+    if let Some(t) = temperature {
+        let range = fpl_core::policy::TEMPERATURES;
+        if !range.contains(&t) {
+            bail!("--temperature {t}: give a value in {}..={}", range.start(), range.end());
+        }
+        policy.config.temperature = t;
+    }
+    Ok(policy)
+}
+
 /// Runs `episodes` evaluation rollouts; optionally records them into the project.
 pub fn eval(
     project_dir: &Path,
     policy_id: &str,
     kind: TaskKind,
     episodes: usize,
-    target: Option<&str>,
-    auto_target: bool,
-    record: bool,
+    args: &EvalArgs<'_>,
 ) -> anyhow::Result<String> {
     let mut project = open_to_evaluate(project_dir, kind, episodes)?;
-    let policy = folder::load(project.root(), policy_id)?;
-    let target = resolve_target(&project, &policy, target, auto_target)?;
+    let policy = load_at(project.root(), policy_id, args.temperature)?;
+    let target = resolve_target(&project, &policy, args.target, args.auto_target)?;
     let prior = project.episodes().iter().filter(|m| m.policy_id.as_deref() == Some(policy_id)).count();
     let prefix = format!("{policy_id}-{}-r{prior:04}", kind.name());
     let bar = super::progress_bar(episodes as u64, "eval");
@@ -157,8 +181,9 @@ pub fn eval(
     let metas: Vec<_> = eps.iter().map(|e| e.meta.clone()).collect();
     let m = eval::metrics(&metas);
     let mut out = format!(
-        "policy {policy_id} on {kind}, {episodes} episodes, target [{}]\n",
-        target.describe(&policy.config.axes)
+        "policy {policy_id} on {kind}, {episodes} episodes, target [{}], temperature {}\n",
+        target.describe(&policy.config.axes),
+        policy.config.temperature
     );
     out += &metrics_table(kind, &m);
     let (sampled, saturated) = policy.chunk_counts();
@@ -168,7 +193,7 @@ pub fn eval(
         100.0 * saturated as f64 / sampled.max(1) as f64
     );
     let _ = writeln!(out, "{:.1} s ({:.2} episodes/s)", secs, episodes as f64 / secs.max(1e-9));
-    if record {
+    if args.record {
         project.add_episodes(&eps)?;
         let _ = writeln!(out, "recorded {} rollouts into {} ({prefix}-*)", eps.len(), project_dir.display());
     }

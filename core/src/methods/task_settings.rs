@@ -34,6 +34,8 @@ pub struct PolicyDefaults {
     pub clamp_inputs: bool,
     /// Checkpoint selection rollouts per checkpoint (0: keep the last weights).
     pub select: usize,
+    /// Sampling temperature of the trained policy (`PolicyConfig::temperature`; 1: none).
+    pub temperature: f32,
 }
 
 /// The `[reward]` table: what [`TaskSettings::reward_options`] sets.
@@ -66,6 +68,15 @@ pub fn task_settings(kind: TaskKind) -> Result<TaskSettings> {
     if p.steps == 0 || p.batch == 0 || p.lr.is_nan() || p.lr <= 0.0 || p.cond_noise.is_nan() || p.cond_noise < 0.0 {
         return Err(Error::Invalid(format!("{name}: steps, batch and lr must be positive, cond_noise at least 0")));
     }
+    let t = crate::policy::TEMPERATURES;
+    if !t.contains(&p.temperature) {
+        return Err(Error::Invalid(format!(
+            "{name}: temperature {} is outside {}..={}",
+            p.temperature,
+            t.start(),
+            t.end()
+        )));
+    }
     s.source = name;
     Ok(s)
 }
@@ -82,6 +93,7 @@ impl TaskSettings {
         o.grip_timer = p.grip_timer;
         o.clamp_inputs = p.clamp_inputs;
         o.select = Selection::rollouts(p.select);
+        o.temperature = p.temperature;
         o
     }
 
@@ -107,6 +119,7 @@ mod tests {
             assert_eq!(o.train.steps, s.policy.steps);
             assert_eq!((o.grip_timer, o.clamp_inputs), (s.policy.grip_timer, s.policy.clamp_inputs));
             assert_eq!(o.select.map(|x| x.episodes), (s.policy.select > 0).then_some(s.policy.select));
+            assert_eq!(o.temperature.to_bits(), s.policy.temperature.to_bits());
             assert!(o.settings.unwrap().ends_with(&format!("{}.toml", s.task)));
             let r = s.reward_options(crate::reward::RewardOptions { epochs: 7, ..Default::default() });
             assert_eq!((r.ties, r.position, r.epochs), (s.reward.ties, s.reward.position, 7));

@@ -23,7 +23,7 @@ pub mod data_consts {
 }
 pub use batch::{perturb_hand, sample_time};
 pub use folder::{PolicyTraining, SelectionRecord, policies_dir, policy_dir};
-pub use model::{EULER_STEPS, FlowPolicy, PolicyConfig};
+pub use model::{EULER_STEPS, FlowPolicy, PolicyConfig, TEMPERATURES};
 pub use net::{Arch, FlowInputs, FlowLayers, FlowNet, FlowNetConfig, PolicyNet, Prediction};
 pub use snapshot::Snapshot;
 pub use target::{AUTO_QUANTILE, MAX_SIGMA, Target};
@@ -62,6 +62,8 @@ pub struct PolicyOptions {
     pub clamp_inputs: bool,
     /// Keep the best checkpoint by simulator rollouts instead of the last weights (None: last).
     pub select: Option<Selection>,
+    /// The policy's sampling temperature (`PolicyConfig::temperature`; 1: none).
+    pub temperature: f32,
     /// The network: the FiLM MLP (`width`, `ctx_width`, `n_blocks`) or the transformer.
     pub arch: Arch,
     /// The per-task settings file these options started from (`methods::task_settings`), if
@@ -111,6 +113,7 @@ impl Default for PolicyOptions {
             grip_timer: false,
             clamp_inputs: false,
             select: None,
+            temperature: 1.0,
             arch: Arch::Mlp,
             settings: None,
             snapshot: None,
@@ -182,6 +185,7 @@ pub fn prepare(project: &Project, recipe: &Recipe, opts: &PolicyOptions) -> Resu
         method: recipe.method.clone(),
         axes: recipe.axes.clone(),
         reward_model: recipe.reward_model.clone(),
+        temperature: opts.temperature,
     };
     Ok((data, config))
 }
@@ -272,6 +276,7 @@ pub fn train_scored(
         dropout: s.dropout,
         net: opts.arch.name().to_owned(),
         settings: opts.settings.clone(),
+        temperature: opts.temperature,
         n_episodes: recipe.episodes.len(),
         n_samples: data.n,
         losses: outcome.losses,

@@ -34,7 +34,19 @@ pub struct PolicyConfig {
     /// The reward model the conditioning came from, if any.
     #[serde(default)]
     pub reward_model: Option<String>,
+    /// Sampling temperature: the scale of the starting noise of each chunk's Euler integration
+    /// (1: the learned distribution; above 1 reaches further into its tails). Policies saved
+    /// before this field read as 1.
+    #[serde(default = "unit_temperature")]
+    pub temperature: f32,
 }
+
+pub(crate) fn unit_temperature() -> f32 {
+    1.0
+}
+
+/// The sampling temperatures a policy accepts.
+pub const TEMPERATURES: std::ops::RangeInclusive<f32> = 0.01..=4.0;
 
 impl PolicyConfig {
     /// The sizes against each other and against caps far above any trained policy, so that a
@@ -75,6 +87,14 @@ impl PolicyConfig {
             return bad(format!(
                 "transformer width {} must be a positive multiple of twice its {} heads (at most 4096), with 1 to 64 layers",
                 t.d_model, t.heads
+            ));
+        }
+        if !TEMPERATURES.contains(&self.temperature) {
+            return bad(format!(
+                "temperature {} is outside {}..={}",
+                self.temperature,
+                TEMPERATURES.start(),
+                TEMPERATURES.end()
             ));
         }
         if n.cond_dim != self.axes.len() {
@@ -275,7 +295,8 @@ impl FlowPolicy {
         let latest_idx = frames.len() - 1;
         let lagged: Vec<&[f32]> = cfg.history.iter().map(|l| frames[latest_idx.saturating_sub(*l)]).collect();
         let obs = self.config.norm.obs_input(&frames[frames.len() - cfg.n_obs..], &lagged, cfg.clock.then_some(step));
-        let mut x: Vec<f32> = (0..cfg.chunk_dim()).map(|_| rng.normal() as f32).collect();
+        let temperature = self.config.temperature;
+        let mut x: Vec<f32> = (0..cfg.chunk_dim()).map(|_| temperature * rng.normal() as f32).collect();
         let dt = 1.0 / EULER_STEPS as f32;
         for k in 0..EULER_STEPS {
             let t = 1.0 - k as f32 * dt;

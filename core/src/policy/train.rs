@@ -361,6 +361,7 @@ mod tests {
             method: "test".into(),
             axes: (0..cond_dim).map(|i| format!("axis {i}")).collect(),
             reward_model: None,
+            temperature: 1.0,
         };
         let policy = FlowPolicy::new(config, 3).unwrap();
         // Non-zero biases, so their gradients and the FiLM path are exercised.
@@ -716,5 +717,37 @@ mod tests {
             policy.sample_chunk(&frames, 0, &[], &mut rng).unwrap();
         }
         assert_eq!(policy.chunk_counts(), (5, 3));
+    }
+
+    /// The sampling temperature scales the starting noise: near 0 every draw gives the same
+    /// chunk, at 1 draws differ; a policy saved before the field samples at 1, and a temperature
+    /// out of range is refused.
+    #[test]
+    fn the_temperature_scales_the_sampling_noise() {
+        let mut policy = small_policy(0);
+        let (f0, f1) = ([0.1f32; 5], [0.2f32; 5]);
+        let frames: [&[f32]; 2] = [&f0, &f1];
+        let spread = |policy: &FlowPolicy| {
+            let mut rng = Rng::new(8);
+            let draws: Vec<Vec<[f32; 4]>> =
+                (0..12).map(|_| policy.sample_chunk(&frames, 0, &[], &mut rng).unwrap()).collect();
+            let first = draws[0].as_flattened();
+            draws[1..]
+                .iter()
+                .map(|d| d.as_flattened().iter().zip(first).map(|(a, b)| (a - b).abs()).sum::<f32>())
+                .sum::<f32>()
+        };
+        assert_eq!(policy.config.temperature.to_bits(), 1f32.to_bits());
+        let at_one = spread(&policy);
+        policy.config.temperature = 0.01;
+        let near_zero = spread(&policy);
+        assert!(at_one > 0.0 && near_zero < 0.05 * at_one, "spread {near_zero} at 0.01, {at_one} at 1");
+        let mut old = serde_json::to_value(&policy.config).unwrap();
+        old.as_object_mut().unwrap().remove("temperature");
+        let old: PolicyConfig = serde_json::from_value(old).unwrap();
+        assert_eq!(old.temperature.to_bits(), 1f32.to_bits());
+        policy.config.temperature = 9.0;
+        let err = policy.config.check().unwrap_err().to_string();
+        assert!(err.contains("temperature 9"), "{err}");
     }
 }

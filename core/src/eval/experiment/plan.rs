@@ -84,6 +84,7 @@ pub fn plan(config: &ExperimentConfig) -> Result<Plan> {
                         "grip_timer": policy.grip_timer,
                         "clamp_inputs": policy.clamp_inputs,
                         "select": policy.select,
+                        "temperature": policy.temperature,
                     },
                 });
                 units.push(PlannedUnit {
