@@ -96,6 +96,9 @@ pub struct Settings {
     /// Motion-history lags of the policies, as for `fpl policy train --history` (default: none).
     #[arg(long)]
     pub history: Option<String>,
+    /// Object Rearrangement's demo mix, as for `fpl demos --mix` (default: placed).
+    #[arg(long, value_enum)]
+    pub mix: Option<super::args::MixArg>,
 }
 
 impl Settings {
@@ -130,6 +133,9 @@ impl Settings {
         }
         if let Some(h) = &self.history {
             c.history = super::policy::parse_lags(h)?;
+        }
+        if let Some(m) = self.mix {
+            c.mix = m.mix();
         }
         Ok(c)
     }

@@ -30,6 +30,7 @@ pub use unit::{EpisodeSummary, EvalResult, UnitResult};
 
 use crate::data::TaskKind;
 use crate::methods::Method;
+use crate::sim::expert::DemoMix;
 use crate::{Error, Result};
 
 /// The settings of an experiment (saved as `config.json`).
@@ -51,6 +52,9 @@ pub struct ExperimentConfig {
     pub reward_epochs: usize,
     /// Motion-history lags of the policy (`policy::Inputs::history`).
     pub history: Vec<usize>,
+    /// Object Rearrangement's demo mix (configs saved before it read as the placed mix).
+    #[serde(default)]
+    pub mix: DemoMix,
 }
 
 impl ExperimentConfig {
@@ -67,6 +71,7 @@ impl ExperimentConfig {
             policy_steps: None,
             reward_epochs: 50,
             history: Vec::new(),
+            mix: DemoMix::default(),
         }
     }
 

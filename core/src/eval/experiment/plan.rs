@@ -66,7 +66,7 @@ pub fn plan(config: &ExperimentConfig) -> Result<Plan> {
         for &task in &config.tasks {
             let policy = crate::methods::task_settings(task)?.policy;
             for seed in 0..config.seeds {
-                let inputs = serde_json::json!({
+                let mut inputs = serde_json::json!({
                     "task": task.name(),
                     "seed": seed,
                     "method": method.name(),
@@ -87,6 +87,9 @@ pub fn plan(config: &ExperimentConfig) -> Result<Plan> {
                         "temperature": policy.temperature,
                     },
                 });
+                if task == TaskKind::ObjectRearrangement {
+                    inputs["mix"] = serde_json::json!(config.mix);
+                }
                 units.push(PlannedUnit {
                     id: unit_id(task, seed, method),
                     task,

@@ -110,7 +110,7 @@ pub fn run_unit(
     let _span = tracing::info_span!("experiment_unit", task = task.name(), seed, method = method.name()).entered();
     let sd = prepare::seed_dir(out, task, seed);
     let mut phases: Vec<(String, f64)> = Vec::new();
-    let (demos, s) = demos_project(&sd.join("demos"), task, config.demos_of(task), seed as u64, log)?;
+    let (demos, s) = demos_project(&sd.join("demos"), task, config.demos_of(task), seed as u64, config.mix, log)?;
     add_fresh(out, &sd.join("demos"), &mut phases, s.as_ref())?;
     let episodes = crate::methods::load_all(&demos)?;
     let reward = crate::methods::task_settings(task)?.reward_options(RewardOptions {
@@ -235,6 +235,7 @@ fn demos_project(
     task: TaskKind,
     n: usize,
     seed: u64,
+    mix: crate::sim::expert::DemoMix,
     log: &mut dyn FnMut(&str),
 ) -> Result<(Project, Option<StageStamp>)> {
     let _held = stage_lock(dir, log)?;
@@ -244,7 +245,7 @@ fn demos_project(
     }
     let t = Instant::now();
     let mut p = Project::create(dir, task)?;
-    p.add_episodes(&crate::sim::generate_demos(task, n, seed, &|_| {})?)?;
+    p.add_episodes(&crate::sim::generate_demos_mix(task, n, seed, mix, &|_| {})?)?;
     let s =
         StageStamp { seconds: t.elapsed().as_secs_f64(), phases: vec![("demos".into(), t.elapsed().as_secs_f64())] };
     prepare::stamp(dir, &s)?;

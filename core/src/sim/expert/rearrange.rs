@@ -54,7 +54,8 @@ impl Handling {
 }
 
 /// Which Object Rearrangement demo mix to draw.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum DemoMix {
     /// Every grasped object ends in its own compartment (wrong orders, drops into the
     /// compartment and missed grasps vary): the mix the experiment's results were made with.

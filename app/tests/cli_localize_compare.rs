@@ -1,0 +1,84 @@
+//! Issue 26's comparison, through the commands a researcher runs: on an Object Rearrangement
+//! project of the handling mix (300 demos that also drop objects in transit, put them into the
+//! other compartment or back), the per-axis reward model puts the largest |g| of "can placed"
+//! within 10 steps of the can's placement in more of the episodes that place it than a
+//! single-preference model trained on labels of the same episodes. Both are trained as `fpl
+//! reward train` trains them on this task (its settings file: ties, the slow position code, 80
+//! epochs, stride 4), on 140 oracle pairs each: at the paper's 70 the contrast holds in the mean
+//! of three data seeds but not on each (RESULTS.md, issue 26).
+#![allow(clippy::unwrap_used, reason = "test helpers outside #[test] functions")]
+
+use std::path::{Path, PathBuf};
+
+use fpl_app::cli::args::ModeArg;
+use fpl_app::cli::{annotate, axes, demos, reward};
+use fpl_core::data::TaskKind;
+use fpl_core::reward::RewardOptions;
+use fpl_core::sim::expert::DemoMix;
+
+const PAIRS: usize = 140;
+
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        let target = to.join(e.file_name());
+        if e.file_type().unwrap().is_dir() {
+            copy_dir(&e.path(), &target);
+        } else {
+            std::fs::copy(e.path(), target).unwrap();
+        }
+    }
+}
+
+/// `demos` copied to `root`, labelled by the oracle (per axis, or `single` overall), its axes
+/// confirmed and a reward model trained with the task's settings.
+fn labelled_and_trained(demos: &Path, root: &Path, single: bool) -> PathBuf {
+    copy_dir(demos, root);
+    let args =
+        annotate::AnnotateArgs { project: root, pairs: PAIRS, single, mistake_rate: 0.0, seed: 0, uncertain: false };
+    annotate::run(&args).unwrap();
+    axes::run(root, true, None).unwrap();
+    let settings = fpl_core::methods::task_settings(TaskKind::ObjectRearrangement).unwrap();
+    let opts = settings.reward_options(RewardOptions { epochs: 80, ..RewardOptions::default() });
+    reward::train(root, ModeArg::Text, &opts).unwrap();
+    root.to_path_buf()
+}
+
+/// The "can placed" row of a `localize --json` table (the can's axis matched to its placement).
+fn can_placed(table: &serde_json::Value) -> &serde_json::Value {
+    let rows = table["axes"].as_array().unwrap();
+    let is_can_placed = |r: &&serde_json::Value| {
+        let a = r["axis"].as_str().unwrap_or("").to_lowercase();
+        a.contains("can") && r["event"] == "placed"
+    };
+    rows.iter().find(is_can_placed).unwrap_or_else(|| panic!("no can-placed axis: {table}"))
+}
+
+#[test]
+fn per_axis_rewards_peak_at_the_can_placement_more_often_than_a_single_preference() {
+    let dir = tempfile::tempdir().unwrap();
+    let demo_dir = dir.path().join("demos");
+    demos::run_with(TaskKind::ObjectRearrangement, 300, 0, &demo_dir, false, false, DemoMix::Handling).unwrap();
+    let multi = labelled_and_trained(&demo_dir, &dir.path().join("multi"), false);
+    let single = labelled_and_trained(&demo_dir, &dir.path().join("single"), true);
+    let single_model = single.join("models").join(fpl_core::reward::folder::current_model(&single).unwrap());
+    let out = reward::localize(&multi, None, 10, Some(single_model.to_str().unwrap()), true).unwrap();
+    let j: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let (fpl, one) = (can_placed(&j), can_placed(&j["compare"]));
+    let share = |r: &serde_json::Value| r["peak_within_window"].as_f64().unwrap();
+    let n = fpl["episodes"].as_u64().unwrap();
+    assert!(n >= 100, "episodes that place the can: {n}");
+    assert_eq!(one["episodes"], fpl["episodes"], "the same episodes and event for both models");
+    println!(
+        "can placed, peak within 10 steps: per-axis {:.3}, single preference {:.3}, {n} episodes",
+        share(fpl),
+        share(one)
+    );
+    assert!(
+        share(fpl) > share(one),
+        "can placed, peak within 10 steps of the placement: per-axis {:.2}, single preference {:.2} ({n} episodes)",
+        share(fpl),
+        share(one)
+    );
+}
