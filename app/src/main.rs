@@ -91,7 +91,7 @@ enum Command {
         #[arg(long)]
         discard_labels: bool,
         /// Which demo mix (Object Rearrangement).
-        #[arg(long, value_enum, default_value = "placed")]
+        #[arg(long, value_enum, default_value = "handling")]
         mix: cli::args::MixArg,
     },
     /// Label pairs with a simulated annotator (interactive annotation is in the workbench).

@@ -5,7 +5,8 @@
 //! single-preference model trained on labels of the same episodes. Both are trained as `fpl
 //! reward train` trains them on this task (its settings file: ties, the slow position code, 80
 //! epochs, stride 4), on 140 oracle pairs each: at the paper's 70 the contrast holds in the mean
-//! of three data seeds but not on each (RESULTS.md, issue 26).
+//! of three data seeds but not on each, at 140 on each (RESULTS.md, issue 26, the label budget;
+//! this is its seed-0 cell, 52% against 36%).
 #![allow(clippy::unwrap_used, reason = "test helpers outside #[test] functions")]
 
 use std::path::{Path, PathBuf};
@@ -35,10 +36,20 @@ fn copy_dir(from: &Path, to: &Path) {
 /// confirmed and a reward model trained with the task's settings.
 fn labelled_and_trained(demos: &Path, root: &Path, single: bool) -> PathBuf {
     copy_dir(demos, root);
-    let args =
-        annotate::AnnotateArgs { project: root, pairs: PAIRS, single, mistake_rate: 0.0, seed: 0, uncertain: false };
-    annotate::run(&args).unwrap();
-    axes::run(root, true, None).unwrap();
+    // The paper's 70, then 70 more from another draw: RESULTS.md's label-budget table built
+    // its 140-pair projects so (`fpl annotate --oracle --pairs 70 --seed 0`, then `--seed 100`).
+    for seed in [0, 100] {
+        let args = annotate::AnnotateArgs {
+            project: root,
+            pairs: PAIRS / 2,
+            single,
+            mistake_rate: 0.0,
+            seed,
+            uncertain: false,
+        };
+        annotate::run(&args).unwrap();
+        axes::run(root, true, None).unwrap();
+    }
     let settings = fpl_core::methods::task_settings(TaskKind::ObjectRearrangement).unwrap();
     let opts = settings.reward_options(RewardOptions { epochs: 80, ..RewardOptions::default() });
     reward::train(root, ModeArg::Text, &opts).unwrap();

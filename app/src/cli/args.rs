@@ -69,7 +69,7 @@ impl MethodArg {
 /// `fpl demos --mix`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum MixArg {
-    /// Every grasped object ends in its own compartment (the experiment's mix).
+    /// Every grasped object ends in its own compartment (the experiment's mix until issue 26).
     Placed,
     /// Object Rearrangement also drops objects in transit, puts them into the other compartment
     /// or back where they were (per object 15%, 10%, 5%).

@@ -96,7 +96,7 @@ pub struct Settings {
     /// Motion-history lags of the policies, as for `fpl policy train --history` (default: none).
     #[arg(long)]
     pub history: Option<String>,
-    /// Object Rearrangement's demo mix, as for `fpl demos --mix` (default: placed).
+    /// Object Rearrangement's demo mix, as for `fpl demos --mix` (default: handling).
     #[arg(long, value_enum)]
     pub mix: Option<super::args::MixArg>,
 }

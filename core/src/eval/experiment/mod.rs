@@ -52,7 +52,8 @@ pub struct ExperimentConfig {
     pub reward_epochs: usize,
     /// Motion-history lags of the policy (`policy::Inputs::history`).
     pub history: Vec<usize>,
-    /// Object Rearrangement's demo mix (configs saved before it read as the placed mix).
+    /// Object Rearrangement's demo mix (the paper's: handling; configs saved before the field
+    /// read as the placed mix they were run with).
     #[serde(default)]
     pub mix: DemoMix,
 }
@@ -71,7 +72,7 @@ impl ExperimentConfig {
             policy_steps: None,
             reward_epochs: 50,
             history: Vec::new(),
-            mix: DemoMix::default(),
+            mix: DemoMix::Handling,
         }
     }
 

@@ -58,11 +58,13 @@ impl Handling {
 #[serde(rename_all = "snake_case")]
 pub enum DemoMix {
     /// Every grasped object ends in its own compartment (wrong orders, drops into the
-    /// compartment and missed grasps vary): the mix the experiment's results were made with.
+    /// compartment and missed grasps vary): the experiment's mix until issue 26, and what an
+    /// experiment folder or code that names no mix gets.
     #[default]
     Placed,
     /// Also handling that does not end in a placement (issue 26): dropped in transit 15%, the
-    /// other compartment 10%, put back 5%, per object.
+    /// other compartment 10%, put back 5%, per object. The paper's description of its data and
+    /// the default of `fpl demos` and `fpl experiment`.
     Handling,
 }
 
