@@ -22,6 +22,7 @@ fn args(out: &Path, methods: &str, seeds: usize) -> ExperimentArgs {
             policy_steps: Some(60),
             reward_epochs: Some(2),
             history: None,
+            mix: None,
         },
         out: Some(out.to_path_buf()),
         jobs: 2,
