@@ -19,23 +19,10 @@ use fpl_core::sim::expert::DemoMix;
 
 const PAIRS: usize = 140;
 
-fn copy_dir(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for e in std::fs::read_dir(from).unwrap() {
-        let e = e.unwrap();
-        let target = to.join(e.file_name());
-        if e.file_type().unwrap().is_dir() {
-            copy_dir(&e.path(), &target);
-        } else {
-            std::fs::copy(e.path(), target).unwrap();
-        }
-    }
-}
-
 /// `demos` copied to `root`, labelled by the oracle (per axis, or `single` overall), its axes
 /// confirmed and a reward model trained with the task's settings.
 fn labelled_and_trained(demos: &Path, root: &Path, single: bool) -> PathBuf {
-    copy_dir(demos, root);
+    fpl_tests::copy_dir(demos, root).unwrap();
     // The paper's 70, then 70 more from another draw: RESULTS.md's label-budget table built
     // its 140-pair projects so (`fpl annotate --oracle --pairs 70 --seed 0`, then `--seed 100`).
     for seed in [0, 100] {

@@ -33,3 +33,19 @@ pub fn labelled_project(
     cache.ensure(extra_texts, &enc)?;
     Ok((p, cache))
 }
+
+/// Copies the folder `from` (with everything under it) to `to`, for tests that start several
+/// projects from the same demos.
+pub fn copy_dir(from: &Path, to: &Path) -> std::io::Result<()> {
+    std::fs::create_dir_all(to)?;
+    for e in std::fs::read_dir(from)? {
+        let e = e?;
+        let target = to.join(e.file_name());
+        if e.file_type()?.is_dir() {
+            copy_dir(&e.path(), &target)?;
+        } else {
+            std::fs::copy(e.path(), target)?;
+        }
+    }
+    Ok(())
+}

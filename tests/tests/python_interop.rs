@@ -194,7 +194,7 @@ fn bad_datasets_are_refused_with_the_file_and_nothing_is_written() {
     refused(Format::Lerobot, &fixtures().join("lerobot_v30_nostate"), "file-000.parquet", "observation.state");
     // An info.json of a newer codebase version.
     let newer = dir.path().join("newer");
-    copy_dir(&fixtures().join("lerobot_v30"), &newer);
+    fpl_tests::copy_dir(&fixtures().join("lerobot_v30"), &newer).unwrap();
     let info = newer.join("meta").join("info.json");
     let text = std::fs::read_to_string(&info).unwrap().replace("\"v3.0\"", "\"v4.0\"");
     std::fs::write(&info, text).unwrap();
@@ -219,18 +219,6 @@ fn bad_datasets_are_refused_with_the_file_and_nothing_is_written() {
         dataset::import(Format::Lerobot, &fixtures().join("lerobot_v30"), &p, &ImportOptions::default()).unwrap_err();
     assert!(e.to_string().contains("already exists"), "{e}");
     assert_eq!(std::fs::read(p.join("episodes").join("index.json")).unwrap(), before);
-}
-
-fn copy_dir(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for e in std::fs::read_dir(from).unwrap() {
-        let e = e.unwrap();
-        if e.file_type().unwrap().is_dir() {
-            copy_dir(&e.path(), &to.join(e.file_name()));
-        } else {
-            std::fs::copy(e.path(), to.join(e.file_name())).unwrap();
-        }
-    }
 }
 
 /// Labels that follow the fixture's synthetic "height" of each demo (no oracle: the imported

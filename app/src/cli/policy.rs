@@ -150,10 +150,7 @@ pub struct EvalArgs<'a> {
 pub fn load_at(root: &Path, id: &str, temperature: Option<f32>) -> anyhow::Result<FlowPolicy> {
     let mut policy = folder::load(root, id)?;
     if let Some(t) = temperature {
-        let range = fpl_core::policy::TEMPERATURES;
-        if !range.contains(&t) {
-            bail!("--temperature {t}: give a value in {}..={}", range.start(), range.end());
-        }
+        fpl_core::policy::check_temperature(t).map_err(|e| anyhow::anyhow!("--{e}"))?;
         policy.config.temperature = t;
     }
     Ok(policy)

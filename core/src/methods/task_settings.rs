@@ -68,15 +68,7 @@ pub fn task_settings(kind: TaskKind) -> Result<TaskSettings> {
     if p.steps == 0 || p.batch == 0 || p.lr.is_nan() || p.lr <= 0.0 || p.cond_noise.is_nan() || p.cond_noise < 0.0 {
         return Err(Error::Invalid(format!("{name}: steps, batch and lr must be positive, cond_noise at least 0")));
     }
-    let t = crate::policy::TEMPERATURES;
-    if !t.contains(&p.temperature) {
-        return Err(Error::Invalid(format!(
-            "{name}: temperature {} is outside {}..={}",
-            p.temperature,
-            t.start(),
-            t.end()
-        )));
-    }
+    crate::policy::check_temperature(p.temperature).map_err(|e| Error::Invalid(format!("{name}: {e}")))?;
     s.source = name;
     Ok(s)
 }

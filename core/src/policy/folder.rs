@@ -27,10 +27,6 @@ pub struct PolicyTraining {
     /// None where the caller built them otherwise.
     #[serde(default)]
     pub settings: Option<String>,
-    /// The sampling temperature the policy was saved with (also in config.json; records
-    /// written before it read as 1).
-    #[serde(default = "super::model::unit_temperature")]
-    pub temperature: f32,
     pub n_episodes: usize,
     pub n_samples: usize,
     /// (step, mean loss).

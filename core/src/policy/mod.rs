@@ -23,7 +23,7 @@ pub mod data_consts {
 }
 pub use batch::{perturb_hand, sample_time};
 pub use folder::{PolicyTraining, SelectionRecord, policies_dir, policy_dir};
-pub use model::{EULER_STEPS, FlowPolicy, PolicyConfig, TEMPERATURES};
+pub use model::{EULER_STEPS, FlowPolicy, PolicyConfig, check_temperature};
 pub use net::{Arch, FlowInputs, FlowLayers, FlowNet, FlowNetConfig, PolicyNet, Prediction};
 pub use snapshot::Snapshot;
 pub use target::{AUTO_QUANTILE, MAX_SIGMA, Target};
@@ -276,7 +276,6 @@ pub fn train_scored(
         dropout: s.dropout,
         net: opts.arch.name().to_owned(),
         settings: opts.settings.clone(),
-        temperature: opts.temperature,
         n_episodes: recipe.episodes.len(),
         n_samples: data.n,
         losses: outcome.losses,

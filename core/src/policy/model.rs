@@ -41,12 +41,20 @@ pub struct PolicyConfig {
     pub temperature: f32,
 }
 
-pub(crate) fn unit_temperature() -> f32 {
+fn unit_temperature() -> f32 {
     1.0
 }
 
 /// The sampling temperatures a policy accepts.
-pub const TEMPERATURES: std::ops::RangeInclusive<f32> = 0.01..=4.0;
+const TEMPERATURES: std::ops::RangeInclusive<f32> = 0.01..=4.0;
+
+/// Refuses a sampling temperature outside [`TEMPERATURES`] ("temperature T is outside ...").
+pub fn check_temperature(t: f32) -> Result<()> {
+    if TEMPERATURES.contains(&t) {
+        return Ok(());
+    }
+    Err(Error::Invalid(format!("temperature {t} is outside {}..={}", TEMPERATURES.start(), TEMPERATURES.end())))
+}
 
 impl PolicyConfig {
     /// The sizes against each other and against caps far above any trained policy, so that a
@@ -89,13 +97,8 @@ impl PolicyConfig {
                 t.d_model, t.heads
             ));
         }
-        if !TEMPERATURES.contains(&self.temperature) {
-            return bad(format!(
-                "temperature {} is outside {}..={}",
-                self.temperature,
-                TEMPERATURES.start(),
-                TEMPERATURES.end()
-            ));
+        if let Err(e) = check_temperature(self.temperature) {
+            return bad(e.to_string());
         }
         if n.cond_dim != self.axes.len() {
             return bad(format!("{} axes named for a conditioning of {} values", self.axes.len(), n.cond_dim));

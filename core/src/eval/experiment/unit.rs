@@ -264,11 +264,7 @@ fn saved_policy(project: &Project, opts: &PolicyOptions) -> Option<FlowPolicy> {
         && t.batch == s.batch
         && t.lr.to_bits() == s.lr.to_bits()
         && t.cond_noise.to_bits() == s.cond_noise.to_bits();
-    // The temperature is a sampling setting, not a training one: a saved policy takes the
-    // current one.
-    let mut p = policy::folder::load(project.root(), id).ok().filter(|_| same)?;
-    p.config.temperature = opts.temperature;
-    Some(p)
+    if same { policy::folder::load(project.root(), id).ok() } else { None }
 }
 
 /// The BC policy of the demos project: trained once, reused by BC and by Filtered BC's rollouts.
