@@ -64,6 +64,8 @@ pub fn build_heads_model(dir: &Path, name: &str, n_axes: usize, stride: usize) -
         trained_unix_ms: 0,
         seed: 0,
         ties: false,
+        refit: false,
+        keep_last: false,
     };
     save(dir, name, &model, &stats, &scores, &curves)?;
     Ok(())

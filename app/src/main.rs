@@ -423,6 +423,15 @@ struct RewardTrainArgs {
     /// project task's settings file.
     #[arg(long, num_args = 0..=1, default_missing_value = "true")]
     ties: Option<bool>,
+    /// After choosing the epoch count on the train/validation split, train again on every pair
+    /// for that many epochs and save those weights (the printed validation accuracy is the split
+    /// run's). Default: the project task's settings file.
+    #[arg(long, num_args = 0..=1, default_missing_value = "true")]
+    refit: Option<bool>,
+    /// Keep the last epoch's weights (the reference code's) instead of the epoch with the best
+    /// mean validation accuracy. Default: the project task's settings file.
+    #[arg(long, num_args = 0..=1, default_missing_value = "true")]
+    keep_last: Option<bool>,
     /// The saved model's name (default reward-<mode>-s<seed>); it becomes the current model.
     #[arg(long)]
     name: Option<String>,
@@ -446,6 +455,8 @@ impl RewardTrainArgs {
             position: self.position.map_or(base.position, cli::args::PositionArg::position),
             step_reward: self.step_reward.step_reward(),
             ties: self.ties.unwrap_or(base.ties),
+            refit: self.refit.unwrap_or(base.refit),
+            keep_last: self.keep_last.unwrap_or(base.keep_last),
             name: self.name,
             ..base
         };

@@ -118,3 +118,37 @@ fn a_trained_reward_ranks_held_out_pairs_on_the_peg_axis() {
     };
     assert!(acc("right peg") >= 0.85, "held-out accuracy on the peg axis:\n{out}");
 }
+
+/// `refit`: after the split run has chosen the epoch count, the saved weights are trained again
+/// from the same start on every pair for that many epochs; the reported validation accuracy is the
+/// split run's (the same as without refit), and the saved scores are the refit's.
+#[test]
+fn refit_trains_again_on_every_pair_for_the_chosen_epochs() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = labelled(dir.path(), 24, 3, 20, 2);
+    axes::run(&root, true, None).unwrap();
+    let opts = RewardOptions { epochs: 8, stride: 16, ..RewardOptions::default() };
+    let split =
+        reward::train(&root, ModeArg::Text, &RewardOptions { name: Some("split".into()), ..opts.clone() }).unwrap();
+    let refit = reward::train(&root, ModeArg::Text, &RewardOptions { name: Some("refit".into()), refit: true, ..opts })
+        .unwrap();
+    let best =
+        |out: &str| out.lines().find(|l| l.starts_with("best epoch")).unwrap_or_else(|| panic!("{out}")).to_owned();
+    assert_eq!(best(&split), best(&refit), "the same split run chooses the epochs");
+    let epochs: usize = best(&split).split_whitespace().nth(2).unwrap().parse().unwrap();
+    assert!(refit.contains(&format!("refitted on all 20 pairs for {epochs} epochs")), "{refit}");
+    assert!(!split.contains("refitted"), "{split}");
+    let read = |name: &str, file: &str| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(root.join("models").join(name).join(file)).unwrap()).unwrap()
+    };
+    assert_eq!(
+        (read("split", "stats.json")["refit"].clone(), read("refit", "stats.json")["refit"].clone()),
+        (false.into(), true.into())
+    );
+    assert_eq!(read("split", "stats.json")["val_acc"], read("refit", "stats.json")["val_acc"]);
+    assert_ne!(
+        read("split", "scores.json")["returns"],
+        read("refit", "scores.json")["returns"],
+        "the refit's weights are saved"
+    );
+}

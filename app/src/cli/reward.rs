@@ -50,13 +50,21 @@ pub fn train(project_dir: &Path, mode: super::args::ModeArg, opts: &RewardOption
         trained.labels_val,
         trained.stats.n_val_pairs
     );
+    let kept = if trained.stats.keep_last { "kept the last epoch" } else { "best epoch" };
     out += &format!(
-        "best epoch {} of {}; validation accuracy per axis:\n",
-        trained.outcome.best_epoch,
+        "{kept} {} of {}; validation accuracy per axis:\n",
+        trained.stats.best_epoch,
         trained.outcome.reports.len()
     );
     for (n, a) in trained.stats.axes.iter().zip(&trained.stats.val_acc) {
         out += &format!("  {n:<28} {}\n", a.map_or("no validation labels".into(), |a| format!("{a:.3}")));
+    }
+    if trained.stats.refit {
+        out += &format!(
+            "refitted on all {} pairs for {} epochs; the saved weights are the refit's\n",
+            trained.stats.n_train_pairs + trained.stats.n_val_pairs,
+            trained.outcome.best_epoch
+        );
     }
     if let Some(s) = &trained.outcome.stopped {
         out += &format!("warning: {s}\n");

@@ -46,6 +46,10 @@ pub struct RewardDefaults {
     pub ties: bool,
     /// The position code of the reward transformer's tokens.
     pub position: Position,
+    /// Refit on every pair after choosing the epoch count on the split (`RewardOptions::refit`).
+    pub refit: bool,
+    /// Keep the last epoch's weights instead of the best by validation accuracy.
+    pub keep_last: bool,
 }
 
 /// The text of `kind`'s data task's file (the inverted Square evaluation shares Bimodal Square's).
@@ -91,7 +95,13 @@ impl TaskSettings {
 
     /// `base` with this task's reward values.
     pub fn reward_options(&self, base: RewardOptions) -> RewardOptions {
-        RewardOptions { ties: self.reward.ties, position: self.reward.position, ..base }
+        RewardOptions {
+            ties: self.reward.ties,
+            position: self.reward.position,
+            refit: self.reward.refit,
+            keep_last: self.reward.keep_last,
+            ..base
+        }
     }
 }
 
@@ -114,7 +124,10 @@ mod tests {
             assert_eq!(o.temperature.to_bits(), s.policy.temperature.to_bits());
             assert!(o.settings.unwrap().ends_with(&format!("{}.toml", s.task)));
             let r = s.reward_options(crate::reward::RewardOptions { epochs: 7, ..Default::default() });
-            assert_eq!((r.ties, r.position, r.epochs), (s.reward.ties, s.reward.position, 7));
+            assert_eq!(
+                (r.ties, r.position, r.refit, r.keep_last, r.epochs),
+                (s.reward.ties, s.reward.position, s.reward.refit, s.reward.keep_last, 7)
+            );
         }
     }
 }

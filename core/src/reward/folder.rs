@@ -35,6 +35,13 @@ pub struct RewardStats {
     /// Whether Equal verdicts were trained on (false in models saved before it was recorded).
     #[serde(default)]
     pub ties: bool,
+    /// Whether the saved weights were refitted on every pair for `best_epoch` epochs after the
+    /// split run chose that count (`val_acc` is then the split run's; false in older models).
+    #[serde(default)]
+    pub refit: bool,
+    /// Whether the split run kept its last epoch instead of its best (false in older models).
+    #[serde(default)]
+    pub keep_last: bool,
 }
 
 impl RewardStats {

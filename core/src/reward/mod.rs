@@ -51,6 +51,13 @@ pub struct RewardOptions {
     /// Train on Equal verdicts too, towards equal returns (soft label 1/2, as the reference
     /// code does); otherwise they are dropped.
     pub ties: bool,
+    /// After choosing the epoch count on the train/validation split, train again from the same
+    /// initial weights on every pair for that many epochs and keep those weights (the validation
+    /// accuracy reported is the split run's).
+    pub refit: bool,
+    /// Keep the last epoch's weights (the reference code's) instead of the epoch with the best
+    /// mean validation accuracy.
+    pub keep_last: bool,
     /// The saved model's name (default `reward-<mode>-s<seed>`).
     pub name: Option<String>,
 }
@@ -72,6 +79,8 @@ impl Default for RewardOptions {
             weight_decay: 0.1,
             total_variation: 0.0,
             ties: false,
+            refit: false,
+            keep_last: false,
             name: None,
         }
     }
@@ -176,10 +185,31 @@ pub fn train_project_until(
         weight_decay: opts.weight_decay,
         seed: opts.seed,
         total_variation: opts.total_variation,
+        keep_last: opts.keep_last,
     };
+    let initial = model.params().clone();
     let outcome = train(&mut model, &seqs, &labels, text, &settings, progress)?;
     if outcome.cancelled {
         return Err(Error::Cancelled(format!("after epoch {} of {}", outcome.reports.len(), opts.epochs)));
+    }
+    let refit = opts.refit && !labels.val.is_empty();
+    if refit {
+        let every = LabelSet {
+            train: labels.train.iter().chain(&labels.val).cloned().collect(),
+            val: Vec::new(),
+            n_train_pairs: pairs.len(),
+            n_val_pairs: 0,
+            unmapped: labels.unmapped,
+            equal: labels.equal,
+        };
+        model.set_params(&initial)?;
+        let again = TrainSettings { epochs: outcome.best_epoch, keep_last: true, ..settings };
+        // The refit's epochs are reported after the split run's, without accuracies.
+        let ran = outcome.reports.len();
+        let mut report = |r: &EpochReport| progress(&EpochReport { epoch: ran + r.epoch, ..r.clone() });
+        if train(&mut model, &seqs, &every, text, &again, &mut report)?.cancelled {
+            return Err(Error::Cancelled(format!("while refitting on all {} pairs", pairs.len())));
+        }
     }
     let (scores, mu_sigma, curves) = folder::score_all(&model, &seqs, text)?;
     let best = outcome.reports.iter().find(|r| r.epoch == outcome.best_epoch);
@@ -197,6 +227,8 @@ pub fn train_project_until(
         trained_unix_ms: now_unix_ms(),
         seed: opts.seed,
         ties: opts.ties,
+        refit,
+        keep_last: opts.keep_last,
     };
     let name = opts.name.clone().unwrap_or_else(|| format!("reward-{mode}-s{}", opts.seed));
     let dir = folder::save(project.root(), &name, &model, &stats, &scores, &curves)?;

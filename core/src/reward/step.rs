@@ -625,7 +625,15 @@ mod tests {
         let comps = comparisons(Conditioning::Text);
         let labels =
             LabelSet { train: comps, val: Vec::new(), n_train_pairs: 12, n_val_pairs: 0, unmapped: 0, equal: 0 };
-        let s = TrainSettings { epochs: 3, batch: 64, lr: 1e39, weight_decay: 0.0, seed: 1, total_variation: 0.0 };
+        let s = TrainSettings {
+            epochs: 3,
+            batch: 64,
+            lr: 1e39,
+            weight_decay: 0.0,
+            seed: 1,
+            total_variation: 0.0,
+            keep_last: false,
+        };
         let before = model.params().values().to_vec();
         let err = train(&mut model, &seqs, &labels, &text, &s, &mut |_| true).unwrap_err().to_string();
         assert!(err.contains("non-finite"), "{err}");

@@ -17,6 +17,9 @@ pub struct TrainSettings {
     pub seed: u64,
     /// Weight of the per-step rewards' total variation in the loss (0: none).
     pub total_variation: f64,
+    /// Keep the last epoch's weights instead of the best by validation accuracy (with no
+    /// validation pairs, as in a refit on every pair, no accuracy is measured).
+    pub keep_last: bool,
 }
 
 /// What one epoch reports.
@@ -89,7 +92,7 @@ fn per_axis_accuracy(
 
 /// Trains `model` on `labels` with the step of `step.rs`; calls `progress` after each epoch (returning false stops after that
 /// epoch: cancelled); keeps the best checkpoint by mean validation accuracy (ties: the later epoch,
-/// which has seen more steps).
+/// which has seen more steps), or the last one with `keep_last`.
 pub fn train(
     model: &mut RewardModel,
     seqs: &Sequences,
@@ -131,13 +134,18 @@ pub fn train(
             ));
             break 'epochs;
         }
-        let eval_set = if labels.val.is_empty() { &labels.train } else { &labels.val };
-        let val_acc = accuracy_with(model, trainer.params(), seqs, eval_set, model.config.axes.len(), text)?;
+        // Kept whatever they score, weights trained on every pair need no accuracy.
+        let val_acc = if s.keep_last && labels.val.is_empty() {
+            vec![None; model.config.axes.len()]
+        } else {
+            let eval_set = if labels.val.is_empty() { &labels.train } else { &labels.val };
+            accuracy_with(model, trainer.params(), seqs, eval_set, model.config.axes.len(), text)?
+        };
         let known: Vec<f32> = val_acc.iter().flatten().copied().collect();
         let mean = if known.is_empty() { 0.0 } else { known.iter().sum::<f32>() / known.len() as f32 };
         let report = EpochReport { epoch, train_loss: loss_sum / n.max(1) as f32, val_acc, mean_val_acc: mean };
         let go_on = progress(&report);
-        if best.as_ref().is_none_or(|(b, _, _)| mean >= *b) {
+        if s.keep_last || best.as_ref().is_none_or(|(b, _, _)| mean >= *b) {
             best = Some((mean, epoch, trainer.params().clone()));
         }
         reports.push(report);

@@ -151,7 +151,8 @@ pub fn open_folder(out: &Path, config: &ExperimentConfig) -> Result<()> {
 }
 
 /// Runs every unfinished (task, seed, method) unit, then writes the reports. The (task, seed)
-/// groups are shared out over `jobs` threads (a group's shared stages stay on one thread).
+/// groups are shared out over `jobs` threads (a group's shared stages stay on one thread); a job
+/// with no group left helps the running ones unit by unit.
 /// Other processes may work on the same folder at the same time (`fpl experiment run-unit`, a
 /// second `fpl experiment`): stages and units are locked, none is computed twice.
 /// `log` gets one line per step.
@@ -164,7 +165,8 @@ pub fn run(out: &Path, config: &ExperimentConfig, jobs: usize, log: &(dyn Fn(&st
         config.tasks.iter().flat_map(|&t| (0..config.seeds).map(move |s| (t, s))).collect();
     let next = std::sync::atomic::AtomicUsize::new(0);
     let failure: std::sync::Mutex<Option<Error>> = std::sync::Mutex::new(None);
-    let jobs = jobs.clamp(1, groups.len().max(1));
+    // More jobs than groups still help: the extra ones take units of the running groups.
+    let jobs = jobs.clamp(1, plan.units.len().max(1));
     let (next, failure_ref, computed_ref, groups_ref, plan_ref) = (&next, &failure, &computed, &groups, &plan);
     std::thread::scope(|scope| {
         for _ in 0..jobs {
@@ -173,24 +175,35 @@ pub fn run(out: &Path, config: &ExperimentConfig, jobs: usize, log: &(dyn Fn(&st
                 // products when RAYON_NUM_THREADS=1, as `fpl experiment` sets it) stays on its own
                 // thread instead of queueing in the global pool that all jobs share.
                 let pool = (jobs > 1).then(|| rayon::ThreadPoolBuilder::new().num_threads(1).build().ok()).flatten();
-                let work = || loop {
-                    let i = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
-                    let Some(&(task, seed)) = groups_ref.get(i) else { break };
-                    if failure_ref.lock().is_ok_and(|f| f.is_some()) {
-                        break;
+                let failed = || failure_ref.lock().is_ok_and(|f| f.is_some());
+                let run = |units: &[&PlannedUnit]| match run_units(out, &plan_ref.config, units, jobs == 1, log) {
+                    Ok(n) => {
+                        computed_ref.fetch_add(n, std::sync::atomic::Ordering::SeqCst);
+                        true
                     }
-                    let units: Vec<&PlannedUnit> =
-                        plan_ref.units.iter().filter(|u| u.task == task && u.seed == seed).collect();
-                    match run_units(out, &plan_ref.config, &units, jobs == 1, log) {
-                        Ok(n) => {
-                            computed_ref.fetch_add(n, std::sync::atomic::Ordering::SeqCst);
+                    Err(e) => {
+                        if let Ok(mut f) = failure_ref.lock() {
+                            f.get_or_insert(e);
                         }
-                        Err(e) => {
-                            if let Ok(mut f) = failure_ref.lock() {
-                                f.get_or_insert(e);
-                            }
-                            break;
+                        false
+                    }
+                };
+                let work = || {
+                    loop {
+                        let i = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+                        let Some(&(task, seed)) = groups_ref.get(i) else { break };
+                        let units: Vec<&PlannedUnit> =
+                            plan_ref.units.iter().filter(|u| u.task == task && u.seed == seed).collect();
+                        if failed() || !run(&units) {
+                            return;
                         }
+                    }
+                    // No group left: help the groups still running, from their last unit backwards
+                    // (the owners go forwards), skipping what another job holds. Without this a
+                    // run of 3 seeds on 2 jobs computes its third seed on one core.
+                    if jobs > 1 && !failed() {
+                        let rest: Vec<&PlannedUnit> = plan_ref.units.iter().rev().collect();
+                        run(&rest);
                     }
                 };
                 match &pool {

@@ -64,7 +64,8 @@ pub fn plan(config: &ExperimentConfig) -> Result<Plan> {
     let mut units = Vec::new();
     for &method in &methods {
         for &task in &config.tasks {
-            let policy = crate::methods::task_settings(task)?.policy;
+            let settings = crate::methods::task_settings(task)?;
+            let (policy, reward) = (settings.policy, settings.reward);
             for seed in 0..config.seeds {
                 let mut inputs = serde_json::json!({
                     "task": task.name(),
@@ -87,6 +88,15 @@ pub fn plan(config: &ExperimentConfig) -> Result<Plan> {
                         "temperature": policy.temperature,
                     },
                 });
+                // The reward settings are inputs of the methods that train a reward model.
+                if method.labels() != crate::methods::Labels::None {
+                    inputs["reward"] = serde_json::json!({
+                        "ties": reward.ties,
+                        "position": reward.position,
+                        "refit": reward.refit,
+                        "keep_last": reward.keep_last,
+                    });
+                }
                 if task == TaskKind::ObjectRearrangement {
                     inputs["mix"] = serde_json::json!(config.mix);
                 }
@@ -225,6 +235,13 @@ mod tests {
         assert_eq!(fpl.stages, ["work/object-rearrangement/seed-2/demos", "work/object-rearrangement/seed-2/multi"]);
         assert_eq!(fpl.inputs["pairs"], 70);
         assert_eq!(fpl.inputs["policy"]["steps"], 12000);
+        // The reward settings are inputs too: a changed settings file is not mixed into a resumed run.
+        let reward =
+            crate::methods::task_settings(TaskKind::ObjectRearrangement).unwrap_or_else(|e| panic!("{e}")).reward;
+        assert_eq!(fpl.inputs["reward"]["ties"], reward.ties);
+        assert_eq!(fpl.inputs["reward"]["keep_last"], reward.keep_last);
+        let bc = p.units.iter().find(|u| u.id == "object-rearrangement/seed-2/bc").unwrap_or_else(|| panic!("bc"));
+        assert!(bc.inputs.get("reward").is_none(), "BC trains no reward model");
         // The first units of four shards are four different seeds' (method-major order).
         let firsts: Vec<(TaskKind, usize)> =
             (0..4).map(|k| shard(&p, k, 4).map(|s| (s[0].task, s[0].seed))).collect::<Result<_>>().unwrap_or_default();
