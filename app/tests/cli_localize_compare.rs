@@ -3,10 +3,11 @@
 //! other compartment or back), the per-axis reward model puts the largest |g| of "can placed"
 //! within 10 steps of the can's placement in more of the episodes that place it than a
 //! single-preference model trained on labels of the same episodes. Both are trained as `fpl
-//! reward train` trains them on this task (its settings file: ties, the slow position code, 80
-//! epochs, stride 4), on 140 oracle pairs each: at the paper's 70 the contrast holds in the mean
-//! of three data seeds but not on each, at 140 on each (RESULTS.md, issue 26, the label budget;
-//! this is its seed-0 cell, 52% against 36%).
+//! reward train` trains them on this task (its settings file: ties, the slow position code, the
+//! last epoch's weights refitted on every pair; 80 epochs, stride 4), on 140 oracle pairs each: at
+//! the paper's 70 the contrast does not hold on every data seed, at 140 it does (RESULTS.md, issue
+//! 26: the label budget, and "Which weights the reward model keeps"). This is the seed-0 cell:
+//! 69% against 20% (52% against 36% with the weights of the best epoch on half the pairs).
 #![allow(clippy::unwrap_used, reason = "test helpers outside #[test] functions")]
 
 use std::path::{Path, PathBuf};

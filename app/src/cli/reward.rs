@@ -25,7 +25,8 @@ pub fn train(project_dir: &Path, mode: super::args::ModeArg, opts: &RewardOption
     let project = Project::open(project_dir)?;
     let cache = embeddings(&project, &[])?;
     let opts = RewardOptions { conditioning, ..opts.clone() };
-    let bar = super::progress_bar(epochs as u64, "reward");
+    // A refit trains again after the split run, for at most as many epochs.
+    let bar = super::progress_bar(epochs as u64 * if opts.refit { 2 } else { 1 }, "reward");
     let axes = PolicyAxes::load(project.root())?
         .map(|l| l.names().iter().map(|s| (*s).to_owned()).collect::<Vec<_>>())
         .unwrap_or_default();

@@ -51,6 +51,13 @@ pub fn phrasing_accuracy(
             loaded.name
         )));
     }
+    if loaded.stats.refit {
+        return Err(Error::Invalid(format!(
+            "reward model '{}' was refitted on every pair, so no comparison is held out from it; \
+             measure a model trained without --refit",
+            loaded.name
+        )));
+    }
     let axes = PolicyAxes::load(project.root())?
         .ok_or_else(|| Error::NoPolicyAxes { project: project.root().to_path_buf() })?;
     let k = config.axes.len();
