@@ -18,7 +18,8 @@ pub struct ExperimentArgs {
     pub settings: Settings,
     #[arg(long, required = true)]
     pub out: Option<PathBuf>,
-    /// (task, seed) groups run in parallel (policy training uses one core well).
+    /// Jobs run in parallel, each on one thread (policy training uses one core well): each takes a
+    /// (task, seed) group, and one with no group left takes units of the running groups.
     #[arg(long, default_value_t = 2)]
     pub jobs: usize,
 }
