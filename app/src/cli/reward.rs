@@ -25,8 +25,7 @@ pub fn train(project_dir: &Path, mode: super::args::ModeArg, opts: &RewardOption
     let project = Project::open(project_dir)?;
     let cache = embeddings(&project, &[])?;
     let opts = RewardOptions { conditioning, ..opts.clone() };
-    // A refit trains again after the split run, for at most as many epochs.
-    let bar = super::progress_bar(epochs as u64 * if opts.refit { 2 } else { 1 }, "reward");
+    let bar = super::progress_bar(opts.most_epochs() as u64, "reward");
     let axes = PolicyAxes::load(project.root())?
         .map(|l| l.names().iter().map(|s| (*s).to_owned()).collect::<Vec<_>>())
         .unwrap_or_default();
@@ -63,8 +62,8 @@ pub fn train(project_dir: &Path, mode: super::args::ModeArg, opts: &RewardOption
     if trained.stats.refit {
         out += &format!(
             "refitted on all {} pairs for {} epochs; the saved weights are the refit's\n",
-            trained.stats.n_train_pairs + trained.stats.n_val_pairs,
-            trained.outcome.best_epoch
+            trained.stats.n_pairs(),
+            trained.stats.best_epoch
         );
     }
     if let Some(s) = &trained.outcome.stopped {

@@ -56,8 +56,7 @@ fn run(root: &std::path::Path, opts: &RewardOptions, h: &JobHandle) -> Result<Do
         .map(|l| l.names().iter().map(|s| (*s).to_owned()).collect())
         .unwrap_or_default();
     h.report(|l| {
-        // A refit trains again after the split run, for at most as many epochs.
-        l.total = opts.epochs * if opts.refit { 2 } else { 1 };
+        l.total = opts.most_epochs();
         l.val_acc = vec![Vec::new(); axes.len()];
         l.axes.clone_from(&axes);
     });
@@ -88,7 +87,7 @@ fn run(root: &std::path::Path, opts: &RewardOptions, h: &JobHandle) -> Result<Do
             .join(", ")
     );
     if trained.stats.refit {
-        summary += &format!("; then refitted on all {} pairs", trained.stats.n_train_pairs + trained.stats.n_val_pairs);
+        summary += &format!("; then refitted on all {} pairs", trained.stats.n_pairs());
     }
     if let Some(s) = &trained.outcome.stopped {
         summary += &format!(" (warning: {s})");

@@ -3,7 +3,7 @@
 //! defaults a user gets are the ones the results were made with. Each trained policy's
 //! `training.json` names the file its settings came from.
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 use crate::data::TaskKind;
 use crate::policy::{PolicyOptions, Selection};
@@ -39,7 +39,7 @@ pub struct PolicyDefaults {
 }
 
 /// The `[reward]` table: what [`TaskSettings::reward_options`] sets.
-#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct RewardDefaults {
     /// Train on Equal verdicts (soft label 1/2) instead of dropping them.

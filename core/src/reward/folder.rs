@@ -45,6 +45,11 @@ pub struct RewardStats {
 }
 
 impl RewardStats {
+    /// The labelled pairs the model was trained from: both halves of the split.
+    pub fn n_pairs(&self) -> usize {
+        self.n_train_pairs + self.n_val_pairs
+    }
+
     /// What is wrong with these statistics for a model of `k` axes: one axis name, one finite
     /// mu and one finite, positive sigma per axis; None when nothing is.
     pub fn problem(&self, k: usize) -> Option<String> {

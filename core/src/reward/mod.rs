@@ -62,6 +62,14 @@ pub struct RewardOptions {
     pub name: Option<String>,
 }
 
+impl RewardOptions {
+    /// The most epochs training reports: a refit trains again after the split run, for at most
+    /// as many epochs.
+    pub fn most_epochs(&self) -> usize {
+        self.epochs * if self.refit { 2 } else { 1 }
+    }
+}
+
 impl Default for RewardOptions {
     fn default() -> Self {
         Self {
@@ -188,7 +196,7 @@ pub fn train_project_until(
         keep_last: opts.keep_last,
     };
     let initial = model.params().clone();
-    let outcome = train(&mut model, &seqs, &labels, text, &settings, progress)?;
+    let mut outcome = train(&mut model, &seqs, &labels, text, &settings, progress)?;
     if outcome.cancelled {
         return Err(Error::Cancelled(format!("after epoch {} of {}", outcome.reports.len(), opts.epochs)));
     }
@@ -207,8 +215,12 @@ pub fn train_project_until(
         // The refit's epochs are reported after the split run's, without accuracies.
         let ran = outcome.reports.len();
         let mut report = |r: &EpochReport| progress(&EpochReport { epoch: ran + r.epoch, ..r.clone() });
-        if train(&mut model, &seqs, &every, text, &again, &mut report)?.cancelled {
+        let refitted = train(&mut model, &seqs, &every, text, &again, &mut report)?;
+        if refitted.cancelled {
             return Err(Error::Cancelled(format!("while refitting on all {} pairs", pairs.len())));
+        }
+        if let Some(s) = refitted.stopped {
+            outcome.stopped = Some(format!("refitting on all {} pairs: {s}", pairs.len()));
         }
     }
     let (scores, mu_sigma, curves) = folder::score_all(&model, &seqs, text)?;

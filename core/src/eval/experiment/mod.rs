@@ -202,8 +202,9 @@ pub fn run(out: &Path, config: &ExperimentConfig, jobs: usize, log: &(dyn Fn(&st
                     // (the owners go forwards), skipping what another job holds. Without this a
                     // run of 3 seeds on 2 jobs computes its third seed on one core.
                     if jobs > 1 && !failed() {
+                        let missing = collect(out, plan_ref).1;
                         let rest: Vec<&PlannedUnit> =
-                            plan_ref.units.iter().rev().filter(|u| !finished(out, u)).collect();
+                            plan_ref.units.iter().rev().filter(|u| missing.contains(&u.id)).collect();
                         run(&rest);
                     }
                 };
@@ -294,11 +295,6 @@ pub fn run_units(
             failed.iter().map(|(id, e)| format!("{id}: {e}")).collect::<Vec<_>>().join("; ")
         ))),
     }
-}
-
-/// Whether `u`'s result is saved in `out`.
-fn finished(out: &Path, u: &PlannedUnit) -> bool {
-    Method::parse(&u.method).is_ok_and(|m| unit::load(&unit::unit_path(out, u.task, u.seed, m)).is_some())
 }
 
 #[derive(Debug, PartialEq)]

@@ -90,12 +90,7 @@ pub fn plan(config: &ExperimentConfig) -> Result<Plan> {
                 });
                 // The reward settings are inputs of the methods that train a reward model.
                 if method.labels() != crate::methods::Labels::None {
-                    inputs["reward"] = serde_json::json!({
-                        "ties": reward.ties,
-                        "position": reward.position,
-                        "refit": reward.refit,
-                        "keep_last": reward.keep_last,
-                    });
+                    inputs["reward"] = serde_json::json!(reward);
                 }
                 if task == TaskKind::ObjectRearrangement {
                     inputs["mix"] = serde_json::json!(config.mix);
