@@ -187,7 +187,9 @@ enum Command {
         /// Per-axis target in sigma units, e.g. "speed=1.5,right peg=1.5" (unnamed axes: 0).
         #[arg(long, conflicts_with = "auto_target")]
         target: Option<String>,
-        /// Per axis, the 90th percentile of the dataset's standardised scores.
+        /// The experiment's target: per axis, the project task's `[eval]` rule over the
+        /// dataset's standardised scores (default the 90th percentile; Bimodal Square: speed
+        /// at +2 sigma, the peg at its 90th percentile, or its 10th for the inverted task).
         #[arg(long)]
         auto_target: bool,
         /// Add the rollouts to the project (source = rollout) so they can be annotated.
@@ -356,6 +358,10 @@ enum PolicyCommand {
         /// also reads how far the hand was that many steps ago. "none" for no history.
         #[arg(long, default_value = "none")]
         history: String,
+        /// Observation frames the network reads, the latest and those before it (1 to 16; task
+        /// settings).
+        #[arg(long)]
+        frames: Option<usize>,
         /// Give the network the grip timer instead of the episode clock: how many control steps
         /// the gripper has been commanded closed in a row (tells a grasp-and-wait that has just
         /// begun from one that has lasted). `--grip-timer=false` turns it off (task settings).
@@ -770,6 +776,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     dropout,
                     select,
                     history,
+                    frames,
                     grip_timer,
                     clamp_inputs,
                     snapshot_every,
@@ -787,6 +794,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 history,
                 ..settings.policy_options()
             };
+            opts.frames = frames.unwrap_or(opts.frames);
+            if !(1..=16).contains(&opts.frames) {
+                anyhow::bail!("--frames: {} observation frames; give 1 to 16", opts.frames);
+            }
             opts.grip_timer = grip_timer.unwrap_or(opts.grip_timer);
             opts.clamp_inputs = clamp_inputs.unwrap_or(opts.clamp_inputs);
             opts.train.steps = steps.unwrap_or(opts.train.steps);

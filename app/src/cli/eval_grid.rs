@@ -64,7 +64,7 @@ pub fn run_grid(
         let mut row = Vec::with_capacity(x.values.len());
         for &vx in &x.values {
             let text = format!("{}={vx},{}={vy}", x.name, y.name);
-            let target = super::policy::resolve_target(&project, &policy, Some(&text), false)?;
+            let target = super::policy::resolve_target(&project, &policy, Some(&text), false, kind)?;
             let prefix = format!("{policy_id}-grid");
             let spec = eval::EvalSpec { kind, episodes, target: &target, seed_base: 0, prefix: &prefix };
             let eps = eval::evaluate(&policy, policy_id, &spec, &mut |_, _| bar.inc(1))?;

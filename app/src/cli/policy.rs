@@ -8,6 +8,7 @@ use anyhow::bail;
 use fpl_core::axes::PolicyAxes;
 use fpl_core::data::{Project, TaskKind};
 use fpl_core::eval::{self, Metrics};
+use fpl_core::methods::Ask;
 use fpl_core::policy::{self, FlowPolicy, PolicyOptions, Target, folder};
 
 /// Trains a policy with `method` and saves it; returns the report.
@@ -86,12 +87,14 @@ pub fn train(project_dir: &Path, method: &str, opts: &PolicyOptions) -> anyhow::
     Ok(out)
 }
 
-/// The target of `fpl eval`: parsed from `--target`, the automatic one, or all zeros.
+/// The target of `fpl eval`: parsed from `--target`, the automatic one (the experiment's target
+/// for evaluation task `kind`, from the project's scores), or all zeros.
 pub fn resolve_target(
     project: &Project,
     policy: &FlowPolicy,
     text: Option<&str>,
     auto: bool,
+    kind: TaskKind,
 ) -> anyhow::Result<Target> {
     let axes = &policy.config.axes;
     if auto {
@@ -100,8 +103,12 @@ pub fn resolve_target(
         }
         let name = policy.config.reward_model.as_deref();
         let reward = fpl_core::reward::load(project, name)?;
-        let scores: Vec<Vec<f32>> = project.episodes().iter().filter_map(|m| reward.standardized(&m.id)).collect();
-        return Ok(Target::auto(&scores, axes.len()));
+        let (metas, scores): (Vec<_>, Vec<Vec<f32>>) =
+            project.episodes().iter().filter_map(|m| Some((m, reward.standardized(&m.id)?))).unzip();
+        let rules = fpl_core::methods::task_settings(project.task())?.eval;
+        let ask = if kind == TaskKind::BimodalSquareInverted { Ask::Inverted } else { Ask::Best };
+        let peg = fpl_core::methods::peg_axis(&metas, &scores);
+        return Ok(fpl_core::methods::eval_target(&scores, axes.len(), ask, peg, &rules));
     }
     let Some(text) = text else { return Ok(Target::zero(axes.len())) };
     if axes.is_empty() {
@@ -166,7 +173,7 @@ pub fn eval(
 ) -> anyhow::Result<String> {
     let mut project = open_to_evaluate(project_dir, kind, episodes)?;
     let policy = load_at(project.root(), policy_id, args.temperature)?;
-    let target = resolve_target(&project, &policy, args.target, args.auto_target)?;
+    let target = resolve_target(&project, &policy, args.target, args.auto_target, kind)?;
     let prior = project.episodes().iter().filter(|m| m.policy_id.as_deref() == Some(policy_id)).count();
     let prefix = format!("{policy_id}-{}-r{prior:04}", kind.name());
     let bar = super::progress_bar(episodes as u64, "eval");

@@ -20,7 +20,7 @@ mod recipes;
 mod task_settings;
 
 pub use recipes::{bc_recipe, filtered_bc_recipe, fpl_recipe, load_all, oracle_recipe, recipe_named};
-pub use task_settings::{PolicyDefaults, TaskSettings, task_settings};
+pub use task_settings::{EvalDefaults, PolicyDefaults, TargetRule, TaskSettings, task_settings};
 
 use crate::data::Project;
 use crate::policy::{Recipe, Target};
@@ -135,20 +135,51 @@ pub enum Ask {
     Inverted,
 }
 
-/// Upper and lower quantiles used as "high" and "low" conditioning (targets inside the data).
-pub const HIGH_QUANTILE: f64 = crate::policy::AUTO_QUANTILE;
-pub const LOW_QUANTILE: f64 = 0.1;
+/// The evaluation target of a conditioned policy: per axis, `rules`' value for the conditioning
+/// values it was trained on (`train_cond`, one row per sample or episode). `peg_axis` is the
+/// index of the axis that measures "right peg", when the policy has one: it takes
+/// `rules.peg_target`, and the inverted ask lowers it alone; a policy without one is asked for
+/// the low end of every axis there (the reference's z_neg).
+pub fn eval_target(
+    train_cond: &[Vec<f32>],
+    n_axes: usize,
+    ask: Ask,
+    peg_axis: Option<usize>,
+    rules: &EvalDefaults,
+) -> Target {
+    let peg = peg_axis.filter(|&i| n_axes > 1 && i < n_axes);
+    let values = (0..n_axes)
+        .map(|a| {
+            let col: Vec<f32> = train_cond.iter().filter_map(|r| r.get(a).copied()).collect();
+            let rule = if peg == Some(a) { rules.peg_target } else { rules.target };
+            let low = ask == Ask::Inverted && (peg.is_none() || peg == Some(a));
+            rule.value(&col, low)
+        })
+        .collect();
+    Target { values }
+}
 
-/// The evaluation target of a conditioned policy: per axis a quantile of the conditioning values
-/// it was trained on (`train_cond`, one row per sample or episode). `peg_axis` is the index of
-/// the axis that measures "right peg", when the policy has one.
-pub fn eval_target(train_cond: &[Vec<f32>], n_axes: usize, ask: Ask, peg_axis: Option<usize>) -> Target {
-    let mut q = vec![HIGH_QUANTILE; n_axes];
-    if ask == Ask::Inverted {
-        match peg_axis {
-            Some(i) if n_axes > 1 => q[i] = LOW_QUANTILE,
-            _ => q.iter_mut().for_each(|v| *v = LOW_QUANTILE),
-        }
+/// The axis of a Bimodal Square conditioning that measures "right peg": of the episodes
+/// `metas` and their conditioning `scores` (one row per episode), the axis whose values
+/// correlate most with the true peg. None for another task or fewer than two axes.
+pub fn peg_axis(metas: &[&crate::data::EpisodeMeta], scores: &[Vec<f32>]) -> Option<usize> {
+    let k = scores.first().map_or(0, Vec::len);
+    if k < 2 || metas.first().is_none_or(|m| m.task.data_task() != crate::data::TaskKind::BimodalSquare) {
+        return None;
     }
-    Target::quantiles(train_cond, &q)
+    let peg: Vec<f64> = metas.iter().map(|m| crate::oracle::axis_values(m)[1]).collect();
+    (0..k)
+        .map(|a| {
+            let z: Vec<f64> = scores.iter().map(|r| r.get(a).map_or(0.0, |&v| f64::from(v))).collect();
+            (a, crate::eval::experiment::report::correlation(&z, &peg))
+        })
+        .max_by(|x, y| x.1.total_cmp(&y.1))
+        .map(|(a, _)| a)
+}
+
+impl Method {
+    /// Whether the method's policy is conditioned (and so has a target to evaluate at).
+    pub fn conditioned(self) -> bool {
+        !matches!(self, Self::Bc | Self::FilteredBc | Self::WeightedRegression)
+    }
 }

@@ -17,6 +17,9 @@ pub struct TaskSettings {
     pub task: String,
     pub policy: PolicyDefaults,
     pub reward: RewardDefaults,
+    /// The `[eval]` table (absent: the upper and lower deciles, [`EvalDefaults::default`]).
+    #[serde(default)]
+    pub eval: EvalDefaults,
     /// The file's path in the repository (`training.json`'s `settings`); not in the file.
     #[serde(skip)]
     pub source: String,
@@ -52,6 +55,70 @@ pub struct RewardDefaults {
     pub keep_last: bool,
 }
 
+/// How an evaluation asks a conditioned policy for "high" on an axis; "low" mirrors it. Both
+/// read the conditioning values the policy was trained on.
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum TargetRule {
+    /// Their `q` quantile (low: the `1 - q` quantile): a value some training episodes have.
+    Quantile(f64),
+    /// Their mean plus `s` standard deviations (low: minus): past the data's end if `s` is.
+    Sigma(f64),
+}
+
+impl TargetRule {
+    /// The value this rule asks for on an axis whose training conditioning is `col`, at its high
+    /// or (`low`) its low end; 0 for an empty column.
+    pub fn value(self, col: &[f32], low: bool) -> f32 {
+        if col.is_empty() {
+            return 0.0;
+        }
+        match self {
+            Self::Quantile(q) => {
+                let mut v = col.to_vec();
+                v.sort_by(f32::total_cmp);
+                let q = if low { 1.0 - q } else { q };
+                v[(q.clamp(0.0, 1.0) * (v.len() - 1) as f64).round() as usize]
+            }
+            Self::Sigma(s) => {
+                let n = col.len() as f64;
+                let mean = col.iter().map(|&x| f64::from(x)).sum::<f64>() / n;
+                let var = col.iter().map(|&x| (f64::from(x) - mean).powi(2)).sum::<f64>() / n;
+                let s = if low { -s } else { s };
+                (mean + s * var.sqrt()) as f32
+            }
+        }
+    }
+
+    fn check(self) -> std::result::Result<(), String> {
+        match self {
+            Self::Quantile(q) if (0.5..=1.0).contains(&q) => Ok(()),
+            Self::Quantile(q) => Err(format!("quantile {q}: give 0.5 to 1 (the high end; low is 1 - q)")),
+            Self::Sigma(s) if (0.0..=f64::from(crate::policy::MAX_SIGMA)).contains(&s) => Ok(()),
+            Self::Sigma(s) => Err(format!("sigma {s}: give 0 to {}", crate::policy::MAX_SIGMA)),
+        }
+    }
+}
+
+/// The `[eval]` table: what an evaluation asks a conditioned policy for
+/// ([`crate::methods::eval_target`]; the experiment and `fpl eval --auto-target`).
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct EvalDefaults {
+    /// Every axis but the peg.
+    pub target: TargetRule,
+    /// The peg axis of a Bimodal Square policy with more than one axis.
+    pub peg_target: TargetRule,
+}
+
+impl Default for EvalDefaults {
+    /// The upper decile per axis (the lower one where the inverted task asks for low).
+    fn default() -> Self {
+        let q = TargetRule::Quantile(crate::policy::AUTO_QUANTILE);
+        Self { target: q, peg_target: q }
+    }
+}
+
 /// The text of `kind`'s data task's file (the inverted Square evaluation shares Bimodal Square's).
 fn text_of(kind: TaskKind) -> &'static str {
     match kind.data_task() {
@@ -73,6 +140,9 @@ pub fn task_settings(kind: TaskKind) -> Result<TaskSettings> {
         return Err(Error::Invalid(format!("{name}: steps, batch and lr must be positive, cond_noise at least 0")));
     }
     crate::policy::check_temperature(p.temperature).map_err(|e| Error::Invalid(format!("{name}: {e}")))?;
+    for (field, rule) in [("target", s.eval.target), ("peg_target", s.eval.peg_target)] {
+        rule.check().map_err(|e| Error::Invalid(format!("{name}: [eval] {field}: {e}")))?;
+    }
     s.source = name;
     Ok(s)
 }
@@ -107,7 +177,7 @@ impl TaskSettings {
 
 #[cfg(test)]
 mod tests {
-    use super::task_settings;
+    use super::{TargetRule, task_settings};
     use crate::data::TaskKind;
 
     #[test]
@@ -129,5 +199,21 @@ mod tests {
                 (s.reward.ties, s.reward.position, s.reward.refit, s.reward.keep_last, 7)
             );
         }
+    }
+
+    #[test]
+    fn target_rules_read_the_training_conditioning() {
+        let col: Vec<f32> = (0..11).map(|i| i as f32).collect();
+        assert_eq!(TargetRule::Quantile(0.9).value(&col, false).to_bits(), 9f32.to_bits());
+        assert_eq!(TargetRule::Quantile(0.9).value(&col, true).to_bits(), 1f32.to_bits());
+        // Mean 5, population standard deviation sqrt(10).
+        let sd = 10f32.sqrt();
+        assert!((TargetRule::Sigma(2.0).value(&col, false) - (5.0 + 2.0 * sd)).abs() < 1e-5);
+        assert!((TargetRule::Sigma(2.0).value(&col, true) - (5.0 - 2.0 * sd)).abs() < 1e-5);
+        assert_eq!(TargetRule::Sigma(2.0).value(&[], false).to_bits(), 0f32.to_bits());
+        assert!(TargetRule::Quantile(0.2).check().is_err() && TargetRule::Sigma(9.0).check().is_err());
+        let s: super::EvalDefaults =
+            toml::from_str("target = { sigma = 2.0 }\npeg_target = { quantile = 0.9 }").unwrap();
+        assert_eq!((s.target, s.peg_target), (TargetRule::Sigma(2.0), TargetRule::Quantile(0.9)));
     }
 }

@@ -35,7 +35,8 @@ pub use transformer::{FlowTransformer, TransformerConfig};
 use crate::data::{Episode, Project, now_unix_ms};
 use crate::{Error, Result};
 
-/// Observation frames the policy sees.
+/// Observation frames the policy sees unless told otherwise (`PolicyOptions::frames`; the
+/// reference code's `n_obs_steps`).
 pub const N_OBS: usize = 2;
 /// Actions predicted per chunk.
 pub const HORIZON: usize = 16;
@@ -54,6 +55,8 @@ pub struct PolicyOptions {
     pub predict: Prediction,
     /// Give the network the episode's control step.
     pub clock: bool,
+    /// Observation frames the network reads: the latest and the `frames - 1` before it.
+    pub frames: usize,
     /// Lags of the motion-history inputs (`data::Inputs::history`); empty: none.
     pub history: Vec<usize>,
     /// Give the network the grip timer (`data::Inputs::grip_timer`; it takes the clock's input).
@@ -109,6 +112,7 @@ impl Default for PolicyOptions {
             id: None,
             predict: Prediction::Action,
             clock: false,
+            frames: N_OBS,
             history: Vec::new(),
             grip_timer: false,
             clamp_inputs: false,
@@ -159,12 +163,12 @@ pub fn prepare(project: &Project, recipe: &Recipe, opts: &PolicyOptions) -> Resu
         grip_timer: opts.grip_timer,
         clamp: opts.clamp_inputs,
     };
-    let data = PolicyData::build(&recipe.episodes, &recipe.cond, task, N_OBS, HORIZON, cond_dim, &inputs)?;
+    let data = PolicyData::build(&recipe.episodes, &recipe.cond, task, opts.frames, HORIZON, cond_dim, &inputs)?;
     let first = &recipe.episodes[0].meta;
     let config = PolicyConfig {
         net: FlowNetConfig {
             obs_dim: first.obs_dim,
-            n_obs: N_OBS,
+            n_obs: opts.frames,
             action_dim: first.action_dim,
             horizon: HORIZON,
             cond_dim,

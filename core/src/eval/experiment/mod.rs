@@ -16,7 +16,7 @@ pub mod cost;
 pub mod lock;
 pub mod plan;
 mod prepare;
-mod report;
+pub(crate) mod report;
 mod unit;
 
 use std::path::{Path, PathBuf};

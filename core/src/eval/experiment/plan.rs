@@ -65,7 +65,7 @@ pub fn plan(config: &ExperimentConfig) -> Result<Plan> {
     for &method in &methods {
         for &task in &config.tasks {
             let settings = crate::methods::task_settings(task)?;
-            let (policy, reward) = (settings.policy, settings.reward);
+            let (policy, reward, eval) = (settings.policy, settings.reward, settings.eval);
             for seed in 0..config.seeds {
                 let mut inputs = serde_json::json!({
                     "task": task.name(),
@@ -91,6 +91,11 @@ pub fn plan(config: &ExperimentConfig) -> Result<Plan> {
                 // The reward settings are inputs of the methods that train a reward model.
                 if method.labels() != crate::methods::Labels::None {
                     inputs["reward"] = serde_json::json!(reward);
+                }
+                // The target a conditioned policy is evaluated at, when the task's file names one
+                // (folders planned before the [eval] table stay valid for tasks without it).
+                if method.conditioned() && eval != crate::methods::EvalDefaults::default() {
+                    inputs["eval"] = serde_json::json!(eval);
                 }
                 if task == TaskKind::ObjectRearrangement {
                     inputs["mix"] = serde_json::json!(config.mix);
@@ -237,6 +242,13 @@ mod tests {
         assert_eq!(fpl.inputs["reward"]["keep_last"], reward.keep_last);
         let bc = p.units.iter().find(|u| u.id == "object-rearrangement/seed-2/bc").unwrap_or_else(|| panic!("bc"));
         assert!(bc.inputs.get("reward").is_none(), "BC trains no reward model");
+        // Bimodal Square's file names its evaluation target: an input of its conditioned units
+        // only; Object Rearrangement keeps the default deciles and so plans as before.
+        let eval = crate::methods::task_settings(TaskKind::BimodalSquare).unwrap_or_else(|e| panic!("{e}")).eval;
+        let sq = |m: &str| p.units.iter().find(|u| u.id == format!("bimodal-square/seed-0/{m}")).map(|u| &u.inputs);
+        assert_eq!(sq("fpl").map(|i| i["eval"].clone()), Some(serde_json::json!(eval)));
+        assert!(sq("bc").is_some_and(|i| i.get("eval").is_none()), "BC is not conditioned");
+        assert!(fpl.inputs.get("eval").is_none(), "Object Rearrangement has no [eval] table");
         // The first units of four shards are four different seeds' (method-major order).
         let firsts: Vec<(TaskKind, usize)> =
             (0..4).map(|k| shard(&p, k, 4).map(|s| (s[0].task, s[0].seed))).collect::<Result<_>>().unwrap_or_default();

@@ -166,8 +166,9 @@ pub fn run_unit(
     phases.push(("policy".into(), t.elapsed().as_secs_f64()));
     let t = Instant::now();
     let n_axes = policy.config.axes.len();
+    let rules = methods::task_settings(task)?.eval;
     let target = |ask| {
-        if n_axes == 0 { Target::zero(0) } else { methods::eval_target(&cond_rows, n_axes, ask, peg_axis) }
+        if n_axes == 0 { Target::zero(0) } else { methods::eval_target(&cond_rows, n_axes, ask, peg_axis, &rules) }
     };
     let id = opts.id.clone().unwrap_or_default();
     let mut evals = vec![eval_one(&policy, &id, "normal", task, &target(Ask::Best), config, seed)?];
@@ -336,18 +337,9 @@ fn filtered_project(
 /// The conditioning axis that best tracks the right peg (Bimodal Square), by correlation of the
 /// episodes' conditioning with the oracle's peg value; None elsewhere.
 fn peg_axis(recipe: &policy::Recipe) -> Option<usize> {
-    let k = recipe.axes.len();
-    if k < 2 || recipe.episodes.first().is_none_or(|e| e.meta.task.data_task() != TaskKind::BimodalSquare) {
-        return None;
-    }
-    let peg: Vec<f64> = recipe.episodes.iter().map(|e| crate::oracle::axis_values(&e.meta)[1]).collect();
-    (0..k)
-        .map(|a| {
-            let z: Vec<f64> = recipe.cond.iter().map(|c| f64::from(c.per_step[0][a])).collect();
-            (a, super::report::correlation(&z, &peg))
-        })
-        .max_by(|x, y| x.1.total_cmp(&y.1))
-        .map(|(a, _)| a)
+    let metas: Vec<&crate::data::EpisodeMeta> = recipe.episodes.iter().map(|e| &e.meta).collect();
+    let scores: Vec<Vec<f32>> = recipe.cond.iter().map(|c| c.per_step.first().cloned().unwrap_or_default()).collect();
+    methods::peg_axis(&metas, &scores)
 }
 
 fn eval_one(
