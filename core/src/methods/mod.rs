@@ -183,3 +183,27 @@ impl Method {
         !matches!(self, Self::Bc | Self::FilteredBc | Self::WeightedRegression)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::{Ask, EvalDefaults, TargetRule, eval_target};
+
+    /// Bimodal Square's rules: the peg axis takes its deciles and the inverted ask lowers it
+    /// alone; the other axis sits at mean + 2 sd; a one-axis policy is lowered whole.
+    #[test]
+    fn the_target_rules_apply_per_axis_and_the_inverted_ask_lowers_the_peg() {
+        // Axis 0 the peg (0..9: deciles 8 and 1), axis 1 speed (-1, +1, ...: mean 0, sd 1).
+        let rows: Vec<Vec<f32>> = (0..10).map(|i| vec![i as f32, if i % 2 == 0 { -1.0 } else { 1.0 }]).collect();
+        let rules = EvalDefaults { target: TargetRule::Sigma(2.0), peg_target: TargetRule::Quantile(0.9) };
+        let near = |a: &[f32], b: &[f32]| a.len() == b.len() && a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-5);
+        let best = eval_target(&rows, 2, Ask::Best, Some(0), &rules).values;
+        assert!(near(&best, &[8.0, 2.0]), "{best:?}");
+        let inv = eval_target(&rows, 2, Ask::Inverted, Some(0), &rules).values;
+        assert!(near(&inv, &[1.0, 2.0]), "{inv:?}");
+        let one: Vec<Vec<f32>> = rows.iter().map(|r| vec![r[1]]).collect();
+        assert!(near(&eval_target(&one, 1, Ask::Inverted, None, &rules).values, &[-2.0]));
+        assert!(near(&eval_target(&one, 1, Ask::Best, Some(0), &rules).values, &[2.0]), "one axis is never the peg");
+        let deciles = eval_target(&rows, 2, Ask::Inverted, Some(0), &EvalDefaults::default()).values;
+        assert!(near(&deciles, &[1.0, 1.0]), "{deciles:?}");
+    }
+}
