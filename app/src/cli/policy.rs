@@ -107,7 +107,7 @@ pub fn resolve_target(
             project.episodes().iter().filter_map(|m| Some((m, reward.standardized(&m.id)?))).unzip();
         let rules = fpl_core::methods::task_settings(project.task())?.eval;
         let ask = if kind == TaskKind::BimodalSquareInverted { Ask::Inverted } else { Ask::Best };
-        let peg = fpl_core::methods::peg_axis(&metas, &scores);
+        let peg = fpl_core::eval::experiment::peg_axis_of(&metas, &scores);
         return Ok(fpl_core::methods::eval_target(&scores, axes.len(), ask, peg, &rules));
     }
     let Some(text) = text else { return Ok(Target::zero(axes.len())) };

@@ -339,7 +339,25 @@ fn filtered_project(
 fn peg_axis(recipe: &policy::Recipe) -> Option<usize> {
     let metas: Vec<&crate::data::EpisodeMeta> = recipe.episodes.iter().map(|e| &e.meta).collect();
     let scores: Vec<Vec<f32>> = recipe.cond.iter().map(|c| c.per_step.first().cloned().unwrap_or_default()).collect();
-    methods::peg_axis(&metas, &scores)
+    peg_axis_of(&metas, &scores)
+}
+
+/// The axis of a Bimodal Square conditioning that measures "right peg": of the episodes
+/// `metas` and their conditioning `scores` (one row per episode), the axis whose values
+/// correlate most with the true peg. None for another task or fewer than two axes.
+pub fn peg_axis_of(metas: &[&crate::data::EpisodeMeta], scores: &[Vec<f32>]) -> Option<usize> {
+    let k = scores.first().map_or(0, Vec::len);
+    if k < 2 || metas.first().is_none_or(|m| m.task.data_task() != crate::data::TaskKind::BimodalSquare) {
+        return None;
+    }
+    let peg: Vec<f64> = metas.iter().map(|m| crate::oracle::axis_values(m)[1]).collect();
+    (0..k)
+        .map(|a| {
+            let z: Vec<f64> = scores.iter().map(|r| r.get(a).map_or(0.0, |&v| f64::from(v))).collect();
+            (a, super::report::correlation(&z, &peg))
+        })
+        .max_by(|x, y| x.1.total_cmp(&y.1))
+        .map(|(a, _)| a)
 }
 
 fn eval_one(
