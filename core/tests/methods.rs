@@ -6,7 +6,7 @@
 use fpl_core::data::TaskKind;
 use fpl_core::methods::advantage::{R_FAIL, ValueOptions, advantages, return_targets};
 use fpl_core::methods::awr;
-use fpl_core::methods::{Ask, Method, eval_target};
+use fpl_core::methods::{Ask, EvalDefaults, Method, eval_target};
 use fpl_core::sim::generate_demos;
 
 #[test]
@@ -50,10 +50,11 @@ fn methods_parse_and_targets_pick_quantiles() {
     let err = Method::parse("dagger").unwrap_err().to_string();
     assert!(err.contains("dagger") && err.contains("single-pref-pairs"), "{err}");
     let rows: Vec<Vec<f32>> = (0..11).map(|i| vec![i as f32, -(i as f32)]).collect();
-    let best = eval_target(&rows, 2, Ask::Best, Some(0));
-    let inv = eval_target(&rows, 2, Ask::Inverted, Some(0));
+    let deciles = EvalDefaults::default();
+    let best = eval_target(&rows, 2, Ask::Best, Some(0), &deciles);
+    let inv = eval_target(&rows, 2, Ask::Inverted, Some(0), &deciles);
     assert!(best.values[0] > 8.0 && best.values[1] > -2.5, "{best:?}");
     assert!(inv.values[0] < 2.0 && (inv.values[1] - best.values[1]).abs() < 1e-6, "{inv:?}");
     let single: Vec<Vec<f32>> = (0..11).map(|i| vec![i as f32]).collect();
-    assert!(eval_target(&single, 1, Ask::Inverted, None).values[0] < 2.0);
+    assert!(eval_target(&single, 1, Ask::Inverted, None, &deciles).values[0] < 2.0);
 }
