@@ -28,7 +28,9 @@ fn a_reward_model_trained_from_the_ui_appears_and_refreshes_the_curves() {
     assert!(dir.path().join("models").join(&name).join("model.safetensors").is_file());
     let done = &h.state().train_jobs.history[0];
     assert!(done.result.is_ok(), "{:?}", done.result);
-    assert_eq!(done.live.loss.len(), 2, "one loss point per epoch");
+    // Bimodal Square's settings refit on every pair after the split run: its epochs count too.
+    let refit = fpl_core::methods::task_settings(fpl_core::data::TaskKind::BimodalSquare).unwrap().reward.refit;
+    assert_eq!(done.live.loss.len(), if refit { 4 } else { 2 }, "one loss point per epoch");
     assert_eq!(done.live.val_acc.len(), done.live.axes.len());
     // The scores and the Inspect curves are refreshed without reopening the project.
     assert!(h.state().workspace.as_ref().unwrap().scores.is_some());
