@@ -795,8 +795,12 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 ..settings.policy_options()
             };
             opts.frames = frames.unwrap_or(opts.frames);
-            if !(1..=16).contains(&opts.frames) {
-                anyhow::bail!("--frames: {} observation frames; give 1 to 16", opts.frames);
+            if !(1..=fpl_core::policy::MAX_FRAMES).contains(&opts.frames) {
+                anyhow::bail!(
+                    "--frames: {} observation frames; give 1 to {}",
+                    opts.frames,
+                    fpl_core::policy::MAX_FRAMES
+                );
             }
             opts.grip_timer = grip_timer.unwrap_or(opts.grip_timer);
             opts.clamp_inputs = clamp_inputs.unwrap_or(opts.clamp_inputs);

@@ -74,12 +74,7 @@ impl TargetRule {
             return 0.0;
         }
         match self {
-            Self::Quantile(q) => {
-                let mut v = col.to_vec();
-                v.sort_by(f32::total_cmp);
-                let q = if low { 1.0 - q } else { q };
-                v[(q.clamp(0.0, 1.0) * (v.len() - 1) as f64).round() as usize]
-            }
+            Self::Quantile(q) => crate::policy::quantile(col, if low { 1.0 - q } else { q }),
             Self::Sigma(s) => {
                 let n = col.len() as f64;
                 let mean = col.iter().map(|&x| f64::from(x)).sum::<f64>() / n;

@@ -26,7 +26,7 @@ pub use folder::{PolicyTraining, SelectionRecord, policies_dir, policy_dir};
 pub use model::{EULER_STEPS, FlowPolicy, PolicyConfig, check_temperature};
 pub use net::{Arch, FlowInputs, FlowLayers, FlowNet, FlowNetConfig, PolicyNet, Prediction};
 pub use snapshot::Snapshot;
-pub use target::{AUTO_QUANTILE, MAX_SIGMA, Target};
+pub use target::{AUTO_QUANTILE, MAX_SIGMA, Target, quantile};
 pub use train::{
     Checkpoints, PolicyTrainOutcome, PolicyTrainSettings, REPORT_EVERY, StepReport, one_step_losses, train,
 };
@@ -38,6 +38,8 @@ use crate::{Error, Result};
 /// Observation frames the policy sees unless told otherwise (`PolicyOptions::frames`; the
 /// reference code's `n_obs_steps`).
 pub const N_OBS: usize = 2;
+/// The most observation frames a policy may read (`PolicyConfig::check`, `--frames`).
+pub const MAX_FRAMES: usize = 16;
 /// Actions predicted per chunk.
 pub const HORIZON: usize = 16;
 /// Actions executed per chunk.

@@ -65,7 +65,7 @@ impl PolicyConfig {
         let cap = crate::data::MAX_DIM;
         for (name, v, lo, hi) in [
             ("obs_dim", n.obs_dim, 1, cap),
-            ("n_obs", n.n_obs, 1, 16),
+            ("n_obs", n.n_obs, 1, super::MAX_FRAMES),
             ("action_dim", n.action_dim, 4, cap),
             ("horizon", n.horizon, 1, 256),
             ("cond_dim", n.cond_dim, 0, 4096),

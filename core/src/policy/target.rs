@@ -66,15 +66,7 @@ impl Target {
         let values = q
             .iter()
             .enumerate()
-            .map(|(a, q)| {
-                let mut col: Vec<f32> = scores.iter().filter_map(|s| s.get(a).copied()).collect();
-                col.sort_by(f32::total_cmp);
-                if col.is_empty() {
-                    return 0.0;
-                }
-                let pos = (q.clamp(0.0, 1.0) * (col.len() - 1) as f64).round() as usize;
-                col[pos.min(col.len() - 1)]
-            })
+            .map(|(a, &q)| quantile(&scores.iter().filter_map(|s| s.get(a).copied()).collect::<Vec<_>>(), q))
             .collect();
         Self { values }
     }
@@ -82,6 +74,16 @@ impl Target {
     /// `axis=value` pairs for display and for episode metadata.
     pub fn describe(&self, axes: &[String]) -> String {
         axes.iter().zip(&self.values).map(|(a, v)| format!("{a}={v:+.2}")).collect::<Vec<_>>().join(", ")
+    }
+}
+
+/// The `q` quantile of `values` (the nearest rank; `q` clamped to [0, 1]); 0 when empty.
+pub fn quantile(values: &[f32], q: f64) -> f32 {
+    let mut v = values.to_vec();
+    v.sort_by(f32::total_cmp);
+    match v.len() {
+        0 => 0.0,
+        n => v[((q.clamp(0.0, 1.0) * (n - 1) as f64).round() as usize).min(n - 1)],
     }
 }
 

@@ -195,13 +195,14 @@ pub fn train_project_until(
         total_variation: opts.total_variation,
         keep_last: opts.keep_last,
     };
-    let initial = model.params().clone();
+    // The refit starts again from these weights.
+    let initial = opts.refit.then(|| model.params().clone());
     let mut outcome = train(&mut model, &seqs, &labels, text, &settings, progress)?;
     if outcome.cancelled {
         return Err(Error::Cancelled(format!("after epoch {} of {}", outcome.reports.len(), opts.epochs)));
     }
-    let refit = opts.refit && !labels.val.is_empty();
-    if refit {
+    let refit = initial.is_some() && !labels.val.is_empty();
+    if let Some(initial) = initial.filter(|_| refit) {
         let every = LabelSet {
             train: labels.train.iter().chain(&labels.val).cloned().collect(),
             val: Vec::new(),
