@@ -350,7 +350,7 @@ enum PolicyCommand {
         #[arg(long, default_value_t = 0.0)]
         dropout: f32,
         /// Keep the best of the checkpoints of the second half of training, scored by this many
-        /// simulator rollouts each at the upper decile of the training conditioning per axis
+        /// simulator rollouts each at the task's evaluation target, as `fpl eval --auto-target`
         /// (seeds of their own, never those of `fpl eval`); 0: keep the last weights (task settings).
         #[arg(long)]
         select: Option<usize>,

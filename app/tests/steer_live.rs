@@ -30,6 +30,23 @@ fn live_loop_runs_steps_renders_offscreen_and_streams_an_rrd_that_reads_back() {
     assert!(setup.reward.is_some(), "{:?}", setup.notes);
     let axes = setup.axes().to_vec();
     assert!(!axes.is_empty());
+    // The sliders start at the task's evaluation target, the one the experiment asks for: on
+    // Bimodal Square every axis but the peg at the mean plus 2 standard deviations of its
+    // training conditioning (not the upper decile).
+    let project = fpl_core::data::Project::open(dir.path()).unwrap();
+    let recipe = fpl_core::methods::recipe_named(&project, &setup.policy.config.method).unwrap();
+    let asked = fpl_core::eval::recipe_target(&recipe, setup.kind, fpl_core::methods::Ask::Best).unwrap();
+    assert_eq!(setup.auto.values, asked.values);
+    let plus_2_sd = |a: usize| {
+        let col: Vec<f64> = recipe.cond.iter().flat_map(|c| c.per_step.iter().map(move |r| f64::from(r[a]))).collect();
+        let mean = col.iter().sum::<f64>() / col.len() as f64;
+        mean + 2.0 * (col.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / col.len() as f64).sqrt()
+    };
+    assert!(
+        (0..axes.len()).any(|a| (f64::from(setup.auto.values[a]) - plus_2_sd(a)).abs() < 1e-3),
+        "no axis at mean + 2 sd: {:?} for {axes:?}",
+        setup.auto.values
+    );
     let session = LiveSession::start(Arc::clone(&setup), 3, setup.auto.values.clone(), None);
     session.send(Command::Rerun(true));
     session.send(Command::Speed(16.0));

@@ -20,6 +20,12 @@ pub fn train(project_dir: &Path, method: &str, opts: &PolicyOptions) -> anyhow::
     let recipe = fpl_core::methods::recipe_named(&project, method)?;
     let (n_eps, axes) = (recipe.episodes.len(), recipe.axes.clone());
     let bar = super::progress_bar(opts.train.steps as u64, "policy");
+    // Checkpoints are scored at the task's evaluation target unless one was given.
+    let mut opts = opts.clone();
+    if let Some(sel) = opts.select.as_mut().filter(|s| s.target.is_none()) {
+        sel.target = Some(eval::recipe_target(&recipe, project.task(), Ask::Best)?);
+    }
+    let opts = &opts;
     let target = opts.select.as_ref().map(|sel| policy::selection_target(sel, &recipe));
     let mut scorer = match (&opts.select, &target) {
         (Some(sel), Some(target)) => Some(eval::selection_scorer(
@@ -105,10 +111,8 @@ pub fn resolve_target(
         let reward = fpl_core::reward::load(project, name)?;
         let (metas, scores): (Vec<_>, Vec<Vec<f32>>) =
             project.episodes().iter().filter_map(|m| Some((m, reward.standardized(&m.id)?))).unzip();
-        let rules = fpl_core::methods::task_settings(project.task())?.eval;
         let ask = if kind == TaskKind::BimodalSquareInverted { Ask::Inverted } else { Ask::Best };
-        let peg = fpl_core::eval::experiment::peg_axis_of(&metas, &scores);
-        return Ok(fpl_core::methods::eval_target(&scores, axes.len(), ask, peg, &rules));
+        return Ok(eval::task_target(project.task(), &metas, &scores, &scores, axes.len(), ask)?);
     }
     let Some(text) = text else { return Ok(Target::zero(axes.len())) };
     if axes.is_empty() {

@@ -1,11 +1,12 @@
 //! What the Steer view needs before an episode can run, loaded off the UI thread: the policy, the
-//! task it drives (checked to fit), the dataset's distribution of each policy axis, the automatic
-//! target, the reward model for live curves (optional) and the scene.
+//! task it drives (checked to fit), the dataset's distribution of each policy axis, the task's
+//! evaluation target, the reward model for live curves (optional) and the scene.
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use fpl_core::data::{Project, SceneDesc, TaskKind};
+use fpl_core::methods::Ask;
 use fpl_core::policy::{FlowPolicy, Target};
 use fpl_core::reward::LoadedReward;
 
@@ -20,7 +21,8 @@ pub struct SteerSetup {
     pub scene: Arc<SceneDesc>,
     /// Per policy axis, the standardised conditioning values of the training episodes.
     pub distribution: Vec<Vec<f32>>,
-    /// The [`Target::auto`] of the distribution.
+    /// The task's evaluation target for this policy (`fpl_core::eval::recipe_target`): what
+    /// the experiment and `fpl eval --auto-target` ask of it.
     pub auto: Target,
     /// The reward model scoring the live episode, if the project has one that loads.
     pub reward: Option<LoadedReward>,
@@ -54,19 +56,24 @@ pub fn load_setup(root: &Path, policy_id: &str) -> Result<SteerSetup, String> {
     }
     let mut notes = Vec::new();
     let k = cfg.axes.len();
-    let distribution = match fpl_core::methods::recipe_named(&project, &cfg.method) {
-        Ok(r) => (0..k)
-            .map(|a| r.cond.iter().flat_map(|c| c.per_step.iter().filter_map(move |row| row.get(a).copied())).collect())
-            .collect(),
+    let (distribution, auto) = match fpl_core::methods::recipe_named(&project, &cfg.method) {
+        Ok(r) => {
+            let distribution = (0..k)
+                .map(|a| {
+                    r.cond.iter().flat_map(|c| c.per_step.iter().filter_map(move |row| row.get(a).copied())).collect()
+                })
+                .collect();
+            let auto = fpl_core::eval::recipe_target(&r, kind, Ask::Best).unwrap_or_else(|e| {
+                notes.push(format!("the automatic target is zero: {e}"));
+                Target::zero(k)
+            });
+            (distribution, auto)
+        }
         Err(e) => {
             notes.push(format!("no data distribution for the sliders: {e}"));
-            vec![Vec::new(); k]
+            (vec![Vec::new(); k], Target::zero(k))
         }
     };
-    let rows: Vec<Vec<f32>> = (0..distribution.first().map_or(0, Vec::len))
-        .map(|i| distribution.iter().map(|col| col.get(i).copied().unwrap_or(0.0)).collect())
-        .collect();
-    let auto = Target::auto(&rows, k);
     let reward = match fpl_core::reward::load(&project, None) {
         Ok(r) => Some(r),
         Err(e) => {

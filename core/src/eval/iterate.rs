@@ -74,7 +74,7 @@ pub fn iterate(
         let trained = reward::train_project(project, &ropts, cache.map(), &mut |_| {})?;
         log(&format!("iteration {i}: reward model {} on axes {}", trained.name, trained.stats.axes.join(", ")));
         let recipe = crate::methods::fpl_recipe(project)?;
-        let target = recipe.auto_target();
+        let target = super::recipe_target(&recipe, project.task(), crate::methods::Ask::Best)?;
         let popts = PolicyOptions { id: Some(format!("fpl-it{i}")), ..opts.policy.clone() };
         let pol = policy::train_on(project, &recipe, &popts, &mut |_| true)?;
         log(&format!("iteration {i}: policy {} trained on {} episodes", pol.id, recipe.episodes.len()));

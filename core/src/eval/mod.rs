@@ -17,11 +17,15 @@ pub mod localization;
 mod metrics;
 #[cfg(all(feature = "mujoco", not(target_arch = "wasm32")))]
 mod rollout;
+#[cfg(all(feature = "mujoco", not(target_arch = "wasm32")))]
+mod target;
 
 #[cfg(all(feature = "mujoco", not(target_arch = "wasm32")))]
 pub use metrics::{Metrics, metrics};
 #[cfg(all(feature = "mujoco", not(target_arch = "wasm32")))]
 pub use rollout::{EvalSpec, PolicyController, RolloutOptions, eval_seed, evaluate, run_rollout, settle_steps};
+#[cfg(all(feature = "mujoco", not(target_arch = "wasm32")))]
+pub use target::{peg_axis_of, recipe_target, task_target};
 
 #[cfg(all(feature = "mujoco", not(target_arch = "wasm32")))]
 use crate::Result;

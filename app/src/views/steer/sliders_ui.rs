@@ -78,7 +78,13 @@ impl SteerView {
             distribution_ui(ui, setup.distribution.get(i).map_or(&[], Vec::as_slice), width - 60.0);
         }
         ui.horizontal(|ui| {
-            if ui.button("Auto").on_hover_text("Every axis at the dataset's upper decile").clicked() {
+            if ui
+                .button("Auto")
+                .on_hover_text(
+                    "The task's evaluation target, the one the experiment asks for (core/src/methods/task_settings/)",
+                )
+                .clicked()
+            {
                 self.sliders = setup.auto.values.iter().copied().map(snap).collect();
                 changed = true;
             }

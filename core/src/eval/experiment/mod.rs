@@ -26,7 +26,7 @@ use serde::{Deserialize, Serialize};
 pub use plan::{Plan, PlannedUnit};
 pub use prepare::{StageStamp, confirm_axes};
 pub use report::{Row, correlation, mean_se, rows, table_markdown, write_reports};
-pub use unit::{EpisodeSummary, EvalResult, UnitResult, peg_axis_of};
+pub use unit::{EpisodeSummary, EvalResult, UnitResult};
 
 use crate::data::TaskKind;
 use crate::methods::Method;

@@ -10,7 +10,7 @@ use super::lock;
 use super::prepare::{self, LabelSpec, StageStamp};
 use crate::axes::TextEncoder;
 use crate::data::{Episode, Outcome, Project, Source, TaskKind};
-use crate::eval::{EvalSpec, Metrics, evaluate, metrics};
+use crate::eval::{EvalSpec, Metrics, evaluate, metrics, recipe_target};
 use crate::methods::{self, Ask, Labels, Method};
 use crate::policy::{self, FlowPolicy, PolicyOptions, Target};
 use crate::reward::RewardOptions;
@@ -149,8 +149,9 @@ pub fn run_unit(
     let t = Instant::now();
     let recipe = methods::recipe(&project, method)?;
     let train_episodes = recipe.episodes.len();
-    let cond_rows: Vec<Vec<f32>> = recipe.cond.iter().flat_map(|c| c.per_step.iter().cloned()).collect();
-    let peg_axis = peg_axis(&recipe);
+    // The targets come from the training conditioning, which is dropped before the evaluation.
+    let target = recipe_target(&recipe, task, Ask::Best)?;
+    let inverted = recipe_target(&recipe, task, Ask::Inverted)?;
     let policy = if method == Method::Bc {
         bc_policy(out, &project, &opts, log)?
     } else if let Some(p) = saved_policy(&project, &opts) {
@@ -165,17 +166,10 @@ pub fn run_unit(
     drop(recipe);
     phases.push(("policy".into(), t.elapsed().as_secs_f64()));
     let t = Instant::now();
-    let n_axes = policy.config.axes.len();
-    let rules = methods::task_settings(task)?.eval;
-    let target = |ask| {
-        if n_axes == 0 { Target::zero(0) } else { methods::eval_target(&cond_rows, n_axes, ask, peg_axis, &rules) }
-    };
     let id = opts.id.clone().unwrap_or_default();
-    let mut evals = vec![eval_one(&policy, &id, "normal", task, &target(Ask::Best), config, seed)?];
+    let mut evals = vec![eval_one(&policy, &id, "normal", task, &target, config, seed)?];
     if task == TaskKind::BimodalSquare {
-        let inv =
-            eval_one(&policy, &id, "inverted", TaskKind::BimodalSquareInverted, &target(Ask::Inverted), config, seed)?;
-        evals.push(inv);
+        evals.push(eval_one(&policy, &id, "inverted", TaskKind::BimodalSquareInverted, &inverted, config, seed)?);
     }
     phases.push(("eval".into(), t.elapsed().as_secs_f64()));
     Ok(UnitResult {
@@ -332,32 +326,6 @@ fn filtered_project(
     };
     prepare::stamp(&dir, &s)?;
     Ok((p, Some(s)))
-}
-
-/// The conditioning axis that best tracks the right peg (Bimodal Square), by correlation of the
-/// episodes' conditioning with the oracle's peg value; None elsewhere.
-fn peg_axis(recipe: &policy::Recipe) -> Option<usize> {
-    let metas: Vec<&crate::data::EpisodeMeta> = recipe.episodes.iter().map(|e| &e.meta).collect();
-    let scores: Vec<Vec<f32>> = recipe.cond.iter().map(|c| c.per_step.first().cloned().unwrap_or_default()).collect();
-    peg_axis_of(&metas, &scores)
-}
-
-/// The axis of a Bimodal Square conditioning that measures "right peg": of the episodes
-/// `metas` and their conditioning `scores` (one row per episode), the axis whose values
-/// correlate most with the true peg. None for another task or fewer than two axes.
-pub fn peg_axis_of(metas: &[&crate::data::EpisodeMeta], scores: &[Vec<f32>]) -> Option<usize> {
-    let k = scores.first().map_or(0, Vec::len);
-    if k < 2 || metas.first().is_none_or(|m| m.task.data_task() != crate::data::TaskKind::BimodalSquare) {
-        return None;
-    }
-    let peg: Vec<f64> = metas.iter().map(|m| crate::oracle::axis_values(m)[1]).collect();
-    (0..k)
-        .map(|a| {
-            let z: Vec<f64> = scores.iter().map(|r| r.get(a).map_or(0.0, |&v| f64::from(v))).collect();
-            (a, super::report::correlation(&z, &peg))
-        })
-        .max_by(|x, y| x.1.total_cmp(&y.1))
-        .map(|(a, _)| a)
 }
 
 fn eval_one(
