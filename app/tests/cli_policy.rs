@@ -124,7 +124,7 @@ fn policy_train_and_eval_commands() {
     assert!(err.contains("the transformer network takes none"), "{err}");
 
     // Checkpoint selection: the second half's checkpoints are scored by real rollouts at the
-    // automatic target and the record says which one was kept.
+    // task's evaluation target and the record says which one was kept.
     let mut sel = small_opts(24);
     sel.id = Some("fpl-sel".into());
     sel.select = Some(fpl_core::policy::Selection { episodes: 2, target: None });
@@ -140,6 +140,10 @@ fn policy_train_and_eval_commands() {
     assert!(record.scores.iter().all(|s| (0.0..=1.0).contains(&s.1)));
     assert!(steps.contains(&record.kept_step.unwrap()));
     assert_eq!(record.seed_base, fpl_core::policy::SELECT_SEED_BASE);
+    let project = fpl_core::data::Project::open(&root).unwrap();
+    let recipe = fpl_core::methods::recipe_named(&project, "fpl").unwrap();
+    let asked = fpl_core::eval::recipe_target(&recipe, TaskKind::BimodalSquare, fpl_core::methods::Ask::Best).unwrap();
+    assert_eq!(record.target, asked.values, "selection rolls out where fpl eval --auto-target asks");
 
     // The policy axes are the confirmed groups; find their names for the targets.
     let groups = fpl_core::axes::PolicyAxes::load(&root).unwrap().unwrap();

@@ -26,16 +26,11 @@ pub fn train(project_dir: &Path, method: &str, opts: &PolicyOptions) -> anyhow::
         sel.target = Some(eval::recipe_target(&recipe, project.task(), Ask::Best)?);
     }
     let opts = &opts;
-    let target = opts.select.as_ref().map(|sel| policy::selection_target(sel, &recipe));
-    let mut scorer = match (&opts.select, &target) {
-        (Some(sel), Some(target)) => Some(eval::selection_scorer(
-            project.task(),
-            sel.episodes,
-            target,
-            policy::selection_seed_base(opts.train.seed),
-        )),
-        _ => None,
-    };
+    let seed_base = policy::selection_seed_base(opts.train.seed);
+    let mut scorer = opts
+        .select
+        .as_ref()
+        .and_then(|sel| Some(eval::selection_scorer(project.task(), sel.episodes, sel.target.as_ref()?, seed_base)));
     let progress = &mut |r: &policy::StepReport| {
         bar.set_position(r.step as u64);
         bar.set_message(format!("loss {:.4}", r.loss));

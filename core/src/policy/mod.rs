@@ -86,13 +86,14 @@ pub struct PolicyOptions {
 #[derive(Clone, Debug)]
 pub struct Selection {
     pub episodes: usize,
-    /// None: the automatic target of the recipe's conditioning (the upper decile per axis).
+    /// None until the caller fills in the task's evaluation target (`eval::recipe_target`; the
+    /// policy module cannot read the task's rules); training refuses a selection without one.
     pub target: Option<Target>,
 }
 
 impl Selection {
-    /// Selection by `episodes` rollouts per checkpoint at the automatic target; 0: none (keep the
-    /// last weights).
+    /// Selection by `episodes` rollouts per checkpoint, its target still to fill in; 0: none
+    /// (keep the last weights).
     pub fn rollouts(episodes: usize) -> Option<Self> {
         (episodes > 0).then_some(Self { episodes, target: None })
     }
@@ -143,15 +144,6 @@ pub struct Recipe {
     /// Names of the conditioning dimensions (empty: unconditioned).
     pub axes: Vec<String>,
     pub reward_model: Option<String>,
-}
-
-impl Recipe {
-    /// The automatic target of this recipe's conditioning: per axis, the upper decile of the
-    /// episodes' values ([`Target::auto`]).
-    pub fn auto_target(&self) -> Target {
-        let scores: Vec<Vec<f32>> = self.cond.iter().filter_map(|c| c.per_step.first().cloned()).collect();
-        Target::auto(&scores, self.axes.len())
-    }
 }
 
 /// A recipe's training data and the config of the policy `opts` describes (the one place both
@@ -215,14 +207,8 @@ pub fn selection_seed_base(seed: u64) -> u64 {
     SELECT_SEED_BASE + seed
 }
 
-/// The target checkpoint selection rolls out at: the one `sel` names, else the recipe's
-/// automatic target.
-pub fn selection_target(sel: &Selection, recipe: &Recipe) -> Target {
-    sel.target.clone().unwrap_or_else(|| recipe.auto_target())
-}
-
 /// [`train_on`] with checkpoint selection: with `opts.select`, `scorer` (for example
-/// `eval::selection_scorer`, rollouts at [`selection_target`] on [`selection_seed_base`]'s
+/// `eval::selection_scorer`, rollouts at the selection's target on [`selection_seed_base`]'s
 /// seeds) scores the checkpoints and the best is kept.
 pub fn train_scored(
     project: &Project,
@@ -238,10 +224,18 @@ pub fn train_scored(
     let (data, config) = prepare(project, recipe, opts)?;
     let s = &opts.train;
     let seed_base = selection_seed_base(s.seed);
-    let selection = opts.select.as_ref().map(|sel| (sel.episodes, selection_target(sel, recipe)));
-    if selection.is_some() != scorer.is_some() {
+    if opts.select.is_some() != scorer.is_some() {
         return Err(Error::Invalid("checkpoint selection needs both --select and a scorer".into()));
     }
+    let selection = match &opts.select {
+        Some(Selection { episodes, target: Some(t) }) => Some((*episodes, t.clone())),
+        Some(_) => {
+            return Err(Error::Invalid(
+                "checkpoint selection needs its target (the task's: eval::recipe_target)".into(),
+            ));
+        }
+        None => None,
+    };
     let policy = FlowPolicy::new(config, s.seed)?;
     let every = (s.steps / CHECKPOINTS).max(1);
     let at = |step: usize| step == s.steps || (step.is_multiple_of(every) && 2 * step >= s.steps);

@@ -151,7 +151,8 @@ pub fn run_unit(
     let train_episodes = recipe.episodes.len();
     // The targets come from the training conditioning, which is dropped before the evaluation.
     let target = recipe_target(&recipe, task, Ask::Best)?;
-    let inverted = recipe_target(&recipe, task, Ask::Inverted)?;
+    let inverted =
+        (task == TaskKind::BimodalSquare).then(|| recipe_target(&recipe, task, Ask::Inverted)).transpose()?;
     let policy = if method == Method::Bc {
         bc_policy(out, &project, &opts, log)?
     } else if let Some(p) = saved_policy(&project, &opts) {
@@ -168,8 +169,8 @@ pub fn run_unit(
     let t = Instant::now();
     let id = opts.id.clone().unwrap_or_default();
     let mut evals = vec![eval_one(&policy, &id, "normal", task, &target, config, seed)?];
-    if task == TaskKind::BimodalSquare {
-        evals.push(eval_one(&policy, &id, "inverted", TaskKind::BimodalSquareInverted, &inverted, config, seed)?);
+    if let Some(inverted) = &inverted {
+        evals.push(eval_one(&policy, &id, "inverted", TaskKind::BimodalSquareInverted, inverted, config, seed)?);
     }
     phases.push(("eval".into(), t.elapsed().as_secs_f64()));
     Ok(UnitResult {
