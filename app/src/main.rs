@@ -172,6 +172,9 @@ enum Command {
         /// Sample at this temperature instead of the one saved with the policy.
         #[arg(long)]
         temperature: Option<f32>,
+        /// Sample with this guidance weight instead of the one saved with the policy.
+        #[arg(long)]
+        guidance: Option<f32>,
     },
     /// Evaluate a policy in the simulator at a target and print the paper's metrics.
     Eval {
@@ -198,6 +201,9 @@ enum Command {
         /// Sample at this temperature instead of the one saved with the policy.
         #[arg(long)]
         temperature: Option<f32>,
+        /// Sample with this guidance weight instead of the one saved with the policy.
+        #[arg(long)]
+        guidance: Option<f32>,
     },
     /// Run every method from scratch per seed and write the paper's tables and plots (resumes a
     /// killed run in the same --out).
@@ -381,6 +387,11 @@ enum PolicyCommand {
         /// another without retraining.
         #[arg(long)]
         temperature: Option<f32>,
+        /// Guidance weight saved with the policy: each sampling step follows the output at the
+        /// conditioning's mean plus W times what the target changes in it (1: none; task
+        /// settings). `fpl eval --guidance` tries another without retraining.
+        #[arg(long)]
+        guidance: Option<f32>,
     },
 }
 
@@ -781,6 +792,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     clamp_inputs,
                     snapshot_every,
                     temperature,
+                    guidance,
                 },
         } => {
             let history = cli::policy::parse_lags(&history)?;
@@ -812,6 +824,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             opts.train.cond_noise = cond_noise.unwrap_or(opts.train.cond_noise);
             opts.train.dropout = dropout;
             opts.temperature = temperature.unwrap_or(opts.temperature);
+            opts.guidance = guidance.unwrap_or(opts.guidance);
             if let Some(select) = select {
                 opts.select = fpl_core::policy::Selection::rollouts(select);
             }
@@ -863,9 +876,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             print!("{}", cli::iterate::run(&project, &opts)?);
             Ok(())
         }
-        Command::EvalGrid { project, policy, task, x, y, episodes, out, temperature } => {
+        Command::EvalGrid { project, policy, task, x, y, episodes, out, temperature, guidance } => {
             let (x, y) = (cli::eval_grid::parse_axis(&x)?, cli::eval_grid::parse_axis(&y)?);
-            let grid = cli::eval_grid::run_grid(&project, &policy, temperature, task.kind(), x, y, episodes)?;
+            let sampling = cli::policy::Sampling { temperature, guidance };
+            let grid = cli::eval_grid::run_grid(&project, &policy, sampling, task.kind(), x, y, episodes)?;
             println!("policy {policy} on {}, {episodes} rollouts per cell", task.kind());
             print!("{}", cli::eval_grid::tables(&grid, task.kind()));
             if let Some(path) = out {
@@ -875,8 +889,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             }
             Ok(())
         }
-        Command::Eval { project, policy, task, episodes, target, auto_target, record, temperature } => {
-            let spec = cli::policy::EvalArgs { target: target.as_deref(), auto_target, record, temperature };
+        Command::Eval { project, policy, task, episodes, target, auto_target, record, temperature, guidance } => {
+            let sampling = cli::policy::Sampling { temperature, guidance };
+            let spec = cli::policy::EvalArgs { target: target.as_deref(), auto_target, record, sampling };
             print!("{}", cli::policy::eval(&project, &policy, task.kind(), episodes, &spec)?);
             Ok(())
         }

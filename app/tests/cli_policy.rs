@@ -185,12 +185,18 @@ fn policy_train_and_eval_commands() {
     )
     .unwrap();
     assert!(out.contains("target [") && out.contains("temperature 1"), "{out}");
-    let args = policy::EvalArgs { auto_target: true, temperature: Some(0.5), ..Default::default() };
+    let sampling = policy::Sampling { temperature: Some(0.5), guidance: Some(2.0) };
+    let args = policy::EvalArgs { auto_target: true, sampling, ..Default::default() };
     let out = policy::eval(&root, "fpl-s0", TaskKind::BimodalSquare, 1, &args).unwrap();
-    assert!(out.contains("temperature 0.5"), "{out}");
-    let args = policy::EvalArgs { temperature: Some(9.0), ..Default::default() };
+    assert!(out.contains("temperature 0.5, guidance 2"), "{out}");
+    let sampling = policy::Sampling { temperature: Some(9.0), ..Default::default() };
+    let args = policy::EvalArgs { sampling, ..Default::default() };
     let err = format!("{:#}", policy::eval(&root, "fpl-s0", TaskKind::BimodalSquare, 1, &args).unwrap_err());
     assert!(err.contains("--temperature 9"), "{err}");
+    let sampling = policy::Sampling { guidance: Some(-1.0), ..Default::default() };
+    let args = policy::EvalArgs { sampling, ..Default::default() };
+    let err = format!("{:#}", policy::eval(&root, "fpl-s0", TaskKind::BimodalSquare, 1, &args).unwrap_err());
+    assert!(err.contains("--guidance -1"), "{err}");
 
     let err = policy::eval(
         &root,

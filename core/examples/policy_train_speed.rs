@@ -67,6 +67,7 @@ fn main() -> fpl_core::Result<()> {
         axes: vec!["a".into(), "b".into()],
         reward_model: None,
         temperature: opts.temperature,
+        guidance: opts.guidance,
     };
     let policy = FlowPolicy::new(config, 0)?;
     let mut s = opts.train.clone();

@@ -50,14 +50,14 @@ pub struct Grid {
 pub fn run_grid(
     project_dir: &Path,
     policy_id: &str,
-    temperature: Option<f32>,
+    sampling: super::policy::Sampling,
     kind: TaskKind,
     x: GridAxis,
     y: GridAxis,
     episodes: usize,
 ) -> anyhow::Result<Grid> {
     let project = super::policy::open_to_evaluate(project_dir, kind, episodes)?;
-    let policy = super::policy::load_at(project.root(), policy_id, temperature)?;
+    let policy = super::policy::load_at(project.root(), policy_id, sampling)?;
     let bar = super::progress_bar((x.values.len() * y.values.len() * episodes) as u64, "grid");
     let mut cells = Vec::with_capacity(y.values.len());
     for &vy in &y.values {

@@ -148,16 +148,27 @@ pub struct EvalArgs<'a> {
     pub auto_target: bool,
     /// Add the rollouts to the project.
     pub record: bool,
-    /// Sample at this temperature instead of the policy's own.
-    pub temperature: Option<f32>,
+    /// Sample otherwise than the policy's own settings.
+    pub sampling: Sampling,
 }
 
-/// Loads policy `id`, sampling at `temperature` where one is given.
-pub fn load_at(root: &Path, id: &str, temperature: Option<f32>) -> anyhow::Result<FlowPolicy> {
+/// Sampling settings that replace a saved policy's own (`--temperature`, `--guidance`).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Sampling {
+    pub temperature: Option<f32>,
+    pub guidance: Option<f32>,
+}
+
+/// Loads policy `id`, sampling with `sampling`'s settings where they are given.
+pub fn load_at(root: &Path, id: &str, sampling: Sampling) -> anyhow::Result<FlowPolicy> {
     let mut policy = folder::load(root, id)?;
-    if let Some(t) = temperature {
+    if let Some(t) = sampling.temperature {
         fpl_core::policy::check_temperature(t).map_err(|e| anyhow::anyhow!("--{e}"))?;
         policy.config.temperature = t;
+    }
+    if let Some(w) = sampling.guidance {
+        fpl_core::policy::check_guidance(w).map_err(|e| anyhow::anyhow!("--{e}"))?;
+        policy.config.guidance = w;
     }
     Ok(policy)
 }
@@ -171,7 +182,7 @@ pub fn eval(
     args: &EvalArgs<'_>,
 ) -> anyhow::Result<String> {
     let mut project = open_to_evaluate(project_dir, kind, episodes)?;
-    let policy = load_at(project.root(), policy_id, args.temperature)?;
+    let policy = load_at(project.root(), policy_id, args.sampling)?;
     let target = resolve_target(&project, &policy, args.target, args.auto_target, kind)?;
     let prior = project.episodes().iter().filter(|m| m.policy_id.as_deref() == Some(policy_id)).count();
     let prefix = format!("{policy_id}-{}-r{prior:04}", kind.name());
@@ -184,9 +195,10 @@ pub fn eval(
     let metas: Vec<_> = eps.iter().map(|e| e.meta.clone()).collect();
     let m = eval::metrics(&metas);
     let mut out = format!(
-        "policy {policy_id} on {kind}, {episodes} episodes, target [{}], temperature {}\n",
+        "policy {policy_id} on {kind}, {episodes} episodes, target [{}], temperature {}, guidance {}\n",
         target.describe(&policy.config.axes),
-        policy.config.temperature
+        policy.config.temperature,
+        policy.config.guidance
     );
     out += &metrics_table(kind, &m);
     let (sampled, saturated) = policy.chunk_counts();

@@ -39,6 +39,13 @@ pub struct PolicyDefaults {
     pub select: usize,
     /// Sampling temperature of the trained policy (`PolicyConfig::temperature`; 1: none).
     pub temperature: f32,
+    /// Guidance weight of the trained policy (`PolicyConfig::guidance`; absent: 1, none).
+    #[serde(default = "one")]
+    pub guidance: f32,
+}
+
+fn one() -> f32 {
+    1.0
 }
 
 /// The `[reward]` table: what [`TaskSettings::reward_options`] sets.
@@ -134,7 +141,9 @@ pub fn task_settings(kind: TaskKind) -> Result<TaskSettings> {
     if p.steps == 0 || p.batch == 0 || p.lr.is_nan() || p.lr <= 0.0 || p.cond_noise.is_nan() || p.cond_noise < 0.0 {
         return Err(Error::Invalid(format!("{name}: steps, batch and lr must be positive, cond_noise at least 0")));
     }
-    crate::policy::check_temperature(p.temperature).map_err(|e| Error::Invalid(format!("{name}: {e}")))?;
+    crate::policy::check_temperature(p.temperature)
+        .and(crate::policy::check_guidance(p.guidance))
+        .map_err(|e| Error::Invalid(format!("{name}: {e}")))?;
     for (field, rule) in [("target", s.eval.target), ("peg_target", s.eval.peg_target)] {
         rule.check().map_err(|e| Error::Invalid(format!("{name}: [eval] {field}: {e}")))?;
     }
@@ -155,6 +164,7 @@ impl TaskSettings {
         o.clamp_inputs = p.clamp_inputs;
         o.select = Selection::rollouts(p.select);
         o.temperature = p.temperature;
+        o.guidance = p.guidance;
         o
     }
 
@@ -187,6 +197,7 @@ mod tests {
             assert_eq!((o.grip_timer, o.clamp_inputs), (s.policy.grip_timer, s.policy.clamp_inputs));
             assert_eq!(o.select.map(|x| x.episodes), (s.policy.select > 0).then_some(s.policy.select));
             assert_eq!(o.temperature.to_bits(), s.policy.temperature.to_bits());
+            assert_eq!(o.guidance.to_bits(), s.policy.guidance.to_bits());
             assert!(o.settings.unwrap().ends_with(&format!("{}.toml", s.task)));
             let r = s.reward_options(crate::reward::RewardOptions { epochs: 7, ..Default::default() });
             assert_eq!(

@@ -183,6 +183,15 @@ impl Normalizer {
             .collect()
     }
 
+    /// Which values of a chunk guidance (`PolicyConfig::guidance`) extrapolates: the hand's
+    /// position (the first three values of each action) where actions are relative to the grip
+    /// point, every value otherwise. The gripper's command is left to the target alone: guided,
+    /// it opens over the peg before the nut is in line (Bimodal Square, RESULTS.md, issue 27).
+    pub fn guided_values(&self, action_dim: usize) -> impl Fn(usize) -> bool + use<> {
+        let positions_only = self.grip_offset.is_some();
+        move |i| !positions_only || i % action_dim < 3
+    }
+
     /// A normalised chunk back to actions of `action_dim` values each, given the latest
     /// observation (absolute where the policy predicts relative to a grip point).
     pub fn chunk_to_rows(&self, x: &[f32], obs: &[f32], action_dim: usize) -> Vec<Vec<f32>> {

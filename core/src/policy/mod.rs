@@ -23,7 +23,7 @@ pub mod data_consts {
 }
 pub use batch::{perturb_hand, sample_time};
 pub use folder::{PolicyTraining, SelectionRecord, policies_dir, policy_dir};
-pub use model::{EULER_STEPS, FlowPolicy, PolicyConfig, check_temperature};
+pub use model::{EULER_STEPS, FlowPolicy, PolicyConfig, check_guidance, check_temperature};
 pub use net::{Arch, FlowInputs, FlowLayers, FlowNet, FlowNetConfig, PolicyNet, Prediction};
 pub use snapshot::Snapshot;
 pub use target::{AUTO_QUANTILE, MAX_SIGMA, Target, quantile};
@@ -69,6 +69,8 @@ pub struct PolicyOptions {
     pub select: Option<Selection>,
     /// The policy's sampling temperature (`PolicyConfig::temperature`; 1: none).
     pub temperature: f32,
+    /// The policy's guidance weight (`PolicyConfig::guidance`; 1: none).
+    pub guidance: f32,
     /// The network: the FiLM MLP (`width`, `ctx_width`, `n_blocks`) or the transformer.
     pub arch: Arch,
     /// The per-task settings file these options started from (`methods::task_settings`), if
@@ -121,6 +123,7 @@ impl Default for PolicyOptions {
             clamp_inputs: false,
             select: None,
             temperature: 1.0,
+            guidance: 1.0,
             arch: Arch::Mlp,
             settings: None,
             snapshot: None,
@@ -184,6 +187,7 @@ pub fn prepare(project: &Project, recipe: &Recipe, opts: &PolicyOptions) -> Resu
         axes: recipe.axes.clone(),
         reward_model: recipe.reward_model.clone(),
         temperature: opts.temperature,
+        guidance: opts.guidance,
     };
     Ok((data, config))
 }

@@ -39,10 +39,29 @@ pub struct PolicyConfig {
     /// before this field read as 1.
     #[serde(default = "unit_temperature")]
     pub temperature: f32,
+    /// Guidance weight w: at each Euler step the sampler follows out(z0) + w (out(z) - out(z0))
+    /// in the hand's position values ([`Normalizer::guided_values`]), out(z) the network's output
+    /// under the target z and z0 the conditioning's mean (zero: every method's conditioning is
+    /// standardised). 1: the target alone; above 1 pushes further along what the target changes,
+    /// with the network's inputs inside its data. Ignored by an unconditioned policy; policies
+    /// saved before this field read as 1.
+    #[serde(default = "unit_temperature")]
+    pub guidance: f32,
 }
 
 fn unit_temperature() -> f32 {
     1.0
+}
+
+/// The guidance weights a policy accepts.
+const GUIDANCE: std::ops::RangeInclusive<f32> = 0.0..=8.0;
+
+/// Refuses a guidance weight outside [`GUIDANCE`] ("guidance W is outside ...").
+pub fn check_guidance(w: f32) -> Result<()> {
+    if GUIDANCE.contains(&w) {
+        return Ok(());
+    }
+    Err(Error::Invalid(format!("guidance {w} is outside {}..={}", GUIDANCE.start(), GUIDANCE.end())))
 }
 
 /// The sampling temperatures a policy accepts.
@@ -97,7 +116,7 @@ impl PolicyConfig {
                 t.d_model, t.heads
             ));
         }
-        if let Err(e) = check_temperature(self.temperature) {
+        if let Err(e) = check_temperature(self.temperature).and(check_guidance(self.guidance)) {
             return bad(e.to_string());
         }
         if n.cond_dim != self.axes.len() {
@@ -299,11 +318,22 @@ impl FlowPolicy {
         let lagged: Vec<&[f32]> = cfg.history.iter().map(|l| frames[latest_idx.saturating_sub(*l)]).collect();
         let obs = self.config.norm.obs_input(&frames[frames.len() - cfg.n_obs..], &lagged, cfg.clock.then_some(step));
         let temperature = self.config.temperature;
+        let w = self.config.guidance;
+        let mean = vec![0.0; cfg.cond_dim];
         let mut x: Vec<f32> = (0..cfg.chunk_dim()).map(|_| temperature * rng.normal() as f32).collect();
         let dt = 1.0 / EULER_STEPS as f32;
         for k in 0..EULER_STEPS {
             let t = 1.0 - k as f32 * dt;
-            let out = self.output_fast(&x, t, &obs, z)?;
+            let mut out = self.output_fast(&x, t, &obs, z)?;
+            if w != 1.0 && cfg.cond_dim > 0 {
+                let base = self.output_fast(&x, t, &obs, &mean)?;
+                let guided = self.config.norm.guided_values(cfg.action_dim);
+                for (i, (o, b)) in out.iter_mut().zip(base).enumerate() {
+                    if guided(i) {
+                        *o = b + w * (*o - b);
+                    }
+                }
+            }
             for (xi, oi) in x.iter_mut().zip(out) {
                 let v = match cfg.predict {
                     Prediction::Velocity => oi,

@@ -362,6 +362,7 @@ mod tests {
             axes: (0..cond_dim).map(|i| format!("axis {i}")).collect(),
             reward_model: None,
             temperature: 1.0,
+            guidance: 1.0,
         };
         let policy = FlowPolicy::new(config, 3).unwrap();
         // Non-zero biases, so their gradients and the FiLM path are exercised.
@@ -749,5 +750,43 @@ mod tests {
         policy.config.temperature = 9.0;
         let err = policy.config.check().unwrap_err().to_string();
         assert!(err.contains("temperature 9"), "{err}");
+    }
+
+    /// Guidance follows the output at the conditioning's mean plus w times the target's change
+    /// to it: with every value guided (absolute actions), at w = 0 a target samples what the mean
+    /// samples; with actions relative to the grip point only the hand's three position values
+    /// are guided, so at w = 0 the gripper's command still follows the target; at 2 the chunk
+    /// differs from the target's alone. A policy saved before the field reads 1, and a weight out
+    /// of range is refused.
+    #[test]
+    fn guidance_extrapolates_from_the_conditionings_mean() {
+        let mut policy = small_policy(2);
+        let (f0, f1) = ([0.1f32; 5], [0.2f32; 5]);
+        let frames: [&[f32]; 2] = [&f0, &f1];
+        let draw = |policy: &FlowPolicy, z: &[f32]| policy.sample_chunk(&frames, 0, z, &mut Rng::new(8)).unwrap();
+        let (target, mean) = ([1.5f32, -1.0], [0.0f32; 2]);
+        assert_eq!(policy.config.guidance.to_bits(), 1f32.to_bits());
+        let guided = policy.config.norm.guided_values(4);
+        assert_eq!((0..8).map(&guided).collect::<Vec<_>>(), [true, true, true, false, true, true, true, false]);
+        let plain = draw(&policy, &target);
+        let at_mean = draw(&policy, &mean);
+        assert_ne!(plain, at_mean, "the conditioning must change the chunk");
+        policy.config.guidance = 0.0;
+        assert_ne!(draw(&policy, &target), at_mean, "the gripper's command follows the target");
+        policy.config.norm.grip_offset = None;
+        assert!((0..8).all(policy.config.norm.guided_values(4)));
+        assert_eq!(draw(&policy, &target), draw(&policy, &mean), "absolute actions: every value is guided");
+        policy.config.norm.grip_offset = Some(0);
+        policy.config.guidance = 2.0;
+        let guided = draw(&policy, &target);
+        assert_ne!(guided, plain);
+        assert_eq!(draw(&policy, &mean), at_mean, "at the mean guidance changes nothing");
+        let mut old = serde_json::to_value(&policy.config).unwrap();
+        old.as_object_mut().unwrap().remove("guidance");
+        let old: PolicyConfig = serde_json::from_value(old).unwrap();
+        assert_eq!(old.guidance.to_bits(), 1f32.to_bits());
+        policy.config.guidance = -1.0;
+        let err = policy.config.check().unwrap_err().to_string();
+        assert!(err.contains("guidance -1"), "{err}");
     }
 }

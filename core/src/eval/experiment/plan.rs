@@ -88,6 +88,11 @@ pub fn plan(config: &ExperimentConfig) -> Result<Plan> {
                         "temperature": policy.temperature,
                     },
                 });
+                // Guidance when the task's file asks for it (folders planned before the field
+                // stay valid).
+                if policy.guidance != 1.0 {
+                    inputs["policy"]["guidance"] = serde_json::json!(policy.guidance);
+                }
                 // The reward settings are inputs of the methods that train a reward model.
                 if method.labels() != crate::methods::Labels::None {
                     inputs["reward"] = serde_json::json!(reward);
