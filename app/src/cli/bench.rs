@@ -162,17 +162,26 @@ pub fn policy(steps: usize, episodes: usize, export: Option<&std::path::Path>) -
     let params = pol.param_count();
     let ep = project.load_episode(&project.episodes()[0].id)?;
     let target = Target { values: vec![1.0; pol.config.axes.len()] };
-    let mut rng = fpl_core::rng::Rng::new(0);
-    let mut lat = Vec::new();
-    let n = pol.config.net.frames_needed();
-    for t in 0..300 {
-        let t = t % ep.meta.len;
-        let frames: Vec<&[f32]> = (0..n).map(|k| ep.obs((t + k + 1).saturating_sub(n))).collect();
-        let t0 = Instant::now();
-        pol.sample_chunk(&frames, t, &target.values, &mut rng)?;
-        lat.push(t0.elapsed().as_secs_f64() * 1e3);
-    }
-    let (lat_med, (lat_lo, lat_hi)) = median_spread(&mut lat[50..].to_vec());
+    let latency = |pol: &fpl_core::policy::FlowPolicy| -> anyhow::Result<(f64, (f64, f64))> {
+        let mut rng = fpl_core::rng::Rng::new(0);
+        let mut lat = Vec::new();
+        let n = pol.config.net.frames_needed();
+        for t in 0..300 {
+            let t = t % ep.meta.len;
+            let frames: Vec<&[f32]> = (0..n).map(|k| ep.obs((t + k + 1).saturating_sub(n))).collect();
+            let t0 = Instant::now();
+            pol.sample_chunk(&frames, t, &target.values, &mut rng)?;
+            lat.push(t0.elapsed().as_secs_f64() * 1e3);
+        }
+        Ok(median_spread(&mut lat[50..].to_vec()))
+    };
+    let (lat_med, (lat_lo, lat_hi)) = latency(pol)?;
+    // Guidance runs the network twice per Euler step (at the target and at the mean).
+    let guidance = fpl_core::methods::task_settings(TaskKind::BimodalSquare)?.policy.guidance;
+    let mut guided = fpl_core::policy::FlowPolicy::new(pol.config.clone(), 0)?;
+    guided.set_params((*pol.params()).clone());
+    guided.config.guidance = guidance;
+    let (glat_med, (glat_lo, glat_hi)) = latency(&guided)?;
     let t1 = Instant::now();
     let spec = fpl_core::eval::EvalSpec {
         kind: fpl_core::data::TaskKind::BimodalSquare,
@@ -209,6 +218,9 @@ pub fn policy(steps: usize, episodes: usize, export: Option<&std::path::Path>) -
     out += &format!(
         "| chunk inference ({} Euler steps), ms | {lat_med:.2} | {lat_lo:.2}..{lat_hi:.2} |\n",
         fpl_core::policy::EULER_STEPS
+    );
+    out += &format!(
+        "| chunk inference with guidance {guidance} (the task's; two network calls per Euler step), ms | {glat_med:.2} | {glat_lo:.2}..{glat_hi:.2} |\n"
     );
     out += &format!(
         "| evaluation episodes/s (policy + MuJoCo, {episodes} episodes, {eval_steps} control steps) | {:.2} | |\n",
