@@ -325,7 +325,7 @@ impl FlowPolicy {
         for k in 0..EULER_STEPS {
             let t = 1.0 - k as f32 * dt;
             let mut out = self.output_fast(&x, t, &obs, z)?;
-            if w != 1.0 && cfg.cond_dim > 0 {
+            if w.to_bits() != 1f32.to_bits() && cfg.cond_dim > 0 {
                 let base = self.output_fast(&x, t, &obs, &mean)?;
                 let guided = self.config.norm.guided_values(cfg.action_dim);
                 for (i, (o, b)) in out.iter_mut().zip(base).enumerate() {

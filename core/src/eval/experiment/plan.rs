@@ -90,7 +90,7 @@ pub fn plan(config: &ExperimentConfig) -> Result<Plan> {
                 });
                 // Guidance when the task's file asks for it (folders planned before the field
                 // stay valid).
-                if policy.guidance != 1.0 {
+                if policy.guidance.to_bits() != 1f32.to_bits() {
                     inputs["policy"]["guidance"] = serde_json::json!(policy.guidance);
                 }
                 // The reward settings are inputs of the methods that train a reward model.
