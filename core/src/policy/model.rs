@@ -37,7 +37,7 @@ pub struct PolicyConfig {
     /// Sampling temperature: the scale of the starting noise of each chunk's Euler integration
     /// (1: the learned distribution; above 1 reaches further into its tails). Policies saved
     /// before this field read as 1.
-    #[serde(default = "unit_temperature")]
+    #[serde(default = "one")]
     pub temperature: f32,
     /// Guidance weight w: at each Euler step the sampler follows out(z0) + w (out(z) - out(z0))
     /// in the hand's position values ([`Normalizer::guided_values`]), out(z) the network's output
@@ -45,11 +45,11 @@ pub struct PolicyConfig {
     /// standardised). 1: the target alone; above 1 pushes further along what the target changes,
     /// with the network's inputs inside its data. Ignored by an unconditioned policy; policies
     /// saved before this field read as 1.
-    #[serde(default = "unit_temperature")]
+    #[serde(default = "one")]
     pub guidance: f32,
 }
 
-fn unit_temperature() -> f32 {
+fn one() -> f32 {
     1.0
 }
 
@@ -320,6 +320,7 @@ impl FlowPolicy {
         let temperature = self.config.temperature;
         let w = self.config.guidance;
         let mean = vec![0.0; cfg.cond_dim];
+        let guided = self.config.norm.guided_values(cfg.action_dim);
         let mut x: Vec<f32> = (0..cfg.chunk_dim()).map(|_| temperature * rng.normal() as f32).collect();
         let dt = 1.0 / EULER_STEPS as f32;
         for k in 0..EULER_STEPS {
@@ -327,7 +328,6 @@ impl FlowPolicy {
             let mut out = self.output_fast(&x, t, &obs, z)?;
             if w.to_bits() != 1f32.to_bits() && cfg.cond_dim > 0 {
                 let base = self.output_fast(&x, t, &obs, &mean)?;
-                let guided = self.config.norm.guided_values(cfg.action_dim);
                 for (i, (o, b)) in out.iter_mut().zip(base).enumerate() {
                     if guided(i) {
                         *o = b + w * (*o - b);
