@@ -176,7 +176,7 @@ pub fn policy(steps: usize, episodes: usize, export: Option<&std::path::Path>) -
         Ok(median_spread(&mut lat[50..].to_vec()))
     };
     let (lat_med, (lat_lo, lat_hi)) = latency(pol)?;
-    // Guidance runs the network twice per Euler step (at the target and at the mean).
+    // Guidance runs the network on two rows per Euler step (the target and the mean).
     let guidance = fpl_core::methods::task_settings(TaskKind::BimodalSquare)?.policy.guidance;
     let mut guided = fpl_core::policy::FlowPolicy::new(pol.config.clone(), 0)?;
     guided.set_params((*pol.params()).clone());
@@ -220,7 +220,7 @@ pub fn policy(steps: usize, episodes: usize, export: Option<&std::path::Path>) -
         fpl_core::policy::EULER_STEPS
     );
     out += &format!(
-        "| chunk inference with guidance {guidance} (the task's; two network calls per Euler step), ms | {glat_med:.2} | {glat_lo:.2}..{glat_hi:.2} |\n"
+        "| chunk inference with guidance {guidance} (the task's; the target's and the mean's rows in one pass per Euler step), ms | {glat_med:.2} | {glat_lo:.2}..{glat_hi:.2} |\n"
     );
     out += &format!(
         "| evaluation episodes/s (policy + MuJoCo, {episodes} episodes, {eval_steps} control steps) | {:.2} | |\n",

@@ -235,15 +235,22 @@ impl FlowPolicy {
     /// The network's raw output for one sample (x: chunk, obs: network input, z: conditioning),
     /// on plain buffers.
     pub fn output_fast(&self, x: &[f32], t: f32, obs: &[f32], z: &[f32]) -> Result<Vec<f32>> {
+        self.outputs_fast(x, t, obs, &[z])
+    }
+
+    /// [`Self::output_fast`] for the same x, t and obs under each conditioning of `zs`, in one
+    /// pass of `zs.len()` rows; the outputs follow one another.
+    pub fn outputs_fast(&self, x: &[f32], t: f32, obs: &[f32], zs: &[&[f32]]) -> Result<Vec<f32>> {
         let params = self.params();
         let mut tape = Tape::new(&params, false);
         let cfg = &self.config.net;
+        let rows = zs.len();
         let inputs = FlowInputs {
-            rows: 1,
-            x: tape.input(x.to_vec(), cfg.chunk_dim()),
-            t: tape.input(vec![t], 1),
-            obs: tape.input(obs.to_vec(), obs.len()),
-            z: (cfg.cond_dim > 0).then(|| tape.input(z.to_vec(), cfg.cond_dim)),
+            rows,
+            x: tape.input(x.repeat(rows), cfg.chunk_dim()),
+            t: tape.input(vec![t; rows], 1),
+            obs: tape.input(obs.repeat(rows), obs.len()),
+            z: (cfg.cond_dim > 0).then(|| tape.input(zs.concat(), cfg.cond_dim)),
         };
         let out = self.net.forward(&mut tape, &inputs, &|_| None)?;
         Ok(tape.value(out).data.clone())
@@ -319,15 +326,18 @@ impl FlowPolicy {
         let obs = self.config.norm.obs_input(&frames[frames.len() - cfg.n_obs..], &lagged, cfg.clock.then_some(step));
         let temperature = self.config.temperature;
         let w = self.config.guidance;
-        let mean = vec![0.0; cfg.cond_dim];
+        let guide = w.to_bits() != 1f32.to_bits() && cfg.cond_dim > 0;
+        let mean = vec![0.0; if guide { cfg.cond_dim } else { 0 }];
         let guided = self.config.norm.guided_values(cfg.action_dim);
         let mut x: Vec<f32> = (0..cfg.chunk_dim()).map(|_| temperature * rng.normal() as f32).collect();
         let dt = 1.0 / EULER_STEPS as f32;
         for k in 0..EULER_STEPS {
             let t = 1.0 - k as f32 * dt;
-            let mut out = self.output_fast(&x, t, &obs, z)?;
-            if w.to_bits() != 1f32.to_bits() && cfg.cond_dim > 0 {
-                let base = self.output_fast(&x, t, &obs, &mean)?;
+            let mut out =
+                if guide { self.outputs_fast(&x, t, &obs, &[z, &mean])? } else { self.output_fast(&x, t, &obs, z)? };
+            if guide {
+                // The target's row, then the mean's, from one pass of the network.
+                let base = out.split_off(cfg.chunk_dim());
                 for (i, (o, b)) in out.iter_mut().zip(base).enumerate() {
                     if guided(i) {
                         *o = b + w * (*o - b);

@@ -766,6 +766,11 @@ mod tests {
         let draw = |policy: &FlowPolicy, z: &[f32]| policy.sample_chunk(&frames, 0, z, &mut Rng::new(8)).unwrap();
         let (target, mean) = ([1.5f32, -1.0], [0.0f32; 2]);
         assert_eq!(policy.config.guidance.to_bits(), 1f32.to_bits());
+        let (x, obs) = ([0.3f32; 12], [0.2f32; 10]);
+        let both = policy.outputs_fast(&x, 0.4, &obs, &[&target, &mean]).unwrap();
+        let one_by_one =
+            [policy.output_fast(&x, 0.4, &obs, &target).unwrap(), policy.output_fast(&x, 0.4, &obs, &mean).unwrap()];
+        assert_eq!(both, one_by_one.concat(), "the guided sampler's two-row pass equals two one-row passes");
         let guided = policy.config.norm.guided_values(4);
         assert_eq!((0..8).map(&guided).collect::<Vec<_>>(), [true, true, true, false, true, true, true, false]);
         let plain = draw(&policy, &target);
