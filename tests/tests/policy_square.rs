@@ -1,33 +1,23 @@
 //! The FPL policy on Bimodal Square (paper section 5): 200 demos, 100 oracle pairs, a reward
 //! model, and a reward-conditioned flow policy trained on every episode. Asserts success with
 //! "fast + right peg" (a combination no demo shows), steering to the left peg, a target switched
-//! mid-episode, and bit-identical reruns. The policy reads the grip timer and clamped inputs
-//! (`fpl policy train --grip-timer --clamp-inputs`): without them fast + right reaches 0.87-0.985
-//! over 200 episodes on the experiment's seeds (README, issue 6).
+//! mid-episode, and bit-identical reruns.
 //!
-//! "High" on an axis is the upper decile of the dataset's standardised scores on it (the
-//! automatic target) and "left" the lower decile of the right-peg axis: targets where the data
-//! has episodes.
+//! Everything is the task's default recipe, as `fpl experiment` and `fpl policy train` use it:
+//! the reward and policy settings of `core/src/methods/task_settings/bimodal-square.toml` (grip
+//! timer, clamped inputs, temperature, guidance, the refitted reward) and its `[eval]` rule for
+//! the targets (`fpl eval --auto-target`): speed at +2 sigma, the peg at its upper decile for
+//! "fast + right" and its lower decile for "fast + left".
 #![allow(clippy::unwrap_used, reason = "test helpers outside #[test] functions")]
 
-use fpl_core::axes::PolicyAxes;
 use fpl_core::data::{Peg, Source, TaskKind};
-use fpl_core::eval::{EvalSpec, RolloutOptions, evaluate, metrics, run_rollout};
-use fpl_core::policy::{self, PolicyOptions, Target};
+use fpl_core::eval::{EvalSpec, RolloutOptions, evaluate, metrics, recipe_target, run_rollout};
+use fpl_core::methods::Ask;
+use fpl_core::policy::{self, Target};
 use fpl_core::reward::{self, RewardOptions};
 use fpl_core::sim::make_task;
 
 const EVAL_EPISODES: usize = 50;
-
-/// Per policy axis the `q_speed` / `q_right` quantile of the project's standardised scores.
-fn target(project: &fpl_core::data::Project, l: &PolicyAxes, q_speed: f64, q_right: f64) -> Target {
-    let model = reward::load(project, None).unwrap();
-    let scores: Vec<Vec<f32>> = project.episodes().iter().filter_map(|m| model.standardized(&m.id)).collect();
-    let mut q = vec![0.5; l.axes.len()];
-    q[l.axis_of("speed").unwrap()] = q_speed;
-    q[l.axis_of("right peg").unwrap()] = q_right;
-    Target::quantiles(&scores, &q)
-}
 
 /// The paper's metrics of `EVAL_EPISODES` held-out rollouts at `target`.
 fn eval_at(pol: &policy::FlowPolicy, id: &str, target: &Target, prefix: &str) -> fpl_core::eval::Metrics {
@@ -40,14 +30,15 @@ fn eval_at(pol: &policy::FlowPolicy, id: &str, target: &Target, prefix: &str) ->
 fn fpl_policy_composes_and_steers_on_bimodal_square() {
     let dir = tempfile::tempdir().unwrap();
     let (project, cache) = fpl_tests::labelled_project(dir.path(), TaskKind::BimodalSquare, 200, 100, &[]).unwrap();
-    let ropts = RewardOptions { epochs: 50, stride: 8, ..RewardOptions::default() };
+    let settings = fpl_core::methods::task_settings(TaskKind::BimodalSquare).unwrap();
+    let ropts = settings.reward_options(RewardOptions { epochs: 50, stride: 8, ..RewardOptions::default() });
     reward::train_project(&project, &ropts, cache.map(), &mut |_| {}).unwrap();
-    let l = PolicyAxes::load(project.root()).unwrap().unwrap();
     let recipe = fpl_core::methods::fpl_recipe(&project).unwrap();
     assert_eq!(recipe.episodes.len(), 200);
-    let opts = PolicyOptions { grip_timer: true, clamp_inputs: true, ..PolicyOptions::default() };
+    let opts = settings.policy_options();
     let trained = policy::train_on(&project, &recipe, &opts, &mut |_| true).unwrap();
     let pol = &trained.policy;
+    assert_eq!(pol.config.guidance.to_bits(), settings.policy.guidance.to_bits(), "the task's guidance");
     // Reloading gives the same policy.
     let pol2 = policy::folder::load(project.root(), &trained.id).unwrap();
 
@@ -59,16 +50,20 @@ fn fpl_policy_composes_and_steers_on_bimodal_square() {
         .map(|s| s as f64)
         .collect();
     let mean_right_demo = right_demo_len.iter().sum::<f64>() / right_demo_len.len() as f64;
+    let fastest_right_demo = right_demo_len.iter().copied().fold(f64::INFINITY, f64::min);
 
-    let fast_right = target(&project, &l, 0.9, 0.9);
+    let fast_right = recipe_target(&recipe, TaskKind::BimodalSquare, Ask::Best).unwrap();
     println!("target fast + right: {fast_right:?}");
     let m = eval_at(pol, &trained.id, &fast_right, "fr");
-    println!("fast + right: {m:?}; right-peg demos reach the peg at step {mean_right_demo:.1} on average");
+    println!(
+        "fast + right: {m:?}; right-peg demos reach the peg at step {mean_right_demo:.1} on average, the fastest at {fastest_right_demo}"
+    );
     assert!(m.success >= 0.9, "success {:.2} with target fast + right", m.success);
     let t1s = m.t1s.unwrap();
-    assert!(t1s < mean_right_demo, "T1S {t1s:.1} is not below the right-peg demos' {mean_right_demo:.1}");
+    // Composition: faster to the right peg than any right-peg demo (the fast demos are left-peg).
+    assert!(t1s < fastest_right_demo, "T1S {t1s:.1} is not below the fastest right-peg demo's {fastest_right_demo}");
 
-    let fast_left = target(&project, &l, 0.9, 0.1);
+    let fast_left = recipe_target(&recipe, TaskKind::BimodalSquare, Ask::Inverted).unwrap();
     println!("target fast + left: {fast_left:?}");
     let m = eval_at(pol, &trained.id, &fast_left, "fl");
     println!("fast + left: {m:?}");
