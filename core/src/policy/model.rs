@@ -327,16 +327,16 @@ impl FlowPolicy {
         let temperature = self.config.temperature;
         let w = self.config.guidance;
         let guide = w.to_bits() != 1f32.to_bits() && cfg.cond_dim > 0;
-        let mean = vec![0.0; if guide { cfg.cond_dim } else { 0 }];
+        // Guided, each pass runs the target's row and then the mean's.
+        let mean = vec![0.0; cfg.cond_dim];
+        let zs: &[&[f32]] = if guide { &[z, &mean] } else { &[z] };
         let guided = self.config.norm.guided_values(cfg.action_dim);
         let mut x: Vec<f32> = (0..cfg.chunk_dim()).map(|_| temperature * rng.normal() as f32).collect();
         let dt = 1.0 / EULER_STEPS as f32;
         for k in 0..EULER_STEPS {
             let t = 1.0 - k as f32 * dt;
-            let mut out =
-                if guide { self.outputs_fast(&x, t, &obs, &[z, &mean])? } else { self.output_fast(&x, t, &obs, z)? };
+            let mut out = self.outputs_fast(&x, t, &obs, zs)?;
             if guide {
-                // The target's row, then the mean's, from one pass of the network.
                 let base = out.split_off(cfg.chunk_dim());
                 for (i, (o, b)) in out.iter_mut().zip(base).enumerate() {
                     if guided(i) {
