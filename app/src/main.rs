@@ -848,7 +848,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             Ok(())
         }
         Command::Experiment(args) => {
-            if args.command.is_none() && args.jobs > 1 {
+            let tune_jobs = match &args.command {
+                Some(cli::experiment::ExperimentCommand::Tune { jobs, .. }) => *jobs,
+                _ => 1,
+            };
+            if (args.command.is_none() && args.jobs > 1) || tune_jobs > 1 {
                 one_numeric_thread_per_job();
             }
             print!("{}", cli::experiment::run(&args)?);

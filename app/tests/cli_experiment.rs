@@ -23,6 +23,7 @@ fn args(out: &Path, methods: &str, seeds: usize) -> ExperimentArgs {
             reward_epochs: Some(2),
             history: None,
             mix: None,
+            split: None,
         },
         out: Some(out.to_path_buf()),
         jobs: 2,
@@ -108,6 +109,107 @@ fn experiment_refuses_bad_settings() {
     let err = run(&a).unwrap_err().to_string();
     assert!(err.contains("part of bimodal-square"), "{err}");
     assert!(!out.exists(), "a refused run leaves no folder");
+}
+
+/// The test split: its seeds (1000, ...) are recorded per unit and in config.json, and the
+/// commands that choose settings refuse its folders.
+#[test]
+fn test_split_runs_on_test_seeds_and_refuses_tuning() {
+    use fpl_app::cli::args::SplitArg;
+    use fpl_app::cli::experiment::ExperimentCommand;
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("exp");
+    let mut a = args(&out, "bc", 1);
+    a.settings.split = Some(SplitArg::Test);
+    run(&a).unwrap();
+    let config: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("config.json")).unwrap()).unwrap();
+    assert_eq!(config["split"], "test");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    assert_eq!((json[0]["seed"].as_u64(), json[0]["split"].as_str()), (Some(1000), Some("test")));
+    let demos = out.join("work/bimodal-square/seed-1000/demos");
+    assert!(demos.join("fpl.toml").is_file());
+
+    // eval-grid chooses targets: refused on the test split's project, naming the seed.
+    let axis = fpl_app::cli::eval_grid::parse_axis("speed=0,1").unwrap();
+    let sampling = fpl_app::cli::policy::Sampling::default();
+    let err = fpl_app::cli::eval_grid::run_grid(
+        &demos,
+        "bc",
+        sampling,
+        fpl_core::data::TaskKind::BimodalSquare,
+        axis.clone(),
+        axis,
+        1,
+    )
+    .err()
+    .unwrap()
+    .to_string();
+    assert!(err.contains("1000") && err.contains("test seed"), "{err}");
+
+    // Tuning on the test split is refused before anything runs.
+    let mut settings = args(&out, "bc", 1).settings;
+    settings.split = Some(SplitArg::Test);
+    let grid = dir.path().join("grid.toml");
+    std::fs::write(&grid, "temperature = [1.0]\n").unwrap();
+    let tune_out = dir.path().join("tune");
+    let t = ExperimentArgs {
+        command: Some(ExperimentCommand::Tune { settings, grid, out: tune_out.clone(), jobs: 1 }),
+        settings: Settings::default(),
+        out: None,
+        jobs: 1,
+    };
+    let err = run(&t).unwrap_err().to_string();
+    assert!(err.contains("dev seeds only"), "{err}");
+    assert!(!tune_out.exists());
+}
+
+/// `fpl experiment tune` on a tiny grid and budget: every method over the same points (guidance
+/// only where it applies), each method's choice is its best dev mean, written as
+/// `[method.<name>]` tables that the task's settings file accepts.
+#[test]
+fn tune_picks_each_methods_best_point_and_writes_it() {
+    use fpl_app::cli::experiment::ExperimentCommand;
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("tune");
+    let grid = dir.path().join("grid.toml");
+    std::fs::write(&grid, "temperature = [1.0, 1.5]\nguidance = [1.0, 2.0]\n").unwrap();
+    let t = ExperimentArgs {
+        command: Some(ExperimentCommand::Tune {
+            settings: args(&out, "bc,fpl", 1).settings,
+            grid,
+            out: out.clone(),
+            jobs: 2,
+        }),
+        settings: Settings::default(),
+        out: None,
+        jobs: 1,
+    };
+    let report = run(&t).unwrap();
+    let tuned: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("tuned.json")).unwrap()).unwrap();
+    let cells = tuned["cells"].as_array().unwrap();
+    let of = |m: &str| cells.iter().filter(|c| c["method"] == m).collect::<Vec<_>>();
+    // BC is unconditioned: guidance does not apply, two points; FPL gets all four.
+    assert_eq!((of("bc").len(), of("fpl").len()), (2, 4), "{report}");
+    for m in ["bc", "fpl"] {
+        let cells = of(m);
+        let chosen: Vec<_> = cells.iter().filter(|c| c["chosen"] == true).collect();
+        assert_eq!(chosen.len(), 1, "{m}: {report}");
+        let best = cells.iter().map(|c| c["mean"].as_f64().unwrap()).fold(f64::NEG_INFINITY, f64::max);
+        assert_eq!(chosen[0]["mean"].as_f64().unwrap().to_bits(), best.to_bits(), "{m}: {report}");
+    }
+    let chosen = std::fs::read_to_string(out.join("chosen-bimodal-square.toml")).unwrap();
+    assert!(chosen.contains("[method.bc]") && chosen.contains("[method.fpl]"), "{chosen}");
+    let bc_table = &chosen[chosen.find("[method.bc]").unwrap()..chosen.find("[method.fpl]").unwrap()];
+    assert!(!bc_table.contains("guidance"), "{chosen}");
+    // The chosen tables are what a task's settings file accepts.
+    let tables: toml::Table = toml::from_str(&chosen).unwrap();
+    let knobs: std::collections::BTreeMap<String, fpl_core::methods::PolicyKnobs> =
+        tables["method"].clone().try_into().unwrap();
+    assert_eq!(knobs.len(), 2);
+    assert!(std::fs::read_to_string(out.join("grid.md")).unwrap().contains("| fpl | temperature=1.5 guidance=2 |"));
 }
 
 /// Algorithm 1: two iterations on a small project; every iteration's labels, reward model,

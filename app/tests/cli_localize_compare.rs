@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 
 use fpl_app::cli::args::ModeArg;
 use fpl_app::cli::{annotate, axes, demos, reward};
-use fpl_core::data::TaskKind;
+use fpl_core::data::{ACCEPTANCE_SEED, TaskKind};
 use fpl_core::reward::RewardOptions;
 use fpl_core::sim::expert::DemoMix;
 
@@ -26,7 +26,7 @@ fn labelled_and_trained(demos: &Path, root: &Path, single: bool) -> PathBuf {
     fpl_tests::copy_dir(demos, root).unwrap();
     // The paper's 70, then 70 more from another draw: RESULTS.md's label-budget table built
     // its 140-pair projects so (`fpl annotate --oracle --pairs 70 --seed 0`, then `--seed 100`).
-    for seed in [0, 100] {
+    for seed in [ACCEPTANCE_SEED, ACCEPTANCE_SEED + 100] {
         let args = annotate::AnnotateArgs {
             project: root,
             pairs: PAIRS / 2,
@@ -58,7 +58,8 @@ fn can_placed(table: &serde_json::Value) -> &serde_json::Value {
 fn per_axis_rewards_peak_at_the_can_placement_more_often_than_a_single_preference() {
     let dir = tempfile::tempdir().unwrap();
     let demo_dir = dir.path().join("demos");
-    demos::run_with(TaskKind::ObjectRearrangement, 300, 0, &demo_dir, false, false, DemoMix::Handling).unwrap();
+    demos::run_with(TaskKind::ObjectRearrangement, 300, ACCEPTANCE_SEED, &demo_dir, false, false, DemoMix::Handling)
+        .unwrap();
     let multi = labelled_and_trained(&demo_dir, &dir.path().join("multi"), false);
     let single = labelled_and_trained(&demo_dir, &dir.path().join("single"), true);
     let single_model = single.join("models").join(fpl_core::reward::folder::current_model(&single).unwrap());
@@ -79,5 +80,19 @@ fn per_axis_rewards_peak_at_the_can_placement_more_often_than_a_single_preferenc
         "can placed, peak within 10 steps of the placement: per-axis {:.2}, single preference {:.2} ({n} episodes)",
         share(fpl),
         share(one)
+    );
+    // Beside them the chance levels on the same episodes, and every row again on the held-out ones.
+    let (timing, uniform) = (can_placed(&j["timing_only"]), can_placed(&j["uniform"]));
+    assert_eq!((&timing["episodes"], &uniform["episodes"]), (&fpl["episodes"], &fpl["episodes"]));
+    let held = &j["held_out"];
+    for rows in [held, &held["compare"], &held["timing_only"], &held["uniform"]] {
+        assert_eq!(rows["axes"].as_array().unwrap().len(), j["axes"].as_array().unwrap().len(), "{held}");
+    }
+    println!(
+        "chance levels: timing-only (step {}) {:.3}, uniform {:.3}; {} held-out episodes",
+        timing["median_event_step"],
+        share(timing),
+        share(uniform),
+        held["episodes"]
     );
 }

@@ -44,22 +44,27 @@ fn reward_commands_train_score_and_print_curves() {
     let last: Vec<f64> = rows.last().unwrap().split(',').map(|v| v.parse().unwrap()).collect();
     let r: f64 = csv.lines().next().unwrap().rsplit("r = ").next().unwrap().parse().unwrap();
     assert!((last[2] - r).abs() < 1e-3, "the cumulative curve ends at r: {} vs {r}", last[2]);
-    // Localization: one row per policy axis, each matched to its event in the episodes that
-    // have it (every demo of this project puts the nut on a peg and succeeds or not).
+    // Localization: per policy axis the model's row, each matched to its event in the episodes
+    // that have it (every demo of this project puts the nut on a peg and succeeds or not), and
+    // beside it the timing-only and uniform chance rows; on all episodes, then the held-out ones.
+    let model = fpl_core::reward::folder::current_model(&root).unwrap();
     let out = reward::localize(&root, None, 10, None, false).unwrap();
-    let rows: Vec<Vec<&str>> = out
+    let (all, held_out) = out.split_once("## held-out").unwrap();
+    let rows: Vec<Vec<&str>> = all
         .lines()
         .filter(|l| l.starts_with("| ") && !l.starts_with("| axis"))
         .map(|l| l.split(" | ").collect())
         .collect();
-    assert_eq!(rows.len(), 2, "{out}");
-    let peg = rows.iter().find(|r| r[1] == "on peg").expect("a peg axis matched to the on-peg event");
-    assert!(peg[2].parse::<usize>().unwrap() > 0, "{out}");
-    assert!(peg[3].ends_with('%'), "{out}");
+    assert_eq!(rows.len(), 2 * 3, "{out}");
+    let of = |name: &str| rows.iter().filter(|r| r[1].starts_with(name)).count();
+    assert_eq!((of(&model), of("timing-only"), of("uniform chance")), (2, 2, 2), "{out}");
+    let peg = rows.iter().find(|r| r[1] == model && r[2] == "on peg").expect("a peg axis matched to the on-peg event");
+    assert!(peg[3].parse::<usize>().unwrap() > 0, "{out}");
+    assert!(peg[4].ends_with('%'), "{out}");
+    assert!(held_out.contains("episodes in no training pair)"), "{out}");
     assert!(out.contains("Offsets (peak step - event step)"), "{out}");
     // The same as JSON, and compared with a model (here the same one, by name): the comparison
     // measures the other model's curves against the same events, so it matches exactly.
-    let model = fpl_core::reward::folder::current_model(&root).unwrap();
     let j: serde_json::Value =
         serde_json::from_str(&reward::localize(&root, None, 10, Some(&model), true).unwrap()).unwrap();
     let axes = j["axes"].as_array().unwrap();
@@ -69,6 +74,12 @@ fn reward_commands_train_score_and_print_curves() {
     assert!((0.0..=1.0).contains(&share), "{j}");
     assert_eq!(peg["offsets"].as_array().unwrap().len(), peg["episodes"].as_u64().unwrap() as usize);
     assert_eq!(j["compare"]["axes"], j["axes"], "{j}");
+    // The chance levels and the held-out episodes, one row per axis each.
+    for rows in [&j["timing_only"], &j["uniform"], &j["held_out"], &j["held_out"]["uniform"]] {
+        assert_eq!(rows["axes"].as_array().unwrap().len(), 2, "{j}");
+    }
+    let (n, held) = (j["episodes"].as_u64().unwrap(), j["held_out"]["episodes"].as_u64().unwrap());
+    assert!(held < n && j["training_episodes"].as_u64().unwrap() + held == n, "{j}");
     let err = reward::localize(&root, None, 10, Some("no-such-model"), false).unwrap_err().to_string();
     assert!(err.contains("no-such-model"), "{err}");
     let err = reward::curve(&root, "demo-99999", "speed").unwrap_err().to_string();

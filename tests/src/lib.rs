@@ -5,7 +5,7 @@ pub mod fuzz;
 use std::path::Path;
 
 use fpl_core::axes::{EmbeddingCache, TextEncoder};
-use fpl_core::data::{Project, TaskKind};
+use fpl_core::data::{ACCEPTANCE_SEED, Project, TaskKind};
 use fpl_core::eval::experiment::confirm_axes;
 use fpl_core::oracle::{Oracle, OracleConfig, annotate};
 use fpl_core::sim::generate_demos;
@@ -13,7 +13,8 @@ use fpl_core::{Error, Result};
 
 /// A project with `n_demos` demos and `n_pairs` oracle pairs (uniformly sampled, no mistakes),
 /// the suggested policy axes confirmed and every needed text embedded. `extra_texts` are embedded
-/// too (phrasings a test scores later).
+/// too (phrasings a test scores later). Demos and labels come from [`ACCEPTANCE_SEED`], a data
+/// seed no tuning used.
 pub fn labelled_project(
     dir: &Path,
     task: TaskKind,
@@ -22,10 +23,11 @@ pub fn labelled_project(
     extra_texts: &[&str],
 ) -> Result<(Project, EmbeddingCache)> {
     let mut p = Project::create(dir, task)?;
-    p.add_episodes(&generate_demos(task, n_demos, 0, &|_| {})?)?;
-    let mut oracle = Oracle::new(task, OracleConfig { single: false, mistake_rate: 0.0, seed: 0 });
+    p.set_demo_seed(Some(ACCEPTANCE_SEED))?;
+    p.add_episodes(&generate_demos(task, n_demos, ACCEPTANCE_SEED, &|_| {})?)?;
+    let mut oracle = Oracle::new(task, OracleConfig { single: false, mistake_rate: 0.0, seed: ACCEPTANCE_SEED });
     let pool: Vec<String> = p.episodes().iter().map(|m| m.id.clone()).collect();
-    if annotate(&p, &pool, &mut oracle, n_pairs, 0)? < n_pairs {
+    if annotate(&p, &pool, &mut oracle, n_pairs, ACCEPTANCE_SEED)? < n_pairs {
         return Err(Error::Invalid(format!("fewer than {n_pairs} distinct pairs among {n_demos} demos")));
     }
     let enc = TextEncoder::load_default()?;

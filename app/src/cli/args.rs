@@ -85,6 +85,24 @@ impl MixArg {
     }
 }
 
+/// `fpl experiment --split`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum SplitArg {
+    /// Data seeds 0, 1, ...: for choosing settings.
+    Dev,
+    /// Data seeds 1000, 1001, ...: for the reported table only.
+    Test,
+}
+
+impl SplitArg {
+    pub fn split(self) -> fpl_core::data::Split {
+        match self {
+            Self::Dev => fpl_core::data::Split::Dev,
+            Self::Test => fpl_core::data::Split::Test,
+        }
+    }
+}
+
 /// `fpl reward train --position`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum PositionArg {

@@ -65,6 +65,7 @@ pub fn run_with(
         project.remove_episodes(|m| m.source == Source::Demo)?;
     }
     project.add_episodes(&episodes)?;
+    project.set_demo_seed(Some(seed))?;
     project.save_scene(&make_task(kind)?.scene())?;
     Ok(format_summary(kind, &summarize(&episodes), project_dir))
 }
@@ -128,5 +129,15 @@ pub fn format_summary(kind: TaskKind, s: &DemoSummary, dir: &Path) -> String {
     }
     out += "intended = did what the expert meant (nut on its peg; every object it meant to place in its compartment); \
             success = success of the task itself; lengths in control steps (20 Hz)\n";
+    out += &format!(
+        "\n{:<22} {:>6} {:>5} {:>5} {:>7} {:>5} {:>5}\n",
+        "event (kind #k)", "demos", "min", "q25", "median", "q75", "max"
+    );
+    for e in &s.events {
+        out += &format!(
+            "{:<22} {:>6} {:>5} {:>5} {:>7} {:>5} {:>5}\n",
+            e.event, e.count, e.min, e.q25, e.median, e.q75, e.max
+        );
+    }
     out
 }

@@ -57,6 +57,7 @@ pub fn run_grid(
     episodes: usize,
 ) -> anyhow::Result<Grid> {
     let project = super::policy::open_to_evaluate(project_dir, kind, episodes)?;
+    project.refuse_test_split("fpl policy eval-grid (it chooses targets)")?;
     let policy = super::policy::load_at(project.root(), policy_id, sampling)?;
     let bar = super::progress_bar((x.values.len() * y.values.len() * episodes) as u64, "grid");
     let mut cells = Vec::with_capacity(y.values.len());

@@ -61,6 +61,21 @@ pub enum ExperimentCommand {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Tune every method alike on the dev seeds: each method over the same grid of policy knobs
+    /// (GRID: a TOML file with lists `grip_timer`, `clamp_inputs`, `temperature`, `guidance`) at
+    /// the same budget (the settings below); writes grid.md (the whole table), and per task
+    /// chosen-<task>.toml, the `[method.<name>]` tables with each method's best dev mean.
+    Tune {
+        #[command(flatten)]
+        settings: Settings,
+        #[arg(long)]
+        grid: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        /// Jobs run in parallel, as for `fpl experiment`.
+        #[arg(long, default_value_t = 2)]
+        jobs: usize,
+    },
 }
 
 /// The experiment's settings. Each has a default for `fpl experiment` and `plan`; given to
@@ -100,6 +115,10 @@ pub struct Settings {
     /// Object Rearrangement's demo mix, as for `fpl demos --mix` (default: handling).
     #[arg(long, value_enum)]
     pub mix: Option<super::args::MixArg>,
+    /// Which data seeds: dev (0, 1, ...; the default, for choosing settings) or test (1000, 1001,
+    /// ...; for the reported table only).
+    #[arg(long, value_enum)]
+    pub split: Option<super::args::SplitArg>,
 }
 
 impl Settings {
@@ -137,6 +156,9 @@ impl Settings {
         }
         if let Some(m) = self.mix {
             c.mix = m.mix();
+        }
+        if let Some(s) = self.split {
+            c.split = s.split();
         }
         Ok(c)
     }
@@ -220,6 +242,27 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<String> {
             ))
         }
         Some(ExperimentCommand::Status { out }) => status(out),
+        Some(ExperimentCommand::Tune { settings, grid, out, jobs }) => {
+            if settings.split == Some(super::args::SplitArg::Test) {
+                anyhow::bail!(
+                    "fpl experiment tune: --split test refused; settings are chosen on dev seeds only, \
+                     test seeds are for the reported table (`fpl experiment --split test`)"
+                );
+            }
+            let grid_file = experiment::tune::Grid::read(grid)?;
+            let tuned = experiment::tune::run(out, &settings.config()?, &grid_file, *jobs, &log)?;
+            let mut text = experiment::tune::grid_markdown(&tuned);
+            let mut tasks: Vec<_> = tuned.chosen.iter().map(|c| c.0).collect();
+            tasks.dedup();
+            for task in tasks {
+                text += &format!("\n{}", experiment::tune::chosen_toml(&tuned, task));
+            }
+            Ok(format!(
+                "{text}\ntuned in {:.1} min; written to {}/grid.md and chosen-<task>.toml\n",
+                started.elapsed().as_secs_f64() / 60.0,
+                out.display()
+            ))
+        }
         Some(ExperimentCommand::Merge { out }) => {
             let merged = experiment::merge(out)?;
             let text = report(out, &merged.results, started)?;

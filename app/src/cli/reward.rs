@@ -6,7 +6,8 @@ use std::path::Path;
 
 use anyhow::{Context as _, bail};
 use fpl_core::axes::{EmbeddingCache, PolicyAxes};
-use fpl_core::data::Project;
+use fpl_core::data::{EpisodeMeta, PreferenceStore, Project};
+use fpl_core::eval::chance;
 use fpl_core::eval::localization::{self, AxisLocalization};
 use fpl_core::reward::{self, CondKey, RewardOptions, Sequences};
 
@@ -166,10 +167,10 @@ pub(crate) fn compare_model(project: &Project, name_or_dir: &str) -> anyhow::Res
     crate::inspect::load_model(&other, Some(name)).map_err(anyhow::Error::msg)
 }
 
-/// Model `b`'s curves measured against `a`'s axes' events: b's curve of the same axis where b has
-/// it, else its first (a single-preference model's one "overall" axis).
+/// Model `b`'s curves measured against `a`'s axes' events on `episodes`: b's curve of the same
+/// axis where b has it, else its first (a single-preference model's one "overall" axis).
 fn against(
-    project: &Project,
+    episodes: &[&EpisodeMeta],
     a: &crate::inspect::ModelCurves,
     b: &crate::inspect::ModelCurves,
 ) -> Vec<AxisLocalization> {
@@ -180,23 +181,34 @@ fn against(
         .filter(|(_, c)| !c.is_empty())
         .map(|(id, c)| (id.clone(), pick.iter().map(|&i| c.get(i).cloned().unwrap_or_default()).collect()))
         .collect();
-    localization::project_localization(project, a.axes(), &curves, b.stride())
+    localization::localization_over(episodes, a.axes(), &curves, b.stride())
 }
 
 fn pct(v: Option<f64>) -> String {
     v.map_or_else(|| "–".into(), |v| format!("{:.0}%", 100.0 * v))
 }
 
-fn table(axes: &[String], locs: &[AxisLocalization], window: i64) -> String {
+/// One set of episodes ("all" or "held-out"): the model's measures, the compared model's, and the
+/// chance levels.
+struct Block {
+    label: String,
+    scored: chance::Scored,
+    compare: Option<Vec<AxisLocalization>>,
+}
+
+/// Per axis, one row each for the model, the compared model, the timing-only predictor and the
+/// uniform chance (the last two at the model's stride).
+fn table(axes: &[String], block: &Block, names: (&str, Option<&str>), window: i64) -> String {
     let mut out = format!(
-        "| axis | event | episodes with it | peak within +/-{window} | median offset | mean |offset| | |g| within +/-{} of the event | |g| on the right object's handling (episodes) |\n",
+        "| axis | measured | event | episodes with it | peak within +/-{window} | median offset | mean |offset| | |g| within +/-{} of the event | |g| on the right object's handling (episodes) |\n",
         localization::WINDOW
     );
-    out += "|---|---|---|---|---|---|---|---|\n";
-    for (axis, l) in axes.iter().zip(locs) {
+    out += "|---|---|---|---|---|---|---|---|---|\n";
+    let c = &block.scored.chance;
+    let row = |axis: &str, of: &str, l: &AxisLocalization| {
         let median = l.median_offset().map_or("–".into(), |d| format!("{d:+}"));
-        out += &format!(
-            "| {axis} | {} | {} | {} | {median} | {:.1} | {} | {} ({}) |\n",
+        format!(
+            "| {axis} | {of} | {} | {} | {} | {median} | {:.1} | {} | {} ({}) |\n",
             l.event.as_deref().unwrap_or("none"),
             l.n,
             pct(l.share_within(window)),
@@ -204,14 +216,32 @@ fn table(axes: &[String], locs: &[AxisLocalization], window: i64) -> String {
             pct(l.mean_event_share()),
             pct(l.mean_handling_share()),
             l.handling_shares.len()
+        )
+    };
+    for (i, axis) in axes.iter().enumerate() {
+        out += &row(axis, names.0, &block.scored.model[i]);
+        if let (Some(name), Some(l)) = (names.1, &block.compare) {
+            out += &row(axis, name, &l[i]);
+        }
+        let timing = c.medians[i]
+            .map_or_else(|| "timing-only (no event in training)".into(), |s| format!("timing-only (step {s})"));
+        out += &row(axis, &timing, &c.timing[i]);
+        let u = &c.uniform[i];
+        out += &format!(
+            "| {axis} | uniform chance | {} | {} | {} | – | – | {} | {} ({}) |\n",
+            u.event.as_deref().unwrap_or("none"),
+            u.n,
+            pct(u.peak_within),
+            pct(u.event_share),
+            pct(u.handling_share),
+            u.handling_n
         );
     }
     out
 }
 
-fn json_of(name: &str, stride: usize, axes: &[String], locs: &[AxisLocalization], window: i64) -> serde_json::Value {
-    let axes: Vec<serde_json::Value> = axes
-        .iter()
+fn rows_json(axes: &[String], locs: &[AxisLocalization], window: i64) -> Vec<serde_json::Value> {
+    axes.iter()
         .zip(locs)
         .map(|(axis, l)| {
             serde_json::json!({
@@ -227,14 +257,52 @@ fn json_of(name: &str, stride: usize, axes: &[String], locs: &[AxisLocalization]
                 "offsets": l.offsets,
             })
         })
+        .collect()
+}
+
+fn json_of(name: &str, stride: usize, axes: &[String], locs: &[AxisLocalization], window: i64) -> serde_json::Value {
+    serde_json::json!({
+        "model": name,
+        "stride": stride,
+        "window": window,
+        "event_window": localization::WINDOW,
+        "axes": rows_json(axes, locs, window),
+    })
+}
+
+/// The timing-only and the uniform rows of `c` as JSON, keyed as the model's rows are.
+fn chance_json(axes: &[String], c: &chance::ChanceLevels, window: i64) -> (serde_json::Value, serde_json::Value) {
+    let mut timing = rows_json(axes, &c.timing, window);
+    for (row, median) in timing.iter_mut().zip(&c.medians) {
+        row["median_event_step"] = serde_json::json!(median);
+    }
+    let uniform: Vec<serde_json::Value> = axes
+        .iter()
+        .zip(&c.uniform)
+        .map(|(axis, u)| {
+            serde_json::json!({
+                "axis": axis,
+                "event": u.event,
+                "episodes": u.n,
+                "peak_within_window": u.peak_within,
+                "mean_event_share": u.event_share,
+                "mean_handling_share": u.handling_share,
+                "handling_episodes": u.handling_n,
+            })
+        })
         .collect();
-    serde_json::json!({ "model": name, "stride": stride, "window": window, "event_window": localization::WINDOW, "axes": axes })
+    (serde_json::json!({ "axes": timing }), serde_json::json!({ "axes": uniform }))
 }
 
 /// `fpl reward localize`: per axis, its event, how many episodes have it, (a) the share whose
 /// largest per-step reward |g| lies within `window` steps of the event and the offsets, (b) the
 /// share of |g| near the event, (c) the share on the right object's handling window; with
-/// `compare`, the same for another model's curves against the same events.
+/// `compare`, the same for another model's curves against the same events. Beside them, the chance
+/// levels (`fpl_core::eval::chance`: a timing-only predictor at each axis's median event step over
+/// the training episodes, and a uniform g); all on every episode and again on the held-out ones
+/// (in no training pair of the project's store). JSON: the top level is "all" (as before, plus
+/// `timing_only`, `uniform`, `episodes`, `training_episodes`), `held_out` the same for the
+/// held-out episodes.
 pub fn localize(
     project_dir: &Path,
     model: Option<&str>,
@@ -245,27 +313,59 @@ pub fn localize(
     let project = Project::open(project_dir)?;
     let m = crate::inspect::load_model(&project, model).map_err(anyhow::Error::msg)?;
     let other = compare.map(|c| compare_model(&project, c)).transpose()?;
-    let other_locs = other.as_ref().map(|o| against(&project, &m, o));
+    let store = PreferenceStore::open(&project.prefs_path())?;
+    let (pairs, _) = project.training_pairs(&store);
+    let (training, held_out) = chance::split_by_pairs(project.episodes(), pairs);
+    let all: Vec<&EpisodeMeta> = project.episodes().iter().collect();
+    let block = |label: String, episodes: &[&EpisodeMeta]| Block {
+        label,
+        scored: chance::scored(episodes, &training, m.axes(), &m.curves, m.stride(), window),
+        compare: other.as_ref().map(|o| against(episodes, &m, o)),
+    };
+    let blocks = [
+        block(format!("all ({} episodes)", all.len()), &all),
+        block(format!("held-out ({} episodes in no training pair)", held_out.len()), &held_out),
+    ];
     if json {
-        let mut v = json_of(m.name(), m.stride(), m.axes(), &m.localization, window);
-        if let (Some(o), Some(l)) = (&other, &other_locs) {
-            v["compare"] = json_of(o.name(), o.stride(), m.axes(), l, window);
-            v["compare"]["model_axes"] = serde_json::json!(o.axes());
-        }
-        return Ok(serde_json::to_string_pretty(&v)? + "\n");
+        let of = |b: &Block| {
+            let mut v = json_of(m.name(), m.stride(), m.axes(), &b.scored.model, window);
+            if let (Some(o), Some(l)) = (&other, &b.compare) {
+                v["compare"] = json_of(o.name(), o.stride(), m.axes(), l, window);
+                v["compare"]["model_axes"] = serde_json::json!(o.axes());
+            }
+            (v["timing_only"], v["uniform"]) = chance_json(m.axes(), &b.scored.chance, window);
+            v["episodes"] = serde_json::json!(b.scored.episodes);
+            v["training_episodes"] = serde_json::json!(training.len());
+            v
+        };
+        let mut out = of(&blocks[0]);
+        out["held_out"] = of(&blocks[1]);
+        return Ok(serde_json::to_string_pretty(&out)? + "\n");
     }
     let mut out = format!(
-        "model {} (stride {}): where each axis's per-step reward |g| lies against the axis's event\n\n",
+        "model {} (stride {}): where each axis's per-step reward |g| lies against the axis's event\n",
         m.name(),
         m.stride()
     );
-    out += &table(m.axes(), &m.localization, window);
-    if let (Some(o), Some(l)) = (&other, &other_locs) {
-        out +=
-            &format!("\nmodel {} (axes: {}), its curves against the same events:\n\n", o.name(), o.axes().join(", "));
-        out += &table(m.axes(), l, window);
+    if let Some(o) = &other {
+        out += &format!(
+            "compared with model {} (axes: {}), its curves against the same events\n",
+            o.name(),
+            o.axes().join(", ")
+        );
     }
-    out += "\nOffsets (peak step - event step), sorted, per axis:\n";
+    out += &format!(
+        "chance levels: timing-only puts the peak at the axis's median event step over the {} training episodes \
+         (in some training pair); uniform chance spreads g evenly over the token steps\n",
+        training.len()
+    );
+    let names = (m.name(), other.as_ref().map(crate::inspect::ModelCurves::name));
+    for b in &blocks {
+        out += &format!("\n## {}\n\n", b.label);
+        out +=
+            &if b.scored.episodes == 0 { "no episodes here\n".to_owned() } else { table(m.axes(), b, names, window) };
+    }
+    out += "\nOffsets (peak step - event step), sorted, per axis (all episodes):\n";
     for (axis, l) in m.axes().iter().zip(&m.localization) {
         let q = |p: f64| l.quantile(p).map_or("–".into(), |d| format!("{d:+}"));
         out += &format!(

@@ -12,6 +12,7 @@ mod prefs_io;
 mod prefs_store;
 mod project;
 mod scene;
+mod seeds;
 mod transfer;
 
 pub use agreement::{AnnotatorSummary, AxisAgreement, agreement, annotators};
@@ -32,4 +33,5 @@ pub use prefs_store::{
 };
 pub use project::{PROJECT_FILE, Project, ProjectConfig, SCHEMA_VERSION};
 pub use scene::{GeomDesc, GeomShape, SceneDesc};
+pub use seeds::{ACCEPTANCE_SEED, DEV_SEEDS, Split, TEST_SEEDS};
 pub use transfer::{Exported, Imported, PrefsFormat, export_prefs, import_prefs};

@@ -22,6 +22,11 @@ pub struct ProjectConfig {
     /// The task whose episodes the project holds (never the inverted variant: it shares the data).
     pub task: TaskKind,
     pub created_by: String,
+    /// The data seed the project's demos were generated from (`fpl demos --seed`, an experiment's
+    /// seed); its [`super::Split`] decides whether commands that choose settings may use it.
+    /// Absent for imported data and projects made before the field.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub demo_seed: Option<u64>,
 }
 
 impl ProjectConfig {
@@ -67,6 +72,7 @@ impl Project {
             schema_version: SCHEMA_VERSION,
             task: task.data_task(),
             created_by: format!("fpl {}", crate::VERSION),
+            demo_seed: None,
         };
         let text = toml::to_string(&config).map_err(|e| Error::Invalid(format!("{}: {e}", file.display())))?;
         write_atomic(&file, text.as_bytes())?;
@@ -130,6 +136,24 @@ impl Project {
     /// The settings from `fpl.toml`.
     pub fn config(&self) -> &ProjectConfig {
         &self.config
+    }
+
+    /// Records the data seed the project's demos come from in `fpl.toml`.
+    pub fn set_demo_seed(&mut self, seed: Option<u64>) -> Result<()> {
+        self.config.demo_seed = seed;
+        let file = self.root.join(PROJECT_FILE);
+        let text = toml::to_string(&self.config).map_err(|e| Error::Invalid(format!("{}: {e}", file.display())))?;
+        write_atomic(&file, text.as_bytes())
+    }
+
+    /// An error when the project's demos come from a test seed: `what` chooses settings and must
+    /// not see them ([`super::Split::refuse_test`]).
+    pub fn refuse_test_split(&self, what: &str) -> Result<()> {
+        match self.config.demo_seed {
+            Some(seed) => super::Split::refuse_test(seed, what)
+                .map_err(|e| Error::bad_file(self.root.join(PROJECT_FILE), e.to_string())),
+            None => Ok(()),
+        }
     }
 
     /// The project's task.

@@ -4,7 +4,7 @@
 //! |g_t|; (b) the share of sum |g_t| within [`WINDOW`] steps of the event; (c) for an axis about
 //! one object, the share of the |g| mass in the two objects' handling windows (first grasp - 10 to
 //! last release + 10) that falls in the right object's. One computation for the Inspect view,
-//! `fpl reward localize` and the experiment.
+//! `fpl reward localize` and the experiment; [`super::chance`] scores the chance levels the same way.
 
 use std::collections::HashMap;
 
@@ -175,13 +175,19 @@ pub fn episode_measures(axis: &str, meta: &EpisodeMeta, g: &[f32], stride: usize
     let total: f64 = g.iter().map(|v| f64::from(v.abs())).sum();
     let at = event.step as i64;
     let event_share = (total > 0.0).then(|| mass_in(g, &steps, (at - WINDOW, at + WINDOW)) / total);
-    let a = crate::axes::normalize(axis);
-    let handling_share = OBJECTS.iter().position(|o| a.contains(o)).and_then(|right| {
-        let own = mass_in(g, &steps, handling_window(meta, OBJECTS[right])?);
-        let other = mass_in(g, &steps, handling_window(meta, OBJECTS[1 - right])?);
+    let handling_share = handling_windows(axis, meta).and_then(|(right, other)| {
+        let (own, other) = (mass_in(g, &steps, right), mass_in(g, &steps, other));
         (own + other > 0.0).then(|| own / (own + other))
     });
     Some(EpisodeMeasures { event, offset, event_share, handling_share })
+}
+
+/// The handling windows of the object `axis` is about and of the other one, where the axis names
+/// one object and both were handled in `meta`.
+pub(crate) fn handling_windows(axis: &str, meta: &EpisodeMeta) -> Option<((i64, i64), (i64, i64))> {
+    let a = crate::axes::normalize(axis);
+    let right = OBJECTS.iter().position(|o| a.contains(o))?;
+    Some((handling_window(meta, OBJECTS[right])?, handling_window(meta, OBJECTS[1 - right])?))
 }
 
 /// The localization of every axis over every episode of the project that has its event.
@@ -191,31 +197,46 @@ pub fn project_localization<S: std::hash::BuildHasher>(
     curves: &HashMap<String, Vec<Vec<f32>>, S>,
     stride: usize,
 ) -> Vec<AxisLocalization> {
+    localization_over(&project.episodes().iter().collect::<Vec<_>>(), axes, curves, stride)
+}
+
+/// The localization of every axis over those of `episodes` that have its event (and a curve).
+pub fn localization_over<S: std::hash::BuildHasher>(
+    episodes: &[&EpisodeMeta],
+    axes: &[String],
+    curves: &HashMap<String, Vec<Vec<f32>>, S>,
+    stride: usize,
+) -> Vec<AxisLocalization> {
     axes.iter()
         .enumerate()
         .map(|(i, axis)| {
-            let mut out = AxisLocalization::default();
-            let (mut abs, mut signed) = (0.0, 0.0);
-            for m in project.episodes() {
-                let Some(g) = curves.get(&m.id).and_then(|c| c.get(i)) else { continue };
-                if let Some(e) = episode_measures(axis, m, g, stride) {
-                    out.event.get_or_insert_with(|| e.event.kind.to_owned());
-                    out.n += 1;
-                    out.offsets.push(e.offset);
-                    abs += e.offset.unsigned_abs() as f64;
-                    signed += e.offset as f64;
-                    out.event_shares.extend(e.event_share);
-                    out.handling_shares.extend(e.handling_share);
-                }
-            }
-            out.offsets.sort_unstable();
-            if out.n > 0 {
-                out.mean_abs = abs / out.n as f64;
-                out.mean_signed = signed / out.n as f64;
-            }
-            out
+            gather(episodes.iter().filter_map(|m| {
+                let g = curves.get(&m.id).and_then(|c| c.get(i))?;
+                episode_measures(axis, m, g, stride)
+            }))
         })
         .collect()
+}
+
+/// One axis's [`AxisLocalization`] from the measures of its episodes, in episode order.
+pub(crate) fn gather(measures: impl IntoIterator<Item = EpisodeMeasures>) -> AxisLocalization {
+    let mut out = AxisLocalization::default();
+    let (mut abs, mut signed) = (0.0, 0.0);
+    for e in measures {
+        out.event.get_or_insert_with(|| e.event.kind.to_owned());
+        out.n += 1;
+        out.offsets.push(e.offset);
+        abs += e.offset.unsigned_abs() as f64;
+        signed += e.offset as f64;
+        out.event_shares.extend(e.event_share);
+        out.handling_shares.extend(e.handling_share);
+    }
+    out.offsets.sort_unstable();
+    if out.n > 0 {
+        out.mean_abs = abs / out.n as f64;
+        out.mean_signed = signed / out.n as f64;
+    }
+    out
 }
 
 #[cfg(test)]

@@ -5,9 +5,11 @@
 //! Evaluation seeds come from their own stream ([`eval_seed`]), disjoint from the demo seeds; no
 //! checkpoint is chosen on them (training keeps the final EMA weights), so they are held out.
 //!
-//! [`localization`] (where each axis puts its credit against the episode's events) needs no
-//! simulator and builds everywhere, the web build included.
+//! [`localization`] (where each axis puts its credit against the episode's events) and [`chance`]
+//! (its chance levels, and the episodes held out of training) need no simulator and build
+//! everywhere, the web build included.
 
+pub mod chance;
 #[cfg(all(feature = "mujoco", not(target_arch = "wasm32")))]
 pub mod experiment;
 #[cfg(all(feature = "mujoco", not(target_arch = "wasm32")))]

@@ -20,7 +20,7 @@ mod recipes;
 mod task_settings;
 
 pub use recipes::{bc_recipe, filtered_bc_recipe, fpl_recipe, load_all, oracle_recipe, recipe_named};
-pub use task_settings::{EvalDefaults, PolicyDefaults, TargetRule, TaskSettings, task_settings};
+pub use task_settings::{EvalDefaults, PolicyDefaults, PolicyKnobs, TargetRule, TaskSettings, task_settings};
 
 use crate::data::Project;
 use crate::policy::{Recipe, Target};

@@ -3,6 +3,8 @@
 //! defaults a user gets are the ones the results were made with. Each trained policy's
 //! `training.json` names the file its settings came from.
 
+use std::collections::BTreeMap;
+
 use serde::{Deserialize, Serialize};
 
 use crate::data::TaskKind;
@@ -20,13 +22,17 @@ pub struct TaskSettings {
     /// The `[eval]` table (absent: the upper and lower deciles, [`EvalDefaults::default`]).
     #[serde(default)]
     pub eval: EvalDefaults,
+    /// `[method.<name>]` tables: one method's own values of the knobs `fpl experiment tune`
+    /// chooses per method, over the `[policy]` table's.
+    #[serde(default)]
+    pub method: BTreeMap<String, PolicyKnobs>,
     /// The file's path in the repository (`training.json`'s `settings`); not in the file.
     #[serde(skip)]
     pub source: String,
 }
 
 /// The `[policy]` table: what [`TaskSettings::policy_options`] sets.
-#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct PolicyDefaults {
     pub steps: usize,
@@ -46,6 +52,53 @@ pub struct PolicyDefaults {
 
 fn one() -> f32 {
     1.0
+}
+
+/// The policy knobs that are chosen per method (`fpl experiment tune`): a `[method.<name>]`
+/// table of a task's file, or an experiment's grid point. An absent knob keeps the value below it.
+#[derive(Clone, Debug, Default, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct PolicyKnobs {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub grip_timer: Option<bool>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub clamp_inputs: Option<bool>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub temperature: Option<f32>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub guidance: Option<f32>,
+}
+
+impl PolicyKnobs {
+    /// True when no knob is set.
+    pub fn is_empty(&self) -> bool {
+        *self == Self::default()
+    }
+
+    /// `p` with the knobs that are set.
+    pub fn apply(&self, mut p: PolicyDefaults) -> PolicyDefaults {
+        p.grip_timer = self.grip_timer.unwrap_or(p.grip_timer);
+        p.clamp_inputs = self.clamp_inputs.unwrap_or(p.clamp_inputs);
+        p.temperature = self.temperature.unwrap_or(p.temperature);
+        p.guidance = self.guidance.unwrap_or(p.guidance);
+        p
+    }
+
+    /// `other`'s knobs over these.
+    pub fn over(&self, other: &Self) -> Self {
+        Self {
+            grip_timer: other.grip_timer.or(self.grip_timer),
+            clamp_inputs: other.clamp_inputs.or(self.clamp_inputs),
+            temperature: other.temperature.or(self.temperature),
+            guidance: other.guidance.or(self.guidance),
+        }
+    }
+
+    /// Checks the values that are set (the message names the knob).
+    pub fn check(&self) -> Result<()> {
+        self.temperature.map_or(Ok(()), crate::policy::check_temperature)?;
+        self.guidance.map_or(Ok(()), crate::policy::check_guidance)
+    }
 }
 
 /// The `[reward]` table: what [`TaskSettings::reward_options`] sets.
@@ -147,12 +200,26 @@ pub fn task_settings(kind: TaskKind) -> Result<TaskSettings> {
     for (field, rule) in [("target", s.eval.target), ("peg_target", s.eval.peg_target)] {
         rule.check().map_err(|e| Error::Invalid(format!("{name}: [eval] {field}: {e}")))?;
     }
+    for (m, knobs) in &s.method {
+        crate::methods::Method::parse(m).map_err(|e| Error::Invalid(format!("{name}: [method.{m}]: {e}")))?;
+        knobs.check().map_err(|e| Error::Invalid(format!("{name}: [method.{m}]: {e}")))?;
+    }
     s.source = name;
     Ok(s)
 }
 
 impl TaskSettings {
-    /// [`PolicyOptions::default`] with this task's values.
+    /// The `[policy]` table with `method`'s own `[method.<name>]` values over it.
+    pub fn policy_of(&self, method: crate::methods::Method) -> PolicyDefaults {
+        self.method.get(method.name()).map_or_else(|| self.policy.clone(), |k| k.apply(self.policy.clone()))
+    }
+
+    /// [`Self::policy_options`] for `method`: with its `[method.<name>]` values.
+    pub fn policy_options_for(&self, method: crate::methods::Method) -> PolicyOptions {
+        Self { policy: self.policy_of(method), ..self.clone() }.policy_options()
+    }
+
+    /// [`PolicyOptions::default`] with this task's `[policy]` values (no method's own).
     pub fn policy_options(&self) -> PolicyOptions {
         let p = &self.policy;
         let mut o = PolicyOptions { settings: Some(self.source.clone()), ..PolicyOptions::default() };

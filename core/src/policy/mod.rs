@@ -231,6 +231,9 @@ pub fn train_scored(
     if opts.select.is_some() != scorer.is_some() {
         return Err(Error::Invalid("checkpoint selection needs both --select and a scorer".into()));
     }
+    if opts.select.is_some() {
+        project.refuse_test_split("checkpoint selection (--select)")?;
+    }
     let selection = match &opts.select {
         Some(Selection { episodes, target: Some(t) }) => Some((*episodes, t.clone())),
         Some(_) => {

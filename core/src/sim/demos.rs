@@ -121,6 +121,58 @@ pub struct ModeSummary {
 pub struct DemoSummary {
     pub modes: Vec<ModeSummary>,
     pub total: ModeSummary,
+    /// When each event happens, over the demos that have it.
+    pub events: Vec<EventSteps>,
+}
+
+/// The steps at which one event happens across demos: the `k`-th event of a kind in an episode
+/// ("grasped bread #1": the episode's first grasp, of whichever object).
+#[derive(Clone, Debug, PartialEq)]
+pub struct EventSteps {
+    /// "grasped #1", "released #2", ... (kind and ordinal within the episode).
+    pub event: String,
+    /// Demos that have it.
+    pub count: usize,
+    pub min: usize,
+    /// The lower and upper quartiles (nearest rank).
+    pub q25: usize,
+    pub median: usize,
+    pub q75: usize,
+    pub max: usize,
+}
+
+/// Per (event kind, ordinal) the min, median and max step over `episodes`, in order of first
+/// appearance by median step.
+pub fn event_steps(episodes: &[Episode]) -> Vec<EventSteps> {
+    let mut steps: BTreeMap<String, Vec<usize>> = BTreeMap::new();
+    for e in episodes {
+        let mut seen: BTreeMap<String, usize> = BTreeMap::new();
+        for ev in &e.meta.events {
+            let kind =
+                serde_json::to_value(ev.kind).ok().and_then(|v| v.as_str().map(str::to_owned)).unwrap_or_default();
+            let k = seen.entry(kind.clone()).or_insert(0);
+            *k += 1;
+            steps.entry(format!("{kind} #{k}")).or_default().push(ev.step);
+        }
+    }
+    let mut out: Vec<EventSteps> = steps
+        .into_iter()
+        .map(|(event, mut s)| {
+            s.sort_unstable();
+            let q = |f: f64| s[((s.len() - 1) as f64 * f).round() as usize];
+            EventSteps {
+                event,
+                count: s.len(),
+                min: s[0],
+                q25: q(0.25),
+                median: q(0.5),
+                q75: q(0.75),
+                max: s[s.len() - 1],
+            }
+        })
+        .collect();
+    out.sort_by_key(|e| (e.median, e.event.clone()));
+    out
 }
 
 fn intended(ep: &Episode) -> bool {
@@ -161,5 +213,5 @@ pub fn summarize(episodes: &[Episode]) -> DemoSummary {
     }
     let modes = groups.into_iter().map(|(m, eps)| summarize_group(m.to_owned(), &eps)).collect();
     let all: Vec<&Episode> = episodes.iter().collect();
-    DemoSummary { modes, total: summarize_group("all".into(), &all) }
+    DemoSummary { modes, total: summarize_group("all".into(), &all), events: event_steps(episodes) }
 }

@@ -15,7 +15,8 @@ pub mod world;
 use std::path::Path;
 
 pub use demos::{
-    DemoSummary, ModeSummary, demo_seed, generate_demos, generate_demos_mix, one_demo, one_demo_mix, summarize,
+    DemoSummary, EventSteps, ModeSummary, demo_seed, event_steps, generate_demos, generate_demos_mix, one_demo,
+    one_demo_mix, summarize,
 };
 pub use episode_loop::{EpisodeRecorder, run_episode};
 pub use mujoco_rs::prelude::{MjData, MjModel};

@@ -1,12 +1,30 @@
 //! The localization figure: per axis, the steps from its event to its largest |g_t| in episodes A
-//! and B, and the mean distance over the project.
+//! and B, and the mean distance over the project, with the chance levels of its shares.
 
 use egui_plot::{Bar, BarChart, Legend, Plot};
 
 use super::InspectView;
 use super::curves_ui::{COLOR_A, COLOR_B};
 use crate::workspace::Workspace;
-use fpl_core::eval::localization::episode_measures;
+use fpl_core::data::EpisodeMeta;
+use fpl_core::eval::chance::{ChanceLevels, chance_levels, split_by_pairs};
+use fpl_core::eval::localization::{WINDOW, episode_measures};
+
+/// The chance levels of the current model over the project's episodes, and what they depend on
+/// (the model, the number of active pairs and of episodes), so they are computed once, not every frame.
+pub(super) struct ChanceCache {
+    key: (String, usize, usize),
+    levels: ChanceLevels,
+}
+
+/// The chance levels of `m` over the episodes it has curves of, the timing-only medians over the
+/// episodes in the workspace's training pairs (active and not stale).
+fn chance_of(m: &crate::inspect::ModelCurves, ws: &Workspace) -> ChanceLevels {
+    let pairs = ws.active_pairs.iter().filter(|p| !ws.project.is_stale(p));
+    let (training, _) = split_by_pairs(ws.project.episodes(), pairs);
+    let scored: Vec<&EpisodeMeta> = ws.project.episodes().iter().filter(|e| m.curves.contains_key(&e.id)).collect();
+    chance_levels(&scored, &training, m.axes(), m.stride(), WINDOW)
+}
 
 /// Offset of episode `id` on axis `i` of the current model.
 fn offset(view: &InspectView, ws: &Workspace, id: Option<&String>, i: usize) -> Option<i64> {
@@ -18,16 +36,22 @@ fn offset(view: &InspectView, ws: &Workspace, id: Option<&String>, i: usize) -> 
 }
 
 impl InspectView {
-    pub(super) fn localization_ui(&self, ui: &mut egui::Ui, ws: &Workspace) {
+    pub(super) fn localization_ui(&mut self, ui: &mut egui::Ui, ws: &Workspace) {
         ui.heading("Localization");
-        let Some(m) = &self.model else {
+        let Some(m) = self.model.clone() else {
             ui.weak("no model");
             return;
         };
+        let key = (m.name().to_owned(), ws.active_pairs.len(), ws.project.episodes().len());
+        if self.chance.as_ref().is_none_or(|c| c.key != key) {
+            self.chance = Some(ChanceCache { levels: chance_of(&m, ws), key });
+        }
+        let Some(chance) = self.chance.as_ref().map(|c| &c.levels) else { return };
         ui.weak(
             "steps from the axis's event to its largest |g| (+ = after); over the project: the mean \
              offset, the share of |g| within 10 steps of the event, and the share of the two objects' \
-             handling-window |g| on the right object",
+             handling-window |g| on the right object; below each axis its chance levels: uniform g · \
+             peak at the median event step of the labelled episodes",
         );
         let cell = |d: Option<i64>| d.map_or_else(|| "-".to_owned(), |d| format!("{d:+}"));
         let mut bars = [Vec::new(), Vec::new(), Vec::new()];
@@ -52,6 +76,16 @@ impl InspectView {
                 let pct = |v: Option<f64>| v.map_or_else(|| "-".to_owned(), |v| format!("{:.0}%", 100.0 * v));
                 ui.label(pct(loc.mean_event_share()));
                 ui.label(pct(loc.mean_handling_share()));
+                ui.end_row();
+                let (u, t) = (&chance.uniform[i], &chance.timing[i]);
+                let both = |u: Option<f64>, t: Option<f64>| format!("{} · {}", pct(u), pct(t));
+                ui.weak("  chance");
+                ui.weak(chance.medians[i].map_or_else(|| "-".to_owned(), |s| format!("step {s}")));
+                ui.label("");
+                ui.label("");
+                ui.weak(if t.n > 0 { format!("- · {:.1}", t.mean_abs) } else { "-".into() });
+                ui.weak(both(u.event_share, t.mean_event_share()));
+                ui.weak(both(u.handling_share, t.mean_handling_share()));
                 ui.end_row();
                 let x = i as f64;
                 if let Some(a) = a {

@@ -67,6 +67,9 @@ pub struct InspectView {
     pub message: Option<String>,
     #[serde(skip)]
     models: Vec<String>,
+    /// The Localization panel's chance levels, for the model and the pairs they were computed for.
+    #[serde(skip)]
+    chance: Option<localization_ui::ChanceCache>,
     /// Where the last frame drew each axis plot, and its step scale (tests drag the cursor here).
     #[serde(skip)]
     plots: Vec<(egui::Rect, egui_plot::PlotTransform)>,

@@ -17,6 +17,7 @@ pub mod lock;
 pub mod plan;
 mod prepare;
 mod report;
+pub mod tune;
 mod unit;
 
 use std::path::{Path, PathBuf};
@@ -28,8 +29,8 @@ pub use prepare::{StageStamp, confirm_axes};
 pub use report::{Row, correlation, mean_se, rows, table_markdown, write_reports};
 pub use unit::{EpisodeSummary, EvalResult, UnitResult};
 
-use crate::data::TaskKind;
-use crate::methods::Method;
+use crate::data::{Split, TaskKind};
+use crate::methods::{Method, PolicyKnobs};
 use crate::sim::expert::DemoMix;
 use crate::{Error, Result};
 
@@ -56,6 +57,14 @@ pub struct ExperimentConfig {
     /// read as the placed mix they were run with).
     #[serde(default)]
     pub mix: DemoMix,
+    /// Which data seeds the run uses: seed i is `split.seed(i)` (configs saved before the field
+    /// ran on seeds 0, 1, ...: dev).
+    #[serde(default)]
+    pub split: Split,
+    /// Policy knobs set for every method over the task's settings file (a tuning grid's point);
+    /// empty in a reported run, where each method has its file's own values.
+    #[serde(default, skip_serializing_if = "PolicyKnobs::is_empty")]
+    pub knobs: PolicyKnobs,
 }
 
 impl ExperimentConfig {
@@ -73,13 +82,30 @@ impl ExperimentConfig {
             reward_epochs: 50,
             history: Vec::new(),
             mix: DemoMix::Handling,
+            split: Split::Dev,
+            knobs: PolicyKnobs::default(),
         }
+    }
+
+    /// The policy settings `method` trains and samples with on `task`: the task's file, the
+    /// method's own table in it, then this run's knobs.
+    pub fn policy_of(&self, task: TaskKind, method: Method) -> Result<crate::methods::PolicyDefaults> {
+        Ok(self.knobs.apply(crate::methods::task_settings(task)?.policy_of(method)))
+    }
+
+    /// The data seeds of the run, in order: `seeds` seeds from the start of its split.
+    pub fn data_seeds(&self) -> Vec<usize> {
+        (0..self.seeds).map(|i| self.split.seed(i) as usize).collect()
     }
 
     /// Checks the settings; errors say which one is wrong.
     pub fn validate(&self) -> Result<Vec<Method>> {
         if self.seeds == 0 {
             return Err(Error::Invalid("--seeds must be at least 1".into()));
+        }
+        let room = self.split.range().end - self.split.range().start;
+        if self.seeds as u64 > room {
+            return Err(Error::Invalid(format!("--seeds {}: the {} split has {room} seeds", self.seeds, self.split)));
         }
         if self.tasks.is_empty() {
             return Err(Error::Invalid("no task to run".into()));
@@ -95,6 +121,7 @@ impl ExperimentConfig {
         if self.demos.is_some_and(|d| d < 2) || self.pairs == Some(0) {
             return Err(Error::Invalid("--demos must be at least 2 and --pairs at least 1".into()));
         }
+        self.knobs.check().map_err(|e| Error::Invalid(format!("knobs: {e}")))?;
         let methods = self.methods.iter().map(|m| Method::parse(m)).collect::<Result<Vec<_>>>()?;
         if methods.is_empty() {
             return Err(Error::Invalid("no method to run".into()));
@@ -162,7 +189,7 @@ pub fn run(out: &Path, config: &ExperimentConfig, jobs: usize, log: &(dyn Fn(&st
     let started_unix_ms = crate::data::now_unix_ms();
     let computed = std::sync::atomic::AtomicUsize::new(0);
     let groups: Vec<(TaskKind, usize)> =
-        config.tasks.iter().flat_map(|&t| (0..config.seeds).map(move |s| (t, s))).collect();
+        config.tasks.iter().flat_map(|&t| config.data_seeds().into_iter().map(move |s| (t, s))).collect();
     let next = std::sync::atomic::AtomicUsize::new(0);
     let failure: std::sync::Mutex<Option<Error>> = std::sync::Mutex::new(None);
     // More jobs than groups still help: the extra ones take units of the running groups.
@@ -245,7 +272,7 @@ pub fn collect(out: &Path, plan: &Plan) -> (Vec<UnitResult>, Vec<String>) {
     let methods: Vec<Method> = plan.config.validate().unwrap_or_default();
     for &task in &plan.config.tasks {
         for &m in &methods {
-            for seed in 0..plan.config.seeds {
+            for seed in plan.config.data_seeds() {
                 match unit::load(&unit::unit_path(out, task, seed, m)) {
                     Some(r) => results.push(r),
                     None => missing.push(plan::unit_id(task, seed, m)),

@@ -65,8 +65,9 @@ pub fn plan(config: &ExperimentConfig) -> Result<Plan> {
     for &method in &methods {
         for &task in &config.tasks {
             let settings = crate::methods::task_settings(task)?;
-            let (policy, reward, eval) = (settings.policy, settings.reward, settings.eval);
-            for seed in 0..config.seeds {
+            let policy = config.policy_of(task, method)?;
+            let (reward, eval) = (settings.reward, settings.eval);
+            for seed in config.data_seeds() {
                 let mut inputs = serde_json::json!({
                     "task": task.name(),
                     "seed": seed,

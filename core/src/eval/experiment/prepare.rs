@@ -96,6 +96,7 @@ pub fn labelled_project(
     }
     let started = std::time::Instant::now();
     let mut project = Project::create(dir, task)?;
+    project.set_demo_seed(Some(spec.seed))?;
     project.add_episodes(episodes)?;
     let mut phases = Vec::new();
     if labels != Labels::None {

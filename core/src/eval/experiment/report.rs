@@ -119,6 +119,7 @@ pub fn table_markdown(results: &[UnitResult]) -> String {
             cell(&g, sq, "inverted", m.name(), "throughput", 2)
         );
     }
+    s += &margins_markdown(results);
     for (eval, title) in [("normal", "Bimodal Square, standard direction"), ("inverted", "Bimodal Square, inverted")] {
         if !results.iter().any(|r| r.task == sq) {
             break;
@@ -172,6 +173,68 @@ pub fn table_markdown(results: &[UnitResult]) -> String {
         }
         s += "\nThe axis columns are the mean ground-truth value over rollouts, higher is better on each: order +1 \
               bread first, -1 can first; placed 1 or 0; dropped +1 placed gently, -1 placed by a drop, 0 not placed.\n";
+    }
+    s
+}
+
+/// One headline column's per-seed values of `method` (seed order).
+fn per_seed(results: &[UnitResult], task: TaskKind, eval: &str, metric: &str, method: &str) -> Vec<(usize, f64)> {
+    let mut v: Vec<(usize, f64)> = rows(results)
+        .into_iter()
+        .filter(|r| r.task == task && r.eval == eval && r.metric == metric && r.method == method)
+        .map(|r| (r.seed, r.value))
+        .collect();
+    v.sort_by_key(|(s, _)| *s);
+    v
+}
+
+/// FPL's margin over the best other method on each headline column: the mean of the per-seed
+/// differences (the methods share each seed's data) with its standard error, and whether it
+/// exceeds two standard errors. Empty without FPL and another method.
+pub fn margins_markdown(results: &[UnitResult]) -> String {
+    let columns = [
+        (TaskKind::ObjectRearrangement, "normal", "success", "Object rearrangement success"),
+        (TaskKind::BimodalSquare, "normal", "throughput", "Bimodal square throughput"),
+        (TaskKind::BimodalSquare, "inverted", "throughput", "Bimodal square inverted throughput"),
+    ];
+    let fpl = Method::Fpl.name();
+    let mut found: Vec<(&str, &str, f64, f64, usize)> = Vec::new();
+    for (task, eval, metric, title) in columns {
+        let ours = per_seed(results, task, eval, metric, fpl);
+        if ours.is_empty() {
+            continue;
+        }
+        let mean_of = |v: &[(usize, f64)]| v.iter().map(|(_, x)| x).sum::<f64>() / v.len().max(1) as f64;
+        let best = Method::ALL
+            .into_iter()
+            .filter(|m| *m != Method::Fpl)
+            .map(|m| (m, per_seed(results, task, eval, metric, m.name())))
+            .filter(|(_, v)| !v.is_empty())
+            .max_by(|a, b| mean_of(&a.1).total_cmp(&mean_of(&b.1)));
+        let Some((m, theirs)) = best else { continue };
+        let diffs: Vec<f64> =
+            ours.iter().filter_map(|(seed, a)| theirs.iter().find(|(t, _)| t == seed).map(|(_, b)| a - b)).collect();
+        if let Some((d, se)) = mean_se(&diffs) {
+            found.push((title, m.label(), d, se, diffs.len()));
+        }
+    }
+    if found.is_empty() {
+        return String::new();
+    }
+    let mut s = String::from(
+        "\nFPL's margin over the best other method, per column: the mean of the per-seed differences ± its standard \
+         error (n = seeds both have).\n\n| Column | Best other | Margin | n | Beyond 2 s.e. |\n|---|---|---|---|---|\n",
+    );
+    let verdict = |d: f64, se: f64, n: usize| match (n, d > 2.0 * se) {
+        (0 | 1, _) => ("–", "cannot be judged from one seed"),
+        (_, true) => ("yes", "exceeds two standard errors"),
+        (_, false) => ("no", "does not exceed two standard errors"),
+    };
+    for &(title, best, d, se, n) in &found {
+        let _ = writeln!(s, "| {title} | {best} | {d:+.2} ± {se:.2} | {n} | {} |", verdict(d, se, n).0);
+    }
+    for &(title, best, d, se, n) in &found {
+        let _ = write!(s, "\n{title}: FPL's lead over {best} is {d:+.2} ± {se:.2}, which {}.\n", verdict(d, se, n).1);
     }
     s
 }

@@ -53,7 +53,11 @@ pub struct EvalResult {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct UnitResult {
     pub task: TaskKind,
+    /// The data seed (the experiment's seed i is `split.seed(i)`).
     pub seed: usize,
+    /// The split the seed belongs to (results saved before the field: dev).
+    #[serde(default)]
+    pub split: crate::data::Split,
     pub method: String,
     pub label: String,
     pub policy_id: String,
@@ -176,6 +180,7 @@ pub fn run_unit(
     Ok(UnitResult {
         task,
         seed,
+        split: config.split,
         method: method.name().into(),
         label: method.label().into(),
         policy_id: id,
@@ -215,7 +220,9 @@ fn stage_lock(dir: &Path, log: &mut dyn FnMut(&str)) -> Result<lock::Held> {
 
 /// The task's settings file (`methods::task_settings`), with the experiment's overrides.
 fn policy_options(config: &ExperimentConfig, task: TaskKind, seed: usize, method: Method) -> Result<PolicyOptions> {
-    let mut opts = crate::methods::task_settings(task)?.policy_options();
+    let settings = crate::methods::task_settings(task)?;
+    let mut opts =
+        crate::methods::TaskSettings { policy: config.policy_of(task, method)?, ..settings }.policy_options();
     opts.id = Some(method.name().into());
     opts.history.clone_from(&config.history);
     if let Some(steps) = config.policy_steps {
@@ -241,6 +248,7 @@ fn demos_project(
     }
     let t = Instant::now();
     let mut p = Project::create(dir, task)?;
+    p.set_demo_seed(Some(seed))?;
     p.add_episodes(&crate::sim::generate_demos_mix(task, n, seed, mix, &|_| {})?)?;
     let s =
         StageStamp { seconds: t.elapsed().as_secs_f64(), phases: vec![("demos".into(), t.elapsed().as_secs_f64())] };
@@ -319,6 +327,7 @@ fn filtered_project(
         r.meta.iteration = Some(1);
     }
     let mut p = Project::create(&dir, kind)?;
+    p.set_demo_seed(Some(seed as u64))?;
     p.add_episodes(episodes)?;
     p.add_episodes(&rollouts)?;
     let s = StageStamp {
@@ -329,7 +338,8 @@ fn filtered_project(
     Ok((p, Some(s)))
 }
 
-fn eval_one(
+/// Evaluates `policy` at `target` on the unit's evaluation seeds.
+pub(super) fn eval_one(
     policy: &FlowPolicy,
     id: &str,
     name: &str,

@@ -1,5 +1,6 @@
 //! Scripted experts that produce the paper's offline data (numbers from the facts file).
 
+mod pace;
 mod path;
 mod rearrange;
 mod square;

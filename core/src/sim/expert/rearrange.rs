@@ -1,11 +1,14 @@
 //! The Object Rearrangement expert: per object APPROACH 20, DESCEND 20, CLOSE 12, LIFT 26,
-//! a grasp check (REGRASP up to 3 attempts), TRANSIT 25, LOWER 15, RELEASE 6, RETREAT 10;
-//! order, object count, release height, missed grasps and what becomes of each object (placed,
-//! dropped in transit, put into the other compartment, put back) are drawn per demo.
+//! a grasp check (REGRASP up to 3 attempts), TRANSIT 25, LOWER 15, RELEASE 6, RETREAT 10 steps
+//! at the nominal pace, each varied per demo and per phase (approach and transit with their
+//! distance; `super::pace`); order, object count, release height, missed grasps and what becomes
+//! of each object (placed, dropped in transit, put into the other compartment, put back) are
+//! drawn per demo.
 
 use serde::{Deserialize, Serialize};
 
 use super::Expert;
+use super::pace::{Pace, dist};
 use super::path::{Path, to_action};
 use crate::rng::Rng;
 use crate::sim::rearrange::{BIN_FLOOR_Z, OBJECTS};
@@ -20,6 +23,9 @@ const MAX_ATTEMPTS: usize = 3;
 const PUT_BACK_H: f64 = 0.06;
 /// Steps the expert idles after its last object.
 const STEPS_AFTER: usize = 5;
+/// The distances (m) at which the approach and the transit take their nominal steps.
+const APPROACH_M: f64 = 0.35;
+const TRANSIT_M: f64 = 0.5;
 
 /// What the expert does with an object once it holds it.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -178,6 +184,7 @@ enum Phase {
 pub struct RearrangeExpert {
     plan: RearrangePlan,
     rng: Rng,
+    pace: Pace,
     path: Path,
     phase: Phase,
     /// Position in `plan.order`.
@@ -190,8 +197,9 @@ pub struct RearrangeExpert {
 
 impl RearrangeExpert {
     /// An expert for `plan`; `rng` draws the path jitter.
-    pub fn new(plan: RearrangePlan, rng: Rng) -> Self {
-        Self { plan, rng, path: Path::default(), phase: Phase::Start, k: 0, attempt: 0, idle: 0, pick: [0.0; 2] }
+    pub fn new(plan: RearrangePlan, mut rng: Rng) -> Self {
+        let pace = Pace::sample(&mut rng);
+        Self { plan, rng, pace, path: Path::default(), phase: Phase::Start, k: 0, attempt: 0, idle: 0, pick: [0.0; 2] }
     }
 
     fn object(&self) -> usize {
@@ -256,11 +264,20 @@ impl RearrangeExpert {
             Phase::Finished => return,
         };
         let from = self.path.last(hand);
+        let (pace, rng) = (&self.pace, &mut self.rng);
+        let n = f64::from(n);
+        let n = match next {
+            Phase::Approach => pace.motion(n, dist(from, to), APPROACH_M, rng),
+            Phase::Transit => pace.motion(n, dist(from, to), TRANSIT_M, rng),
+            Phase::Close | Phase::Release => pace.hold(n, rng),
+            _ => pace.phase(n, rng).max(1),
+        };
         match next {
-            Phase::Approach | Phase::Transit => self.path.bezier(from, to, grip, n, j, &mut self.rng),
+            Phase::Approach | Phase::Transit => self.path.bezier(from, to, grip, n, j, rng),
             _ => self.path.line(from, to, grip, n),
         }
-        self.path.wait(to, grip, 1);
+        let pause = Pace::pause(rng);
+        self.path.wait(to, grip, 1 + pause);
         self.phase = next;
     }
 }

@@ -1,10 +1,11 @@
 //! The Bimodal Square expert: picks the nut by its handle and puts it on a chosen peg, at a
-//! speed set by a speed factor (sf > 1 is slower). Timing after the reference collector:
-//! about 90 * sf + 120 steps.
+//! speed set by a speed factor (sf > 1 is slower). Timing after the reference collector, about
+//! 90 * sf + 120 steps, varied per demo and per phase (`super::pace`).
 
 use serde::{Deserialize, Serialize};
 
 use super::Expert;
+use super::pace::{Pace, dist};
 use super::path::{Path, to_action};
 use crate::data::{Outcome, Peg};
 use crate::rng::Rng;
@@ -16,6 +17,13 @@ const CLOSE: f64 = 1.0;
 /// Steps the expert keeps going after the nut is on a peg, so it settles and an annotator (or
 /// the reward model) sees it resting there.
 const STEPS_AFTER_PEG: usize = 20;
+/// The distances (m) at which the approach and the transit take their nominal steps: the hand's
+/// start to above the nut, and above the nut to above a peg, for a nut at the middle of its range.
+const APPROACH_M: f64 = 0.15;
+const TRANSIT_M: f64 = 0.38;
+/// The most steps from the start to the gripper's opening over the peg (the reference's sf-4
+/// demos take about 470).
+const MAX_TO_RELEASE: usize = 470;
 
 /// What one demo does: which peg, how slowly, how wobbly.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -68,19 +76,49 @@ impl SquareExpert {
         let insert = [above_peg[0], above_peg[1], 0.965];
         let retreat = [insert[0], insert[1], insert[2] + 0.12];
         let sf = self.plan.speed_factor;
-        let n = |base: f64| (base * sf) as usize;
         let j = self.plan.jitter_m;
+        let rng = &mut self.rng;
+        let pace = Pace::sample(rng);
+        let hand = task.hand_pos();
+        // Phase lengths: the reference collector's, times the speed factor where it had it, with
+        // this demo's pace, each phase's noise and the occasional pause (`Pace`): approach, wait,
+        // descend, wait, close, lift, wait, transit, pause, insert, open.
+        let mut n = [
+            pace.motion(40.0 * sf, dist(hand, above_nut), APPROACH_M, rng).max(1),
+            pace.phase(10.0 * sf, rng) + Pace::pause(rng),
+            pace.phase(30.0, rng).max(1),
+            pace.phase(5.0 * sf, rng),
+            pace.hold(15.0 * sf, rng),
+            pace.phase(30.0, rng).max(1),
+            pace.phase(20.0 * sf, rng) + Pace::pause(rng),
+            pace.motion(30.0, dist(above_nut, above_peg), TRANSIT_M, rng).max(1),
+            Pace::pause(rng),
+            pace.hold(25.0, rng),
+            pace.hold(3.0, rng),
+        ];
+        // The slowest demos keep to the reference's longest (sf 4: the nut on its peg by step
+        // 475), so every demo still places it within the evaluation horizon: the phases before
+        // the insertion shrink in proportion.
+        let total: usize = n.iter().sum();
+        if total > MAX_TO_RELEASE {
+            let fixed: usize = n[9] + n[10];
+            let f = (MAX_TO_RELEASE - fixed) as f64 / (total - fixed) as f64;
+            for k in n.iter_mut().take(9) {
+                *k = ((*k as f64 * f).floor() as usize).max(1);
+            }
+        }
         let mut p = Path::default();
-        p.line(task.hand_pos(), above_nut, OPEN, n(40.0).max(1));
-        p.wait(above_nut, OPEN, n(10.0));
-        p.bezier(above_nut, grasp, OPEN, 30, j, &mut self.rng);
-        p.wait(grasp, OPEN, n(5.0));
-        p.wait(grasp, CLOSE, n(15.0).max(1));
-        p.bezier(grasp, above_nut, CLOSE, 30, j, &mut self.rng);
-        p.wait(above_nut, CLOSE, n(20.0));
-        p.bezier(above_nut, above_peg, CLOSE, 30, j, &mut self.rng);
-        p.line(above_peg, insert, CLOSE, 25);
-        p.wait(insert, OPEN, 3);
+        p.line(hand, above_nut, OPEN, n[0]);
+        p.wait(above_nut, OPEN, n[1]);
+        p.bezier(above_nut, grasp, OPEN, n[2], j, rng);
+        p.wait(grasp, OPEN, n[3]);
+        p.wait(grasp, CLOSE, n[4]);
+        p.bezier(grasp, above_nut, CLOSE, n[5], j, rng);
+        p.wait(above_nut, CLOSE, n[6]);
+        p.bezier(above_nut, above_peg, CLOSE, n[7], j, rng);
+        p.wait(above_peg, CLOSE, n[8]);
+        p.line(above_peg, insert, CLOSE, n[9]);
+        p.wait(insert, OPEN, n[10]);
         p.line(insert, retreat, OPEN, 10);
         p.wait(retreat, OPEN, 150);
         p
