@@ -1,7 +1,9 @@
 //! The FPL policy on Bimodal Square (paper section 5): 200 demos, 100 oracle pairs, a reward
 //! model, and a reward-conditioned flow policy trained on every episode. Asserts success with
 //! "fast + right peg" (a combination no demo shows), steering to the left peg, a target switched
-//! mid-episode, and bit-identical reruns.
+//! mid-episode, bit-identical reruns, and FPL's throughput above BC's on the same project (the
+//! BC policy trained with BC's own settings from the file). The project is data seed
+//! `ACCEPTANCE_SEED` (1500, a test seed that no tuning used: `fpl_tests::labelled_project`).
 //!
 //! Everything is the task's default recipe, as `fpl experiment` and `fpl policy train` use it:
 //! the reward and policy settings of `core/src/methods/task_settings/bimodal-square.toml` (grip
@@ -60,6 +62,7 @@ fn fpl_policy_composes_and_steers_on_bimodal_square() {
     );
     assert!(m.success >= 0.9, "success {:.2} with target fast + right", m.success);
     let t1s = m.t1s.unwrap();
+    let fpl_throughput = m.throughput;
     // Composition: faster to the right peg than any right-peg demo (the fast demos are left-peg).
     assert!(t1s < fastest_right_demo, "T1S {t1s:.1} is not below the fastest right-peg demo's {fastest_right_demo}");
 
@@ -90,6 +93,20 @@ fn fpl_policy_composes_and_steers_on_bimodal_square() {
         switched_at = None;
     }
     assert!(switched >= 4, "only {switched} of 5 switched rollouts ended on the right peg");
+
+    // FPL above BC on the same project and evaluation seeds: BC (the demos, unconditioned) at
+    // its own settings from the file, FPL at fast + right.
+    let bc_recipe = fpl_core::methods::recipe(&project, fpl_core::methods::Method::Bc).unwrap();
+    let mut bc_opts = settings.policy_options_for(fpl_core::methods::Method::Bc);
+    bc_opts.id = Some("bc".into());
+    let bc = policy::train_on(&project, &bc_recipe, &bc_opts, &mut |_| true).unwrap();
+    let bc_m = eval_at(&bc.policy, "bc", &Target::zero(0), "bc");
+    println!("bc: {bc_m:?}");
+    assert!(
+        fpl_throughput > bc_m.throughput,
+        "FPL's throughput {fpl_throughput:.3} is not above BC's {:.3} on the same project",
+        bc_m.throughput
+    );
 
     // Determinism: same seed, same policy, same target -> identical rollout (also after reload).
     let a = run_rollout(task.as_mut(), pol, 42, &fast_right, &mut |_, _| None, &opts).unwrap();
