@@ -804,7 +804,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 width: width.unwrap_or(256),
                 n_blocks: blocks,
                 history,
-                ..settings.policy_options()
+                // A method with its own `[method.<name>]` table in the file trains with it.
+                ..fpl_core::methods::Method::parse(method.name())
+                    .map_or_else(|_| settings.policy_options(), |m| settings.policy_options_for(m))
             };
             opts.frames = frames.unwrap_or(opts.frames);
             if !(1..=fpl_core::policy::MAX_FRAMES).contains(&opts.frames) {

@@ -359,7 +359,9 @@ pub fn localize(
          (in some training pair); uniform chance spreads g evenly over the token steps\n",
         training.len()
     );
-    let names = (m.name(), other.as_ref().map(crate::inspect::ModelCurves::name));
+    // The compared model is named by the path given: two projects' models often share a name.
+    let compared = compare.map(|c| format!("compared: {c}"));
+    let names = (m.name(), compared.as_deref());
     for b in &blocks {
         out += &format!("\n## {}\n\n", b.label);
         out +=

@@ -275,6 +275,23 @@ mod tests {
     }
 
     #[test]
+    fn a_methods_own_table_overrides_the_policy_table_for_it_only() {
+        use crate::methods::Method;
+        let mut s = task_settings(TaskKind::BimodalSquare).unwrap();
+        let text = "grip_timer = false\ntemperature = 1.0\n";
+        s.method.insert("bc".into(), toml::from_str(text).unwrap());
+        let bc = s.policy_options_for(Method::Bc);
+        let fpl = s.policy_options_for(Method::Fpl);
+        assert!(!bc.grip_timer && bc.temperature.to_bits() == 1f32.to_bits());
+        assert_eq!(bc.clamp_inputs, s.policy.clamp_inputs, "an absent knob keeps the file's value");
+        assert_eq!((fpl.grip_timer, fpl.temperature.to_bits()), (s.policy.grip_timer, s.policy.temperature.to_bits()));
+        // Unknown knobs and out-of-range values are refused.
+        assert!(toml::from_str::<super::PolicyKnobs>("grip = true").is_err());
+        let bad: super::PolicyKnobs = toml::from_str("guidance = -1.0").unwrap();
+        assert!(bad.check().is_err());
+    }
+
+    #[test]
     fn target_rules_read_the_training_conditioning() {
         let col: Vec<f32> = (0..11).map(|i| i as f32).collect();
         assert_eq!(TargetRule::Quantile(0.9).value(&col, false).to_bits(), 9f32.to_bits());
