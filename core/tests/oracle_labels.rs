@@ -39,7 +39,9 @@ fn exact() -> OracleConfig {
 
 #[test]
 fn square_oracle_prefers_faster_and_right_peg() {
-    let fast_right = square(Peg::Right, 3.0, 1);
+    // Speed factors far enough apart that no demo's own pace (issue 48: up to +/-20%, each phase
+    // +/-25%) can reorder them.
+    let fast_right = square(Peg::Right, 1.5, 1);
     let slow_right = square(Peg::Right, 4.0, 2);
     let left = square(Peg::Left, 3.0, 3);
     let mut o = Oracle::new(TaskKind::BimodalSquare, exact());
@@ -49,7 +51,7 @@ fn square_oracle_prefers_faster_and_right_peg() {
     assert_eq!(verdict_on(&mut o, t, &fast_right, &slow_right, "right peg"), Verdict::Equal);
     assert_eq!(verdict_on(&mut o, t, &left, &fast_right, "right peg"), Verdict::B);
     // Same speed factor on both pegs: speed inside the Equal band.
-    let left_same = square(Peg::Left, 3.0, 1);
+    let left_same = square(Peg::Left, 1.5, 1);
     let dv = (axis_values(&left_same.meta)[0] - axis_values(&fast_right.meta)[0]).abs();
     assert!(dv < 0.015, "same speed factor, speed differs by {dv}");
     assert_eq!(verdict_on(&mut o, t, &left_same, &fast_right, "speed"), Verdict::Equal);

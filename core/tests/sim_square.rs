@@ -137,11 +137,20 @@ fn demo_distribution_has_the_compositionality_gap() {
         slowest_fast > fast_quartile,
         "every right-peg demo ({slowest_fast}+ steps) is slower than the fastest quarter of left-peg demos (<= {fast_quartile})"
     );
-    // Length 90 * sf + 118 to the first step on the peg (the reference collector's schedule), plus
-    // the 20 steps the expert then holds so the settled nut is seen.
-    for e in &demos {
-        let sf = e.meta.expert.as_ref().and_then(|v| v["speed_factor"].as_f64()).unwrap();
-        let expected = 90.0 * sf + 138.0;
-        assert!((e.meta.len as f64 - expected).abs() < 10.0, "length {} vs 90*sf+138 = {expected:.0}", e.meta.len);
-    }
+    // Length about 90 * sf + 118 to the first step on the peg (the reference collector's schedule),
+    // plus the 20 steps the expert then holds so the settled nut is seen; since issue 48 each
+    // demo's own pace and its phases' noise spread it (no clock), and the slowest still settle
+    // the nut within the 500-step horizon.
+    let residual: Vec<f64> = demos
+        .iter()
+        .map(|e| {
+            let sf = e.meta.expert.as_ref().and_then(|v| v["speed_factor"].as_f64()).unwrap();
+            e.meta.len as f64 - (90.0 * sf + 138.0)
+        })
+        .collect();
+    let n = residual.len() as f64;
+    let mean = residual.iter().sum::<f64>() / n;
+    let sd = (residual.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / n).sqrt();
+    assert!(mean.abs() < 30.0 && sd > 10.0, "length - (90*sf+138): mean {mean:.1}, sd {sd:.1}");
+    assert!(demos.iter().all(|e| e.meta.len <= 495), "a demo ran past the horizon's reach");
 }
