@@ -252,9 +252,7 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<String> {
             let grid_file = experiment::tune::Grid::read(grid)?;
             let tuned = experiment::tune::run(out, &settings.config()?, &grid_file, *jobs, &log)?;
             let mut text = experiment::tune::grid_markdown(&tuned);
-            let mut tasks: Vec<_> = tuned.chosen.iter().map(|c| c.0).collect();
-            tasks.dedup();
-            for task in tasks {
+            for task in tuned.tasks() {
                 text += &format!("\n{}", experiment::tune::chosen_toml(&tuned, task));
             }
             Ok(format!(

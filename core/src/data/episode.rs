@@ -106,6 +106,18 @@ pub enum EventKind {
     EnteredTarget,
 }
 
+impl EventKind {
+    /// The kind's name as files spell it ("grasped", "entered_target", ...).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Grasped => "grasped",
+            Self::Released => "released",
+            Self::OnPeg => "on_peg",
+            Self::EnteredTarget => "entered_target",
+        }
+    }
+}
+
 /// One event: at observation index `step`, `kind` happened to `object`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Event {

@@ -21,7 +21,7 @@
 use std::collections::HashSet;
 
 use super::localization::{
-    AxisLocalization, EpisodeMeasures, WINDOW, gather, handling_windows, localization_over, matching_event,
+    AxisLocalization, EpisodeMeasures, WINDOW, gather, handling_windows, localization_over, matching_event, mean,
 };
 use crate::data::{EpisodeMeta, PairRecord};
 use crate::reward::token_steps;
@@ -104,10 +104,6 @@ pub struct UniformChance {
     pub handling_share: Option<f64>,
     /// Episodes with a handling share (the axis is about one object and both were handled).
     pub handling_n: usize,
-}
-
-fn mean(v: &[f64]) -> Option<f64> {
-    (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
 }
 
 /// The uniform chance of every axis over `episodes`, the peak's at `window` steps.

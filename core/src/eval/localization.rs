@@ -63,7 +63,8 @@ impl AxisLocalization {
     }
 }
 
-fn mean(v: &[f64]) -> Option<f64> {
+/// The mean of `v` (None when empty).
+pub(super) fn mean(v: &[f64]) -> Option<f64> {
     (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
 }
 

@@ -146,11 +146,10 @@ pub struct EventSteps {
 pub fn event_steps(episodes: &[Episode]) -> Vec<EventSteps> {
     let mut steps: BTreeMap<String, Vec<usize>> = BTreeMap::new();
     for e in episodes {
-        let mut seen: BTreeMap<String, usize> = BTreeMap::new();
+        let mut seen: BTreeMap<&str, usize> = BTreeMap::new();
         for ev in &e.meta.events {
-            let kind =
-                serde_json::to_value(ev.kind).ok().and_then(|v| v.as_str().map(str::to_owned)).unwrap_or_default();
-            let k = seen.entry(kind.clone()).or_insert(0);
+            let kind = ev.kind.name();
+            let k = seen.entry(kind).or_insert(0);
             *k += 1;
             steps.entry(format!("{kind} #{k}")).or_default().push(ev.step);
         }

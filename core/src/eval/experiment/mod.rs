@@ -87,10 +87,10 @@ impl ExperimentConfig {
         }
     }
 
-    /// The policy settings `method` trains and samples with on `task`: the task's file, the
-    /// method's own table in it, then this run's knobs.
-    pub fn policy_of(&self, task: TaskKind, method: Method) -> Result<crate::methods::PolicyDefaults> {
-        Ok(self.knobs.apply(crate::methods::task_settings(task)?.policy_of(method)))
+    /// The policy settings `method` trains and samples with under the task's `settings`: the
+    /// file's `[policy]` table, the method's own table in it, then this run's knobs.
+    pub fn policy_of(&self, settings: &crate::methods::TaskSettings, method: Method) -> crate::methods::PolicyDefaults {
+        self.knobs.apply(settings.policy_of(method))
     }
 
     /// The data seeds of the run, in order: `seeds` seeds from the start of its split.
@@ -198,10 +198,6 @@ pub fn run(out: &Path, config: &ExperimentConfig, jobs: usize, log: &(dyn Fn(&st
     std::thread::scope(|scope| {
         for _ in 0..jobs {
             scope.spawn(move || {
-                // With several jobs, each job's candle work (its parallel maps, and its matrix
-                // products when RAYON_NUM_THREADS=1, as `fpl experiment` sets it) stays on its own
-                // thread instead of queueing in the global pool that all jobs share.
-                let pool = (jobs > 1).then(|| rayon::ThreadPoolBuilder::new().num_threads(1).build().ok()).flatten();
                 let failed = || failure_ref.lock().is_ok_and(|f| f.is_some());
                 let run = |units: &[&PlannedUnit]| match run_units(out, &plan_ref.config, units, jobs == 1, log) {
                     Ok(n) => {
@@ -235,10 +231,7 @@ pub fn run(out: &Path, config: &ExperimentConfig, jobs: usize, log: &(dyn Fn(&st
                         run(&rest);
                     }
                 };
-                match &pool {
-                    Some(p) => p.install(work),
-                    None => work(),
-                }
+                on_own_thread(jobs, work);
             });
         }
     });
@@ -255,6 +248,16 @@ pub fn run(out: &Path, config: &ExperimentConfig, jobs: usize, log: &(dyn Fn(&st
     });
     write_all_reports(out, &results, Some(&line))?;
     Ok(results)
+}
+
+/// Runs `work` on a one-thread pool of its own when `jobs` run at once: each job's candle work (its
+/// parallel maps, and its matrix products when RAYON_NUM_THREADS=1, as `fpl experiment` sets it)
+/// stays on its thread instead of queueing in the global pool that all jobs share.
+pub(crate) fn on_own_thread<R: Send>(jobs: usize, work: impl FnOnce() -> R + Send) -> R {
+    match (jobs > 1).then(|| rayon::ThreadPoolBuilder::new().num_threads(1).build().ok()).flatten() {
+        Some(pool) => pool.install(work),
+        None => work(),
+    }
 }
 
 /// Writes the reports and appends `line` (if any) to `wall_time.jsonl`, under the folder's

@@ -65,7 +65,7 @@ pub fn plan(config: &ExperimentConfig) -> Result<Plan> {
     for &method in &methods {
         for &task in &config.tasks {
             let settings = crate::methods::task_settings(task)?;
-            let policy = config.policy_of(task, method)?;
+            let policy = config.policy_of(&settings, method);
             let (reward, eval) = (settings.reward, settings.eval);
             for seed in config.data_seeds() {
                 let mut inputs = serde_json::json!({

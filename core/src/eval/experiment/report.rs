@@ -178,9 +178,9 @@ pub fn table_markdown(results: &[UnitResult]) -> String {
 }
 
 /// One headline column's per-seed values of `method` (seed order).
-fn per_seed(results: &[UnitResult], task: TaskKind, eval: &str, metric: &str, method: &str) -> Vec<(usize, f64)> {
-    let mut v: Vec<(usize, f64)> = rows(results)
-        .into_iter()
+fn per_seed(rows: &[Row], task: TaskKind, eval: &str, metric: &str, method: &str) -> Vec<(usize, f64)> {
+    let mut v: Vec<(usize, f64)> = rows
+        .iter()
         .filter(|r| r.task == task && r.eval == eval && r.metric == metric && r.method == method)
         .map(|r| (r.seed, r.value))
         .collect();
@@ -198,9 +198,10 @@ pub fn margins_markdown(results: &[UnitResult]) -> String {
         (TaskKind::BimodalSquare, "inverted", "throughput", "Bimodal square inverted throughput"),
     ];
     let fpl = Method::Fpl.name();
+    let rows = rows(results);
     let mut found: Vec<(&str, &str, f64, f64, usize)> = Vec::new();
     for (task, eval, metric, title) in columns {
-        let ours = per_seed(results, task, eval, metric, fpl);
+        let ours = per_seed(&rows, task, eval, metric, fpl);
         if ours.is_empty() {
             continue;
         }
@@ -208,7 +209,7 @@ pub fn margins_markdown(results: &[UnitResult]) -> String {
         let best = Method::ALL
             .into_iter()
             .filter(|m| *m != Method::Fpl)
-            .map(|m| (m, per_seed(results, task, eval, metric, m.name())))
+            .map(|m| (m, per_seed(&rows, task, eval, metric, m.name())))
             .filter(|(_, v)| !v.is_empty())
             .max_by(|a, b| mean_of(&a.1).total_cmp(&mean_of(&b.1)));
         let Some((m, theirs)) = best else { continue };

@@ -134,6 +134,21 @@ impl Grid {
         out
     }
 
+    /// The first sampling point: the one the training folders' own units are evaluated at.
+    fn first_sampling(&self) -> PolicyKnobs {
+        PolicyKnobs {
+            temperature: self.temperature.first().copied(),
+            guidance: self.guidance.first().copied(),
+            ..PolicyKnobs::default()
+        }
+    }
+
+    /// Whether `p` samples at [`Self::first_sampling`].
+    fn at_first_sampling(&self, p: &Point) -> bool {
+        let f = self.first_sampling();
+        (p.knobs.temperature, p.knobs.guidance) == (f.temperature, f.guidance)
+    }
+
     /// Whether `p` is scored for `method`: an unconditioned method only at the first guidance.
     pub fn applies(&self, p: &Point, method: Method) -> bool {
         method.conditioned() || p.knobs.guidance == self.guidance.first().copied()
@@ -146,6 +161,7 @@ pub struct Cell {
     pub task: TaskKind,
     pub method: String,
     pub point: String,
+    pub knobs: PolicyKnobs,
     pub per_seed: Vec<f64>,
     pub mean: f64,
     pub se: f64,
@@ -191,11 +207,7 @@ pub fn run(
     }
     let methods = base.validate()?;
     open_grid(out, grid)?;
-    let first_sampling = PolicyKnobs {
-        temperature: grid.temperature.first().copied(),
-        guidance: grid.guidance.first().copied(),
-        ..PolicyKnobs::default()
-    };
+    let first_sampling = grid.first_sampling();
     let mut units: Vec<Vec<UnitResult>> = Vec::new();
     for (k, t) in grid.training().iter().enumerate() {
         let config = ExperimentConfig { knobs: first_sampling.over(t), ..base.clone() };
@@ -207,7 +219,7 @@ pub fn run(
     // The units to evaluate again at each later sampling point.
     let mut todo: Vec<(&Point, &UnitResult)> = Vec::new();
     for p in &points {
-        if p.knobs.temperature == first_sampling.temperature && p.knobs.guidance == first_sampling.guidance {
+        if grid.at_first_sampling(p) {
             continue;
         }
         for u in &units[p.train] {
@@ -339,26 +351,27 @@ fn collect(
     methods: &[Method],
     units: &[Vec<UnitResult>],
 ) -> Result<Tuned> {
-    let points = grid.points();
     let mut cells = Vec::new();
     let mut chosen = Vec::new();
     for &task in &base.tasks {
         for &m in methods {
             let first = cells.len();
-            for p in points.iter().filter(|p| grid.applies(p, m)) {
+            for p in grid.points().into_iter().filter(|p| grid.applies(p, m)) {
                 let mut per_seed = Vec::new();
                 for u in units[p.train].iter().filter(|u| u.task == task && u.method == m.name()) {
-                    let at_first = p.knobs.temperature == grid.temperature.first().copied()
-                        && p.knobs.guidance == grid.guidance.first().copied();
-                    let evals = if at_first {
+                    let evals = if grid.at_first_sampling(&p) {
                         u.evals.clone()
                     } else {
-                        crate::data::read_json(&point_path(out, p, u), "tuning evaluation")?
+                        crate::data::read_json(&point_path(out, &p, u), "tuning evaluation")?
                     };
                     per_seed.push(score(task, &evals));
                 }
                 let (mean, se) = mean_se(&per_seed).unwrap_or((0.0, 0.0));
-                cells.push(Cell { task, method: m.name().into(), point: p.label(), per_seed, mean, se, chosen: false });
+                let (point, mut knobs) = (p.label(), p.knobs);
+                if !m.conditioned() {
+                    knobs.guidance = None;
+                }
+                cells.push(Cell { task, method: m.name().into(), point, knobs, per_seed, mean, se, chosen: false });
             }
             // The best mean; ties go to the earlier point.
             let mut best: Option<usize> = None;
@@ -369,16 +382,20 @@ fn collect(
             }
             if let Some(b) = best {
                 cells[b].chosen = true;
-                let p = points.iter().filter(|p| grid.applies(p, m)).nth(b - first).map(|p| p.knobs.clone());
-                let mut knobs = p.unwrap_or_default();
-                if !m.conditioned() {
-                    knobs.guidance = None;
-                }
-                chosen.push((task, m.name().to_owned(), knobs));
+                chosen.push((task, m.name().to_owned(), cells[b].knobs.clone()));
             }
         }
     }
     Ok(Tuned { cells, chosen })
+}
+
+impl Tuned {
+    /// The tasks that have a choice, in order.
+    pub fn tasks(&self) -> Vec<TaskKind> {
+        let mut tasks: Vec<TaskKind> = self.chosen.iter().map(|c| c.0).collect();
+        tasks.dedup();
+        tasks
+    }
 }
 
 /// `chosen.toml`'s text for `task`: one `[method.<name>]` table per method.
@@ -421,9 +438,7 @@ pub fn grid_markdown(tuned: &Tuned) -> String {
 fn write_reports(out: &Path, tuned: &Tuned) -> Result<()> {
     crate::data::write_json(&out.join("tuned.json"), tuned)?;
     crate::data::write_atomic(&out.join("grid.md"), grid_markdown(tuned).as_bytes())?;
-    let mut tasks: Vec<TaskKind> = tuned.chosen.iter().map(|c| c.0).collect();
-    tasks.dedup();
-    for task in tasks {
+    for task in tuned.tasks() {
         crate::data::write_atomic(
             &out.join(format!("chosen-{}.toml", task.name())),
             chosen_toml(tuned, task).as_bytes(),

@@ -221,8 +221,8 @@ fn stage_lock(dir: &Path, log: &mut dyn FnMut(&str)) -> Result<lock::Held> {
 /// The task's settings file (`methods::task_settings`), with the experiment's overrides.
 fn policy_options(config: &ExperimentConfig, task: TaskKind, seed: usize, method: Method) -> Result<PolicyOptions> {
     let settings = crate::methods::task_settings(task)?;
-    let mut opts =
-        crate::methods::TaskSettings { policy: config.policy_of(task, method)?, ..settings }.policy_options();
+    let policy = config.policy_of(&settings, method);
+    let mut opts = crate::methods::TaskSettings { policy, ..settings }.policy_options();
     opts.id = Some(method.name().into());
     opts.history.clone_from(&config.history);
     if let Some(steps) = config.policy_steps {
