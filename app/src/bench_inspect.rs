@@ -42,6 +42,7 @@ pub fn build_heads_model(dir: &Path, name: &str, n_axes: usize, stride: usize) -
             window: Some(64),
             position: fpl_core::reward::Position::default(),
             step_reward: fpl_core::reward::StepReward::default(),
+            axis_token: true,
         },
         stride,
         axes: axes.clone(),

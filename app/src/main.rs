@@ -426,9 +426,9 @@ struct RewardTrainArgs {
     /// the loss: favours curves that are flat except where something happens.
     #[arg(long, default_value_t = 0.0)]
     tv: f64,
-    /// The position code added to every token: slow removes the ripple from the per-step
-    /// rewards (better localized) at some cost in speed-axis accuracy (default: the project
-    /// task's settings file, core/src/methods/task_settings/<task>.toml).
+    /// The position code added to every token, the transformer's sinusoids slowed 16 or 64
+    /// times so that no channel ripples within an event (default: the project task's settings
+    /// file, core/src/methods/task_settings/<task>.toml).
     #[arg(long, value_enum)]
     position: Option<cli::args::PositionArg>,
     /// What each step's reward is: the increase of the head's value along the prefix, or the

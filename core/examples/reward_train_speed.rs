@@ -49,6 +49,7 @@ fn main() -> fpl_core::Result<()> {
         window: None,
         position: fpl_core::reward::Position::Sinusoid,
         step_reward: fpl_core::reward::StepReward::Increment,
+        axis_token: false,
     };
     let config = RewardConfig {
         net,

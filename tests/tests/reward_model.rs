@@ -1,5 +1,6 @@
 //! The reward model on generated episodes and oracle labels: held-out accuracy in both
-//! conditioning modes, standardisation, save/load, an unseen phrasing, and bad input.
+//! conditioning modes, standardisation, save/load, no ripple shared by every curve, an unseen
+//! phrasing, and bad input.
 #![allow(clippy::unwrap_used, reason = "test helpers outside #[test] functions")]
 
 use std::collections::HashMap;
@@ -7,6 +8,7 @@ use std::path::Path;
 
 use fpl_core::axes::{EmbeddingCache, PolicyAxes};
 use fpl_core::data::{PreferenceStore, Project, TaskKind};
+use fpl_core::eval::periodic::shared_periodic_share;
 use fpl_core::reward::{self, CondKey, Conditioning, RewardOptions, Sequences, accuracy, build_labels};
 
 fn labelled_project(dir: &Path, task: TaskKind, n_demos: usize, n_pairs: usize) -> (Project, EmbeddingCache) {
@@ -50,6 +52,16 @@ fn square_reward_ranks_held_out_pairs_in_text_and_heads_mode() {
         let id = project.episodes()[7].id.clone();
         let (_, r) = loaded.model.curves(&seqs, &[id.as_str()], &CondKey::Axis(0), table).unwrap().pop().unwrap();
         assert!((r - loaded.scores.returns[&id][0]).abs() < 1e-5, "{r} vs saved {}", loaded.scores.returns[&id][0]);
+
+        if mode == Conditioning::Text {
+            // The speed axis's curves follow each episode, not a ripple they all share (the
+            // sinusoidal position code's fast channels put one into every curve, in phase).
+            let speed = axis_index(&loaded.stats, &l, "speed");
+            let ids: Vec<&str> = project.episodes().iter().map(|m| m.id.as_str()).collect();
+            let curves = loaded.model.curves(&seqs, &ids, &CondKey::Axis(speed), table).unwrap();
+            let share = shared_periodic_share(curves.iter().map(|(g, _)| g.as_slice()), cfg.stride).unwrap();
+            assert!(share < 0.10, "speed axis: {:.1}% of its power is a ripple every episode shares", 100.0 * share);
+        }
 
         if mode == Conditioning::Text {
             // A phrasing never seen in training ranks the held-out speed pairs about as well.

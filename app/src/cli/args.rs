@@ -106,16 +106,16 @@ impl SplitArg {
 /// `fpl reward train --position`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum PositionArg {
-    /// The transformer's usual sinusoids (their fast channels ripple every g alike).
-    Sinusoid,
-    /// The same code 64 times slower: no period shorter than an episode.
+    /// The transformer's sinusoids 16 times slower: no period within an event (Bimodal Square).
+    Slow16,
+    /// 64 times slower: no period shorter than an episode (Object Rearrangement).
     Slow,
 }
 
 impl PositionArg {
     pub fn position(self) -> fpl_core::reward::Position {
         match self {
-            Self::Sinusoid => fpl_core::reward::Position::Sinusoid,
+            Self::Slow16 => fpl_core::reward::Position::Slow16,
             Self::Slow => fpl_core::reward::Position::Slow,
         }
     }

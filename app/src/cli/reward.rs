@@ -7,8 +7,8 @@ use std::path::Path;
 use anyhow::{Context as _, bail};
 use fpl_core::axes::{EmbeddingCache, PolicyAxes};
 use fpl_core::data::{EpisodeMeta, PreferenceStore, Project};
-use fpl_core::eval::chance;
 use fpl_core::eval::localization::{self, AxisLocalization};
+use fpl_core::eval::{chance, periodic};
 use fpl_core::reward::{self, CondKey, RewardOptions, Sequences};
 
 /// Makes sure every text the model needs (and `extra`) is embedded (cached in the project).
@@ -322,6 +322,7 @@ pub fn localize(
         scored: chance::scored(episodes, &training, m.axes(), &m.curves, m.stride(), window),
         compare: other.as_ref().map(|o| against(episodes, &m, o)),
     };
+    let ripple = periodic::axis_shares(&m.curves, m.axes().len(), m.stride());
     let blocks = [
         block(format!("all ({} episodes)", all.len()), &all),
         block(format!("held-out ({} episodes in no training pair)", held_out.len()), &held_out),
@@ -340,6 +341,11 @@ pub fn localize(
         };
         let mut out = of(&blocks[0]);
         out["held_out"] = of(&blocks[1]);
+        out["periodic_share"] = serde_json::json!({
+            "period_under_steps": periodic::PERIOD_STEPS,
+            "first_steps": periodic::SPAN_STEPS,
+            "axes": m.axes().iter().zip(&ripple).map(|(a, s)| serde_json::json!({ "axis": a, "share": s })).collect::<Vec<_>>(),
+        });
         return Ok(serde_json::to_string_pretty(&out)? + "\n");
     }
     let mut out = format!(
@@ -366,6 +372,15 @@ pub fn localize(
         out += &format!("\n## {}\n\n", b.label);
         out +=
             &if b.scored.episodes == 0 { "no episodes here\n".to_owned() } else { table(m.axes(), b, names, window) };
+    }
+    out += &format!(
+        "\nA ripple every episode shares: the share of the per-step reward's power in the mean curve over \
+         the episodes at periods under {} steps (first {} steps; 0% is none, a shared sine is 100%)\n",
+        periodic::PERIOD_STEPS,
+        periodic::SPAN_STEPS
+    );
+    for (axis, s) in m.axes().iter().zip(&ripple) {
+        out += &format!("  {axis}: {}\n", s.map_or_else(|| "–".into(), |v| format!("{:.1}%", 100.0 * v)));
     }
     out += "\nOffsets (peak step - event step), sorted, per axis (all episodes):\n";
     for (axis, l) in m.axes().iter().zip(&m.localization) {

@@ -1,7 +1,7 @@
 //! What the Inspect view shows, computed off the UI thread: a reward model with the per-step
 //! curves g_t of every episode of the project (read once from the model folder and kept in memory,
 //! so a new episode's curves are a lookup), the localization of each axis against the episode's
-//! events, and text probes scored live by the model.
+//! events and the ripple every episode's curve shares, and text probes scored live by the model.
 
 pub mod probe;
 
@@ -11,8 +11,8 @@ use fpl_core::data::Project;
 use fpl_core::reward::folder::{RewardStats, models_dir};
 use fpl_core::reward::{self, CondKey, LoadedReward, Sequences};
 
-use fpl_core::eval::localization;
 pub use fpl_core::eval::localization::AxisLocalization;
+use fpl_core::eval::{localization, periodic};
 pub use fpl_core::reward::token_steps;
 
 /// A reward model with the curves of the project's episodes.
@@ -30,6 +30,9 @@ pub struct ModelCurves {
     pub curves: HashMap<String, Vec<Vec<f32>>>,
     /// Per policy axis: how far the largest |g| lies from the axis's event, over the project.
     pub localization: Vec<AxisLocalization>,
+    /// Per policy axis: the share of its curves' power in a ripple every episode shares
+    /// ([`fpl_core::eval::periodic`]).
+    pub periodic: Vec<Option<f64>>,
 }
 
 impl ModelCurves {
@@ -43,7 +46,8 @@ impl ModelCurves {
         curves: HashMap<String, Vec<Vec<f32>>>,
     ) -> Self {
         let localization = localization::project_localization(project, &stats.axes, &curves, stride);
-        Self { name, stats, stride, text, reward: None, curves, localization }
+        let periodic = periodic::axis_shares(&curves, stats.axes.len(), stride);
+        Self { name, stats, stride, text, reward: None, curves, localization, periodic }
     }
 
     /// The model's name (folder under `models/`).
@@ -88,16 +92,18 @@ pub fn load_model(project: &Project, name: Option<&str>) -> Result<ModelCurves, 
         Ok(c) if !c.is_empty() => c,
         _ => recompute(project, &reward)?,
     };
-    let localization =
-        localization::project_localization(project, &reward.stats.axes, &curves, reward.model.config.stride);
+    let stride = reward.model.config.stride;
+    let localization = localization::project_localization(project, &reward.stats.axes, &curves, stride);
+    let periodic = periodic::axis_shares(&curves, reward.stats.axes.len(), stride);
     Ok(ModelCurves {
         name: reward.name.clone(),
         stats: reward.stats.clone(),
-        stride: reward.model.config.stride,
+        stride,
         text: reward.model.config.net.conditioning == reward::Conditioning::Text,
         reward: Some(reward),
         curves,
         localization,
+        periodic,
     })
 }
 

@@ -6,7 +6,8 @@
 //! checkpoint is chosen on them (training keeps the final EMA weights), so they are held out.
 //!
 //! [`localization`] (where each axis puts its credit against the episode's events) and [`chance`]
-//! (its chance levels, and the episodes held out of training) need no simulator and build
+//! (its chance levels, and the episodes held out of training) and [`periodic`] (the ripple every
+//! episode's curve shares) need no simulator and build
 //! everywhere, the web build included.
 
 pub mod chance;
@@ -17,6 +18,7 @@ pub mod iterate;
 pub mod localization;
 #[cfg(all(feature = "mujoco", not(target_arch = "wasm32")))]
 mod metrics;
+pub mod periodic;
 #[cfg(all(feature = "mujoco", not(target_arch = "wasm32")))]
 mod rollout;
 #[cfg(all(feature = "mujoco", not(target_arch = "wasm32")))]

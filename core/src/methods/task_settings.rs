@@ -104,11 +104,14 @@ impl PolicyKnobs {
 /// The `[reward]` table: what [`TaskSettings::reward_options`] sets.
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
+#[allow(clippy::struct_excessive_bools, reason = "independent training switches, each measured")]
 pub struct RewardDefaults {
     /// Train on Equal verdicts (soft label 1/2) instead of dropping them.
     pub ties: bool,
     /// The position code of the reward transformer's tokens.
     pub position: Position,
+    /// The axis as a token at the head of the sequence too (`NetConfig::axis_token`).
+    pub axis_token: bool,
     /// Refit on every pair after choosing the epoch count on the split (`RewardOptions::refit`).
     pub refit: bool,
     /// Keep the last epoch's weights instead of the best by validation accuracy.
@@ -240,6 +243,7 @@ impl TaskSettings {
         RewardOptions {
             ties: self.reward.ties,
             position: self.reward.position,
+            axis_token: self.reward.axis_token,
             refit: self.reward.refit,
             keep_last: self.reward.keep_last,
             ..base
@@ -268,8 +272,8 @@ mod tests {
             assert!(o.settings.unwrap().ends_with(&format!("{}.toml", s.task)));
             let r = s.reward_options(crate::reward::RewardOptions { epochs: 7, ..Default::default() });
             assert_eq!(
-                (r.ties, r.position, r.refit, r.keep_last, r.epochs),
-                (s.reward.ties, s.reward.position, s.reward.refit, s.reward.keep_last, 7)
+                (r.ties, r.position, r.axis_token, r.refit, r.keep_last, r.epochs),
+                (s.reward.ties, s.reward.position, s.reward.axis_token, s.reward.refit, s.reward.keep_last, 7)
             );
         }
     }

@@ -28,6 +28,7 @@ use crate::{Error, Result};
 
 /// Everything `fpl reward train` can set.
 #[derive(Clone, Debug)]
+#[allow(clippy::struct_excessive_bools, reason = "independent training switches")]
 pub struct RewardOptions {
     pub conditioning: Conditioning,
     pub epochs: usize,
@@ -41,6 +42,8 @@ pub struct RewardOptions {
     pub window: Option<usize>,
     /// The position code added to every token.
     pub position: Position,
+    /// The axis as a token at the head of the sequence too (`NetConfig::axis_token`).
+    pub axis_token: bool,
     /// What each step's reward is: the increase of the head's value, or the value itself.
     pub step_reward: StepReward,
     /// AdamW weight decay.
@@ -82,7 +85,8 @@ impl Default for RewardOptions {
             d_model: 64,
             n_layers: 2,
             window: None,
-            position: Position::Sinusoid,
+            position: Position::Slow16,
+            axis_token: false,
             step_reward: StepReward::Increment,
             weight_decay: 0.1,
             total_variation: 0.0,
@@ -144,6 +148,13 @@ pub fn train_project_until(
     text: &TextTable,
     progress: &mut dyn FnMut(&EpochReport) -> bool,
 ) -> Result<TrainedReward> {
+    if opts.window.is_some() && !opts.axis_token {
+        return Err(Error::Invalid(
+            "an attention window keeps the axis token in view, and this task's settings train without one \
+             (axis_token = false in its [reward] table)"
+                .into(),
+        ));
+    }
     let axes = PolicyAxes::load(project.root())?
         .ok_or_else(|| Error::NoPolicyAxes { project: project.root().to_path_buf() })?;
     let store = PreferenceStore::open(&project.prefs_path())?;
@@ -178,6 +189,7 @@ pub fn train_project_until(
             window: opts.window,
             position: opts.position,
             step_reward: opts.step_reward,
+            axis_token: opts.axis_token,
         },
         stride: seqs.stride,
         axes: axes.names().iter().map(|s| (*s).to_owned()).collect(),

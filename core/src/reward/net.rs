@@ -4,14 +4,15 @@
 //! [`StepReward::Value`], the head's value itself.
 //!
 //! Conditioning (one interface, two modes): in text mode the axis text's MiniLM embedding is
-//! projected to a token prepended to the sequence (every step can attend to it), added to every
-//! step's input, and mapped to the read-out head's weights (so nearby phrasings read out alike);
-//! in heads mode the token is a learned embedding per policy axis and the read-out head is per
-//! axis too (the paper's simulation setting).
+//! projected to a token added to every step's input (and, with [`NetConfig::axis_token`],
+//! prepended to the sequence, where every step can attend to it), and mapped to the read-out
+//! head's weights (so nearby phrasings read out alike); in heads mode the token is a learned
+//! embedding per policy axis and the read-out head is per axis too (the paper's simulation
+//! setting).
 //!
 //! Declared once on the layers of `crate::nn`: training (`step.rs`), scoring (`model.rs`) and the
 //! candle forward pass (the gradient test) all run [`RewardNet::forward`]. A batch is packed: each
-//! item's rows (its axis token, then one row per observation token) follow the previous item's,
+//! item's rows (its axis token if any, then one row per observation token) follow the previous item's,
 //! without padding; a step sees only its past, so nothing else would change its values.
 
 use serde::{Deserialize, Serialize};
@@ -55,6 +56,16 @@ pub struct NetConfig {
     /// [`StepReward::Increment`]).
     #[serde(default)]
     pub step_reward: StepReward,
+    /// Whether the axis is also a token at the head of the sequence, which every step attends to
+    /// (models saved before this field have one). Without it the axis reaches each step only
+    /// through its input: a step's attention then averages its own history, and a still start
+    /// gets a flat phi instead of one that drifts as the prefix outgrows the token.
+    #[serde(default = "yes")]
+    pub axis_token: bool,
+}
+
+fn yes() -> bool {
+    true
 }
 
 /// How the head's value phi_i at step i becomes the step's reward g_i; r = sum_i g_i either way.
@@ -79,18 +90,35 @@ impl StepReward {
     }
 }
 
-/// The position code added to the embedded tokens.
+/// The position code added to the embedded tokens: the transformer's sinusoids, (sin, cos) of
+/// pos * 10000^(-2i/d) / k, with k 1, 16 or 64 (the fastest channel's period 2 pi k tokens).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Position {
-    /// The transformer's usual sinusoids (periods from 2 pi tokens up): their fast channels put
-    /// the same ripple into every episode's per-step reward g, in phase, whatever happens.
+    /// k = 1 (fastest period about 6 tokens), the code of models saved before the others
+    /// existed: its fast channels put the same ripple into every episode's per-step reward g, in
+    /// phase, whatever happens (up to 79% of an axis's power on Bimodal Square, RESULTS.md). No
+    /// settings file trains with it; saved models that have it score as they were trained.
     #[default]
     Sinusoid,
-    /// The same code 64 times slower (the fastest period is about 400 tokens, longer than any
-    /// episode): position stays readable, and an episode whose observations do not change gets
-    /// a flat g.
+    /// k = 16: the fastest period is about 100 tokens (400 steps at stride 4), so no channel
+    /// oscillates within an event, and position stays readable along a Bimodal Square episode
+    /// (its speed axis ranks held-out pairs as with k = 1).
+    Slow16,
+    /// k = 64: the fastest period is about 400 tokens, longer than any episode; an episode whose
+    /// observations do not change gets a flat g.
     Slow,
+}
+
+impl Position {
+    /// How many times slower than the transformer's usual code.
+    pub fn slowdown(self) -> f64 {
+        match self {
+            Self::Sinusoid => 1.0,
+            Self::Slow16 => 16.0,
+            Self::Slow => 64.0,
+        }
+    }
 }
 
 /// What selects the axis of each item of a batch.
@@ -216,24 +244,28 @@ impl RewardNet {
         let x = o.apply(Add, &[&x, &i.pos])?;
         let c = o.apply(Rows::of(item_of_step), &[&tok])?;
         let x = o.apply(Add, &[&x, &c])?;
-        // Every item's rows: its axis token, then its steps.
-        let mut from = Vec::with_capacity(n + i.lens.iter().sum::<usize>());
+        // Every item's rows: its axis token (if the model has one), then its steps; `first[u]`
+        // is the row of item u's first step.
+        let lead = usize::from(self.cfg.axis_token);
+        let mut from = Vec::with_capacity(n * lead + i.lens.iter().sum::<usize>());
         let mut first = Vec::with_capacity(n);
         let mut s0 = 0;
         for (u, &l) in i.lens.iter().enumerate() {
+            if self.cfg.axis_token {
+                from.push((0, u));
+            }
             first.push(from.len());
-            from.push((0, u));
             from.extend((s0..s0 + l).map(|s| (1, s)));
             s0 += l;
         }
         let mut h = o.apply(Rows { from }, &[&tok, &x])?;
-        let lens: Vec<usize> = i.lens.iter().map(|l| l + 1).collect();
-        let mask = AttnMask::Prefixed { window: self.cfg.window };
+        let lens: Vec<usize> = i.lens.iter().map(|l| l + lead).collect();
+        let mask = if self.cfg.axis_token { AttnMask::Prefixed { window: self.cfg.window } } else { AttnMask::Causal };
         for b in &self.blocks {
             h = b.forward(o, &h, &lens, self.cfg.n_heads, mask)?;
         }
         // The read-out at the rows asked for (the final norm is per row).
-        let z = o.apply(Rows::of(i.read.iter().map(|&(u, t)| first[u] + 1 + t)), &[&h])?;
+        let z = o.apply(Rows::of(i.read.iter().map(|&(u, t)| first[u] + t)), &[&h])?;
         let z = o.apply(self.ln_f, &[&z])?;
         let items = i.read.iter().map(|&(u, _)| u);
         let (w, b) = match (&self.axis, &i.axis) {
@@ -272,13 +304,10 @@ pub fn per_step(phi: &[f32]) -> Vec<f32> {
     g
 }
 
-/// Positions 0..t of width d in `code`, row-major: (sin, cos) of pos * 10000^(-2i/d) / slow,
-/// slow 1 or 64.
+/// Positions 0..t of width d in `code`, row-major: (sin, cos) of pos * 10000^(-2i/d) / k, k
+/// [`Position::slowdown`].
 pub(super) fn position_values(code: Position, t: usize, d: usize) -> Vec<f32> {
-    let slow = match code {
-        Position::Sinusoid => 1.0,
-        Position::Slow => 64.0,
-    };
+    let slow = code.slowdown();
     let mut v = vec![0f32; t * d];
     for pos in 0..t {
         for i in 0..d / 2 {
@@ -301,7 +330,7 @@ mod tests {
     use crate::rng::Rng;
 
     /// The reward network over random small configurations (both conditioning modes, with and
-    /// without a window, one and two blocks, items of 1 to 7 tokens, read at random rows):
+    /// without a window, with and without the axis token, one and two blocks, items of 1 to 7 tokens, read at random rows):
     /// output and every gradient equal candle's.
     #[test]
     fn the_reward_network_matches_candle_autograd() {
@@ -322,6 +351,8 @@ mod tests {
                 window: (case % 3 == 2).then(|| rng.below(3)),
                 position: Position::Sinusoid,
                 step_reward: StepReward::Increment,
+                // Without the axis token (and no window) in a text and a heads case.
+                axis_token: !matches!(case, 1 | 3),
             };
             let mut p = Params::new();
             let net = RewardNet::new(&cfg, &mut p);

@@ -389,6 +389,15 @@ mod tests {
         position: Position,
         step_reward: StepReward,
     ) -> (RewardModel, Sequences, TextTable) {
+        setup_net(conditioning, position, step_reward, true)
+    }
+
+    fn setup_net(
+        conditioning: Conditioning,
+        position: Position,
+        step_reward: StepReward,
+        axis_token: bool,
+    ) -> (RewardModel, Sequences, TextTable) {
         let (obs_dim, text_dim) = (3, 6);
         let mut seqs = Sequences {
             stride: 1,
@@ -421,6 +430,7 @@ mod tests {
             window: None,
             position,
             step_reward,
+            axis_token,
         };
         let cfg = RewardConfig {
             net,
@@ -457,13 +467,24 @@ mod tests {
         bend / g.iter().map(|v| v.abs()).sum::<f32>().max(1e-12)
     }
 
-    /// An episode whose tokens never change, scored by an untrained model: with the usual
-    /// sinusoids g carries their ripple (a period of about 6 tokens), with the slow code it is
-    /// smooth (after the first few tokens, where attention still spreads over a short prefix).
+    /// An episode whose tokens never change, scored by an untrained model: under each task's
+    /// default code g is smooth (after the first few tokens, where attention still spreads over
+    /// a short prefix); under the transformer's usual sinusoids it carries their ripple (a period
+    /// of about 6 tokens), which is what the check guards against.
     #[test]
     fn an_episode_that_does_not_change_gets_a_smooth_g() {
-        for (position, smooth) in [(Position::Sinusoid, false), (Position::Slow, true)] {
-            let (model, mut seqs, text) = setup_with(Conditioning::Text, position, StepReward::Increment);
+        use crate::data::TaskKind;
+        let tasks = [TaskKind::BimodalSquare, TaskKind::ObjectRearrangement, TaskKind::Dataset];
+        let mut nets: Vec<(String, Position, bool, bool)> = tasks
+            .into_iter()
+            .map(|t| {
+                let r = crate::methods::task_settings(t).unwrap().reward;
+                (t.name().to_owned(), r.position, r.axis_token, true)
+            })
+            .collect();
+        nets.push(("the usual sinusoids".into(), Position::Sinusoid, true, false));
+        for (what, position, axis_token, smooth) in nets {
+            let (model, mut seqs, text) = setup_net(Conditioning::Text, position, StepReward::Increment, axis_token);
             let token: Vec<f32> = (0..seqs.width()).map(|i| 0.3 - 0.1 * i as f32).collect();
             seqs.tokens.insert("still".into(), token.repeat(100));
             let cond = CondKey::Text("fast".into());
@@ -471,9 +492,9 @@ mod tests {
             let g: Vec<f32> = phi.windows(2).skip(5).map(|w| w[1] - w[0]).collect();
             let r = roughness(&g);
             if smooth {
-                assert!(r < 0.15, "{position:?}: g wiggles (roughness {r}): {g:?}");
+                assert!(r < 0.15, "{what} ({position:?}, axis token {axis_token}): g wiggles (roughness {r}): {g:?}");
             } else {
-                assert!(r > 0.5, "{position:?}: the ripple this test guards against is gone? roughness {r}");
+                assert!(r > 0.5, "{what}: the ripple this test guards against is gone? roughness {r}");
             }
         }
     }

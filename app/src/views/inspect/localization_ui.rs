@@ -50,7 +50,8 @@ impl InspectView {
         ui.weak(
             "steps from the axis's event to its largest |g| (+ = after); over the project: the mean \
              offset, the share of |g| within 10 steps of the event, and the share of the two objects' \
-             handling-window |g| on the right object; below each axis its chance levels: uniform g · \
+             handling-window |g| on the right object, and the ripple every episode shares (the share of \
+             the curves' power in their mean at periods under 64 steps, first 256 steps); below each axis its chance levels: uniform g · \
              peak at the median event step of the labelled episodes",
         );
         let cell = |d: Option<i64>| d.map_or_else(|| "-".to_owned(), |d| format!("{d:+}"));
@@ -63,6 +64,7 @@ impl InspectView {
             ui.strong("project |d|");
             ui.strong("at event");
             ui.strong("right object");
+            ui.strong("ripple");
             ui.end_row();
             for (i, axis) in m.axes().iter().enumerate() {
                 let loc = &m.localization[i];
@@ -76,6 +78,7 @@ impl InspectView {
                 let pct = |v: Option<f64>| v.map_or_else(|| "-".to_owned(), |v| format!("{:.0}%", 100.0 * v));
                 ui.label(pct(loc.mean_event_share()));
                 ui.label(pct(loc.mean_handling_share()));
+                ui.label(m.periodic[i].map_or_else(|| "-".to_owned(), |v| format!("{:.1}%", 100.0 * v)));
                 ui.end_row();
                 let (u, t) = (&chance.uniform[i], &chance.timing[i]);
                 let both = |u: Option<f64>, t: Option<f64>| format!("{} · {}", pct(u), pct(t));
