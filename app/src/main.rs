@@ -116,6 +116,10 @@ enum Command {
         /// most-uncertain queue) instead of uniform pairs.
         #[arg(long)]
         uncertain: bool,
+        /// Share of the labels on axes that have an event (not speed) that carry marks: the
+        /// event's step in each episode of the pair that has it, off by N(0, 3^2) steps.
+        #[arg(long, default_value_t = 0.0)]
+        marks: f64,
     },
     /// The axis vocabulary, suggested synonym groups and the policy axes.
     Axes {
@@ -426,6 +430,10 @@ struct RewardTrainArgs {
     /// the loss: favours curves that are flat except where something happens.
     #[arg(long, default_value_t = 0.0)]
     tv: f64,
+    /// Weight of the marks in the loss: each marked episode's per-step reward mass pulled to
+    /// within 10 steps of its mark (no effect on labels without marks).
+    #[arg(long, default_value_t = fpl_core::reward::MARK_WEIGHT)]
+    mark_weight: f64,
     /// The position code added to every token, the transformer's sinusoids slowed 16 or 64
     /// times so that no channel ripples within an event (default: the project task's settings
     /// file, core/src/methods/task_settings/<task>.toml).
@@ -469,6 +477,7 @@ impl RewardTrainArgs {
             window: self.window,
             d_model: self.d_model,
             total_variation: self.tv,
+            mark_weight: self.mark_weight,
             position: self.position.map_or(base.position, cli::args::PositionArg::position),
             step_reward: self.step_reward.step_reward(),
             ties: self.ties.unwrap_or(base.ties),
@@ -716,13 +725,14 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             print!("{}", cli::demos::run_with(task.kind(), n, seed, &project, force, discard_labels, mix.mix())?);
             Ok(())
         }
-        Command::Annotate { oracle, pairs, project, single, mistake_rate, seed, uncertain } => {
+        Command::Annotate { oracle, pairs, project, single, mistake_rate, seed, uncertain, marks } => {
             if !oracle {
                 anyhow::bail!(
                     "interactive annotation happens in the workbench (run `fpl`); pass --oracle to label with the simulated annotator"
                 );
             }
-            let args = cli::annotate::AnnotateArgs { project: &project, pairs, single, mistake_rate, seed, uncertain };
+            let args =
+                cli::annotate::AnnotateArgs { project: &project, pairs, single, mistake_rate, seed, uncertain, marks };
             print!("{}", cli::annotate::run(&args)?);
             Ok(())
         }

@@ -191,7 +191,12 @@ fn project_with_speed_label(dir: &std::path::Path) -> fpl_core::data::Project {
             b: ids[1].clone(),
             started_unix_ms: 1,
             ended_unix_ms: 2,
-            labels: vec![fpl_core::data::AxisLabel { axis: "speed".into(), verdict: Verdict::A, seconds: 1.0 }],
+            labels: vec![fpl_core::data::AxisLabel {
+                axis: "speed".into(),
+                verdict: Verdict::A,
+                seconds: 1.0,
+                marks: Vec::new(),
+            }],
             submission: String::new(),
             content: Vec::new(),
         })

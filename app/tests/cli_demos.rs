@@ -48,6 +48,7 @@ fn replacing_labelled_demos_keeps_labels_only_where_the_episodes_stay_the_same()
         mistake_rate: 0.0,
         seed: 1,
         uncertain: false,
+        marks: 0.0,
     })
     .unwrap();
     let active = || PreferenceStore::open(&Project::open(&root).unwrap().prefs_path()).unwrap().active_pairs().len();

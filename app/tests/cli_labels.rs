@@ -16,6 +16,7 @@ fn oracle_labels_group_into_policy_axes_and_round_trip() {
         mistake_rate: 0.0,
         seed: 4,
         uncertain: false,
+        marks: 0.0,
     };
     let out = annotate::run(&args).unwrap();
     assert!(out.contains("appended 20 pairs (40 labels)"), "{out}");

@@ -41,6 +41,7 @@ fn labelled_and_trained(demos: &Path, root: &Path, single: bool) -> PathBuf {
             mistake_rate: 0.0,
             seed,
             uncertain: false,
+            marks: 0.0,
         };
         annotate::run(&args).unwrap();
         axes::run(root, true, None).unwrap();

@@ -30,6 +30,7 @@ fn policy_train_and_eval_commands() {
         mistake_rate: 0.0,
         seed: 1,
         uncertain: false,
+        marks: 0.0,
     })
     .unwrap();
     axes::run(&root, true, None).unwrap();

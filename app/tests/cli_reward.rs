@@ -17,6 +17,7 @@ fn labelled(dir: &std::path::Path, n: usize, demo_seed: u64, pairs: usize, label
         mistake_rate: 0.0,
         seed: label_seed,
         uncertain: false,
+        marks: 0.0,
     })
     .unwrap();
     root

@@ -15,7 +15,7 @@ fn pair(a: &str, b: &str, who: &str, axis: &str) -> PairRecord {
         b: b.into(),
         started_unix_ms: 1,
         ended_unix_ms: 2,
-        labels: vec![AxisLabel { axis: axis.into(), verdict: Verdict::B, seconds: 0.5 }],
+        labels: vec![AxisLabel { axis: axis.into(), verdict: Verdict::B, seconds: 0.5, marks: Vec::new() }],
         submission: String::new(),
         content: Vec::new(),
     }

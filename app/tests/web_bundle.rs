@@ -19,7 +19,7 @@ fn pair(a: &str, b: &str) -> PairRecord {
         b: b.into(),
         started_unix_ms: 1_700_000_000_000,
         ended_unix_ms: 1_700_000_004_000,
-        labels: vec![AxisLabel { axis: "speed".into(), verdict: Verdict::A, seconds: 2.5 }],
+        labels: vec![AxisLabel { axis: "speed".into(), verdict: Verdict::A, seconds: 2.5, marks: Vec::new() }],
         submission: String::new(),
         content: Vec::new(),
     }

@@ -35,6 +35,7 @@ fn main() -> fpl_core::Result<()> {
             cond: CondKey::Text(axes[i % 2].into()),
             axis: Some(i % 2),
             tie: false,
+            marks: Vec::new(),
         })
         .collect();
     let net = NetConfig {

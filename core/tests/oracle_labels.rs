@@ -34,7 +34,7 @@ fn verdict_on(oracle: &mut Oracle, task: TaskKind, a: &Episode, b: &Episode, axi
 }
 
 fn exact() -> OracleConfig {
-    OracleConfig { single: false, mistake_rate: 0.0, seed: 1 }
+    OracleConfig { single: false, mistake_rate: 0.0, seed: 1, marks: 0.0 }
 }
 
 #[test]
@@ -78,7 +78,8 @@ fn rearrangement_oracle_prefers_careful_placement() {
 fn mistakes_flip_verdicts_at_the_given_rate_and_wording_varies() {
     let a = square(Peg::Right, 3.0, 1);
     let b = square(Peg::Left, 3.0, 3);
-    let mut o = Oracle::new(TaskKind::BimodalSquare, OracleConfig { single: false, mistake_rate: 0.2, seed: 9 });
+    let mut o =
+        Oracle::new(TaskKind::BimodalSquare, OracleConfig { single: false, mistake_rate: 0.2, seed: 9, marks: 0.0 });
     let mut flips = 0;
     let mut wordings = std::collections::BTreeSet::new();
     for _ in 0..500 {
@@ -101,11 +102,17 @@ fn fpl_layout_round_trips_verdicts() {
             started_unix_ms: 100 + i,
             ended_unix_ms: 200 + i,
             labels: vec![
-                fpl_core::data::AxisLabel { axis: "speed".into(), verdict: Verdict::A, seconds: 1.25 },
+                fpl_core::data::AxisLabel {
+                    axis: "speed".into(),
+                    verdict: Verdict::A,
+                    seconds: 1.25,
+                    marks: Vec::new(),
+                },
                 fpl_core::data::AxisLabel {
                     axis: "placed it gently".into(),
                     verdict: [Verdict::B, Verdict::Equal][i as usize % 2],
                     seconds: 2.0,
+                    marks: Vec::new(),
                 },
             ],
             submission: String::new(),

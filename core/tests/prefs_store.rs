@@ -13,7 +13,7 @@ fn pair(a: &str, b: &str, axis: &str, v: Verdict) -> PairRecord {
         b: b.into(),
         started_unix_ms: 1,
         ended_unix_ms: 2,
-        labels: vec![AxisLabel { axis: axis.into(), verdict: v, seconds: 1.0 }],
+        labels: vec![AxisLabel { axis: axis.into(), verdict: v, seconds: 1.0, marks: Vec::new() }],
         submission: String::new(),
         content: Vec::new(),
     }

@@ -73,8 +73,8 @@ fn pair(i: usize) -> PairRecord {
         started_unix_ms: 1,
         ended_unix_ms: 2,
         labels: vec![
-            AxisLabel { axis: "speed".into(), verdict: Verdict::A, seconds: 1.0 },
-            AxisLabel { axis: "right peg".into(), verdict: Verdict::Equal, seconds: 0.5 },
+            AxisLabel { axis: "speed".into(), verdict: Verdict::A, seconds: 1.0, marks: Vec::new() },
+            AxisLabel { axis: "right peg".into(), verdict: Verdict::Equal, seconds: 0.5, marks: Vec::new() },
         ],
         submission: format!("sub-{i}"),
         content: Vec::new(),

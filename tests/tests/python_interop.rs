@@ -248,7 +248,7 @@ fn reward_trains_on_imported_state_and_labels_go_back_out_as_parquet() {
                 b: format!("demo_{b}"),
                 started_unix_ms: 1,
                 ended_unix_ms: 2,
-                labels: vec![AxisLabel { axis: "lifted it high".into(), verdict, seconds: 1.5 }],
+                labels: vec![AxisLabel { axis: "lifted it high".into(), verdict, seconds: 1.5, marks: Vec::new() }],
                 submission: String::new(),
                 content: project.content_of(&format!("demo_{a}"), &format!("demo_{b}")),
             })

@@ -159,7 +159,12 @@ impl Session {
             .rows
             .iter()
             .filter_map(|r| {
-                r.verdict.map(|v| AxisLabel { axis: r.text.trim().to_owned(), verdict: v, seconds: r.seconds })
+                r.verdict.map(|v| AxisLabel {
+                    axis: r.text.trim().to_owned(),
+                    verdict: v,
+                    seconds: r.seconds,
+                    marks: Vec::new(),
+                })
             })
             .collect();
         if labels.is_empty() {

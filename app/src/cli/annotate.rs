@@ -15,12 +15,17 @@ pub struct AnnotateArgs<'a> {
     pub seed: u64,
     /// Pairs the current reward model is least sure about first (as the workbench's queue).
     pub uncertain: bool,
+    /// Share of the labels on axes with an event that carry the event's step as a mark.
+    pub marks: f64,
 }
 
 /// Appends `pairs` oracle-labelled pairs; returns the report to print.
 pub fn run(args: &AnnotateArgs<'_>) -> anyhow::Result<String> {
     if !(0.0..=0.5).contains(&args.mistake_rate) {
         bail!("--mistake-rate must be in [0, 0.5], got {}", args.mistake_rate);
+    }
+    if !(0.0..=1.0).contains(&args.marks) {
+        bail!("--marks must be a share in [0, 1], got {}", args.marks);
     }
     let project = Project::open(args.project)?;
     if fpl_core::oracle::task_axes(project.task()).is_empty() {
@@ -41,13 +46,13 @@ pub fn run(args: &AnnotateArgs<'_>) -> anyhow::Result<String> {
     }
     let mut oracle = Oracle::new(
         project.task(),
-        OracleConfig { single: args.single, mistake_rate: args.mistake_rate, seed: args.seed },
+        OracleConfig { single: args.single, mistake_rate: args.mistake_rate, seed: args.seed, marks: args.marks },
     );
     let annotator = oracle.annotator_id();
     let already = store.active_pairs().iter().filter(|p| p.annotator == annotator).count();
     let pool: Vec<String> = episodes.iter().map(|m| m.id.clone()).collect();
     let bar = super::progress_bar(args.pairs as u64, "annotate");
-    let mut labels = 0;
+    let (mut labels, mut marked) = (0, 0);
     let seed = args.seed ^ already as u64;
     let scores = if args.uncertain {
         let s = crate::workspace::load_scores(args.project).map_err(anyhow::Error::msg)?;
@@ -65,6 +70,7 @@ pub fn run(args: &AnnotateArgs<'_>) -> anyhow::Result<String> {
     };
     let added = annotate_with(&project, &pool, &mut oracle, args.pairs, sampler, &mut |p| {
         labels += p.labels.len();
+        marked += p.labels.iter().filter(|l| !l.marks.is_empty()).count();
         bar.inc(1);
     })?;
     if added < args.pairs {
@@ -72,7 +78,8 @@ pub fn run(args: &AnnotateArgs<'_>) -> anyhow::Result<String> {
     }
     bar.finish_and_clear();
     report += &format!(
-        "appended {added} pairs ({labels} labels) by {annotator} to {}; the store holds {} active pairs\n",
+        "appended {added} pairs ({labels} labels{}) by {annotator} to {}; the store holds {} active pairs\n",
+        if marked > 0 { format!(", {marked} with marks") } else { String::new() },
         store.path().display(),
         store.active_pairs().len() + added
     );

@@ -78,6 +78,7 @@ pub fn reward(epochs: usize, export: Option<&std::path::Path>) -> anyhow::Result
         mistake_rate: 0.0,
         seed: 0,
         uncertain: false,
+        marks: 0.0,
     })?;
     super::axes::run(&root, true, None)?;
     let project = fpl_core::data::Project::open(&root)?;

@@ -122,7 +122,7 @@ async fn bundle(State(s): State<Arc<Served>>, headers: HeaderMap, Query(q): Quer
             let labels = p
                 .labels
                 .into_iter()
-                .map(|l| AxisLabel { axis: l.axis, verdict: Verdict::Equal, seconds: 0.0 })
+                .map(|l| AxisLabel { axis: l.axis, verdict: Verdict::Equal, seconds: 0.0, marks: Vec::new() })
                 .collect();
             StoreEntry::Pair(PairRecord {
                 id: p.id,
@@ -317,7 +317,7 @@ impl Served {
             if !l.seconds.is_finite() || l.seconds < 0.0 {
                 return Err(bad(format!("axis '{axis}': seconds must be a finite number >= 0")));
             }
-            labels.push(AxisLabel { axis: axis.to_owned(), verdict, seconds: l.seconds });
+            labels.push(AxisLabel { axis: axis.to_owned(), verdict, seconds: l.seconds, marks: Vec::new() });
         }
         let now = now_unix_ms();
         Ok(PairRecord {

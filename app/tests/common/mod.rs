@@ -54,6 +54,7 @@ pub fn labelled_project(dir: &Path, train: bool) {
         mistake_rate: 0.0,
         seed: 1,
         uncertain: false,
+        marks: 0.0,
     })
     .unwrap();
     axes::run(dir, true, None).unwrap();

@@ -5,11 +5,13 @@
 mod bert;
 #[cfg(feature = "encoder")]
 mod encoder;
+mod events;
 mod group;
 mod vocab;
 
 #[cfg(feature = "encoder")]
 pub use encoder::TextEncoder;
+pub use events::{EventMatch, OBJECTS, matching_event};
 pub use group::{DEFAULT_THRESHOLD, Group, guard_conflict, suggest_groups, words};
 pub use vocab::{EmbeddingCache, PolicyAxes, normalize, vocabulary};
 

@@ -122,6 +122,7 @@ mod tests {
                     axis: (*axis).into(),
                     verdict: *verdict,
                     seconds: *seconds,
+                    marks: Vec::new(),
                 })
                 .collect(),
             submission: String::new(),

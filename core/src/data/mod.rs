@@ -24,10 +24,12 @@ pub use episode::{
 pub use episode_io::{decode_episode, encode_episode};
 pub use fsutil::{fnv1a_bytes_hex, fnv1a_hex, read_json, write_atomic, write_json};
 pub use ids::{MAX_ID_LEN, check_id, id_problem};
-pub use prefs::{AxisLabel, PREFS_SCHEMA, PairRecord, StoreEntry, Verdict, new_submission_id, now_unix_ms, submitted};
+pub use prefs::{
+    AxisLabel, Mark, PREFS_SCHEMA, PairRecord, Side, StoreEntry, Verdict, new_submission_id, now_unix_ms, submitted,
+};
 #[cfg(all(feature = "mujoco", not(target_arch = "wasm32")))]
 pub(crate) use prefs_io::{csv_document, text_cell};
-pub use prefs_io::{export_csv, export_fpl_layout, import_fpl_layout, same_judgement};
+pub use prefs_io::{export_csv, export_fpl_layout, import_fpl_layout, marks_cell, same_judgement};
 pub use prefs_store::{
     LineProblem, PreferenceStore, active_pairs, id_number, next_id_number, parse_store, store_line, validate_pair,
 };

@@ -43,12 +43,43 @@ impl Verdict {
     }
 }
 
-/// One axis of one pair: the text as typed, the verdict, and the seconds it took to decide.
+/// One axis of one pair: the text as typed, the verdict, the seconds it took to decide, and
+/// where in the episodes it was decided (optional).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct AxisLabel {
     pub axis: String,
     pub verdict: Verdict,
     pub seconds: f32,
+    /// "This is where it happened": steps of episode A or B the annotator put on this axis
+    /// (none: the label says nothing about when; records written before marks read as none,
+    /// and a label without marks is written as before).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub marks: Vec<Mark>,
+}
+
+/// Which episode of a pair.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Side {
+    A,
+    B,
+}
+
+/// A step (or a span of steps, `step` to `end`) of one episode of a pair, marked on an axis.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Mark {
+    pub side: Side,
+    pub step: usize,
+    /// The span's last step (none: a single step).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub end: Option<usize>,
+}
+
+impl Mark {
+    /// The first and last step marked.
+    pub fn span(&self) -> (usize, usize) {
+        (self.step, self.end.unwrap_or(self.step).max(self.step))
+    }
 }
 
 /// A submitted pair.

@@ -1,13 +1,15 @@
 //! Preference import and export: the FPL reference layout (a folder per pair holding
 //! `preference.json` = {axis: "A" | "B" | "Equal"}; we add `pair.json` naming the episodes so the
-//! layout round-trips) and a flat CSV.
+//! layout round-trips) and a flat CSV. The reference's `preference.json` has no place for marks
+//! (the steps an annotator said it happened at): they travel in our `pair.json`, which the
+//! reference code does not read, so a pair exported there and trained on by it loses them.
 
 use std::collections::BTreeMap;
 use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use super::prefs::{AxisLabel, PairRecord, Verdict};
+use super::prefs::{AxisLabel, Mark, PairRecord, Side, Verdict};
 use super::write_json;
 use crate::{Error, Result};
 
@@ -24,6 +26,9 @@ struct PairInfo {
     /// Seconds to decide, per axis.
     #[serde(default)]
     seconds: BTreeMap<String, f32>,
+    /// Marks, per axis that has any.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    marks: BTreeMap<String, Vec<Mark>>,
 }
 
 /// Writes one folder per pair under `out`.
@@ -43,6 +48,7 @@ pub fn export_fpl_layout(pairs: &[&PairRecord], out: &Path) -> Result<usize> {
             started_unix_ms: p.started_unix_ms,
             ended_unix_ms: p.ended_unix_ms,
             seconds: p.labels.iter().map(|l| (l.axis.clone(), l.seconds)).collect(),
+            marks: p.labels.iter().filter(|l| !l.marks.is_empty()).map(|l| (l.axis.clone(), l.marks.clone())).collect(),
         };
         write_json(&dir.join("preference.json"), &prefs)?;
         write_json(&dir.join("pair.json"), &info)?;
@@ -81,7 +87,8 @@ pub fn import_fpl_layout(dir: &Path) -> Result<Vec<PairRecord>> {
                 return Err(Error::bad_file(&pref_path, "an axis text is empty"));
             }
             let seconds = info.seconds.get(&axis).copied().unwrap_or(0.0);
-            labels.push(AxisLabel { axis, verdict, seconds });
+            let marks = info.marks.get(&axis).cloned().unwrap_or_default();
+            labels.push(AxisLabel { axis, verdict, seconds, marks });
         }
         out.push(PairRecord {
             id: f.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
@@ -117,7 +124,19 @@ pub(crate) fn csv_document(header: &[&str], rows: impl IntoIterator<Item = Vec<S
     String::from_utf8(bytes).map_err(|e| Error::Invalid(format!("csv: {e}")))
 }
 
-/// One CSV row per label: pair, a, b, axis, verdict, annotator, seconds.
+/// A label's marks as one cell: "a:123 b:120-140" (side, step or first-last step), empty for none.
+pub fn marks_cell(marks: &[Mark]) -> String {
+    let one = |m: &Mark| {
+        let side = if m.side == Side::A { "a" } else { "b" };
+        match m.end {
+            Some(end) => format!("{side}:{}-{end}", m.step),
+            None => format!("{side}:{}", m.step),
+        }
+    };
+    marks.iter().map(one).collect::<Vec<_>>().join(" ")
+}
+
+/// One CSV row per label: pair, a, b, axis, verdict, annotator, seconds, marks ([`marks_cell`]).
 pub fn export_csv(pairs: &[&PairRecord]) -> Result<String> {
     let rows = pairs.iter().flat_map(|p| {
         p.labels.iter().map(|l| {
@@ -129,10 +148,11 @@ pub fn export_csv(pairs: &[&PairRecord]) -> Result<String> {
                 l.verdict.as_str().to_owned(),
                 text_cell(&p.annotator),
                 format!("{:.3}", l.seconds),
+                marks_cell(&l.marks),
             ]
         })
     });
-    csv_document(&["pair", "a", "b", "axis", "verdict", "annotator", "seconds"], rows)
+    csv_document(&["pair", "a", "b", "axis", "verdict", "annotator", "seconds", "marks"], rows)
 }
 
 /// True if `a` and `b` record the same judgement (ids and label order aside): used to skip
@@ -153,7 +173,7 @@ mod tests {
 
     #[test]
     fn csv_cells_that_a_spreadsheet_would_run_are_text() {
-        let axis = |axis: &str| AxisLabel { axis: axis.into(), verdict: Verdict::A, seconds: 1.0 };
+        let axis = |axis: &str| AxisLabel { axis: axis.into(), verdict: Verdict::A, seconds: 1.0, marks: Vec::new() };
         let p = PairRecord {
             id: "p-000001".into(),
             annotator: "@bob".into(),

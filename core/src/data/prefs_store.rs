@@ -404,7 +404,7 @@ mod tests {
             b: "demo-00001".into(),
             started_unix_ms: 1,
             ended_unix_ms: 2,
-            labels: vec![AxisLabel { axis: "speed".into(), verdict: Verdict::B, seconds: 1.0 }],
+            labels: vec![AxisLabel { axis: "speed".into(), verdict: Verdict::B, seconds: 1.0, marks: Vec::new() }],
             submission: crate::data::new_submission_id(),
             content: Vec::new(),
         };

@@ -63,7 +63,7 @@ pub fn export_lerobot(project: &Project, reward: Option<&LoadedReward>, out: &Pa
     let axes: Vec<String> = reward.map(|r| r.model.config.axes.clone()).unwrap_or_default();
     let (mut pair_id, mut ia, mut ib, mut axis, mut verdict, mut annotator) =
         (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
-    let (mut seconds, mut started) = (Vec::new(), Vec::new());
+    let (mut seconds, mut started, mut marks) = (Vec::new(), Vec::new(), Vec::new());
     let mut scores: Vec<Vec<Option<f32>>> = vec![Vec::new(); 2 * axes.len()];
     for p in &pairs {
         let (a, b) = (index_of(&p.a)?, index_of(&p.b)?);
@@ -77,6 +77,7 @@ pub fn export_lerobot(project: &Project, reward: Option<&LoadedReward>, out: &Pa
             verdict.push(verdict_name(l.verdict));
             annotator.push(p.annotator.clone());
             seconds.push(l.seconds);
+            marks.push(crate::data::marks_cell(&l.marks));
             started.push(i64::try_from(p.started_unix_ms).unwrap_or(i64::MAX));
             for k in 0..axes.len() {
                 scores[2 * k].push(sa.as_ref().map(|s| s[k]));
@@ -93,6 +94,7 @@ pub fn export_lerobot(project: &Project, reward: Option<&LoadedReward>, out: &Pa
         Field::new("annotator", DataType::Utf8, false),
         Field::new("seconds", DataType::Float32, false),
         Field::new("started_unix_ms", DataType::Int64, false),
+        Field::new("marks", DataType::Utf8, false),
     ];
     let rows = pair_id.len();
     let mut arrays: Vec<ArrayRef> = vec![
@@ -104,6 +106,7 @@ pub fn export_lerobot(project: &Project, reward: Option<&LoadedReward>, out: &Pa
         Arc::new(StringArray::from(annotator)),
         Arc::new(Float32Array::from(seconds)),
         Arc::new(Int64Array::from(started)),
+        Arc::new(StringArray::from(marks)),
     ];
     for (k, name) in axes.iter().enumerate() {
         for (side, col) in [("a", 2 * k), ("b", 2 * k + 1)] {

@@ -334,7 +334,7 @@ mod tests {
             b: b.into(),
             started_unix_ms: 0,
             ended_unix_ms: 0,
-            labels: vec![AxisLabel { axis: "speed".into(), verdict: Verdict::A, seconds: 1.0 }],
+            labels: vec![AxisLabel { axis: "speed".into(), verdict: Verdict::A, seconds: 1.0, marks: Vec::new() }],
             submission: String::new(),
             content: Vec::new(),
         })

@@ -7,7 +7,7 @@ mod sampler;
 pub use annotate::{annotate, annotate_with};
 pub use sampler::{PairSampler, UncertaintySampler, UniformSampler, pair_key as sampler_key};
 
-use crate::data::{AxisLabel, EpisodeMeta, EventKind, Outcome, Peg, TaskKind, Verdict};
+use crate::data::{AxisLabel, EpisodeMeta, EventKind, Mark, Outcome, Peg, Side, TaskKind, Verdict};
 use crate::rng::Rng;
 
 /// Normalising horizon of the speed axis (the longest demo).
@@ -198,20 +198,30 @@ pub struct OracleConfig {
     /// Probability that a non-Equal verdict is flipped.
     pub mistake_rate: f64,
     pub seed: u64,
+    /// Share of the labels on an axis with an event (not speed) that carry marks: the step of
+    /// the axis's event in each episode of the pair that has it, off by N(0, [`MARK_NOISE_STEPS`]^2)
+    /// steps. 0: no marks, and the labels are those of an oracle without this field.
+    pub marks: f64,
 }
+
+/// Standard deviation of the simulated annotator's marks around the true event step.
+pub const MARK_NOISE_STEPS: f64 = 3.0;
 
 /// A simulated annotator.
 pub struct Oracle {
     task: TaskKind,
     config: OracleConfig,
     rng: Rng,
+    /// Draws for the marks only, so that the verdicts and phrasings do not depend on them.
+    mark_rng: Rng,
 }
 
 impl Oracle {
     /// An oracle for `task`.
     pub fn new(task: TaskKind, config: OracleConfig) -> Self {
         let rng = Rng::derive(config.seed, 0x0AC1_E000);
-        Self { task, config, rng }
+        let mark_rng = Rng::derive(config.seed, 0x0AC1_E3A4);
+        Self { task, config, rng, mark_rng }
     }
 
     /// The annotator id written into the store.
@@ -239,20 +249,43 @@ impl Oracle {
         axis.phrasings[self.rng.below(axis.phrasings.len())].to_owned()
     }
 
+    /// With probability `marks` (and an axis with an event): a mark at the event of each episode
+    /// that has it, off by the annotator's noise and kept within the episode.
+    fn marks(&mut self, axis: &OracleAxis, a: &EpisodeMeta, b: &EpisodeMeta) -> Vec<Mark> {
+        let events = [(Side::A, a), (Side::B, b)].map(|(side, m)| {
+            let e = crate::axes::matching_event(axis.name, m).filter(|e| e.kind != "success");
+            (side, m.len, e.map(|e| e.step))
+        });
+        if self.config.marks <= 0.0 || events.iter().all(|e| e.2.is_none()) || !self.mark_rng.chance(self.config.marks)
+        {
+            return Vec::new();
+        }
+        let mut out = Vec::new();
+        for (side, len, step) in events {
+            if let Some(s) = step {
+                let off = (MARK_NOISE_STEPS * self.mark_rng.normal()).round() as i64;
+                let step = (s as i64 + off).clamp(0, len as i64) as usize;
+                out.push(Mark { side, step, end: None });
+            }
+        }
+        out
+    }
+
     /// Labels a pair: one label per axis (or one overall label), worded freely.
     pub fn label(&mut self, a: &EpisodeMeta, b: &EpisodeMeta) -> Vec<AxisLabel> {
         let started = now_secs();
         if self.config.single {
             let v = self.verdict(overall_value(a), overall_value(b), OVERALL.equal_band);
             let axis = self.phrase(&OVERALL);
-            return vec![AxisLabel { axis, verdict: v, seconds: (now_secs() - started) as f32 }];
+            return vec![AxisLabel { axis, verdict: v, seconds: (now_secs() - started) as f32, marks: Vec::new() }];
         }
         let (va, vb) = (axis_values(a), axis_values(b));
         let mut out = Vec::new();
         for (i, axis) in task_axes(self.task).iter().enumerate() {
             let verdict = self.verdict(va[i], vb[i], axis.equal_band);
             let text = self.phrase(axis);
-            out.push(AxisLabel { axis: text, verdict, seconds: (now_secs() - started) as f32 });
+            let marks = self.marks(axis, a, b);
+            out.push(AxisLabel { axis: text, verdict, seconds: (now_secs() - started) as f32, marks });
         }
         out
     }

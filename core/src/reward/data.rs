@@ -232,6 +232,9 @@ pub struct Comparison {
     /// An Equal verdict (winner and loser are then a and b): trained towards equal returns,
     /// left out of the accuracy.
     pub tie: bool,
+    /// Where the annotator said it happened: (episode, first step, last step) per mark of the
+    /// label (none for most labels).
+    pub marks: Vec<(String, usize, usize)>,
 }
 
 /// Labels of a project split by pair.
@@ -288,7 +291,15 @@ pub fn build_labels(pairs: &[&PairRecord], axes: &PolicyAxes, heads: bool, ties:
             } else {
                 CondKey::Text(normalize(&l.axis))
             };
-            let c = Comparison { pair: pi, winner: winner.clone(), loser: loser.clone(), cond, axis, tie };
+            let marks = l
+                .marks
+                .iter()
+                .map(|m| {
+                    let (first, last) = m.span();
+                    (if m.side == crate::data::Side::A { p.a.clone() } else { p.b.clone() }, first, last)
+                })
+                .collect();
+            let c = Comparison { pair: pi, winner: winner.clone(), loser: loser.clone(), cond, axis, tie, marks };
             if val_set.contains(&pi) { val.push(c) } else { train.push(c) }
         }
     }
@@ -321,7 +332,7 @@ mod tests {
     use crate::data::{AxisLabel, PairRecord, Verdict};
 
     fn pair(i: usize, peg: Verdict, speed: Verdict) -> PairRecord {
-        let label = |axis: &str, verdict| AxisLabel { axis: axis.into(), verdict, seconds: 1.0 };
+        let label = |axis: &str, verdict| AxisLabel { axis: axis.into(), verdict, seconds: 1.0, marks: Vec::new() };
         PairRecord {
             id: format!("p-{i}"),
             annotator: "a".into(),

@@ -22,6 +22,9 @@ pub use paraphrase::{PhrasingAccuracy, phrasing_accuracy};
 pub use step::{PackedBatch, RewardTrainer};
 pub use train::{EpochReport, TrainOutcome, TrainSettings, accuracy, train};
 
+/// The mark term's default weight ([`RewardOptions::mark_weight`]).
+pub const MARK_WEIGHT: f64 = 1.0;
+
 use crate::axes::{PolicyAxes, normalize};
 use crate::data::{PreferenceStore, Project, now_unix_ms};
 use crate::{Error, Result};
@@ -51,6 +54,10 @@ pub struct RewardOptions {
     /// Weight of the per-step rewards' total variation (mean over episodes of sum |g_t|) in the
     /// loss; 0 leaves the intermediate steps to the network.
     pub total_variation: f64,
+    /// Weight of the mark term: per marked episode of a label, minus the log of the share of
+    /// its per-step reward mass |g| within 10 steps of the mark, averaged over a batch's marks.
+    /// A project without marks trains the same whatever it is.
+    pub mark_weight: f64,
     /// Train on Equal verdicts too, towards equal returns (soft label 1/2, as the reference
     /// code does); otherwise they are dropped.
     pub ties: bool,
@@ -90,6 +97,7 @@ impl Default for RewardOptions {
             step_reward: StepReward::Increment,
             weight_decay: 0.1,
             total_variation: 0.0,
+            mark_weight: MARK_WEIGHT,
             ties: false,
             refit: false,
             keep_last: false,
@@ -140,6 +148,30 @@ pub fn train_project(
     })
 }
 
+/// Refuses a mark past the end of its episode (or a span that ends before it starts), naming the
+/// pair, the axis and the episode.
+fn check_marks(project: &Project, pairs: &[&crate::data::PairRecord]) -> Result<()> {
+    for p in pairs {
+        for l in &p.labels {
+            for m in &l.marks {
+                let ep = if m.side == crate::data::Side::A { &p.a } else { &p.b };
+                let len = project.episode_meta(ep).map_or(0, |e| e.len);
+                let end = m.end.unwrap_or(m.step);
+                if m.step > len || end > len || end < m.step {
+                    return Err(Error::Invalid(format!(
+                        "{}: pair {}: the mark on '{}' at steps {}..={end} does not lie within episode '{ep}' (steps 0..={len})",
+                        project.prefs_path().display(),
+                        p.id,
+                        l.axis,
+                        m.step
+                    )));
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Like [`train_project`], but `progress` returns false to cancel: then nothing is saved, the
 /// project's current model stays as it was, and the error says so.
 pub fn train_project_until(
@@ -163,6 +195,7 @@ pub fn train_project_until(
     if let Some(problem) = store.unknown_episodes(&known).first() {
         return Err(Error::Invalid(problem.clone()));
     }
+    check_marks(project, &pairs)?;
     let heads = opts.conditioning == Conditioning::Heads;
     let labels = build_labels(&pairs, &axes, heads, opts.ties, opts.seed)?;
     let seqs = Sequences::load(project, opts.stride, None)?;
@@ -205,6 +238,7 @@ pub fn train_project_until(
         weight_decay: opts.weight_decay,
         seed: opts.seed,
         total_variation: opts.total_variation,
+        mark_weight: opts.mark_weight,
         keep_last: opts.keep_last,
     };
     // The refit starts again from these weights.

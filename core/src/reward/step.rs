@@ -154,12 +154,77 @@ fn total_variation(
     scale * tv
 }
 
+/// Steps either side of a mark that count as "at" it (the localisation measure's window).
+pub const MARK_WINDOW_STEPS: usize = 10;
+
+/// Keeps the mark term finite when an item's g is all zeros.
+const MARK_EPS: f32 = 1e-4;
+
+/// The mark term of the loss: `scale` times, per mark (item `u` of `lens`, its tokens `lo..=hi`),
+/// -ln((S_w + eps) / (S + eps)), with S = sum |g_t| over the item and S_w the same over the
+/// marked tokens; its gradient added into `dphi`. It is low when the item's per-step reward
+/// mass lies at the mark, whatever the return.
+fn mark_term(
+    form: StepReward,
+    phi: &[f32],
+    lens: &[usize],
+    marks: &[(usize, usize, usize)],
+    scale: f32,
+    dphi: &mut [f32],
+) -> f32 {
+    let starts: Vec<usize> = lens
+        .iter()
+        .scan(0, |at, &l| {
+            let s = *at;
+            *at += l;
+            Some(s)
+        })
+        .collect();
+    let mut loss = 0f32;
+    for &(u, lo, hi) in marks {
+        let (at, l) = (starts[u], lens[u]);
+        let first = usize::from(form == StepReward::Increment);
+        let g = |t: usize| match form {
+            StepReward::Increment => phi[at + t] - phi[at + t - 1],
+            StepReward::Value => phi[at + t],
+        };
+        let inside = |t: usize| (lo..=hi).contains(&t);
+        let (mut s, mut sw) = (0f32, 0f32);
+        for t in first..l {
+            s += g(t).abs();
+            if inside(t) {
+                sw += g(t).abs();
+            }
+        }
+        loss += scale * -((sw + MARK_EPS) / (s + MARK_EPS)).ln();
+        for t in first..l {
+            let gt = g(t);
+            if gt == 0.0 {
+                continue;
+            }
+            let mut d = 1.0 / (s + MARK_EPS);
+            if inside(t) {
+                d -= 1.0 / (sw + MARK_EPS);
+            }
+            let d = scale * d * gt.signum();
+            dphi[at + t] += d;
+            if form == StepReward::Increment {
+                dphi[at + t - 1] -= d;
+            }
+        }
+    }
+    loss
+}
+
 /// One batch of comparisons, packed: its unique (episode, condition) items in parts of about
 /// [`PART_ROWS`] rows, and every comparison as (winner item, loser item).
 pub struct PackedBatch {
     parts: Vec<Part>,
     /// (winner item, loser item, target probability that the winner wins: 1, or 1/2 for a tie).
     pairs: Vec<(usize, usize, f32)>,
+    /// The comparisons' marks: (item, first token, last token) of the tokens within
+    /// [`MARK_WINDOW_STEPS`] of each.
+    marked: Vec<(usize, usize, usize)>,
 }
 
 impl PackedBatch {
@@ -182,7 +247,25 @@ impl PackedBatch {
             }
             pairs.push((ids[0], ids[1], if c.tie { 0.5 } else { 1.0 }));
         }
-        Ok(Self { parts: pack(cfg, seqs, &items, text)?, pairs })
+        let parts = pack(cfg, seqs, &items, text)?;
+        let lens: Vec<usize> = parts.iter().flat_map(|p| p.lens.iter().copied()).collect();
+        let stride = seqs.stride.max(1);
+        let mut marked = Vec::new();
+        for c in comps {
+            for (ep, first, last) in &c.marks {
+                let Some(&u) = index.get(&(ep.as_str(), &c.cond)) else { continue };
+                let lo = first.saturating_sub(MARK_WINDOW_STEPS).div_ceil(stride);
+                let hi = ((last + MARK_WINDOW_STEPS) / stride).min(lens[u] - 1);
+                if lo > hi {
+                    return Err(Error::Invalid(format!(
+                        "a mark at step {first} lies past episode '{ep}' ({} tokens of {stride} steps)",
+                        lens[u]
+                    )));
+                }
+                marked.push((u, lo, hi));
+            }
+        }
+        Ok(Self { parts, pairs, marked })
     }
 }
 
@@ -247,6 +330,8 @@ pub struct RewardTrainer<'a> {
     adam: AdamW,
     /// Weight of the per-step rewards' total variation in the loss (0: none).
     tv: f32,
+    /// Weight of the mark term (0: marks are not trained on).
+    marks: f32,
 }
 
 impl<'a> RewardTrainer<'a> {
@@ -254,7 +339,7 @@ impl<'a> RewardTrainer<'a> {
     pub fn new(model: &'a RewardModel, weight_decay: f64) -> Self {
         let params = model.params().clone();
         let settings = AdamSettings { beta1: 0.9, beta2: 0.999, eps: 1e-8, weight_decay };
-        Self { net: model.net(), adam: AdamW::new(&params, settings, false), params, tv: 0.0 }
+        Self { net: model.net(), adam: AdamW::new(&params, settings, false), params, tv: 0.0, marks: 0.0 }
     }
 
     /// Adds `weight` times the per-step rewards' total variation (mean over items of sum |g_i|)
@@ -262,6 +347,13 @@ impl<'a> RewardTrainer<'a> {
     /// where something changes and stay flat elsewhere.
     pub fn with_total_variation(mut self, weight: f32) -> Self {
         self.tv = weight;
+        self
+    }
+
+    /// Adds `weight` times the mean over the batch's marks of the mark term ([`mark_term`]):
+    /// each marked episode's per-step reward mass pulled into the window around its mark.
+    pub fn with_marks(mut self, weight: f32) -> Self {
+        self.marks = weight;
         self
     }
 
@@ -275,7 +367,8 @@ impl<'a> RewardTrainer<'a> {
     pub fn loss_and_grads(&self, b: &PackedBatch) -> Result<(f32, Grads)> {
         let (net, params) = (self.net, &self.params);
         let form = net.config().step_reward;
-        let rows = if self.tv > 0.0 { Rows::All } else { Rows::for_return(form) };
+        let marked = self.marks > 0.0 && !b.marked.is_empty();
+        let rows = if self.tv > 0.0 || marked { Rows::All } else { Rows::for_return(form) };
         let forward = parallel::map(&b.parts, &|p: &Part| -> Result<(Tape<'_>, crate::nn::Var)> {
             let mut tape = Tape::new(params, true);
             let inputs = p.inputs(&mut tape, net, p.read(rows));
@@ -296,6 +389,17 @@ impl<'a> RewardTrainer<'a> {
             let mut dphi = p.return_grads(form, &dr[p.first..p.first + p.lens.len()], rows);
             if self.tv > 0.0 {
                 loss += total_variation(form, &tape.value(*out).data, &p.lens, self.tv, n_items, &mut dphi);
+            }
+            if marked {
+                let end = p.first + p.lens.len();
+                let here: Vec<(usize, usize, usize)> = b
+                    .marked
+                    .iter()
+                    .filter(|m| (p.first..end).contains(&m.0))
+                    .map(|&(u, lo, hi)| (u - p.first, lo, hi))
+                    .collect();
+                let scale = self.marks / b.marked.len() as f32;
+                loss += mark_term(form, &tape.value(*out).data, &p.lens, &here, scale, &mut dphi);
             }
             dphis.push(dphi);
         }
@@ -456,6 +560,7 @@ mod tests {
                 cond: cond(i % 2),
                 axis: Some(i % 2),
                 tie: i % 4 == 1,
+                marks: Vec::new(),
             })
             .collect()
     }
@@ -499,6 +604,22 @@ mod tests {
         }
     }
 
+    /// The mark term on two items by hand: increments of [0, 1, 3, 2] are g = 1, 2, -1 (S = 4);
+    /// tokens 1..=1 hold S_w = 1, so the term is -ln(1/4) (eps aside), and dL/dg_t = sign(g_t) *
+    /// (1/S - [t marked]/S_w): -3/4, 1/4, -1/4, chained to phi (dphi_t += d_t, dphi_(t-1) -= d_t).
+    /// The second item is unmarked and gets nothing.
+    #[test]
+    fn mark_term_value_and_gradient() {
+        let phi = [0.0, 1.0, 3.0, 2.0, 7.0, 7.5];
+        let mut dphi = vec![0f32; 6];
+        let loss = super::mark_term(StepReward::Increment, &phi, &[4, 2], &[(0, 1, 1)], 1.0, &mut dphi);
+        assert!((loss - 4f32.ln()).abs() < 1e-3, "{loss}");
+        let want = [0.75, -1.0, 0.5, -0.25, 0.0, 0.0];
+        for (g, w) in dphi.iter().zip(want) {
+            assert!((g - w).abs() < 1e-3, "{dphi:?} vs {want:?}");
+        }
+    }
+
     /// The L1 term of g and its gradient on two items, by hand, for both step rewards.
     #[test]
     fn total_variation_value_and_gradient() {
@@ -515,16 +636,30 @@ mod tests {
         assert_eq!(dphi, vec![0.0, 0.25, 0.25, 0.25, -0.25]);
     }
 
-    /// The training step's gradient (both step rewards, with and without the L1 term) against
-    /// central differences of its loss, on the read-out bias and a few other weights.
+    /// The training step's gradient (both step rewards, with and without the L1 term, with and
+    /// without marks) against central differences of its loss, on the read-out bias and a few
+    /// other weights.
     #[test]
     fn step_gradients_match_finite_differences() {
-        for (form, tv) in [(StepReward::Increment, 0.0), (StepReward::Value, 0.0), (StepReward::Value, 0.3)] {
+        fn trainer(m: &RewardModel, tv: f32, marks: f32) -> RewardTrainer<'_> {
+            RewardTrainer::new(m, 0.0).with_total_variation(tv).with_marks(marks)
+        }
+        let cases = [
+            (StepReward::Increment, 0.0, 0.0),
+            (StepReward::Value, 0.0, 0.0),
+            (StepReward::Value, 0.3, 0.0),
+            (StepReward::Increment, 0.0, 0.7),
+            (StepReward::Value, 0.0, 0.7),
+        ];
+        for (form, tv, marks) in cases {
             let (model, seqs, text) = setup_with(Conditioning::Heads, Position::Sinusoid, form);
-            let comps = comparisons(Conditioning::Heads);
+            let mut comps = comparisons(Conditioning::Heads);
+            for c in comps.iter_mut().step_by(3) {
+                c.marks = vec![(c.winner.clone(), 20, 20), (c.loser.clone(), 5, 12)];
+            }
             let refs: Vec<&Comparison> = comps.iter().collect();
             let batch = PackedBatch::new(&model.config, &seqs, &refs, &text).unwrap();
-            let (_, grads) = RewardTrainer::new(&model, 0.0).with_total_variation(tv).loss_and_grads(&batch).unwrap();
+            let (_, grads) = trainer(&model, tv, marks).loss_and_grads(&batch).unwrap();
             let mut rng = Rng::new(5);
             for _ in 0..12 {
                 let t = rng.below(grads.len());
@@ -534,13 +669,16 @@ mod tests {
                     m.values_mut()[t][k] += delta;
                     let mut shifted = RewardModel::new(model.config.clone(), 0).unwrap();
                     shifted.set_params(&m).unwrap();
-                    RewardTrainer::new(&shifted, 0.0).with_total_variation(tv).loss_and_grads(&batch).unwrap().0
+                    trainer(&shifted, tv, marks).loss_and_grads(&batch).unwrap().0
                 };
                 // Small enough not to cross a ReLU's kink on these sums over every step.
                 let h = 1e-3;
                 let fd = (loss_at(h) - loss_at(-h)) / (2.0 * h);
                 let g = grads[t][k];
-                assert!((fd - g).abs() < 2e-3 + 0.05 * g.abs(), "{form:?} tv {tv}: weight {t}[{k}]: {g} vs {fd}");
+                assert!(
+                    (fd - g).abs() < 2e-3 + 0.05 * g.abs(),
+                    "{form:?} tv {tv} marks {marks}: weight {t}[{k}]: {g} vs {fd}"
+                );
             }
         }
     }
@@ -653,6 +791,7 @@ mod tests {
             weight_decay: 0.0,
             seed: 1,
             total_variation: 0.0,
+            mark_weight: 0.0,
             keep_last: false,
         };
         let before = model.params().values().to_vec();

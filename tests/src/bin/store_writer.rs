@@ -40,11 +40,12 @@ fn main() -> std::process::ExitCode {
             started_unix_ms: t,
             ended_unix_ms: t,
             labels: vec![
-                AxisLabel { axis: "speed".into(), verdict: Verdict::A, seconds: 1.5 },
+                AxisLabel { axis: "speed".into(), verdict: Verdict::A, seconds: 1.5, marks: Vec::new() },
                 AxisLabel {
                     axis: format!("long axis {i} {}", "x".repeat(if i.is_multiple_of(4) { 2000 } else { 400_000 })),
                     verdict: Verdict::Equal,
                     seconds: 0.5,
+                    marks: Vec::new(),
                 },
             ],
             submission: String::new(),
