@@ -256,6 +256,15 @@ fn bad_requests_get_a_4xx_and_write_nothing() {
             serde_json::json!({"submission": "s7", "a": a, "b": b, "labels": []}).to_string(),
             400,
         ),
+        (
+            "a mark past the episode",
+            Some(&tokens[0]),
+            serde_json::json!({"submission": "s8", "a": a, "b": b, "labels": [
+                {"axis": "speed", "verdict": "A", "marks": [{"side": "b", "step": 99_999}]}
+            ]})
+            .to_string(),
+            400,
+        ),
     ];
     for (what, token, body, want) in &cases {
         let (status, bytes) = http(port, "POST", "/api/submit", *token, body);
@@ -272,10 +281,19 @@ fn bad_requests_get_a_4xx_and_write_nothing() {
     let (status, _) = http(port, "GET", &format!("/api/bundle?a={a}&b={b}"), Some(&tokens[1]), "");
     assert_eq!(status, 409, "a bundle only for the pair's holder");
     assert_eq!(std::fs::read(&store).unwrap_or_default(), before, "a refused request wrote to the store");
-    // The server still serves: the good submission is stored.
-    let (status, v) = json(port, "POST", "/api/submit", Some(&tokens[0]), &submission("good", &a, &b, "speed", "A"));
+    // The server still serves: the good submission is stored, with its marks.
+    let good = serde_json::json!({"submission": "good", "a": a, "b": b, "labels": [
+        {"axis": "speed", "verdict": "A", "seconds": 1.5, "marks": [{"side": "a", "step": 3}, {"side": "b", "step": 2, "end": 4}]}
+    ]});
+    let (status, v) = json(port, "POST", "/api/submit", Some(&tokens[0]), &good.to_string());
     assert_eq!(status, 200, "{v}");
-    assert_eq!(active(&dir).len(), 1);
+    let stored = active(&dir);
+    assert_eq!(stored.len(), 1);
+    let want = vec![
+        fpl_core::data::Mark { side: fpl_core::data::Side::A, step: 3, end: None },
+        fpl_core::data::Mark { side: fpl_core::data::Side::B, step: 2, end: Some(4) },
+    ];
+    assert_eq!(stored[0].labels[0].marks, want);
     // A lease that runs out: a late answer nobody else took is kept...
     let (c, d) = next(port, &tokens[0]).unwrap();
     std::thread::sleep(std::time::Duration::from_millis(1300));

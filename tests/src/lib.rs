@@ -22,11 +22,23 @@ pub fn labelled_project(
     n_pairs: usize,
     extra_texts: &[&str],
 ) -> Result<(Project, EmbeddingCache)> {
+    labelled_project_with_marks(dir, task, n_demos, n_pairs, extra_texts, 0.0)
+}
+
+/// [`labelled_project`] with `marks` of the labels on axes with an event carrying the event's
+/// step (`OracleConfig::marks`); the verdicts and pairs are the same whatever `marks` is.
+pub fn labelled_project_with_marks(
+    dir: &Path,
+    task: TaskKind,
+    n_demos: usize,
+    n_pairs: usize,
+    extra_texts: &[&str],
+    marks: f64,
+) -> Result<(Project, EmbeddingCache)> {
     let mut p = Project::create(dir, task)?;
     p.set_demo_seed(Some(ACCEPTANCE_SEED))?;
     p.add_episodes(&generate_demos(task, n_demos, ACCEPTANCE_SEED, &|_| {})?)?;
-    let mut oracle =
-        Oracle::new(task, OracleConfig { single: false, mistake_rate: 0.0, seed: ACCEPTANCE_SEED, marks: 0.0 });
+    let mut oracle = Oracle::new(task, OracleConfig { single: false, mistake_rate: 0.0, seed: ACCEPTANCE_SEED, marks });
     let pool: Vec<String> = p.episodes().iter().map(|m| m.id.clone()).collect();
     if annotate(&p, &pool, &mut oracle, n_pairs, ACCEPTANCE_SEED)? < n_pairs {
         return Err(Error::Invalid(format!("fewer than {n_pairs} distinct pairs among {n_demos} demos")));

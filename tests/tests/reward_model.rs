@@ -176,3 +176,49 @@ fn a_label_whose_episode_changed_is_stale_and_not_trained_on() {
     assert_eq!(trained.stale, stale);
     assert_eq!(trained.stats.n_train_pairs + trained.stats.n_val_pairs, pairs.len() - stale.len());
 }
+
+/// Marks on 30% of the labels (the simulated annotator's, at the event's step +/- 3) move each
+/// event axis's largest |g| onto its event in the episodes no pair holds, against the same
+/// labels without marks; trained with the mark term off, the marked labels give the unmarked
+/// model bit for bit.
+#[test]
+fn marks_on_a_third_of_the_labels_move_the_credit_onto_the_events() {
+    use fpl_core::eval::chance::split_by_pairs;
+    use fpl_core::eval::localization::localization_over;
+    let dir = tempfile::tempdir().unwrap();
+    let task = TaskKind::ObjectRearrangement;
+    let (plain, cache) = labelled_project(&dir.path().join("plain"), task, 300, 70);
+    let (marked, _) =
+        fpl_tests::labelled_project_with_marks(&dir.path().join("marked"), task, 300, 70, &[], 0.3).unwrap();
+    let settings = fpl_core::methods::task_settings(task).unwrap();
+    let opts = settings.reward_options(RewardOptions { epochs: 40, stride: 8, ..RewardOptions::default() });
+    let held_out_share = |project: &Project, opts: &RewardOptions| {
+        let trained = reward::train_project(project, opts, cache.map(), &mut |_| {}).unwrap();
+        let store = PreferenceStore::open(&project.prefs_path()).unwrap();
+        let (pairs, _) = project.training_pairs(&store);
+        let (_, held_out) = split_by_pairs(project.episodes(), pairs);
+        let curves: HashMap<String, Vec<Vec<f32>>> = held_out
+            .iter()
+            .map(|m| (m.id.clone(), reward::load_curves(project.root(), &trained.name, &m.id).unwrap()))
+            .collect();
+        let locs = localization_over(&held_out, &trained.stats.axes, &curves, opts.stride);
+        let shares: Vec<f64> = locs.iter().filter_map(|l| l.share_within(10)).collect();
+        let scores = reward::load(project, Some(&trained.name)).unwrap().scores.returns;
+        (shares.iter().sum::<f64>() / shares.len() as f64, shares, scores)
+    };
+    let store = PreferenceStore::open(&marked.prefs_path()).unwrap();
+    let n_marked: usize = store.active_pairs().iter().flat_map(|p| &p.labels).filter(|l| !l.marks.is_empty()).count();
+    assert!(n_marked > 40, "{n_marked} marked labels of 350");
+    let (without, by_axis_without, scores_plain) = held_out_share(&plain, &opts);
+    let (with, by_axis_with, _) = held_out_share(&marked, &opts);
+    eprintln!(
+        "held-out peaks within 10 steps: {with:.2} with marks ({by_axis_with:.2?}), {without:.2} without ({by_axis_without:.2?})"
+    );
+    assert!(
+        with > without + 0.1,
+        "held-out peaks within 10 steps: {with:.2} with marks ({by_axis_with:.2?}), {without:.2} without ({by_axis_without:.2?})"
+    );
+    let off = RewardOptions { mark_weight: 0.0, ..opts };
+    let (_, _, scores_off) = held_out_share(&marked, &off);
+    assert_eq!(scores_off, scores_plain, "with the mark term off, marks change nothing");
+}

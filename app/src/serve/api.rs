@@ -164,7 +164,13 @@ struct LabelIn {
     verdict: String,
     #[serde(default)]
     seconds: f32,
+    /// Where it happened ({"side": "a"|"b", "step": N[, "end": M]}), at most [`MAX_MARKS`].
+    #[serde(default)]
+    marks: Vec<fpl_core::data::Mark>,
 }
+
+/// Marks one label may carry.
+const MAX_MARKS: usize = 8;
 
 async fn submit(State(s): State<Arc<Served>>, headers: HeaderMap, body: Bytes) -> Answer {
     let who = annotator(&s, &headers)?;
@@ -317,7 +323,21 @@ impl Served {
             if !l.seconds.is_finite() || l.seconds < 0.0 {
                 return Err(bad(format!("axis '{axis}': seconds must be a finite number >= 0")));
             }
-            labels.push(AxisLabel { axis: axis.to_owned(), verdict, seconds: l.seconds, marks: Vec::new() });
+            if l.marks.len() > MAX_MARKS {
+                return Err(bad(format!("axis '{axis}': at most {MAX_MARKS} marks, not {}", l.marks.len())));
+            }
+            for m in &l.marks {
+                let ep = if m.side == fpl_core::data::Side::A { &sub.a } else { &sub.b };
+                let len = self.project.episode_meta(ep).map_or(0, |e| e.len);
+                let end = m.end.unwrap_or(m.step);
+                if m.step > len || end > len || end < m.step {
+                    return Err(bad(format!(
+                        "axis '{axis}': a mark at steps {}..={end} does not lie within episode '{ep}' (steps 0..={len})",
+                        m.step
+                    )));
+                }
+            }
+            labels.push(AxisLabel { axis: axis.to_owned(), verdict, seconds: l.seconds, marks: l.marks });
         }
         let now = now_unix_ms();
         Ok(PairRecord {

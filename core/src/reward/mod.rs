@@ -22,8 +22,11 @@ pub use paraphrase::{PhrasingAccuracy, phrasing_accuracy};
 pub use step::{PackedBatch, RewardTrainer};
 pub use train::{EpochReport, TrainOutcome, TrainSettings, accuracy, train};
 
-/// The mark term's default weight ([`RewardOptions::mark_weight`]).
-pub const MARK_WEIGHT: f64 = 1.0;
+/// The mark term's default weight ([`RewardOptions::mark_weight`]). Chosen on dev seed 0's
+/// Object Rearrangement project (300 handling-mix demos, 70 pairs, 30% of labels marked) among
+/// 0.3, 1 and 3: held-out accuracy 0.86, 0.86, 0.81 (0.88 without marks), held-out peaks within
+/// 10 steps of the event 0.96-1.00, 0.87-1.00, 0.69-1.00 (0.56-0.83 without) (RESULTS.md).
+pub const MARK_WEIGHT: f64 = 0.3;
 
 use crate::axes::{PolicyAxes, normalize};
 use crate::data::{PreferenceStore, Project, now_unix_ms};
