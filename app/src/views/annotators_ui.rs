@@ -1,4 +1,5 @@
-//! The Data view's Annotators panel: labels per person and axis, seconds per label, and on pairs
+//! The Data view's Annotators panel: labels per person and axis, labels with marks, seconds per
+//! label, and on pairs
 //! that several people judged, per axis the share of agreeing verdicts and Cohen's kappa. It
 //! follows the store as `fpl serve` writes into it (the Data view re-reads the store when its
 //! file grows).
@@ -11,8 +12,8 @@ pub fn annotators_ui(ui: &mut egui::Ui, ws: &Workspace) {
         ui.weak("No labels yet.");
         return;
     }
-    egui::Grid::new("fpl_annotators").striped(true).num_columns(5).show(ui, |ui| {
-        for h in ["annotator", "pairs", "labels", "s / label", "labels per axis"] {
+    egui::Grid::new("fpl_annotators").striped(true).num_columns(6).show(ui, |ui| {
+        for h in ["annotator", "pairs", "labels", "with marks", "s / label", "labels per axis"] {
             ui.strong(h);
         }
         ui.end_row();
@@ -20,6 +21,7 @@ pub fn annotators_ui(ui: &mut egui::Ui, ws: &Workspace) {
             ui.label(&p.name);
             ui.label(p.pairs.to_string());
             ui.label(p.labels.to_string());
+            ui.label(p.marked.to_string());
             ui.label(format!("{:.1}", p.seconds_per_label));
             let axes: Vec<String> = p.per_axis.iter().map(|(a, n)| format!("{a} {n}")).collect();
             ui.label(axes.join(", "));

@@ -1,5 +1,5 @@
-//! Who labelled what, and how far annotators agree: per annotator their pairs, labels per axis and
-//! seconds per label; per axis, on the episode pairs two or more people judged along it, the
+//! Who labelled what, and how far annotators agree: per annotator their pairs, labels per axis,
+//! labels with marks and seconds per label; per axis, on the episode pairs two or more people judged along it, the
 //! share of agreeing verdicts and Cohen's kappa (chance-corrected agreement over A / B / Equal,
 //! per pair of annotators, averaged).
 
@@ -13,6 +13,8 @@ pub struct AnnotatorSummary {
     pub name: String,
     pub pairs: usize,
     pub labels: usize,
+    /// Labels that carry marks (where it happened).
+    pub marked: usize,
     /// Mean seconds per label (0 without labels).
     pub seconds_per_label: f64,
     /// Labels per axis.
@@ -40,6 +42,7 @@ pub fn annotators(pairs: &[PairRecord], axis_of: &dyn Fn(&str) -> String) -> Vec
         s.pairs += 1;
         for l in &p.labels {
             s.labels += 1;
+            s.marked += usize::from(!l.marks.is_empty());
             *secs += f64::from(l.seconds);
             *s.per_axis.entry(axis_of(&l.axis)).or_default() += 1;
         }
