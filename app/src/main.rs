@@ -430,8 +430,8 @@ struct RewardTrainArgs {
     /// the loss: favours curves that are flat except where something happens.
     #[arg(long, default_value_t = 0.0)]
     tv: f64,
-    /// Weight of the marks in the loss: each marked episode's per-step reward mass pulled to
-    /// within 10 steps of its mark (no effect on labels without marks).
+    /// Weight of the marks in the loss: each marked episode's change of reward put within 10
+    /// steps of its mark, flat elsewhere (no effect on labels without marks).
     #[arg(long, default_value_t = fpl_core::reward::MARK_WEIGHT)]
     mark_weight: f64,
     /// The position code added to every token, the transformer's sinusoids slowed 16 or 64

@@ -24,9 +24,9 @@ pub use train::{EpochReport, TrainOutcome, TrainSettings, accuracy, train};
 
 /// The mark term's default weight ([`RewardOptions::mark_weight`]). Chosen on dev seed 0's
 /// Object Rearrangement project (300 handling-mix demos, 70 pairs, 30% of labels marked) among
-/// 0.3, 1 and 3: held-out accuracy 0.86, 0.86, 0.81 (0.88 without marks), held-out peaks within
-/// 10 steps of the event 0.96-1.00, 0.87-1.00, 0.69-1.00 (0.56-0.83 without) (RESULTS.md).
-pub const MARK_WEIGHT: f64 = 0.3;
+/// 0.3, 1 and 3: mean held-out accuracy 0.87, 0.84, 0.68 (0.88 without marks), held-out peaks
+/// within 10 steps of the event 71-97%, 94-100%, 94-100% (56-83% without) (RESULTS.md).
+pub const MARK_WEIGHT: f64 = 1.0;
 
 use crate::axes::{PolicyAxes, normalize};
 use crate::data::{PreferenceStore, Project, now_unix_ms};
@@ -57,8 +57,9 @@ pub struct RewardOptions {
     /// Weight of the per-step rewards' total variation (mean over episodes of sum |g_t|) in the
     /// loss; 0 leaves the intermediate steps to the network.
     pub total_variation: f64,
-    /// Weight of the mark term: per marked episode of a label, minus the log of the share of
-    /// its per-step reward mass |g| within 10 steps of the mark, averaged over a batch's marks.
+    /// Weight of the mark term: per marked episode of a label, minus the log of the share that
+    /// the change of phi within 10 steps of the mark has of that change plus |g| elsewhere,
+    /// averaged over a batch's marks.
     /// A project without marks trains the same whatever it is.
     pub mark_weight: f64,
     /// Train on Equal verdicts too, towards equal returns (soft label 1/2, as the reference

@@ -161,9 +161,12 @@ pub const MARK_WINDOW_STEPS: usize = 10;
 const MARK_EPS: f32 = 1e-4;
 
 /// The mark term of the loss: `scale` times, per mark (item `u` of `lens`, its tokens `lo..=hi`),
-/// -ln((S_w + eps) / (S + eps)), with S = sum |g_t| over the item and S_w the same over the
-/// marked tokens; its gradient added into `dphi`. It is low when the item's per-step reward
-/// mass lies at the mark, whatever the return.
+/// -ln((|W| + eps) / (|W| + O + eps)), with W = sum of g_t over the marked tokens (the change
+/// of phi there) and O = sum |g_t| over the item's other tokens; its gradient added into `dphi`.
+/// It is low when the episode's reward changes at the mark and stays flat elsewhere. (The share
+/// of |g| at the mark instead, sum |g_t| there over the item's, was tried first: a swing of
+/// large opposite increments inside the window satisfies it, and the curves then showed +/-50
+/// spikes at each mark.)
 fn mark_term(
     form: StepReward,
     phi: &[f32],
@@ -189,24 +192,22 @@ fn mark_term(
             StepReward::Value => phi[at + t],
         };
         let inside = |t: usize| (lo..=hi).contains(&t);
-        let (mut s, mut sw) = (0f32, 0f32);
+        let (mut w, mut o) = (0f32, 0f32);
         for t in first..l {
-            s += g(t).abs();
             if inside(t) {
-                sw += g(t).abs();
+                w += g(t);
+            } else {
+                o += g(t).abs();
             }
         }
-        loss += scale * -((sw + MARK_EPS) / (s + MARK_EPS)).ln();
+        let (wa, all) = (w.abs() + MARK_EPS, w.abs() + o + MARK_EPS);
+        loss += scale * (all / wa).ln();
         for t in first..l {
-            let gt = g(t);
-            if gt == 0.0 {
+            let d = if inside(t) { w.signum() * (1.0 / all - 1.0 / wa) } else { g(t).signum() / all };
+            if d == 0.0 {
                 continue;
             }
-            let mut d = 1.0 / (s + MARK_EPS);
-            if inside(t) {
-                d -= 1.0 / (sw + MARK_EPS);
-            }
-            let d = scale * d * gt.signum();
+            let d = scale * d;
             dphi[at + t] += d;
             if form == StepReward::Increment {
                 dphi[at + t - 1] -= d;
@@ -604,17 +605,19 @@ mod tests {
         }
     }
 
-    /// The mark term on two items by hand: increments of [0, 1, 3, 2] are g = 1, 2, -1 (S = 4);
-    /// tokens 1..=1 hold S_w = 1, so the term is -ln(1/4) (eps aside), and dL/dg_t = sign(g_t) *
-    /// (1/S - [t marked]/S_w): -3/4, 1/4, -1/4, chained to phi (dphi_t += d_t, dphi_(t-1) -= d_t).
-    /// The second item is unmarked and gets nothing.
+    /// The mark term on two items by hand: increments of [0, 2, 1, 3] are g = 2, -1, 2; tokens
+    /// 1..=2 change phi by W = 1, the rest has O = 2, so the term is ln(3 / 1) (eps aside), and
+    /// dL/dg_t = sign(W) (1/(|W| + O) - 1/|W|) = -2/3 inside, sign(g_t) / (|W| + O) = 1/3
+    /// outside, chained to phi (dphi_t += d_t, dphi_(t-1) -= d_t): 2/3, 0, -1, 1/3. A swing
+    /// inside the window (2 then -1) counts for its net change only. The second item is
+    /// unmarked and gets nothing.
     #[test]
     fn mark_term_value_and_gradient() {
-        let phi = [0.0, 1.0, 3.0, 2.0, 7.0, 7.5];
+        let phi = [0.0, 2.0, 1.0, 3.0, 7.0, 7.5];
         let mut dphi = vec![0f32; 6];
-        let loss = super::mark_term(StepReward::Increment, &phi, &[4, 2], &[(0, 1, 1)], 1.0, &mut dphi);
-        assert!((loss - 4f32.ln()).abs() < 1e-3, "{loss}");
-        let want = [0.75, -1.0, 0.5, -0.25, 0.0, 0.0];
+        let loss = super::mark_term(StepReward::Increment, &phi, &[4, 2], &[(0, 1, 2)], 1.0, &mut dphi);
+        assert!((loss - 3f32.ln()).abs() < 1e-3, "{loss}");
+        let want = [2.0 / 3.0, 0.0, -1.0, 1.0 / 3.0, 0.0, 0.0];
         for (g, w) in dphi.iter().zip(want) {
             assert!((g - w).abs() < 1e-3, "{dphi:?} vs {want:?}");
         }
