@@ -57,8 +57,8 @@ pub struct RewardOptions {
     /// Weight of the per-step rewards' total variation (mean over episodes of sum |g_t|) in the
     /// loss; 0 leaves the intermediate steps to the network.
     pub total_variation: f64,
-    /// Weight of the mark term: per marked episode of a label, minus the log of the share that
-    /// the change of phi within 10 steps of the mark has of that change plus |g| elsewhere,
+    /// Weight of the mark term (`step::mark_term`): per marked episode of a label, minus the log
+    /// of the share of its |g| within 10 steps of the mark, a swing there counted against it,
     /// averaged over a batch's marks.
     /// A project without marks trains the same whatever it is.
     pub mark_weight: f64,

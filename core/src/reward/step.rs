@@ -161,12 +161,14 @@ pub const MARK_WINDOW_STEPS: usize = 10;
 const MARK_EPS: f32 = 1e-4;
 
 /// The mark term of the loss: `scale` times, per mark (item `u` of `lens`, its tokens `lo..=hi`),
-/// -ln((|W| + eps) / (|W| + O + eps)), with W = sum of g_t over the marked tokens (the change
-/// of phi there) and O = sum |g_t| over the item's other tokens; its gradient added into `dphi`.
-/// It is low when the episode's reward changes at the mark and stays flat elsewhere. (The share
-/// of |g| at the mark instead, sum |g_t| there over the item's, was tried first: a swing of
-/// large opposite increments inside the window satisfies it, and the curves then showed +/-50
-/// spikes at each mark.)
+/// -ln((S_w + eps) / (D + eps)): S_w = sum |g_t| over the marked tokens, O = the same over the
+/// item's other tokens, W = sum g_t over the marked tokens (their net change) and
+/// D = O + 2 S_w - |W|; its gradient added into `dphi`. A single step at the mark gives
+/// S_w = |W| and the share S_w / (S_w + O); a swing of opposite increments inside the window adds
+/// as much to D as to S_w twice over, so it can never bring the share above 1/2. Tried first and
+/// replaced: S_w / (S_w + O) alone (met by +/-50 swings inside the window) and |W| / (|W| + O)
+/// (a barrier at W = 0 held whatever sign training started with: held-out accuracy fell to 0.1
+/// on some axes).
 fn mark_term(
     form: StepReward,
     phi: &[f32],
@@ -192,18 +194,20 @@ fn mark_term(
             StepReward::Value => phi[at + t],
         };
         let inside = |t: usize| (lo..=hi).contains(&t);
-        let (mut w, mut o) = (0f32, 0f32);
+        let (mut sw, mut w, mut o) = (0f32, 0f32, 0f32);
         for t in first..l {
             if inside(t) {
+                sw += g(t).abs();
                 w += g(t);
             } else {
                 o += g(t).abs();
             }
         }
-        let (wa, all) = (w.abs() + MARK_EPS, w.abs() + o + MARK_EPS);
-        loss += scale * (all / wa).ln();
+        let (num, den) = (sw + MARK_EPS, o + 2.0 * sw - w.abs() + MARK_EPS);
+        loss += scale * (den / num).ln();
         for t in first..l {
-            let d = if inside(t) { w.signum() * (1.0 / all - 1.0 / wa) } else { g(t).signum() / all };
+            let sg = g(t).signum();
+            let d = if inside(t) { (2.0 * sg - w.signum()) / den - sg / num } else { sg / den };
             if d == 0.0 {
                 continue;
             }
@@ -606,18 +610,17 @@ mod tests {
     }
 
     /// The mark term on two items by hand: increments of [0, 2, 1, 3] are g = 2, -1, 2; tokens
-    /// 1..=2 change phi by W = 1, the rest has O = 2, so the term is ln(3 / 1) (eps aside), and
-    /// dL/dg_t = sign(W) (1/(|W| + O) - 1/|W|) = -2/3 inside, sign(g_t) / (|W| + O) = 1/3
-    /// outside, chained to phi (dphi_t += d_t, dphi_(t-1) -= d_t): 2/3, 0, -1, 1/3. A swing
-    /// inside the window (2 then -1) counts for its net change only. The second item is
-    /// unmarked and gets nothing.
+    /// 1..=2 hold S_w = 3 with a net W = 1, the rest O = 2, so D = 2 + 6 - 1 = 7 and the term is
+    /// ln(7 / 3) (eps aside). dL/dg_t = (2 sign(g_t) - sign(W)) / D - sign(g_t) / S_w inside
+    /// (-4/21, -2/21), sign(g_t) / D outside (3/21), chained to phi (dphi_t += d_t,
+    /// dphi_(t-1) -= d_t): 4/21, -2/21, -5/21, 3/21. The second item is unmarked and gets nothing.
     #[test]
     fn mark_term_value_and_gradient() {
         let phi = [0.0, 2.0, 1.0, 3.0, 7.0, 7.5];
         let mut dphi = vec![0f32; 6];
         let loss = super::mark_term(StepReward::Increment, &phi, &[4, 2], &[(0, 1, 2)], 1.0, &mut dphi);
-        assert!((loss - 3f32.ln()).abs() < 1e-3, "{loss}");
-        let want = [2.0 / 3.0, 0.0, -1.0, 1.0 / 3.0, 0.0, 0.0];
+        assert!((loss - (7f32 / 3.0).ln()).abs() < 1e-3, "{loss}");
+        let want = [4.0 / 21.0, -2.0 / 21.0, -5.0 / 21.0, 3.0 / 21.0, 0.0, 0.0];
         for (g, w) in dphi.iter().zip(want) {
             assert!((g - w).abs() < 1e-3, "{dphi:?} vs {want:?}");
         }
