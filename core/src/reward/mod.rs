@@ -24,9 +24,9 @@ pub use train::{EpochReport, TrainOutcome, TrainSettings, accuracy, train};
 
 /// The mark term's default weight ([`RewardOptions::mark_weight`]). Chosen on dev seed 0's
 /// Object Rearrangement project (300 handling-mix demos, 70 pairs, 30% of labels marked) among
-/// 0.3, 1 and 3: mean held-out accuracy 0.87, 0.84, 0.68 (0.88 without marks), held-out peaks
-/// within 10 steps of the event 71-97%, 94-100%, 94-100% (56-83% without) (RESULTS.md).
-pub const MARK_WEIGHT: f64 = 1.0;
+/// 0.3, 1 and 3: mean held-out accuracy 0.88, 0.81, 0.75 (0.88 without marks), held-out peaks
+/// within 10 steps of the event 94-100%, 90-100%, 72-100% (56-83% without) (RESULTS.md).
+pub const MARK_WEIGHT: f64 = 0.3;
 
 use crate::axes::{PolicyAxes, normalize};
 use crate::data::{PreferenceStore, Project, now_unix_ms};
