@@ -187,9 +187,9 @@ mod tests {
         };
         let csv = export_csv(&[&p]).unwrap();
         let rows: Vec<&str> = csv.lines().skip(1).collect();
-        assert_eq!(rows[0], "p-000001,e1,e2,\"'=HYPERLINK(\"\"http://x\"\",\"\"y\"\")\",A,'@bob,1.000");
-        assert_eq!(rows[1], "p-000001,e1,e2,'+1,A,'@bob,1.000");
-        assert_eq!(rows[2], "p-000001,e1,e2,'-speed,A,'@bob,1.000");
-        assert_eq!(rows[3], "p-000001,e1,e2,\"speed, \"\"fast\"\"\",A,'@bob,1.000");
+        assert_eq!(rows[0], "p-000001,e1,e2,\"'=HYPERLINK(\"\"http://x\"\",\"\"y\"\")\",A,'@bob,1.000,");
+        assert_eq!(rows[1], "p-000001,e1,e2,'+1,A,'@bob,1.000,");
+        assert_eq!(rows[2], "p-000001,e1,e2,'-speed,A,'@bob,1.000,");
+        assert_eq!(rows[3], "p-000001,e1,e2,\"speed, \"\"fast\"\"\",A,'@bob,1.000,");
     }
 }
