@@ -60,3 +60,13 @@ fn marks_round_trip_through_the_fpl_layout_and_show_in_the_csv() {
     assert_eq!(lines.next().unwrap(), "p-000001,e1,e2,bread placed,A,ann,2.000,a:123 b:40-52");
     assert_eq!(lines.next().unwrap(), "p-000001,e1,e2,speed,B,ann,1.000,");
 }
+
+#[test]
+fn a_mark_outside_its_episode_or_a_reversed_span_is_a_problem() {
+    let m = |step, end| Mark { side: Side::A, step, end };
+    assert_eq!(m(0, None).problem("e1", 100), None);
+    assert_eq!(m(40, Some(100)).problem("e1", 100), None);
+    assert!(m(101, None).problem("e1", 100).unwrap().contains("episode 'e1' (steps 0..=100)"));
+    assert!(m(90, Some(101)).problem("e1", 100).is_some());
+    assert!(m(50, Some(40)).problem("e1", 100).is_some());
+}

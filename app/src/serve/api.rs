@@ -328,13 +328,8 @@ impl Served {
             }
             for m in &l.marks {
                 let ep = if m.side == fpl_core::data::Side::A { &sub.a } else { &sub.b };
-                let len = self.project.episode_meta(ep).map_or(0, |e| e.len);
-                let end = m.end.unwrap_or(m.step);
-                if m.step > len || end > len || end < m.step {
-                    return Err(bad(format!(
-                        "axis '{axis}': a mark at steps {}..={end} does not lie within episode '{ep}' (steps 0..={len})",
-                        m.step
-                    )));
+                if let Some(problem) = m.problem(ep, self.project.episode_meta(ep).map_or(0, |e| e.len)) {
+                    return Err(bad(format!("axis '{axis}': {problem}")));
                 }
             }
             labels.push(AxisLabel { axis: axis.to_owned(), verdict, seconds: l.seconds, marks: l.marks });

@@ -80,6 +80,15 @@ impl Mark {
     pub fn span(&self) -> (usize, usize) {
         (self.step, self.end.unwrap_or(self.step).max(self.step))
     }
+
+    /// None if the mark lies within an episode of `len` steps (steps 0..=len) and its span does
+    /// not end before it starts; otherwise what is wrong, naming `episode`.
+    pub fn problem(&self, episode: &str, len: usize) -> Option<String> {
+        let end = self.end.unwrap_or(self.step);
+        (self.step > len || end > len || end < self.step).then(|| {
+            format!("a mark at steps {}..={end} does not lie within episode '{episode}' (steps 0..={len})", self.step)
+        })
+    }
 }
 
 /// A submitted pair.

@@ -159,15 +159,12 @@ fn check_marks(project: &Project, pairs: &[&crate::data::PairRecord]) -> Result<
         for l in &p.labels {
             for m in &l.marks {
                 let ep = if m.side == crate::data::Side::A { &p.a } else { &p.b };
-                let len = project.episode_meta(ep).map_or(0, |e| e.len);
-                let end = m.end.unwrap_or(m.step);
-                if m.step > len || end > len || end < m.step {
+                if let Some(problem) = m.problem(ep, project.episode_meta(ep).map_or(0, |e| e.len)) {
                     return Err(Error::Invalid(format!(
-                        "{}: pair {}: the mark on '{}' at steps {}..={end} does not lie within episode '{ep}' (steps 0..={len})",
+                        "{}: pair {}, axis '{}': {problem}",
                         project.prefs_path().display(),
                         p.id,
-                        l.axis,
-                        m.step
+                        l.axis
                     )));
                 }
             }
