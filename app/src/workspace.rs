@@ -29,6 +29,22 @@ pub struct LoadedProject {
     pub channels: Vec<String>,
     /// Steps per second: the recording's rate of an imported dataset, else the tasks' 20 Hz.
     pub rate_hz: f64,
+    /// The confirmed policy axes' phrasings, normalised, to their axis's name (empty before
+    /// `fpl axes --confirm`).
+    pub axis_names: HashMap<String, String>,
+}
+
+/// Phrasing (normalised) to the name of the policy axis it belongs to.
+fn axis_names(root: &Path) -> Result<HashMap<String, String>, String> {
+    let axes = fpl_core::axes::PolicyAxes::load(root).map_err(|e| e.to_string())?;
+    Ok(axes
+        .into_iter()
+        .flat_map(|a| a.axes)
+        .flat_map(|g| {
+            let name = normalize(&g.name);
+            g.phrasings.into_iter().map(move |p| (normalize(&p), name.clone()))
+        })
+        .collect())
 }
 
 /// Opens the project in `root`; the error is a readable sentence naming the file at fault.
@@ -63,6 +79,10 @@ pub fn load_project(root: &Path) -> Result<LoadedProject, String> {
         None
     });
     let channels = info.as_ref().map(fpl_core::data::DatasetInfo::channel_names).unwrap_or_default();
+    let axis_names = axis_names(project.root()).unwrap_or_else(|e| {
+        warnings.push(e);
+        HashMap::new()
+    });
     let rate_hz = info.map_or(crate::annotate::timeline::STEPS_PER_SEC, |i| f64::from(i.fps));
     Ok(LoadedProject {
         project: Arc::new(project),
@@ -73,6 +93,7 @@ pub fn load_project(root: &Path) -> Result<LoadedProject, String> {
         open_secs: start.elapsed().as_secs_f64(),
         channels,
         rate_hz,
+        axis_names,
     })
 }
 
@@ -142,6 +163,11 @@ pub struct Workspace {
     /// Per annotator and per axis agreement of the active pairs (the Annotators panel).
     annotators: Vec<AnnotatorSummary>,
     agreement: Vec<AxisAgreement>,
+    /// Phrasing to policy-axis name ([`LoadedProject::axis_names`]).
+    axis_names: HashMap<String, String>,
+    /// Per episode, the marks of the active pairs' labels: (axis, first step, last step), the
+    /// axis its policy axis's name where the phrasing belongs to one, else the phrasing normalised.
+    marks: HashMap<String, Vec<(String, usize, usize)>>,
 }
 
 impl Workspace {
@@ -152,6 +178,8 @@ impl Workspace {
             vocab: Vec::new(),
             annotators: Vec::new(),
             agreement: Vec::new(),
+            axis_names: loaded.axis_names,
+            marks: HashMap::new(),
             episodes: EpisodeSource::Folder(Arc::clone(&loaded.project)),
             project: loaded.project,
             scene: loaded.scene.map(Arc::new),
@@ -180,6 +208,8 @@ impl Workspace {
             vocab: Vec::new(),
             annotators: Vec::new(),
             agreement: Vec::new(),
+            axis_names: HashMap::new(),
+            marks: HashMap::new(),
             project: Arc::new(project),
             episodes: EpisodeSource::Memory(Arc::new(episodes)),
             scene: scene.map(Arc::new).ok_or_else(|| "the bundle has no scene (an imported dataset)".to_owned()),
@@ -232,7 +262,33 @@ impl Workspace {
         let axis_of = |t: &str| normalize(t);
         self.annotators = fpl_core::data::annotators(&pairs, &axis_of);
         self.agreement = fpl_core::data::agreement(&pairs, &axis_of);
+        self.marks.clear();
+        for p in &pairs {
+            for l in p.labels.iter().filter(|l| !l.marks.is_empty()) {
+                let text = normalize(&l.axis);
+                let axis = self.axis_names.get(&text).cloned().unwrap_or(text);
+                for m in &l.marks {
+                    let episode = if m.side == fpl_core::data::Side::A { &p.a } else { &p.b };
+                    let (first, last) = m.span();
+                    self.marks.entry(episode.clone()).or_default().push((axis.clone(), first, last));
+                }
+            }
+        }
         self.active_pairs = pairs;
+    }
+
+    /// The marks put on `axis` (a policy axis's name or a phrasing) of episode `episode` in the
+    /// active pairs: (first step, last step).
+    pub fn marks_on(&self, episode: &str, axis: &str) -> Vec<(usize, usize)> {
+        let text = normalize(axis);
+        let key = self.axis_names.get(&text).unwrap_or(&text);
+        self.marks
+            .get(episode)
+            .into_iter()
+            .flatten()
+            .filter(|(a, ..)| a == key)
+            .map(|&(_, first, last)| (first, last))
+            .collect()
     }
 
     /// Number of labels over all active pairs.

@@ -57,6 +57,60 @@ fn type_an_axis_press_3_press_enter_stores_verdict_b() {
     h.get_by_label("1 pairs, 1 labels this session");
 }
 
+/// M marks the current step on A, the same key again ends a span, Shift+M marks B, and a click on
+/// the marks strip's lower lane (B) right after ends that span there; Enter stores them with the
+/// label, Ctrl+Z brings them back, Backspace and the mark's button remove them.
+#[test]
+fn marks_by_key_and_by_click_travel_with_the_label() {
+    use fpl_core::data::{Mark, Side};
+    let dir = tempfile::tempdir().unwrap();
+    let project = common::small_project(dir.path(), 4);
+    let mut h = common::workbench_with_project(dir.path());
+    type_axis(&mut h, 1, "right peg");
+    h.key_press(egui::Key::Enter);
+    h.run_steps(2);
+    h.state_mut().annotate.timeline.t_steps = 30.0;
+    h.key_press(egui::Key::M);
+    h.run_steps(1);
+    h.state_mut().annotate.timeline.t_steps = 45.0;
+    h.key_press(egui::Key::M);
+    h.run_steps(1);
+    h.state_mut().annotate.timeline.t_steps = 20.0;
+    h.key_press_modifiers(egui::Modifiers::SHIFT, egui::Key::M);
+    h.run_steps(2);
+    let strip = h.state().annotate.marks_strip().expect("the marks strip is drawn");
+    let at = egui::pos2(strip.left() + strip.width() * 0.5, strip.bottom() - 3.0);
+    h.hover_at(at);
+    h.run_steps(1);
+    h.drag_at(at);
+    h.run_steps(1);
+    h.drop_at(at);
+    h.run_steps(2);
+    let clicked = h.state().annotate.timeline.step();
+    assert!(clicked > 20, "the click moved the timeline to the middle of the pair: step {clicked}");
+    let want = vec![Mark { side: Side::A, step: 30, end: Some(45) }, Mark { side: Side::B, step: 20, end: Some(clicked) }];
+    assert_eq!(h.state().annotate.session.rows[0].marks, want);
+    h.get_by_label(&format!("B 20-{clicked} x"));
+    h.key_press(egui::Key::Num1);
+    h.key_press(egui::Key::Enter);
+    common::settle(&mut h);
+    let store = PreferenceStore::open(&project.prefs_path()).unwrap();
+    let pairs = store.active_pairs();
+    assert_eq!(pairs.len(), 1);
+    assert_eq!(pairs[0].labels[0].marks, want);
+    assert!(h.state().annotate.session.rows[0].marks.is_empty(), "the next pair starts without marks");
+
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
+    common::settle(&mut h);
+    assert_eq!(h.state().annotate.session.rows[0].marks, want, "undo brings the marks back");
+    h.key_press(egui::Key::Backspace);
+    h.run_steps(2);
+    assert_eq!(h.state().annotate.session.rows[0].marks, want[..1]);
+    h.get_by_label("A 30-45 x").click();
+    h.run_steps(2);
+    assert!(h.state().annotate.session.rows[0].marks.is_empty());
+}
+
 #[test]
 fn clicks_give_verdicts_and_submit_and_ctrl_z_retracts() {
     let dir = tempfile::tempdir().unwrap();

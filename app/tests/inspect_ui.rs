@@ -100,3 +100,44 @@ fn probe_toggles_and_a_refused_model() {
     h.get_by_label_contains("model refused");
     assert!(h.state().inspect.model().is_some(), "the current model stays");
 }
+
+/// A mark stored on a phrasing of a policy axis shows on that axis's curves of its episode (the
+/// marks index of the workspace maps the phrasing to the axis), on the right side's episode only.
+#[test]
+fn marks_on_a_phrasing_show_on_its_policy_axis() {
+    use fpl_core::data::{AxisLabel, Mark, PairRecord, PreferenceStore, Side, Verdict};
+    let dir = tempfile::tempdir().unwrap();
+    common::labelled_project(dir.path(), true);
+    let axes = fpl_core::axes::PolicyAxes::load(dir.path()).unwrap().unwrap();
+    let group = axes.axes.iter().max_by_key(|g| g.phrasings.len()).unwrap();
+    let phrasing = group.phrasings.iter().find(|p| **p != group.name).unwrap_or(&group.name).clone();
+    let project = fpl_core::data::Project::open(dir.path()).unwrap();
+    let (a, b) = (project.episodes()[0].id.clone(), project.episodes()[1].id.clone());
+    let mut store = PreferenceStore::open(&project.prefs_path()).unwrap();
+    let mark = |side, step, end| Mark { side, step, end };
+    store
+        .append_pair(PairRecord {
+            id: String::new(),
+            annotator: "human:marks".into(),
+            a: a.clone(),
+            b: b.clone(),
+            started_unix_ms: 1,
+            ended_unix_ms: 2,
+            labels: vec![AxisLabel {
+                axis: phrasing.clone(),
+                verdict: Verdict::A,
+                seconds: 1.0,
+                marks: vec![mark(Side::A, 40, None), mark(Side::B, 70, Some(80))],
+            }],
+            submission: "s-marks".into(),
+            content: Vec::new(),
+        })
+        .unwrap();
+    drop(store);
+    let h = inspect(dir.path());
+    let ws = h.state().workspace.as_ref().unwrap();
+    assert_eq!(ws.marks_on(&a, &group.name), [(40, 40)], "'{phrasing}' of axis '{}'", group.name);
+    assert_eq!(ws.marks_on(&b, &group.name), [(70, 80)]);
+    let other = axes.axes.iter().find(|g| g.name != group.name).unwrap();
+    assert!(ws.marks_on(&a, &other.name).is_empty(), "a mark stays on its own axis");
+}

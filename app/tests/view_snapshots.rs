@@ -51,9 +51,14 @@ fn annotate_view_snapshot() {
         use fpl_app::annotate::AxisRow;
         let session = &mut h.state_mut().annotate.session;
         session.rows = vec![
-            AxisRow { text: "speed".into(), verdict: Some(fpl_core::data::Verdict::B), seconds: 1.0 },
-            AxisRow { text: "right peg".into(), verdict: None, seconds: 0.0 },
+            AxisRow { text: "speed".into(), verdict: Some(fpl_core::data::Verdict::B), seconds: 1.0, marks: vec![] },
+            AxisRow { text: "right peg".into(), ..AxisRow::default() },
         ];
+        // A span on A and a step on B on the second row: ticks in its colour on the marks strip.
+        use fpl_core::data::{Mark, Side};
+        session.rows[1].marks =
+            vec![Mark { side: Side::A, step: 60, end: Some(90) }, Mark { side: Side::B, step: 150, end: None }];
+        session.selected = 1;
         session.tidy_rows();
     }
     h.run_steps(3);
@@ -78,7 +83,7 @@ fn annotate_imported_videos_snapshot() {
         use fpl_app::annotate::AxisRow;
         let session = &mut h.state_mut().annotate.session;
         session.rows =
-            vec![AxisRow { text: "smooth motion".into(), verdict: Some(fpl_core::data::Verdict::A), seconds: 1.0 }];
+            vec![AxisRow { text: "smooth motion".into(), verdict: Some(fpl_core::data::Verdict::A), seconds: 1.0, marks: vec![] }];
         session.tidy_rows();
     }
     h.run_steps(3);
@@ -128,6 +133,30 @@ fn inspect_view_snapshot() {
     h.get_by_label("Inspect").click();
     common::settle(&mut h);
     assert!(h.state().inspect.model().is_some(), "{:?}", h.state().inspect.message);
+    // An annotator's marks on the shown episodes' "speed" axis: wide pale lines on its curves.
+    {
+        use fpl_core::data::{AxisLabel, Mark, PairRecord, Side, Verdict};
+        let ids = h.state().inspect.ids();
+        let label = AxisLabel {
+            axis: "speed".into(),
+            verdict: Verdict::A,
+            seconds: 1.0,
+            marks: vec![Mark { side: Side::A, step: 90, end: None }, Mark { side: Side::B, step: 200, end: Some(230) }],
+        };
+        let record = PairRecord {
+            id: String::new(),
+            annotator: "human:marks".into(),
+            a: ids[0].clone(),
+            b: ids[1].clone(),
+            started_unix_ms: 1,
+            ended_unix_ms: 2,
+            labels: vec![label],
+            submission: "s-snapshot-marks".into(),
+            content: Vec::new(),
+        };
+        h.state_mut().workspace.as_mut().unwrap().store.append(record).unwrap();
+        common::settle(&mut h);
+    }
     h.state_mut().inspect.timeline.t_steps = 150.0;
     h.run_steps(3);
     h.get_by_label("Localization");

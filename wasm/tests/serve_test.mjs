@@ -1,7 +1,8 @@
 // `fpl serve` with two annotators in two browsers (headless Debian Chromium through
 // playwright-core), against the real web build and a real project: each labels 5 pairs at the
 // same time in the Annotate view; the project's store then holds 10 pairs, 5 per annotator, no
-// pair labelled by both (overlap 1); an undo in one page retracts only that person's last pair.
+// pair labelled by both (overlap 1); a mark put by key (M) on ann's first label reaches the store;
+// an undo in one page retracts only that person's last pair.
 // Screenshots: FPL_SCREENSHOTS/web_serve_<name>.png. Any missing piece is a failure, never a skip.
 
 import { spawn, execFileSync } from 'node:child_process';
@@ -126,6 +127,12 @@ try {
         await page.keyboard.press('Enter');
         s = await waitFor(name, 'the typed axis', (st) => st.rows.length > 0 && st.rows[0][0] === 'speed', 10000);
       }
+      if (name === 'ann' && i === 0) {
+        // Three frames on, then M: "it happened here" on episode A of this row.
+        for (let k = 0; k < 3; k++) await page.keyboard.press('.');
+        await page.keyboard.press('m');
+        await waitFor(name, 'the mark', (st) => st.rows[0][2] === 1, 10000);
+      }
       await page.keyboard.press(name === 'ann' ? '1' : '3');
       await waitFor(name, 'the verdict', (st) => st.rows[0][1] !== null, 10000);
       await page.keyboard.press('Enter');
@@ -144,6 +151,12 @@ try {
       fail(`${name}'s labels are not "speed" = ${want}: ${JSON.stringify(mine.map((p) => p.labels))}`);
     }
   }
+  const marked = stored.filter((p) => p.labels.some((l) => (l.marks || []).length > 0));
+  const wantMarks = JSON.stringify([{ side: 'a', step: 3 }]);
+  if (marked.length !== 1 || marked[0].annotator !== 'ann' || JSON.stringify(marked[0].labels[0].marks) !== wantMarks) {
+    fail(`expected one stored label with marks ${wantMarks} (ann's first), got ${JSON.stringify(marked.map((p) => [p.annotator, p.labels]))}`);
+  }
+  ok(`the mark ann put by key (M at step 3 of A) is in the store with the label`);
   const keys = new Set(stored.map((p) => [p.a, p.b].sort().join(' / ')));
   if (keys.size !== 10) fail(`a pair was labelled by both annotators: ${[...keys].join(', ')}`);
   const both = annSeen.filter((k) => bobSeen.includes(k));

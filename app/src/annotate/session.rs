@@ -1,10 +1,10 @@
 //! The annotation session without the UI: the axis rows of the current pair, verdict timing, the
-//! pair record a submission writes, the pair queue (random or most-uncertain, never a pair twice)
+//! marks ("this is where it happened") on a row, the pair record a submission writes, the pair queue (random or most-uncertain, never a pair twice)
 //! and the session's counts.
 
 use std::collections::{BTreeMap, HashSet};
 
-use fpl_core::data::{AxisLabel, PairRecord, Verdict, new_submission_id, now_unix_ms};
+use fpl_core::data::{AxisLabel, Mark, PairRecord, Side, Verdict, new_submission_id, now_unix_ms};
 use fpl_core::oracle::{PairSampler, UncertaintySampler, UniformSampler, sampler_key};
 use serde::{Deserialize, Serialize};
 
@@ -15,6 +15,9 @@ pub struct AxisRow {
     pub verdict: Option<Verdict>,
     /// Seconds it took to decide (set with the verdict).
     pub seconds: f32,
+    /// Where it happened, on episode A or B (optional; travels with the label).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub marks: Vec<Mark>,
 }
 
 /// How the next pair is chosen.
@@ -63,6 +66,8 @@ pub struct Session {
     pub labels_done: usize,
     /// Pairs skipped or submitted in this session (submissions count before the store confirms).
     pub seen: HashSet<(String, String)>,
+    /// The row and side of the last mark while a second mark there would end it as a span.
+    pub open_mark: Option<(usize, Side)>,
     uniform: UniformSampler,
     seed: u64,
 }
@@ -77,6 +82,7 @@ impl Session {
             pairs_done: 0,
             labels_done: 0,
             seen: HashSet::new(),
+            open_mark: None,
             uniform: UniformSampler::new(seed),
             seed,
         }
@@ -109,6 +115,7 @@ impl Session {
         });
         self.rows = rows;
         self.selected = 0;
+        self.open_mark = None;
         self.tidy_rows();
     }
 
@@ -117,8 +124,44 @@ impl Session {
         self.rows
             .iter()
             .filter(|r| !r.text.trim().is_empty())
-            .map(|r| AxisRow { text: r.text.clone(), verdict: None, seconds: 0.0 })
+            .map(|r| AxisRow { text: r.text.clone(), ..AxisRow::default() })
             .collect()
+    }
+
+    /// Puts `step` of episode `side` on row `row` ("this is where it happened"). Right after a
+    /// mark on the same row and side, a second one at another step ends it as a span (the two
+    /// steps in order); at the same step it only closes it. A row holds at most
+    /// [`Mark::MAX_PER_LABEL`] marks; the error says so.
+    pub fn mark(&mut self, row: usize, side: Side, step: usize) -> Result<(), String> {
+        let Some(r) = self.rows.get_mut(row) else { return Err("no such row".into()) };
+        if self.open_mark == Some((row, side))
+            && let Some(last) = r.marks.last_mut()
+            && last.side == side
+            && last.end.is_none()
+        {
+            if step != last.step {
+                let (first, end) = (last.step.min(step), last.step.max(step));
+                *last = Mark { side, step: first, end: Some(end) };
+            }
+            self.open_mark = None;
+            return Ok(());
+        }
+        if r.marks.len() >= Mark::MAX_PER_LABEL {
+            return Err(format!("row {} has {} marks already, the most a label carries", row + 1, r.marks.len()));
+        }
+        r.marks.push(Mark { side, step, end: None });
+        self.open_mark = Some((row, side));
+        Ok(())
+    }
+
+    /// Removes mark `index` of row `row` (none if there is no such mark).
+    pub fn remove_mark(&mut self, row: usize, index: usize) {
+        if let Some(r) = self.rows.get_mut(row)
+            && index < r.marks.len()
+        {
+            r.marks.remove(index);
+            self.open_mark = None;
+        }
     }
 
     /// Marks the moment both episodes are on screen (the timers start).
@@ -163,7 +206,7 @@ impl Session {
                     axis: r.text.trim().to_owned(),
                     verdict: v,
                     seconds: r.seconds,
-                    marks: Vec::new(),
+                    marks: r.marks.clone(),
                 })
             })
             .collect();
@@ -198,7 +241,12 @@ impl Session {
         let rows = record
             .labels
             .iter()
-            .map(|l| AxisRow { text: l.axis.clone(), verdict: Some(l.verdict), seconds: l.seconds })
+            .map(|l| AxisRow {
+                text: l.axis.clone(),
+                verdict: Some(l.verdict),
+                seconds: l.seconds,
+                marks: l.marks.clone(),
+            })
             .collect();
         self.start_pair(record.a.clone(), record.b.clone(), rows);
         if let Some(p) = &mut self.pair {
@@ -259,7 +307,43 @@ mod tests {
     use super::{AxisRow, QueueMode, Session, uncertainty};
 
     fn row(text: &str) -> AxisRow {
-        AxisRow { text: text.into(), verdict: None, seconds: 0.0 }
+        AxisRow { text: text.into(), ..AxisRow::default() }
+    }
+
+    #[test]
+    fn marks_travel_with_the_label_a_second_mark_makes_a_span_and_undo_brings_them_back() {
+        use fpl_core::data::{Mark, Side};
+        let mut s = Session::new(1);
+        s.start_pair("a".into(), "b".into(), vec![row("bread placed"), row("speed")]);
+        s.mark(0, Side::A, 120).unwrap();
+        // A second mark on the same row and side ends a span, in step order.
+        s.mark(0, Side::A, 100).unwrap();
+        // The next one starts anew; a mark on B.
+        s.mark(0, Side::B, 40).unwrap();
+        s.set_verdict(0, Verdict::A, 0.0);
+        s.set_verdict(1, Verdict::B, 0.0);
+        let r = s.record("me").unwrap();
+        assert_eq!(
+            r.labels[0].marks,
+            [Mark { side: Side::A, step: 100, end: Some(120) }, Mark { side: Side::B, step: 40, end: None }]
+        );
+        assert!(r.labels[1].marks.is_empty(), "marks stay on their row");
+        // The next pair keeps the axes, not the marks.
+        assert!(s.prefill().iter().all(|r| r.marks.is_empty()));
+        // An undone submission comes back with its marks; one can be removed.
+        s.restore(&r);
+        assert_eq!(s.rows[0].marks.len(), 2);
+        s.remove_mark(0, 0);
+        assert_eq!(s.rows[0].marks, [Mark { side: Side::B, step: 40, end: None }]);
+        // A mark at the same step closes the open one without a span; a row stops at the limit.
+        s.mark(1, Side::A, 7).unwrap();
+        s.mark(1, Side::A, 7).unwrap();
+        assert_eq!(s.rows[1].marks, [Mark { side: Side::A, step: 7, end: None }]);
+        for k in 1..Mark::MAX_PER_LABEL {
+            s.mark(1, if k % 2 == 0 { Side::A } else { Side::B }, k).unwrap();
+        }
+        assert!(s.mark(1, Side::A, 99).unwrap_err().contains("marks already"));
+        assert_eq!(s.rows[1].marks.len(), Mark::MAX_PER_LABEL);
     }
 
     #[test]

@@ -164,13 +164,11 @@ struct LabelIn {
     verdict: String,
     #[serde(default)]
     seconds: f32,
-    /// Where it happened ({"side": "a"|"b", "step": N[, "end": M]}), at most [`MAX_MARKS`].
+    /// Where it happened ({"side": "a"|"b", "step": N[, "end": M]}), at most
+    /// [`fpl_core::data::Mark::MAX_PER_LABEL`].
     #[serde(default)]
     marks: Vec<fpl_core::data::Mark>,
 }
-
-/// Marks one label may carry.
-const MAX_MARKS: usize = 8;
 
 async fn submit(State(s): State<Arc<Served>>, headers: HeaderMap, body: Bytes) -> Answer {
     let who = annotator(&s, &headers)?;
@@ -323,8 +321,9 @@ impl Served {
             if !l.seconds.is_finite() || l.seconds < 0.0 {
                 return Err(bad(format!("axis '{axis}': seconds must be a finite number >= 0")));
             }
-            if l.marks.len() > MAX_MARKS {
-                return Err(bad(format!("axis '{axis}': at most {MAX_MARKS} marks, not {}", l.marks.len())));
+            let max = fpl_core::data::Mark::MAX_PER_LABEL;
+            if l.marks.len() > max {
+                return Err(bad(format!("axis '{axis}': at most {max} marks, not {}", l.marks.len())));
             }
             for m in &l.marks {
                 let ep = if m.side == fpl_core::data::Side::A { &sub.a } else { &sub.b };

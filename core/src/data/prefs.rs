@@ -76,6 +76,9 @@ pub struct Mark {
 }
 
 impl Mark {
+    /// Marks one label may carry (the Annotate view stops there, `fpl serve` refuses more).
+    pub const MAX_PER_LABEL: usize = 8;
+
     /// The first and last step marked.
     pub fn span(&self) -> (usize, usize) {
         (self.step, self.end.unwrap_or(self.step).max(self.step))

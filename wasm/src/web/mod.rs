@@ -21,9 +21,9 @@ pub struct Status {
     pub bundle: Option<String>,
     pub episodes: usize,
     pub view: String,
-    /// The pair on screen (episode ids) and its axis rows (text, verdict).
+    /// The pair on screen (episode ids) and its axis rows (text, verdict, marks).
     pub pair: Option<(String, String)>,
-    pub rows: Vec<(String, Option<String>)>,
+    pub rows: Vec<(String, Option<String>, usize)>,
     /// Pairs annotated in this browser for the open bundle (active ones).
     pub pairs_here: usize,
     /// Pairs restored from browser storage when the bundle was opened.

@@ -5,8 +5,10 @@ use std::collections::HashSet;
 
 use fpl_core::data::Verdict;
 
+use super::marks_ui::row_marks_ui;
 use super::{AnnotateView, row_id};
 use crate::annotate::QueueMode;
+use crate::views::axis_color;
 use crate::workspace::Workspace;
 
 impl AnnotateView {
@@ -26,6 +28,8 @@ impl AnnotateView {
         let mut verdicts = Vec::new();
         let mut committed = None;
         let mut remove = None;
+        let mut unmark = None;
+        let open = self.session.open_mark;
         let focus = self.focus_row.take();
         let n_rows = self.session.rows.len();
         for (i, row) in self.session.rows.iter_mut().enumerate() {
@@ -33,7 +37,7 @@ impl AnnotateView {
                 let selected = i == self.session.selected;
                 let number = format!("{}.", i + 1);
                 let marker = if selected { format!("> {number}") } else { format!("  {number}") };
-                let label = ui.label(egui::RichText::new(marker).monospace().strong());
+                let label = ui.label(egui::RichText::new(marker).monospace().strong().color(axis_color(i)));
                 let edit = egui::TextEdit::singleline(&mut row.text)
                     .id(row_id(i))
                     .hint_text(if row.verdict.is_none() && i + 1 == n_rows { "type an axis" } else { "" })
@@ -58,6 +62,13 @@ impl AnnotateView {
                     remove = Some(i);
                 }
             });
+            let open_here = open.filter(|(r, _)| *r == i).map(|(_, side)| side);
+            if let Some(j) = row_marks_ui(ui, i, &row.marks, open_here) {
+                unmark = Some((i, j));
+            }
+        }
+        if let Some((i, j)) = unmark {
+            self.session.remove_mark(i, j);
         }
         for (i, v) in verdicts {
             self.session.selected = i;
@@ -115,7 +126,8 @@ impl AnnotateView {
         ui.separator();
         ui.weak(
             "Keys: 1 = A, 2 = Equal, 3 = B for the selected row; Up/Down or Tab: row; E: edit the row; \
-             Enter: submit; Ctrl+Z: undo; N: skip; Space: play; , and .: frame step",
+             M / Shift+M: mark this step on A / B for the row (again: end a span; Backspace: remove the \
+             last; optional); Enter: submit; Ctrl+Z: undo; N: skip; Space: play; , and .: frame step",
         );
     }
 

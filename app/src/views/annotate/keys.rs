@@ -1,6 +1,6 @@
-//! The Annotate view's keys: verdicts, rows, submit, undo, skip and playback.
+//! The Annotate view's keys: verdicts, rows, marks, submit, undo, skip and playback.
 
-use fpl_core::data::Verdict;
+use fpl_core::data::{Side, Verdict};
 
 use super::{AnnotateView, row_id};
 use crate::workspace::Workspace;
@@ -32,6 +32,7 @@ impl AnnotateView {
         let now = ctx.input(|i| i.time);
         let (mut verdict, mut moved, mut submit, mut skip, mut undo, mut play, mut step, mut edit) =
             (None, 0i64, false, false, false, false, 0i64, false);
+        let (mut mark, mut unmark, mut close) = (None, false, false);
         ctx.input_mut(|i| {
             for (key, v) in [(Key::Num1, Verdict::A), (Key::Num2, Verdict::Equal), (Key::Num3, Verdict::B)] {
                 if i.consume_key(Modifiers::NONE, key) {
@@ -51,6 +52,14 @@ impl AnnotateView {
                     moved += d;
                 }
             }
+            // Shift+M first: a plain-M pattern also matches with Shift held.
+            if i.consume_key(Modifiers::SHIFT, Key::M) {
+                mark = Some(Side::B);
+            } else if i.consume_key(Modifiers::NONE, Key::M) {
+                mark = Some(Side::A);
+            }
+            unmark = i.consume_key(Modifiers::NONE, Key::Backspace) || i.consume_key(Modifiers::NONE, Key::Delete);
+            close = i.consume_key(Modifiers::NONE, Key::Escape);
             submit = i.consume_key(Modifiers::NONE, Key::Enter);
             skip = i.consume_key(Modifiers::NONE, Key::N);
             play = i.consume_key(Modifiers::NONE, Key::Space);
@@ -67,6 +76,20 @@ impl AnnotateView {
             ctx.memory_mut(|m| m.move_focus(egui::FocusDirection::None));
             let n = self.session.rows.len() as i64;
             self.session.selected = (self.session.selected as i64 + moved).rem_euclid(n.max(1)) as usize;
+            self.session.open_mark = None;
+        }
+        if let Some(side) = mark {
+            self.mark_here(side);
+        }
+        if unmark {
+            let row = self.session.selected;
+            let last = self.session.rows.get(row).map_or(0, |r| r.marks.len());
+            if last > 0 {
+                self.session.remove_mark(row, last - 1);
+            }
+        }
+        if close {
+            self.session.open_mark = None;
         }
         if let Some(v) = verdict {
             let row = self.session.selected;

@@ -1,8 +1,10 @@
 //! The Annotate view: episodes A and B side by side in 3D on one timeline, typed axis rows with
-//! autocomplete and synonym suggestions, one key per verdict, submit, undo and skip.
+//! autocomplete and synonym suggestions, one key per verdict, optional marks of where it happened,
+//! submit, undo and skip.
 
 mod axes_ui;
 mod keys;
+mod marks_ui;
 mod pair_ui;
 
 use std::collections::HashSet;
@@ -62,6 +64,9 @@ pub struct AnnotateView {
     focus_row: Option<usize>,
     #[serde(skip)]
     fixed_seed: Option<u64>,
+    /// Where the last frame drew the marks strip (tests click on it here).
+    #[serde(skip)]
+    marks_strip: Option<egui::Rect>,
 }
 
 impl Default for AnnotateView {
@@ -89,6 +94,7 @@ impl Default for AnnotateView {
             queue_empty: false,
             focus_row: None,
             fixed_seed: None,
+            marks_strip: None,
         }
     }
 }
@@ -165,6 +171,11 @@ impl AnnotateView {
     /// (the view takes it when it is next shown) is not loading: the app is not busy because of it.
     pub fn is_loading(&self) -> bool {
         self.loading.as_ref().is_some_and(|p| p.ready().is_none())
+    }
+
+    /// Where the last frame drew the marks strip: lane A the top half, lane B the bottom half.
+    pub fn marks_strip(&self) -> Option<egui::Rect> {
+        self.marks_strip
     }
 
     /// The episodes on screen, once loaded.

@@ -62,7 +62,7 @@ impl AnnotateView {
         let gap = ui.spacing().item_spacing.x;
         let w = ((ui.available_width() - gap) / 2.0).max(50.0);
         // Views about as tall as wide, at most.
-        let h = (ui.available_height() - 64.0).min(w * 0.9).max(80.0);
+        let h = (ui.available_height() - 100.0).min(w * 0.9).max(80.0);
         ui.horizontal(|ui| {
             for (side, meta, idx) in [("A", meta_a, 0usize), ("B", meta_b, 1)] {
                 ui.vertical(|ui| {
@@ -76,6 +76,7 @@ impl AnnotateView {
             }
         });
         self.timeline.ui(ui, len);
+        self.marks_strip_ui(ui, len);
         let scene = ws.scene.is_ok();
         ui.horizontal(|ui| {
             if scene && ui.checkbox(&mut self.link_cameras, "Link cameras").changed() && self.link_cameras {

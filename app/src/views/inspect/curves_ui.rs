@@ -1,7 +1,8 @@
 //! The per-axis curve plots: g_t (or its running sum, or either in sigma units) of episodes A and
 //! B in two styles, the overlaid model dotted, the episodes' events as vertical markers with the
-//! axis's own event drawn bold, the largest |g| of each curve marked, and the playback cursor,
-//! which a click or drag on any plot moves.
+//! axis's own event drawn bold, the annotators' marks on the axis (where they said it happened) as
+//! wide pale lines, the largest |g| of each curve marked, and the playback cursor, which a click or
+//! drag on any plot moves.
 
 use egui::Color32;
 use egui_plot::{Legend, Line, LineStyle, MarkerShape, Plot, PlotPoint, Points, Text, VLine};
@@ -64,6 +65,13 @@ pub struct Marker {
     pub matched: bool,
     /// Label row from the top (so labels of close events do not overlap).
     pub row: usize,
+}
+
+/// A mark an annotator put on the axis for a shown episode: its steps and the episode's colour.
+pub struct MarkSpan {
+    pub first: usize,
+    pub last: usize,
+    pub color: Color32,
 }
 
 fn short(e: &fpl_core::data::Event) -> String {
@@ -136,6 +144,16 @@ impl InspectView {
         out
     }
 
+    /// The marks the annotators put on `axis` for the shown episodes.
+    fn mark_spans(&self, ws: &Workspace, axis: &str) -> Vec<MarkSpan> {
+        let mut out = Vec::new();
+        for (k, id) in self.ids().iter().enumerate() {
+            let color = if k == 0 { COLOR_A } else { COLOR_B };
+            out.extend(ws.marks_on(id, axis).into_iter().map(|(first, last)| MarkSpan { first, last, color }));
+        }
+        out
+    }
+
     pub(super) fn curves_ui(&mut self, ui: &mut egui::Ui, ws: &Workspace) {
         let Some(m) = self.model.clone() else { return };
         let compare = self.compare.clone();
@@ -156,8 +174,9 @@ impl InspectView {
                     }
                 }
                 let title = format!("{axis}{note}");
-                let markers = self.markers(ws, axis);
-                if let Some(s) = self.axis_plot_ui(ui, ("fpl_inspect_axis", i), &title, len, h, curves, &markers) {
+                let (markers, marks) = (self.markers(ws, axis), self.mark_spans(ws, axis));
+                let id = ("fpl_inspect_axis", i);
+                if let Some(s) = self.axis_plot_ui(ui, id, &title, len, h, curves, &markers, &marks) {
                     clicked = Some(s);
                 }
             }
@@ -175,8 +194,9 @@ impl InspectView {
                     });
                 }
                 let title = format!("probe: '{}' (raw units: a typed phrasing has no dataset statistics)", p.text);
-                let markers = self.markers(ws, &p.text);
-                if let Some(s) = self.axis_plot_ui(ui, ("fpl_inspect_probe", 0), &title, len, h, curves, &markers) {
+                let (markers, marks) = (self.markers(ws, &p.text), self.mark_spans(ws, &p.text));
+                let id = ("fpl_inspect_probe", 0);
+                if let Some(s) = self.axis_plot_ui(ui, id, &title, len, h, curves, &markers, &marks) {
                     clicked = Some(s);
                 }
             }
@@ -198,6 +218,7 @@ impl InspectView {
         height: f32,
         curves: Vec<Curve>,
         markers: &[Marker],
+        marks: &[MarkSpan],
     ) -> Option<f64> {
         ui.label(egui::RichText::new(title).strong());
         let cursor = self.timeline.step() as f64;
@@ -217,6 +238,15 @@ impl InspectView {
             .show(ui, |p| {
                 let b = p.plot_bounds();
                 let (top, dy) = (b.max()[1], (b.max()[1] - b.min()[1]) * 0.1);
+                for mk in marks {
+                    let color = mk.color.gamma_multiply(0.3);
+                    for s in if mk.last > mk.first { vec![mk.first, mk.last] } else { vec![mk.first] } {
+                        p.vline(VLine::new("", s as f64).color(color).width(6.0));
+                    }
+                    let text = egui::RichText::new("mark").size(10.0).color(mk.color);
+                    let at = PlotPoint::new(mk.first as f64, b.min()[1] + dy * 0.2);
+                    p.text(Text::new("", at, text).anchor(egui::Align2::LEFT_BOTTOM));
+                }
                 for mk in markers {
                     let (width, alpha) = if mk.matched { (2.5, 1.0) } else { (1.0, 0.55) };
                     let color = mk.color.gamma_multiply(alpha);

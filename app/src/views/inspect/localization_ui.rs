@@ -1,5 +1,6 @@
 //! The localization figure: per axis, the steps from its event to its largest |g_t| in episodes A
-//! and B, and the mean distance over the project, with the chance levels of its shares.
+//! and B, and the mean distance over the project, with the chance levels of its shares; the same
+//! over the held-out episodes (those no active pair names), with their own chance levels.
 
 use egui_plot::{Bar, BarChart, Legend, Plot};
 
@@ -7,7 +8,7 @@ use super::InspectView;
 use super::curves_ui::{COLOR_A, COLOR_B};
 use crate::workspace::Workspace;
 use fpl_core::data::EpisodeMeta;
-use fpl_core::eval::chance::{ChanceLevels, chance_levels, split_by_pairs};
+use fpl_core::eval::chance::{ChanceLevels, Scored, chance_levels, scored, split_by_pairs};
 use fpl_core::eval::localization::{WINDOW, episode_measures};
 
 /// The chance levels of the current model over the project's episodes, and what they depend on
@@ -15,15 +16,20 @@ use fpl_core::eval::localization::{WINDOW, episode_measures};
 pub(super) struct ChanceCache {
     key: (String, usize, usize),
     levels: ChanceLevels,
+    /// The model and its chance levels on the held-out episodes.
+    held_out: Scored,
 }
 
 /// The chance levels of `m` over the episodes it has curves of, the timing-only medians over the
-/// episodes in the workspace's training pairs (active and not stale).
-fn chance_of(m: &crate::inspect::ModelCurves, ws: &Workspace) -> ChanceLevels {
+/// episodes in the workspace's training pairs (active and not stale); and the model's measures
+/// and chance levels over the held-out episodes.
+fn chance_of(m: &crate::inspect::ModelCurves, ws: &Workspace) -> (ChanceLevels, Scored) {
     let pairs = ws.active_pairs.iter().filter(|p| !ws.project.is_stale(p));
-    let (training, _) = split_by_pairs(ws.project.episodes(), pairs);
-    let scored: Vec<&EpisodeMeta> = ws.project.episodes().iter().filter(|e| m.curves.contains_key(&e.id)).collect();
-    chance_levels(&scored, &training, m.axes(), m.stride(), WINDOW)
+    let (training, held_out) = split_by_pairs(ws.project.episodes(), pairs);
+    let with_curves: Vec<&EpisodeMeta> =
+        ws.project.episodes().iter().filter(|e| m.curves.contains_key(&e.id)).collect();
+    let all = chance_levels(&with_curves, &training, m.axes(), m.stride(), WINDOW);
+    (all, scored(&held_out, &training, m.axes(), &m.curves, m.stride(), WINDOW))
 }
 
 /// Offset of episode `id` on axis `i` of the current model.
@@ -44,15 +50,17 @@ impl InspectView {
         };
         let key = (m.name().to_owned(), ws.active_pairs.len(), ws.project.episodes().len());
         if self.chance.as_ref().is_none_or(|c| c.key != key) {
-            self.chance = Some(ChanceCache { levels: chance_of(&m, ws), key });
+            let (levels, held_out) = chance_of(&m, ws);
+            self.chance = Some(ChanceCache { levels, held_out, key });
         }
-        let Some(chance) = self.chance.as_ref().map(|c| &c.levels) else { return };
+        let Some((chance, held)) = self.chance.as_ref().map(|c| (&c.levels, &c.held_out)) else { return };
         ui.weak(
             "steps from the axis's event to its largest |g| (+ = after); over the project: the mean \
              offset, the share of |g| within 10 steps of the event, and the share of the two objects' \
              handling-window |g| on the right object, and the ripple every episode shares (the share of \
              the curves' power in their mean at periods under 64 steps, first 256 steps); below each axis its chance levels: uniform g · \
-             peak at the median event step of the labelled episodes",
+             peak at the median event step of the labelled episodes; then the same over the held-out \
+             episodes (in no pair), which training never saw",
         );
         let cell = |d: Option<i64>| d.map_or_else(|| "-".to_owned(), |d| format!("{d:+}"));
         let mut bars = [Vec::new(), Vec::new(), Vec::new()];
@@ -84,6 +92,24 @@ impl InspectView {
                 let both = |u: Option<f64>, t: Option<f64>| format!("{} · {}", pct(u), pct(t));
                 ui.weak("  chance");
                 ui.weak(chance.medians[i].map_or_else(|| "-".to_owned(), |s| format!("step {s}")));
+                ui.label("");
+                ui.label("");
+                ui.weak(if t.n > 0 { format!("- · {:.1}", t.mean_abs) } else { "-".into() });
+                ui.weak(both(u.event_share, t.mean_event_share()));
+                ui.weak(both(u.handling_share, t.mean_handling_share()));
+                ui.end_row();
+                let h = &held.model[i];
+                ui.weak(format!("  held out ({} ep.)", held.episodes));
+                ui.label("");
+                ui.label("");
+                ui.label("");
+                ui.label(if h.n > 0 { format!("{:.1} (n={})", h.mean_abs, h.n) } else { "-".into() });
+                ui.label(pct(h.mean_event_share()));
+                ui.label(pct(h.mean_handling_share()));
+                ui.end_row();
+                let (u, t) = (&held.chance.uniform[i], &held.chance.timing[i]);
+                ui.weak("  chance");
+                ui.label("");
                 ui.label("");
                 ui.label("");
                 ui.weak(if t.n > 0 { format!("- · {:.1}", t.mean_abs) } else { "-".into() });
