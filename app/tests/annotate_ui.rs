@@ -88,7 +88,8 @@ fn marks_by_key_and_by_click_travel_with_the_label() {
     h.run_steps(2);
     let clicked = h.state().annotate.timeline.step();
     assert!(clicked > 20, "the click moved the timeline to the middle of the pair: step {clicked}");
-    let want = vec![Mark { side: Side::A, step: 30, end: Some(45) }, Mark { side: Side::B, step: 20, end: Some(clicked) }];
+    let want =
+        vec![Mark { side: Side::A, step: 30, end: Some(45) }, Mark { side: Side::B, step: 20, end: Some(clicked) }];
     assert_eq!(h.state().annotate.session.rows[0].marks, want);
     h.get_by_label(&format!("B 20-{clicked} x"));
     h.key_press(egui::Key::Num1);

@@ -49,13 +49,13 @@ fn annotate_view_snapshot() {
     h.state_mut().annotate.session.pair.as_mut().unwrap().shown_at = Some(now);
     {
         use fpl_app::annotate::AxisRow;
+        use fpl_core::data::{Mark, Side};
         let session = &mut h.state_mut().annotate.session;
         session.rows = vec![
             AxisRow { text: "speed".into(), verdict: Some(fpl_core::data::Verdict::B), seconds: 1.0, marks: vec![] },
             AxisRow { text: "right peg".into(), ..AxisRow::default() },
         ];
         // A span on A and a step on B on the second row: ticks in its colour on the marks strip.
-        use fpl_core::data::{Mark, Side};
         session.rows[1].marks =
             vec![Mark { side: Side::A, step: 60, end: Some(90) }, Mark { side: Side::B, step: 150, end: None }];
         session.selected = 1;
@@ -82,8 +82,12 @@ fn annotate_imported_videos_snapshot() {
     {
         use fpl_app::annotate::AxisRow;
         let session = &mut h.state_mut().annotate.session;
-        session.rows =
-            vec![AxisRow { text: "smooth motion".into(), verdict: Some(fpl_core::data::Verdict::A), seconds: 1.0, marks: vec![] }];
+        session.rows = vec![AxisRow {
+            text: "smooth motion".into(),
+            verdict: Some(fpl_core::data::Verdict::A),
+            seconds: 1.0,
+            marks: vec![],
+        }];
         session.tidy_rows();
     }
     h.run_steps(3);

@@ -202,8 +202,11 @@ impl WebApp {
     fn publish_status(&self) {
         let session = &self.annotate.session;
         let pair = session.pair.as_ref().map(|p| (p.a.clone(), p.b.clone()));
-        let rows =
-            session.rows.iter().map(|r| (r.text.clone(), r.verdict.map(|v| v.as_str().to_owned()), r.marks.len())).collect();
+        let rows = session
+            .rows
+            .iter()
+            .map(|r| (r.text.clone(), r.verdict.map(|v| v.as_str().to_owned()), r.marks.len()))
+            .collect();
         let pairs_here = self.pairs_here();
         let episodes = self.workspace.as_ref().map_or(0, |ws| ws.project.episodes().len());
         let curve_axes = self.inspect.model().map_or(0, |m| m.axes().len());

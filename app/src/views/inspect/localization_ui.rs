@@ -51,7 +51,7 @@ impl InspectView {
         let key = (m.name().to_owned(), ws.active_pairs.len(), ws.project.episodes().len());
         if self.chance.as_ref().is_none_or(|c| c.key != key) {
             let (levels, held_out) = chance_of(&m, ws);
-            self.chance = Some(ChanceCache { levels, held_out, key });
+            self.chance = Some(ChanceCache { key, levels, held_out });
         }
         let Some((chance, held)) = self.chance.as_ref().map(|c| (&c.levels, &c.held_out)) else { return };
         ui.weak(
