@@ -8,7 +8,7 @@ cd "$(dirname "$0")/.."
 ROOT=$PWD
 CACHE="$ROOT/.cache"
 STAMP="$CACHE/setup.ok"
-STAMP_VERSION=5
+STAMP_VERSION=6
 
 MUJOCO_SO_SHA=23496b023ee80fb61ab71167e94bc649f9941710fde96b18bb8204fb332523ad
 MINILM_SHA_MODEL=53aa51172d142c89d9012cce15ae4d6cc0ca6895895114379cacb4fab128d9db
@@ -18,9 +18,11 @@ MINILM_SHA_CONFIG=953f9c0d463486b10a6871cc2fd59f223b2c70184f49815e7efbcab5d8908b
 # libhdf5-dev: `fpl import --from robomimic` links libhdf5 (hdf5-metno finds it with pkg-config).
 # libav*-dev, libswscale-dev, libclang-dev, pkg-config: LeRobot camera video through FFmpeg's
 # libraries (ffmpeg-next; bindgen reads their headers with libclang). ffmpeg: the CLI writes the
-# import test's fixture videos. python3-venv: the fixtures' Python environment below.
+# import test's fixture videos. python3-venv: the fixtures' Python environment below. xdotool: keys
+# and clicks into the workbench window under Xvfb (the hand-labelling measurement in RESULTS.md).
 APT_PACKAGES=(mesa-vulkan-drivers libvulkan1 xvfb x11-utils imagemagick unzip xauth chromium libhdf5-dev
-  libavcodec-dev libavformat-dev libavutil-dev libswscale-dev libclang-dev pkg-config ffmpeg python3-venv)
+  libavcodec-dev libavformat-dev libavutil-dev libswscale-dev libclang-dev pkg-config ffmpeg python3-venv
+  xdotool)
 # The Python environment in .cache/py: the real writers of the dataset-import test's fixtures
 # (h5py, pyarrow) and MuJoCo's own Python bindings (the check that assets/*.xml load as they are).
 PY_PACKAGES=(h5py==3.16.0 pyarrow==26.0.1 numpy==2.4.6 mujoco==3.17.0)
