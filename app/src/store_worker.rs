@@ -61,7 +61,16 @@ impl MemoryStore {
 
     fn run(&mut self, cmd: Command) {
         let all = self.all();
-        let n = next_id_number(&all, 0, 0);
+        let Some(n) = next_id_number(&all, 0, 0) else {
+            let e = "an id number of the store is the largest there is: no new id is left above it".to_owned();
+            let event = match cmd {
+                Command::Append(pair) => StoreEvent::Appended(Err((pair, e))),
+                Command::RetractLast { .. } => StoreEvent::Retracted(Err(e)),
+                Command::Reload => StoreEvent::Reloaded(Ok(Vec::new())),
+            };
+            self.answered.push(StoreReply { event, active: self.active() });
+            return;
+        };
         let event = match cmd {
             Command::Append(mut pair) => {
                 // A retry of a submission already stored: the stored pair, nothing added.

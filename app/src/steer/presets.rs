@@ -29,13 +29,10 @@ impl Presets {
             .map_err(|e| format!("{}: not a presets file ({e}); fix or delete it to save presets", path.display()))
     }
 
-    /// Writes the presets (to a temporary file, then renamed over the old one).
+    /// Writes the presets crash-safely (a temporary file synced, renamed over the old one, the
+    /// folder synced: [`fpl_core::data::write_json`]).
     pub fn save(&self, root: &Path) -> Result<(), String> {
-        let path = presets_path(root);
-        let text = serde_json::to_string_pretty(self).map_err(|e| format!("{}: {e}", path.display()))?;
-        let tmp = path.with_extension("json.tmp");
-        std::fs::write(&tmp, text).map_err(|e| format!("{}: {e}", tmp.display()))?;
-        std::fs::rename(&tmp, &path).map_err(|e| format!("{}: {e}", path.display()))
+        fpl_core::data::write_json(&presets_path(root), self).map_err(|e| e.to_string())
     }
 
     /// The values of preset `name` aligned with `axes` (axes it does not name stay 0).

@@ -23,21 +23,50 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     let Some(dir) = path.parent() else {
         return Err(Error::Invalid(format!("{}: no parent folder", path.display())));
     };
-    let name = path.file_name().map_or_else(|| "file".into(), |n| n.to_string_lossy().into_owned());
-    let tmp = dir.join(format!(".{name}.tmp"));
-    {
-        let mut f = std::fs::File::create(&tmp).map_err(|e| Error::io(&tmp, e))?;
+    let tmp = temp_sibling(path);
+    let written = (|| {
+        let mut f = std::fs::File::create_new(&tmp).map_err(|e| Error::io(&tmp, e))?;
         f.write_all(bytes).map_err(|e| Error::io(&tmp, e))?;
         f.sync_all().map_err(|e| Error::io(&tmp, e))?;
+        std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
+    })();
+    if written.is_err() {
+        let _ = std::fs::remove_file(&tmp);
     }
-    std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))?;
+    written?;
     // Persist the rename itself: until the folder is synced, a crash can bring the old file back
     // after the caller was told the new one is saved, so a failed sync is an error.
+    sync_dir(dir)
+}
+
+/// A temporary name next to `path` that no other writer uses: `.{name}.{pid}.{n}.tmp`, `n`
+/// counting this process's temporary files (two writers of one file, in one process or two, never
+/// write into or rename each other's half-written file).
+pub fn temp_sibling(path: &Path) -> std::path::PathBuf {
+    static COUNT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let n = COUNT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let name = path.file_name().map_or_else(|| "file".into(), |n| n.to_string_lossy().into_owned());
+    path.with_file_name(format!(".{name}.{}.{n}.tmp", std::process::id()))
+}
+
+#[cfg(test)]
+thread_local! {
+    /// Test hook: how many folder syncs this thread made.
+    pub(crate) static DIR_SYNCS: std::cell::Cell<u32> = const { std::cell::Cell::new(0) };
+}
+
+/// fsync of the folder `dir` (an empty path is the working folder): makes a file created or
+/// renamed in it survive a crash. A failed sync is an error naming the folder.
+pub fn sync_dir(dir: &Path) -> Result<()> {
+    #[cfg(test)]
+    DIR_SYNCS.with(|n| n.set(n.get() + 1));
     #[cfg(not(target_arch = "wasm32"))]
     {
         let d = if dir.as_os_str().is_empty() { Path::new(".") } else { dir };
         std::fs::File::open(d).and_then(|f| f.sync_all()).map_err(|e| Error::io(d, e))?;
     }
+    #[cfg(target_arch = "wasm32")]
+    let _ = dir;
     Ok(())
 }
 
@@ -74,4 +103,34 @@ pub fn fnv1a_bytes_hex<'a>(parts: impl IntoIterator<Item = &'a [u8]>) -> String 
         h = h.wrapping_mul(0x0100_0000_01b3);
     }
     format!("{h:016x}")
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, reason = "tests")]
+
+    /// Two writers replacing one file at once: every write succeeds and the file always holds one
+    /// writer's whole content (a shared temporary name made one writer rename the other's
+    /// half-written file, or fail to find its own).
+    #[test]
+    fn two_writers_of_one_file_never_mix_or_fail() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("shared.json");
+        let contents: Vec<Vec<u8>> = (0..2u8).map(|k| vec![b'a' + k; 64 * 1024]).collect();
+        std::thread::scope(|s| {
+            for c in &contents {
+                let path = &path;
+                s.spawn(move || {
+                    for _ in 0..100 {
+                        super::write_atomic(path, c).unwrap();
+                        let now = std::fs::read(path).unwrap();
+                        assert!(now.len() == c.len() && (now[0] == b'a' || now[0] == b'b'));
+                        assert!(now.iter().all(|&b| b == now[0]), "a mix of two writes");
+                    }
+                });
+            }
+        });
+        let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
+        assert_eq!(left, ["shared.json"], "no temporary file is left behind");
+    }
 }

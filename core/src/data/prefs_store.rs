@@ -94,8 +94,9 @@ fn id_number_in(raw: &[u8]) -> Option<usize> {
 /// The number for the next entry id: above every id in `entries`, above `taken` (ids of lines
 /// that did not load) and above the line count `lines`, so an id is never given twice whatever
 /// the file holds.
-pub fn next_id_number(entries: &[StoreEntry], taken: usize, lines: usize) -> usize {
-    entries.iter().filter_map(|e| id_number(e.id())).max().unwrap_or(0).max(taken).max(lines) + 1
+/// `None` when the largest id is `usize::MAX`: no id is left above it.
+pub fn next_id_number(entries: &[StoreEntry], taken: usize, lines: usize) -> Option<usize> {
+    entries.iter().filter_map(|e| id_number(e.id())).max().unwrap_or(0).max(taken).max(lines).checked_add(1)
 }
 
 /// The pairs of `entries` that no later retraction takes back, in store order.
@@ -309,6 +310,7 @@ impl PreferenceStore {
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
         }
+        let created = !path.exists();
         let mut file = std::fs::OpenOptions::new().read(true).append(true).create(true).open(&path).map_err(io)?;
         file.lock().map_err(io)?;
         let len = file.metadata().map_err(io)?.len();
@@ -328,10 +330,16 @@ impl PreferenceStore {
             }
         }
         if let Some(found) = find(&self.entries) {
+            // It may be a line whose fsync failed (the caller retries): sync before saying stored.
+            super::fsutil::sync_data(&file).map_err(io)?;
             file.unlock().map_err(io)?;
             return Ok(found);
         }
-        let entry = make(next_id_number(&self.entries, self.taken, self.lines));
+        let Some(n) = next_id_number(&self.entries, self.taken, self.lines) else {
+            file.unlock().map_err(io)?;
+            return Err(Error::bad_file(&path, "an id number is the largest there is: no new id is left above it"));
+        };
+        let entry = make(n);
         let record = serde_json::to_vec(&StoreLine { schema: PREFS_SCHEMA, entry: entry.clone() })
             .map_err(|e| Error::Invalid(format!("{}: {e}", path.display())))?;
         // The last record's missing newline first, then this one.
@@ -340,6 +348,10 @@ impl PreferenceStore {
         line.push(b'\n');
         file.write_all(&line).map_err(io)?;
         super::fsutil::sync_data(&file).map_err(io)?;
+        if created {
+            // A new file's name lives in its folder: synced, or a crash can lose the whole store.
+            super::fsutil::sync_dir(path.parent().unwrap_or_else(|| Path::new("")))?;
+        }
         self.known_len += line.len() as u64;
         self.missing_newline = false;
         self.lines += 1;
@@ -356,6 +368,7 @@ impl PreferenceStore {
         file.seek(SeekFrom::Start(self.known_len)).map_err(io)?;
         file.read_to_end(&mut fragment).map_err(io)?;
         let torn_path = self.path.with_extension("jsonl.torn");
+        let torn_created = !torn_path.exists();
         let mut torn = std::fs::OpenOptions::new()
             .append(true)
             .create(true)
@@ -372,6 +385,9 @@ impl PreferenceStore {
             .and_then(|()| torn.write_all(b"\n"))
             .map_err(|e| Error::io(&torn_path, e))?;
         torn.sync_data().map_err(|e| Error::io(&torn_path, e))?;
+        if torn_created {
+            super::fsutil::sync_dir(torn_path.parent().unwrap_or_else(|| Path::new("")))?;
+        }
         file.set_len(self.known_len).map_err(io)?;
         file.sync_data().map_err(io)?;
         tracing::warn!(
@@ -389,6 +405,49 @@ mod tests {
     #![allow(clippy::unwrap_used, reason = "tests")]
     use super::*;
     use crate::data::{AxisLabel, Verdict};
+
+    fn speed_pair() -> PairRecord {
+        PairRecord {
+            id: String::new(),
+            annotator: "ann".into(),
+            a: "demo-00000".into(),
+            b: "demo-00001".into(),
+            started_unix_ms: 1,
+            ended_unix_ms: 2,
+            labels: vec![AxisLabel { axis: "speed".into(), verdict: Verdict::B, seconds: 1.0, marks: Vec::new() }],
+            submission: crate::data::new_submission_id(),
+            content: Vec::new(),
+        }
+    }
+
+    /// A store holding the largest id there is: an append is refused with the file named (the
+    /// next id wrapped to p-000000 in release builds, and every later one after it).
+    #[test]
+    fn no_id_is_given_above_the_largest_one() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("prefs.jsonl");
+        let mut store = PreferenceStore::open(&path).unwrap();
+        let mut top = store.append_pair(speed_pair()).unwrap();
+        top.id = format!("p-{}", usize::MAX);
+        std::fs::write(&path, store_line(&StoreEntry::Pair(top)).unwrap()).unwrap();
+        let mut store = PreferenceStore::open(&path).unwrap();
+        let err = store.append_pair(speed_pair()).unwrap_err().to_string();
+        assert!(err.contains("prefs.jsonl") && err.contains("no new id"), "{err}");
+        assert_eq!(PreferenceStore::open(&path).unwrap().entries().len(), 1, "nothing was written");
+    }
+
+    /// The folder is synced when the store file is made (its name lives there), not on every append.
+    #[test]
+    fn the_folder_is_synced_when_the_store_is_created() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut store = PreferenceStore::open(&dir.path().join("prefs.jsonl")).unwrap();
+        let syncs = || super::super::fsutil::DIR_SYNCS.with(std::cell::Cell::get);
+        let before = syncs();
+        store.append_pair(speed_pair()).unwrap();
+        assert_eq!(syncs(), before + 1);
+        store.append_pair(speed_pair()).unwrap();
+        assert_eq!(syncs(), before + 1);
+    }
 
     /// The write reached the file but its fsync failed: the caller saw an error and sends the
     /// same submission again. Exactly one judgement is stored, and a new one gets a new id.
@@ -408,9 +467,13 @@ mod tests {
             submission: crate::data::new_submission_id(),
             content: Vec::new(),
         };
-        super::super::fsutil::FAILING_SYNCS.with(|n| n.set(1));
+        super::super::fsutil::FAILING_SYNCS.with(|n| n.set(2));
         let err = store.append_pair(pair.clone()).unwrap_err().to_string();
         assert!(err.contains("injected fsync failure") && err.contains("prefs.jsonl"), "{err}");
+        // The retry finds the written line: it is synced before it counts as stored, and a
+        // failed sync then is an error again, not an acknowledgement.
+        let again = store.append_pair(pair.clone()).unwrap_err().to_string();
+        assert!(again.contains("injected fsync failure"), "{again}");
         let stored = store.append_pair(pair.clone()).unwrap();
         let reopened = PreferenceStore::open(&path).unwrap();
         assert_eq!(reopened.entries().len(), 1, "one judgement on disk: {:?}", reopened.entries());

@@ -164,12 +164,17 @@ impl Params {
     /// Saves the weights as safetensors at `path`: written to a temporary file, synced, renamed
     /// into place and the folder synced; a failed sync is an error.
     pub fn save(&self, path: &Path) -> Result<()> {
-        let tmp = path.with_extension("safetensors.tmp");
-        candle_core::safetensors::save(&self.tensors()?, &tmp).map_err(|e| Error::bad_file(&tmp, e.to_string()))?;
-        std::fs::File::open(&tmp).and_then(|f| f.sync_all()).map_err(|e| Error::io(&tmp, e))?;
-        std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))?;
-        let dir = path.parent().unwrap_or_else(|| Path::new("."));
-        std::fs::File::open(dir).and_then(|d| d.sync_all()).map_err(|e| Error::io(dir, e))
+        let tmp = crate::data::temp_sibling(path);
+        let written = (|| {
+            candle_core::safetensors::save(&self.tensors()?, &tmp).map_err(|e| Error::bad_file(&tmp, e.to_string()))?;
+            std::fs::File::open(&tmp).and_then(|f| f.sync_all()).map_err(|e| Error::io(&tmp, e))?;
+            std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
+        })();
+        if written.is_err() {
+            let _ = std::fs::remove_file(&tmp);
+        }
+        written?;
+        crate::data::sync_dir(path.parent().unwrap_or_else(|| Path::new(".")))
     }
 
     /// Loads every declared weight from the safetensors file at `path`; a missing weight or one
