@@ -134,7 +134,13 @@ fn two_annotators_label_at_once_and_undo_only_their_own() {
 
     // bob's undo retracts bob's newest pair only, and hands it back to bob.
     let bobs_last = stored.iter().rev().find(|p| p.annotator == "bob").unwrap().clone();
-    let (status, v) = json(port, "POST", "/api/undo", Some(&tokens[1]), "");
+    for unnamed in ["", "{}"] {
+        let (status, v) = json(port, "POST", "/api/undo", Some(&tokens[1]), unnamed);
+        assert_eq!(status, 400, "an undo without the pair's id: {v}");
+    }
+    assert_eq!(active(&dir).len(), 10, "an undo without an id took a pair back");
+    let bobs = serde_json::json!({ "id": bobs_last.id }).to_string();
+    let (status, v) = json(port, "POST", "/api/undo", Some(&tokens[1]), &bobs);
     assert_eq!(status, 200, "{v}");
     assert_eq!(v["undone"]["id"], bobs_last.id.as_str());
     let after = active(&dir);
@@ -313,4 +319,78 @@ fn bad_requests_get_a_4xx_and_write_nothing() {
     assert!(got.contains(&sampler_key(&e, &f)), "the expired pair went back to the pool");
     let (status, _) = json(port, "POST", "/api/submit", Some(&tokens[0]), &submission("later", &e, &f, "speed", "A"));
     assert_eq!(status, 409, "a late answer to a lease someone else took over is refused");
+}
+
+/// Clients that do not play by the rules: a pair the server never handed them, a submission
+/// replayed after its undo, a wrong token with a large body announced (refused before the body is
+/// read), a body over the limit, a server-side failure (its answer names no server path), and a
+/// web folder that would serve the project's files.
+#[test]
+fn hostile_clients_are_refused() {
+    let (_t, dir) = temp();
+    let tokens = project(&dir, 6, &["ann", "bob"]);
+    let server = serve(&dir, &[]);
+    let port = server.port;
+    let (a, b) = next(port, &tokens[0]).unwrap();
+    // A pair nobody holds but that was never handed to bob.
+    let ids: Vec<String> =
+        fpl_core::data::Project::open(&dir).unwrap().episodes().iter().map(|m| m.id.clone()).collect();
+    let (x, y) = ids
+        .iter()
+        .flat_map(|x| ids.iter().map(move |y| (x, y)))
+        .find(|(x, y)| x < y && sampler_key(x, y) != sampler_key(&a, &b))
+        .unwrap();
+    let (status, v) = json(port, "POST", "/api/submit", Some(&tokens[1]), &submission("pick", x, y, "speed", "A"));
+    assert_eq!(status, 409, "a pair never handed out: {v}");
+    // A submission replayed after its undo is not stored again.
+    let body = submission("replay", &a, &b, "speed", "B");
+    let (status, v) = json(port, "POST", "/api/submit", Some(&tokens[0]), &body);
+    assert_eq!(status, 200, "{v}");
+    let undo = serde_json::json!({ "id": v["id"] }).to_string();
+    assert_eq!(json(port, "POST", "/api/undo", Some(&tokens[0]), &undo).0, 200);
+    let (status, v) = json(port, "POST", "/api/submit", Some(&tokens[0]), &body);
+    assert_eq!(status, 409, "a replay after undo: {v}");
+    assert!(active(&dir).is_empty());
+    // A wrong token with 2 MB announced and no body sent: answered 401 without waiting for it.
+    {
+        use std::io::Read as _;
+        let mut s = TcpStream::connect(("127.0.0.1", port)).unwrap();
+        s.set_read_timeout(Some(std::time::Duration::from_secs(10))).unwrap();
+        let head = "POST /api/submit HTTP/1.1\r\nHost: 127.0.0.1\r\nAuthorization: Bearer 0123456789abcdef0123\r\n\
+                    Content-Type: application/json\r\nContent-Length: 2000000\r\n\r\n";
+        s.write_all(head.as_bytes()).unwrap();
+        let mut answer = [0u8; 64];
+        let n = s.read(&mut answer).expect("the server answers before the body arrives");
+        let line = String::from_utf8_lossy(&answer[..n]).into_owned();
+        assert!(line.starts_with("HTTP/1.1 401"), "{line}");
+    }
+    // A body over the limit, with a good token.
+    let big = format!("{{\"submission\": \"{}\"}}", "x".repeat(100 * 1024));
+    assert_eq!(http(port, "POST", "/api/submit", Some(&tokens[0]), &big).0, 413);
+    // A server-side failure: the pair's episode file is gone; the answer names no server path.
+    let (c, d) = next(port, &tokens[0]).unwrap();
+    std::fs::remove_file(dir.join("episodes").join(format!("{c}.safetensors"))).unwrap();
+    let (status, bytes) = http(port, "GET", &format!("/api/bundle?a={c}&b={d}"), Some(&tokens[0]), "");
+    let text = String::from_utf8_lossy(&bytes);
+    assert_eq!(status, 500, "{text}");
+    let root = dir.canonicalize().unwrap();
+    assert!(!text.contains(dir.to_str().unwrap()) && !text.contains(root.to_str().unwrap()), "{text}");
+    assert!(text.contains("log"), "{text}");
+    drop(server);
+    // The web folder may not be the project, nor hold it.
+    for web in [dir.clone(), dir.parent().unwrap().to_path_buf()] {
+        let out = fpl(&[
+            "serve",
+            "--project",
+            dir.to_str().unwrap(),
+            "--bind",
+            "127.0.0.1:0",
+            "--web",
+            web.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success() && err.contains("served without a token"), "{err}");
+    }
 }

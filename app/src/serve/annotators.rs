@@ -75,8 +75,30 @@ pub fn add(path: &Path, name: &str) -> anyhow::Result<String> {
         text.push('\n');
     }
     text += &format!("{name} {token}\n");
-    fpl_core::data::write_atomic(path, text.as_bytes())?;
+    // Tokens are secrets: the file is its owner's only (0600), however it was before.
+    fpl_core::data::write_private(path, text.as_bytes())?;
     Ok(token)
+}
+
+/// Makes the annotators file `path` its owner's only (0600) if others could read or write it;
+/// returns a note saying so.
+pub fn make_private(path: &Path) -> anyhow::Result<Option<String>> {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt as _;
+        let mode =
+            std::fs::metadata(path).with_context(|| format!("cannot read {}", path.display()))?.permissions().mode();
+        if mode & 0o077 != 0 {
+            std::fs::set_permissions(path, std::fs::Permissions::from_mode(0o600))
+                .with_context(|| format!("cannot make {} private (chmod 600 it)", path.display()))?;
+            return Ok(Some(format!(
+                "{}: others could read its tokens (mode {:o}); it is now mode 600",
+                path.display(),
+                mode & 0o777
+            )));
+        }
+    }
+    Ok(None)
 }
 
 /// 32 hex characters from the kernel's random source.
@@ -108,6 +130,19 @@ mod tests {
         assert_eq!(a.name_of(&t2), Some("bob"));
         assert_eq!(a.name_of("nope"), None);
         assert!(add(&path, "ann").unwrap_err().to_string().contains("already"));
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt as _;
+            let mode = |p: &std::path::Path| std::fs::metadata(p).unwrap().permissions().mode() & 0o777;
+            assert_eq!(mode(&path), 0o600, "the tokens are the owner's only");
+            std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o644)).unwrap();
+            add(&path, "cid").unwrap();
+            assert_eq!(mode(&path), 0o600, "an add makes a readable file private again");
+            std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o644)).unwrap();
+            assert!(super::make_private(&path).unwrap().unwrap().contains("mode 600"));
+            assert_eq!(mode(&path), 0o600);
+            assert!(super::make_private(&path).unwrap().is_none());
+        }
         std::fs::write(&path, "ann 0123456789abcdef0123\nbob\n").unwrap();
         let err = Annotators::load(&path).unwrap_err().to_string();
         assert!(err.contains("annotators.txt:2") && err.contains("name token"), "{err}");

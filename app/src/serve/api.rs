@@ -7,16 +7,20 @@
 //!   web build opens, with the axis texts of every other stored pair (the shared vocabulary;
 //!   their verdicts and annotators are left out).
 //! - `POST /api/submit`: `{"submission", "a", "b", "started_unix_ms"?, "labels": [{"axis",
-//!   "verdict": "A"|"B"|"Equal", "seconds"}]}` for the annotator's open pair (or one whose lease
-//!   ran out while nobody else took it); answered once the line is fsynced: `{"id", "repeated"}`
+//!   "verdict": "A"|"B"|"Equal", "seconds", "marks"?}]}` for the annotator's open pair (or one
+//!   handed to them whose lease ran out while nobody else took it); answered once the line is
+//!   fsynced: `{"id", "repeated"}`
 //!   (`repeated`: that submission id was stored before; nothing new written).
-//! - `POST /api/undo` (body empty or `{"id"}`): retracts the annotator's pair `id` (the id a
-//!   submit answered with), or their newest one; it becomes their open pair again. An `id` that
-//!   is not their active pair (already undone) is a 409, so a repeated undo takes back nothing.
+//! - `POST /api/undo` (`{"id"}`): retracts the annotator's pair `id` (the id a submit answered
+//!   with); it becomes their open pair again. An `id` that is not their active pair (already
+//!   undone) is a 409, so a repeated undo takes back nothing; a body without an id is a 400.
+//!   A submission id that was stored and undone is not stored again (409).
 //! - `GET /api/me`: the annotator's name and counts (pairs, labels, per axis).
 //! - `GET /api/vocabulary`: every axis text in the store and how many annotators used it.
 //!
-//! Bad requests get a 4xx and `{"error": "..."}`, and write nothing.
+//! Bad requests get a 4xx and `{"error": "..."}`, and write nothing. The token is checked before
+//! a body is read; an API body over [`MAX_BODY_BYTES`] is a 413. A failure on the server's side
+//! is a 500 whose message names no server path (the server's log has the details).
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::sync::Arc;
@@ -25,8 +29,9 @@ use std::time::Instant;
 
 use axum::Router;
 use axum::body::Bytes;
-use axum::extract::{Path, Query, State};
+use axum::extract::{DefaultBodyLimit, Extension, Path, Query, Request, State};
 use axum::http::{HeaderMap, StatusCode, header};
+use axum::middleware::{self, Next};
 use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
 use fpl_core::data::{AxisLabel, PairRecord, StoreEntry, Verdict, now_unix_ms};
@@ -34,23 +39,45 @@ use serde::Deserialize;
 use serde_json::json;
 
 use super::Served;
+use super::writer::Found;
 
 /// The longest axis text accepted (characters).
 pub const MAX_AXIS_CHARS: usize = 200;
 /// The most axes one pair may carry.
 pub const MAX_LABELS: usize = 32;
 
+/// The largest request body the API reads (a submission of [`MAX_LABELS`] labels of
+/// [`MAX_AXIS_CHARS`] characters with their marks is under 32 KiB); larger ones get a 413.
+pub const MAX_BODY_BYTES: usize = 64 * 1024;
+
 pub(super) fn router(s: Arc<Served>) -> Router {
-    Router::new()
+    // The token is checked before any body is read (a layer in front of the handlers, whose body
+    // extractor reads it), and no API body may exceed MAX_BODY_BYTES.
+    let api = Router::new()
         .route("/api/next", get(next))
         .route("/api/bundle", get(bundle))
         .route("/api/submit", post(submit))
         .route("/api/undo", post(undo))
         .route("/api/me", get(me))
         .route("/api/vocabulary", get(vocabulary))
-        .route("/", get(index))
-        .route("/{file}", get(web_file))
-        .with_state(s)
+        .route_layer(middleware::from_fn_with_state(Arc::clone(&s), authenticate))
+        .layer(DefaultBodyLimit::max(MAX_BODY_BYTES));
+    Router::new().merge(api).route("/", get(index)).route("/{file}", get(web_file)).with_state(s)
+}
+
+/// The annotator a request's token names (put in by [`authenticate`]).
+#[derive(Clone)]
+struct Who(String);
+
+/// Refuses a request without a known token before its body is read; passes the annotator on.
+async fn authenticate(State(s): State<Arc<Served>>, mut req: Request, next: Next) -> Response {
+    match annotator(&s, req.headers()) {
+        Ok(who) => {
+            req.extensions_mut().insert(Who(who));
+            next.run(req).await
+        }
+        Err(refused) => refused.into_response(),
+    }
 }
 
 /// A refusal: its status and a sentence.
@@ -90,8 +117,7 @@ fn lock(s: &Served) -> std::sync::MutexGuard<'_, super::assign::Assigner> {
     s.assign.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
-async fn next(State(s): State<Arc<Served>>, headers: HeaderMap) -> Answer {
-    let who = annotator(&s, &headers)?;
+async fn next(State(s): State<Arc<Served>>, Extension(Who(who)): Extension<Who>) -> Answer {
     let pair = lock(&s).next(&who, Instant::now());
     let lease_s = s.lease.as_secs();
     ok(json!({ "annotator": who, "pair": pair.map(|(a, b)| json!({ "a": a, "b": b, "lease_s": lease_s })) }))
@@ -103,8 +129,11 @@ struct PairQuery {
     b: String,
 }
 
-async fn bundle(State(s): State<Arc<Served>>, headers: HeaderMap, Query(q): Query<PairQuery>) -> Answer {
-    let who = annotator(&s, &headers)?;
+async fn bundle(
+    State(s): State<Arc<Served>>,
+    Extension(Who(who)): Extension<Who>,
+    Query(q): Query<PairQuery>,
+) -> Answer {
     if !lock(&s).holds(&who, &q.a, &q.b, Instant::now()) {
         return Err(Refused(StatusCode::CONFLICT, format!("{} / {} is not your open pair (GET /api/next)", q.a, q.b)));
     }
@@ -170,34 +199,28 @@ struct LabelIn {
     marks: Vec<fpl_core::data::Mark>,
 }
 
-async fn submit(State(s): State<Arc<Served>>, headers: HeaderMap, body: Bytes) -> Answer {
-    let who = annotator(&s, &headers)?;
+async fn submit(State(s): State<Arc<Served>>, Extension(Who(who)): Extension<Who>, body: Bytes) -> Answer {
     let sub: Submission = serde_json::from_slice(&body).map_err(|e| bad(format!("not a submission: {e}")))?;
     let record = s.record(&who, sub)?;
     // On its own task: a client that hangs up cannot stop it between the store and the bookkeeping.
     tokio::spawn(async move { s.submit(&who, record).await }).await.map_err(|e| internal(e.to_string()))?
 }
 
-#[derive(Deserialize, Default)]
+#[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct UndoRequest {
-    /// The pair to retract (its id from the submit answer); without it, the annotator's newest.
-    #[serde(default)]
-    id: Option<String>,
+    /// The pair to retract: its id from the submit answer.
+    id: String,
 }
 
-async fn undo(State(s): State<Arc<Served>>, headers: HeaderMap, body: Bytes) -> Answer {
-    let who = annotator(&s, &headers)?;
-    let req: UndoRequest = if body.iter().all(u8::is_ascii_whitespace) {
-        UndoRequest::default()
-    } else {
-        serde_json::from_slice(&body).map_err(|e| bad(format!("not an undo request: {e}")))?
-    };
-    tokio::spawn(async move { s.undo(&who, req.id).await }).await.map_err(|e| internal(e.to_string()))?
+async fn undo(State(s): State<Arc<Served>>, Extension(Who(who)): Extension<Who>, body: Bytes) -> Answer {
+    // By id only: an undo without one took back an older pair on every repeat.
+    let req: UndoRequest = serde_json::from_slice(&body)
+        .map_err(|e| bad(format!("an undo names the pair: {{\"id\": \"p-...\"}} as a submit answered ({e})")))?;
+    tokio::spawn(async move { s.undo(&who, Some(req.id)).await }).await.map_err(|e| internal(e.to_string()))?
 }
 
-async fn me(State(s): State<Arc<Served>>, headers: HeaderMap) -> Answer {
-    let who = annotator(&s, &headers)?;
+async fn me(State(s): State<Arc<Served>>, Extension(Who(who)): Extension<Who>) -> Answer {
     let active = s.store.active().await.map_err(internal)?;
     let mine: Vec<&PairRecord> = active.iter().filter(|p| p.annotator == who).collect();
     let mut axes: BTreeMap<&str, usize> = BTreeMap::new();
@@ -208,8 +231,7 @@ async fn me(State(s): State<Arc<Served>>, headers: HeaderMap) -> Answer {
     ok(json!({ "annotator": who, "pairs": mine.len(), "labels": labels, "axes": axes }))
 }
 
-async fn vocabulary(State(s): State<Arc<Served>>, headers: HeaderMap) -> Answer {
-    annotator(&s, &headers)?;
+async fn vocabulary(State(s): State<Arc<Served>>, Extension(Who(_)): Extension<Who>) -> Answer {
     let active = s.store.active().await.map_err(internal)?;
     let mut by_axis: BTreeMap<String, BTreeSet<&str>> = BTreeMap::new();
     for p in &active {
@@ -252,8 +274,11 @@ async fn web(s: &Served, file: &str) -> Answer {
     Ok(([(header::CONTENT_TYPE, kind)], bytes).into_response())
 }
 
-fn internal(msg: String) -> Refused {
-    Refused(StatusCode::INTERNAL_SERVER_ERROR, msg)
+/// A failure on the server's side: the details (which may name server paths) go to the server's
+/// log, the client gets a sentence without them.
+fn internal(msg: impl std::fmt::Display) -> Refused {
+    tracing::error!("fpl serve: {msg}");
+    Refused(StatusCode::INTERNAL_SERVER_ERROR, "the server failed to answer this request; its log says why".into())
 }
 
 impl Served {
@@ -261,10 +286,19 @@ impl Served {
     /// time, so the check, the store and the assignment's bookkeeping never interleave.
     async fn submit(&self, who: &str, record: PairRecord) -> Answer {
         let _one = self.changes.lock().await;
-        if let Some(p) = self.store.find(&record.submission).await.map_err(internal)? {
-            // A retry after a lost answer: stored before.
-            lock(self).stored(who, &p.a, &p.b);
-            return ok(json!({ "id": p.id, "repeated": true }));
+        match self.store.find(&record.submission).await.map_err(internal)? {
+            Found::Active(p) => {
+                // A retry after a lost answer: stored before.
+                lock(self).stored(who, &p.a, &p.b);
+                return ok(json!({ "id": p.id, "repeated": true }));
+            }
+            Found::Undone(id) => {
+                return Err(Refused(
+                    StatusCode::CONFLICT,
+                    format!("this submission was stored as {id} and undone: a new label needs a new submission id"),
+                ));
+            }
+            Found::No => {}
         }
         if !lock(self).may_submit(who, &record.a, &record.b, Instant::now()) {
             return Err(Refused(

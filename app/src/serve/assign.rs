@@ -89,18 +89,21 @@ impl Assigner {
         self.leases.get(annotator).is_some_and(|l| sampler_key(&l.a, &l.b) == sampler_key(a, b))
     }
 
-    /// Whether a label of `annotator` on (a, b) is taken now: their open pair, or any pair that
-    /// still wants a label nobody else holds (a late answer after the lease ran out, or after a
-    /// server restart forgot the leases, is kept when it costs no one a pair), and never a second
-    /// label of theirs on one pair.
+    /// Whether a label of `annotator` on (a, b) is taken now: their open pair, or a pair handed
+    /// to them whose lease ran out while it still wants a label nobody else holds (a late answer
+    /// is kept when it costs no one a pair); never a pair this server did not hand them (after a
+    /// restart forgot the leases, a late answer is refused and the page asks for its next pair),
+    /// and never a second label of theirs on one pair.
     pub fn may_submit(&mut self, annotator: &str, a: &str, b: &str, now: Instant) -> bool {
         if self.holds(annotator, a, b, now) {
             return true;
         }
         let key = sampler_key(a, b);
+        // Only a pair handed to them: no one picks their own pairs past the assignment.
+        let handed = self.seen.get(annotator).is_some_and(|s| s.contains(&key));
         let who = self.labelled.get(&key);
         let theirs = who.is_some_and(|w| w.iter().any(|x| x == annotator));
-        !theirs && who.map_or(0, Vec::len) + self.leased(&key) < self.overlap
+        handed && !theirs && who.map_or(0, Vec::len) + self.leased(&key) < self.overlap
     }
 
     /// A label of `annotator` on (a, b) was stored: the pair is theirs for good, their lease ends.

@@ -73,6 +73,9 @@ pub fn run(opts: &ServeOptions) -> anyhow::Result<()> {
         file.display(),
         dir.display()
     );
+    if let Some(note) = annotators::make_private(&file)? {
+        writeln!(std::io::stderr(), "fpl serve: {note}")?;
+    }
     let annotators = Annotators::load(&file)?;
     anyhow::ensure!(!annotators.is_empty(), "{}: no annotators in it; every request needs a token", file.display());
     anyhow::ensure!(opts.overlap >= 1, "--overlap must be at least 1");
@@ -83,6 +86,9 @@ pub fn run(opts: &ServeOptions) -> anyhow::Result<()> {
     let assign = Assigner::new(pool, &active, opts.overlap, opts.lease, scores, 0x5E7E);
     let name = dir.canonicalize().ok().and_then(|p| p.file_name()?.to_str().map(str::to_owned));
     let web = opts.web.clone().or_else(default_web_dir);
+    if let Some(w) = &web {
+        check_web_dir(w, dir, &file)?;
+    }
     let served = Arc::new(Served {
         name: name.unwrap_or_else(|| "project".into()),
         project,
@@ -112,6 +118,28 @@ pub fn run(opts: &ServeOptions) -> anyhow::Result<()> {
         )?;
         axum::serve(listener, api::router(served)).await.context("the server stopped")
     })
+}
+
+/// The web folder is served to anyone without a token: it may not be the project, lie inside it
+/// or hold it, nor hold the annotators file (resolved paths, links included).
+fn check_web_dir(web: &std::path::Path, project: &std::path::Path, annotators: &std::path::Path) -> anyhow::Result<()> {
+    let real = |p: &std::path::Path| p.canonicalize().with_context(|| format!("cannot resolve {}", p.display()));
+    let (w, p) = (real(web)?, real(project)?);
+    anyhow::ensure!(
+        !w.starts_with(&p) && !p.starts_with(&w),
+        "--web {}: the web folder is served without a token, so it may not be, hold or lie inside the project {}",
+        web.display(),
+        project.display()
+    );
+    if let Ok(a) = real(annotators) {
+        anyhow::ensure!(
+            !a.starts_with(&w),
+            "--web {}: it holds the annotators file {} (the tokens), which it would serve to anyone",
+            web.display(),
+            annotators.display()
+        );
+    }
+    Ok(())
 }
 
 /// `$CARGO_TARGET_DIR/web-dist` or `target/web-dist`, where `scripts/build_web.sh` writes.

@@ -3,7 +3,7 @@
 
 use std::sync::mpsc::{Sender, channel};
 
-use fpl_core::data::{PairRecord, PreferenceStore, submitted};
+use fpl_core::data::{PairRecord, PreferenceStore, StoreEntry, submitted};
 use tokio::sync::oneshot;
 
 enum Command {
@@ -13,8 +13,18 @@ enum Command {
     Retract(String, Option<String>, oneshot::Sender<Result<Option<PairRecord>, String>>),
     /// The active pairs now.
     Active(oneshot::Sender<Vec<PairRecord>>),
-    /// The active pair a submission id stored, if any.
-    Find(String, oneshot::Sender<Option<PairRecord>>),
+    /// What became of a submission id.
+    Find(String, oneshot::Sender<Found>),
+}
+
+/// What the store holds of a submission id.
+pub enum Found {
+    /// Never stored.
+    No,
+    /// Stored and active: this pair.
+    Active(PairRecord),
+    /// Stored, then undone (the pair's id): a replay of it is not stored again.
+    Undone(String),
 }
 
 /// Handle to the writer thread.
@@ -54,7 +64,20 @@ impl StoreWriter {
                         let _ = reply.send(store.active_pairs().into_iter().cloned().collect());
                     }
                     Command::Find(submission, reply) => {
-                        let _ = reply.send(submitted(store.entries(), &submission).cloned());
+                        let found = match submitted(store.entries(), &submission) {
+                            Some(p) => Found::Active(p.clone()),
+                            None => store
+                                .entries()
+                                .iter()
+                                .find_map(|e| match e {
+                                    StoreEntry::Pair(p) if !submission.is_empty() && p.submission == submission => {
+                                        Some(Found::Undone(p.id.clone()))
+                                    }
+                                    _ => None,
+                                })
+                                .unwrap_or(Found::No),
+                        };
+                        let _ = reply.send(found);
                     }
                 }
             }
@@ -80,7 +103,7 @@ impl StoreWriter {
         rx.await.map_err(|_| gone())
     }
 
-    pub async fn find(&self, submission: &str) -> Result<Option<PairRecord>, String> {
+    pub async fn find(&self, submission: &str) -> Result<Found, String> {
         let (tx, rx) = oneshot::channel();
         self.send(Command::Find(submission.to_owned(), tx))?;
         rx.await.map_err(|_| gone())

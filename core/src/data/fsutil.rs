@@ -20,12 +20,31 @@ pub fn write_json<T: serde::Serialize + ?Sized>(path: &Path, value: &T) -> Resul
 /// Replaces `path` with `bytes` so that a crash leaves either the old or the new content, never a
 /// mix, and once it returns Ok the new content survives a crash (file and folder synced).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    replace(path, bytes, false)
+}
+
+/// [`write_atomic`] for a secret: the file is readable and writable by its owner only (mode
+/// 0600), from its first byte, whatever the mode of the file it replaces.
+pub fn write_private(path: &Path, bytes: &[u8]) -> Result<()> {
+    replace(path, bytes, true)
+}
+
+fn replace(path: &Path, bytes: &[u8], private: bool) -> Result<()> {
     let Some(dir) = path.parent() else {
         return Err(Error::Invalid(format!("{}: no parent folder", path.display())));
     };
     let tmp = temp_sibling(path);
     let written = (|| {
-        let mut f = std::fs::File::create_new(&tmp).map_err(|e| Error::io(&tmp, e))?;
+        let mut options = std::fs::OpenOptions::new();
+        options.write(true).create_new(true);
+        #[cfg(unix)]
+        if private {
+            use std::os::unix::fs::OpenOptionsExt as _;
+            options.mode(0o600);
+        }
+        #[cfg(not(unix))]
+        let _ = private;
+        let mut f = options.open(&tmp).map_err(|e| Error::io(&tmp, e))?;
         f.write_all(bytes).map_err(|e| Error::io(&tmp, e))?;
         f.sync_all().map_err(|e| Error::io(&tmp, e))?;
         std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))

@@ -22,7 +22,9 @@ pub use episode::{
     RearrangeOutcome, Source, TaskKind,
 };
 pub use episode_io::{decode_episode, encode_episode};
-pub use fsutil::{fnv1a_bytes_hex, fnv1a_hex, read_json, sync_dir, temp_sibling, write_atomic, write_json};
+pub use fsutil::{
+    fnv1a_bytes_hex, fnv1a_hex, read_json, sync_dir, temp_sibling, write_atomic, write_json, write_private,
+};
 pub use ids::{MAX_ID_LEN, check_id, id_problem};
 pub use prefs::{
     AxisLabel, Mark, PREFS_SCHEMA, PairRecord, Side, StoreEntry, Verdict, new_submission_id, now_unix_ms, submitted,
