@@ -190,6 +190,11 @@ fn bad_datasets_are_refused_with_the_file_and_nothing_is_written() {
     let cut = dir.path().join("cut.hdf5");
     std::fs::write(&cut, &good[..good.len() / 2]).unwrap();
     refused(Format::Robomimic, &cut, "cut.hdf5", "HDF5");
+    // A few kB declaring 2^36 values per row: refused before any allocation (it aborted the
+    // process with "memory allocation of 3023656976384 bytes failed").
+    let huge = fixtures().join("robomimic_huge.hdf5");
+    assert!(std::fs::metadata(&huge).unwrap().len() < 100_000);
+    refused(Format::Robomimic, &huge, "robomimic_huge.hdf5", "at most");
     // A parquet file without the state column.
     refused(Format::Lerobot, &fixtures().join("lerobot_v30_nostate"), "file-000.parquet", "observation.state");
     // An info.json of a newer codebase version.
@@ -199,6 +204,37 @@ fn bad_datasets_are_refused_with_the_file_and_nothing_is_written() {
     let text = std::fs::read_to_string(&info).unwrap().replace("\"v3.0\"", "\"v4.0\"");
     std::fs::write(&info, text).unwrap();
     refused(Format::Lerobot, &newer, "info.json", "v4.0");
+    // Hostile metadata: a rate of 0 or too large for f32, paths outside the dataset (absolute,
+    // climbing out, or through a link), a camera of 60000 x 60000 pixels, a vector of 2^36 values.
+    let edit = |name: &str, change: &dyn Fn(&mut Value)| {
+        let d = dir.path().join(name);
+        fpl_tests::copy_dir(&fixtures().join("lerobot_v30"), &d).unwrap();
+        let info = d.join("meta").join("info.json");
+        let mut v: Value = serde_json::from_str(&std::fs::read_to_string(&info).unwrap()).unwrap();
+        change(&mut v);
+        std::fs::write(&info, serde_json::to_string_pretty(&v).unwrap()).unwrap();
+        d
+    };
+    refused(Format::Lerobot, &edit("fps0", &|v| v["fps"] = 0.into()), "info.json", "fps is 0");
+    refused(Format::Lerobot, &edit("fps1e39", &|v| v["fps"] = 1e39.into()), "info.json", "fps is inf");
+    let path = |p: &'static str| move |v: &mut Value| v["data_path"] = p.into();
+    let abs = edit("abs", &path("/etc/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"));
+    refused(Format::Lerobot, &abs, "info.json", "outside the dataset");
+    let up = edit("up", &path("../chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"));
+    refused(Format::Lerobot, &up, "info.json", "outside the dataset");
+    let linked = edit("linked", &|_| {});
+    let moved = dir.path().join("moved-data");
+    std::fs::rename(linked.join("data"), &moved).unwrap();
+    std::os::unix::fs::symlink(&moved, linked.join("data")).unwrap();
+    refused(Format::Lerobot, &linked, "info.json", "outside the dataset");
+    let huge = edit("huge", &|v| {
+        let features = v["features"].as_object_mut().unwrap();
+        let camera = features.values_mut().find(|f| f["dtype"] == "video").unwrap();
+        camera["shape"] = serde_json::json!([60000, 60000, 3]);
+    });
+    refused(Format::Lerobot, &huge, "info.json", "60000 x 60000");
+    let wide = edit("wide", &|v| v["features"]["observation.state"]["shape"] = serde_json::json!([1u64 << 36]));
+    refused(Format::Lerobot, &wide, "info.json", "values per row");
     // An mp4 shorter than its episode.
     refused(Format::Lerobot, &fixtures().join("lerobot_v30_shortvideo"), "file-001.mp4", "needs");
     // A key the file does not have.

@@ -62,6 +62,10 @@ pub(super) fn float_rows(batch: &RecordBatch, name: &str, file: &Path) -> Result
     } else {
         return Err(bad(format!("type {} is not a float or a list of floats", col.data_type())));
     };
+    if values.null_count() > 0 {
+        // A null item reads as 0.0 through the values buffer: refused, not zeroed.
+        return Err(bad(format!("{} values inside the lists are null", values.null_count())));
+    }
     let v = floats(values.as_ref())
         .ok_or_else(|| bad(format!("list items of type {} are not floats", values.data_type())))?;
     Ok((width, v))
@@ -102,6 +106,9 @@ pub(super) fn int_column(batch: &RecordBatch, name: &str, file: &Path) -> Result
 /// A float column (f32 or f64) as f64 values (timestamps).
 pub(super) fn f64_column(batch: &RecordBatch, name: &str, file: &Path) -> Result<Vec<f64>> {
     let col = column(batch, name, file)?;
+    if col.null_count() > 0 {
+        return Err(Error::bad_file(file, format!("column '{name}': {} rows are null", col.null_count())));
+    }
     if let Some(p) = col.as_primitive_opt::<Float64Type>() {
         return Ok(p.values().to_vec());
     }
@@ -109,4 +116,32 @@ pub(super) fn f64_column(batch: &RecordBatch, name: &str, file: &Path) -> Result
         return Ok(p.values().iter().map(|&v| f64::from(v)).collect());
     }
     Err(Error::bad_file(file, format!("column '{name}': type {} is not a float", col.data_type())))
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, reason = "tests")]
+    use std::sync::Arc;
+
+    use arrow_array::builder::{Float32Builder, ListBuilder};
+    use arrow_array::{ArrayRef, Float64Array, RecordBatch};
+
+    #[test]
+    fn a_null_inside_a_list_or_a_null_timestamp_is_refused_not_zeroed() {
+        let mut list = ListBuilder::new(Float32Builder::new());
+        list.values().append_value(1.0);
+        list.values().append_null();
+        list.append(true);
+        list.values().append_value(3.0);
+        list.values().append_value(4.0);
+        list.append(true);
+        let times: ArrayRef = Arc::new(Float64Array::from(vec![Some(0.0), None]));
+        let batch =
+            RecordBatch::try_from_iter([("action", Arc::new(list.finish()) as ArrayRef), ("t", times)]).unwrap();
+        let file = std::path::Path::new("data/file-000.parquet");
+        let e = super::float_rows(&batch, "action", file).unwrap_err().to_string();
+        assert!(e.contains("file-000.parquet") && e.contains("inside the lists are null"), "{e}");
+        let e = super::f64_column(&batch, "t", file).unwrap_err().to_string();
+        assert!(e.contains("'t'") && e.contains("null"), "{e}");
+    }
 }

@@ -10,8 +10,9 @@ use std::path::{Path, PathBuf};
 use crate::data::{CameraRef, Origin};
 use crate::{Error, Result};
 
-/// Frames a source keeps.
+/// Frames a source keeps, and at most how many bytes of them (the oldest go first).
 const CACHE_FRAMES: usize = 48;
+const CACHE_BYTES: usize = 256 << 20;
 
 /// One RGB frame, row-major, 3 bytes per pixel.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -47,10 +48,13 @@ impl FrameSource {
                 .map_err(|e| Error::bad_file(&file, format!("not a readable HDF5 file: {e}")))?;
             let key = format!("{}/obs/{}", origin.key, camera.name);
             let dataset = h.dataset(&key).map_err(|e| Error::bad_file(&file, format!("{key}: {e}")))?;
-            let frames = dataset.shape().first().copied().unwrap_or(0);
+            let shape = dataset.shape();
+            let frames = shape.first().copied().unwrap_or(0);
             if frames == 0 {
                 return Err(Error::bad_file(&file, format!("{key}: no frames")));
             }
+            let side = |i: usize| shape.get(i).copied().unwrap_or(0) as u64;
+            super::check_frame(side(1), side(2), &camera.name, &file)?;
             Kind::Hdf5 { dataset, key, frames }
         };
         Ok(Self { file, kind, last: len.saturating_sub(1), cache: VecDeque::new() })
@@ -81,12 +85,16 @@ impl FrameSource {
     }
 }
 
+/// Keeps `f` as frame `t`, dropping the oldest frames past [`CACHE_FRAMES`] or [`CACHE_BYTES`].
 fn push(cache: &mut VecDeque<(usize, Frame)>, t: usize, f: Frame) {
     if cache.iter().any(|(i, _)| *i == t) {
         return;
     }
-    if cache.len() == CACHE_FRAMES {
-        cache.pop_front();
+    let mut bytes: usize = cache.iter().map(|(_, c)| c.rgb.len()).sum();
+    while !cache.is_empty() && (cache.len() >= CACHE_FRAMES || bytes + f.rgb.len() > CACHE_BYTES) {
+        if let Some((_, old)) = cache.pop_front() {
+            bytes -= old.rgb.len();
+        }
     }
     cache.push_back((t, f));
 }
@@ -104,8 +112,7 @@ pub fn read_frame(origin: &Origin, camera: &CameraRef, len: usize, t: usize) -> 
 /// Seconds of video in `file` (its longest video stream), for the import's length check.
 pub fn video_seconds(file: &Path) -> Result<f64> {
     init()?;
-    let input =
-        ffmpeg_next::format::input(file).map_err(|e| Error::bad_file(file, format!("not a readable video: {e}")))?;
+    let input = open_input(file).map_err(|e| Error::bad_file(file, format!("not a readable video: {e}")))?;
     let stream = input
         .streams()
         .best(ffmpeg_next::media::Type::Video)
@@ -121,6 +128,14 @@ pub fn video_seconds(file: &Path) -> Result<f64> {
     } else {
         input.duration() as f64 / f64::from(ffmpeg_next::ffi::AV_TIME_BASE)
     })
+}
+
+/// `file` opened for demuxing through FFmpeg's file protocol only (no network, pipe or concat
+/// protocol whatever the name says).
+fn open_input(file: &Path) -> std::result::Result<ffmpeg_next::format::context::Input, ffmpeg_next::Error> {
+    let mut options = ffmpeg_next::Dictionary::new();
+    options.set("protocol_whitelist", "file");
+    ffmpeg_next::format::input_with_dictionary(file, options)
 }
 
 fn init() -> Result<()> {
@@ -148,7 +163,7 @@ impl Video {
     fn open(file: &Path, from: f64, fps: f32) -> Result<Self> {
         init()?;
         let bad = |e: ffmpeg_next::Error| Error::bad_file(file, format!("video: {e}"));
-        let input = ffmpeg_next::format::input(file).map_err(bad)?;
+        let input = open_input(file).map_err(bad)?;
         let stream = input
             .streams()
             .best(ffmpeg_next::media::Type::Video)
@@ -157,6 +172,7 @@ impl Video {
         let time_base = f64::from(stream.time_base());
         let ctx = ffmpeg_next::codec::context::Context::from_parameters(stream.parameters()).map_err(bad)?;
         let decoder = ctx.decoder().video().map_err(bad)?;
+        super::check_frame(u64::from(decoder.height()), u64::from(decoder.width()), "video", file)?;
         let scaler = ffmpeg_next::software::scaling::Context::get(
             decoder.format(),
             decoder.width(),
@@ -231,4 +247,29 @@ fn to_frame(rgb: &ffmpeg_next::frame::Video) -> Frame {
         out.extend_from_slice(&data[y * stride..y * stride + w * 3]);
     }
     Frame { width: w as u32, height: h as u32, rgb: out }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::collections::VecDeque;
+
+    use super::{CACHE_BYTES, CACHE_FRAMES, Frame, push};
+
+    #[test]
+    fn the_cache_keeps_at_most_its_frames_and_its_bytes() {
+        let frame = |bytes: usize| Frame { width: 1, height: 1, rgb: vec![0; bytes] };
+        let mut cache = VecDeque::new();
+        for t in 0..100 {
+            push(&mut cache, t, frame(10));
+        }
+        assert_eq!(cache.len(), CACHE_FRAMES);
+        assert_eq!(cache.front().map(|c| c.0), Some(100 - CACHE_FRAMES));
+        // Frames of 100 MB each: at most two fit in 256 MB.
+        let mut big = VecDeque::new();
+        for t in 0..5 {
+            push(&mut big, t, frame(100 << 20));
+            assert!(big.iter().map(|(_, f)| f.rgb.len()).sum::<usize>() <= CACHE_BYTES);
+        }
+        assert_eq!(big.iter().map(|c| c.0).collect::<Vec<_>>(), [3, 4]);
+    }
 }

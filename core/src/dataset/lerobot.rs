@@ -12,7 +12,9 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 
 use super::columns::{f64_column, float_rows, int_column, read_parquet};
-use super::{Camera, DatasetInfo, Format, ImportOptions, ObsKey, Read, check_finite, pick};
+use super::{
+    Camera, DatasetInfo, Format, ImportOptions, ObsKey, Read, check_finite, check_fps, check_frame, inside, pick,
+};
 use crate::data::{CameraRef, Episode, Origin, read_json};
 use crate::{Error, Result};
 
@@ -58,7 +60,8 @@ pub(super) fn read(root: &Path, options: &ImportOptions) -> Result<Read> {
     if !info_file.is_file() {
         return Err(Error::bad_file(root, "no meta/info.json (not a LeRobot dataset folder)"));
     }
-    let info: Info = read_json(&info_file, "LeRobot info.json")?;
+    let mut info: Info = read_json(&info_file, "LeRobot info.json")?;
+    info.fps = check_fps(info.fps, &info_file)?;
     if !VERSIONS.contains(&info.codebase_version.as_str()) {
         return Err(Error::bad_file(
             &info_file,
@@ -75,6 +78,10 @@ pub(super) fn read(root: &Path, options: &ImportOptions) -> Result<Read> {
             Error::bad_file(&info_file, format!("no feature '{key}' (features: {})", feature_names(&info)))
         })?;
         match f.shape.as_slice() {
+            [d] if *d > super::MAX_DIM => Err(Error::bad_file(
+                &info_file,
+                format!("feature '{key}' declares {d} values per row (at most {})", super::MAX_DIM),
+            )),
             [d] => Ok(*d),
             s => Err(Error::bad_file(&info_file, format!("feature '{key}' has shape {s:?}, not one vector"))),
         }
@@ -86,9 +93,12 @@ pub(super) fn read(root: &Path, options: &ImportOptions) -> Result<Read> {
         .features
         .iter()
         .filter(|(_, f)| f.dtype == "video")
-        .map(|(k, f)| (k.clone(), frame_size(f)))
-        .map(|(k, (h, w))| (k, h, w))
-        .collect();
+        .map(|(k, f)| {
+            let (h, w) = frame_size(f);
+            let (h, w) = check_frame(h, w, k, &info_file)?;
+            Ok((k.clone(), h, w))
+        })
+        .collect::<Result<_>>()?;
     let cameras = pick(
         options.cameras.as_ref(),
         videos,
@@ -170,10 +180,10 @@ fn feature_names(info: &Info) -> String {
     info.features.keys().map(String::as_str).collect::<Vec<_>>().join(", ")
 }
 
-/// (height, width) of a video feature of shape [H, W, C] (LeRobot's order).
-fn frame_size(f: &Feature) -> (u32, u32) {
+/// (height, width) of a video feature of shape [H, W, C] (LeRobot's order); (0, 0) without one.
+fn frame_size(f: &Feature) -> (u64, u64) {
     match f.shape.as_slice() {
-        [h, w, ..] => (*h as u32, *w as u32),
+        [h, w, ..] => (*h as u64, *w as u64),
         _ => (0, 0),
     }
 }
@@ -232,22 +242,31 @@ fn list_v3(root: &Path, info: &Info, cameras: &[Camera]) -> Result<Vec<Listed>> 
                     f64_column(&batch, &format!("videos/{c}/from_timestamp"), file)?,
                 ));
             }
+            let info_file = root.join("meta").join("info.json");
             for r in 0..batch.num_rows() {
-                let data_file = root.join(fill(
-                    &info.data_path,
-                    &[("chunk_index", chunk[r].to_string()), ("file_index", fidx[r].to_string())],
-                ));
+                let data_file = inside(
+                    root,
+                    &fill(
+                        &info.data_path,
+                        &[("chunk_index", chunk[r].to_string()), ("file_index", fidx[r].to_string())],
+                    ),
+                    &info_file,
+                )?;
                 let mut videos = Vec::new();
                 for (c, vc, vf, from) in &cams {
                     let path = info.video_path.as_deref().unwrap_or_default();
-                    let mp4 = root.join(fill(
-                        path,
-                        &[
-                            ("video_key", (*c).clone()),
-                            ("chunk_index", vc[r].to_string()),
-                            ("file_index", vf[r].to_string()),
-                        ],
-                    ));
+                    let values = [
+                        ("video_key", (*c).clone()),
+                        ("chunk_index", vc[r].to_string()),
+                        ("file_index", vf[r].to_string()),
+                    ];
+                    let mp4 = inside(root, &fill(path, &values), &info_file)?;
+                    if !(from[r].is_finite() && from[r] >= 0.0) {
+                        return Err(Error::bad_file(
+                            file,
+                            format!("camera {c}: from_timestamp {} is not a time >= 0", from[r]),
+                        ));
+                    }
                     videos.push(((*c).clone(), mp4, from[r]));
                 }
                 out.push(Listed {
@@ -270,29 +289,29 @@ fn list_v21(root: &Path, info: &Info, cameras: &[Camera]) -> Result<Vec<Listed>>
         length: usize,
     }
     let file = root.join("meta").join("episodes.jsonl");
+    let info_file = root.join("meta").join("info.json");
     let text = std::fs::read_to_string(&file).map_err(|e| Error::io(&file, e))?;
     let mut out = Vec::new();
     for (n, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
         let l: Line = serde_json::from_str(line).map_err(|e| Error::bad_file(&file, format!("line {}: {e}", n + 1)))?;
         let chunk = (l.episode_index / info.chunks_size.max(1)).to_string();
-        let data_file = root.join(fill(
-            &info.data_path,
-            &[("episode_chunk", chunk.clone()), ("episode_index", l.episode_index.to_string())],
-        ));
+        let data_file = inside(
+            root,
+            &fill(&info.data_path, &[("episode_chunk", chunk.clone()), ("episode_index", l.episode_index.to_string())]),
+            &info_file,
+        )?;
         let videos = cameras
             .iter()
             .map(|(c, _, _)| {
-                let mp4 = root.join(fill(
-                    info.video_path.as_deref().unwrap_or_default(),
-                    &[
-                        ("episode_chunk", chunk.clone()),
-                        ("video_key", c.clone()),
-                        ("episode_index", l.episode_index.to_string()),
-                    ],
-                ));
-                (c.clone(), mp4, 0.0)
+                let values = [
+                    ("episode_chunk", chunk.clone()),
+                    ("video_key", c.clone()),
+                    ("episode_index", l.episode_index.to_string()),
+                ];
+                let mp4 = inside(root, &fill(info.video_path.as_deref().unwrap_or_default(), &values), &info_file)?;
+                Ok((c.clone(), mp4, 0.0))
             })
-            .collect();
+            .collect::<Result<_>>()?;
         out.push(Listed { index: l.episode_index, length: l.length, data_file, videos });
     }
     Ok(out)

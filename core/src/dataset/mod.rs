@@ -202,3 +202,122 @@ fn check_finite(values: &[f32], file: &Path, what: &str) -> Result<()> {
         None => Ok(()),
     }
 }
+
+/// The largest camera frame side imported (pixels): a declared 60000 x 60000 frame would need
+/// 11 GB per decoded frame.
+pub const MAX_FRAME_SIDE: u32 = 8192;
+/// The widest vector key imported (values per step).
+pub const MAX_DIM: usize = 4096;
+/// The most values one key of one episode may hold (256 MB of f32): sizes declared in a file's
+/// metadata are checked against it before anything is allocated.
+pub const MAX_VALUES: usize = 1 << 26;
+
+/// A vector key's declared size (`steps` rows of `dim` values), checked against [`MAX_DIM`] and
+/// [`MAX_VALUES`] before anything is allocated; `what` names the key.
+fn check_size(steps: usize, dim: usize, what: &str, file: &Path) -> Result<()> {
+    if dim > MAX_DIM || steps.checked_mul(dim).is_none_or(|n| n > MAX_VALUES) {
+        return Err(Error::bad_file(
+            file,
+            format!(
+                "{what}: declares {steps} rows of {dim} values (at most {MAX_DIM} per row and {MAX_VALUES} in all)"
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// The highest recording rate accepted (frames per second).
+pub const MAX_FPS: f32 = 10_000.0;
+
+/// A dataset's recording rate, checked: finite, above 0 and at most [`MAX_FPS`] (every later
+/// command divides by it, and a NaN is written as null into index.json, which no command reads).
+fn check_fps(fps: f32, file: &Path) -> Result<f32> {
+    if fps.is_finite() && fps > 0.0 && fps <= MAX_FPS {
+        Ok(fps)
+    } else {
+        Err(Error::bad_file(file, format!("fps is {fps}: a recording rate must be above 0 and at most {MAX_FPS}")))
+    }
+}
+
+/// A camera frame size, checked against [`MAX_FRAME_SIDE`]; `camera` names it in the error.
+fn check_frame(height: u64, width: u64, camera: &str, file: &Path) -> Result<(u32, u32)> {
+    let side = u64::from(MAX_FRAME_SIDE);
+    if height == 0 || width == 0 || height > side || width > side {
+        return Err(Error::bad_file(
+            file,
+            format!("camera '{camera}': frames of {height} x {width} pixels (each side 1 to {side})"),
+        ));
+    }
+    Ok((height as u32, width as u32))
+}
+
+/// `rel`, a path the dataset's metadata names, joined to the dataset folder `root`; refused
+/// (naming `file`, where the metadata is) when it is absolute, climbs out with `..`, or resolves
+/// (links included) outside `root`: an import reads only the dataset it was pointed at.
+fn inside(root: &Path, rel: &str, file: &Path) -> Result<PathBuf> {
+    use std::path::Component;
+    let path = Path::new(rel);
+    let outside =
+        || Error::bad_file(file, format!("names '{rel}', which lies outside the dataset folder {}", root.display()));
+    if path.components().any(|c| !matches!(c, Component::Normal(_) | Component::CurDir)) {
+        return Err(outside());
+    }
+    let joined = root.join(path);
+    // Resolve the longest part that exists: a link anywhere on the way counts.
+    let mut probe = joined.as_path();
+    while !probe.exists() {
+        match probe.parent() {
+            Some(p) => probe = p,
+            None => return Ok(joined),
+        }
+    }
+    let (real, real_root) = (probe.canonicalize(), root.canonicalize());
+    match (real, real_root) {
+        (Ok(r), Ok(base)) if r.starts_with(&base) => Ok(joined),
+        (Ok(_), Ok(_)) => Err(outside()),
+        (Err(e), _) => Err(Error::io(probe, e)),
+        (_, Err(e)) => Err(Error::io(root, e)),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, reason = "tests")]
+    use std::path::Path;
+
+    #[test]
+    fn metadata_paths_stay_inside_the_dataset() {
+        let dir = tempfile::tempdir().unwrap();
+        let root = dir.path().join("ds");
+        std::fs::create_dir_all(root.join("data")).unwrap();
+        std::fs::create_dir_all(dir.path().join("elsewhere")).unwrap();
+        let meta = Path::new("info.json");
+        assert!(super::inside(&root, "data/chunk-000/file-000.parquet", meta).is_ok());
+        for bad in ["/etc/passwd", "../elsewhere/file.parquet", "data/../../elsewhere/x"] {
+            let e = super::inside(&root, bad, meta).unwrap_err().to_string();
+            assert!(e.contains("info.json") && e.contains("outside the dataset"), "{bad}: {e}");
+        }
+        #[cfg(unix)]
+        {
+            std::os::unix::fs::symlink(dir.path().join("elsewhere"), root.join("videos")).unwrap();
+            let e = super::inside(&root, "videos/cam/file-000.mp4", meta).unwrap_err().to_string();
+            assert!(e.contains("outside the dataset"), "{e}");
+        }
+    }
+
+    #[test]
+    fn rates_and_frame_sizes_are_checked() {
+        let f = Path::new("info.json");
+        for bad in [0.0, -5.0, f32::NAN, f32::INFINITY, 1e30] {
+            assert!(super::check_fps(bad, f).unwrap_err().to_string().contains("fps"), "{bad}");
+        }
+        assert!((super::check_fps(30.0, f).unwrap() - 30.0).abs() < 1e-6);
+        assert!(super::check_frame(60_000, 60_000, "front", f).unwrap_err().to_string().contains("front"));
+        assert!(super::check_frame(0, 64, "front", f).is_err());
+        assert_eq!(super::check_frame(480, 640, "front", f).unwrap(), (480, 640));
+        let e = super::check_size(10, 1 << 36, "data/demo_0/actions", f).unwrap_err().to_string();
+        assert!(e.contains("data/demo_0/actions") && e.contains("at most"), "{e}");
+        assert!(super::check_size(usize::MAX, 2, "x", f).is_err(), "an overflowing product");
+        assert!(super::check_size(500, 50, "x", f).is_ok());
+    }
+}

@@ -28,6 +28,7 @@ pub(super) fn read(file: &Path, options: &ImportOptions) -> Result<Read> {
         .and_then(|v| v.pointer("/env_kwargs/control_freq"))
         .and_then(serde_json::Value::as_f64)
         .map_or(DEFAULT_FPS, |f| f as f32);
+    let fps = super::check_fps(fps, file)?;
     let mut demos: Vec<(u64, String)> = data
         .member_names()
         .map_err(h5(file, "data"))?
@@ -41,8 +42,11 @@ pub(super) fn read(file: &Path, options: &ImportOptions) -> Result<Read> {
     let first = data.group(first).map_err(h5(file, first))?;
     let (obs_keys, cameras) = choose_keys(&first, file, first.name().as_str(), options)?;
     let action_dim = {
-        let ds = first.dataset("actions").map_err(h5(file, &format!("{}/actions", first.name())))?;
-        ds.shape().get(1).copied().unwrap_or(1)
+        let what = format!("{}/actions", first.name());
+        let ds = first.dataset("actions").map_err(h5(file, &what))?;
+        let (steps, dim) = (ds.shape().first().copied().unwrap_or(0), ds.shape().get(1).copied().unwrap_or(1));
+        super::check_size(steps, dim, &what, file)?;
+        dim
     };
     let mut episodes = Vec::with_capacity(demos.len());
     for (index, name) in &demos {
@@ -99,8 +103,14 @@ fn choose_keys(
         let shape = obs.dataset(n).map_err(h5(file, &format!("{demo_name}/obs/{n}")))?.shape();
         match shape.as_slice() {
             [_] => low_dim.push(ObsKey { name: n.clone(), dim: 1 }),
-            [_, d] => low_dim.push(ObsKey { name: n.clone(), dim: *d }),
-            [_, h, w, 3] => images.push((n.clone(), *h as u32, *w as u32)),
+            [steps, d] => {
+                super::check_size(*steps, *d, &format!("{demo_name}/obs/{n}"), file)?;
+                low_dim.push(ObsKey { name: n.clone(), dim: *d });
+            }
+            [_, h, w, 3] => {
+                let (h, w) = super::check_frame(*h as u64, *w as u64, n, file)?;
+                images.push((n.clone(), h, w));
+            }
             _ => {}
         }
     }
@@ -133,6 +143,7 @@ fn rows(g: &hdf5::Group, key: &str, file: &Path, what: &str, dim: usize) -> Resu
         [n, d] => (*n, *d),
         other => return Err(Error::bad_file(file, format!("{what}: shape {other:?}, expected N x {dim}"))),
     };
+    super::check_size(n, d, what, file)?;
     if d != dim {
         return Err(Error::bad_file(file, format!("{what}: {d} values per row, the first demo has {dim}")));
     }
