@@ -5,9 +5,11 @@
 //! for bit, as a run that was never stopped. A snapshot belongs to one set of inputs (its `key`:
 //! the settings, the network and the data); a snapshot with another key is ignored.
 //!
-//! The file: one line of JSON (the small state and the lengths of the weight tensors), then the
-//! tensors as little-endian f32, in order: weights, first moments, second moments, moving average
-//! (when kept), best checkpoint's weights (when there is one).
+//! The file: one line of JSON (the small state, the lengths of the weight tensors and a checksum),
+//! then the tensors as little-endian f32, in order: weights, first moments, second moments, moving
+//! average (when kept), best checkpoint's weights (when there is one). The checksum is FNV-1a over
+//! the whole file with the checksum's own digits as zeros: a changed byte anywhere is refused, not
+//! resumed from.
 
 use std::path::{Path, PathBuf};
 
@@ -54,6 +56,19 @@ struct Header {
     best: Option<(u64, usize)>,
     has_ema: bool,
     lengths: Vec<usize>,
+    /// [`fnv1a_bytes_hex`](crate::data::fnv1a_bytes_hex) of the file with these 16 digits zeroed.
+    #[serde(default)]
+    check: String,
+}
+
+/// The checksum's digits while it is computed.
+const ZEROS: &str = "0000000000000000";
+
+/// The byte range of the checksum's digits in `header` (the file's first line).
+fn check_digits(header: &[u8]) -> Option<std::ops::Range<usize>> {
+    let tag = b"\"check\":\"";
+    let at = header.windows(tag.len()).position(|w| w == tag)? + tag.len();
+    (at + ZEROS.len() <= header.len()).then(|| at..at + ZEROS.len())
 }
 
 fn put(out: &mut Vec<u8>, g: &Grads) {
@@ -76,6 +91,7 @@ pub(crate) fn save(path: &Path, key: &str, state: &RunState) -> Result<()> {
         best: state.best.as_ref().map(|(s, k, _)| (s.to_bits(), *k)),
         has_ema: state.ema.is_some(),
         lengths: state.params.iter().map(Vec::len).collect(),
+        check: ZEROS.to_owned(),
     };
     let mut bytes = serde_json::to_vec(&header).map_err(|e| Error::Invalid(format!("{}: {e}", path.display())))?;
     bytes.push(b'\n');
@@ -86,6 +102,10 @@ pub(crate) fn save(path: &Path, key: &str, state: &RunState) -> Result<()> {
     {
         put(&mut bytes, g);
     }
+    let digits =
+        check_digits(&bytes).ok_or_else(|| Error::Invalid(format!("{}: no checksum field", path.display())))?;
+    let sum = crate::data::fnv1a_bytes_hex([bytes.as_slice()]);
+    bytes[digits].copy_from_slice(sum.as_bytes());
     if let Some(dir) = path.parent() {
         std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     }
@@ -105,6 +125,14 @@ pub(crate) fn load(path: &Path, key: &str) -> Result<Option<RunState>> {
     let h: Header = serde_json::from_slice(&bytes[..nl]).map_err(|e| bad(&e.to_string()))?;
     if h.key != key {
         return Ok(None);
+    }
+    let digits = check_digits(&bytes[..nl])
+        .filter(|_| h.check.len() == ZEROS.len())
+        .ok_or_else(|| bad("no checksum (written by an older fpl): delete it to start the run over"))?;
+    let mut zeroed = bytes.clone();
+    zeroed[digits].copy_from_slice(ZEROS.as_bytes());
+    if crate::data::fnv1a_bytes_hex([zeroed.as_slice()]) != h.check {
+        return Err(bad("its checksum does not match (a changed or damaged file): delete it to start the run over"));
     }
     let mut floats = bytes[nl + 1..].chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]));
     let mut take = || -> Result<Grads> {
@@ -168,6 +196,17 @@ mod tests {
         let bytes = std::fs::read(&path).unwrap_or_else(|e| panic!("{e}"));
         std::fs::write(&path, &bytes[..bytes.len() - 3]).unwrap_or_else(|e| panic!("{e}"));
         let err = load(&path, "k").err().map(|e| e.to_string()).unwrap_or_default();
-        assert!(err.contains("run.snapshot") && err.contains("truncated"), "{err}");
+        assert!(err.contains("run.snapshot") && err.contains("checksum"), "{err}");
+        // One flipped bit anywhere, weights or header, is refused (it resumed silently).
+        let nl = bytes.iter().position(|&b| b == b'\n').unwrap_or(0);
+        for at in [bytes.len() - 1, nl + 5, 10] {
+            let mut flipped = bytes.clone();
+            flipped[at] ^= 0x01;
+            std::fs::write(&path, &flipped).unwrap_or_else(|e| panic!("{e}"));
+            match load(&path, "k") {
+                Err(e) => assert!(e.to_string().contains("run.snapshot"), "{e}"),
+                Ok(got) => panic!("byte {at} flipped and the snapshot loaded: {:?}", got.map(|s| s.step)),
+            }
+        }
     }
 }
