@@ -271,6 +271,12 @@ struct ServeArgs {
     /// scripts/build_web.sh writes it).
     #[arg(long)]
     web: Option<PathBuf>,
+    /// A connection that neither reads nor writes for this long is closed.
+    #[arg(long, default_value = "30s", value_parser = cli::serve::parse_lease)]
+    idle: std::time::Duration,
+    /// Connections open at once; a further one waits until one closes.
+    #[arg(long, default_value_t = 1024)]
+    max_connections: usize,
 }
 
 #[derive(Subcommand)]
@@ -749,6 +755,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 overlap: args.overlap,
                 lease: args.lease,
                 web: args.web,
+                idle: args.idle,
+                max_connections: args.max_connections,
             })
         }
         Command::Axes { project, confirm, threshold } => {

@@ -394,3 +394,41 @@ fn hostile_clients_are_refused() {
         assert!(!out.status.success() && err.contains("served without a token"), "{err}");
     }
 }
+
+/// Connections that send half a request and then nothing are closed after `--idle`, and while
+/// `--max-connections` of them are open a further client waits in the queue instead of being
+/// served beside them: it is answered once they are closed (they were held forever).
+#[test]
+fn silent_connections_are_closed_and_surplus_ones_wait() {
+    use std::io::Read as _;
+    let (_t, dir) = temp();
+    let tokens = project(&dir, 4, &["ann"]);
+    let server = serve(&dir, &["--idle", "1s", "--max-connections", "4"]);
+    let port = server.port;
+    let started = std::time::Instant::now();
+    let mut silent: Vec<TcpStream> = (0..4)
+        .map(|_| {
+            let mut s = TcpStream::connect(("127.0.0.1", port)).unwrap();
+            s.write_all(b"GET /api/me HTTP/1.1\r\nHost: 127.0.0.1\r\n").unwrap();
+            s.set_read_timeout(Some(std::time::Duration::from_secs(10))).unwrap();
+            s
+        })
+        .collect();
+    std::thread::sleep(std::time::Duration::from_millis(200));
+    let (status, v) = json(port, "GET", "/api/me", Some(&tokens[0]), "");
+    let waited = started.elapsed();
+    assert_eq!(status, 200, "{v}");
+    assert!(waited >= std::time::Duration::from_millis(900), "served beside 4 open connections after {waited:?}");
+    assert!(waited < std::time::Duration::from_secs(8), "{waited:?}");
+    for s in &mut silent {
+        let mut buf = [0u8; 256];
+        // Closed by the server: end of file (or a reset), never the 10 s read timeout.
+        match s.read(&mut buf) {
+            Ok(_) => {}
+            Err(e) => {
+                assert!(e.kind() != std::io::ErrorKind::WouldBlock && e.kind() != std::io::ErrorKind::TimedOut, "{e}")
+            }
+        }
+    }
+    assert!(started.elapsed() < std::time::Duration::from_secs(8), "the silent connections stayed open");
+}

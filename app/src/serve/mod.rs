@@ -9,6 +9,7 @@ pub mod annotators;
 mod api;
 pub mod assign;
 pub mod client;
+mod conn;
 mod writer;
 
 use std::net::SocketAddr;
@@ -37,6 +38,10 @@ pub struct ServeOptions {
     pub lease: Duration,
     /// The web build's folder (`scripts/build_web.sh` output).
     pub web: Option<PathBuf>,
+    /// A connection silent (no read, no write) for this long is closed.
+    pub idle: Duration,
+    /// Connections open at once.
+    pub max_connections: usize,
 }
 
 /// The default annotators file of a project.
@@ -110,12 +115,15 @@ pub fn run(opts: &ServeOptions) -> anyhow::Result<()> {
         // The line a caller waits for, flushed at once.
         writeln!(
             std::io::stdout(),
-            "listening on http://{addr} ({} annotators, overlap {}, lease {} s, web build {})",
+            "listening on http://{addr} ({} annotators, overlap {}, lease {} s, idle {} s, at most {} connections, web build {})",
             served.annotators.len(),
             opts.overlap,
             opts.lease.as_secs(),
+            opts.idle.as_secs(),
+            opts.max_connections,
             served.web.as_ref().map_or_else(|| "not found".into(), |w| w.display().to_string())
         )?;
+        let listener = conn::Capped::new(listener, opts.max_connections, opts.idle);
         axum::serve(listener, api::router(served)).await.context("the server stopped")
     })
 }
