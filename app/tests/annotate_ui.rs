@@ -176,6 +176,24 @@ fn arrows_move_between_rows_and_n_skips_without_storing() {
     h.run_steps(1);
     let rows = &h.state().annotate.session.rows;
     assert_eq!((rows[0].verdict, rows[1].verdict), (Some(Verdict::A), Some(Verdict::Equal)), "{rows:?}");
+    // A verdict on the empty row (Down wraps onto it) blocks the submission until 0 takes it
+    // back (the hand-labelling run found no way to clear it).
+    h.key_press(egui::Key::ArrowDown);
+    h.run_steps(1);
+    h.key_press(egui::Key::Num3);
+    h.run_steps(1);
+    assert_eq!(h.state().annotate.session.rows[2].verdict, Some(Verdict::B));
+    h.key_press(egui::Key::Num0);
+    h.run_steps(1);
+    assert_eq!(h.state().annotate.session.rows[2].verdict, None);
+    // Clicking the highlighted verdict takes it back too.
+    h.get_by_label("  1.").click();
+    h.run_steps(1);
+    let on: Vec<_> = h.get_all_by_label("A").collect();
+    assert!(!on.is_empty());
+    on[0].click();
+    h.run_steps(2);
+    assert_eq!(h.state().annotate.session.rows[0].verdict, None, "a click on the chosen verdict clears it");
 
     let before = current_pair(&h);
     h.key_press(egui::Key::N);

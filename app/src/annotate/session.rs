@@ -191,6 +191,14 @@ impl Session {
         }
     }
 
+    /// Takes row `row`'s verdict back (a verdict given to the wrong row).
+    pub fn clear_verdict(&mut self, row: usize) {
+        if let Some(r) = self.rows.get_mut(row) {
+            r.verdict = None;
+            r.seconds = 0.0;
+        }
+    }
+
     /// The record a submission writes: the rows with text and a verdict. Rows with a verdict but
     /// no text are an error; rows with text but no verdict (pre-filled, not used) are left out.
     pub fn record(&self, annotator: &str) -> Result<PairRecord, String> {

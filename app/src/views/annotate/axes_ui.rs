@@ -54,8 +54,9 @@ impl AnnotateView {
                 }
                 for (v, label, key) in [(Verdict::A, "A", "1"), (Verdict::Equal, "=", "2"), (Verdict::B, "B", "3")] {
                     let on = row.verdict == Some(v);
-                    if ui.selectable_label(on, label).on_hover_text(format!("{} (key {key})", v.as_str())).clicked() {
-                        verdicts.push((i, v));
+                    let hint = if on { "click again to take it back (key 0)".to_owned() } else { format!("key {key}") };
+                    if ui.selectable_label(on, label).on_hover_text(format!("{} ({hint})", v.as_str())).clicked() {
+                        verdicts.push((i, (!on).then_some(v)));
                     }
                 }
                 if !row.text.is_empty() && ui.small_button("x").on_hover_text("Remove this axis").clicked() {
@@ -72,7 +73,10 @@ impl AnnotateView {
         }
         for (i, v) in verdicts {
             self.session.selected = i;
-            self.session.set_verdict(i, v, now);
+            match v {
+                Some(v) => self.session.set_verdict(i, v, now),
+                None => self.session.clear_verdict(i),
+            }
         }
         if let Some(i) = remove {
             self.session.rows.remove(i);
@@ -125,7 +129,7 @@ impl AnnotateView {
         ui.checkbox(&mut self.allow_repeats, "Offer pairs I already labelled");
         ui.separator();
         ui.weak(
-            "Keys: 1 = A, 2 = Equal, 3 = B for the selected row; Up/Down or Tab: row; E: edit the row; \
+            "Keys: 1 = A, 2 = Equal, 3 = B for the selected row (0 takes it back); Up/Down or Tab: row; E: edit the row; \
              M / Shift+M: mark this step on A / B for the row (again: end a span; Backspace: remove the \
              last; optional); Enter: submit; Ctrl+Z: undo; N: skip; Space: play; , and .: frame step",
         );

@@ -32,13 +32,14 @@ impl AnnotateView {
         let now = ctx.input(|i| i.time);
         let (mut verdict, mut moved, mut submit, mut skip, mut undo, mut play, mut step, mut edit) =
             (None, 0i64, false, false, false, false, 0i64, false);
-        let (mut mark, mut unmark, mut close) = (None, false, false);
+        let (mut mark, mut unmark, mut close, mut clear) = (None, false, false, false);
         ctx.input_mut(|i| {
             for (key, v) in [(Key::Num1, Verdict::A), (Key::Num2, Verdict::Equal), (Key::Num3, Verdict::B)] {
                 if i.consume_key(Modifiers::NONE, key) {
                     verdict = Some(v);
                 }
             }
+            clear = i.consume_key(Modifiers::NONE, Key::Num0);
             if i.consume_key(Modifiers::COMMAND, Key::Z) {
                 undo = true;
             }
@@ -94,6 +95,9 @@ impl AnnotateView {
         if let Some(v) = verdict {
             let row = self.session.selected;
             self.session.set_verdict(row, v, now);
+        }
+        if clear {
+            self.session.clear_verdict(self.session.selected);
         }
         let len = self.pair_len();
         if play {

@@ -71,7 +71,7 @@ impl AnnotateView {
             for (i, row) in self.session.rows.iter().enumerate() {
                 let selected = i == self.session.selected;
                 let color = axis_color(i);
-                let (h, w) = if selected { (LANE, 2.5) } else { (LANE * 0.55, 1.5) };
+                let (h, w) = if selected { (LANE, 2.5) } else { (LANE * 0.7, 2.0) };
                 let y = egui::Rangef::new(lane.bottom() - h, lane.bottom());
                 for m in row.marks.iter().filter(|m| m.side == *side) {
                     let (s, e) = m.span();
