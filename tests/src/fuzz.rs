@@ -12,8 +12,105 @@ use std::time::{Duration, Instant};
 use fpl_core::rng::Rng;
 use serde_json::Value;
 
-/// An input taking longer than this is a hang.
+/// An input taking longer than this is a hang: a case still running after it ends the test
+/// process (a hang never returns, so a check after the case would never run).
 pub const SLOW: Duration = Duration::from_secs(2);
+
+/// The watchdog: one thread per process looking at every running case; one still running after
+/// [`SLOW`] has its input written under target/fuzz-failures/ and ends the process with a message.
+mod watchdog {
+    use std::path::{Path, PathBuf};
+    use std::sync::{Arc, Mutex, OnceLock};
+    use std::time::{Duration, Instant};
+
+    #[derive(Default)]
+    struct Running {
+        name: String,
+        failures: PathBuf,
+        case: usize,
+        since: Option<Instant>,
+        label: String,
+        input: Vec<u8>,
+    }
+
+    type Slots = Mutex<Vec<Arc<Mutex<Running>>>>;
+
+    fn slots() -> &'static Slots {
+        static SLOTS: OnceLock<Slots> = OnceLock::new();
+        SLOTS.get_or_init(|| {
+            std::thread::spawn(|| {
+                loop {
+                    std::thread::sleep(Duration::from_millis(100));
+                    let all: Vec<Arc<Mutex<Running>>> = slots().lock().map(|s| s.clone()).unwrap_or_default();
+                    for slot in all {
+                        let Ok(r) = slot.lock() else { continue };
+                        if r.since.is_some_and(|t| t.elapsed() > super::SLOW) {
+                            let _ = std::fs::create_dir_all(&r.failures);
+                            let file = r.failures.join(format!("{}.case-{}", r.label, r.case));
+                            let _ = std::fs::write(&file, &r.input);
+                            eprintln!(
+                                "fuzz {}: case {} still running after {:?} (a hang); its input is in {}",
+                                r.name,
+                                r.case,
+                                super::SLOW,
+                                file.display()
+                            );
+                            std::process::exit(101);
+                        }
+                    }
+                }
+            });
+            Mutex::new(Vec::new())
+        })
+    }
+
+    /// The watch of one fuzz run.
+    pub struct Watch(Arc<Mutex<Running>>);
+
+    pub fn watch(name: &str, failures: &Path) -> Watch {
+        let slot = Arc::new(Mutex::new(Running {
+            name: name.to_owned(),
+            failures: failures.to_path_buf(),
+            ..Running::default()
+        }));
+        if let Ok(mut s) = slots().lock() {
+            s.push(Arc::clone(&slot));
+        }
+        Watch(slot)
+    }
+
+    impl Watch {
+        pub fn start(&self, case: usize) {
+            if let Ok(mut r) = self.0.lock() {
+                r.case = case;
+                r.since = Some(Instant::now());
+                r.label.clear();
+                r.input.clear();
+            }
+        }
+
+        pub fn input(&self, label: &str, input: &[u8]) {
+            if let Ok(mut r) = self.0.lock() {
+                label.clone_into(&mut r.label);
+                input.clone_into(&mut r.input);
+            }
+        }
+
+        pub fn stop(&self) {
+            if let Ok(mut r) = self.0.lock() {
+                r.since = None;
+            }
+        }
+    }
+
+    impl Drop for Watch {
+        fn drop(&mut self) {
+            if let Ok(mut s) = slots().lock() {
+                s.retain(|x| !Arc::ptr_eq(x, &self.0));
+            }
+        }
+    }
+}
 
 /// Cases per target: `FPL_FUZZ_CASES` (scripts/fuzz.sh sets 100 000), else `default`.
 pub fn cases(default: usize) -> usize {
@@ -244,16 +341,33 @@ impl SafetensorsSeed {
     }
 }
 
-/// Fuzzes the JSON files of a folder: each case mutates one of `files` (read once as seeds),
+/// How a file of a folder target is mutated.
+enum Seed {
+    /// By its values, sometimes its bytes.
+    Json(Value),
+    /// A safetensors file (weights): its bytes, or the values of its header.
+    Tensors(SafetensorsSeed),
+    /// Any other file: its bytes.
+    Bytes,
+}
+
+/// Fuzzes the files of a folder (JSON files by their values, weight files by their header and
+/// bytes, others by bytes): each case mutates one of `files` (read once as seeds),
 /// runs `check` (true: accepted), and restores the file. Corpus inputs are labelled with the file
 /// name they replace.
 pub fn run_on_files(name: &str, n: usize, files: &[PathBuf], check: &mut dyn FnMut() -> bool) -> Report {
-    let seeds: Vec<(Vec<u8>, Value)> = files
+    let seeds: Vec<(Vec<u8>, Seed)> = files
         .iter()
         .map(|f| {
             let b = std::fs::read(f).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
-            let v = serde_json::from_slice(&b).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
-            (b, v)
+            let seed = if f.extension().is_some_and(|e| e == "safetensors") {
+                Seed::Tensors(SafetensorsSeed::new(b.clone(), ""))
+            } else if let Ok(v) = serde_json::from_slice(&b) {
+                Seed::Json(v)
+            } else {
+                Seed::Bytes
+            };
+            (b, seed)
         })
         .collect();
     let label = |k: usize| files[k].file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
@@ -272,7 +386,11 @@ pub fn run_on_files(name: &str, n: usize, files: &[PathBuf], check: &mut dyn FnM
         },
         &mut |m, keep| {
             let k = m.below(files.len());
-            let input = m.json_text(&seeds[k].1);
+            let input = match &seeds[k].1 {
+                Seed::Json(v) => m.json_text(v),
+                Seed::Tensors(t) => t.mutate(m),
+                Seed::Bytes => m.bytes(&seeds[k].0),
+            };
             write(k, &input);
             keep(&label(k), input);
             let ok = (check.borrow_mut())();
@@ -329,12 +447,19 @@ pub fn run(
         report.corpus += 1;
     }
     let failures = repo_dir().join("target").join("fuzz-failures").join(name);
+    let watch = watchdog::watch(name, &failures);
     for case in 0..n {
         let mut m = Mutator::new(name, case as u64);
         let mut last: (String, Vec<u8>) = (String::new(), Vec::new());
         let t = Instant::now();
-        let outcome =
-            catch_unwind(AssertUnwindSafe(|| target(&mut m, &mut |label, input| last = (label.to_owned(), input))));
+        watch.start(case);
+        let outcome = catch_unwind(AssertUnwindSafe(|| {
+            target(&mut m, &mut |label, input| {
+                watch.input(label, &input);
+                last = (label.to_owned(), input);
+            })
+        }));
+        watch.stop();
         let took = t.elapsed();
         let failed = match &outcome {
             Err(_) => Some("panicked".to_owned()),
@@ -356,4 +481,42 @@ pub fn run(
         report.cases, report.refused, report.corpus, report.slowest
     );
     report
+}
+
+#[cfg(test)]
+mod tests {
+    /// Run by [`a_case_that_hangs_ends_the_run_while_it_runs`] in a child process: a target whose
+    /// third case never returns.
+    #[test]
+    #[ignore = "the child of a_case_that_hangs_ends_the_run_while_it_runs"]
+    fn hanging_child() {
+        super::run("hang-probe", 5, &mut |_, _| true, &mut |_, keep| {
+            keep("input", vec![1, 2, 3]);
+            if super::watchdog_probe_case() == 2 {
+                std::thread::sleep(std::time::Duration::from_secs(600));
+            }
+            true
+        });
+    }
+
+    /// A case that hangs fails the run while it hangs (the check after a case never came).
+    #[test]
+    fn a_case_that_hangs_ends_the_run_while_it_runs() {
+        let start = std::time::Instant::now();
+        let out = std::process::Command::new(std::env::current_exe().unwrap_or_default())
+            .args(["--ignored", "--exact", "fuzz::tests::hanging_child", "--nocapture"])
+            .output()
+            .unwrap_or_else(|e| panic!("{e}"));
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(101), "{err}");
+        assert!(err.contains("hang-probe: case 2 still running"), "{err}");
+        assert!(start.elapsed() < std::time::Duration::from_secs(60), "{:?}", start.elapsed());
+    }
+}
+
+/// The case number the hang probe is at (counted per call of its target).
+#[cfg(test)]
+fn watchdog_probe_case() -> usize {
+    static N: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    N.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
 }

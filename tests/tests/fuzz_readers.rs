@@ -1,7 +1,8 @@
 //! Fuzzing the readers of the files a project is made of (episode files, the episode index, the
 //! preference store, reward model folders, the embedding cache, the policy axes): mutated valid
 //! files must give a `Result`, never a panic or a hang, and appending to a mutated store never
-//! loses a record it could read. 2 000 cases per target here; `scripts/fuzz.sh` runs 100 000.
+//! loses a record it could read. The folder targets mutate the weight files too. 2 000 cases per
+//! target here; `scripts/fuzz.sh` runs 100 000.
 #![allow(clippy::unwrap_used, reason = "test helpers outside #[test] functions")]
 
 use std::path::Path;
@@ -139,11 +140,12 @@ fn a_mutated_reward_model_folder_is_refused_or_scores_without_panic() {
     let opts = RewardOptions { epochs: 1, stride: 16, ..RewardOptions::default() };
     let trained = reward::train_project(&project, &opts, cache.map(), &mut |_| {}).unwrap();
     let root = dir.path().to_path_buf();
-    let files: Vec<std::path::PathBuf> = ["config.json", "stats.json", "scores.json"]
-        .iter()
-        .map(|f| trained.dir.join(f))
-        .chain([root.join("axes").join("policy_axes.json"), root.join("axes").join("embeddings.json")])
-        .collect();
+    let files: Vec<std::path::PathBuf> =
+        ["config.json", "stats.json", "scores.json", "model.safetensors", "curves.safetensors"]
+            .iter()
+            .map(|f| trained.dir.join(f))
+            .chain([root.join("axes").join("policy_axes.json"), root.join("axes").join("embeddings.json")])
+            .collect();
     let ids: Vec<String> = project.episodes().iter().map(|m| m.id.clone()).collect();
     let use_model = || -> bool {
         let Ok(project) = Project::open(&root) else { return false };
@@ -179,7 +181,8 @@ fn a_mutated_policy_folder_is_refused_or_acts_without_panic() {
     opts.train.batch = 8;
     opts.train.warmup = 1;
     let trained = fpl_core::policy::train_on(&project, &recipe, &opts, &mut |_| true).unwrap();
-    let files: Vec<std::path::PathBuf> = ["config.json", "training.json"].iter().map(|f| trained.dir.join(f)).collect();
+    let files: Vec<std::path::PathBuf> =
+        ["config.json", "training.json", "model.safetensors"].iter().map(|f| trained.dir.join(f)).collect();
     let ep = project.load_episode(&project.episodes()[0].id).unwrap();
     let act = || -> bool {
         let Ok(policy) = fpl_core::policy::folder::load(dir.path(), &trained.id) else { return false };
