@@ -17,4 +17,5 @@ echo "fuzz: $FPL_FUZZ_CASES cases per target, $FPL_CRASH_ROUNDS kill rounds ($(n
 run() { cargo test -q "$@" -- --nocapture --test-threads 1 2>&1 | grep -oE 'fuzz [a-z-]+: .*|[0-9]+ rounds.*|test result.*|panicked.*|FAILED.*' ; }
 run -p fpl-tests --test fuzz_readers
 run -p fpl-app --test fuzz_bundle
+run -p fpl-app --test fuzz_imports
 run -p fpl-tests --test store_crash

@@ -724,7 +724,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 obs_keys: obs_keys.or(state_key),
                 cameras: (!camera.is_empty()).then_some(camera),
             };
-            println!("{}", fpl_core::dataset::import(from.format(), &source, &project, &options)?);
+            print!("{}", cli::import::run(from.format(), &source, &project, &options)?);
             Ok(())
         }
         Command::Demos { task, n, seed, project, force, discard_labels, mix } => {

@@ -11,6 +11,7 @@ pub mod eval_grid;
 pub mod experiment;
 pub mod export_rrd;
 pub mod export_web;
+pub mod import;
 pub mod iterate;
 pub mod paraphrase;
 pub mod plots;
