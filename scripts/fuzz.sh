@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The reliability proof at full size (CI runs the same tests smaller, through scripts/test.sh):
 # 100 000 mutated inputs per reader (episode files, the episode index, the preference store, reward
-# and policy folders, the web bundle), 200 SIGKILL rounds of the store, the full-disk test. Prints
+# and policy folders with their weights, the web bundle, robomimic and LeRobot imports, dataset.json), 200 SIGKILL rounds of the store, the full-disk test. Prints
 # each target's line (cases, refused, panics, slowest input) for RELIABILITY.md.
 #   scripts/fuzz.sh              everything
 #   FPL_FUZZ_CASES=20000 scripts/fuzz.sh   fewer cases

@@ -17,6 +17,7 @@ use std::sync::{Arc, Mutex};
 use fpl_app::serve::client::{self, submission};
 use fpl_core::data::PreferenceStore;
 use fpl_core::oracle::sampler_key;
+use fpl_tests::fuzz;
 
 fn fpl(args: &[&str]) -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_fpl"));
@@ -431,4 +432,92 @@ fn silent_connections_are_closed_and_surplus_ones_wait() {
         }
     }
     assert!(started.elapsed() < std::time::Duration::from_secs(8), "the silent connections stayed open");
+}
+
+/// Mutated requests against a running server (methods, paths, headers and bodies, by value and
+/// by byte): each is answered with a status line under 500 or the connection is closed, within
+/// the fuzzer's time limit; afterwards the server still answers, the store reads without a
+/// problem line and every stored pair is valid. 2 000 cases here, `scripts/fuzz.sh` runs more.
+#[test]
+fn mutated_requests_are_answered_or_closed_and_the_store_stays_whole() {
+    use std::io::Read as _;
+    let (_t, dir) = temp();
+    let tokens = project(&dir, 6, &["ann"]);
+    let server = serve(&dir, &["--idle", "1s"]);
+    let port = server.port;
+    let (a, b) = next(port, &tokens[0]).unwrap();
+    let submit = serde_json::json!({"submission": "seed", "a": a, "b": b, "started_unix_ms": 1, "labels": [
+        {"axis": "speed", "verdict": "A", "seconds": 1.5, "marks": [{"side": "a", "step": 3}]}
+    ]});
+    let undo = serde_json::json!({"id": "p-000001"});
+    let methods = ["GET", "POST", "PUT", "DELETE", "HEAD", "OPTIONS", "PATCH", "GE T", ""];
+    let paths = [
+        "/api/next".to_owned(),
+        format!("/api/bundle?a={a}&b={b}"),
+        "/api/submit".to_owned(),
+        "/api/undo".to_owned(),
+        "/api/me".to_owned(),
+        "/api/vocabulary".to_owned(),
+        "/".to_owned(),
+        "/annotators.txt".to_owned(),
+        "/../preferences.jsonl".to_owned(),
+        "/%2e%2e/annotators.txt".to_owned(),
+    ];
+    let send = |raw: &[u8]| -> bool {
+        let mut s = TcpStream::connect(("127.0.0.1", port)).unwrap();
+        s.set_read_timeout(Some(std::time::Duration::from_millis(1500))).unwrap();
+        let _ = s.write_all(raw);
+        let _ = s.shutdown(std::net::Shutdown::Write);
+        let mut answer = Vec::new();
+        let _ = s.read_to_end(&mut answer);
+        if answer.is_empty() {
+            return false; // closed without an answer: a malformed request
+        }
+        let head = String::from_utf8_lossy(&answer[..answer.len().min(64)]).into_owned();
+        let code: u16 = head
+            .strip_prefix("HTTP/1.1 ")
+            .and_then(|r| r.get(..3))
+            .and_then(|c| c.parse().ok())
+            .unwrap_or_else(|| panic!("not an HTTP answer: {head:?}"));
+        assert!(code < 500, "a server error for {:?}: {head}", String::from_utf8_lossy(&raw[..raw.len().min(300)]));
+        (200..300).contains(&code)
+    };
+    fuzz::run("serve-api", fuzz::cases(2000), &mut |_, raw| send(raw), &mut |m, keep| {
+        let method = methods[m.below(methods.len())];
+        let path = &paths[m.below(paths.len())];
+        let body = match m.below(3) {
+            0 => m.json_text(&submit),
+            1 => m.json_text(&undo),
+            _ => Vec::new(),
+        };
+        let auth = match m.below(4) {
+            0 => String::new(),
+            1 => "Authorization: Bearer 0123456789abcdef0123456789abcdef\r\n".to_owned(),
+            _ => format!("Authorization: Bearer {}\r\n", tokens[0]),
+        };
+        let length = match m.below(5) {
+            0 => String::new(),
+            1 => format!("Content-Length: {}\r\n", body.len() + 10),
+            2 => "Content-Length: 18446744073709551616\r\n".to_owned(),
+            _ => format!("Content-Length: {}\r\n", body.len()),
+        };
+        let mut raw = format!("{method} {path} HTTP/1.1\r\nHost: 127.0.0.1\r\n{auth}{length}Content-Type: application/json\r\n\r\n")
+            .into_bytes();
+        raw.extend_from_slice(&body);
+        if m.below(4) == 0 {
+            raw = m.bytes(&raw);
+        }
+        keep("request", raw.clone());
+        send(&raw)
+    });
+    let (status, v) = json(port, "GET", "/api/me", Some(&tokens[0]), "");
+    assert_eq!(status, 200, "{v}");
+    for secret in ["/annotators.txt", "/preferences.jsonl"] {
+        assert_eq!(http(port, "GET", secret, None, "").0, 404, "{secret} is served");
+    }
+    let store = PreferenceStore::open(&dir.join("preferences.jsonl")).unwrap();
+    assert!(store.problems().is_empty(), "{:?}", store.problems());
+    for p in store.active_pairs() {
+        fpl_core::data::validate_pair(p).unwrap();
+    }
 }
