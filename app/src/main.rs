@@ -637,6 +637,19 @@ enum BenchCommand {
         #[arg(long, default_value_t = 10.0)]
         seconds: f64,
     },
+    /// `fpl serve` under load and faults: clients submitting, undoing and fetching bundles, a
+    /// client holding idle connections open, the server SIGKILLed and restarted; throughput,
+    /// latency, and acknowledged labels lost or duplicated.
+    ServeFaults {
+        #[arg(long, default_value_t = 16)]
+        clients: usize,
+        #[arg(long, default_value_t = 60.0)]
+        seconds: f64,
+        #[arg(long, default_value_t = 1000)]
+        idle: usize,
+        #[arg(long, default_value_t = 2)]
+        kills: usize,
+    },
     /// Camera-frame latency of an imported project's episodes: opening a camera, then each frame
     /// playing forward, scrubbing to random steps, stepping back (the views' reads).
     Frames {
@@ -968,6 +981,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Bench { command: BenchCommand::Serve { episodes, clients, seconds } } => {
             print!("{}", cli::bench_serve::serve(episodes, clients, seconds)?);
+            Ok(())
+        }
+        Command::Bench { command: BenchCommand::ServeFaults { clients, seconds, idle, kills } } => {
+            print!("{}", cli::bench_serve::faults(clients, seconds, idle, kills)?);
             Ok(())
         }
         Command::Bench { command: BenchCommand::Frames { project, episodes } } => {

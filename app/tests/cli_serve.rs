@@ -501,8 +501,10 @@ fn mutated_requests_are_answered_or_closed_and_the_store_stays_whole() {
             2 => "Content-Length: 18446744073709551616\r\n".to_owned(),
             _ => format!("Content-Length: {}\r\n", body.len()),
         };
-        let mut raw = format!("{method} {path} HTTP/1.1\r\nHost: 127.0.0.1\r\n{auth}{length}Content-Type: application/json\r\n\r\n")
-            .into_bytes();
+        let mut raw = format!(
+            "{method} {path} HTTP/1.1\r\nHost: 127.0.0.1\r\n{auth}{length}Content-Type: application/json\r\n\r\n"
+        )
+        .into_bytes();
         raw.extend_from_slice(&body);
         if m.below(4) == 0 {
             raw = m.bytes(&raw);
@@ -520,4 +522,27 @@ fn mutated_requests_are_answered_or_closed_and_the_store_stays_whole() {
     for p in store.active_pairs() {
         fpl_core::data::validate_pair(p).unwrap();
     }
+}
+
+/// The load and fault run, short: 8 clients for 12 s, 200 idle connections held open, the server
+/// SIGKILLed twice. Every acknowledged label that was not undone is in the store exactly once,
+/// and the clients kept being answered (their latencies are `fpl bench serve-faults`' business).
+#[test]
+fn under_load_idle_flood_and_two_kills_no_acknowledged_label_is_lost_or_doubled() {
+    let t = tempfile::tempdir().unwrap();
+    let (project, tokens) = fpl_app::serve::load::project(t.path(), 40, 8).unwrap();
+    let plan = fpl_app::serve::load::Plan {
+        fpl: PathBuf::from(env!("CARGO_BIN_EXE_fpl")),
+        project,
+        tokens,
+        seconds: 12.0,
+        idle: 200,
+        kills: 2,
+    };
+    let r = fpl_app::serve::load::run(&plan).unwrap();
+    let said = r.summary();
+    assert_eq!(r.kills, 2, "{said}");
+    assert!(r.acknowledged >= 20 && r.undone >= 1 && r.bundles >= 1, "{said}");
+    assert_eq!((r.lost, r.duplicated), (0, 0), "{said}");
+    assert!(r.idle_held >= 100, "the idle connections were not held: {said}");
 }

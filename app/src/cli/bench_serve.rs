@@ -91,6 +91,39 @@ pub fn serve(episodes: usize, clients: usize, seconds: f64) -> anyhow::Result<St
     ))
 }
 
+/// `fpl bench serve-faults`: [`crate::serve::load`] on a 300-episode project; a table for
+/// BENCHMARKS.md.
+pub fn faults(clients: usize, seconds: f64, idle: usize, kills: usize) -> anyhow::Result<String> {
+    let dir = std::env::temp_dir().join(format!("fpl-bench-faults-{}", std::process::id()));
+    let (project, tokens) = crate::serve::load::project(&dir, 300, clients)?;
+    let plan = crate::serve::load::Plan { fpl: std::env::current_exe()?, project, tokens, seconds, idle, kills };
+    let r = crate::serve::load::run(&plan)?;
+    std::fs::remove_dir_all(&dir).ok();
+    Ok(format!(
+        "fpl serve under load and faults: {clients} clients on 127.0.0.1 for {seconds:.0} s, {idle} idle \
+         connections held open, {kills} SIGKILLs of the server (restarted on its port)\n\n\
+         | figure | value |\n|---|---|\n\
+         | requests answered (next, bundle, submit, undo) | {} ({:.1}/s) |\n\
+         | latency at the first try, p50 / p99 ms | {:.2} / {:.2} |\n\
+         | requests sent again after a kill | {} |\n\
+         | submissions acknowledged / undone | {} / {} |\n\
+         | bundles | {} |\n\
+         | acknowledged labels lost / duplicated | {} / {} |\n\
+         | idle connections held at the end | {} |\n",
+        r.answered,
+        r.answered as f64 / r.wall_s,
+        r.quantile(0.5),
+        r.quantile(0.99),
+        r.retried,
+        r.acknowledged,
+        r.undone,
+        r.bundles,
+        r.lost,
+        r.duplicated,
+        r.idle_held,
+    ))
+}
+
 /// A memory field of the server's /proc status, in KiB.
 fn peak_kib(pid: u32, field: &str) -> Option<u64> {
     fpl_core::eval::experiment::cost::status_kib(&pid.to_string(), field)

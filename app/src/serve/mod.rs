@@ -10,6 +10,7 @@ mod api;
 pub mod assign;
 pub mod client;
 mod conn;
+pub mod load;
 mod writer;
 
 use std::net::SocketAddr;
