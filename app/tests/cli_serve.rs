@@ -424,11 +424,8 @@ fn silent_connections_are_closed_and_surplus_ones_wait() {
     for s in &mut silent {
         let mut buf = [0u8; 256];
         // Closed by the server: end of file (or a reset), never the 10 s read timeout.
-        match s.read(&mut buf) {
-            Ok(_) => {}
-            Err(e) => {
-                assert!(e.kind() != std::io::ErrorKind::WouldBlock && e.kind() != std::io::ErrorKind::TimedOut, "{e}")
-            }
+        if let Err(e) = s.read(&mut buf).map(|_| ()) {
+            assert!(e.kind() != std::io::ErrorKind::WouldBlock && e.kind() != std::io::ErrorKind::TimedOut, "{e}");
         }
     }
     assert!(started.elapsed() < std::time::Duration::from_secs(8), "the silent connections stayed open");

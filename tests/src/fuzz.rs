@@ -38,7 +38,7 @@ mod watchdog {
     fn slots() -> &'static Slots {
         static SLOTS: OnceLock<Slots> = OnceLock::new();
         SLOTS.get_or_init(|| {
-            std::thread::spawn(|| {
+            let _ = std::thread::Builder::new().name("fuzz-watchdog".into()).spawn(|| {
                 loop {
                     std::thread::sleep(Duration::from_millis(100));
                     let all: Vec<Arc<Mutex<Running>>> = slots().lock().map(|s| s.clone()).unwrap_or_default();
@@ -483,6 +483,13 @@ pub fn run(
     report
 }
 
+/// The case number the hang probe is at (counted per call of its target).
+#[cfg(test)]
+fn watchdog_probe_case() -> usize {
+    static N: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    N.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
+}
+
 #[cfg(test)]
 mod tests {
     /// Run by [`a_case_that_hangs_ends_the_run_while_it_runs`] in a child process: a target whose
@@ -493,7 +500,7 @@ mod tests {
         super::run("hang-probe", 5, &mut |_, _| true, &mut |_, keep| {
             keep("input", vec![1, 2, 3]);
             if super::watchdog_probe_case() == 2 {
-                std::thread::sleep(std::time::Duration::from_secs(600));
+                std::thread::sleep(std::time::Duration::from_mins(10));
             }
             true
         });
@@ -510,13 +517,6 @@ mod tests {
         let err = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(101), "{err}");
         assert!(err.contains("hang-probe: case 2 still running"), "{err}");
-        assert!(start.elapsed() < std::time::Duration::from_secs(60), "{:?}", start.elapsed());
+        assert!(start.elapsed() < std::time::Duration::from_mins(1), "{:?}", start.elapsed());
     }
-}
-
-/// The case number the hang probe is at (counted per call of its target).
-#[cfg(test)]
-fn watchdog_probe_case() -> usize {
-    static N: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
-    N.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
 }

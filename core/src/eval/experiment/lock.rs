@@ -18,7 +18,7 @@ use crate::{Error, Result};
 /// How often a holder touches its lock file.
 pub const HEARTBEAT: std::time::Duration = std::time::Duration::from_secs(30);
 /// A held lock whose file has not been touched for this long belongs to a stopped holder.
-pub const STALE_AFTER: std::time::Duration = std::time::Duration::from_secs(600);
+pub const STALE_AFTER: std::time::Duration = std::time::Duration::from_mins(10);
 /// How often a waiter looks again.
 const POLL: std::time::Duration = std::time::Duration::from_millis(500);
 
@@ -187,7 +187,7 @@ mod tests {
         // A stopped process's lock: held, never touched since an hour ago.
         let stopped = super::open(&path).unwrap_or_else(|e| panic!("{e}"));
         stopped.lock().unwrap_or_else(|e| panic!("{e}"));
-        let hour_ago = std::time::SystemTime::now() - std::time::Duration::from_secs(3600);
+        let hour_ago = std::time::SystemTime::now() - std::time::Duration::from_hours(1);
         stopped.set_modified(hour_ago).unwrap_or_else(|e| panic!("{e}"));
         let mut said = Vec::new();
         let took = super::acquire(&path, &mut |m| said.push(m.to_owned())).unwrap_or_else(|e| panic!("{e}"));
@@ -196,12 +196,13 @@ mod tests {
         let (tx, rx) = std::sync::mpsc::channel();
         let start = std::time::Instant::now();
         let path2 = path.clone();
-        let waiter = std::thread::spawn(move || {
-            let held = super::acquire_within(&path2, std::time::Duration::from_secs(60), &mut |m| {
+        let waiter = std::thread::Builder::new().name("lock-waiter".into()).spawn(move || {
+            let held = super::acquire_within(&path2, std::time::Duration::from_mins(1), &mut |m| {
                 let _ = tx.send(m.to_owned());
             });
             (held.is_ok(), start.elapsed())
         });
+        let waiter = waiter.unwrap_or_else(|e| panic!("{e}"));
         std::thread::sleep(std::time::Duration::from_millis(1500));
         drop(took);
         let (ok, waited) = waiter.join().unwrap_or_else(|_| panic!("the waiter panicked"));
