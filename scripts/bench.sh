@@ -148,6 +148,7 @@ run encoder_torch "$PY" benches/reference/encoder_torch.py --model .cache/minilm
 # 6. Workbench frames.
 run gui "$FPL" bench gui --frames 600 --episodes 300
 run serve "$FPL" bench serve --episodes 300 --clients 8 --seconds 10
+run serve-faults "$FPL" bench serve-faults --clients 16 --seconds 60 --idle 1000 --kills 2
 # 5. The whole experiment: over an hour on this machine, so only on request (BENCH_EXPERIMENT=1);
 # BENCH_EXPERIMENT_DIR=DIR instead reports an earlier run's folder without timing anything here.
 if [[ "${BENCH_EXPERIMENT:-0}" == 1 ]]; then
@@ -301,6 +302,10 @@ experiment_vars "${BENCH_EXPERIMENT_DIR:-}"
   echo "Command: \`fpl bench serve --episodes 300 --clients 8 --seconds 10\`"
   echo
   cat "$work/serve.out"
+  echo
+  echo "Command: \`fpl bench serve-faults --clients 16 --seconds 60 --idle 1000 --kills 2\`"
+  echo
+  cat "$work/serve-faults.out"
   echo
   echo "## Peak memory (max RSS of each command, GNU time)"
   echo
