@@ -352,6 +352,22 @@ fn hostile_clients_are_refused() {
     let (status, v) = json(port, "POST", "/api/submit", Some(&tokens[0]), &body);
     assert_eq!(status, 409, "a replay after undo: {v}");
     assert!(active(&dir).is_empty());
+    // A submit-undo loop on one pair ends: with the undo above, the third turn's undo is the
+    // fourth on the pair and is refused; that label stays.
+    for turn in 1..=3 {
+        let body = submission(&format!("loop-{turn}"), &a, &b, "speed", "A");
+        let (status, v) = json(port, "POST", "/api/submit", Some(&tokens[0]), &body);
+        assert_eq!(status, 200, "{v}");
+        let undo = serde_json::json!({ "id": v["id"] }).to_string();
+        let (status, v) = json(port, "POST", "/api/undo", Some(&tokens[0]), &undo);
+        if turn < 3 {
+            assert_eq!(status, 200, "undo {turn}: {v}");
+        } else {
+            assert_eq!(status, 409, "undo {turn}: {v}");
+            assert!(v["error"].as_str().is_some_and(|e| e.contains("3 times")), "{v}");
+        }
+    }
+    assert_eq!(active(&dir).len(), 1, "the label after the last allowed undo stays");
     // A wrong token with 2 MB announced and no body sent: answered 401 without waiting for it.
     {
         use std::io::Read as _;

@@ -235,6 +235,19 @@ fn bad_datasets_are_refused_with_the_file_and_nothing_is_written() {
     refused(Format::Lerobot, &huge, "info.json", "60000 x 60000");
     let wide = edit("wide", &|v| v["features"]["observation.state"]["shape"] = serde_json::json!([1u64 << 36]));
     refused(Format::Lerobot, &wide, "info.json", "values per row");
+    // A NaN timestamp in the episode metadata (pyarrow rewrites the column): it was written into
+    // index.json as null, which no later command could read.
+    let nan = edit("nan-time", &|_| {});
+    let meta = nan.join("meta/episodes/chunk-000/file-000.parquet");
+    let script = "import sys, pyarrow as pa, pyarrow.parquet as pq\n\
+                  t = pq.read_table(sys.argv[1])\n\
+                  c = [n for n in t.column_names if n.endswith('/from_timestamp')][0]\n\
+                  i = t.column_names.index(c)\n\
+                  t = t.set_column(i, c, pa.array([float('nan')] * t.num_rows, type=pa.float64()))\n\
+                  pq.write_table(t, sys.argv[1])\n";
+    let out = Command::new(python()).arg("-c").arg(script).arg(&meta).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    refused(Format::Lerobot, &nan, "file-000.parquet", "from_timestamp NaN");
     // An mp4 shorter than its episode.
     refused(Format::Lerobot, &fixtures().join("lerobot_v30_shortvideo"), "file-001.mp4", "needs");
     // A key the file does not have.

@@ -195,10 +195,12 @@ pub fn run(plan: &Plan) -> anyhow::Result<Report> {
                     if rng.below(8) == 0 {
                         let t = Instant::now();
                         let undo = serde_json::json!({ "id": id }).to_string();
-                        if let Some(((status, _), first)) = call(port, "POST", "/api/undo", token, &undo, stop) {
+                        if let Some(((status, v), first)) = call(port, "POST", "/api/undo", token, &undo, stop) {
                             note(first, t);
-                            // 409: undone before the kill, its answer lost; either way it is undone.
-                            if (status == 200 || status == 409)
+                            // 409: undone before the kill, its answer lost (either way it is undone),
+                            // unless the pair's undos ran out (then the label stays).
+                            let limit = v["error"].as_str().is_some_and(|e| e.contains("times already"));
+                            if (status == 200 || (status == 409 && !limit))
                                 && let Ok(mut u) = undone.lock()
                             {
                                 u.insert(format!("client{c}:{sub}"));

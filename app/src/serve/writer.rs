@@ -27,6 +27,30 @@ pub enum Found {
     Undone(String),
 }
 
+/// How often one annotator may undo their label on one pair: a submit-undo loop would otherwise
+/// grow the store without bound (two lines per turn).
+pub const MAX_UNDOS_PER_PAIR: usize = 3;
+
+/// How many of `annotator`'s labels on the pair of `pair` (either order) the store has retracted.
+fn undos_of(store: &PreferenceStore, annotator: &str, pair: &PairRecord) -> usize {
+    let key = fpl_core::oracle::sampler_key(&pair.a, &pair.b);
+    let on_pair: std::collections::HashSet<&str> = store
+        .entries()
+        .iter()
+        .filter_map(|e| match e {
+            StoreEntry::Pair(p) if p.annotator == annotator && fpl_core::oracle::sampler_key(&p.a, &p.b) == key => {
+                Some(p.id.as_str())
+            }
+            _ => None,
+        })
+        .collect();
+    store
+        .entries()
+        .iter()
+        .filter(|e| matches!(e, StoreEntry::Retract { retracts, .. } if on_pair.contains(retracts.as_str())))
+        .count()
+}
+
 /// Handle to the writer thread.
 pub struct StoreWriter {
     commands: Sender<Command>,
@@ -52,6 +76,10 @@ impl StoreWriter {
                             }
                         };
                         let done = match (pick, id) {
+                            (Some(p), _) if undos_of(&store, &annotator, &p) >= MAX_UNDOS_PER_PAIR => Err(format!(
+                                "{} / {} was undone {MAX_UNDOS_PER_PAIR} times already: this label stays",
+                                p.a, p.b
+                            )),
                             (Some(p), _) => {
                                 store.retract(&p.id, &annotator).map(|()| Some(p)).map_err(|e| e.to_string())
                             }

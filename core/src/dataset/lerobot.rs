@@ -13,7 +13,8 @@ use serde::Deserialize;
 
 use super::columns::{f64_column, float_rows, int_column, read_parquet};
 use super::{
-    Camera, DatasetInfo, Format, ImportOptions, ObsKey, Read, check_finite, check_fps, check_frame, inside, pick,
+    Camera, DatasetInfo, Format, ImportOptions, ObsKey, Read, check_finite, check_fps, check_frame, check_total,
+    inside, pick,
 };
 use crate::data::{CameraRef, Episode, Origin, read_json};
 use crate::{Error, Result};
@@ -146,6 +147,7 @@ pub(super) fn read(root: &Path, options: &ImportOptions) -> Result<Read> {
         }
     }
     let mut episodes = Vec::with_capacity(listed.len());
+    let mut total = 0;
     for (file, eps) in by_file {
         let rows = read_rows(file, &obs_keys, action_dim)?;
         // Each episode's (frame, row) pairs, grouped in one pass over the file's rows.
@@ -155,7 +157,9 @@ pub(super) fn read(root: &Path, options: &ImportOptions) -> Result<Read> {
         }
         for l in eps {
             let mine = by_episode.remove(&i64::try_from(l.index).unwrap_or(i64::MAX)).unwrap_or_default();
-            episodes.push(episode(l, mine, &rows, file, &obs_keys, action_dim, info.fps, &cameras)?);
+            let e = episode(l, mine, &rows, file, &obs_keys, action_dim, info.fps, &cameras)?;
+            total = check_total(total, &e, file)?;
+            episodes.push(e);
         }
     }
     episodes.sort_by_key(|e| e.meta.origin.as_ref().map_or(0, |o| o.episode_index));

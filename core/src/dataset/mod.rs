@@ -226,6 +226,21 @@ fn check_size(steps: usize, dim: usize, what: &str, file: &Path) -> Result<()> {
     Ok(())
 }
 
+/// The most values (observations and actions, f32) one import holds in memory: 2 GiB.
+pub const MAX_TOTAL_VALUES: usize = 1 << 29;
+
+/// `total` values read so far plus episode `e`'s, refused past [`MAX_TOTAL_VALUES`].
+fn check_total(total: usize, e: &Episode, file: &Path) -> Result<usize> {
+    let total = total + e.observations.len() + e.actions.len();
+    if total > MAX_TOTAL_VALUES {
+        return Err(Error::bad_file(
+            file,
+            format!("the dataset holds more than {MAX_TOTAL_VALUES} values (2 GiB): import a part of it"),
+        ));
+    }
+    Ok(total)
+}
+
 /// The highest recording rate accepted (frames per second).
 pub const MAX_FPS: f32 = 10_000.0;
 

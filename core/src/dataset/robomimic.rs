@@ -49,9 +49,12 @@ pub(super) fn read(file: &Path, options: &ImportOptions) -> Result<Read> {
         dim
     };
     let mut episodes = Vec::with_capacity(demos.len());
+    let mut total = 0;
     for (index, name) in &demos {
         let g = data.group(name).map_err(h5(file, &format!("data/{name}")))?;
-        episodes.push(read_demo(&g, file, *index, name, &obs_keys, &cameras, action_dim, fps)?);
+        let e = read_demo(&g, file, *index, name, &obs_keys, &cameras, action_dim, fps)?;
+        total = super::check_total(total, &e, file)?;
+        episodes.push(e);
     }
     Ok(Read {
         episodes,
@@ -144,6 +147,11 @@ fn rows(g: &hdf5::Group, key: &str, file: &Path, what: &str, dim: usize) -> Resu
         other => return Err(Error::bad_file(file, format!("{what}: shape {other:?}, expected N x {dim}"))),
     };
     super::check_size(n, d, what, file)?;
+    // Stored whole (not in compressed chunks), a dataset cannot hold more bytes than the file.
+    let declared = (n * d * ds.dtype().map_or(4, |t| t.size())) as u64;
+    if !ds.is_chunked() && declared > std::fs::metadata(file).map_or(u64::MAX, |m| m.len()) {
+        return Err(Error::bad_file(file, format!("{what}: declares {declared} bytes, more than the file holds")));
+    }
     if d != dim {
         return Err(Error::bad_file(file, format!("{what}: {d} values per row, the first demo has {dim}")));
     }
