@@ -119,11 +119,13 @@ fn a_slider_moved_while_running_reaches_the_policy_within_one_chunk_and_the_epis
         h.step();
         assert!(start.elapsed() < Duration::from_mins(1));
     }
-    // Slider 0 is the speed; the target sliders follow, one per policy axis.
+    // Slider 0 is the speed; the target sliders follow, one per policy axis, then guidance and
+    // temperature.
     let sliders: Vec<_> = h.get_all_by_role(egui::accesskit::Role::Slider).collect();
     let n_axes = h.state().steer.setup().unwrap().axes().len();
-    assert_eq!(sliders.len(), 1 + n_axes);
+    assert_eq!(sliders.len(), 3 + n_axes);
     sliders[1].set_value_accesskit(-2.5);
+    sliders[1 + n_axes].set_value_accesskit(3.0);
     h.run_steps(2);
     let asked = h.state().steer.sliders.clone();
     assert!((asked[0] + 2.5).abs() < 1e-6, "{asked:?}");
@@ -139,6 +141,12 @@ fn a_slider_moved_while_running_reaches_the_policy_within_one_chunk_and_the_epis
             break;
         }
         assert!(start.elapsed() < Duration::from_mins(1), "the new target never reached the policy");
+    }
+    // The guidance slider reached the worker too (it applies from the next chunk).
+    let start = Instant::now();
+    while !h.state().steer.live.sampling.iter().any(|(_, s)| (s.guidance - 3.0).abs() < 1e-6) {
+        h.step();
+        assert!(start.elapsed() < Duration::from_mins(1), "the guidance never reached the worker");
     }
     // Run to the end, then add the episode to the project as a rollout with its targets.
     h.state_mut().steer.send(Command::Speed(64.0));
@@ -230,4 +238,36 @@ fn a_policy_of_another_task_is_refused_with_what_does_not_fit() {
     assert!(steer.setup().is_none());
     assert!(steer.message.as_deref().is_some_and(|m| m.contains("does not fit")), "{:?}", steer.message);
     assert!(h.query_by_label("Run").is_none());
+}
+
+/// Guidance changes the chunks the policy samples: two episodes from one seed and one target,
+/// one at the policy's saved guidance and one at 4, part after their first step; at the saved
+/// values sent as a command they do not (a control that did nothing would pass neither).
+#[test]
+#[allow(clippy::float_cmp, reason = "the same seed must give bit-identical actions")]
+fn the_guidance_control_changes_the_sampled_chunk() {
+    let dir = tempfile::tempdir().unwrap();
+    let id = common::steer_project(dir.path());
+    let setup = Arc::new(load_setup(dir.path(), &id).unwrap());
+    let saved = setup.policy.sampling();
+    let first_action = |sampling: Option<fpl_core::policy::Sampling>| {
+        let session = LiveSession::start(Arc::clone(&setup), 5, setup.auto.values.clone(), None);
+        if let Some(s) = sampling {
+            session.send(Command::Sampling(s));
+        }
+        session.send(Command::Step);
+        wait_for("one step", || session.snapshot().step >= 1);
+        let live = session.snapshot();
+        session.stop();
+        assert!(live.error.is_none(), "{:?}", live.error);
+        (live.action.unwrap(), live.sampling)
+    };
+    let (plain, log) = first_action(None);
+    assert_eq!(log, vec![(0, saved)], "the episode starts at the policy's saved values");
+    let (same, _) = first_action(Some(saved));
+    assert_eq!(plain, same, "the saved values sent again change nothing");
+    let strong = fpl_core::policy::Sampling { guidance: 4.0, ..saved };
+    let (guided, log) = first_action(Some(strong));
+    assert_eq!(log.last(), Some(&(0, strong)));
+    assert_ne!(plain, guided, "guidance 4 left the first chunk as it was");
 }

@@ -1,5 +1,6 @@
 //! Live steering: a policy drives a MuJoCo task on a worker thread at 20 Hz real time (times a
-//! speed multiplier); the UI sends commands (run, pause, step, reset, new target) and reads a
+//! speed multiplier); the UI sends commands (run, pause, step, reset, new target, new temperature
+//! and guidance) and reads a
 //! shared snapshot of the episode, never waiting on the simulation.
 
 pub mod presets;
@@ -10,6 +11,7 @@ use std::sync::mpsc::Sender;
 use std::sync::{Arc, Mutex, MutexGuard};
 
 use fpl_core::data::{Episode, Outcome};
+use fpl_core::policy::Sampling;
 
 pub use presets::{Presets, presets_path};
 pub use setup::{SteerSetup, load_setup};
@@ -26,6 +28,8 @@ pub enum Command {
     Reset(u64),
     /// A new target; the policy uses it from its next chunk.
     Target(Vec<f32>),
+    /// New temperature and guidance, from the next chunk (and for the next episodes).
+    Sampling(Sampling),
     /// Real-time factor (1 = 20 control steps a second).
     Speed(f64),
     /// Stream to Rerun from now on (true) or stop (false).
@@ -54,6 +58,8 @@ pub struct LiveState {
     pub poses: Vec<f32>,
     /// The target asked for at each step it changed (the first at step 0).
     pub targets: Vec<(usize, Vec<f32>)>,
+    /// The temperature and guidance asked for at each step they changed (the first at step 0).
+    pub sampling: Vec<(usize, Sampling)>,
     /// The step at which each chunk was planned and the target it was planned with.
     pub planned: Vec<(usize, Vec<f32>)>,
     /// Per reward axis: (step, g) of the tokens scored so far.

@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 
 use fpl_core::data::{Episode, Outcome, Peg, Source, now_unix_ms};
 use fpl_core::eval::PolicyController;
-use fpl_core::policy::{FlowPolicy, Target};
+use fpl_core::policy::{FlowPolicy, Sampling, Target};
 use fpl_core::record::Recorder;
 use fpl_core::reward::{CondKey, Sequences};
 use fpl_core::sim::{CONTROL_HZ, EpisodeRecorder, Task};
@@ -112,7 +112,8 @@ pub(super) fn run(
     let policy: &FlowPolicy = &setup.policy;
     let mut w = Worker { setup, state, ctx, recorder: None, images: None, rate: VecDeque::new() };
     let mut target = target;
-    let Some(mut ep) = w.new_run(task.as_mut(), policy, seed, &target) else { return };
+    let mut sampling = policy.sampling();
+    let Some(mut ep) = w.new_run(task.as_mut(), policy, seed, &target, sampling) else { return };
     let (mut running, mut speed) = (false, 1.0_f64);
     let mut next = Instant::now();
     loop {
@@ -133,7 +134,7 @@ pub(super) fn run(
                     w.set_rerun(false);
                     w.set_rerun(true);
                 }
-                match w.new_run(task.as_mut(), policy, seed, &target) {
+                match w.new_run(task.as_mut(), policy, seed, &target, sampling) {
                     Some(r) => ep = r,
                     None => return,
                 }
@@ -145,12 +146,21 @@ pub(super) fn run(
                 w.log_targets(ep.step, &values);
                 target = values;
             }
+            Ok(Command::Sampling(s)) => match ep.ctrl.set_sampling(s) {
+                Ok(()) => {
+                    sampling = s;
+                    lock(state).sampling.push((ep.step, s));
+                    w.log_sampling(ep.step, s);
+                }
+                Err(e) => lock(state).error = Some(e.to_string()),
+            },
             Ok(Command::Speed(s)) => speed = s.clamp(0.05, 64.0),
             Ok(Command::Rerun(on)) => {
                 w.set_rerun(on);
                 if on && let Some(r) = &w.recorder {
                     drop(r.log_scene(&setup.scene));
                     w.log_targets(ep.step, &target);
+                    w.log_sampling(ep.step, sampling);
                 }
             }
             Err(RecvTimeoutError::Timeout) => {
@@ -188,8 +198,12 @@ impl Worker<'_> {
         policy: &'p FlowPolicy,
         seed: u64,
         target: &[f32],
+        sampling: Sampling,
     ) -> Option<Run<'p>> {
-        match Run::new(task, policy, seed, target) {
+        match Run::new(task, policy, seed, target).and_then(|mut run| {
+            run.ctrl.set_sampling(sampling).map_err(|e| e.to_string())?;
+            Ok(run)
+        }) {
             Ok(run) => {
                 let poses = task.body_poses();
                 let k = self.setup.reward.as_ref().map_or(0, |r| r.stats.axes.len());
@@ -201,6 +215,7 @@ impl Worker<'_> {
                         speed,
                         rerun,
                         targets: vec![(0, target.to_vec())],
+                        sampling: vec![(0, sampling)],
                         rewards: vec![Vec::new(); k],
                         ..LiveState::default()
                     };
@@ -209,6 +224,7 @@ impl Worker<'_> {
                     drop(r.log_scene(&self.setup.scene));
                 }
                 self.log_targets(0, target);
+                self.log_sampling(0, sampling);
                 Some(run)
             }
             Err(e) => {
@@ -244,6 +260,15 @@ impl Worker<'_> {
         if let Some(r) = &self.recorder {
             r.set_step(step as i64);
             drop(r.axis_scalars("targets", self.setup.axes(), values));
+        }
+    }
+
+    /// The temperature and guidance into the Rerun stream, beside the targets.
+    fn log_sampling(&self, step: usize, sampling: Sampling) {
+        if let Some(r) = &self.recorder {
+            r.set_step(step as i64);
+            let names = ["temperature".to_owned(), "guidance".to_owned()];
+            drop(r.axis_scalars("sampling", &names, &[sampling.temperature, sampling.guidance]));
         }
     }
 

@@ -3,7 +3,7 @@
 use std::collections::{BTreeMap, VecDeque};
 
 use crate::data::{Episode, Outcome, Peg, Source, TaskKind};
-use crate::policy::{FlowPolicy, Target};
+use crate::policy::{FlowPolicy, Sampling, Target};
 use crate::rng::Rng;
 use crate::sim::{ACTION_DIM, EpisodeRecorder, Task, make_task};
 use crate::{Error, Result};
@@ -27,6 +27,8 @@ pub struct PolicyController<'a> {
     /// The latest observations, oldest first (the first one repeated before the start).
     history: VecDeque<Vec<f32>>,
     rng: Rng,
+    /// Temperature and guidance of the next chunks (the policy's saved ones at first).
+    sampling: Sampling,
     /// Chunks planned so far.
     pub chunks: usize,
     /// Actions returned so far (the episode's control step).
@@ -51,6 +53,7 @@ impl<'a> PolicyController<'a> {
             queue: VecDeque::new(),
             history: VecDeque::new(),
             rng: Rng::derive(seed, 0x901C_0000),
+            sampling: policy.sampling(),
             chunks: 0,
             steps: 0,
             closed_for: 0,
@@ -67,6 +70,17 @@ impl<'a> PolicyController<'a> {
     /// The target the next chunk will be planned with.
     pub fn target(&self) -> &[f32] {
         &self.target
+    }
+
+    /// Replaces the temperature and guidance (checked); they apply at the next chunk boundary.
+    pub fn set_sampling(&mut self, sampling: Sampling) -> Result<()> {
+        self.sampling = sampling.check()?;
+        Ok(())
+    }
+
+    /// The temperature and guidance the next chunk will be sampled with.
+    pub fn sampling(&self) -> Sampling {
+        self.sampling
     }
 
     /// The action for the latest observation.
@@ -90,7 +104,7 @@ impl<'a> PolicyController<'a> {
             let frames: Vec<&[f32]> = self.history.iter().map(Vec::as_slice).collect();
             // The clock input: the episode's step, or the grip timer for a policy trained on it.
             let clock = if self.policy.config.net.grip_timer { self.closed_for } else { self.steps };
-            let chunk = self.policy.sample_chunk(&frames, clock, &self.target, &mut self.rng)?;
+            let chunk = self.policy.sample_chunk_with(&frames, clock, &self.target, self.sampling, &mut self.rng)?;
             self.queue.extend(chunk.into_iter().take(self.policy.config.n_exec));
             self.chunks += 1;
         }

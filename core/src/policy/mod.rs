@@ -23,7 +23,9 @@ pub mod data_consts {
 }
 pub use batch::{perturb_hand, sample_time};
 pub use folder::{PolicyTraining, SelectionRecord, policies_dir, policy_dir};
-pub use model::{EULER_STEPS, FlowPolicy, PolicyConfig, check_guidance, check_temperature};
+pub use model::{
+    EULER_STEPS, FlowPolicy, GUIDANCE, PolicyConfig, Sampling, TEMPERATURES, check_guidance, check_temperature,
+};
 pub use net::{Arch, FlowInputs, FlowLayers, FlowNet, FlowNetConfig, PolicyNet, Prediction};
 pub use snapshot::Snapshot;
 pub use target::{AUTO_QUANTILE, MAX_SIGMA, Target, quantile};

@@ -54,7 +54,23 @@ fn one() -> f32 {
 }
 
 /// The guidance weights a policy accepts.
-const GUIDANCE: std::ops::RangeInclusive<f32> = 0.0..=8.0;
+pub const GUIDANCE: std::ops::RangeInclusive<f32> = 0.0..=8.0;
+
+/// How a chunk is sampled: the starting noise's scale and the guidance weight.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Sampling {
+    pub temperature: f32,
+    pub guidance: f32,
+}
+
+impl Sampling {
+    /// Refuses a temperature outside [`TEMPERATURES`] or a guidance outside [`GUIDANCE`].
+    pub fn check(self) -> Result<Self> {
+        check_temperature(self.temperature)?;
+        check_guidance(self.guidance)?;
+        Ok(self)
+    }
+}
 
 /// Refuses a guidance weight outside [`GUIDANCE`] ("guidance W is outside ...").
 pub fn check_guidance(w: f32) -> Result<()> {
@@ -65,7 +81,7 @@ pub fn check_guidance(w: f32) -> Result<()> {
 }
 
 /// The sampling temperatures a policy accepts.
-const TEMPERATURES: std::ops::RangeInclusive<f32> = 0.01..=4.0;
+pub const TEMPERATURES: std::ops::RangeInclusive<f32> = 0.01..=4.0;
 
 /// Refuses a sampling temperature outside [`TEMPERATURES`] ("temperature T is outside ...").
 pub fn check_temperature(t: f32) -> Result<()> {
@@ -284,14 +300,31 @@ impl FlowPolicy {
     /// (the episode's control step, or the grip timer for a policy with `net.grip_timer`);
     /// `rng` draws the starting noise.
     pub fn sample_chunk(&self, frames: &[&[f32]], step: usize, z: &[f32], rng: &mut Rng) -> Result<Vec<[f32; 4]>> {
-        let (x, latest) = self.sample_normalised(frames, step, z, rng)?;
+        self.sample_chunk_with(frames, step, z, self.sampling(), rng)
+    }
+
+    /// The policy's saved sampling settings.
+    pub fn sampling(&self) -> Sampling {
+        Sampling { temperature: self.config.temperature, guidance: self.config.guidance }
+    }
+
+    /// [`Self::sample_chunk`] with other sampling settings (the Steer view's live controls).
+    pub fn sample_chunk_with(
+        &self,
+        frames: &[&[f32]],
+        step: usize,
+        z: &[f32],
+        sampling: Sampling,
+        rng: &mut Rng,
+    ) -> Result<Vec<[f32; 4]>> {
+        let (x, latest) = self.sample_normalised(frames, step, z, sampling, rng)?;
         Ok(self.config.norm.chunk_to_actions(&x, latest, self.config.net.action_dim))
     }
 
     /// [`Self::sample_chunk`] with every action value (an imported dataset's actions are as wide
     /// as its recording's).
     pub fn sample_actions(&self, frames: &[&[f32]], step: usize, z: &[f32], rng: &mut Rng) -> Result<Vec<Vec<f32>>> {
-        let (x, latest) = self.sample_normalised(frames, step, z, rng)?;
+        let (x, latest) = self.sample_normalised(frames, step, z, self.sampling(), rng)?;
         Ok(self.config.norm.chunk_to_rows(&x, latest, self.config.net.action_dim))
     }
 
@@ -301,6 +334,7 @@ impl FlowPolicy {
         frames: &[&'f [f32]],
         step: usize,
         z: &[f32],
+        sampling: Sampling,
         rng: &mut Rng,
     ) -> Result<(Vec<f32>, &'f [f32])> {
         let cfg = &self.config.net;
@@ -324,8 +358,7 @@ impl FlowPolicy {
         let latest_idx = frames.len() - 1;
         let lagged: Vec<&[f32]> = cfg.history.iter().map(|l| frames[latest_idx.saturating_sub(*l)]).collect();
         let obs = self.config.norm.obs_input(&frames[frames.len() - cfg.n_obs..], &lagged, cfg.clock.then_some(step));
-        let temperature = self.config.temperature;
-        let w = self.config.guidance;
+        let (temperature, w) = (sampling.temperature, sampling.guidance);
         let guide = w.to_bits() != 1f32.to_bits() && cfg.cond_dim > 0;
         // Guided, each pass runs the target's row and then the mean's.
         let mean = vec![0.0; cfg.cond_dim];

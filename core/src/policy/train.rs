@@ -759,6 +759,7 @@ mod tests {
     /// differs from the target's alone. A policy saved before the field reads 1, and a weight out
     /// of range is refused.
     #[test]
+    #[allow(clippy::float_cmp, reason = "the same inputs must give bit-identical actions")]
     fn guidance_extrapolates_from_the_conditionings_mean() {
         let mut policy = small_policy(2);
         let (f0, f1) = ([0.1f32; 5], [0.2f32; 5]);
@@ -786,6 +787,26 @@ mod tests {
         let guided = draw(&policy, &target);
         assert_ne!(guided, plain);
         assert_eq!(draw(&policy, &mean), at_mean, "at the mean guidance changes nothing");
+        // The same guidance given per call (the Steer view's live control) samples the same chunk,
+        // and a controller's set_sampling takes effect (or is refused out of range).
+        policy.config.guidance = 1.0;
+        let live = crate::policy::Sampling { temperature: policy.config.temperature, guidance: 2.0 };
+        assert_eq!(policy.sample_chunk_with(&frames, 0, &target, live, &mut Rng::new(8)).unwrap(), guided);
+        let t = crate::policy::Target { values: target.to_vec() };
+        let first_action = |s: Option<crate::policy::Sampling>| {
+            let mut c = crate::eval::PolicyController::new(&policy, &t, 3).unwrap();
+            if let Some(s) = s {
+                c.set_sampling(s).unwrap();
+            }
+            c.act(&f1).unwrap()
+        };
+        assert_eq!(first_action(None), first_action(Some(policy.sampling())));
+        assert_ne!(first_action(None), first_action(Some(live)), "guidance 2 changes the controller's chunk");
+        let mut c = crate::eval::PolicyController::new(&policy, &t, 3).unwrap();
+        let bad = crate::policy::Sampling { temperature: 0.0, guidance: 1.0 };
+        assert!(c.set_sampling(bad).unwrap_err().to_string().contains("temperature 0"));
+        assert_eq!(c.sampling(), policy.sampling(), "a refused setting changes nothing");
+        policy.config.guidance = 2.0;
         let mut old = serde_json::to_value(&policy.config).unwrap();
         old.as_object_mut().unwrap().remove("guidance");
         let old: PolicyConfig = serde_json::from_value(old).unwrap();

@@ -41,6 +41,9 @@ pub struct SteerView {
     /// Slider values (sigma), aligned with the policy's axes.
     #[serde(skip)]
     pub sliders: Vec<f32>,
+    /// The temperature and guidance sliders (the policy's saved values when it loads).
+    #[serde(skip)]
+    pub sampling: Option<fpl_core::policy::Sampling>,
     #[serde(skip)]
     pub preset_name: String,
     #[serde(skip)]
@@ -76,6 +79,7 @@ impl Default for SteerView {
             rerun: false,
             policy_id: None,
             sliders: Vec::new(),
+            sampling: None,
             preset_name: String::new(),
             presets: None,
             session: None,
@@ -145,6 +149,7 @@ impl SteerView {
             match p.try_take() {
                 Ok(Ok(setup)) => {
                     self.sliders = setup.auto.values.iter().copied().map(sliders_ui::snap).collect();
+                    self.sampling = Some(setup.policy.sampling());
                     self.message = (!setup.notes.is_empty()).then(|| setup.notes.join("; "));
                     let session =
                         LiveSession::start(Arc::new(setup), self.seed, self.sliders.clone(), Some(ctx.clone()));

@@ -1,5 +1,6 @@
 //! The Steer view's target: one slider per policy axis in sigma units (-3..3) with the dataset's
-//! distribution of that axis drawn under it, the automatic target, reset, and named presets.
+//! distribution of that axis drawn under it, the automatic target, reset, named presets, and the
+//! sampler's guidance and temperature.
 
 use super::SteerView;
 use crate::steer::{Command, Presets};
@@ -97,6 +98,42 @@ impl SteerView {
             self.send(Command::Target(self.sliders.clone()));
         }
         self.presets_ui(ui, ws, axes);
+        self.sampling_ui(ui, &setup);
+    }
+
+    /// Guidance and temperature: from the next chunk, like a target; "Saved" goes back to the
+    /// policy's own values.
+    fn sampling_ui(&mut self, ui: &mut egui::Ui, setup: &crate::steer::SteerSetup) {
+        use fpl_core::policy::{GUIDANCE, Sampling, TEMPERATURES};
+        let saved = setup.policy.sampling();
+        let Some(mut s) = self.sampling else { return };
+        ui.label("Sampling");
+        let width = ui.available_width().min(260.0);
+        let mut changed = false;
+        ui.scope(|ui| {
+            ui.spacing_mut().slider_width = width - 60.0;
+            let label = ui.label("guidance");
+            let r = ui.add(egui::Slider::new(&mut s.guidance, *GUIDANCE.start()..=*GUIDANCE.end()).step_by(0.1));
+            changed |=
+                r.labelled_by(label.id).on_hover_text("1: none; above 1 pushes the chunk towards the target").changed();
+            let label = ui.label("temperature");
+            // No step: a step counted from the range's start (0.01) would move 1.0 to 1.01 when drawn.
+            let slider = egui::Slider::new(&mut s.temperature, *TEMPERATURES.start()..=*TEMPERATURES.end());
+            let r = ui.add(slider.fixed_decimals(2));
+            changed |= r.labelled_by(label.id).on_hover_text("the scale of the sampler's starting noise").changed();
+        });
+        ui.horizontal(|ui| {
+            let text = format!("Saved ({} / {})", saved.guidance, saved.temperature);
+            if ui.add_enabled(s != saved, egui::Button::new(text)).on_hover_text("The policy's own values").clicked() {
+                s = saved;
+                changed = true;
+            }
+        });
+        if changed {
+            let s = Sampling { temperature: s.temperature.max(*TEMPERATURES.start()), guidance: s.guidance };
+            self.sampling = Some(s);
+            self.send(Command::Sampling(s));
+        }
     }
 
     fn presets_ui(&mut self, ui: &mut egui::Ui, ws: &Workspace, axes: &[String]) {
