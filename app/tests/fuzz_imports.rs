@@ -2,7 +2,7 @@
 //! mutated robomimic files (bytes of an h5py-written file) and LeRobot datasets (info.json by its
 //! values, the parquet files and the mp4 by their bytes) are imported or refused with an error,
 //! never a crash, a hang or a half-written project; an imported project's mutated dataset.json is
-//! an error or opens, and its frames read or fail with an error. 300 cases per target here (each
+//! an error or opens, and its frames read or fail with an error. 2 000 cases per target here (each
 //! case is a process), `scripts/fuzz.sh` runs more.
 #![allow(clippy::unwrap_used, reason = "tests")]
 
@@ -13,7 +13,7 @@ use std::process::Command;
 
 use fpl_tests::fuzz;
 
-const CI_CASES: usize = 300;
+const CI_CASES: usize = 2000;
 
 /// `fpl import` of `source` into `project`: true when imported; an error must name the file and
 /// leave neither the project nor a staging folder; anything but exit 0 or 1 is a crash (panics).
