@@ -94,6 +94,7 @@ fn robomimic_import_holds_what_h5py_wrote_and_reads_camera_frames() {
     let keys: Vec<_> = info.obs_keys.iter().map(|k| (k.name.as_str(), k.dim)).collect();
     assert_eq!(keys, [("object", 4), ("robot0_eef_pos", 3)]);
     assert_eq!(info.env_args.as_ref().unwrap()["env_name"], "Lift");
+    assert_eq!(project.episodes()[0].origin.as_ref().unwrap().tasks, ["Lift"], "the environment's name as the task");
     assert!((info.fps - 20.0).abs() < 1e-6 && !info.last_obs_repeated);
     // robomimic's sparse reward: the first rewarded step is the first success.
     let m = &project.episodes()[0];
@@ -137,6 +138,11 @@ fn lerobot_v30_and_v21_imports_hold_what_pyarrow_wrote() {
         let info = DatasetInfo::read(&root).unwrap().unwrap();
         assert!(info.last_obs_repeated && (info.fps - 10.0).abs() < 1e-6);
         assert_eq!(info.codebase_version.as_deref(), Some(if name == "lerobot_v30" { "v3.0" } else { "v2.1" }));
+        // The task's words and the robot, kept in dataset.json and with each episode in index.json.
+        assert_eq!(info.robot_type.as_deref(), Some("so100"));
+        for m in project.episodes() {
+            assert_eq!(m.origin.as_ref().unwrap().tasks, ["lift the cube"], "{name} {}", m.id);
+        }
         if name == "lerobot_v30" {
             assert_eq!(info.cameras, ["observation.images.front"]);
             check_video_frames(&project);
@@ -330,9 +336,10 @@ fn reward_trains_on_imported_state_and_labels_go_back_out_as_parquet() {
     assert!(read_back.status.success(), "{}", String::from_utf8_lossy(&read_back.stderr));
     let t: Value = serde_json::from_slice(&read_back.stdout).unwrap();
     let axis = &loaded.model.config.axes[0];
-    for col in ["pair_id", "episode_index_a", "episode_index_b", "axis", "verdict", "annotator", "seconds"] {
+    for col in ["pair_id", "episode_index_a", "episode_index_b", "axis", "verdict", "annotator", "seconds", "task_a"] {
         assert_eq!(t[col].as_array().unwrap().len(), 60, "{col}");
     }
+    assert_eq!(t["task_a"][0], "Lift", "the task's words go out with the labels");
     check_offline_policy(&project, &loaded);
     let (ia, ib) = (t["episode_index_a"].as_array().unwrap(), t["episode_index_b"].as_array().unwrap());
     let sa = t[format!("score_a/{axis}")].as_array().unwrap();

@@ -279,6 +279,10 @@ impl DataView {
                 ("success", if m.success { "yes".into() } else { "no".into() }),
                 ("mode", m.mode.clone()),
                 ("first success", m.first_success_step.map_or("-".into(), |s| format!("step {s}"))),
+                (
+                    "task words",
+                    m.origin.as_ref().and_then(fpl_core::data::Origin::task_words).unwrap_or_else(|| "-".into()),
+                ),
             ];
             for (k, v) in rows {
                 ui.weak(k);

@@ -60,6 +60,9 @@ pub struct DatasetInfo {
     /// LeRobot's `codebase_version` (v2.1, v3.0).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub codebase_version: Option<String>,
+    /// The robot, in the dataset's words (LeRobot's `robot_type`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub robot_type: Option<String>,
 }
 
 impl DatasetInfo {

@@ -252,6 +252,17 @@ pub struct Origin {
     /// Where each camera's frames of this episode are (empty where there are none).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub cameras: Vec<CameraRef>,
+    /// What the robot was asked to do, in the dataset's words (LeRobot's tasks of the episode,
+    /// robomimic's environment name); empty where the dataset says nothing.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub tasks: Vec<String>,
+}
+
+impl Origin {
+    /// The task words as one line ("put the red cube in the bowl; stack the cups"), None if none.
+    pub fn task_words(&self) -> Option<String> {
+        (!self.tasks.is_empty()).then(|| self.tasks.join("; "))
+    }
 }
 
 /// Where one camera's frames of an imported episode are.

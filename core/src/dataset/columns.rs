@@ -103,6 +103,23 @@ pub(super) fn int_column(batch: &RecordBatch, name: &str, file: &Path) -> Result
     Err(Error::bad_file(file, format!("column '{name}': type {} is not an integer", col.data_type())))
 }
 
+/// A column of lists of strings (LeRobot's `tasks` of each episode), or None where the batch
+/// has no such column (or it is of another type); a null row reads as no strings.
+pub(super) fn string_lists(batch: &RecordBatch, name: &str) -> Option<Vec<Vec<String>>> {
+    let col = batch.column_by_name(name)?;
+    let list = col.as_list_opt::<i32>()?;
+    (0..list.len())
+        .map(|r| {
+            if list.is_null(r) {
+                return Some(Vec::new());
+            }
+            let items = list.value(r);
+            let strings = items.as_string_opt::<i32>()?;
+            Some((0..strings.len()).filter(|&i| !strings.is_null(i)).map(|i| strings.value(i).to_owned()).collect())
+        })
+        .collect()
+}
+
 /// A float column (f32 or f64) as f64 values (timestamps).
 pub(super) fn f64_column(batch: &RecordBatch, name: &str, file: &Path) -> Result<Vec<f64>> {
     let col = column(batch, name, file)?;

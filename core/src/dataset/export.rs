@@ -64,6 +64,14 @@ pub fn export_lerobot(project: &Project, reward: Option<&LoadedReward>, out: &Pa
     let (mut pair_id, mut ia, mut ib, mut axis, mut verdict, mut annotator) =
         (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let (mut seconds, mut started, mut marks) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut task_a, mut task_b) = (Vec::new(), Vec::new());
+    let task_of = |id: &str| {
+        project
+            .episode_meta(id)
+            .and_then(|m| m.origin.as_ref())
+            .and_then(crate::data::Origin::task_words)
+            .unwrap_or_default()
+    };
     let mut scores: Vec<Vec<Option<f32>>> = vec![Vec::new(); 2 * axes.len()];
     for p in &pairs {
         let (a, b) = (index_of(&p.a)?, index_of(&p.b)?);
@@ -78,6 +86,8 @@ pub fn export_lerobot(project: &Project, reward: Option<&LoadedReward>, out: &Pa
             annotator.push(p.annotator.clone());
             seconds.push(l.seconds);
             marks.push(crate::data::marks_cell(&l.marks));
+            task_a.push(task_of(&p.a));
+            task_b.push(task_of(&p.b));
             started.push(i64::try_from(p.started_unix_ms).unwrap_or(i64::MAX));
             for k in 0..axes.len() {
                 scores[2 * k].push(sa.as_ref().map(|s| s[k]));
@@ -95,6 +105,8 @@ pub fn export_lerobot(project: &Project, reward: Option<&LoadedReward>, out: &Pa
         Field::new("seconds", DataType::Float32, false),
         Field::new("started_unix_ms", DataType::Int64, false),
         Field::new("marks", DataType::Utf8, false),
+        Field::new("task_a", DataType::Utf8, false),
+        Field::new("task_b", DataType::Utf8, false),
     ];
     let rows = pair_id.len();
     let mut arrays: Vec<ArrayRef> = vec![
@@ -107,6 +119,8 @@ pub fn export_lerobot(project: &Project, reward: Option<&LoadedReward>, out: &Pa
         Arc::new(Float32Array::from(seconds)),
         Arc::new(Int64Array::from(started)),
         Arc::new(StringArray::from(marks)),
+        Arc::new(StringArray::from(task_a)),
+        Arc::new(StringArray::from(task_b)),
     ];
     for (k, name) in axes.iter().enumerate() {
         for (side, col) in [("a", 2 * k), ("b", 2 * k + 1)] {

@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
-use super::columns::{f64_column, float_rows, int_column, read_parquet};
+use super::columns::{f64_column, float_rows, int_column, read_parquet, string_lists};
 use super::{
     Camera, DatasetInfo, Format, ImportOptions, ObsKey, Read, check_finite, check_fps, check_frame, check_total,
     inside, pick,
@@ -34,6 +34,8 @@ struct Info {
     #[serde(default = "default_chunks_size")]
     chunks_size: u64,
     features: BTreeMap<String, Feature>,
+    #[serde(default)]
+    robot_type: Option<String>,
 }
 
 fn default_chunks_size() -> u64 {
@@ -54,6 +56,8 @@ struct Listed {
     data_file: PathBuf,
     /// Camera, mp4 file, timestamp of the episode's first frame in it.
     videos: Vec<(String, PathBuf, f64)>,
+    /// The episode's tasks, in the dataset's words.
+    tasks: Vec<String>,
 }
 
 pub(super) fn read(root: &Path, options: &ImportOptions) -> Result<Read> {
@@ -176,6 +180,7 @@ pub(super) fn read(root: &Path, options: &ImportOptions) -> Result<Read> {
             last_obs_repeated: true,
             env_args: None,
             codebase_version: Some(info.codebase_version),
+            robot_type: info.robot_type,
         },
     })
 }
@@ -237,6 +242,7 @@ fn list_v3(root: &Path, info: &Info, cameras: &[Camera]) -> Result<Vec<Listed>> 
             let length = int_column(&batch, "length", file)?;
             let chunk = int_column(&batch, "data/chunk_index", file)?;
             let fidx = int_column(&batch, "data/file_index", file)?;
+            let tasks = string_lists(&batch, "tasks");
             let mut cams = Vec::new();
             for (c, _, _) in cameras {
                 cams.push((
@@ -278,6 +284,7 @@ fn list_v3(root: &Path, info: &Info, cameras: &[Camera]) -> Result<Vec<Listed>> 
                     length: usize::try_from(length[r]).map_err(|_| Error::bad_file(file, "negative length"))?,
                     data_file,
                     videos,
+                    tasks: tasks.as_ref().and_then(|t| t.get(r).cloned()).unwrap_or_default(),
                 });
             }
         }
@@ -291,6 +298,8 @@ fn list_v21(root: &Path, info: &Info, cameras: &[Camera]) -> Result<Vec<Listed>>
     struct Line {
         episode_index: u64,
         length: usize,
+        #[serde(default)]
+        tasks: Vec<String>,
     }
     let file = root.join("meta").join("episodes.jsonl");
     let info_file = root.join("meta").join("info.json");
@@ -316,7 +325,7 @@ fn list_v21(root: &Path, info: &Info, cameras: &[Camera]) -> Result<Vec<Listed>>
                 Ok((c.clone(), mp4, 0.0))
             })
             .collect::<Result<_>>()?;
-        out.push(Listed { index: l.episode_index, length: l.length, data_file, videos });
+        out.push(Listed { index: l.episode_index, length: l.length, data_file, videos, tasks: l.tasks });
     }
     Ok(out)
 }
@@ -433,6 +442,7 @@ fn episode(
         fps,
         reward_sum: None,
         cameras: refs,
+        tasks: l.tasks.clone(),
     };
     Ok(super::imported_episode(key, origin, [len, obs_dim, action_dim], None, observations, actions))
 }

@@ -29,6 +29,8 @@ pub(super) fn read(file: &Path, options: &ImportOptions) -> Result<Read> {
         .and_then(serde_json::Value::as_f64)
         .map_or(DEFAULT_FPS, |f| f as f32);
     let fps = super::check_fps(fps, file)?;
+    let env_name =
+        env_args.as_ref().and_then(|v| v.pointer("/env_name")).and_then(serde_json::Value::as_str).map(str::to_owned);
     let mut demos: Vec<(u64, String)> = data
         .member_names()
         .map_err(h5(file, "data"))?
@@ -52,7 +54,11 @@ pub(super) fn read(file: &Path, options: &ImportOptions) -> Result<Read> {
     let mut total = 0;
     for (index, name) in &demos {
         let g = data.group(name).map_err(h5(file, &format!("data/{name}")))?;
-        let e = read_demo(&g, file, *index, name, &obs_keys, &cameras, action_dim, fps)?;
+        let mut e = read_demo(&g, file, *index, name, &obs_keys, &cameras, action_dim, fps)?;
+        if let Some(o) = e.meta.origin.as_mut() {
+            // robomimic names the environment, not the task in words: the environment's name.
+            o.tasks = env_name.iter().cloned().collect();
+        }
         total = super::check_total(total, &e, file)?;
         episodes.push(e);
     }
@@ -69,6 +75,7 @@ pub(super) fn read(file: &Path, options: &ImportOptions) -> Result<Read> {
             last_obs_repeated: false,
             env_args,
             codebase_version: None,
+            robot_type: None,
         },
     })
 }
@@ -241,6 +248,7 @@ fn read_demo(
         fps,
         reward_sum: rewards.map(|r| r.iter().sum()),
         cameras: camera_refs,
+        tasks: Vec::new(),
     };
     let shape = [len, obs_dim, action_dim];
     Ok(super::imported_episode(name.to_owned(), origin, shape, first_success_step, observations, actions))

@@ -15,6 +15,10 @@ impl AnnotateView {
                 return;
             };
             ui.label(format!("{} steps", m.len));
+            // What the robot was asked (an imported dataset's words): not the outcome, shown blind too.
+            if let Some(words) = m.origin.as_ref().and_then(fpl_core::data::Origin::task_words) {
+                ui.label(format!("\"{words}\""));
+            }
             if self.blind {
                 ui.weak("(blind: outcome hidden)");
             } else {
