@@ -150,6 +150,37 @@ fn lerobot_v30_and_v21_imports_hold_what_pyarrow_wrote() {
     }
 }
 
+/// A LeRobot dataset recorded with `use_videos=False`: its `image` feature becomes a camera whose
+/// frames are the PNGs in the data file (exact pixels), and a feature that is neither state,
+/// action nor camera is named in the report as not imported (it was imported with no camera and
+/// no word).
+#[test]
+fn lerobot_image_features_become_cameras_and_the_rest_is_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("p");
+    let report =
+        dataset::import(Format::Lerobot, &fixtures().join("lerobot_v30_images"), &root, &ImportOptions::default())
+            .unwrap();
+    assert_eq!(report.cameras, ["observation.images.wrist"], "{report}");
+    assert_eq!(report.not_imported, ["observation.effort"], "{report}");
+    assert!(report.to_string().contains("not imported: observation.effort"), "{report}");
+    let project = Project::open(&root).unwrap();
+    for (e, m) in project.episodes().iter().enumerate() {
+        let origin = m.origin.as_ref().unwrap();
+        assert_eq!(origin.tasks, ["put the cube in the bowl"]);
+        let camera = &origin.cameras[0];
+        for t in [0, 3, m.len - 1] {
+            let f = dataset::frames::read_frame(origin, camera, m.len, t).unwrap();
+            assert_eq!((f.width, f.height), (24, 16));
+            // frame_rgb of the fixture writer: red (80 e + 9 t) mod 256, green 3 x, blue 200 - 60 e.
+            let at = |x: usize| &f.rgb[3 * x..3 * x + 3];
+            let want = |x: usize| [((80 * e + 9 * t) % 256) as u8, (3 * x) as u8, (200 - 60 * e) as u8];
+            assert_eq!((at(0), at(5)), (&want(0)[..], &want(5)[..]), "episode {e} frame {t}");
+        }
+    }
+    assert_eq!(DatasetInfo::read(&root).unwrap().unwrap().robot_type.as_deref(), Some("koch"));
+}
+
 /// Decoded frames of the v3.0 fixture's AV1 videos against the frames the writer encoded (mean
 /// absolute difference per channel value, codec tolerance), read forward, backward and across
 /// the episodes that share one mp4.

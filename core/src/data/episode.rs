@@ -277,6 +277,10 @@ pub struct CameraRef {
     pub from_timestamp: f64,
     pub width: u32,
     pub height: u32,
+    /// A LeRobot `image` feature: `file` is the data parquet file and this the row of the
+    /// episode's first frame in it (its frames are the rows that follow, one PNG each).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub row: Option<u64>,
 }
 
 /// The longest episode accepted, in steps (the tasks' horizons are below 1 000).

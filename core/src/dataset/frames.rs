@@ -32,8 +32,17 @@ pub struct FrameSource {
 }
 
 enum Kind {
-    Hdf5 { dataset: hdf5::Dataset, key: String, frames: usize },
+    Hdf5 {
+        dataset: hdf5::Dataset,
+        key: String,
+        frames: usize,
+    },
     Video(Box<Video>),
+    /// A LeRobot `image` feature: the episode's encoded frames (PNG), in order.
+    Images {
+        key: String,
+        encoded: Vec<Vec<u8>>,
+    },
 }
 
 impl FrameSource {
@@ -41,7 +50,10 @@ impl FrameSource {
     /// (one frame per step).
     pub fn open(origin: &Origin, camera: &CameraRef, len: usize) -> Result<Self> {
         let file = PathBuf::from(&camera.file);
-        let kind = if is_video(&file) {
+        let kind = if let Some(row) = camera.row {
+            let encoded = image_rows(&file, &camera.name, row, len)?;
+            Kind::Images { key: camera.name.clone(), encoded }
+        } else if is_video(&file) {
             Kind::Video(Box::new(Video::open(&file, camera.from_timestamp, origin.fps)?))
         } else {
             let h = hdf5::File::open(&file)
@@ -81,8 +93,56 @@ impl FrameSource {
                 let file = self.file.clone();
                 v.frame(t, &mut self.cache).map_err(|e| Error::bad_file(&file, e))
             }
+            Kind::Images { key, encoded } => {
+                let bad = |why: String| Error::bad_file(&self.file, format!("{key}: frame {t}: {why}"));
+                let bytes =
+                    encoded.get(t.min(encoded.len().saturating_sub(1))).ok_or_else(|| bad("no frame".into()))?;
+                let img = image::load_from_memory_with_format(bytes, image::ImageFormat::Png)
+                    .map_err(|e| bad(format!("not a readable PNG: {e}")))?;
+                super::check_frame(u64::from(img.height()), u64::from(img.width()), key, &self.file)?;
+                let rgb = img.to_rgb8();
+                let f = Frame { width: rgb.width(), height: rgb.height(), rgb: rgb.into_raw() };
+                push(&mut self.cache, t, f.clone());
+                Ok(f)
+            }
         }
     }
+}
+
+/// The encoded frames of camera `key` in rows `first..first + len` of the parquet `file` (LeRobot
+/// stores an image feature as a struct of `bytes` and `path`; the bytes are the frame).
+fn image_rows(file: &Path, key: &str, first: u64, len: usize) -> Result<Vec<Vec<u8>>> {
+    use arrow_array::Array as _;
+    use arrow_array::cast::AsArray as _;
+    let bad = |why: String| Error::bad_file(file, format!("column '{key}': {why}"));
+    let first = usize::try_from(first).map_err(|_| bad("row out of range".into()))?;
+    let mut out = Vec::with_capacity(len.min(1 << 16));
+    let mut at = 0usize;
+    for batch in super::columns::read_parquet(file)? {
+        let n = batch.num_rows();
+        if at + n > first && out.len() < len {
+            let col = super::columns::column(&batch, key, file)?;
+            let bytes = col
+                .as_struct_opt()
+                .and_then(|s| s.column_by_name("bytes"))
+                .and_then(|b| b.as_binary_opt::<i32>().cloned())
+                .ok_or_else(|| bad(format!("type {} is not an image struct of bytes and path", col.data_type())))?;
+            for r in first.saturating_sub(at)..n {
+                if out.len() == len {
+                    break;
+                }
+                if bytes.is_null(r) {
+                    return Err(bad(format!("row {} has no image", at + r)));
+                }
+                out.push(bytes.value(r).to_vec());
+            }
+        }
+        at += n;
+    }
+    if out.len() < len {
+        return Err(bad(format!("{} of the episode's {len} frames are in the file", out.len())));
+    }
+    Ok(out)
 }
 
 /// Keeps `f` as frame `t`, dropping the oldest frames past [`CACHE_FRAMES`] or [`CACHE_BYTES`].

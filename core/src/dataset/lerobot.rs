@@ -23,6 +23,8 @@ use crate::{Error, Result};
 const VERSIONS: [&str; 2] = ["v2.1", "v3.0"];
 const ACTION_KEY: &str = "action";
 const DEFAULT_STATE_KEY: &str = "observation.state";
+/// LeRobot's per-row bookkeeping columns: read for the layout, never data to import.
+const BOOKKEEPING: [&str; 5] = ["timestamp", "frame_index", "episode_index", "index", "task_index"];
 
 #[derive(Deserialize)]
 struct Info {
@@ -94,26 +96,40 @@ pub(super) fn read(root: &Path, options: &ImportOptions) -> Result<Read> {
     let obs_keys: Vec<ObsKey> =
         state_keys.iter().map(|k| Ok(ObsKey { name: k.clone(), dim: vector_width(k)? })).collect::<Result<_>>()?;
     let action_dim = vector_width(ACTION_KEY)?;
-    let videos: Vec<Camera> = info
+    // Cameras: `video` features (mp4 files) and `image` features (a PNG per row of the data files).
+    let all_cameras: Vec<Camera> = info
         .features
         .iter()
-        .filter(|(_, f)| f.dtype == "video")
+        .filter(|(_, f)| f.dtype == "video" || f.dtype == "image")
         .map(|(k, f)| {
             let (h, w) = frame_size(f);
             let (h, w) = check_frame(h, w, k, &info_file)?;
             Ok((k.clone(), h, w))
         })
         .collect::<Result<_>>()?;
-    let cameras = pick(
+    let chosen = pick(
         options.cameras.as_ref(),
-        videos,
+        all_cameras,
         |v| v.0.as_str(),
         &info_file,
-        |c, known| format!("no video feature '{c}' (video features: {known})"),
+        |c, known| format!("no video or image feature '{c}' (camera features: {known})"),
     )?;
+    let is_video = |c: &Camera| info.features.get(&c.0).is_some_and(|f| f.dtype == "video");
+    let (cameras, images): (Vec<Camera>, Vec<Camera>) = chosen.iter().cloned().partition(is_video);
     if !cameras.is_empty() && info.video_path.is_none() {
         return Err(Error::bad_file(&info_file, "video features but no video_path"));
     }
+    let not_imported: Vec<String> = info
+        .features
+        .keys()
+        .filter(|k| {
+            !obs_keys.iter().any(|o| &o.name == *k)
+                && k.as_str() != ACTION_KEY
+                && !chosen.iter().any(|c| &c.0 == *k)
+                && !BOOKKEEPING.contains(&k.as_str())
+        })
+        .cloned()
+        .collect();
     let listed = if info.codebase_version == "v3.0" {
         list_v3(root, &info, &cameras)?
     } else {
@@ -161,7 +177,7 @@ pub(super) fn read(root: &Path, options: &ImportOptions) -> Result<Read> {
         }
         for l in eps {
             let mine = by_episode.remove(&i64::try_from(l.index).unwrap_or(i64::MAX)).unwrap_or_default();
-            let e = episode(l, mine, &rows, file, &obs_keys, action_dim, info.fps, &cameras)?;
+            let e = episode(l, mine, &rows, file, &obs_keys, action_dim, info.fps, &cameras, &images)?;
             total = check_total(total, &e, file)?;
             episodes.push(e);
         }
@@ -169,6 +185,7 @@ pub(super) fn read(root: &Path, options: &ImportOptions) -> Result<Read> {
     episodes.sort_by_key(|e| e.meta.origin.as_ref().map_or(0, |o| o.episode_index));
     Ok(Read {
         episodes,
+        not_imported,
         info: DatasetInfo {
             format: Format::Lerobot,
             source: root.display().to_string(),
@@ -176,7 +193,7 @@ pub(super) fn read(root: &Path, options: &ImportOptions) -> Result<Read> {
             action_key: ACTION_KEY.into(),
             action_dim,
             fps: info.fps,
-            cameras: cameras.iter().map(|c| c.0.clone()).collect(),
+            cameras: cameras.iter().chain(&images).map(|c| c.0.clone()).collect(),
             last_obs_repeated: true,
             env_args: None,
             codebase_version: Some(info.codebase_version),
@@ -399,6 +416,7 @@ fn episode(
     action_dim: usize,
     fps: f32,
     cameras: &[Camera],
+    images: &[Camera],
 ) -> Result<Episode> {
     let obs_dim: usize = obs_keys.iter().map(|k| k.dim).sum();
     mine.sort_unstable();
@@ -432,6 +450,23 @@ fn episode(
             from_timestamp: *from,
             width: *w,
             height: *h,
+            row: None,
+        });
+    }
+    // Image features: the episode's frames are its rows of this data file, which must follow
+    // one another (a frame is found by its row).
+    let first_row = mine.first().map_or(0, |&(_, r)| r);
+    if !images.is_empty() && mine.iter().enumerate().any(|(k, &(_, r))| r != first_row + k) {
+        return Err(Error::bad_file(file, format!("episode {}: its rows do not follow one another", l.index)));
+    }
+    for (cam, h, w) in images {
+        refs.push(CameraRef {
+            name: cam.clone(),
+            file: file.display().to_string(),
+            from_timestamp: 0.0,
+            width: *w,
+            height: *h,
+            row: Some(first_row as u64),
         });
     }
     let key = format!("episode_{:06}", l.index);

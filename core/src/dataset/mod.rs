@@ -44,6 +44,8 @@ type Camera = (String, u32, u32);
 struct Read {
     episodes: Vec<Episode>,
     info: DatasetInfo,
+    /// The dataset's features that became neither state, action nor camera.
+    not_imported: Vec<String>,
 }
 
 /// What an import made.
@@ -56,6 +58,8 @@ pub struct ImportReport {
     pub obs_dim: usize,
     pub action_dim: usize,
     pub cameras: Vec<String>,
+    /// Features of the dataset left out (neither state, action nor camera).
+    pub not_imported: Vec<String>,
 }
 
 impl std::fmt::Display for ImportReport {
@@ -74,7 +78,11 @@ impl std::fmt::Display for ImportReport {
         } else {
             write!(f, "; cameras {}", self.cameras.join(", "))?;
         }
-        write!(f, ") into {}", self.project.display())
+        write!(f, ") into {}", self.project.display())?;
+        if !self.not_imported.is_empty() {
+            write!(f, "; not imported: {}", self.not_imported.join(", "))?;
+        }
+        Ok(())
     }
 }
 
@@ -105,6 +113,7 @@ pub fn import(format: Format, source: &Path, project: &Path, options: &ImportOpt
         obs_dim: read.info.obs_keys.iter().map(|k| k.dim).sum(),
         action_dim: read.info.action_dim,
         cameras: read.info.cameras.clone(),
+        not_imported: read.not_imported.clone(),
     };
     let staging = staging_folder(project)?;
     let written = (|| {

@@ -64,6 +64,7 @@ pub(super) fn read(file: &Path, options: &ImportOptions) -> Result<Read> {
     }
     Ok(Read {
         episodes,
+        not_imported: Vec::new(),
         info: DatasetInfo {
             format: Format::Robomimic,
             source: file.display().to_string(),
@@ -237,6 +238,7 @@ fn read_demo(
             from_timestamp: 0.0,
             width: *w,
             height: *h,
+            row: None,
         });
     }
     // robomimic's rewards are the task's sparse success signal.
