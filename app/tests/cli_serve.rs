@@ -487,8 +487,10 @@ fn mutated_requests_are_answered_or_closed_and_the_store_stays_whole() {
             return false; // closed without an answer: a malformed request
         }
         let head = String::from_utf8_lossy(&answer[..answer.len().min(64)]).into_owned();
+        // An HTTP/1.0 request is answered in HTTP/1.0.
         let code: u16 = head
             .strip_prefix("HTTP/1.1 ")
+            .or_else(|| head.strip_prefix("HTTP/1.0 "))
             .and_then(|r| r.get(..3))
             .and_then(|c| c.parse().ok())
             .unwrap_or_else(|| panic!("not an HTTP answer: {head:?}"));
