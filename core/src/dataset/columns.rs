@@ -11,13 +11,24 @@ use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 
 use crate::{Error, Result};
 
-/// Every record batch of the parquet file at `file`.
+/// Every record batch of the parquet file at `file`. The arrow schema a writer may embed in the
+/// file's metadata is not read (the columns' types come from the parquet schema itself): a
+/// damaged one made arrow-ipc panic ("Int type with bit width of 94"). Should the parquet or
+/// arrow crates still panic on a damaged file, that is an error naming the file.
 pub(super) fn read_parquet(file: &Path) -> Result<Vec<RecordBatch>> {
+    use parquet::arrow::arrow_reader::ArrowReaderOptions;
     let f = std::fs::File::open(file).map_err(|e| Error::io(file, e))?;
-    let reader = ParquetRecordBatchReaderBuilder::try_new(f)
-        .and_then(ParquetRecordBatchReaderBuilder::<std::fs::File>::build)
-        .map_err(|e| Error::bad_file(file, format!("not a readable parquet file: {e}")))?;
-    reader.map(|b| b.map_err(|e| Error::bad_file(file, format!("unreadable rows: {e}")))).collect()
+    let read = std::panic::catch_unwind(move || {
+        let options = ArrowReaderOptions::new().with_skip_arrow_metadata(true);
+        let reader = ParquetRecordBatchReaderBuilder::try_new_with_options(f, options)
+            .and_then(ParquetRecordBatchReaderBuilder::<std::fs::File>::build)
+            .map_err(|e| format!("not a readable parquet file: {e}"))?;
+        reader.map(|b| b.map_err(|e| format!("unreadable rows: {e}"))).collect::<std::result::Result<Vec<_>, _>>()
+    });
+    match read {
+        Ok(r) => r.map_err(|why| Error::bad_file(file, why)),
+        Err(_) => Err(Error::bad_file(file, "not a readable parquet file (its reader failed on it)")),
+    }
 }
 
 /// The column `name` of `batch`; the error names the file and the columns it has.
