@@ -370,7 +370,8 @@ pub fn run_on_files(name: &str, n: usize, files: &[PathBuf], check: &mut dyn FnM
             (b, seed)
         })
         .collect();
-    let label = |k: usize| files[k].file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let labels = file_labels(files);
+    let label = |k: usize| labels[k].clone();
     let write =
         |k: usize, b: &[u8]| std::fs::write(&files[k], b).unwrap_or_else(|e| panic!("{}: {e}", files[k].display()));
     let check = std::cell::RefCell::new(check);
@@ -378,7 +379,9 @@ pub fn run_on_files(name: &str, n: usize, files: &[PathBuf], check: &mut dyn FnM
         name,
         n,
         &mut |corpus_label, b| {
-            let k = (0..files.len()).find(|&k| label(k) == corpus_label).unwrap_or(0);
+            let k = (0..files.len())
+                .find(|&k| label(k) == corpus_label)
+                .unwrap_or_else(|| panic!("{name}: corpus input '{corpus_label}' names none of {labels:?}"));
             write(k, b);
             let ok = (check.borrow_mut())();
             write(k, &seeds[k].0);
@@ -398,6 +401,29 @@ pub fn run_on_files(name: &str, n: usize, files: &[PathBuf], check: &mut dyn FnM
             ok
         },
     )
+}
+
+/// The corpus label of each of `files`: its name, or where two share a name, its path below
+/// the files' common folder with `+` for `/` (`meta+episodes+chunk-000+file-000.parquet`).
+fn file_labels(files: &[PathBuf]) -> Vec<String> {
+    let name = |f: &PathBuf| f.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let mut common: Vec<_> = files.first().map(|f| f.components().collect()).unwrap_or_default();
+    for f in files {
+        let c: Vec<_> = f.components().collect();
+        let same = common.iter().zip(&c).take_while(|(a, b)| a == b).count();
+        common.truncate(same.min(c.len().saturating_sub(1)));
+    }
+    files
+        .iter()
+        .map(|f| {
+            if files.iter().filter(|g| name(g) == name(f)).count() == 1 {
+                return name(f);
+            }
+            let below: Vec<String> =
+                f.components().skip(common.len()).map(|c| c.as_os_str().to_string_lossy().into_owned()).collect();
+            below.join("+")
+        })
+        .collect()
 }
 
 /// What a target calls with the input it is about to read: (label, bytes).
@@ -518,5 +544,23 @@ mod tests {
         assert_eq!(out.status.code(), Some(101), "{err}");
         assert!(err.contains("hang-probe: case 2 still running"), "{err}");
         assert!(start.elapsed() < std::time::Duration::from_mins(1), "{:?}", start.elapsed());
+    }
+}
+
+#[cfg(test)]
+mod label_tests {
+    use std::path::PathBuf;
+
+    #[test]
+    fn files_of_one_name_get_their_path_as_label() {
+        let files: Vec<PathBuf> =
+            ["/d/meta/info.json", "/d/meta/episodes/chunk-000/file-000.parquet", "/d/data/chunk-000/file-000.parquet"]
+                .iter()
+                .map(PathBuf::from)
+                .collect();
+        assert_eq!(
+            super::file_labels(&files),
+            ["info.json", "meta+episodes+chunk-000+file-000.parquet", "data+chunk-000+file-000.parquet"]
+        );
     }
 }
