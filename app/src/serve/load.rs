@@ -172,9 +172,8 @@ pub fn run(plan: &Plan) -> anyhow::Result<Report> {
                         let t = Instant::now();
                         let path = format!("/api/bundle?a={a}&b={b}");
                         // A bundle answer is not JSON: the raw request.
-                        if let Ok((_, bytes)) = client::request(port, "GET", &path, Some(token), "") {
+                        if client::request(port, "GET", &path, Some(token), "").is_ok() {
                             bundles.fetch_add(1, Ordering::Relaxed);
-                            let _ = bytes;
                             note(true, t);
                         }
                     }
@@ -221,9 +220,8 @@ pub fn run(plan: &Plan) -> anyhow::Result<Report> {
             child = loop {
                 match start(plan, &bind) {
                     Ok((c, _)) => break c,
-                    Err(e) if tries < 50 => {
+                    Err(_) if tries < 50 => {
                         tries += 1;
-                        let _ = e;
                         std::thread::sleep(Duration::from_millis(100));
                     }
                     Err(e) => return Err(e),

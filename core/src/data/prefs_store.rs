@@ -456,17 +456,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("prefs.jsonl");
         let mut store = PreferenceStore::open(&path).unwrap();
-        let pair = PairRecord {
-            id: String::new(),
-            annotator: "ann".into(),
-            a: "demo-00000".into(),
-            b: "demo-00001".into(),
-            started_unix_ms: 1,
-            ended_unix_ms: 2,
-            labels: vec![AxisLabel { axis: "speed".into(), verdict: Verdict::B, seconds: 1.0, marks: Vec::new() }],
-            submission: crate::data::new_submission_id(),
-            content: Vec::new(),
-        };
+        let pair = speed_pair();
         super::super::fsutil::FAILING_SYNCS.with(|n| n.set(2));
         let err = store.append_pair(pair.clone()).unwrap_err().to_string();
         assert!(err.contains("injected fsync failure") && err.contains("prefs.jsonl"), "{err}");

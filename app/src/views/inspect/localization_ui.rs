@@ -41,6 +41,30 @@ fn offset(view: &InspectView, ws: &Workspace, id: Option<&String>, i: usize) -> 
     episode_measures(&m.axes()[i], meta, g, m.stride()).map(|e| e.offset)
 }
 
+/// A share as a percentage ("-" for none).
+fn pct(v: Option<f64>) -> String {
+    v.map_or_else(|| "-".to_owned(), |v| format!("{:.0}%", 100.0 * v))
+}
+
+/// The chance row of axis `i` under its model row: the timing-only predictor's mean distance,
+/// then uniform g · timing-only for both shares; `median`: show the median event step it uses.
+fn chance_row(ui: &mut egui::Ui, chance: &ChanceLevels, i: usize, median: bool) {
+    let (u, t) = (&chance.uniform[i], &chance.timing[i]);
+    let both = |u: Option<f64>, t: Option<f64>| format!("{} · {}", pct(u), pct(t));
+    ui.weak("  chance");
+    if median {
+        ui.weak(chance.medians[i].map_or_else(|| "-".to_owned(), |s| format!("step {s}")));
+    } else {
+        ui.label("");
+    }
+    ui.label("");
+    ui.label("");
+    ui.weak(if t.n > 0 { format!("- · {:.1}", t.mean_abs) } else { "-".into() });
+    ui.weak(both(u.event_share, t.mean_event_share()));
+    ui.weak(both(u.handling_share, t.mean_handling_share()));
+    ui.end_row();
+}
+
 impl InspectView {
     pub(super) fn localization_ui(&mut self, ui: &mut egui::Ui, ws: &Workspace) {
         ui.heading("Localization");
@@ -83,21 +107,11 @@ impl InspectView {
                 ui.label(cell(a));
                 ui.label(cell(b));
                 ui.label(if loc.n > 0 { format!("{:.1} (n={})", loc.mean_abs, loc.n) } else { "-".into() });
-                let pct = |v: Option<f64>| v.map_or_else(|| "-".to_owned(), |v| format!("{:.0}%", 100.0 * v));
                 ui.label(pct(loc.mean_event_share()));
                 ui.label(pct(loc.mean_handling_share()));
                 ui.label(m.periodic[i].map_or_else(|| "-".to_owned(), |v| format!("{:.1}%", 100.0 * v)));
                 ui.end_row();
-                let (u, t) = (&chance.uniform[i], &chance.timing[i]);
-                let both = |u: Option<f64>, t: Option<f64>| format!("{} · {}", pct(u), pct(t));
-                ui.weak("  chance");
-                ui.weak(chance.medians[i].map_or_else(|| "-".to_owned(), |s| format!("step {s}")));
-                ui.label("");
-                ui.label("");
-                ui.weak(if t.n > 0 { format!("- · {:.1}", t.mean_abs) } else { "-".into() });
-                ui.weak(both(u.event_share, t.mean_event_share()));
-                ui.weak(both(u.handling_share, t.mean_handling_share()));
-                ui.end_row();
+                chance_row(ui, chance, i, true);
                 let h = &held.model[i];
                 ui.weak(format!("  held out ({} ep.)", held.episodes));
                 ui.label("");
@@ -107,15 +121,7 @@ impl InspectView {
                 ui.label(pct(h.mean_event_share()));
                 ui.label(pct(h.mean_handling_share()));
                 ui.end_row();
-                let (u, t) = (&held.chance.uniform[i], &held.chance.timing[i]);
-                ui.weak("  chance");
-                ui.label("");
-                ui.label("");
-                ui.label("");
-                ui.weak(if t.n > 0 { format!("- · {:.1}", t.mean_abs) } else { "-".into() });
-                ui.weak(both(u.event_share, t.mean_event_share()));
-                ui.weak(both(u.handling_share, t.mean_handling_share()));
-                ui.end_row();
+                chance_row(ui, &held.chance, i, false);
                 let x = i as f64;
                 if let Some(a) = a {
                     bars[0].push(Bar::new(x - 0.25, a as f64).width(0.22).name(format!("A {axis}")));
