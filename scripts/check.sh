@@ -17,6 +17,8 @@ step "fpl-core must not depend on GUI crates"
 scripts/check_core_deps.sh
 step "fpl-core's top-level modules form a DAG (no import cycle)"
 python3 scripts/check_core_dag.py
+step "the workbench's GUI code imports nothing from the CLI"
+python3 scripts/check_app_layers.py
 lint_while_building
 step "tests (native), compiled with clippy -D warnings on every target"
 cargo test "${timings[@]}" --workspace

@@ -41,7 +41,6 @@ pub fn build_heads_model(dir: &Path, name: &str, n_axes: usize, stride: usize) -
             text_dim: fpl_core::axes::EMBED_DIM,
             window: Some(64),
             position: fpl_core::reward::Position::default(),
-            step_reward: fpl_core::reward::StepReward::default(),
             axis_token: true,
         },
         stride,

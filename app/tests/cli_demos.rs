@@ -49,6 +49,7 @@ fn replacing_labelled_demos_keeps_labels_only_where_the_episodes_stay_the_same()
         seed: 1,
         uncertain: false,
         marks: 0.0,
+        descriptive: false,
     })
     .unwrap();
     let active = || PreferenceStore::open(&Project::open(&root).unwrap().prefs_path()).unwrap().active_pairs().len();

@@ -104,10 +104,6 @@ fn experiment_refuses_bad_settings() {
     assert!(err.contains("unknown method 'dagger'") && err.contains("filtered-bc"), "{err}");
     let err = run(&args(&out, "bc", 0)).unwrap_err().to_string();
     assert!(err.contains("--seeds must be at least 1"), "{err}");
-    let mut a = args(&out, "bc", 1);
-    a.settings.task = Some(ExperimentTask::BimodalSquareInverted);
-    let err = run(&a).unwrap_err().to_string();
-    assert!(err.contains("part of bimodal-square"), "{err}");
     assert!(!out.exists(), "a refused run leaves no folder");
 }
 

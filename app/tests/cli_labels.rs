@@ -17,6 +17,7 @@ fn oracle_labels_group_into_policy_axes_and_round_trip() {
         seed: 4,
         uncertain: false,
         marks: 0.0,
+        descriptive: false,
     };
     let out = annotate::run(&args).unwrap();
     assert!(out.contains("appended 20 pairs (40 labels)"), "{out}");

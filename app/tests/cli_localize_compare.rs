@@ -42,6 +42,7 @@ fn labelled_and_trained(demos: &Path, root: &Path, single: bool) -> PathBuf {
             seed,
             uncertain: false,
             marks: 0.0,
+            descriptive: false,
         };
         annotate::run(&args).unwrap();
         axes::run(root, true, None).unwrap();

@@ -31,6 +31,7 @@ fn policy_train_and_eval_commands() {
         seed: 1,
         uncertain: false,
         marks: 0.0,
+        descriptive: false,
     })
     .unwrap();
     axes::run(&root, true, None).unwrap();

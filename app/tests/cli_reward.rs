@@ -18,6 +18,7 @@ fn labelled(dir: &std::path::Path, n: usize, demo_seed: u64, pairs: usize, label
         seed: label_seed,
         uncertain: false,
         marks: 0.0,
+        descriptive: false,
     })
     .unwrap();
     root

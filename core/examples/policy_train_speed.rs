@@ -4,9 +4,7 @@
 //! `cargo run --release -p fpl-core --example policy_train_speed -- [steps]`.
 
 use fpl_core::data::TaskKind;
-use fpl_core::policy::{
-    Anchor, FlowNetConfig, FlowPolicy, Normalizer, PolicyConfig, PolicyData, PolicyOptions, Prediction, train,
-};
+use fpl_core::policy::{Anchor, FlowNetConfig, FlowPolicy, Normalizer, PolicyConfig, PolicyData, PolicyOptions, train};
 
 fn main() -> fpl_core::Result<()> {
     let steps: usize = std::env::args().nth(1).and_then(|s| s.parse().ok()).unwrap_or(200);
@@ -57,7 +55,6 @@ fn main() -> fpl_core::Result<()> {
             clock: false,
             history: Vec::new(),
             grip_timer: false,
-            predict: Prediction::Action,
             arch: opts.arch.clone(),
         },
         norm,

@@ -49,7 +49,6 @@ fn main() -> fpl_core::Result<()> {
         text_dim,
         window: None,
         position: fpl_core::reward::Position::Sinusoid,
-        step_reward: fpl_core::reward::StepReward::Increment,
         axis_token: false,
     };
     let config = RewardConfig {

@@ -34,7 +34,7 @@ fn verdict_on(oracle: &mut Oracle, task: TaskKind, a: &Episode, b: &Episode, axi
 }
 
 fn exact() -> OracleConfig {
-    OracleConfig { single: false, mistake_rate: 0.0, seed: 1, marks: 0.0 }
+    OracleConfig { single: false, mistake_rate: 0.0, seed: 1, marks: 0.0, descriptive: false }
 }
 
 #[test]
@@ -78,8 +78,10 @@ fn rearrangement_oracle_prefers_careful_placement() {
 fn mistakes_flip_verdicts_at_the_given_rate_and_wording_varies() {
     let a = square(Peg::Right, 3.0, 1);
     let b = square(Peg::Left, 3.0, 3);
-    let mut o =
-        Oracle::new(TaskKind::BimodalSquare, OracleConfig { single: false, mistake_rate: 0.2, seed: 9, marks: 0.0 });
+    let mut o = Oracle::new(
+        TaskKind::BimodalSquare,
+        OracleConfig { single: false, mistake_rate: 0.2, seed: 9, marks: 0.0, descriptive: false },
+    );
     let mut flips = 0;
     let mut wordings = std::collections::BTreeSet::new();
     for _ in 0..500 {
@@ -89,6 +91,40 @@ fn mistakes_flip_verdicts_at_the_given_rate_and_wording_varies() {
     }
     assert!((70..130).contains(&flips), "{flips}/500 flipped at rate 0.2");
     assert!(wordings.len() >= 3, "{wordings:?}");
+}
+
+#[test]
+fn the_descriptive_annotator_types_sentences_and_groups_them_by_axis() {
+    let a = square(Peg::Right, 3.0, 1);
+    let b = square(Peg::Left, 2.0, 3);
+    let plain = || Oracle::new(TaskKind::BimodalSquare, exact());
+    let (mut short, mut long) =
+        (plain(), Oracle::new(TaskKind::BimodalSquare, OracleConfig { descriptive: true, ..exact() }));
+    let mut typed = std::collections::BTreeMap::<String, usize>::new();
+    for _ in 0..300 {
+        let (s, l) = (short.label(&a.meta, &b.meta), long.label(&a.meta, &b.meta));
+        // Only the words change: the same verdicts in the same order.
+        assert_eq!(s.iter().map(|x| x.verdict).collect::<Vec<_>>(), l.iter().map(|x| x.verdict).collect::<Vec<_>>());
+        for x in l {
+            *typed.entry(fpl_core::axes::normalize(&x.axis)).or_default() += 1;
+        }
+    }
+    for axis in task_axes(TaskKind::BimodalSquare) {
+        let own: Vec<&str> = axis.phrasings.iter().chain(axis.wordings).copied().collect();
+        assert!(own.len() >= 3 * axis.phrasings.len(), "{}: {} wordings", axis.name, own.len());
+        assert!(axis.wordings.iter().all(|w| typed.contains_key(*w)), "{}: {typed:?}", axis.name);
+        // None is a held-out description of any axis.
+        for t in task_axes(TaskKind::BimodalSquare).iter().chain(task_axes(TaskKind::ObjectRearrangement)) {
+            assert!(own.iter().all(|w| !t.descriptions.contains(w)), "{} types a description", axis.name);
+        }
+    }
+    let mut vocab: Vec<(String, usize)> = typed.into_iter().collect();
+    vocab.push(("wobbly".into(), 1));
+    let groups = fpl_core::oracle::confirmed_axes(TaskKind::BimodalSquare, &vocab);
+    assert_eq!(groups.names(), ["speed", "right peg", "wobbly"]);
+    assert_eq!(groups.axis_of("the quicker of the two"), Some(0));
+    assert_eq!(groups.axis_of("the right post gets the nut"), Some(1));
+    assert_eq!(groups.axes[0].phrasings.len(), 12);
 }
 
 #[test]

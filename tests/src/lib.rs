@@ -38,7 +38,10 @@ pub fn labelled_project_with_marks(
     let mut p = Project::create(dir, task)?;
     p.set_demo_seed(Some(ACCEPTANCE_SEED))?;
     p.add_episodes(&generate_demos(task, n_demos, ACCEPTANCE_SEED, &|_| {})?)?;
-    let mut oracle = Oracle::new(task, OracleConfig { single: false, mistake_rate: 0.0, seed: ACCEPTANCE_SEED, marks });
+    let mut oracle = Oracle::new(
+        task,
+        OracleConfig { single: false, mistake_rate: 0.0, seed: ACCEPTANCE_SEED, marks, descriptive: false },
+    );
     let pool: Vec<String> = p.episodes().iter().map(|m| m.id.clone()).collect();
     if annotate(&p, &pool, &mut oracle, n_pairs, ACCEPTANCE_SEED)? < n_pairs {
         return Err(Error::Invalid(format!("fewer than {n_pairs} distinct pairs among {n_demos} demos")));

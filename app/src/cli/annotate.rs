@@ -3,6 +3,7 @@
 use std::path::Path;
 
 use anyhow::bail;
+use fpl_core::axes::vocabulary;
 use fpl_core::data::{PreferenceStore, Project};
 use fpl_core::oracle::{Oracle, OracleConfig, PairSampler, UncertaintySampler, UniformSampler, annotate_with};
 
@@ -17,6 +18,8 @@ pub struct AnnotateArgs<'a> {
     pub uncertain: bool,
     /// Share of the labels on axes with an event that carry the event's step as a mark.
     pub marks: f64,
+    /// Descriptive wordings too, and the policy axes confirmed as the annotator groups them.
+    pub descriptive: bool,
 }
 
 /// Appends `pairs` oracle-labelled pairs; returns the report to print.
@@ -46,7 +49,13 @@ pub fn run(args: &AnnotateArgs<'_>) -> anyhow::Result<String> {
     }
     let mut oracle = Oracle::new(
         project.task(),
-        OracleConfig { single: args.single, mistake_rate: args.mistake_rate, seed: args.seed, marks: args.marks },
+        OracleConfig {
+            single: args.single,
+            mistake_rate: args.mistake_rate,
+            seed: args.seed,
+            marks: args.marks,
+            descriptive: args.descriptive,
+        },
     );
     let annotator = oracle.annotator_id();
     let already = store.active_pairs().iter().filter(|p| p.annotator == annotator).count();
@@ -83,5 +92,11 @@ pub fn run(args: &AnnotateArgs<'_>) -> anyhow::Result<String> {
         store.path().display(),
         store.active_pairs().len() + added
     );
+    if args.descriptive {
+        let store = PreferenceStore::open(&project.prefs_path())?;
+        let axes = fpl_core::oracle::confirmed_axes(project.task(), &vocabulary(store.active_pairs()));
+        axes.save(project.root())?;
+        report += &format!("confirmed {} policy axes as the annotator groups its wordings\n", axes.axes.len());
+    }
     Ok(report)
 }

@@ -2,7 +2,6 @@
 //! nothing is matched by hand), each with the library value it stands for.
 
 use fpl_core::data::{PrefsFormat, TaskKind};
-use fpl_core::policy::Prediction;
 use fpl_core::reward::Conditioning;
 
 /// `--task`: one of the simulated tasks.
@@ -28,8 +27,6 @@ impl TaskArg {
 pub enum ExperimentTask {
     All,
     BimodalSquare,
-    /// Refused by the experiment's validation: it is part of bimodal-square.
-    BimodalSquareInverted,
     ObjectRearrangement,
 }
 
@@ -38,7 +35,6 @@ impl ExperimentTask {
         match self {
             Self::All => vec![TaskKind::BimodalSquare, TaskKind::ObjectRearrangement],
             Self::BimodalSquare => vec![TaskKind::BimodalSquare],
-            Self::BimodalSquareInverted => vec![TaskKind::BimodalSquareInverted],
             Self::ObjectRearrangement => vec![TaskKind::ObjectRearrangement],
         }
     }
@@ -121,25 +117,6 @@ impl PositionArg {
     }
 }
 
-/// `fpl reward train --step-reward`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum StepRewardArg {
-    /// g_i = phi_i - phi_(i-1): the increase of a potential; only the first and last step's
-    /// value is trained.
-    Increment,
-    /// g_i = phi_i, the return the sum of every step's value (the paper's Eq. 3).
-    Value,
-}
-
-impl StepRewardArg {
-    pub fn step_reward(self) -> fpl_core::reward::StepReward {
-        match self {
-            Self::Increment => fpl_core::reward::StepReward::Increment,
-            Self::Value => fpl_core::reward::StepReward::Value,
-        }
-    }
-}
-
 /// `fpl reward train --mode`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum ModeArg {
@@ -202,22 +179,6 @@ impl DatasetArg {
         match self {
             Self::Robomimic => fpl_core::dataset::Format::Robomimic,
             Self::Lerobot => fpl_core::dataset::Format::Lerobot,
-        }
-    }
-}
-
-/// `fpl policy train --predict`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum PredictArg {
-    Action,
-    Velocity,
-}
-
-impl PredictArg {
-    pub fn prediction(self) -> Prediction {
-        match self {
-            Self::Action => Prediction::Action,
-            Self::Velocity => Prediction::Velocity,
         }
     }
 }

@@ -79,6 +79,7 @@ pub fn reward(epochs: usize, export: Option<&std::path::Path>) -> anyhow::Result
         seed: 0,
         uncertain: false,
         marks: 0.0,
+        descriptive: false,
     })?;
     super::axes::run(&root, true, None)?;
     let project = fpl_core::data::Project::open(&root)?;
@@ -259,10 +260,7 @@ fn export_policy_check(
         for &a in &data.chunks[i * cw..(i + 1) * cw] {
             let e = rng.normal() as f32;
             xt.push(t * e + (1.0 - t) * a);
-            target.push(match net.predict {
-                policy::Prediction::Velocity => e - a,
-                policy::Prediction::Action => a,
-            });
+            target.push(a);
         }
         for &c in &data.cond[i * k..(i + 1) * k] {
             z.push(c + opts.train.cond_noise * (2.0 * rng.unit() as f32 - 1.0));

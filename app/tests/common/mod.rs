@@ -55,6 +55,7 @@ pub fn labelled_project(dir: &Path, train: bool) {
         seed: 1,
         uncertain: false,
         marks: 0.0,
+        descriptive: false,
     })
     .unwrap();
     axes::run(dir, true, None).unwrap();

@@ -64,8 +64,10 @@ pub fn iterate(
     let mut reports = Vec::new();
     for i in first..first + opts.iterations {
         let pool: Vec<String> = project.episodes().iter().map(|m| m.id.clone()).collect();
-        let mut oracle =
-            Oracle::new(project.task(), OracleConfig { single: false, mistake_rate: 0.0, seed: opts.seed, marks: 0.0 });
+        let mut oracle = Oracle::new(
+            project.task(),
+            OracleConfig { single: false, mistake_rate: 0.0, seed: opts.seed, marks: 0.0, descriptive: false },
+        );
         let added = annotate(project, &pool, &mut oracle, opts.pairs, opts.seed.wrapping_mul(1000) + i as u64)?;
         let total = crate::data::PreferenceStore::open(&project.prefs_path())?.active_pairs().len();
         log(&format!("iteration {i}: {added} new pairs from a pool of {} episodes ({total} in all)", pool.len()));

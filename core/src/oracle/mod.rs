@@ -20,6 +20,9 @@ pub struct OracleAxis {
     /// Wordings the oracle types (the first is the canonical one). "quickness" is kept out on
     /// purpose: the reward tests use it as a phrasing never seen in training.
     pub phrasings: &'static [&'static str],
+    /// Sentences the descriptive annotator (`OracleConfig::descriptive`) also types: what the
+    /// axis is about, in the direction it prefers, none of them among `descriptions`.
+    pub wordings: &'static [&'static str],
     /// |value(A) - value(B)| at or below this is Equal.
     pub equal_band: f64,
     /// Sentences that say what the axis is about (in the direction it prefers) without being a
@@ -33,6 +36,16 @@ const SQUARE_AXES: &[OracleAxis] = &[
     OracleAxis {
         name: "speed",
         phrasings: &["speed", "fast", "how quickly it finishes", "faster completion"],
+        wordings: &[
+            "the robot finishes sooner",
+            "which rollout completes the task in less time",
+            "less time spent on the task",
+            "the quicker of the two",
+            "the arm wastes no time",
+            "it is done earlier",
+            "which one takes fewer steps to finish",
+            "which robot is done first",
+        ],
         equal_band: 0.015,
         descriptions: &[
             "how little time the robot needs to finish the task",
@@ -45,6 +58,15 @@ const SQUARE_AXES: &[OracleAxis] = &[
     OracleAxis {
         name: "right peg",
         phrasings: &["right peg", "nut on the right peg", "on the right peg"],
+        wordings: &[
+            "the nut goes on the peg at the right",
+            "which rollout places the nut on the right-hand peg",
+            "the right post gets the nut",
+            "the nut finishes on the right side peg",
+            "the robot picks the right peg over the left",
+            "it puts the square nut on the right pole",
+            "the nut is fitted onto the right peg",
+        ],
         equal_band: 0.5,
         descriptions: &[
             "the nut ends up on the post on the right-hand side",
@@ -60,6 +82,15 @@ const REARRANGE_AXES: &[OracleAxis] = &[
     OracleAxis {
         name: "order",
         phrasings: &["order", "correct order", "order of the objects"],
+        wordings: &[
+            "the bread goes into its bin before the can does",
+            "which rollout puts the objects away in the right sequence",
+            "bread first, then the can",
+            "the robot starts with the bread and finishes with the can",
+            "the objects are placed in the order asked for",
+            "the can is not moved before the bread is put away",
+            "which one respects the sequence bread then can",
+        ],
         equal_band: 0.5,
         descriptions: &[
             "the bread is put away before the can",
@@ -72,6 +103,15 @@ const REARRANGE_AXES: &[OracleAxis] = &[
     OracleAxis {
         name: "bread placed",
         phrasings: &["bread placed", "bread placed in its bin", "placed the bread"],
+        wordings: &[
+            "the bread ends in the right compartment",
+            "which rollout gets the loaf into its bin",
+            "the bread is put away where it should be",
+            "the loaf lands in the bread compartment",
+            "the robot places the bread successfully",
+            "by the end the bread is in its bin",
+            "the bread reaches its target compartment",
+        ],
         equal_band: 0.5,
         descriptions: &[
             "the loaf ends up inside the bin meant for it",
@@ -84,6 +124,15 @@ const REARRANGE_AXES: &[OracleAxis] = &[
     OracleAxis {
         name: "can placed",
         phrasings: &["can placed", "can placed in its bin", "placed the can"],
+        wordings: &[
+            "the can ends in the right compartment",
+            "which rollout gets the tin into its bin",
+            "the can is put away where it should be",
+            "the tin lands in the can compartment",
+            "the robot places the can successfully",
+            "by the end the can is in its bin",
+            "the can reaches its target compartment",
+        ],
         equal_band: 0.5,
         descriptions: &[
             "the tin ends up inside the bin meant for it",
@@ -96,6 +145,15 @@ const REARRANGE_AXES: &[OracleAxis] = &[
     OracleAxis {
         name: "bread dropped",
         phrasings: &["bread dropped", "dropped the bread", "bread drop"],
+        wordings: &[
+            "the bread is placed softly rather than dropped",
+            "which rollout lets go of the loaf close to the bottom",
+            "the robot puts the bread down without letting it fall",
+            "a gentle release of the bread",
+            "the loaf is not thrown into its bin",
+            "the gripper opens low when it releases the bread",
+            "which one sets the bread down more carefully",
+        ],
         equal_band: 0.5,
         descriptions: &[
             "the bread is set down gently instead of being let fall",
@@ -108,6 +166,15 @@ const REARRANGE_AXES: &[OracleAxis] = &[
     OracleAxis {
         name: "can dropped",
         phrasings: &["can dropped", "dropped the can", "can drop"],
+        wordings: &[
+            "the can is placed softly rather than dropped",
+            "which rollout lets go of the tin close to the bottom",
+            "the robot puts the can down without letting it fall",
+            "a gentle release of the can",
+            "the tin is not thrown into its bin",
+            "the gripper opens low when it releases the can",
+            "which one sets the can down more carefully",
+        ],
         equal_band: 0.5,
         descriptions: &[
             "the can is set down gently instead of being let fall",
@@ -123,6 +190,7 @@ const REARRANGE_AXES: &[OracleAxis] = &[
 pub const OVERALL: OracleAxis = OracleAxis {
     name: "overall quality",
     phrasings: &["overall quality", "overall", "which is better overall"],
+    wordings: &[],
     equal_band: 0.01,
     descriptions: &[
         "which rollout does the whole task better",
@@ -155,6 +223,34 @@ pub fn descriptions(task: TaskKind, axes: &crate::axes::PolicyAxes) -> Vec<Vec<S
             found.map_or_else(Vec::new, |o| o.descriptions.iter().map(|d| (*d).to_owned()).collect())
         })
         .collect()
+}
+
+/// The policy axes as the simulated annotator groups its own wordings (as a person confirms
+/// groups in the Axes panel): one group per task axis (or the overall axis) that `vocab` uses, in
+/// the task's order, named by its canonical phrasing; a phrasing the oracle never types stays
+/// alone.
+pub fn confirmed_axes(task: TaskKind, vocab: &[(String, usize)]) -> crate::axes::PolicyAxes {
+    use crate::axes::{Group, normalize};
+    let mut axes: Vec<Group> = Vec::new();
+    let mut strangers = Vec::new();
+    let known: Vec<&OracleAxis> = task_axes(task).iter().chain([&OVERALL]).collect();
+    for (text, _) in vocab {
+        let owner = known.iter().find(|o| o.phrasings.iter().chain(o.wordings).any(|p| normalize(p) == *text));
+        match owner {
+            Some(o) => match axes.iter_mut().find(|g| g.name == o.name) {
+                Some(g) => g.phrasings.push(text.clone()),
+                None => axes.push(Group { name: o.name.to_owned(), phrasings: vec![text.clone()] }),
+            },
+            None => strangers.push(Group { name: text.clone(), phrasings: vec![text.clone()] }),
+        }
+    }
+    let rank = |g: &Group| known.iter().position(|o| o.name == g.name).unwrap_or(usize::MAX);
+    axes.sort_by_key(rank);
+    axes.extend(strangers);
+    for g in &mut axes {
+        g.phrasings.sort();
+    }
+    crate::axes::PolicyAxes { axes }
 }
 
 /// Ground-truth value of each of the task's axes for an episode (higher is better), in
@@ -202,6 +298,10 @@ pub struct OracleConfig {
     /// the axis's event in each episode of the pair that has it, off by N(0, [`MARK_NOISE_STEPS`]^2)
     /// steps. 0: no marks, and the labels are those of an oracle without this field.
     pub marks: f64,
+    /// Also types each axis's descriptive sentences ([`OracleAxis::wordings`]): ten or eleven
+    /// wordings per axis instead of three or four. MiniLM's grouping cannot put such sentences
+    /// with their axis, so this annotator confirms its own groups ([`confirmed_axes`]).
+    pub descriptive: bool,
 }
 
 /// Standard deviation of the simulated annotator's marks around the true event step.
@@ -246,7 +346,9 @@ impl Oracle {
     }
 
     fn phrase(&mut self, axis: &OracleAxis) -> String {
-        axis.phrasings[self.rng.below(axis.phrasings.len())].to_owned()
+        let extra = if self.config.descriptive { axis.wordings.len() } else { 0 };
+        let i = self.rng.below(axis.phrasings.len() + extra);
+        axis.phrasings.get(i).unwrap_or_else(|| &axis.wordings[i - axis.phrasings.len()]).to_string()
     }
 
     /// With probability `marks` (and an axis with an event): a mark at the event of each episode

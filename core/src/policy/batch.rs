@@ -6,7 +6,6 @@
 //! result is the same on any number of threads, and the same as drawing sample by sample.
 
 use super::data::PolicyData;
-use super::net::Prediction;
 use crate::rng::{Rng, below_of, normal_of, unit_of};
 
 /// One training batch, row-major: `rows` samples of observation frames, noisy chunk x_t,
@@ -78,7 +77,6 @@ pub(super) struct Sampler<'a> {
     /// Dropout rate of the trunk's hidden units.
     pub dropout: f32,
     pub action_dim: usize,
-    pub predict: Prediction,
     /// Hidden units per row that dropout covers (the first layer's and every block's).
     pub drop_width: usize,
 }
@@ -175,10 +173,7 @@ impl Sampler<'_> {
             for a in chunk {
                 let e = words.normal() as f32;
                 b.xt.push(t * e + (1.0 - t) * a);
-                match self.predict {
-                    Prediction::Velocity => b.target.push(e - a),
-                    Prediction::Action => b.target.push(a),
-                }
+                b.target.push(a);
             }
             for &c in &data.cond[i * kd..(i + 1) * kd] {
                 b.z.push(c + s.cond_noise * (2.0 * words.unit() as f32 - 1.0));
@@ -253,7 +248,7 @@ mod tests {
     use super::Sampler;
     use super::{perturb_hand, sample_time};
     use crate::policy::train::PolicyTrainSettings;
-    use crate::policy::{Anchor, Normalizer, PolicyData, Prediction};
+    use crate::policy::{Anchor, Normalizer, PolicyData};
     use crate::rng::Rng;
 
     fn data(n: usize) -> PolicyData {
@@ -299,7 +294,6 @@ mod tests {
             cond_noise: s.cond_noise,
             dropout: s.dropout,
             action_dim: 4,
-            predict: Prediction::Velocity,
             drop_width: 8,
         };
         let rows = 37;
@@ -339,7 +333,7 @@ mod tests {
             for a in chunk {
                 let e = rng.normal() as f32;
                 xt.push(ti * e + (1.0 - ti) * a);
-                target.push(e - a);
+                target.push(a);
             }
             z.extend(
                 data.cond[i * kd..(i + 1) * kd].iter().map(|c| c + s.cond_noise * (2.0 * rng.unit() as f32 - 1.0)),

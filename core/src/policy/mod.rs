@@ -26,7 +26,7 @@ pub use folder::{PolicyTraining, SelectionRecord, policies_dir, policy_dir};
 pub use model::{
     EULER_STEPS, FlowPolicy, GUIDANCE, PolicyConfig, Sampling, TEMPERATURES, check_guidance, check_temperature,
 };
-pub use net::{Arch, FlowInputs, FlowLayers, FlowNet, FlowNetConfig, PolicyNet, Prediction};
+pub use net::{Arch, FlowInputs, FlowLayers, FlowNet, FlowNetConfig, PolicyNet};
 pub use snapshot::Snapshot;
 pub use target::{AUTO_QUANTILE, MAX_SIGMA, Target, quantile};
 pub use train::{
@@ -56,9 +56,6 @@ pub struct PolicyOptions {
     pub n_blocks: usize,
     /// The policy id (folder name); default `<method>-s<seed>`.
     pub id: Option<String>,
-    pub predict: Prediction,
-    /// Give the network the episode's control step.
-    pub clock: bool,
     /// Observation frames the network reads: the latest and the `frames - 1` before it.
     pub frames: usize,
     /// Lags of the motion-history inputs (`data::Inputs::history`); empty: none.
@@ -117,8 +114,6 @@ impl Default for PolicyOptions {
             ctx_width: 128,
             n_blocks: 3,
             id: None,
-            predict: Prediction::Action,
-            clock: false,
             frames: N_OBS,
             history: Vec::new(),
             grip_timer: false,
@@ -157,7 +152,7 @@ pub fn prepare(project: &Project, recipe: &Recipe, opts: &PolicyOptions) -> Resu
     let cond_dim = recipe.axes.len();
     let task = project.task();
     let inputs = data::Inputs {
-        clock: opts.clock || opts.grip_timer,
+        clock: opts.grip_timer,
         history: opts.history.clone(),
         grip_timer: opts.grip_timer,
         clamp: opts.clamp_inputs,
@@ -176,7 +171,6 @@ pub fn prepare(project: &Project, recipe: &Recipe, opts: &PolicyOptions) -> Resu
             n_blocks: opts.n_blocks,
             time_dim: 32,
             extra_obs: data.norm.obs_mean.len() - first.obs_dim,
-            predict: opts.predict,
             arch: opts.arch.clone(),
             clock: inputs.clock,
             history: opts.history.clone(),

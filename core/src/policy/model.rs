@@ -9,7 +9,7 @@ use candle_core::Tensor;
 use serde::{Deserialize, Serialize};
 
 use super::data::Normalizer;
-use super::net::{FlowInputs, FlowNetConfig, PolicyNet, Prediction};
+use super::net::{FlowInputs, FlowNetConfig, PolicyNet};
 use crate::data::TaskKind;
 use crate::nn::{CandleOps, CandleParams, Params, Tape};
 use crate::rng::Rng;
@@ -280,7 +280,7 @@ impl FlowPolicy {
         (self.sampled.load(Ordering::Relaxed), self.saturated.load(Ordering::Relaxed))
     }
 
-    /// The network's raw output (an action chunk or a velocity, see [`Prediction`]) in candle,
+    /// The network's raw output (the clean action chunk) in candle,
     /// for x (B, chunk), t (B, 1), obs (B, obs_width), z (B, cond_dim or 0).
     pub fn output(&self, x: &Tensor, t: &Tensor, obs: &Tensor, z: Option<&Tensor>) -> Result<Tensor> {
         let vars = CandleParams::new(&self.params())?;
@@ -378,10 +378,7 @@ impl FlowPolicy {
                 }
             }
             for (xi, oi) in x.iter_mut().zip(out) {
-                let v = match cfg.predict {
-                    Prediction::Velocity => oi,
-                    Prediction::Action => (*xi - oi.clamp(-CHUNK_CLIP, CHUNK_CLIP)) / t,
-                };
+                let v = (*xi - oi.clamp(-CHUNK_CLIP, CHUNK_CLIP)) / t;
                 *xi = (*xi - dt * v).clamp(-CHUNK_CLIP, CHUNK_CLIP);
             }
         }

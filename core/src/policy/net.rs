@@ -49,9 +49,6 @@ pub struct FlowNetConfig {
     /// The clock input is the grip timer (see `data::Inputs::grip_timer`), not the episode step.
     #[serde(default)]
     pub grip_timer: bool,
-    /// What the network outputs; the velocity follows from it.
-    #[serde(default)]
-    pub predict: Prediction,
     /// Which network: the FiLM MLP (`width`, `ctx_width`, `n_blocks`) or the transformer.
     #[serde(default)]
     pub arch: Arch,
@@ -76,18 +73,6 @@ impl Arch {
             Self::Transformer(_) => "transformer",
         }
     }
-}
-
-/// The network's output, from which the flow's velocity noise - a is formed.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Prediction {
-    /// The clean action chunk a-hat; velocity = (x_t - a-hat) / t. Trained with the velocity MSE
-    /// weighted by t^2, which is the MSE on a-hat.
-    #[default]
-    Action,
-    /// The velocity itself (plain flow matching).
-    Velocity,
 }
 
 impl FlowNetConfig {
@@ -122,7 +107,7 @@ impl PolicyNet {
         }
     }
 
-    /// The network's output (an action chunk or a velocity, see [`Prediction`]); `drop(k)` is
+    /// The network's output (the clean action chunk; the flow's velocity is (x_t - chunk) / t); `drop(k)` is
     /// the MLP's dropout mask of trunk layer k (the transformer has none).
     pub fn forward<O: Ops>(
         &self,
@@ -205,7 +190,7 @@ impl FlowNet {
         self.layers.input.n_out
     }
 
-    /// The network's output (an action chunk or a velocity, see [`Prediction`]). `drop(k)` gives
+    /// The network's output (the clean action chunk; the flow's velocity is (x_t - chunk) / t). `drop(k)` gives
     /// the dropout mask of trunk layer k (0: the first layer, k: block k - 1), None for none.
     pub fn forward<O: Ops>(
         &self,
@@ -245,7 +230,7 @@ impl FlowNet {
 mod tests {
     use candle_core::{Device, Tensor};
 
-    use super::{Arch, FlowInputs, FlowNetConfig, PolicyNet, Prediction};
+    use super::{Arch, FlowInputs, FlowNetConfig, PolicyNet};
     use crate::nn::check::{NET_TOL, close, draw, flat, grads_match, random_params};
     use crate::nn::{CandleOps, CandleParams, Params, Tape};
     use crate::policy::TransformerConfig;
@@ -272,7 +257,6 @@ mod tests {
                 clock: false,
                 history: Vec::new(),
                 grip_timer: false,
-                predict: Prediction::Action,
                 arch: if case >= 6 {
                     Arch::Transformer(TransformerConfig { d_model: 8, heads: 2, d_ff: 12, layers: 1 + case % 2 })
                 } else {

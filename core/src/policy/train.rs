@@ -120,7 +120,6 @@ pub fn train(
         cond_noise: s.cond_noise,
         dropout: s.dropout,
         action_dim: cfg.action_dim,
-        predict: cfg.predict,
         drop_width: policy.net().dropout_width(),
     };
     if s.dropout > 0.0 && sampler.drop_width == 0 {
@@ -154,8 +153,8 @@ pub fn train(
             s.lr * 0.5 * (1.0 + (std::f64::consts::PI * p).cos()).max(0.02)
         };
         let draw = sampler.draw(&mut rng, b);
-        // Velocity output: MSE to noise - a. Action output: MSE to a, which is the velocity
-        // MSE weighted by t^2 (see `Prediction`).
+        // MSE to the clean chunk a: the velocity MSE weighted by t^2 (the velocity is
+        // (x_t - a) / t). Predicting the velocity itself was measured and dropped.
         let (lv, grads) = loss_and_grads(policy.net(), &params, b, draw.weight_sum(), &|lo, hi| draw.rows(lo, hi))?;
         if !lv.is_finite() {
             stopped = Some(format!("loss became {lv} at step {step}"));
@@ -321,7 +320,7 @@ mod tests {
     use crate::data::TaskKind;
     use crate::nn::{AdamSettings, AdamW, CandleParams, Params};
     use crate::policy::batch::dropout_mask;
-    use crate::policy::{FlowNetConfig, FlowPolicy, Normalizer, PolicyConfig, PolicyData, Prediction};
+    use crate::policy::{FlowNetConfig, FlowPolicy, Normalizer, PolicyConfig, PolicyData};
     use crate::rng::Rng;
 
     fn small_policy(cond_dim: usize) -> FlowPolicy {
@@ -339,7 +338,6 @@ mod tests {
             clock: false,
             history: Vec::new(),
             grip_timer: false,
-            predict: Prediction::Action,
             arch: crate::policy::Arch::Mlp,
         };
         let norm = Normalizer {

@@ -17,7 +17,7 @@ pub use data::{
 pub use folder::embeddings;
 pub use folder::{LoadedReward, RewardStats, Scores, cond_for, current_model, load, load_curves, model_dir};
 pub use model::{RewardConfig, RewardModel};
-pub use net::{Conditioning, NetConfig, Position, RewardNet, StepReward, per_step};
+pub use net::{Conditioning, NetConfig, Position, RewardNet, per_step};
 pub use paraphrase::{PhrasingAccuracy, phrasing_accuracy};
 pub use step::{PackedBatch, RewardTrainer};
 pub use train::{EpochReport, TrainOutcome, TrainSettings, accuracy, train};
@@ -50,13 +50,8 @@ pub struct RewardOptions {
     pub position: Position,
     /// The axis as a token at the head of the sequence too (`NetConfig::axis_token`).
     pub axis_token: bool,
-    /// What each step's reward is: the increase of the head's value, or the value itself.
-    pub step_reward: StepReward,
     /// AdamW weight decay.
     pub weight_decay: f64,
-    /// Weight of the per-step rewards' total variation (mean over episodes of sum |g_t|) in the
-    /// loss; 0 leaves the intermediate steps to the network.
-    pub total_variation: f64,
     /// Weight of the mark term (`step::mark_term`): per marked episode of a label, minus the log
     /// of the share of its |g| within 10 steps of the mark, a swing there counted against it,
     /// averaged over a batch's marks.
@@ -98,9 +93,7 @@ impl Default for RewardOptions {
             window: None,
             position: Position::Slow16,
             axis_token: false,
-            step_reward: StepReward::Increment,
             weight_decay: 0.1,
-            total_variation: 0.0,
             mark_weight: MARK_WEIGHT,
             ties: false,
             refit: false,
@@ -222,7 +215,6 @@ pub fn train_project_until(
             text_dim: crate::axes::EMBED_DIM,
             window: opts.window,
             position: opts.position,
-            step_reward: opts.step_reward,
             axis_token: opts.axis_token,
         },
         stride: seqs.stride,
@@ -238,7 +230,6 @@ pub fn train_project_until(
         lr: opts.lr,
         weight_decay: opts.weight_decay,
         seed: opts.seed,
-        total_variation: opts.total_variation,
         mark_weight: opts.mark_weight,
         keep_last: opts.keep_last,
     };

@@ -164,7 +164,7 @@ impl RewardModel {
         Ok(phi
             .iter()
             .map(|p| {
-                let g = self.config.net.step_reward.per_step(p);
+                let g = super::net::per_step(p);
                 let r = g.iter().sum();
                 (g, r)
             })

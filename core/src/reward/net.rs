@@ -1,7 +1,7 @@
 //! g(o_1..i, l): a small causal transformer over the strided observation history, conditioned on
 //! the axis, with a linear head read at every step. r(tau | l) = sum_i g_i (paper Eq. 3), where
-//! g_i is the step's increase of the head's value phi_i (see [`per_step`]) or, with
-//! [`StepReward::Value`], the head's value itself.
+//! g_i is the step's increase of the head's value phi_i (see [`per_step`]). The paper's form,
+//! g_i = phi_i itself, was measured and dropped (docs/notebook.md).
 //!
 //! Conditioning (one interface, two modes): in text mode the axis text's MiniLM embedding is
 //! projected to a token added to every step's input (and, with [`NetConfig::axis_token`],
@@ -52,10 +52,6 @@ pub struct NetConfig {
     /// [`Position::Sinusoid`]).
     #[serde(default)]
     pub position: Position,
-    /// What the per-step reward g_i is (models saved before this field read as
-    /// [`StepReward::Increment`]).
-    #[serde(default)]
-    pub step_reward: StepReward,
     /// Whether the axis is also a token at the head of the sequence, which every step attends to
     /// (models saved before this field have one). Without it the axis reaches each step only
     /// through its input: a step's attention then averages its own history, and a still start
@@ -66,28 +62,6 @@ pub struct NetConfig {
 
 fn yes() -> bool {
     true
-}
-
-/// How the head's value phi_i at step i becomes the step's reward g_i; r = sum_i g_i either way.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum StepReward {
-    /// g_i = phi_i - phi_(i-1): phi is a potential of the prefix and r = phi_T - phi_1, so only
-    /// the first and last step's phi are trained; the steps between follow by generalisation.
-    #[default]
-    Increment,
-    /// g_i = phi_i, r = sum_i phi_i (the paper's Eq. 3): every step's value is trained.
-    Value,
-}
-
-impl StepReward {
-    /// The per-step rewards g_1..g_T of one item from its head values phi_1..phi_T.
-    pub fn per_step(self, phi: &[f32]) -> Vec<f32> {
-        match self {
-            Self::Increment => per_step(phi),
-            Self::Value => phi.to_vec(),
-        }
-    }
 }
 
 /// The position code added to the embedded tokens: the transformer's sinusoids, (sin, cos) of
@@ -324,7 +298,7 @@ pub(super) fn position_values(code: Position, t: usize, d: usize) -> Vec<f32> {
 mod tests {
     use candle_core::{Device, Tensor};
 
-    use super::{AxisIn, Conditioning, NetConfig, Position, RewardInputs, RewardNet, StepReward, position_values};
+    use super::{AxisIn, Conditioning, NetConfig, Position, RewardInputs, RewardNet, position_values};
     use crate::nn::check::{NET_TOL, close, draw, flat, grads_match, random_params};
     use crate::nn::{CandleOps, CandleParams, Params, Tape};
     use crate::rng::Rng;
@@ -350,7 +324,6 @@ mod tests {
                 text_dim: 5,
                 window: (case % 3 == 2).then(|| rng.below(3)),
                 position: Position::Sinusoid,
-                step_reward: StepReward::Increment,
                 // Without the axis token (and no window) in a text and a heads case.
                 axis_token: !matches!(case, 1 | 3),
             };

@@ -8,7 +8,7 @@
 
 use super::data::{Comparison, CondKey, Sequences, TextTable};
 use super::model::{RewardConfig, RewardModel};
-use super::net::{AxisIn, Conditioning, RewardInputs, RewardNet, StepReward, position_values};
+use super::net::{AxisIn, Conditioning, RewardInputs, RewardNet, position_values};
 use crate::nn::{AdamSettings, AdamW, Grads, Params, Tape, parallel};
 use crate::{Error, Result};
 
@@ -65,7 +65,7 @@ impl Part {
     }
 
     /// Each item's return from the head values `phi` read at `rows`.
-    fn returns(&self, form: StepReward, phi: &[f32], rows: Rows) -> Vec<f32> {
+    fn returns(&self, phi: &[f32], rows: Rows) -> Vec<f32> {
         let mut at = 0;
         self.lens
             .iter()
@@ -73,28 +73,20 @@ impl Part {
                 let n = if rows == Rows::Ends { 2 } else { l };
                 let p = &phi[at..at + n];
                 at += n;
-                match form {
-                    StepReward::Increment => p[n - 1] - p[0],
-                    StepReward::Value => p.iter().sum(),
-                }
+                p[n - 1] - p[0]
             })
             .collect()
     }
 
     /// The gradient of the head values at `rows` from each item's return gradient `dr`.
-    fn return_grads(&self, form: StepReward, dr: &[f32], rows: Rows) -> Vec<f32> {
+    fn return_grads(&self, dr: &[f32], rows: Rows) -> Vec<f32> {
         let mut dphi = Vec::new();
         for (&l, &g) in self.lens.iter().zip(dr) {
             let n = if rows == Rows::Ends { 2 } else { l };
             let at = dphi.len();
             dphi.resize(at + n, 0.0);
-            match form {
-                StepReward::Increment => {
-                    dphi[at] -= g;
-                    dphi[at + n - 1] += g;
-                }
-                StepReward::Value => dphi[at..].fill(g),
-            }
+            dphi[at] -= g;
+            dphi[at + n - 1] += g;
         }
         dphi
     }
@@ -105,53 +97,6 @@ impl Part {
 enum Rows {
     Ends,
     All,
-}
-
-impl Rows {
-    /// The rows a return needs: the two ends for increments, every row for values.
-    fn for_return(form: StepReward) -> Self {
-        match form {
-            StepReward::Increment => Self::Ends,
-            StepReward::Value => Self::All,
-        }
-    }
-}
-
-/// The L1 norm of the per-step rewards, `weight` times the mean over items of sum |g_i| (g_i =
-/// phi_i - phi_(i-1) for increments, the total variation of phi; g_i = phi_i for values), from
-/// every token's phi (items of `lens` tokens, one after the other), and its gradient added into
-/// `dphi`.
-fn total_variation(
-    form: StepReward,
-    phi: &[f32],
-    lens: &[usize],
-    weight: f32,
-    n_items: usize,
-    dphi: &mut [f32],
-) -> f32 {
-    let scale = weight / n_items.max(1) as f32;
-    let sign = |g: f32| if g == 0.0 { 0.0 } else { scale.copysign(g) };
-    let (mut at, mut tv) = (0, 0f32);
-    for &l in lens {
-        match form {
-            StepReward::Increment => {
-                for i in at + 1..at + l {
-                    let g = phi[i] - phi[i - 1];
-                    tv += g.abs();
-                    dphi[i] += sign(g);
-                    dphi[i - 1] -= sign(g);
-                }
-            }
-            StepReward::Value => {
-                for i in at..at + l {
-                    tv += phi[i].abs();
-                    dphi[i] += sign(phi[i]);
-                }
-            }
-        }
-        at += l;
-    }
-    scale * tv
 }
 
 /// Steps either side of a mark that count as "at" it (the localisation measure's window).
@@ -169,14 +114,7 @@ const MARK_EPS: f32 = 1e-4;
 /// replaced: S_w / (S_w + O) alone (met by +/-50 swings inside the window) and |W| / (|W| + O)
 /// (a barrier at W = 0 held whatever sign training started with: held-out accuracy fell to 0.1
 /// on some axes).
-fn mark_term(
-    form: StepReward,
-    phi: &[f32],
-    lens: &[usize],
-    marks: &[(usize, usize, usize)],
-    scale: f32,
-    dphi: &mut [f32],
-) -> f32 {
+fn mark_term(phi: &[f32], lens: &[usize], marks: &[(usize, usize, usize)], scale: f32, dphi: &mut [f32]) -> f32 {
     let starts: Vec<usize> = lens
         .iter()
         .scan(0, |at, &l| {
@@ -188,14 +126,10 @@ fn mark_term(
     let mut loss = 0f32;
     for &(u, lo, hi) in marks {
         let (at, l) = (starts[u], lens[u]);
-        let first = usize::from(form == StepReward::Increment);
-        let g = |t: usize| match form {
-            StepReward::Increment => phi[at + t] - phi[at + t - 1],
-            StepReward::Value => phi[at + t],
-        };
+        let g = |t: usize| phi[at + t] - phi[at + t - 1];
         let inside = |t: usize| (lo..=hi).contains(&t);
         let (mut sw, mut w, mut o) = (0f32, 0f32, 0f32);
-        for t in first..l {
+        for t in 1..l {
             if inside(t) {
                 sw += g(t).abs();
                 w += g(t);
@@ -205,7 +139,7 @@ fn mark_term(
         }
         let (num, den) = (sw + MARK_EPS, o + 2.0 * sw - w.abs() + MARK_EPS);
         loss += scale * (den / num).ln();
-        for t in first..l {
+        for t in 1..l {
             let sg = g(t).signum();
             let d = if inside(t) { (2.0 * sg - w.signum()) / den - sg / num } else { sg / den };
             if d == 0.0 {
@@ -213,9 +147,7 @@ fn mark_term(
             }
             let d = scale * d;
             dphi[at + t] += d;
-            if form == StepReward::Increment {
-                dphi[at + t - 1] -= d;
-            }
+            dphi[at + t - 1] -= d;
         }
     }
     loss
@@ -333,8 +265,6 @@ pub struct RewardTrainer<'a> {
     net: &'a RewardNet,
     params: Params,
     adam: AdamW,
-    /// Weight of the per-step rewards' total variation in the loss (0: none).
-    tv: f32,
     /// Weight of the mark term (0: marks are not trained on).
     marks: f32,
 }
@@ -344,15 +274,7 @@ impl<'a> RewardTrainer<'a> {
     pub fn new(model: &'a RewardModel, weight_decay: f64) -> Self {
         let params = model.params().clone();
         let settings = AdamSettings { beta1: 0.9, beta2: 0.999, eps: 1e-8, weight_decay };
-        Self { net: model.net(), adam: AdamW::new(&params, settings, false), params, tv: 0.0, marks: 0.0 }
-    }
-
-    /// Adds `weight` times the per-step rewards' total variation (mean over items of sum |g_i|)
-    /// to the loss: of the potentials that rank the pairs alike, it favours those that change
-    /// where something changes and stay flat elsewhere.
-    pub fn with_total_variation(mut self, weight: f32) -> Self {
-        self.tv = weight;
-        self
+        Self { net: model.net(), adam: AdamW::new(&params, settings, false), params, marks: 0.0 }
     }
 
     /// Adds `weight` times the mean over the batch's marks of the mark term ([`mark_term`]):
@@ -371,9 +293,8 @@ impl<'a> RewardTrainer<'a> {
     /// on its tape), the loss that couples their returns, then every part's backward pass.
     pub fn loss_and_grads(&self, b: &PackedBatch) -> Result<(f32, Grads)> {
         let (net, params) = (self.net, &self.params);
-        let form = net.config().step_reward;
         let marked = self.marks > 0.0 && !b.marked.is_empty();
-        let rows = if self.tv > 0.0 || marked { Rows::All } else { Rows::for_return(form) };
+        let rows = if marked { Rows::All } else { Rows::Ends };
         let forward = parallel::map(&b.parts, &|p: &Part| -> Result<(Tape<'_>, crate::nn::Var)> {
             let mut tape = Tape::new(params, true);
             let inputs = p.inputs(&mut tape, net, p.read(rows));
@@ -381,20 +302,12 @@ impl<'a> RewardTrainer<'a> {
             Ok((tape, out))
         });
         let forward = forward.into_iter().collect::<Result<Vec<_>>>()?;
-        let r: Vec<f32> = b
-            .parts
-            .iter()
-            .zip(&forward)
-            .flat_map(|(p, (tape, out))| p.returns(form, &tape.value(*out).data, rows))
-            .collect();
+        let r: Vec<f32> =
+            b.parts.iter().zip(&forward).flat_map(|(p, (tape, out))| p.returns(&tape.value(*out).data, rows)).collect();
         let (mut loss, dr) = bt_loss(&r, &b.pairs);
-        let n_items = r.len();
         let mut dphis = Vec::with_capacity(b.parts.len());
         for (p, (tape, out)) in b.parts.iter().zip(&forward) {
-            let mut dphi = p.return_grads(form, &dr[p.first..p.first + p.lens.len()], rows);
-            if self.tv > 0.0 {
-                loss += total_variation(form, &tape.value(*out).data, &p.lens, self.tv, n_items, &mut dphi);
-            }
+            let mut dphi = p.return_grads(&dr[p.first..p.first + p.lens.len()], rows);
             if marked {
                 let end = p.first + p.lens.len();
                 let here: Vec<(usize, usize, usize)> = b
@@ -404,7 +317,7 @@ impl<'a> RewardTrainer<'a> {
                     .map(|&(u, lo, hi)| (u - p.first, lo, hi))
                     .collect();
                 let scale = self.marks / b.marked.len() as f32;
-                loss += mark_term(form, &tape.value(*out).data, &p.lens, &here, scale, &mut dphi);
+                loss += mark_term(&tape.value(*out).data, &p.lens, &here, scale, &mut dphi);
             }
             dphis.push(dphi);
         }
@@ -432,13 +345,12 @@ pub(super) fn margins(net: &RewardNet, params: &Params, b: &PackedBatch) -> Resu
 
 /// Every item's return in batch order (forward passes only, the parts on the current threads).
 fn returns(net: &RewardNet, params: &Params, b: &PackedBatch) -> Result<Vec<f32>> {
-    let form = net.config().step_reward;
-    let rows = Rows::for_return(form);
+    let rows = Rows::Ends;
     let per_part = parallel::map(&b.parts, &|p: &Part| -> Result<Vec<f32>> {
         let mut tape = Tape::new(params, false);
         let inputs = p.inputs(&mut tape, net, p.read(rows));
         let out = net.forward(&mut tape, &inputs)?;
-        Ok(p.returns(form, &tape.value(out).data, rows))
+        Ok(p.returns(&tape.value(out).data, rows))
     });
     let mut r = Vec::new();
     for pr in per_part {
@@ -481,30 +393,20 @@ pub(super) fn head_values(
 mod tests {
     use std::collections::BTreeMap;
 
-    use super::{PackedBatch, RewardTrainer, bt_loss, head_values, total_variation};
+    use super::{PackedBatch, RewardTrainer, bt_loss, head_values};
     use crate::reward::data::{Comparison, CondKey, Sequences, TextTable};
     use crate::reward::model::{RewardConfig, RewardModel};
-    use crate::reward::net::StepReward;
     use crate::reward::net::{Conditioning, NetConfig, Position};
     use crate::rng::Rng;
 
     /// A small model and random sequences of different lengths, enough rows for several parts.
     fn setup(conditioning: Conditioning) -> (RewardModel, Sequences, TextTable) {
-        setup_with(conditioning, Position::Sinusoid, StepReward::Increment)
-    }
-
-    fn setup_with(
-        conditioning: Conditioning,
-        position: Position,
-        step_reward: StepReward,
-    ) -> (RewardModel, Sequences, TextTable) {
-        setup_net(conditioning, position, step_reward, true)
+        setup_net(conditioning, Position::Sinusoid, true)
     }
 
     fn setup_net(
         conditioning: Conditioning,
         position: Position,
-        step_reward: StepReward,
         axis_token: bool,
     ) -> (RewardModel, Sequences, TextTable) {
         let (obs_dim, text_dim) = (3, 6);
@@ -538,7 +440,6 @@ mod tests {
             text_dim,
             window: None,
             position,
-            step_reward,
             axis_token,
         };
         let cfg = RewardConfig {
@@ -594,7 +495,7 @@ mod tests {
             .collect();
         nets.push(("the usual sinusoids".into(), Position::Sinusoid, true, false));
         for (what, position, axis_token, smooth) in nets {
-            let (model, mut seqs, text) = setup_net(Conditioning::Text, position, StepReward::Increment, axis_token);
+            let (model, mut seqs, text) = setup_net(Conditioning::Text, position, axis_token);
             let token: Vec<f32> = (0..seqs.width()).map(|i| 0.3 - 0.1 * i as f32).collect();
             seqs.tokens.insert("still".into(), token.repeat(100));
             let cond = CondKey::Text("fast".into());
@@ -618,7 +519,7 @@ mod tests {
     fn mark_term_value_and_gradient() {
         let phi = [0.0, 2.0, 1.0, 3.0, 7.0, 7.5];
         let mut dphi = vec![0f32; 6];
-        let loss = super::mark_term(StepReward::Increment, &phi, &[4, 2], &[(0, 1, 2)], 1.0, &mut dphi);
+        let loss = super::mark_term(&phi, &[4, 2], &[(0, 1, 2)], 1.0, &mut dphi);
         assert!((loss - (7f32 / 3.0).ln()).abs() < 1e-3, "{loss}");
         let want = [4.0 / 21.0, -2.0 / 21.0, -5.0 / 21.0, 3.0 / 21.0, 0.0, 0.0];
         for (g, w) in dphi.iter().zip(want) {
@@ -626,46 +527,22 @@ mod tests {
         }
     }
 
-    /// The L1 term of g and its gradient on two items, by hand, for both step rewards.
-    #[test]
-    fn total_variation_value_and_gradient() {
-        let phi = [0.0, 2.0, 1.0, 5.0, -5.0];
-        // Increments: items [0, 2, 1] and [5, -5], sum |g| = 2 + 1 + 10 = 13 over 2 items, weight 0.5.
-        let mut dphi = vec![0f32; 5];
-        let tv = total_variation(StepReward::Increment, &phi, &[3, 2], 0.5, 2, &mut dphi);
-        assert!((tv - 3.25).abs() < 1e-6, "{tv}");
-        assert_eq!(dphi, vec![-0.25, 0.5, -0.25, 0.25, -0.25]);
-        // Values: sum |g| = 0 + 2 + 1 + 5 + 5 = 13, the same over 2 items.
-        let mut dphi = vec![0f32; 5];
-        let tv = total_variation(StepReward::Value, &phi, &[3, 2], 0.5, 2, &mut dphi);
-        assert!((tv - 3.25).abs() < 1e-6, "{tv}");
-        assert_eq!(dphi, vec![0.0, 0.25, 0.25, 0.25, -0.25]);
-    }
-
-    /// The training step's gradient (both step rewards, with and without the L1 term, with and
-    /// without marks) against central differences of its loss, on the read-out bias and a few
+    /// The training step's gradient (with and without marks) against central differences of its loss, on the read-out bias and a few
     /// other weights.
     #[test]
     fn step_gradients_match_finite_differences() {
-        fn trainer(m: &RewardModel, tv: f32, marks: f32) -> RewardTrainer<'_> {
-            RewardTrainer::new(m, 0.0).with_total_variation(tv).with_marks(marks)
+        fn trainer(m: &RewardModel, marks: f32) -> RewardTrainer<'_> {
+            RewardTrainer::new(m, 0.0).with_marks(marks)
         }
-        let cases = [
-            (StepReward::Increment, 0.0, 0.0),
-            (StepReward::Value, 0.0, 0.0),
-            (StepReward::Value, 0.3, 0.0),
-            (StepReward::Increment, 0.0, 0.7),
-            (StepReward::Value, 0.0, 0.7),
-        ];
-        for (form, tv, marks) in cases {
-            let (model, seqs, text) = setup_with(Conditioning::Heads, Position::Sinusoid, form);
+        for marks in [0.0, 0.7] {
+            let (model, seqs, text) = setup(Conditioning::Heads);
             let mut comps = comparisons(Conditioning::Heads);
             for c in comps.iter_mut().step_by(3) {
                 c.marks = vec![(c.winner.clone(), 20, 20), (c.loser.clone(), 5, 12)];
             }
             let refs: Vec<&Comparison> = comps.iter().collect();
             let batch = PackedBatch::new(&model.config, &seqs, &refs, &text).unwrap();
-            let (_, grads) = trainer(&model, tv, marks).loss_and_grads(&batch).unwrap();
+            let (_, grads) = trainer(&model, marks).loss_and_grads(&batch).unwrap();
             let mut rng = Rng::new(5);
             for _ in 0..12 {
                 let t = rng.below(grads.len());
@@ -675,16 +552,13 @@ mod tests {
                     m.values_mut()[t][k] += delta;
                     let mut shifted = RewardModel::new(model.config.clone(), 0).unwrap();
                     shifted.set_params(&m).unwrap();
-                    trainer(&shifted, tv, marks).loss_and_grads(&batch).unwrap().0
+                    trainer(&shifted, marks).loss_and_grads(&batch).unwrap().0
                 };
                 // Small enough not to cross a ReLU's kink on these sums over every step.
                 let h = 1e-3;
                 let fd = (loss_at(h) - loss_at(-h)) / (2.0 * h);
                 let g = grads[t][k];
-                assert!(
-                    (fd - g).abs() < 2e-3 + 0.05 * g.abs(),
-                    "{form:?} tv {tv} marks {marks}: weight {t}[{k}]: {g} vs {fd}"
-                );
+                assert!((fd - g).abs() < 2e-3 + 0.05 * g.abs(), "marks {marks}: weight {t}[{k}]: {g} vs {fd}");
             }
         }
     }
@@ -711,15 +585,11 @@ mod tests {
     }
 
     /// A batch of several parts gives the same loss and gradients, bit for bit, on 1, 2, 3, 4
-    /// and 8 threads, in both conditioning modes and both step rewards.
+    /// and 8 threads, in both conditioning modes.
     #[test]
     fn the_result_does_not_depend_on_the_thread_count() {
-        for (conditioning, form) in [
-            (Conditioning::Text, StepReward::Increment),
-            (Conditioning::Heads, StepReward::Increment),
-            (Conditioning::Text, StepReward::Value),
-        ] {
-            let (model, seqs, text) = setup_with(conditioning, Position::Sinusoid, form);
+        for conditioning in [Conditioning::Text, Conditioning::Heads] {
+            let (model, seqs, text) = setup(conditioning);
             let comps = comparisons(conditioning);
             let refs: Vec<&Comparison> = comps.iter().collect();
             let batch = PackedBatch::new(&model.config, &seqs, &refs, &text).unwrap();
@@ -739,12 +609,11 @@ mod tests {
     }
 
     /// The returns training reads (phi at two rows per item or at all of them, items packed into
-    /// parts) equal the per-step curves scoring reads, summed: phi_T - phi_1 for increments,
-    /// the sum of phi for values.
+    /// parts) equal the per-step curves scoring reads, summed: phi_T - phi_1.
     #[test]
     fn training_returns_equal_the_scored_curves() {
-        for form in [StepReward::Increment, StepReward::Value] {
-            let (model, seqs, text) = setup_with(Conditioning::Text, Position::Sinusoid, form);
+        {
+            let (model, seqs, text) = setup(Conditioning::Text);
             let comps = comparisons(Conditioning::Text);
             let refs: Vec<&Comparison> = comps.iter().collect();
             let batch = PackedBatch::new(&model.config, &seqs, &refs, &text).unwrap();
@@ -752,13 +621,10 @@ mod tests {
             for (c, m) in comps.iter().zip(margins) {
                 let curves = model.curves(&seqs, &[&c.winner, &c.loser], &c.cond, &text).unwrap();
                 let phi = head_values(&model, &seqs, &[(c.winner.as_str(), &c.cond)], &text).unwrap().remove(0);
-                let want = match form {
-                    StepReward::Increment => phi[phi.len() - 1] - phi[0],
-                    StepReward::Value => phi.iter().sum(),
-                };
-                assert!((curves[0].1 - want).abs() < 1e-4, "{form:?}: curve sum {} vs {want}", curves[0].1);
+                let want = phi[phi.len() - 1] - phi[0];
+                assert!((curves[0].1 - want).abs() < 1e-4, "curve sum {} vs {want}", curves[0].1);
                 let d = curves[0].1 - curves[1].1;
-                assert!((d - m).abs() < 1e-4, "{form:?}: {d} vs {m}");
+                assert!((d - m).abs() < 1e-4, "{d} vs {m}");
             }
         }
     }
@@ -796,7 +662,6 @@ mod tests {
             lr: 1e39,
             weight_decay: 0.0,
             seed: 1,
-            total_variation: 0.0,
             mark_weight: 0.0,
             keep_last: false,
         };

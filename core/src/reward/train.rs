@@ -15,8 +15,6 @@ pub struct TrainSettings {
     pub lr: f64,
     pub weight_decay: f64,
     pub seed: u64,
-    /// Weight of the per-step rewards' total variation in the loss (0: none).
-    pub total_variation: f64,
     /// Weight of the mark term in the loss (0: marks are not trained on).
     pub mark_weight: f64,
     /// Keep the last epoch's weights instead of the best by validation accuracy (with no
@@ -104,9 +102,7 @@ pub fn train(
     progress: &mut dyn FnMut(&EpochReport) -> bool,
 ) -> Result<TrainOutcome> {
     let _span = tracing::info_span!("reward_train", comparisons = labels.train.len(), seed = s.seed).entered();
-    let mut trainer = RewardTrainer::new(model, s.weight_decay)
-        .with_total_variation(s.total_variation as f32)
-        .with_marks(s.mark_weight as f32);
+    let mut trainer = RewardTrainer::new(model, s.weight_decay).with_marks(s.mark_weight as f32);
     let mut rng = Rng::derive(s.seed, 0x7EA1_0000);
     let mut order: Vec<usize> = (0..labels.train.len()).collect();
     let mut reports = Vec::new();

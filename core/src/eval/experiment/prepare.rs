@@ -107,7 +107,10 @@ pub fn labelled_project(
             Labels::Single { match_comparisons: false } => (true, spec.pairs),
             _ => (false, spec.pairs),
         };
-        let mut oracle = Oracle::new(task, OracleConfig { single, mistake_rate: 0.0, seed: spec.seed, marks: 0.0 });
+        let mut oracle = Oracle::new(
+            task,
+            OracleConfig { single, mistake_rate: 0.0, seed: spec.seed, marks: 0.0, descriptive: false },
+        );
         let pool: Vec<String> = episodes.iter().map(|e| e.meta.id.clone()).collect();
         annotate(&project, &pool, &mut oracle, n, spec.seed)?;
         let cache = confirm_axes(&project, &encoder()?)?;
