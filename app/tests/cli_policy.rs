@@ -71,17 +71,6 @@ fn policy_train_and_eval_commands() {
     assert!(cfg.net.grip_timer);
     assert_eq!(!cfg.norm.obs_range.is_empty(), file.policy.clamp_inputs);
 
-    // Dropout: trains, is recorded, and a rate outside [0, 0.9) is refused.
-    let mut drop = small_opts(10);
-    drop.id = Some("fpl-drop".into());
-    drop.train.dropout = 0.1;
-    policy::train(&root, "fpl", &drop).unwrap();
-    let json = std::fs::read_to_string(fpl_core::policy::policy_dir(&root, "fpl-drop").join("training.json")).unwrap();
-    assert!((serde_json::from_str::<fpl_core::policy::PolicyTraining>(&json).unwrap().dropout - 0.1).abs() < 1e-6);
-    drop.train.dropout = 0.95;
-    let err = policy::train(&root, "fpl", &drop).unwrap_err().to_string();
-    assert!(err.contains("dropout 0.95"), "{err}");
-
     // Grip timer and clamped inputs: recorded in the policy's config (the clock input is the
     // timer; the range covers every frame value, the data's extremes inside it), and the policy
     // runs in the simulator.
@@ -121,9 +110,6 @@ fn policy_train_and_eval_commands() {
     let loaded = fpl_core::policy::folder::load(&root, "fpl-tf").unwrap();
     assert!(matches!(loaded.config.net.arch, fpl_core::policy::Arch::Transformer(_)), "{:?}", loaded.config.net);
     policy::eval(&root, "fpl-tf", TaskKind::BimodalSquare, 1, &policy::EvalArgs::default()).unwrap();
-    tf.train.dropout = 0.1;
-    let err = policy::train(&root, "fpl", &tf).unwrap_err().to_string();
-    assert!(err.contains("the transformer network takes none"), "{err}");
 
     // Checkpoint selection: the second half's checkpoints are scored by real rollouts at the
     // task's evaluation target and the record says which one was kept.

@@ -7,7 +7,7 @@ use candle_core::{Device, Tensor, Var as CandleVar};
 
 use super::{
     Add, Attention, AttnMask, Buf, CandleParams, Columns, Concat, Dot, Embedding, FilmGelu, Gelu, Layer, LayerNorm,
-    Linear, Mask, Ops, Params, Position, Relu, Reshape, Rows, SinCos, Stack, Tape,
+    Linear, Ops, Params, Position, Relu, Reshape, Rows, SinCos, Stack, Tape,
 };
 use crate::rng::Rng;
 
@@ -161,11 +161,6 @@ fn every_layer_matches_candle_autograd() {
         let c = Buf::new(draw(&mut rng, rows * 3), 3);
         compare(&format!("concat {case}"), &Params::new(), &[x.clone(), u.clone(), c], &mut rng, &|run| {
             run(&Concat, &[0, 1, 2]);
-        });
-        // Mask (dropout).
-        let mask: Vec<f32> = (0..rows * a).map(|_| if rng.unit() < 0.3 { 0.0 } else { 1.4 }).collect();
-        compare(&format!("mask {case}"), &Params::new(), std::slice::from_ref(&x), &mut rng, &|run| {
-            run(&Mask { mask: mask.clone() }, &[0]);
         });
         // Add, Columns and Reshape.
         compare(

@@ -1,5 +1,5 @@
 //! Training batches of the policy: each sample's random draws (which sample, the hand
-//! perturbation, the flow time, the chunk's noise, the conditioning noise) and the dropout mask.
+//! perturbation, the flow time, the chunk's noise, the conditioning noise).
 //!
 //! A row always takes the same number of random words, so a batch's words are drawn in one
 //! serial pass and its rows are then built from them in parts on any number of threads: the
@@ -18,21 +18,9 @@ pub(crate) struct Batch {
     pub t: Vec<f32>,
     pub z: Vec<f32>,
     pub w: Vec<f32>,
-    /// Dropout multipliers (0 or 1 / (1 - p)) of the trunk's hidden units, per row the first
-    /// layer's then each block's; empty: no dropout.
-    pub drop: Vec<f32>,
 }
 
 impl Batch {
-    /// The dropout multipliers of trunk layer `layer` (rows x w), None without dropout.
-    pub fn layer_mask(&self, layer: usize, w: usize) -> Option<Vec<f32>> {
-        if self.drop.is_empty() {
-            return None;
-        }
-        let per_row = self.drop.len() / self.rows.max(1);
-        Some(self.drop.chunks_exact(per_row).flat_map(|m| &m[layer * w..(layer + 1) * w]).copied().collect())
-    }
-
     /// Rows `lo..hi` as a batch of their own.
     pub fn rows(&self, lo: usize, hi: usize) -> Self {
         let per = |v: &[f32]| {
@@ -47,24 +35,8 @@ impl Batch {
             t: self.t[lo..hi].to_vec(),
             z: per(&self.z),
             w: self.w[lo..hi].to_vec(),
-            drop: per(&self.drop),
         }
     }
-}
-
-/// `n` inverted-dropout multipliers: 0 with probability `p` (in [0, 1), checked by `train`),
-/// else 1 / (1 - p). Four draws per random word (16 bits each), so a mask of a whole batch costs
-/// little next to the step.
-pub(super) fn dropout_mask(rng: &mut Rng, n: usize, p: f32) -> Vec<f32> {
-    let keep = 1.0 / (1.0 - p);
-    let cut = (f64::from(p) * 65536.0) as u64;
-    let mut out = Vec::with_capacity(n + 3);
-    while out.len() < n {
-        let r = rng.next_u64();
-        out.extend((0..4).map(|k| if (r >> (16 * k)) & 0xFFFF < cut { 0.0 } else { keep }));
-    }
-    out.truncate(n);
-    out
 }
 
 /// Where training samples come from and how they are perturbed.
@@ -74,30 +46,20 @@ pub(super) struct Sampler<'a> {
     pub hand_noise_m: f32,
     /// Half-width of the conditioning noise.
     pub cond_noise: f32,
-    /// Dropout rate of the trunk's hidden units.
-    pub dropout: f32,
     pub action_dim: usize,
-    /// Hidden units per row that dropout covers (the first layer's and every block's).
-    pub drop_width: usize,
 }
 
 /// A batch's random words, drawn by [`Sampler::draw`].
 pub(super) struct Draw<'a> {
     sampler: &'a Sampler<'a>,
     words: Vec<u64>,
-    mask: Vec<f32>,
     per_row: usize,
 }
 
 impl Draw<'_> {
     /// Rows `lo..hi` of the batch.
     pub fn rows(&self, lo: usize, hi: usize) -> Batch {
-        let s = self.sampler;
-        let mut b = s.build(&self.words[lo * self.per_row..hi * self.per_row], hi - lo);
-        if !self.mask.is_empty() {
-            b.drop = self.mask[lo * s.drop_width..hi * s.drop_width].to_vec();
-        }
-        b
+        self.sampler.build(&self.words[lo * self.per_row..hi * self.per_row], hi - lo)
     }
 
     /// The sum of the batch's sample weights, in row order (what the rows' `w` add up to).
@@ -133,15 +95,12 @@ impl Sampler<'_> {
         2 + hand + 2 * self.data.chunk_width + self.data.cond_dim
     }
 
-    /// The random words of the next batch of `rows` samples: every row's, in row order, then the
-    /// dropout mask's. Its rows are built from them by [`Draw::rows`], in any pieces (each
+    /// The random words of the next batch of `rows` samples, every row's in row order. Its rows are built from them by [`Draw::rows`], in any pieces (each
     /// part on a thread of its own), with the same samples.
     pub fn draw(&self, rng: &mut Rng, rows: usize) -> Draw<'_> {
         let per_row = self.words_per_row();
         let words: Vec<u64> = (0..rows * per_row).map(|_| rng.next_u64()).collect();
-        let mask =
-            if self.dropout > 0.0 { dropout_mask(rng, rows * self.drop_width, self.dropout) } else { Vec::new() };
-        Draw { sampler: self, words, mask, per_row }
+        Draw { sampler: self, words, per_row }
     }
 
     /// `rows` samples from their words (`words_per_row` each, in order).
@@ -156,7 +115,6 @@ impl Sampler<'_> {
             t: Vec::with_capacity(rows),
             z: Vec::with_capacity(rows * kd),
             w: Vec::with_capacity(rows),
-            drop: Vec::new(),
         };
         let mut words = Words(words.iter());
         for _ in 0..rows {
@@ -283,19 +241,12 @@ mod tests {
 
     /// A batch drawn in two parts is the batch drawn whole, and both are the samples of drawing
     /// sample by sample from the generator (index, hand offset, time, chunk noise, conditioning
-    /// noise), bit for bit; the dropout mask is drawn after the rows.
+    /// noise), bit for bit.
     #[test]
     fn parts_and_whole_match_drawing_sample_by_sample() {
         let data = data(50);
-        let s = PolicyTrainSettings { dropout: 0.25, ..Default::default() };
-        let sampler = Sampler {
-            data: &data,
-            hand_noise_m: s.hand_noise_m,
-            cond_noise: s.cond_noise,
-            dropout: s.dropout,
-            action_dim: 4,
-            drop_width: 8,
-        };
+        let s = PolicyTrainSettings::default();
+        let sampler = Sampler { data: &data, hand_noise_m: s.hand_noise_m, cond_noise: s.cond_noise, action_dim: 4 };
         let rows = 37;
         let (mut r1, mut r2) = (Rng::new(9), Rng::new(9));
         let whole = [sampler.draw(&mut r1, rows).rows(0, rows)];
@@ -313,7 +264,6 @@ mod tests {
             ("t", |b| &b.t),
             ("z", |b| &b.z),
             ("w", |b| &b.w),
-            ("drop", |b| &b.drop),
         ] {
             assert_eq!(f(w), &glue(f), "{name}");
         }
@@ -340,7 +290,6 @@ mod tests {
             );
         }
         assert_eq!((&w.obs, &w.xt, &w.target, &w.t, &w.z), (&obs, &xt, &target, &t, &z));
-        assert_eq!(w.drop, super::dropout_mask(&mut rng, rows * 8, 0.25));
         assert_eq!(r1.next_u64(), rng.next_u64(), "the batch took exactly its words");
     }
 }

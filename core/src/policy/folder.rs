@@ -17,9 +17,6 @@ pub struct PolicyTraining {
     pub lr: f64,
     pub seed: u64,
     pub cond_noise: f32,
-    /// Dropout rate of the trunk's hidden units during training.
-    #[serde(default)]
-    pub dropout: f32,
     /// The network (`mlp` or `transformer`; its sizes are in config.json).
     #[serde(default)]
     pub net: String,

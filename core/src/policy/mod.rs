@@ -276,7 +276,6 @@ pub fn train_scored(
         lr: s.lr,
         seed: s.seed,
         cond_noise: s.cond_noise,
-        dropout: s.dropout,
         net: opts.arch.name().to_owned(),
         settings: opts.settings.clone(),
         n_episodes: recipe.episodes.len(),

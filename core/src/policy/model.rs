@@ -268,7 +268,7 @@ impl FlowPolicy {
             obs: tape.input(obs.repeat(rows), obs.len()),
             z: (cfg.cond_dim > 0).then(|| tape.input(zs.concat(), cfg.cond_dim)),
         };
-        let out = self.net.forward(&mut tape, &inputs, &|_| None)?;
+        let out = self.net.forward(&mut tape, &inputs)?;
         Ok(tape.value(out).data.clone())
     }
 
@@ -291,7 +291,7 @@ impl FlowPolicy {
             obs: obs.clone(),
             z: z.filter(|_| self.config.net.cond_dim > 0).cloned(),
         };
-        self.net.forward(&mut CandleOps { params: &vars }, &inputs, &|_| None)
+        self.net.forward(&mut CandleOps { params: &vars }, &inputs)
     }
 
     /// Samples one action chunk for the latest `config.net.frames_needed()` observation frames

@@ -19,7 +19,7 @@ use serde::{Deserialize, Serialize};
 
 use super::transformer::{FlowTransformer, TransformerConfig};
 use crate::Result;
-use crate::nn::{Concat, FilmGelu, Gelu, Linear, Mask, Ops, Params, SinCos};
+use crate::nn::{Concat, FilmGelu, Gelu, Linear, Ops, Params, SinCos};
 
 /// Architecture sizes.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -107,16 +107,10 @@ impl PolicyNet {
         }
     }
 
-    /// The network's output (the clean action chunk; the flow's velocity is (x_t - chunk) / t); `drop(k)` is
-    /// the MLP's dropout mask of trunk layer k (the transformer has none).
-    pub fn forward<O: Ops>(
-        &self,
-        o: &mut O,
-        i: &FlowInputs<O::V>,
-        drop: &dyn Fn(usize) -> Option<Vec<f32>>,
-    ) -> Result<O::V> {
+    /// The network's output: the clean action chunk (the flow's velocity is (x_t - chunk) / t).
+    pub fn forward<O: Ops>(&self, o: &mut O, i: &FlowInputs<O::V>) -> Result<O::V> {
         match self {
-            Self::Mlp(net) => net.forward(o, i, drop),
+            Self::Mlp(net) => net.forward(o, i),
             Self::Transformer(net) => net.forward(o, i, i.rows),
         }
     }
@@ -127,11 +121,6 @@ impl PolicyNet {
             Self::Mlp(net) => Some(net),
             Self::Transformer(_) => None,
         }
-    }
-
-    /// Hidden units per row that dropout covers (0: the network takes no dropout).
-    pub fn dropout_width(&self) -> usize {
-        self.mlp().map_or(0, |n| n.width() * (n.layers.blocks.len() + 1))
     }
 }
 
@@ -190,14 +179,8 @@ impl FlowNet {
         self.layers.input.n_out
     }
 
-    /// The network's output (the clean action chunk; the flow's velocity is (x_t - chunk) / t). `drop(k)` gives
-    /// the dropout mask of trunk layer k (0: the first layer, k: block k - 1), None for none.
-    pub fn forward<O: Ops>(
-        &self,
-        o: &mut O,
-        i: &FlowInputs<O::V>,
-        drop: &dyn Fn(usize) -> Option<Vec<f32>>,
-    ) -> Result<O::V> {
+    /// The network's output: the clean action chunk (the flow's velocity is (x_t - chunk) / t).
+    pub fn forward<O: Ops>(&self, o: &mut O, i: &FlowInputs<O::V>) -> Result<O::V> {
         let l = &self.layers;
         let temb = o.apply(self.time.clone(), &[&i.t])?;
         let ctx_in = match &i.z {
@@ -212,15 +195,9 @@ impl FlowNet {
         let in0 = o.apply(Concat, &[&i.x, &ctx_in])?;
         let h = o.apply(l.input, &[&in0])?;
         let mut h = o.apply(Gelu, &[&h])?;
-        let masked = |o: &mut O, h: O::V, k: usize| match drop(k) {
-            Some(mask) => o.apply(Mask { mask }, &[&h]),
-            None => Ok(h),
-        };
-        h = masked(o, h, 0)?;
         for (k, block) in l.blocks.iter().enumerate() {
             let u = o.apply(*block, &[&h])?;
             h = o.apply(FilmGelu { k }, &[&u, &film])?;
-            h = masked(o, h, k + 1)?;
         }
         o.apply(l.out, &[&h])
     }
@@ -237,7 +214,7 @@ mod tests {
     use crate::rng::Rng;
 
     /// The policy networks over random small configurations (the MLP with and without
-    /// conditioning and dropout, the transformer with one and two layers): output and every
+    /// conditioning, the transformer with one and two layers): output and every
     /// gradient equal candle's.
     #[test]
     fn the_flow_policy_matches_candle_autograd() {
@@ -268,11 +245,11 @@ mod tests {
             random_params(&mut p, &mut rng);
             let rows = 1 + rng.below(8);
             let ow = cfg.obs_width();
-            let with_drop = case % 2 == 1;
-            let masks: Vec<Vec<f32>> = (0..=cfg.n_blocks)
-                .map(|_| (0..rows * cfg.width).map(|_| if rng.unit() < 0.25 { 0.0 } else { 1.0 / 0.75 }).collect())
-                .collect();
-            let drop = |k: usize| with_drop.then(|| masks[k].clone());
+            // The cases were drawn with a dropout mask per trunk layer (dropout is gone); those
+            // draws stay, so the cases stay the ones this test has always run.
+            for _ in 0..(cfg.n_blocks + 1) * rows * cfg.width {
+                rng.unit();
+            }
             let x = draw(&mut rng, rows * cfg.chunk_dim());
             let t: Vec<f32> = (0..rows).map(|_| rng.unit() as f32).collect();
             let obs = draw(&mut rng, rows * ow);
@@ -287,7 +264,7 @@ mod tests {
                 obs: tape.input(obs.clone(), ow),
                 z: (cfg.cond_dim > 0).then(|| tape.input(z.clone(), cfg.cond_dim)),
             };
-            let out = net.forward(&mut tape, &inputs, &drop).expect("tape");
+            let out = net.forward(&mut tape, &inputs).expect("tape");
             let y = tape.value(out).data.clone();
             let grads = tape.backward(out, r.clone());
             // candle.
@@ -300,7 +277,7 @@ mod tests {
                 obs: tt(&obs, ow),
                 z: (cfg.cond_dim > 0).then(|| tt(&z, cfg.cond_dim)),
             };
-            let yc = net.forward(&mut CandleOps { params: &cp }, &inputs, &drop).expect("candle");
+            let yc = net.forward(&mut CandleOps { params: &cp }, &inputs).expect("candle");
             close(&y, &flat(&yc), NET_TOL, &format!("policy {case}: output"));
             let loss = (yc * tt(&r, cfg.chunk_dim())).and_then(|p| p.sum_all()).expect("loss");
             let store = loss.backward().expect("backward");

@@ -28,9 +28,6 @@ pub struct PolicyTrainSettings {
     /// offset, and the chunk's targets stay where the demo went, so the policy learns to steer
     /// back onto the demonstrated path from where its own imprecision leaves it (0: off).
     pub hand_noise_m: f32,
-    /// Dropout rate of the trunk's hidden units (the first layer and every FiLM block) during
-    /// training; inverted scaling, so inference uses the network as it is (0: off).
-    pub dropout: f32,
 }
 
 impl Default for PolicyTrainSettings {
@@ -44,7 +41,6 @@ impl Default for PolicyTrainSettings {
             seed: 0,
             cond_noise: 0.2,
             hand_noise_m: 0.007,
-            dropout: 0.0,
         }
     }
 }
@@ -104,9 +100,6 @@ pub fn train(
     if data.n == 0 {
         return Err(Error::Invalid("no training samples".into()));
     }
-    if !(0.0..0.9).contains(&s.dropout) {
-        return Err(Error::Invalid(format!("dropout {}: give a rate in [0, 0.9)", s.dropout)));
-    }
     let mut diverged = false;
     let initial = policy.params();
     let mut params = (*policy.params()).clone();
@@ -114,17 +107,7 @@ pub fn train(
     let mut rng = Rng::derive(s.seed, 0xF10F_7A1E);
     let b = s.batch.max(1);
     let cfg = &policy.config.net;
-    let sampler = Sampler {
-        data,
-        hand_noise_m: s.hand_noise_m,
-        cond_noise: s.cond_noise,
-        dropout: s.dropout,
-        action_dim: cfg.action_dim,
-        drop_width: policy.net().dropout_width(),
-    };
-    if s.dropout > 0.0 && sampler.drop_width == 0 {
-        return Err(Error::Invalid(format!("dropout {}: the {} network takes none", s.dropout, cfg.arch.name())));
-    }
+    let sampler = Sampler { data, hand_noise_m: s.hand_noise_m, cond_noise: s.cond_noise, action_dim: cfg.action_dim };
     let mut losses = Vec::new();
     let (mut acc, mut acc_n) = (0f64, 0usize);
     let mut stopped = None;
@@ -277,8 +260,7 @@ fn forward_batch(net: &PolicyNet, tape: &mut Tape<'_>, b: &Batch) -> Result<(cra
         obs: tape.input(b.obs.clone(), ow),
         z: (kd > 0).then(|| tape.input(b.z.clone(), kd)),
     };
-    let width = net.mlp().map_or(0, super::net::FlowNet::width);
-    Ok((net.forward(tape, &inputs, &|k| b.layer_mask(k, width))?, cw))
+    Ok((net.forward(tape, &inputs)?, cw))
 }
 
 /// The training step's loss on one given batch (row-major obs, x_t, target, t, z, w as in
@@ -300,7 +282,6 @@ pub fn one_step_losses(
         t: t.to_vec(),
         z: z.to_vec(),
         w: w.to_vec(),
-        drop: Vec::new(),
     };
     let wsum = b.w.iter().sum::<f32>();
     let mut params = (*policy.params()).clone();
@@ -319,7 +300,6 @@ mod tests {
     use super::{Batch, Checkpoints, PolicyTrainSettings, adam_settings, loss_and_grads, part_loss_and_grads, train};
     use crate::data::TaskKind;
     use crate::nn::{AdamSettings, AdamW, CandleParams, Params};
-    use crate::policy::batch::dropout_mask;
     use crate::policy::{FlowNetConfig, FlowPolicy, Normalizer, PolicyConfig, PolicyData};
     use crate::rng::Rng;
 
@@ -387,7 +367,6 @@ mod tests {
             t: (0..rows).map(|r| 0.05 + 0.9 * r as f32 / rows as f32).collect(),
             z: draw(rows * kd),
             w,
-            drop: Vec::new(),
         }
     }
 
@@ -420,9 +399,8 @@ mod tests {
             obs: t(&b.obs, 10),
             z: (kd > 0).then(|| t(&b.z, kd)),
         };
-        let mask_width = policy.config.net.width;
         let mut ops = crate::nn::CandleOps { params: vars };
-        let out = policy.net().forward(&mut ops, &inputs, &|k| b.layer_mask(k, mask_width)).unwrap();
+        let out = policy.net().forward(&mut ops, &inputs).unwrap();
         let wt = Tensor::from_slice(&b.w, b.rows, &dev).unwrap();
         let wsum: f32 = b.w.iter().sum();
         let per_sample = (out - t(&b.target, 12)).unwrap().sqr().unwrap().mean(1).unwrap();
@@ -527,18 +505,16 @@ mod tests {
     }
 
     /// A seeded run gives the same weights, bit for bit, on 1, 2, 3 and 4 threads (a batch of
-    /// 300 rows: three parts, the last one short), for the MLP with dropout and the conditioning
-    /// noise on, and for the transformer.
+    /// 300 rows: three parts, the last one short), for the MLP with the conditioning noise on,
+    /// and for the transformer.
     #[test]
     fn weights_are_bit_identical_on_any_number_of_threads() {
-        for (name, make, dropout) in
-            [("mlp", (|| small_policy(2)) as fn() -> FlowPolicy, 0.2), ("transformer", small_transformer, 0.0)]
-        {
+        for (name, make) in [("mlp", (|| small_policy(2)) as fn() -> FlowPolicy), ("transformer", small_transformer)] {
             let mut runs = Vec::new();
             for threads in [1, 2, 3, 4] {
                 let policy = make();
                 let data = data(&policy, 400, 2);
-                let s = PolicyTrainSettings { steps: 4, batch: 300, warmup: 2, dropout, ..Default::default() };
+                let s = PolicyTrainSettings { steps: 4, batch: 300, warmup: 2, ..Default::default() };
                 let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
                 pool.install(|| train(&policy, &data, &s, &mut |_| true, None, None)).unwrap();
                 runs.push((threads, weights(&policy)));
@@ -598,57 +574,13 @@ mod tests {
         }
     }
 
-    /// With a dropout mask the gradients are those of the masked network: central differences of
-    /// the loss (step 0.01) agree with the backward pass, and a mask of ones changes nothing.
-    #[test]
-    fn dropout_gradients_match_finite_differences() {
-        let policy = small_policy(2);
-        let mut params: Params = (*policy.params()).clone();
-        let net = policy.net();
-        let mut b = batch(8, 2);
-        let wsum: f32 = b.w.iter().sum();
-        let (l_plain, g_plain) = part_loss_and_grads(net, &params, &b, wsum).unwrap();
-        b.drop = vec![1.0; 8 * 16 * 3];
-        let (l_ones, g_ones) = part_loss_and_grads(net, &params, &b, wsum).unwrap();
-        assert!((l_plain - l_ones).abs() <= 1e-7 * l_plain.abs());
-        for (a, x) in g_plain.iter().zip(&g_ones) {
-            close(x, a, 1e-6, "mask of ones");
-        }
-        b.drop = dropout_mask(&mut Rng::new(4), 8 * 16 * 3, 0.3);
-        assert!(b.drop.contains(&0.0) && b.drop.iter().any(|&m| m > 1.0));
-        let (l_drop, grads) = part_loss_and_grads(net, &params, &b, wsum).unwrap();
-        assert!((l_drop - l_plain).abs() > 1e-4, "the mask changed nothing");
-        // A few weights of the first layer, the blocks, the FiLM layer (which reaches the loss
-        // only through the masked units) and the context encoder.
-        let n = net.mlp().unwrap().layers();
-        for (layer, i) in [(n.input, 7), (n.blocks[0], 40), (n.blocks[1], 3), (n.film, 11), (n.ctx1, 5)] {
-            let h = 1e-2f32;
-            let w0 = params.get(layer.w)[i];
-            params.get_mut(layer.w)[i] = w0 + h;
-            let up = part_loss_and_grads(net, &params, &b, wsum).unwrap().0;
-            params.get_mut(layer.w)[i] = w0 - h;
-            let down = part_loss_and_grads(net, &params, &b, wsum).unwrap().0;
-            params.get_mut(layer.w)[i] = w0;
-            let numeric = (up - down) / (2.0 * h);
-            let analytic = grads[layer.w.index()][i];
-            assert!(
-                (numeric - analytic).abs() <= 2e-3 + 0.02 * analytic.abs(),
-                "weight {i} of a layer: numeric {numeric} vs analytic {analytic}"
-            );
-        }
-    }
-
-    /// The training step computes candle's output, loss and gradients (with and without a
-    /// dropout mask), its AdamW update is candle's `AdamW::step`, and the forward pass after the
+    /// The training step computes candle's output, loss and gradients, its AdamW update is candle's `AdamW::step`, and the forward pass after the
     /// step is candle's.
     #[test]
     fn step_matches_candle_autograd_and_adamw() {
-        for (kd, dropout) in [(0, false), (2, false), (2, true)] {
+        for kd in [0, 2] {
             let policy = small_policy(kd);
-            let mut b = batch(7, kd);
-            if dropout {
-                b.drop = dropout_mask(&mut Rng::new(8), 7 * 16 * 3, 0.25);
-            }
+            let b = batch(7, kd);
             let mut params: Params = (*policy.params()).clone();
             let wsum: f32 = b.w.iter().sum();
             let (fl, grads) = part_loss_and_grads(policy.net(), &params, &b, wsum).unwrap();
@@ -673,20 +605,18 @@ mod tests {
             for ((var, ours), spec) in vars.vars().iter().zip(params.values()).zip(params.specs()) {
                 close(ours, &flat(var.as_tensor()), 1e-5, &spec.name);
             }
-            if !dropout {
-                policy.set_params(params);
-                let dev = Device::Cpu;
-                let t = |v: &[f32], w: usize| Tensor::from_slice(v, (7, w), &dev).unwrap();
-                let z = (kd > 0).then(|| t(&b.z, kd));
-                let reference = flat(&policy.output(&t(&b.xt, 12), &t(&b.t, 1), &t(&b.obs, 10), z.as_ref()).unwrap());
-                let ours: Vec<f32> = (0..7)
-                    .flat_map(|r| {
-                        let row = |v: &[f32], w: usize| v[r * w..(r + 1) * w].to_vec();
-                        policy.output_fast(&row(&b.xt, 12), b.t[r], &row(&b.obs, 10), &row(&b.z, kd)).unwrap()
-                    })
-                    .collect();
-                close(&ours, &reference, 1e-5, "output after one step");
-            }
+            policy.set_params(params);
+            let dev = Device::Cpu;
+            let t = |v: &[f32], w: usize| Tensor::from_slice(v, (7, w), &dev).unwrap();
+            let z = (kd > 0).then(|| t(&b.z, kd));
+            let reference = flat(&policy.output(&t(&b.xt, 12), &t(&b.t, 1), &t(&b.obs, 10), z.as_ref()).unwrap());
+            let ours: Vec<f32> = (0..7)
+                .flat_map(|r| {
+                    let row = |v: &[f32], w: usize| v[r * w..(r + 1) * w].to_vec();
+                    policy.output_fast(&row(&b.xt, 12), b.t[r], &row(&b.obs, 10), &row(&b.z, kd)).unwrap()
+                })
+                .collect();
+            close(&ours, &reference, 1e-5, "output after one step");
         }
     }
 

@@ -612,20 +612,18 @@ mod tests {
     /// parts) equal the per-step curves scoring reads, summed: phi_T - phi_1.
     #[test]
     fn training_returns_equal_the_scored_curves() {
-        {
-            let (model, seqs, text) = setup(Conditioning::Text);
-            let comps = comparisons(Conditioning::Text);
-            let refs: Vec<&Comparison> = comps.iter().collect();
-            let batch = PackedBatch::new(&model.config, &seqs, &refs, &text).unwrap();
-            let margins = RewardTrainer::new(&model, 0.0).margins(&batch).unwrap();
-            for (c, m) in comps.iter().zip(margins) {
-                let curves = model.curves(&seqs, &[&c.winner, &c.loser], &c.cond, &text).unwrap();
-                let phi = head_values(&model, &seqs, &[(c.winner.as_str(), &c.cond)], &text).unwrap().remove(0);
-                let want = phi[phi.len() - 1] - phi[0];
-                assert!((curves[0].1 - want).abs() < 1e-4, "curve sum {} vs {want}", curves[0].1);
-                let d = curves[0].1 - curves[1].1;
-                assert!((d - m).abs() < 1e-4, "{d} vs {m}");
-            }
+        let (model, seqs, text) = setup(Conditioning::Text);
+        let comps = comparisons(Conditioning::Text);
+        let refs: Vec<&Comparison> = comps.iter().collect();
+        let batch = PackedBatch::new(&model.config, &seqs, &refs, &text).unwrap();
+        let margins = RewardTrainer::new(&model, 0.0).margins(&batch).unwrap();
+        for (c, m) in comps.iter().zip(margins) {
+            let curves = model.curves(&seqs, &[&c.winner, &c.loser], &c.cond, &text).unwrap();
+            let phi = head_values(&model, &seqs, &[(c.winner.as_str(), &c.cond)], &text).unwrap().remove(0);
+            let want = phi[phi.len() - 1] - phi[0];
+            assert!((curves[0].1 - want).abs() < 1e-4, "curve sum {} vs {want}", curves[0].1);
+            let d = curves[0].1 - curves[1].1;
+            assert!((d - m).abs() < 1e-4, "{d} vs {m}");
         }
     }
 

@@ -50,9 +50,6 @@ pub enum PolicyCommand {
         /// sample, in standard deviations of the axis's scores (paper: 0.2; task settings).
         #[arg(long)]
         cond_noise: Option<f32>,
-        /// Dropout rate of the network's hidden units during training (0: off).
-        #[arg(long, default_value_t = 0.0)]
-        dropout: f32,
         /// Keep the best of the checkpoints of the second half of training, scored by this many
         /// simulator rollouts each at the task's evaluation target, as `fpl eval --auto-target`
         /// (seeds of their own, never those of `fpl eval`); 0: keep the last weights (task settings).
@@ -110,7 +107,6 @@ impl PolicyCommand {
                 layers,
                 hand_noise_mm,
                 cond_noise,
-                dropout,
                 select,
                 history,
                 frames,
@@ -148,7 +144,6 @@ impl PolicyCommand {
                 opts.train.lr = lr.unwrap_or(opts.train.lr);
                 opts.train.hand_noise_m = hand_noise_mm / 1000.0;
                 opts.train.cond_noise = cond_noise.unwrap_or(opts.train.cond_noise);
-                opts.train.dropout = dropout;
                 opts.temperature = temperature.unwrap_or(opts.temperature);
                 opts.guidance = guidance.unwrap_or(opts.guidance);
                 if let Some(select) = select {
