@@ -111,28 +111,6 @@ fn policy_train_and_eval_commands() {
     assert!(matches!(loaded.config.net.arch, fpl_core::policy::Arch::Transformer(_)), "{:?}", loaded.config.net);
     policy::eval(&root, "fpl-tf", TaskKind::BimodalSquare, 1, &policy::EvalArgs::default()).unwrap();
 
-    // Checkpoint selection: the second half's checkpoints are scored by real rollouts at the
-    // task's evaluation target and the record says which one was kept.
-    let mut sel = small_opts(24);
-    sel.id = Some("fpl-sel".into());
-    sel.select = Some(fpl_core::policy::Selection { episodes: 2, target: None });
-    let out = policy::train(&root, "fpl", &sel).unwrap();
-    assert!(
-        out.contains("checkpoints scored by 2 rollouts each") && out.contains("kept the checkpoint of step"),
-        "{out}"
-    );
-    let json = std::fs::read_to_string(fpl_core::policy::policy_dir(&root, "fpl-sel").join("training.json")).unwrap();
-    let record = serde_json::from_str::<fpl_core::policy::PolicyTraining>(&json).unwrap().selection.unwrap();
-    let steps: Vec<usize> = record.scores.iter().map(|s| s.0).collect();
-    assert_eq!(steps, vec![12, 14, 16, 18, 20, 22, 24]);
-    assert!(record.scores.iter().all(|s| (0.0..=1.0).contains(&s.1)));
-    assert!(steps.contains(&record.kept_step.unwrap()));
-    assert_eq!(record.seed_base, fpl_core::policy::SELECT_SEED_BASE);
-    let project = fpl_core::data::Project::open(&root).unwrap();
-    let recipe = fpl_core::methods::recipe_named(&project, "fpl").unwrap();
-    let asked = fpl_core::eval::recipe_target(&recipe, TaskKind::BimodalSquare, fpl_core::methods::Ask::Best).unwrap();
-    assert_eq!(record.target, asked.values, "selection rolls out where fpl eval --auto-target asks");
-
     // The policy axes are the confirmed groups; find their names for the targets.
     let groups = fpl_core::axes::PolicyAxes::load(&root).unwrap().unwrap();
     let names = groups.names();

@@ -70,7 +70,7 @@ fn main() -> fpl_core::Result<()> {
     let mut s = opts.train.clone();
     s.steps = steps;
     let t0 = std::time::Instant::now();
-    let out = train(&policy, &data, &s, &mut |_| true, None, None)?;
+    let out = train(&policy, &data, &s, &mut |_| true, None)?;
     let secs = t0.elapsed().as_secs_f64();
     let last = out.losses.last().map_or(f32::NAN, |l| l.1);
     eprintln!("{steps} steps in {secs:.2} s = {:.1} steps/s (last loss {last:.4})", steps as f64 / secs);

@@ -418,7 +418,7 @@ fn check_offline_policy(project: &Project, reward: &fpl_core::reward::LoadedRewa
     let mut opts = settings.policy_options();
     opts.train.steps = 1500;
     let recipe = fpl_core::methods::recipe_named(project, "fpl").unwrap();
-    let trained = fpl_core::policy::train_scored(project, &recipe, &opts, &mut |_| true, None).unwrap();
+    let trained = fpl_core::policy::train_on(project, &recipe, &opts, &mut |_| true).unwrap();
     let policy = &trained.policy;
     assert!(policy.config.norm.grip_offset.is_none());
     let needed = policy.config.net.frames_needed();

@@ -20,24 +20,12 @@ pub fn train(project_dir: &Path, method: &str, opts: &PolicyOptions) -> anyhow::
     let recipe = fpl_core::methods::recipe_named(&project, method)?;
     let (n_eps, axes) = (recipe.episodes.len(), recipe.axes.clone());
     let bar = super::progress_bar(opts.train.steps as u64, "policy");
-    // Checkpoints are scored at the task's evaluation target unless one was given.
-    let mut opts = opts.clone();
-    if let Some(sel) = opts.select.as_mut().filter(|s| s.target.is_none()) {
-        sel.target = Some(eval::recipe_target(&recipe, project.task(), Ask::Best)?);
-    }
-    let opts = &opts;
-    let seed_base = policy::selection_seed_base(opts.train.seed);
-    let mut scorer = opts
-        .select
-        .as_ref()
-        .and_then(|sel| Some(eval::selection_scorer(project.task(), sel.episodes, sel.target.as_ref()?, seed_base)));
     let progress = &mut |r: &policy::StepReport| {
         bar.set_position(r.step as u64);
         bar.set_message(format!("loss {:.4}", r.loss));
         true
     };
-    let scorer = scorer.as_mut().map(|s| s as &mut policy::Scorer<'_>);
-    let trained = policy::train_scored(&project, &recipe, opts, progress, scorer)?;
+    let trained = policy::train_on(&project, &recipe, opts, progress)?;
     bar.finish_and_clear();
     let t = &trained.training;
     let mut out = format!(
@@ -63,24 +51,6 @@ pub fn train(project_dir: &Path, method: &str, opts: &PolicyOptions) -> anyhow::
         t.batch,
         t.lr
     );
-    if let Some(sel) = &t.selection {
-        let scores: Vec<String> = sel.scores.iter().map(|(s, v)| format!("{s}: {v:.2}")).collect();
-        let at = if axes.is_empty() {
-            "unconditioned".to_owned()
-        } else {
-            format!("at {}", Target { values: sel.target.clone() }.describe(&axes))
-        };
-        let _ = writeln!(
-            out,
-            "checkpoints scored by {} rollouts each (success, {at}): {}",
-            sel.episodes,
-            scores.join(", ")
-        );
-        match sel.kept_step {
-            Some(s) => _ = writeln!(out, "kept the checkpoint of step {s}"),
-            None => _ = writeln!(out, "kept the last weights (training stopped early)"),
-        }
-    }
     if let Some(s) = &t.stopped {
         let _ = writeln!(out, "warning: {s}");
     }

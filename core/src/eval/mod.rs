@@ -31,26 +31,4 @@ pub use rollout::{EvalSpec, PolicyController, RolloutOptions, eval_seed, evaluat
 #[cfg(all(feature = "mujoco", not(target_arch = "wasm32")))]
 pub use target::{peg_axis_of, recipe_target, task_target};
 
-#[cfg(all(feature = "mujoco", not(target_arch = "wasm32")))]
-use crate::Result;
-#[cfg(all(feature = "mujoco", not(target_arch = "wasm32")))]
-use crate::data::TaskKind;
-#[cfg(all(feature = "mujoco", not(target_arch = "wasm32")))]
-use crate::policy::{FlowPolicy, Target};
 
-/// A checkpoint scorer for `policy::train_scored`: `episodes` rollouts at `target` on the seeds
-/// `eval_seed(seed_base, i)`, scored by the task's success (rearrangement: strict success).
-#[cfg(all(feature = "mujoco", not(target_arch = "wasm32")))]
-pub fn selection_scorer(
-    kind: TaskKind,
-    episodes: usize,
-    target: &Target,
-    seed_base: u64,
-) -> impl FnMut(&FlowPolicy) -> Result<f64> + '_ {
-    move |p: &FlowPolicy| {
-        let spec = EvalSpec { kind, episodes, target, seed_base, prefix: "select" };
-        let eps = evaluate(p, "select", &spec, &mut |_, _| {})?;
-        let m = metrics(&eps.iter().map(|e| e.meta.clone()).collect::<Vec<_>>());
-        Ok(if kind == TaskKind::ObjectRearrangement { m.strict } else { m.success })
-    }
-}

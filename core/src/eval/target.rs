@@ -1,8 +1,7 @@
 //! The target a conditioned policy is asked for: its task's `[eval]` rules
 //! (`methods::task_settings`) over the conditioning it was trained on. The experiment's
-//! evaluations, `fpl eval --auto-target`, the Steer view's "Auto" sliders, `fpl loop`'s rollouts
-//! and `fpl policy train --select`'s checkpoint rollouts all ask through here, so each asks what
-//! the results were made with.
+//! evaluations, `fpl eval --auto-target`, the Steer view's "Auto" sliders and `fpl loop`'s
+//! rollouts all ask through here, so each asks what the results were made with.
 
 use crate::Result;
 use crate::data::{EpisodeMeta, TaskKind};

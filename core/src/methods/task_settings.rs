@@ -8,7 +8,7 @@ use std::collections::BTreeMap;
 use serde::{Deserialize, Serialize};
 
 use crate::data::TaskKind;
-use crate::policy::{PolicyOptions, Selection};
+use crate::policy::PolicyOptions;
 use crate::reward::{Position, RewardOptions};
 use crate::{Error, Result};
 
@@ -41,8 +41,6 @@ pub struct PolicyDefaults {
     pub cond_noise: f32,
     pub grip_timer: bool,
     pub clamp_inputs: bool,
-    /// Checkpoint selection rollouts per checkpoint (0: keep the last weights).
-    pub select: usize,
     /// Sampling temperature of the trained policy (`PolicyConfig::temperature`; 1: none).
     pub temperature: f32,
     /// Guidance weight of the trained policy (`PolicyConfig::guidance`; absent: 1, none).
@@ -232,7 +230,6 @@ impl TaskSettings {
         o.train.cond_noise = p.cond_noise;
         o.grip_timer = p.grip_timer;
         o.clamp_inputs = p.clamp_inputs;
-        o.select = Selection::rollouts(p.select);
         o.temperature = p.temperature;
         o.guidance = p.guidance;
         o
@@ -266,7 +263,6 @@ mod tests {
             let o = s.policy_options();
             assert_eq!(o.train.steps, s.policy.steps);
             assert_eq!((o.grip_timer, o.clamp_inputs), (s.policy.grip_timer, s.policy.clamp_inputs));
-            assert_eq!(o.select.map(|x| x.episodes), (s.policy.select > 0).then_some(s.policy.select));
             assert_eq!(o.temperature.to_bits(), s.policy.temperature.to_bits());
             assert_eq!(o.guidance.to_bits(), s.policy.guidance.to_bits());
             assert!(o.settings.unwrap().ends_with(&format!("{}.toml", s.task)));

@@ -29,25 +29,8 @@ pub struct PolicyTraining {
     /// (step, mean loss).
     pub losses: Vec<(usize, f32)>,
     pub stopped: Option<String>,
-    /// Checkpoint selection by rollouts, when it ran.
-    #[serde(default)]
-    pub selection: Option<SelectionRecord>,
     pub seconds: f64,
     pub trained_unix_ms: u64,
-}
-
-/// How the kept checkpoint was chosen (`training.json`).
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct SelectionRecord {
-    /// Rollouts per checkpoint, on seeds `eval_seed(seed_base, i)`.
-    pub episodes: usize,
-    pub seed_base: u64,
-    /// The target they ran at, per policy axis.
-    pub target: Vec<f32>,
-    /// (step, success) of every checkpoint scored.
-    pub scores: Vec<(usize, f64)>,
-    /// The step whose weights were saved (None: training stopped early; the last weights).
-    pub kept_step: Option<usize>,
 }
 
 /// Where policies live in a project.

@@ -22,7 +22,7 @@ pub mod data_consts {
     pub use super::data::{BREAD_TARGET_XY, CAN_TARGET_XY, PEG_LEFT_XY, PEG_RIGHT_XY};
 }
 pub use batch::{perturb_hand, sample_time};
-pub use folder::{PolicyTraining, SelectionRecord, policies_dir, policy_dir};
+pub use folder::{PolicyTraining, policies_dir, policy_dir};
 pub use model::{
     EULER_STEPS, FlowPolicy, GUIDANCE, PolicyConfig, Sampling, TEMPERATURES, check_guidance, check_temperature,
 };
@@ -30,7 +30,7 @@ pub use net::{Arch, FlowInputs, FlowLayers, FlowNet, FlowNetConfig, PolicyNet};
 pub use snapshot::Snapshot;
 pub use target::{AUTO_QUANTILE, MAX_SIGMA, Target, quantile};
 pub use train::{
-    Checkpoints, PolicyTrainOutcome, PolicyTrainSettings, REPORT_EVERY, StepReport, one_step_losses, train,
+    PolicyTrainOutcome, PolicyTrainSettings, REPORT_EVERY, StepReport, one_step_losses, train,
 };
 pub use transformer::{FlowTransformer, TransformerConfig};
 
@@ -64,8 +64,6 @@ pub struct PolicyOptions {
     pub grip_timer: bool,
     /// Clamp every observation value to its range over the training episodes.
     pub clamp_inputs: bool,
-    /// Keep the best checkpoint by simulator rollouts instead of the last weights (None: last).
-    pub select: Option<Selection>,
     /// The policy's sampling temperature (`PolicyConfig::temperature`; 1: none).
     pub temperature: f32,
     /// The policy's guidance weight (`PolicyConfig::guidance`; 1: none).
@@ -80,32 +78,6 @@ pub struct PolicyOptions {
     pub snapshot: Option<Snapshot>,
 }
 
-/// Checkpoint selection by rollouts, as the reference code does, but on seeds of its own
-/// ([`SELECT_SEED_BASE`]), never the evaluation's: in the second half of training, every
-/// `steps / CHECKPOINTS` steps, `episodes` rollouts at `target` score the EMA weights by the
-/// task's success (rearrangement: strict success).
-#[derive(Clone, Debug)]
-pub struct Selection {
-    pub episodes: usize,
-    /// None until the caller fills in the task's evaluation target (`eval::recipe_target`; the
-    /// policy module cannot read the task's rules); training refuses a selection without one.
-    pub target: Option<Target>,
-}
-
-impl Selection {
-    /// Selection by `episodes` rollouts per checkpoint, its target still to fill in; 0: none
-    /// (keep the last weights).
-    pub fn rollouts(episodes: usize) -> Option<Self> {
-        (episodes > 0).then_some(Self { episodes, target: None })
-    }
-}
-
-/// Checkpoints per run (the second half of training holds `CHECKPOINTS / 2 + 1` of them).
-pub const CHECKPOINTS: usize = 12;
-/// Selection rollouts of training seed s use `eval_seed(SELECT_SEED_BASE + s, i)`: far above the
-/// other bases (`fpl eval` 0, the experiment's 50 000 and 100 000 + s, the loop's 200 000 + ...).
-pub const SELECT_SEED_BASE: u64 = 1 << 40;
-
 impl Default for PolicyOptions {
     fn default() -> Self {
         Self {
@@ -118,7 +90,6 @@ impl Default for PolicyOptions {
             history: Vec::new(),
             grip_timer: false,
             clamp_inputs: false,
-            select: None,
             temperature: 1.0,
             guidance: 1.0,
             arch: Arch::Mlp,
@@ -188,34 +159,12 @@ pub fn prepare(project: &Project, recipe: &Recipe, opts: &PolicyOptions) -> Resu
     Ok((data, config))
 }
 
-/// Scores a checkpoint's policy (for [`train_scored`]): higher is better.
-pub type Scorer<'a> = dyn FnMut(&FlowPolicy) -> Result<f64> + 'a;
-
-/// Trains a policy on a recipe and saves it under `policies/<id>/`; `opts.select` needs
-/// [`train_scored`].
+/// Trains a policy on a recipe and saves it under `policies/<id>/`.
 pub fn train_on(
     project: &Project,
     recipe: &Recipe,
     opts: &PolicyOptions,
     progress: &mut dyn FnMut(&StepReport) -> bool,
-) -> Result<TrainedPolicy> {
-    train_scored(project, recipe, opts, progress, None)
-}
-
-/// The seeds selection rollouts of a run with training seed `seed` use (see [`SELECT_SEED_BASE`]).
-pub fn selection_seed_base(seed: u64) -> u64 {
-    SELECT_SEED_BASE + seed
-}
-
-/// [`train_on`] with checkpoint selection: with `opts.select`, `scorer` (for example
-/// `eval::selection_scorer`, rollouts at the selection's target on [`selection_seed_base`]'s
-/// seeds) scores the checkpoints and the best is kept.
-pub fn train_scored(
-    project: &Project,
-    recipe: &Recipe,
-    opts: &PolicyOptions,
-    progress: &mut dyn FnMut(&StepReport) -> bool,
-    scorer: Option<&mut Scorer<'_>>,
 ) -> Result<TrainedPolicy> {
     let _span =
         tracing::info_span!("policy_train", method = %recipe.method, net = opts.arch.name(), steps = opts.train.steps)
@@ -223,34 +172,15 @@ pub fn train_scored(
     let started = std::time::Instant::now();
     let (data, config) = prepare(project, recipe, opts)?;
     let s = &opts.train;
-    let seed_base = selection_seed_base(s.seed);
-    if opts.select.is_some() != scorer.is_some() {
-        return Err(Error::Invalid("checkpoint selection needs both --select and a scorer".into()));
-    }
-    if opts.select.is_some() {
-        project.refuse_test_split("checkpoint selection (--select)")?;
-    }
-    let selection = match &opts.select {
-        Some(Selection { episodes, target: Some(t) }) => Some((*episodes, t.clone())),
-        Some(_) => {
-            return Err(Error::Invalid(
-                "checkpoint selection needs its target (the task's: eval::recipe_target)".into(),
-            ));
-        }
-        None => None,
-    };
     let policy = FlowPolicy::new(config, s.seed)?;
-    let every = (s.steps / CHECKPOINTS).max(1);
-    let at = |step: usize| step == s.steps || (step.is_multiple_of(every) && 2 * step >= s.steps);
     // A snapshot continues only the run it was written by: the same settings, network, data.
     let key = opts.snapshot.as_ref().map(|_| {
         let text = format!(
-            "{:?}|{}|{}|{}|{:?}",
+            "{:?}|{}|{}|{}",
             s,
             serde_json::to_string(&policy.config).unwrap_or_default(),
             data.n,
-            recipe.method,
-            selection.as_ref().map(|(e, t)| (e, &t.values))
+            recipe.method
         );
         // The samples themselves (new labels change the conditioning but not the sizes).
         let bytes = |v: &[f32]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
@@ -259,17 +189,7 @@ pub fn train_scored(
         crate::data::fnv1a_bytes_hex([text.as_bytes(), &obs, &chunks, &cond, &weights])
     });
     let snap = opts.snapshot.as_ref().zip(key.as_deref());
-    let outcome = match scorer {
-        None => train(&policy, &data, s, progress, None, snap)?,
-        Some(score) => train(&policy, &data, s, progress, Some(Checkpoints { at: &at, score }), snap)?,
-    };
-    let selection = selection.as_ref().map(|(episodes, target)| folder::SelectionRecord {
-        episodes: *episodes,
-        seed_base,
-        target: target.values.clone(),
-        scores: outcome.checkpoints.clone(),
-        kept_step: outcome.kept_step,
-    });
+    let outcome = train(&policy, &data, s, progress, snap)?;
     let training = PolicyTraining {
         steps: s.steps,
         batch: s.batch,
@@ -282,7 +202,6 @@ pub fn train_scored(
         n_samples: data.n,
         losses: outcome.losses,
         stopped: outcome.stopped,
-        selection,
         seconds: started.elapsed().as_secs_f64(),
         trained_unix_ms: now_unix_ms(),
     };

@@ -1,13 +1,13 @@
 //! Snapshots of a policy run in progress: every `every` steps the whole state of the run (weights,
-//! AdamW's moments and moving average, the sampler's random state, the losses so far and the
-//! checkpoint scores) is written to one file, so a run killed midway (a preempted cluster job,
+//! AdamW's moments and moving average, the sampler's random state and the losses so far) is
+//! written to one file, so a run killed midway (a preempted cluster job,
 //! a killed experiment unit) continues from its last snapshot and ends with the same weights, bit
 //! for bit, as a run that was never stopped. A snapshot belongs to one set of inputs (its `key`:
 //! the settings, the network and the data); a snapshot with another key is ignored.
 //!
 //! The file: one line of JSON (the small state, the lengths of the weight tensors and a checksum),
 //! then the tensors as little-endian f32, in order: weights, first moments, second moments, moving
-//! average (when kept), best checkpoint's weights (when there is one). The checksum is FNV-1a over
+//! average (when kept). The checksum is FNV-1a over
 //! the whole file with the checksum's own digits as zeros: a changed byte anywhere is refused, not
 //! resumed from.
 
@@ -38,8 +38,6 @@ pub(crate) struct RunState {
     pub losses: Vec<(usize, f32)>,
     pub acc: f64,
     pub acc_n: usize,
-    pub scored: Vec<(usize, f64)>,
-    pub best: Option<(f64, usize, Grads)>,
 }
 
 /// Floats are kept as their bits: JSON numbers do not always read back to the same f64.
@@ -52,8 +50,6 @@ struct Header {
     losses: Vec<(usize, u32)>,
     acc: u64,
     acc_n: usize,
-    scored: Vec<(usize, u64)>,
-    best: Option<(u64, usize)>,
     has_ema: bool,
     lengths: Vec<usize>,
     /// [`fnv1a_bytes_hex`](crate::data::fnv1a_bytes_hex) of the file with these 16 digits zeroed.
@@ -87,19 +83,13 @@ pub(crate) fn save(path: &Path, key: &str, state: &RunState) -> Result<()> {
         losses: state.losses.iter().map(|&(s, l)| (s, l.to_bits())).collect(),
         acc: state.acc.to_bits(),
         acc_n: state.acc_n,
-        scored: state.scored.iter().map(|&(s, v)| (s, v.to_bits())).collect(),
-        best: state.best.as_ref().map(|(s, k, _)| (s.to_bits(), *k)),
         has_ema: state.ema.is_some(),
         lengths: state.params.iter().map(Vec::len).collect(),
         check: ZEROS.to_owned(),
     };
     let mut bytes = serde_json::to_vec(&header).map_err(|e| Error::Invalid(format!("{}: {e}", path.display())))?;
     bytes.push(b'\n');
-    for g in
-        [Some(&state.params), Some(&state.m), Some(&state.v), state.ema.as_ref(), state.best.as_ref().map(|b| &b.2)]
-            .into_iter()
-            .flatten()
-    {
+    for g in [Some(&state.params), Some(&state.m), Some(&state.v), state.ema.as_ref()].into_iter().flatten() {
         put(&mut bytes, g);
     }
     let digits =
@@ -146,10 +136,6 @@ pub(crate) fn load(path: &Path, key: &str) -> Result<Option<RunState>> {
     };
     let (params, m, v) = (take()?, take()?, take()?);
     let ema = if h.has_ema { Some(take()?) } else { None };
-    let best = match h.best {
-        Some((s, k)) => Some((f64::from_bits(s), k, take()?)),
-        None => None,
-    };
     Ok(Some(RunState {
         step: h.step,
         params,
@@ -161,8 +147,6 @@ pub(crate) fn load(path: &Path, key: &str) -> Result<Option<RunState>> {
         losses: h.losses.into_iter().map(|(s, l)| (s, f32::from_bits(l))).collect(),
         acc: f64::from_bits(h.acc),
         acc_n: h.acc_n,
-        scored: h.scored.into_iter().map(|(s, v)| (s, f64::from_bits(v))).collect(),
-        best,
     }))
 }
 
@@ -186,8 +170,6 @@ mod tests {
             losses: vec![(20, 0.5), (40, 0.1)],
             acc: 0.1 + 0.2,
             acc_n: 3,
-            scored: vec![(30, 0.8)],
-            best: Some((0.8, 30, g(5.0))),
         };
         assert_eq!(load(&path, "k").unwrap_or_else(|e| panic!("{e}")), None, "no file: none");
         save(&path, "k", &state).unwrap_or_else(|e| panic!("{e}"));

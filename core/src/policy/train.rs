@@ -59,20 +59,8 @@ pub struct StepReport {
 pub struct PolicyTrainOutcome {
     /// (step, mean loss) every `REPORT_EVERY` steps.
     pub losses: Vec<(usize, f32)>,
-    /// Set when training stopped early: cancelled, or a non-finite loss after a checkpoint that
-    /// scored (whose weights are kept; without one, training is an error).
+    /// Set when training was cancelled.
     pub stopped: Option<String>,
-    /// (step, score) of every checkpoint scored, and the step whose weights were kept.
-    pub checkpoints: Vec<(usize, f64)>,
-    pub kept_step: Option<usize>,
-}
-
-/// Checkpoint selection: at the steps `at` names, the EMA weights are put into the policy and
-/// scored by `score` (rollouts in the simulator); training ends with the best-scoring weights
-/// (ties: the later step) instead of the last.
-pub struct Checkpoints<'a> {
-    pub at: &'a dyn Fn(usize) -> bool,
-    pub score: &'a mut super::Scorer<'a>,
 }
 
 /// Steps between progress reports.
@@ -83,8 +71,7 @@ fn adam_settings(weight_decay: f64) -> AdamSettings {
     AdamSettings { beta1: 0.9, beta2: 0.95, eps: 1e-8, weight_decay }
 }
 
-/// Trains `policy` on `data`; on return the policy holds the EMA weights (with `checkpoints`,
-/// those of the best-scored checkpoint).
+/// Trains `policy` on `data`; on return the policy holds the EMA weights.
 ///
 /// Each step draws its batch's random words serially, cuts the batch into parts by its size
 /// alone ([`parallel::parts`]), builds and runs each part on whichever thread is free, and adds
@@ -94,7 +81,6 @@ pub fn train(
     data: &PolicyData,
     s: &PolicyTrainSettings,
     progress: &mut dyn FnMut(&StepReport) -> bool,
-    mut checkpoints: Option<Checkpoints<'_>>,
     snapshot: Option<(&Snapshot, &str)>,
 ) -> Result<PolicyTrainOutcome> {
     if data.n == 0 {
@@ -111,8 +97,6 @@ pub fn train(
     let mut losses = Vec::new();
     let (mut acc, mut acc_n) = (0f64, 0usize);
     let mut stopped = None;
-    let mut scored = Vec::new();
-    let mut best: Option<(f64, usize, Grads)> = None;
     let ema_params = |params: &Params, adam: &AdamW| -> Result<Params> {
         let mut p = params.clone();
         p.set_values(adam.ema.as_deref().unwrap_or(params.values()))?;
@@ -126,7 +110,7 @@ pub fn train(
         adam.restore(st.m, st.v, st.t)?;
         adam.ema = st.ema;
         rng = Rng::from_state(st.rng);
-        (losses, acc, acc_n, scored, best, start) = (st.losses, st.acc, st.acc_n, st.scored, st.best, st.step);
+        (losses, acc, acc_n, start) = (st.losses, st.acc, st.acc_n, st.step);
     }
     for step in start..s.steps {
         let lr = if step < s.warmup {
@@ -157,14 +141,6 @@ pub fn train(
                 break;
             }
         }
-        if let Some(c) = checkpoints.as_mut().filter(|c| (c.at)(step + 1)) {
-            policy.set_params(ema_params(&params, &adam)?);
-            let score = (c.score)(policy)?;
-            scored.push((step + 1, score));
-            if best.as_ref().is_none_or(|(b, _, _)| score >= *b) {
-                best = Some((score, step + 1, policy.params().values().to_vec()));
-            }
-        }
         if let Some((snap, key)) = snapshot
             && snap.every > 0
             && (step + 1).is_multiple_of(snap.every)
@@ -182,34 +158,21 @@ pub fn train(
                 losses: losses.clone(),
                 acc,
                 acc_n,
-                scored: scored.clone(),
-                best: best.clone(),
             };
             snapshot::save(&snap.path, key, &state)?;
         }
     }
-    let kept_step = match best {
-        // A checkpoint scored before a divergence is still good.
-        Some((_, step, weights)) if stopped.is_none() || diverged => {
-            params.set_values(&weights)?;
-            policy.set_params(params);
-            Some(step)
-        }
-        _ => {
-            policy.set_params(ema_params(&params, &adam)?);
-            None
-        }
-    };
+    policy.set_params(ema_params(&params, &adam)?);
     // Once the loss is non-finite the weights (and their average) have been moved by the steps
-    // that led there: without a checkpoint scored before it they are never handed on to be saved.
-    if (diverged && kept_step.is_none()) || policy.params().values().iter().flatten().any(|v| !v.is_finite()) {
+    // that led there: they are never handed on to be saved.
+    if diverged || policy.params().values().iter().flatten().any(|v| !v.is_finite()) {
         policy.set_params((*initial).clone());
         return Err(crate::Error::Invalid(format!(
             "policy training diverged ({}); nothing was saved (try a lower --lr)",
             stopped.as_deref().unwrap_or("the weights became non-finite")
         )));
     }
-    Ok(PolicyTrainOutcome { losses, stopped, checkpoints: scored, kept_step })
+    Ok(PolicyTrainOutcome { losses, stopped })
 }
 
 /// The weighted MSE of a batch of `rows` rows whose sample weights sum to `wsum`, and the
@@ -297,7 +260,7 @@ mod tests {
     use candle_core::{Device, Tensor};
     use candle_nn::{AdamW as CandleAdamW, Optimizer, ParamsAdamW};
 
-    use super::{Batch, Checkpoints, PolicyTrainSettings, adam_settings, loss_and_grads, part_loss_and_grads, train};
+    use super::{Batch, PolicyTrainSettings, adam_settings, loss_and_grads, part_loss_and_grads, train};
     use crate::data::TaskKind;
     use crate::nn::{AdamSettings, AdamW, CandleParams, Params};
     use crate::policy::{FlowNetConfig, FlowPolicy, Normalizer, PolicyConfig, PolicyData};
@@ -423,57 +386,28 @@ mod tests {
         assert!(err <= tol * scale, "{what}: max error {err} vs scale {scale}");
     }
 
-    /// Training with checkpoint selection ends with the weights of the checkpoint scored best
-    /// (here the middle one of three), not the last; the scores and the kept step are reported.
-    #[test]
-    fn checkpoint_selection_keeps_the_best_scored_weights() {
-        let policy = small_policy(0);
-        let data = data(&policy, 40, 0);
-        let s = PolicyTrainSettings { steps: 30, batch: 8, warmup: 2, hand_noise_m: 0.0, ..Default::default() };
-        let at = |step: usize| step.is_multiple_of(10);
-        let mut seen = Vec::new();
-        let mut score = |p: &FlowPolicy| {
-            seen.push(weights(p));
-            Ok([0.2, 0.9, 0.5][seen.len() - 1])
-        };
-        let out =
-            train(&policy, &data, &s, &mut |_| true, Some(Checkpoints { at: &at, score: &mut score }), None).unwrap();
-        assert_eq!(out.checkpoints, vec![(10, 0.2), (20, 0.9), (30, 0.5)]);
-        assert_eq!(out.kept_step, Some(20));
-        assert_ne!(seen[1], seen[2], "the weights changed between the checkpoints");
-        assert_eq!(weights(&policy), seen[1]);
-    }
-
     /// A run stopped midway (as a kill would stop it) continues from its last snapshot to the
-    /// weights, losses and checkpoint scores of a run never stopped; a snapshot written for other
-    /// inputs is not used.
+    /// weights and losses of a run never stopped; a snapshot written for other inputs is not used.
     #[test]
     fn a_stopped_run_continues_from_its_snapshot_to_the_same_weights() {
         let s = PolicyTrainSettings { steps: 90, batch: 8, warmup: 2, ..Default::default() };
-        let at = |step: usize| step.is_multiple_of(30);
         let data = data(&small_policy(2), 40, 2);
         let run = |progress: &mut dyn FnMut(&super::StepReport) -> bool, snap: Option<(&super::Snapshot, &str)>| {
             let policy = small_policy(2);
-            let mut calls = 0;
-            let mut score = |p: &FlowPolicy| {
-                calls += 1;
-                Ok(weights(p).iter().map(|v| f64::from(*v)).sum())
-            };
-            let out =
-                train(&policy, &data, &s, progress, Some(Checkpoints { at: &at, score: &mut score }), snap).unwrap();
-            (weights(&policy), out, calls)
+            let out = train(&policy, &data, &s, progress, snap).unwrap();
+            (weights(&policy), out)
         };
-        let (w0, straight, _) = run(&mut |_| true, None);
+        let (w0, straight) = run(&mut |_| true, None);
         let dir = tempfile::tempdir().unwrap();
         let snap = super::Snapshot { path: dir.path().join("run.snapshot"), every: 20 };
-        let (_, stopped, _) = run(&mut |r| r.step < 50, Some((&snap, "k")));
+        let (_, stopped) = run(&mut |r| r.step < 50, Some((&snap, "k")));
         assert!(stopped.stopped.is_some() && snap.path.exists(), "stopped at step 50, snapshot of step 40");
-        let (w1, resumed, calls) = run(&mut |_| true, Some((&snap, "k")));
-        assert_eq!(calls, 2, "continued at step 40: the checkpoint of step 30 was scored before");
+        assert_eq!(crate::policy::snapshot::load(&snap.path, "k").unwrap().map(|st| st.step), Some(40));
+        let (w1, resumed) = run(&mut |_| true, Some((&snap, "k")));
         assert!(w1.iter().zip(&w0).all(|(a, b)| a.to_bits() == b.to_bits()), "the same weights, bit for bit");
-        assert_eq!((resumed.losses, resumed.checkpoints), (straight.losses.clone(), straight.checkpoints.clone()));
-        let (w2, _, calls) = run(&mut |_| true, Some((&snap, "other inputs")));
-        assert_eq!(calls, 3, "another run's snapshot: from the start");
+        assert_eq!(resumed.losses, straight.losses);
+        assert!(crate::policy::snapshot::load(&snap.path, "other inputs").unwrap().is_none(), "not another run's");
+        let (w2, _) = run(&mut |_| true, Some((&snap, "other inputs")));
         assert_eq!(w2, w0);
     }
 
@@ -486,7 +420,7 @@ mod tests {
         let data = data(&policy, 40, 0);
         let s =
             PolicyTrainSettings { steps: 30, batch: 8, warmup: 1, lr: 1e30, hand_noise_m: 0.0, ..Default::default() };
-        let err = train(&policy, &data, &s, &mut |_| true, None, None).unwrap_err().to_string();
+        let err = train(&policy, &data, &s, &mut |_| true, None).unwrap_err().to_string();
         assert!(err.contains("diverged") && err.contains("nothing was saved"), "{err}");
         assert!(weights(&policy).iter().all(|v| v.is_finite()), "the weights handed back are finite");
         assert_eq!(weights(&policy), before, "the policy keeps the weights it had");
@@ -516,7 +450,7 @@ mod tests {
                 let data = data(&policy, 400, 2);
                 let s = PolicyTrainSettings { steps: 4, batch: 300, warmup: 2, ..Default::default() };
                 let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
-                pool.install(|| train(&policy, &data, &s, &mut |_| true, None, None)).unwrap();
+                pool.install(|| train(&policy, &data, &s, &mut |_| true, None)).unwrap();
                 runs.push((threads, weights(&policy)));
             }
             let first = &runs[0].1;
@@ -552,7 +486,7 @@ mod tests {
             hand_noise_m: 0.0,
             ..Default::default()
         };
-        let out = train(&policy, &data, &s, &mut |_| true, None, None).unwrap();
+        let out = train(&policy, &data, &s, &mut |_| true, None).unwrap();
         let (first, last) = (out.losses[0].1, out.losses[out.losses.len() - 1].1);
         assert!(last < 0.4 * first, "loss {first} -> {last}");
     }

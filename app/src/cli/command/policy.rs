@@ -50,11 +50,6 @@ pub enum PolicyCommand {
         /// sample, in standard deviations of the axis's scores (paper: 0.2; task settings).
         #[arg(long)]
         cond_noise: Option<f32>,
-        /// Keep the best of the checkpoints of the second half of training, scored by this many
-        /// simulator rollouts each at the task's evaluation target, as `fpl eval --auto-target`
-        /// (seeds of their own, never those of `fpl eval`); 0: keep the last weights (task settings).
-        #[arg(long)]
-        select: Option<usize>,
         /// Motion-history lags in control steps, comma separated (e.g. 8,16,32,64): the network
         /// also reads how far the hand was that many steps ago. "none" for no history.
         #[arg(long, default_value = "none")]
@@ -107,7 +102,6 @@ impl PolicyCommand {
                 layers,
                 hand_noise_mm,
                 cond_noise,
-                select,
                 history,
                 frames,
                 grip_timer,
@@ -146,9 +140,6 @@ impl PolicyCommand {
                 opts.train.cond_noise = cond_noise.unwrap_or(opts.train.cond_noise);
                 opts.temperature = temperature.unwrap_or(opts.temperature);
                 opts.guidance = guidance.unwrap_or(opts.guidance);
-                if let Some(select) = select {
-                    opts.select = fpl_core::policy::Selection::rollouts(select);
-                }
                 if net == NetKind::Transformer {
                     let d = width.unwrap_or(256);
                     opts.arch = fpl_core::policy::Arch::Transformer(fpl_core::policy::TransformerConfig {

@@ -85,7 +85,9 @@ pub fn plan(config: &ExperimentConfig) -> Result<Plan> {
                         "cond_noise": policy.cond_noise,
                         "grip_timer": policy.grip_timer,
                         "clamp_inputs": policy.clamp_inputs,
-                        "select": policy.select,
+                        // Checkpoint selection is gone; its 0 stays in the inputs so that
+                        // folders planned before stay valid.
+                        "select": 0,
                         "temperature": policy.temperature,
                     },
                 });
