@@ -21,7 +21,6 @@ fn args(out: &Path, methods: &str, seeds: usize) -> ExperimentArgs {
             eval_episodes: Some(3),
             policy_steps: Some(60),
             reward_epochs: Some(2),
-            history: None,
             mix: None,
             split: None,
         },

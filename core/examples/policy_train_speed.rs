@@ -53,7 +53,6 @@ fn main() -> fpl_core::Result<()> {
             time_dim: 32,
             extra_obs: extra,
             clock: false,
-            history: Vec::new(),
             grip_timer: false,
             arch: opts.arch.clone(),
         },

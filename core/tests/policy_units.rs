@@ -253,12 +253,12 @@ fn clamped_inputs_hold_values_to_the_widened_training_range() {
         let (mut past, mut edge) = (frame.clone(), frame.clone());
         past[d] = value;
         edge[d] = norm.obs_range[d][1];
-        assert_eq!(norm.obs_input(&[&frame, &past], &[], None), norm.obs_input(&[&frame, &edge], &[], None));
+        assert_eq!(norm.obs_input(&[&frame, &past], None), norm.obs_input(&[&frame, &edge], None));
     }
     let mut tilted = frame.clone();
     tilted[3] = 0.005;
     // Without the clamp the tilt reaches the network.
     let plain = PolicyData::build(&demos, &cond, TaskKind::BimodalSquare, 2, 16, 0, &Inputs::default()).unwrap();
     assert!(plain.norm.obs_range.is_empty());
-    assert_ne!(plain.norm.obs_input(&[&frame, &tilted], &[], None), plain.norm.obs_input(&[&frame, &frame], &[], None));
+    assert_ne!(plain.norm.obs_input(&[&frame, &tilted], None), plain.norm.obs_input(&[&frame, &frame], None));
 }

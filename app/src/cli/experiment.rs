@@ -109,9 +109,6 @@ pub struct Settings {
     /// Reward model epochs (default: 50).
     #[arg(long)]
     pub reward_epochs: Option<usize>,
-    /// Motion-history lags of the policies, as for `fpl policy train --history` (default: none).
-    #[arg(long)]
-    pub history: Option<String>,
     /// Object Rearrangement's demo mix, as for `fpl demos --mix` (default: handling).
     #[arg(long, value_enum)]
     pub mix: Option<super::args::MixArg>,
@@ -150,9 +147,6 @@ impl Settings {
         }
         if let Some(e) = self.reward_epochs {
             c.reward_epochs = e;
-        }
-        if let Some(h) = &self.history {
-            c.history = super::policy::parse_lags(h)?;
         }
         if let Some(m) = self.mix {
             c.mix = m.mix();

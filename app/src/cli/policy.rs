@@ -204,17 +204,3 @@ pub fn metrics_table(kind: TaskKind, m: &Metrics) -> String {
     }
     out
 }
-
-/// Parses `--history`: "none" or comma-separated positive lags in control steps.
-pub fn parse_lags(text: &str) -> anyhow::Result<Vec<usize>> {
-    let text = text.trim();
-    if text.is_empty() || text == "none" {
-        return Ok(Vec::new());
-    }
-    text.split(',')
-        .map(|part| match part.trim().parse::<usize>() {
-            Ok(l) if (1..=500).contains(&l) => Ok(l),
-            _ => bail!("--history: '{part}' is not a lag in control steps (1 to 500)"),
-        })
-        .collect()
-}

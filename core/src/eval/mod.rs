@@ -30,5 +30,3 @@ pub use metrics::{Metrics, metrics};
 pub use rollout::{EvalSpec, PolicyController, RolloutOptions, eval_seed, evaluate, run_rollout, settle_steps};
 #[cfg(all(feature = "mujoco", not(target_arch = "wasm32")))]
 pub use target::{peg_axis_of, recipe_target, task_target};
-
-

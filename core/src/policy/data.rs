@@ -19,19 +19,12 @@ pub const OBS_STD_FLOOR: f32 = 0.01;
 /// Normalised observation values are clipped to +/- this, so a state far outside the data
 /// cannot drive the network to extreme outputs.
 pub const OBS_CLIP: f32 = 10.0;
-/// Metres per unit of a motion-history input (how far the grip point was, some steps ago, from
-/// where it is now).
-pub const HISTORY_SCALE: f32 = 0.05;
 
 /// What the network reads besides the observation frames.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub struct Inputs {
     /// The episode's control step (the episode clock).
     pub clock: bool,
-    /// Motion history: for each lag L (control steps), the grip point at t - L minus the grip
-    /// point at t (3 values). Two frames cannot tell a pause that has just begun from one that
-    /// has lasted long; these can, up to the largest lag.
-    pub history: Vec<usize>,
     /// The clock input counts the control steps the gripper has been commanded closed in a row
     /// before this one ([`grip_timer`]) instead of the episode's step: it tells a grasp-and-wait
     /// that has just begun from one that has lasted, without showing past motion.
@@ -55,18 +48,6 @@ pub fn grip_timer(grip: impl Fn(usize) -> f32, len: usize) -> Vec<usize> {
         timer[t] = grip_timer_after(timer[t - 1], grip(t - 1));
     }
     timer
-}
-
-impl Inputs {
-    /// Frames the policy needs to keep (oldest first, the latest last) with `n_obs` frames.
-    pub fn frames_needed(&self, n_obs: usize) -> usize {
-        frames_needed(n_obs, &self.history)
-    }
-}
-
-/// Frames needed for `n_obs` stacked frames and motion-history lags `history` (oldest first).
-pub fn frames_needed(n_obs: usize, history: &[usize]) -> usize {
-    n_obs.max(history.iter().max().map_or(0, |l| l + 1)).max(1)
 }
 
 /// A fixed place in the world the policy measures an object from (a peg, a target bin): the
@@ -144,24 +125,15 @@ impl Normalizer {
     /// The network's view of the observation frames (oldest first): each frame standardised,
     /// concatenated. (Frame differences standardised to unit scale were tried: the policy then
     /// copies the previous velocity instead of reading where the nut is, and drifts off.)
-    /// Then, for each of `lagged` (frames some steps back, see [`Inputs::history`]), its grip
-    /// point minus the latest frame's, over [`HISTORY_SCALE`]; with `step`, the episode's control
-    /// step divided by [`CLOCK_SCALE`].
-    pub fn obs_input(&self, frames: &[&[f32]], lagged: &[&[f32]], step: Option<usize>) -> Vec<f32> {
-        let mut out = Vec::with_capacity(frames.len() * self.obs_mean.len() + 3 * lagged.len() + 1);
+    /// Then, with `step`, the clock input (the grip timer) divided by [`CLOCK_SCALE`].
+    pub fn obs_input(&self, frames: &[&[f32]], step: Option<usize>) -> Vec<f32> {
+        let mut out = Vec::with_capacity(frames.len() * self.obs_mean.len() + 1);
         for f in frames {
             let f = self.with_anchors(f);
             out.extend(f.iter().zip(&self.obs_mean).zip(&self.obs_std).enumerate().map(|(i, ((x, m), s))| {
                 let x = self.obs_range.get(i).map_or(*x, |[lo, hi]| x.clamp(*lo, *hi));
                 ((x - m) / s).clamp(-OBS_CLIP, OBS_CLIP)
             }));
-        }
-        if let (Some(latest), Some(g)) = (frames.last(), self.grip_offset) {
-            for past in lagged {
-                for d in 0..3 {
-                    out.push(((past[g + d] - latest[g + d]) / HISTORY_SCALE).clamp(-OBS_CLIP, OBS_CLIP));
-                }
-            }
         }
         if let Some(t) = step {
             out.push(t as f32 / CLOCK_SCALE);
@@ -218,7 +190,7 @@ impl Normalizer {
 /// Flattened samples ready for batching.
 pub struct PolicyData {
     /// (N, obs_width): the normalised frames (the first `frames_width` values), then the
-    /// motion history and the clock (see [`Inputs`]).
+    /// clock (see [`Inputs`]).
     pub obs: Vec<f32>,
     /// (N, horizon * action_dim), normalised.
     pub chunks: Vec<f32>,
@@ -257,9 +229,9 @@ impl PolicyData {
         let first = episodes.first().ok_or_else(|| Error::Invalid("no episodes to train the policy on".into()))?;
         let (obs_dim, act_dim) = (first.meta.obs_dim, first.meta.action_dim);
         let grip_offset = task.grip_obs_offset();
-        if grip_offset.is_none() && (!inputs.history.is_empty() || inputs.grip_timer) {
+        if grip_offset.is_none() && inputs.grip_timer {
             return Err(Error::Invalid(format!(
-                "{task}: the motion history and the grip timer read the grip point of a simulated task's \
+                "{task}: the grip timer reads the grip point of a simulated task's \
                  observation, which an imported dataset does not have"
             )));
         }
@@ -295,7 +267,7 @@ impl PolicyData {
             anchors,
         };
         let frames_width = n_obs * norm.obs_mean.len();
-        let obs_width = frames_width + 3 * inputs.history.len() + usize::from(inputs.clock);
+        let obs_width = frames_width + usize::from(inputs.clock);
         let (mut obs, mut chunks, mut conds, mut weights) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         let mut held = Vec::new();
         for (e, c) in episodes.iter().zip(cond) {
@@ -308,9 +280,8 @@ impl PolicyData {
             for (t, &h) in holding.iter().take(len).enumerate() {
                 held.push(h);
                 let frames: Vec<&[f32]> = (0..n_obs).map(|k| e.obs((t + k + 1).saturating_sub(n_obs))).collect();
-                let lagged: Vec<&[f32]> = inputs.history.iter().map(|l| e.obs(t.saturating_sub(*l))).collect();
                 let clock = if inputs.grip_timer { timer[t] } else { t };
-                obs.extend(norm.obs_input(&frames, &lagged, inputs.clock.then_some(clock)));
+                obs.extend(norm.obs_input(&frames, inputs.clock.then_some(clock)));
                 // Chunks relative to the grip point where there is one; as they are otherwise.
                 let grip = grip_offset.map_or([0.0; 3], |g| [e.obs(t)[g], e.obs(t)[g + 1], e.obs(t)[g + 2]]);
                 for j in 0..horizon {

@@ -29,9 +29,7 @@ pub use model::{
 pub use net::{Arch, FlowInputs, FlowLayers, FlowNet, FlowNetConfig, PolicyNet};
 pub use snapshot::Snapshot;
 pub use target::{AUTO_QUANTILE, MAX_SIGMA, Target, quantile};
-pub use train::{
-    PolicyTrainOutcome, PolicyTrainSettings, REPORT_EVERY, StepReport, one_step_losses, train,
-};
+pub use train::{PolicyTrainOutcome, PolicyTrainSettings, REPORT_EVERY, StepReport, one_step_losses, train};
 pub use transformer::{FlowTransformer, TransformerConfig};
 
 use crate::data::{Episode, Project, now_unix_ms};
@@ -58,8 +56,6 @@ pub struct PolicyOptions {
     pub id: Option<String>,
     /// Observation frames the network reads: the latest and the `frames - 1` before it.
     pub frames: usize,
-    /// Lags of the motion-history inputs (`data::Inputs::history`); empty: none.
-    pub history: Vec<usize>,
     /// Give the network the grip timer (`data::Inputs::grip_timer`; it takes the clock's input).
     pub grip_timer: bool,
     /// Clamp every observation value to its range over the training episodes.
@@ -87,7 +83,6 @@ impl Default for PolicyOptions {
             n_blocks: 3,
             id: None,
             frames: N_OBS,
-            history: Vec::new(),
             grip_timer: false,
             clamp_inputs: false,
             temperature: 1.0,
@@ -122,12 +117,7 @@ pub struct Recipe {
 pub fn prepare(project: &Project, recipe: &Recipe, opts: &PolicyOptions) -> Result<(PolicyData, PolicyConfig)> {
     let cond_dim = recipe.axes.len();
     let task = project.task();
-    let inputs = data::Inputs {
-        clock: opts.grip_timer,
-        history: opts.history.clone(),
-        grip_timer: opts.grip_timer,
-        clamp: opts.clamp_inputs,
-    };
+    let inputs = data::Inputs { clock: opts.grip_timer, grip_timer: opts.grip_timer, clamp: opts.clamp_inputs };
     let data = PolicyData::build(&recipe.episodes, &recipe.cond, task, opts.frames, HORIZON, cond_dim, &inputs)?;
     let first = &recipe.episodes[0].meta;
     let config = PolicyConfig {
@@ -144,7 +134,6 @@ pub fn prepare(project: &Project, recipe: &Recipe, opts: &PolicyOptions) -> Resu
             extra_obs: data.norm.obs_mean.len() - first.obs_dim,
             arch: opts.arch.clone(),
             clock: inputs.clock,
-            history: opts.history.clone(),
             grip_timer: opts.grip_timer,
         },
         norm: data.norm.clone(),

@@ -109,15 +109,11 @@ impl PolicyConfig {
             ("n_blocks", n.n_blocks, 0, 64),
             ("time_dim", n.time_dim, 2, 1024),
             ("extra_obs", n.extra_obs, 0, cap),
-            ("history", n.history.len(), 0, 16),
             ("n_exec", self.n_exec, 1, n.horizon),
         ] {
             if !(lo..=hi).contains(&v) {
                 return bad(format!("{name} {v} is outside {lo}..={hi}"));
             }
-        }
-        if let Some(l) = n.history.iter().find(|&&l| l > 100_000) {
-            return bad(format!("history lag {l} is over 100000 steps"));
         }
         if let super::Arch::Transformer(t) = &n.arch
             && (t.heads == 0
@@ -355,9 +351,7 @@ impl FlowPolicy {
                 z.len()
             )));
         }
-        let latest_idx = frames.len() - 1;
-        let lagged: Vec<&[f32]> = cfg.history.iter().map(|l| frames[latest_idx.saturating_sub(*l)]).collect();
-        let obs = self.config.norm.obs_input(&frames[frames.len() - cfg.n_obs..], &lagged, cfg.clock.then_some(step));
+        let obs = self.config.norm.obs_input(&frames[frames.len() - cfg.n_obs..], cfg.clock.then_some(step));
         let (temperature, w) = (sampling.temperature, sampling.guidance);
         let guide = w.to_bits() != 1f32.to_bits() && cfg.cond_dim > 0;
         // Guided, each pass runs the target's row and then the mean's.

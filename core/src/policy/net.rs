@@ -43,9 +43,6 @@ pub struct FlowNetConfig {
     /// Whether the episode's control step is an input (the episode clock).
     #[serde(default)]
     pub clock: bool,
-    /// Lags of the motion-history inputs (see `data::Inputs`).
-    #[serde(default)]
-    pub history: Vec<usize>,
     /// The clock input is the grip timer (see `data::Inputs::grip_timer`), not the episode step.
     #[serde(default)]
     pub grip_timer: bool,
@@ -76,14 +73,14 @@ impl Arch {
 }
 
 impl FlowNetConfig {
-    /// Width of the observation input (frames, motion history, clock).
+    /// Width of the observation input (frames, clock).
     pub fn obs_width(&self) -> usize {
-        (self.obs_dim + self.extra_obs) * self.n_obs + 3 * self.history.len() + usize::from(self.clock)
+        (self.obs_dim + self.extra_obs) * self.n_obs + usize::from(self.clock)
     }
 
     /// Frames a caller keeps and hands to `FlowPolicy::sample_chunk` (oldest first).
     pub fn frames_needed(&self) -> usize {
-        super::data::frames_needed(self.n_obs, &self.history)
+        self.n_obs.max(1)
     }
 
     /// Width of the flattened action chunk.
@@ -232,7 +229,6 @@ mod tests {
                 time_dim: 2 * (1 + rng.below(3)),
                 extra_obs: 0,
                 clock: false,
-                history: Vec::new(),
                 grip_timer: false,
                 arch: if case >= 6 {
                     Arch::Transformer(TransformerConfig { d_model: 8, heads: 2, d_ff: 12, layers: 1 + case % 2 })

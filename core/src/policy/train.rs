@@ -279,7 +279,6 @@ mod tests {
             time_dim: 8,
             extra_obs: 0,
             clock: false,
-            history: Vec::new(),
             grip_timer: false,
             arch: crate::policy::Arch::Mlp,
         };

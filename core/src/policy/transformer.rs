@@ -3,7 +3,7 @@
 //! tokens that cross-attends to conditioning tokens [time, frame_1, .., frame_n].
 //!
 //! - Conditioning tokens: the flow time's sinusoidal embedding, and per observation frame a
-//!   linear map of [frame, motion history and clock, z] (the reference appends z to every frame);
+//!   linear map of [frame and clock, z] (the reference appends z to every frame);
 //!   a learned position embedding, then a per-token MLP (GELU; the reference uses Mish).
 //! - Action tokens: a linear map of each step's action plus a learned position embedding.
 //! - Each layer: causal self-attention, cross-attention (action i sees conditioning token j when

@@ -50,10 +50,6 @@ pub enum PolicyCommand {
         /// sample, in standard deviations of the axis's scores (paper: 0.2; task settings).
         #[arg(long)]
         cond_noise: Option<f32>,
-        /// Motion-history lags in control steps, comma separated (e.g. 8,16,32,64): the network
-        /// also reads how far the hand was that many steps ago. "none" for no history.
-        #[arg(long, default_value = "none")]
-        history: String,
         /// Observation frames the network reads, the latest and those before it (1 to 16; task
         /// settings).
         #[arg(long)]
@@ -102,7 +98,6 @@ impl PolicyCommand {
                 layers,
                 hand_noise_mm,
                 cond_noise,
-                history,
                 frames,
                 grip_timer,
                 clamp_inputs,
@@ -110,14 +105,12 @@ impl PolicyCommand {
                 temperature,
                 guidance,
             } => {
-                let history = cli::policy::parse_lags(&history)?;
                 let task = fpl_core::data::ProjectConfig::read(&project)?.task;
                 let settings = fpl_core::methods::task_settings(task)?;
                 let mut opts = fpl_core::policy::PolicyOptions {
                     id,
                     width: width.unwrap_or(256),
                     n_blocks: blocks,
-                    history,
                     // A method with its own `[method.<name>]` table in the file trains with it.
                     ..fpl_core::methods::Method::parse(method.name())
                         .map_or_else(|_| settings.policy_options(), |m| settings.policy_options_for(m))

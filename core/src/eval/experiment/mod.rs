@@ -51,8 +51,6 @@ pub struct ExperimentConfig {
     #[serde(default)]
     pub policy_steps: Option<usize>,
     pub reward_epochs: usize,
-    /// Motion-history lags of the policy (`policy::Inputs::history`).
-    pub history: Vec<usize>,
     /// Object Rearrangement's demo mix (the paper's: handling; configs saved before the field
     /// read as the placed mix they were run with).
     #[serde(default)]
@@ -80,7 +78,6 @@ impl ExperimentConfig {
             eval_episodes: 50,
             policy_steps: None,
             reward_epochs: 50,
-            history: Vec::new(),
             mix: DemoMix::Handling,
             split: Split::Dev,
             knobs: PolicyKnobs::default(),

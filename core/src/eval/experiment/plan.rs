@@ -77,7 +77,9 @@ pub fn plan(config: &ExperimentConfig) -> Result<Plan> {
                     "rollouts": config.rollouts,
                     "eval_episodes": config.eval_episodes,
                     "reward_epochs": config.reward_epochs,
-                    "history": config.history,
+                    // The motion history is gone; its empty list stays in the inputs so that
+                    // folders planned before stay valid.
+                    "history": [],
                     "policy": {
                         "steps": config.policy_steps.unwrap_or(policy.steps),
                         "batch": policy.batch,

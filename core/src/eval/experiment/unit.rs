@@ -224,7 +224,6 @@ fn policy_options(config: &ExperimentConfig, task: TaskKind, seed: usize, method
     let policy = config.policy_of(&settings, method);
     let mut opts = crate::methods::TaskSettings { policy, ..settings }.policy_options();
     opts.id = Some(method.name().into());
-    opts.history.clone_from(&config.history);
     if let Some(steps) = config.policy_steps {
         opts.train.steps = steps;
     }
