@@ -13,7 +13,7 @@
 //! 20%) is 0% against 31% at seed 1500. The per-axis peaks sit 21 to 40 steps before the
 //! placement in 80% of the episodes (median -28), where the can arrives over its compartment;
 //! the single-preference peaks are spread over the episode (mean |offset| 112 steps against 30).
-//! RESULTS.md ("The honest protocol") has the numbers; marks on the timeline (issue 49) are the
+//! RESULTS.md ("Localisation beside its chance levels") has the numbers; marks on the timeline are the
 //! way to move the credit onto the event.
 #![allow(clippy::unwrap_used, reason = "test helpers outside #[test] functions")]
 

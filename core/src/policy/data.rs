@@ -158,7 +158,7 @@ impl Normalizer {
     /// Which values of a chunk guidance (`PolicyConfig::guidance`) extrapolates: the hand's
     /// position (the first three values of each action) where actions are relative to the grip
     /// point, every value otherwise. The gripper's command is left to the target alone: guided,
-    /// it opens over the peg before the nut is in line (Bimodal Square, RESULTS.md, issue 27).
+    /// it opens over the peg before the nut is in line (Bimodal Square, docs/notebook.md).
     pub fn guided_values(&self, action_dim: usize) -> impl Fn(usize) -> bool + use<> {
         let positions_only = self.grip_offset.is_some();
         move |i| !positions_only || i % action_dim < 3

@@ -2,7 +2,7 @@
 //! to 127.0.0.1, else fall back to an `.rrd` file), write recorded episodes to `.rrd` files, and
 //! read `.rrd` files back (entity paths and row counts) with the SDK's own decoder.
 //!
-//! Entity paths (documented in the README, section "Rerun"), under an optional prefix:
+//! Entity paths (documented in docs/rerun.md), under an optional prefix:
 //! - `world/bodies/<body>/<geom>`: static boxes, cylinders and ellipsoids in the body's frame;
 //! - `world/bodies/<body>`: the body's transform per step;
 //! - `action/{x,y,z}`, `gripper/command`: the action per step;

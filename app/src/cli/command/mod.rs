@@ -307,6 +307,32 @@ fn one_numeric_thread_per_job() {
     }
 }
 
+/// The command-line reference (docs/cli.md): `fpl --help` and every subcommand's long help,
+/// generated from these definitions (a test checks that the file is not stale).
+pub fn reference() -> String {
+    use clap::CommandFactory as _;
+    fn walk(cmd: &mut clap::Command, path: &str, out: &mut String) {
+        let help = cmd.render_long_help().to_string();
+        let help: Vec<&str> = help.lines().map(str::trim_end).collect();
+        *out += &format!("## `{path}`\n\n```text\n{}\n```\n\n", help.join("\n").trim_end());
+        for sub in cmd.get_subcommands_mut() {
+            if sub.get_name() != "help" {
+                let name = format!("{path} {}", sub.get_name());
+                walk(sub, &name, out);
+            }
+        }
+    }
+    let mut cmd = Cli::command().term_width(100);
+    cmd.build();
+    let mut out = String::from(
+        "# The `fpl` command line\n\nGenerated from the command's definitions (`fpl_app::cli::command::reference`); \
+         `app/tests/cli_docs.rs` fails when this file is stale, and `UPDATE_DOCS=1 cargo test -p fpl-app --test \
+         cli_docs` rewrites it.\n\n",
+    );
+    walk(&mut cmd, "fpl", &mut out);
+    out
+}
+
 impl Command {
     /// Runs the command; `workbench` opens the window (`fpl gui`, the binary's own).
     pub fn run(self, workbench: impl FnOnce(Option<PathBuf>) -> anyhow::Result<()>) -> anyhow::Result<()> {
