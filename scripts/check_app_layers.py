@@ -2,8 +2,8 @@
 """Fails if the workbench's GUI code reaches into the command line.
 
 The CLI (app/src/cli/) may call the GUI's loaders, never the other way round: a file of
-app/src outside cli/, serve/ (the server, whose load run generates demos through the CLI), the
-benches (bench_*.rs) and main.rs must not name the `cli` module (`crate::cli`, `fpl_app::cli`,
+app/src outside cli/, serve/ (the server, whose load run generates demos through the CLI),
+bench/ (the workbench's benchmarks, run by `fpl bench`) and main.rs must not name the `cli` module (`crate::cli`, `fpl_app::cli`,
 `super::cli`, `super::super::cli`). Prints each offending line.
 """
 import os
@@ -11,7 +11,7 @@ import re
 import sys
 
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "app", "src")
-ALLOWED = ("cli", "serve")
+ALLOWED = ("cli", "serve", "bench")
 PATTERN = re.compile(r"\b(crate|fpl_app|super)(::super)*::cli\b")
 
 
@@ -26,7 +26,7 @@ def main():
             if not name.endswith(".rs"):
                 continue
             rel = os.path.normpath(os.path.join(rel_dir, name))
-            if rel in ("main.rs", "lib.rs") or (rel_dir == "." and name.startswith("bench_")):
+            if rel in ("main.rs", "lib.rs"):
                 continue
             with open(os.path.join(dirpath, name), encoding="utf-8") as f:
                 for n, line in enumerate(f, 1):

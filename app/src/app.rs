@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::jobs::{JobOutput, Jobs, PickPurpose};
 use crate::store_worker::StoreEvent;
-use crate::training::TrainJobs;
+use crate::train::TrainJobs;
 use crate::views::{self, AnnotateView, DataView, InspectView, SteerAction, SteerView, TrainView, View};
 use crate::workspace::{Workspace, load_project};
 

@@ -9,14 +9,12 @@ pub mod annotate;
 pub mod app;
 pub mod background;
 #[cfg(feature = "native")]
-pub mod bench_gui;
-#[cfg(feature = "native")]
-pub mod bench_inspect;
-#[cfg(feature = "native")]
-pub mod bench_steer;
+pub mod bench;
 pub mod bundle;
 #[cfg(feature = "native")]
 pub mod cli;
+#[cfg(feature = "native")]
+pub mod data;
 pub mod inspect;
 #[cfg(feature = "native")]
 pub mod jobs;
@@ -29,7 +27,7 @@ pub mod steer;
 pub mod store_worker;
 pub mod synonyms;
 #[cfg(feature = "native")]
-pub mod training;
+pub mod train;
 pub mod views;
 pub mod workspace;
 

@@ -169,7 +169,7 @@ fn inspect_view_snapshot() {
 
 #[test]
 fn train_view_snapshot() {
-    use fpl_app::training::{Live, TrainKind};
+    use fpl_app::train::{Live, TrainKind};
     let dir = fixed_dir("fpl-snapshot-train");
     common::small_project(&dir, 3);
     let mut h = gpu_workbench(&dir);

@@ -1,24 +1,14 @@
-//! The workbench's views, one file each; the shell picks one with the tabs of the top bar.
+//! The workbench's views (each in its own folder: `annotate/`, `inspect/`, `steer/`, `train/`,
+//! `data/`), the tabs the shell picks one with, and what the views share.
 
-pub mod annotate;
+pub use crate::annotate::AnnotateView;
 #[cfg(feature = "native")]
-pub mod annotators_ui;
+pub use crate::data::DataView;
+pub use crate::inspect::InspectView;
 #[cfg(feature = "native")]
-pub mod data;
-pub mod inspect;
+pub use crate::steer::{SteerAction, SteerView};
 #[cfg(feature = "native")]
-pub mod steer;
-#[cfg(feature = "native")]
-pub mod train;
-
-pub use annotate::AnnotateView;
-#[cfg(feature = "native")]
-pub use data::DataView;
-pub use inspect::InspectView;
-#[cfg(feature = "native")]
-pub use steer::{SteerAction, SteerView};
-#[cfg(feature = "native")]
-pub use train::TrainView;
+pub use crate::train::TrainView;
 
 use serde::{Deserialize, Serialize};
 

@@ -126,7 +126,7 @@ impl BenchCommand {
                 Ok(())
             }
             Self::Gui { frames, episodes } => {
-                print!("{}", crate::bench_gui::run(frames, episodes)?);
+                print!("{}", crate::bench::gui::run(frames, episodes)?);
                 Ok(())
             }
         }

@@ -34,7 +34,7 @@ pub fn run(
     frame: &mut dyn FnMut(&mut WorkbenchApp),
 ) -> anyhow::Result<String> {
     let t0 = Instant::now();
-    crate::bench_inspect::build_heads_model(dir, "bench-steer", REWARD_AXES, REWARD_STRIDE)?;
+    crate::bench::inspect::build_heads_model(dir, "bench-steer", REWARD_AXES, REWARD_STRIDE)?;
     let project = Project::open(dir)?;
     let recipe = fpl_core::methods::oracle_recipe(&project)?;
     let mut opts = fpl_core::policy::PolicyOptions::default();

@@ -120,13 +120,14 @@ pub fn run(frames: usize, episodes: usize) -> anyhow::Result<String> {
     let mut inspect_app = WorkbenchApp::headless(&ctx);
     inspect_app.open_project_now(&inspect_dir, &ctx);
     let mut t_inspect = 0.0;
-    let inspect = crate::bench_inspect::run(&inspect_dir, &mut inspect_app, frames, &mut |a| frame(a, &mut t_inspect))?;
+    let inspect =
+        crate::bench::inspect::run(&inspect_dir, &mut inspect_app, frames, &mut |a| frame(a, &mut t_inspect))?;
     let _ = std::fs::remove_dir_all(&inspect_dir);
     let steer_dir = dir.with_extension("steer");
     build_project(&steer_dir, 20, 500).context("cannot build the Steer benchmark project")?;
     let mut steer_app = WorkbenchApp::headless(&ctx);
     let mut t_steer = 0.0;
-    let steer = crate::bench_steer::run(&steer_dir, &mut steer_app, &ctx, frames, &mut |a| frame(a, &mut t_steer))?;
+    let steer = crate::bench::steer::run(&steer_dir, &mut steer_app, &ctx, frames, &mut |a| frame(a, &mut t_steer))?;
     drop(steer_app);
     let _ = std::fs::remove_dir_all(&steer_dir);
     ms.sort_by(f64::total_cmp);

@@ -3,22 +3,19 @@
 //! outcome handed back to the shell. The jobs live in the app, not in a view, so they survive
 //! switching views.
 
-mod policy_job;
-mod reward_job;
-
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, PoisonError};
 
 use poll_promise::Promise;
 
-pub use policy_job::{PolicyForm, spawn_policy};
+pub use super::policy_job::{PolicyForm, spawn_policy};
 
 /// The policy methods the Train view offers.
 pub fn policy_methods() -> &'static [&'static str] {
-    &policy_job::METHODS
+    &super::policy_job::METHODS
 }
-pub use reward_job::{RewardForm, spawn_reward};
+pub use super::reward_job::{RewardForm, spawn_reward};
 
 /// What a job trains.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -131,7 +131,7 @@ impl DataView {
         });
         ui.separator();
         let Some(ws) = ws else {
-            super::empty_state_ui(
+            crate::views::empty_state_ui(
                 ui,
                 "Data",
                 "Open a project folder to list its episodes (Open project..., or drop a folder on the window).",
@@ -152,7 +152,7 @@ impl DataView {
             egui::CollapsingHeader::new("Annotators").default_open(true).show(ui, |ui| {
                 egui::ScrollArea::vertical()
                     .max_height(220.0)
-                    .show(ui, |ui| super::annotators_ui::annotators_ui(ui, ws));
+                    .show(ui, |ui| crate::annotate::annotators_ui::annotators_ui(ui, ws));
             });
         });
         egui::CentralPanel::default().show(ui, |ui| self.list_ui(ui, ws));

@@ -4,11 +4,15 @@
 
 mod forms_ui;
 mod job_ui;
+mod jobs;
 mod models_ui;
+mod policy_job;
+mod reward_job;
+
+pub use jobs::*;
 
 use serde::{Deserialize, Serialize};
 
-use crate::training::{PolicyForm, RewardForm, TrainJobs};
 use crate::workspace::Workspace;
 
 /// State of the Train view; the forms are restored between runs.

@@ -3,7 +3,7 @@
 
 use egui_plot::{Legend, Line, Plot};
 
-use crate::training::{Finished, Live, TrainJob, TrainKind};
+use crate::train::{Finished, Live, TrainJob, TrainKind};
 
 fn plots_ui(ui: &mut egui::Ui, id: &str, kind: TrainKind, live: &Live) {
     let x_label = if kind == TrainKind::Reward { "epoch" } else { "step" };

@@ -2,7 +2,7 @@
 //! (method, steps, batch, seed).
 
 use super::TrainView;
-use crate::training::{TrainJobs, TrainKind, spawn_policy, spawn_reward};
+use crate::train::{TrainJobs, TrainKind, spawn_policy, spawn_reward};
 use crate::workspace::Workspace;
 
 impl TrainView {
@@ -39,7 +39,7 @@ impl TrainView {
         egui::Grid::new("fpl_policy_form").num_columns(2).show(ui, |ui| {
             ui.label("Method");
             ui.horizontal(|ui| {
-                for m in crate::training::policy_methods() {
+                for m in crate::train::policy_methods() {
                     ui.radio_value(&mut self.policy.method, (*m).to_owned(), *m);
                 }
             });
