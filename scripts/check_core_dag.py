@@ -3,7 +3,8 @@
 
 An edge A -> B is any `crate::B` path (in `use` lines, braces included, or in code) inside
 core/src/A.rs or core/src/A/. A file's test module (from a `#[cfg(test)]` line followed by
-`mod tests` to the end of the file) is left out: tests may reach across. Prints the modules
+`mod tests` to the end of the file), and a module's tests in a file of their own (`tests.rs`),
+are left out: tests may reach across. Prints the modules
 of every cycle and one path through it.
 """
 import os
@@ -32,7 +33,7 @@ def edges(mods):
     out = {m: {} for m in mods}
     for dirpath, _, files in os.walk(ROOT):
         for f in files:
-            if not f.endswith(".rs"):
+            if not f.endswith(".rs") or f == "tests.rs":
                 continue
             path = os.path.join(dirpath, f)
             rel = os.path.relpath(path, ROOT)

@@ -140,15 +140,8 @@ fn camera_ui(ui: &mut egui::Ui, view_id: u64, ep: &Episode, t: usize, view: &mut
 fn state_plot_ui(ui: &mut egui::Ui, view_id: u64, ws: &Workspace, ep: &Episode, t: usize, size: egui::Vec2) {
     let d = ep.meta.obs_dim;
     let cursor = ui.visuals().strong_text_color();
-    egui_plot::Plot::new(("fpl_state_plot", view_id))
+    crate::views::still_plot(("fpl_state_plot", view_id), size.y, ep.meta.len)
         .width(size.x)
-        .height(size.y)
-        .allow_drag(false)
-        .allow_zoom(false)
-        .allow_scroll(false)
-        .allow_boxed_zoom(false)
-        .include_x(0.0)
-        .include_x(ep.meta.len as f64)
         .y_axis_min_width(36.0)
         .show(ui, |p| {
             for c in 0..d {

@@ -7,25 +7,14 @@ fn tiny_episode(id: &str) -> Episode {
     let (len, d, a, b) = (3, 2, 4, 2);
     Episode {
         meta: EpisodeMeta {
-            id: id.into(),
-            task: TaskKind::BimodalSquare,
-            source: Source::Demo,
             seed: 9,
             len,
             obs_dim: d,
             action_dim: a,
             n_bodies: b,
-            success: false,
             outcome: Outcome::Square { peg: Peg::None },
-            first_success_step: None,
-            events: vec![],
-            policy_id: None,
-            iteration: None,
-            targets: None,
-            expert: None,
             mode: "left".into(),
-            content_hash: String::new(),
-            origin: None,
+            ..EpisodeMeta::new(id.into(), TaskKind::BimodalSquare, Source::Demo)
         },
         observations: (0..(len + 1) * d).map(|i| i as f32 * 0.5).collect(),
         actions: (0..len * a).map(|i| -(i as f32)).collect(),

@@ -93,10 +93,6 @@ fn meta(first: Option<usize>, outcome: Outcome, on: Option<(usize, &str)>) -> Ep
         .into_iter()
         .collect();
     EpisodeMeta {
-        id: "e".into(),
-        task: TaskKind::BimodalSquare,
-        source: Source::Rollout,
-        seed: 0,
         len: 500,
         obs_dim: 23,
         action_dim: 4,
@@ -105,13 +101,7 @@ fn meta(first: Option<usize>, outcome: Outcome, on: Option<(usize, &str)>) -> Ep
         outcome,
         first_success_step: first,
         events,
-        policy_id: None,
-        iteration: None,
-        targets: None,
-        expert: None,
-        mode: String::new(),
-        content_hash: String::new(),
-        origin: None,
+        ..EpisodeMeta::new("e".into(), TaskKind::BimodalSquare, Source::Rollout)
     }
 }
 

@@ -54,13 +54,7 @@ impl AnnotateView {
             return;
         }
         let len = self.pair_len();
-        let dt = f64::from(ui.input(|i| i.stable_dt).min(0.1));
-        self.timeline.rate = ws.rate_hz;
-        self.timeline.advance(dt, len);
-        if self.timeline.playing {
-            ui.ctx().request_repaint();
-        }
-        let t = self.timeline.step();
+        let t = self.timeline.tick(ui.ctx(), ws.rate_hz, len);
         let metas = self.session.pair.as_ref().map(|p| (ws.project.episode_meta(&p.a), ws.project.episode_meta(&p.b)));
         let (meta_a, meta_b) = metas.unwrap_or((None, None));
         let gap = ui.spacing().item_spacing.x;

@@ -55,6 +55,18 @@ impl Timeline {
         }
     }
 
+    /// One frame of a view: advances by the frame's time at `rate` steps per second over `len`
+    /// steps, asks for the next frame while playing, and returns the step to show.
+    pub fn tick(&mut self, ctx: &egui::Context, rate: f64, len: usize) -> usize {
+        let dt = f64::from(ctx.input(|i| i.stable_dt).min(0.1));
+        self.rate = rate;
+        self.advance(dt, len);
+        if self.playing {
+            ctx.request_repaint();
+        }
+        self.step()
+    }
+
     /// Moves by `frames` whole steps (pauses playback).
     pub fn step_by(&mut self, frames: i64, len: usize) {
         self.playing = false;

@@ -259,14 +259,8 @@ impl DataView {
             return;
         };
         let w = ui.available_width();
-        let dt = f64::from(ui.input(|i| i.stable_dt).min(0.1));
-        self.timeline.rate = ws.rate_hz;
-        self.timeline.advance(dt, ep.meta.len);
-        if self.timeline.playing {
-            ui.ctx().request_repaint();
-        }
+        let t = self.timeline.tick(ui.ctx(), ws.rate_hz, ep.meta.len);
         let size = egui::vec2(w, (w * 0.7).min(360.0));
-        let t = self.timeline.step();
         episode_view_ui(ui, 3, ws, Some(ep), t, &mut self.camera, &mut self.media, size);
         self.timeline.ui(ui, ep.meta.len);
         let m = &ep.meta;

@@ -5,7 +5,7 @@
 //! drag on any plot moves.
 
 use egui::Color32;
-use egui_plot::{Legend, Line, LineStyle, MarkerShape, Plot, PlotPoint, Points, Text, VLine};
+use egui_plot::{Legend, Line, LineStyle, MarkerShape, PlotPoint, Points, Text, VLine};
 
 use super::InspectView;
 use crate::inspect::{ModelCurves, token_steps};
@@ -223,16 +223,8 @@ impl InspectView {
         ui.label(egui::RichText::new(title).strong());
         let cursor = self.timeline.step() as f64;
         let fg = ui.visuals().strong_text_color();
-        let out = Plot::new(id)
-            .height(height)
+        let out = crate::views::still_plot(id, height, len)
             .legend(Legend::default().position(egui_plot::Corner::LeftTop))
-            .allow_drag(false)
-            .allow_zoom(false)
-            .allow_scroll(false)
-            .allow_boxed_zoom(false)
-            .allow_double_click_reset(false)
-            .include_x(0.0)
-            .include_x(len as f64)
             .link_axis(egui::Id::unique("fpl_inspect_x"), [true, false])
             .y_axis_min_width(36.0)
             .show(ui, |p| {

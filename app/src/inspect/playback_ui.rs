@@ -13,13 +13,7 @@ impl InspectView {
 
     pub(super) fn playback_ui(&mut self, ui: &mut egui::Ui, ws: &Workspace) {
         let len = self.shown_len(ws);
-        let dt = f64::from(ui.input(|i| i.stable_dt).min(0.1));
-        self.timeline.rate = ws.rate_hz;
-        self.timeline.advance(dt, len);
-        if self.timeline.playing {
-            ui.ctx().request_repaint();
-        }
-        let t = self.timeline.step();
+        let t = self.timeline.tick(ui.ctx(), ws.rate_hz, len);
         let n = self.ids().len().max(1);
         let gap = ui.spacing().item_spacing.x;
         let w = ((ui.available_width() - gap * (n as f32 - 1.0)) / n as f32).max(50.0);

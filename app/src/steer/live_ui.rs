@@ -8,17 +8,9 @@ use crate::render::{FrameInstances, frame_instances, scene_view_ui};
 use crate::views::axis_color;
 
 fn small_plot(id: &str, height: f32, horizon: usize) -> Plot<'_> {
-    Plot::new(id)
-        .height(height)
+    crate::views::still_plot(id, height, horizon)
         // The episode fills the plot from the left: the legend goes where it has not reached yet.
         .legend(Legend::default().position(egui_plot::Corner::RightTop))
-        .allow_drag(false)
-        .allow_zoom(false)
-        .allow_scroll(false)
-        .allow_boxed_zoom(false)
-        .allow_double_click_reset(false)
-        .include_x(0.0)
-        .include_x(horizon as f64)
         // Labels on closer grid lines than the default (these plots are short).
         .custom_y_axes(vec![egui_plot::AxisHints::new_y().label_spacing(14.0..=22.0)])
 }

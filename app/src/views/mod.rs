@@ -60,3 +60,17 @@ pub fn axis_color(i: usize) -> egui::Color32 {
     ];
     COLORS[i % COLORS.len()]
 }
+
+/// A plot that stays as drawn (no drag, zoom, scroll or box zoom): the time plots of Inspect,
+/// Steer and the episode previews, with steps `0..=len` on x. `id` is any egui id source.
+pub fn still_plot<'a>(id: impl egui::AsIdSalt, height: f32, len: usize) -> egui_plot::Plot<'a> {
+    egui_plot::Plot::new(id)
+        .height(height)
+        .allow_drag(false)
+        .allow_zoom(false)
+        .allow_scroll(false)
+        .allow_boxed_zoom(false)
+        .allow_double_click_reset(false)
+        .include_x(0.0)
+        .include_x(len as f64)
+}

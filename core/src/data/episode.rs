@@ -289,6 +289,33 @@ pub const MAX_EPISODE_LEN: usize = 1_000_000;
 pub const MAX_DIM: usize = 4096;
 
 impl EpisodeMeta {
+    /// An episode `id` of `task` from `source` with nothing recorded yet: no steps, no outcome, no
+    /// events, no policy. The one constructor: callers set what they know with struct update
+    /// syntax (`EpisodeMeta { len, events, ..EpisodeMeta::new(id, task, source) }`).
+    pub fn new(id: String, task: TaskKind, source: Source) -> Self {
+        Self {
+            id,
+            task,
+            source,
+            seed: 0,
+            len: 0,
+            obs_dim: 0,
+            action_dim: 0,
+            n_bodies: 0,
+            success: false,
+            outcome: Outcome::Unknown,
+            first_success_step: None,
+            events: Vec::new(),
+            policy_id: None,
+            iteration: None,
+            targets: None,
+            expert: None,
+            mode: String::new(),
+            content_hash: String::new(),
+            origin: None,
+        }
+    }
+
     /// "'ID' of LEN steps (obs D, actions A, bodies B)": what [`Self::same_shape`] compares.
     pub fn shape(&self) -> String {
         format!(

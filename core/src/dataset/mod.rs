@@ -145,9 +145,6 @@ fn imported_episode(
     actions: Vec<f32>,
 ) -> Episode {
     let meta = EpisodeMeta {
-        id,
-        task: TaskKind::Dataset,
-        source: Source::Imported,
         seed: origin.episode_index,
         len,
         obs_dim,
@@ -156,14 +153,8 @@ fn imported_episode(
         success: first_success_step.is_some(),
         outcome: Outcome::Unknown,
         first_success_step,
-        events: Vec::new(),
-        policy_id: None,
-        iteration: None,
-        targets: None,
-        expert: None,
-        mode: String::new(),
-        content_hash: String::new(),
         origin: Some(origin),
+        ..EpisodeMeta::new(id, TaskKind::Dataset, Source::Imported)
     };
     Episode { meta, observations, actions, poses: Vec::new() }
 }

@@ -204,10 +204,6 @@ mod tests {
     /// A rearrangement episode `id` of `len` steps with `events` (kind, step, object).
     fn episode(id: &str, len: usize, events: &[(EventKind, usize, &str)]) -> EpisodeMeta {
         EpisodeMeta {
-            id: id.into(),
-            task: TaskKind::ObjectRearrangement,
-            source: Source::Demo,
-            seed: 0,
             len,
             obs_dim: 29,
             action_dim: 4,
@@ -225,13 +221,7 @@ mod tests {
                 .iter()
                 .map(|&(kind, step, object)| Event { step, kind, object: object.into(), height_m: None })
                 .collect(),
-            policy_id: None,
-            iteration: None,
-            targets: None,
-            expert: None,
-            mode: String::new(),
-            content_hash: String::new(),
-            origin: None,
+            ..EpisodeMeta::new(id.into(), TaskKind::ObjectRearrangement, Source::Demo)
         }
     }
 

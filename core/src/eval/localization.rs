@@ -190,10 +190,6 @@ mod tests {
     /// grasped at 50, put down at 70, grasped again at 75 and released at 90 (never placed).
     fn meta() -> EpisodeMeta {
         EpisodeMeta {
-            id: "e".into(),
-            task: TaskKind::ObjectRearrangement,
-            source: Source::Demo,
-            seed: 0,
             len: 100,
             obs_dim: 29,
             action_dim: 4,
@@ -216,13 +212,7 @@ mod tests {
                 event(75, EventKind::Grasped, "can"),
                 event(90, EventKind::Released, "can"),
             ],
-            policy_id: None,
-            iteration: None,
-            targets: None,
-            expert: None,
-            mode: String::new(),
-            content_hash: String::new(),
-            origin: None,
+            ..EpisodeMeta::new("e".into(), TaskKind::ObjectRearrangement, Source::Demo)
         }
     }
 

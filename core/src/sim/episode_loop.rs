@@ -50,9 +50,6 @@ impl EpisodeRecorder {
     /// Finishes the episode with the task's final outcome.
     pub fn finish(self, task: &dyn Task, id: String, source: Source, seed: u64) -> Episode {
         let meta = EpisodeMeta {
-            id,
-            task: task.kind().data_task(),
-            source,
             seed,
             len: self.len,
             obs_dim: self.obs_dim,
@@ -62,13 +59,7 @@ impl EpisodeRecorder {
             outcome: task.outcome(),
             first_success_step: task.first_success_step(),
             events: self.events,
-            policy_id: None,
-            iteration: None,
-            targets: None,
-            expert: None,
-            mode: String::new(),
-            content_hash: String::new(),
-            origin: None,
+            ..EpisodeMeta::new(id, task.kind().data_task(), source)
         };
         Episode { meta, observations: self.obs, actions: self.actions, poses: self.poses }
     }
