@@ -143,18 +143,8 @@ pub fn parse_bundle(bytes: &[u8]) -> Result<Bundle, String> {
     let mut curves = HashMap::new();
     for (name, t) in st.tensors() {
         let Some(id) = name.strip_prefix("curves/") else { continue };
-        if t.dtype() != Dtype::F32 {
-            return Err(format!("bundle: tensor {name} is {:?}, expected F32", t.dtype()));
-        }
-        let (rows, width) = match t.shape() {
-            [rows, width] => (*rows, *width),
-            other => return Err(format!("bundle: tensor {name} has shape {other:?}, expected [axes, tokens]")),
-        };
-        if rows != k || width == 0 {
-            return Err(format!("bundle: tensor {name} has {rows} curves of {width} tokens for a model of {k} axes"));
-        }
-        let vals: Vec<f32> = t.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
-        curves.insert(id.to_owned(), vals.chunks(width).map(<[f32]>::to_vec).collect());
+        let c = fpl_core::reward::curves::decode(&t, Some(k)).map_err(|e| format!("bundle: tensor {name} {e}"))?;
+        curves.insert(id.to_owned(), c);
     }
     Ok(Bundle { manifest, episodes, curves })
 }

@@ -54,11 +54,12 @@ fn marks_round_trip_through_the_fpl_layout_and_show_in_the_csv() {
     want.sort_by(|a, b| a.axis.cmp(&b.axis));
     assert_eq!(back[0].labels, want);
 
-    let csv = fpl_core::data::export_csv(&[&p]).unwrap();
+    let tasks = |id: &str| if id == "e1" { "put the bread away".to_owned() } else { String::new() };
+    let csv = fpl_core::data::export_csv(&[&p], &tasks).unwrap();
     let mut lines = csv.lines();
-    assert_eq!(lines.next().unwrap(), "pair,a,b,axis,verdict,annotator,seconds,marks");
-    assert_eq!(lines.next().unwrap(), "p-000001,e1,e2,bread placed,A,ann,2.000,a:123 b:40-52");
-    assert_eq!(lines.next().unwrap(), "p-000001,e1,e2,speed,B,ann,1.000,");
+    assert_eq!(lines.next().unwrap(), "pair,a,b,axis,verdict,annotator,seconds,marks,task_a,task_b");
+    assert_eq!(lines.next().unwrap(), "p-000001,e1,e2,bread placed,A,ann,2.000,a:123 b:40-52,put the bread away,");
+    assert_eq!(lines.next().unwrap(), "p-000001,e1,e2,speed,B,ann,1.000,,put the bread away,");
 }
 
 #[test]

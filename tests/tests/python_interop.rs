@@ -371,6 +371,12 @@ fn reward_trains_on_imported_state_and_labels_go_back_out_as_parquet() {
         assert_eq!(t[col].as_array().unwrap().len(), 60, "{col}");
     }
     assert_eq!(t["task_a"][0], "Lift", "the task's words go out with the labels");
+    // The CSV export carries them too.
+    let csv = dir.path().join("labels.csv");
+    fpl_core::data::export_prefs(&project, fpl_core::data::PrefsFormat::Csv, &csv).unwrap();
+    let text = std::fs::read_to_string(&csv).unwrap();
+    assert!(text.starts_with("pair,a,b,axis,verdict,annotator,seconds,marks,task_a,task_b\n"), "{text}");
+    assert!(text.lines().nth(1).is_some_and(|l| l.ends_with(",Lift,Lift")), "{text}");
     check_offline_policy(&project, &loaded);
     let (ia, ib) = (t["episode_index_a"].as_array().unwrap(), t["episode_index_b"].as_array().unwrap());
     let sa = t[format!("score_a/{axis}")].as_array().unwrap();

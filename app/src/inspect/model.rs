@@ -109,19 +109,7 @@ pub fn load_model(project: &Project, name: Option<&str>) -> Result<ModelCurves, 
 /// tensor per episode id).
 pub fn read_curves(path: &std::path::Path) -> Result<HashMap<String, Vec<Vec<f32>>>, String> {
     let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    parse_curves(&bytes).map_err(|e| format!("{}: {e}", path.display()))
-}
-
-/// The curves of a `curves.safetensors` file's bytes.
-pub fn parse_curves(bytes: &[u8]) -> Result<HashMap<String, Vec<Vec<f32>>>, String> {
-    let st = safetensors::SafeTensors::deserialize(bytes).map_err(|e| e.to_string())?;
-    let mut out = HashMap::new();
-    for (id, t) in st.tensors() {
-        let width = t.shape().get(1).copied().unwrap_or(0).max(1);
-        let vals: Vec<f32> = t.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
-        out.insert(id, vals.chunks(width).map(<[f32]>::to_vec).collect());
-    }
-    Ok(out)
+    reward::curves::decode_file(&bytes, None).map_err(|e| format!("{}: {e}", path.display()))
 }
 
 fn recompute(project: &Project, r: &LoadedReward) -> Result<HashMap<String, Vec<Vec<f32>>>, String> {

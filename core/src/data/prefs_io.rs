@@ -136,8 +136,9 @@ pub fn marks_cell(marks: &[Mark]) -> String {
     marks.iter().map(one).collect::<Vec<_>>().join(" ")
 }
 
-/// One CSV row per label: pair, a, b, axis, verdict, annotator, seconds, marks ([`marks_cell`]).
-pub fn export_csv(pairs: &[&PairRecord]) -> Result<String> {
+/// One CSV row per label: pair, a, b, axis, verdict, annotator, seconds, marks ([`marks_cell`]),
+/// and the task words of episodes a and b (`task_of`: a dataset's task text, empty otherwise).
+pub fn export_csv(pairs: &[&PairRecord], task_of: &dyn Fn(&str) -> String) -> Result<String> {
     let rows = pairs.iter().flat_map(|p| {
         p.labels.iter().map(|l| {
             vec![
@@ -149,10 +150,12 @@ pub fn export_csv(pairs: &[&PairRecord]) -> Result<String> {
                 text_cell(&p.annotator),
                 format!("{:.3}", l.seconds),
                 marks_cell(&l.marks),
+                text_cell(&task_of(&p.a)),
+                text_cell(&task_of(&p.b)),
             ]
         })
     });
-    csv_document(&["pair", "a", "b", "axis", "verdict", "annotator", "seconds", "marks"], rows)
+    csv_document(&["pair", "a", "b", "axis", "verdict", "annotator", "seconds", "marks", "task_a", "task_b"], rows)
 }
 
 /// True if `a` and `b` record the same judgement (ids and label order aside): used to skip
@@ -185,11 +188,11 @@ mod tests {
             submission: String::new(),
             content: Vec::new(),
         };
-        let csv = export_csv(&[&p]).unwrap();
+        let csv = export_csv(&[&p], &|_| String::new()).unwrap();
         let rows: Vec<&str> = csv.lines().skip(1).collect();
-        assert_eq!(rows[0], "p-000001,e1,e2,\"'=HYPERLINK(\"\"http://x\"\",\"\"y\"\")\",A,'@bob,1.000,");
-        assert_eq!(rows[1], "p-000001,e1,e2,'+1,A,'@bob,1.000,");
-        assert_eq!(rows[2], "p-000001,e1,e2,'-speed,A,'@bob,1.000,");
-        assert_eq!(rows[3], "p-000001,e1,e2,\"speed, \"\"fast\"\"\",A,'@bob,1.000,");
+        assert_eq!(rows[0], "p-000001,e1,e2,\"'=HYPERLINK(\"\"http://x\"\",\"\"y\"\")\",A,'@bob,1.000,,,");
+        assert_eq!(rows[1], "p-000001,e1,e2,'+1,A,'@bob,1.000,,,");
+        assert_eq!(rows[2], "p-000001,e1,e2,'-speed,A,'@bob,1.000,,,");
+        assert_eq!(rows[3], "p-000001,e1,e2,\"speed, \"\"fast\"\"\",A,'@bob,1.000,,,");
     }
 }

@@ -171,6 +171,12 @@ impl Project {
         self.episodes.iter().find(|m| m.id == id)
     }
 
+    /// The task words of episode `id` (an imported dataset's task text; empty for a simulated
+    /// or unknown episode): what the label exports carry beside each episode.
+    pub fn task_words(&self, id: &str) -> String {
+        self.episode_meta(id).and_then(|m| m.origin.as_ref()).and_then(super::Origin::task_words).unwrap_or_default()
+    }
+
     fn episode_path(&self, id: &str) -> PathBuf {
         self.root.join("episodes").join(format!("{id}.safetensors"))
     }

@@ -67,7 +67,7 @@ pub fn export_prefs(project: &Project, format: PrefsFormat, out: &Path) -> Resul
     let n = match format {
         PrefsFormat::Fpl => export_fpl_layout(&pairs, out)?,
         PrefsFormat::Csv => {
-            write_atomic(out, export_csv(&pairs)?.as_bytes())?;
+            write_atomic(out, export_csv(&pairs, &|id| project.task_words(id))?.as_bytes())?;
             pairs.len()
         }
     };

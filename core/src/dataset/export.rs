@@ -65,13 +65,6 @@ pub fn export_lerobot(project: &Project, reward: Option<&LoadedReward>, out: &Pa
         (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let (mut seconds, mut started, mut marks) = (Vec::new(), Vec::new(), Vec::new());
     let (mut task_a, mut task_b) = (Vec::new(), Vec::new());
-    let task_of = |id: &str| {
-        project
-            .episode_meta(id)
-            .and_then(|m| m.origin.as_ref())
-            .and_then(crate::data::Origin::task_words)
-            .unwrap_or_default()
-    };
     let mut scores: Vec<Vec<Option<f32>>> = vec![Vec::new(); 2 * axes.len()];
     for p in &pairs {
         let (a, b) = (index_of(&p.a)?, index_of(&p.b)?);
@@ -86,8 +79,8 @@ pub fn export_lerobot(project: &Project, reward: Option<&LoadedReward>, out: &Pa
             annotator.push(p.annotator.clone());
             seconds.push(l.seconds);
             marks.push(crate::data::marks_cell(&l.marks));
-            task_a.push(task_of(&p.a));
-            task_b.push(task_of(&p.b));
+            task_a.push(project.task_words(&p.a));
+            task_b.push(project.task_words(&p.b));
             started.push(i64::try_from(p.started_unix_ms).unwrap_or(i64::MAX));
             for k in 0..axes.len() {
                 scores[2 * k].push(sa.as_ref().map(|s| s[k]));

@@ -257,9 +257,7 @@ pub fn load_curves(project: &Path, name: &str, episode: &str) -> Result<Vec<Vec<
     let bytes = std::fs::read(&path).map_err(|e| Error::io(&path, e))?;
     let st = safetensors::SafeTensors::deserialize(&bytes).map_err(|e| Error::bad_file(&path, e.to_string()))?;
     let t = st.tensor(episode).map_err(|e| Error::bad_file(&path, format!("episode '{episode}': {e}")))?;
-    let shape = t.shape().to_vec();
-    let vals: Vec<f32> = t.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
-    Ok(vals.chunks(shape.get(1).copied().unwrap_or(0).max(1)).map(<[f32]>::to_vec).collect())
+    super::curves::decode(&t, None).map_err(|e| Error::bad_file(&path, format!("episode '{episode}' {e}")))
 }
 
 /// The condition that scores `text` under `loaded`: a policy axis it names, else the free text

@@ -2,6 +2,7 @@
 //! strided observation history conditioned on the axis, trained with multi-axis Bradley-Terry on
 //! every labelled (pair, axis); scores are standardised per axis over the project's episodes.
 
+pub mod curves;
 mod data;
 pub mod folder;
 mod model;

@@ -12,9 +12,11 @@ use super::net::{AxisIn, Conditioning, RewardInputs, RewardNet, position_values}
 use crate::nn::{AdamSettings, AdamW, Grads, Params, Tape, parallel};
 use crate::{Error, Result};
 
-/// Rows (axis tokens and steps) a part of a batch holds at least, but for the last: the parts
-/// depend on the batch alone, so a step gives the same bits on any number of threads.
-const PART_ROWS: usize = 256;
+/// Rows (axis tokens and steps) a part of a reward batch holds at least, but for the last: the
+/// parts depend on the batch alone, so a step gives the same bits on any number of threads. Not
+/// `nn::parallel::PART_ROWS` (fixed-size rows cut anywhere): a reward part holds whole
+/// variable-length items, since attention runs within an item, so its size is a lower bound.
+const ITEM_PART_ROWS: usize = 256;
 
 /// What selects the axis of each item of a part.
 enum Cond {
@@ -154,7 +156,7 @@ fn mark_term(phi: &[f32], lens: &[usize], marks: &[(usize, usize, usize)], scale
 }
 
 /// One batch of comparisons, packed: its unique (episode, condition) items in parts of about
-/// [`PART_ROWS`] rows, and every comparison as (winner item, loser item).
+/// [`ITEM_PART_ROWS`] rows, and every comparison as (winner item, loser item).
 pub struct PackedBatch {
     parts: Vec<Part>,
     /// (winner item, loser item, target probability that the winner wins: 1, or 1/2 for a tie).
@@ -206,7 +208,7 @@ impl PackedBatch {
     }
 }
 
-/// `items` (episode, condition) packed into parts of whole items of at least [`PART_ROWS`] rows
+/// `items` (episode, condition) packed into parts of whole items of at least [`ITEM_PART_ROWS`] rows
 /// (the last part may hold fewer).
 fn pack(cfg: &RewardConfig, seqs: &Sequences, items: &[(&str, &CondKey)], text: &TextTable) -> Result<Vec<Part>> {
     let width = seqs.width();
@@ -223,7 +225,7 @@ fn pack(cfg: &RewardConfig, seqs: &Sequences, items: &[(&str, &CondKey)], text: 
         if v.is_empty() || v.len() % width != 0 {
             return Err(Error::Invalid(format!("episode '{ep}' has no whole tokens of width {width}")));
         }
-        if parts.is_empty() || rows >= PART_ROWS {
+        if parts.is_empty() || rows >= ITEM_PART_ROWS {
             let cond = match cfg.net.conditioning {
                 Conditioning::Text => Cond::Text(Vec::new()),
                 Conditioning::Heads => Cond::Heads(Vec::new()),
