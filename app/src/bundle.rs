@@ -10,7 +10,9 @@ use std::path::{Path, PathBuf};
 
 use fpl_core::data::{Episode, EpisodeMeta, Project, ProjectConfig, SceneDesc, StoreEntry, decode_episode};
 use fpl_core::reward::folder::RewardStats;
-use safetensors::tensor::{Dtype, SafeTensors};
+#[cfg(feature = "native")]
+use safetensors::tensor::Dtype;
+use safetensors::tensor::SafeTensors;
 use serde::{Deserialize, Serialize};
 
 use crate::inspect::ModelCurves;
