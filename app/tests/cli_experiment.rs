@@ -14,7 +14,7 @@ fn args(out: &Path, methods: &str, seeds: usize) -> ExperimentArgs {
         settings: Settings {
             task: Some(ExperimentTask::BimodalSquare),
             seeds: Some(seeds),
-            methods: Some(methods.into()),
+            methods: Some(methods.split(',').map(|m| fpl_core::methods::Method::parse(m).unwrap()).collect()),
             demos: Some(12),
             pairs: Some(10),
             rollouts: Some(2),
@@ -99,7 +99,16 @@ fn experiment_runs_resumes_and_reports() {
 fn experiment_refuses_bad_settings() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("exp");
-    let err = run(&args(&out, "bc,dagger", 1)).unwrap_err().to_string();
+    // A method name is checked where clap parses the flag.
+    let parsed = <fpl_app::cli::command::Cli as clap::Parser>::try_parse_from([
+        "fpl",
+        "experiment",
+        "--methods",
+        "bc,dagger",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let err = parsed.err().map(|e| e.to_string()).unwrap_or_default();
     assert!(err.contains("unknown method 'dagger'") && err.contains("filtered-bc"), "{err}");
     let err = run(&args(&out, "bc", 0)).unwrap_err().to_string();
     assert!(err.contains("--seeds must be at least 1"), "{err}");

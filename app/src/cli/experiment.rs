@@ -89,8 +89,8 @@ pub struct Settings {
     #[arg(long)]
     pub seeds: Option<usize>,
     /// Comma-separated method names (default: all seven).
-    #[arg(long)]
-    pub methods: Option<String>,
+    #[arg(long, value_delimiter = ',', value_parser = parse_method)]
+    pub methods: Option<Vec<fpl_core::methods::Method>>,
     /// Demos per seed (default: the paper's 200 / 300).
     #[arg(long)]
     pub demos: Option<usize>,
@@ -128,7 +128,7 @@ impl Settings {
             c.seeds = s;
         }
         if let Some(m) = &self.methods {
-            c.methods = m.split(',').map(|s| s.trim().to_owned()).filter(|s| !s.is_empty()).collect();
+            c.methods.clone_from(m);
         }
         if self.demos.is_some() {
             c.demos = self.demos;
@@ -339,4 +339,9 @@ pub fn parse_shard(s: &str) -> anyhow::Result<(usize, usize)> {
     };
     // The range of K is checked by `plan::shard`.
     Ok((k, n))
+}
+
+/// `--methods`: one method name (clap splits the list at commas); the error lists the known ones.
+fn parse_method(text: &str) -> Result<fpl_core::methods::Method, String> {
+    fpl_core::methods::Method::parse(text).map_err(|e| e.to_string())
 }

@@ -37,7 +37,7 @@ pub(crate) fn register_font() {
 }
 
 fn methods_in(results: &[UnitResult], task: TaskKind) -> Vec<Method> {
-    Method::ALL.into_iter().filter(|m| results.iter().any(|r| r.task == task && r.method == m.name())).collect()
+    Method::ALL.into_iter().filter(|m| results.iter().any(|r| r.task == task && r.method == *m)).collect()
 }
 
 /// Mean and standard error of `f` over the seeds of (task, method, eval).
@@ -50,7 +50,7 @@ fn stat(
 ) -> Option<(f64, f64)> {
     let v: Vec<f64> = results
         .iter()
-        .filter(|r| r.task == task && r.method == m.name())
+        .filter(|r| r.task == task && r.method == m)
         .filter_map(|r| r.eval(eval))
         .filter_map(|e| f(&e.metrics))
         .collect();
@@ -160,7 +160,7 @@ fn steerability(path: &Path, results: &[UnitResult], methods: &[Method]) -> anyh
             for (eval, colour) in [("normal", NORMAL), ("inverted", INVERTED)] {
                 let pts: Vec<(f64, f64)> = results
                     .iter()
-                    .filter(|r| r.task == TaskKind::BimodalSquare && r.method == m.name())
+                    .filter(|r| r.task == TaskKind::BimodalSquare && r.method == *m)
                     .filter_map(|r| r.eval(eval))
                     .flat_map(|e| e.episodes.iter().map(|s| (f64::from(s.final_xy[0]), f64::from(s.final_xy[1]))))
                     .collect();
@@ -203,7 +203,7 @@ pub fn write_all(out: &Path, results: &[UnitResult]) -> anyhow::Result<Vec<Strin
                 .map(|m| {
                     let v: Vec<f64> = results
                         .iter()
-                        .filter(|r| r.task == sq && r.method == m.name())
+                        .filter(|r| r.task == sq && r.method == *m)
                         .flat_map(|r| r.evals.iter())
                         .flat_map(|e| e.episodes.iter())
                         .filter(|s| s.peg.as_deref() == Some(peg))

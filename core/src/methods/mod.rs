@@ -26,8 +26,9 @@ use crate::data::Project;
 use crate::policy::{Recipe, Target};
 use crate::{Error, Result};
 
-/// One of the compared methods.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+/// One of the compared methods. Files and the command line spell it as [`Method::name`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
 pub enum Method {
     Bc,
     FilteredBc,
@@ -96,6 +97,12 @@ impl Method {
             Self::SinglePrefPairs => Labels::Single { match_comparisons: false },
             Self::SinglePrefComparisons => Labels::Single { match_comparisons: true },
         }
+    }
+}
+
+impl std::fmt::Display for Method {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
     }
 }
 

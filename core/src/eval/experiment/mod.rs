@@ -39,7 +39,7 @@ use crate::{Error, Result};
 pub struct ExperimentConfig {
     pub tasks: Vec<TaskKind>,
     pub seeds: usize,
-    pub methods: Vec<String>,
+    pub methods: Vec<Method>,
     /// Demos per seed (paper: 200 Bimodal Square, 300 Object Rearrangement); None: the paper's.
     pub demos: Option<usize>,
     /// Preference pairs for FPL (paper: 100 / 70); None: the paper's.
@@ -71,7 +71,7 @@ impl ExperimentConfig {
         Self {
             tasks,
             seeds,
-            methods: Method::ALL.iter().map(|m| m.name().to_owned()).collect(),
+            methods: Method::ALL.to_vec(),
             demos: None,
             pairs: None,
             rollouts: 100,
@@ -119,11 +119,10 @@ impl ExperimentConfig {
             return Err(Error::Invalid("--demos must be at least 2 and --pairs at least 1".into()));
         }
         self.knobs.check().map_err(|e| Error::Invalid(format!("knobs: {e}")))?;
-        let methods = self.methods.iter().map(|m| Method::parse(m)).collect::<Result<Vec<_>>>()?;
-        if methods.is_empty() {
+        if self.methods.is_empty() {
             return Err(Error::Invalid("no method to run".into()));
         }
-        Ok(methods)
+        Ok(self.methods.clone())
     }
 
     /// Demos of `task` per seed.
@@ -339,7 +338,7 @@ fn compute(
     exclusive: bool,
     log: &(dyn Fn(&str) + Sync),
 ) -> Result<Outcome> {
-    let method = Method::parse(&u.method)?;
+    let method = u.method;
     let path = unit::unit_path(out, u.task, u.seed, method);
     let tag = format!("{} seed {} {}", u.task, u.seed, u.method);
     if unit::load(&path).is_some() {
@@ -409,7 +408,7 @@ pub fn status(out: &Path) -> Result<Status> {
     let mut units = Vec::new();
     let mut building = std::collections::BTreeMap::new();
     for u in plan.units {
-        let path = unit::unit_path(out, u.task, u.seed, Method::parse(&u.method)?);
+        let path = unit::unit_path(out, u.task, u.seed, u.method);
         let state = if unit::load(&path).is_some() {
             UnitState::Done(lines.iter().rev().find(|l| l["unit"] == u.id.as_str()).cloned())
         } else if let Some(h) = lock::held_by(&path.with_extension("lock"))? {

@@ -27,7 +27,7 @@ pub struct PlannedUnit {
     pub id: String,
     pub task: TaskKind,
     pub seed: usize,
-    pub method: String,
+    pub method: Method,
     /// Everything its result depends on: the experiment's sizes and the policy settings this
     /// binary's task settings file gives with the experiment's overrides.
     pub inputs: serde_json::Value,
@@ -114,7 +114,7 @@ pub fn plan(config: &ExperimentConfig) -> Result<Plan> {
                     id: unit_id(task, seed, method),
                     task,
                     seed,
-                    method: method.name().into(),
+                    method,
                     inputs,
                     stages: stages_of(task, seed, method),
                 });
@@ -231,7 +231,7 @@ mod tests {
 
     fn config() -> ExperimentConfig {
         let mut c = ExperimentConfig::paper(vec![TaskKind::BimodalSquare, TaskKind::ObjectRearrangement], 3);
-        c.methods = vec!["bc".into(), "fpl".into(), "filtered-bc".into()];
+        c.methods = vec![Method::Bc, Method::Fpl, Method::FilteredBc];
         c
     }
 

@@ -15,7 +15,7 @@ use crate::methods::Method;
 pub struct Row {
     pub task: TaskKind,
     pub eval: String,
-    pub method: String,
+    pub method: Method,
     pub seed: usize,
     pub metric: String,
     pub value: f64,
@@ -31,7 +31,7 @@ pub fn rows(results: &[UnitResult]) -> Vec<Row> {
                 out.push(Row {
                     task: r.task,
                     eval: e.name.clone(),
-                    method: r.method.clone(),
+                    method: r.method,
                     seed: r.seed,
                     metric: metric.to_owned(),
                     value,
@@ -83,18 +83,25 @@ pub fn mean_se(v: &[f64]) -> Option<(f64, f64)> {
     Some((mean, (var / n).sqrt()))
 }
 
-type Key = (TaskKind, String, String, String);
+type Key = (TaskKind, String, Method, String);
 
 fn grouped(rows: &[Row]) -> BTreeMap<Key, Vec<f64>> {
     let mut g: BTreeMap<Key, Vec<f64>> = BTreeMap::new();
     for r in rows {
-        g.entry((r.task, r.eval.clone(), r.method.clone(), r.metric.clone())).or_default().push(r.value);
+        g.entry((r.task, r.eval.clone(), r.method, r.metric.clone())).or_default().push(r.value);
     }
     g
 }
 
-fn cell(g: &BTreeMap<Key, Vec<f64>>, task: TaskKind, eval: &str, method: &str, metric: &str, digits: usize) -> String {
-    g.get(&(task, eval.to_owned(), method.to_owned(), metric.to_owned()))
+fn cell(
+    g: &BTreeMap<Key, Vec<f64>>,
+    task: TaskKind,
+    eval: &str,
+    method: Method,
+    metric: &str,
+    digits: usize,
+) -> String {
+    g.get(&(task, eval.to_owned(), method, metric.to_owned()))
         .and_then(|v| mean_se(v))
         .map_or_else(|| "–".to_owned(), |(m, se)| format!("{m:.digits$} ± {se:.digits$}"))
 }
@@ -102,9 +109,9 @@ fn cell(g: &BTreeMap<Key, Vec<f64>>, task: TaskKind, eval: &str, method: &str, m
 /// The paper's tables for the methods present in `results`.
 pub fn table_markdown(results: &[UnitResult]) -> String {
     let g = grouped(&rows(results));
-    let present = |m: &Method| results.iter().any(|r| r.method == m.name());
+    let present = |m: &Method| results.iter().any(|r| r.method == *m);
     let methods: Vec<Method> = Method::ALL.into_iter().filter(present).collect();
-    let seeds = |task: TaskKind, m: Method| results.iter().filter(|r| r.task == task && r.method == m.name()).count();
+    let seeds = |task: TaskKind, m: Method| results.iter().filter(|r| r.task == task && r.method == m).count();
     let (sq, re) = (TaskKind::BimodalSquare, TaskKind::ObjectRearrangement);
     let mut s = String::from("Mean ± standard error over seeds (n = seeds per cell).\n\n");
     s += "| Method | Object rearrangement (success) | Bimodal square (throughput) | Bimodal square inverted (throughput) |\n";
@@ -114,9 +121,9 @@ pub fn table_markdown(results: &[UnitResult]) -> String {
             s,
             "| {} | {} | {} | {} |",
             m.label(),
-            cell(&g, re, "normal", m.name(), "success", 2),
-            cell(&g, sq, "normal", m.name(), "throughput", 2),
-            cell(&g, sq, "inverted", m.name(), "throughput", 2)
+            cell(&g, re, "normal", *m, "success", 2),
+            cell(&g, sq, "normal", *m, "throughput", 2),
+            cell(&g, sq, "inverted", *m, "throughput", 2)
         );
     }
     s += &margins_markdown(results);
@@ -129,7 +136,7 @@ pub fn table_markdown(results: &[UnitResult]) -> String {
             "\n{title}\n\n| Method | n | Success | T1S | Throughput | left peg | right peg |\n|---|---|---|---|---|---|---|\n"
         );
         for m in &methods {
-            let n = m.name();
+            let n = *m;
             let _ = writeln!(
                 s,
                 "| {} | {} | {} | {} | {} | {} | {} |",
@@ -156,7 +163,7 @@ pub fn table_markdown(results: &[UnitResult]) -> String {
         s += &"---|".repeat(axes.len());
         s += "\n";
         for m in &methods {
-            let n = m.name();
+            let n = *m;
             let _ = write!(
                 s,
                 "| {} | {} | {} | {} | {} |",
@@ -178,7 +185,7 @@ pub fn table_markdown(results: &[UnitResult]) -> String {
 }
 
 /// One headline column's per-seed values of `method` (seed order).
-fn per_seed(rows: &[Row], task: TaskKind, eval: &str, metric: &str, method: &str) -> Vec<(usize, f64)> {
+fn per_seed(rows: &[Row], task: TaskKind, eval: &str, metric: &str, method: Method) -> Vec<(usize, f64)> {
     let mut v: Vec<(usize, f64)> = rows
         .iter()
         .filter(|r| r.task == task && r.eval == eval && r.metric == metric && r.method == method)
@@ -197,7 +204,7 @@ pub fn margins_markdown(results: &[UnitResult]) -> String {
         (TaskKind::BimodalSquare, "normal", "throughput", "Bimodal square throughput"),
         (TaskKind::BimodalSquare, "inverted", "throughput", "Bimodal square inverted throughput"),
     ];
-    let fpl = Method::Fpl.name();
+    let fpl = Method::Fpl;
     let rows = rows(results);
     let mut found: Vec<(&str, &str, f64, f64, usize)> = Vec::new();
     for (task, eval, metric, title) in columns {
@@ -209,7 +216,7 @@ pub fn margins_markdown(results: &[UnitResult]) -> String {
         let best = Method::ALL
             .into_iter()
             .filter(|m| *m != Method::Fpl)
-            .map(|m| (m, per_seed(&rows, task, eval, metric, m.name())))
+            .map(|m| (m, per_seed(&rows, task, eval, metric, m)))
             .filter(|(_, v)| !v.is_empty())
             .max_by(|a, b| mean_of(&a.1).total_cmp(&mean_of(&b.1)));
         let Some((m, theirs)) = best else { continue };
@@ -283,7 +290,7 @@ pub fn phase_markdown(results: &[UnitResult]) -> String {
         s += "\n";
         let mut column = vec![0.0; phases.len()];
         for m in Method::ALL {
-            let units: Vec<&UnitResult> = results.iter().filter(|r| r.task == task && r.method == m.name()).collect();
+            let units: Vec<&UnitResult> = results.iter().filter(|r| r.task == task && r.method == m).collect();
             if units.is_empty() {
                 continue;
             }

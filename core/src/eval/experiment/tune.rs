@@ -159,7 +159,7 @@ impl Grid {
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Cell {
     pub task: TaskKind,
-    pub method: String,
+    pub method: Method,
     pub point: String,
     pub knobs: PolicyKnobs,
     pub per_seed: Vec<f64>,
@@ -223,7 +223,7 @@ pub fn run(
             continue;
         }
         for u in &units[p.train] {
-            if Method::parse(&u.method).is_ok_and(|m| grid.applies(p, m)) {
+            if grid.applies(p, u.method) {
                 todo.push((p, u));
             }
         }
@@ -324,7 +324,7 @@ fn evaluate_points(
 /// The unit's saved policy at the point's sampling knobs, evaluated on the unit's seeds and at
 /// its targets.
 fn evaluate_point(out: &Path, base: &ExperimentConfig, p: &Point, u: &UnitResult) -> Result<Vec<super::EvalResult>> {
-    let method = Method::parse(&u.method)?;
+    let method = u.method;
     let dir = train_dir(out, p.train);
     let stages = plan::stages_of(u.task, u.seed, method);
     let project = stages.last().map(|s| dir.join(s)).ok_or_else(|| Error::Invalid("a unit without stages".into()))?;
@@ -358,7 +358,7 @@ fn collect(
             let first = cells.len();
             for p in grid.points().into_iter().filter(|p| grid.applies(p, m)) {
                 let mut per_seed = Vec::new();
-                for u in units[p.train].iter().filter(|u| u.task == task && u.method == m.name()) {
+                for u in units[p.train].iter().filter(|u| u.task == task && u.method == m) {
                     let evals = if grid.at_first_sampling(&p) {
                         u.evals.clone()
                     } else {
@@ -371,7 +371,7 @@ fn collect(
                 if !m.conditioned() {
                     knobs.guidance = None;
                 }
-                cells.push(Cell { task, method: m.name().into(), point, knobs, per_seed, mean, se, chosen: false });
+                cells.push(Cell { task, method: m, point, knobs, per_seed, mean, se, chosen: false });
             }
             // The best mean; ties go to the earlier point.
             let mut best: Option<usize> = None;

@@ -58,7 +58,7 @@ pub struct UnitResult {
     /// The split the seed belongs to (results saved before the field: dev).
     #[serde(default)]
     pub split: crate::data::Split,
-    pub method: String,
+    pub method: Method,
     pub label: String,
     pub policy_id: String,
     pub train_episodes: usize,
@@ -181,7 +181,7 @@ pub fn run_unit(
         task,
         seed,
         split: config.split,
-        method: method.name().into(),
+        method,
         label: method.label().into(),
         policy_id: id,
         train_episodes,
