@@ -96,6 +96,6 @@ impl TextEncoder {
 
     /// Embeds one text.
     pub fn embed_one(&self, text: &str) -> Result<Vec<f32>> {
-        self.embed(&[text])?.pop().ok_or_else(|| Error::Invalid("encoder returned nothing".into()))
+        self.embed(&[text])?.pop().ok_or_else(|| Error::Internal("encoder returned nothing"))
     }
 }

@@ -130,7 +130,7 @@ impl EmbeddingCache {
         if let Some(dir) = path.parent() {
             std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
         }
-        let text = serde_json::to_vec(&self.map).map_err(|e| Error::Invalid(format!("{}: {e}", path.display())))?;
+        let text = serde_json::to_vec(&self.map).map_err(|e| Error::encode(path.display(), e))?;
         write_atomic(path, &text)?;
         self.dirty = false;
         Ok(())

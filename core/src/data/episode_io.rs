@@ -16,18 +16,18 @@ fn to_bytes(v: &[f32]) -> Vec<u8> {
 
 /// Serialises an episode to safetensors bytes.
 pub fn encode_episode(ep: &Episode) -> Result<Vec<u8>> {
-    ep.check_shapes().map_err(|p| Error::Invalid(format!("episode {}: {p}", ep.meta.id)))?;
+    ep.check_shapes().map_err(|p| Error::Episode { id: ep.meta.id.clone(), problem: p })?;
     let m = &ep.meta;
     let obs = to_bytes(&ep.observations);
     let act = to_bytes(&ep.actions);
     let poses = to_bytes(&ep.poses);
-    let bad = |e: safetensors::SafeTensorError| Error::Invalid(format!("episode {}: {e}", m.id));
+    let bad = |e: safetensors::SafeTensorError| Error::encode(format!("episode {}", m.id), e);
     let tensors = vec![
         ("actions", TensorView::new(Dtype::F32, vec![m.len, m.action_dim], &act).map_err(bad)?),
         ("observations", TensorView::new(Dtype::F32, vec![m.len + 1, m.obs_dim], &obs).map_err(bad)?),
         ("poses", TensorView::new(Dtype::F32, vec![m.len + 1, m.n_bodies, 7], &poses).map_err(bad)?),
     ];
-    let meta_json = serde_json::to_string(m).map_err(|e| Error::Invalid(format!("episode {}: {e}", m.id)))?;
+    let meta_json = serde_json::to_string(m).map_err(|e| Error::encode(format!("episode {}", m.id), e))?;
     let info = HashMap::from([(META_KEY.to_owned(), meta_json)]);
     safetensors::serialize(tensors, Some(info)).map_err(bad)
 }

@@ -13,7 +13,7 @@ pub fn read_json<T: serde::de::DeserializeOwned>(path: &Path, what: &str) -> Res
 
 /// Writes `value` as pretty JSON, atomically.
 pub fn write_json<T: serde::Serialize + ?Sized>(path: &Path, value: &T) -> Result<()> {
-    let bytes = serde_json::to_vec_pretty(value).map_err(|e| Error::Invalid(format!("{}: {e}", path.display())))?;
+    let bytes = serde_json::to_vec_pretty(value).map_err(|e| Error::encode(path.display(), e))?;
     write_atomic(path, &bytes)
 }
 

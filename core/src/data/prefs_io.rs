@@ -115,13 +115,13 @@ pub(crate) fn text_cell(s: &str) -> String {
 /// `rows`; every cell is taken as it is, so callers pass text through [`text_cell`].
 pub(crate) fn csv_document(header: &[&str], rows: impl IntoIterator<Item = Vec<String>>) -> Result<String> {
     let mut w = csv::Writer::from_writer(Vec::new());
-    let bad = |e: csv::Error| Error::Invalid(format!("csv: {e}"));
+    let bad = |e: csv::Error| Error::encode("csv", e);
     w.write_record(header).map_err(bad)?;
     for r in rows {
         w.write_record(&r).map_err(bad)?;
     }
-    let bytes = w.into_inner().map_err(|e| Error::Invalid(format!("csv: {e}")))?;
-    String::from_utf8(bytes).map_err(|e| Error::Invalid(format!("csv: {e}")))
+    let bytes = w.into_inner().map_err(|e| Error::encode("csv", e))?;
+    String::from_utf8(bytes).map_err(|e| Error::encode("csv", e))
 }
 
 /// A label's marks as one cell: "a:123 b:120-140" (side, step or first-last step), empty for none.

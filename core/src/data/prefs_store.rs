@@ -121,7 +121,7 @@ pub fn active_pairs(entries: &[StoreEntry]) -> Vec<&PairRecord> {
 /// [`parse_store`] and `fpl prefs import` read.
 pub fn store_line(entry: &StoreEntry) -> Result<String> {
     serde_json::to_string(&StoreLine { schema: PREFS_SCHEMA, entry: entry.clone() })
-        .map_err(|e| Error::Invalid(format!("cannot encode store entry {}: {e}", entry.id())))
+        .map_err(|e| Error::encode(format!("store entry {}", entry.id()), e))
 }
 
 /// Checks what a pair must satisfy before it is stored.
@@ -266,7 +266,7 @@ impl PreferenceStore {
         )?;
         match stored {
             StoreEntry::Pair(p) => Ok(p),
-            StoreEntry::Retract { .. } => Err(Error::Invalid("internal: appended the wrong entry kind".into())),
+            StoreEntry::Retract { .. } => Err(Error::Internal("appended the wrong entry kind")),
         }
     }
 
@@ -341,7 +341,7 @@ impl PreferenceStore {
         };
         let entry = make(n);
         let record = serde_json::to_vec(&StoreLine { schema: PREFS_SCHEMA, entry: entry.clone() })
-            .map_err(|e| Error::Invalid(format!("{}: {e}", path.display())))?;
+            .map_err(|e| Error::encode(path.display(), e))?;
         // The last record's missing newline first, then this one.
         let mut line = if self.missing_newline { vec![b'\n'] } else { Vec::new() };
         line.extend_from_slice(&record);

@@ -74,7 +74,7 @@ impl Project {
             created_by: format!("fpl {}", crate::VERSION),
             demo_seed: None,
         };
-        let text = toml::to_string(&config).map_err(|e| Error::Invalid(format!("{}: {e}", file.display())))?;
+        let text = toml::to_string(&config).map_err(|e| Error::encode(file.display(), e))?;
         write_atomic(&file, text.as_bytes())?;
         Ok(Self { root: root.to_path_buf(), config, episodes: Vec::new() })
     }
@@ -142,7 +142,7 @@ impl Project {
     pub fn set_demo_seed(&mut self, seed: Option<u64>) -> Result<()> {
         self.config.demo_seed = seed;
         let file = self.root.join(PROJECT_FILE);
-        let text = toml::to_string(&self.config).map_err(|e| Error::Invalid(format!("{}: {e}", file.display())))?;
+        let text = toml::to_string(&self.config).map_err(|e| Error::encode(file.display(), e))?;
         write_atomic(&file, text.as_bytes())
     }
 
@@ -210,17 +210,16 @@ impl Project {
             super::check_id("episode", &ep.meta.id)?;
             ep.meta.check_dims().map_err(|p| Error::Invalid(format!("episode '{}': {p}", ep.meta.id)))?;
             if self.episode_meta(&ep.meta.id).is_some() {
-                return Err(Error::Invalid(format!(
-                    "episode '{}' already exists in {}",
-                    ep.meta.id,
-                    self.root.display()
-                )));
+                return Err(Error::Episode {
+                    id: ep.meta.id.clone(),
+                    problem: format!("it already exists in {}", self.root.display()),
+                });
             }
             if ep.meta.task.data_task() != self.config.task {
-                return Err(Error::Invalid(format!(
-                    "episode '{}' is a {} episode; this project holds {}",
-                    ep.meta.id, ep.meta.task, self.config.task
-                )));
+                return Err(Error::Episode {
+                    id: ep.meta.id.clone(),
+                    problem: format!("a {} episode; this project holds {}", ep.meta.task, self.config.task),
+                });
             }
         }
         let mut metas = Vec::with_capacity(episodes.len());
@@ -248,8 +247,7 @@ impl Project {
 
     fn write_index(&self) -> Result<()> {
         let index = self.root.join("episodes").join("index.json");
-        let text =
-            serde_json::to_vec(&self.episodes).map_err(|e| Error::Invalid(format!("{}: {e}", index.display())))?;
+        let text = serde_json::to_vec(&self.episodes).map_err(|e| Error::encode(index.display(), e))?;
         write_atomic(&index, &text)
     }
 

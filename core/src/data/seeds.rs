@@ -62,11 +62,7 @@ impl Split {
     /// it. The message names the seed and the rule.
     pub fn refuse_test(seed: u64, what: &str) -> crate::Result<()> {
         if Self::of(seed) == Some(Self::Test) {
-            return Err(crate::Error::Invalid(format!(
-                "{what}: data seed {seed} is a test seed ({}..{}); settings are chosen on dev seeds ({}..{}) only, \
-                 test seeds are for the reported table",
-                TEST_SEEDS.start, TEST_SEEDS.end, DEV_SEEDS.start, DEV_SEEDS.end
-            )));
+            return Err(crate::Error::TestSeed { what: what.to_owned(), seed });
         }
         Ok(())
     }

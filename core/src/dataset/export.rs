@@ -53,12 +53,13 @@ pub fn export_lerobot(project: &Project, reward: Option<&LoadedReward>, out: &Pa
                 project.root().display()
             ))
         })?;
-        let origin = meta.origin.as_ref().ok_or_else(|| {
-            Error::Invalid(format!(
-                "episode '{id}' was not imported from a dataset, so it has no episode index to join on (use --format csv)"
-            ))
+        let origin = meta.origin.as_ref().ok_or_else(|| Error::Episode {
+            id: id.to_owned(),
+            problem: "it was not imported from a dataset, so it has no episode index to join on (use --format csv)"
+                .into(),
         })?;
-        i64::try_from(origin.episode_index).map_err(|_| Error::Invalid(format!("episode '{id}': index too large")))
+        i64::try_from(origin.episode_index)
+            .map_err(|_| Error::Episode { id: id.to_owned(), problem: "index too large".into() })
     };
     let axes: Vec<String> = reward.map(|r| r.model.config.axes.clone()).unwrap_or_default();
     let (mut pair_id, mut ia, mut ib, mut axis, mut verdict, mut annotator) =
@@ -121,13 +122,13 @@ pub fn export_lerobot(project: &Project, reward: Option<&LoadedReward>, out: &Pa
             arrays.push(Arc::new(Float32Array::from(std::mem::take(&mut scores[col]))));
         }
     }
-    let batch = RecordBatch::try_new(Arc::new(Schema::new(fields)), arrays)
-        .map_err(|e| Error::Invalid(format!("{}: {e}", out.display())))?;
+    let batch =
+        RecordBatch::try_new(Arc::new(Schema::new(fields)), arrays).map_err(|e| Error::encode(out.display(), e))?;
     let mut bytes = Vec::new();
-    let mut writer = ArrowWriter::try_new(&mut bytes, batch.schema(), None)
-        .map_err(|e| Error::Invalid(format!("{}: {e}", out.display())))?;
-    writer.write(&batch).map_err(|e| Error::Invalid(format!("{}: {e}", out.display())))?;
-    writer.close().map_err(|e| Error::Invalid(format!("{}: {e}", out.display())))?;
+    let mut writer =
+        ArrowWriter::try_new(&mut bytes, batch.schema(), None).map_err(|e| Error::encode(out.display(), e))?;
+    writer.write(&batch).map_err(|e| Error::encode(out.display(), e))?;
+    writer.close().map_err(|e| Error::encode(out.display(), e))?;
     write_atomic(out, &bytes)?;
     Ok(LerobotExport { rows, pairs: pairs.len(), model: reward.map(|r| r.name.clone()) })
 }

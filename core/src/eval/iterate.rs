@@ -50,10 +50,10 @@ pub fn iterate(
     log: &mut dyn FnMut(&str),
 ) -> Result<Vec<IterationReport>> {
     if opts.iterations == 0 || opts.pairs == 0 {
-        return Err(Error::Invalid("the loop needs at least one iteration and one pair per iteration".into()));
+        return Err(Error::Usage("the loop needs at least one iteration and one pair per iteration".into()));
     }
     if project.episodes().len() < 2 {
-        return Err(Error::Invalid(format!(
+        return Err(Error::NothingToTrain(format!(
             "{} holds {} episodes; generate demos first (fpl demos)",
             project.root().display(),
             project.episodes().len()

@@ -42,10 +42,10 @@ impl<'a> PolicyController<'a> {
     pub fn new(policy: &'a FlowPolicy, target: &Target, seed: u64) -> Result<Self> {
         let k = policy.config.axes.len();
         if target.values.len() != k {
-            return Err(Error::Invalid(format!(
-                "the target has {} values; the policy has {k} axes",
-                target.values.len()
-            )));
+            return Err(Error::Model {
+                what: "the policy".into(),
+                problem: format!("it has {k} axes, the target {} values", target.values.len()),
+            });
         }
         Ok(Self {
             policy,
@@ -87,10 +87,10 @@ impl<'a> PolicyController<'a> {
     pub fn act(&mut self, obs: &[f32]) -> Result<[f32; ACTION_DIM]> {
         let want = self.policy.config.net.obs_dim;
         if obs.len() != want {
-            return Err(Error::Invalid(format!(
-                "the policy reads {want}-value observations, this one has {}",
-                obs.len()
-            )));
+            return Err(Error::Model {
+                what: "the policy".into(),
+                problem: format!("it reads {want}-value observations, this one has {}", obs.len()),
+            });
         }
         let n_obs = self.policy.config.net.frames_needed();
         while self.history.len() < n_obs {
@@ -109,8 +109,7 @@ impl<'a> PolicyController<'a> {
             self.chunks += 1;
         }
         self.steps += 1;
-        let action =
-            self.queue.pop_front().ok_or_else(|| Error::Invalid("the policy planned an empty chunk".into()))?;
+        let action = self.queue.pop_front().ok_or_else(|| Error::Internal("the policy planned an empty chunk"))?;
         self.closed_for = crate::policy::grip_timer_after(self.closed_for, action[3]);
         Ok(action)
     }
@@ -179,13 +178,16 @@ fn named(axes: &[String], values: &[f32]) -> BTreeMap<String, f32> {
 fn check_fits(policy: &FlowPolicy, task: &dyn Task) -> Result<()> {
     let cfg = &policy.config;
     if cfg.task != task.kind().data_task() || cfg.net.obs_dim != task.obs_dim() {
-        return Err(Error::Invalid(format!(
-            "the policy was trained on {} ({}-D observations); the task {} has {}-D observations",
-            cfg.task,
-            cfg.net.obs_dim,
-            task.kind(),
-            task.obs_dim()
-        )));
+        return Err(Error::Model {
+            what: "the policy".into(),
+            problem: format!(
+                "it was trained on {} ({}-D observations); the task {} has {}-D observations",
+                cfg.task,
+                cfg.net.obs_dim,
+                task.kind(),
+                task.obs_dim()
+            ),
+        });
     }
     Ok(())
 }

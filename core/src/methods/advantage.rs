@@ -127,12 +127,16 @@ pub struct AdvantageFit {
 
 /// Fits the value function to `episodes` and returns the advantages of every step.
 pub fn advantages(episodes: &[Episode], opts: &ValueOptions) -> Result<AdvantageFit> {
-    let first = episodes.first().ok_or_else(|| Error::Invalid("no episodes to fit a value function on".into()))?;
+    let first =
+        episodes.first().ok_or_else(|| Error::NothingToTrain("no episodes to fit a value function on".into()))?;
     let dim = first.meta.obs_dim;
     let (mut xs, mut ys) = (Vec::new(), Vec::new());
     for e in episodes {
         if e.meta.obs_dim != dim {
-            return Err(Error::Invalid(format!("episode {}: {}-D observations, not {dim}", e.meta.id, e.meta.obs_dim)));
+            return Err(Error::Episode {
+                id: e.meta.id.clone(),
+                problem: format!("{}-D observations, not {dim}", e.meta.obs_dim),
+            });
         }
         for (t, v) in return_targets(e).into_iter().enumerate() {
             xs.extend_from_slice(e.obs(t));
@@ -164,7 +168,7 @@ pub fn advantages(episodes: &[Episode], opts: &ValueOptions) -> Result<Advantage
         }
         let (lv, grads) = net.loss_and_grads(&params, &bx, &by)?;
         if !lv.is_finite() {
-            return Err(Error::Invalid(format!("the value function's loss became {lv}")));
+            return Err(Error::Diverged(format!("the value function's loss became {lv}")));
         }
         opt.step(&mut params, &grads, opts.lr, 1.0, 0.0);
     }

@@ -28,8 +28,9 @@ pub fn recipe(project: &Project) -> Result<Recipe> {
     let mut weights = episodes
         .iter()
         .map(|e| {
-            reward.standardized(&e.meta.id).map(|z| weight(&z)).ok_or_else(|| {
-                Error::Invalid(format!("episode {} has no score from reward model '{}'", e.meta.id, reward.name))
+            reward.standardized(&e.meta.id).map(|z| weight(&z)).ok_or_else(|| Error::Model {
+                what: format!("reward model '{}'", reward.name),
+                problem: format!("no score for episode {}", e.meta.id),
             })
         })
         .collect::<Result<Vec<f32>>>()?;

@@ -187,23 +187,31 @@ fn text_of(kind: TaskKind) -> &'static str {
 /// The settings of `kind`.
 pub fn task_settings(kind: TaskKind) -> Result<TaskSettings> {
     let name = format!("core/src/methods/task_settings/{}.toml", kind.data_task().name());
-    let mut s: TaskSettings = toml::from_str(text_of(kind)).map_err(|e| Error::Invalid(format!("{name}: {e}")))?;
+    let mut s: TaskSettings =
+        toml::from_str(text_of(kind)).map_err(|e| Error::Settings { file: name.clone(), problem: e.to_string() })?;
     if s.task != kind.data_task().name() {
-        return Err(Error::Invalid(format!("{name}: task {:?}, not {}", s.task, kind.data_task())));
+        return Err(Error::Settings {
+            file: name.clone(),
+            problem: format!("task {:?}, not {}", s.task, kind.data_task()),
+        });
     }
     let p = &s.policy;
     if p.steps == 0 || p.batch == 0 || p.lr.is_nan() || p.lr <= 0.0 || p.cond_noise.is_nan() || p.cond_noise < 0.0 {
-        return Err(Error::Invalid(format!("{name}: steps, batch and lr must be positive, cond_noise at least 0")));
+        return Err(Error::Settings {
+            file: name.clone(),
+            problem: "steps, batch and lr must be positive, cond_noise at least 0".into(),
+        });
     }
     crate::policy::check_temperature(p.temperature)
         .and(crate::policy::check_guidance(p.guidance))
-        .map_err(|e| Error::Invalid(format!("{name}: {e}")))?;
+        .map_err(|e| Error::Settings { file: name.clone(), problem: e.to_string() })?;
     for (field, rule) in [("target", s.eval.target), ("peg_target", s.eval.peg_target)] {
-        rule.check().map_err(|e| Error::Invalid(format!("{name}: [eval] {field}: {e}")))?;
+        rule.check().map_err(|e| Error::Settings { file: name.clone(), problem: format!("[eval] {field}: {e}") })?;
     }
     for (m, knobs) in &s.method {
-        crate::methods::Method::parse(m).map_err(|e| Error::Invalid(format!("{name}: [method.{m}]: {e}")))?;
-        knobs.check().map_err(|e| Error::Invalid(format!("{name}: [method.{m}]: {e}")))?;
+        crate::methods::Method::parse(m)
+            .map_err(|e| Error::Settings { file: name.clone(), problem: format!("[method.{m}]: {e}") })?;
+        knobs.check().map_err(|e| Error::Settings { file: name.clone(), problem: format!("[method.{m}]: {e}") })?;
     }
     s.source = name;
     Ok(s)

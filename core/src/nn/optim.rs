@@ -40,7 +40,7 @@ impl AdamW {
     pub fn restore(&mut self, m: Grads, v: Grads, t: i32) -> crate::Result<()> {
         let fits = |a: &Grads, b: &Grads| a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.len() == y.len());
         if !fits(&m, &self.m) || !fits(&v, &self.v) {
-            return Err(crate::Error::Invalid("optimiser state laid out unlike the network's".into()));
+            return Err(crate::Error::Internal("optimiser state laid out unlike the network's"));
         }
         (self.m, self.v, self.t) = (m, v, t);
         Ok(())

@@ -97,7 +97,7 @@ impl Ops for Tape<'_> {
 
     fn apply<L: Layer + 'static>(&mut self, layer: L, xs: &[&Var]) -> Result<Var> {
         if xs.iter().enumerate().any(|(k, a)| xs[..k].iter().any(|b| a.0 == b.0)) {
-            return Err(crate::Error::Invalid("a layer's inputs must be distinct values".into()));
+            return Err(crate::Error::Internal("a layer's inputs must be distinct values"));
         }
         let bufs: Vec<&Buf> = xs.iter().map(|v| &self.nodes[v.0]).collect();
         let (y, cache) = layer.forward(self.params, &bufs, self.train);

@@ -226,7 +226,8 @@ impl PolicyData {
         cond_dim: usize,
         inputs: &Inputs,
     ) -> Result<Self> {
-        let first = episodes.first().ok_or_else(|| Error::Invalid("no episodes to train the policy on".into()))?;
+        let first =
+            episodes.first().ok_or_else(|| Error::NothingToTrain("no episodes to train the policy on".into()))?;
         let (obs_dim, act_dim) = (first.meta.obs_dim, first.meta.action_dim);
         let grip_offset = task.grip_obs_offset();
         if grip_offset.is_none() && inputs.grip_timer {
@@ -246,7 +247,10 @@ impl PolicyData {
                 )));
             }
             if c.per_step.iter().any(|v| v.len() != cond_dim) || c.per_step.is_empty() {
-                return Err(Error::Invalid(format!("episode {}: conditioning is not {cond_dim}-D", e.meta.id)));
+                return Err(Error::Episode {
+                    id: e.meta.id.clone(),
+                    problem: format!("conditioning is not {cond_dim}-D"),
+                });
             }
         }
         let chunk_width = horizon * act_dim;

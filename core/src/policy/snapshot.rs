@@ -87,13 +87,12 @@ pub(crate) fn save(path: &Path, key: &str, state: &RunState) -> Result<()> {
         lengths: state.params.iter().map(Vec::len).collect(),
         check: ZEROS.to_owned(),
     };
-    let mut bytes = serde_json::to_vec(&header).map_err(|e| Error::Invalid(format!("{}: {e}", path.display())))?;
+    let mut bytes = serde_json::to_vec(&header).map_err(|e| Error::encode(path.display(), e))?;
     bytes.push(b'\n');
     for g in [Some(&state.params), Some(&state.m), Some(&state.v), state.ema.as_ref()].into_iter().flatten() {
         put(&mut bytes, g);
     }
-    let digits =
-        check_digits(&bytes).ok_or_else(|| Error::Invalid(format!("{}: no checksum field", path.display())))?;
+    let digits = check_digits(&bytes).ok_or(Error::Internal("a snapshot header without its checksum field"))?;
     let sum = crate::data::fnv1a_bytes_hex([bytes.as_slice()]);
     bytes[digits].copy_from_slice(sum.as_bytes());
     if let Some(dir) = path.parent() {

@@ -84,7 +84,7 @@ pub fn train(
     snapshot: Option<(&Snapshot, &str)>,
 ) -> Result<PolicyTrainOutcome> {
     if data.n == 0 {
-        return Err(Error::Invalid("no training samples".into()));
+        return Err(Error::NothingToTrain("no training samples".into()));
     }
     let mut diverged = false;
     let initial = policy.params();
@@ -167,7 +167,7 @@ pub fn train(
     // that led there: they are never handed on to be saved.
     if diverged || policy.params().values().iter().flatten().any(|v| !v.is_finite()) {
         policy.set_params((*initial).clone());
-        return Err(crate::Error::Invalid(format!(
+        return Err(crate::Error::Diverged(format!(
             "policy training diverged ({}); nothing was saved (try a lower --lr)",
             stopped.as_deref().unwrap_or("the weights became non-finite")
         )));

@@ -59,7 +59,7 @@ impl Sequences {
         stats: Option<(Vec<f32>, Vec<f32>)>,
     ) -> Result<Self> {
         if only.is_some() && stats.is_none() {
-            return Err(Error::Invalid("loading a subset of episodes needs the model's normalisation".into()));
+            return Err(Error::Internal("loading a subset of episodes needs the model's normalisation"));
         }
         let stride = stride.max(1);
         let mut raw: BTreeMap<String, Vec<f32>> = BTreeMap::new();
@@ -79,15 +79,18 @@ impl Sequences {
             raw.insert(m.id.clone(), t);
         }
         if raw.is_empty() {
-            return Err(Error::Invalid(format!("{}: the project has no episodes", project.root().display())));
+            return Err(Error::NothingToTrain(format!("{}: the project has no episodes", project.root().display())));
         }
         let (mean, std) = match stats {
             Some((mu, sd)) => {
                 if mu.len() != obs_dim {
-                    return Err(Error::Invalid(format!(
-                        "the model expects {}-D observations, the project's episodes have {obs_dim}",
-                        mu.len()
-                    )));
+                    return Err(Error::Model {
+                        what: "reward model".into(),
+                        problem: format!(
+                            "it expects {}-D observations, the project's episodes have {obs_dim}",
+                            mu.len()
+                        ),
+                    });
                 }
                 (mu, sd)
             }
@@ -177,8 +180,7 @@ impl Sequences {
         let mut obs = vec![0f32; ids.len() * t_max * d];
         let mut mask = vec![0f32; ids.len() * t_max];
         for (i, id) in ids.iter().enumerate() {
-            let v =
-                self.tokens.get(*id).ok_or_else(|| Error::Invalid(format!("episode '{id}' is not in the project")))?;
+            let v = self.tokens.get(*id).ok_or_else(|| Error::UnknownEpisode { id: (*id).to_string() })?;
             let n = v.len() / d;
             obs[i * t_max * d..i * t_max * d + v.len()].copy_from_slice(v);
             mask[i * t_max..i * t_max + n].fill(1.0);
@@ -258,7 +260,9 @@ pub fn n_validation(p: usize) -> usize {
 /// `heads` maps phrasings to axes.
 pub fn build_labels(pairs: &[&PairRecord], axes: &PolicyAxes, heads: bool, ties: bool, seed: u64) -> Result<LabelSet> {
     if pairs.is_empty() {
-        return Err(Error::Invalid("no labelled pairs: annotate some first (fpl annotate, or the workbench)".into()));
+        return Err(Error::NothingToTrain(
+            "no labelled pairs: annotate some first (fpl annotate, or the workbench)".into(),
+        ));
     }
     let mut order: Vec<usize> = (0..pairs.len()).collect();
     let mut rng = Rng::derive(seed, 0x5711_7000);
@@ -304,7 +308,7 @@ pub fn build_labels(pairs: &[&PairRecord], axes: &PolicyAxes, heads: bool, ties:
         }
     }
     if train.is_empty() {
-        return Err(Error::Invalid(format!(
+        return Err(Error::NothingToTrain(format!(
             "no usable training comparisons ({} pairs, {equal} Equal verdicts, {unmapped} phrasings outside the policy axes)",
             pairs.len()
         )));

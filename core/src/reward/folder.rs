@@ -153,8 +153,8 @@ pub fn save(
             safetensors::tensor::TensorView::new(safetensors::Dtype::F32, shape.clone(), b).map(|v| (id.clone(), v))
         })
         .collect::<std::result::Result<_, _>>()
-        .map_err(|e| Error::Invalid(format!("curves: {e}")))?;
-    let bytes = safetensors::serialize(views, None).map_err(|e| Error::Invalid(format!("curves: {e}")))?;
+        .map_err(|e| Error::encode("curves", e))?;
+    let bytes = safetensors::serialize(views, None).map_err(|e| Error::encode("curves", e))?;
     write_atomic(&dir.join("curves.safetensors"), &bytes)?;
     write_atomic(&models_dir(project).join("current_reward.txt"), name.as_bytes())?;
     Ok(dir)
@@ -205,9 +205,8 @@ fn check_scores(dir: &Path, k: usize, stats: &RewardStats, scores: &Scores) -> R
 pub fn load(project: &Project, name: Option<&str>) -> Result<LoadedReward> {
     let name = match name {
         Some(n) => n.to_owned(),
-        None => current_model(project.root()).ok_or_else(|| {
-            Error::Invalid(format!("{}: no reward model trained yet (fpl reward train)", project.root().display()))
-        })?,
+        None => current_model(project.root())
+            .ok_or_else(|| Error::NoRewardModel { project: project.root().to_path_buf() })?,
     };
     if let Some(p) = crate::data::id_problem(&name) {
         let from = if current_model(project.root()).as_deref() == Some(name.as_str()) {
@@ -271,11 +270,12 @@ pub fn cond_for(project: &Project, loaded: &LoadedReward, text: &str) -> Result<
         Conditioning::Heads => {
             let axes = PolicyAxes::load(project.root())?
                 .ok_or_else(|| Error::NoPolicyAxes { project: project.root().to_path_buf() })?;
-            axes.axis_of(text).map(CondKey::Axis).ok_or_else(|| {
-                Error::Invalid(format!(
+            axes.axis_of(text).map(CondKey::Axis).ok_or_else(|| Error::Model {
+                what: format!("reward model '{}'", loaded.name),
+                problem: format!(
                     "a heads-mode model scores only its policy axes ({}); '{text}' is none of their phrasings",
                     loaded.stats.axes.join(", ")
-                ))
+                ),
             })
         }
     }

@@ -154,12 +154,10 @@ fn check_marks(project: &Project, pairs: &[&crate::data::PairRecord]) -> Result<
             for m in &l.marks {
                 let ep = if m.side == crate::data::Side::A { &p.a } else { &p.b };
                 if let Some(problem) = m.problem(ep, project.episode_meta(ep).map_or(0, |e| e.len)) {
-                    return Err(Error::Invalid(format!(
-                        "{}: pair {}, axis '{}': {problem}",
-                        project.prefs_path().display(),
-                        p.id,
-                        l.axis
-                    )));
+                    return Err(Error::bad_file(
+                        project.prefs_path(),
+                        format!("pair {}, axis '{}': {problem}", p.id, l.axis),
+                    ));
                 }
             }
         }
@@ -200,7 +198,10 @@ pub fn train_project_until(
         axes.names()
             .iter()
             .map(|n| {
-                text.get(&normalize(n)).cloned().ok_or_else(|| Error::Invalid(format!("no embedding for axis '{n}'")))
+                text.get(&normalize(n)).cloned().ok_or_else(|| Error::Model {
+                    what: "reward model".into(),
+                    problem: format!("no embedding for axis '{n}'"),
+                })
             })
             .collect::<Result<Vec<_>>>()?
     };

@@ -262,7 +262,7 @@ impl RewardNet {
 }
 
 fn mode_mismatch() -> crate::Error {
-    crate::Error::Invalid("axis input does not match the model's conditioning mode".into())
+    crate::Error::Internal("axis input does not match the model's conditioning mode")
 }
 
 /// The per-step rewards of one item from its head values phi_1..phi_T: g_1 = 0 and

@@ -46,17 +46,18 @@ pub fn phrasing_accuracy(
 ) -> Result<Vec<PhrasingAccuracy>> {
     let config = &loaded.model.config;
     if config.net.conditioning != Conditioning::Text {
-        return Err(Error::Invalid(format!(
-            "reward model '{}' is conditioned on heads: only a text-mode model reads paraphrases",
-            loaded.name
-        )));
+        return Err(Error::Model {
+            what: format!("reward model '{}'", loaded.name),
+            problem: "it is conditioned on heads: only a text-mode model reads paraphrases".into(),
+        });
     }
     if loaded.stats.refit {
-        return Err(Error::Invalid(format!(
-            "reward model '{}' was refitted on every pair, so no comparison is held out from it; \
-             measure a model trained without --refit",
-            loaded.name
-        )));
+        return Err(Error::Model {
+            what: format!("reward model '{}'", loaded.name),
+            problem: "it was refitted on every pair, so no comparison is held out from it; measure a model trained \
+                      without --refit"
+                .into(),
+        });
     }
     let axes = PolicyAxes::load(project.root())?
         .ok_or_else(|| Error::NoPolicyAxes { project: project.root().to_path_buf() })?;

@@ -170,7 +170,7 @@ impl PackedBatch {
     /// The unique (episode, condition) items of `comps` and their comparisons.
     pub fn new(cfg: &RewardConfig, seqs: &Sequences, comps: &[&Comparison], text: &TextTable) -> Result<Self> {
         if comps.is_empty() {
-            return Err(Error::Invalid("a training batch needs at least one comparison".into()));
+            return Err(Error::Internal("a training batch needs at least one comparison"));
         }
         let mut items: Vec<(&str, &CondKey)> = Vec::new();
         let mut index = std::collections::BTreeMap::new();
@@ -196,10 +196,10 @@ impl PackedBatch {
                 let lo = first.saturating_sub(MARK_WINDOW_STEPS).div_ceil(stride);
                 let hi = ((last + MARK_WINDOW_STEPS) / stride).min(lens[u] - 1);
                 if lo > hi {
-                    return Err(Error::Invalid(format!(
-                        "a mark at step {first} lies past episode '{ep}' ({} tokens of {stride} steps)",
-                        lens[u]
-                    )));
+                    return Err(Error::Episode {
+                        id: ep.clone(),
+                        problem: format!("a mark at step {first} lies past it ({} tokens of {stride} steps)", lens[u]),
+                    });
                 }
                 marked.push((u, lo, hi));
             }
@@ -213,15 +213,15 @@ impl PackedBatch {
 fn pack(cfg: &RewardConfig, seqs: &Sequences, items: &[(&str, &CondKey)], text: &TextTable) -> Result<Vec<Part>> {
     let width = seqs.width();
     if width != cfg.net.obs_dim {
-        return Err(Error::Invalid(format!(
-            "the reward model reads tokens of width {}, the episodes give {width}",
-            cfg.net.obs_dim
-        )));
+        return Err(Error::Model {
+            what: "reward model".into(),
+            problem: format!("it reads tokens of width {}, the episodes give {width}", cfg.net.obs_dim),
+        });
     }
     let mut parts: Vec<Part> = Vec::new();
     let mut rows = 0;
     for (u, (ep, cond)) in items.iter().enumerate() {
-        let v = seqs.tokens.get(*ep).ok_or_else(|| Error::Invalid(format!("episode '{ep}' is not in the project")))?;
+        let v = seqs.tokens.get(*ep).ok_or_else(|| Error::UnknownEpisode { id: (*ep).to_string() })?;
         if v.is_empty() || v.len() % width != 0 {
             return Err(Error::Invalid(format!("episode '{ep}' has no whole tokens of width {width}")));
         }
@@ -233,7 +233,7 @@ fn pack(cfg: &RewardConfig, seqs: &Sequences, items: &[(&str, &CondKey)], text: 
             parts.push(Part { first: u, lens: Vec::new(), obs: Vec::new(), cond });
             rows = 0;
         }
-        let part = parts.last_mut().ok_or_else(|| Error::Invalid("no part to pack into".into()))?;
+        let part = parts.last_mut().ok_or_else(|| Error::Internal("no part to pack into"))?;
         part.lens.push(v.len() / width);
         part.obs.extend_from_slice(v);
         rows += 1 + v.len() / width;

@@ -155,7 +155,7 @@ pub fn train(
         }
     }
     let Some((_, best_epoch, snap)) = best else {
-        return Err(Error::Invalid(stopped.unwrap_or_else(|| "training ran no epoch".into())));
+        return Err(Error::Diverged(stopped.unwrap_or_else(|| "training ran no epoch".into())));
     };
     drop(trainer);
     model.set_params(&snap)?;

@@ -65,7 +65,7 @@ pub fn generate_demos_mix(
     progress: &(dyn Fn(usize) + Sync),
 ) -> Result<Vec<Episode>> {
     if n == 0 {
-        return Err(Error::Invalid("--n must be at least 1".into()));
+        return Err(Error::Usage("--n must be at least 1".into()));
     }
     let kind = kind.data_task();
     let done = AtomicUsize::new(0);

@@ -98,29 +98,29 @@ impl ExperimentConfig {
     /// Checks the settings; errors say which one is wrong.
     pub fn validate(&self) -> Result<Vec<Method>> {
         if self.seeds == 0 {
-            return Err(Error::Invalid("--seeds must be at least 1".into()));
+            return Err(Error::Usage("--seeds must be at least 1".into()));
         }
         let room = self.split.range().end - self.split.range().start;
         if self.seeds as u64 > room {
-            return Err(Error::Invalid(format!("--seeds {}: the {} split has {room} seeds", self.seeds, self.split)));
+            return Err(Error::Usage(format!("--seeds {}: the {} split has {room} seeds", self.seeds, self.split)));
         }
         if self.tasks.is_empty() {
-            return Err(Error::Invalid("no task to run".into()));
+            return Err(Error::Usage("no task to run".into()));
         }
         if let Some(t) = self.tasks.iter().find(|t| **t == TaskKind::BimodalSquareInverted) {
-            return Err(Error::Invalid(format!(
+            return Err(Error::Usage(format!(
                 "task {t}: the inverted evaluation is part of bimodal-square; run that task"
             )));
         }
         if self.eval_episodes == 0 || self.policy_steps == Some(0) {
-            return Err(Error::Invalid("--eval-episodes and --policy-steps must be at least 1".into()));
+            return Err(Error::Usage("--eval-episodes and --policy-steps must be at least 1".into()));
         }
         if self.demos.is_some_and(|d| d < 2) || self.pairs == Some(0) {
-            return Err(Error::Invalid("--demos must be at least 2 and --pairs at least 1".into()));
+            return Err(Error::Usage("--demos must be at least 2 and --pairs at least 1".into()));
         }
-        self.knobs.check().map_err(|e| Error::Invalid(format!("knobs: {e}")))?;
+        self.knobs.check().map_err(|e| Error::Usage(format!("knobs: {e}")))?;
         if self.methods.is_empty() {
-            return Err(Error::Invalid("no method to run".into()));
+            return Err(Error::Usage("no method to run".into()));
         }
         Ok(self.methods.clone())
     }
@@ -161,11 +161,13 @@ pub fn open_folder(out: &Path, config: &ExperimentConfig) -> Result<()> {
     if path.exists() {
         let saved: ExperimentConfig = crate::data::read_json(&path, "experiment config")?;
         if saved != *config {
-            return Err(Error::Invalid(format!(
-                "{} holds an experiment with other settings: {}; use another --out or the same settings",
-                out.display(),
-                settings_diff(&saved, config).join(", ")
-            )));
+            return Err(Error::Experiment {
+                out: out.to_path_buf(),
+                problem: format!(
+                    "holds an experiment with other settings: {}; use another --out or the same settings",
+                    settings_diff(&saved, config).join(", ")
+                ),
+            });
         }
         return Ok(());
     }

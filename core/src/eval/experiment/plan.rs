@@ -151,11 +151,13 @@ pub fn write(out: &Path, config: &ExperimentConfig) -> Result<Plan> {
 pub fn read(out: &Path) -> Result<Plan> {
     let path = plan_path(out);
     if !path.exists() {
-        return Err(Error::Invalid(format!(
-            "{}: no plan.json; run `fpl experiment plan --out {}` (with the experiment's settings) first",
-            out.display(),
-            out.display()
-        )));
+        return Err(Error::Experiment {
+            out: out.to_path_buf(),
+            problem: format!(
+                "no plan.json; run `fpl experiment plan --out {}` (with the experiment's settings) first",
+                out.display()
+            ),
+        });
     }
     crate::data::read_json(&path, "experiment plan")
 }
@@ -165,31 +167,32 @@ pub fn read(out: &Path) -> Result<Plan> {
 pub fn check_units(out: &Path, saved: &Plan, now: &Plan) -> Result<()> {
     for (s, n) in saved.units.iter().zip(&now.units) {
         if s.id != n.id {
-            return Err(Error::Invalid(format!(
-                "{}: plan.json lists unit {} where this fpl plans {}; the plan was written by another version",
-                out.display(),
-                s.id,
-                n.id
-            )));
+            return Err(Error::Experiment {
+                out: out.to_path_buf(),
+                problem: format!(
+                    "plan.json lists unit {} where this fpl plans {}; the plan was written by another version",
+                    s.id, n.id
+                ),
+            });
         }
         if s.inputs != n.inputs {
             let mut changed = Vec::new();
             diff_values("", &s.inputs, &n.inputs, "planned", &mut changed);
-            return Err(Error::Invalid(format!(
-                "{}: unit {}: its inputs changed since it was planned: {}; plan a new --out, or run the fpl that planned it",
-                out.display(),
-                s.id,
-                changed.join(", ")
-            )));
+            return Err(Error::Experiment {
+                out: out.to_path_buf(),
+                problem: format!(
+                    "unit {}: its inputs changed since it was planned: {}; plan a new --out, or run the fpl that planned it",
+                    s.id,
+                    changed.join(", ")
+                ),
+            });
         }
     }
     if saved.units.len() != now.units.len() {
-        return Err(Error::Invalid(format!(
-            "{}: plan.json has {} units, this fpl plans {}",
-            out.display(),
-            saved.units.len(),
-            now.units.len()
-        )));
+        return Err(Error::Experiment {
+            out: out.to_path_buf(),
+            problem: format!("plan.json has {} units, this fpl plans {}", saved.units.len(), now.units.len()),
+        });
     }
     Ok(())
 }
@@ -220,7 +223,7 @@ pub(super) fn diff_values(
 /// The units of shard `k` of `n`: those whose index in the plan is `k` modulo `n`.
 pub fn shard(plan: &Plan, k: usize, n: usize) -> Result<Vec<&PlannedUnit>> {
     if n == 0 || k >= n {
-        return Err(Error::Invalid(format!("--shard {k}/{n}: K must be in 0..N and N at least 1")));
+        return Err(Error::Usage(format!("--shard {k}/{n}: K must be in 0..N and N at least 1")));
     }
     Ok(plan.units.iter().enumerate().filter(|(i, _)| i % n == k).map(|(_, u)| u).collect())
 }
@@ -278,7 +281,7 @@ mod tests {
         let c = config();
         let results: Vec<Result<Plan>> = std::thread::scope(|s| {
             let handles: Vec<_> = (0..6).map(|_| s.spawn(|| write(&out, &c))).collect();
-            handles.into_iter().map(|h| h.join().unwrap_or_else(|_| Err(Error::Invalid("panicked".into())))).collect()
+            handles.into_iter().map(|h| h.join().unwrap_or_else(|_| Err(Error::Internal("panicked")))).collect()
         });
         for r in results {
             assert_eq!(r.unwrap_or_else(|e| panic!("{e}")).units.len(), 18);

@@ -203,7 +203,7 @@ pub fn run(
         )));
     }
     if !base.knobs.is_empty() {
-        return Err(Error::Invalid("tuning sets the knobs itself: give the budget only".into()));
+        return Err(Error::Usage("tuning sets the knobs itself: give the budget only".into()));
     }
     let methods = base.validate()?;
     open_grid(out, grid)?;
@@ -255,10 +255,10 @@ fn open_grid(out: &Path, grid: &Grid) -> Result<()> {
     if path.exists() {
         let saved: Grid = crate::data::read_json(&path, "tuning grid")?;
         if saved != *grid {
-            return Err(Error::Invalid(format!(
-                "{} holds a tuning run over another grid; use another --out or the same grid",
-                out.display()
-            )));
+            return Err(Error::Experiment {
+                out: out.to_path_buf(),
+                problem: "holds a tuning run over another grid; use another --out or the same grid".into(),
+            });
         }
         return Ok(());
     }
@@ -315,7 +315,7 @@ fn evaluate_points(
             .collect();
         handles
             .into_iter()
-            .map(|h| h.join().unwrap_or_else(|_| Err(Error::Invalid("a tuning thread panicked".into()))))
+            .map(|h| h.join().unwrap_or_else(|_| Err(Error::Internal("a tuning thread panicked"))))
             .collect()
     });
     results.into_iter().collect()
@@ -327,7 +327,7 @@ fn evaluate_point(out: &Path, base: &ExperimentConfig, p: &Point, u: &UnitResult
     let method = u.method;
     let dir = train_dir(out, p.train);
     let stages = plan::stages_of(u.task, u.seed, method);
-    let project = stages.last().map(|s| dir.join(s)).ok_or_else(|| Error::Invalid("a unit without stages".into()))?;
+    let project = stages.last().map(|s| dir.join(s)).ok_or_else(|| Error::Internal("a unit without stages"))?;
     let mut policy = crate::policy::folder::load(&project, method.name())?;
     if let Some(t) = p.knobs.temperature {
         policy.config.temperature = t;
