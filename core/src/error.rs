@@ -96,6 +96,16 @@ impl Error {
         Self::Encode { what: what.to_string(), err: err.to_string() }
     }
 
+    /// A model or policy (`what`) that does not fit what it is asked to do.
+    pub fn model(what: impl Into<String>, problem: impl Into<String>) -> Self {
+        Self::Model { what: what.into(), problem: problem.into() }
+    }
+
+    /// An episode whose data does not fit.
+    pub fn episode(id: impl Into<String>, problem: impl Into<String>) -> Self {
+        Self::Episode { id: id.into(), problem: problem.into() }
+    }
+
     /// A file whose content is wrong, with a readable reason.
     pub fn bad_file(path: impl Into<PathBuf>, problem: impl Into<String>) -> Self {
         Self::BadFile { path: path.into(), problem: problem.into() }

@@ -86,7 +86,7 @@ pub fn list_models(root: &std::path::Path) -> Vec<String> {
 pub fn load_model(project: &Project, name: Option<&str>) -> Result<ModelCurves, String> {
     let reward = reward::load(project, name).map_err(|e| format!("model refused: {e}"))?;
     let path = models_dir(project.root()).join(&reward.name).join("curves.safetensors");
-    let curves = match read_curves(&path) {
+    let curves = match read_curves(&path, reward.stats.axes.len()) {
         Ok(c) if !c.is_empty() => c,
         _ => recompute(project, &reward)?,
     };
@@ -106,10 +106,10 @@ pub fn load_model(project: &Project, name: Option<&str>) -> Result<ModelCurves, 
 }
 
 /// Per-step curves written by `fpl reward train` (`curves.safetensors`: one `[axes, tokens]`
-/// tensor per episode id).
-pub fn read_curves(path: &std::path::Path) -> Result<HashMap<String, Vec<Vec<f32>>>, String> {
+/// tensor per episode id, one row per axis of the model: `axes` rows).
+pub fn read_curves(path: &std::path::Path, axes: usize) -> Result<HashMap<String, Vec<Vec<f32>>>, String> {
     let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    reward::curves::decode_file(&bytes, None).map_err(|e| format!("{}: {e}", path.display()))
+    reward::curves::decode_file(&bytes, Some(axes)).map_err(|e| format!("{}: {e}", path.display()))
 }
 
 fn recompute(project: &Project, r: &LoadedReward) -> Result<HashMap<String, Vec<Vec<f32>>>, String> {

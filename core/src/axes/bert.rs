@@ -98,7 +98,7 @@ impl Bert {
     pub fn new(tensors: &HashMap<String, Tensor>, cfg: &Config) -> Result<Self> {
         let (d, inner) = (cfg.hidden_size, cfg.intermediate_size);
         if let Some(problem) = cfg.problem() {
-            return Err(Error::Model { what: "the MiniLM weights".into(), problem });
+            return Err(Error::model("the MiniLM weights", problem));
         }
         let eps = cfg.layer_norm_eps as f32;
         let mut p = Params::new();
@@ -123,7 +123,7 @@ impl Bert {
         let embed_norm = LayerNorm::with_eps(&mut p, "embeddings.LayerNorm", d, eps);
         let named: HashMap<String, Tensor> =
             tensors.iter().map(|(k, v)| (k.strip_prefix("bert.").unwrap_or(k).to_owned(), v.clone())).collect();
-        p.set_from(&named).map_err(|e| Error::Model { what: "the MiniLM weights".into(), problem: e })?;
+        p.set_from(&named).map_err(|e| Error::model("the MiniLM weights", e))?;
         Ok(Self {
             heads: cfg.num_attention_heads,
             max_positions: cfg.max_position_embeddings,

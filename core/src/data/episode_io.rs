@@ -16,7 +16,7 @@ fn to_bytes(v: &[f32]) -> Vec<u8> {
 
 /// Serialises an episode to safetensors bytes.
 pub fn encode_episode(ep: &Episode) -> Result<Vec<u8>> {
-    ep.check_shapes().map_err(|p| Error::Episode { id: ep.meta.id.clone(), problem: p })?;
+    ep.check_shapes().map_err(|p| Error::episode(ep.meta.id.clone(), p))?;
     let m = &ep.meta;
     let obs = to_bytes(&ep.observations);
     let act = to_bytes(&ep.actions);

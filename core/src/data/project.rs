@@ -210,16 +210,16 @@ impl Project {
             super::check_id("episode", &ep.meta.id)?;
             ep.meta.check_dims().map_err(|p| Error::Invalid(format!("episode '{}': {p}", ep.meta.id)))?;
             if self.episode_meta(&ep.meta.id).is_some() {
-                return Err(Error::Episode {
-                    id: ep.meta.id.clone(),
-                    problem: format!("it already exists in {}", self.root.display()),
-                });
+                return Err(Error::episode(
+                    ep.meta.id.clone(),
+                    format!("it already exists in {}", self.root.display()),
+                ));
             }
             if ep.meta.task.data_task() != self.config.task {
-                return Err(Error::Episode {
-                    id: ep.meta.id.clone(),
-                    problem: format!("a {} episode; this project holds {}", ep.meta.task, self.config.task),
-                });
+                return Err(Error::episode(
+                    ep.meta.id.clone(),
+                    format!("a {} episode; this project holds {}", ep.meta.task, self.config.task),
+                ));
             }
         }
         let mut metas = Vec::with_capacity(episodes.len());

@@ -53,13 +53,13 @@ pub fn export_lerobot(project: &Project, reward: Option<&LoadedReward>, out: &Pa
                 project.root().display()
             ))
         })?;
-        let origin = meta.origin.as_ref().ok_or_else(|| Error::Episode {
-            id: id.to_owned(),
-            problem: "it was not imported from a dataset, so it has no episode index to join on (use --format csv)"
-                .into(),
+        let origin = meta.origin.as_ref().ok_or_else(|| {
+            Error::episode(
+                id.to_owned(),
+                "it was not imported from a dataset, so it has no episode index to join on (use --format csv)",
+            )
         })?;
-        i64::try_from(origin.episode_index)
-            .map_err(|_| Error::Episode { id: id.to_owned(), problem: "index too large".into() })
+        i64::try_from(origin.episode_index).map_err(|_| Error::episode(id.to_owned(), "index too large"))
     };
     let axes: Vec<String> = reward.map(|r| r.model.config.axes.clone()).unwrap_or_default();
     let (mut pair_id, mut ia, mut ib, mut axis, mut verdict, mut annotator) =

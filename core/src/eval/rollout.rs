@@ -42,10 +42,10 @@ impl<'a> PolicyController<'a> {
     pub fn new(policy: &'a FlowPolicy, target: &Target, seed: u64) -> Result<Self> {
         let k = policy.config.axes.len();
         if target.values.len() != k {
-            return Err(Error::Model {
-                what: "the policy".into(),
-                problem: format!("it has {k} axes, the target {} values", target.values.len()),
-            });
+            return Err(Error::model(
+                "the policy",
+                format!("it has {k} axes, the target {} values", target.values.len()),
+            ));
         }
         Ok(Self {
             policy,
@@ -87,10 +87,10 @@ impl<'a> PolicyController<'a> {
     pub fn act(&mut self, obs: &[f32]) -> Result<[f32; ACTION_DIM]> {
         let want = self.policy.config.net.obs_dim;
         if obs.len() != want {
-            return Err(Error::Model {
-                what: "the policy".into(),
-                problem: format!("it reads {want}-value observations, this one has {}", obs.len()),
-            });
+            return Err(Error::model(
+                "the policy",
+                format!("it reads {want}-value observations, this one has {}", obs.len()),
+            ));
         }
         let n_obs = self.policy.config.net.frames_needed();
         while self.history.len() < n_obs {
@@ -178,16 +178,16 @@ fn named(axes: &[String], values: &[f32]) -> BTreeMap<String, f32> {
 fn check_fits(policy: &FlowPolicy, task: &dyn Task) -> Result<()> {
     let cfg = &policy.config;
     if cfg.task != task.kind().data_task() || cfg.net.obs_dim != task.obs_dim() {
-        return Err(Error::Model {
-            what: "the policy".into(),
-            problem: format!(
+        return Err(Error::model(
+            "the policy",
+            format!(
                 "it was trained on {} ({}-D observations); the task {} has {}-D observations",
                 cfg.task,
                 cfg.net.obs_dim,
                 task.kind(),
                 task.obs_dim()
             ),
-        });
+        ));
     }
     Ok(())
 }

@@ -133,10 +133,7 @@ pub fn advantages(episodes: &[Episode], opts: &ValueOptions) -> Result<Advantage
     let (mut xs, mut ys) = (Vec::new(), Vec::new());
     for e in episodes {
         if e.meta.obs_dim != dim {
-            return Err(Error::Episode {
-                id: e.meta.id.clone(),
-                problem: format!("{}-D observations, not {dim}", e.meta.obs_dim),
-            });
+            return Err(Error::episode(e.meta.id.clone(), format!("{}-D observations, not {dim}", e.meta.obs_dim)));
         }
         for (t, v) in return_targets(e).into_iter().enumerate() {
             xs.extend_from_slice(e.obs(t));

@@ -28,9 +28,8 @@ pub fn recipe(project: &Project) -> Result<Recipe> {
     let mut weights = episodes
         .iter()
         .map(|e| {
-            reward.standardized(&e.meta.id).map(|z| weight(&z)).ok_or_else(|| Error::Model {
-                what: format!("reward model '{}'", reward.name),
-                problem: format!("no score for episode {}", e.meta.id),
+            reward.standardized(&e.meta.id).map(|z| weight(&z)).ok_or_else(|| {
+                Error::model(format!("reward model '{}'", reward.name), format!("no score for episode {}", e.meta.id))
             })
         })
         .collect::<Result<Vec<f32>>>()?;

@@ -210,12 +210,17 @@ pub fn task_axes(task: TaskKind) -> &'static [OracleAxis] {
     }
 }
 
-/// The oracle's descriptions of each policy axis (empty for an axis none of whose phrasings the
+/// The oracle's axis (of `task`, or the overall one) that types `text` (normalised), as a
+/// phrasing or as one of its descriptive wordings.
+fn owner_of(task: TaskKind, text: &str) -> Option<&'static OracleAxis> {
+    let own = |o: &&OracleAxis| o.phrasings.iter().chain(o.wordings).any(|p| crate::axes::normalize(p) == text);
+    task_axes(task).iter().chain([&OVERALL]).find(own)
+}
+
+/// The oracle's descriptions of each policy axis (empty for an axis none of whose wordings the
 /// oracle types), in the policy axes' order.
 pub fn descriptions(task: TaskKind, axes: &crate::axes::PolicyAxes) -> Vec<Vec<String>> {
-    let known = |t: &str| {
-        task_axes(task).iter().chain([&OVERALL]).find(|o| o.phrasings.iter().any(|p| crate::axes::normalize(p) == t))
-    };
+    let known = |t: &str| owner_of(task, t);
     axes.axes
         .iter()
         .map(|g| {
@@ -230,13 +235,12 @@ pub fn descriptions(task: TaskKind, axes: &crate::axes::PolicyAxes) -> Vec<Vec<S
 /// the task's order, named by its canonical phrasing; a phrasing the oracle never types stays
 /// alone.
 pub fn confirmed_axes(task: TaskKind, vocab: &[(String, usize)]) -> crate::axes::PolicyAxes {
-    use crate::axes::{Group, normalize};
+    use crate::axes::Group;
     let mut axes: Vec<Group> = Vec::new();
     let mut strangers = Vec::new();
     let known: Vec<&OracleAxis> = task_axes(task).iter().chain([&OVERALL]).collect();
     for (text, _) in vocab {
-        let owner = known.iter().find(|o| o.phrasings.iter().chain(o.wordings).any(|p| normalize(p) == *text));
-        match owner {
+        match owner_of(task, text) {
             Some(o) => match axes.iter_mut().find(|g| g.name == o.name) {
                 Some(g) => g.phrasings.push(text.clone()),
                 None => axes.push(Group { name: o.name.to_owned(), phrasings: vec![text.clone()] }),

@@ -247,10 +247,7 @@ impl PolicyData {
                 )));
             }
             if c.per_step.iter().any(|v| v.len() != cond_dim) || c.per_step.is_empty() {
-                return Err(Error::Episode {
-                    id: e.meta.id.clone(),
-                    problem: format!("conditioning is not {cond_dim}-D"),
-                });
+                return Err(Error::episode(e.meta.id.clone(), format!("conditioning is not {cond_dim}-D")));
             }
         }
         let chunk_width = horizon * act_dim;

@@ -96,7 +96,7 @@ impl PolicyConfig {
     /// damaged `config.json` is an error, not a panic or a request for terabytes.
     pub fn check(&self) -> Result<()> {
         let (n, m) = (&self.net, &self.norm);
-        let bad = |p: String| Err(Error::Model { what: "policy configuration".into(), problem: p });
+        let bad = |p: String| Err(Error::model("policy configuration", p));
         let cap = crate::data::MAX_DIM;
         for (name, v, lo, hi) in [
             ("obs_dim", n.obs_dim, 1, cap),
@@ -336,22 +336,22 @@ impl FlowPolicy {
         let cfg = &self.config.net;
         let needed = cfg.frames_needed();
         if frames.len() != needed || frames.iter().any(|f| f.len() != cfg.obs_dim) {
-            return Err(Error::Model {
-                what: "the policy".into(),
-                problem: format!(
+            return Err(Error::model(
+                "the policy",
+                format!(
                     "it reads {} frames of {}-D observations, got {} of {}",
                     needed,
                     cfg.obs_dim,
                     frames.len(),
                     frames.first().map_or(0, |f| f.len())
                 ),
-            });
+            ));
         }
         if cfg.cond_dim > 0 && z.len() != cfg.cond_dim {
-            return Err(Error::Model {
-                what: "the policy".into(),
-                problem: format!("it takes {} conditioning values, got {}", cfg.cond_dim, z.len()),
-            });
+            return Err(Error::model(
+                "the policy",
+                format!("it takes {} conditioning values, got {}", cfg.cond_dim, z.len()),
+            ));
         }
         let obs = self.config.norm.obs_input(&frames[frames.len() - cfg.n_obs..], cfg.clock.then_some(step));
         let (temperature, w) = (sampling.temperature, sampling.guidance);

@@ -84,13 +84,10 @@ impl Sequences {
         let (mean, std) = match stats {
             Some((mu, sd)) => {
                 if mu.len() != obs_dim {
-                    return Err(Error::Model {
-                        what: "reward model".into(),
-                        problem: format!(
-                            "it expects {}-D observations, the project's episodes have {obs_dim}",
-                            mu.len()
-                        ),
-                    });
+                    return Err(Error::model(
+                        "reward model",
+                        format!("it expects {}-D observations, the project's episodes have {obs_dim}", mu.len()),
+                    ));
                 }
                 (mu, sd)
             }

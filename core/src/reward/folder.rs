@@ -270,12 +270,14 @@ pub fn cond_for(project: &Project, loaded: &LoadedReward, text: &str) -> Result<
         Conditioning::Heads => {
             let axes = PolicyAxes::load(project.root())?
                 .ok_or_else(|| Error::NoPolicyAxes { project: project.root().to_path_buf() })?;
-            axes.axis_of(text).map(CondKey::Axis).ok_or_else(|| Error::Model {
-                what: format!("reward model '{}'", loaded.name),
-                problem: format!(
-                    "a heads-mode model scores only its policy axes ({}); '{text}' is none of their phrasings",
-                    loaded.stats.axes.join(", ")
-                ),
+            axes.axis_of(text).map(CondKey::Axis).ok_or_else(|| {
+                Error::model(
+                    format!("reward model '{}'", loaded.name),
+                    format!(
+                        "a heads-mode model scores only its policy axes ({}); '{text}' is none of their phrasings",
+                        loaded.stats.axes.join(", ")
+                    ),
+                )
             })
         }
     }

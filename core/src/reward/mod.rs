@@ -198,10 +198,9 @@ pub fn train_project_until(
         axes.names()
             .iter()
             .map(|n| {
-                text.get(&normalize(n)).cloned().ok_or_else(|| Error::Model {
-                    what: "reward model".into(),
-                    problem: format!("no embedding for axis '{n}'"),
-                })
+                text.get(&normalize(n))
+                    .cloned()
+                    .ok_or_else(|| Error::model("reward model", format!("no embedding for axis '{n}'")))
             })
             .collect::<Result<Vec<_>>>()?
     };

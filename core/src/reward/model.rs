@@ -26,24 +26,19 @@ impl RewardConfig {
     /// The text embedding a text-mode model reads for the condition `c`.
     pub(crate) fn embedding<'a>(&'a self, c: &CondKey, text: &'a TextTable) -> Result<&'a [f32]> {
         let e = match c {
-            CondKey::Text(t) => text.get(t).ok_or_else(|| Error::Model {
-                what: "reward model".into(),
-                problem: format!("no embedding for axis text '{t}'"),
-            }),
-            CondKey::Axis(i) => self.axis_embeddings.get(*i).ok_or_else(|| Error::Model {
-                what: "reward model".into(),
-                problem: format!("no embedding for policy axis {i}"),
-            }),
+            CondKey::Text(t) => {
+                text.get(t).ok_or_else(|| Error::model("reward model", format!("no embedding for axis text '{t}'")))
+            }
+            CondKey::Axis(i) => self
+                .axis_embeddings
+                .get(*i)
+                .ok_or_else(|| Error::model("reward model", format!("no embedding for policy axis {i}"))),
         }?;
         if e.len() != self.net.text_dim {
-            return Err(Error::Model {
-                what: "reward model".into(),
-                problem: format!(
-                    "the embedding of {c:?} has {} values; the model reads {}",
-                    e.len(),
-                    self.net.text_dim
-                ),
-            });
+            return Err(Error::model(
+                "reward model",
+                format!("the embedding of {c:?} has {} values; the model reads {}", e.len(), self.net.text_dim),
+            ));
         }
         Ok(e)
     }
@@ -52,20 +47,17 @@ impl RewardConfig {
     pub(crate) fn head_of(&self, c: &CondKey) -> Result<usize> {
         match c {
             CondKey::Axis(i) if *i < self.net.n_axes => Ok(*i),
-            CondKey::Axis(i) => {
-                Err(Error::Model { what: "reward model".into(), problem: format!("no head for policy axis {i}") })
+            CondKey::Axis(i) => Err(Error::model("reward model", format!("no head for policy axis {i}"))),
+            CondKey::Text(t) => {
+                Err(Error::model("reward model", format!("a heads model cannot score the free text '{t}'")))
             }
-            CondKey::Text(t) => Err(Error::Model {
-                what: "reward model".into(),
-                problem: format!("a heads model cannot score the free text '{t}'"),
-            }),
         }
     }
 
     /// Why the sizes cannot make a network, if they cannot (a config.json written by hand, say).
     fn check(&self) -> Result<()> {
         let n = &self.net;
-        let bad = |p: String| Err(Error::Model { what: "reward model".into(), problem: p });
+        let bad = |p: String| Err(Error::model("reward model", p));
         if n.d_model == 0 || n.n_heads == 0 || !n.d_model.is_multiple_of(n.n_heads) {
             return bad(format!("d_model {} does not split into {} heads", n.d_model, n.n_heads));
         }

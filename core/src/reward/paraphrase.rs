@@ -46,18 +46,17 @@ pub fn phrasing_accuracy(
 ) -> Result<Vec<PhrasingAccuracy>> {
     let config = &loaded.model.config;
     if config.net.conditioning != Conditioning::Text {
-        return Err(Error::Model {
-            what: format!("reward model '{}'", loaded.name),
-            problem: "it is conditioned on heads: only a text-mode model reads paraphrases".into(),
-        });
+        return Err(Error::model(
+            format!("reward model '{}'", loaded.name),
+            "it is conditioned on heads: only a text-mode model reads paraphrases",
+        ));
     }
     if loaded.stats.refit {
-        return Err(Error::Model {
-            what: format!("reward model '{}'", loaded.name),
-            problem: "it was refitted on every pair, so no comparison is held out from it; measure a model trained \
-                      without --refit"
-                .into(),
-        });
+        return Err(Error::model(
+            format!("reward model '{}'", loaded.name),
+            "it was refitted on every pair, so no comparison is held out from it; measure a model trained \
+                      without --refit",
+        ));
     }
     let axes = PolicyAxes::load(project.root())?
         .ok_or_else(|| Error::NoPolicyAxes { project: project.root().to_path_buf() })?;

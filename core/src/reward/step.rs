@@ -196,10 +196,10 @@ impl PackedBatch {
                 let lo = first.saturating_sub(MARK_WINDOW_STEPS).div_ceil(stride);
                 let hi = ((last + MARK_WINDOW_STEPS) / stride).min(lens[u] - 1);
                 if lo > hi {
-                    return Err(Error::Episode {
-                        id: ep.clone(),
-                        problem: format!("a mark at step {first} lies past it ({} tokens of {stride} steps)", lens[u]),
-                    });
+                    return Err(Error::episode(
+                        ep.clone(),
+                        format!("a mark at step {first} lies past it ({} tokens of {stride} steps)", lens[u]),
+                    ));
                 }
                 marked.push((u, lo, hi));
             }
@@ -213,10 +213,10 @@ impl PackedBatch {
 fn pack(cfg: &RewardConfig, seqs: &Sequences, items: &[(&str, &CondKey)], text: &TextTable) -> Result<Vec<Part>> {
     let width = seqs.width();
     if width != cfg.net.obs_dim {
-        return Err(Error::Model {
-            what: "reward model".into(),
-            problem: format!("it reads tokens of width {}, the episodes give {width}", cfg.net.obs_dim),
-        });
+        return Err(Error::model(
+            "reward model",
+            format!("it reads tokens of width {}, the episodes give {width}", cfg.net.obs_dim),
+        ));
     }
     let mut parts: Vec<Part> = Vec::new();
     let mut rows = 0;

@@ -379,7 +379,7 @@ pub(super) fn eval_one(
 fn summarise(e: &Episode) -> Result<EpisodeSummary> {
     let last = e.obs(e.meta.len);
     if last.len() < 2 {
-        return Err(Error::Episode { id: e.meta.id.clone(), problem: "observation too short".into() });
+        return Err(Error::episode(e.meta.id.clone(), "observation too short"));
     }
     let (peg, on_peg_step) = match e.meta.outcome {
         Outcome::Square { peg } => {
