@@ -109,7 +109,13 @@ fn experiment_refuses_bad_settings() {
         out.to_str().unwrap(),
     ]);
     let err = parsed.err().map(|e| e.to_string()).unwrap_or_default();
-    assert!(err.contains("unknown method 'dagger'") && err.contains("filtered-bc"), "{err}");
+    assert!(err.contains("invalid value 'dagger'") && err.contains("filtered-bc"), "{err}");
+    // The oracle trains a policy but is not a column of the table.
+    assert!(!err.contains("oracle"), "{err}");
+    let mut oracle = args(&out, "bc", 1);
+    oracle.settings.methods = Some(vec![fpl_core::methods::Method::Oracle]);
+    let err = run(&oracle).unwrap_err().to_string();
+    assert!(err.contains("method oracle is not one of the table's"), "{err}");
     let err = run(&args(&out, "bc", 0)).unwrap_err().to_string();
     assert!(err.contains("--seeds must be at least 1"), "{err}");
     assert!(!out.exists(), "a refused run leaves no folder");

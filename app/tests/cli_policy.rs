@@ -5,6 +5,7 @@
 use fpl_app::cli::args::ModeArg;
 use fpl_app::cli::{annotate, axes, demos, policy, reward};
 use fpl_core::data::TaskKind;
+use fpl_core::methods::Method;
 use fpl_core::policy::PolicyOptions;
 use fpl_core::reward::RewardOptions;
 
@@ -21,7 +22,7 @@ fn policy_train_and_eval_commands() {
     let dir = tempfile::tempdir().unwrap();
     let root = dir.path().join("proj");
     demos::run(TaskKind::BimodalSquare, 8, 5, &root, false).unwrap();
-    let err = policy::train(&root, "fpl", &small_opts(5)).unwrap_err().to_string();
+    let err = policy::train(&root, Method::Fpl, &small_opts(5)).unwrap_err().to_string();
     assert!(err.contains("no reward model"), "{err}");
     annotate::run(&annotate::AnnotateArgs {
         project: &root,
@@ -36,7 +37,7 @@ fn policy_train_and_eval_commands() {
     .unwrap();
     axes::run(&root, true, None).unwrap();
     reward::train(&root, ModeArg::Text, &RewardOptions { epochs: 2, stride: 16, ..RewardOptions::default() }).unwrap();
-    let out = policy::train(&root, "fpl", &small_opts(20)).unwrap();
+    let out = policy::train(&root, Method::Fpl, &small_opts(20)).unwrap();
     assert!(out.contains("trained policy fpl-s0 (fpl) on 8 episodes"), "{out}");
     assert!(out.contains("conditioned on: "), "{out}");
 
@@ -78,7 +79,7 @@ fn policy_train_and_eval_commands() {
     gt.id = Some("fpl-gt".into());
     gt.grip_timer = true;
     gt.clamp_inputs = true;
-    policy::train(&root, "fpl", &gt).unwrap();
+    policy::train(&root, Method::Fpl, &gt).unwrap();
     let loaded = fpl_core::policy::folder::load(&root, "fpl-gt").unwrap();
     let (net, norm) = (&loaded.config.net, &loaded.config.norm);
     assert!(net.grip_timer && net.clock, "{net:?}");
@@ -104,7 +105,7 @@ fn policy_train_and_eval_commands() {
         d_ff: 32,
         layers: 1,
     });
-    policy::train(&root, "fpl", &tf).unwrap();
+    policy::train(&root, Method::Fpl, &tf).unwrap();
     let json = std::fs::read_to_string(fpl_core::policy::policy_dir(&root, "fpl-tf").join("training.json")).unwrap();
     assert_eq!(serde_json::from_str::<fpl_core::policy::PolicyTraining>(&json).unwrap().net, "transformer");
     let loaded = fpl_core::policy::folder::load(&root, "fpl-tf").unwrap();
@@ -196,6 +197,4 @@ fn policy_train_and_eval_commands() {
         policy::eval(&root, "missing", TaskKind::BimodalSquare, 1, &policy::EvalArgs::default()).unwrap_err()
     );
     assert!(err.contains("no policy 'missing'") && err.contains("fpl-s0"), "{err}");
-    let err = policy::train(&root, "magic", &small_opts(5)).unwrap_err().to_string();
-    assert!(err.contains("known: fpl"), "{err}");
 }

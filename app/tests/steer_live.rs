@@ -34,7 +34,7 @@ fn live_loop_runs_steps_renders_offscreen_and_streams_an_rrd_that_reads_back() {
     // Bimodal Square every axis but the peg at the mean plus 2 standard deviations of its
     // training conditioning (not the upper decile).
     let project = fpl_core::data::Project::open(dir.path()).unwrap();
-    let recipe = fpl_core::methods::recipe_named(&project, &setup.policy.config.method).unwrap();
+    let recipe = fpl_core::methods::recipe(&project, setup.policy.config.method).unwrap();
     let asked = fpl_core::eval::recipe_target(&recipe, setup.kind, fpl_core::methods::Ask::Best).unwrap();
     assert_eq!(setup.auto.values, asked.values);
     let plus_2_sd = |a: usize| {
@@ -216,7 +216,7 @@ fn a_policy_of_another_task_is_refused_with_what_does_not_fit() {
     opts.train.steps = 2;
     opts.train.batch = 8;
     opts.train.warmup = 1;
-    let recipe = fpl_core::methods::recipe_named(&project, "oracle").unwrap();
+    let recipe = fpl_core::methods::recipe(&project, fpl_core::methods::Method::Oracle).unwrap();
     let id = fpl_core::policy::train_on(&project, &recipe, &opts, &mut |_| true).unwrap().id;
     load_setup(&square, &id).unwrap();
     // The same policy in an Object Rearrangement project.

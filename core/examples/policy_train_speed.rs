@@ -59,7 +59,7 @@ fn main() -> fpl_core::Result<()> {
         norm,
         n_exec: 8,
         task: TaskKind::BimodalSquare,
-        method: "bench".into(),
+        method: fpl_core::methods::Method::Fpl,
         axes: vec!["a".into(), "b".into()],
         reward_model: None,
         temperature: opts.temperature,

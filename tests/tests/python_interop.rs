@@ -423,7 +423,7 @@ fn check_offline_policy(project: &Project, reward: &fpl_core::reward::LoadedRewa
     let settings = fpl_core::methods::task_settings(TaskKind::Dataset).unwrap();
     let mut opts = settings.policy_options();
     opts.train.steps = 1500;
-    let recipe = fpl_core::methods::recipe_named(project, "fpl").unwrap();
+    let recipe = fpl_core::methods::recipe(project, fpl_core::methods::Method::Fpl).unwrap();
     let trained = fpl_core::policy::train_on(project, &recipe, &opts, &mut |_| true).unwrap();
     let policy = &trained.policy;
     assert!(policy.config.norm.grip_offset.is_none());

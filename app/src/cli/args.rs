@@ -2,6 +2,7 @@
 //! nothing is matched by hand), each with the library value it stands for.
 
 use fpl_core::data::{PrefsFormat, TaskKind};
+use fpl_core::methods::Method;
 use fpl_core::reward::Conditioning;
 
 /// `--task`: one of the simulated tasks.
@@ -40,26 +41,12 @@ impl ExperimentTask {
     }
 }
 
-/// `fpl policy train --method`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum MethodArg {
-    /// Every episode, conditioned on the reward model's scores.
-    Fpl,
-    /// Every episode, conditioned on the simulator's ground-truth axis values.
-    Oracle,
-    /// The demos only, unconditioned.
-    Bc,
-}
-
-impl MethodArg {
-    /// The recipe's name in `fpl_core::methods::recipe_named`.
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Fpl => "fpl",
-            Self::Oracle => "oracle",
-            Self::Bc => "bc",
-        }
-    }
+/// A `--method` / `--methods` value among `methods`: clap lists them in `--help`, each with
+/// what it trains on, and parses each into its [`Method`].
+pub fn method_parser(methods: &'static [Method]) -> impl clap::builder::TypedValueParser<Value = Method> {
+    use clap::builder::{PossibleValue, PossibleValuesParser, TypedValueParser};
+    PossibleValuesParser::new(methods.iter().map(|m| PossibleValue::new(m.name()).help(m.summary())))
+        .try_map(|text| Method::parse(&text))
 }
 
 /// `fpl demos --mix`.
@@ -209,8 +196,16 @@ mod tests {
             &["bimodal-square", "bimodal-square-inverted", "object-rearrangement"],
         );
         refused::<super::ModeArg>("bogus", &["text", "heads"]);
-        refused::<super::MethodArg>("dpo", &["fpl", "oracle", "bc"]);
         refused::<super::FormatArg>("xml", &["fpl", "csv", "lerobot"]);
         refused::<super::ExperimentTask>("square", &["all", "bimodal-square", "object-rearrangement"]);
+        // A method flag lists every method it takes: the policy's eight, the experiment's seven.
+        for (methods, oracle) in [(&fpl_core::methods::Method::ALL[..], true), (&fpl_core::methods::Method::TABLE[..], false)] {
+            let cmd = Command::new("fpl").arg(Arg::new("m").long("m").value_parser(super::method_parser(methods)));
+            let err = cmd.clone().try_get_matches_from(["fpl", "--m", "dpo"]).unwrap_err().to_string();
+            assert!(err.contains("fpl") && err.contains("weighted-regression") && err.contains("filtered-bc"), "{err}");
+            assert_eq!(err.contains("oracle"), oracle, "{err}");
+            let m = cmd.try_get_matches_from(["fpl", "--m", "advantage-conditioning"]).unwrap();
+            assert_eq!(m.get_one::<fpl_core::methods::Method>("m"), Some(&fpl_core::methods::Method::AdvantageConditioning));
+        }
     }
 }

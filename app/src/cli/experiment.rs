@@ -89,7 +89,7 @@ pub struct Settings {
     #[arg(long)]
     pub seeds: Option<usize>,
     /// Comma-separated method names (default: all seven).
-    #[arg(long, value_delimiter = ',', value_parser = parse_method)]
+    #[arg(long, value_delimiter = ',', value_parser = crate::cli::args::method_parser(&fpl_core::methods::Method::TABLE))]
     pub methods: Option<Vec<fpl_core::methods::Method>>,
     /// Demos per seed (default: the paper's 200 / 300).
     #[arg(long)]
@@ -339,9 +339,4 @@ pub fn parse_shard(s: &str) -> anyhow::Result<(usize, usize)> {
     };
     // The range of K is checked by `plan::shard`.
     Ok((k, n))
-}
-
-/// `--methods`: one method name (clap splits the list at commas); the error lists the known ones.
-fn parse_method(text: &str) -> Result<fpl_core::methods::Method, String> {
-    fpl_core::methods::Method::parse(text).map_err(|e| e.to_string())
 }

@@ -26,6 +26,7 @@ fn short(m: Method) -> &'static str {
         Method::SinglePrefPairs => "Single P. (pairs)",
         Method::SinglePrefComparisons => "Single P. (comp.)",
         Method::Fpl => "FPL",
+        Method::Oracle => "Oracle",
     }
 }
 
@@ -37,7 +38,7 @@ pub(crate) fn register_font() {
 }
 
 fn methods_in(results: &[UnitResult], task: TaskKind) -> Vec<Method> {
-    Method::ALL.into_iter().filter(|m| results.iter().any(|r| r.task == task && r.method == *m)).collect()
+    Method::TABLE.into_iter().filter(|m| results.iter().any(|r| r.task == task && r.method == *m)).collect()
 }
 
 /// Mean and standard error of `f` over the seeds of (task, method, eval).

@@ -8,16 +8,16 @@ use anyhow::bail;
 use fpl_core::axes::PolicyAxes;
 use fpl_core::data::{Project, TaskKind};
 use fpl_core::eval::{self, Metrics};
-use fpl_core::methods::Ask;
+use fpl_core::methods::{Ask, Method};
 use fpl_core::policy::{self, FlowPolicy, PolicyOptions, Target, folder};
 
 /// Trains a policy with `method` and saves it; returns the report.
-pub fn train(project_dir: &Path, method: &str, opts: &PolicyOptions) -> anyhow::Result<String> {
+pub fn train(project_dir: &Path, method: Method, opts: &PolicyOptions) -> anyhow::Result<String> {
     if opts.train.steps == 0 {
         bail!("--steps must be at least 1");
     }
     let project = Project::open(project_dir)?;
-    let recipe = fpl_core::methods::recipe_named(&project, method)?;
+    let recipe = fpl_core::methods::recipe(&project, method)?;
     let (n_eps, axes) = (recipe.episodes.len(), recipe.axes.clone());
     let bar = super::progress_bar(opts.train.steps as u64, "policy");
     let progress = &mut |r: &policy::StepReport| {

@@ -56,7 +56,7 @@ pub fn load_setup(root: &Path, policy_id: &str) -> Result<SteerSetup, String> {
     }
     let mut notes = Vec::new();
     let k = cfg.axes.len();
-    let (distribution, auto) = match fpl_core::methods::recipe_named(&project, &cfg.method) {
+    let (distribution, auto) = match fpl_core::methods::recipe(&project, cfg.method) {
         Ok(r) => {
             let distribution = (0..k)
                 .map(|a| {

@@ -40,7 +40,7 @@ impl TrainView {
             ui.label("Method");
             ui.horizontal(|ui| {
                 for m in crate::train::policy_methods() {
-                    ui.radio_value(&mut self.policy.method, (*m).to_owned(), *m);
+                    ui.radio_value(&mut self.policy.method, *m, m.name());
                 }
             });
             ui.end_row();

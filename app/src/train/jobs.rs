@@ -12,7 +12,7 @@ use poll_promise::Promise;
 pub use super::policy_job::{PolicyForm, spawn_policy};
 
 /// The policy methods the Train view offers.
-pub fn policy_methods() -> &'static [&'static str] {
+pub fn policy_methods() -> &'static [fpl_core::methods::Method] {
     &super::policy_job::METHODS
 }
 pub use super::reward_job::{RewardForm, spawn_reward};

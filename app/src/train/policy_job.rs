@@ -4,19 +4,20 @@
 use std::path::PathBuf;
 
 use fpl_core::data::Project;
+use fpl_core::methods::Method;
 use fpl_core::policy::{self, PolicyOptions, PolicyTrainSettings};
 use serde::{Deserialize, Serialize};
 
 use super::{Done, JobHandle, TrainJobs, TrainKind};
 
 /// The methods the Train view offers.
-pub const METHODS: [&str; 3] = ["fpl", "bc", "oracle"];
+pub const METHODS: [Method; 3] = [Method::Fpl, Method::Bc, Method::Oracle];
 
 /// The settings of a policy run the Train view edits.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct PolicyForm {
-    pub method: String,
+    pub method: Method,
     pub steps: usize,
     pub batch: usize,
     pub seed: u64,
@@ -25,7 +26,7 @@ pub struct PolicyForm {
 impl Default for PolicyForm {
     fn default() -> Self {
         let d = PolicyTrainSettings::default();
-        Self { method: "fpl".into(), steps: d.steps, batch: d.batch, seed: d.seed }
+        Self { method: Method::Fpl, steps: d.steps, batch: d.batch, seed: d.seed }
     }
 }
 
@@ -38,7 +39,7 @@ pub fn spawn_policy(jobs: &mut TrainJobs, root: PathBuf, form: &PolicyForm, ctx:
 
 fn run(root: &std::path::Path, form: &PolicyForm, h: &JobHandle) -> Result<Done, String> {
     let project = Project::open(root).map_err(|e| format!("cannot open {}: {e}", root.display()))?;
-    let recipe = fpl_core::methods::recipe_named(&project, &form.method).map_err(|e| format!("policy recipe: {e}"))?;
+    let recipe = fpl_core::methods::recipe(&project, form.method).map_err(|e| format!("policy recipe: {e}"))?;
     // The task's settings (core/src/methods/task_settings/), with the form's steps, batch and seed.
     let base = fpl_core::methods::task_settings(project.task()).map_err(|e| format!("task settings: {e}"))?;
     let base = base.policy_options();

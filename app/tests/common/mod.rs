@@ -74,7 +74,7 @@ pub fn steer_project(dir: &Path) -> String {
     opts.train.steps = 200;
     opts.width = 64;
     opts.ctx_width = 32;
-    let recipe = fpl_core::methods::recipe_named(&project, "oracle").unwrap();
+    let recipe = fpl_core::methods::recipe(&project, fpl_core::methods::Method::Oracle).unwrap();
     fpl_core::policy::train_on(&project, &recipe, &opts, &mut |_| true).unwrap().id
 }
 

@@ -39,7 +39,7 @@ pub fn recipe(project: &Project) -> Result<Recipe> {
     }
     let cond = weights.into_iter().map(|weight| EpisodeCond { per_step: vec![Vec::new()], weight }).collect();
     Ok(Recipe {
-        method: "weighted-regression".into(),
+        method: super::Method::WeightedRegression,
         episodes,
         cond,
         axes: Vec::new(),

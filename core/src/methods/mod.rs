@@ -10,6 +10,7 @@
 //! | Advantage Conditioning | every episode | per-step advantage from a success value function, see [`advantage`] |
 //! | Single Preference (matching pairs / comparisons) | every episode | one "overall quality" score |
 //! | FPL | every episode | the standardised score of every policy axis |
+//! | Oracle (not in the table) | every episode | the simulator's true axis values |
 //!
 //! The two Single Preference methods are the FPL recipe on a project whose labels came from the
 //! single-preference oracle; they differ only in how many pairs were labelled.
@@ -19,7 +20,7 @@ pub mod awr;
 mod recipes;
 mod task_settings;
 
-pub use recipes::{bc_recipe, filtered_bc_recipe, fpl_recipe, load_all, oracle_recipe, recipe_named};
+pub use recipes::{bc_recipe, filtered_bc_recipe, fpl_recipe, load_all, oracle_recipe};
 pub use task_settings::{EvalDefaults, PolicyDefaults, PolicyKnobs, TargetRule, TaskSettings, task_settings};
 
 use crate::data::Project;
@@ -37,11 +38,14 @@ pub enum Method {
     SinglePrefPairs,
     SinglePrefComparisons,
     Fpl,
+    /// Conditioned on the simulator's ground-truth axis values: a ceiling for FPL on a simulated
+    /// project, trained from the command line and the Train view, not a column of the table.
+    Oracle,
 }
 
 impl Method {
-    /// Every method, in the paper's table order.
-    pub const ALL: [Self; 7] = [
+    /// The compared methods, in the paper's table order.
+    pub const TABLE: [Self; 7] = [
         Self::Bc,
         Self::FilteredBc,
         Self::WeightedRegression,
@@ -49,6 +53,18 @@ impl Method {
         Self::SinglePrefPairs,
         Self::SinglePrefComparisons,
         Self::Fpl,
+    ];
+
+    /// Every method a policy can be trained with: the table's and the oracle.
+    pub const ALL: [Self; 8] = [
+        Self::Bc,
+        Self::FilteredBc,
+        Self::WeightedRegression,
+        Self::AdvantageConditioning,
+        Self::SinglePrefPairs,
+        Self::SinglePrefComparisons,
+        Self::Fpl,
+        Self::Oracle,
     ];
 
     /// The command-line and file name.
@@ -61,6 +77,7 @@ impl Method {
             Self::SinglePrefPairs => "single-pref-pairs",
             Self::SinglePrefComparisons => "single-pref-comparisons",
             Self::Fpl => "fpl",
+            Self::Oracle => "oracle",
         }
     }
 
@@ -74,6 +91,22 @@ impl Method {
             Self::SinglePrefPairs => "Single Preference (matching pairs)",
             Self::SinglePrefComparisons => "Single Preference (matching comparisons)",
             Self::Fpl => "FPL",
+            Self::Oracle => "Oracle",
+        }
+    }
+
+    /// What the method trains on, in a line (the command line's help).
+    pub fn summary(self) -> &'static str {
+        match self {
+            Self::Bc => "the demos, unconditioned",
+            Self::FilteredBc => "the demos and the successful rollouts, unconditioned",
+            Self::WeightedRegression => "every episode, weighted by exp(its mean standardised axis score)",
+            Self::AdvantageConditioning => "every episode, conditioned on a success value function's advantage",
+            Self::SinglePrefPairs | Self::SinglePrefComparisons => {
+                "FPL's recipe, for a project labelled on one overall-quality axis"
+            }
+            Self::Fpl => "every episode, conditioned on the reward model's axis scores",
+            Self::Oracle => "every episode, conditioned on the simulator's true axis values",
         }
     }
 
@@ -92,7 +125,7 @@ impl Method {
     /// Whether the method's project needs a reward model (and which labels it is trained on).
     pub fn labels(self) -> Labels {
         match self {
-            Self::Bc | Self::FilteredBc | Self::AdvantageConditioning => Labels::None,
+            Self::Bc | Self::FilteredBc | Self::AdvantageConditioning | Self::Oracle => Labels::None,
             Self::WeightedRegression | Self::Fpl => Labels::MultiAxis,
             Self::SinglePrefPairs => Labels::Single { match_comparisons: false },
             Self::SinglePrefComparisons => Labels::Single { match_comparisons: true },
@@ -127,8 +160,9 @@ pub fn recipe(project: &Project, method: Method) -> Result<Recipe> {
         Method::WeightedRegression => awr::recipe(project)?,
         Method::AdvantageConditioning => advantage::recipe(project, &advantage::ValueOptions::default())?,
         Method::SinglePrefPairs | Method::SinglePrefComparisons | Method::Fpl => fpl_recipe(project)?,
+        Method::Oracle => oracle_recipe(project)?,
     };
-    method.name().clone_into(&mut r.method);
+    r.method = method;
     Ok(r)
 }
 

@@ -31,7 +31,7 @@ pub fn fpl_recipe(project: &Project) -> Result<Recipe> {
         })
         .collect::<Result<Vec<_>>>()?;
     Ok(Recipe {
-        method: "fpl".into(),
+        method: Method::Fpl,
         episodes,
         cond,
         axes: reward.stats.axes.clone(),
@@ -45,7 +45,7 @@ pub fn bc_recipe(project: &Project) -> Result<Recipe> {
     let episodes: Vec<Episode> =
         load_all(project)?.into_iter().filter(|e| matches!(e.meta.source, Source::Demo | Source::Imported)).collect();
     let cond = episodes.iter().map(|_| EpisodeCond { per_step: vec![Vec::new()], weight: 1.0 }).collect();
-    Ok(Recipe { method: "bc".into(), episodes, cond, axes: Vec::new(), reward_model: None })
+    Ok(Recipe { method: Method::Bc, episodes, cond, axes: Vec::new(), reward_model: None })
 }
 
 /// FPL with a perfect reward model: every episode conditioned on the simulated annotator's true
@@ -74,17 +74,7 @@ pub fn oracle_recipe(project: &Project) -> Result<Recipe> {
             EpisodeCond { per_step: vec![z], weight: 1.0 }
         })
         .collect();
-    Ok(Recipe { method: "oracle".into(), episodes, cond, axes, reward_model: None })
-}
-
-/// The recipe of a policy method name (`fpl`, `oracle`, `bc`), as `fpl policy train --method` takes it.
-pub fn recipe_named(project: &Project, method: &str) -> Result<Recipe> {
-    match method {
-        "fpl" => fpl_recipe(project),
-        "oracle" => oracle_recipe(project),
-        "bc" => bc_recipe(project),
-        other => Err(Error::Invalid(format!("unknown policy method '{other}' (known: fpl, oracle, bc)"))),
-    }
+    Ok(Recipe { method: Method::Oracle, episodes, cond, axes, reward_model: None })
 }
 
 /// Filtered BC: the demos plus every rollout that reached the task's success, unconditioned.
@@ -97,5 +87,5 @@ pub fn filtered_bc_recipe(project: &Project) -> Result<Recipe> {
         })
         .collect();
     let cond = episodes.iter().map(|_| EpisodeCond { per_step: vec![Vec::new()], weight: 1.0 }).collect();
-    Ok(Recipe { method: Method::FilteredBc.name().into(), episodes, cond, axes: Vec::new(), reward_model: None })
+    Ok(Recipe { method: Method::FilteredBc, episodes, cond, axes: Vec::new(), reward_model: None })
 }

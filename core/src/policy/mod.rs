@@ -104,7 +104,7 @@ pub struct TrainedPolicy {
 
 /// What a recipe hands to [`train_on`]: episodes, their conditioning and the axes it names.
 pub struct Recipe {
-    pub method: String,
+    pub method: crate::methods::Method,
     pub episodes: Vec<Episode>,
     pub cond: Vec<EpisodeCond>,
     /// Names of the conditioning dimensions (empty: unconditioned).
@@ -139,7 +139,7 @@ pub fn prepare(project: &Project, recipe: &Recipe, opts: &PolicyOptions) -> Resu
         norm: data.norm.clone(),
         n_exec: N_EXEC,
         task: task.data_task(),
-        method: recipe.method.clone(),
+        method: recipe.method,
         axes: recipe.axes.clone(),
         reward_model: recipe.reward_model.clone(),
         temperature: opts.temperature,

@@ -27,8 +27,8 @@ pub struct PolicyConfig {
     pub n_exec: usize,
     /// The task the policy was trained on (its data task).
     pub task: TaskKind,
-    /// The method that produced it ("fpl", "bc", ...).
-    pub method: String,
+    /// The method that produced it (saved by its name: "fpl", "bc", ...).
+    pub method: crate::methods::Method,
     /// Names of the conditioning axes, in order (empty: unconditioned).
     pub axes: Vec<String>,
     /// The reward model the conditioning came from, if any.

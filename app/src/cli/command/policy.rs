@@ -5,7 +5,9 @@ use std::path::PathBuf;
 use clap::Subcommand;
 
 use crate::cli;
-use crate::cli::args::{MethodArg, NetKind};
+use fpl_core::methods::Method;
+
+use crate::cli::args::{NetKind, method_parser};
 
 #[derive(Subcommand)]
 pub enum PolicyCommand {
@@ -13,8 +15,9 @@ pub enum PolicyCommand {
     Train {
         #[arg(long)]
         project: PathBuf,
-        #[arg(long, value_enum, default_value_t = MethodArg::Fpl)]
-        method: MethodArg,
+        /// The method: which episodes the policy trains on and what conditions them.
+        #[arg(long, default_value = "fpl", value_parser = method_parser(&Method::ALL))]
+        method: Method,
         /// Training steps. This and every option marked "task settings" defaults to the project
         /// task's file in core/src/methods/task_settings/ (the settings the results were made with).
         #[arg(long)]
@@ -112,8 +115,7 @@ impl PolicyCommand {
                     width: width.unwrap_or(256),
                     n_blocks: blocks,
                     // A method with its own `[method.<name>]` table in the file trains with it.
-                    ..fpl_core::methods::Method::parse(method.name())
-                        .map_or_else(|_| settings.policy_options(), |m| settings.policy_options_for(m))
+                    ..settings.policy_options_for(method)
                 };
                 opts.frames = frames.unwrap_or(opts.frames);
                 if !(1..=fpl_core::policy::MAX_FRAMES).contains(&opts.frames) {
@@ -148,7 +150,7 @@ impl PolicyCommand {
                     let path = fpl_core::policy::policies_dir(&project).join(format!("{id}.snapshot"));
                     opts.snapshot = Some(fpl_core::policy::Snapshot { path, every: snapshot_every });
                 }
-                print!("{}", cli::policy::train(&project, method.name(), &opts)?);
+                print!("{}", cli::policy::train(&project, method, &opts)?);
                 Ok(())
             }
         }

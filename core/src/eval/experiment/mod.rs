@@ -71,7 +71,7 @@ impl ExperimentConfig {
         Self {
             tasks,
             seeds,
-            methods: Method::ALL.to_vec(),
+            methods: Method::TABLE.to_vec(),
             demos: None,
             pairs: None,
             rollouts: 100,
@@ -121,6 +121,12 @@ impl ExperimentConfig {
         self.knobs.check().map_err(|e| Error::Usage(format!("knobs: {e}")))?;
         if self.methods.is_empty() {
             return Err(Error::Usage("no method to run".into()));
+        }
+        if let Some(m) = self.methods.iter().find(|m| !Method::TABLE.contains(m)) {
+            return Err(Error::Usage(format!(
+                "method {m} is not one of the table's ({})",
+                Method::TABLE.map(Method::name).join(", ")
+            )));
         }
         Ok(self.methods.clone())
     }

@@ -110,7 +110,7 @@ fn cell(
 pub fn table_markdown(results: &[UnitResult]) -> String {
     let g = grouped(&rows(results));
     let present = |m: &Method| results.iter().any(|r| r.method == *m);
-    let methods: Vec<Method> = Method::ALL.into_iter().filter(present).collect();
+    let methods: Vec<Method> = Method::TABLE.into_iter().filter(present).collect();
     let seeds = |task: TaskKind, m: Method| results.iter().filter(|r| r.task == task && r.method == m).count();
     let (sq, re) = (TaskKind::BimodalSquare, TaskKind::ObjectRearrangement);
     let mut s = String::from("Mean ± standard error over seeds (n = seeds per cell).\n\n");
@@ -213,7 +213,7 @@ pub fn margins_markdown(results: &[UnitResult]) -> String {
             continue;
         }
         let mean_of = |v: &[(usize, f64)]| v.iter().map(|(_, x)| x).sum::<f64>() / v.len().max(1) as f64;
-        let best = Method::ALL
+        let best = Method::TABLE
             .into_iter()
             .filter(|m| *m != Method::Fpl)
             .map(|m| (m, per_seed(&rows, task, eval, metric, m)))
@@ -289,7 +289,7 @@ pub fn phase_markdown(results: &[UnitResult]) -> String {
         s += &"---|".repeat(phases.len() + 1);
         s += "\n";
         let mut column = vec![0.0; phases.len()];
-        for m in Method::ALL {
+        for m in Method::TABLE {
             let units: Vec<&UnitResult> = results.iter().filter(|r| r.task == task && r.method == m).collect();
             if units.is_empty() {
                 continue;
