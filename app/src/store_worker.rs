@@ -1,10 +1,56 @@
-//! The preference store on its own thread (`fpl-store`): the UI sends appends and undos and
-//! never waits for the file lock or the fsync; replies come back in order. The web build keeps
-//! the store in memory instead ([`StoreWorker::in_memory`]), with a hook that persists it.
+//! The preference store on its own thread. [`StoreThread`] is the one writer of a store file:
+//! it runs the jobs sent to it in order, each with the store, so every append is written and
+//! fsynced before the next job starts. The desktop's Annotate view talks to it through
+//! [`StoreWorker`] (the UI never waits for the file lock or the fsync; replies come back in
+//! order), `fpl serve` through its async handlers (serve/writer.rs). The web build keeps the
+//! store in memory instead ([`StoreWorker::in_memory`]), with a hook that persists it.
 
 use std::sync::mpsc::{Receiver, Sender, channel};
 
 use fpl_core::data::{PairRecord, PreferenceStore, StoreEntry, active_pairs, next_id_number, submitted, validate_pair};
+
+/// A job of the store's thread.
+type Job = Box<dyn FnOnce(&mut PreferenceStore) + Send>;
+
+/// The thread that owns a preference store and runs jobs on it, one at a time, in the order
+/// sent. Dropping it waits for the jobs already sent.
+pub struct StoreThread {
+    jobs: Option<Sender<Job>>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl StoreThread {
+    /// Moves `store` onto a new thread called `name`.
+    pub fn start(mut store: PreferenceStore, name: &str) -> std::io::Result<Self> {
+        let (jobs, inbox) = channel::<Job>();
+        let thread = std::thread::Builder::new().name(name.to_owned()).spawn(move || {
+            for job in inbox {
+                job(&mut store);
+            }
+        })?;
+        Ok(Self { jobs: Some(jobs), thread: Some(thread) })
+    }
+
+    /// Queues `job`; an error when the thread has stopped.
+    pub fn send(&self, job: impl FnOnce(&mut PreferenceStore) + Send + 'static) -> Result<(), String> {
+        let Some(jobs) = &self.jobs else { return Err("the preference store is closed".into()) };
+        jobs.send(Box::new(job)).map_err(|_| "the preference store's thread stopped; reopen the project".to_owned())
+    }
+
+    /// Runs the jobs already sent, then ends the thread.
+    pub fn close(&mut self) {
+        self.jobs = None;
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+impl Drop for StoreThread {
+    fn drop(&mut self) {
+        self.close();
+    }
+}
 
 enum Command {
     Append(PairRecord),
@@ -32,11 +78,34 @@ pub struct StoreReply {
 
 /// Handle to the store thread, or the store itself when it lives in memory.
 pub struct StoreWorker {
-    commands: Option<Sender<Command>>,
+    thread: Option<StoreThread>,
+    /// Where the thread's jobs answer.
+    reply_tx: Sender<StoreReply>,
     replies: Receiver<StoreReply>,
     pending: usize,
-    thread: Option<std::thread::JoinHandle<()>>,
+    ctx: Option<egui::Context>,
     memory: Option<MemoryStore>,
+}
+
+/// What one command does to the store on its thread.
+fn run(store: &mut PreferenceStore, cmd: Command) -> StoreEvent {
+    match cmd {
+        Command::Append(pair) => StoreEvent::Appended(store.append_pair(pair.clone()).map_err(|e| (pair, e.to_string()))),
+        Command::RetractLast { annotator } => {
+            let last = store.active_pairs().iter().rev().find(|p| p.annotator == annotator).map(|p| (*p).clone());
+            StoreEvent::Retracted(match last {
+                None => Ok(None),
+                Some(p) => store.retract(&p.id, &annotator).map(|()| Some(p)).map_err(|e| e.to_string()),
+            })
+        }
+        Command::Reload => StoreEvent::Reloaded(match PreferenceStore::open(store.path()) {
+            Ok(s) => {
+                *store = s;
+                Ok(store.problems().iter().map(|p| format!("{}: {p}", store.path().display())).collect())
+            }
+            Err(e) => Err(e.to_string()),
+        }),
+    }
 }
 
 /// Called with the entries added in memory (not the base ones) after every change.
@@ -114,61 +183,20 @@ impl MemoryStore {
 }
 
 impl StoreWorker {
-    /// Moves `store` to a new thread; `ctx` is woken when a reply arrives.
-    pub fn spawn(mut store: PreferenceStore, ctx: egui::Context) -> Self {
-        let (tx, rx) = channel::<Command>();
+    /// Moves `store` to a new thread; `ctx` is woken when a reply arrives. A thread that cannot
+    /// be started leaves a worker whose every command is refused with the reason.
+    pub fn spawn(store: PreferenceStore, ctx: egui::Context) -> Self {
         let (reply_tx, replies) = channel();
-        let thread = std::thread::Builder::new()
-            .name("fpl-store".into())
-            .spawn(move || {
-                for cmd in rx {
-                    let event = match cmd {
-                        Command::Append(pair) => {
-                            StoreEvent::Appended(store.append_pair(pair.clone()).map_err(|e| (pair, e.to_string())))
-                        }
-                        Command::RetractLast { annotator } => {
-                            let last = store
-                                .active_pairs()
-                                .iter()
-                                .rev()
-                                .find(|p| p.annotator == annotator)
-                                .map(|p| (*p).clone());
-                            StoreEvent::Retracted(match last {
-                                None => Ok(None),
-                                Some(p) => {
-                                    store.retract(&p.id, &annotator).map(|()| Some(p)).map_err(|e| e.to_string())
-                                }
-                            })
-                        }
-                        Command::Reload => StoreEvent::Reloaded(match PreferenceStore::open(store.path()) {
-                            Ok(s) => {
-                                store = s;
-                                Ok(store
-                                    .problems()
-                                    .iter()
-                                    .map(|p| format!("{}: {p}", store.path().display()))
-                                    .collect())
-                            }
-                            Err(e) => Err(e.to_string()),
-                        }),
-                    };
-                    let active = store.active_pairs().into_iter().cloned().collect();
-                    if reply_tx.send(StoreReply { event, active }).is_err() {
-                        break;
-                    }
-                    ctx.request_repaint();
-                }
-            })
-            .ok();
-        Self { commands: Some(tx), replies, pending: 0, thread, memory: None }
+        let thread = StoreThread::start(store, "fpl-store").ok();
+        Self { thread, reply_tx, replies, pending: 0, ctx: Some(ctx), memory: None }
     }
 
     /// A store in memory holding the project's `base` entries and the `added` ones (restored from
     /// browser storage); `persist` is called with every new state of the added entries.
     pub fn in_memory(base: Vec<StoreEntry>, added: Vec<StoreEntry>, persist: PersistHook) -> Self {
-        let (_, replies) = channel();
+        let (reply_tx, replies) = channel();
         let memory = MemoryStore { base, added, answered: Vec::new(), persist };
-        Self { commands: None, replies, pending: 0, thread: None, memory: Some(memory) }
+        Self { thread: None, reply_tx, replies, pending: 0, ctx: None, memory: Some(memory) }
     }
 
     /// The active pairs of an in-memory store (None for the thread-backed one: it answers in replies).
@@ -186,8 +214,17 @@ impl StoreWorker {
             m.run(cmd);
             return Ok(());
         }
-        let Some(tx) = &self.commands else { return Err("the preference store is closed".into()) };
-        tx.send(cmd).map_err(|_| "the preference store thread stopped; reopen the project".to_owned())?;
+        let Some(thread) = &self.thread else { return Err("the preference store could not be opened".into()) };
+        let (reply_tx, ctx) = (self.reply_tx.clone(), self.ctx.clone());
+        thread.send(move |store| {
+            let event = run(store, cmd);
+            let active = store.active_pairs().into_iter().cloned().collect();
+            if reply_tx.send(StoreReply { event, active }).is_ok()
+                && let Some(ctx) = ctx
+            {
+                ctx.request_repaint();
+            }
+        })?;
         self.pending += 1;
         Ok(())
     }
@@ -224,20 +261,9 @@ impl StoreWorker {
 
     /// Waits until every queued command is done (used when the window closes).
     pub fn flush(&mut self) -> Vec<StoreReply> {
-        self.commands = None;
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
+        if let Some(t) = &mut self.thread {
+            t.close();
         }
         self.poll()
-    }
-}
-
-impl Drop for StoreWorker {
-    fn drop(&mut self) {
-        // Closing the channel ends the thread after the queued writes; wait so none is lost.
-        self.commands = None;
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
-        }
     }
 }

@@ -1,21 +1,10 @@
-//! The store's one writer thread for `fpl serve`: handlers send a command and wait for its
-//! answer, which comes only after the store has written and fsynced the line.
-
-use std::sync::mpsc::{Sender, channel};
+//! `fpl serve`'s side of the store's one writer thread ([`StoreThread`]): a handler sends a job
+//! and awaits its answer, which comes only after the store has written and fsynced the line.
 
 use fpl_core::data::{PairRecord, PreferenceStore, StoreEntry, submitted};
 use tokio::sync::oneshot;
 
-enum Command {
-    /// Stores a pair (or finds the one its submission id already stored).
-    Append(PairRecord, oneshot::Sender<Result<PairRecord, String>>),
-    /// Retracts the annotator's active pair with this id (None: their newest); answers with it.
-    Retract(String, Option<String>, oneshot::Sender<Result<Option<PairRecord>, String>>),
-    /// The active pairs now.
-    Active(oneshot::Sender<Vec<PairRecord>>),
-    /// What became of a submission id.
-    Find(String, oneshot::Sender<Found>),
-}
+use crate::store_worker::StoreThread;
 
 /// What the store holds of a submission id.
 pub enum Found {
@@ -53,95 +42,80 @@ fn undos_of(store: &PreferenceStore, annotator: &str, pair: &PairRecord) -> usiz
 
 /// Handle to the writer thread.
 pub struct StoreWriter {
-    commands: Sender<Command>,
+    thread: StoreThread,
 }
 
 impl StoreWriter {
     /// Moves `store` onto its own thread.
-    pub fn start(mut store: PreferenceStore) -> anyhow::Result<Self> {
-        let (commands, inbox) = channel::<Command>();
-        std::thread::Builder::new().name("fpl-serve-store".into()).spawn(move || {
-            for c in inbox {
-                match c {
-                    Command::Append(p, reply) => {
-                        let _ = reply.send(store.append_pair(p).map_err(|e| e.to_string()));
-                    }
-                    Command::Retract(annotator, id, reply) => {
-                        let pick = {
-                            let mut theirs =
-                                store.active_pairs().into_iter().rev().filter(|p| p.annotator == annotator);
-                            match &id {
-                                Some(id) => theirs.find(|p| &p.id == id).cloned(),
-                                None => theirs.next().cloned(),
-                            }
-                        };
-                        let done = match (pick, id) {
-                            (Some(p), _) if undos_of(&store, &annotator, &p) >= MAX_UNDOS_PER_PAIR => Err(format!(
-                                "{} / {} was undone {MAX_UNDOS_PER_PAIR} times already: this label stays",
-                                p.a, p.b
-                            )),
-                            (Some(p), _) => {
-                                store.retract(&p.id, &annotator).map(|()| Some(p)).map_err(|e| e.to_string())
-                            }
-                            (None, Some(id)) => Err(format!("'{id}' is not an active pair of yours (undone already?)")),
-                            (None, None) => Ok(None),
-                        };
-                        let _ = reply.send(done);
-                    }
-                    Command::Active(reply) => {
-                        let _ = reply.send(store.active_pairs().into_iter().cloned().collect());
-                    }
-                    Command::Find(submission, reply) => {
-                        let found = match submitted(store.entries(), &submission) {
-                            Some(p) => Found::Active(p.clone()),
-                            None => store
-                                .entries()
-                                .iter()
-                                .find_map(|e| match e {
-                                    StoreEntry::Pair(p) if !submission.is_empty() && p.submission == submission => {
-                                        Some(Found::Undone(p.id.clone()))
-                                    }
-                                    _ => None,
-                                })
-                                .unwrap_or(Found::No),
-                        };
-                        let _ = reply.send(found);
-                    }
-                }
-            }
+    pub fn start(store: PreferenceStore) -> anyhow::Result<Self> {
+        Ok(Self { thread: StoreThread::start(store, "fpl-serve-store")? })
+    }
+
+    /// Runs `job` on the store's thread, after the jobs sent before it, and answers with its result.
+    async fn call<T: Send + 'static>(
+        &self,
+        job: impl FnOnce(&mut PreferenceStore) -> T + Send + 'static,
+    ) -> Result<T, String> {
+        let (tx, rx) = oneshot::channel();
+        self.thread.send(move |store| {
+            let _ = tx.send(job(store));
         })?;
-        Ok(Self { commands })
+        rx.await.map_err(|_| "the store's writer thread stopped".to_owned())
     }
 
+    /// Stores a pair (or finds the one its submission id already stored).
     pub async fn append(&self, pair: PairRecord) -> Result<PairRecord, String> {
-        let (tx, rx) = oneshot::channel();
-        self.send(Command::Append(pair, tx))?;
-        rx.await.map_err(|_| gone())?
+        self.call(move |store| store.append_pair(pair).map_err(|e| e.to_string())).await?
     }
 
+    /// Retracts the annotator's active pair with this id (None: their newest); answers with it.
     pub async fn retract(&self, annotator: &str, id: Option<String>) -> Result<Option<PairRecord>, String> {
-        let (tx, rx) = oneshot::channel();
-        self.send(Command::Retract(annotator.to_owned(), id, tx))?;
-        rx.await.map_err(|_| gone())?
+        let annotator = annotator.to_owned();
+        self.call(move |store| retract(store, &annotator, id)).await?
     }
 
+    /// The active pairs now.
     pub async fn active(&self) -> Result<Vec<PairRecord>, String> {
-        let (tx, rx) = oneshot::channel();
-        self.send(Command::Active(tx))?;
-        rx.await.map_err(|_| gone())
+        self.call(|store| store.active_pairs().into_iter().cloned().collect()).await
     }
 
+    /// What became of a submission id.
     pub async fn find(&self, submission: &str) -> Result<Found, String> {
-        let (tx, rx) = oneshot::channel();
-        self.send(Command::Find(submission.to_owned(), tx))?;
-        rx.await.map_err(|_| gone())
-    }
-
-    fn send(&self, c: Command) -> Result<(), String> {
-        self.commands.send(c).map_err(|_| gone())
+        let submission = submission.to_owned();
+        self.call(move |store| find(store, &submission)).await
     }
 }
 
-fn gone() -> String {
-    "the store's writer thread stopped".into()
+fn retract(store: &mut PreferenceStore, annotator: &str, id: Option<String>) -> Result<Option<PairRecord>, String> {
+    let pick = {
+        let mut theirs = store.active_pairs().into_iter().rev().filter(|p| p.annotator == annotator);
+        match &id {
+            Some(id) => theirs.find(|p| &p.id == id).cloned(),
+            None => theirs.next().cloned(),
+        }
+    };
+    match (pick, id) {
+        (Some(p), _) if undos_of(store, annotator, &p) >= MAX_UNDOS_PER_PAIR => {
+            Err(format!("{} / {} was undone {MAX_UNDOS_PER_PAIR} times already: this label stays", p.a, p.b))
+        }
+        (Some(p), _) => store.retract(&p.id, annotator).map(|()| Some(p)).map_err(|e| e.to_string()),
+        (None, Some(id)) => Err(format!("'{id}' is not an active pair of yours (undone already?)")),
+        (None, None) => Ok(None),
+    }
+}
+
+fn find(store: &PreferenceStore, submission: &str) -> Found {
+    match submitted(store.entries(), submission) {
+        Some(p) => Found::Active(p.clone()),
+        None => store
+            .entries()
+            .iter()
+            .find_map(|e| match e {
+                StoreEntry::Pair(p) if !submission.is_empty() && p.submission == submission => {
+                    Some(Found::Undone(p.id.clone()))
+                }
+                _ => None,
+            })
+            .unwrap_or(Found::No),
+    }
 }
