@@ -313,7 +313,7 @@ experiment_vars "${BENCH_EXPERIMENT_DIR:-}"
   echo "|---|---|---|"
   awk '{printf "| %s | %.0f | %s |\n", $1, $2 / 1024, $3}' "$work/memory.txt"
   echo
-  if [[ -f benches/NOTES.md ]]; then cat benches/NOTES.md; fi
+  echo "How each figure got where it is (what dominated, what was changed, by how much): benches/NOTES.md."
 } >"$out.tmp"
 # The web build's figures come from scripts/test_web.sh (a browser run), not from this script:
 # keep that section of the previous file.
