@@ -311,6 +311,7 @@ impl WorkbenchApp {
             || self.inspect.is_loading()
             || self.annotate.is_loading()
             || self.data.is_loading()
+            || self.data.import.is_busy()
             || self.steer.is_loading()
             || self.workspace.as_ref().is_some_and(|w| w.store.pending() > 0)
     }
@@ -436,8 +437,10 @@ impl WorkbenchApp {
                     self.error = Some(e);
                 }
                 ui.ctx().request_repaint_after(std::time::Duration::from_secs(2));
-                if let Some(purpose) = self.data.ui(ui, self.workspace.as_ref()) {
-                    self.pick(purpose, &ctx);
+                match self.data.ui(ui, self.workspace.as_ref()) {
+                    Some(crate::data::DataAction::Pick(purpose)) => self.pick(purpose, &ctx),
+                    Some(crate::data::DataAction::Open(dir)) => self.open_project(&dir, &ctx),
+                    None => {}
                 }
             }
             View::Inspect => match &self.workspace {

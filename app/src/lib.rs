@@ -15,6 +15,8 @@ pub mod bundle;
 pub mod cli;
 #[cfg(feature = "native")]
 pub mod data;
+#[cfg(feature = "native")]
+pub mod import_child;
 pub mod inspect;
 #[cfg(feature = "native")]
 pub mod jobs;

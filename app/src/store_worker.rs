@@ -90,7 +90,9 @@ pub struct StoreWorker {
 /// What one command does to the store on its thread.
 fn run(store: &mut PreferenceStore, cmd: Command) -> StoreEvent {
     match cmd {
-        Command::Append(pair) => StoreEvent::Appended(store.append_pair(pair.clone()).map_err(|e| (pair, e.to_string()))),
+        Command::Append(pair) => {
+            StoreEvent::Appended(store.append_pair(pair.clone()).map_err(|e| (pair, e.to_string())))
+        }
         Command::RetractLast { annotator } => {
             let last = store.active_pairs().iter().rev().find(|p| p.annotator == annotator).map(|p| (*p).clone());
             StoreEvent::Retracted(match last {

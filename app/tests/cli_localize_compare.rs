@@ -72,7 +72,7 @@ fn per_axis_rewards_peak_nearer_the_can_placement_than_single_preference_and_tim
     let multi = labelled_and_trained(&demo_dir, &dir.path().join("multi"), false);
     let single = labelled_and_trained(&demo_dir, &dir.path().join("single"), true);
     let single_model = single.join("models").join(fpl_core::reward::folder::current_model(&single).unwrap());
-    let out = reward::localize(&multi, None, 10, Some(single_model.to_str().unwrap()), true).unwrap();
+    let out = reward::localize(&multi, None, Some(single_model.to_str().unwrap()), true).unwrap();
     let j: serde_json::Value = serde_json::from_str(&out).unwrap();
     let (fpl, one) = (can_placed(&j), can_placed(&j["compare"]));
     let share = |r: &serde_json::Value| r["peak_within_window"].as_f64().unwrap();

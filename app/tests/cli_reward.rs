@@ -50,7 +50,7 @@ fn reward_commands_train_score_and_print_curves() {
     // that have it (every demo of this project puts the nut on a peg and succeeds or not), and
     // beside it the timing-only and uniform chance rows; on all episodes, then the held-out ones.
     let model = fpl_core::reward::folder::current_model(&root).unwrap();
-    let out = reward::localize(&root, None, 10, None, false).unwrap();
+    let out = reward::localize(&root, None, None, false).unwrap();
     let (all, held_out) = out.split_once("## held-out").unwrap();
     let rows: Vec<Vec<&str>> = all
         .lines()
@@ -68,7 +68,7 @@ fn reward_commands_train_score_and_print_curves() {
     // The same as JSON, and compared with a model (here the same one, by name): the comparison
     // measures the other model's curves against the same events, so it matches exactly.
     let j: serde_json::Value =
-        serde_json::from_str(&reward::localize(&root, None, 10, Some(&model), true).unwrap()).unwrap();
+        serde_json::from_str(&reward::localize(&root, None, Some(&model), true).unwrap()).unwrap();
     let axes = j["axes"].as_array().unwrap();
     assert_eq!(axes.len(), 2, "{j}");
     let peg = axes.iter().find(|a| a["event"] == "on peg").unwrap();
@@ -82,7 +82,7 @@ fn reward_commands_train_score_and_print_curves() {
     }
     let (n, held) = (j["episodes"].as_u64().unwrap(), j["held_out"]["episodes"].as_u64().unwrap());
     assert!(held < n && j["training_episodes"].as_u64().unwrap() + held == n, "{j}");
-    let err = reward::localize(&root, None, 10, Some("no-such-model"), false).unwrap_err().to_string();
+    let err = reward::localize(&root, None, Some("no-such-model"), false).unwrap_err().to_string();
     assert!(err.contains("no-such-model"), "{err}");
     let err = reward::curve(&root, "demo-99999", "speed").unwrap_err().to_string();
     assert!(err.contains("demo-99999"), "{err}");

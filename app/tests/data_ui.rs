@@ -140,3 +140,64 @@ fn the_annotators_panel_follows_labels_written_by_another_process() {
     // ann says B on (0, 1); bob says B on (1, 0), which is A on (0, 1): they disagree.
     h.get_by_label("0%");
 }
+
+/// The Data view's "Import dataset..." window: a folder that is no dataset is named so and cannot
+/// be imported; a dataset the importer refuses shows `fpl import`'s own error and writes nothing;
+/// a LeRobot dataset is imported by `fpl import` in a child process and the new project opened.
+#[test]
+fn the_import_window_refuses_what_fpl_import_refuses_and_opens_what_it_imports() {
+    let dir = tempfile::tempdir().unwrap();
+    common::small_project(&dir.path().join("start"), 3);
+    let mut h = common::workbench_with_project(&dir.path().join("start"));
+    h.get_by_label("Data").click();
+    h.run_steps(2);
+    h.get_by_label("Import dataset...").click();
+    h.run_steps(2);
+    h.state_mut().data.import.exe = Some(env!("CARGO_BIN_EXE_fpl").into());
+
+    let plain = dir.path().join("plain");
+    std::fs::create_dir(&plain).unwrap();
+    h.state_mut().data.import.set_source(&plain);
+    h.run_steps(2);
+    h.get_by_label_contains("a folder without meta/info.json");
+    h.get_by_label("Import").click();
+    h.run_steps(2);
+    assert!(!h.state().data.import.is_busy(), "a folder that is no dataset was imported");
+
+    // meta/info.json is there (so it is detected as LeRobot) but it is not JSON.
+    let broken = dir.path().join("broken");
+    std::fs::create_dir_all(broken.join("meta")).unwrap();
+    std::fs::write(broken.join("meta/info.json"), "{ not json").unwrap();
+    let refused = dir.path().join("refused-project");
+    h.state_mut().data.import.set_source(&broken);
+    h.state_mut().data.import.project = refused.display().to_string();
+    h.run_steps(2);
+    h.get_by_label("LeRobot");
+    h.get_by_label("Import").click();
+    common::settle(&mut h);
+    let shown = h.state().data.import.error.clone().unwrap_or_default();
+    let cli = std::process::Command::new(env!("CARGO_BIN_EXE_fpl"))
+        .args(["import", broken.to_str().unwrap(), "--project", refused.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let cli = String::from_utf8_lossy(&cli.stderr);
+    assert!(shown.contains("info.json") && cli.trim() == format!("error: {shown}"), "window: {shown}\ncli: {cli}");
+    h.get_by_label(&shown);
+    assert!(!refused.exists(), "a refused import wrote {}", refused.display());
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 3, "a staging folder was left behind");
+
+    let source = common::dataset_fixtures().join("lerobot_v30");
+    let project = dir.path().join("imported");
+    h.state_mut().data.import.set_source(&source);
+    h.state_mut().data.import.project = project.display().to_string();
+    h.run_steps(2);
+    h.get_by_label("Import").click();
+    common::settle(&mut h);
+    let ws = h.state().workspace.as_ref().expect("the imported project is open");
+    assert_eq!(ws.root(), project.as_path());
+    assert_eq!(ws.project.task(), fpl_core::data::TaskKind::Dataset);
+    let info: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(source.join("meta/info.json")).unwrap()).unwrap();
+    assert_eq!(Some(ws.project.episodes().len() as u64), info["total_episodes"].as_u64());
+    assert!(!h.state().data.import.open, "the window stays open after the import");
+}

@@ -244,3 +244,23 @@ fn steer_view_snapshot() {
     h.get_by_label("Target per axis (σ)");
     h.snapshot("steer_view");
 }
+
+/// The Data view's "Import dataset..." window with a LeRobot folder chosen: its format detected,
+/// the new project's folder named after it beside it.
+#[test]
+fn import_dialog_snapshot() {
+    let dir = fixed_dir("fpl-snapshot-import-project");
+    common::small_project(&dir, 3);
+    let source = fixed_dir("fpl-snapshot-import-lerobot");
+    std::fs::create_dir_all(source.join("meta")).unwrap();
+    std::fs::write(source.join("meta/info.json"), "{}").unwrap();
+    let mut h = gpu_workbench(&dir);
+    fix_volatile(&mut h);
+    h.get_by_label("Data").click();
+    h.run_steps(2);
+    h.get_by_label("Import dataset...").click();
+    h.state_mut().data.import.set_source(&source);
+    h.run_steps(3);
+    h.get_by_label("LeRobot");
+    h.snapshot("import_dialog");
+}

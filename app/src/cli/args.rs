@@ -199,13 +199,18 @@ mod tests {
         refused::<super::FormatArg>("xml", &["fpl", "csv", "lerobot"]);
         refused::<super::ExperimentTask>("square", &["all", "bimodal-square", "object-rearrangement"]);
         // A method flag lists every method it takes: the policy's eight, the experiment's seven.
-        for (methods, oracle) in [(&fpl_core::methods::Method::ALL[..], true), (&fpl_core::methods::Method::TABLE[..], false)] {
+        for (methods, oracle) in
+            [(&fpl_core::methods::Method::ALL[..], true), (&fpl_core::methods::Method::TABLE[..], false)]
+        {
             let cmd = Command::new("fpl").arg(Arg::new("m").long("m").value_parser(super::method_parser(methods)));
             let err = cmd.clone().try_get_matches_from(["fpl", "--m", "dpo"]).unwrap_err().to_string();
             assert!(err.contains("fpl") && err.contains("weighted-regression") && err.contains("filtered-bc"), "{err}");
             assert_eq!(err.contains("oracle"), oracle, "{err}");
             let m = cmd.try_get_matches_from(["fpl", "--m", "advantage-conditioning"]).unwrap();
-            assert_eq!(m.get_one::<fpl_core::methods::Method>("m"), Some(&fpl_core::methods::Method::AdvantageConditioning));
+            assert_eq!(
+                m.get_one::<fpl_core::methods::Method>("m"),
+                Some(&fpl_core::methods::Method::AdvantageConditioning)
+            );
         }
     }
 }

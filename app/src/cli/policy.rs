@@ -123,9 +123,13 @@ pub struct EvalArgs<'a> {
 }
 
 /// Sampling settings that replace a saved policy's own (`--temperature`, `--guidance`).
-#[derive(Clone, Copy, Debug, Default)]
+#[derive(Clone, Copy, Debug, Default, clap::Args)]
 pub struct Sampling {
+    /// Sample at this temperature instead of the one saved with the policy.
+    #[arg(long)]
     pub temperature: Option<f32>,
+    /// Sample with this guidance weight instead of the one saved with the policy.
+    #[arg(long)]
     pub guidance: Option<f32>,
 }
 

@@ -294,8 +294,11 @@ fn chance_json(axes: &[String], c: &chance::ChanceLevels, window: i64) -> (serde
     (serde_json::json!({ "axes": timing }), serde_json::json!({ "axes": uniform }))
 }
 
+/// How near its event (steps, either side) an axis's largest per-step reward counts as placed.
+pub const PEAK_WINDOW: i64 = 10;
+
 /// `fpl reward localize`: per axis, its event, how many episodes have it, (a) the share whose
-/// largest per-step reward |g| lies within `window` steps of the event and the offsets, (b) the
+/// largest per-step reward |g| lies within [`PEAK_WINDOW`] steps of the event and the offsets, (b) the
 /// share of |g| near the event, (c) the share on the right object's handling window; with
 /// `compare`, the same for another model's curves against the same events. Beside them, the chance
 /// levels (`fpl_core::eval::chance`: a timing-only predictor at each axis's median event step over
@@ -303,13 +306,8 @@ fn chance_json(axes: &[String], c: &chance::ChanceLevels, window: i64) -> (serde
 /// (in no training pair of the project's store). JSON: the top level is "all" (as before, plus
 /// `timing_only`, `uniform`, `episodes`, `training_episodes`), `held_out` the same for the
 /// held-out episodes.
-pub fn localize(
-    project_dir: &Path,
-    model: Option<&str>,
-    window: i64,
-    compare: Option<&str>,
-    json: bool,
-) -> anyhow::Result<String> {
+pub fn localize(project_dir: &Path, model: Option<&str>, compare: Option<&str>, json: bool) -> anyhow::Result<String> {
+    let window = PEAK_WINDOW;
     let project = Project::open(project_dir)?;
     let m = crate::inspect::load_model(&project, model).map_err(anyhow::Error::msg)?;
     let other = compare.map(|c| compare_model(&project, c)).transpose()?;

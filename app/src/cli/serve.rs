@@ -1,6 +1,6 @@
 //! `fpl serve` and `fpl serve add-annotator`: the arguments and what they print.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::Duration;
 
 /// `fpl serve --lease`: a number of seconds, or a number with `s`, `m` or `h`.
@@ -24,11 +24,11 @@ pub fn parse_lease(text: &str) -> Result<Duration, String> {
     Ok(Duration::from_secs_f64(secs))
 }
 
-/// Adds an annotator to the project's annotators file (or `file`); prints the token and the URL
-/// that carries it.
-pub fn add_annotator(project: &Path, file: Option<&Path>, name: &str, url: &str) -> anyhow::Result<String> {
+/// Adds an annotator to the project's annotators file (annotators.txt); prints the token and
+/// the URL that carries it.
+pub fn add_annotator(project: &Path, name: &str, url: &str) -> anyhow::Result<String> {
     fpl_core::data::Project::open(project)?;
-    let path: PathBuf = file.map_or_else(|| crate::serve::annotators_path(project), Path::to_path_buf);
+    let path = crate::serve::annotators_path(project);
     let token = crate::serve::annotators::add(&path, name)?;
     Ok(format!(
         "added annotator '{name}' to {}\ntoken {token}\nopen {}/?token={token}\n",

@@ -1,6 +1,10 @@
 //! The Data view: the project's episodes with filters (source, success, mode, length), a 3D
-//! preview of the one clicked, and the project / preference file actions (native dialogs).
+//! preview of the one clicked, and the project / preference file actions (native dialogs); the
+//! dataset import window in [`import_ui`].
 
+pub mod import_ui;
+
+use std::path::PathBuf;
 use std::sync::Arc;
 
 use fpl_core::data::{Episode, EpisodeMeta, Source};
@@ -40,6 +44,15 @@ impl Filters {
     }
 }
 
+/// What the Data view asks the app to do.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum DataAction {
+    /// Open a file dialog for this.
+    Pick(PickPurpose),
+    /// Open this project.
+    Open(PathBuf),
+}
+
 /// State of the Data view.
 #[derive(Default, Serialize, Deserialize)]
 #[serde(default)]
@@ -59,6 +72,9 @@ pub struct DataView {
     timeline: Timeline,
     #[serde(skip)]
     pub error: Option<String>,
+    /// The "Import dataset..." window.
+    #[serde(skip)]
+    pub import: import_ui::ImportDialog,
     /// The store file's size when last looked at (0: no file yet), and when.
     #[serde(skip)]
     store_len: u64,
@@ -69,7 +85,13 @@ pub struct DataView {
 impl DataView {
     /// Forgets the preview (another project was opened).
     pub fn reset(&mut self) {
-        *self = Self { filters: std::mem::take(&mut self.filters), camera: self.camera, ..Self::default() };
+        *self = Self {
+            filters: std::mem::take(&mut self.filters),
+            camera: self.camera,
+            // An import keeps running (and opens its project) whatever was opened meanwhile.
+            import: std::mem::take(&mut self.import),
+            ..Self::default()
+        };
     }
 
     /// Whether the project's store file changed size since the last look (checked every 2 s):
@@ -105,27 +127,31 @@ impl DataView {
         self.loading.as_ref().is_some_and(|p| p.ready().is_none())
     }
 
-    /// Draws the view; returns the file dialog the user asked for, if any.
-    pub fn ui(&mut self, ui: &mut egui::Ui, ws: Option<&Workspace>) -> Option<PickPurpose> {
-        let mut pick = None;
+    /// Draws the view; returns what the user asked for: a file dialog, or a project to open (one
+    /// the import window just made).
+    pub fn ui(&mut self, ui: &mut egui::Ui, ws: Option<&Workspace>) -> Option<DataAction> {
+        let mut pick = self.import.ui(ui.ctx()).map(DataAction::Open);
         ui.horizontal_wrapped(|ui| {
             if ui.button("Open project...").clicked() {
-                pick = Some(PickPurpose::OpenProject);
+                pick = Some(DataAction::Pick(PickPurpose::OpenProject));
+            }
+            if ui.button("Import dataset...").clicked() {
+                self.import.open = true;
             }
             ui.add_enabled_ui(ws.is_some(), |ui| {
                 ui.separator();
                 ui.label("Preferences:");
                 if ui.button("Import JSONL...").clicked() {
-                    pick = Some(PickPurpose::ImportJsonl);
+                    pick = Some(DataAction::Pick(PickPurpose::ImportJsonl));
                 }
                 if ui.button("Import FPL folder...").clicked() {
-                    pick = Some(PickPurpose::ImportFplFolder);
+                    pick = Some(DataAction::Pick(PickPurpose::ImportFplFolder));
                 }
                 if ui.button("Export FPL folder...").clicked() {
-                    pick = Some(PickPurpose::ExportFplFolder);
+                    pick = Some(DataAction::Pick(PickPurpose::ExportFplFolder));
                 }
                 if ui.button("Export CSV...").clicked() {
-                    pick = Some(PickPurpose::ExportCsv);
+                    pick = Some(DataAction::Pick(PickPurpose::ExportCsv));
                 }
             });
         });
@@ -134,7 +160,7 @@ impl DataView {
             crate::views::empty_state_ui(
                 ui,
                 "Data",
-                "Open a project folder to list its episodes (Open project..., or drop a folder on the window).",
+                "Open a project folder to list its episodes (Open project..., Import dataset..., or drop a folder on the window).",
             );
             return pick;
         };

@@ -31,8 +31,6 @@ use self::writer::StoreWriter;
 pub struct ServeOptions {
     pub project: PathBuf,
     pub bind: SocketAddr,
-    /// The annotators file (default `annotators.txt` in the project).
-    pub annotators: Option<PathBuf>,
     /// Labels wanted per pair (1: every pair to one person).
     pub overlap: usize,
     /// How long a handed-out pair stays with its annotator unanswered.
@@ -72,7 +70,7 @@ pub fn run(opts: &ServeOptions) -> anyhow::Result<()> {
     let dir = &opts.project;
     let project = Project::open(dir)?;
     let scene = crate::bundle::project_scene(&project)?;
-    let file = opts.annotators.clone().unwrap_or_else(|| annotators_path(dir));
+    let file = annotators_path(dir);
     anyhow::ensure!(
         file.exists(),
         "{}: no annotators file: add one with `fpl serve add-annotator NAME --project {}`",

@@ -5,6 +5,18 @@ use egui_plot::{Legend, Line, Plot};
 
 use crate::train::{Finished, Live, TrainJob, TrainKind};
 
+/// A live plot `w` wide over the job's planned x range, from y = 0.
+fn live_plot(id: (&str, &str), w: f32, total: usize, x_label: &str) -> Plot<'static> {
+    Plot::new(id)
+        .height(160.0)
+        .width(w)
+        .include_x(0.0)
+        .include_x(total as f64)
+        .include_y(0.0)
+        .x_axis_label(x_label.to_owned())
+        .allow_scroll(false)
+}
+
 fn plots_ui(ui: &mut egui::Ui, id: &str, kind: TrainKind, live: &Live) {
     let x_label = if kind == TrainKind::Reward { "epoch" } else { "step" };
     let w = if kind == TrainKind::Reward { (ui.available_width() - 8.0) / 2.0 } else { ui.available_width() };
@@ -12,36 +24,19 @@ fn plots_ui(ui: &mut egui::Ui, id: &str, kind: TrainKind, live: &Live) {
         ui.vertical(|ui| {
             ui.set_width(w);
             ui.label("training loss");
-            Plot::new((id, "loss"))
-                .height(160.0)
-                .width(w)
-                .include_x(0.0)
-                .include_x(live.total as f64)
-                .include_y(0.0)
-                .x_axis_label(x_label)
-                .allow_scroll(false)
+            live_plot((id, "loss"), w, live.total, x_label)
                 .show(ui, |p| p.line(Line::new("loss", live.loss.clone()).width(1.8)));
         });
         if kind == TrainKind::Reward {
             ui.vertical(|ui| {
                 ui.set_width(w);
                 ui.label("validation accuracy per axis");
-                Plot::new((id, "acc"))
-                    .height(160.0)
-                    .width(w)
-                    .include_x(0.0)
-                    .include_x(live.total as f64)
-                    .include_y(0.0)
-                    .include_y(1.0)
-                    .x_axis_label(x_label)
-                    .legend(Legend::default())
-                    .allow_scroll(false)
-                    .show(ui, |p| {
-                        for (i, (axis, pts)) in live.axes.iter().zip(&live.val_acc).enumerate() {
-                            let color = crate::views::axis_color(i);
-                            p.line(Line::new(axis, pts.clone()).color(color).width(1.8));
-                        }
-                    });
+                live_plot((id, "acc"), w, live.total, x_label).include_y(1.0).legend(Legend::default()).show(ui, |p| {
+                    for (i, (axis, pts)) in live.axes.iter().zip(&live.val_acc).enumerate() {
+                        let color = crate::views::axis_color(i);
+                        p.line(Line::new(axis, pts.clone()).color(color).width(1.8));
+                    }
+                });
             });
         }
     });

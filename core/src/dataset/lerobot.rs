@@ -62,7 +62,7 @@ struct Listed {
     tasks: Vec<String>,
 }
 
-pub(super) fn read(root: &Path, options: &ImportOptions) -> Result<Read> {
+pub(super) fn read(root: &Path, options: &ImportOptions, progress: &dyn Fn(usize, usize)) -> Result<Read> {
     let info_file = root.join("meta").join("info.json");
     if !info_file.is_file() {
         return Err(Error::bad_file(root, "no meta/info.json (not a LeRobot dataset folder)"));
@@ -180,6 +180,7 @@ pub(super) fn read(root: &Path, options: &ImportOptions) -> Result<Read> {
             let e = episode(l, mine, &rows, file, &obs_keys, action_dim, info.fps, &cameras, &images)?;
             total = check_total(total, &e, file)?;
             episodes.push(e);
+            progress(episodes.len(), listed.len());
         }
     }
     episodes.sort_by_key(|e| e.meta.origin.as_ref().map_or(0, |o| o.episode_index));

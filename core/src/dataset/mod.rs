@@ -86,11 +86,49 @@ impl std::fmt::Display for ImportReport {
     }
 }
 
+/// The first bytes of every HDF5 file (its superblock signature at offset 0, where robomimic's
+/// writers put it).
+const HDF5_SIGNATURE: &[u8; 8] = b"\x89HDF\r\n\x1a\n";
+
+/// The format of the dataset at `source`: an HDF5 file is robomimic, a folder holding
+/// `meta/info.json` is LeRobot; anything else is an error that says what was found.
+pub fn detect(source: &Path) -> Result<Format> {
+    if source.is_dir() {
+        if source.join("meta").join("info.json").is_file() {
+            return Ok(Format::Lerobot);
+        }
+        return Err(Error::bad_file(source, "a folder without meta/info.json: not a LeRobot dataset's root"));
+    }
+    let mut head = [0u8; 8];
+    let read = std::fs::File::open(source)
+        .and_then(|mut f| std::io::Read::read_exact(&mut f, &mut head))
+        .map_err(|e| Error::io(source, e));
+    match read {
+        Ok(()) if &head == HDF5_SIGNATURE => Ok(Format::Robomimic),
+        Ok(()) => Err(Error::bad_file(source, "neither an HDF5 file (robomimic) nor a LeRobot dataset folder")),
+        Err(_) if source.is_file() => {
+            Err(Error::bad_file(source, "too short to be an HDF5 file, and not a LeRobot dataset folder"))
+        }
+        Err(e) => Err(e),
+    }
+}
+
 /// Imports the dataset at `source` into a new project at `project`. Everything is read and
 /// checked first and written into a temporary folder beside `project`, which is renamed into
 /// place at the end: a file that cannot be read leaves nothing behind, and an existing project
 /// is never touched.
 pub fn import(format: Format, source: &Path, project: &Path, options: &ImportOptions) -> Result<ImportReport> {
+    import_with_progress(format, source, project, options, &|_, _| ())
+}
+
+/// [`import`], calling `progress(done, total)` after each episode is read.
+pub fn import_with_progress(
+    format: Format,
+    source: &Path,
+    project: &Path,
+    options: &ImportOptions,
+    progress: &dyn Fn(usize, usize),
+) -> Result<ImportReport> {
     if project.join(PROJECT_FILE).exists() {
         return Err(Error::bad_file(project, "a project already exists here; import into a new folder"));
     }
@@ -99,8 +137,8 @@ pub fn import(format: Format, source: &Path, project: &Path, options: &ImportOpt
     }
     let source = std::path::absolute(source).map_err(|e| Error::io(source, e))?;
     let read = match format {
-        Format::Robomimic => robomimic::read(&source, options)?,
-        Format::Lerobot => lerobot::read(&source, options)?,
+        Format::Robomimic => robomimic::read(&source, options, progress)?,
+        Format::Lerobot => lerobot::read(&source, options, progress)?,
     };
     if read.episodes.is_empty() {
         return Err(Error::bad_file(&source, "the dataset holds no episodes"));

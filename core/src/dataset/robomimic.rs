@@ -16,7 +16,7 @@ fn h5(file: &Path, what: &str) -> impl FnOnce(hdf5::Error) -> Error {
     move |e| Error::bad_file(file, format!("{what}: {e}"))
 }
 
-pub(super) fn read(file: &Path, options: &ImportOptions) -> Result<Read> {
+pub(super) fn read(file: &Path, options: &ImportOptions, progress: &dyn Fn(usize, usize)) -> Result<Read> {
     if !file.is_file() {
         return Err(Error::bad_file(file, "no such file"));
     }
@@ -61,6 +61,7 @@ pub(super) fn read(file: &Path, options: &ImportOptions) -> Result<Read> {
         }
         total = super::check_total(total, &e, file)?;
         episodes.push(e);
+        progress(episodes.len(), demos.len());
     }
     Ok(Read {
         episodes,

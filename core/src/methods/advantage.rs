@@ -198,7 +198,13 @@ pub fn recipe(project: &Project, opts: &ValueOptions) -> Result<Recipe> {
         .into_iter()
         .map(|a| EpisodeCond { per_step: a.into_iter().map(|x| vec![x]).collect(), weight: 1.0 })
         .collect();
-    Ok(Recipe { method: super::Method::AdvantageConditioning, episodes, cond, axes: vec![AXIS.into()], reward_model: None })
+    Ok(Recipe {
+        method: super::Method::AdvantageConditioning,
+        episodes,
+        cond,
+        axes: vec![AXIS.into()],
+        reward_model: None,
+    })
 }
 
 #[cfg(test)]

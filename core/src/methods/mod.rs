@@ -56,16 +56,15 @@ impl Method {
     ];
 
     /// Every method a policy can be trained with: the table's and the oracle.
-    pub const ALL: [Self; 8] = [
-        Self::Bc,
-        Self::FilteredBc,
-        Self::WeightedRegression,
-        Self::AdvantageConditioning,
-        Self::SinglePrefPairs,
-        Self::SinglePrefComparisons,
-        Self::Fpl,
-        Self::Oracle,
-    ];
+    pub const ALL: [Self; 8] = {
+        let mut all = [Self::Oracle; 8];
+        let mut i = 0;
+        while i < Self::TABLE.len() {
+            all[i] = Self::TABLE[i];
+            i += 1;
+        }
+        all
+    };
 
     /// The command-line and file name.
     pub fn name(self) -> &'static str {

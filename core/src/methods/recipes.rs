@@ -30,13 +30,7 @@ pub fn fpl_recipe(project: &Project) -> Result<Recipe> {
             Ok(EpisodeCond { per_step: vec![z], weight: 1.0 })
         })
         .collect::<Result<Vec<_>>>()?;
-    Ok(Recipe {
-        method: Method::Fpl,
-        episodes,
-        cond,
-        axes: reward.stats.axes.clone(),
-        reward_model: Some(reward.name),
-    })
+    Ok(Recipe { method: Method::Fpl, episodes, cond, axes: reward.stats.axes.clone(), reward_model: Some(reward.name) })
 }
 
 /// Plain behaviour cloning on the demos (an imported dataset's episodes are its demos),

@@ -45,8 +45,6 @@ pub struct RewardOptions {
     pub stride: usize,
     pub d_model: usize,
     pub n_layers: usize,
-    /// Attention window in tokens (None: the whole prefix).
-    pub window: Option<usize>,
     /// The position code added to every token.
     pub position: Position,
     /// The axis as a token at the head of the sequence too (`NetConfig::axis_token`).
@@ -91,7 +89,6 @@ impl Default for RewardOptions {
             stride: 4,
             d_model: 64,
             n_layers: 2,
-            window: None,
             position: Position::Slow16,
             axis_token: false,
             weight_decay: 0.1,
@@ -173,13 +170,6 @@ pub fn train_project_until(
     text: &TextTable,
     progress: &mut dyn FnMut(&EpochReport) -> bool,
 ) -> Result<TrainedReward> {
-    if opts.window.is_some() && !opts.axis_token {
-        return Err(Error::Invalid(
-            "an attention window keeps the axis token in view, and this task's settings train without one \
-             (axis_token = false in its [reward] table)"
-                .into(),
-        ));
-    }
     let axes = PolicyAxes::load(project.root())?
         .ok_or_else(|| Error::NoPolicyAxes { project: project.root().to_path_buf() })?;
     let store = PreferenceStore::open(&project.prefs_path())?;
@@ -214,7 +204,7 @@ pub fn train_project_until(
             conditioning: opts.conditioning,
             n_axes: axes.axes.len(),
             text_dim: crate::axes::EMBED_DIM,
-            window: opts.window,
+            window: None,
             position: opts.position,
             axis_token: opts.axis_token,
         },

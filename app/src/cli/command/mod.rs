@@ -64,8 +64,10 @@ pub enum Command {
     /// Make a project from a robomimic HDF5 file or a LeRobot dataset folder (v2.1, v3.0). The
     /// episodes' state and actions are copied; camera frames stay in the dataset's files.
     Import {
+        /// The dataset's format (default: detected; an HDF5 file is robomimic, a folder holding
+        /// meta/info.json is LeRobot).
         #[arg(long, value_enum)]
-        from: DatasetArg,
+        from: Option<DatasetArg>,
         /// The HDF5 file, or the LeRobot dataset's root folder (the one holding meta/info.json).
         source: PathBuf,
         /// The new project folder (must not exist, or be empty).
@@ -188,12 +190,8 @@ pub enum Command {
         /// Write the heat map here (PNG).
         #[arg(long)]
         out: Option<PathBuf>,
-        /// Sample at this temperature instead of the one saved with the policy.
-        #[arg(long)]
-        temperature: Option<f32>,
-        /// Sample with this guidance weight instead of the one saved with the policy.
-        #[arg(long)]
-        guidance: Option<f32>,
+        #[command(flatten)]
+        sampling: cli::policy::Sampling,
     },
     /// Evaluate a policy in the simulator at a target and print the paper's metrics.
     Eval {
@@ -217,12 +215,8 @@ pub enum Command {
         /// Add the rollouts to the project (source = rollout) so they can be annotated.
         #[arg(long)]
         record: bool,
-        /// Sample at this temperature instead of the one saved with the policy.
-        #[arg(long)]
-        temperature: Option<f32>,
-        /// Sample with this guidance weight instead of the one saved with the policy.
-        #[arg(long)]
-        guidance: Option<f32>,
+        #[command(flatten)]
+        sampling: cli::policy::Sampling,
     },
     /// Run every method from scratch per seed and write the paper's tables and plots (resumes a
     /// killed run in the same --out).
@@ -348,7 +342,11 @@ impl Command {
                     obs_keys: obs_keys.or(state_key),
                     cameras: (!camera.is_empty()).then_some(camera),
                 };
-                print!("{}", cli::import::run(from.format(), &source, &project, &options)?);
+                let format = match from {
+                    Some(f) => f.format(),
+                    None => fpl_core::dataset::detect(&source)?,
+                };
+                print!("{}", cli::import::run(format, &source, &project, &options)?);
                 Ok(())
             }
             Command::Demos { task, n, seed, project, force, discard_labels, mix } => {
@@ -430,9 +428,8 @@ impl Command {
                 print!("{}", cli::iterate::run(&project, &opts)?);
                 Ok(())
             }
-            Command::EvalGrid { project, policy, task, x, y, episodes, out, temperature, guidance } => {
+            Command::EvalGrid { project, policy, task, x, y, episodes, out, sampling } => {
                 let (x, y) = (cli::eval_grid::parse_axis(&x)?, cli::eval_grid::parse_axis(&y)?);
-                let sampling = cli::policy::Sampling { temperature, guidance };
                 let grid = cli::eval_grid::run_grid(&project, &policy, sampling, task.kind(), x, y, episodes)?;
                 println!("policy {policy} on {}, {episodes} rollouts per cell", task.kind());
                 print!("{}", cli::eval_grid::tables(&grid, task.kind()));
@@ -443,8 +440,7 @@ impl Command {
                 }
                 Ok(())
             }
-            Command::Eval { project, policy, task, episodes, target, auto_target, record, temperature, guidance } => {
-                let sampling = cli::policy::Sampling { temperature, guidance };
+            Command::Eval { project, policy, task, episodes, target, auto_target, record, sampling } => {
                 let spec = cli::policy::EvalArgs { target: target.as_deref(), auto_target, record, sampling };
                 print!("{}", cli::policy::eval(&project, &policy, task.kind(), episodes, &spec)?);
                 Ok(())

@@ -40,9 +40,6 @@ pub enum PolicyCommand {
         /// Width of the MLP (--net mlp) or the transformer's model width (--net transformer).
         #[arg(long)]
         width: Option<usize>,
-        /// Number of hidden layers of the MLP.
-        #[arg(long, default_value_t = 3)]
-        blocks: usize,
         /// Decoder layers of the transformer.
         #[arg(long, default_value_t = 8)]
         layers: usize,
@@ -53,10 +50,6 @@ pub enum PolicyCommand {
         /// sample, in standard deviations of the axis's scores (paper: 0.2; task settings).
         #[arg(long)]
         cond_noise: Option<f32>,
-        /// Observation frames the network reads, the latest and those before it (1 to 16; task
-        /// settings).
-        #[arg(long)]
-        frames: Option<usize>,
         /// Give the network the grip timer instead of the episode clock: how many control steps
         /// the gripper has been commanded closed in a row (tells a grasp-and-wait that has just
         /// begun from one that has lasted). `--grip-timer=false` turns it off (task settings).
@@ -97,11 +90,9 @@ impl PolicyCommand {
                 id,
                 net,
                 width,
-                blocks,
                 layers,
                 hand_noise_mm,
                 cond_noise,
-                frames,
                 grip_timer,
                 clamp_inputs,
                 snapshot_every,
@@ -113,18 +104,9 @@ impl PolicyCommand {
                 let mut opts = fpl_core::policy::PolicyOptions {
                     id,
                     width: width.unwrap_or(256),
-                    n_blocks: blocks,
                     // A method with its own `[method.<name>]` table in the file trains with it.
                     ..settings.policy_options_for(method)
                 };
-                opts.frames = frames.unwrap_or(opts.frames);
-                if !(1..=fpl_core::policy::MAX_FRAMES).contains(&opts.frames) {
-                    anyhow::bail!(
-                        "--frames: {} observation frames; give 1 to {}",
-                        opts.frames,
-                        fpl_core::policy::MAX_FRAMES
-                    );
-                }
                 opts.grip_timer = grip_timer.unwrap_or(opts.grip_timer);
                 opts.clamp_inputs = clamp_inputs.unwrap_or(opts.clamp_inputs);
                 opts.train.steps = steps.unwrap_or(opts.train.steps);

@@ -28,13 +28,6 @@ pub struct RewardTrainArgs {
     /// Observation stride (every n-th step is a token).
     #[arg(long, default_value_t = 4)]
     stride: usize,
-    /// Attention window in tokens (default: the whole prefix).
-    #[arg(long)]
-    window: Option<usize>,
-
-    /// Transformer width.
-    #[arg(long, default_value_t = 64)]
-    d_model: usize,
     /// Weight of the marks in the loss: each marked episode's change of reward put within 10
     /// steps of its mark, flat elsewhere (no effect on labels without marks).
     #[arg(long, default_value_t = fpl_core::reward::MARK_WEIGHT)]
@@ -75,8 +68,6 @@ impl RewardTrainArgs {
             lr: self.lr,
             batch: self.batch,
             stride: self.stride,
-            window: self.window,
-            d_model: self.d_model,
             mark_weight: self.mark_weight,
             position: self.position.map_or(base.position, cli::args::PositionArg::position),
             ties: self.ties.unwrap_or(base.ties),
@@ -101,15 +92,13 @@ pub enum RewardCommand {
         axis: Option<String>,
     },
     /// Where each axis puts its credit: per axis, the share of episodes whose largest per-step
-    /// reward lies within --window steps of the axis's ground-truth event, and the median offset.
+    /// reward lies within 10 steps of the axis's ground-truth event, and the median offset.
     Localize {
         #[arg(long)]
         project: PathBuf,
         /// The reward model (default: the project's current one).
         #[arg(long)]
         model: Option<String>,
-        #[arg(long, default_value_t = 10)]
-        window: i64,
         /// Another model's curves against the same events: a model of this project, or a model
         /// folder of a project with the same episodes (e.g. a single-preference model,
         /// OTHER/models/NAME).
@@ -178,8 +167,8 @@ impl RewardCommand {
                 print!("{}", cli::reward::score(&project, axis.as_deref())?);
                 Ok(())
             }
-            Self::Localize { project, model, window, compare, json } => {
-                print!("{}", cli::reward::localize(&project, model.as_deref(), window, compare.as_deref(), json)?);
+            Self::Localize { project, model, compare, json } => {
+                print!("{}", cli::reward::localize(&project, model.as_deref(), compare.as_deref(), json)?);
                 Ok(())
             }
             Self::Paraphrases { project, model, add, json } => {

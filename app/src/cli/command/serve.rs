@@ -15,9 +15,6 @@ pub struct ServeArgs {
     /// The address to listen on; anything but a loopback address is reachable from other machines.
     #[arg(long, default_value = "127.0.0.1:8080")]
     bind: std::net::SocketAddr,
-    /// The annotators file of 'name token' lines (default: annotators.txt in the project).
-    #[arg(long)]
-    annotators: Option<PathBuf>,
     /// Labels wanted per pair: above 1, a labelled pair goes to further annotators (agreement).
     #[arg(long, default_value_t = 1)]
     overlap: usize,
@@ -43,8 +40,6 @@ pub enum ServeCommand {
         name: String,
         #[arg(long)]
         project: PathBuf,
-        #[arg(long)]
-        annotators: Option<PathBuf>,
         /// The server's address as annotators reach it, for the printed URL.
         #[arg(long, default_value = "http://127.0.0.1:8080")]
         url: String,
@@ -54,8 +49,8 @@ pub enum ServeCommand {
 /// Runs the server, or its subcommand.
 pub fn run(command: Option<ServeCommand>, args: ServeArgs) -> anyhow::Result<()> {
     match command {
-        Some(ServeCommand::AddAnnotator { name, project, annotators, url }) => {
-            print!("{}", cli::serve::add_annotator(&project, annotators.as_deref(), &name, &url)?);
+        Some(ServeCommand::AddAnnotator { name, project, url }) => {
+            print!("{}", cli::serve::add_annotator(&project, &name, &url)?);
             Ok(())
         }
         None => {
@@ -63,7 +58,6 @@ pub fn run(command: Option<ServeCommand>, args: ServeArgs) -> anyhow::Result<()>
             crate::serve::run(&crate::serve::ServeOptions {
                 project,
                 bind: args.bind,
-                annotators: args.annotators,
                 overlap: args.overlap,
                 lease: args.lease,
                 web: args.web,

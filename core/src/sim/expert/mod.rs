@@ -11,6 +11,10 @@ pub use square::{SquareExpert, SquarePlan};
 
 use super::{ACTION_DIM, Task};
 
+/// The grip commands the experts send: open and closed.
+const OPEN: f64 = -1.0;
+const CLOSE: f64 = 1.0;
+
 /// A controller that knows the task's ground truth.
 pub trait Expert {
     /// The next action, or `None` when the expert is done.

@@ -10,12 +10,11 @@ use serde::{Deserialize, Serialize};
 use super::Expert;
 use super::pace::{Pace, dist};
 use super::path::{Path, to_action};
+use super::{CLOSE, OPEN};
 use crate::rng::Rng;
 use crate::sim::rearrange::{BIN_FLOOR_Z, OBJECTS};
 use crate::sim::{ACTION_DIM, Task};
 
-const OPEN: f64 = -1.0;
-const CLOSE: f64 = 1.0;
 const CARRY_Z: f64 = 1.05;
 const ABOVE_Z: f64 = 1.0;
 const MAX_ATTEMPTS: usize = 3;

@@ -7,13 +7,12 @@ use serde::{Deserialize, Serialize};
 use super::Expert;
 use super::pace::{Pace, dist};
 use super::path::{Path, to_action};
+use super::{CLOSE, OPEN};
 use crate::data::{Outcome, Peg};
 use crate::rng::Rng;
 use crate::sim::square::{HANDLE_LOCAL, PEG_LEFT_XY, PEG_RIGHT_XY};
 use crate::sim::{ACTION_DIM, Task};
 
-const OPEN: f64 = -1.0;
-const CLOSE: f64 = 1.0;
 /// Steps the expert keeps going after the nut is on a peg, so it settles and an annotator (or
 /// the reward model) sees it resting there.
 const STEPS_AFTER_PEG: usize = 20;
