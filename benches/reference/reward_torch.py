@@ -62,24 +62,30 @@ class RewardNet(torch.nn.Module):
         self.ln_f = Norm(d)
         self.text_head = torch.nn.Linear(c["text_dim"], d + 1)
         self.window = c["window"]
+        # The position code's slowdown (core/src/reward/net.rs, Position) and whether an axis
+        # token leads the sequence; files exported before these existed mean 1 and a token.
+        self.slow = c.get("position_slowdown", 1.0)
+        self.axis_token = c.get("axis_token", True)
 
     def returns(self, obs, mask, emb):
         n, t, _ = obs.shape
         d = self.d
         pos = torch.arange(t, dtype=torch.float64).unsqueeze(1)
-        freq = torch.exp(-(2.0 * torch.arange(d // 2, dtype=torch.float64) / d) * math.log(10000.0))
+        freq = torch.exp(-(2.0 * torch.arange(d // 2, dtype=torch.float64) / d) * math.log(10000.0)) / self.slow
         pe = torch.zeros(t, d, dtype=torch.float64)
         pe[:, 0::2], pe[:, 1::2] = torch.sin(pos * freq), torch.cos(pos * freq)
         cond = self.text_in(emb)
         x = self.obs_in(obs) + pe.float() + cond.unsqueeze(1)
-        h = torch.cat([cond.unsqueeze(1), x], 1)
-        i = torch.arange(t + 1).unsqueeze(1)
-        j = torch.arange(t + 1).unsqueeze(0)
-        visible = (j <= i) & ((j == 0) | (True if self.window is None else (i - j <= self.window)))
+        lead = 1 if self.axis_token else 0
+        h = torch.cat([cond.unsqueeze(1), x], 1) if self.axis_token else x
+        i = torch.arange(t + lead).unsqueeze(1)
+        j = torch.arange(t + lead).unsqueeze(0)
+        near = True if self.window is None else (i - j <= self.window)
+        visible = (j <= i) & (((j == 0) | near) if self.axis_token else True)
         att_mask = torch.where(visible, 0.0, -1e9)
         for b in self.blocks:
             h = b(h, att_mask)
-        h = self.ln_f(h[:, 1:])
+        h = self.ln_f(h[:, lead:])
         wb = self.text_head(emb)
         g = (h * wb[:, :d].unsqueeze(1)).sum(2) + wb[:, d:]
         g = g - torch.cat([g[:, :1], g[:, :-1]], 1)

@@ -430,7 +430,8 @@ fn reward_reference(
     let n = &cfg.net;
     let expected = serde_json::json!({
         "obs_dim": n.obs_dim, "d_model": n.d_model, "n_layers": n.n_layers, "n_heads": n.n_heads, "d_ff": n.d_ff,
-        "text_dim": n.text_dim, "window": n.window, "lr": opts.lr, "weight_decay": opts.weight_decay,
+        "text_dim": n.text_dim, "window": n.window, "position_slowdown": n.position.slowdown(),
+        "axis_token": n.axis_token, "lr": opts.lr, "weight_decay": opts.weight_decay,
         "batches": batches.len(), "params": params_n, "loss0": l0, "loss1": l1,
         "steps": steps, "rate": rate, "min": lo, "max": hi,
     });
