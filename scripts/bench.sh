@@ -307,6 +307,11 @@ experiment_vars "${BENCH_EXPERIMENT_DIR:-}"
   echo
   cat "$work/serve-faults.out"
   echo
+  echo "Goal: others' requests answered within 1 s at p99 while the idle connections are held, no acknowledged"
+  echo "label lost or doubled over the kills. A shorter run of the same is a test:"
+  echo "\`app/tests/cli_serve.rs::under_load_idle_flood_and_two_kills_no_acknowledged_label_is_lost_or_doubled\`."
+  echo "Earlier runs on the dev build and what each change cost: benches/NOTES.md."
+  echo
   echo "## Peak memory (max RSS of each command, GNU time)"
   echo
   echo "| command | max RSS, MiB | wall, s |"

@@ -122,6 +122,18 @@ pub struct EvalArgs<'a> {
     pub sampling: Sampling,
 }
 
+/// The policy an evaluation runs, and on which task (`--project`, `--policy`, `--task`).
+#[derive(Clone, Debug, clap::Args)]
+pub struct PolicyAt {
+    #[arg(long)]
+    pub project: std::path::PathBuf,
+    /// The policy id (a folder under policies/).
+    #[arg(long)]
+    pub policy: String,
+    #[arg(long, value_enum)]
+    pub task: super::args::TaskArg,
+}
+
 /// Sampling settings that replace a saved policy's own (`--temperature`, `--guidance`).
 #[derive(Clone, Copy, Debug, Default, clap::Args)]
 pub struct Sampling {

@@ -171,13 +171,8 @@ pub enum Command {
     /// Evaluate a policy over a grid of targets on two axes (the same seeds in every cell):
     /// success, T1S and where the nut went per cell, as tables and a heat map PNG.
     EvalGrid {
-        #[arg(long)]
-        project: PathBuf,
-        /// The policy id (a folder under policies/)
-        #[arg(long)]
-        policy: String,
-        #[arg(long, value_enum)]
-        task: TaskArg,
+        #[command(flatten)]
+        at: cli::policy::PolicyAt,
         /// The horizontal axis and its targets in sigma units, e.g. "speed=-1,0,1,2,3".
         #[arg(long)]
         x: String,
@@ -195,13 +190,8 @@ pub enum Command {
     },
     /// Evaluate a policy in the simulator at a target and print the paper's metrics.
     Eval {
-        #[arg(long)]
-        project: PathBuf,
-        /// The policy id (a folder under policies/).
-        #[arg(long)]
-        policy: String,
-        #[arg(long, value_enum)]
-        task: TaskArg,
+        #[command(flatten)]
+        at: cli::policy::PolicyAt,
         #[arg(long, default_value_t = 50)]
         episodes: usize,
         /// Per-axis target in sigma units, e.g. "speed=1.5,right peg=1.5" (unnamed axes: 0).
@@ -428,7 +418,14 @@ impl Command {
                 print!("{}", cli::iterate::run(&project, &opts)?);
                 Ok(())
             }
-            Command::EvalGrid { project, policy, task, x, y, episodes, out, sampling } => {
+            Command::EvalGrid {
+                at: cli::policy::PolicyAt { project, policy, task },
+                x,
+                y,
+                episodes,
+                out,
+                sampling,
+            } => {
                 let (x, y) = (cli::eval_grid::parse_axis(&x)?, cli::eval_grid::parse_axis(&y)?);
                 let grid = cli::eval_grid::run_grid(&project, &policy, sampling, task.kind(), x, y, episodes)?;
                 println!("policy {policy} on {}, {episodes} rollouts per cell", task.kind());
@@ -440,7 +437,14 @@ impl Command {
                 }
                 Ok(())
             }
-            Command::Eval { project, policy, task, episodes, target, auto_target, record, sampling } => {
+            Command::Eval {
+                at: cli::policy::PolicyAt { project, policy, task },
+                episodes,
+                target,
+                auto_target,
+                record,
+                sampling,
+            } => {
                 let spec = cli::policy::EvalArgs { target: target.as_deref(), auto_target, record, sampling };
                 print!("{}", cli::policy::eval(&project, &policy, task.kind(), episodes, &spec)?);
                 Ok(())
