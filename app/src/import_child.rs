@@ -37,13 +37,17 @@ pub fn in_child(
     mut progress: impl FnMut(usize, usize),
 ) -> anyhow::Result<String> {
     let mut cmd = Command::new(exe);
-    cmd.arg("import").arg("--from").arg(format.name()).arg(source).arg("--project").arg(project);
+    // `--project=P` and the dataset after `--`: paths that start with '-' stay paths.
+    let mut project_arg = std::ffi::OsString::from("--project=");
+    project_arg.push(project);
+    cmd.arg("import").arg("--from").arg(format.name()).arg(project_arg);
     if let Some(keys) = &options.obs_keys {
         cmd.arg("--obs-keys").arg(keys.join(","));
     }
     for camera in options.cameras.iter().flatten() {
-        cmd.arg("--camera").arg(camera);
+        cmd.arg(format!("--camera={camera}"));
     }
+    cmd.arg("--").arg(source);
     let mut child = cmd
         .env(CHILD, "1")
         .stdin(Stdio::null())

@@ -8,6 +8,7 @@
 mod batch;
 mod data;
 pub mod folder;
+mod method;
 mod model;
 mod net;
 mod snapshot;
@@ -23,6 +24,7 @@ pub mod data_consts {
 }
 pub use batch::{perturb_hand, sample_time};
 pub use folder::{PolicyTraining, policies_dir, policy_dir};
+pub use method::{Labels, Method};
 pub use model::{
     EULER_STEPS, FlowPolicy, GUIDANCE, PolicyConfig, Sampling, TEMPERATURES, check_guidance, check_temperature,
 };
@@ -104,7 +106,7 @@ pub struct TrainedPolicy {
 
 /// What a recipe hands to [`train_on`]: episodes, their conditioning and the axes it names.
 pub struct Recipe {
-    pub method: crate::methods::Method,
+    pub method: Method,
     pub episodes: Vec<Episode>,
     pub cond: Vec<EpisodeCond>,
     /// Names of the conditioning dimensions (empty: unconditioned).

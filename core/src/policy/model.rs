@@ -28,7 +28,7 @@ pub struct PolicyConfig {
     /// The task the policy was trained on (its data task).
     pub task: TaskKind,
     /// The method that produced it (saved by its name: "fpl", "bc", ...).
-    pub method: crate::methods::Method,
+    pub method: super::Method,
     /// Names of the conditioning axes, in order (empty: unconditioned).
     pub axes: Vec<String>,
     /// The reward model the conditioning came from, if any.

@@ -41,7 +41,7 @@ fn small_policy(cond_dim: usize) -> FlowPolicy {
         norm,
         n_exec: 2,
         task: TaskKind::BimodalSquare,
-        method: crate::methods::Method::Bc,
+        method: crate::policy::Method::Bc,
         axes: (0..cond_dim).map(|i| format!("axis {i}")).collect(),
         reward_model: None,
         temperature: 1.0,
