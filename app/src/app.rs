@@ -170,6 +170,10 @@ impl WorkbenchApp {
                     ws.active_pairs.len(),
                     ws.open_secs
                 );
+                // A project the import window just made: what `fpl import` said about it.
+                if let Some(summary) = self.data.import.summary.take() {
+                    notice = summary;
+                }
                 if let Some(w) = ws.warnings.first() {
                     notice = format!("{notice}; warning: {w}");
                 }

@@ -194,10 +194,15 @@ fn the_import_window_refuses_what_fpl_import_refuses_and_opens_what_it_imports()
     h.get_by_label("Import").click();
     common::settle(&mut h);
     let ws = h.state().workspace.as_ref().expect("the imported project is open");
+    let ws_episodes = ws.project.episodes().len();
     assert_eq!(ws.root(), project.as_path());
     assert_eq!(ws.project.task(), fpl_core::data::TaskKind::Dataset);
     let info: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(source.join("meta/info.json")).unwrap()).unwrap();
     assert_eq!(Some(ws.project.episodes().len() as u64), info["total_episodes"].as_u64());
     assert!(!h.state().data.import.open, "the window stays open after the import");
+    // The status bar says what `fpl import` says about it: what was read, into where.
+    let notice = h.state().notice.clone().unwrap_or_default();
+    let expected = format!("imported {ws_episodes} lerobot episodes");
+    assert!(notice.starts_with(&expected) && notice.contains(&project.display().to_string()), "{notice}");
 }
