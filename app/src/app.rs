@@ -171,7 +171,7 @@ impl WorkbenchApp {
                     ws.open_secs
                 );
                 // A project the import window just made: what `fpl import` said about it.
-                if let Some(summary) = self.data.import.summary.take() {
+                if let Some((_, summary)) = self.data.import.summary.take_if(|(dir, _)| dir == ws.root()) {
                     notice = summary;
                 }
                 if let Some(w) = ws.warnings.first() {

@@ -31,9 +31,9 @@ pub struct ImportDialog {
     /// The source the format was last detected for, and what was found.
     detected: Option<(String, Result<Format, String>)>,
     pub error: Option<String>,
-    /// The last import's summary, as `fpl import` prints it (what was read, what was not
-    /// imported), until the app shows it for the project it opens.
-    pub summary: Option<String>,
+    /// The last import's project and its summary, as `fpl import` prints it (what was read,
+    /// what was not imported), until the app shows it when that project opens.
+    pub summary: Option<(PathBuf, String)>,
     running: Option<(Arc<Progress>, Promise<Outcome>)>,
     picking: Option<Promise<Option<PathBuf>>>,
 }
@@ -202,7 +202,7 @@ impl ImportDialog {
         let (progress, promise) = self.running.take()?;
         match promise.try_take() {
             Ok(Ok((project, summary))) => {
-                self.summary = Some(summary);
+                self.summary = Some((project.clone(), summary));
                 self.open = false;
                 self.source.clear();
                 self.project.clear();
