@@ -3,7 +3,8 @@
 //! episode index, scene, the store's entries, the current reward model's statistics and
 //! standardised scores) as JSON in the header, each episode's safetensors bytes as a `U8` tensor
 //! `episode/<id>`, and the model's per-step curves g as an `F32` tensor `curves/<id>`
-//! (`[axes, tokens]`), so the browser needs neither the simulator nor the network.
+//! (`[axes, tokens]`), so the browser needs neither the simulator nor the network. With
+//! `fpl export-web --frames`, an imported episode's cameras too, as JPEG frames (`crate::frames`).
 
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
@@ -65,6 +66,8 @@ pub struct Bundle {
     pub episodes: HashMap<String, Episode>,
     /// Episode id -> one curve g per axis of the manifest's model.
     pub curves: HashMap<String, Vec<Vec<f32>>>,
+    /// The imported episodes' camera frames, where the bundle has them.
+    pub frames: crate::frames::BundleFrames,
 }
 
 impl Bundle {
@@ -88,7 +91,11 @@ impl Bundle {
             .model
             .map(|info| ModelCurves::precomputed(&project, info.name, info.stats, info.stride, info.text, self.curves));
         let store = StoreWorker::in_memory(m.prefs, added, persist);
-        Ok((Workspace::in_memory(project, m.scene, self.episodes, store, m.scores), model))
+        let mut ws = Workspace::in_memory(project, m.scene, self.episodes, store, m.scores);
+        if !self.frames.strips.is_empty() {
+            ws.frames = Some(Box::new(self.frames));
+        }
+        Ok((ws, model))
     }
 }
 
@@ -148,7 +155,31 @@ pub fn parse_bundle(bytes: &[u8]) -> Result<Bundle, String> {
         let c = fpl_core::reward::curves::decode(&t, Some(k)).map_err(|e| format!("bundle: tensor {name} {e}"))?;
         curves.insert(id.to_owned(), c);
     }
-    Ok(Bundle { manifest, episodes, curves })
+    let frames = read_frames(&st, &manifest)?;
+    Ok(Bundle { manifest, episodes, curves, frames })
+}
+
+/// The bundle's camera frames: for each `frames/<episode>/<camera>` tensor its `frame_ends`, of
+/// an episode and camera the manifest has.
+fn read_frames(st: &SafeTensors<'_>, manifest: &Manifest) -> Result<crate::frames::BundleFrames, String> {
+    let mut out = crate::frames::BundleFrames::default();
+    for (name, t) in st.tensors() {
+        let Some((id, cam)) = name.strip_prefix("frames/").and_then(|r| r.rsplit_once('/')) else { continue };
+        let bad = |why: String| format!("bundle: tensor {name}: {why}");
+        let meta = manifest.episodes.iter().find(|m| m.id == id).ok_or_else(|| bad("no such episode".into()))?;
+        let cameras = meta.origin.as_ref().map_or(0, |o| o.cameras.len());
+        let camera: usize = cam.parse().ok().filter(|c| *c < cameras).ok_or_else(|| bad("no such camera".into()))?;
+        let (_, ends_name) = crate::frames::tensor_names(id, camera);
+        let ends = st.tensor(&ends_name).map_err(|e| bad(format!("no {ends_name} ({e})")))?;
+        if t.dtype() != safetensors::Dtype::U8 || ends.dtype() != safetensors::Dtype::U32 {
+            return Err(bad("frames must be U8 and their ends U32".into()));
+        }
+        let ends: Vec<u32> =
+            ends.data().chunks_exact(4).map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
+        let strip = crate::frames::Strip::new(t.data().to_vec(), ends).map_err(bad)?;
+        out.strips.insert((id.to_owned(), camera), strip);
+    }
+    Ok(out)
 }
 
 /// The manifest's parts against each other: episode ids that can name files, once each, with
@@ -191,9 +222,10 @@ pub fn episodes_hash(episodes: &[EpisodeMeta]) -> String {
     fpl_core::data::fnv1a_hex(episodes.iter().map(|m| m.id.as_str()))
 }
 
-/// Writes the bundle of the project in `root` (native: reads the folder and its current model).
+/// Writes the bundle of the project in `root` (native: reads the folder and its current model),
+/// with its cameras' frames when `with_frames`.
 #[cfg(feature = "native")]
-pub fn export_bundle(root: &Path) -> anyhow::Result<Vec<u8>> {
+pub fn export_bundle(root: &Path, with_frames: bool) -> anyhow::Result<Vec<u8>> {
     let project = Project::open(root)?;
     let scene = project_scene(&project)?;
     let store = fpl_core::data::PreferenceStore::open(&project.prefs_path())?;
@@ -205,8 +237,15 @@ pub fn export_bundle(root: &Path) -> anyhow::Result<Vec<u8>> {
     let scores = crate::workspace::load_scores(root).map_err(anyhow::Error::msg)?;
     let name = root.file_name().and_then(|n| n.to_str()).unwrap_or("project").to_owned();
     let id = format!("{name}-{}", episodes_hash(project.episodes()));
-    let parts =
-        BundleParts { name, bundle_id: id, scene, prefs: store.entries().to_vec(), scores, model: model.as_ref() };
+    let parts = BundleParts {
+        name,
+        bundle_id: id,
+        scene,
+        prefs: store.entries().to_vec(),
+        scores,
+        model: model.as_ref(),
+        frames: with_frames,
+    };
     write_bundle(&project, project.episodes(), parts)
 }
 
@@ -231,6 +270,8 @@ pub struct BundleParts<'a> {
     pub prefs: Vec<StoreEntry>,
     pub scores: Option<BTreeMap<String, Vec<f32>>>,
     pub model: Option<&'a ModelCurves>,
+    /// Put the episodes' camera frames in ([`crate::frames::BUNDLE_SIDE`]).
+    pub frames: bool,
 }
 
 /// The bundle of `episodes` of `project` (all of them, or a few: `fpl serve` sends a bundle per
@@ -268,6 +309,16 @@ pub fn write_bundle(project: &Project, episodes: &[EpisodeMeta], parts: BundlePa
             anyhow::ensure!(c.iter().all(|g| g.len() == width), "episode {}: curves of unequal length", meta.id);
             let data: Vec<u8> = c.iter().flatten().flat_map(|x| x.to_le_bytes()).collect();
             blobs.push((format!("curves/{}", meta.id), Dtype::F32, vec![c.len(), width], data));
+        }
+        let cameras = if parts.frames { meta.origin.as_ref().map_or(0, |o| o.cameras.len()) } else { 0 };
+        for camera in 0..cameras {
+            let strip =
+                crate::frames::encode_strip(meta, camera, crate::frames::BUNDLE_SIDE, crate::frames::BUNDLE_QUALITY)?;
+            let n = strip.len();
+            let (data, ends) = strip.into_parts();
+            let (frames, ends_name) = crate::frames::tensor_names(&meta.id, camera);
+            blobs.push((frames, Dtype::U8, vec![data.len()], data));
+            blobs.push((ends_name, Dtype::U32, vec![n], ends));
         }
     }
     let views = blobs

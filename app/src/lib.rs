@@ -15,6 +15,7 @@ pub mod bundle;
 pub mod cli;
 #[cfg(feature = "native")]
 pub mod data;
+pub mod frames;
 #[cfg(feature = "native")]
 pub mod import_child;
 pub mod inspect;

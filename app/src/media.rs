@@ -1,6 +1,7 @@
 //! What one episode looks like at step t, in Annotate, Inspect and Data: the 3D scene where the
 //! project has one; else the camera frame where the episode has cameras (an imported dataset's
-//! video or HDF5 frames, read on demand; native), with a picker where it has several; else its
+//! video, HDF5 or PNG frames, read on demand natively; in the browser, JPEG frames from the
+//! bundle or from `fpl serve`: `crate::frames`), with a picker where it has several; else its
 //! state channels as plots with the step marked.
 
 use fpl_core::data::{Episode, TaskKind};
@@ -15,56 +16,80 @@ pub struct EpisodeView {
     pub camera: usize,
     #[cfg(feature = "native")]
     source: Option<((String, usize), fpl_core::dataset::frames::FrameSource)>,
-    #[cfg(feature = "native")]
     texture: Option<((String, usize, usize), egui::TextureHandle)>,
-    #[cfg(feature = "native")]
+    /// The frame on screen: (episode, camera, step) and its pixels, for the web page's test.
+    pub shown: Option<((String, usize, usize), egui::ColorImage)>,
     error: Option<String>,
 }
 
-#[cfg(feature = "native")]
 impl EpisodeView {
-    /// The camera frame of `episode` at step `t` as a texture.
-    fn texture(&mut self, ctx: &egui::Context, episode: &Episode, t: usize) -> Option<egui::TextureHandle> {
-        let origin = episode.meta.origin.as_ref()?;
-        let camera = origin.cameras.get(self.camera)?;
+    /// The camera frame of `episode` at step `t` as a texture: from the workspace's feed where it
+    /// has one (a bundle's frames, the server's), else decoded from the dataset's files (native).
+    fn texture(
+        &mut self,
+        ctx: &egui::Context,
+        ws: &Workspace,
+        episode: &Episode,
+        t: usize,
+    ) -> Option<egui::TextureHandle> {
         let key = (episode.meta.id.clone(), self.camera, t);
         if let Some((k, tex)) = &self.texture
             && *k == key
         {
             return Some(tex.clone());
         }
+        let image = match &ws.frames {
+            Some(feed) => match feed.frame(&episode.meta.id, self.camera, t) {
+                crate::frames::Fetched::Ready(img) => Ok(img),
+                // Keep the previous frame on screen until this one comes.
+                crate::frames::Fetched::Waiting => return self.texture.as_ref().map(|(_, tex)| tex.clone()),
+                crate::frames::Fetched::Failed(e) => Err(e),
+            },
+            None => self.decode(episode, t),
+        };
+        let image = match image {
+            Ok(img) => img,
+            Err(e) => {
+                self.error = Some(e);
+                return None;
+            }
+        };
+        self.error = None;
+        let name = format!("fpl-frame-{}-{}", episode.meta.id, self.camera);
+        let tex = match self.texture.take() {
+            Some((_, mut tex)) => {
+                tex.set(image.clone(), egui::TextureOptions::LINEAR);
+                tex
+            }
+            None => ctx.load_texture(name, image.clone(), egui::TextureOptions::LINEAR),
+        };
+        self.shown = Some((key.clone(), image));
+        self.texture = Some((key, tex.clone()));
+        Some(tex)
+    }
+
+    /// Frame `t` of the picked camera, read from the dataset's own files.
+    #[cfg(feature = "native")]
+    fn decode(&mut self, episode: &Episode, t: usize) -> Result<egui::ColorImage, String> {
+        let origin = episode.meta.origin.as_ref().ok_or("no camera")?;
+        let camera = origin.cameras.get(self.camera).ok_or("no camera")?;
         let source_key = (episode.meta.id.clone(), self.camera);
         if self.source.as_ref().is_none_or(|(k, _)| *k != source_key) {
             self.source = None;
-            match fpl_core::dataset::frames::FrameSource::open(origin, camera, episode.meta.len) {
-                Ok(s) => self.source = Some((source_key, s)),
-                Err(e) => {
-                    self.error = Some(e.to_string());
-                    return None;
-                }
-            }
+            let s = fpl_core::dataset::frames::FrameSource::open(origin, camera, episode.meta.len)
+                .map_err(|e| e.to_string())?;
+            self.source = Some((source_key, s));
         }
-        let (_, source) = self.source.as_mut()?;
-        match source.frame(t) {
-            Ok(f) => {
-                self.error = None;
-                let image = egui::ColorImage::from_rgb([f.width as usize, f.height as usize], &f.rgb);
-                let name = format!("fpl-frame-{}-{}", episode.meta.id, camera.name);
-                let tex = match self.texture.take() {
-                    Some((_, mut tex)) => {
-                        tex.set(image, egui::TextureOptions::LINEAR);
-                        tex
-                    }
-                    None => ctx.load_texture(name, image, egui::TextureOptions::LINEAR),
-                };
-                self.texture = Some((key, tex.clone()));
-                Some(tex)
-            }
-            Err(e) => {
-                self.error = Some(e.to_string());
-                None
-            }
-        }
+        let (_, source) = self.source.as_mut().ok_or("no camera")?;
+        let f = source.frame(t).map_err(|e| e.to_string())?;
+        Ok(egui::ColorImage::from_rgb([f.width as usize, f.height as usize], &f.rgb))
+    }
+
+    /// The web build reads no dataset files: without a feed, a camera has no frames.
+    #[cfg(not(feature = "native"))]
+    #[allow(clippy::unused_self, reason = "the native version keeps its decoder in self")]
+    fn decode(&mut self, _episode: &Episode, _t: usize) -> Result<egui::ColorImage, String> {
+        Err("no frames in this bundle: export it with `fpl export-web --frames`".into())
     }
 }
 
@@ -93,14 +118,13 @@ pub fn episode_view_ui(
                 ui.allocate_exact_size(size, egui::Sense::hover());
                 return;
             };
-            #[cfg(feature = "native")]
-            if ep.meta.origin.as_ref().is_some_and(|o| !o.cameras.is_empty()) {
-                camera_ui(ui, view_id, ep, t, view, size);
+            // Natively the dataset's files are read; the web build shows frames where its bundle
+            // or its server has them, else the episode's state.
+            let frames = cfg!(feature = "native") || ws.frames.is_some();
+            if frames && ep.meta.origin.as_ref().is_some_and(|o| !o.cameras.is_empty()) {
+                camera_ui(ui, view_id, ws, ep, t, view, size);
                 return;
             }
-            // The web build decodes no camera frames: its episodes show their state.
-            #[cfg(not(feature = "native"))]
-            let _ = view;
             state_plot_ui(ui, view_id, ws, ep, t, size);
         }
     }
@@ -108,8 +132,15 @@ pub fn episode_view_ui(
 
 /// The picked camera's frame of `ep` at step `t`, fitted into `size`, a picker above it where
 /// the episode has several cameras.
-#[cfg(feature = "native")]
-fn camera_ui(ui: &mut egui::Ui, view_id: u64, ep: &Episode, t: usize, view: &mut EpisodeView, size: egui::Vec2) {
+fn camera_ui(
+    ui: &mut egui::Ui,
+    view_id: u64,
+    ws: &Workspace,
+    ep: &Episode,
+    t: usize,
+    view: &mut EpisodeView,
+    size: egui::Vec2,
+) {
     let cameras = ep.meta.origin.as_ref().map(|o| o.cameras.as_slice()).unwrap_or_default();
     let mut size = size;
     if cameras.len() > 1 {
@@ -124,7 +155,7 @@ fn camera_ui(ui: &mut egui::Ui, view_id: u64, ep: &Episode, t: usize, view: &mut
         );
         size.y -= ui.spacing().interact_size.y + ui.spacing().item_spacing.y;
     }
-    if let Some(tex) = view.texture(ui.ctx(), ep, t) {
+    if let Some(tex) = view.texture(ui.ctx(), ws, ep, t) {
         let [w, h] = tex.size().map(|v| v as f32);
         let scale = (size.x / w).min(size.y / h);
         let (rect, _) = ui.allocate_exact_size(size, egui::Sense::hover());

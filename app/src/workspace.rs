@@ -158,6 +158,9 @@ pub struct Workspace {
     pub channels: Vec<String>,
     /// Steps per second of the project's episodes.
     pub rate_hz: f64,
+    /// Where camera frames come from when the view cannot decode them itself (a bundle's frames,
+    /// `fpl serve`'s); None: read from the dataset's files (native).
+    pub frames: Option<Box<dyn crate::frames::FrameFeed>>,
     /// The axis vocabulary of the active pairs (phrasing, count), most used first.
     vocab: Vec<(String, usize)>,
     /// Per annotator and per axis agreement of the active pairs (the Annotators panel).
@@ -190,6 +193,7 @@ impl Workspace {
             open_secs: loaded.open_secs,
             channels: loaded.channels,
             rate_hz: loaded.rate_hz,
+            frames: None,
         };
         ws.set_active_pairs(active_pairs);
         ws
@@ -204,6 +208,12 @@ impl Workspace {
         scores: Option<BTreeMap<String, Vec<f32>>>,
     ) -> Self {
         let active_pairs = store.active_pairs().unwrap_or_default();
+        let rate_hz = project
+            .episodes()
+            .iter()
+            .find_map(|m| m.origin.as_ref().map(|o| f64::from(o.fps)))
+            .filter(|f| f.is_finite() && *f > 0.0)
+            .unwrap_or(crate::annotate::timeline::STEPS_PER_SEC);
         let mut ws = Self {
             vocab: Vec::new(),
             annotators: Vec::new(),
@@ -219,7 +229,9 @@ impl Workspace {
             scores: scores.map(Arc::new),
             open_secs: 0.0,
             channels: Vec::new(),
-            rate_hz: crate::annotate::timeline::STEPS_PER_SEC,
+            // An imported dataset's episodes play at the recording's rate.
+            rate_hz,
+            frames: None,
         };
         ws.set_active_pairs(active_pairs);
         ws

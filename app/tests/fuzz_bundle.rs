@@ -13,7 +13,7 @@ fn a_mutated_bundle_is_refused_or_opens_whole() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("proj");
     common::labelled_project(&dir, true);
-    let seed = fuzz::SafetensorsSeed::new(export_bundle(&dir).unwrap(), "fpl_web_bundle");
+    let seed = fuzz::SafetensorsSeed::new(export_bundle(&dir, false).unwrap(), "fpl_web_bundle");
     let open = |bytes: &[u8]| -> bool {
         let Ok(bundle) = parse_bundle(bytes) else { return false };
         let k = bundle.manifest.model.as_ref().map(|m| m.stats.axes.len());

@@ -32,10 +32,10 @@ fn a_bundle_carries_the_project_and_its_curves_and_the_download_imports() {
     common::labelled_project(&dir, true);
     let project = Project::open(&dir).unwrap();
 
-    let out = fpl_app::cli::export_web::run(&dir, None).unwrap();
+    let out = fpl_app::cli::export_web::run(&dir, None, false).unwrap();
     assert!(out.contains("proj.fplweb"), "{out}");
     let bytes = std::fs::read(dir.join("proj.fplweb")).unwrap();
-    assert_eq!(bytes, export_bundle(&dir).unwrap(), "the export is deterministic");
+    assert_eq!(bytes, export_bundle(&dir, false).unwrap(), "the export is deterministic");
     let bundle = parse_bundle(&bytes).unwrap();
     let m = bundle.manifest.clone();
     assert_eq!(m.schema_version, BUNDLE_SCHEMA);

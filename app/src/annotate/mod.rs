@@ -51,7 +51,7 @@ pub struct AnnotateView {
     episodes: Option<(Episode, Episode)>,
     /// Episode A's and B's camera pick and frame (imported datasets).
     #[serde(skip)]
-    media: [crate::media::EpisodeView; 2],
+    pub media: [crate::media::EpisodeView; 2],
     #[serde(skip)]
     loading: Option<PairLoad>,
     /// The last problem or confirmation shown in the view (error = true).

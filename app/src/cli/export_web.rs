@@ -1,5 +1,6 @@
 //! `fpl export-web`: the project as one bundle file for the web build (episodes with their
-//! recorded poses, the scene, the preference store, the current model's scores and curves).
+//! recorded poses, the scene, the preference store, the current model's scores and curves; with
+//! `--frames`, the imported episodes' camera frames).
 
 use std::path::{Path, PathBuf};
 
@@ -7,9 +8,10 @@ use anyhow::Context as _;
 
 use crate::bundle::{BUNDLE_EXT, export_bundle};
 
-/// Writes the bundle of `project` to `out` (default `<project>/<name>.fplweb`); says where and how big.
-pub fn run(project: &Path, out: Option<&Path>) -> anyhow::Result<String> {
-    let bytes = export_bundle(project)?;
+/// Writes the bundle of `project` to `out` (default `<project>/<name>.fplweb`), with the
+/// cameras' frames when `frames`; says where and how big.
+pub fn run(project: &Path, out: Option<&Path>, frames: bool) -> anyhow::Result<String> {
+    let bytes = export_bundle(project, frames)?;
     let out: PathBuf = out.map_or_else(
         || {
             let name = project.file_name().and_then(|n| n.to_str()).unwrap_or("project");

@@ -6,6 +6,9 @@
 //! - `GET /api/bundle?a=ID&b=ID`: the two episodes of the annotator's open pair as a bundle the
 //!   web build opens, with the axis texts of every other stored pair (the shared vocabulary;
 //!   their verdicts and annotators are left out).
+//! - `GET /api/frame?episode=ID&camera=N&t=T`: frame `T` of camera `N` (default 0) of an
+//!   imported episode of a pair the annotator was handed, as `image/jpeg` (at most
+//!   [`crate::frames::SERVED_SIDE`] pixels on a side); a step past the end is the last frame.
 //! - `POST /api/submit`: `{"submission", "a", "b", "started_unix_ms"?, "labels": [{"axis",
 //!   "verdict": "A"|"B"|"Equal", "seconds", "marks"?}]}` for the annotator's open pair (or one
 //!   handed to them whose lease ran out while nobody else took it); answered once the line is
@@ -56,6 +59,7 @@ pub(super) fn router(s: Arc<Served>) -> Router {
     let api = Router::new()
         .route("/api/next", get(next))
         .route("/api/bundle", get(bundle))
+        .route("/api/frame", get(frame))
         .route("/api/submit", post(submit))
         .route("/api/undo", post(undo))
         .route("/api/me", get(me))
@@ -172,6 +176,35 @@ async fn bundle(
         .map_err(|e| internal(e.to_string()))?
         .map_err(|e| internal(format!("{e:#}")))?;
     Ok(([(header::CONTENT_TYPE, "application/octet-stream")], bytes).into_response())
+}
+
+#[derive(Deserialize)]
+struct FrameQuery {
+    episode: String,
+    #[serde(default)]
+    camera: usize,
+    t: usize,
+}
+
+async fn frame(
+    State(s): State<Arc<Served>>,
+    Extension(Who(who)): Extension<Who>,
+    Query(q): Query<FrameQuery>,
+) -> Answer {
+    if !lock(&s).was_handed(&who, &q.episode) {
+        return Err(Refused(StatusCode::FORBIDDEN, format!("episode {} is not in a pair you were handed", q.episode)));
+    }
+    let meta = s.project.episode_meta(&q.episode).ok_or_else(|| bad(format!("no episode {}", q.episode)))?;
+    let cameras = meta.origin.as_ref().map_or(0, |o| o.cameras.len());
+    if q.camera >= cameras {
+        return Err(Refused(
+            StatusCode::NOT_FOUND,
+            format!("episode {} has {cameras} camera(s); there is no camera {}", q.episode, q.camera),
+        ));
+    }
+    let bytes = s.frames.jpeg(&q.episode, q.camera, q.t).await.map_err(internal)?;
+    Ok(([(header::CONTENT_TYPE, "image/jpeg"), (header::CACHE_CONTROL, "private, max-age=3600")], bytes)
+        .into_response())
 }
 
 #[derive(Deserialize)]
@@ -397,6 +430,8 @@ impl Served {
             prefs,
             scores: None,
             model: None,
+            // The page asks for each frame as it needs it (`GET /api/frame`).
+            frames: false,
         };
         crate::bundle::write_bundle(&self.project, &metas, parts)
     }

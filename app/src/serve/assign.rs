@@ -89,6 +89,12 @@ impl Assigner {
         self.leases.get(annotator).is_some_and(|l| sampler_key(&l.a, &l.b) == sampler_key(a, b))
     }
 
+    /// Whether `episode` is in a pair `annotator` was handed (open, labelled or lapsed): the
+    /// episodes whose frames they may fetch.
+    pub fn was_handed(&self, annotator: &str, episode: &str) -> bool {
+        self.seen.get(annotator).is_some_and(|s| s.iter().any(|(a, b)| a == episode || b == episode))
+    }
+
     /// Whether a label of `annotator` on (a, b) is taken now: their open pair, or a pair handed
     /// to them whose lease ran out while it still wants a label nobody else holds (a late answer
     /// is kept when it costs no one a pair); never a pair this server did not hand them (after a

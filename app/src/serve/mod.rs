@@ -10,6 +10,7 @@ mod api;
 pub mod assign;
 pub mod client;
 mod conn;
+mod frames;
 pub mod load;
 mod writer;
 
@@ -63,6 +64,8 @@ struct Served {
     /// Bundles handed out so far (each gets its own id).
     handouts: std::sync::atomic::AtomicU64,
     web: Option<PathBuf>,
+    /// The imported cameras' frames (`GET /api/frame`).
+    frames: frames::FrameServer,
 }
 
 /// Runs the server until the process is stopped; prints `listening on http://ADDR` first.
@@ -93,6 +96,7 @@ pub fn run(opts: &ServeOptions) -> anyhow::Result<()> {
     if let Some(w) = &web {
         check_web_dir(w, dir, &file)?;
     }
+    let project_episodes = project.episodes().to_vec();
     let served = Arc::new(Served {
         name: name.unwrap_or_else(|| "project".into()),
         project,
@@ -104,6 +108,7 @@ pub fn run(opts: &ServeOptions) -> anyhow::Result<()> {
         changes: tokio::sync::Mutex::new(()),
         handouts: std::sync::atomic::AtomicU64::new(0),
         web,
+        frames: frames::FrameServer::start(&project_episodes)?,
     });
     let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build().context("cannot start tokio")?;
     runtime.block_on(async move {

@@ -22,6 +22,32 @@ pub struct Frame {
     pub rgb: Vec<u8>,
 }
 
+impl Frame {
+    /// The frame as JPEG (`quality` 1 to 100), shrunk first (aspect kept, triangle filter) when
+    /// its longer side is over `max_side` pixels: what the browser gets (`fpl serve`,
+    /// `fpl export-web --frames`).
+    pub fn to_jpeg(&self, max_side: u32, quality: u8) -> Result<Vec<u8>> {
+        let bad = |e: String| Error::Invalid(format!("frame of {} x {}: {e}", self.width, self.height));
+        let img = image::RgbImage::from_raw(self.width, self.height, self.rgb.clone())
+            .ok_or_else(|| bad(format!("{} bytes, not 3 per pixel", self.rgb.len())))?;
+        let long = self.width.max(self.height);
+        let img = if long > max_side && max_side > 0 {
+            let (w, h) = (
+                (u64::from(self.width) * u64::from(max_side) / u64::from(long)).max(1) as u32,
+                (u64::from(self.height) * u64::from(max_side) / u64::from(long)).max(1) as u32,
+            );
+            image::imageops::resize(&img, w, h, image::imageops::FilterType::Triangle)
+        } else {
+            img
+        };
+        let mut out = Vec::new();
+        image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, quality.clamp(1, 100))
+            .encode_image(&img)
+            .map_err(|e| bad(e.to_string()))?;
+        Ok(out)
+    }
+}
+
 /// One camera of one imported episode, open for reading frames.
 pub struct FrameSource {
     file: PathBuf,

@@ -66,13 +66,18 @@ impl WebApp {
                 }
             });
         });
-        let (ws, model) = match bundle.into_workspace(added, persist) {
+        let (mut ws, model) = match bundle.into_workspace(added, persist) {
             Ok(x) => x,
             Err(e) => {
                 with_shared(|s| s.status.error = Some(e));
                 return;
             }
         };
+        // From `fpl serve`, an imported episode's frames come one request at a time.
+        let cameras = ws.project.episodes().iter().any(|m| m.origin.as_ref().is_some_and(|o| !o.cameras.is_empty()));
+        if let Some(token) = with_shared(|s| s.token.clone()).filter(|_| cameras && ws.frames.is_none()) {
+            ws.frames = Some(Box::new(super::frames::ServerFrames::new(token, ctx.clone(), ws.project.episodes())));
+        }
         with_shared(|s| {
             s.jsonl = storage::to_jsonl(ws.store.added_entries());
             s.download_name = format!("{name}-prefs.jsonl");
@@ -210,7 +215,17 @@ impl WebApp {
         let pairs_here = self.pairs_here();
         let episodes = self.workspace.as_ref().map_or(0, |ws| ws.project.episodes().len());
         let curve_axes = self.inspect.model().map_or(0, |m| m.axes().len());
+        let shown = self.annotate.media.each_ref().map(|m| m.shown.as_ref());
         with_shared(|s| {
+            for (side, f) in shown.iter().enumerate() {
+                let key = f.map(|((e, c, t), img)| (e.clone(), *c, *t, img.size[0], img.size[1]));
+                if s.status.shown[side] != key {
+                    s.shown_rgb[side] = f
+                        .map(|(_, img)| img.pixels.iter().flat_map(|p| [p.r(), p.g(), p.b()]).collect())
+                        .unwrap_or_default();
+                    s.status.shown[side] = key;
+                }
+            }
             let st = &mut s.status;
             st.frames += 1;
             if st.first_frame_ms.is_none() {

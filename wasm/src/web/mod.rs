@@ -2,6 +2,7 @@
 //! with the app: a bundle handed over by the page, and the status the page and its test read.
 
 mod app;
+mod frames;
 mod storage;
 
 use std::cell::RefCell;
@@ -30,6 +31,9 @@ pub struct Status {
     pub restored: usize,
     /// Axes with reward curves in the Inspect view.
     pub curve_axes: usize,
+    /// The camera frame on screen for episode A and B: (episode, camera, step, width, height);
+    /// its pixels: `shown_frame(side)`.
+    pub shown: [Option<(String, usize, usize, usize, usize)>; 2],
     pub error: Option<String>,
     pub note: Option<String>,
 }
@@ -46,6 +50,10 @@ struct Shared {
     show: Option<String>,
     /// The annotator's name when the page talks to `fpl serve` (labels go there, not to a file).
     server: Option<String>,
+    /// Their token, for the frame requests.
+    token: Option<String>,
+    /// The RGB bytes of the frames on screen (A, B).
+    shown_rgb: [Vec<u8>; 2],
 }
 
 thread_local! {
@@ -160,11 +168,19 @@ pub fn show_view(name: String) {
 }
 
 /// Server mode (`fpl serve`): the page sends every submitted pair to the server as `annotator`,
-/// so the app says that instead of offering a download.
+/// so the app says that instead of offering a download; camera frames are fetched with `token`.
 #[wasm_bindgen]
-pub fn set_server_mode(annotator: String) {
+pub fn set_server_mode(annotator: String, token: String) {
     with_shared(|s| {
         s.server = Some(annotator);
+        s.token = Some(token);
         s.repaint();
     });
+}
+
+/// The RGB bytes (row-major, 3 per pixel) of the camera frame on screen for episode A (`side`
+/// 0) or B (1); its size and step are in the status's `shown`. Empty when none is shown.
+#[wasm_bindgen]
+pub fn shown_frame(side: usize) -> Vec<u8> {
+    with_shared(|s| s.shown_rgb.get(side).cloned().unwrap_or_default())
 }

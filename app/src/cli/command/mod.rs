@@ -46,6 +46,10 @@ pub enum Command {
         /// The bundle file (default: `<project>/<name>.fplweb`).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Put the imported episodes' camera frames in (JPEG, at most 96 pixels on a side), so the
+        /// page without a server shows them; the bundle's size is printed.
+        #[arg(long)]
+        frames: bool,
     },
     /// Write recorded episodes (with the current reward model's curves) to a Rerun .rrd file.
     ExportRrd {
@@ -367,8 +371,8 @@ impl Command {
                 print!("{}", cli::axes::run(&project, confirm, threshold)?);
                 Ok(())
             }
-            Command::ExportWeb { project, out } => {
-                print!("{}", cli::export_web::run(&project, out.as_deref())?);
+            Command::ExportWeb { project, out, frames } => {
+                print!("{}", cli::export_web::run(&project, out.as_deref(), frames)?);
                 Ok(())
             }
             Command::ExportRrd { project, episode, all, out } => {
