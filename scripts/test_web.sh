@@ -25,3 +25,14 @@ FPL_SCREENSHOTS="$TARGET_DIR/web-screenshots" \
 FPL_WEB_DIST="$TARGET_DIR/web-dist" \
 FPL_BIN="$TARGET_DIR/debug/fpl" \
   node wasm/tests/serve_test.mjs
+# An imported LeRobot dataset with camera video (tests/fixtures/write_datasets.py, the Python
+# environment scripts/setup.sh makes), labelled in two browsers with the frames from the server.
+FIXTURES="$TARGET_DIR/web-fixtures"
+rm -rf "$FIXTURES"
+"${FPL_CACHE_DIR:-.cache}/py/bin/python" tests/fixtures/write_datasets.py "$FIXTURES" >"$FIXTURES.log" 2>&1 \
+  || { cat "$FIXTURES.log" >&2; die "tests/fixtures/write_datasets.py failed (scripts/setup.sh makes its Python environment)"; }
+FPL_SCREENSHOTS="$TARGET_DIR/web-screenshots" \
+FPL_WEB_DIST="$TARGET_DIR/web-dist" \
+FPL_BIN="$TARGET_DIR/debug/fpl" \
+FPL_DATASET_FIXTURES="$FIXTURES" \
+  node wasm/tests/serve_frames_test.mjs
