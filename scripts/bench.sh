@@ -149,6 +149,10 @@ run encoder_torch "$PY" benches/reference/encoder_torch.py --model .cache/minilm
 run gui "$FPL" bench gui --frames 600 --episodes 300
 run serve "$FPL" bench serve --episodes 300 --clients 8 --seconds 10
 run serve-faults "$FPL" bench serve-faults --clients 16 --seconds 60 --idle 1000 --kills 2
+# Camera frames for browser annotators: the 50-episode LeRobot dataset of the import benchmark
+# (tests/fixtures/write_datasets.py --bench: 150 frames of an 84 x 84 AV1 camera each).
+"$ROOT/.cache/py/bin/python" tests/fixtures/write_datasets.py "$work/datasets" --bench >/dev/null 2>&1
+run serve-frames "$FPL" bench serve --frames "$work/datasets/lerobot_50" --clients 4 --seconds 10
 # 5. The whole experiment: over an hour on this machine, so only on request (BENCH_EXPERIMENT=1);
 # BENCH_EXPERIMENT_DIR=DIR instead reports an earlier run's folder without timing anything here.
 if [[ "${BENCH_EXPERIMENT:-0}" == 1 ]]; then
@@ -311,6 +315,17 @@ experiment_vars "${BENCH_EXPERIMENT_DIR:-}"
   echo "label lost or doubled over the kills. A shorter run of the same is a test:"
   echo "\`app/tests/cli_serve.rs::under_load_idle_flood_and_two_kills_no_acknowledged_label_is_lost_or_doubled\`."
   echo "Earlier runs on the dev build and what each change cost: benches/NOTES.md."
+  echo
+  echo "### Camera frames for browser annotators"
+  echo
+  echo "Command: \`fpl bench serve --frames DATASET --clients 4 --seconds 10\` on \`lerobot_50\` of"
+  echo "\`tests/fixtures/write_datasets.py --bench\` (its frames are flat colours and gradients)."
+  echo
+  cat "$work/serve-frames.out"
+  echo
+  echo "Goals: each frame under 50 ms at p95 with 4 annotators, playing at the recording's rate (both episodes of"
+  echo "a pair, 2 x fps frames/s per annotator); the static bundle of 50 episodes of 150 frames under 20 MB. A real"
+  echo "camera's frames compress less than either picture above: the bundle's size grows with them."
   echo
   echo "## Peak memory (max RSS of each command, GNU time)"
   echo

@@ -467,6 +467,7 @@ fn mutated_requests_are_answered_or_closed_and_the_store_stays_whole() {
     let paths = [
         "/api/next".to_owned(),
         format!("/api/bundle?a={a}&b={b}"),
+        format!("/api/frame?episode={a}&camera=0&t=2"),
         "/api/submit".to_owned(),
         "/api/undo".to_owned(),
         "/api/me".to_owned(),

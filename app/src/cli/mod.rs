@@ -6,6 +6,7 @@ pub mod axes;
 pub mod bench;
 pub mod bench_frames;
 pub mod bench_serve;
+pub mod bench_serve_frames;
 pub mod command;
 pub mod demos;
 pub mod eval_grid;

@@ -53,7 +53,8 @@ pub enum BenchCommand {
         export: Option<PathBuf>,
     },
     /// `fpl serve` under concurrent clients: submissions/s (each fsynced), next-pair and submit
-    /// latency, server memory.
+    /// latency, server memory. With `--frames DATASET`: the dataset imported, each client an
+    /// annotator playing its pairs' camera frames; frame latency, and the bundle sizes.
     Serve {
         #[arg(long, default_value_t = 300)]
         episodes: usize,
@@ -61,6 +62,10 @@ pub enum BenchCommand {
         clients: usize,
         #[arg(long, default_value_t = 10.0)]
         seconds: f64,
+        /// A dataset with cameras (robomimic file or LeRobot folder) to serve instead of a
+        /// generated project.
+        #[arg(long, conflicts_with = "episodes")]
+        frames: Option<PathBuf>,
     },
     /// `fpl serve` under load and faults: clients submitting, undoing and fetching bundles, a
     /// client holding idle connections open, the server SIGKILLed and restarted; throughput,
@@ -113,7 +118,11 @@ impl BenchCommand {
                 print!("{}", cli::bench::reward(epochs, export.as_deref())?);
                 Ok(())
             }
-            Self::Serve { episodes, clients, seconds } => {
+            Self::Serve { frames: Some(dataset), clients, seconds, .. } => {
+                print!("{}", cli::bench_serve_frames::frames(&dataset, clients, seconds)?);
+                Ok(())
+            }
+            Self::Serve { episodes, clients, seconds, frames: None } => {
                 print!("{}", cli::bench_serve::serve(episodes, clients, seconds)?);
                 Ok(())
             }
