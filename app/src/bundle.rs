@@ -288,7 +288,7 @@ pub fn write_bundle(project: &Project, episodes: &[EpisodeMeta], parts: BundlePa
         name: parts.name,
         exported_by: format!("fpl {}", fpl_core::VERSION),
         config: project.config().clone(),
-        episodes: episodes.to_vec(),
+        episodes: episodes.iter().map(portable).collect(),
         scene: parts.scene,
         prefs: parts.prefs,
         scores: parts.scores,
@@ -301,7 +301,8 @@ pub fn write_bundle(project: &Project, episodes: &[EpisodeMeta], parts: BundlePa
     };
     let mut blobs: Vec<(String, Dtype, Vec<usize>, Vec<u8>)> = Vec::new();
     for meta in episodes {
-        let ep = project.load_episode(&meta.id)?;
+        let mut ep = project.load_episode(&meta.id)?;
+        ep.meta = portable(&ep.meta);
         let bytes = fpl_core::data::encode_episode(&ep)?;
         blobs.push((format!("episode/{}", meta.id), Dtype::U8, vec![bytes.len()], bytes));
         if let Some(c) = model.and_then(|m| m.curves.get(&meta.id)) {
@@ -327,4 +328,19 @@ pub fn write_bundle(project: &Project, episodes: &[EpisodeMeta], parts: BundlePa
         .collect::<Result<Vec<_>, safetensors::SafeTensorError>>()?;
     let info = HashMap::from([(MANIFEST_KEY.to_owned(), serde_json::to_string(&manifest)?)]);
     Ok(safetensors::serialize(views, Some(info))?)
+}
+
+/// `meta` as a bundle carries it: an imported episode's dataset files by their file names only
+/// (the page reads no files, and a bundle leaves this machine: served to annotators, or sent).
+#[cfg(feature = "native")]
+fn portable(meta: &EpisodeMeta) -> EpisodeMeta {
+    let name = |f: &str| Path::new(f).file_name().map_or_else(String::new, |n| n.to_string_lossy().into_owned());
+    let mut m = meta.clone();
+    if let Some(o) = &mut m.origin {
+        o.file = name(&o.file);
+        for c in &mut o.cameras {
+            c.file = name(&c.file);
+        }
+    }
+    m
 }

@@ -56,11 +56,14 @@ fn a_bundle_with_frames_shows_each_frame_of_every_imported_episode() {
     let out = fpl_app::cli::export_web::run(&dir, Some(&tmp.path().join("b.fplweb")), true).unwrap();
     assert!(out.contains("MB"), "{out}");
     let bytes = std::fs::read(tmp.path().join("b.fplweb")).unwrap();
+    let folder = common::dataset_fixtures().to_string_lossy().into_owned();
+    assert!(!bytes.windows(folder.len()).any(|w| w == folder.as_bytes()), "the bundle names no file of this machine");
     let without = fpl_app::bundle::export_bundle(&dir, false).unwrap();
     assert!(bytes.len() > without.len(), "the frames are in the bundle");
     let bundle = fpl_app::bundle::parse_bundle(&bytes).unwrap();
     let (ws, _) = bundle.into_workspace(Vec::new(), Box::new(|_: &[fpl_core::data::StoreEntry]| {})).unwrap();
     let feed = ws.frames.as_ref().expect("a bundle with frames gives its workspace a feed");
+    assert!((ws.rate_hz - 10.0).abs() < 1e-9, "plays at the recording's 10 fps, not {}", ws.rate_hz);
     let mut worst: f64 = 0.0;
     for m in project.episodes() {
         for t in 0..=m.len {

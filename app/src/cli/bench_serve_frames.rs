@@ -65,8 +65,11 @@ pub fn frames(dataset: &Path, clients: usize, seconds: f64) -> anyhow::Result<St
     let deadline = Instant::now() + Duration::from_secs_f64(seconds);
     let t0 = Instant::now();
     let results: Vec<anyhow::Result<Vec<f64>>> = std::thread::scope(|scope| {
-        let jobs: Vec<_> =
-            tokens.iter().enumerate().map(|(c, token)| scope.spawn(move || annotate(port, c, token, lens, deadline))).collect();
+        let jobs: Vec<_> = tokens
+            .iter()
+            .enumerate()
+            .map(|(c, token)| scope.spawn(move || annotate(port, c, token, lens, deadline)))
+            .collect();
         jobs.into_iter().map(|j| j.join().unwrap_or_else(|_| Err(anyhow::anyhow!("a client panicked")))).collect()
     });
     let wall = t0.elapsed().as_secs_f64();
@@ -181,7 +184,14 @@ fn rendered_frame_bytes(dir: &Path) -> anyhow::Result<f64> {
     let renderer = SceneRenderer::new(&device);
     let mut bytes = 0usize;
     for t in 0..=meta.len {
-        let img = render_to_image(&device, &queue, &renderer, &episode_frame(&scene, &episode, t), &OrbitCamera::default(), [84, 84])?;
+        let img = render_to_image(
+            &device,
+            &queue,
+            &renderer,
+            &episode_frame(&scene, &episode, t),
+            &OrbitCamera::default(),
+            [84, 84],
+        )?;
         let rgb = image::DynamicImage::ImageRgba8(img).to_rgb8();
         let frame = fpl_core::dataset::frames::Frame { width: rgb.width(), height: rgb.height(), rgb: rgb.into_raw() };
         bytes += frame.to_jpeg(crate::frames::BUNDLE_SIDE, crate::frames::BUNDLE_QUALITY)?.len();
