@@ -30,11 +30,16 @@ pub trait FrameFeed {
     fn frame(&self, episode: &str, camera: usize, t: usize) -> Fetched;
 }
 
-/// A JPEG frame decoded for the view; the error names what it is.
+/// A JPEG frame decoded for the view, at most 4096 pixels on a side (a frame's header is not
+/// trusted with the page's memory); the error names what it is.
 pub fn decode_jpeg(bytes: &[u8]) -> Result<egui::ColorImage, String> {
-    let img = image::load_from_memory_with_format(bytes, image::ImageFormat::Jpeg)
-        .map_err(|e| format!("not a readable JPEG frame: {e}"))?
-        .to_rgb8();
+    let mut reader = image::ImageReader::with_format(std::io::Cursor::new(bytes), image::ImageFormat::Jpeg);
+    let mut limits = image::Limits::default();
+    limits.max_image_width = Some(4096);
+    limits.max_image_height = Some(4096);
+    limits.max_alloc = Some(64 << 20);
+    reader.limits(limits);
+    let img = reader.decode().map_err(|e| format!("not a readable JPEG frame: {e}"))?.to_rgb8();
     Ok(egui::ColorImage::from_rgb([img.width() as usize, img.height() as usize], img.as_raw()))
 }
 

@@ -1,19 +1,134 @@
-//! Hostile datasets against `fpl import` (the real binary, whose reading runs in a child process):
-//! mutated robomimic files (bytes of an h5py-written file) and LeRobot datasets (info.json by its
-//! values, the parquet files and the mp4 by their bytes) are imported or refused with an error,
-//! never a crash, a hang or a half-written project; an imported project's mutated dataset.json is
-//! an error or opens, and its frames read or fail with an error. 2 000 cases per target here (each
-//! case is a process), `scripts/fuzz.sh` runs more.
+//! Hostile datasets against `fpl import`: mutated robomimic files (bytes of an h5py-written file)
+//! and LeRobot datasets (info.json by its values, the parquet files and the mp4 by their bytes)
+//! are imported or refused with an error, never a crash, a hang or a half-written project; an
+//! imported project's mutated dataset.json is an error or opens, and its frames read or fail with
+//! an error. 2 000 cases per target here, `scripts/fuzz.sh` runs 100 000.
+//!
+//! Each case is read and checked by a worker: this test binary started again, which runs
+//! `fpl_core::dataset::check` (the reading and checking of `fpl import`, nothing written) case
+//! after case in one process. Where the worker dies on a case (libhdf5 or FFmpeg crashing on it),
+//! the case goes through the real `fpl import` binary, whose reading runs in a child process: it
+//! must refuse it with an error. Every 50th case goes through the binary too, which must give the
+//! worker's verdict and leave no half-written project.
 #![allow(clippy::unwrap_used, reason = "tests")]
 
 mod common;
 
+use std::io::{BufRead as _, Write as _};
 use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
 
 use fpl_tests::fuzz;
 
 const CI_CASES: usize = 2000;
+/// Set in the worker's environment.
+const WORKER: &str = "FPL_IMPORT_WORKER";
+/// Cases between two that go through the `fpl import` binary as well.
+const THROUGH_THE_BINARY: usize = 50;
+
+/// The worker of the fuzz targets: with [`WORKER`] set (this binary started by [`Worker`]), reads
+/// `FORMAT PATH` lines and answers each `fpl-case ok`, `fpl-case refused` or `fpl-case panic`
+/// after `fpl_core::dataset::check`. Run as a plain test, it checks one good dataset and stops.
+#[test]
+fn import_worker() {
+    if std::env::var_os(WORKER).is_none() {
+        let source = common::dataset_fixtures().join("lerobot_v30");
+        let options = fpl_core::dataset::ImportOptions::default();
+        assert_eq!(fpl_core::dataset::check(fpl_core::dataset::Format::Lerobot, &source, &options).unwrap(), 3);
+        return;
+    }
+    let mut out = std::io::stdout().lock();
+    for line in std::io::stdin().lock().lines() {
+        let line = line.unwrap();
+        let (format, path) = line.split_once(' ').unwrap();
+        let format = if format == "robomimic" {
+            fpl_core::dataset::Format::Robomimic
+        } else {
+            fpl_core::dataset::Format::Lerobot
+        };
+        let options = fpl_core::dataset::ImportOptions::default();
+        let verdict = match std::panic::catch_unwind(|| fpl_core::dataset::check(format, Path::new(path), &options)) {
+            Ok(Ok(_)) => "ok",
+            Ok(Err(_)) => "refused",
+            Err(_) => "panic",
+        };
+        writeln!(out, "fpl-case {verdict}").unwrap();
+        out.flush().unwrap();
+    }
+}
+
+/// This test binary running [`import_worker`] with [`WORKER`] set.
+struct Worker {
+    child: Child,
+    stdin: ChildStdin,
+    stdout: std::io::BufReader<ChildStdout>,
+    cases: usize,
+    /// Cases the worker died on (each refused by `fpl import`).
+    deaths: usize,
+}
+
+impl Worker {
+    fn start() -> Self {
+        let mut child = Command::new(std::env::current_exe().unwrap())
+            .args(["import_worker", "--exact", "--nocapture", "--test-threads", "1"])
+            .env(WORKER, "1")
+            .env("RUST_BACKTRACE", "0")
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        let stdin = child.stdin.take().unwrap();
+        let stdout = std::io::BufReader::new(child.stdout.take().unwrap());
+        Self { child, stdin, stdout, cases: 0, deaths: 0 }
+    }
+
+    /// The worker's verdict on `source` (true: it would import); None when the worker died on it.
+    fn check(&mut self, format: &str, source: &Path) -> Option<bool> {
+        writeln!(self.stdin, "{format} {}", source.display()).ok()?;
+        let mut line = String::new();
+        loop {
+            line.clear();
+            if self.stdout.read_line(&mut line).ok()? == 0 {
+                return None;
+            }
+            // The first answer follows libtest's "test import_worker ... " on its line.
+            if let Some((_, v)) = line.trim().split_once("fpl-case ") {
+                assert_ne!(v, "panic", "reading {} panicked", source.display());
+                return Some(v == "ok");
+            }
+        }
+    }
+
+    /// The case through the worker, and through the binary where the worker died or every
+    /// [`THROUGH_THE_BINARY`]th case (which must agree); true when imported.
+    fn case(&mut self, format: &str, source: &Path, project: &Path) -> bool {
+        self.cases += 1;
+        match self.check(format, source) {
+            Some(v) if !self.cases.is_multiple_of(THROUGH_THE_BINARY) => v,
+            Some(v) => {
+                assert_eq!(import(format, source, project), v, "fpl import and the worker disagree on a case");
+                v
+            }
+            None => {
+                let _ = self.child.kill();
+                let _ = self.child.wait();
+                let (cases, deaths) = (self.cases, self.deaths + 1);
+                *self = Self::start();
+                (self.cases, self.deaths) = (cases, deaths);
+                assert!(!import(format, source, project), "the worker died on a case that fpl import imports");
+                false
+            }
+        }
+    }
+}
+
+impl Drop for Worker {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
 
 /// `fpl import` of `source` into `project`: true when imported; an error must name the file and
 /// leave neither the project nor a staging folder; anything but exit 0 or 1 is a crash (panics).
@@ -72,15 +187,17 @@ fn mutated_robomimic_files_are_imported_or_refused_never_a_crash() {
     let seed = std::fs::read(common::dataset_fixtures().join("robomimic_small.hdf5")).unwrap();
     let dir = tempfile::tempdir().unwrap();
     let (file, project) = (dir.path().join("case.hdf5"), dir.path().join("p"));
+    let worker = std::cell::RefCell::new(Worker::start());
     let run = |bytes: &[u8]| {
         std::fs::write(&file, bytes).unwrap();
-        import("robomimic", &file, &project)
+        worker.borrow_mut().case("robomimic", &file, &project)
     };
     fuzz::run("robomimic", fuzz::cases(CI_CASES), &mut |_, b| run(b), &mut |m, keep| {
         let input = m.bytes(&seed);
         keep("robomimic.hdf5", input.clone());
         run(&input)
     });
+    eprintln!("fuzz robomimic: the worker died on {} cases, each refused by fpl import", worker.borrow().deaths);
 }
 
 /// Every file of a dataset folder, relative to it.
@@ -115,7 +232,9 @@ fn mutated_lerobot_datasets_are_imported_or_refused_never_a_crash() {
     }
     assert_eq!(files.len(), 4, "{files:?}");
     let project = tmp.path().join("p");
-    fuzz::run_on_files("lerobot", fuzz::cases(CI_CASES), &files, &mut || import("lerobot", &root, &project));
+    let mut worker = Worker::start();
+    fuzz::run_on_files("lerobot", fuzz::cases(CI_CASES), &files, &mut || worker.case("lerobot", &root, &project));
+    eprintln!("fuzz lerobot: the worker died on {} cases, each refused by fpl import", worker.deaths);
     assert!(import("lerobot", &root, &project), "the restored dataset imports");
 }
 

@@ -135,14 +135,7 @@ pub fn import_with_progress(
     if project.is_dir() && std::fs::read_dir(project).map_err(|e| Error::io(project, e))?.next().is_some() {
         return Err(Error::bad_file(project, "the folder exists and is not empty; import into a new folder"));
     }
-    let source = std::path::absolute(source).map_err(|e| Error::io(source, e))?;
-    let read = match format {
-        Format::Robomimic => robomimic::read(&source, options, progress)?,
-        Format::Lerobot => lerobot::read(&source, options, progress)?,
-    };
-    if read.episodes.is_empty() {
-        return Err(Error::bad_file(&source, "the dataset holds no episodes"));
-    }
+    let read = read_checked(format, source, options, progress)?;
     let report = ImportReport {
         project: project.to_path_buf(),
         format,
@@ -170,6 +163,31 @@ pub fn import_with_progress(
         return Err(e);
     }
     Ok(report)
+}
+
+/// Reads and checks the dataset at `source` as [`import`] does, and writes nothing: the number
+/// of episodes an import would bring in (the fuzzing of the readers runs many of these in one
+/// process).
+pub fn check(format: Format, source: &Path, options: &ImportOptions) -> Result<usize> {
+    Ok(read_checked(format, source, options, &|_, _| ())?.episodes.len())
+}
+
+/// The dataset read whole and checked, at least one episode in it.
+fn read_checked(
+    format: Format,
+    source: &Path,
+    options: &ImportOptions,
+    progress: &dyn Fn(usize, usize),
+) -> Result<Read> {
+    let source = std::path::absolute(source).map_err(|e| Error::io(source, e))?;
+    let read = match format {
+        Format::Robomimic => robomimic::read(&source, options, progress)?,
+        Format::Lerobot => lerobot::read(&source, options, progress)?,
+    };
+    if read.episodes.is_empty() {
+        return Err(Error::bad_file(&source, "the dataset holds no episodes"));
+    }
+    Ok(read)
 }
 
 /// An imported episode of `len` steps: `len + 1` observations of `obs_dim` values and `len`
