@@ -1,8 +1,9 @@
 //! A dataset import in a child process of this same binary (`fpl import`, and the Data view's
 //! "Import dataset..."): the C libraries that parse the files (libhdf5, FFmpeg) can crash on a
 //! damaged or hostile file (a robomimic file whose global heap is corrupt makes libhdf5 1.10 read
-//! out of bounds: SIGSEGV), and a crash must be an error that names the file, with nothing
-//! written, not the end of the command or of the window.
+//! out of bounds: SIGSEGV; another corruption of that heap makes it loop for ever), and a crash
+//! or a hang must be an error that names the file, with nothing written, not the end (or the
+//! stall) of the command or of the window.
 
 use std::io::{BufRead as _, Read as _};
 use std::path::Path;
@@ -15,6 +16,9 @@ pub const CHILD: &str = "FPL_IMPORT_CHILD";
 
 /// The child's progress lines on stdout: `fpl-import-progress DONE TOTAL`.
 const PROGRESS: &str = "fpl-import-progress ";
+
+/// A child silent this long (no progress line: an episode read takes milliseconds) is stopped.
+pub const STALL: std::time::Duration = std::time::Duration::from_secs(30);
 
 /// The child's side: the import itself, its progress on stdout; returns the summary to print.
 pub fn import_here(format: Format, source: &Path, project: &Path, options: &ImportOptions) -> anyhow::Result<String> {
@@ -67,12 +71,36 @@ pub fn in_child(
             })
             .ok()
     });
-    let mut summary = String::new();
+    // stdout on its own thread too, so that a silent child can be stopped.
+    let (tx, lines) = std::sync::mpsc::channel();
     if let Some(out) = child.stdout.take() {
-        for line in std::io::BufReader::new(out).lines().map_while(Result::ok) {
-            match line.strip_prefix(PROGRESS).and_then(|r| r.split_once(' ')) {
+        std::thread::Builder::new().name("fpl-import-stdout".into()).spawn(move || {
+            for line in std::io::BufReader::new(out).lines().map_while(Result::ok) {
+                if tx.send(line).is_err() {
+                    break;
+                }
+            }
+        })?;
+    }
+    let mut summary = String::new();
+    loop {
+        match lines.recv_timeout(STALL) {
+            Ok(line) => match line.strip_prefix(PROGRESS).and_then(|r| r.split_once(' ')) {
                 Some((d, t)) => progress(d.parse().unwrap_or(0), t.parse().unwrap_or(0)),
                 None => summary += &format!("{line}\n"),
+            },
+            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => break,
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {
+                let _ = child.kill();
+                let _ = child.wait();
+                remove_staging(project, pid);
+                anyhow::bail!(
+                    "{}: reading it made no progress for {} s (the file library hung on it): the file is damaged \
+                     or not a {} dataset; nothing was imported",
+                    source.display(),
+                    STALL.as_secs(),
+                    format.name()
+                );
             }
         }
     }

@@ -20,6 +20,8 @@ pub struct EpisodeView {
     /// The frame on screen: (episode, camera, step) and its pixels, for the web page's test.
     pub shown: Option<((String, usize, usize), egui::ColorImage)>,
     error: Option<String>,
+    /// A frame was asked for (from the server) and none of this episode is on screen yet.
+    waiting: bool,
 }
 
 impl EpisodeView {
@@ -33,6 +35,7 @@ impl EpisodeView {
         t: usize,
     ) -> Option<egui::TextureHandle> {
         let key = (episode.meta.id.clone(), self.camera, t);
+        self.waiting = false;
         if let Some((k, tex)) = &self.texture
             && *k == key
         {
@@ -41,8 +44,14 @@ impl EpisodeView {
         let image = match &ws.frames {
             Some(feed) => match feed.frame(&episode.meta.id, self.camera, t) {
                 crate::frames::Fetched::Ready(img) => Ok(img),
-                // Keep the previous frame on screen until this one comes.
-                crate::frames::Fetched::Waiting => return self.texture.as_ref().map(|(_, tex)| tex.clone()),
+                // The episode's previous frame stays on screen until this one comes (another
+                // episode's never does: a new pair shows "loading" first).
+                crate::frames::Fetched::Waiting => {
+                    let same = |k: &(String, usize, usize)| k.0 == key.0 && k.1 == key.1;
+                    let previous = self.texture.as_ref().filter(|(k, _)| same(k)).map(|(_, tex)| tex.clone());
+                    self.waiting = previous.is_none();
+                    return previous;
+                }
                 crate::frames::Fetched::Failed(e) => Err(e),
             },
             None => self.decode(episode, t),
@@ -161,6 +170,12 @@ fn camera_ui(
         let (rect, _) = ui.allocate_exact_size(size, egui::Sense::hover());
         let shown = egui::Rect::from_center_size(rect.center(), egui::vec2(w, h) * scale);
         egui::Image::new((tex.id(), shown.size())).paint_at(ui, shown);
+    } else if view.waiting {
+        // The frame's place kept, so that the timeline below does not jump when it comes.
+        let (rect, _) = ui.allocate_exact_size(size, egui::Sense::hover());
+        let font = egui::TextStyle::Body.resolve(ui.style());
+        let color = ui.visuals().weak_text_color();
+        ui.painter().text(rect.center(), egui::Align2::CENTER_CENTER, "loading the frame...", font, color);
     } else {
         let msg = view.error.clone().unwrap_or_else(|| "no frame".into());
         ui.colored_label(ui.visuals().error_fg_color, msg);

@@ -16,7 +16,9 @@ mod common;
 
 use std::io::{BufRead as _, Write as _};
 use std::path::{Path, PathBuf};
-use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
+use std::process::{Child, ChildStdin, Command, Stdio};
+use std::sync::mpsc::Receiver;
+use std::time::Duration;
 
 use fpl_tests::fuzz;
 
@@ -57,13 +59,20 @@ fn import_worker() {
     }
 }
 
+/// How long the worker may take over a case before it counts as dead on it (its cases take
+/// milliseconds; one slowed by a busy machine only costs a trip through the binary).
+const WORKER_LIMIT: Duration = Duration::from_secs(1);
+/// How long a case may take: a hanging read is refused by `fpl import` after its stall limit.
+const CASE_LIMIT: Duration = Duration::from_secs(fpl_app::import_child::STALL.as_secs() + 15);
+
 /// This test binary running [`import_worker`] with [`WORKER`] set.
 struct Worker {
     child: Child,
     stdin: ChildStdin,
-    stdout: std::io::BufReader<ChildStdout>,
+    /// The worker's stdout lines, read on their own thread.
+    lines: Receiver<String>,
     cases: usize,
-    /// Cases the worker died on (each refused by `fpl import`).
+    /// Cases the worker died on or hung on (each refused by `fpl import`).
     deaths: usize,
 }
 
@@ -80,18 +89,26 @@ impl Worker {
             .unwrap();
         let stdin = child.stdin.take().unwrap();
         let stdout = std::io::BufReader::new(child.stdout.take().unwrap());
-        Self { child, stdin, stdout, cases: 0, deaths: 0 }
+        let (tx, lines) = std::sync::mpsc::channel();
+        std::thread::Builder::new()
+            .name("fuzz-import-worker".into())
+            .spawn(move || {
+                for line in stdout.lines().map_while(Result::ok) {
+                    if tx.send(line).is_err() {
+                        break;
+                    }
+                }
+            })
+            .unwrap();
+        Self { child, stdin, lines, cases: 0, deaths: 0 }
     }
 
-    /// The worker's verdict on `source` (true: it would import); None when the worker died on it.
+    /// The worker's verdict on `source` (true: it would import); None when the worker died on it
+    /// or did not answer within [`WORKER_LIMIT`].
     fn check(&mut self, format: &str, source: &Path) -> Option<bool> {
         writeln!(self.stdin, "{format} {}", source.display()).ok()?;
-        let mut line = String::new();
         loop {
-            line.clear();
-            if self.stdout.read_line(&mut line).ok()? == 0 {
-                return None;
-            }
+            let line = self.lines.recv_timeout(WORKER_LIMIT).ok()?;
             // The first answer follows libtest's "test import_worker ... " on its line.
             if let Some((_, v)) = line.trim().split_once("fpl-case ") {
                 assert_ne!(v, "panic", "reading {} panicked", source.display());
@@ -161,6 +178,29 @@ fn import(format: &str, source: &Path, project: &Path) -> bool {
     }
 }
 
+/// The file libhdf5 1.10 loops on for ever (in `H5HG_read`, reading the `env_args` string of
+/// another corrupt global heap; found by the 100 000-case run of the robomimic target): `fpl
+/// import` stops its reader after its stall limit and refuses the file, nothing written.
+#[test]
+fn a_file_that_hangs_libhdf5_is_refused_after_the_stall_limit_and_nothing_is_written() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/fixtures/hostile/robomimic_heap_loop.hdf5");
+    let project = dir.path().join("p");
+    let t = std::time::Instant::now();
+    let out = Command::new(env!("CARGO_BIN_EXE_fpl"))
+        .args(["import", "--from", "robomimic"])
+        .arg(&file)
+        .arg("--project")
+        .arg(&project)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("robomimic_heap_loop.hdf5") && err.contains("made no progress"), "{err}");
+    assert!(t.elapsed() < CASE_LIMIT, "took {:?}", t.elapsed());
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0, "nothing is left beside the project");
+}
+
 /// The file libhdf5 1.10 crashes on (SIGSEGV in H5HG_read, reading the `env_args` string of a
 /// corrupt global heap; found by mutating robomimic_small.hdf5): an error naming it, nothing
 /// written (`fpl import` died with signal 11).
@@ -192,7 +232,7 @@ fn mutated_robomimic_files_are_imported_or_refused_never_a_crash() {
         std::fs::write(&file, bytes).unwrap();
         worker.borrow_mut().case("robomimic", &file, &project)
     };
-    fuzz::run("robomimic", fuzz::cases(CI_CASES), &mut |_, b| run(b), &mut |m, keep| {
+    fuzz::run_within("robomimic", fuzz::cases(CI_CASES), CASE_LIMIT, &mut |_, b| run(b), &mut |m, keep| {
         let input = m.bytes(&seed);
         keep("robomimic.hdf5", input.clone());
         run(&input)
@@ -233,7 +273,9 @@ fn mutated_lerobot_datasets_are_imported_or_refused_never_a_crash() {
     assert_eq!(files.len(), 4, "{files:?}");
     let project = tmp.path().join("p");
     let mut worker = Worker::start();
-    fuzz::run_on_files("lerobot", fuzz::cases(CI_CASES), &files, &mut || worker.case("lerobot", &root, &project));
+    fuzz::run_on_files_within("lerobot", fuzz::cases(CI_CASES), CASE_LIMIT, &files, &mut || {
+        worker.case("lerobot", &root, &project)
+    });
     eprintln!("fuzz lerobot: the worker died on {} cases, each refused by fpl import", worker.deaths);
     assert!(import("lerobot", &root, &project), "the restored dataset imports");
 }

@@ -29,6 +29,7 @@ mod watchdog {
         failures: PathBuf,
         case: usize,
         since: Option<Instant>,
+        limit: Duration,
         label: String,
         input: Vec<u8>,
     }
@@ -44,7 +45,7 @@ mod watchdog {
                     let all: Vec<Arc<Mutex<Running>>> = slots().lock().map(|s| s.clone()).unwrap_or_default();
                     for slot in all {
                         let Ok(r) = slot.lock() else { continue };
-                        if r.since.is_some_and(|t| t.elapsed() > super::SLOW) {
+                        if r.since.is_some_and(|t| t.elapsed() > r.limit) {
                             let _ = std::fs::create_dir_all(&r.failures);
                             let file = r.failures.join(format!("{}.case-{}", r.label, r.case));
                             let _ = std::fs::write(&file, &r.input);
@@ -52,7 +53,7 @@ mod watchdog {
                                 "fuzz {}: case {} still running after {:?} (a hang); its input is in {}",
                                 r.name,
                                 r.case,
-                                super::SLOW,
+                                r.limit,
                                 file.display()
                             );
                             std::process::exit(101);
@@ -67,10 +68,11 @@ mod watchdog {
     /// The watch of one fuzz run.
     pub struct Watch(Arc<Mutex<Running>>);
 
-    pub fn watch(name: &str, failures: &Path) -> Watch {
+    pub fn watch(name: &str, failures: &Path, limit: Duration) -> Watch {
         let slot = Arc::new(Mutex::new(Running {
             name: name.to_owned(),
             failures: failures.to_path_buf(),
+            limit,
             ..Running::default()
         }));
         if let Ok(mut s) = slots().lock() {
@@ -356,6 +358,18 @@ enum Seed {
 /// runs `check` (true: accepted), and restores the file. Corpus inputs are labelled with the file
 /// name they replace.
 pub fn run_on_files(name: &str, n: usize, files: &[PathBuf], check: &mut dyn FnMut() -> bool) -> Report {
+    run_on_files_within(name, n, SLOW, files, check)
+}
+
+/// [`run_on_files`] where a case may take up to `limit` (a target whose refusal of a hanging
+/// input is itself a timeout).
+pub fn run_on_files_within(
+    name: &str,
+    n: usize,
+    limit: Duration,
+    files: &[PathBuf],
+    check: &mut dyn FnMut() -> bool,
+) -> Report {
     let seeds: Vec<(Vec<u8>, Seed)> = files
         .iter()
         .map(|f| {
@@ -375,9 +389,10 @@ pub fn run_on_files(name: &str, n: usize, files: &[PathBuf], check: &mut dyn FnM
     let write =
         |k: usize, b: &[u8]| std::fs::write(&files[k], b).unwrap_or_else(|e| panic!("{}: {e}", files[k].display()));
     let check = std::cell::RefCell::new(check);
-    run(
+    run_within(
         name,
         n,
+        limit,
         &mut |corpus_label, b| {
             let k = (0..files.len())
                 .find(|&k| label(k) == corpus_label)
@@ -457,6 +472,17 @@ pub fn run(
     replay: &mut dyn FnMut(&str, &[u8]) -> bool,
     target: &mut dyn FnMut(&mut Mutator, &mut Keep<'_>) -> bool,
 ) -> Report {
+    run_within(name, n, SLOW, replay, target)
+}
+
+/// [`run`] where a case may take up to `limit`.
+pub fn run_within(
+    name: &str,
+    n: usize,
+    limit: Duration,
+    replay: &mut dyn FnMut(&str, &[u8]) -> bool,
+    target: &mut dyn FnMut(&mut Mutator, &mut Keep<'_>) -> bool,
+) -> Report {
     let mut report = Report { target: name.to_owned(), ..Default::default() };
     let corpus = repo_dir().join("tests").join("fuzz-corpus").join(name);
     let mut files: Vec<PathBuf> =
@@ -469,11 +495,11 @@ pub fn run(
         let t = Instant::now();
         let outcome = catch_unwind(AssertUnwindSafe(|| replay(&label, &bytes)));
         assert!(outcome.is_ok(), "{name}: corpus input {} panics", f.display());
-        assert!(t.elapsed() < SLOW, "{name}: corpus input {} took {:?}", f.display(), t.elapsed());
+        assert!(t.elapsed() < limit, "{name}: corpus input {} took {:?}", f.display(), t.elapsed());
         report.corpus += 1;
     }
     let failures = repo_dir().join("target").join("fuzz-failures").join(name);
-    let watch = watchdog::watch(name, &failures);
+    let watch = watchdog::watch(name, &failures, limit);
     for case in 0..n {
         let mut m = Mutator::new(name, case as u64);
         let mut last: (String, Vec<u8>) = (String::new(), Vec::new());
@@ -489,7 +515,7 @@ pub fn run(
         let took = t.elapsed();
         let failed = match &outcome {
             Err(_) => Some("panicked".to_owned()),
-            Ok(_) if took >= SLOW => Some(format!("took {took:?}")),
+            Ok(_) if took >= limit => Some(format!("took {took:?}")),
             Ok(_) => None,
         };
         if let Some(why) = failed {

@@ -6,10 +6,11 @@
 // labels name episodes whose dataset episode indices are the fixture's.
 // Screenshots: FPL_SCREENSHOTS/web_serve_frames_<name>.png. Any missing piece is a failure.
 
-import { spawn, execFileSync } from 'node:child_process';
+import { execFileSync } from 'node:child_process';
 import fs from 'node:fs';
 import os from 'node:os';
 import path from 'node:path';
+import { addAnnotators, launchBrowser, startServe } from './serve_common.mjs';
 
 const CHROMIUM = process.env.FPL_CHROMIUM || '/usr/bin/chromium';
 const dist = process.env.FPL_WEB_DIST;
@@ -43,11 +44,7 @@ execFileSync(fplBin, ['import', dataset, '--project', project], { encoding: 'utf
 const index = JSON.parse(fs.readFileSync(path.join(project, 'episodes', 'index.json'), 'utf8'));
 const byId = Object.fromEntries(index.map((m) => [m.id, m]));
 const datasetIndices = JSON.parse(fs.readFileSync(path.join(fixtures, 'expected.json'), 'utf8')).lerobot_v30.map((e) => e.index);
-const tokens = {};
-for (const name of ['ann', 'bob']) {
-  const out = execFileSync(fplBin, ['serve', 'add-annotator', name, '--project', project], { encoding: 'utf8' });
-  tokens[name] = /^token (\w+)$/m.exec(out)[1];
-}
+const tokens = addAnnotators(fplBin, project, ['ann', 'bob']);
 
 /** Frame `t` of episode `id`'s camera as the ffmpeg CLI decodes it from the dataset's video (RGB bytes). */
 function ffmpegFrame(id, t) {
@@ -58,34 +55,13 @@ function ffmpegFrame(id, t) {
     '-frames:v', '1', '-f', 'rawvideo', '-pix_fmt', 'rgb24', '-'], { maxBuffer: 1 << 24 });
 }
 
-const server = spawn(fplBin, ['serve', '--project', project, '--bind', '127.0.0.1:0', '--web', dist], {
-  stdio: ['ignore', 'pipe', 'inherit'],
-});
-process.on('exit', () => server.kill());
-const port = await new Promise((resolve, reject) => {
-  const timer = setTimeout(() => reject(new Error('fpl serve did not start in 20 s')), 20000);
-  server.stdout.on('data', (d) => {
-    const m = /listening on http:\/\/127\.0\.0\.1:(\d+)/.exec(String(d));
-    if (m) { clearTimeout(timer); resolve(Number(m[1])); }
-  });
-  server.on('exit', (code) => reject(new Error(`fpl serve exited (${code})`)));
-}).catch((e) => fail(e.message));
+const { server, port } = await startServe(fplBin, project, dist, fail);
 
 const browsers = [];
 let exitCode = 0;
 try {
   const label = async (name) => {
-    const browser = await chromium.launch({
-      executablePath: CHROMIUM,
-      headless: true,
-      args: [
-        '--headless', '--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run',
-        '--disable-background-networking', '--disable-component-update', '--disable-sync',
-        '--disable-background-timer-throttling', '--disable-renderer-backgrounding',
-        '--disable-backgrounding-occluded-windows',
-        '--use-angle=swiftshader', '--enable-unsafe-swiftshader',
-      ],
-    });
+    const browser = await launchBrowser(chromium, CHROMIUM);
     browsers.push(browser);
     const page = await (await browser.newContext({ viewport: { width: 1280, height: 800 } })).newPage();
     const lines = [];

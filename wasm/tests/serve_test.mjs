@@ -5,10 +5,11 @@
 // an undo in one page retracts only that person's last pair.
 // Screenshots: FPL_SCREENSHOTS/web_serve_<name>.png. Any missing piece is a failure, never a skip.
 
-import { spawn, execFileSync } from 'node:child_process';
+import { execFileSync } from 'node:child_process';
 import fs from 'node:fs';
 import os from 'node:os';
 import path from 'node:path';
+import { addAnnotators, launchBrowser, startServe } from './serve_common.mjs';
 
 const CHROMIUM = process.env.FPL_CHROMIUM || '/usr/bin/chromium';
 const dist = process.env.FPL_WEB_DIST;
@@ -36,25 +37,8 @@ try {
 const work = fs.mkdtempSync(path.join(os.tmpdir(), 'fpl-serve-'));
 const project = path.join(work, 'project');
 execFileSync(fplBin, ['demos', '--task', 'bimodal-square', '--n', '8', '--seed', '3', '--project', project], { encoding: 'utf8' });
-const tokens = {};
-for (const name of ['ann', 'bob']) {
-  const out = execFileSync(fplBin, ['serve', 'add-annotator', name, '--project', project], { encoding: 'utf8' });
-  tokens[name] = /^token (\w+)$/m.exec(out)[1];
-}
-
-const server = spawn(fplBin, ['serve', '--project', project, '--bind', '127.0.0.1:0', '--web', dist], {
-  stdio: ['ignore', 'pipe', 'inherit'],
-});
-// fail() exits at once: the server goes with this process whatever the exit path.
-process.on('exit', () => server.kill());
-const port = await new Promise((resolve, reject) => {
-  const timer = setTimeout(() => reject(new Error('fpl serve did not start in 20 s')), 20000);
-  server.stdout.on('data', (d) => {
-    const m = /listening on http:\/\/127\.0\.0\.1:(\d+)/.exec(String(d));
-    if (m) { clearTimeout(timer); resolve(Number(m[1])); }
-  });
-  server.on('exit', (code) => reject(new Error(`fpl serve exited (${code})`)));
-}).catch((e) => fail(e.message));
+const tokens = addAnnotators(fplBin, project, ['ann', 'bob']);
+const { server, port } = await startServe(fplBin, project, dist, fail);
 
 /** The store's active pairs (pairs minus retracted ones). */
 function activePairs() {
@@ -65,19 +49,7 @@ function activePairs() {
   return entries.filter((e) => e.type === 'pair' && !retracted.has(e.id));
 }
 
-// One browser process per annotator, as two people at two machines: each page stays in the
-// foreground (pages of one browser can be throttled while another has the focus).
-const launch = () => chromium.launch({
-  executablePath: CHROMIUM,
-  headless: true,
-  args: [
-    '--headless', '--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run',
-    '--disable-background-networking', '--disable-component-update', '--disable-sync',
-    '--disable-background-timer-throttling', '--disable-renderer-backgrounding',
-    '--disable-backgrounding-occluded-windows',
-    '--use-angle=swiftshader', '--enable-unsafe-swiftshader',
-  ],
-});
+const launch = () => launchBrowser(chromium, CHROMIUM);
 const browsers = [];
 let exitCode = 0;
 try {

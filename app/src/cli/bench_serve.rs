@@ -15,15 +15,7 @@ pub fn serve(episodes: usize, clients: usize, seconds: f64) -> anyhow::Result<St
     let dir = std::env::temp_dir().join(format!("fpl-bench-serve-{}", std::process::id()));
     let root = dir.join("project");
     super::demos::run(TaskKind::BimodalSquare, episodes, 0, &root, true)?;
-    let file = crate::serve::annotators_path(&root);
-    let tokens: Vec<String> = (0..clients)
-        .map(|c| crate::serve::annotators::add(&file, &format!("client{c}")))
-        .collect::<anyhow::Result<_>>()?;
-    let mut child = Command::new(std::env::current_exe()?)
-        .args(["serve", "--project", &root.to_string_lossy(), "--bind", "127.0.0.1:0"])
-        .stdout(Stdio::piped())
-        .spawn()?;
-    let port = client::port_of(&mut child)?;
+    let (mut child, port, tokens) = start(&root, clients)?;
     let rss_idle = peak_kib(child.id(), "VmRSS");
     let deadline = Instant::now() + Duration::from_secs_f64(seconds);
     let t0 = Instant::now();
@@ -122,6 +114,21 @@ pub fn faults(clients: usize, seconds: f64, idle: usize, kills: usize) -> anyhow
         r.duplicated,
         r.idle_held,
     ))
+}
+
+/// `clients` annotators added to the project at `root` and `fpl serve` started on it (this
+/// binary, a free port on 127.0.0.1): the server, its port and the tokens.
+pub(super) fn start(root: &std::path::Path, clients: usize) -> anyhow::Result<(std::process::Child, u16, Vec<String>)> {
+    let file = crate::serve::annotators_path(root);
+    let tokens: Vec<String> = (0..clients)
+        .map(|c| crate::serve::annotators::add(&file, &format!("client{c}")))
+        .collect::<anyhow::Result<_>>()?;
+    let mut child = Command::new(std::env::current_exe()?)
+        .args(["serve", "--project", &root.to_string_lossy(), "--bind", "127.0.0.1:0"])
+        .stdout(Stdio::piped())
+        .spawn()?;
+    let port = client::port_of(&mut child)?;
+    Ok((child, port, tokens))
 }
 
 /// A memory field of the server's /proc status, in KiB.

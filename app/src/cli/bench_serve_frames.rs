@@ -7,7 +7,6 @@
 //! the size of the static bundle of every episode (`fpl export-web --frames`).
 
 use std::path::Path;
-use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use fpl_core::data::Project;
@@ -50,15 +49,7 @@ pub fn frames(dataset: &Path, clients: usize, seconds: f64) -> anyhow::Result<St
     let rendered = rendered_frame_bytes(&dir.join("rendered"))?;
     let frames_total: usize = project.episodes().iter().map(|m| m.len).sum();
 
-    let file = crate::serve::annotators_path(&root);
-    let tokens: Vec<String> = (0..clients)
-        .map(|c| crate::serve::annotators::add(&file, &format!("annotator{c}")))
-        .collect::<anyhow::Result<_>>()?;
-    let mut child = Command::new(std::env::current_exe()?)
-        .args(["serve", "--project", &root.to_string_lossy(), "--bind", "127.0.0.1:0"])
-        .stdout(Stdio::piped())
-        .spawn()?;
-    let port = client::port_of(&mut child)?;
+    let (mut child, port, tokens) = super::bench_serve::start(&root, clients)?;
     let lens: std::collections::HashMap<String, usize> =
         project.episodes().iter().map(|m| (m.id.clone(), m.len)).collect();
     let lens = &lens;
