@@ -106,15 +106,20 @@ try {
     await waitFor('the typed axis', (st) => st.rows.length > 0 && st.rows[0][0] === 'smooth motion', 10000);
     await page.keyboard.press(name === 'ann' ? '1' : '3');
     await waitFor('the verdict', (st) => st.rows[0][1] !== null, 10000);
-    const bundle = s.bundle;
     await page.keyboard.press('Enter');
-    await waitFor('the server took the label', (st) => st.bundle !== bundle || !st.pair, 30000);
     return [a, b];
   };
   const [annPair, bobPair] = await Promise.all([label('ann'), label('bob')]);
   if ([...annPair].sort().join() === [...bobPair].sort().join()) fail(`both were handed ${annPair.join(' / ')}`);
-  const lines = fs.readFileSync(path.join(project, 'preferences.jsonl'), 'utf8').split('\n').filter((l) => l.trim());
-  const pairs = lines.map((l) => JSON.parse(l)).filter((e) => e.type === 'pair');
+  // The page sends a submitted pair on its next poll (every 200 ms): wait for both in the store.
+  const storedPairs = () => {
+    const file = path.join(project, 'preferences.jsonl');
+    const lines = fs.existsSync(file) ? fs.readFileSync(file, 'utf8').split('\n').filter((l) => l.trim()) : [];
+    return lines.map((l) => JSON.parse(l)).filter((e) => e.type === 'pair');
+  };
+  const start = Date.now();
+  while (storedPairs().length < 2 && Date.now() - start < 30000) await new Promise((r) => setTimeout(r, 100));
+  const pairs = storedPairs();
   if (pairs.length !== 2) fail(`the store holds ${pairs.length} pairs, expected 2`);
   for (const p of pairs) {
     const want = p.annotator === 'ann' ? annPair : bobPair;

@@ -31,12 +31,14 @@ pub struct Status {
     pub restored: usize,
     /// Axes with reward curves in the Inspect view.
     pub curve_axes: usize,
-    /// The camera frame on screen for episode A and B: (episode, camera, step, width, height);
-    /// its pixels: `shown_frame(side)`.
-    pub shown: [Option<(String, usize, usize, usize, usize)>; 2],
+    /// The camera frame on screen for episode A and B; its pixels: `shown_frame(side)`.
+    pub shown: [Option<Shown>; 2],
     pub error: Option<String>,
     pub note: Option<String>,
 }
+
+/// A camera frame on screen: (episode, camera, step, width, height).
+pub type Shown = (String, usize, usize, usize, usize);
 
 #[derive(Default)]
 struct Shared {
