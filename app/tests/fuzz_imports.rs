@@ -39,8 +39,28 @@ fn import_worker() {
         assert_eq!(fpl_core::dataset::check(fpl_core::dataset::Format::Lerobot, &source, &options).unwrap(), 3);
         return;
     }
+    // A case that runs 10 s (a library loop) ends the worker: were its parent gone (the fuzz
+    // watchdog ends the test process at once), it would spin for ever. Abort, not exit: exit
+    // would run libhdf5's exit handler, which waits for the lock the looping read holds.
+    let started = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
+    let now_ms =
+        || std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_millis() as u64);
+    let watched = std::sync::Arc::clone(&started);
+    std::thread::Builder::new()
+        .name("fuzz-worker-watchdog".into())
+        .spawn(move || {
+            loop {
+                std::thread::sleep(Duration::from_millis(100));
+                let t = watched.load(std::sync::atomic::Ordering::Relaxed);
+                if t != 0 && now_ms().saturating_sub(t) > 10_000 {
+                    std::process::abort();
+                }
+            }
+        })
+        .unwrap();
     let mut out = std::io::stdout().lock();
     for line in std::io::stdin().lock().lines() {
+        started.store(now_ms(), std::sync::atomic::Ordering::Relaxed);
         let line = line.unwrap();
         let (format, path) = line.split_once(' ').unwrap();
         let format = if format == "robomimic" {
@@ -54,6 +74,7 @@ fn import_worker() {
             Ok(Err(_)) => "refused",
             Err(_) => "panic",
         };
+        started.store(0, std::sync::atomic::Ordering::Relaxed);
         writeln!(out, "fpl-case {verdict}").unwrap();
         out.flush().unwrap();
     }

@@ -223,20 +223,25 @@ impl InspectView {
         ui.label(egui::RichText::new(title).strong());
         let cursor = self.timeline.step() as f64;
         let fg = ui.visuals().strong_text_color();
+        // The y range from the curves alone, the labels placed inside it: placed from the last
+        // frame's bounds, they widened the bounds a little every frame, so the picture depended
+        // on how many frames had been drawn.
+        let (bottom, top) = y_range(&curves);
         let out = crate::views::still_plot(id, height, len)
             .legend(Legend::default().position(egui_plot::Corner::LeftTop))
             .link_axis(egui::Id::unique("fpl_inspect_x"), [true, false])
             .y_axis_min_width(36.0)
+            .include_y(bottom)
+            .include_y(top)
             .show(ui, |p| {
-                let b = p.plot_bounds();
-                let (top, dy) = (b.max()[1], (b.max()[1] - b.min()[1]) * 0.1);
+                let dy = (top - bottom) * 0.1;
                 for mk in marks {
                     let color = mk.color.gamma_multiply(0.3);
                     for s in if mk.last > mk.first { vec![mk.first, mk.last] } else { vec![mk.first] } {
                         p.vline(VLine::new("", s as f64).color(color).width(6.0));
                     }
                     let text = egui::RichText::new("mark").size(10.0).color(mk.color);
-                    let at = PlotPoint::new(mk.first as f64, b.min()[1] + dy * 0.2);
+                    let at = PlotPoint::new(mk.first as f64, bottom + dy * 0.2);
                     p.text(Text::new("", at, text).anchor(egui::Align2::LEFT_BOTTOM));
                 }
                 for mk in markers {
@@ -268,6 +273,18 @@ impl InspectView {
         }
         None
     }
+}
+
+/// The y range a plot of `curves` shows: their values, and room above them for the event
+/// labels (a range of -1 to 1 when there are none).
+fn y_range(curves: &[Curve]) -> (f64, f64) {
+    let ys = curves.iter().flat_map(|c| c.points.iter().map(|p| p[1])).filter(|y| y.is_finite());
+    let (lo, hi) = ys.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), y| (lo.min(y), hi.max(y)));
+    if lo > hi {
+        return (-1.0, 1.0);
+    }
+    let span = (hi - lo).max(1e-3);
+    (lo - 0.05 * span, hi + 0.35 * span)
 }
 
 #[cfg(test)]
