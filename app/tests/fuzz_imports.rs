@@ -124,16 +124,20 @@ impl Worker {
         Self { child, stdin, lines, cases: 0, deaths: 0 }
     }
 
-    /// The worker's verdict on `source` (true: it would import); None when the worker died on it
-    /// or did not answer within [`WORKER_LIMIT`].
-    fn check(&mut self, format: &str, source: &Path) -> Option<bool> {
-        writeln!(self.stdin, "{format} {}", source.display()).ok()?;
+    /// The worker's verdict on `source` (true: it would import); Err(true) when the worker died
+    /// on it, Err(false) when it did not answer within [`WORKER_LIMIT`].
+    fn check(&mut self, format: &str, source: &Path) -> Result<bool, bool> {
+        writeln!(self.stdin, "{format} {}", source.display()).map_err(|_| true)?;
         loop {
-            let line = self.lines.recv_timeout(WORKER_LIMIT).ok()?;
+            let line = match self.lines.recv_timeout(WORKER_LIMIT) {
+                Ok(line) => line,
+                Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => return Err(true),
+                Err(std::sync::mpsc::RecvTimeoutError::Timeout) => return Err(false),
+            };
             // The first answer follows libtest's "test import_worker ... " on its line.
             if let Some((_, v)) = line.trim().split_once("fpl-case ") {
                 assert_ne!(v, "panic", "reading {} panicked", source.display());
-                return Some(v == "ok");
+                return Ok(v == "ok");
             }
         }
     }
@@ -143,19 +147,21 @@ impl Worker {
     fn case(&mut self, format: &str, source: &Path, project: &Path) -> bool {
         self.cases += 1;
         match self.check(format, source) {
-            Some(v) if !self.cases.is_multiple_of(THROUGH_THE_BINARY) => v,
-            Some(v) => {
+            Ok(v) if !self.cases.is_multiple_of(THROUGH_THE_BINARY) => v,
+            Ok(v) => {
                 assert_eq!(import(format, source, project), v, "fpl import and the worker disagree on a case");
                 v
             }
-            None => {
+            Err(died) => {
                 let _ = self.child.kill();
                 let _ = self.child.wait();
-                let (cases, deaths) = (self.cases, self.deaths + 1);
+                let (cases, deaths) = (self.cases, self.deaths + usize::from(died));
                 *self = Self::start();
                 (self.cases, self.deaths) = (cases, deaths);
-                assert!(!import(format, source, project), "the worker died on a case that fpl import imports");
-                false
+                // A slow case is the binary's to judge; one the worker died on it must refuse.
+                let imported = import(format, source, project);
+                assert!(!(died && imported), "the worker died on a case that fpl import imports");
+                imported
             }
         }
     }
@@ -199,13 +205,11 @@ fn import(format: &str, source: &Path, project: &Path) -> bool {
     }
 }
 
-/// The file libhdf5 1.10 loops on for ever (in `H5HG_read`, reading the `env_args` string of
-/// another corrupt global heap; found by the 100 000-case run of the robomimic target): `fpl
-/// import` stops its reader after its stall limit and refuses the file, nothing written.
-#[test]
-fn a_file_that_hangs_libhdf5_is_refused_after_the_stall_limit_and_nothing_is_written() {
+/// `fpl import` of the hostile fixture `name` (tests/fixtures/hostile/): it must exit 1 with an
+/// error naming the file and containing `says`, and leave nothing beside the project.
+fn refused_hostile(name: &str, says: &str) {
     let dir = tempfile::tempdir().unwrap();
-    let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/fixtures/hostile/robomimic_heap_loop.hdf5");
+    let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/fixtures/hostile").join(name);
     let project = dir.path().join("p");
     let t = std::time::Instant::now();
     let out = Command::new(env!("CARGO_BIN_EXE_fpl"))
@@ -217,9 +221,17 @@ fn a_file_that_hangs_libhdf5_is_refused_after_the_stall_limit_and_nothing_is_wri
         .unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{err}");
-    assert!(err.contains("robomimic_heap_loop.hdf5") && err.contains("made no progress"), "{err}");
+    assert!(err.contains(name) && err.contains(says), "{err}");
     assert!(t.elapsed() < CASE_LIMIT, "took {:?}", t.elapsed());
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0, "nothing is left beside the project");
+}
+
+/// The file libhdf5 1.10 loops on for ever (in `H5HG_read`, reading the `env_args` string of
+/// another corrupt global heap; found by the 100 000-case run of the robomimic target): `fpl
+/// import` stops its reader after its stall limit and refuses the file, nothing written.
+#[test]
+fn a_file_that_hangs_libhdf5_is_refused_after_the_stall_limit_and_nothing_is_written() {
+    refused_hostile("robomimic_heap_loop.hdf5", "made no progress");
 }
 
 /// The file libhdf5 1.10 crashes on (SIGSEGV in H5HG_read, reading the `env_args` string of a
@@ -227,20 +239,7 @@ fn a_file_that_hangs_libhdf5_is_refused_after_the_stall_limit_and_nothing_is_wri
 /// written (`fpl import` died with signal 11).
 #[test]
 fn a_file_that_crashes_libhdf5_is_an_error_and_nothing_is_written() {
-    let dir = tempfile::tempdir().unwrap();
-    let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/fixtures/hostile/robomimic_heap_segfault.hdf5");
-    let project = dir.path().join("p");
-    let out = Command::new(env!("CARGO_BIN_EXE_fpl"))
-        .args(["import", "--from", "robomimic"])
-        .arg(&file)
-        .arg("--project")
-        .arg(&project)
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(1), "{err}");
-    assert!(err.contains("robomimic_heap_segfault.hdf5") && err.contains("nothing was imported"), "{err}");
-    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0, "nothing is left beside the project");
+    refused_hostile("robomimic_heap_segfault.hdf5", "nothing was imported");
 }
 
 #[test]

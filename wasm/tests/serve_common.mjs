@@ -4,6 +4,31 @@
 
 import { spawn, execFileSync } from 'node:child_process';
 
+/** The test's `fail` (says why, exits 1) and `ok`, prefixed with its name. */
+export function reporter(prefix) {
+  return {
+    fail(msg) {
+      console.error(`${prefix}: FAILED: ${msg}`);
+      process.exit(1);
+    },
+    ok(msg) {
+      console.log(`${prefix}: ok: ${msg}`);
+    },
+  };
+}
+
+/** Fails unless every variable of `vars` (name -> value) is set; then playwright-core's chromium. */
+export async function setUp(vars, fail) {
+  for (const [name, v] of Object.entries(vars)) {
+    if (!v) fail(`${name} is not set (run this through scripts/test_web.sh)`);
+  }
+  try {
+    return (await import('playwright-core')).chromium;
+  } catch (e) {
+    return fail(`playwright-core is not installed (scripts/setup.sh runs npm ci): ${e.message}`);
+  }
+}
+
 /** Adds annotators `names` to `project`; their tokens by name. */
 export function addAnnotators(fplBin, project, names) {
   const tokens = {};

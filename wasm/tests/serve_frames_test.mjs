@@ -10,7 +10,7 @@ import { execFileSync } from 'node:child_process';
 import fs from 'node:fs';
 import os from 'node:os';
 import path from 'node:path';
-import { addAnnotators, launchBrowser, startServe } from './serve_common.mjs';
+import { addAnnotators, launchBrowser, reporter, setUp, startServe } from './serve_common.mjs';
 
 const CHROMIUM = process.env.FPL_CHROMIUM || '/usr/bin/chromium';
 const dist = process.env.FPL_WEB_DIST;
@@ -20,22 +20,8 @@ const shots = process.env.FPL_SCREENSHOTS || 'screenshots';
 // JPEG at quality 90 of these 84 x 84 frames differs from the decoded video by about 1 of 255.
 const MAX_DIFF = 3;
 
-function fail(msg) {
-  console.error(`serve frames test: FAILED: ${msg}`);
-  process.exit(1);
-}
-function ok(msg) {
-  console.log(`serve frames test: ok: ${msg}`);
-}
-for (const [name, v] of Object.entries({ FPL_WEB_DIST: dist, FPL_BIN: fplBin, FPL_DATASET_FIXTURES: fixtures })) {
-  if (!v) fail(`${name} is not set (run this through scripts/test_web.sh)`);
-}
-let chromium;
-try {
-  ({ chromium } = await import('playwright-core'));
-} catch (e) {
-  fail(`playwright-core is not installed (scripts/setup.sh runs npm ci): ${e.message}`);
-}
+const { fail, ok } = reporter('serve frames test');
+const chromium = await setUp({ FPL_WEB_DIST: dist, FPL_BIN: fplBin, FPL_DATASET_FIXTURES: fixtures }, fail);
 
 const work = fs.mkdtempSync(path.join(os.tmpdir(), 'fpl-serve-frames-'));
 const project = path.join(work, 'imported');

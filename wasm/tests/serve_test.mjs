@@ -9,29 +9,15 @@ import { execFileSync } from 'node:child_process';
 import fs from 'node:fs';
 import os from 'node:os';
 import path from 'node:path';
-import { addAnnotators, launchBrowser, startServe } from './serve_common.mjs';
+import { addAnnotators, launchBrowser, reporter, setUp, startServe } from './serve_common.mjs';
 
 const CHROMIUM = process.env.FPL_CHROMIUM || '/usr/bin/chromium';
 const dist = process.env.FPL_WEB_DIST;
 const fplBin = process.env.FPL_BIN;
 const shots = process.env.FPL_SCREENSHOTS || 'screenshots';
 
-function fail(msg) {
-  console.error(`serve test: FAILED: ${msg}`);
-  process.exit(1);
-}
-function ok(msg) {
-  console.log(`serve test: ok: ${msg}`);
-}
-for (const [name, v] of Object.entries({ FPL_WEB_DIST: dist, FPL_BIN: fplBin })) {
-  if (!v) fail(`${name} is not set (run this through scripts/test_web.sh)`);
-}
-let chromium;
-try {
-  ({ chromium } = await import('playwright-core'));
-} catch (e) {
-  fail(`playwright-core is not installed (scripts/setup.sh runs npm ci): ${e.message}`);
-}
+const { fail, ok } = reporter('serve test');
+const chromium = await setUp({ FPL_WEB_DIST: dist, FPL_BIN: fplBin }, fail);
 
 // A project of 8 demos and two annotators.
 const work = fs.mkdtempSync(path.join(os.tmpdir(), 'fpl-serve-'));
