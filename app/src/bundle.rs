@@ -174,9 +174,7 @@ fn read_frames(st: &SafeTensors<'_>, manifest: &Manifest) -> Result<crate::frame
         if t.dtype() != safetensors::Dtype::U8 || ends.dtype() != safetensors::Dtype::U32 {
             return Err(bad("frames must be U8 and their ends U32".into()));
         }
-        let ends: Vec<u32> =
-            ends.data().chunks_exact(4).map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
-        let strip = crate::frames::Strip::new(t.data().to_vec(), ends).map_err(bad)?;
+        let strip = crate::frames::Strip::from_parts(t.data().to_vec(), ends.data()).map_err(bad)?;
         out.strips.insert((id.to_owned(), camera), strip);
     }
     Ok(out)

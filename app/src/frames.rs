@@ -98,6 +98,14 @@ impl Strip {
         Self { data: Vec::new(), ends: Vec::new() }
     }
 
+    /// A strip from its two tensors' bytes (the ends little-endian `U32`), checked as [`Strip::new`].
+    pub fn from_parts(data: Vec<u8>, ends: &[u8]) -> Result<Self, String> {
+        if !ends.len().is_multiple_of(4) {
+            return Err(format!("{} bytes of frame ends, not a whole number of U32", ends.len()));
+        }
+        Self::new(data, ends.chunks_exact(4).map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect())
+    }
+
     /// The two tensors' bytes: the frames and the ends (little-endian `U32`).
     pub fn into_parts(self) -> (Vec<u8>, Vec<u8>) {
         (self.data, self.ends.iter().flat_map(|e| e.to_le_bytes()).collect())
@@ -156,8 +164,8 @@ mod tests {
         s.push(b"cde").unwrap();
         assert_eq!((s.get(0), s.get(1), s.get(7)), (&b"ab"[..], &b"cde"[..], &b"cde"[..]));
         let (data, ends) = s.into_parts();
-        let ends: Vec<u32> = ends.chunks(4).map(|c| u32::from_le_bytes(c.try_into().unwrap())).collect();
-        let again = Strip::new(data, ends).unwrap();
+        assert!(Strip::from_parts(data.clone(), &ends[..7]).is_err(), "ends cut inside a U32");
+        let again = Strip::from_parts(data, &ends).unwrap();
         assert_eq!(again.get(1), b"cde");
     }
 }

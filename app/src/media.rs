@@ -17,8 +17,10 @@ pub struct EpisodeView {
     #[cfg(feature = "native")]
     source: Option<((String, usize), fpl_core::dataset::frames::FrameSource)>,
     texture: Option<((String, usize, usize), egui::TextureHandle)>,
-    /// The frame on screen: (episode, camera, step) and its pixels, for the web page's test.
-    pub shown: Option<((String, usize, usize), egui::ColorImage)>,
+    /// The pixels of the texture's frame, for the web page's test (`shown`); the desktop keeps
+    /// no copy.
+    #[cfg(not(feature = "native"))]
+    pixels: Option<egui::ColorImage>,
     error: Option<String>,
     /// A frame was asked for (from the server) and none of this episode is on screen yet.
     waiting: bool,
@@ -64,17 +66,26 @@ impl EpisodeView {
             }
         };
         self.error = None;
+        #[cfg(not(feature = "native"))]
+        {
+            self.pixels = Some(image.clone());
+        }
         let name = format!("fpl-frame-{}-{}", episode.meta.id, self.camera);
         let tex = match self.texture.take() {
             Some((_, mut tex)) => {
-                tex.set(image.clone(), egui::TextureOptions::LINEAR);
+                tex.set(image, egui::TextureOptions::LINEAR);
                 tex
             }
-            None => ctx.load_texture(name, image.clone(), egui::TextureOptions::LINEAR),
+            None => ctx.load_texture(name, image, egui::TextureOptions::LINEAR),
         };
-        self.shown = Some((key.clone(), image));
         self.texture = Some((key, tex.clone()));
         Some(tex)
+    }
+
+    /// The camera frame on screen, (episode, camera, step), and its pixels (the web build).
+    #[cfg(not(feature = "native"))]
+    pub fn shown(&self) -> Option<(&(String, usize, usize), &egui::ColorImage)> {
+        Some((&self.texture.as_ref()?.0, self.pixels.as_ref()?))
     }
 
     /// Frame `t` of the picked camera, read from the dataset's own files.

@@ -60,10 +60,7 @@ pub fn serve(episodes: usize, clients: usize, seconds: f64) -> anyhow::Result<St
     let stored = fpl_core::data::PreferenceStore::open(&root.join("preferences.jsonl"))?.active_pairs().len();
     std::fs::remove_dir_all(&dir).ok();
     anyhow::ensure!(stored == submit_ms.len(), "{} submissions answered, {stored} in the store", submit_ms.len());
-    let q = |v: &mut Vec<f64>, p: f64| {
-        v.sort_by(f64::total_cmp);
-        v.get(((v.len().max(1) - 1) as f64 * p).round() as usize).copied().unwrap_or(f64::NAN)
-    };
+    let q = crate::serve::load::quantile;
     let mb = |k: Option<u64>| k.map_or_else(|| "–".into(), |k| format!("{:.1}", k as f64 / 1024.0));
     Ok(format!(
         "fpl serve, {episodes}-episode project, {clients} concurrent clients on 127.0.0.1, {wall:.1} s\n\n\

@@ -74,10 +74,7 @@ pub fn frames(dataset: &Path, clients: usize, seconds: f64) -> anyhow::Result<St
         per_annotator.push(mine.len() as f64 / wall);
         ms.extend(mine);
     }
-    let q = |v: &mut Vec<f64>, p: f64| {
-        v.sort_by(f64::total_cmp);
-        v.get(((v.len().max(1) - 1) as f64 * p).round() as usize).copied().unwrap_or(f64::NAN)
-    };
+    let q = crate::serve::load::quantile;
     let slowest = per_annotator.iter().copied().fold(f64::INFINITY, f64::min);
     Ok(format!(
         "fpl serve, {} imported episodes ({}; camera {} of {} x {} at {fps} fps), {clients} annotators at once on \

@@ -48,6 +48,11 @@ impl FrameServer {
             std::thread::Builder::new().name(format!("fpl-frames-{i}")).spawn(move || {
                 let mut open: VecDeque<(Key, FrameSource)> = VecDeque::new();
                 for (key, t, reply) in rx {
+                    // Asked for twice before it was made (two annotators, the page's read-ahead).
+                    if let Some(b) = lock(&jpegs).by_frame.get(&(key.clone(), t)) {
+                        let _ = reply.send(Ok(b.clone()));
+                        continue;
+                    }
                     let jpeg = encode(&episodes, &mut open, &key, t).map_err(|e| format!("{e:#}"));
                     if let Ok(b) = &jpeg {
                         keep(&jpegs, (key, t), b.clone());
@@ -68,11 +73,11 @@ impl FrameServer {
             return Ok(b.clone());
         }
         // One episode's camera always goes to the same thread, where its source is open.
-        let n = fpl_core::data::fnv1a_hex([episode]).bytes().fold(camera, |h, b| h.wrapping_mul(31) + b as usize);
+        let mut h = std::hash::DefaultHasher::new();
+        std::hash::Hash::hash(&key, &mut h);
+        let n = std::hash::Hasher::finish(&h) as usize % self.threads.len();
         let (tx, rx) = tokio::sync::oneshot::channel();
-        lock(&self.threads[n % self.threads.len()])
-            .send((key, t, tx))
-            .map_err(|_| "the frame decoding thread stopped".to_owned())?;
+        lock(&self.threads[n]).send((key, t, tx)).map_err(|_| "the frame decoding thread stopped".to_owned())?;
         rx.await.map_err(|_| "the frame decoding thread stopped".to_owned())?
     }
 }

@@ -71,10 +71,14 @@ impl Report {
 
     /// The `p` quantile of the latencies (ms).
     pub fn quantile(&self, p: f64) -> f64 {
-        let mut v = self.latencies_ms.clone();
-        v.sort_by(f64::total_cmp);
-        v.get(((v.len().max(1) - 1) as f64 * p).round() as usize).copied().unwrap_or(f64::NAN)
+        quantile(&mut self.latencies_ms.clone(), p)
     }
+}
+
+/// The `p` quantile of `v` (sorted in place; the nearest rank), NaN when `v` is empty.
+pub fn quantile(v: &mut [f64], p: f64) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v.get(((v.len().max(1) - 1) as f64 * p).round() as usize).copied().unwrap_or(f64::NAN)
 }
 
 fn start(plan: &Plan, bind: &str) -> anyhow::Result<(Child, u16)> {

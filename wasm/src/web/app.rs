@@ -215,7 +215,7 @@ impl WebApp {
         let pairs_here = self.pairs_here();
         let episodes = self.workspace.as_ref().map_or(0, |ws| ws.project.episodes().len());
         let curve_axes = self.inspect.model().map_or(0, |m| m.axes().len());
-        let shown = self.annotate.media.each_ref().map(|m| m.shown.as_ref());
+        let shown = self.annotate.media.each_ref().map(fpl_app::media::EpisodeView::shown);
         with_shared(|s| {
             for (side, f) in shown.iter().enumerate() {
                 let key = f.map(|((e, c, t), img)| (e.clone(), *c, *t, img.size[0], img.size[1]));
