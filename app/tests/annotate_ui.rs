@@ -153,6 +153,38 @@ fn clicks_give_verdicts_and_submit_and_ctrl_z_retracts() {
     assert_eq!(h.state().annotate.session.rows[selected].verdict, Some(Verdict::B));
 }
 
+/// Presses that arrive in one frame (a slow page under a software renderer gets several) each
+/// count: three `.` then two `,` in one frame each are three steps on, two back; the web test lost
+/// one of its three presses before.
+#[test]
+fn several_step_presses_in_one_frame_each_move_one_step() {
+    let dir = tempfile::tempdir().unwrap();
+    common::small_project(dir.path(), 3);
+    let mut h = common::workbench_with_project(dir.path());
+    h.run_steps(2);
+    let start = h.state().annotate.timeline.step();
+    // The harness runs a frame per queued event: these go into the next frame's input together.
+    let press = |h: &mut egui_kittest::Harness<'_, fpl_app::WorkbenchApp>, key, n| {
+        for _ in 0..n {
+            for pressed in [true, false] {
+                let e = egui::Event::Key {
+                    key,
+                    physical_key: None,
+                    pressed,
+                    repeat: false,
+                    modifiers: egui::Modifiers::NONE,
+                };
+                h.input_mut().events.push(e);
+            }
+        }
+        h.run_steps(1);
+    };
+    press(&mut h, egui::Key::Period, 3);
+    assert_eq!(h.state().annotate.timeline.step(), start + 3);
+    press(&mut h, egui::Key::Comma, 2);
+    assert_eq!(h.state().annotate.timeline.step(), start + 1);
+}
+
 #[test]
 fn arrows_move_between_rows_and_n_skips_without_storing() {
     let dir = tempfile::tempdir().unwrap();
@@ -166,6 +198,13 @@ fn arrows_move_between_rows_and_n_skips_without_storing() {
     type_axis(&mut h, 2, "smooth");
     h.key_press(egui::Key::Escape);
     h.run_steps(2);
+    // Shift+Tab goes up a row, not down (a plain-Tab pattern also matches with Shift held).
+    h.key_press_modifiers(egui::Modifiers::SHIFT, egui::Key::Tab);
+    h.run_steps(1);
+    assert_eq!(h.state().annotate.session.selected, 0);
+    h.key_press(egui::Key::Tab);
+    h.run_steps(1);
+    assert_eq!(h.state().annotate.session.selected, 1);
     h.key_press(egui::Key::ArrowUp);
     h.run_steps(1);
     h.key_press(egui::Key::Num1);

@@ -15,8 +15,9 @@ impl AnnotateView {
             let focused = ctx.memory(egui::Memory::focused);
             let row = (0..self.session.rows.len()).find(|&i| Some(row_id(i)) == focused);
             if let Some(i) = row {
-                let (next, prev) = ctx.input_mut(|inp| {
-                    (inp.consume_key(Modifiers::NONE, Key::Tab), inp.consume_key(Modifiers::SHIFT, Key::Tab))
+                // Shift+Tab first: a plain-Tab pattern also matches with Shift held.
+                let (prev, next) = ctx.input_mut(|inp| {
+                    (inp.consume_key(Modifiers::SHIFT, Key::Tab), inp.consume_key(Modifiers::NONE, Key::Tab))
                 });
                 if next || prev {
                     ctx.memory_mut(|m| {
@@ -46,12 +47,11 @@ impl AnnotateView {
             for (m, key, d) in [
                 (Modifiers::NONE, Key::ArrowDown, 1),
                 (Modifiers::NONE, Key::ArrowUp, -1),
-                (Modifiers::NONE, Key::Tab, 1),
+                // Shift+Tab before Tab: a plain-Tab pattern also matches with Shift held.
                 (Modifiers::SHIFT, Key::Tab, -1),
+                (Modifiers::NONE, Key::Tab, 1),
             ] {
-                if i.consume_key(m, key) {
-                    moved += d;
-                }
+                moved += d * i.count_and_consume_key(m, key) as i64;
             }
             // Shift+M first: a plain-M pattern also matches with Shift held.
             if i.consume_key(Modifiers::SHIFT, Key::M) {
@@ -65,12 +65,10 @@ impl AnnotateView {
             skip = i.consume_key(Modifiers::NONE, Key::N);
             play = i.consume_key(Modifiers::NONE, Key::Space);
             edit = i.consume_key(Modifiers::NONE, Key::E) || i.consume_key(Modifiers::NONE, Key::F2);
-            if i.consume_key(Modifiers::NONE, Key::Comma) {
-                step -= 1;
-            }
-            if i.consume_key(Modifiers::NONE, Key::Period) {
-                step += 1;
-            }
+            // Every press counts: a slow frame (a software renderer, a busy page) can get
+            // several presses of the same key, and `consume_key` takes them all as one.
+            step -= i.count_and_consume_key(Modifiers::NONE, Key::Comma) as i64;
+            step += i.count_and_consume_key(Modifiers::NONE, Key::Period) as i64;
         });
         if moved != 0 {
             // The keys are ours: egui must not move the widget focus as well.
