@@ -22,6 +22,9 @@ pub const STALL: std::time::Duration = std::time::Duration::from_secs(30);
 
 /// The child's side: the import itself, its progress on stdout; returns the summary to print.
 pub fn import_here(format: Format, source: &Path, project: &Path, options: &ImportOptions) -> anyhow::Result<String> {
+    // This process only reads the dataset: libhdf5 may take no more memory than the file's
+    // checked sizes promise.
+    fpl_core::dataset::ceiling::enable();
     #[allow(clippy::print_stdout, reason = "the parent reads the child's progress on its stdout")]
     let progress = |done, total| println!("{PROGRESS}{done} {total}");
     let report = fpl_core::dataset::import_with_progress(format, source, project, options, &progress)?;

@@ -58,6 +58,8 @@ fn import_worker() {
             }
         })
         .unwrap();
+    // As in `fpl import`'s reader child: libhdf5's memory under a ceiling.
+    fpl_core::dataset::ceiling::enable();
     let mut out = std::io::stdout().lock();
     for line in std::io::stdin().lock().lines() {
         started.store(now_ms(), std::sync::atomic::Ordering::Relaxed);
@@ -232,6 +234,15 @@ fn refused_hostile(name: &str, says: &str) {
 #[test]
 fn a_file_that_hangs_libhdf5_is_refused_after_the_stall_limit_and_nothing_is_written() {
     refused_hostile("robomimic_heap_loop.hdf5", "made no progress");
+}
+
+/// The file libhdf5 1.10 allocated 4 GB for (2 GiB twice in `H5T__conv_vlen`, the length of the
+/// `env_args` string taken from a corrupt global heap; found by the 100 000-case run of the
+/// robomimic target): `fpl import` imported it, peaking at 4.25 GB. Its reader now runs libhdf5
+/// under a ceiling (`fpl_core::dataset::ceiling`): the allocation fails, the file is refused.
+#[test]
+fn a_file_that_makes_libhdf5_allocate_4_gb_is_refused_and_nothing_is_written() {
+    refused_hostile("robomimic_heap_4gb.hdf5", "memory allocation failed");
 }
 
 /// The file libhdf5 1.10 crashes on (SIGSEGV in H5HG_read, reading the `env_args` string of a

@@ -13,6 +13,7 @@
 //! episode has `N` frames of (state, action) and no state after the last action; it gets
 //! `len = N` with the last state repeated as the final observation (`last_obs_repeated`).
 
+pub mod ceiling;
 mod columns;
 pub mod export;
 pub mod frames;

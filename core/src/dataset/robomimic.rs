@@ -3,6 +3,7 @@
 
 use std::path::Path;
 
+use super::ceiling::{SLACK, ceiling, within};
 use super::{Camera, DatasetInfo, Format, ImportOptions, ObsKey, Read, check_finite, pick};
 use crate::data::{CameraRef, Episode, Origin};
 use crate::{Error, Result};
@@ -20,6 +21,9 @@ pub(super) fn read(file: &Path, options: &ImportOptions, progress: &dyn Fn(usize
     if !file.is_file() {
         return Err(Error::bad_file(file, "no such file"));
     }
+    // The file's structure and the first demo's keys: libhdf5 may need little memory for them
+    // (a damaged file made it allocate 4 GB for `env_args`; see `ceiling`).
+    let metadata = ceiling(SLACK);
     let h = hdf5::File::open(file).map_err(h5(file, "not a readable HDF5 file"))?;
     let data = h.group("data").map_err(h5(file, "no group 'data' (not a robomimic dataset)"))?;
     let env_args = read_env_args(&data, file)?;
@@ -50,10 +54,11 @@ pub(super) fn read(file: &Path, options: &ImportOptions, progress: &dyn Fn(usize
         super::check_size(steps, dim, &what, file)?;
         dim
     };
+    drop(metadata);
     let mut episodes = Vec::with_capacity(demos.len());
     let mut total = 0;
     for (index, name) in &demos {
-        let g = data.group(name).map_err(h5(file, &format!("data/{name}")))?;
+        let g = within(SLACK, || data.group(name)).map_err(h5(file, &format!("data/{name}")))?;
         let mut e = read_demo(&g, file, *index, name, &obs_keys, &cameras, action_dim, fps)?;
         if let Some(o) = e.meta.origin.as_mut() {
             // robomimic names the environment, not the task in words: the environment's name.
@@ -148,7 +153,7 @@ fn choose_keys(
 
 /// A dataset as f32 rows of `dim` values; the error names the key and what is wrong.
 fn rows(g: &hdf5::Group, key: &str, file: &Path, what: &str, dim: usize) -> Result<(usize, Vec<f32>)> {
-    let ds = g.dataset(key).map_err(h5(file, what))?;
+    let ds = within(SLACK, || g.dataset(key)).map_err(h5(file, what))?;
     let shape = ds.shape();
     let (n, d) = match shape.as_slice() {
         [n] => (*n, 1),
@@ -164,7 +169,8 @@ fn rows(g: &hdf5::Group, key: &str, file: &Path, what: &str, dim: usize) -> Resu
     if d != dim {
         return Err(Error::bad_file(file, format!("{what}: {d} values per row, the first demo has {dim}")));
     }
-    let values = ds.read_raw::<f32>().map_err(h5(file, what))?;
+    // The stored bytes, converted to f32 in a buffer of their own, and libhdf5's caches.
+    let values = within(declared + (n * d * 4) as u64 + SLACK, || ds.read_raw::<f32>()).map_err(h5(file, what))?;
     check_finite(&values, file, what)?;
     Ok((n, values))
 }
@@ -187,8 +193,8 @@ fn read_demo(
     }
     let obs_dim: usize = obs_keys.iter().map(|k| k.dim).sum();
     let mut observations = vec![0.0f32; (len + 1) * obs_dim];
-    let obs = g.group("obs").map_err(h5(file, &at("obs")))?;
-    let next = g.group("next_obs").ok();
+    let obs = within(SLACK, || g.group("obs")).map_err(h5(file, &at("obs")))?;
+    let next = within(SLACK, || g.group("next_obs")).ok();
     let mut col = 0;
     for k in obs_keys {
         let what = at(&format!("obs/{}", k.name));
@@ -226,7 +232,7 @@ fn read_demo(
     let mut camera_refs = Vec::new();
     for (cam, h, w) in cameras {
         let what = at(&format!("obs/{cam}"));
-        let shape = obs.dataset(cam).map_err(h5(file, &what))?.shape();
+        let shape = within(SLACK, || obs.dataset(cam)).map_err(h5(file, &what))?.shape();
         if shape != [len, *h as usize, *w as usize, 3] {
             return Err(Error::bad_file(
                 file,
