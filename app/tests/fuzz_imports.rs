@@ -236,6 +236,35 @@ fn a_file_that_hangs_libhdf5_is_refused_after_the_stall_limit_and_nothing_is_wri
     refused_hostile("robomimic_heap_loop.hdf5", "made no progress");
 }
 
+/// A real robomimic file (h5py-written: 16 demos, two cameras) imports through `fpl import`,
+/// whose reader runs libhdf5 under the memory ceiling, into the same files as an import in this
+/// process, where no ceiling is set.
+#[test]
+fn a_real_robomimic_file_imports_the_same_under_the_memory_ceiling() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = common::dataset_fixtures().join("robomimic.hdf5");
+    let (cli, here) = (dir.path().join("cli/p"), dir.path().join("here/p"));
+    let out = Command::new(env!("CARGO_BIN_EXE_fpl"))
+        .args(["import", "--from", "robomimic"])
+        .arg(&file)
+        .arg("--project")
+        .arg(&cli)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let options = fpl_core::dataset::ImportOptions::default();
+    fpl_core::dataset::import(fpl_core::dataset::Format::Robomimic, &file, &here, &options).unwrap();
+    let relative = |root: &Path| -> Vec<PathBuf> {
+        files_of(root).iter().map(|f| f.strip_prefix(root).unwrap().to_path_buf()).collect()
+    };
+    let files = relative(&here);
+    assert!(files.len() > 16, "{files:?}");
+    assert_eq!(relative(&cli), files);
+    for f in &files {
+        assert!(std::fs::read(cli.join(f)).unwrap() == std::fs::read(here.join(f)).unwrap(), "{} differs", f.display());
+    }
+}
+
 /// The file libhdf5 1.10 allocated 4 GB for (2 GiB twice in `H5T__conv_vlen`, the length of the
 /// `env_args` string taken from a corrupt global heap; found by the 100 000-case run of the
 /// robomimic target): `fpl import` imported it, peaking at 4.25 GB. Its reader now runs libhdf5
