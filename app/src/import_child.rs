@@ -8,6 +8,9 @@
 use std::io::{BufRead as _, Read as _};
 use std::path::Path;
 use std::process::{Command, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::RecvTimeoutError;
+use std::time::{Duration, Instant};
 
 use fpl_core::dataset::{Format, ImportOptions};
 
@@ -17,8 +20,11 @@ pub const CHILD: &str = "FPL_IMPORT_CHILD";
 /// The child's progress lines on stdout: `fpl-import-progress DONE TOTAL`.
 const PROGRESS: &str = "fpl-import-progress ";
 
+/// How often the parent looks at `cancel` while the child is silent.
+const LOOK: Duration = Duration::from_millis(100);
+
 /// A child silent this long (no progress line: an episode read takes milliseconds) is stopped.
-pub const STALL: std::time::Duration = std::time::Duration::from_secs(30);
+pub const STALL: Duration = Duration::from_secs(30);
 
 /// The child's side: the import itself, its progress on stdout; returns the summary to print.
 pub fn import_here(format: Format, source: &Path, project: &Path, options: &ImportOptions) -> anyhow::Result<String> {
@@ -34,13 +40,15 @@ pub fn import_here(format: Format, source: &Path, project: &Path, options: &Impo
 /// Imports `source` into `project` in a child process of `exe` (this program, `fpl`), calling
 /// `progress(done, total)` as it reads episodes. Returns the child's summary; a refused dataset
 /// gives the child's own error (what `fpl import` prints), a child killed by a signal an error
-/// with the file and the signal. Either way nothing is left at `project`.
+/// with the file and the signal, and `cancel` set while it runs stops the child (an error that
+/// says so). Either way nothing is left at `project`.
 pub fn in_child(
     exe: &Path,
     format: Format,
     source: &Path,
     project: &Path,
     options: &ImportOptions,
+    cancel: &AtomicBool,
     mut progress: impl FnMut(usize, usize),
 ) -> anyhow::Result<String> {
     let mut cmd = Command::new(exe);
@@ -86,14 +94,29 @@ pub fn in_child(
         })?;
     }
     let mut summary = String::new();
+    let mut heard = Instant::now();
     loop {
-        match lines.recv_timeout(STALL) {
-            Ok(line) => match line.strip_prefix(PROGRESS).and_then(|r| r.split_once(' ')) {
-                Some((d, t)) => progress(d.parse().unwrap_or(0), t.parse().unwrap_or(0)),
-                None => summary += &format!("{line}\n"),
-            },
-            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => break,
-            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {
+        if cancel.load(Ordering::Relaxed) {
+            let _ = child.kill();
+            let _ = child.wait();
+            remove_staging(project, pid);
+            if project.join(fpl_core::data::PROJECT_FILE).is_file() {
+                // The child had moved the finished project into place: the import is done.
+                return Ok(format!("{summary}imported into {} before the cancel\n", project.display()));
+            }
+            anyhow::bail!("the import of {} was cancelled; nothing was imported", source.display());
+        }
+        match lines.recv_timeout(LOOK) {
+            Ok(line) => {
+                heard = Instant::now();
+                match line.strip_prefix(PROGRESS).and_then(|r| r.split_once(' ')) {
+                    Some((d, t)) => progress(d.parse().unwrap_or(0), t.parse().unwrap_or(0)),
+                    None => summary += &format!("{line}\n"),
+                }
+            }
+            Err(RecvTimeoutError::Disconnected) => break,
+            Err(RecvTimeoutError::Timeout) if heard.elapsed() < STALL => {}
+            Err(RecvTimeoutError::Timeout) => {
                 let _ = child.kill();
                 let _ = child.wait();
                 remove_staging(project, pid);

@@ -186,10 +186,13 @@ fn the_import_window_refuses_what_fpl_import_refuses_and_opens_what_it_imports()
     assert!(!refused.exists(), "a refused import wrote {}", refused.display());
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 3, "a staging folder was left behind");
 
-    let source = common::dataset_fixtures().join("lerobot_v30");
-    let project = dir.path().join("imported");
-    h.state_mut().data.import.set_source(&source);
-    h.state_mut().data.import.project = project.display().to_string();
+    // A dataset path typed (not chosen), the new project's field left empty: it goes beside the
+    // dataset, named after it, as the field's hint says.
+    let source = dir.path().join("lab-data");
+    fpl_tests::copy_dir(&common::dataset_fixtures().join("lerobot_v30"), &source).unwrap();
+    let project = dir.path().join("lab-data-project");
+    h.state_mut().data.import.source = source.display().to_string();
+    h.state_mut().data.import.project.clear();
     h.run_steps(2);
     h.get_by_label("Import").click();
     common::settle(&mut h);
@@ -205,4 +208,41 @@ fn the_import_window_refuses_what_fpl_import_refuses_and_opens_what_it_imports()
     let notice = h.state().notice.clone().unwrap_or_default();
     let expected = format!("imported {ws_episodes} lerobot episodes");
     assert!(notice.starts_with(&expected) && notice.contains(&project.display().to_string()), "{notice}");
+}
+
+/// Cancel stops a running import: a file that hangs libhdf5 (refused only after the 30 s stall
+/// limit) is cancelled at once, the window says so, and nothing is written beside the project.
+#[test]
+fn cancel_stops_a_running_import_and_writes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    common::small_project(&dir.path().join("start"), 3);
+    let mut h = common::workbench_with_project(&dir.path().join("start"));
+    h.get_by_label("Data").click();
+    h.run_steps(2);
+    h.get_by_label("Import dataset...").click();
+    h.run_steps(2);
+    h.state_mut().data.import.exe = Some(env!("CARGO_BIN_EXE_fpl").into());
+    let hangs =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/fixtures/hostile/robomimic_heap_loop.hdf5");
+    let project = dir.path().join("hung");
+    h.state_mut().data.import.set_source(&hangs);
+    h.state_mut().data.import.project = project.display().to_string();
+    h.run_steps(2);
+    h.get_by_label("Import").click();
+    h.run_steps(2);
+    assert!(h.state().data.import.is_busy());
+    // Long enough for the child to be inside libhdf5's loop.
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    h.run_steps(1);
+    let t = std::time::Instant::now();
+    h.get_by_label("Cancel").click();
+    while h.state().data.import.is_busy() && t.elapsed() < std::time::Duration::from_secs(20) {
+        h.run_steps(1);
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let shown = h.state().data.import.error.clone().unwrap_or_default();
+    assert!(shown.contains("cancelled") && shown.contains("nothing was imported"), "{shown}");
+    h.get_by_label(&shown);
+    assert!(!project.exists());
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1, "a staging folder was left behind");
 }

@@ -16,7 +16,8 @@ pub fn run(format: Format, source: &Path, project: &Path, options: &ImportOption
     let exe = std::env::current_exe()
         .map_err(|e| anyhow::anyhow!("cannot find this program to read {}: {e}", source.display()))?;
     let bar = super::progress_bar(0, "import");
-    let out = in_child(&exe, format, source, project, options, |done, total| {
+    let never = std::sync::atomic::AtomicBool::new(false);
+    let out = in_child(&exe, format, source, project, options, &never, |done, total| {
         bar.set_length(total as u64);
         bar.set_position(done as u64);
     });

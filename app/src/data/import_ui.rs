@@ -2,12 +2,13 @@
 //! (typed, or chosen in a native dialog), its format detected as the path is typed, the new
 //! project's folder, and Import. The import is `fpl import` in a child process
 //! ([`crate::import_child::in_child`]): the same checks and messages as the command line, a
-//! progress bar from the episodes read, and the window survives a crash of a file library. A
-//! refused dataset shows the command's error and writes nothing; an imported one is opened.
+//! progress bar from the episodes read, Cancel, and the window survives a crash of a file
+//! library. A refused or cancelled dataset shows the command's error and writes nothing; an
+//! imported one is opened.
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use std::sync::atomic::Ordering;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use fpl_core::dataset::{Format, ImportOptions};
 use poll_promise::Promise;
@@ -35,6 +36,8 @@ pub struct ImportDialog {
     /// what was not imported), until the app shows it when that project opens.
     pub summary: Option<(PathBuf, String)>,
     running: Option<(Arc<Progress>, Promise<Outcome>)>,
+    /// Set by Cancel: the running import's child is stopped.
+    cancel: Arc<AtomicBool>,
     picking: Option<Promise<Option<PathBuf>>>,
 }
 
@@ -108,8 +111,11 @@ impl ImportDialog {
             };
             ui.end_row();
             let label = ui.label("New project");
-            ui.add_enabled(!running, egui::TextEdit::singleline(&mut self.project).desired_width(300.0))
-                .labelled_by(label.id);
+            // A typed dataset path suggests the folder a chosen one would fill in.
+            let typed = self.source.trim();
+            let hint = if typed.is_empty() { String::new() } else { beside(Path::new(typed)).display().to_string() };
+            let field = egui::TextEdit::singleline(&mut self.project).hint_text(hint).desired_width(300.0);
+            ui.add_enabled(!running, field).labelled_by(label.id);
             ui.end_row();
         });
         ui.add_space(6.0);
@@ -122,10 +128,15 @@ impl ImportDialog {
         if let Some(e) = &self.error {
             ui.colored_label(ui.visuals().error_fg_color, e.as_str());
         }
-        let ready = self.format().is_ok() && !self.project.trim().is_empty() && !running;
-        if ui.add_enabled(ready, egui::Button::new("Import")).clicked() {
-            self.start(ui.ctx());
-        }
+        let ready = self.format().is_ok() && !running;
+        ui.horizontal(|ui| {
+            if ui.add_enabled(ready, egui::Button::new("Import")).clicked() {
+                self.start(ui.ctx());
+            }
+            if running && ui.button("Cancel").clicked() {
+                self.cancel.store(true, Ordering::Relaxed);
+            }
+        });
     }
 
     /// Opens the native file (or folder) dialog on its own thread.
@@ -159,8 +170,7 @@ impl ImportDialog {
     pub fn set_source(&mut self, path: &Path) {
         self.source = path.display().to_string();
         if self.project.trim().is_empty() {
-            let stem = path.file_stem().map_or_else(|| "dataset".into(), |s| s.to_string_lossy().into_owned());
-            self.project = path.with_file_name(format!("{stem}-project")).display().to_string();
+            self.project = beside(path).display().to_string();
         }
         self.error = None;
     }
@@ -175,9 +185,15 @@ impl ImportDialog {
                 return;
             }
         };
-        let (source, project) = (PathBuf::from(self.source.trim()), PathBuf::from(self.project.trim()));
+        let source = PathBuf::from(self.source.trim());
+        if self.project.trim().is_empty() {
+            self.project = beside(&source).display().to_string();
+        }
+        let project = PathBuf::from(self.project.trim());
         let progress = Arc::new(Progress::default());
         let (p, ctx) = (Arc::clone(&progress), ctx.clone());
+        self.cancel = Arc::new(AtomicBool::new(false));
+        let cancel = Arc::clone(&self.cancel);
         self.error = None;
         self.running = Some((
             progress,
@@ -187,10 +203,17 @@ impl ImportDialog {
                     p.done.store(done, Ordering::Relaxed);
                     ctx.request_repaint();
                 };
-                let out =
-                    crate::import_child::in_child(&exe, format, &source, &project, &ImportOptions::default(), report)
-                        .map(|summary| (project, summary.trim().to_owned()))
-                        .map_err(|e| format!("{e:#}"));
+                let out = crate::import_child::in_child(
+                    &exe,
+                    format,
+                    &source,
+                    &project,
+                    &ImportOptions::default(),
+                    &cancel,
+                    report,
+                )
+                .map(|summary| (project, summary.trim().to_owned()))
+                .map_err(|e| format!("{e:#}"));
                 ctx.request_repaint();
                 out
             }),
@@ -218,4 +241,10 @@ impl ImportDialog {
             }
         }
     }
+}
+
+/// The new project's folder for a dataset: beside it, named after it.
+fn beside(dataset: &Path) -> PathBuf {
+    let stem = dataset.file_stem().map_or_else(|| "dataset".into(), |s| s.to_string_lossy().into_owned());
+    dataset.with_file_name(format!("{stem}-project"))
 }
