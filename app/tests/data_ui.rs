@@ -141,19 +141,26 @@ fn the_annotators_panel_follows_labels_written_by_another_process() {
     h.get_by_label("0%");
 }
 
+/// The workbench on a small project in `dir/start`, with the Data view's "Import dataset..."
+/// window open, its imports run by the `fpl` binary.
+fn import_window(dir: &std::path::Path) -> egui_kittest::Harness<'static, fpl_app::WorkbenchApp> {
+    common::small_project(&dir.join("start"), 3);
+    let mut h = common::workbench_with_project(&dir.join("start"));
+    h.get_by_label("Data").click();
+    h.run_steps(2);
+    h.get_by_label("Import dataset...").click();
+    h.run_steps(2);
+    h.state_mut().data.import.exe = Some(env!("CARGO_BIN_EXE_fpl").into());
+    h
+}
+
 /// The Data view's "Import dataset..." window: a folder that is no dataset is named so and cannot
 /// be imported; a dataset the importer refuses shows `fpl import`'s own error and writes nothing;
 /// a LeRobot dataset is imported by `fpl import` in a child process and the new project opened.
 #[test]
 fn the_import_window_refuses_what_fpl_import_refuses_and_opens_what_it_imports() {
     let dir = tempfile::tempdir().unwrap();
-    common::small_project(&dir.path().join("start"), 3);
-    let mut h = common::workbench_with_project(&dir.path().join("start"));
-    h.get_by_label("Data").click();
-    h.run_steps(2);
-    h.get_by_label("Import dataset...").click();
-    h.run_steps(2);
-    h.state_mut().data.import.exe = Some(env!("CARGO_BIN_EXE_fpl").into());
+    let mut h = import_window(dir.path());
 
     let plain = dir.path().join("plain");
     std::fs::create_dir(&plain).unwrap();
@@ -215,13 +222,7 @@ fn the_import_window_refuses_what_fpl_import_refuses_and_opens_what_it_imports()
 #[test]
 fn cancel_stops_a_running_import_and_writes_nothing() {
     let dir = tempfile::tempdir().unwrap();
-    common::small_project(&dir.path().join("start"), 3);
-    let mut h = common::workbench_with_project(&dir.path().join("start"));
-    h.get_by_label("Data").click();
-    h.run_steps(2);
-    h.get_by_label("Import dataset...").click();
-    h.run_steps(2);
-    h.state_mut().data.import.exe = Some(env!("CARGO_BIN_EXE_fpl").into());
+    let mut h = import_window(dir.path());
     let hangs =
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/fixtures/hostile/robomimic_heap_loop.hdf5");
     let project = dir.path().join("hung");

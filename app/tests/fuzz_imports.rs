@@ -207,6 +207,13 @@ fn import(format: &str, source: &Path, project: &Path) -> bool {
     }
 }
 
+/// `fpl import --from robomimic FILE --project PROJECT`.
+fn import_robomimic(file: &Path, project: &Path) -> std::process::Output {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_fpl"));
+    cmd.args(["import", "--from", "robomimic"]).arg(file).arg("--project").arg(project);
+    cmd.output().unwrap()
+}
+
 /// `fpl import` of the hostile fixture `name` (tests/fixtures/hostile/): it must exit 1 with an
 /// error naming the file and containing `says`, and leave nothing beside the project.
 fn refused_hostile(name: &str, says: &str) {
@@ -214,13 +221,7 @@ fn refused_hostile(name: &str, says: &str) {
     let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/fixtures/hostile").join(name);
     let project = dir.path().join("p");
     let t = std::time::Instant::now();
-    let out = Command::new(env!("CARGO_BIN_EXE_fpl"))
-        .args(["import", "--from", "robomimic"])
-        .arg(&file)
-        .arg("--project")
-        .arg(&project)
-        .output()
-        .unwrap();
+    let out = import_robomimic(&file, &project);
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{err}");
     assert!(err.contains(name) && err.contains(says), "{err}");
@@ -244,13 +245,7 @@ fn a_real_robomimic_file_imports_the_same_under_the_memory_ceiling() {
     let dir = tempfile::tempdir().unwrap();
     let file = common::dataset_fixtures().join("robomimic.hdf5");
     let (cli, here) = (dir.path().join("cli/p"), dir.path().join("here/p"));
-    let out = Command::new(env!("CARGO_BIN_EXE_fpl"))
-        .args(["import", "--from", "robomimic"])
-        .arg(&file)
-        .arg("--project")
-        .arg(&cli)
-        .output()
-        .unwrap();
+    let out = import_robomimic(&file, &cli);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let options = fpl_core::dataset::ImportOptions::default();
     fpl_core::dataset::import(fpl_core::dataset::Format::Robomimic, &file, &here, &options).unwrap();
