@@ -130,5 +130,5 @@ pub(super) fn start(root: &std::path::Path, clients: usize) -> anyhow::Result<(s
 
 /// A memory field of the server's /proc status, in KiB.
 fn peak_kib(pid: u32, field: &str) -> Option<u64> {
-    fpl_core::eval::experiment::cost::status_kib(&pid.to_string(), field)
+    fpl_core::data::status_kib(&pid.to_string(), field)
 }

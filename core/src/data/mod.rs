@@ -23,7 +23,7 @@ pub use episode::{
 };
 pub use episode_io::{decode_episode, encode_episode};
 pub use fsutil::{
-    fnv1a_bytes_hex, fnv1a_hex, read_json, sync_dir, temp_sibling, write_atomic, write_json, write_private,
+    fnv1a_bytes_hex, fnv1a_hex, read_json, status_kib, sync_dir, temp_sibling, write_atomic, write_json, write_private,
 };
 pub use ids::{MAX_ID_LEN, check_id, id_problem};
 pub use prefs::{

@@ -54,10 +54,7 @@ pub(super) fn within<T>(bytes: u64, f: impl FnOnce() -> T) -> T {
 
 /// The process's data size as `RLIMIT_DATA` counts it (`VmData`), in bytes.
 fn data_now() -> Option<u64> {
-    let status = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = status.lines().find_map(|l| l.strip_prefix("VmData:"))?;
-    let kib: u64 = line.trim().strip_suffix("kB")?.trim().parse().ok()?;
-    Some(kib * 1024)
+    Some(crate::data::status_kib("self", "VmData")? * 1024)
 }
 
 /// Sets the soft `RLIMIT_DATA` to `bytes` (at most the hard limit); the soft limit it had.

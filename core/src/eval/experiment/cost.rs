@@ -32,14 +32,7 @@ fn cpu_seconds() -> Option<f64> {
 
 /// The process's peak resident memory (VmHWM) in MiB.
 fn peak_rss_mib() -> Option<f64> {
-    Some(status_kib("self", "VmHWM")? as f64 / 1024.0)
-}
-
-/// A memory field of `/proc/<pid>/status` ("VmHWM", "VmRSS") in KiB; `pid` may be "self".
-pub fn status_kib(pid: &str, field: &str) -> Option<u64> {
-    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
-    let line = status.lines().find(|l| l.strip_prefix(field).is_some_and(|r| r.starts_with(':')))?;
-    line.split_whitespace().nth(1)?.parse().ok()
+    Some(crate::data::status_kib("self", "VmHWM")? as f64 / 1024.0)
 }
 
 impl Meter {
